@@ -1,0 +1,44 @@
+# make demo: install into .venv and run the demo.  make test: C++ tests (ctest), then pytest.
+PYTHON ?= python3
+VENV := .venv
+PY := $(VENV)/bin/python
+SITE = $(shell $(PY) -c "import sysconfig; print(sysconfig.get_paths()['purelib'])")
+CPP_BUILD := build/cpp
+SAN_BUILD := build/cpp-sanitize
+CMAKE_ARGS = -DHSR_BUILD_PYTHON=OFF -DHSR_BUILD_TESTS=ON -DCMAKE_PREFIX_PATH=$(SITE) -DPython_EXECUTABLE=$(abspath $(PY))
+
+.PHONY: venv install demo test test-cpp test-py test-sanitize bench clean
+
+$(PY):
+	$(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --upgrade pip
+
+venv: $(PY)
+
+# The package is rebuilt by pip each time (scikit-build-core caches its build dir in build/).
+install: $(PY)
+	$(PY) -m pip install ".[test]"
+
+demo: install
+	$(PY) -m hsr.demo
+
+test-cpp: install
+	cmake -S . -B $(CPP_BUILD) $(CMAKE_ARGS) -DCMAKE_BUILD_TYPE=Release
+	cmake --build $(CPP_BUILD) -j 2
+	ctest --test-dir $(CPP_BUILD) --output-on-failure
+
+test-py: install
+	$(PY) -m pytest -q
+
+test: test-cpp test-py
+
+test-sanitize: install
+	cmake -S . -B $(SAN_BUILD) $(CMAKE_ARGS) -DCMAKE_BUILD_TYPE=Debug -DHSR_SANITIZE=ON
+	cmake --build $(SAN_BUILD) -j 2
+	ctest --test-dir $(SAN_BUILD) --output-on-failure
+
+bench: install
+	$(PY) tools/bench_homogenize.py
+
+clean:
+	rm -rf build dist

@@ -1,0 +1,16 @@
+add_library(hsr_core STATIC
+  src/scan_spec.cpp
+  src/homogenize.cpp
+)
+add_library(hsr::core ALIAS hsr_core)
+target_include_directories(hsr_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+target_link_libraries(hsr_core PUBLIC Eigen3::Eigen)
+find_package(Threads REQUIRED)
+target_link_libraries(hsr_core PUBLIC Threads::Threads)
+# sqrt without errno, and selects that may be computed on both sides (no FP traps), let the
+# compiler vectorize the binning loop. No other fast-math: the NaN checks must hold.
+target_compile_options(hsr_core PRIVATE -fno-math-errno -fno-trapping-math -Wall -Wextra)
+
+if(HSR_BUILD_TESTS)
+  add_subdirectory(tests)
+endif()

@@ -1,0 +1,102 @@
+#pragma once
+// Homogenization (paper Section III-A): a point cloud or depth image -> a LaserScan-like array.
+#include <Eigen/Core>
+#include <cstdint>
+#include <limits>
+
+#include "hsr/scan_spec.hpp"
+
+namespace hsr {
+
+// A read-only strided view of 3-D points: point (row, col) has coordinate k at
+// data[row * row_stride + col * col_stride + k * coord_stride] (strides in elements, may be
+// negative). An unorganized (P, 3) cloud is rows = 1, cols = P.
+template <typename T>
+struct PointsView {
+  const T* data = nullptr;
+  Eigen::Index rows = 0, cols = 0;
+  Eigen::Index row_stride = 0, col_stride = 3, coord_stride = 1;
+};
+
+// A read-only strided depth image; metres = value * scale, value <= 0 or non-finite = no return.
+template <typename T>
+struct DepthView {
+  const T* data = nullptr;
+  Eigen::Index rows = 0, cols = 0;
+  Eigen::Index row_stride = 0, col_stride = 1;
+  double scale = 1.0;
+};
+
+// Pinhole intrinsics in pixels; pixel (row v, column u) has its centre at (u, v).
+struct PinholeIntrinsics {
+  double fx = 0, fy = 0, cx = 0, cy = 0;
+};
+
+// Bins points into the beams of a ScanSpec, keeping the nearest range per beam.
+//
+// Per point: p' = extrinsic * p (sensor frame -> robot base frame); drop a non-finite p';
+// keep min_height <= z' <= max_height; r = hypot(x', y') and keep range_min <= r <= range_max;
+// the beam is spec.beam_index(atan2(y', x')); a beam with no point reads +inf (REP-117).
+// Arithmetic runs in the input's precision with an exact double-precision fallback for points
+// near a bin edge, so bin membership is always spec.beam_index of the transformed point.
+class Homogenizer {
+ public:
+  // extrinsic must be rigid (orthonormal rotation, det +1, last row 0 0 0 1), heights not NaN
+  // and min_height <= max_height; n_threads 0 means one per hardware thread.
+  explicit Homogenizer(const ScanSpec& spec,
+                       const Eigen::Matrix4d& extrinsic = Eigen::Matrix4d::Identity(),
+                       double min_height = -std::numeric_limits<double>::infinity(),
+                       double max_height = std::numeric_limits<double>::infinity(),
+                       int n_threads = 1);
+
+  const ScanSpec& spec() const { return spec_; }
+  const Eigen::Matrix4d& extrinsic() const { return extrinsic_; }
+  double min_height() const { return min_height_; }
+  double max_height() const { return max_height_; }
+  int n_threads() const { return n_threads_; }
+
+  // out must hold spec().n_beams() floats. Thread-safe: the object is not modified.
+  template <typename T>
+  void homogenize(const PointsView<T>& points, float* out) const;
+  Eigen::VectorXf homogenize(const Eigen::Ref<const Eigen::Matrix<float, Eigen::Dynamic, 3,
+                                                                  Eigen::RowMajor>>& points) const;
+
+  // Back-projects a depth image in the camera's optical frame (z forward, x right, y down) and
+  // bins it. With footprint, each pixel also covers its horizontal extent (u - 1/2, u + 1/2)
+  // at its depth, so a beam narrower than the pixel spacing is not left empty.
+  template <typename T>
+  void from_depth(const DepthView<T>& depth, const PinholeIntrinsics& K, bool footprint,
+                  float* out) const;
+
+ private:
+  ScanSpec spec_;
+  Eigen::Matrix4d extrinsic_;
+  double min_height_, max_height_;
+  int n_threads_;
+};
+
+// One-shot convenience: Homogenizer(spec, extrinsic, min_height, max_height).homogenize(points).
+Eigen::VectorXf homogenize(
+    const Eigen::Ref<const Eigen::Matrix<float, Eigen::Dynamic, 3, Eigen::RowMajor>>& points,
+    const ScanSpec& spec, const Eigen::Matrix4d& extrinsic = Eigen::Matrix4d::Identity(),
+    double min_height = -std::numeric_limits<double>::infinity(),
+    double max_height = std::numeric_limits<double>::infinity());
+
+// Validates intrinsics (fx, fy > 0, all finite) and a depth scale (> 0, finite); throws
+// std::invalid_argument naming the offending argument.
+void check_intrinsics(const PinholeIntrinsics& K, double depth_scale);
+
+// Validates a 4x4 rigid transform; throws std::invalid_argument naming `name` otherwise.
+void check_rigid(const Eigen::Matrix4d& m, const char* name);
+
+extern template void Homogenizer::homogenize<float>(const PointsView<float>&, float*) const;
+extern template void Homogenizer::homogenize<double>(const PointsView<double>&, float*) const;
+extern template void Homogenizer::from_depth<float>(const DepthView<float>&,
+                                                    const PinholeIntrinsics&, bool, float*) const;
+extern template void Homogenizer::from_depth<double>(const DepthView<double>&,
+                                                     const PinholeIntrinsics&, bool, float*) const;
+extern template void Homogenizer::from_depth<std::uint16_t>(const DepthView<std::uint16_t>&,
+                                                            const PinholeIntrinsics&, bool,
+                                                            float*) const;
+
+}  // namespace hsr

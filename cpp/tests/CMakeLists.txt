@@ -1,0 +1,6 @@
+foreach(name test_scan_spec test_homogenize)
+  add_executable(${name} ${name}.cpp)
+  target_link_libraries(${name} PRIVATE hsr::core)
+  target_compile_options(${name} PRIVATE -Wall -Wextra)
+  add_test(NAME ${name} COMMAND ${name})
+endforeach()

@@ -1,0 +1,280 @@
+#include <Eigen/Geometry>
+#include <cmath>
+#include <limits>
+#include <random>
+#include <vector>
+
+#include "check.hpp"
+#include "hsr/homogenize.hpp"
+
+using hsr::Homogenizer;
+using hsr::kPi;
+using hsr::PointsView;
+using hsr::ScanSpec;
+
+namespace {
+const float kInf = std::numeric_limits<float>::infinity();
+const double kNan = std::numeric_limits<double>::quiet_NaN();
+
+template <typename T>
+std::vector<float> run(const Homogenizer& h, const std::vector<T>& xyz) {
+  PointsView<T> v;
+  v.data = xyz.data();
+  v.rows = 1;
+  v.cols = static_cast<Eigen::Index>(xyz.size() / 3);
+  std::vector<float> out(h.spec().n_beams());
+  h.homogenize(v, out.data());
+  return out;
+}
+
+std::vector<double> polar(double angle, double r, double z = 0.0) {
+  return {r * std::cos(angle), r * std::sin(angle), z};
+}
+
+// Reference for an identity extrinsic: per point, the double-precision definition.
+std::vector<float> reference(const ScanSpec& s, const std::vector<double>& xyz, double zmin,
+                             double zmax) {
+  std::vector<float> out(s.n_beams(), kInf);
+  for (size_t i = 0; i + 2 < xyz.size(); i += 3) {
+    const double x = xyz[i], y = xyz[i + 1], z = xyz[i + 2];
+    if (!std::isfinite(x) || !std::isfinite(y) || !std::isfinite(z)) continue;
+    if (z < zmin || z > zmax) continue;
+    const double r = std::sqrt(x * x + y * y);
+    if (r < s.range_min() || r > s.range_max()) continue;
+    const int b = s.beam_index(std::atan2(y, x));
+    if (b >= 0) out[b] = std::min(out[b], static_cast<float>(r));
+  }
+  return out;
+}
+}  // namespace
+
+TEST_CASE(points_land_in_their_beams) {
+  const ScanSpec s = ScanSpec::laser(24);
+  const Homogenizer h(s);
+  std::vector<double> pts;
+  for (int i = 0; i < 24; ++i) {
+    const auto p = polar(i * 2 * kPi / 24, 1.0 + 0.05 * i);
+    pts.insert(pts.end(), p.begin(), p.end());
+    const auto q = polar(i * 2 * kPi / 24 + 0.1, 3.0);  // farther, same beam: loses
+    pts.insert(pts.end(), q.begin(), q.end());
+  }
+  const auto out = run(h, pts);
+  for (int i = 0; i < 24; ++i) CHECK_NEAR(out[i], 1.0 + 0.05 * i, 1e-6);
+}
+
+TEST_CASE(plus_minus_pi_and_empty) {
+  const Homogenizer h(ScanSpec::laser(24));
+  const auto out = run(h, std::vector<double>{-1.0, 0.0, 0.0, -2.0, -0.0, 0.0});
+  CHECK_NEAR(out[12], 1.0, 1e-7);
+  for (int i = 0; i < 24; ++i)
+    if (i != 12) CHECK(out[i] == kInf);
+  const auto empty = run(h, std::vector<double>{});
+  for (float v : empty) CHECK(v == kInf);
+  const auto origin = run(h, std::vector<double>{0.0, 0.0, 0.0});  // r = 0 < range_min
+  for (float v : origin) CHECK(v == kInf);
+}
+
+TEST_CASE(non_finite_dropped) {
+  const Homogenizer h(ScanSpec::laser(24));
+  const double inf = std::numeric_limits<double>::infinity();
+  std::vector<double> pts = {kNan, 0, 0, 1, kNan, 0, 1, 0, kNan, inf, 0, 0, 1, 0, inf,
+                             1, 0, -inf, -inf, -inf, -inf, 1e300, 1e300, 0};
+  const auto out = run(h, pts);
+  for (float v : out) CHECK(v == kInf);
+  const std::vector<float> pf = {std::nanf(""), 0, 0, 1, 0, kInf, 1e30f, 0, 0, 1.5f, 0, 0};
+  const auto of = run(h, pf);
+  CHECK_NEAR(of[0], 1.5, 1e-7);
+}
+
+TEST_CASE(height_and_range_filters_inclusive) {
+  const ScanSpec s(-0.5, 0.5, 0.25, 0.2, 2.0);
+  const Homogenizer h(s, Eigen::Matrix4d::Identity(), 0.1, 0.3);
+  // Doubles so that the boundaries are exact.
+  std::vector<double> pts = {
+      1.0, 0, 0.1,    // on min_height: kept, beam 2
+      0.5, 0, 0.05,   // below: dropped
+      0.4, 0, 0.31,   // above: dropped
+      0.2, 0, 0.2,    // exactly range_min: kept
+      0.19, 0, 0.2,   // below range_min
+  };
+  auto out = run(h, pts);
+  CHECK_NEAR(out[2], 0.2, 1e-7);
+  pts = {2.0, 0, 0.3, 2.0001, 0, 0.2};  // range_max kept, beyond dropped
+  out = run(h, pts);
+  CHECK_NEAR(out[2], 2.0, 1e-7);
+  pts = {2.0001, 0, 0.2};
+  out = run(h, pts);
+  CHECK(out[2] == kInf);
+}
+
+TEST_CASE(bin_edges_exact) {
+  // Directions within 1e-9 rad of every edge of a 90-degree spec: the fast angle cannot tell
+  // them apart, the exact fallback must.
+  const ScanSpec s = ScanSpec::from_fov(90, 0.0, 10.0);
+  const Homogenizer h(s);
+  std::vector<double> pts;
+  const double inc = s.angle_increment();
+  for (int e = 0; e <= s.n_beams(); ++e) {
+    const double edge = s.angle_min() + (e - 0.5) * inc;
+    for (double d : {-1e-9, 1e-9, -3e-6, 3e-6, -2e-5, 2e-5}) {
+      const auto p = polar(edge + d, 1.0 + e * 0.01 + (d > 0 ? 0.5 : 0.0));
+      pts.insert(pts.end(), p.begin(), p.end());
+    }
+  }
+  const auto got = run(h, pts);
+  const auto want = reference(s, pts, -1e9, 1e9);
+  for (int i = 0; i < s.n_beams(); ++i) CHECK(got[i] == want[i]);
+  // Below the first edge and above the last one nothing lands.
+  const auto out_lo = run(h, polar(s.angle_min() - inc / 2 - 1e-9, 1.0));
+  const auto out_hi = run(h, polar(s.angle_max() + inc / 2 + 1e-9, 1.0));
+  for (int i = 0; i < s.n_beams(); ++i) CHECK(out_lo[i] == kInf && out_hi[i] == kInf);
+  const auto in_hi = run(h, polar(s.angle_max() + inc / 2 - 1e-9, 1.0));
+  CHECK_NEAR(in_hi[s.n_beams() - 1], 1.0, 1e-7);
+}
+
+TEST_CASE(random_clouds_match_reference) {
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<double> U(-4.0, 4.0);
+  for (const ScanSpec& s : {ScanSpec::laser(24), ScanSpec::laser(360), ScanSpec::from_fov(90),
+                            ScanSpec::from_fov(180), ScanSpec(3.0, 3.0 + 5 * 0.2, 0.2)}) {
+    std::vector<double> pts(3 * 20000);
+    for (auto& v : pts) v = U(rng);
+    for (size_t i = 0; i < pts.size(); i += 97) pts[i] = kNan;
+    const Homogenizer h(s, Eigen::Matrix4d::Identity(), -1.0, 2.0);
+    const auto got = run(h, pts);
+    const auto want = reference(s, pts, -1.0, 2.0);
+    for (int i = 0; i < s.n_beams(); ++i) CHECK(got[i] == want[i]);
+  }
+}
+
+TEST_CASE(extrinsic_transform) {
+  // A camera 0.1 m ahead of the base, yawed +90 degrees: a point 1 m along the camera's x axis
+  // is at (0.1, 1.0) in the base frame.
+  Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+  T.translate(Eigen::Vector3d(0.1, 0.0, 0.2));
+  T.rotate(Eigen::AngleAxisd(kPi / 2, Eigen::Vector3d::UnitZ()));
+  const ScanSpec s = ScanSpec::laser(360, 0.0, 10.0);
+  const Homogenizer h(s, T.matrix(), 0.15, 0.25);
+  const auto out = run(h, std::vector<double>{1.0, 0.0, 0.0, 2.0, 0.0, 0.5});
+  const double ang = std::atan2(1.0, 0.1);
+  CHECK_NEAR(out[s.beam_index(ang)], std::hypot(0.1, 1.0), 1e-6);
+  int finite = 0;
+  for (float v : out) finite += std::isfinite(v);
+  CHECK(finite == 1);  // the second point is at z = 0.7: filtered
+}
+
+TEST_CASE(threads_identical) {
+  std::mt19937 rng(3);
+  std::uniform_real_distribution<float> U(-3.0f, 3.0f);
+  std::vector<float> pts(3 * 400000);
+  for (auto& v : pts) v = U(rng);
+  Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+  T.rotate(Eigen::AngleAxisd(0.3, Eigen::Vector3d(0.1, 0.2, 1.0).normalized()));
+  T.translate(Eigen::Vector3d(0.05, -0.02, 0.1));
+  const ScanSpec s = ScanSpec::laser(360);
+  const auto one = run(Homogenizer(s, T.matrix(), -0.5, 1.0, 1), pts);
+  const auto four = run(Homogenizer(s, T.matrix(), -0.5, 1.0, 4), pts);
+  for (int i = 0; i < s.n_beams(); ++i) CHECK(one[i] == four[i]);
+}
+
+TEST_CASE(rejects_bad_configuration) {
+  const ScanSpec s = ScanSpec::laser(24);
+  Eigen::Matrix4d scaled = Eigen::Matrix4d::Identity() * 2.0;
+  scaled(3, 3) = 1.0;
+  Eigen::Matrix4d mirror = Eigen::Matrix4d::Identity();
+  mirror(1, 1) = -1.0;
+  Eigen::Matrix4d last = Eigen::Matrix4d::Identity();
+  last(3, 0) = 0.5;
+  Eigen::Matrix4d nan = Eigen::Matrix4d::Identity();
+  nan(0, 3) = kNan;
+  CHECK_THROWS(Homogenizer(s, scaled));
+  CHECK_THROWS(Homogenizer(s, mirror));
+  CHECK_THROWS(Homogenizer(s, last));
+  CHECK_THROWS(Homogenizer(s, nan));
+  CHECK_THROWS(Homogenizer(s, Eigen::Matrix4d::Identity(), 1.0, 0.5));
+  CHECK_THROWS(Homogenizer(s, Eigen::Matrix4d::Identity(), kNan, 0.5));
+  CHECK_THROWS(Homogenizer(s, Eigen::Matrix4d::Identity(), 0.0, 1.0, -1));
+  CHECK(Homogenizer(s, Eigen::Matrix4d::Identity(), 0.0, 1.0, 0).n_threads() >= 1);
+}
+
+// A forward-looking camera (optical z -> base x, optical x -> base -y, optical y -> base -z).
+Eigen::Matrix4d camera_extrinsic(double height) {
+  Eigen::Matrix4d E = Eigen::Matrix4d::Identity();
+  E.topLeftCorner<3, 3>() << 0, 0, 1, -1, 0, 0, 0, -1, 0;
+  E(2, 3) = height;
+  return E;
+}
+
+TEST_CASE(depth_path_matches_point_path) {
+  const int W = 64, H = 48;
+  const hsr::PinholeIntrinsics K{32.0, 32.0, 31.5, 23.5};
+  std::vector<float> depth(W * H), cloud(3 * W * H);
+  std::mt19937 rng(11);
+  std::uniform_real_distribution<float> U(0.3f, 3.0f);
+  for (int v = 0; v < H; ++v)
+    for (int u = 0; u < W; ++u) {
+      float d = U(rng);
+      if ((u * 7 + v * 3) % 29 == 0) d = 0.0f;  // no return
+      depth[v * W + u] = d;
+      const float x = static_cast<float>((u - K.cx) / K.fx) * d;
+      const float y = static_cast<float>((v - K.cy) / K.fy) * d;
+      float* p = &cloud[3 * (v * W + u)];
+      p[0] = d > 0 ? x : std::nanf("");
+      p[1] = y;
+      p[2] = d;
+    }
+  const ScanSpec s = ScanSpec::from_fov(90);
+  const Homogenizer h(s, camera_extrinsic(0.2), 0.05, 0.4);
+  hsr::DepthView<float> dv;
+  dv.data = depth.data();
+  dv.rows = H;
+  dv.cols = W;
+  dv.row_stride = W;
+  std::vector<float> from_depth(s.n_beams()), from_points(s.n_beams());
+  h.from_depth(dv, K, false, from_depth.data());
+  PointsView<float> pv;
+  pv.data = cloud.data();
+  pv.rows = H;
+  pv.cols = W;
+  pv.row_stride = 3 * W;
+  h.homogenize(pv, from_points.data());
+  for (int i = 0; i < s.n_beams(); ++i) {
+    if (std::isinf(from_points[i])) {
+      CHECK(std::isinf(from_depth[i]));
+    } else {
+      CHECK_NEAR(from_depth[i], from_points[i], 1e-5);
+    }
+  }
+}
+
+TEST_CASE(depth_footprint_fills_narrow_beams) {
+  // Four columns across a 90-degree view of a wall 1 m ahead: 8 beams, only 4 pixel centres.
+  const int W = 4, H = 3;
+  const double fx = (W / 2.0) / std::tan(kPi / 4);
+  const hsr::PinholeIntrinsics K{fx, fx, (W - 1) / 2.0, (H - 1) / 2.0};
+  std::vector<float> depth(W * H, 1.0f);
+  // Centre the spec on the camera axis so that the field of view covers beams 0..n-1 fully.
+  const ScanSpec s(-kPi / 4 + kPi / 32, kPi / 4 - kPi / 32, kPi / 16, 0.1, 5.0);
+  CHECK(s.n_beams() == 8);
+  const Homogenizer h(s, camera_extrinsic(0.0));
+  hsr::DepthView<float> dv;
+  dv.data = depth.data();
+  dv.rows = H;
+  dv.cols = W;
+  dv.row_stride = W;
+  std::vector<float> plain(s.n_beams()), splat(s.n_beams());
+  h.from_depth(dv, K, false, plain.data());
+  h.from_depth(dv, K, true, splat.data());
+  int empty_plain = 0;
+  for (int i = 0; i < s.n_beams(); ++i) {
+    empty_plain += std::isinf(plain[i]);
+    CHECK(std::isfinite(splat[i]));
+    CHECK(splat[i] <= plain[i]);
+    // A wall at x = 1: the range at the beam's angle lies between the nearest and farthest
+    // points of the beam's sector, 1 and 1/cos(45 deg).
+    CHECK(splat[i] >= 1.0f - 1e-6f && splat[i] <= std::sqrt(2.0f) + 1e-6f);
+  }
+  CHECK(empty_plain == 4);
+}
+
+TEST_MAIN

@@ -1,0 +1,1328 @@
+"""Tests for hsr.homogenize, hsr.Homogenizer, Homogenizer.from_depth and hsr.depth_to_points.
+
+The expected outputs come from an independent float64 numpy reference of the written
+contract (shared/DESIGN.md):
+
+  p' = R p + t; drop non-finite p'; keep min_height <= z' <= max_height;
+  r = hypot(x', y'), keep range_min <= r <= range_max;
+  phi = atan2(y', x'), t = (phi - (angle_min - inc/2)) mod 2*pi, k = floor(t / inc),
+  keep k < n_beams (clamped to n_beams - 1 on a full-circle spec);
+  out[k] = min r, +inf for an empty beam; float32.
+
+The library may use float math for float32 input, so random clouds are put in *generic
+position* first: a point whose angle is within 1e-4 rad of a bin edge, whose range is within
+1e-4 (relative) of range_min / range_max, or whose height is within 1e-5 of a height limit is
+replaced by NaN (which must be dropped anyway). Exact-boundary behaviour has its own tests
+with closed-form answers.
+"""
+
+import math
+import zlib
+from concurrent.futures import ThreadPoolExecutor
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
+
+import hsr
+
+TWO_PI = 2.0 * math.pi
+INF = float("inf")
+NAN = float("nan")
+F32_EPS = float(np.finfo(np.float32).eps)
+
+
+# ======================================================================================
+# independent reference
+# ======================================================================================
+
+
+class Ref:
+    """The beam layout computed from the numbers passed to the library, not read back."""
+
+    def __init__(self, amin, amax, inc, rmin=0.12, rmax=3.5):
+        self.amin, self.amax, self.inc = float(amin), float(amax), float(inc)
+        self.rmin, self.rmax = float(rmin), float(rmax)
+        by_span = math.floor((self.amax - self.amin) / self.inc + 1e-9) + 1
+        by_turn = math.floor(TWO_PI / self.inc + 1e-9)
+        self.n = int(min(by_span, by_turn))
+        self.full = self.n * self.inc >= TWO_PI - 1e-9 * self.inc
+        self.start = self.amin - self.inc / 2
+
+    def offset(self, phi):
+        t = np.mod(np.asarray(phi, dtype=np.float64) - self.start, TWO_PI)
+        return np.where(t >= TWO_PI, t - TWO_PI, t)
+
+    def beam(self, phi):
+        """Beam index per direction, -1 outside every beam."""
+        k = np.floor(self.offset(phi) / self.inc).astype(np.int64)
+        if self.full:
+            k = np.minimum(k, self.n - 1)
+        return np.where(k < self.n, k, -1)
+
+    def edge_distance(self, phi):
+        """Circular distance (rad) of each direction to the nearest bin edge."""
+        t = self.offset(phi)
+        j = np.clip(np.round(t / self.inc), 0, self.n)
+        d = np.abs(t - j * self.inc)
+        return np.minimum(d, TWO_PI - t)  # the edge at 0 seen from just below 2*pi
+
+
+def rot(yaw=0.0, pitch=0.0, roll=0.0):
+    cy, sy = math.cos(yaw), math.sin(yaw)
+    cp, sp = math.cos(pitch), math.sin(pitch)
+    cr, sr = math.cos(roll), math.sin(roll)
+    rz = np.array([[cy, -sy, 0], [sy, cy, 0], [0, 0, 1.0]])
+    ry = np.array([[cp, 0, sp], [0, 1.0, 0], [-sp, 0, cp]])
+    rx = np.array([[1.0, 0, 0], [0, cr, -sr], [0, sr, cr]])
+    return rz @ ry @ rx
+
+
+def rigid(R, t):
+    T = np.eye(4)
+    T[:3, :3] = R
+    T[:3, 3] = t
+    return T
+
+
+# Camera at (0.05, 0, 0.2) looking along robot +x: optical z -> robot x, optical x -> robot -y,
+# optical y -> robot -z.
+R_CAM = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
+T_CAM = rigid(R_CAM, [0.05, 0.0, 0.2])
+
+
+def random_extrinsic(rng):
+    R = rot(rng.uniform(-math.pi, math.pi), rng.uniform(-0.2, 0.2), rng.uniform(-0.2, 0.2))
+    return rigid(R, rng.uniform(-0.5, 0.5, 3))
+
+
+def to_robot(points, T):
+    p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    if T is None:
+        return p.copy()
+    with np.errstate(invalid="ignore", over="ignore"):
+        return p @ T[:3, :3].T + T[:3, 3]
+
+
+def ref_homogenize(points, ref, T=None, zmin=-INF, zmax=INF):
+    p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    q = to_robot(p, T)
+    ok = np.isfinite(q).all(axis=1) & np.isfinite(p).all(axis=1)
+    q = q[ok]
+    q = q[(q[:, 2] >= zmin) & (q[:, 2] <= zmax)]
+    r = np.hypot(q[:, 0], q[:, 1])
+    keep = (r >= ref.rmin) & (r <= ref.rmax)
+    q, r = q[keep], r[keep]
+    k = ref.beam(np.arctan2(q[:, 1], q[:, 0]))
+    r, k = r[k >= 0], k[k >= 0]
+    out = np.full(ref.n, np.inf)
+    np.minimum.at(out, k, r)
+    return out.astype(np.float32)
+
+
+def generic_mask(points, ref, T=None, zmin=-INF, zmax=INF):
+    """True for points whose fate cannot depend on float32 vs float64 arithmetic."""
+    p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    q = to_robot(p, T)
+    fin = np.isfinite(q).all(axis=1) & np.isfinite(p).all(axis=1)
+    safe = np.ones(len(p), dtype=bool)
+    qf = q[fin]
+    z = qf[:, 2]
+    r = np.hypot(qf[:, 0], qf[:, 1])
+    phi = np.arctan2(qf[:, 1], qf[:, 0])
+    with np.errstate(invalid="ignore"):
+        bad = (np.abs(z - zmin) < 1e-5) | (np.abs(z - zmax) < 1e-5)
+        bad |= np.abs(r - ref.rmin) < 1e-4 * ref.rmin + 1e-12
+        bad |= np.abs(r - ref.rmax) < 1e-4 * ref.rmax
+        bad |= r < 1e-3
+        bad |= ref.edge_distance(phi) < 1e-4
+    safe[np.flatnonzero(fin)[bad]] = False
+    return safe
+
+
+def sanitize(points, ref, T=None, zmin=-INF, zmax=INF):
+    """A copy of points (any shape (..., 3)) with non-generic points replaced by NaN."""
+    a = np.array(points, copy=True)
+    flat = a.reshape(-1, 3)
+    m = generic_mask(flat, ref, T, zmin, zmax)
+    flat[~m] = np.nan
+    return a
+
+
+def atol_for(points, T):
+    """Absolute slack for float32 arithmetic on the transform: a few ulps of the largest
+    coordinate among the points that can reach the output."""
+    p = np.asarray(points).reshape(-1, 3)
+    if p.dtype != np.float32:
+        return 0.0
+    q = to_robot(p, T)
+    with np.errstate(invalid="ignore"):
+        near = np.isfinite(q).all(axis=1) & (np.hypot(q[:, 0], q[:, 1]) <= 100.0)
+    fin = p[near].astype(np.float64)
+    scale = 1.0 + (float(np.abs(fin).max()) if fin.size else 0.0)
+    if T is not None:
+        scale += float(np.abs(T[:3, 3]).sum())
+    return 8.0 * F32_EPS * scale
+
+
+def assert_scan(out, expected, ref, rtol=2e-6, atol=0.0, msg=""):
+    assert isinstance(out, np.ndarray), msg
+    assert out.dtype == np.float32, msg
+    assert out.shape == (ref.n,), msg
+    assert not np.isnan(out).any(), msg
+    np.testing.assert_array_equal(np.isinf(out), np.isinf(expected), err_msg="inf pattern " + msg)
+    fin = np.isfinite(expected)
+    np.testing.assert_allclose(out[fin], expected[fin], rtol=rtol, atol=atol, err_msg=msg)
+    assert_valid_values(out, ref)
+
+
+def assert_valid_values(out, ref):
+    assert out.dtype == np.float32
+    assert out.shape == (ref.n,)
+    assert not np.isnan(out).any()
+    fin = out[np.isfinite(out)]
+    assert (fin >= np.float32(ref.rmin)).all(), fin.min()
+    assert (fin <= np.float32(ref.rmax)).all(), fin.max()
+    assert (out[~np.isfinite(out)] > 0).all()  # +inf, never -inf
+
+
+# ======================================================================================
+# specs under test: (constructor, independent reference)
+# ======================================================================================
+
+_I90 = (math.pi / 2) / 7
+_I180 = math.pi / 13
+SPECS = {
+    "fov90": (lambda: hsr.ScanSpec.from_fov(90),
+              Ref(math.pi / 4 + 0.1 - 7 * _I90, math.pi / 4 + 0.1, _I90)),
+    "fov180_r": (lambda: hsr.ScanSpec.from_fov(180, range_min=0.3, range_max=2.5),
+                 Ref(math.pi / 2 + 0.1 - 13 * _I180, math.pi / 2 + 0.1, _I180, 0.3, 2.5)),
+    "laser24": (lambda: hsr.ScanSpec.laser(24),
+                Ref(0.0, TWO_PI - TWO_PI / 24, TWO_PI / 24)),
+    "laser360": (lambda: hsr.ScanSpec.laser(360, 0.05, 6.0),
+                 Ref(0.0, TWO_PI - TWO_PI / 360, TWO_PI / 360, 0.05, 6.0)),
+    "pm_pi": (lambda: hsr.ScanSpec(-math.pi, math.pi, TWO_PI / 24),
+              Ref(-math.pi, math.pi, TWO_PI / 24)),
+    "wrap": (lambda: hsr.ScanSpec(3.0, 4.0, 0.2, 0.2, 3.0), Ref(3.0, 4.0, 0.2, 0.2, 3.0)),
+    "wrap_neg": (lambda: hsr.ScanSpec(-4.0, -3.0, 0.25), Ref(-4.0, -3.0, 0.25)),
+    "odd_full": (lambda: hsr.ScanSpec(1.0, 1.0 + 6 * TWO_PI / 7, TWO_PI / 7),
+                 Ref(1.0, 1.0 + 6 * TWO_PI / 7, TWO_PI / 7)),
+    "fine": (lambda: hsr.ScanSpec(-0.3, 0.3, 0.01), Ref(-0.3, 0.3, 0.01)),
+}
+
+
+def seed_of(*key):
+    return zlib.crc32(repr(key).encode())
+
+
+def get_spec(name):
+    make, ref = SPECS[name]
+    return make(), ref
+
+
+def test_reference_layouts_are_what_the_library_builds():
+    # Sanity of the test's own reference (and of the library's counting).
+    expect_n = {"fov90": 8, "fov180_r": 14, "laser24": 24, "laser360": 360, "pm_pi": 24,
+                "wrap": 6, "wrap_neg": 5, "odd_full": 7, "fine": 61}
+    expect_full = {"laser24", "laser360", "pm_pi", "odd_full"}
+    for name, (make, ref) in SPECS.items():
+        s = make()
+        assert ref.n == expect_n[name], name
+        assert ref.full == (name in expect_full), name
+        assert s.n_beams == ref.n, name
+        assert s.full_circle == ref.full, name
+
+
+# ======================================================================================
+# random clouds
+# ======================================================================================
+
+
+def random_robot_points(rng, n, zlo=-0.6, zhi=1.2, rmax=4.5):
+    """Points in the robot frame: a mix of uniform and log-uniform ranges, all directions."""
+    r = np.where(rng.random(n) < 0.5, rng.uniform(0.0, rmax, n),
+                 np.exp(rng.uniform(math.log(0.03), math.log(rmax), n)))
+    phi = rng.uniform(-math.pi, math.pi, n)
+    z = rng.uniform(zlo, zhi, n)
+    return np.stack([r * np.cos(phi), r * np.sin(phi), z], axis=1)
+
+
+def to_sensor(q, T):
+    if T is None:
+        return q
+    return (q - T[:3, 3]) @ T[:3, :3]  # R^T (q - t)
+
+
+def make_cloud(rng, n, ref, T, zmin, zmax, dtype, nonfinite=0.08):
+    p = to_sensor(random_robot_points(rng, n), T).astype(dtype)
+    m = rng.random(n) < nonfinite
+    col = rng.integers(0, 3, n)
+    vals = rng.choice(np.array([np.nan, np.inf, -np.inf]), n)
+    p[m, col[m]] = vals[m]
+    return sanitize(p, ref, T, zmin, zmax)
+
+
+def garbage_like(rng, shape, ref, T, dtype):
+    """Close, valid-looking points to fill the gaps of strided buffers: reading them by
+    mistake changes the answer."""
+    n = int(np.prod(shape[:-1]))
+    r = rng.uniform(max(ref.rmin, 0.05) * 1.1, max(ref.rmin, 0.05) * 1.5, n)
+    phi = rng.uniform(-math.pi, math.pi, n)
+    q = np.stack([r * np.cos(phi), r * np.sin(phi), np.full(n, 0.1)], axis=1)
+    return to_sensor(q, T).astype(dtype).reshape(shape)
+
+
+VIEWS = ["c", "strided", "colstride", "fortran", "transposed_back", "reversed"]
+
+
+def make_view(a, kind, rng, ref, T):
+    """An array with the same points as `a` (order may differ) but another memory layout."""
+    dt = a.dtype
+    if kind == "c":
+        v = np.ascontiguousarray(a)
+    elif kind == "strided":
+        if a.ndim == 2:
+            big = garbage_like(rng, (2 * a.shape[0] + 1, 3), ref, T, dt)
+            big[::2][: a.shape[0]] = a
+            v = big[::2][: a.shape[0]]
+        else:
+            H, W, _ = a.shape
+            big = garbage_like(rng, (H, 3 * W, 3), ref, T, dt)
+            big[:, ::3] = a
+            v = big[:, ::3]
+    elif kind == "colstride":
+        shape = a.shape[:-1] + (6,)
+        big = np.empty(shape, dt)
+        g = garbage_like(rng, a.shape, ref, T, dt)
+        big[..., 1::2] = g
+        big[..., ::2] = a
+        v = big[..., ::2]
+    elif kind == "fortran":
+        v = np.asfortranarray(a)
+    elif kind == "transposed_back":
+        order = tuple(range(a.ndim))[::-1]
+        v = np.ascontiguousarray(a.transpose(order)).transpose(order)
+    elif kind == "reversed":
+        v = a[::-1]
+    else:
+        raise AssertionError(kind)
+    assert v.shape == a.shape and v.dtype == dt
+    if kind not in ("c",):
+        assert not v.flags.c_contiguous or v.shape[0] <= 1
+    return v
+
+
+EXTRINSICS = ["none", "random", "camera"]
+
+
+def extrinsic_for(kind, rng):
+    if kind == "none":
+        return None
+    if kind == "camera":
+        return T_CAM.copy()
+    return random_extrinsic(rng)
+
+
+HEIGHTS = [(-INF, INF), (0.02, 0.5)]
+
+
+@pytest.mark.parametrize("heights", HEIGHTS, ids=["nofilter", "height"])
+@pytest.mark.parametrize("ext", EXTRINSICS)
+@pytest.mark.parametrize("dtype", [np.float32, np.float64], ids=["f32", "f64"])
+@pytest.mark.parametrize("spec_name", list(SPECS))
+def test_random_clouds_match_reference(spec_name, dtype, ext, heights):
+    rng = np.random.default_rng(seed_of(spec_name, np.dtype(dtype).name, ext, heights))
+    spec, ref = get_spec(spec_name)
+    zmin, zmax = heights
+    for layout in ("flat", "organized"):
+        for view in VIEWS:
+            T = extrinsic_for(ext, rng)
+            if layout == "organized":
+                H, W = int(rng.integers(1, 12)), int(rng.integers(1, 30))
+                a = make_cloud(rng, H * W, ref, T, zmin, zmax, dtype).reshape(H, W, 3)
+            else:
+                a = make_cloud(rng, int(rng.integers(1, 400)), ref, T, zmin, zmax, dtype)
+            v = make_view(a, view, rng, ref, T)
+            before = np.array(v)
+            expected = ref_homogenize(before, ref, T, zmin, zmax)
+            kwargs = {}
+            if T is not None:
+                kwargs["extrinsic"] = T
+            if zmin != -INF:
+                kwargs["min_height"] = zmin
+                kwargs["max_height"] = zmax
+            out = hsr.homogenize(v, spec, **kwargs)
+            assert_scan(out, expected, ref, atol=atol_for(v, T),
+                        msg=f"{spec_name} {layout} {view} ext={ext}")
+            np.testing.assert_array_equal(np.array(v), before)  # input not modified
+
+
+def test_random_clouds_are_informative():
+    # Guard against a vacuous comparison: the random clouds above hit many beams.
+    rng = np.random.default_rng(0)
+    spec, ref = get_spec("laser24")
+    a = make_cloud(rng, 300, ref, None, -INF, INF, np.float64)
+    e = ref_homogenize(a, ref)
+    assert np.isfinite(e).sum() >= 20
+    assert np.isnan(a).any()
+
+
+# ======================================================================================
+# closed-form cases
+# ======================================================================================
+
+
+def polar(r, phi, z=0.0):
+    return [r * math.cos(phi), r * math.sin(phi), z]
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+@pytest.mark.parametrize("spec_name", list(SPECS))
+def test_one_point_at_each_beam_centre(spec_name, dtype):
+    spec, ref = get_spec(spec_name)
+    centres = ref.amin + np.arange(ref.n) * ref.inc
+    ranges = np.linspace(max(ref.rmin, 0.2) * 1.05, ref.rmax * 0.95, ref.n)
+    pts = np.array([polar(r, a) for r, a in zip(ranges, centres)], dtype=dtype)
+    out = hsr.homogenize(pts, spec)
+    assert out.dtype == np.float32 and out.shape == (ref.n,)
+    np.testing.assert_allclose(out, ranges.astype(np.float32), rtol=2e-6)
+    # and reversed order, so that a bug that ignores the angle cannot pass
+    out = hsr.homogenize(pts[::-1].copy(), spec)
+    np.testing.assert_allclose(out, ranges.astype(np.float32), rtol=2e-6)
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+@pytest.mark.parametrize("y", [0.0, -0.0])
+def test_point_at_plus_minus_pi_full_circle(dtype, y):
+    spec = hsr.ScanSpec.laser(24)
+    out = hsr.homogenize(np.array([[-1.0, y, 0.0]], dtype=dtype), spec)
+    expected = np.full(24, np.inf, np.float32)
+    expected[12] = 1.0  # beam 12 is centred at pi
+    np.testing.assert_array_equal(out, expected)
+    # from_fov(360) starts at -pi: the same direction is its beam 0
+    spec = hsr.ScanSpec.from_fov(360)
+    out = hsr.homogenize(np.array([[-2.0, y, 0.0]], dtype=dtype), spec)
+    expected = np.full(24, np.inf, np.float32)
+    expected[0] = 2.0
+    np.testing.assert_array_equal(out, expected)
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_full_circle_every_direction_lands_somewhere(dtype):
+    for spec_name in ("laser24", "pm_pi", "odd_full", "laser360"):
+        spec, ref = get_spec(spec_name)
+        phi = np.linspace(-math.pi, math.pi, 2001)
+        # include the exact lower edge of beam 0, and directions just below it
+        extra = np.array([ref.start, ref.start - 1e-12, ref.start + TWO_PI - 1e-12, math.pi,
+                          -math.pi, np.nextafter(math.pi, 0), np.nextafter(-math.pi, 0)])
+        phi = np.concatenate([phi, extra])
+        for p in phi:
+            pts = np.array([polar(1.0, p)], dtype=dtype)
+            out = hsr.homogenize(pts, spec)
+            assert np.isfinite(out).sum() == 1, (spec_name, p)
+            r = np.hypot(*pts[0, :2].astype(np.float64))
+            np.testing.assert_allclose(out[np.isfinite(out)], [r], rtol=2e-6)
+
+
+def test_full_circle_clamps_the_sliver_after_the_last_beam():
+    # 24 beams whose increment is a hair short of 2*pi/24: still a full circle (n*inc is
+    # within 1e-9*inc of 2*pi), so a direction in the 6e-11 rad sliver between the last
+    # beam's upper edge and the first beam's lower edge is clamped into the last beam.
+    inc = TWO_PI / 24 * (1 - 1e-11)
+    spec = hsr.ScanSpec(0.0, 23 * inc, inc)
+    ref = Ref(0.0, 23 * inc, inc)
+    assert ref.n == 24 and ref.full
+    assert spec.n_beams == 24 and spec.full_circle
+    phi = -inc / 2 - 3e-11
+    assert ref.beam(np.array([phi]))[0] == 23
+    out = hsr.homogenize(np.array([polar(1.25, phi)]), spec)
+    e = np.full(24, np.inf, np.float32)
+    e[23] = 1.25
+    np.testing.assert_allclose(out, e, rtol=1e-7)
+
+
+def _edge_delta(dtype):
+    # 1e-7 rad is far outside double rounding; float32 arithmetic may move a direction by
+    # ~1e-7 rad, so use a wider margin for float32 input.
+    return 1e-7 if dtype == np.float64 else 2e-5
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_lower_and_upper_edges(dtype):
+    spec = hsr.ScanSpec(-0.5, 0.5, 0.1)  # 11 beams, [-0.55, 0.55)
+    d = _edge_delta(dtype)
+
+    def run(phi):
+        return hsr.homogenize(np.array([polar(1.5, phi)], dtype=dtype), spec)
+
+    def one(k):
+        e = np.full(11, np.inf, np.float32)
+        e[k] = 1.5
+        return e
+
+    np.testing.assert_array_equal(run(-0.55 + d), one(0))            # just inside: in
+    np.testing.assert_array_equal(run(-0.55 - d), np.full(11, np.inf, np.float32))  # out
+    np.testing.assert_array_equal(run(0.55 - d), one(10))            # ROS off-by-one: last beam
+    np.testing.assert_array_equal(run(0.55 + d), np.full(11, np.inf, np.float32))
+    for j in range(1, 11):  # interior edges: [a_i - inc/2, a_i + inc/2)
+        np.testing.assert_array_equal(run(-0.55 + 0.1 * j + d), one(j))
+        np.testing.assert_array_equal(run(-0.55 + 0.1 * j - d), one(j - 1))
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_last_beam_edge_many_points_never_out_of_bounds(dtype):
+    # angle_max + inc/2 - tiny must be the last beam; far past it must be dropped, never
+    # written past the end.
+    for amin, amax, inc in [(-0.5, 0.5, 0.1), (-math.pi / 4, math.pi / 4, math.pi / 14),
+                            (0.0, 3.0, 0.3)]:
+        spec = hsr.ScanSpec(amin, amax, inc)
+        ref = Ref(amin, amax, inc)
+        d = _edge_delta(dtype)
+        top = ref.amin + (ref.n - 0.5) * ref.inc
+        phis = np.concatenate([np.full(50, top - d), np.linspace(top + d, top + 1.0, 500)])
+        rs = np.linspace(0.5, 3.0, len(phis))
+        pts = np.stack([rs * np.cos(phis), rs * np.sin(phis), np.zeros_like(rs)], 1).astype(dtype)
+        out = hsr.homogenize(pts, spec)
+        e = np.full(ref.n, np.inf, np.float32)
+        e[-1] = np.float32(np.hypot(pts[0, 0].astype(np.float64), pts[0, 1].astype(np.float64)))
+        np.testing.assert_allclose(out, e, rtol=2e-6)
+        assert np.isinf(out[:-1]).all()
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_span_not_a_multiple_of_increment(dtype):
+    spec = hsr.ScanSpec(0.0, 0.95, 0.1)  # 10 beams, last centred at 0.9, upper edge 0.95
+    assert spec.n_beams == 10
+    d = _edge_delta(dtype)
+    pts = np.array([polar(1.0, 0.95 - d), polar(2.0, 0.95 + d), polar(0.5, 0.999),
+                    polar(0.7, 1.0 + d)], dtype=dtype)
+    out = hsr.homogenize(pts, spec)
+    e = np.full(10, np.inf, np.float32)
+    e[9] = 1.0
+    np.testing.assert_allclose(out, e, rtol=2e-6)
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_wrap_around_spec(dtype):
+    # Beams at 3.0, 3.2, ..., 4.0 rad straddle +-pi: [2.9, 4.1) in the spec's own terms.
+    spec = hsr.ScanSpec(3.0, 4.0, 0.2)
+    assert spec.n_beams == 6
+    cases = [  # (angle as passed to atan2 space, range, expected beam or -1)
+        (3.0, 1.0, 0),
+        (3.14, 1.1, 1),                # just below +pi
+        (-3.14, 1.2, 1),               # just above -pi: 3.143 in spec terms
+        (3.2 - TWO_PI, 1.3, 1),
+        (3.75 - TWO_PI, 1.4, 4),
+        (4.0 - TWO_PI, 1.5, 5),
+        (4.09 - TWO_PI, 1.6, 5),
+        (4.11 - TWO_PI, 0.2, -1),      # past the last edge
+        (2.89, 0.3, -1),               # before the first edge
+        (0.0, 0.4, -1),
+        (1.5, 0.5, -1),
+    ]
+    e = np.full(6, np.inf)
+    pts = []
+    for phi, r, k in cases:
+        pts.append(polar(r, phi))
+        if k >= 0:
+            e[k] = min(e[k], r)
+    out = hsr.homogenize(np.array(pts, dtype=dtype), spec)
+    np.testing.assert_allclose(out, e.astype(np.float32), rtol=2e-6)
+    assert np.isinf(out[[2, 3]]).all()
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_negative_angle_min_below_minus_pi(dtype):
+    spec = hsr.ScanSpec(-4.0, -3.0, 0.25)  # [-4.125, -2.875): beams at -4, -3.75, ..., -3
+    pts = np.array([polar(1.0, -4.0 + TWO_PI), polar(1.1, -3.5), polar(1.2, -3.0),
+                    polar(1.3, -2.8), polar(1.4, 2.0)], dtype=dtype)
+    out = hsr.homogenize(pts, spec)
+    e = np.full(5, np.inf, np.float32)
+    e[0], e[2], e[4] = 1.0, 1.1, 1.2
+    np.testing.assert_allclose(out, e, rtol=2e-6)
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_minimum_is_kept(dtype):
+    spec = hsr.ScanSpec(-0.5, 0.5, 0.1)
+    pts = np.array([polar(r, 0.01) for r in [3.0, 1.0, 0.7, 2.0, 0.7001, 3.4]], dtype=dtype)
+    out = hsr.homogenize(pts, spec)
+    e = np.full(11, np.inf, np.float32)
+    e[5] = 0.7
+    np.testing.assert_allclose(out, e, rtol=2e-6)
+
+
+def test_inclusive_range_and_height_limits():
+    # float64, identity: the comparisons are exact. All limits are inclusive.
+    spec = hsr.ScanSpec(-0.5, 0.5, 0.1, range_min=0.12, range_max=3.5)
+    beam0 = -0.5  # beam centres at -0.5 + 0.1 i
+    out = hsr.homogenize(np.array([[3.5, 0.0, 0.0]]), spec)
+    assert out[5] == np.float32(3.5) and np.isinf(np.delete(out, 5)).all()
+    out = hsr.homogenize(np.array([[np.nextafter(3.5, 4.0), 0.0, 0.0]]), spec)
+    assert np.isinf(out).all()
+    out = hsr.homogenize(np.array([[0.12, 0.0, 0.0]]), spec)
+    assert out[5] == np.float32(0.12)
+    out = hsr.homogenize(np.array([[np.nextafter(0.12, 0.0), 0.0, 0.0]]), spec)
+    assert np.isinf(out).all()
+    pts = np.array([polar(1.0, beam0, 0.5), polar(2.0, 0.0, 0.02), polar(1.5, 0.5, 0.51),
+                    polar(1.6, 0.3, 0.0199)])
+    out = hsr.homogenize(pts, spec, min_height=0.02, max_height=0.5)
+    e = np.full(11, np.inf, np.float32)
+    e[0], e[5] = 1.0, 2.0
+    np.testing.assert_allclose(out, e, rtol=1e-7)
+    # min_height == max_height keeps exactly that height
+    out = hsr.homogenize(pts, spec, min_height=0.5, max_height=0.5)
+    e = np.full(11, np.inf, np.float32)
+    e[0] = 1.0
+    np.testing.assert_allclose(out, e, rtol=1e-7)
+
+
+def test_range_min_zero_keeps_the_origin():
+    spec = hsr.ScanSpec(-math.pi, math.pi, TWO_PI / 24, range_min=0.0)
+    out = hsr.homogenize(np.array([[0.0, 0.0, 0.3]]), spec)
+    e = np.full(24, np.inf, np.float32)
+    e[12] = 0.0  # atan2(0, 0) = 0, the beam centred at 0
+    np.testing.assert_array_equal(out, e)
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_known_extrinsics(dtype):
+    spec = hsr.ScanSpec.laser(24)  # beam k centred at k*pi/12
+    # yaw +90 degrees and a translation: sensor +x becomes robot +y
+    T = rigid(rot(yaw=math.pi / 2), [0.5, 0.0, 0.0])
+    pts = np.array([[1.0, 0.0, 0.0]], dtype=dtype)
+    out = hsr.homogenize(pts, spec, extrinsic=T)
+    e = np.full(24, np.inf, np.float32)
+    e[int(round(math.degrees(math.atan2(1.0, 0.5)) / 15.0))] = math.hypot(0.5, 1.0)
+    np.testing.assert_allclose(out, e, rtol=2e-6)
+    # the camera extrinsic: optical (0, 0, 1) is 1.05 m straight ahead at z 0.2
+    pts = np.array([[0.0, 0.0, 1.0], [0.3, 0.1, 2.0]], dtype=dtype)  # 2nd: -y, z 0.1
+    out = hsr.homogenize(pts, spec, extrinsic=T_CAM, min_height=0.15, max_height=0.3)
+    e = np.full(24, np.inf, np.float32)
+    e[0] = 1.05
+    np.testing.assert_allclose(out, e, rtol=2e-6)
+    out = hsr.homogenize(pts, spec, extrinsic=T_CAM, min_height=0.05, max_height=0.3)
+    # second point: robot (2.05, -0.3, 0.0)? optical y 0.1 -> robot z 0.1
+    q = np.array([2.05, -0.3])
+    k = int(math.floor((math.atan2(q[1], q[0]) % TWO_PI + math.pi / 24) / (math.pi / 12))) % 24
+    e[k] = min(e[k], np.hypot(*q))
+    np.testing.assert_allclose(out, e, rtol=2e-6)
+
+
+# ======================================================================================
+# empty, filtered, degenerate clouds
+# ======================================================================================
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+@pytest.mark.parametrize("shape", [(0, 3), (0, 5, 3), (4, 0, 3)])
+def test_empty_cloud_gives_all_inf(dtype, shape):
+    spec = hsr.ScanSpec.from_fov(90)
+    out = hsr.homogenize(np.zeros(shape, dtype=dtype), spec)
+    assert out.dtype == np.float32 and out.shape == (8,)
+    assert np.isposinf(out).all()
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_all_points_filtered_gives_all_inf(dtype):
+    spec = hsr.ScanSpec.from_fov(90)
+    rng = np.random.default_rng(1)
+    phi = rng.uniform(-0.7, 0.9, 500)
+    far = np.stack([5 * np.cos(phi), 5 * np.sin(phi), np.zeros(500)], 1).astype(dtype)
+    near = (far / 100).astype(dtype)
+    behind = np.stack([-np.abs(rng.uniform(0.5, 3, 500)), rng.uniform(-0.1, 0.1, 500),
+                       np.zeros(500)], 1).astype(dtype)
+    ok = np.stack([np.cos(phi), np.sin(phi), np.zeros(500)], 1).astype(dtype)
+    for pts, kw in [(far, {}), (near, {}), (behind, {}),
+                    (ok, dict(min_height=0.1)), (ok, dict(max_height=-0.1)),
+                    (np.concatenate([far, near, behind]), {})]:
+        out = hsr.homogenize(pts, spec, **kw)
+        assert out.dtype == np.float32 and out.shape == (8,)
+        assert np.isposinf(out).all()
+    out = hsr.homogenize(ok, spec)
+    assert np.isfinite(out).sum() >= 6  # the control: the same directions in range do count
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_single_point(dtype):
+    spec = hsr.ScanSpec.from_fov(90)
+    ref = SPECS["fov90"][1]
+    for k in range(ref.n):
+        a = ref.amin + k * ref.inc + 0.3 * ref.inc
+        out = hsr.homogenize(np.array([polar(2.0, a)], dtype=dtype), spec)
+        e = np.full(ref.n, np.inf, np.float32)
+        e[k] = 2.0
+        np.testing.assert_allclose(out, e, rtol=2e-6)
+        out = hsr.homogenize(np.array([[polar(2.0, a)]], dtype=dtype), spec)  # (1, 1, 3)
+        np.testing.assert_allclose(out, e, rtol=2e-6)
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+@pytest.mark.parametrize("fill", [np.nan, np.inf, -np.inf])
+def test_huge_non_finite_cloud(dtype, fill):
+    spec = hsr.ScanSpec.laser(24)
+    pts = np.full((1_000_000, 3), fill, dtype=dtype)
+    out = hsr.homogenize(pts, spec)
+    assert out.shape == (24,) and out.dtype == np.float32
+    assert np.isposinf(out).all()
+    out = hsr.homogenize(pts, spec, extrinsic=T_CAM, min_height=0.0, max_height=1.0)
+    assert np.isposinf(out).all()
+    # a single valid point among them still counts
+    pts[123456] = [1.0, 0.0, 0.0]
+    out = hsr.homogenize(pts.reshape(1000, 1000, 3), spec)
+    e = np.full(24, np.inf, np.float32)
+    e[0] = 1.0
+    np.testing.assert_array_equal(out, e)
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_partially_non_finite_points_are_dropped(dtype):
+    spec = hsr.ScanSpec.laser(24)
+    # each point would be the closest in beam 0 if its finite coordinates were used
+    pts = np.array([[0.5, 0.0, np.nan], [0.6, np.inf, 0.0], [np.nan, 0.0, 0.0],
+                    [0.7, 0.0, -np.inf], [2.0, 0.0, 0.0]], dtype=dtype)
+    out = hsr.homogenize(pts, spec)
+    e = np.full(24, np.inf, np.float32)
+    e[0] = 2.0
+    np.testing.assert_array_equal(out, e)
+    out = hsr.homogenize(pts, spec, min_height=-INF, max_height=INF)
+    np.testing.assert_array_equal(out, e)
+
+
+# ======================================================================================
+# bad input
+# ======================================================================================
+
+
+@pytest.mark.parametrize(
+    "points",
+    [
+        [[1.0, 0.0, 0.0]],
+        ((1.0, 0.0, 0.0),),
+        1.0,
+        None,
+        "points",
+    ],
+    ids=["list", "tuple", "float", "none", "str"],
+)
+def test_points_not_an_ndarray(points):
+    with pytest.raises(TypeError, match="points"):
+        hsr.homogenize(points, hsr.ScanSpec.laser(24))
+
+
+@pytest.mark.parametrize("dtype", [np.int32, np.int64, np.uint16, np.float16, np.complex64,
+                                   np.complex128, object, bool])
+def test_points_wrong_dtype(dtype):
+    a = np.ones((4, 3)).astype(dtype)
+    with pytest.raises(TypeError, match="points"):
+        hsr.homogenize(a, hsr.ScanSpec.laser(24))
+
+
+@pytest.mark.parametrize("shape", [(5, 2), (5,), (5, 4), (3, 5), (2, 3, 4), (2, 2, 2, 3), (),
+                                   (3, 1), (1, 2, 3, 3)])
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_points_wrong_shape(shape, dtype):
+    a = np.ones(shape, dtype=dtype)
+    with pytest.raises(ValueError, match="points"):
+        hsr.homogenize(a, hsr.ScanSpec.laser(24))
+
+
+def _bad_extrinsics_value():
+    bad = []
+    bad.append(("3x3", np.eye(3)))
+    bad.append(("4x3", np.eye(4)[:, :3].copy()))
+    bad.append(("3x4", np.eye(4)[:3].copy()))
+    bad.append(("16", np.eye(4).ravel()))
+    bad.append(("4x4x1", np.eye(4)[..., None]))
+    m = np.eye(4); m[0, 3] = np.nan; bad.append(("nan_t", m))
+    m = np.eye(4); m[1, 1] = np.inf; bad.append(("inf_R", m))
+    m = np.eye(4); m[3] = [0, 0, 0, 2]; bad.append(("last_row_2", m))
+    m = np.eye(4); m[3] = [0.1, 0, 0, 1]; bad.append(("last_row_shear", m))
+    m = np.eye(4) * 2; m[3, 3] = 1; bad.append(("scale", m))
+    m = np.diag([1.0, 1.0, -1.0, 1.0]); bad.append(("reflection", m))
+    m = np.diag([-1.0, -1.0, -1.0, 1.0]); bad.append(("point_reflection", m))
+    m = np.eye(4); m[0, 1] = 0.3; bad.append(("shear", m))
+    m = rigid(rot(0.3, 0.1, 0.2), [1, 2, 3]); m[:3, :3] *= 1 + 1e-3; bad.append(("near_rot", m))
+    m = np.zeros((4, 4)); m[3, 3] = 1; bad.append(("zero_R", m))
+    return bad
+
+
+@pytest.mark.parametrize("name, T", _bad_extrinsics_value(), ids=[b[0] for b in _bad_extrinsics_value()])
+def test_bad_extrinsic_value_error(name, T):
+    pts = np.ones((3, 3))
+    spec = hsr.ScanSpec.laser(24)
+    with pytest.raises(ValueError, match="extrinsic"):
+        hsr.homogenize(pts, spec, extrinsic=T)
+    with pytest.raises(ValueError, match="extrinsic"):
+        hsr.Homogenizer(spec, extrinsic=T)
+
+
+@pytest.mark.parametrize("T", [np.full((4, 4), "a"), "identity", object()],
+                         ids=["str_array", "str", "object"])
+def test_bad_extrinsic_type_error(T):
+    with pytest.raises(TypeError, match="extrinsic"):
+        hsr.homogenize(np.ones((3, 3)), hsr.ScanSpec.laser(24), extrinsic=T)
+
+
+def test_nearly_rigid_extrinsic_accepted():
+    # rotation orthonormal to ~1e-9: within the ~1e-6 tolerance
+    R = rot(0.7, 0.05, -0.03) * (1 + 1e-9)
+    T = rigid(R, [0.1, 0.2, 0.3])
+    spec = hsr.ScanSpec.laser(24)
+    out = hsr.homogenize(np.array([[1.0, 0.0, 0.0]]), spec, extrinsic=T)
+    assert np.isfinite(out).sum() == 1
+    hsr.Homogenizer(spec, extrinsic=T)
+
+
+@pytest.mark.parametrize("lo, hi", [(0.5, 0.1), (NAN, 1.0), (0.0, NAN), (NAN, NAN), (INF, -INF)])
+def test_bad_heights(lo, hi):
+    spec = hsr.ScanSpec.laser(24)
+    with pytest.raises(ValueError):
+        hsr.homogenize(np.ones((3, 3)), spec, min_height=lo, max_height=hi)
+    with pytest.raises(ValueError):
+        hsr.Homogenizer(spec, min_height=lo, max_height=hi)
+
+
+def test_bad_spec_type():
+    with pytest.raises(TypeError):
+        hsr.homogenize(np.ones((3, 3)), (0.0, 1.0, 0.1))
+    with pytest.raises(TypeError):
+        hsr.Homogenizer("spec")
+
+
+# ======================================================================================
+# hypothesis properties
+# ======================================================================================
+
+PROP_SPECS = list(SPECS)
+PROP_EXT = [None, T_CAM, rigid(rot(2.0, 0.1, -0.15), [0.3, -0.2, 0.1])]
+PROP_HEIGHTS = [(-INF, INF), (0.0, 0.5), (-1e30, 1e30), (0.3, 0.3), (-1.0, 0.0)]
+
+
+@st.composite
+def wild_points(draw):
+    dt = draw(st.sampled_from([np.float32, np.float64]))
+    width = 32 if dt == np.float32 else 64
+    wild = st.floats(allow_nan=True, allow_infinity=True, allow_subnormal=True, width=width)
+    tame = st.floats(-5.0, 5.0, width=width)
+    tiny = st.floats(-2.0**-100, 2.0**-100, width=width)
+    elems = st.one_of(wild, tame, tame, tiny, st.sampled_from([0.0, -0.0, 1.0, -1.0]))
+    if draw(st.booleans()):
+        shape = (draw(st.integers(0, 60)), 3)
+    else:
+        shape = (draw(st.integers(0, 6)), draw(st.integers(0, 8)), 3)
+    return draw(arrays(dt, shape, elements=elems))
+
+
+@settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(pts=wild_points(), spec_i=st.sampled_from(PROP_SPECS),
+       ext_i=st.integers(0, len(PROP_EXT) - 1), h_i=st.integers(0, len(PROP_HEIGHTS) - 1))
+def test_property_arbitrary_floats_never_raise(pts, spec_i, ext_i, h_i):
+    spec, ref = get_spec(spec_i)
+    T = PROP_EXT[ext_i]
+    zmin, zmax = PROP_HEIGHTS[h_i]
+    out = hsr.homogenize(pts, spec, extrinsic=T, min_height=zmin, max_height=zmax)
+    assert_valid_values(out, ref)
+    # every finite beam value is the range of some input point (nothing invented)
+    if np.isfinite(out).any():
+        q = to_robot(pts, T)
+        with np.errstate(invalid="ignore"):
+            r = np.hypot(q[:, 0], q[:, 1])
+        for v in out[np.isfinite(out)]:
+            assert np.any(np.abs(r - v) <= 1e-5 * v + 1e-6), v
+    # the same points put in generic position must agree with the reference exactly
+    s = sanitize(pts, ref, T, zmin, zmax)
+    out = hsr.homogenize(s, spec, extrinsic=T, min_height=zmin, max_height=zmax)
+    expected = ref_homogenize(s, ref, T, zmin, zmax)
+    assert_scan(out, expected, ref, atol=atol_for(s, T))
+    # and through a Homogenizer
+    h = hsr.Homogenizer(spec, extrinsic=T, min_height=zmin, max_height=zmax)
+    np.testing.assert_array_equal(h(s), out)
+
+
+@settings(max_examples=200, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), n=st.integers(0, 300),
+       spec_i=st.sampled_from(PROP_SPECS), dt=st.sampled_from([np.float32, np.float64]),
+       use_ext=st.booleans(), use_h=st.booleans())
+def test_property_random_generic_clouds(seed, n, spec_i, dt, use_ext, use_h):
+    rng = np.random.default_rng(seed)
+    spec, ref = get_spec(spec_i)
+    T = random_extrinsic(rng) if use_ext else None
+    zmin, zmax = (float(rng.uniform(-0.5, 0.2)), float(rng.uniform(0.3, 1.0))) if use_h \
+        else (-INF, INF)
+    a = make_cloud(rng, n, ref, T, zmin, zmax, dt)
+    out = hsr.homogenize(a, spec, extrinsic=T, min_height=zmin, max_height=zmax)
+    assert_scan(out, ref_homogenize(a, ref, T, zmin, zmax), ref, atol=atol_for(a, T))
+
+
+# ======================================================================================
+# Homogenizer
+# ======================================================================================
+
+
+def test_homogenizer_attributes():
+    spec = hsr.ScanSpec.from_fov(120)
+    T = T_CAM.copy()
+    h = hsr.Homogenizer(spec, extrinsic=T, min_height=0.02, max_height=0.5, n_threads=2)
+    assert h.spec == spec
+    assert isinstance(h.extrinsic, np.ndarray)
+    assert h.extrinsic.shape == (4, 4) and h.extrinsic.dtype == np.float64
+    np.testing.assert_array_equal(h.extrinsic, T_CAM)
+    assert h.min_height == 0.02 and h.max_height == 0.5
+    assert h.n_threads == 2
+    h = hsr.Homogenizer(spec)
+    np.testing.assert_array_equal(h.extrinsic, np.eye(4))
+    assert h.min_height == -INF and h.max_height == INF
+    assert h.n_threads == 1
+
+
+def test_homogenizer_extrinsic_is_a_copy():
+    spec = hsr.ScanSpec.laser(24)
+    T = rigid(rot(yaw=math.pi / 2), [0.0, 0.0, 0.0])
+    h = hsr.Homogenizer(spec, extrinsic=T)
+    pts = np.array([[1.0, 0.0, 0.0]])
+    e = np.full(24, np.inf, np.float32)
+    e[6] = 1.0  # +y is beam 6 of laser(24)
+    np.testing.assert_allclose(h(pts), e, rtol=1e-6)
+    T[:3, :3] = np.eye(3)  # mutate the caller's array
+    np.testing.assert_allclose(h(pts), e, rtol=1e-6)
+    got = h.extrinsic
+    try:
+        got[:3, :3] = np.eye(3)
+    except ValueError:
+        pass  # a read-only view is fine too
+    np.testing.assert_allclose(h(pts), e, rtol=1e-6)
+    np.testing.assert_allclose(h.extrinsic[:3, :3], rot(yaw=math.pi / 2), atol=1e-15)
+
+
+@pytest.mark.parametrize("spec_name", ["fov90", "laser24", "wrap", "fine"])
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_homogenizer_matches_homogenize_and_reference(spec_name, dtype):
+    rng = np.random.default_rng(7)
+    spec, ref = get_spec(spec_name)
+    for ext, (zmin, zmax) in [(None, (-INF, INF)), ("camera", (0.02, 0.5)),
+                              ("random", (-0.2, 0.6))]:
+        T = extrinsic_for(ext, rng)
+        h = hsr.Homogenizer(spec, extrinsic=T, min_height=zmin, max_height=zmax)
+        for _ in range(3):  # reusable: no state leaks between calls
+            a = make_cloud(rng, int(rng.integers(0, 2000)), ref, T, zmin, zmax, dtype)
+            out = h(a)
+            assert_scan(out, ref_homogenize(a, ref, T, zmin, zmax), ref, atol=atol_for(a, T))
+            np.testing.assert_array_equal(
+                out, hsr.homogenize(a, spec, extrinsic=T, min_height=zmin, max_height=zmax))
+            np.testing.assert_array_equal(h(a.reshape(1, -1, 3)), out)
+
+
+def test_homogenizer_validates_points_like_homogenize():
+    h = hsr.Homogenizer(hsr.ScanSpec.laser(24))
+    with pytest.raises(TypeError, match="points"):
+        h([[1.0, 0.0, 0.0]])
+    with pytest.raises(TypeError, match="points"):
+        h(np.ones((3, 3), dtype=np.int64))
+    with pytest.raises(ValueError, match="points"):
+        h(np.ones((3, 2)))
+
+
+@pytest.mark.parametrize("n", [-1, -8])
+def test_homogenizer_negative_threads(n):
+    with pytest.raises(ValueError):
+        hsr.Homogenizer(hsr.ScanSpec.laser(24), n_threads=n)
+
+
+@pytest.fixture(scope="module")
+def big_cloud():
+    rng = np.random.default_rng(2024)
+    spec, ref = get_spec("fov90")
+    T = T_CAM
+    a = make_cloud(rng, 300_000, ref, T, 0.02, 0.5, np.float32, nonfinite=0.05)
+    return spec, ref, T, a
+
+
+def test_threads_bit_identical(big_cloud):
+    spec, ref, T, a = big_cloud
+    outs = {}
+    for n in (1, 2, 0, 3):
+        h = hsr.Homogenizer(spec, extrinsic=T, min_height=0.02, max_height=0.5, n_threads=n)
+        outs[n] = (h(a), h(a.reshape(600, 500, 3)), h(a.astype(np.float64)))
+    for n in (2, 0, 3):
+        for x, y in zip(outs[1], outs[n]):
+            assert np.array_equal(x, y), n
+    assert_scan(outs[1][0], ref_homogenize(a, ref, T, 0.02, 0.5), ref, atol=atol_for(a, T))
+    assert np.isfinite(outs[1][0]).all()
+
+
+def test_concurrent_calls_from_python_threads(big_cloud):
+    spec, ref, T, a = big_cloud
+    h = hsr.Homogenizer(spec, extrinsic=T, min_height=0.02, max_height=0.5, n_threads=1)
+    chunks = [np.ascontiguousarray(a[i::8]) for i in range(8)]
+    serial = [h(c) for c in chunks]
+    with ThreadPoolExecutor(4) as ex:
+        par = list(ex.map(h, chunks))
+    for s, p in zip(serial, par):
+        assert np.array_equal(s, p)
+
+
+# ======================================================================================
+# depth images
+# ======================================================================================
+
+
+def ref_backproject(depth, fx, fy, cx, cy, scale=1.0):
+    d = np.asarray(depth).astype(np.float64) * scale
+    H, W = d.shape
+    v, u = np.mgrid[0:H, 0:W].astype(np.float64)
+    with np.errstate(invalid="ignore"):
+        valid = np.isfinite(d) & (d > 0)
+    x = (u - cx) / fx * d
+    y = (v - cy) / fy * d
+    pts = np.stack([x, y, d], axis=-1)
+    pts[~valid] = np.nan
+    return pts
+
+
+def scene_depth(rng, H, W, fx, fy, cx, cy, invalid=0.05):
+    """A depth image of a room seen by the forward camera: a back wall, a floor and a couple
+    of boxes, plus noise and invalid pixels (0, NaN, inf, negative)."""
+    v, u = np.mgrid[0:H, 0:W].astype(np.float64)
+    dx, dy = (u - cx) / fx, (v - cy) / fy  # ray direction (dx, dy, 1)
+    wall = rng.uniform(1.5, 4.0)
+    d = np.full((H, W), wall)
+    with np.errstate(divide="ignore"):
+        floor = np.where(dy > 1e-6, 0.2 / dy, np.inf)  # camera 0.2 m above the floor
+    d = np.minimum(d, floor)
+    for _ in range(3):
+        z = rng.uniform(0.3, 3.0)
+        x0, x1 = np.sort(rng.uniform(-1.5, 1.5, 2))
+        top = rng.uniform(-0.4, 0.1)  # optical y of the box top (y down)
+        hit = (dx * z >= x0) & (dx * z <= x1) & (dy * z >= top)
+        d = np.where(hit, np.minimum(d, z), d)
+    d = d * (1 + rng.normal(0, 0.01, d.shape))
+    m = rng.random(d.shape) < invalid
+    d[m] = rng.choice(np.array([0.0, np.nan, np.inf, -1.0]), m.sum())
+    return d
+
+
+def intrinsics(H, W, hfov_deg=90.0):
+    fx = (W / 2) / math.tan(math.radians(hfov_deg) / 2)
+    return fx, fx, (W - 1) / 2, (H - 1) / 2
+
+
+def sanitize_depth(depth, ref, T, zmin, zmax, fx, fy, cx, cy, scale=1.0):
+    """Invalidate (0) the pixels whose point is not in generic position."""
+    pts = ref_backproject(depth, fx, fy, cx, cy, scale).reshape(-1, 3)
+    m = generic_mask(pts, ref, T, zmin, zmax).reshape(depth.shape)
+    d = np.array(depth, copy=True)
+    d[~m] = 0
+    return d
+
+
+@pytest.mark.parametrize("kind", ["f32", "f64", "u16mm", "f64_strided"])
+@pytest.mark.parametrize("heights", HEIGHTS, ids=["nofilter", "height"])
+@pytest.mark.parametrize("spec_name", ["fov90", "fov180_r", "laser24", "fine"])
+def test_from_depth_no_footprint_matches_backprojection(spec_name, heights, kind):
+    rng = np.random.default_rng(seed_of(spec_name, heights, kind))
+    spec, ref = get_spec(spec_name)
+    zmin, zmax = heights
+    H, W = 24, 32
+    fx, fy, cx, cy = intrinsics(H, W)
+    fy *= 1.1
+    cx += 0.3
+    T = T_CAM
+    h = hsr.Homogenizer(spec, extrinsic=T, min_height=zmin, max_height=zmax)
+    for _ in range(3):
+        d = scene_depth(rng, H, W, fx, fy, cx, cy)
+        scale = 1.0
+        if kind == "u16mm":
+            with np.errstate(invalid="ignore"):
+                mm = np.where(np.isfinite(d) & (d > 0), np.round(d * 1000), 0)
+            d = np.clip(mm, 0, 65535).astype(np.uint16)
+            scale = 0.001
+        elif kind == "f32":
+            d = d.astype(np.float32)
+        d = sanitize_depth(d, ref, T, zmin, zmax, fx, fy, cx, cy, scale)
+        if kind == "f64_strided":
+            big = np.full((H, 2 * W), 0.2)
+            big[:, ::2] = d
+            d = big[:, ::2]
+        pts = ref_backproject(d, fx, fy, cx, cy, scale)
+        expected = ref_homogenize(pts, ref, T, zmin, zmax)
+        out = h.from_depth(d, fx, fy, cx, cy, depth_scale=scale, footprint=False)
+        assert_scan(out, expected, ref, atol=1e-6 * 5, msg=kind)
+        lib = hsr.homogenize(pts, spec, extrinsic=T, min_height=zmin, max_height=zmax)
+        assert_scan(out, lib, ref, atol=1e-6 * 5, msg=kind)
+        assert np.isfinite(expected).any()
+
+
+def test_from_depth_uint16_equals_float_metres():
+    spec, ref = get_spec("fov90")
+    H, W = 20, 40
+    fx, fy, cx, cy = intrinsics(H, W)
+    rng = np.random.default_rng(3)
+    mm = rng.integers(0, 4000, (H, W)).astype(np.uint16)
+    mm[rng.random((H, W)) < 0.1] = 0
+    metres = mm.astype(np.float64) / 1000
+    metres = sanitize_depth(metres, ref, T_CAM, -INF, INF, fx, fy, cx, cy)
+    mm = np.where(metres > 0, mm, 0).astype(np.uint16)
+    h = hsr.Homogenizer(spec, extrinsic=T_CAM)
+    a = h.from_depth(mm, fx, fy, cx, cy, depth_scale=0.001, footprint=False)
+    b = h.from_depth(metres, fx, fy, cx, cy, footprint=False)
+    expected = ref_homogenize(ref_backproject(metres, fx, fy, cx, cy), ref, T_CAM)
+    assert_scan(a, expected, ref, atol=1e-6)
+    assert_scan(b, expected, ref, atol=1e-6)
+
+
+@pytest.mark.parametrize("bad", [0.0, -1.0, -0.5, np.nan, np.inf, -np.inf])
+def test_from_depth_invalid_depth_is_no_point(bad):
+    # a full-circle laser sees behind the camera too: a negative depth must not show up there
+    spec = hsr.ScanSpec.laser(24, range_max=10.0)
+    h = hsr.Homogenizer(spec, extrinsic=T_CAM)
+    d = np.full((3, 4), bad)
+    out = h.from_depth(d, 2.0, 2.0, 1.5, 1.0, footprint=False)
+    assert np.isposinf(out).all()
+    out = h.from_depth(d, 2.0, 2.0, 1.5, 1.0, footprint=True)
+    assert np.isposinf(out).all()
+    d32 = d.astype(np.float32)
+    assert np.isposinf(h.from_depth(d32, 2.0, 2.0, 1.5, 1.0)).all()
+
+
+def test_from_depth_empty_and_zero_images():
+    spec = hsr.ScanSpec.from_fov(90)
+    h = hsr.Homogenizer(spec, extrinsic=T_CAM)
+    for d in (np.zeros((0, 0)), np.zeros((0, 5)), np.zeros((480, 640), np.uint16)):
+        for fp in (True, False):
+            out = h.from_depth(d, 100.0, 100.0, 2.0, 2.0, footprint=fp)
+            assert out.shape == (8,) and out.dtype == np.float32
+            assert np.isposinf(out).all()
+
+
+def _wall(H=3, W=6):
+    # W columns spanning 90 degrees (footprints from -45 to +45 degrees at the camera),
+    # a flat wall 1 m in front of the camera.
+    fx = fy = W / 2.0
+    cx, cy = (W - 1) / 2.0, (H - 1) / 2.0
+    return np.ones((H, W)), fx, fy, cx, cy
+
+
+def test_footprint_fills_low_resolution_wall():
+    spec, ref = get_spec("fov90")
+    d, fx, fy, cx, cy = _wall()
+    h = hsr.Homogenizer(spec, extrinsic=T_CAM)
+    nofp = h.from_depth(d, fx, fy, cx, cy, footprint=False)
+    fp = h.from_depth(d, fx, fy, cx, cy, footprint=True)
+    fp_default = h.from_depth(d, fx, fy, cx, cy)
+    np.testing.assert_array_equal(fp_default, fp)
+
+    expected = ref_homogenize(ref_backproject(d, fx, fy, cx, cy), ref, T_CAM)
+    assert_scan(nofp, expected, ref)
+    # Robot-frame extent of the camera's footprints: the wall is at x = 1.05, y in [-1, 1].
+    half = math.atan2(1.0, 1.05)
+    lo = ref.amin + (np.arange(ref.n) - 0.5) * ref.inc
+    hi = lo + ref.inc
+    in_fov = (hi > -half + 1e-3) & (lo < half - 1e-3)
+    outside = (lo > half + 1e-3) | (hi < -half - 1e-3)
+    assert in_fov.sum() == 7 and outside.sum() == 1
+    assert np.isinf(nofp[in_fov]).any(), "test premise: centres alone leave a bin empty"
+    assert np.isfinite(fp[in_fov]).all(), fp
+    assert np.isposinf(fp[outside]).all(), fp
+    # the footprint never invents a closer or farther return than the wall allows
+    fin = fp[np.isfinite(fp)]
+    assert (fin >= np.float32(1.05) * (1 - 1e-6)).all()
+    assert (fin <= np.float32(math.hypot(1.05, 1.0)) * (1 + 1e-6)).all()
+    fin_nofp = np.isfinite(nofp)
+    assert (fp[fin_nofp] <= nofp[fin_nofp] * (1 + 1e-6)).all()
+
+
+def test_footprint_float32_and_uint16_wall():
+    spec, ref = get_spec("fov90")
+    d, fx, fy, cx, cy = _wall()
+    h = hsr.Homogenizer(spec, extrinsic=T_CAM)
+    a = h.from_depth(d.astype(np.float32), fx, fy, cx, cy)
+    b = h.from_depth((d * 1000).astype(np.uint16), fx, fy, cx, cy, depth_scale=0.001)
+    c = h.from_depth(d, fx, fy, cx, cy)
+    for x in (a, b):
+        np.testing.assert_array_equal(np.isinf(x), np.isinf(c))
+        np.testing.assert_allclose(x[np.isfinite(c)], c[np.isfinite(c)], rtol=1e-5)
+
+
+def footprint_samples(depth, fx, fy, cx, cy, scale, T, offsets):
+    """Robot-frame points along each valid pixel's horizontal footprint u + offsets."""
+    d = np.asarray(depth).astype(np.float64) * scale
+    H, W = d.shape
+    v, u = np.mgrid[0:H, 0:W].astype(np.float64)
+    with np.errstate(invalid="ignore"):
+        valid = np.isfinite(d) & (d > 0)
+    dv, uv, vv = d[valid], u[valid], v[valid]
+    out = []
+    for o in offsets:
+        p = np.stack([(uv + o - cx) / fx * dv, (vv - cy) / fy * dv, dv], axis=-1)
+        out.append(to_robot(p, T))
+    return np.stack(out, axis=1)  # (n_valid, n_offsets, 3)
+
+
+@pytest.mark.parametrize("spec_name", ["fov90", "fov180_r", "fine"])
+@pytest.mark.parametrize("res", [(12, 8), (30, 40), (6, 200)])
+def test_footprint_properties(spec_name, res):
+    rng = np.random.default_rng(seed_of(spec_name, res))
+    spec, ref = get_spec(spec_name)
+    H, W = res
+    fx, fy, cx, cy = intrinsics(H, W, hfov_deg=float(rng.uniform(60, 120)))
+    zmin, zmax = 0.02, 0.5
+    h = hsr.Homogenizer(spec, extrinsic=T_CAM, min_height=zmin, max_height=zmax)
+    offsets = np.linspace(-0.5, 0.5, 41)
+    for _ in range(3):
+        d = scene_depth(rng, H, W, fx, fy, cx, cy)
+        d = sanitize_depth(d, ref, T_CAM, zmin, zmax, fx, fy, cx, cy)
+        nofp = h.from_depth(d, fx, fy, cx, cy, footprint=False)
+        fp = h.from_depth(d, fx, fy, cx, cy, footprint=True)
+        assert_valid_values(fp, ref)
+        fin = np.isfinite(nofp)
+        assert np.isfinite(fp[fin]).all()
+        assert (fp[fin] <= nofp[fin] * (1 + 2e-6)).all()
+        # Pixels whose whole footprint is comfortably inside every filter: each bin that
+        # their footprint clearly enters must be finite.
+        S = footprint_samples(d, fx, fy, cx, cy, 1.0, T_CAM, offsets)
+        if len(S) == 0:
+            continue
+        r = np.hypot(S[..., 0], S[..., 1])
+        z = S[..., 2]
+        comfy = ((r > ref.rmin * 1.01) & (r < ref.rmax * 0.99) & (z > zmin + 1e-3)
+                 & (z < zmax - 1e-3)).all(axis=1)
+        inner = S[comfy][:, 1:-1]  # drop the extreme end samples
+        if len(inner):
+            phi = np.arctan2(inner[..., 1], inner[..., 0]).ravel()
+            phi = phi[ref.edge_distance(phi) > 1e-4]
+            k = ref.beam(phi)
+            must = np.unique(k[k >= 0])
+            assert np.isfinite(fp[must]).all(), (must, fp)
+        # no value closer than any footprint point of any valid pixel
+        all_r = r[(z >= zmin) & (z <= zmax)]
+        if np.isfinite(fp).any() and all_r.size:
+            assert np.nanmin(fp[np.isfinite(fp)]) >= all_r.min() * (1 - 1e-3)
+
+
+def test_footprint_threads_identical():
+    spec, ref = get_spec("fov90")
+    rng = np.random.default_rng(11)
+    H, W = 480, 640
+    fx, fy, cx, cy = intrinsics(H, W)
+    d = scene_depth(rng, H, W, fx, fy, cx, cy).astype(np.float32)
+    res = []
+    for n in (1, 2, 0):
+        h = hsr.Homogenizer(spec, extrinsic=T_CAM, min_height=0.02, max_height=0.5, n_threads=n)
+        res.append((h.from_depth(d, fx, fy, cx, cy), h.from_depth(d, fx, fy, cx, cy,
+                                                                    footprint=False)))
+    for r in res[1:]:
+        assert np.array_equal(r[0], res[0][0]) and np.array_equal(r[1], res[0][1])
+
+
+@pytest.mark.parametrize("depth", [np.ones(5), np.ones((2, 2, 1)), np.ones((2, 2, 3)),
+                                   np.float64(1.0)], ids=["1d", "3d1", "3d3", "0d"])
+def test_from_depth_bad_shape(depth):
+    h = hsr.Homogenizer(hsr.ScanSpec.from_fov(90))
+    with pytest.raises((TypeError, ValueError), match="depth"):
+        h.from_depth(depth, 1.0, 1.0, 0.0, 0.0)
+
+
+@pytest.mark.parametrize("dtype", [np.int32, np.int64, np.float16, np.complex64, bool, object])
+def test_from_depth_bad_dtype(dtype):
+    h = hsr.Homogenizer(hsr.ScanSpec.from_fov(90))
+    with pytest.raises((TypeError, ValueError), match="depth"):
+        h.from_depth(np.ones((4, 4)).astype(dtype), 1.0, 1.0, 0.0, 0.0)
+
+
+def test_from_depth_not_an_array():
+    h = hsr.Homogenizer(hsr.ScanSpec.from_fov(90))
+    with pytest.raises((TypeError, ValueError), match="depth"):
+        h.from_depth([[1.0, 2.0], [3.0, 4.0]], 1.0, 1.0, 0.0, 0.0)
+
+
+BAD_INTRINSICS = [
+    ("fx", dict(fx=0.0)), ("fx", dict(fx=-1.0)), ("fx", dict(fx=np.nan)), ("fx", dict(fx=np.inf)),
+    ("fy", dict(fy=0.0)), ("fy", dict(fy=-2.0)), ("fy", dict(fy=np.nan)),
+    ("cx", dict(cx=np.nan)), ("cx", dict(cx=np.inf)),
+    ("cy", dict(cy=np.nan)), ("cy", dict(cy=-np.inf)),
+    ("depth_scale", dict(depth_scale=0.0)), ("depth_scale", dict(depth_scale=-0.001)),
+    ("depth_scale", dict(depth_scale=np.nan)), ("depth_scale", dict(depth_scale=np.inf)),
+]
+
+
+@pytest.mark.parametrize("name, kw", BAD_INTRINSICS, ids=[f"{n}{i}" for i, (n, _) in
+                                                          enumerate(BAD_INTRINSICS)])
+def test_from_depth_bad_intrinsics(name, kw):
+    h = hsr.Homogenizer(hsr.ScanSpec.from_fov(90))
+    args = dict(fx=10.0, fy=10.0, cx=2.0, cy=2.0)
+    args.update({k: v for k, v in kw.items() if k != "depth_scale"})
+    extra = {"depth_scale": kw["depth_scale"]} if "depth_scale" in kw else {}
+    with pytest.raises(ValueError, match=name):
+        h.from_depth(np.ones((4, 4)), args["fx"], args["fy"], args["cx"], args["cy"], **extra)
+
+
+# ======================================================================================
+# depth_to_points
+# ======================================================================================
+
+
+@pytest.mark.parametrize("kind", ["f32", "f64", "u16", "f64_strided"])
+def test_depth_to_points(kind):
+    rng = np.random.default_rng(5)
+    H, W = 17, 23
+    fx, fy, cx, cy = 20.0, 22.0, 11.3, 8.1
+    d = scene_depth(rng, H, W, fx, fy, cx, cy, invalid=0.2)
+    scale = 1.0
+    if kind == "u16":
+        with np.errstate(invalid="ignore"):
+            d = np.where(np.isfinite(d) & (d > 0), np.round(d * 1000), 0).astype(np.uint16)
+        scale = 0.001
+    elif kind == "f32":
+        d = d.astype(np.float32)
+    elif kind == "f64_strided":
+        big = np.full((2 * H, W), 0.5)
+        big[::2] = d
+        d = big[::2]
+    out = hsr.depth_to_points(d, fx, fy, cx, cy, depth_scale=scale)
+    exp = ref_backproject(d, fx, fy, cx, cy, scale)
+    assert isinstance(out, np.ndarray)
+    assert out.shape == (H, W, 3) and out.dtype == np.float32
+    inv = np.isnan(exp[..., 0])
+    assert inv.any() and (~inv).any()
+    assert np.isnan(out[inv]).all()
+    assert np.isfinite(out[~inv]).all()
+    np.testing.assert_allclose(out[~inv], exp[~inv], rtol=2e-6, atol=1e-6)
+
+
+def test_depth_to_points_default_scale_and_pixel_convention():
+    d = np.zeros((2, 3))
+    d[1, 2] = 2.0
+    out = hsr.depth_to_points(d, 4.0, 5.0, 1.0, 0.5)
+    # pixel (row 1, column 2): x = (2 - 1)/4 * 2, y = (1 - 0.5)/5 * 2, z = 2
+    np.testing.assert_allclose(out[1, 2], [0.5, 0.2, 2.0], rtol=1e-7)
+    assert np.isnan(out[0]).all() and np.isnan(out[1, :2]).all()
+
+
+def test_depth_to_points_bad_input():
+    with pytest.raises((TypeError, ValueError), match="depth"):
+        hsr.depth_to_points(np.ones(4), 1.0, 1.0, 0.0, 0.0)
+    with pytest.raises((TypeError, ValueError), match="depth"):
+        hsr.depth_to_points(np.ones((3, 3), np.int32), 1.0, 1.0, 0.0, 0.0)
+    with pytest.raises(ValueError, match="fx"):
+        hsr.depth_to_points(np.ones((3, 3)), 0.0, 1.0, 0.0, 0.0)
+    with pytest.raises(ValueError, match="depth_scale"):
+        hsr.depth_to_points(np.ones((3, 3)), 1.0, 1.0, 0.0, 0.0, depth_scale=-1.0)
+
+
+def test_from_depth_roundtrip_through_depth_to_points():
+    # from_depth(footprint=False) and homogenize(depth_to_points(...)) describe the same
+    # points; both must agree with the reference.
+    spec, ref = get_spec("fov90")
+    rng = np.random.default_rng(9)
+    H, W = 48, 64
+    fx, fy, cx, cy = intrinsics(H, W)
+    d = sanitize_depth(scene_depth(rng, H, W, fx, fy, cx, cy), ref, T_CAM, 0.02, 0.5,
+                       fx, fy, cx, cy)
+    h = hsr.Homogenizer(spec, extrinsic=T_CAM, min_height=0.02, max_height=0.5)
+    expected = ref_homogenize(ref_backproject(d, fx, fy, cx, cy), ref, T_CAM, 0.02, 0.5)
+    assert_scan(h.from_depth(d, fx, fy, cx, cy, footprint=False), expected, ref, atol=5e-6)
+    pts = hsr.depth_to_points(d, fx, fy, cx, cy)
+    assert_scan(h(pts), expected, ref, atol=5e-6)
