@@ -11,7 +11,6 @@ CMAKE_ARGS = -DHSR_BUILD_PYTHON=OFF -DHSR_BUILD_TESTS=ON -DCMAKE_PREFIX_PATH=$(S
 
 $(PY):
 	$(PYTHON) -m venv $(VENV)
-	$(PY) -m pip install --upgrade pip
 
 venv: $(PY)
 

@@ -462,13 +462,32 @@ def test_lower_and_upper_edges(dtype):
         e[k] = 1.5
         return e
 
-    np.testing.assert_array_equal(run(-0.55 + d), one(0))            # just inside: in
-    np.testing.assert_array_equal(run(-0.55 - d), np.full(11, np.inf, np.float32))  # out
-    np.testing.assert_array_equal(run(0.55 - d), one(10))            # ROS off-by-one: last beam
-    np.testing.assert_array_equal(run(0.55 + d), np.full(11, np.inf, np.float32))
+    def check(got, want):  # float32 input: the range itself is rounded to float32
+        np.testing.assert_allclose(got, want, rtol=2e-6)  # inf positions must match too
+
+    none = np.full(11, np.inf, np.float32)
+    check(run(-0.55 + d), one(0))  # just inside the first beam's lower edge: in
+    check(run(-0.55 - d), none)    # just below it: out
+    check(run(0.55 - d), one(10))  # ROS off-by-one: just below the last upper edge is the last beam
+    check(run(0.55 + d), none)
     for j in range(1, 11):  # interior edges: [a_i - inc/2, a_i + inc/2)
-        np.testing.assert_array_equal(run(-0.55 + 0.1 * j + d), one(j))
-        np.testing.assert_array_equal(run(-0.55 + 0.1 * j - d), one(j - 1))
+        check(run(-0.55 + 0.1 * j + d), one(j))
+        check(run(-0.55 + 0.1 * j - d), one(j - 1))
+
+
+@pytest.mark.parametrize("amin", [-3.0, -2.2, -1.0, -0.5, 0.0, 0.7, 1.9, 2.6])
+def test_first_beam_lower_edge_float64(amin):
+    # float64 input, directions 1e-7 rad either side of the first beam's lower edge: far
+    # outside double rounding, so the answer is exact: inside -> beam 0, outside -> nothing.
+    spec = hsr.ScanSpec(amin, amin + 0.5, 0.1)
+    start = amin - 0.05
+    for d in (1e-7, 2e-7, 5e-7):
+        inside = hsr.homogenize(np.array([polar(2.0, start + d)]), spec)
+        e = np.full(6, np.inf, np.float32)
+        e[0] = 2.0
+        np.testing.assert_array_equal(inside, e, err_msg=f"start{start:+.2f} +{d}")
+        outside = hsr.homogenize(np.array([polar(2.0, start - d)]), spec)
+        assert np.isposinf(outside).all(), (start, -d)
 
 
 @pytest.mark.parametrize("dtype", [np.float32, np.float64])

@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdlib>
 #include <sstream>
 #include <stdexcept>
 #include <thread>
@@ -186,8 +187,9 @@ __attribute__((target("avx2"), flatten)) void classify_avx2(const Binner<T>& b, 
                                                    std::int32_t* idx, T* r) {
   b.template classify_kernel<kFootprint, true>(m, X, Y, Z, hw, idx, r);
 }
+// HSR_NO_AVX2=1 in the environment forces the baseline kernel (tests run both).
 inline bool cpu_has_avx2() {
-  static const bool has = __builtin_cpu_supports("avx2");
+  static const bool has = __builtin_cpu_supports("avx2") && !std::getenv("HSR_NO_AVX2");
   return has;
 }
 #endif

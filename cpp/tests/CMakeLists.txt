@@ -4,3 +4,6 @@ foreach(name test_scan_spec test_homogenize)
   target_compile_options(${name} PRIVATE -Wall -Wextra)
   add_test(NAME ${name} COMMAND ${name})
 endforeach()
+# The same checks on the baseline (non-AVX2) kernel.
+add_test(NAME test_homogenize_baseline COMMAND test_homogenize)
+set_tests_properties(test_homogenize_baseline PROPERTIES ENVIRONMENT "HSR_NO_AVX2=1")
