@@ -768,7 +768,8 @@ def _bad_extrinsics_value():
     return bad
 
 
-@pytest.mark.parametrize("name, T", _bad_extrinsics_value(), ids=[b[0] for b in _bad_extrinsics_value()])
+@pytest.mark.parametrize("name, T", _bad_extrinsics_value(),
+                         ids=[b[0] for b in _bad_extrinsics_value()])
 def test_bad_extrinsic_value_error(name, T):
     pts = np.ones((3, 3))
     spec = hsr.ScanSpec.laser(24)

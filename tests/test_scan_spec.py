@@ -59,6 +59,14 @@ def test_keyword_ranges():
     assert s.n_beams == 9
 
 
+def test_keyword_arguments():
+    s = hsr.ScanSpec(angle_min=-1.0, angle_max=1.0, angle_increment=0.5, range_min=0.2,
+                     range_max=4.0)
+    assert fields(s) == (-1.0, 1.0, 0.5, 0.2, 4.0)
+    assert s.n_beams == 5
+    assert hsr.ScanSpec.from_fov(fov_deg=90) == hsr.ScanSpec.from_fov(90)
+
+
 @pytest.mark.parametrize("name", ["angle_min", "angle_max", "angle_increment", "range_min",
                                   "range_max", "n_beams", "full_circle"])
 def test_attributes_are_read_only(name):

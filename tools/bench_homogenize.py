@@ -28,6 +28,10 @@ import statistics
 import sys
 import time
 
+# OpenBLAS threads spin after each numpy call and would steal the core that hsr's second
+# thread runs on; one BLAS thread keeps the interleaved comparison fair to both sides.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
 import numpy as np
 
 import hsr

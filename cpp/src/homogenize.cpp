@@ -70,17 +70,13 @@ struct Binner {
 
   // Vectorizable. X, Y, Z: robot-frame points; hw (optional): footprint half-width numerator,
   // in beams times range (divided by r below). Writes a beam index or a code, and the range.
-  template <bool kFootprint>
-  void classify(int m, const T* X, const T* Y, const T* Z, const T* hw, std::int32_t* idx,
-                T* r) const;
-
-  // Vectorizable kernel of classify. X, Y, Z: robot-frame points; hw (footprint only): the
+  // The vectorizable kernel. X, Y, Z: robot-frame points; hw (footprint only): the
   // footprint's half-width numerator in beams times metres (divided by r here). Writes a beam
   // index or a code, and the range. Two loops, no calls, no short-circuits, selects on T only:
   // shaped for the auto-vectorizer. kFloor: std::floor vectorizes (SSE4.1 and up); else the
   // truncating cast does (f >= 0 here, so both are floor).
   template <bool kFootprint, bool kFloor>
-  void classify_kernel(int m, const T* __restrict X, const T* __restrict Y,
+  void classify(int m, const T* __restrict X, const T* __restrict Y,
                        const T* __restrict Z, const T* __restrict hw,
                        std::int32_t* __restrict idx, T* __restrict r) const {
     constexpr T kPiT = T(kPi), kHalfPiT = T(kPi / 2), kTwoPiT = T(kTwoPi);
@@ -88,6 +84,7 @@ struct Binner {
     const T zlo = zmin, zhi = zmax, rlo = rmin, rhi = rmax, s0 = start, ii = inv_inc;
     const T nf = static_cast<T>(n), lastf = static_cast<T>(full ? n - 1 : kDrop);
     const T nearf = static_cast<T>(kFootprint ? kSplat : kExact), dropf = T(kDrop);
+    const T turn = kTwoPiT * ii;  // a full turn, in beams: the wrap point is an edge too
     alignas(64) T F[kChunk];
     for (int j = 0; j < m; ++j) {
       const T x = X[j], y = Y[j];
@@ -118,7 +115,9 @@ struct Binner {
       T band = margin;
       if constexpr (kFootprint) band += hw[j] / rr;
       T code = (kf < nf) ? kf : lastf;
-      code = (sane & (frac >= band) & (frac <= T(1) - band)) ? code : nearf;
+      code = (sane & (frac >= band) & (frac <= T(1) - band) & (f <= turn - band))
+                 ? code
+                 : nearf;
       code = ((z >= zlo) & (z <= zhi) & (std::abs(z) <= kMaxT) & (rr >= rlo) & (rr <= rhi))
                  ? code
                  : dropf;
@@ -177,31 +176,29 @@ struct Binner {
   }
 };
 
-// Runtime dispatch of the classify kernel: an AVX2 build of it where the CPU has AVX2, the
-// baseline (SSE2 on x86-64) elsewhere. Both compute the same values (no FMA contraction).
+// Runtime dispatch: f(simd) runs inside an AVX2 build of itself where the CPU has AVX2
+// (simd = std::true_type: the kernels use instructions up to AVX2) and in the baseline build
+// (SSE2 on x86-64) elsewhere. `flatten` inlines f and all it calls into the AVX2 function so
+// that they are compiled for it. Both builds compute the same values (no FMA contraction).
 #if (defined(__x86_64__) || defined(__i386__)) && defined(__GNUC__)
 #define HSR_DISPATCH_AVX2 1
-template <typename T, bool kFootprint>
-__attribute__((target("avx2"), flatten)) void classify_avx2(const Binner<T>& b, int m, const T* X,
-                                                   const T* Y, const T* Z, const T* hw,
-                                                   std::int32_t* idx, T* r) {
-  b.template classify_kernel<kFootprint, true>(m, X, Y, Z, hw, idx, r);
+template <typename F>
+__attribute__((target("avx2"), flatten)) void run_avx2(const F& f) {
+  f(std::true_type{});
 }
-// HSR_NO_AVX2=1 in the environment forces the baseline kernel (tests run both).
+// HSR_NO_AVX2=1 in the environment forces the baseline build (the tests run both).
 inline bool cpu_has_avx2() {
   static const bool has = __builtin_cpu_supports("avx2") && !std::getenv("HSR_NO_AVX2");
   return has;
 }
 #endif
 
-template <typename T>
-template <bool kFootprint>
-void Binner<T>::classify(int m, const T* X, const T* Y, const T* Z, const T* hw,
-                         std::int32_t* idx, T* r) const {
+template <typename F>
+void run_dispatched(const F& f) {
 #ifdef HSR_DISPATCH_AVX2
-  if (cpu_has_avx2()) return classify_avx2<T, kFootprint>(*this, m, X, Y, Z, hw, idx, r);
+  if (cpu_has_avx2()) return run_avx2(f);
 #endif
-  classify_kernel<kFootprint, false>(m, X, Y, Z, hw, idx, r);
+  f(std::false_type{});
 }
 
 // Runs body(begin, end, bins) over [0, n) split across threads, each with its own bins, and
@@ -287,6 +284,8 @@ void Homogenizer::homogenize(const PointsView<T>& P, float* out) const {
   const bool dense = P.col_stride == 3 && P.coord_stride == 1;
   parallel_bins(total, kMinPointsPerThread, n_threads_, spec_.n_beams(), out,
                 [&](Eigen::Index begin, Eigen::Index end, float* bins) {
+                 run_dispatched([&](auto simd) {
+                  constexpr bool kSimd = decltype(simd)::value;
                   alignas(64) C x[kChunk], y[kChunk], z[kChunk], X[kChunk], Y[kChunk], Z[kChunk],
                       r[kChunk];
                   alignas(64) std::int32_t idx[kChunk];
@@ -312,10 +311,11 @@ void Homogenizer::homogenize(const PointsView<T>& P, float* out) const {
                       }
                     }
                     bin.transform(m, x, y, z, X, Y, Z);
-                    bin.template classify<false>(m, X, Y, Z, nullptr, idx, r);
+                    bin.template classify<false, kSimd>(m, X, Y, Z, nullptr, idx, r);
                     bin.scatter(m, idx, r, X, Y, bins);
                     i += m;
                   }
+                 });
                 });
 }
 
@@ -350,6 +350,8 @@ void Homogenizer::from_depth(const DepthView<T>& D, const PinholeIntrinsics& K, 
   parallel_bins(H, std::max<Eigen::Index>(1, kMinPointsPerThread / std::max<Eigen::Index>(1, W)),
                 n_threads_, spec_.n_beams(), out,
                 [&](Eigen::Index v0, Eigen::Index v1, float* bins) {
+                 run_dispatched([&](auto simd) {
+                  constexpr bool kSimd = decltype(simd)::value;
                   alignas(64) C d[kChunk], X[kChunk], Y[kChunk], Z[kChunk], hw[kChunk],
                       r[kChunk];
                   alignas(64) std::int32_t idx[kChunk];
@@ -376,11 +378,11 @@ void Homogenizer::from_depth(const DepthView<T>& D, const PinholeIntrinsics& K, 
                         hw[j] = d[j] * hw_unit;
                       }
                       if (!footprint) {
-                        bin.template classify<false>(m, X, Y, Z, nullptr, idx, r);
+                        bin.template classify<false, kSimd>(m, X, Y, Z, nullptr, idx, r);
                         bin.scatter(m, idx, r, X, Y, bins);
                         continue;
                       }
-                      bin.template classify<true>(m, X, Y, Z, hw, idx, r);
+                      bin.template classify<true, kSimd>(m, X, Y, Z, hw, idx, r);
                       bin.scatter(m, idx, r, bins, [&](int j, float* out) {
                         // The centre, exactly, then every beam between it and each edge of the
                         // pixel, which takes that edge's range (the nearer side wins).
@@ -410,6 +412,7 @@ void Homogenizer::from_depth(const DepthView<T>& D, const PinholeIntrinsics& K, 
                       });
                     }
                   }
+                 });
                 });
 }
 

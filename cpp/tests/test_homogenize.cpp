@@ -132,6 +132,41 @@ TEST_CASE(bin_edges_exact) {
   CHECK_NEAR(in_hi[s.n_beams() - 1], 1.0, 1e-7);
 }
 
+TEST_CASE(first_edge_at_any_start_angle) {
+  // The first beam's lower edge is also where the angle offset wraps: a point just inside it
+  // must not be taken for one just below 2*pi. Sweep start angles around the circle.
+  for (int i = 0; i < 720; ++i) {
+    const double amin = -kPi + i * (2 * kPi / 720) + 0.001;
+    const ScanSpec s(amin, amin + 0.5, 0.1, 0.0, 10.0);
+    const Homogenizer h(s);
+    const double edge = amin - 0.05;
+    for (double d : {1e-9, 1e-7, 5e-7, 3e-6}) {
+      const auto in_d = run(h, polar(edge + d, 2.0));
+      const auto out_d = run(h, polar(edge - d, 2.0));
+      std::vector<float> in_f(3), out_f(3);
+      for (int k = 0; k < 3; ++k) {
+        in_f[k] = static_cast<float>(polar(edge + d, 2.0)[k]);
+        out_f[k] = static_cast<float>(polar(edge - d, 2.0)[k]);
+      }
+      const auto want_in = reference(s, polar(edge + d, 2.0), -1e9, 1e9);
+      const auto want_out = reference(s, polar(edge - d, 2.0), -1e9, 1e9);
+      CHECK(in_d == want_in);
+      CHECK(out_d == want_out);
+      // float input: the reference of the float point, in double.
+      const std::vector<double> in_fd(in_f.begin(), in_f.end()), out_fd(out_f.begin(), out_f.end());
+      // Same beams; ranges agree to float rounding (float sqrt vs double sqrt).
+      const auto got_in = run(h, in_f), ref_in = reference(s, in_fd, -1e9, 1e9);
+      const auto got_out = run(h, out_f), ref_out = reference(s, out_fd, -1e9, 1e9);
+      for (int k = 0; k < s.n_beams(); ++k) {
+        CHECK(std::isinf(got_in[k]) == std::isinf(ref_in[k]));
+        CHECK(std::isinf(got_out[k]) == std::isinf(ref_out[k]));
+        if (std::isfinite(ref_in[k])) CHECK_NEAR(got_in[k], ref_in[k], 1e-6);
+      }
+      if (d >= 1e-7) CHECK(in_d[0] == 2.0f);
+    }
+  }
+}
+
 TEST_CASE(random_clouds_match_reference) {
   std::mt19937 rng(7);
   std::uniform_real_distribution<double> U(-4.0, 4.0);
