@@ -232,6 +232,15 @@ TEST_CASE(rejects_bad_configuration) {
   CHECK(Homogenizer(s, Eigen::Matrix4d::Identity(), 0.0, 1.0, 0).n_threads() >= 1);
 }
 
+hsr::DepthView<float> dense_depth(const std::vector<float>& depth, int H, int W) {
+  hsr::DepthView<float> dv;
+  dv.data = depth.data();
+  dv.rows = H;
+  dv.cols = W;
+  dv.row_stride = W;
+  return dv;
+}
+
 // A forward-looking camera (optical z -> base x, optical x -> base -y, optical y -> base -z).
 Eigen::Matrix4d camera_extrinsic(double height) {
   Eigen::Matrix4d E = Eigen::Matrix4d::Identity();
@@ -260,11 +269,7 @@ TEST_CASE(depth_path_matches_point_path) {
     }
   const ScanSpec s = ScanSpec::from_fov(90);
   const Homogenizer h(s, camera_extrinsic(0.2), 0.05, 0.4);
-  hsr::DepthView<float> dv;
-  dv.data = depth.data();
-  dv.rows = H;
-  dv.cols = W;
-  dv.row_stride = W;
+  const hsr::DepthView<float> dv = dense_depth(depth, H, W);
   std::vector<float> from_depth(s.n_beams()), from_points(s.n_beams());
   h.from_depth(dv, K, false, from_depth.data());
   PointsView<float> pv;
@@ -292,11 +297,7 @@ TEST_CASE(depth_footprint_fills_narrow_beams) {
   const ScanSpec s(-kPi / 4 + kPi / 32, kPi / 4 - kPi / 32, kPi / 16, 0.1, 5.0);
   CHECK(s.n_beams() == 8);
   const Homogenizer h(s, camera_extrinsic(0.0));
-  hsr::DepthView<float> dv;
-  dv.data = depth.data();
-  dv.rows = H;
-  dv.cols = W;
-  dv.row_stride = W;
+  const hsr::DepthView<float> dv = dense_depth(depth, H, W);
   std::vector<float> plain(s.n_beams()), splat(s.n_beams());
   h.from_depth(dv, K, false, plain.data());
   h.from_depth(dv, K, true, splat.data());
