@@ -14,9 +14,15 @@ $(PY):
 
 venv: $(PY)
 
-# The package is rebuilt by pip each time (scikit-build-core caches its build dir in build/).
-install: $(PY)
+# pip rebuilds and reinstalls the package whenever a source file is newer than the stamp.
+STAMP := $(VENV)/.hsr-installed
+SOURCES := $(shell find cpp python cmake -type f -not -name '*.pyc' 2>/dev/null) CMakeLists.txt pyproject.toml
+
+$(STAMP): $(PY) $(SOURCES)
 	$(PY) -m pip install ".[test]"
+	touch $@
+
+install: $(STAMP)
 
 demo: install
 	$(PY) -m hsr.demo

@@ -71,9 +71,11 @@ def main(argv: list[str] | None = None) -> int:
     print(f"hsr {hsr.__version__}: {args.fov:g} deg camera, {args.width}x{args.height} depth image")
     print(f"spec: {spec!r}  n_beams={spec.n_beams}")
     print(f"homogenize(cloud): {(t1 - t0) * 1e3:.2f} ms   from_depth: {(t2 - t1) * 1e3:.2f} ms")
-    print(f"{'beam':>4} {'angle/deg':>9} {'range/m':>8} {'from_depth/m':>12}")
+    print(f"{'beam':>4} {'angle/deg':>9} {'cloud/m':>8} {'from_depth/m':>12}")
     for i, (a, r, rd) in enumerate(zip(spec.angles(), scan, scan_depth)):
         print(f"{i:>4} {math.degrees(a):>9.2f} {r:>8.3f} {rd:>12.3f}")
+    print("inf: nothing seen in that beam (REP-117). from_depth counts each pixel's footprint")
+    print("(u +- 1/2), so a beam whose edge the pillar's silhouette just touches reads the pillar.")
     return 0
 
 
