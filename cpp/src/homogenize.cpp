@@ -145,14 +145,32 @@ struct Binner {
   }
 
   // Neighbouring points (a row of an image) mostly share a beam, so a running min is written
-  // when the beam changes, instead of a load-min-store chain through memory for every point.
-  // Points classified near an edge (code < kDrop) go one by one to special(j, bins).
+  // when the beam changes, instead of a load-min-store chain through memory for every point;
+  // within a run, eight points at a time go through a min tree, not a chain of dependent
+  // mins. Points classified near an edge (code < kDrop) go one by one to special(j, bins).
+  // A run of dropped points (cur == kDrop) is folded the same way and never written.
   template <typename Special>
   void scatter(int m, const std::int32_t* idx, const T* r, float* bins,
                const Special& special) const {
     std::int32_t cur = kDrop;
     T best = std::numeric_limits<T>::infinity();
-    for (int j = 0; j < m; ++j) {
+    int j = 0;
+    while (j < m) {
+      // Eight points in the current beam: a min tree instead of a chain of eight dependent mins.
+      if (j + 8 <= m) {
+        const std::int32_t* q = idx + j;
+        if (((q[0] == cur) & (q[1] == cur) & (q[2] == cur) & (q[3] == cur) & (q[4] == cur) &
+             (q[5] == cur) & (q[6] == cur) & (q[7] == cur))) {
+          const T* p = r + j;
+          const T a0 = p[0] < p[1] ? p[0] : p[1], a1 = p[2] < p[3] ? p[2] : p[3];
+          const T a2 = p[4] < p[5] ? p[4] : p[5], a3 = p[6] < p[7] ? p[6] : p[7];
+          const T b0 = a0 < a1 ? a0 : a1, b1 = a2 < a3 ? a2 : a3;
+          const T c = b0 < b1 ? b0 : b1;
+          best = c < best ? c : best;
+          j += 8;
+          continue;
+        }
+      }
       const std::int32_t b = idx[j];
       if (b < kDrop) {
         special(j, bins);
@@ -163,6 +181,7 @@ struct Binner {
       } else {
         best = r[j] < best ? r[j] : best;
       }
+      ++j;
     }
     if (cur >= 0) keep_min(bins, cur, best);
   }
