@@ -1,6 +1,9 @@
 add_library(hsr_core STATIC
   src/scan_spec.cpp
   src/homogenize.cpp
+  src/layout.cpp
+  src/sync.cpp
+  src/estimator.cpp
 )
 add_library(hsr::core ALIAS hsr_core)
 target_include_directories(hsr_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)

@@ -5,6 +5,9 @@ pybind11_add_module(_core MODULE
   bindings/core.cpp
   bindings/scan_spec.cpp
   bindings/homogenize.cpp
+  bindings/layout.cpp
+  bindings/sync.cpp
+  bindings/estimator.cpp
 )
 target_link_libraries(_core PRIVATE hsr::core)
 install(TARGETS _core LIBRARY DESTINATION hsr)

@@ -11,6 +11,9 @@ namespace py = pybind11;
 
 void init_scan_spec(py::module_& m);
 void init_homogenize(py::module_& m);
+void init_layout(py::module_& m);
+void init_sync(py::module_& m);
+void init_estimator(py::module_& m);
 
 // The argument as an ndarray, or TypeError naming it.
 inline py::array require_array(const py::handle& obj, const char* name) {

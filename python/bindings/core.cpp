@@ -5,4 +5,7 @@ PYBIND11_MODULE(_core, m) {
   m.doc() = "hsr C++ core: homogenization of point clouds into laser scans";
   hsr::py_bind::init_scan_spec(m);
   hsr::py_bind::init_homogenize(m);
+  hsr::py_bind::init_layout(m);
+  hsr::py_bind::init_sync(m);
+  hsr::py_bind::init_estimator(m);
 }

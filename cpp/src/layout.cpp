@@ -1,0 +1,1 @@
+#include "hsr/layout.hpp"

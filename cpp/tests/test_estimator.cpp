@@ -1,0 +1,4 @@
+#include "check.hpp"
+#include "hsr/estimator.hpp"
+
+TEST_MAIN

@@ -1,0 +1,4 @@
+#include "check.hpp"
+#include "hsr/layout.hpp"
+
+TEST_MAIN

@@ -1,0 +1,4 @@
+#include "check.hpp"
+#include "hsr/sync.hpp"
+
+TEST_MAIN

@@ -1,0 +1,1 @@
+"""ApproximateTimeSync (being written)."""
