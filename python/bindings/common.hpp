@@ -42,6 +42,10 @@ py::array native_elements(const py::array& a) {
   return py::array_t<T, py::array::c_style | py::array::forcecast>::ensure(a);
 }
 
+// A 1-D float array of length n as float32 (copied only if it is not already one); TypeError
+// or ValueError naming `name` otherwise. Defined in layout.cpp.
+py::array_t<float> require_ranges(const py::handle& obj, const char* name, py::ssize_t n);
+
 // Elementwise strides of an array already made native by native_elements<T>.
 template <typename T>
 py::ssize_t elem_stride(const py::array& a, py::ssize_t dim) {
