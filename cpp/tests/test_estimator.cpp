@@ -1,4 +1,223 @@
+#include <cmath>
+#include <limits>
+#include <random>
+#include <vector>
+
 #include "check.hpp"
 #include "hsr/estimator.hpp"
+
+using hsr::Estimator;
+using hsr::kPi;
+using hsr::Layout;
+
+namespace {
+const float kNaN = std::numeric_limits<float>::quiet_NaN();
+const float kInf = std::numeric_limits<float>::infinity();
+
+struct Out {
+  std::vector<float> r;
+  std::vector<std::uint8_t> src;
+};
+
+Out step(Estimator& e, const std::vector<float>& y, double dx, double dy, double dth) {
+  Out o{std::vector<float>(y.size()), std::vector<std::uint8_t>(y.size())};
+  e.step(y.data(), dx, dy, dth, o.r.data(), o.src.data());
+  return o;
+}
+
+// y with only the known slots set, to v (or to a callback of the slot).
+template <typename F>
+std::vector<float> known(const Layout& L, F f) {
+  std::vector<float> y(L.n_total(), kNaN);
+  for (int s : L.known_slots()) y[s] = f(s);
+  return y;
+}
+}  // namespace
+
+TEST_CASE(motion_from_velocity_closed_form) {
+  const auto m = hsr::motion_from_velocity(0.15, 1.5, 0.2);
+  const double th = 0.3, r = 0.1;
+  CHECK_NEAR(m.x(), r * std::sin(th), 1e-15);
+  CHECK_NEAR(m.y(), r * (1 - std::cos(th)), 1e-15);
+  CHECK_NEAR(m.z(), th, 1e-15);
+  const auto s = hsr::motion_from_velocity(0.15, 0.0, 0.2);
+  CHECK_NEAR(s.x(), 0.03, 1e-15);
+  CHECK_NEAR(s.y(), 0.0, 0);
+  const auto tiny = hsr::motion_from_velocity(0.15, 1e-12, 0.2);  // continuous at w -> 0
+  CHECK_NEAR(tiny.x(), 0.03, 1e-14);
+  CHECK_THROWS(hsr::motion_from_velocity(std::nan(""), 0, 0.2));
+  CHECK_THROWS(hsr::motion_from_velocity(0.1, 0, -1));
+}
+
+TEST_CASE(interpolation_exact_on_linear_profiles) {
+  // Slots every 15 degrees; a profile linear in angle between filled slots 2 and 9, and
+  // between 9 and 2 the other way round.
+  Eigen::VectorXd a(24);
+  for (int k = 0; k < 24; ++k) a[k] = hsr::wrap_angle(k * kPi / 12);
+  std::vector<float> v(24, kNaN);
+  std::vector<std::uint8_t> src(24, 0);
+  v[2] = 1.0f;
+  v[9] = 2.4f;
+  hsr::interpolate_circular(a, v.data(), src.data(), 9.0f);
+  for (int k = 3; k < 9; ++k) {
+    CHECK_NEAR(v[k], 1.0 + 1.4 * (k - 2) / 7.0, 1e-6);
+    CHECK(src[k] == hsr::kInterpolated);
+  }
+  for (int k = 10; k < 24 + 2; ++k) CHECK_NEAR(v[k % 24], 2.4 - 1.4 * (k - 9) / 17.0, 1e-6);
+  CHECK(src[2] == 0 && src[9] == 0);
+  std::vector<float> none(24, kNaN);
+  hsr::interpolate_circular(a, none.data(), src.data(), 3.5f);
+  for (int k = 0; k < 24; ++k) CHECK(none[k] == 3.5f && src[k] == hsr::kPrior);
+  std::vector<float> one(24, kNaN);
+  one[5] = 1.25f;
+  hsr::interpolate_circular(a, one.data(), src.data(), 3.5f);
+  for (int k = 0; k < 24; ++k) CHECK(one[k] == 1.25f);
+}
+
+TEST_CASE(measured_slots_pass_through) {
+  const Layout L = Layout::paper(90);
+  for (auto method : {Estimator::Method::Paper, Estimator::Method::Reproject}) {
+    Estimator e(L, method);
+    auto y = known(L, [](int s) { return 0.5f + 0.1f * s; });
+    y[21] = kInf;  // no return: range_max
+    y[22] = 0.01f;  // below range_min: clamped
+    const Out o = step(e, y, 0, 0, 0);
+    for (int s : L.known_slots()) CHECK(o.src[s] == hsr::kMeasured);
+    CHECK(o.r[21] == 3.5f);
+    CHECK(o.r[22] == 0.12f);
+    CHECK(o.r[0] == 0.5f);
+    for (float v : o.r) CHECK(std::isfinite(v) && v >= 0.12f && v <= 3.5f);
+  }
+}
+
+TEST_CASE(reproject_rotation_and_translation_exact) {
+  // One point measured at slot 3 (45 degrees, 1 m). Turning in place by -90 degrees puts it at
+  // 135 degrees (slot 9), then 0.2 m forward: at 1 - ... exactly as SE(2) says.
+  const Layout L = Layout::aligned(90);
+  Estimator e(L, Estimator::Method::Reproject);
+  auto y = known(L, [](int s) { return s == 3 ? 1.0f : kInf; });
+  step(e, y, 0, 0, 0);
+  const auto none = known(L, [](int) { return kInf; });
+  Out o = step(e, none, 0, 0, -kPi / 2);
+  CHECK(o.src[9] == hsr::kGeometric);
+  CHECK_NEAR(o.r[9], 1.0, 1e-6);
+  o = step(e, none, 0.2, 0.0, 0.0);
+  const double px = std::cos(3 * kPi / 4) - 0.2, py = std::sin(3 * kPi / 4);
+  const int slot = static_cast<int>(std::lround(std::atan2(py, px) / (kPi / 12)));
+  CHECK(slot == 9);
+  CHECK(o.src[9] == hsr::kGeometric);
+  CHECK_NEAR(o.r[9], std::hypot(px, py), 1e-6);
+  // Estimates never feed the memory: one remembered point only.
+  CHECK(e.memory().size() == 1);
+  // It ages out.
+  for (int i = 0; i < 60; ++i) o = step(e, none, 0, 0, 0);
+  CHECK(e.memory().empty());
+  CHECK(o.src[9] == hsr::kInterpolated);
+}
+
+TEST_CASE(reproject_drops_points_inside_the_robot) {
+  const Layout L = Layout::aligned(90);
+  Estimator e(L, Estimator::Method::Reproject);
+  step(e, known(L, [](int s) { return s == 0 ? 0.3f : kInf; }), 0, 0, 0);
+  // Drive 0.25 m straight at it: 0.05 m away, inside the 0.105 m robot.
+  step(e, known(L, [](int) { return kInf; }), 0.25, 0, 0);
+  CHECK(e.memory().empty());
+}
+
+TEST_CASE(paper_algorithm1_matches_closed_form) {
+  // Straight motion: Alg. 1's law of cosines is exact, so every estimated slot must equal
+  // the nearest of the previous vector's points, moved by (d, 0) in closed form.
+  const Layout L = Layout::aligned(90);
+  Estimator e(L, Estimator::Method::Paper);
+  const auto y = known(L, [](int s) { return 1.0f + 0.2f * (s % 5); });
+  const Out first = step(e, y, 0, 0, 0);
+  const double d = 0.03;
+  const Out o = step(e, y, d, 0, 0);
+  std::vector<double> want(24, std::numeric_limits<double>::infinity());
+  const auto& a = L.slot_angles();
+  for (int s = 0; s < 24; ++s) {
+    const double px = first.r[s] * std::cos(a[s]) - d, py = first.r[s] * std::sin(a[s]);
+    const double bearing = std::atan2(py, px);
+    if (L.scan_spec().beam_index(bearing) >= 0) continue;
+    int best = -1;
+    double bd = 1e9;
+    for (int u : L.unknown_slots()) {
+      const double dd = std::abs(hsr::wrap_angle(a[u] - bearing));
+      if (dd < bd) {
+        bd = dd;
+        best = u;
+      }
+    }
+    want[best] = std::min(want[best], std::hypot(px, py));
+  }
+  int checked = 0;
+  for (int s = 0; s < 24; ++s) {
+    if (o.src[s] != hsr::kGeometric) continue;
+    CHECK_NEAR(o.r[s], std::min(want[s], 3.5), 1e-5);
+    ++checked;
+  }
+  CHECK(checked >= 8);
+  // Alg. 3 (eqs. 29-31): back slots move by d / cos(mu).
+  for (int b : e.back_slots()) {
+    CHECK(o.src[b] == hsr::kBackValue);
+    const double mu = kPi - std::abs(a[b]);
+    CHECK_NEAR(o.r[b], first.r[b] + d / std::cos(mu), 1e-5);
+  }
+}
+
+TEST_CASE(paper_back_slots_and_first_step) {
+  for (double fov : {90.0, 120.0, 150.0, 180.0}) {
+    const Layout L = Layout::paper(fov);
+    Estimator e(L, Estimator::Method::Paper);
+    CHECK((e.back_slots() == std::vector<int>{10, 11, 12, 13}));
+    const Out o = step(e, known(L, [](int) { return 2.0f; }), 0, 0, 0);
+    for (int b : e.back_slots()) {
+      CHECK(o.src[b] == hsr::kBackValue);
+      CHECK(o.r[b] == 3.0f);  // back_init
+    }
+  }
+}
+
+TEST_CASE(outputs_always_finite_and_in_range) {
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<double> U(-1.0, 1.0);
+  const float specials[] = {kNaN, kInf, -kInf, -1.0f, 0.0f, 1e30f, 0.5f, 2.0f};
+  for (double fov : {90.0, 180.0, 360.0}) {
+    for (bool paper : {true, false}) {
+      const Layout L = paper ? Layout::paper(fov) : Layout::aligned(fov);
+      for (auto method : {Estimator::Method::Paper, Estimator::Method::Reproject}) {
+        Estimator e(L, method);
+        for (int i = 0; i < 300; ++i) {
+          std::vector<float> y(L.n_total());
+          for (auto& v : y) v = specials[rng() % 8];
+          const Out o = step(e, y, 0.2 * U(rng), 0.2 * U(rng), 2.0 * U(rng));
+          for (int s = 0; s < L.n_total(); ++s) {
+            CHECK(std::isfinite(o.r[s]) && o.r[s] >= 0.12f && o.r[s] <= 3.5f);
+            CHECK(o.src[s] <= hsr::kPrior);
+          }
+          if (i % 50 == 0) e.reset();
+        }
+      }
+    }
+  }
+}
+
+TEST_CASE(estimator_errors) {
+  const Layout L = Layout::paper(90);
+  hsr::EstimatorConfig c;
+  c.range_min = 2.0;
+  c.range_max = 1.0;
+  CHECK_THROWS(Estimator(L, Estimator::Method::Paper, c));
+  c = {};
+  c.back_init = 9.0;
+  CHECK_THROWS(Estimator(L, Estimator::Method::Paper, c));
+  c = {};
+  c.max_age = -1;
+  CHECK_THROWS(Estimator(L, Estimator::Method::Reproject, c));
+  Estimator e(L, Estimator::Method::Reproject);
+  std::vector<float> y(24, kNaN), out(24);
+  std::vector<std::uint8_t> src(24);
+  CHECK_THROWS(e.step(y.data(), std::nan(""), 0, 0, out.data(), src.data()));
+}
 
 TEST_MAIN
