@@ -20,6 +20,8 @@ double ccw_distance(double from, double to) {
   return d;
 }
 
+constexpr int kLutBins = 4096;
+
 // sgn with sgn(0) = +1: a point straight ahead stays on the heading line (Alg. 1, eq. 16).
 double sign_of(double v) { return v < 0 ? -1.0 : 1.0; }
 
@@ -93,6 +95,25 @@ Estimator::Estimator(const Layout& layout, Method method, const EstimatorConfig&
   unknown.resize(std::min<size_t>(4, unknown.size()));
   std::sort(unknown.begin(), unknown.end());
   back_slots_ = unknown;
+  // The nearest unknown slot is piecewise constant in angle, with breaks half-way between
+  // neighbouring unknown slots; a bin narrower than half their spacing holds at most one
+  // break, so the nearest slots at its two ends are the only candidates inside it.
+  auto nearest_to = [&](double angle) {
+    int best = -1;
+    double best_d = std::numeric_limits<double>::infinity();
+    for (int s : layout_.unknown_slots()) {
+      const double d = std::abs(wrap_angle(layout_.slot_angles()[s] - angle));
+      if (d < best_d) {
+        best_d = d;
+        best = s;
+      }
+    }
+    return best;
+  };
+  nearest_.resize(kLutBins);
+  for (int b = 0; b < kLutBins; ++b)
+    nearest_[b] = {nearest_to(-kPi + b * (kTwoPi / kLutBins)),
+                   nearest_to(-kPi + (b + 1) * (kTwoPi / kLutBins))};
   is_back_.assign(layout_.n_total(), false);
   for (int s : back_slots_) is_back_[s] = true;
   reset();
@@ -107,16 +128,12 @@ void Estimator::reset() {
 
 int Estimator::unknown_slot_for(double bearing) const {
   if (layout_.scan_spec().beam_index(bearing) >= 0) return -1;  // the camera covers it
-  int best = -1;
-  double best_d = std::numeric_limits<double>::infinity();
-  for (int s : layout_.unknown_slots()) {
-    const double d = std::abs(wrap_angle(layout_.slot_angles()[s] - bearing));
-    if (d < best_d) {
-      best_d = d;
-      best = s;
-    }
-  }
-  return best;
+  const double w = wrap_angle(bearing);
+  const int b = std::min(kLutBins - 1, static_cast<int>((w + kPi) * (kLutBins / kTwoPi)));
+  const auto [lo, hi] = nearest_[b];
+  if (lo == hi) return lo;
+  const Eigen::VectorXd& a = layout_.slot_angles();
+  return std::abs(wrap_angle(a[lo] - w)) <= std::abs(wrap_angle(a[hi] - w)) ? lo : hi;
 }
 
 void Estimator::step(const float* y, double dx, double dy, double dtheta, float* out,

@@ -21,7 +21,9 @@ void check_args(double fov_deg, int n_total) {
     os << "fov_deg must be finite and in (0, 360], got " << fov_deg;
     throw std::invalid_argument(os.str());
   }
-  if (n_total < 2) throw std::invalid_argument("n_total must be >= 2");
+  // Up to 1024 slots: the estimator's nearest-slot table assumes slots wider than 2 of its
+  // 4096 bins.
+  if (n_total < 2 || n_total > 1024) throw std::invalid_argument("n_total must be in [2, 1024]");
 }
 
 }  // namespace

@@ -68,6 +68,9 @@ class Estimator {
   Method method_;
   EstimatorConfig config_;
   std::vector<int> back_slots_;
+  // nearest_[b]: the unknown slots nearest to the two ends of angle bin b (kLutBins over the
+  // circle); the answer for an angle is one of them.
+  std::vector<std::pair<int, int>> nearest_;
   std::vector<bool> is_back_;
   bool has_memory_ = false;
   std::vector<float> previous_;  // paper: Y', the previous full vector
