@@ -93,6 +93,41 @@ class Pipeline:
         scans = [h(c) for h, c in zip(self.homogenizers, clouds)]
         return scans[0] if len(scans) == 1 else np.minimum.reduce(scans)
 
+    def scan_depth(
+        self,
+        depths: np.ndarray | Sequence[np.ndarray],
+        intrinsics: Sequence[float] | Sequence[Sequence[float]],
+        depth_scale: float = 1.0,
+        footprint: bool = True,
+    ) -> np.ndarray:
+        """``scan`` from depth images: one (H, W) image and one (fx, fy, cx, cy) per camera."""
+        if isinstance(depths, np.ndarray):
+            depths = (depths,)
+        depths = tuple(depths)
+        if len(intrinsics) == 4 and all(np.isscalar(v) for v in intrinsics):
+            intrinsics = (intrinsics,) * len(depths)
+        if len(depths) != self.n_cameras or len(intrinsics) != self.n_cameras:
+            raise ValueError(f"depths and intrinsics must hold {self.n_cameras} entries each")
+        scans = [
+            h.from_depth(d, *k, depth_scale=depth_scale, footprint=footprint)
+            for h, d, k in zip(self.homogenizers, depths, intrinsics)
+        ]
+        return scans[0] if len(scans) == 1 else np.minimum.reduce(scans)
+
+    def step_depth(
+        self,
+        depths: np.ndarray | Sequence[np.ndarray],
+        intrinsics: Sequence[float] | Sequence[Sequence[float]],
+        dx: float,
+        dy: float,
+        dtheta: float,
+        depth_scale: float = 1.0,
+        footprint: bool = True,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """``step`` from depth images (see :meth:`Homogenizer.from_depth`)."""
+        x = self.scan_depth(depths, intrinsics, depth_scale, footprint)
+        return self.estimator.step(self.layout.sort(x), dx, dy, dtheta)
+
     def __call__(
         self, clouds: np.ndarray | Sequence[np.ndarray], dx: float, dy: float, dtheta: float
     ) -> tuple[np.ndarray, np.ndarray]:
