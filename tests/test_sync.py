@@ -31,7 +31,7 @@ INF = math.inf
 
 
 def run(sync, timeline):
-    """Push (stamp, source) events with payload = position; return each set as (stamps, payloads)."""
+    """Push (stamp, source) events, payload = position; each set as (stamps, payloads)."""
     out = []
     for n, (stamp, source) in enumerate(timeline):
         for s in sync.push(source, stamp, n):
@@ -221,7 +221,8 @@ def test_counters_types():
     assert sync.dropped == (0, 0, 0) and isinstance(sync.dropped, tuple)
     assert sync.published == 0 and isinstance(sync.published, int)
     assert sync.pending == (0, 0, 0)
-    assert (sync.n_sources, sync.queue_size, sync.max_interval, sync.age_penalty) == (3, 4, INF, 0.1)
+    assert (sync.n_sources, sync.queue_size) == (3, 4)
+    assert (sync.max_interval, sync.age_penalty) == (INF, 0.1)
     assert "ApproximateTimeSync(n_sources=3" in repr(sync)
 
 
@@ -329,7 +330,7 @@ def test_concurrent_pushes_are_serialized():
         (dict(age_penalty=None), TypeError, "age_penalty"),
         (dict(inter_message_lower_bound=[1.0]), ValueError, "inter_message_lower_bound"),
         (dict(inter_message_lower_bound=[1.0, 2.0, 3.0]), ValueError, "inter_message_lower_bound"),
-        (dict(inter_message_lower_bound=[0.0, -1.0]), ValueError, r"inter_message_lower_bound\[1\]"),
+        (dict(inter_message_lower_bound=[0, -1.0]), ValueError, r"inter_message_lower_bound\[1\]"),
         (dict(inter_message_lower_bound=-1.0), ValueError, "inter_message_lower_bound"),
         (dict(inter_message_lower_bound=math.inf), ValueError, "inter_message_lower_bound"),
         (dict(inter_message_lower_bound=[0.0, "a"]), TypeError, r"inter_message_lower_bound\[1\]"),
@@ -383,7 +384,8 @@ class RosModel:
     """
 
     def __init__(self, k, queue_size, max_interval=INF, age_penalty=0.1, bounds=None):
-        self.k, self.queue_size, self.max_interval, self.age_penalty = k, queue_size, max_interval, age_penalty
+        self.k, self.queue_size = k, queue_size
+        self.max_interval, self.age_penalty = max_interval, age_penalty
         self.bounds = list(bounds) if bounds is not None else [0.0] * k
         self.deques = [deque() for _ in range(k)]
         self.past = [[] for _ in range(k)]
@@ -504,10 +506,11 @@ class RosModel:
                     vt = [self.virtual_time(j) for j in range(self.k)]
                     _, v_end = self.boundary(vt, True)
                     v_start_index, v_start = self.boundary(vt, False)
-                    if (v_end - self.candidate_end) * scale >= self.pivot_time - self.candidate_start:
+                    v_growth = (v_end - self.candidate_end) * scale
+                    if v_growth >= self.pivot_time - self.candidate_start:
                         self.publish_candidate()
                         break
-                    if (v_end - self.candidate_end) * scale < v_start - self.candidate_start:
+                    if v_growth < v_start - self.candidate_start:
                         self.num_non_empty = 0
                         for j in range(self.k):
                             self.recover(j, moves[j])
@@ -619,8 +622,12 @@ def test_random_streams_match_the_ros_model(stream, cfg, data):
 
 
 @settings(max_examples=200, deadline=None)
-@given(streams(respect_order=True), st.sampled_from([0.0, 0.1, 0.5]), st.sampled_from([INF, 1.0, 3.0]),
-       st.randoms(use_true_random=False))  # fmt: skip
+@given(
+    streams(respect_order=True),
+    st.sampled_from([0.0, 0.1, 0.5]),
+    st.sampled_from([INF, 1.0, 3.0]),
+    st.randoms(use_true_random=False),
+)
 def test_output_depends_on_stamps_not_on_arrival_order(stream, age_penalty, max_interval, rnd):
     """ROS wiki property: with queues large enough, any interleaving of the same per-source
     streams publishes the same sets (one list is a prefix of the other: the tail only differs
@@ -647,7 +654,12 @@ def test_output_depends_on_stamps_not_on_arrival_order(stream, age_penalty, max_
 
 
 @settings(max_examples=100, deadline=None)
-@given(st.lists(st.tuples(st.integers(0, 2), st.floats(allow_nan=False, allow_infinity=False)), max_size=60))
+@given(
+    st.lists(
+        st.tuples(st.integers(0, 2), st.floats(allow_nan=False, allow_infinity=False)),
+        max_size=60,
+    )
+)
 def test_arbitrary_finite_stamps_never_fail(events):
     """Huge, tiny, negative, unsorted finite stamps: no exception, no reuse, all accounted for."""
     sync = ApproximateTimeSync(3, queue_size=3, inter_message_lower_bound=[0.0, 1.0, 1e300])

@@ -11,6 +11,7 @@ from hsr.homogenize import Homogenizer, depth_to_points, homogenize
 from hsr.layout import AlignedLayout, Layout, PaperLayout
 from hsr.pipeline import Pipeline
 from hsr.scan_spec import ScanSpec
+from hsr.sync import ApproximateTimeSync
 
 __all__ = [
     "ScanSpec",
@@ -25,5 +26,6 @@ __all__ = [
     "Source",
     "motion_from_velocity",
     "Pipeline",
+    "ApproximateTimeSync",
 ]
 __version__ = "0.1.0"

@@ -31,7 +31,8 @@ def _as_int(value: object, name: str) -> int:
 
 
 def _as_float(value: object, name: str) -> float:
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (Real, np.floating, np.integer)):
+    real = (Real, np.floating, np.integer)
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, real):
         raise TypeError(f"{name} must be a real number, got {type(value).__name__}")
     return float(value)
 
@@ -71,7 +72,7 @@ class ApproximateTimeSync:
         n = _as_int(n_sources, "n_sources")
         q = _as_int(queue_size, "queue_size")
         if not 2 <= n <= _INT_MAX:
-            raise ValueError(f"n_sources must be >= 2, got {n}")
+            raise ValueError(f"n_sources must be in [2, {_INT_MAX}], got {n}")
         if not 1 <= q <= _INT_MAX:
             raise ValueError(f"queue_size must be in [1, {_INT_MAX}], got {q}")
         mi = _as_float(max_interval, "max_interval")
@@ -97,7 +98,9 @@ class ApproximateTimeSync:
         self._next_id = 0
         self._lock = threading.Lock()
 
-    def push(self, source: int, stamp: float, payload: Any = None) -> list[tuple[tuple[float, Any], ...]]:
+    def push(
+        self, source: int, stamp: float, payload: Any = None
+    ) -> list[tuple[tuple[float, Any], ...]]:
         """Add ``payload`` stamped ``stamp`` (seconds) on stream ``source``.
 
         Returns the sets completed by this message, oldest first (usually zero or one, possibly
