@@ -10,20 +10,14 @@ beam reads its smallest range, ``+inf`` when empty (REP-117). Output: ``(n_beams
 from __future__ import annotations
 
 import math
-from numbers import Real
-
 import numpy as np
 
 from hsr import _core
+from hsr._checks import as_float as _as_float
+from hsr._checks import as_int as _as_int
 from hsr.scan_spec import ScanSpec
 
 __all__ = ["Homogenizer", "homogenize", "depth_to_points"]
-
-
-def _as_float(value: object, name: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, (Real, np.floating, np.integer)):
-        raise TypeError(f"{name} must be a real number, got {type(value).__name__}")
-    return float(value)
 
 
 def _as_extrinsic(extrinsic: object) -> np.ndarray:
@@ -61,14 +55,12 @@ class Homogenizer:
     ) -> None:
         if not isinstance(spec, ScanSpec):
             raise TypeError(f"spec must be a hsr.ScanSpec, got {type(spec).__name__}")
-        if isinstance(n_threads, bool) or not isinstance(n_threads, (int, np.integer)):
-            raise TypeError(f"n_threads must be an int, got {type(n_threads).__name__}")
         self._impl = _core.Homogenizer(
             spec,
             _as_extrinsic(extrinsic),
             _as_float(min_height, "min_height"),
             _as_float(max_height, "max_height"),
-            int(n_threads),
+            _as_int(n_threads, "n_threads"),
         )
 
     @property

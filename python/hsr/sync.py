@@ -12,29 +12,18 @@ from __future__ import annotations
 import math
 import threading
 from collections.abc import Iterable
-from numbers import Integral, Real
+from numbers import Real
 from typing import Any
 
 import numpy as np
 
 from hsr import _core
+from hsr._checks import as_float as _as_float
+from hsr._checks import as_int as _as_int
 
 __all__ = ["ApproximateTimeSync"]
 
 _INT_MAX = 2**31 - 1
-
-
-def _as_int(value: object, name: str) -> int:
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (Integral, np.integer)):
-        raise TypeError(f"{name} must be an int, got {type(value).__name__}")
-    return int(value)
-
-
-def _as_float(value: object, name: str) -> float:
-    real = (Real, np.floating, np.integer)
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, real):
-        raise TypeError(f"{name} must be a real number, got {type(value).__name__}")
-    return float(value)
 
 
 class ApproximateTimeSync:
