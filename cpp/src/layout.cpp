@@ -1,5 +1,6 @@
 #include "hsr/layout.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
 #include <sstream>
@@ -81,7 +82,8 @@ Layout Layout::aligned(double fov_deg, int n_total) {
   }
   // The laser beams whose centre lies inside the field of view (the edges included).
   const double half = 0.5 * fov_deg * kPi / 180.0;
-  const int m = static_cast<int>(std::floor(half / inc + 1e-9));
+  // At most n_total beams (an FOV a hair under 360 degrees must not wrap onto itself).
+  const int m = std::min(static_cast<int>(std::floor(half / inc + 1e-9)), (n_total - 1) / 2);
   Layout L(Kind::Aligned, fov_deg, ScanSpec(-m * inc, m * inc, inc));
   L.slot_angles_.resize(n_total);
   for (int k = 0; k < n_total; ++k) L.slot_angles_[k] = wrap_angle(k * inc);
