@@ -39,7 +39,8 @@ Eigen::Vector3d motion_from_velocity(double v, double w, double dt) {
     return {v * dt * (1.0 - th * th / 6.0), v * dt * th / 2.0, th};
   }
   const double r = v / w;
-  return {r * std::sin(th), r * (1.0 - std::cos(th)), th};
+  const double h = std::sin(th / 2);
+  return {r * std::sin(th), 2.0 * r * h * h, th};  // 1 - cos = 2 sin^2(th/2): no cancellation
 }
 
 void interpolate_circular(const Eigen::VectorXd& angles, float* values, std::uint8_t* source,
@@ -84,13 +85,16 @@ Estimator::Estimator(const Layout& layout, Method method, const EstimatorConfig&
   if (c.max_points < 0) throw std::invalid_argument("max_points must be >= 0");
   if (!std::isfinite(c.robot_radius) || c.robot_radius < 0)
     throw std::invalid_argument("robot_radius must be finite and >= 0");
+  if (!std::isfinite(c.free_space_margin) || c.free_space_margin < 0)
+    throw std::invalid_argument("free_space_margin must be finite and >= 0");
   if (std::isnan(config_.prior)) config_.prior = config_.range_max;
 
   // Alg. 3's back slots: the unknown slots nearest the back (slots 10-13 of the paper).
   std::vector<int> unknown = layout_.unknown_slots();
+  // Ties (an aligned layout's slots 10 and 14) go to the lower slot, as the paper's 10-13.
   std::stable_sort(unknown.begin(), unknown.end(), [&](int a, int b) {
     return std::abs(wrap_angle(layout_.slot_angles()[a] - kPi)) <
-           std::abs(wrap_angle(layout_.slot_angles()[b] - kPi));
+           std::abs(wrap_angle(layout_.slot_angles()[b] - kPi)) - 1e-9;
   });
   unknown.resize(std::min<size_t>(4, unknown.size()));
   std::sort(unknown.begin(), unknown.end());
@@ -233,15 +237,23 @@ void Estimator::step_reproject(const float*, double dx, double dy, double dtheta
   const int n = layout_.n_total();
   const double c = std::cos(dtheta), s = std::sin(dtheta);
   const double r2_min = config_.robot_radius * config_.robot_radius;
-  // Move the remembered points into the current frame: p' = R(-dtheta) (p - t); forget the
-  // old, those now inside the robot, and those the camera sees now (its measurement wins).
+  // Move the remembered points into the current frame: p' = R(-dtheta) (p - t). Forget the
+  // old ones, those now inside the robot, and those in view where the camera now measures
+  // beyond them (free space seen through them: they are gone). Points in view that the
+  // camera measures at or in front of are kept, unused, until they leave the view again.
+  const ScanSpec& spec = layout_.scan_spec();
+  const std::vector<int>& slot_of_beam = layout_.slot_of_beam();
   size_t keep = 0;
   for (size_t i = 0; i < memory_.size(); ++i) {
     const Eigen::Vector2d q = memory_[i] - Eigen::Vector2d(dx, dy);
     const Eigen::Vector2d p(c * q.x() + s * q.y(), -s * q.x() + c * q.y());
     const int age = age_[i] + 1;
     if (age > config_.max_age || p.squaredNorm() < r2_min) continue;
-    if (layout_.scan_spec().beam_index(std::atan2(p.y(), p.x())) >= 0) continue;
+    const int beam = spec.beam_index(std::atan2(p.y(), p.x()));
+    if (beam >= 0) {
+      const int k = slot_of_beam[beam];
+      if (source[k] == kMeasured && out[k] > p.norm() + config_.free_space_margin) continue;
+    }
     memory_[keep] = p;
     age_[keep] = age;
     ++keep;
@@ -251,18 +263,20 @@ void Estimator::step_reproject(const float*, double dx, double dy, double dtheta
   // Bin them into the unknown slots by angle; the nearest point wins (it occludes the rest).
   for (const Eigen::Vector2d& p : memory_) {
     const int k = unknown_slot_for(std::atan2(p.y(), p.x()));
-    if (k < 0) continue;
+    if (k < 0) continue;  // in view: the measurement stands
     const float r = static_cast<float>(p.norm());
     if (source[k] != kGeometric || r < out[k]) {
       out[k] = r;
       source[k] = kGeometric;
     }
   }
-  // Remember this step's measured points (never the estimates), at their beams' angles.
+  // Remember this step's measured points (never the estimates), at their beams' angles and
+  // at their ranges clamped into the band (as the output reads them); no return is no point.
   const Eigen::VectorXd& phi = layout_.slot_angles();
   for (int k : layout_.known_slots()) {
     if (source[k] != kMeasured || !(out[k] < config_.range_max)) continue;
-    memory_.emplace_back(out[k] * std::cos(phi[k]), out[k] * std::sin(phi[k]));
+    const double r = std::max<double>(out[k], config_.range_min);
+    memory_.emplace_back(r * std::cos(phi[k]), r * std::sin(phi[k]));
     age_.push_back(0);
   }
   if (static_cast<int>(memory_.size()) > config_.max_points) {

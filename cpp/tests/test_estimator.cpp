@@ -115,6 +115,20 @@ TEST_CASE(reproject_rotation_and_translation_exact) {
   CHECK(o.src[9] == hsr::kInterpolated);
 }
 
+TEST_CASE(reproject_forgets_points_seen_through) {
+  // A point 1 m ahead (slot 0). The camera then measures 2 m there: free space where the point
+  // was, so it is forgotten. Measured at 0.5 m instead (something in front of it): kept.
+  const Layout L = Layout::aligned(90);
+  for (float now : {2.0f, 0.5f, 1.02f}) {
+    Estimator e(L, Estimator::Method::Reproject);
+    step(e, known(L, [](int s) { return s == 0 ? 1.0f : kInf; }), 0, 0, 0);
+    step(e, known(L, [&](int s) { return s == 0 ? now : kInf; }), 0, 0, 0);
+    // Remembered: the first point unless seen through, plus the new measurement.
+    const size_t want = now > 1.0f + 0.05f ? 1 : 2;
+    CHECK(e.memory().size() == want);
+  }
+}
+
 TEST_CASE(reproject_drops_points_inside_the_robot) {
   const Layout L = Layout::aligned(90);
   Estimator e(L, Estimator::Method::Reproject);
@@ -122,6 +136,11 @@ TEST_CASE(reproject_drops_points_inside_the_robot) {
   // Drive 0.25 m straight at it: 0.05 m away, inside the 0.105 m robot.
   step(e, known(L, [](int) { return kInf; }), 0.25, 0, 0);
   CHECK(e.memory().empty());
+  // A range below range_min is remembered at range_min, on its beam (no phantom behind).
+  Estimator f(L, Estimator::Method::Reproject);
+  step(f, known(L, [](int s) { return s == 0 ? -0.5f : kInf; }), 0, 0, 0);
+  CHECK(f.memory().size() == 1);
+  CHECK_NEAR(f.memory()[0].x(), 0.12, 1e-12);
 }
 
 TEST_CASE(paper_algorithm1_matches_closed_form) {

@@ -15,7 +15,8 @@ void init_estimator(py::module_& m) {
       .def_readwrite("prior", &EstimatorConfig::prior)
       .def_readwrite("max_age", &EstimatorConfig::max_age)
       .def_readwrite("max_points", &EstimatorConfig::max_points)
-      .def_readwrite("robot_radius", &EstimatorConfig::robot_radius);
+      .def_readwrite("robot_radius", &EstimatorConfig::robot_radius)
+      .def_readwrite("free_space_margin", &EstimatorConfig::free_space_margin);
 
   py::class_<Estimator> cls(m, "Estimator");
   py::enum_<Estimator::Method>(cls, "Method")

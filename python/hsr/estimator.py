@@ -20,6 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from hsr import _core
+from hsr._checks import as_float, as_int
 from hsr.layout import Layout
 
 __all__ = ["Estimator", "EstimatorConfig", "Source", "motion_from_velocity"]
@@ -44,6 +45,14 @@ class EstimatorConfig:
     max_age: int = 50  #: reproject: forget measured points older than this many steps
     max_points: int = 4096  #: reproject: keep at most this many remembered points (newest)
     robot_radius: float = 0.105  #: reproject: drop remembered points now inside the robot
+    #: reproject: forget a point in view when the camera measures this far beyond it, m
+    free_space_margin: float = 0.05
+
+    def __post_init__(self) -> None:
+        # Type checks naming the field; the C++ core checks the values.
+        for name, kind in _FIELD_TYPES.items():
+            check = as_int if kind is int else as_float
+            object.__setattr__(self, name, check(getattr(self, name), name))
 
     def _to_core(self) -> _core.EstimatorConfig:
         c = _core.EstimatorConfig()
@@ -51,6 +60,9 @@ class EstimatorConfig:
             setattr(c, name, getattr(self, name))
         return c
 
+
+_FIELD_TYPES = {name: f.type for name, f in EstimatorConfig.__dataclass_fields__.items()}
+_FIELD_TYPES = {n: (int if t in (int, "int") else float) for n, t in _FIELD_TYPES.items()}
 
 _METHODS = {"paper": _core.Estimator.Method.Paper, "reproject": _core.Estimator.Method.Reproject}
 

@@ -31,6 +31,9 @@ struct EstimatorConfig {
   int max_age = 50;
   int max_points = 4096;
   double robot_radius = 0.105;
+  // method "reproject": a remembered point in view is forgotten when the camera measures more
+  // than this beyond it on its beam (m; a few times the sensor noise).
+  double free_space_margin = 0.05;
 };
 
 class Estimator {

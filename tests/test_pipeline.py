@@ -1,0 +1,343 @@
+"""Tests for hsr.Pipeline: cloud(s) + motion -> the planner's ranges.
+
+Clouds are made here by ray casting a known room (tests/room.py) and expressed in each
+camera's optical frame (z forward, x right, y down); the extrinsic maps optical -> robot base
+(x forward, y left, z up). Expected scans come from a float64 numpy implementation of the
+homogenization contract (shared/DESIGN.md) or directly from the room's true ranges.
+"""
+
+import math
+import os
+import sys
+
+import numpy as np
+import pytest
+
+import hsr
+
+sys.path.insert(0, os.path.dirname(__file__))
+import room as rm  # noqa: E402
+
+TWO_PI = 2.0 * math.pi
+F32 = np.float32
+RMIN, RMAX = 0.12, 3.5
+MIN_H, MAX_H = 0.02, 0.6
+
+# optical -> robot for a camera looking along +x: columns are the images of x_opt (right ->
+# -y), y_opt (down -> -z) and z_opt (forward -> +x)
+R_OPT = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
+
+
+def extrinsic(x, y, z, yaw):
+    c, s = math.cos(yaw), math.sin(yaw)
+    rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    T = np.eye(4)
+    T[:3, :3] = rz @ R_OPT
+    T[:3, 3] = (x, y, z)
+    return T
+
+
+def to_optical(T, pts_robot):
+    """(M, 3) robot-frame points -> the camera's optical frame."""
+    return (np.asarray(pts_robot) - T[:3, 3]) @ T[:3, :3]
+
+
+def homogenize_ref(points, spec_layout, T, min_h=MIN_H, max_h=MAX_H):
+    """The contract, in float64 numpy: transform, filter, bin by centred intervals, min."""
+    spec = spec_layout
+    p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    q = p @ T[:3, :3].T + T[:3, 3]
+    ok = np.all(np.isfinite(q), axis=1)
+    q = q[ok]
+    q = q[(q[:, 2] >= min_h) & (q[:, 2] <= max_h)]
+    r = np.hypot(q[:, 0], q[:, 1])
+    keep = (r >= spec.range_min) & (r <= spec.range_max)
+    q, r = q[keep], r[keep]
+    inc, n = spec.angle_increment, spec.n_beams
+    off = np.remainder(np.arctan2(q[:, 1], q[:, 0]) - (spec.angle_min - inc / 2), TWO_PI)
+    k = np.floor(off / inc).astype(int)
+    full = n * inc >= TWO_PI * (1 - 1e-9)
+    if full:
+        k = np.minimum(k, n - 1)
+    out = np.full(n, np.inf)
+    sel = k < n
+    np.minimum.at(out, k[sel], r[sel])
+    return out.astype(F32)
+
+
+def beam_centre_cloud(room, pose, bearings, T, rng, heights=(0.1, 0.3, 0.55)):
+    """Wall points at exactly the given robot-frame bearings (ray cast from the robot's
+    centre), at several heights, plus floor points, points above the band and invalid points,
+    all in the camera's optical frame. Homogenized, each bearing's beam reads the true range."""
+    r = room.ranges(pose, bearings)
+    r = np.where(np.isfinite(r), r, 10.0)
+    pts = [np.stack([r * np.cos(bearings), r * np.sin(bearings), np.full_like(r, h)], 1) for h in heights]
+    n_floor = 200
+    a = rng.uniform(-math.pi, math.pi, n_floor)
+    d = rng.uniform(0.2, 2.0, n_floor)
+    pts.append(np.stack([d * np.cos(a), d * np.sin(a), np.zeros(n_floor)], 1))  # floor: z < min
+    pts.append(np.stack([d * np.cos(a), d * np.sin(a), np.full(n_floor, 1.2)], 1))  # above max
+    cloud = to_optical(T, np.concatenate(pts))
+    cloud = np.concatenate([cloud, np.full((5, 3), np.nan)])
+    return cloud[rng.permutation(len(cloud))]
+
+
+def pinhole_cloud(room, pose, T, width=160, height=120, hfov_deg=90.0, rng=None, invalid=0.03):
+    """An organized (H, W, 3) cloud of a pinhole camera at extrinsic T on a robot at pose:
+    ray cast against the room's walls and the floor (z = 0), in the optical frame."""
+    fx = (width / 2) / math.tan(math.radians(hfov_deg / 2))
+    fy, cx, cy = fx, (width - 1) / 2, (height - 1) / 2
+    v, u = np.mgrid[0:height, 0:width].astype(np.float64)
+    d_opt = np.stack([(u - cx) / fx, (v - cy) / fy, np.ones_like(u)], -1)
+    d_rob = d_opt @ T[:3, :3].T
+    cam = rm.to_world(pose, T[None, :2, 3])[0]
+    horiz = np.hypot(d_rob[..., 0], d_rob[..., 1])
+    heading = pose[2] + np.arctan2(d_rob[..., 1], d_rob[..., 0])
+    s_wall = room.cast(cam, heading) / horiz
+    with np.errstate(divide="ignore"):
+        s_floor = np.where(d_rob[..., 2] < 0, -T[2, 3] / d_rob[..., 2], np.inf)
+    s = np.minimum(s_wall, s_floor)
+    cloud = d_opt * s[..., None]
+    if rng is not None:
+        cloud[rng.random((height, width)) < invalid] = np.nan
+    return cloud
+
+
+POSE = (1.15, 0.85, 0.6)
+
+
+# ======================================================================================
+# one camera
+# ======================================================================================
+
+
+@pytest.mark.parametrize("kind", ["paper", "aligned"])
+@pytest.mark.parametrize("fov", [90, 120, 180])
+def test_camera_beam_centres_give_true_ranges(kind, fov):
+    room = rm.Room.convex()
+    T = extrinsic(0.0, 0.0, 0.2, 0.0)
+    pipe = hsr.Pipeline.camera(fov, T, layout=kind, min_height=MIN_H, max_height=MAX_H)
+    L = pipe.layout
+    rng = np.random.default_rng(fov)
+    cloud = beam_centre_cloud(room, POSE, L.scan_spec.angles(), T, rng)
+    truth = room.ranges(POSE, L.scan_spec.angles())
+    expect = np.where(truth > RMAX, np.inf, truth)
+    np.testing.assert_allclose(pipe.scan(cloud), expect, rtol=1e-6)
+    out, src = pipe.step(cloud, 0.0, 0.0, 0.0)
+    known = L.known_slots
+    assert np.all(src[known] == 0)
+    np.testing.assert_allclose(out[known], np.minimum(room.ranges(POSE, L.slot_angles[known]), RMAX), rtol=1e-6)
+    assert np.all(src[L.unknown_slots] != 0)
+
+
+@pytest.mark.parametrize("kind", ["paper", "aligned"])
+@pytest.mark.parametrize("dtype", [np.float64, np.float32])
+def test_camera_pinhole_cloud(kind, dtype):
+    """A realistic organized cloud: the pipeline's scan equals the numpy contract and
+    layout.sort(hsr.homogenize(...)); its step equals the estimator on the sorted scan."""
+    room = rm.Room.default()
+    T = extrinsic(0.08, 0.0, 0.2, 0.0)
+    rng = np.random.default_rng(3)
+    pipe = hsr.Pipeline.camera(90, T, layout=kind, min_height=MIN_H, max_height=MAX_H)
+    L = pipe.layout
+    est = hsr.Estimator(L)
+    traj = rm.drive(room, (0.75, 0.62, 0.37), 6, np.random.default_rng(1))
+    prev = None
+    for _, p, _ in traj:
+        cloud = pinhole_cloud(room, p, T, rng=rng).astype(dtype)
+        scan = pipe.scan(cloud)
+        assert scan.dtype == np.float32 and scan.shape == (L.scan_spec.n_beams,)
+        ref = homogenize_ref(cloud, L.scan_spec, T)
+        if dtype == np.float64:
+            np.testing.assert_allclose(scan, ref, rtol=1e-6)
+        else:
+            # float32 arithmetic in the library: a point can change bins only at an edge
+            np.testing.assert_allclose(scan, ref, rtol=1e-5)
+        np.testing.assert_array_equal(scan, hsr.homogenize(cloud, L.scan_spec, T, MIN_H, MAX_H))
+        motion = (0.0, 0.0, 0.0) if prev is None else rm.relative_motion(prev, p)
+        out, src = pipe.step(cloud, *motion)
+        e_out, e_src = est.step(L.sort(scan), *motion)
+        np.testing.assert_array_equal(out, e_out)
+        np.testing.assert_array_equal(src, e_src)
+        # at the known slots: the sorted scan (+inf -> range_max), source 0
+        y = L.sort(ref)
+        known = L.known_slots
+        assert np.all(src[known] == 0)
+        np.testing.assert_allclose(out[known], np.clip(np.where(np.isinf(y[known]), RMAX, y[known]), RMIN, RMAX), rtol=1e-3)
+        prev = p
+
+
+def test_camera_pinhole_sees_the_room():
+    """The pinhole cloud's nearest wall along each beam centre matches the room's true range
+    within the beam's angular width (a sanity check of the test's own cloud generator)."""
+    room = rm.Room.convex()
+    T = extrinsic(0.0, 0.0, 0.2, 0.0)
+    L = hsr.PaperLayout(90)
+    cloud = pinhole_cloud(room, POSE, T, width=640, height=60)
+    scan = homogenize_ref(cloud, L.scan_spec, T)
+    inc = L.scan_spec.angle_increment
+    for i, a in enumerate(L.scan_spec.angles()):
+        if abs(a) > math.radians(44):  # beyond the camera's +-45 degrees
+            continue
+        r = room.ranges(POSE, a + np.linspace(-inc / 2, inc / 2, 401))
+        assert r.min() - 1e-3 <= scan[i] <= r.max() + 1e-3
+
+
+# ======================================================================================
+# the two-camera rig
+# ======================================================================================
+
+
+FRONT = extrinsic(0.1, 0.0, 0.25, 0.0)
+BACK = extrinsic(-0.1, 0.0, 0.25, math.pi)
+
+
+def rig_clouds(room, pose, spec, rng):
+    """Front camera: the beams strictly inside (-90, 90) degrees; back camera: the rest."""
+    a = np.degrees(rm.wrap(spec.angles()))
+    front = np.radians(a[(a > -90) & (a < 90)])
+    back = np.radians(a[(a >= 90) | (a <= -90)])
+    return beam_centre_cloud(room, pose, front, FRONT, rng), beam_centre_cloud(room, pose, back, BACK, rng)
+
+
+@pytest.mark.parametrize("kind", ["paper", "aligned"])
+def test_rig360_full_circle(kind):
+    room = rm.Room.convex()
+    pipe = hsr.Pipeline.rig360(FRONT, BACK, layout=kind, min_height=MIN_H, max_height=MAX_H)
+    L = pipe.layout
+    assert pipe.n_cameras == 2
+    assert L.known_slots.tolist() == list(range(24)) and L.unknown_slots.size == 0
+    rng = np.random.default_rng(5)
+    pose, prev = POSE, None
+    for w in (0.0, 1.5, -0.75, 0.75):
+        cf, cb = rig_clouds(room, pose, L.scan_spec, rng)
+        motion = (0.0, 0.0, 0.0) if prev is None else rm.relative_motion(prev, pose)
+        out, src = pipe.step((cf, cb), *motion)
+        assert np.all(src == 0)
+        truth = np.minimum(room.ranges(pose, L.slot_angles), RMAX)
+        np.testing.assert_allclose(out, truth, rtol=1e-6)
+        # each camera alone fills only its half; the merge is the union
+        sf = pipe.homogenizers[0](cf)
+        sb = pipe.homogenizers[1](cb)
+        a = np.degrees(rm.wrap(L.scan_spec.angles()))
+        assert np.all(np.isinf(sf[(a >= 90) | (a <= -90)]))
+        assert np.all(np.isinf(sb[(a > -90) & (a < 90)]))
+        prev, pose = pose, rm.integrate(pose, rm.V, w, rm.DT)
+
+
+def test_rig_scan_is_min_of_cameras():
+    rng = np.random.default_rng(11)
+    pipe = hsr.Pipeline.rig360(FRONT, BACK, min_height=MIN_H, max_height=MAX_H)
+    spec = pipe.layout.scan_spec
+    for _ in range(5):
+        c = [rng.uniform([-4, -1, -4], [4, 1, 4], (3000, 3)) for _ in range(2)]
+        c[1][::17] = np.nan
+        expect = np.minimum(homogenize_ref(c[0], spec, FRONT), homogenize_ref(c[1], spec, BACK))
+        np.testing.assert_allclose(pipe.scan(c), expect, rtol=1e-6)
+        np.testing.assert_allclose(pipe.scan(tuple(c)), expect, rtol=1e-6)
+
+
+# ======================================================================================
+# push: pairing the rig's frames
+# ======================================================================================
+
+
+def _need_sync():
+    import hsr.sync
+
+    if not hasattr(hsr.sync, "ApproximateTimeSync"):
+        pytest.skip("hsr.sync.ApproximateTimeSync not available yet")
+
+
+def test_push_pairs_frames():
+    _need_sync()
+    room = rm.Room.convex()
+    pipe = hsr.Pipeline.rig360(FRONT, BACK, min_height=MIN_H, max_height=MAX_H)
+    rng = np.random.default_rng(2)
+    cf, cb = rig_clouds(room, POSE, pipe.layout.scan_spec, rng)
+    frames = {}
+    sets = []
+    for k in range(10):
+        t0, t1 = 0.1 * k, 0.1 * k + 0.01
+        f0, f1 = cf.copy(), cb.copy()
+        frames[t0], frames[t1] = f0, f1
+        sets += pipe.push(0, t0, f0)
+        sets += pipe.push(1, t1, f1)
+    assert len(sets) >= 8
+    for j, (stamp, clouds) in enumerate(sets):
+        t0, t1 = 0.1 * j, 0.1 * j + 0.01
+        assert stamp == pytest.approx((t0 + t1) / 2)
+        assert len(clouds) == 2
+        assert clouds[0] is frames[t0] and clouds[1] is frames[t1]
+    stamps = [s for s, _ in sets]
+    assert stamps == sorted(stamps)
+    out, src = pipe.step(sets[0][1], 0.0, 0.0, 0.0)
+    assert np.all(src == 0)
+    np.testing.assert_allclose(out, np.minimum(room.ranges(POSE, pipe.layout.slot_angles), RMAX), rtol=1e-6)
+
+
+def test_push_out_of_order_arrival_and_reset():
+    _need_sync()
+    pipe = hsr.Pipeline.rig360(FRONT, BACK)
+    got = []
+    # camera 1 runs ahead by two frames
+    for k in range(6):
+        got += pipe.push(1, 0.1 * k + 0.02, ("b", k))
+        if k >= 2:
+            got += pipe.push(0, 0.1 * (k - 2), ("f", k - 2))
+    for stamp, (f, b) in got:
+        assert f[0] == "f" and b[0] == "b" and f[1] == b[1]
+        assert stamp == pytest.approx(0.1 * f[1] + 0.01)
+    assert len(got) >= 2
+    pipe.reset()
+    # after reset, nothing old is paired with the new frames
+    after = pipe.push(0, 5.0, ("f", 50)) + pipe.push(1, 5.01, ("b", 50)) + pipe.push(0, 5.1, ("f", 51)) + pipe.push(1, 5.11, ("b", 51))
+    for stamp, (f, b) in after:
+        assert f[1] >= 50 and b[1] >= 50
+
+
+def test_push_needs_a_rig():
+    pipe = hsr.Pipeline.camera(90)
+    with pytest.raises(ValueError):
+        pipe.push(0, 0.0, np.zeros((1, 3)))
+
+
+# ======================================================================================
+# bad input and state
+# ======================================================================================
+
+
+def test_pipeline_errors():
+    with pytest.raises(TypeError):
+        hsr.Pipeline(hsr.ScanSpec.from_fov(90))
+    with pytest.raises(ValueError):
+        hsr.Pipeline(hsr.PaperLayout(90), extrinsics=())
+    with pytest.raises(ValueError):
+        hsr.Pipeline.camera(90, layout="circular")
+    with pytest.raises(ValueError):
+        hsr.Pipeline.camera(90, estimator="kalman")
+    pipe = hsr.Pipeline.rig360(FRONT, BACK)
+    with pytest.raises(ValueError):
+        pipe.scan(np.zeros((4, 3)))  # a rig needs one cloud per camera
+    with pytest.raises(ValueError):
+        pipe.step([np.zeros((4, 3))] * 3, 0, 0, 0)
+    with pytest.raises(ValueError):
+        hsr.Pipeline.camera(90).step(np.zeros((4, 3)), math.nan, 0, 0)
+
+
+def test_pipeline_reset_and_options():
+    room = rm.Room.default()
+    T = extrinsic(0.0, 0.0, 0.2, 0.0)
+    a = hsr.Pipeline.camera(120, T, min_height=MIN_H, max_height=MAX_H, max_age=3)
+    assert a.estimator.config.max_age == 3
+    traj = rm.drive(room, (0.75, 0.62, 0.37), 8, np.random.default_rng(4))
+    clouds = [beam_centre_cloud(room, p, a.layout.scan_spec.angles(), T, np.random.default_rng(0)) for _, p, _ in traj]
+    for (_, p0, p1), c in zip(traj, clouds):
+        a.step(c, *rm.relative_motion(p0, p1))
+    a.reset()
+    b = hsr.Pipeline.camera(120, T, min_height=MIN_H, max_height=MAX_H, max_age=3)
+    for (_, p0, p1), c in zip(traj, clouds):
+        ra, sa = a.step(c, *rm.relative_motion(p0, p1))
+        rb, sb = b.step(c, *rm.relative_motion(p0, p1))
+        np.testing.assert_array_equal(ra, rb)
+        np.testing.assert_array_equal(sa, sb)
