@@ -175,6 +175,7 @@ class ReprojectRef:
         est = {}
         winner = {}
         wpts = b = None
+        remembered = np.zeros(g.n, bool)
         if len(self.world):
             p = rm.to_robot(pose, self.world)
             r2 = (p * p).sum(1)
@@ -185,11 +186,17 @@ class ReprojectRef:
             # the point (free space seen through it), else kept but unused.
             rng = np.sqrt(r2)
             seen = np.zeros(len(p), bool)
+            alive = (age <= self.max_age) & (r2 >= self.rr**2)
             if cov.any():
                 k_in = g.slot_in_view(b[cov])
                 beyond = (src[k_in] == 0) & (out[k_in] > rng[cov] + self.free)
                 seen[np.flatnonzero(cov)[beyond]] = True
-            keep = (age <= self.max_age) & (r2 >= self.rr**2) & ~seen
+                # A surviving point its beam re-measures (within the margin) stands for the
+                # new measurement: that beam adds no duplicate this step.
+                again = (src[k_in] == 0) & ~beyond & (out[k_in] >= rng[cov] - self.free)
+                again &= alive[cov]
+                remembered[k_in[again]] = True
+            keep = alive & ~seen
             if len(p):
                 # coverage decisions (rad) and robot-radius decisions (|r^2 - radius^2| in m^2,
                 # scaled so that 1e-10 m^2 counts as a 1e-7 "tie")
@@ -210,7 +217,7 @@ class ReprojectRef:
         self.win_pts = {s: (wpts[i], b[i]) for s, i in winner.items()}
         # remember this step's valid measurements (never estimates)
         yy = np.asarray(y, dtype=F32)
-        new = [s for s in g.known if np.isfinite(yy[s]) and float(yy[s]) < self.rmax]
+        new = [s for s in g.known if np.isfinite(yy[s]) and float(yy[s]) < self.rmax and not remembered[s]]
         if new:
             rr = np.maximum(yy[new].astype(np.float64), float(F32(self.rmin)))
             pts = np.stack([rr * np.cos(g.phi[new]), rr * np.sin(g.phi[new])], 1)
@@ -989,7 +996,13 @@ def test_memory_max_points_keeps_the_newest(max_points):
             newest = np.stack([y[g.known] * np.cos(g.phi[g.known]), y[g.known] * np.sin(g.phi[g.known])], 1)
             tail = newest[-min(max_points, 8) :]
             d = np.hypot(*(tail[:, None, :] - mem[None, :, :]).transpose(2, 0, 1)).min(1)
-            assert d.max() < 1e-6, "the newest points must be kept"
+            # A new measurement is either kept, or stands in memory as an older point on its
+            # beam within free_space_margin of it (no duplicates).
+            near = np.hypot(*(tail[:, None, :] - mem[None, :, :]).transpose(2, 0, 1))
+            rt = np.hypot(tail[:, 0], tail[:, 1])[:, None]
+            rm_ = np.hypot(mem[:, 0], mem[:, 1])[None, :]
+            stand_in = (np.abs(rt - rm_) <= 0.05 + 1e-6) & (near <= rt * g.inc + 0.05)
+            assert np.all((d < 1e-6) | stand_in.any(1)), "the newest points must be kept"
     if max_points == 0:
         out, src = est.step(np.full(24, np.nan, F32), 0.0, 0.0, 0.5)
         assert not np.any(src == 1)

@@ -240,9 +240,12 @@ void Estimator::step_reproject(const float*, double dx, double dy, double dtheta
   // Move the remembered points into the current frame: p' = R(-dtheta) (p - t). Forget the
   // old ones, those now inside the robot, and those in view where the camera now measures
   // beyond them (free space seen through them: they are gone). Points in view that the
-  // camera measures at or in front of are kept, unused, until they leave the view again.
+  // camera measures at or in front of are kept, unused, until they leave the view again; a
+  // beam that re-measures a kept point adds no duplicate of it (duplicates would bias the
+  // nearest-wins binning low).
   const ScanSpec& spec = layout_.scan_spec();
   const std::vector<int>& slot_of_beam = layout_.slot_of_beam();
+  std::vector<bool> remembered(n, false);
   size_t keep = 0;
   for (size_t i = 0; i < memory_.size(); ++i) {
     const Eigen::Vector2d q = memory_[i] - Eigen::Vector2d(dx, dy);
@@ -252,7 +255,10 @@ void Estimator::step_reproject(const float*, double dx, double dy, double dtheta
     const int beam = spec.beam_index(std::atan2(p.y(), p.x()));
     if (beam >= 0) {
       const int k = slot_of_beam[beam];
-      if (source[k] == kMeasured && out[k] > p.norm() + config_.free_space_margin) continue;
+      if (source[k] == kMeasured) {
+        if (out[k] > p.norm() + config_.free_space_margin) continue;
+        if (out[k] >= p.norm() - config_.free_space_margin) remembered[k] = true;
+      }
     }
     memory_[keep] = p;
     age_[keep] = age;
@@ -274,7 +280,7 @@ void Estimator::step_reproject(const float*, double dx, double dy, double dtheta
   // at their ranges clamped into the band (as the output reads them); no return is no point.
   const Eigen::VectorXd& phi = layout_.slot_angles();
   for (int k : layout_.known_slots()) {
-    if (source[k] != kMeasured || !(out[k] < config_.range_max)) continue;
+    if (source[k] != kMeasured || !(out[k] < config_.range_max) || remembered[k]) continue;
     const double r = std::max<double>(out[k], config_.range_min);
     memory_.emplace_back(r * std::cos(phi[k]), r * std::sin(phi[k]));
     age_.push_back(0);
@@ -284,7 +290,6 @@ void Estimator::step_reproject(const float*, double dx, double dy, double dtheta
     memory_.erase(memory_.begin(), memory_.begin() + drop);
     age_.erase(age_.begin(), age_.begin() + drop);
   }
-  (void)n;
 }
 
 void Estimator::finish(float* out, std::uint8_t* source) const {

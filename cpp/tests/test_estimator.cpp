@@ -123,8 +123,9 @@ TEST_CASE(reproject_forgets_points_seen_through) {
     Estimator e(L, Estimator::Method::Reproject);
     step(e, known(L, [](int s) { return s == 0 ? 1.0f : kInf; }), 0, 0, 0);
     step(e, known(L, [&](int s) { return s == 0 ? now : kInf; }), 0, 0, 0);
-    // Remembered: the first point unless seen through, plus the new measurement.
-    const size_t want = now > 1.0f + 0.05f ? 1 : 2;
+    // Seen through (2 m): only the new point. Occluded (0.5 m): both. Re-measured (1.02 m):
+    // the old point stands for the new one, no duplicate.
+    const size_t want = now > 1.0f + 0.05f ? 1 : (now < 1.0f - 0.05f ? 2 : 1);
     CHECK(e.memory().size() == want);
   }
 }
