@@ -130,7 +130,8 @@ def generic_mask(points, ref, T=None, zmin=-INF, zmax=INF):
     safe = np.ones(len(p), dtype=bool)
     qf = q[fin]
     z = qf[:, 2]
-    r = np.hypot(qf[:, 0], qf[:, 1])
+    with np.errstate(over="ignore"):  # huge finite coordinates: r = inf is "far", as intended
+        r = np.hypot(qf[:, 0], qf[:, 1])
     phi = np.arctan2(qf[:, 1], qf[:, 0])
     with np.errstate(invalid="ignore"):
         bad = (np.abs(z - zmin) < 1e-5) | (np.abs(z - zmax) < 1e-5)
