@@ -1,0 +1,120 @@
+"""The ``hsr`` command: train and evaluate policies, regenerate results.
+
+    hsr train --sensor laser --steps 60000 --out runs/laser
+    hsr eval --policy laser --sensor camera90 --minutes 5 --repeats 5 --json out.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from hsr._io import atomic_write
+
+SENSORS = ("laser", "camera90", "camera120", "camera150", "camera180", "camera360")
+
+
+def _env_factory(args: argparse.Namespace):
+    from hsr.sim import NavEnv, World
+
+    worlds = {"stage": World.stage, "empty": World.empty, "dense": World.dense}
+
+    def make():
+        return NavEnv(sensor=args.sensor, layout=args.layout, estimator=args.estimator,
+                      world=worlds[args.world]())
+
+    return make
+
+
+def _add_env_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--sensor", choices=SENSORS, default="laser", help="sensor the robot carries")
+    p.add_argument("--layout", choices=("paper", "aligned"), default="paper", help="slot layout")
+    p.add_argument("--estimator", choices=("paper", "reproject"), default="reproject",
+                   help="how unseen slots are estimated")
+    p.add_argument("--world", choices=("stage", "empty", "dense"), default="stage")
+
+
+def cmd_train(args: argparse.Namespace) -> int:
+    from hsr.rl import DDQNConfig, train
+
+    overrides = {}
+    for item in args.set or []:
+        key, _, value = item.partition("=")
+        overrides[key] = json.loads(value) if value[:1] in "[{0123456789-." or value in ("true", "false") else value
+    config = None
+    if overrides or args.seed is not None:
+        try:
+            config = DDQNConfig.from_dict({**DDQNConfig().to_dict(), **overrides,
+                                           **({"seed": args.seed} if args.seed is not None else {})})
+        except (TypeError, ValueError) as e:
+            print(f"hsr train: bad --set/--seed: {e}", file=sys.stderr)
+            return 2
+    meta = {"sensor": args.sensor, "layout": args.layout, "estimator": args.estimator, "world": args.world}
+    try:
+        result = train(_env_factory(args), args.steps, args.out, config=config,
+                       checkpoint_every=args.checkpoint_every, resume=args.resume,
+                       progress=not args.quiet, meta=meta)
+    except ValueError as e:
+        print(f"hsr train: {e}", file=sys.stderr)
+        return 2
+    print(f"trained {result.steps} steps, {result.episodes} episodes in {result.wall_s:.0f} s -> "
+          f"{result.out_dir / 'policy.pt'} (metrics: {result.out_dir / 'metrics.csv'})")
+    return 0
+
+
+def cmd_eval(args: argparse.Namespace) -> int:
+    from hsr.rl import evaluate
+
+    try:
+        report = evaluate(args.policy, _env_factory(args), minutes=args.minutes, repeats=args.repeats,
+                          finetune=args.finetune, seed=args.seed or 0)
+    except (ValueError, FileNotFoundError) as e:
+        print(f"hsr eval: {e}", file=sys.stderr)
+        return 2
+    report.update(sensor=args.sensor, layout=args.layout, estimator=args.estimator, world=args.world)
+    for r in report["repeats"]:
+        print(f"repeat {r['repeat']}: goals {r['goals']:3d}  collisions {r['collisions']:3d}  "
+              f"success {r['success']:.1%}")
+    print(f"median success: {report['median_success']:.1%} ({args.repeats} x {args.minutes:g} min, "
+          f"policy {args.policy} on {args.sensor}{', fine-tuning' if args.finetune else ''})")
+    if args.json:
+        atomic_write(args.json, lambda tmp: Path(tmp).write_text(json.dumps(report, indent=2)))
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="hsr", description="heterogeneous sensors, one laser scan")
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    t = sub.add_parser("train", help="train a Double DQN policy")
+    _add_env_args(t)
+    t.add_argument("--steps", type=int, required=True, help="environment steps (0.2 s each)")
+    t.add_argument("--out", type=Path, required=True, help="run directory")
+    t.add_argument("--seed", type=int, default=None)
+    t.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint.pt")
+    t.add_argument("--checkpoint-every", type=int, default=10_000, help="steps between checkpoints")
+    t.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a DDQNConfig field")
+    t.add_argument("--quiet", action="store_true", help="no progress bar")
+    t.set_defaults(func=cmd_train)
+
+    e = sub.add_parser("eval", help="the paper's evaluation protocol")
+    _add_env_args(e)
+    e.add_argument("--policy", required=True, help="a policy file or a shipped policy name")
+    e.add_argument("--minutes", type=float, default=5.0, help="simulated minutes per repeat")
+    e.add_argument("--repeats", type=int, default=5)
+    e.add_argument("--finetune", action="store_true", help="keep learning online")
+    e.add_argument("--seed", type=int, default=0)
+    e.add_argument("--json", type=Path, default=None, help="write the report here")
+    e.set_defaults(func=cmd_eval)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    return args.func(args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,75 @@
+"""Double DQN settings: one dataclass, documented defaults and units."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, fields
+
+
+@dataclass(frozen=True)
+class DDQNConfig:
+    """Hyper-parameters of :class:`~hsr.rl.agent.DDQNAgent` and the training loop.
+
+    The network follows the prior work the paper builds on (ROBOTIS turtlebot3_dqn): an MLP of
+    two hidden layers of 512 ReLU units. Steps are environment steps (0.2 s of robot time).
+    """
+
+    hidden: tuple[int, ...] = (512, 512)  #: hidden layer widths (ReLU)
+    gamma: float = 0.99  #: discount per step
+    lr: float = 2.5e-4  #: Adam learning rate
+    batch_size: int = 64  #: transitions per gradient step
+    buffer_size: int = 100_000  #: replay capacity, transitions (ring buffer)
+    learning_starts: int = 1_000  #: steps of experience before the first gradient step
+    train_every: int = 1  #: environment steps per gradient step
+    target_update: str = "hard"  #: "hard": copy every target_every steps; "polyak": soft
+    target_every: int = 1_000  #: steps between hard target copies
+    tau: float = 0.005  #: Polyak factor per gradient step (target_update="polyak")
+    eps_start: float = 1.0  #: epsilon-greedy: initial exploration rate
+    eps_end: float = 0.05  #: final exploration rate
+    eps_decay_steps: int = 30_000  #: steps of the linear decay from eps_start to eps_end
+    huber_delta: float = 1.0  #: Huber (smooth L1) loss threshold
+    grad_clip: float = 10.0  #: max global gradient norm
+    torch_threads: int = 1  #: torch intra-op threads (fixed, for speed and determinism)
+    seed: int = 0  #: seeds python, numpy, torch and the environment
+
+    def __post_init__(self) -> None:
+        if self.target_update not in ("hard", "polyak"):
+            raise ValueError(f"target_update must be 'hard' or 'polyak', got {self.target_update!r}")
+        for name in ("batch_size", "buffer_size", "train_every", "target_every", "torch_threads"):
+            if int(getattr(self, name)) < 1:
+                raise ValueError(f"{name} must be >= 1")
+        for name in ("learning_starts", "eps_decay_steps"):
+            if int(getattr(self, name)) < 0:
+                raise ValueError(f"{name} must be >= 0")
+        if not 0.0 <= self.gamma <= 1.0:
+            raise ValueError("gamma must be in [0, 1]")
+        if not (0.0 < self.tau <= 1.0):
+            raise ValueError("tau must be in (0, 1]")
+        if not (0.0 <= self.eps_end <= 1.0 and 0.0 <= self.eps_start <= 1.0):
+            raise ValueError("eps_start and eps_end must be in [0, 1]")
+        if self.lr <= 0 or self.huber_delta <= 0 or self.grad_clip <= 0:
+            raise ValueError("lr, huber_delta and grad_clip must be > 0")
+        if not self.hidden or any(int(h) < 1 for h in self.hidden):
+            raise ValueError("hidden must list positive layer widths")
+        object.__setattr__(self, "hidden", tuple(int(h) for h in self.hidden))
+
+    def epsilon(self, step: int) -> float:
+        """The linear epsilon schedule at a given environment step."""
+        if self.eps_decay_steps == 0 or step >= self.eps_decay_steps:
+            return self.eps_end
+        return self.eps_start + (self.eps_end - self.eps_start) * step / self.eps_decay_steps
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d["hidden"] = list(self.hidden)
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict) -> DDQNConfig:
+        known = {f.name for f in fields(cls)}
+        unknown = set(d) - known
+        if unknown:
+            raise ValueError(f"unknown DDQNConfig fields: {sorted(unknown)}")
+        d = dict(d)
+        if "hidden" in d:
+            d["hidden"] = tuple(d["hidden"])
+        return cls(**d)

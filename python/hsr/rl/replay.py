@@ -1,0 +1,71 @@
+"""A preallocated numpy ring buffer of transitions (s, a, r, s', terminated)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+class ReplayBuffer:
+    """Fixed-capacity experience replay; the oldest transitions are overwritten first.
+
+    ``terminated`` is stored, not ``truncated``: a time-limit cut is not a terminal state, so
+    its target still bootstraps from s'.
+    """
+
+    def __init__(self, capacity: int, obs_dim: int) -> None:
+        if capacity < 1 or obs_dim < 1:
+            raise ValueError("capacity and obs_dim must be >= 1")
+        self.capacity, self.obs_dim = int(capacity), int(obs_dim)
+        self.obs = np.zeros((self.capacity, self.obs_dim), np.float32)
+        self.next_obs = np.zeros((self.capacity, self.obs_dim), np.float32)
+        self.actions = np.zeros(self.capacity, np.int64)
+        self.rewards = np.zeros(self.capacity, np.float32)
+        self.terminated = np.zeros(self.capacity, np.float32)
+        self.pos = 0  # next slot to write
+        self.size = 0
+
+    def __len__(self) -> int:
+        return self.size
+
+    def add(self, obs, action: int, reward: float, next_obs, terminated: bool) -> None:
+        i = self.pos
+        self.obs[i] = obs
+        self.next_obs[i] = next_obs
+        self.actions[i] = action
+        self.rewards[i] = reward
+        self.terminated[i] = float(terminated)
+        self.pos = (i + 1) % self.capacity
+        self.size = min(self.size + 1, self.capacity)
+
+    def sample(self, batch_size: int, rng: np.random.Generator) -> tuple[np.ndarray, ...]:
+        """Uniform sample with replacement: (obs, actions, rewards, next_obs, terminated)."""
+        if self.size == 0:
+            raise ValueError("cannot sample from an empty buffer")
+        idx = rng.integers(0, self.size, size=batch_size)
+        return self.obs[idx], self.actions[idx], self.rewards[idx], self.next_obs[idx], self.terminated[idx]
+
+    def state_dict(self) -> dict:
+        n = self.size
+        order = np.arange(n) if n < self.capacity else (np.arange(n) + self.pos) % n
+        # Saved oldest first, only the filled part.
+        return {
+            "capacity": self.capacity,
+            "obs_dim": self.obs_dim,
+            "obs": self.obs[order].copy(),
+            "next_obs": self.next_obs[order].copy(),
+            "actions": self.actions[order].copy(),
+            "rewards": self.rewards[order].copy(),
+            "terminated": self.terminated[order].copy(),
+        }
+
+    def load_state_dict(self, d: dict) -> None:
+        if int(d["capacity"]) != self.capacity or int(d["obs_dim"]) != self.obs_dim:
+            raise ValueError(
+                f"replay buffer mismatch: checkpoint has capacity {d['capacity']} and obs_dim "
+                f"{d['obs_dim']}, this run {self.capacity} and {self.obs_dim}"
+            )
+        n = len(d["actions"])
+        for name in ("obs", "next_obs", "actions", "rewards", "terminated"):
+            getattr(self, name)[:n] = d[name]
+        self.size = n
+        self.pos = n % self.capacity
