@@ -5,7 +5,8 @@ and at the end), written atomically, and hold everything the next episodes depen
 networks, the optimizer, the replay buffer, the RNG states and the counters. Each episode's
 environment is reset with a seed derived from (config.seed, episode index), so a run resumed
 after a crash, even a SIGKILL, repeats exactly what the uninterrupted run would have done;
-at most the steps since the last checkpoint are redone.
+at most the steps since the last checkpoint are redone. (Extending a run that finished, with
+a larger ``total_steps``, starts a new episode where the finished run had cut its last one.)
 """
 
 from __future__ import annotations
