@@ -7,7 +7,7 @@ CPP_BUILD := build/cpp
 SAN_BUILD := build/cpp-sanitize
 CMAKE_ARGS = -DHSR_BUILD_PYTHON=OFF -DHSR_BUILD_TESTS=ON -DCMAKE_PREFIX_PATH=$(SITE) -DPython_EXECUTABLE=$(abspath $(PY))
 
-.PHONY: venv install demo test test-cpp test-py test-sanitize bench clean
+.PHONY: venv install demo test test-cpp test-py test-sanitize bench bench-env clean
 
 $(PY):
 	$(PYTHON) -m venv $(VENV)
@@ -44,6 +44,10 @@ test-sanitize: install
 
 bench: install
 	$(PY) tools/bench_homogenize.py
+	$(PY) tools/bench_estimation.py
+
+bench-env: install
+	$(PY) tools/bench_env.py
 
 clean:
 	rm -rf build dist

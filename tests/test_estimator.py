@@ -361,7 +361,8 @@ def arc_ref(v, w, dt):
     th = w * dt
     if th == 0.0:
         return v * dt, 0.0, 0.0
-    return v * dt * math.sin(th) / th, v * dt * 2.0 * math.sin(th / 2) ** 2 / th, th
+    # Ratios first: (v dt sin th) / th would round in the subnormal range for tiny th.
+    return v * dt * (math.sin(th) / th), v * dt * (2.0 * math.sin(th / 2) ** 2 / th), th
 
 
 def arc_tol(v, w, dt):

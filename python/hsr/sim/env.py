@@ -1,0 +1,524 @@
+"""``NavEnv``: the paper's navigation task as a Gymnasium environment, on any sensor.
+
+A TurtleBot3-like robot drives at 0.15 m/s in a walled arena and picks one of five angular
+velocities every 0.2 s; it must reach goals (16 fixed positions, one at a time) without
+colliding. The policy sees 24 ranges (from the laser, or from a camera through ``hsr.Pipeline``:
+homogenize -> sort -> estimate -> interpolate), the heading to the goal and the distance to it.
+Collision, goals and reward come from the ground truth (``World.clearance``), the same for every
+sensor. See docs/sim.md for every definition.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import weakref
+from dataclasses import dataclass
+from functools import partial
+from numbers import Integral, Real
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import pybullet as p
+from gymnasium import spaces
+
+from hsr.layout import make_layout
+from hsr.pipeline import Pipeline
+from hsr.sim.robot import Odometry, RobotConfig, compose_motion, integrate, wrap_angle
+from hsr.sim.sensors import (
+    BACKENDS,
+    CameraRig360,
+    DepthCamera,
+    DepthCameraConfig,
+    Laser,
+    LaserConfig,
+    Rig360Config,
+)
+from hsr.sim.world import World
+from hsr.sync import ApproximateTimeSync
+
+__all__ = ["NavEnv", "RewardConfig", "SENSORS", "N_BEAMS", "make_vec"]
+
+#: Sensor names: the laser, one camera of 90-180 degrees, or the two-camera 360 rig.
+SENSORS = ("laser", "camera90", "camera120", "camera150", "camera180", "camera360")
+#: The planner's input: 24 ranges (the laser's beams at k * 15 degrees).
+N_BEAMS = 24
+_STREAMS = ("goal", "laser", "camera", "odometry", "stamp")
+
+
+@dataclass(frozen=True)
+class RewardConfig:
+    """The ROBOTIS turtlebot3_dqn stage reward (see docs/sim.md), the same for every sensor.
+
+    Each step that neither collides nor reaches the goal earns
+    ``heading_scale * yaw_reward * 2 ** (distance / goal_start_distance)``, where
+    ``yaw_reward = 1 - 2 |wrap(heading - w * heading_per_angular_velocity)| / pi`` is in
+    [-1, 1]: each action "aims" at a heading proportional to its angular velocity w (ROBOTIS:
+    22.5 degrees per 0.75 rad/s, i.e. pi/6 s), and is rewarded by how close the goal's heading
+    (after the step) is to that aim. ``goal_start_distance`` is the distance to the goal when it
+    was set, so the factor runs from 2 (at the start) to 1 (at the goal), as in ROBOTIS.
+    A reached goal gives ``+goal_bonus`` and a collision ``-collision_penalty`` instead.
+    """
+
+    heading_scale: float = 5.0  #: ROBOTIS: yaw_reward * 5
+    goal_bonus: float = 200.0  #: ROBOTIS: +200 on the step that reaches the goal
+    collision_penalty: float = 200.0  #: ROBOTIS: -200 on the step that collides
+    heading_per_angular_velocity: float = math.pi / 6  #: seconds: action w "aims" at w * this
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            if isinstance(v, bool) or not isinstance(v, (Real, np.floating, np.integer)):
+                raise TypeError(f"reward.{f.name} must be a real number, got {type(v).__name__}")
+            if not math.isfinite(float(v)):
+                raise ValueError(f"reward.{f.name} must be finite, got {v}")
+            object.__setattr__(self, f.name, float(v))
+
+    def yaw_reward(self, heading: float, angular_velocity: float) -> float:
+        """1 when the action turns exactly towards the goal, -1 when exactly away."""
+        err = wrap_angle(heading - angular_velocity * self.heading_per_angular_velocity)
+        return 1.0 - 2.0 * abs(err) / math.pi
+
+
+def _disconnect(client: int) -> None:
+    try:
+        if p.isConnected(physicsClientId=client):
+            p.disconnect(physicsClientId=client)
+    except Exception:  # interpreter shutdown: pybullet may be half torn down
+        pass
+
+
+def _check_choice(value: object, name: str, choices: tuple[str, ...]) -> str:
+    if not isinstance(value, str):
+        raise TypeError(f"{name} must be a str, got {type(value).__name__}")
+    if value not in choices:
+        raise ValueError(f"{name} must be one of {', '.join(map(repr, choices))}, got {value!r}")
+    return value
+
+
+def _check_positive(value: object, name: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (Real, np.floating, np.integer)):
+        raise TypeError(f"{name} must be a real number, got {type(value).__name__}")
+    v = float(value)
+    if not (math.isfinite(v) and v > 0):
+        raise ValueError(f"{name} must be finite and > 0, got {v}")
+    return v
+
+
+def _check_real(value: object, name: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (Real, np.floating, np.integer)):
+        raise TypeError(f"{name} must be a real number, got {type(value).__name__}")
+    v = float(value)
+    if not math.isfinite(v):
+        raise ValueError(f"{name} must be finite, got {v}")
+    return v
+
+
+def _check_type(value: object, name: str, cls: type) -> Any:
+    if value is not None and not isinstance(value, cls):
+        raise TypeError(f"{name} must be a {cls.__name__} or None, got {type(value).__name__}")
+    return value
+
+
+class NavEnv(gym.Env):
+    """Goal-reaching navigation with a laser or a depth camera (Gymnasium API).
+
+    Args:
+        sensor: ``"laser"``, ``"camera90"``, ``"camera120"``, ``"camera150"``, ``"camera180"``
+            or ``"camera360"`` (two 180-degree cameras, front and back).
+        layout: cameras: ``"paper"`` (Table 1) or ``"aligned"`` (slots at the laser's angles).
+        estimator: cameras: ``"reproject"`` or ``"paper"`` (Algorithms 1-3).
+        world: the arena (default ``World.stage()``).
+        seed: used by the first ``reset()`` that is given no seed (Gymnasium seeds through
+            ``reset(seed=...)``; this is a convenience for vectorized or registered envs).
+        max_steps: steps after which an episode is truncated (the paper's 500).
+        render_backend: cameras: ``"raycast"`` or ``"render"`` (``getCameraImage``).
+        odom_noise: odometry noise fed to the estimator: a number (the same sigma for dx, dy in
+            metres and dtheta in radians, per step), a ``(dx, dy, dtheta)`` triple or an
+            :class:`~hsr.sim.robot.OdometryNoise`. Poses, goals and collisions stay true.
+        collision_distance: collision when the ground-truth clearance (distance from the
+            robot's centre to the nearest obstacle or wall surface) is below this, metres.
+        goal_radius: a goal is reached when the robot's centre is closer than this, metres.
+        reward: :class:`RewardConfig`. robot: :class:`~hsr.sim.robot.RobotConfig`.
+        laser: :class:`~hsr.sim.sensors.LaserConfig` (also the planner's range band).
+        camera: :class:`~hsr.sim.sensors.DepthCameraConfig` for the single cameras (its
+            ``fov_deg`` is set from ``sensor``). rig: :class:`~hsr.sim.sensors.Rig360Config`.
+        min_height, max_height: the robot-frame height band kept by homogenization, metres
+            (drops the floor; keeps what the 0.19 m robot can hit).
+        estimator_options: passed to ``hsr.Estimator`` (e.g. ``{"max_age": 50}``).
+        ray_threads: ``numThreads`` of ``p.rayTestBatch`` (-1: single-threaded).
+        full_laser_scan: also put the 360-ray laser scan in ``info["laser_scan_360"]`` (the 24
+            beams are then its rays at k * 15 degrees; all 360 draw noise, so the laser's noise
+            sequence differs from a run without it).
+        render_mode: only None (Rerun recording is the visualization path).
+
+    Observation (float32, 26 values, all bounds finite): 24 ranges / range_max in [0, 1]
+    (slot order of the sensor's layout, slot 0 first counter-clockwise of the front; the
+    laser's beams at k * 15 degrees), heading to the goal / pi in [-1, 1] (positive: goal to
+    the left), distance to the goal / arena diagonal clipped to [0, 1].
+    """
+
+    metadata = {"render_modes": [], "render_fps": 5}
+    #: The observation's meaning; policy files record it and refuse another one.
+    observation_layout = "hsr-nav-v1: 24 ranges/range_max, heading/pi, distance/diagonal"
+
+    def __init__(
+        self,
+        sensor: str = "laser",
+        layout: str = "paper",
+        estimator: str = "reproject",
+        world: World | None = None,
+        seed: int | None = None,
+        max_steps: int = 500,
+        render_backend: str = "raycast",
+        odom_noise: object = 0.0,
+        *,
+        collision_distance: float = 0.15,
+        goal_radius: float = 0.2,
+        reward: RewardConfig | None = None,
+        robot: RobotConfig | None = None,
+        laser: LaserConfig | None = None,
+        camera: DepthCameraConfig | None = None,
+        rig: Rig360Config | None = None,
+        min_height: float = 0.05,
+        max_height: float = 0.25,
+        estimator_options: dict | None = None,
+        ray_threads: int = -1,
+        full_laser_scan: bool = False,
+        render_mode: str | None = None,
+    ) -> None:
+        super().__init__()
+        self.sensor = _check_choice(sensor, "sensor", SENSORS)
+        self.layout_kind = _check_choice(layout, "layout", ("paper", "aligned"))
+        self.estimator_kind = _check_choice(estimator, "estimator", ("paper", "reproject"))
+        self.render_backend = _check_choice(render_backend, "render_backend", BACKENDS)
+        self.world = _check_type(world, "world", World) or World.stage()
+        if seed is not None and (isinstance(seed, bool) or not isinstance(seed, (Integral, np.integer))):
+            raise TypeError(f"seed must be an int or None, got {type(seed).__name__}")
+        if seed is not None and seed < 0:
+            raise ValueError(f"seed must be >= 0, got {seed}")
+        self._init_seed = None if seed is None else int(seed)
+        if isinstance(max_steps, bool) or not isinstance(max_steps, (Integral, np.integer)):
+            raise TypeError(f"max_steps must be an int, got {type(max_steps).__name__}")
+        if max_steps < 1:
+            raise ValueError(f"max_steps must be >= 1, got {max_steps}")
+        self.max_steps = int(max_steps)
+        self.collision_distance = _check_positive(collision_distance, "collision_distance")
+        self.goal_radius = _check_positive(goal_radius, "goal_radius")
+        self.reward_config = _check_type(reward, "reward", RewardConfig) or RewardConfig()
+        self.robot = _check_type(robot, "robot", RobotConfig) or RobotConfig()
+        laser_cfg = _check_type(laser, "laser", LaserConfig) or LaserConfig()
+        if laser_cfg.n_rays % N_BEAMS:
+            raise ValueError(f"laser.n_rays must be a multiple of {N_BEAMS}, got {laser_cfg.n_rays}")
+        camera_cfg = _check_type(camera, "camera", DepthCameraConfig) or DepthCameraConfig()
+        rig_cfg = _check_type(rig, "rig", Rig360Config) or Rig360Config()
+        if render_mode is not None:
+            raise ValueError(f"render_mode must be None (no render modes), got {render_mode!r}")
+        self.render_mode = None
+        if estimator_options is not None and not isinstance(estimator_options, dict):
+            raise TypeError(
+                f"estimator_options must be a dict or None, got {type(estimator_options).__name__}"
+            )
+        if isinstance(ray_threads, bool) or not isinstance(ray_threads, (Integral, np.integer)):
+            raise TypeError(f"ray_threads must be an int, got {type(ray_threads).__name__}")
+        min_height = _check_real(min_height, "min_height")
+        max_height = _check_real(max_height, "max_height")
+        if not min_height < max_height:
+            raise ValueError(f"min_height ({min_height}) must be < max_height ({max_height})")
+        self.odometry = Odometry(odom_noise)
+        self.full_laser_scan = bool(full_laser_scan)
+
+        self.action_space = spaces.Discrete(self.robot.n_actions)
+        low = np.zeros(N_BEAMS + 2, dtype=np.float32)
+        low[N_BEAMS] = -1.0
+        self.observation_space = spaces.Box(low, np.ones(N_BEAMS + 2, dtype=np.float32), dtype=np.float32)
+
+        # One pybullet client per environment, released on close() or garbage collection.
+        self._client = p.connect(p.DIRECT)
+        if self._client < 0:
+            raise RuntimeError("pybullet could not start a DIRECT client")
+        self._finalizer = weakref.finalize(self, _disconnect, self._client)
+        is_camera = self.sensor != "laser"
+        self.world.build(self._client, visual=is_camera and self.render_backend == "render")
+
+        # The planner reads the laser's rays at k * 15 degrees: only those are cast, unless the
+        # full scan is wanted in info (then the 24 beams are taken from it, the same rays).
+        self.laser = Laser(self._client, laser_cfg, n_beams=None if full_laser_scan else N_BEAMS,
+                           ray_threads=ray_threads)
+        self._beam_step = laser_cfg.n_rays // N_BEAMS if full_laser_scan else 1
+        self.range_min, self.range_max = laser_cfg.range_min, laser_cfg.range_max
+        self.camera: DepthCamera | None = None
+        self.rig: CameraRig360 | None = None
+        self.pipeline: Pipeline | None = None
+        popts = dict(
+            estimator=self.estimator_kind, min_height=min_height, max_height=max_height,
+            range_min=self.range_min, range_max=self.range_max, **(estimator_options or {}),
+        )
+        if self.sensor == "camera360":
+            self.rig = CameraRig360(self._client, rig_cfg, self.render_backend, ray_threads, self.robot.dt)
+            front, back = self.rig.cameras
+            self._sub_offset = (0, len(front.sub_cameras))
+            self.pipeline = Pipeline(
+                make_layout(self.layout_kind, 360.0), front.extrinsics + back.extrinsics, **popts
+            )
+            # The rig's sub-cameras are the synchronizer's sources; those of one camera share
+            # its stamp. The minimum stamp spacing lets a set be published as soon as both
+            # cameras' frames are in, instead of one control step later.
+            bf, bb = self.rig.inter_message_lower_bound()
+            self.pipeline.sync = ApproximateTimeSync(
+                self.pipeline.n_cameras, rig_cfg.queue_size, rig_cfg.max_interval,
+                inter_message_lower_bound=[bf] * len(front.sub_cameras) + [bb] * len(back.sub_cameras),
+            )
+        elif is_camera:
+            fov = float(self.sensor[len("camera"):])
+            self.camera = DepthCamera(self._client, dataclasses.replace(camera_cfg, fov_deg=fov),
+                                      self.render_backend, ray_threads)
+            self.pipeline = Pipeline(make_layout(self.layout_kind, fov), self.camera.extrinsics, **popts)
+        if self.pipeline is not None:
+            self.slot_angles = self.pipeline.layout.slot_angles
+        else:
+            self.slot_angles = self.laser.angles[:: self._beam_step].copy()
+            self.slot_angles[self.slot_angles > math.pi] -= 2 * math.pi
+
+        self._rng: dict[str, np.random.Generator] = {}
+        self._rng_parent = None
+        self._pose: tuple[float, float, float] | None = None
+        self._done = False
+
+    # ------------------------------------------------------------------ Gymnasium API
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        """Start an episode at the world's start pose with a goal drawn at random.
+
+        ``options``: ``{"goal_index": i}`` picks the first goal; ``{"start_pose": (x, y, yaw)}``
+        starts elsewhere (it must be collision-free)."""
+        if not self._finalizer.alive:
+            raise RuntimeError("the environment is closed")
+        if seed is None and self._init_seed is not None and self._np_random is None:
+            seed = self._init_seed
+        super().reset(seed=seed)
+        if seed is not None or self._rng_parent is not self.np_random:
+            # Independent streams: the goal sequence of a seed is the same for every sensor,
+            # and changing a sensor's noise does not change the goals.
+            seeds = self.np_random.integers(0, 2**63 - 1, size=len(_STREAMS))
+            self._rng = {name: np.random.default_rng(int(s)) for name, s in zip(_STREAMS, seeds)}
+            self._rng_parent = self.np_random
+        options = {} if options is None else options
+        if not isinstance(options, dict):
+            raise TypeError(f"options must be a dict or None, got {type(options).__name__}")
+        unknown = set(options) - {"goal_index", "start_pose"}
+        if unknown:
+            raise ValueError(f"unknown reset options: {sorted(unknown)} (known: goal_index, start_pose)")
+        n_goals = len(self.world.goals)
+        if "start_pose" in options:
+            try:
+                start = tuple(float(v) for v in options["start_pose"])
+            except (TypeError, ValueError):
+                raise TypeError("options['start_pose'] must be a sequence of three numbers") from None
+            if len(start) != 3 or not all(math.isfinite(v) for v in start):
+                raise ValueError(
+                    f"options['start_pose'] must be a finite (x, y, yaw), got {options['start_pose']!r}"
+                )
+            c = self.world.clearance_at(start[0], start[1])
+            if c < self.collision_distance:
+                raise ValueError(f"options['start_pose'] has clearance {c:.3f} m, below collision_distance")
+            start = (start[0], start[1], wrap_angle(start[2]))
+        else:
+            start = self.world.start
+        goal_rng = self._rng["goal"]
+        if "goal_index" in options:
+            g = options["goal_index"]
+            if isinstance(g, bool) or not isinstance(g, (Integral, np.integer)):
+                raise TypeError(f"options['goal_index'] must be an int, got {type(g).__name__}")
+            if not 0 <= g < n_goals:
+                raise ValueError(f"options['goal_index'] must be in [0, {n_goals}), got {g}")
+            goal = int(g)
+        else:
+            goal = int(goal_rng.integers(n_goals))
+
+        self._pose = start
+        self._steps = 0
+        self._goals_reached = 0
+        self._done = False
+        self._set_goal(goal)
+        self._pending_motion = (0.0, 0.0, 0.0)
+        if self.pipeline is not None:
+            self.pipeline.reset()
+        if self.rig is not None:
+            self.rig.reset()
+        self._last_ranges = np.full(N_BEAMS, self.range_max, dtype=np.float32)
+        self._last_source = np.full(N_BEAMS, 4, dtype=np.uint8)
+        zero = (0.0, 0.0, 0.0)
+        sense = self._sense(start, start, 0.0, 0.0, zero)
+        distance, heading = self._goal_geometry()
+        obs = self._observation(sense["ranges"], heading, distance)
+        clearance = self.world.clearance_at(start[0], start[1])
+        info = self._info(sense, heading, distance, False, False, clearance, zero)
+        return obs, info
+
+    def step(self, action):
+        if self._pose is None:
+            raise RuntimeError("call reset() before step()")
+        if self._done:
+            raise RuntimeError("the episode has ended (collision or truncation); call reset()")
+        if isinstance(action, np.ndarray) and action.shape == ():
+            action = action.item()
+        if isinstance(action, bool) or not isinstance(action, (Integral, np.integer)):
+            raise TypeError(f"action must be an int, got {type(action).__name__}")
+        if not 0 <= action < self.robot.n_actions:
+            raise ValueError(f"action must be in [0, {self.robot.n_actions}), got {action}")
+        v, w = self.robot.linear_velocity, self.robot.angular_velocities[int(action)]
+        prev = self._pose
+        self._pose, motion = integrate(prev, v, w, self.robot.dt)
+        self._steps += 1
+        odom = self.odometry.measure(motion, self._rng["odometry"])
+        sense = self._sense(prev, self._pose, v, w, odom)
+
+        x, y, _ = self._pose
+        clearance = self.world.clearance_at(x, y)
+        distance, heading = self._goal_geometry()
+        collision = clearance < self.collision_distance
+        goal_reached = (not collision) and distance < self.goal_radius
+        rc = self.reward_config
+        if collision:
+            reward = -rc.collision_penalty
+        elif goal_reached:
+            reward = rc.goal_bonus
+            self._goals_reached += 1
+            self._set_goal(self._next_goal())
+            distance, heading = self._goal_geometry()
+        else:
+            progress = 2.0 ** (distance / self._goal_start_distance)  # 2 at the start, 1 at the goal
+            reward = rc.heading_scale * rc.yaw_reward(heading, w) * progress
+        terminated = bool(collision)
+        truncated = (not terminated) and self._steps >= self.max_steps
+        self._done = terminated or truncated
+        obs = self._observation(sense["ranges"], heading, distance)
+        info = self._info(sense, heading, distance, goal_reached, collision, clearance, odom)
+        return obs, float(reward), terminated, truncated, info
+
+    def close(self) -> None:
+        """Disconnect the pybullet client (idempotent)."""
+        self._finalizer()
+
+    # ------------------------------------------------------------------ internals
+
+    def _set_goal(self, index: int) -> None:
+        self._goal_index = index
+        gx, gy = self.world.goals[index]
+        self._goal_start_distance = max(math.hypot(gx - self._pose[0], gy - self._pose[1]), 1e-6)
+
+    def _next_goal(self) -> int:
+        """A different goal, uniformly among the others."""
+        k = int(self._rng["goal"].integers(len(self.world.goals) - 1))
+        return k + (k >= self._goal_index)
+
+    def _goal_geometry(self) -> tuple[float, float]:
+        x, y, yaw = self._pose
+        gx, gy = self.world.goals[self._goal_index]
+        distance = math.hypot(gx - x, gy - y)
+        heading = wrap_angle(math.atan2(gy - y, gx - x) - yaw)
+        return distance, heading
+
+    def _sense(self, prev, pose, v, w, odom) -> dict:
+        """All sensor readings at ``pose``, reached from ``prev`` by holding (v, w) for dt."""
+        exact, laser = self.laser.scan(pose, self._rng["laser"])
+        out = {"synced": True}
+        if self.full_laser_scan:
+            out["laser_360"] = laser
+            exact, laser = exact[:: self._beam_step], laser[:: self._beam_step].copy()
+        out["laser"], out["laser_exact"] = laser, self.laser.exact_ranges(exact)
+        if self.sensor == "laser":
+            out["ranges"], out["source"] = laser, np.zeros(N_BEAMS, dtype=np.uint8)
+        elif self.camera is not None:
+            depths = self.camera.capture(pose, self._rng["camera"])
+            out["ranges"], out["source"] = self.pipeline.step(self.camera.clouds(depths), *odom)
+        else:
+            out.update(self._sense_rig(prev, v, w, odom))
+        return out
+
+    def _sense_rig(self, prev, v, w, odom) -> dict:
+        t_now = self._steps * self.robot.dt
+        t_prev = t_now - self.robot.dt if self._steps else t_now
+
+        def pose_at(t: float):
+            # Before the episode (t <= 0) the robot stood at its start pose.
+            if t <= t_prev:
+                return prev
+            return integrate(prev, v, w, t - t_prev)[0]
+
+        sets = []
+        frames = self.rig.poll(t_now, pose_at, self._rng["camera"], self._rng["stamp"])
+        for cam_index, stamp, _, depths in frames:
+            offset = self._sub_offset[cam_index]
+            for j, cloud in enumerate(self.rig.cameras[cam_index].clouds(depths)):
+                sets.extend(self.pipeline.push(offset + j, stamp, cloud))
+        self._pending_motion = compose_motion(self._pending_motion, odom)
+        if not sets:
+            # No new synchronized pair: the planner keeps the last scan (what a ROS node
+            # holding the latest message does); the motion is kept for the next estimator step.
+            return {"ranges": self._last_ranges.copy(), "source": self._last_source.copy(), "synced": False}
+        _, clouds = sets[-1]
+        ranges, source = self.pipeline.step(clouds, *self._pending_motion)
+        self._pending_motion = (0.0, 0.0, 0.0)
+        self._last_ranges, self._last_source = ranges, source
+        return {"ranges": ranges.copy(), "source": source.copy(), "synced": True}
+
+    def _observation(self, ranges, heading: float, distance: float) -> np.ndarray:
+        obs = np.empty(N_BEAMS + 2, dtype=np.float32)
+        r = np.asarray(ranges, dtype=np.float32) / np.float32(self.range_max)
+        obs[:N_BEAMS] = np.minimum(np.maximum(r, 0.0), 1.0)
+        obs[N_BEAMS] = min(max(heading / math.pi, -1.0), 1.0)
+        obs[N_BEAMS + 1] = min(distance / self.world.diagonal, 1.0)
+        return obs
+
+    def _info(self, sense, heading, distance, goal_reached, collision, clearance, odom) -> dict:
+        info = {
+            "laser_scan": sense["laser"].copy(),
+            "laser_scan_exact": sense["laser_exact"].copy(),
+            "ranges": np.asarray(sense["ranges"], dtype=np.float32).copy(),
+            "source": np.asarray(sense["source"], dtype=np.uint8).copy(),
+            "goal_reached": bool(goal_reached),
+            "collision": bool(collision),
+            "pose": np.array(self._pose, dtype=np.float64),
+            "goal_index": int(self._goal_index),
+            "goal": np.array(self.world.goals[self._goal_index], dtype=np.float64),
+            "goal_distance": float(distance),
+            "heading": float(heading),
+            "clearance": float(clearance),
+            "odometry": np.array(odom, dtype=np.float64),
+            "steps": int(self._steps),
+            "goals_reached": int(self._goals_reached),
+            "synced": bool(sense["synced"]),
+        }
+        if "laser_360" in sense:
+            info["laser_scan_360"] = sense["laser_360"].copy()
+        return info
+
+    @property
+    def client(self) -> int:
+        """The pybullet physics client id of this environment."""
+        return self._client
+
+    @property
+    def pose(self) -> tuple[float, float, float] | None:
+        """The robot's true world pose (x, y, yaw), None before the first reset."""
+        return self._pose
+
+
+def make_vec(num_envs: int, vectorization_mode: str = "sync", vector_kwargs: dict | None = None,
+             **env_kwargs) -> gym.vector.VectorEnv:
+    """``num_envs`` NavEnvs in a ``gymnasium.vector.SyncVectorEnv`` (``"sync"``) or
+    ``AsyncVectorEnv`` (``"async"``, one process each). ``env_kwargs`` go to every NavEnv; a
+    ``seed`` becomes ``seed + i`` for env i (``reset(seed=s)`` on the vector env seeds env i
+    with ``s + i`` too). ``vector_kwargs`` go to the vector env's constructor."""
+    if isinstance(num_envs, bool) or not isinstance(num_envs, (Integral, np.integer)):
+        raise TypeError(f"num_envs must be an int, got {type(num_envs).__name__}")
+    if num_envs < 1:
+        raise ValueError(f"num_envs must be >= 1, got {num_envs}")
+    mode = _check_choice(vectorization_mode, "vectorization_mode", ("sync", "async"))
+    seed = env_kwargs.pop("seed", None)
+    fns = [partial(NavEnv, **env_kwargs, seed=None if seed is None else seed + i) for i in range(num_envs)]
+    cls = gym.vector.SyncVectorEnv if mode == "sync" else gym.vector.AsyncVectorEnv
+    return cls(fns, **(vector_kwargs or {}))

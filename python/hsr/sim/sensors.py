@@ -1,0 +1,562 @@
+"""Simulated range sensors in a pybullet client: an LDS-01-like laser and depth cameras.
+
+- :class:`Laser`: 360 horizontal rays at 1 degree (``p.rayTestBatch``), LDS-01 range band,
+  Gaussian noise and range quantization; no return reads ``range_max`` (never NaN).
+- :class:`DepthCamera`: a front-mounted depth camera of 90-180 degrees; one pinhole up to
+  ``max_pinhole_fov_deg`` (120), wider FOVs composed of pinhole sub-cameras yawed side by side
+  around one optical centre, each with its own extrinsic (see docs/sim.md). Backends:
+  ``"raycast"`` (``rayTestBatch`` through the pixel centres) and ``"render"``
+  (``p.getCameraImage`` with ``ER_TINY_RENDERER``, z-buffer -> metric depth). Both give
+  depth images of the same pinhole model; :meth:`DepthCamera.clouds` turns them into
+  organized clouds in each sub-camera's optical frame (z forward, x right, y down) with
+  ``hsr.depth_to_points``.
+- :class:`CameraRig360`: two 180-degree cameras, front and back, each with its own frame rate,
+  phase and stamp jitter (:class:`FrameTiming`), for pairing by ``hsr.ApproximateTimeSync``.
+
+Poses are world ``(x, y, yaw)``; mounts are in the robot base frame (x forward, y left, z up).
+Metres, radians (FOVs in degrees). Noise is drawn from the ``numpy.random.Generator`` passed
+to each call.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from numbers import Integral, Real
+
+import numpy as np
+import pybullet as p
+
+from hsr.homogenize import depth_to_points
+
+__all__ = [
+    "LaserConfig",
+    "Laser",
+    "DepthCameraConfig",
+    "SubCamera",
+    "DepthCamera",
+    "FrameTiming",
+    "Rig360Config",
+    "CameraRig360",
+    "BACKENDS",
+]
+
+BACKENDS = ("raycast", "render")
+
+# Rotation from a camera's optical frame (z forward, x right, y down) to the robot base frame
+# (x forward, y left, z up) for a camera looking along the base's +x.
+_OPTICAL_TO_BASE = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
+
+
+def _real(value: object, name: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (Real, np.floating, np.integer)):
+        raise TypeError(f"{name} must be a real number, got {type(value).__name__}")
+    v = float(value)
+    if not math.isfinite(v):
+        raise ValueError(f"{name} must be finite, got {v}")
+    return v
+
+
+def _int(value: object, name: str, minimum: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, (Integral, np.integer)):
+        raise TypeError(f"{name} must be an int, got {type(value).__name__}")
+    if value < minimum:
+        raise ValueError(f"{name} must be >= {minimum}, got {value}")
+    return int(value)
+
+
+def _nonneg(value: object, name: str) -> float:
+    v = _real(value, name)
+    if v < 0:
+        raise ValueError(f"{name} must be >= 0, got {v}")
+    return v
+
+
+def _pos(value: object, name: str) -> float:
+    v = _real(value, name)
+    if v <= 0:
+        raise ValueError(f"{name} must be > 0, got {v}")
+    return v
+
+
+def _hit_fractions(client: int, ray_from: np.ndarray, ray_to: np.ndarray, threads: int) -> np.ndarray:
+    """One ``rayTestBatch``; the hit fraction of each ray, 1.0 where it hit nothing."""
+    hits = p.rayTestBatch(ray_from, ray_to, numThreads=threads, physicsClientId=client)
+    # Each hit is (objectUniqueId, linkIndex, hit_fraction, position, normal); no hit is
+    # (-1, -1, 1.0, ...). fromiter over the tuples is the cheapest way to the fractions.
+    return np.fromiter((h[2] for h in hits), dtype=np.float64, count=len(ray_from))
+
+
+# ====================================================================== laser
+
+
+@dataclass(frozen=True)
+class LaserConfig:
+    """An LDS-01-like 2-D laser (TurtleBot3). Metres, radians."""
+
+    n_rays: int = 360  #: rays over the full circle, ray i at i * 360/n_rays degrees from the front
+    height: float = 0.172  #: height of the scan plane above the floor
+    x: float = 0.0  #: mount, forward of the robot centre (ranges are from the laser)
+    range_min: float = 0.12  #: closer hits read range_min
+    range_max: float = 3.5  #: no return within this reads range_max
+    noise_sigma: float = 0.01  #: Gaussian range noise (standard deviation)
+    resolution: float = 0.015  #: readings are rounded to a multiple of this; 0 = no rounding
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "n_rays", _int(self.n_rays, "n_rays", 1))
+        object.__setattr__(self, "height", _real(self.height, "height"))
+        object.__setattr__(self, "x", _real(self.x, "x"))
+        object.__setattr__(self, "range_min", _nonneg(self.range_min, "range_min"))
+        object.__setattr__(self, "range_max", _pos(self.range_max, "range_max"))
+        if self.range_min >= self.range_max:
+            raise ValueError(f"range_min ({self.range_min}) must be < range_max ({self.range_max})")
+        object.__setattr__(self, "noise_sigma", _nonneg(self.noise_sigma, "noise_sigma"))
+        object.__setattr__(self, "resolution", _nonneg(self.resolution, "resolution"))
+
+
+class Laser:
+    """Casts the laser's rays in pybullet client ``client``.
+
+    Args:
+        client: pybullet physics client id.
+        config: the laser.
+        n_beams: cast only every ``n_rays // n_beams``-th ray (the planner's 24-beam scan takes
+            the rays at k * 15 degrees; casting only those gives exactly the same readings,
+            the noise being independent per ray). None = all rays.
+        ray_threads: ``numThreads`` of ``rayTestBatch`` (-1 single-threaded, 0 all cores).
+    """
+
+    def __init__(self, client: int, config: LaserConfig | None = None, n_beams: int | None = None,
+                 ray_threads: int = -1) -> None:
+        self.config = cfg = config or LaserConfig()
+        if not isinstance(cfg, LaserConfig):
+            raise TypeError(f"config must be a LaserConfig, got {type(cfg).__name__}")
+        if n_beams is None:
+            step = 1
+        else:
+            n_beams = _int(n_beams, "n_beams", 1)
+            if cfg.n_rays % n_beams:
+                raise ValueError(f"n_beams ({n_beams}) must divide LaserConfig.n_rays ({cfg.n_rays})")
+            step = cfg.n_rays // n_beams
+        self.client = client
+        self.ray_threads = _int(ray_threads, "ray_threads", -1)
+        self.ray_indices = np.arange(0, cfg.n_rays, step)
+        #: (n,) ray angles in the robot frame, radians counter-clockwise from the front
+        self.angles = self.ray_indices * (2.0 * math.pi / cfg.n_rays)
+        n = len(self.angles)
+        self._from = np.empty((n, 3))
+        self._to = np.empty((n, 3))
+        self._from[:, 2] = self._to[:, 2] = cfg.height
+
+    @property
+    def n(self) -> int:
+        """Rays cast per scan."""
+        return len(self.angles)
+
+    def cast(self, pose) -> np.ndarray:
+        """Noise-free ranges from the laser at world ``pose``: (n,) float64, +inf = no return
+        within range_max (hits closer than range_min are kept as they are)."""
+        x, y, yaw = pose
+        cfg = self.config
+        ox, oy = x + cfg.x * math.cos(yaw), y + cfg.x * math.sin(yaw)
+        a = self.angles + yaw
+        self._from[:, 0] = ox
+        self._from[:, 1] = oy
+        self._to[:, 0] = ox + cfg.range_max * np.cos(a)
+        self._to[:, 1] = oy + cfg.range_max * np.sin(a)
+        f = _hit_fractions(self.client, self._from, self._to, self.ray_threads)
+        r = f * cfg.range_max
+        r[f >= 1.0] = np.inf
+        return r
+
+    def measure(self, exact: np.ndarray, rng: np.random.Generator | None) -> np.ndarray:
+        """What the LDS-01 reports for noise-free ranges ``exact``: Gaussian noise, rounding to
+        ``resolution``, clamped into [range_min, range_max]; no return reads range_max.
+        Returns (n,) float32. ``rng`` may be None only when noise_sigma is 0."""
+        cfg = self.config
+        r = np.asarray(exact, dtype=np.float64).copy()
+        miss = ~np.isfinite(r)
+        if cfg.noise_sigma > 0:
+            if rng is None:
+                raise ValueError("rng must be a numpy Generator when the laser has noise")
+            r += cfg.noise_sigma * rng.standard_normal(r.shape)
+        if cfg.resolution > 0:
+            r = np.round(r / cfg.resolution) * cfg.resolution
+        np.maximum(r, cfg.range_min, out=r)  # ufuncs: np.clip's wrapper costs more than the work
+        np.minimum(r, cfg.range_max, out=r)
+        r[miss] = cfg.range_max
+        return r.astype(np.float32)
+
+    def exact_ranges(self, exact: np.ndarray) -> np.ndarray:
+        """Noise-free readings as the policy would see them: clamped into [range_min,
+        range_max], no return = range_max. (n,) float32."""
+        cfg = self.config
+        r = np.minimum(np.maximum(exact, cfg.range_min), cfg.range_max)
+        r[~np.isfinite(exact)] = cfg.range_max
+        return r.astype(np.float32)
+
+    def scan(self, pose, rng: np.random.Generator | None) -> tuple[np.ndarray, np.ndarray]:
+        """``(exact, measured)``: :meth:`cast` then :meth:`measure`."""
+        exact = self.cast(pose)
+        return exact, self.measure(exact, rng)
+
+
+# ====================================================================== cameras
+
+
+@dataclass(frozen=True)
+class DepthCameraConfig:
+    """A depth camera. Metres, radians; FOVs in degrees.
+
+    The default resolution is small for speed: ``columns_per_90deg`` = 64 columns per 90
+    degrees of horizontal FOV (about 1.4 degrees a column, ten columns per 15-degree beam) and
+    4 rows of square pixels (a 7-degree strip around the horizon at 90 degrees), enough for
+    obstacles that stand on the floor and rise above the camera.
+    """
+
+    fov_deg: float = 90.0  #: horizontal field of view, (0, 180]
+    columns_per_90deg: int = 64  #: horizontal resolution
+    rows: int = 4  #: image height in pixels
+    vertical_fov_deg: float | None = None  #: None: square pixels (fy = fx)
+    x: float = 0.05  #: optical centre in the robot base frame
+    y: float = 0.0
+    z: float = 0.15
+    yaw: float = 0.0  #: viewing direction, radians counter-clockwise from the robot's front
+    depth_min: float = 0.05  #: z-depth band: nearer or farther pixels are no return
+    depth_max: float = 3.5  #: >= range_max covers every horizontal range up to it
+    noise_sigma: float = 0.01  #: Gaussian depth noise along the pixel's ray (std, metres)
+    depth_resolution: float = 0.001  #: depth is rounded to this (uint16 millimetres); 0 = none
+    max_pinhole_fov_deg: float = 120.0  #: wider FOVs are split into equal pinhole sub-cameras
+
+    def __post_init__(self) -> None:
+        fov = _real(self.fov_deg, "fov_deg")
+        if not 0 < fov <= 180:
+            raise ValueError(f"fov_deg must be in (0, 180] (360 is CameraRig360), got {fov}")
+        object.__setattr__(self, "fov_deg", fov)
+        object.__setattr__(self, "columns_per_90deg", _int(self.columns_per_90deg, "columns_per_90deg", 1))
+        object.__setattr__(self, "rows", _int(self.rows, "rows", 1))
+        if self.vertical_fov_deg is not None:
+            v = _real(self.vertical_fov_deg, "vertical_fov_deg")
+            if not 0 < v < 180:
+                raise ValueError(f"vertical_fov_deg must be in (0, 180), got {v}")
+            object.__setattr__(self, "vertical_fov_deg", v)
+        for name in ("x", "y", "z", "yaw"):
+            object.__setattr__(self, name, _real(getattr(self, name), name))
+        object.__setattr__(self, "depth_min", _pos(self.depth_min, "depth_min"))
+        object.__setattr__(self, "depth_max", _pos(self.depth_max, "depth_max"))
+        if self.depth_min >= self.depth_max:
+            raise ValueError(f"depth_min ({self.depth_min}) must be < depth_max ({self.depth_max})")
+        object.__setattr__(self, "noise_sigma", _nonneg(self.noise_sigma, "noise_sigma"))
+        object.__setattr__(self, "depth_resolution", _nonneg(self.depth_resolution, "depth_resolution"))
+        m = _real(self.max_pinhole_fov_deg, "max_pinhole_fov_deg")
+        if not 0 < m < 180:
+            raise ValueError(f"max_pinhole_fov_deg must be in (0, 180), got {m}")
+        object.__setattr__(self, "max_pinhole_fov_deg", m)
+
+
+@dataclass(frozen=True, eq=False)
+class SubCamera:
+    """One pinhole: pixel (row v, column u) sees the optical-frame ray
+    ``((u - cx)/fx, (v - cy)/fy, 1)``; ``extrinsic`` is its optical frame in the robot base."""
+
+    width: int
+    height: int
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+    yaw: float  #: viewing direction in the robot frame, radians
+    extrinsic: np.ndarray = field(repr=False)  #: 4x4 optical frame -> robot base frame
+
+    @property
+    def intrinsics(self) -> tuple[float, float, float, float]:
+        return (self.fx, self.fy, self.cx, self.cy)
+
+    @property
+    def fov_deg(self) -> float:
+        return math.degrees(2.0 * math.atan(self.width / (2.0 * self.fx)))
+
+
+def _sub_cameras(cfg: DepthCameraConfig) -> tuple[SubCamera, ...]:
+    n = max(1, math.ceil(cfg.fov_deg / cfg.max_pinhole_fov_deg - 1e-9))
+    sub_fov = math.radians(cfg.fov_deg / n)
+    width = max(1, round(cfg.columns_per_90deg * (cfg.fov_deg / n) / 90.0))
+    height = cfg.rows
+    # The frustum's edges run along the outer pixel edges: the sub-cameras tile the FOV
+    # exactly, and pixel centres sit half a pixel inside.
+    fx = width / (2.0 * math.tan(sub_fov / 2.0))
+    if cfg.vertical_fov_deg is None:
+        fy = fx
+    else:
+        fy = height / (2.0 * math.tan(math.radians(cfg.vertical_fov_deg) / 2.0))
+    cx, cy = (width - 1) / 2.0, (height - 1) / 2.0
+    subs = []
+    for i in range(n):
+        # Right to left (increasing angle), like a scan.
+        yaw = cfg.yaw + (i - (n - 1) / 2.0) * sub_fov
+        c, s = math.cos(yaw), math.sin(yaw)
+        e = np.eye(4)
+        e[:3, :3] = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]) @ _OPTICAL_TO_BASE
+        e[:3, 3] = (cfg.x, cfg.y, cfg.z)
+        e.flags.writeable = False
+        subs.append(SubCamera(width, height, fx, fy, cx, cy, yaw, e))
+    return tuple(subs)
+
+
+def _tiny_projection(sc: SubCamera, near: float, far: float) -> list[float]:
+    """OpenGL projection (column-major) for rendering ``sc`` with a one-pixel margin.
+
+    ER_TINY_RENDERER samples pixel u of a W-wide image at NDC x = 2u/W - 1 and image row v
+    (top first) at NDC y = 1 - 2v/H: half a pixel off the pixel centres of the pinhole model,
+    and the samples of one image edge fall exactly on the frustum boundary, where they are
+    clipped. So the camera is rendered (W+2) x (H+2) with its principal point moved one pixel,
+    through an off-centre frustum placing sample (u+1, v+1) on the ray of pinhole pixel
+    (u, v); the margin is cropped. Checked against a wall plane to 0.1 mm in the tests.
+    """
+    w, h = sc.width + 2, sc.height + 2
+    cx, cy = sc.cx + 1.0, sc.cy + 1.0
+    p00, p11 = 2.0 * sc.fx / w, 2.0 * sc.fy / h
+    # ndc_x = p00 * a - p02 with a = (u - cx)/fx; ndc_y = p11 * b_up + p12, b_up = -(v - cy)/fy.
+    p02 = 1.0 - 2.0 * cx / w
+    p12 = 1.0 - 2.0 * cy / h
+    a, b = -(far + near) / (far - near), -2.0 * far * near / (far - near)
+    return [p00, 0.0, 0.0, 0.0, 0.0, p11, 0.0, 0.0, p02, p12, a, -1.0, 0.0, 0.0, b, 0.0]
+
+
+class DepthCamera:
+    """A depth camera in pybullet client ``client``: depth images -> organized clouds.
+
+    Args:
+        client: pybullet physics client id.
+        config: the camera.
+        backend: ``"raycast"`` (rays through the pixel centres, one ``rayTestBatch`` for all
+            sub-cameras) or ``"render"`` (``getCameraImage``, ``ER_TINY_RENDERER``; the world
+            must have been built with visual shapes).
+        ray_threads: ``numThreads`` of ``rayTestBatch``.
+    """
+
+    def __init__(self, client: int, config: DepthCameraConfig | None = None, backend: str = "raycast",
+                 ray_threads: int = -1) -> None:
+        self.config = cfg = config or DepthCameraConfig()
+        if not isinstance(cfg, DepthCameraConfig):
+            raise TypeError(f"config must be a DepthCameraConfig, got {type(cfg).__name__}")
+        if backend not in BACKENDS:
+            raise ValueError(f"backend must be 'raycast' or 'render', got {backend!r}")
+        self.client = client
+        self.backend = backend
+        self.ray_threads = _int(ray_threads, "ray_threads", -1)
+        self.sub_cameras = _sub_cameras(cfg)
+        self._sizes = [sc.width * sc.height for sc in self.sub_cameras]
+        n = sum(self._sizes)
+        # Ray directions in the robot frame, scaled so that their optical z is depth_max: the
+        # hit fraction times depth_max is then the pixel's z-depth, exactly what a z-buffer holds.
+        dirs, origins = [], []
+        for sc in self.sub_cameras:
+            u, v = np.meshgrid(np.arange(sc.width), np.arange(sc.height))
+            d_opt = np.stack([(u - sc.cx) / sc.fx, (v - sc.cy) / sc.fy, np.ones_like(u, float)], -1)
+            dirs.append(d_opt.reshape(-1, 3) @ sc.extrinsic[:3, :3].T)
+            origins.append(np.broadcast_to(sc.extrinsic[:3, 3], (sc.width * sc.height, 3)))
+        self._dirs = np.concatenate(dirs) * cfg.depth_max
+        self._origins = np.concatenate(origins)
+        self._from = np.empty((n, 3))
+        self._to = np.empty((n, 3))
+        self._from[:, 2] = self._origins[:, 2]
+        self._to[:, 2] = self._origins[:, 2] + self._dirs[:, 2]
+        self._projections = [_tiny_projection(sc, cfg.depth_min, cfg.depth_max) for sc in self.sub_cameras]
+
+    @property
+    def extrinsics(self) -> tuple[np.ndarray, ...]:
+        """One 4x4 optical-frame pose in the robot base frame per sub-camera."""
+        return tuple(sc.extrinsic for sc in self.sub_cameras)
+
+    @property
+    def n_pixels(self) -> int:
+        return sum(self._sizes)
+
+    def true_depth(self, pose) -> tuple[np.ndarray, ...]:
+        """Noise-free z-depth images (H, W) float64 per sub-camera at world ``pose``; NaN where
+        nothing lies within depth_max."""
+        if self.backend == "render":
+            return self._render(pose)
+        x, y, yaw = pose
+        c, s = math.cos(yaw), math.sin(yaw)
+        o, d = self._origins, self._dirs
+        fx = x + c * o[:, 0] - s * o[:, 1]
+        fy = y + s * o[:, 0] + c * o[:, 1]
+        self._from[:, 0] = fx
+        self._from[:, 1] = fy
+        self._to[:, 0] = fx + c * d[:, 0] - s * d[:, 1]
+        self._to[:, 1] = fy + s * d[:, 0] + c * d[:, 1]
+        f = _hit_fractions(self.client, self._from, self._to, self.ray_threads)
+        depth = f * self.config.depth_max
+        depth[f >= 1.0] = np.nan
+        out, k = [], 0
+        for sc, size in zip(self.sub_cameras, self._sizes):
+            out.append(depth[k:k + size].reshape(sc.height, sc.width))
+            k += size
+        return tuple(out)
+
+    def _render(self, pose) -> tuple[np.ndarray, ...]:
+        x, y, yaw = pose
+        c, s = math.cos(yaw), math.sin(yaw)
+        near, far = self.config.depth_min, self.config.depth_max
+        out = []
+        for sc, proj in zip(self.sub_cameras, self._projections):
+            e = sc.extrinsic
+            eye = (x + c * e[0, 3] - s * e[1, 3], y + s * e[0, 3] + c * e[1, 3], e[2, 3])
+            fwd, up = e[:3, 2], -e[:3, 1]  # optical z, and up = -optical y, in the robot frame
+            f_w = (c * fwd[0] - s * fwd[1], s * fwd[0] + c * fwd[1], fwd[2])
+            u_w = (c * up[0] - s * up[1], s * up[0] + c * up[1], up[2])
+            view = p.computeViewMatrix(eye, (eye[0] + f_w[0], eye[1] + f_w[1], eye[2] + f_w[2]), u_w,
+                                       physicsClientId=self.client)
+            img = p.getCameraImage(sc.width + 2, sc.height + 2, view, proj, renderer=p.ER_TINY_RENDERER,
+                                   flags=p.ER_NO_SEGMENTATION_MASK, physicsClientId=self.client)
+            zbuf = np.asarray(img[3], dtype=np.float64).reshape(sc.height + 2, sc.width + 2)[1:-1, 1:-1]
+            with np.errstate(divide="ignore"):
+                depth = far * near / (far - (far - near) * zbuf)
+            depth[zbuf >= 1.0] = np.nan  # the far plane's background: no return
+            out.append(depth)
+        return tuple(out)
+
+    def capture(self, pose, rng: np.random.Generator | None) -> tuple[np.ndarray, ...]:
+        """Depth images (H, W) float32 in metres per sub-camera at world ``pose``: Gaussian noise
+        along the ray, rounding to depth_resolution, then the [depth_min, depth_max] band;
+        NaN = no return. ``rng`` may be None only when noise_sigma is 0."""
+        cfg = self.config
+        images = self.true_depth(pose)
+        noise = None
+        if cfg.noise_sigma > 0:
+            if rng is None:
+                raise ValueError("rng must be a numpy Generator when the camera has noise")
+            noise = rng.standard_normal(self.n_pixels) * cfg.noise_sigma
+        out, k = [], 0
+        for img, size in zip(images, self._sizes):
+            d = img if noise is None else img + noise[k:k + size].reshape(img.shape)
+            k += size
+            if cfg.depth_resolution > 0:
+                d = np.round(d / cfg.depth_resolution) * cfg.depth_resolution
+            with np.errstate(invalid="ignore"):
+                d[~((d >= cfg.depth_min) & (d <= cfg.depth_max))] = np.nan
+            out.append(d.astype(np.float32))
+        return tuple(out)
+
+    def clouds(self, depths) -> tuple[np.ndarray, ...]:
+        """Organized (H, W, 3) float32 clouds in each sub-camera's optical frame (NaN = no
+        return), ``hsr.depth_to_points`` of each depth image."""
+        return tuple(depth_to_points(d, *sc.intrinsics) for d, sc in zip(depths, self.sub_cameras))
+
+
+# ====================================================================== the 360-degree rig
+
+
+@dataclass(frozen=True)
+class FrameTiming:
+    """When a camera takes its frames and how its stamps err. Seconds, hertz.
+
+    Frames are taken at ``phase_s + k / rate_hz``; a frame's stamp is its capture time plus
+    Gaussian jitter of standard deviation ``jitter_s``, truncated at 3 sigma (so stamps keep a
+    provable minimum spacing for the synchronizer)."""
+
+    rate_hz: float = 15.0
+    phase_s: float = 0.0
+    jitter_s: float = 0.002
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "rate_hz", _pos(self.rate_hz, "rate_hz"))
+        object.__setattr__(self, "phase_s", _real(self.phase_s, "phase_s"))
+        object.__setattr__(self, "jitter_s", _nonneg(self.jitter_s, "jitter_s"))
+
+    def latest_frame(self, t: float) -> int:
+        """Index k of the last frame taken at or before time t (1 ns tolerance, so a frame
+        due exactly at a control step's end is not lost to rounding)."""
+        return math.floor((t - self.phase_s) * self.rate_hz + 1e-9)
+
+    def frame_time(self, k: int) -> float:
+        return self.phase_s + k / self.rate_hz
+
+
+@dataclass(frozen=True)
+class Rig360Config:
+    """Two 180-degree cameras back to back (the paper's "360" sensor) and their timing.
+
+    Defaults: both 15 Hz; the back camera's frames come 50 ms after the front's in each
+    1/15 s period, so at a control step the newest back frame is 17 ms older than the front
+    one; 2 ms stamp jitter; sets spanning more than 0.1 s are not formed.
+    """
+
+    front: DepthCameraConfig = DepthCameraConfig(fov_deg=180.0, x=0.05, yaw=0.0)
+    back: DepthCameraConfig = DepthCameraConfig(fov_deg=180.0, x=-0.05, yaw=math.pi)
+    front_timing: FrameTiming = FrameTiming(15.0, 0.0, 0.002)
+    back_timing: FrameTiming = FrameTiming(15.0, 0.05, 0.002)
+    queue_size: int = 10  #: the synchronizer's per-camera queue
+    max_interval: float = 0.1  #: widest set (seconds) the synchronizer forms
+
+    def __post_init__(self) -> None:
+        for name in ("front", "back"):
+            if not isinstance(getattr(self, name), DepthCameraConfig):
+                raise TypeError(f"{name} must be a DepthCameraConfig")
+        for name in ("front_timing", "back_timing"):
+            if not isinstance(getattr(self, name), FrameTiming):
+                raise TypeError(f"{name} must be a FrameTiming")
+        object.__setattr__(self, "queue_size", _int(self.queue_size, "queue_size", 1))
+        object.__setattr__(self, "max_interval", _pos(self.max_interval, "max_interval"))
+
+
+class CameraRig360:
+    """The two cameras of :class:`Rig360Config` and their frame clocks.
+
+    Each control step, :meth:`poll` takes each camera's newest frame due since its previous one
+    (a driver whose consumer keeps the newest frame; frames in between are not simulated) at
+    the robot's pose at the frame's capture time, and returns them in stamp order for the
+    synchronizer.
+
+    Args:
+        client, backend, ray_threads: as for :class:`DepthCamera`.
+        config: the rig.
+        dt: the control period, seconds: published frames of a camera are then at least
+            ``max(1, floor(dt * rate)) / rate`` apart, which :meth:`inter_message_lower_bound`
+            gives the synchronizer so it publishes a set as soon as both frames are in.
+    """
+
+    def __init__(self, client: int, config: Rig360Config | None = None, backend: str = "raycast",
+                 ray_threads: int = -1, dt: float = 0.2) -> None:
+        self.config = cfg = config or Rig360Config()
+        if not isinstance(cfg, Rig360Config):
+            raise TypeError(f"config must be a Rig360Config, got {type(cfg).__name__}")
+        self.dt = _pos(dt, "dt")
+        self.cameras = (DepthCamera(client, cfg.front, backend, ray_threads),
+                        DepthCamera(client, cfg.back, backend, ray_threads))
+        self.timings = (cfg.front_timing, cfg.back_timing)
+        self._last = [None, None]
+
+    def reset(self) -> None:
+        """Forget which frames were taken (a new episode)."""
+        self._last = [None, None]
+
+    def inter_message_lower_bound(self) -> list[float]:
+        """Per camera: the smallest gap between two published stamps, seconds."""
+        out = []
+        for t in self.timings:
+            gap = max(1, math.floor(self.dt * t.rate_hz + 1e-9)) / t.rate_hz
+            out.append(max(0.0, gap - 6.0 * t.jitter_s))
+        return out
+
+    def poll(self, t_now: float, pose_at, noise_rng: np.random.Generator | None,
+             stamp_rng: np.random.Generator | None) -> list[tuple[int, float, float, tuple]]:
+        """The frames due by ``t_now``: ``(camera, stamp, capture_time, depth images)`` sorted by
+        stamp. ``pose_at(t)`` gives the robot's world pose at time t <= t_now."""
+        frames = []
+        for i, (cam, timing) in enumerate(zip(self.cameras, self.timings)):
+            k = timing.latest_frame(t_now)
+            if self._last[i] is not None and k <= self._last[i]:
+                continue
+            self._last[i] = k
+            t_c = timing.frame_time(k)
+            jitter = 0.0
+            if timing.jitter_s > 0:
+                if stamp_rng is None:
+                    raise ValueError("stamp_rng must be a numpy Generator when stamps jitter")
+                jitter = timing.jitter_s * float(np.clip(stamp_rng.standard_normal(), -3.0, 3.0))
+            frames.append((i, t_c + jitter, t_c, cam.capture(pose_at(t_c), noise_rng)))
+        frames.sort(key=lambda f: f[1])
+        return frames
