@@ -28,7 +28,8 @@ class Pipeline:
         estimator: ``"reproject"`` or ``"paper"``.
         min_height, max_height: the band of robot-frame z kept by homogenization, metres.
         range_min, range_max: the planner's range band, metres.
-        queue_size, max_interval: the synchronizer's, for rigs of several cameras.
+        queue_size, max_interval, inter_message_lower_bound: the synchronizer's, for rigs of
+            several cameras (see :class:`~hsr.sync.ApproximateTimeSync`).
         n_threads: homogenization threads per camera.
         estimator_options: passed to :class:`~hsr.estimator.Estimator` (e.g. ``max_age``).
     """
@@ -44,6 +45,7 @@ class Pipeline:
         range_max: float = 3.5,
         queue_size: int = 10,
         max_interval: float = math.inf,
+        inter_message_lower_bound: float | Sequence[float] | None = None,
         n_threads: int = 1,
         **estimator_options: float,
     ) -> None:
@@ -63,7 +65,10 @@ class Pipeline:
         if len(extrinsics) > 1:
             from hsr.sync import ApproximateTimeSync
 
-            self.sync = ApproximateTimeSync(len(extrinsics), queue_size, max_interval)
+            self.sync = ApproximateTimeSync(
+                len(extrinsics), queue_size, max_interval,
+                inter_message_lower_bound=inter_message_lower_bound,
+            )
 
     @classmethod
     def camera(

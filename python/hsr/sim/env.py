@@ -36,7 +36,6 @@ from hsr.sim.sensors import (
     Rig360Config,
 )
 from hsr.sim.world import World
-from hsr.sync import ApproximateTimeSync
 
 __all__ = ["NavEnv", "RewardConfig", "SENSORS", "N_BEAMS", "make_vec"]
 
@@ -259,16 +258,15 @@ class NavEnv(gym.Env):
             self.rig = CameraRig360(self._client, rig_cfg, self.render_backend, ray_threads, self.robot.dt)
             front, back = self.rig.cameras
             self._sub_offset = (0, len(front.sub_cameras))
-            self.pipeline = Pipeline(
-                make_layout(self.layout_kind, 360.0), front.extrinsics + back.extrinsics, **popts
-            )
             # The rig's sub-cameras are the synchronizer's sources; those of one camera share
             # its stamp. The minimum stamp spacing lets a set be published as soon as both
             # cameras' frames are in, instead of one control step later.
             bf, bb = self.rig.inter_message_lower_bound()
-            self.pipeline.sync = ApproximateTimeSync(
-                self.pipeline.n_cameras, rig_cfg.queue_size, rig_cfg.max_interval,
+            self.pipeline = Pipeline(
+                make_layout(self.layout_kind, 360.0), front.extrinsics + back.extrinsics,
+                queue_size=rig_cfg.queue_size, max_interval=rig_cfg.max_interval,
                 inter_message_lower_bound=[bf] * len(front.sub_cameras) + [bb] * len(back.sub_cameras),
+                **popts,
             )
         elif is_camera:
             fov = float(self.sensor[len("camera"):])
