@@ -291,3 +291,30 @@ def test_finetune_changes_weights_only_in_the_run(tmp_path):
     assert report["finetune"] is True
     for k in before:  # the file itself is untouched
         assert torch.equal(before[k], after[k])
+
+
+def test_training_on_the_empty_arena_beats_random(tmp_path):
+    """The real environment (laser, walls only): a small network trained for 6,000 steps
+    (about 10 s here) against uniformly random actions, same protocol and seeds."""
+    from hsr.sim import NavEnv, World
+
+    cfg = DDQNConfig(hidden=(64, 64), learning_starts=500, eps_decay_steps=4_000, target_every=500,
+                     lr=1e-3, seed=1)
+
+    def make():
+        return NavEnv(sensor="laser", world=World.empty())
+
+    train(make, 6_000, tmp_path / "run", cfg, checkpoint_every=10**9, progress=False)
+    trained = evaluate(tmp_path / "run" / "policy.pt", make, minutes=2.0, repeats=3)
+    env = make()
+    env.reset(seed=5)
+    rng = np.random.default_rng(0)
+    goals = crashes = 0
+    for _ in range(1_800):
+        _, _, term, trunc, info = env.step(int(rng.integers(5)))
+        goals += info["goal_reached"]
+        crashes += info["collision"]
+        if term or trunc:
+            env.reset()
+    env.close()
+    assert trained["median_success"] >= success_rate(goals, crashes) + 0.4
