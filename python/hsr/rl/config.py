@@ -15,9 +15,9 @@ class DDQNConfig:
 
     hidden: tuple[int, ...] = (512, 512)  #: hidden layer widths (ReLU)
     gamma: float = 0.99  #: discount per step
-    lr: float = 2.5e-4  #: Adam learning rate
+    lr: float = 5e-4  #: Adam learning rate
     batch_size: int = 64  #: transitions per gradient step
-    buffer_size: int = 100_000  #: replay capacity, transitions (ring buffer)
+    buffer_size: int = 200_000  #: replay capacity, transitions (ring buffer)
     learning_starts: int = 1_000  #: steps of experience before the first gradient step
     train_every: int = 1  #: environment steps per gradient step
     target_update: str = "hard"  #: "hard": copy every target_every steps; "polyak": soft
@@ -25,7 +25,7 @@ class DDQNConfig:
     tau: float = 0.005  #: Polyak factor per gradient step (target_update="polyak")
     eps_start: float = 1.0  #: epsilon-greedy: initial exploration rate
     eps_end: float = 0.05  #: final exploration rate
-    eps_decay_steps: int = 30_000  #: steps of the linear decay from eps_start to eps_end
+    eps_decay_steps: int = 20_000  #: steps of the linear decay from eps_start to eps_end
     huber_delta: float = 1.0  #: Huber (smooth L1) loss threshold
     grad_clip: float = 10.0  #: max global gradient norm
     torch_threads: int = 1  #: torch intra-op threads (fixed, for speed and determinism)
