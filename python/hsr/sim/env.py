@@ -16,10 +16,14 @@ import weakref
 from dataclasses import dataclass
 from functools import partial
 from numbers import Integral, Real
-from typing import Any
 
 import gymnasium as gym
 import numpy as np
+
+from hsr._checks import choice as _check_choice
+from hsr._checks import finite as _check_real
+from hsr._checks import optional_instance as _check_type
+from hsr._checks import positive as _check_positive
 import pybullet as p
 from gymnasium import spaces
 
@@ -88,36 +92,12 @@ def _disconnect(client: int) -> None:
         pass
 
 
-def _check_choice(value: object, name: str, choices: tuple[str, ...]) -> str:
-    if not isinstance(value, str):
-        raise TypeError(f"{name} must be a str, got {type(value).__name__}")
-    if value not in choices:
-        raise ValueError(f"{name} must be one of {', '.join(map(repr, choices))}, got {value!r}")
-    return value
 
 
-def _check_positive(value: object, name: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, (Real, np.floating, np.integer)):
-        raise TypeError(f"{name} must be a real number, got {type(value).__name__}")
-    v = float(value)
-    if not (math.isfinite(v) and v > 0):
-        raise ValueError(f"{name} must be finite and > 0, got {v}")
-    return v
 
 
-def _check_real(value: object, name: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, (Real, np.floating, np.integer)):
-        raise TypeError(f"{name} must be a real number, got {type(value).__name__}")
-    v = float(value)
-    if not math.isfinite(v):
-        raise ValueError(f"{name} must be finite, got {v}")
-    return v
 
 
-def _check_type(value: object, name: str, cls: type) -> Any:
-    if value is not None and not isinstance(value, cls):
-        raise TypeError(f"{name} must be a {cls.__name__} or None, got {type(value).__name__}")
-    return value
 
 
 class NavEnv(gym.Env):

@@ -14,6 +14,8 @@ from numbers import Real
 
 import numpy as np
 
+from hsr._checks import finite as _finite
+
 from hsr.estimator import motion_from_velocity
 
 __all__ = [
@@ -34,13 +36,6 @@ __all__ = [
 ACTIONS = (1.5, 0.75, 0.0, -0.75, -1.5)
 
 
-def _finite(value: object, name: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, (Real, np.floating, np.integer)):
-        raise TypeError(f"{name} must be a real number, got {type(value).__name__}")
-    v = float(value)
-    if not math.isfinite(v):
-        raise ValueError(f"{name} must be finite, got {v}")
-    return v
 
 
 @dataclass(frozen=True)

@@ -22,9 +22,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from numbers import Integral, Real
 
 import numpy as np
+
+from hsr._checks import as_int as _int
+from hsr._checks import finite as _real
+from hsr._checks import nonnegative as _nonneg
+from hsr._checks import positive as _pos
 import pybullet as p
 
 from hsr.homogenize import depth_to_points
@@ -48,35 +52,12 @@ BACKENDS = ("raycast", "render")
 _OPTICAL_TO_BASE = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
 
 
-def _real(value: object, name: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, (Real, np.floating, np.integer)):
-        raise TypeError(f"{name} must be a real number, got {type(value).__name__}")
-    v = float(value)
-    if not math.isfinite(v):
-        raise ValueError(f"{name} must be finite, got {v}")
-    return v
 
 
-def _int(value: object, name: str, minimum: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, (Integral, np.integer)):
-        raise TypeError(f"{name} must be an int, got {type(value).__name__}")
-    if value < minimum:
-        raise ValueError(f"{name} must be >= {minimum}, got {value}")
-    return int(value)
 
 
-def _nonneg(value: object, name: str) -> float:
-    v = _real(value, name)
-    if v < 0:
-        raise ValueError(f"{name} must be >= 0, got {v}")
-    return v
 
 
-def _pos(value: object, name: str) -> float:
-    v = _real(value, name)
-    if v <= 0:
-        raise ValueError(f"{name} must be > 0, got {v}")
-    return v
 
 
 def _hit_fractions(client: int, ray_from: np.ndarray, ray_to: np.ndarray, threads: int) -> np.ndarray:

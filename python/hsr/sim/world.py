@@ -16,27 +16,17 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass, field
-from numbers import Real
 
 import numpy as np
+
+from hsr._checks import finite as _real
+from hsr._checks import positive as _positive
 
 __all__ = ["Cylinder", "Box", "Obstacle", "World"]
 
 
-def _real(value: object, name: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, (Real, np.floating, np.integer)):
-        raise TypeError(f"{name} must be a real number, got {type(value).__name__}")
-    v = float(value)
-    if not math.isfinite(v):
-        raise ValueError(f"{name} must be finite, got {v}")
-    return v
 
 
-def _positive(value: object, name: str) -> float:
-    v = _real(value, name)
-    if v <= 0:
-        raise ValueError(f"{name} must be > 0, got {v}")
-    return v
 
 
 @dataclass(frozen=True)
