@@ -318,3 +318,21 @@ def test_training_on_the_empty_arena_beats_random(tmp_path):
             env.reset()
     env.close()
     assert trained["median_success"] >= success_rate(goals, crashes) + 0.4
+
+
+def test_shipped_policies_load_and_drive():
+    """The package ships at least the laser and camera90 policies; each loads by name into
+    the environment of its own sensor and of another one, and drives (a short protocol run)."""
+    from hsr.rl import shipped_policies
+    from hsr.rl.policy import load_policy_file
+    from hsr.sim import NavEnv
+
+    shipped = shipped_policies()
+    assert {"laser", "camera90"} <= set(shipped)
+    for name in ("laser", "camera90"):
+        blob = load_policy_file(name)
+        assert blob["meta"]["sensor"] == name
+        for sensor in (name, "camera120"):
+            report = evaluate(name, lambda sensor=sensor: NavEnv(sensor=sensor), minutes=0.5, repeats=1)
+            r = report["repeats"][0]
+            assert r["steps"] == 150 and 0.0 <= report["median_success"] <= 1.0
