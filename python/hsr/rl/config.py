@@ -27,6 +27,10 @@ class DDQNConfig:
     eps_end: float = 0.05  #: final exploration rate
     eps_decay_steps: int = 20_000  #: steps of the linear decay from eps_start to eps_end
     huber_delta: float = 1.0  #: Huber (smooth L1) loss threshold
+    #: rewards are multiplied by this before learning (metrics keep the raw rewards): the
+    #: environment's +-200 terminal rewards would otherwise put Q-values in the thousands,
+    #: far past the Huber loss's linear threshold
+    reward_scale: float = 1.0
     grad_clip: float = 10.0  #: max global gradient norm
     torch_threads: int = 1  #: torch intra-op threads (fixed, for speed and determinism)
     seed: int = 0  #: seeds python, numpy, torch and the environment
@@ -46,8 +50,8 @@ class DDQNConfig:
             raise ValueError("tau must be in (0, 1]")
         if not (0.0 <= self.eps_end <= 1.0 and 0.0 <= self.eps_start <= 1.0):
             raise ValueError("eps_start and eps_end must be in [0, 1]")
-        if self.lr <= 0 or self.huber_delta <= 0 or self.grad_clip <= 0:
-            raise ValueError("lr, huber_delta and grad_clip must be > 0")
+        if self.lr <= 0 or self.huber_delta <= 0 or self.grad_clip <= 0 or self.reward_scale <= 0:
+            raise ValueError("lr, huber_delta, grad_clip and reward_scale must be > 0")
         if not self.hidden or any(int(h) < 1 for h in self.hidden):
             raise ValueError("hidden must list positive layer widths")
         object.__setattr__(self, "hidden", tuple(int(h) for h in self.hidden))

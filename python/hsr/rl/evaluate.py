@@ -55,7 +55,7 @@ def evaluate(
             goals += bool(info.get("goal_reached"))
             collisions += bool(info.get("collision"))
             if finetune:
-                replay.add(obs, action, reward, next_obs, terminated)
+                replay.add(obs, action, reward * cfg.reward_scale, next_obs, terminated)
                 if len(replay) >= cfg.batch_size:
                     agent.update(replay.sample(cfg.batch_size, rng))
                 if cfg.target_update == "hard" and (t + 1) % cfg.target_every == 0:

@@ -204,7 +204,7 @@ def train(
                 eps = config.epsilon(step)
                 action = agent.act(obs, eps, rng)
                 next_obs, reward, terminated, truncated, info = env.step(action)
-                replay.add(obs, action, reward, next_obs, terminated)
+                replay.add(obs, action, reward * config.reward_scale, next_obs, terminated)
                 step += 1
                 ep_len += 1
                 ep_return += float(reward)
