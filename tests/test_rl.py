@@ -73,7 +73,7 @@ def test_double_q_target_hand_computed():
     next_obs = torch.tensor([[0.0], [1.0]])
     rewards = torch.tensor([1.0, 2.0])
     terminated = torch.tensor([0.0, 1.0])
-    y = double_q_target(online, target, rewards, next_obs, terminated, gamma=0.9)
+    y = double_q_target(online, target, rewards, next_obs, terminated, discount=0.9)
     # 1 + 0.9 * Q_target(s'0, 1) = 1 + 0.9 * 0.5; terminated: just the reward.
     np.testing.assert_allclose(y.numpy(), [1.45, 2.0], rtol=1e-6)
 
@@ -101,11 +101,12 @@ def test_config_validation_and_roundtrip():
 def test_replay_ring_buffer():
     rb = ReplayBuffer(4, 2)
     for i in range(6):
-        rb.add([i, -i], i % 3, float(i), [i + 1, 0], i == 5)
+        rb.add([i, -i], i % 3, float(i), [i + 1, 0], i == 5, 0.99)
     assert len(rb) == 4
     # Oldest two (0, 1) were overwritten: slots hold 4, 5, 2, 3.
     assert sorted(rb.rewards.tolist()) == [2.0, 3.0, 4.0, 5.0]
-    obs, a, r, nxt, term = rb.sample(1000, np.random.default_rng(0))
+    obs, a, r, nxt, term, disc = rb.sample(1000, np.random.default_rng(0))
+    assert np.all(disc == np.float32(0.99))
     assert obs.shape == (1000, 2) and obs.dtype == np.float32 and a.dtype == np.int64
     np.testing.assert_array_equal(obs[:, 0], r)  # obs[0] == reward == i: rows stay together
     np.testing.assert_array_equal(term, (r == 5.0).astype(np.float32))
@@ -113,13 +114,40 @@ def test_replay_ring_buffer():
     # state_dict round trip keeps the order of overwriting.
     rb2 = ReplayBuffer(4, 2)
     rb2.load_state_dict(rb.state_dict())
-    rb.add([9, 9], 0, 9.0, [0, 0], False)
-    rb2.add([9, 9], 0, 9.0, [0, 0], False)
+    rb.add([9, 9], 0, 9.0, [0, 0], False, 0.99)
+    rb2.add([9, 9], 0, 9.0, [0, 0], False, 0.99)
     assert sorted(rb.rewards.tolist()) == sorted(rb2.rewards.tolist()) == [3.0, 4.0, 5.0, 9.0]
     with pytest.raises(ValueError, match="mismatch"):
         ReplayBuffer(5, 2).load_state_dict(rb.state_dict())
     with pytest.raises(ValueError):
         ReplayBuffer(2, 1).sample(1, np.random.default_rng(0))
+
+
+def test_nstep_returns_hand_computed():
+    from hsr.rl.nstep import NStepWriter
+
+    rb = ReplayBuffer(16, 1)
+    w = NStepWriter(rb, 3, 0.5)
+    # rewards 1, 2, 4, 8 then terminal at the 5th step (reward 16)
+    for t, r in enumerate([1.0, 2.0, 4.0, 8.0, 16.0]):
+        w.add([t], 0, r, [t + 1], t == 4, False)
+    got = sorted(zip(rb.obs[: len(rb), 0], rb.rewards[: len(rb)], rb.next_obs[: len(rb), 0],
+                     rb.terminated[: len(rb)], rb.discounts[: len(rb)]))
+    expect = [
+        (0, 1 + 0.5 * 2 + 0.25 * 4, 3, 0, 0.125),   # full 3-step
+        (1, 2 + 0.5 * 4 + 0.25 * 8, 4, 0, 0.125),
+        (2, 4 + 0.5 * 8 + 0.25 * 16, 5, 1, 0.125),  # ends in the terminal step
+        (3, 8 + 0.5 * 16, 5, 1, 0.25),              # flushed short at the terminal
+        (4, 16, 5, 1, 0.5),
+    ]
+    np.testing.assert_allclose(np.array(got, dtype=float), np.array(expect, dtype=float))
+    # A truncation flushes as non-terminal, bootstrapping with gamma**k.
+    rb2 = ReplayBuffer(8, 1)
+    w2 = NStepWriter(rb2, 3, 0.5)
+    w2.add([0], 0, 1.0, [1], False, False)
+    w2.add([1], 0, 2.0, [2], False, True)
+    np.testing.assert_allclose(sorted(rb2.discounts[:2].tolist()), [0.25, 0.5])
+    assert rb2.terminated[:2].tolist() == [0.0, 0.0]
 
 
 def test_success_rate_arithmetic():

@@ -1,7 +1,8 @@
 """Double DQN (van Hasselt et al. 2016), readable top to bottom.
 
 The online network picks the next action, the target network values it:
-``y = r + gamma * (1 - terminated) * Q_target(s', argmax_a Q_online(s', a))``.
+``y = r + gamma * (1 - terminated) * Q_target(s', argmax_a Q_online(s', a))``
+(with n-step returns, r is the discounted sum of n rewards and gamma becomes gamma**n).
 (ROBOTIS turtlebot3_dqn, and the paper's earlier code, take ``max_a Q_target(s', a)``: plain
 DQN. This one is truly double.)
 """
@@ -38,13 +39,14 @@ def double_q_target(
     rewards: torch.Tensor,
     next_obs: torch.Tensor,
     terminated: torch.Tensor,
-    gamma: float,
+    discount: float | torch.Tensor,
 ) -> torch.Tensor:
-    """The double-Q target: the online net's argmax, valued by the target net."""
+    """The double-Q target: the online net's argmax, valued by the target net. ``discount`` is
+    gamma, or a per-sample gamma**k for k-step transitions."""
     with torch.no_grad():
         best = online(next_obs).argmax(dim=1, keepdim=True)
         value = target(next_obs).gather(1, best).squeeze(1)
-        return rewards + gamma * (1.0 - terminated) * value
+        return rewards + discount * (1.0 - terminated) * value
 
 
 class DDQNAgent:
@@ -73,8 +75,8 @@ class DDQNAgent:
 
     def update(self, batch: tuple[np.ndarray, ...]) -> float:
         """One gradient step on a replay batch; returns the loss."""
-        obs, actions, rewards, next_obs, terminated = (torch.as_tensor(x) for x in batch)
-        y = double_q_target(self.online, self.target, rewards, next_obs, terminated, self.config.gamma)
+        obs, actions, rewards, next_obs, terminated, discounts = (torch.as_tensor(x) for x in batch)
+        y = double_q_target(self.online, self.target, rewards, next_obs, terminated, discounts)
         q = self.online(obs).gather(1, actions.reshape(-1, 1)).squeeze(1)
         loss = nn.functional.huber_loss(q, y, delta=self.config.huber_delta)
         self.optimizer.zero_grad(set_to_none=True)

@@ -15,6 +15,7 @@ class DDQNConfig:
 
     hidden: tuple[int, ...] = (512, 512)  #: hidden layer widths (ReLU)
     gamma: float = 0.99  #: discount per step
+    n_step: int = 1  #: n-step returns: rewards summed over n steps, bootstrapped with gamma**n
     lr: float = 5e-4  #: Adam learning rate
     batch_size: int = 64  #: transitions per gradient step
     buffer_size: int = 200_000  #: replay capacity, transitions (ring buffer)
@@ -38,7 +39,7 @@ class DDQNConfig:
     def __post_init__(self) -> None:
         if self.target_update not in ("hard", "polyak"):
             raise ValueError(f"target_update must be 'hard' or 'polyak', got {self.target_update!r}")
-        for name in ("batch_size", "buffer_size", "train_every", "target_every", "torch_threads"):
+        for name in ("batch_size", "buffer_size", "train_every", "target_every", "torch_threads", "n_step"):
             if int(getattr(self, name)) < 1:
                 raise ValueError(f"{name} must be >= 1")
         for name in ("learning_starts", "eps_decay_steps"):

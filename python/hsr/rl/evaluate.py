@@ -15,6 +15,7 @@ from collections.abc import Callable
 import numpy as np
 
 from hsr.rl.policy import load_policy
+from hsr.rl.nstep import NStepWriter
 from hsr.rl.replay import ReplayBuffer
 from hsr.rl.train import episode_seed, observation_layout
 
@@ -46,6 +47,7 @@ def evaluate(
         cfg = agent.config
         rng = np.random.default_rng([seed, rep])
         replay = ReplayBuffer(cfg.buffer_size, obs_dim) if finetune else None
+        writer = NStepWriter(replay, cfg.n_step, cfg.gamma) if finetune else None
         goals = collisions = episodes = 0
         obs, info = env.reset(seed=episode_seed(seed * 7919 + rep, 0))
         for t in range(steps):
@@ -55,7 +57,7 @@ def evaluate(
             goals += bool(info.get("goal_reached"))
             collisions += bool(info.get("collision"))
             if finetune:
-                replay.add(obs, action, reward * cfg.reward_scale, next_obs, terminated)
+                writer.add(obs, action, reward * cfg.reward_scale, next_obs, terminated, truncated)
                 if len(replay) >= cfg.batch_size:
                     agent.update(replay.sample(cfg.batch_size, rng))
                 if cfg.target_update == "hard" and (t + 1) % cfg.target_every == 0:

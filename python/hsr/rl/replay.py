@@ -1,4 +1,4 @@
-"""A preallocated numpy ring buffer of transitions (s, a, r, s', terminated)."""
+"""A preallocated numpy ring buffer of transitions (s, a, r, s', terminated, discount)."""
 
 from __future__ import annotations
 
@@ -9,7 +9,8 @@ class ReplayBuffer:
     """Fixed-capacity experience replay; the oldest transitions are overwritten first.
 
     ``terminated`` is stored, not ``truncated``: a time-limit cut is not a terminal state, so
-    its target still bootstraps from s'.
+    its target still bootstraps from s'. ``discount`` is the factor on the bootstrapped value:
+    gamma for a one-step transition, gamma**k for a k-step one (n-step returns).
     """
 
     def __init__(self, capacity: int, obs_dim: int) -> None:
@@ -21,28 +22,32 @@ class ReplayBuffer:
         self.actions = np.zeros(self.capacity, np.int64)
         self.rewards = np.zeros(self.capacity, np.float32)
         self.terminated = np.zeros(self.capacity, np.float32)
+        self.discounts = np.zeros(self.capacity, np.float32)
         self.pos = 0  # next slot to write
         self.size = 0
 
     def __len__(self) -> int:
         return self.size
 
-    def add(self, obs, action: int, reward: float, next_obs, terminated: bool) -> None:
+    def add(self, obs, action: int, reward: float, next_obs, terminated: bool, discount: float) -> None:
         i = self.pos
         self.obs[i] = obs
         self.next_obs[i] = next_obs
         self.actions[i] = action
         self.rewards[i] = reward
         self.terminated[i] = float(terminated)
+        self.discounts[i] = discount
         self.pos = (i + 1) % self.capacity
         self.size = min(self.size + 1, self.capacity)
 
     def sample(self, batch_size: int, rng: np.random.Generator) -> tuple[np.ndarray, ...]:
-        """Uniform sample with replacement: (obs, actions, rewards, next_obs, terminated)."""
+        """Uniform sample with replacement: (obs, actions, rewards, next_obs, terminated,
+        discounts)."""
         if self.size == 0:
             raise ValueError("cannot sample from an empty buffer")
         idx = rng.integers(0, self.size, size=batch_size)
-        return self.obs[idx], self.actions[idx], self.rewards[idx], self.next_obs[idx], self.terminated[idx]
+        return (self.obs[idx], self.actions[idx], self.rewards[idx], self.next_obs[idx],
+                self.terminated[idx], self.discounts[idx])
 
     def state_dict(self) -> dict:
         n = self.size
@@ -56,6 +61,7 @@ class ReplayBuffer:
             "actions": self.actions[order].copy(),
             "rewards": self.rewards[order].copy(),
             "terminated": self.terminated[order].copy(),
+            "discounts": self.discounts[order].copy(),
         }
 
     def load_state_dict(self, d: dict) -> None:
@@ -65,7 +71,7 @@ class ReplayBuffer:
                 f"{d['obs_dim']}, this run {self.capacity} and {self.obs_dim}"
             )
         n = len(d["actions"])
-        for name in ("obs", "next_obs", "actions", "rewards", "terminated"):
+        for name in ("obs", "next_obs", "actions", "rewards", "terminated", "discounts"):
             getattr(self, name)[:n] = d[name]
         self.size = n
         self.pos = n % self.capacity

@@ -27,6 +27,7 @@ from hsr._io import atomic_write
 from hsr.rl.agent import DDQNAgent
 from hsr.rl.config import DDQNConfig
 from hsr.rl.policy import save_policy
+from hsr.rl.nstep import NStepWriter
 from hsr.rl.replay import ReplayBuffer
 
 CHECKPOINT_FORMAT = "hsr-checkpoint"
@@ -166,6 +167,7 @@ def train(
     rng = np.random.default_rng(config.seed)
     agent = DDQNAgent(obs_dim, n_actions, config)
     replay = ReplayBuffer(config.buffer_size, obs_dim)
+    nstep = NStepWriter(replay, config.n_step, config.gamma)
     step = episode = 0
     wall_before = 0.0
     if blob is not None:
@@ -204,7 +206,8 @@ def train(
                 eps = config.epsilon(step)
                 action = agent.act(obs, eps, rng)
                 next_obs, reward, terminated, truncated, info = env.step(action)
-                replay.add(obs, action, reward * config.reward_scale, next_obs, terminated)
+                cut = truncated or step + 1 >= total_steps
+                nstep.add(obs, action, reward * config.reward_scale, next_obs, terminated, cut)
                 step += 1
                 ep_len += 1
                 ep_return += float(reward)
