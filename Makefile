@@ -25,7 +25,7 @@ $(STAMP): $(PY) $(SOURCES)
 install: $(STAMP)
 
 demo: install
-	$(PY) -m hsr.demo
+	$(VENV)/bin/hsr demo --out demo.rrd
 
 test-cpp: install
 	cmake -S . -B $(CPP_BUILD) $(CMAKE_ARGS) -DCMAKE_BUILD_TYPE=Release

@@ -3,6 +3,8 @@
     python tools/bench_env.py                    # 3000 steps per sensor, both camera backends
     python tools/bench_env.py --steps 5000 --backends raycast
     python tools/bench_env.py --profile camera360   # cProfile of one sensor, top functions
+    python tools/bench_env.py --record           # steps/s with and without a full Rerun recording
+    python tools/bench_env.py --record --record-every 10 --sensors laser,camera90
 
 Each row: a fresh NavEnv (stage world, default configs, seed 0), one warm-up episode step,
 then ``--steps`` steps with uniformly random actions (seeded), resetting whenever an
@@ -10,6 +12,13 @@ episode ends (resets are included in the time: they are part of training). The r
 against the laser's steps/s in the same run. Targets (issue 4, on the project's 2-core VM,
 default backend "raycast"): laser >= 1500, camera90 >= 300, camera360 >= 150 steps/s.
 Run it after ``make install`` (``make bench-env`` does both): it benchmarks the installed hsr.
+
+``--record``: for each sensor, the same run without recording and with every stage recorded
+(``hsr.viz.Recorder``, all entity families, every step, into a temporary .rrd), alternated
+``--repeats`` times, medians reported. The recorded time includes ``Recorder.close()`` (the
+last batch and the file's footer). ``wall`` is the slowdown in steps/s; ``cpu`` counts the
+process's CPU time, Rerun's encoder and file-writer threads included (on a machine with
+idle cores those run beside the loop). Target (issue 6): <= 25 % slowdown at full logging.
 """
 
 from __future__ import annotations
@@ -36,7 +45,21 @@ def _import_sim():
 
 def bench(sim, sensor: str, backend: str, steps: int, seed: int = 0) -> tuple[float, int]:
     """(steps/s, episodes started) over ``steps`` random steps."""
+    rate, _, episodes, _ = _run(sim, sensor, backend, steps, seed)
+    return rate, episodes
+
+
+def _run(sim, sensor: str, backend: str, steps: int, seed: int = 0, record: dict | None = None,
+         rrd: str | None = None) -> tuple[float, float, int, float]:
+    """(steps/s wall, steps/s of process CPU, episodes, main-thread CPU s) over ``steps``
+    random steps; with ``record`` (Recorder keyword arguments) they are recorded into ``rrd``."""
     env = sim.NavEnv(sensor, render_backend=backend, seed=seed)
+    recorder = None
+    if record is not None:
+        from hsr.viz import Recorder
+
+        recorder = Recorder(rrd, **record)
+        env = recorder.wrap(env)
     rng = np.random.default_rng(seed)
     actions = rng.integers(env.action_space.n, size=steps)
     env.reset()
@@ -44,14 +67,68 @@ def bench(sim, sensor: str, backend: str, steps: int, seed: int = 0) -> tuple[fl
     env.reset()
     episodes = 1
     t0 = time.perf_counter()
+    c0 = time.process_time()
+    m0 = time.thread_time()
     for a in actions:
         _, _, terminated, truncated, _ = env.step(int(a))
         if terminated or truncated:
             env.reset()
             episodes += 1
+    if recorder is not None:
+        recorder.close()
     elapsed = time.perf_counter() - t0
+    cpu = time.process_time() - c0
+    main = time.thread_time() - m0
     env.close()
-    return steps / elapsed, episodes
+    return steps / elapsed, steps / cpu, episodes, main
+
+
+def bench_record(sim, sensors, backend: str, steps: int, repeats: int, every: int) -> int:
+    """The --record table: steps/s without and with recording, alternated runs.
+
+    On a shared machine other processes only ever slow a run down, so each configuration's
+    best run (the highest steps/s) is compared; the medians are printed beside them."""
+    import statistics
+    import tempfile
+
+    print(f"Rerun recording cost: {steps} random steps per run, {repeats} alternated runs each; "
+          f"recorder: all stages, every={every}; backend {backend}")
+    cols = [f"{'sensor':<10}", f"{'off st/s':>9}", f"{'rec st/s':>9}", f"{'slowdown':>8}",
+            f"{'median':>7}", f"{'+us/step':>8}", f"{'main':>6}", f"{'threads':>7}",
+            f"{'MB/1k st':>8}", f"{'target':>6}"]
+    header = "| " + " | ".join(cols) + " |"
+    print(header)
+    print("|" + "|".join("-" * len(c) for c in header.split("|")[1:-1]) + "|")
+    worst = 0.0
+    with tempfile.TemporaryDirectory() as tmp:
+        for sensor in sensors:
+            off, on = [], []
+            rrd = os.path.join(tmp, f"{sensor}.rrd")
+            size = 0
+            for _ in range(repeats):
+                off.append(_run(sim, sensor, backend, steps))
+                on.append(_run(sim, sensor, backend, steps, record={"every": every}, rrd=rrd))
+                size = os.path.getsize(rrd)
+            a = max(r[0] for r in off)
+            b = max(r[0] for r in on)
+            med = 1.0 - statistics.median(r[0] for r in on) / statistics.median(r[0] for r in off)
+            # CPU per step: the main thread (the loop) and the rest of the process (Rerun's
+            # encoder and file writer), recorded minus unrecorded, best runs.
+            main_off = min(r[3] for r in off) / steps
+            main_on = min(r[3] for r in on) / steps
+            proc_off = min(1.0 / r[1] for r in off)
+            proc_on = min(1.0 / r[1] for r in on)
+            slow = 1.0 - b / a
+            worst = max(worst, slow)
+            cells = [f"{sensor:<10}", f"{a:9.0f}", f"{b:9.0f}", f"{slow:8.1%}", f"{med:7.1%}",
+                     f"{1e6 / b - 1e6 / a:8.1f}", f"{1e6 * (main_on - main_off):6.1f}",
+                     f"{1e6 * ((proc_on - main_on) - (proc_off - main_off)):7.1f}",
+                     f"{size / 1e6 / steps * 1000:8.2f}", f"{'25%':>6}"]
+            print("| " + " | ".join(cells) + " |", flush=True)
+    print("slowdown: best recorded run against best unrecorded run (median: medians); +us/step: "
+          "added wall time per step; main / threads: added CPU us per step in the loop's thread "
+          "and in Rerun's threads; MB/1k st: file size per 1000 steps")
+    return 0 if worst <= 0.25 else 1
 
 
 def profile(sim, sensor: str, backend: str, steps: int) -> None:
@@ -80,6 +157,11 @@ def main() -> int:
                     help="camera backends to run, comma-separated (default raycast,render)")
     ap.add_argument("--sensors", default=None, help="comma-separated subset of the sensors")
     ap.add_argument("--profile", metavar="SENSOR", help="cProfile one sensor instead")
+    ap.add_argument("--record", action="store_true",
+                    help="steps/s with and without a full Rerun recording (hsr.viz) instead")
+    ap.add_argument("--record-every", type=int, default=1, metavar="K",
+                    help="with --record: record one step in K (default 1: every step)")
+    ap.add_argument("--repeats", type=int, default=3, help="with --record: alternated runs (default 3)")
     args = ap.parse_args()
     if args.steps < 1:
         ap.error("--steps must be >= 1")
@@ -97,6 +179,10 @@ def main() -> int:
     for s in sensors:
         if s not in sim.SENSORS:
             ap.error(f"unknown sensor {s!r}")
+    if args.record:
+        if args.repeats < 1 or args.record_every < 1:
+            ap.error("--repeats and --record-every must be >= 1")
+        return bench_record(sim, sensors, backends[0], args.steps, args.repeats, args.record_every)
 
     import pybullet
 

@@ -2,6 +2,9 @@
 
     hsr train --sensor laser --steps 60000 --out runs/laser
     hsr eval --policy laser --sensor camera90 --minutes 5 --repeats 5 --json out.json
+    hsr demo --out demo.rrd                  # shipped policies, every stage recorded; rerun demo.rrd
+
+``--rrd PATH`` (train, eval, demo) records every stage to a Rerun file (docs/recording.md).
 """
 
 from __future__ import annotations
@@ -26,6 +29,26 @@ def _env_factory(args: argparse.Namespace):
                       world=worlds[args.world]())
 
     return make
+
+
+def _add_rrd_args(p: argparse.ArgumentParser, default: Path | None = None) -> None:
+    p.add_argument("--rrd", type=Path, default=default, metavar="PATH",
+                   help="record every stage to this Rerun file (open it with: rerun PATH)"
+                   + (f"; default {default}" if default else ""))
+    p.add_argument("--rrd-every", type=int, default=1, metavar="K", help="record one step in K")
+    p.add_argument("--rrd-stages", default=None, metavar="LIST",
+                   help="comma-separated entity families to record (default all: "
+                        "world,sensors,stages,sync,rl,eval)")
+
+
+def _recorder(args: argparse.Namespace, command: str):
+    """The Recorder of --rrd, or None; ValueError (bad --rrd-* value) is reported by the caller."""
+    if args.rrd is None:
+        return None
+    from hsr.viz import STAGES, Recorder
+
+    stages = STAGES if args.rrd_stages is None else [s.strip() for s in args.rrd_stages.split(",") if s.strip()]
+    return Recorder(args.rrd, every=args.rrd_every, stages=stages, application_id=f"hsr {command}")
 
 
 def _add_env_args(p: argparse.ArgumentParser) -> None:
@@ -53,14 +76,26 @@ def cmd_train(args: argparse.Namespace) -> int:
             return 2
     meta = {"sensor": args.sensor, "layout": args.layout, "estimator": args.estimator, "world": args.world}
     try:
-        result = train(_env_factory(args), args.steps, args.out, config=config,
-                       checkpoint_every=args.checkpoint_every, resume=args.resume,
-                       progress=not args.quiet, meta=meta)
+        rec = _recorder(args, "train")
+    except (TypeError, ValueError) as e:
+        print(f"hsr train: bad --rrd option: {e}", file=sys.stderr)
+        return 2
+    make_env = _env_factory(args)
+    try:
+        result = train((lambda: rec.wrap(make_env())) if rec else make_env, args.steps, args.out,
+                       config=config, checkpoint_every=args.checkpoint_every, resume=args.resume,
+                       progress=not args.quiet, meta=meta,
+                       on_step=rec.on_train_step if rec else None)
     except ValueError as e:
         print(f"hsr train: {e}", file=sys.stderr)
         return 2
+    finally:
+        if rec:
+            rec.close()
     print(f"trained {result.steps} steps, {result.episodes} episodes in {result.wall_s:.0f} s -> "
           f"{result.out_dir / 'policy.pt'} (metrics: {result.out_dir / 'metrics.csv'})")
+    if rec:
+        print(f"recording: {args.rrd} (open it with: rerun {args.rrd})")
     return 0
 
 
@@ -68,11 +103,23 @@ def cmd_eval(args: argparse.Namespace) -> int:
     from hsr.rl import evaluate
 
     try:
-        report = evaluate(args.policy, _env_factory(args), minutes=args.minutes, repeats=args.repeats,
-                          finetune=args.finetune, seed=args.seed or 0)
+        rec = _recorder(args, "eval")
+    except (TypeError, ValueError) as e:
+        print(f"hsr eval: bad --rrd option: {e}", file=sys.stderr)
+        return 2
+    make_env = _env_factory(args)
+    try:
+        report = evaluate(args.policy, (lambda: rec.wrap(make_env())) if rec else make_env,
+                          minutes=args.minutes, repeats=args.repeats, finetune=args.finetune,
+                          seed=args.seed or 0, on_step=rec.on_eval_step if rec else None)
+        if rec:
+            rec.log_eval_report(report)
     except (ValueError, FileNotFoundError) as e:
         print(f"hsr eval: {e}", file=sys.stderr)
         return 2
+    finally:
+        if rec:
+            rec.close()
     report.update(sensor=args.sensor, layout=args.layout, estimator=args.estimator, world=args.world)
     for r in report["repeats"]:
         print(f"repeat {r['repeat']}: goals {r['goals']:3d}  collisions {r['collisions']:3d}  "
@@ -81,7 +128,15 @@ def cmd_eval(args: argparse.Namespace) -> int:
           f"policy {args.policy} on {args.sensor}{', fine-tuning' if args.finetune else ''})")
     if args.json:
         atomic_write(args.json, lambda tmp: Path(tmp).write_text(json.dumps(report, indent=2)))
+    if rec:
+        print(f"recording: {args.rrd} (open it with: rerun {args.rrd})")
     return 0
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    from hsr.demo import run
+
+    return run(args)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -97,6 +152,7 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--checkpoint-every", type=int, default=10_000, help="steps between checkpoints")
     t.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a DDQNConfig field")
     t.add_argument("--quiet", action="store_true", help="no progress bar")
+    _add_rrd_args(t)
     t.set_defaults(func=cmd_train)
 
     e = sub.add_parser("eval", help="the paper's evaluation protocol")
@@ -107,7 +163,14 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--finetune", action="store_true", help="keep learning online")
     e.add_argument("--seed", type=int, default=0)
     e.add_argument("--json", type=Path, default=None, help="write the report here")
+    _add_rrd_args(e)
     e.set_defaults(func=cmd_eval)
+
+    from hsr.demo import add_arguments
+
+    d = sub.add_parser("demo", help="the shipped policies on the laser and a camera, every stage recorded")
+    add_arguments(d)
+    d.set_defaults(func=cmd_demo)
     return parser
 
 

@@ -1,82 +1,155 @@
-"""A first demo: a synthetic depth camera looks at a room; hsr turns its cloud into a scan.
+"""The hsr demo: the shipped policies drive the robot on the laser and on a camera, and every
+stage is recorded to one Rerun file.
 
-Run with ``python -m hsr.demo`` (``make demo``). Later stages (sorting, estimation, the
-simulator and the policy) extend this into the full demo.
+    hsr demo                                   # laser, then camera90; writes demo.rrd
+    hsr demo --out run.rrd --sensor camera180 camera360 --steps 500
+    rerun demo.rrd                             # open the recording
+
+Each sensor runs the paper's evaluation protocol (:func:`hsr.rl.evaluate`) for ``--steps``
+control steps (0.2 s each) with the shipped policy of that sensor
+(``python/hsr/policies/<sensor>.pt``). A sensor without a shipped policy is driven by the
+``laser`` policy, which is the paper's transfer test (a camera, homogenized, standing in for
+the laser the policy was trained on); without any policy, by random actions. The runs follow
+one another on the recording's timelines. ``make demo`` runs it.
 """
 
 from __future__ import annotations
 
 import argparse
-import math
+import sys
 import time
+from pathlib import Path
 
-import numpy as np
-
-import hsr
-
-
-def camera_extrinsic(height: float = 0.2, forward: float = 0.05) -> np.ndarray:
-    """Pose of a forward-looking camera's optical frame (z fwd, x right, y down) in the base."""
-    e = np.eye(4)
-    e[:3, :3] = [[0, 0, 1], [-1, 0, 0], [0, -1, 0]]
-    e[:3, 3] = [forward, 0.0, height]
-    return e
+SENSORS = ("laser", "camera90", "camera120", "camera150", "camera180", "camera360")
+DEFAULT_SENSORS = ("laser", "camera90")
 
 
-def render_room_depth(width: int, height: int, fov_deg: float, ext: np.ndarray) -> tuple:
-    """Ray-cast a 4 x 3 m box room with one round pillar; returns (depth, fx, fy, cx, cy)."""
-    fx = (width / 2) / math.tan(math.radians(fov_deg) / 2)
-    cx, cy = (width - 1) / 2, (height - 1) / 2
-    u, v = np.meshgrid(np.arange(width), np.arange(height))
-    rays_cam = np.stack([(u - cx) / fx, (v - cy) / fx, np.ones_like(u, dtype=float)], -1)
-    rays = rays_cam @ ext[:3, :3].T  # base-frame direction per unit optical depth
-    o = ext[:3, 3]
-    t = np.full(u.shape, np.inf)
-    for axis, lo, hi in ((0, -1.0, 3.0), (1, -1.5, 1.5), (2, 0.0, 2.5)):  # walls, floor, ceiling
-        for plane in (lo, hi):
-            with np.errstate(divide="ignore", invalid="ignore"):
-                s = (plane - o[axis]) / rays[..., axis]
-            t = np.where((s > 0) & (s < t), s, t)
-    # A pillar of radius 0.25 m at (1.5, 0.4).
-    px, py, pr = 1.5, 0.4, 0.25
-    dx, dy = rays[..., 0], rays[..., 1]
-    ox, oy = o[0] - px, o[1] - py
-    a, b, c = dx * dx + dy * dy, 2 * (ox * dx + oy * dy), ox * ox + oy * oy - pr * pr
-    disc = b * b - 4 * a * c
-    with np.errstate(invalid="ignore"):
-        s = (-b - np.sqrt(disc)) / (2 * a)
-    t = np.where((disc > 0) & (s > 0) & (s < t), s, t)
-    return t.astype(np.float32), fx, fx, cx, cy  # t is the optical depth: rays have z_cam = 1
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--out", "--rrd", dest="rrd", type=Path, default=Path("demo.rrd"), metavar="PATH",
+                   help="the Rerun recording to write (default demo.rrd)")
+    p.add_argument("--sensor", nargs="+", choices=SENSORS, default=list(DEFAULT_SENSORS),
+                   help="sensors to run, one after another (default: laser camera90)")
+    p.add_argument("--steps", type=int, default=300, help="control steps per sensor (default 300 = 1 min)")
+    p.add_argument("--policy", default=None,
+                   help="drive every sensor with this policy (a file or a shipped name) instead")
+    p.add_argument("--layout", choices=("paper", "aligned"), default="paper")
+    p.add_argument("--estimator", choices=("paper", "reproject"), default="reproject")
+    p.add_argument("--world", choices=("stage", "empty", "dense"), default="stage")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--rrd-every", type=int, default=1, metavar="K", help="record one step in K")
+    p.add_argument("--rrd-stages", default=None, metavar="LIST",
+                   help="comma-separated entity families (default all: world,sensors,stages,sync,rl,eval)")
+
+
+def choose_policy(sensor: str, override: str | None, shipped: dict) -> tuple[str | None, str]:
+    """(policy to load or None for random actions, why)."""
+    if override is not None:
+        return override, "--policy"
+    if sensor in shipped:
+        return sensor, f"shipped policy '{sensor}'"
+    if "laser" in shipped:
+        return "laser", (f"no shipped '{sensor}' policy (python/hsr/policies/{sensor}.pt): the laser "
+                         "policy drives it (the paper's transfer test)")
+    return None, "no shipped policy at all: random actions"
+
+
+def _random_run(make_env, steps: int, seed: int, recorder) -> dict:
+    import numpy as np
+
+    env = make_env()
+    rng = np.random.default_rng(seed)
+    goals = collisions = 0
+    env.reset(seed=seed)
+    for t in range(steps):
+        _, _, terminated, truncated, info = env.step(int(rng.integers(env.action_space.n)))
+        goals += bool(info.get("goal_reached"))
+        collisions += bool(info.get("collision"))
+        recorder.on_eval_step({"repeat": 0, "step": t, "goals": goals, "collisions": collisions})
+        if terminated or truncated:
+            env.reset()
+    env.close()
+    success = goals / (goals + collisions) if goals + collisions else 0.0
+    return {"policy": "random", "repeats": [{"repeat": 0, "goals": goals, "collisions": collisions,
+                                             "success": success, "steps": steps}],
+            "median_success": success, "minutes": steps * 0.2 / 60.0, "finetune": False}
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.steps < 1:
+        print("hsr demo: --steps must be >= 1", file=sys.stderr)
+        return 2
+    from hsr.rl import evaluate, shipped_policies
+    from hsr.rl.policy import resolve_policy
+    from hsr.sim import NavEnv, World
+    from hsr.viz import STAGES, Recorder
+
+    shipped = shipped_policies()
+    if args.policy is not None:
+        try:
+            resolve_policy(args.policy)
+        except FileNotFoundError as e:
+            print(f"hsr demo: {e}", file=sys.stderr)
+            return 2
+    worlds = {"stage": World.stage, "empty": World.empty, "dense": World.dense}
+    stages = STAGES if args.rrd_stages is None else [s.strip() for s in args.rrd_stages.split(",") if s.strip()]
+    try:
+        rec = Recorder(args.rrd, every=args.rrd_every, stages=stages, application_id="hsr demo")
+    except (TypeError, ValueError) as e:
+        print(f"hsr demo: bad recording option: {e}", file=sys.stderr)
+        return 2
+
+    print(f"hsr demo: {len(args.sensor)} run(s) of {args.steps} steps ({args.steps * 0.2:g} s simulated), "
+          f"world '{args.world}', every stage recorded"
+          + (f" (one step in {args.rrd_every})" if args.rrd_every > 1 else ""))
+    rows = []
+    with rec:
+        for i, sensor in enumerate(args.sensor):
+            policy, why = choose_policy(sensor, args.policy, shipped)
+            print(f"  {sensor}: {why}", flush=True)
+
+            def make_env(sensor=sensor):
+                return rec.wrap(NavEnv(sensor=sensor, layout=args.layout, estimator=args.estimator,
+                                       world=worlds[args.world]()))
+
+            first = rec.step + 1
+            t0 = time.perf_counter()
+            try:
+                if policy is None:
+                    report = _random_run(make_env, args.steps, args.seed + i, rec)
+                else:
+                    report = evaluate(policy, make_env, minutes=args.steps * 0.2 / 60.0, repeats=1,
+                                      seed=args.seed + i, on_step=rec.on_eval_step)
+            except (ValueError, FileNotFoundError) as e:
+                print(f"hsr demo: {sensor}: {e}", file=sys.stderr)
+                return 2
+            wall = time.perf_counter() - t0
+            rec.log_eval_report({**report, "policy": f"{report.get('policy')} on {sensor}"})
+            r = report["repeats"][0]
+            rows.append((sensor, policy or "random", r["goals"], r["collisions"], r["success"],
+                         first, rec.step, wall))
+    print()
+    print(f"{'sensor':<10} {'policy':<10} {'goals':>5} {'collisions':>10} {'success':>8} "
+          f"{'steps on the timeline':>22} {'wall':>7}")
+    for sensor, policy, g, c, s, a, b, wall in rows:
+        label = Path(policy).stem if policy != "random" else policy
+        print(f"{sensor:<10} {label:<10} {g:>5d} {c:>10d} {s:>8.0%} {f'{a}-{b}':>22} {wall:>6.1f}s")
+    families = {}
+    for path, n in rec.counts.items():
+        top = "sensors" if path.startswith("world/robot/sensors") else path.split("/")[0]
+        families[top] = families.get(top, 0) + 1
+    size = args.rrd.stat().st_size / 1e6 if args.rrd.exists() else 0.0
+    print()
+    print(f"recording: {args.rrd.resolve()} ({size:.1f} MB; entities with data: "
+          + ", ".join(f"{k} {v}" for k, v in sorted(families.items())) + ")")
+    print(f"open it with: rerun {args.rrd}")
+    print("  timelines: step, sim_time, episode; the entity tree is in docs/recording.md")
+    return 0
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--fov", type=float, default=90.0, help="camera horizontal FOV, degrees")
-    parser.add_argument("--width", type=int, default=640)
-    parser.add_argument("--height", type=int, default=480)
-    args = parser.parse_args(argv)
-
-    spec = hsr.ScanSpec.from_fov(args.fov)
-    ext = camera_extrinsic()
-    depth, fx, fy, cx, cy = render_room_depth(args.width, args.height, args.fov, ext)
-    cloud = hsr.depth_to_points(depth, fx, fy, cx, cy)
-    h = hsr.Homogenizer(spec, ext, min_height=0.05, max_height=0.5)
-
-    t0 = time.perf_counter()
-    scan = h(cloud)
-    t1 = time.perf_counter()
-    scan_depth = h.from_depth(depth, fx, fy, cx, cy)
-    t2 = time.perf_counter()
-
-    print(f"hsr {hsr.__version__}: {args.fov:g} deg camera, {args.width}x{args.height} depth image")
-    print(f"spec: {spec!r}  n_beams={spec.n_beams}")
-    print(f"homogenize(cloud): {(t1 - t0) * 1e3:.2f} ms   from_depth: {(t2 - t1) * 1e3:.2f} ms")
-    print(f"{'beam':>4} {'angle/deg':>9} {'cloud/m':>8} {'from_depth/m':>12}")
-    for i, (a, r, rd) in enumerate(zip(spec.angles(), scan, scan_depth)):
-        print(f"{i:>4} {math.degrees(a):>9.2f} {r:>8.3f} {rd:>12.3f}")
-    print("inf: nothing seen in that beam (REP-117). from_depth counts each pixel's footprint")
-    print("(u +- 1/2), so a beam whose edge the pillar's silhouette just touches reads the pillar.")
-    return 0
+    parser = argparse.ArgumentParser(prog="hsr demo", description=__doc__.splitlines()[0])
+    add_arguments(parser)
+    return run(parser.parse_args(argv))
 
 
 if __name__ == "__main__":

@@ -1,0 +1,387 @@
+"""Rerun recordings (hsr.viz): recordings are read back with rerun.chunk.RrdReader and checked
+against the entity tree of docs/recording.md: every path, its timelines and time types, the
+number of rows for N steps, every-k and stage switches, values, and that recording leaves the
+run unchanged. Kept small (tens of steps): the whole file runs in a few seconds."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+rr = pytest.importorskip("rerun")
+from rerun.chunk import RrdReader  # noqa: E402
+
+import hsr  # noqa: E402
+from hsr.sim import NavEnv  # noqa: E402
+from hsr.sim.sensors import FrameTiming, Rig360Config  # noqa: E402
+from hsr.viz import STAGES, TIMELINES, Recorder  # noqa: E402
+from hsr.viz._arrow import tensor_array  # noqa: E402
+
+N = 30
+TIMES = {"step", "sim_time", "episode"}
+
+# docs/recording.md, per family: the per-step entities (one row per recorded step) and the
+# static ones, for one camera with one sub-camera (camera90).
+WORLD_STATIC = ["/world", "/world/arena/walls", "/world/arena/boxes", "/world/arena/cylinders",
+                "/world/goals", "/world/robot/body", "/world/robot/heading"]
+WORLD_STEP = ["/world/robot", "/world/goal", "/world/trajectory"]
+SENSORS_STEP = ["/world/robot/sensors/laser", "/world/robot/sensors/cam0/image/depth",
+                "/world/robot/sensors/cam0/cloud"]
+SENSORS_ONCE = ["/world/robot/sensors/cam0", "/world/robot/sensors/cam0/image"]  # once per env
+STAGES_STEP = ["/stages/X", "/stages/Y", "/stages/estimates", "/stages/ranges", "/stages/laser",
+               "/stages/error", "/stages/mae"]
+RL_ENV_STEP = ["/rl/action", "/rl/reward"]
+
+
+def read(path):
+    """{entity: {"static": rows, "rows": temporal rows, "timelines": set}}, the index
+    columns' Arrow types, and the store."""
+    store = RrdReader(path).store()
+    out: dict = {}
+    for chunk in store.stream():
+        e = out.setdefault(chunk.entity_path, {"static": 0, "rows": 0, "timelines": set()})
+        if chunk.is_static:
+            e["static"] += chunk.num_rows
+        else:
+            e["rows"] += chunk.num_rows
+            e["timelines"].add(frozenset(chunk.timeline_names))
+    types = {}
+    for field in store.schema().to_arrow():
+        meta = field.metadata or {}
+        if meta.get(b"rerun:kind") == b"index":
+            types[field.name] = str(field.type)
+    return out, types, store
+
+
+def column(store, entity, component):
+    """Every temporal value of ``entity``'s ``component`` with its step, sorted by step."""
+    vals = []
+    for chunk in store.stream():
+        if chunk.entity_path != entity or chunk.is_static:
+            continue
+        rb = chunk.to_record_batch()
+        steps = rb.column(rb.schema.names.index("step")).to_pylist()
+        data = rb.column(rb.schema.names.index(component)).to_pylist()
+        vals += list(zip(steps, data))
+    return [v for _, v in sorted(vals, key=lambda t: t[0])]
+
+
+def drive(env, steps, seed=0, infos=None):
+    rng = np.random.default_rng(seed)
+    env.reset(seed=seed)
+    episodes = 1
+    for _ in range(steps):
+        obs, r, term, trunc, info = env.step(int(rng.integers(5)))
+        if infos is not None:
+            infos.append(info)
+        if term or trunc:
+            env.reset()
+            episodes += 1
+    return episodes
+
+
+@pytest.fixture(scope="module")
+def camera90(tmp_path_factory):
+    path = tmp_path_factory.mktemp("viz") / "camera90.rrd"
+    infos = []
+    with Recorder(path, batch=7) as rec:  # several batches, one partial
+        env = rec.wrap(NavEnv("camera90", seed=0, max_steps=12))
+        episodes = drive(env, N, infos=infos)
+        env.close()
+    return path, rec, infos, episodes
+
+
+def test_every_documented_entity_on_the_right_timelines(camera90):
+    path, rec, infos, episodes = camera90
+    ents, types, _ = read(path)
+    for p in WORLD_STATIC:
+        assert ents[p]["static"] >= 1 and ents[p]["rows"] == 0, p
+    for p in WORLD_STEP + SENSORS_STEP + STAGES_STEP + RL_ENV_STEP:
+        assert ents[p]["rows"] == N, (p, ents[p])
+        assert ents[p]["timelines"] == {frozenset(TIMES)}, p
+    for p in SENSORS_ONCE:
+        assert ents[p]["rows"] == 1 and ents[p]["timelines"] == {frozenset(TIMES)}, p
+    assert ents["/stages"]["static"] == 1  # the source-code annotation context
+    # rl/return: one row per finished episode (max_steps=12 truncates), no agent entities.
+    finished = sum(bool(i["collision"]) or i["steps"] == 12 for i in infos)
+    assert ents["/rl/return"]["rows"] == finished == episodes - 1
+    for p in ("/rl/q", "/rl/epsilon", "/rl/loss", "/eval/goals", "/sync/offset"):
+        assert p not in ents, p
+    assert types == {"step": "int64", "sim_time": "duration[ns]", "episode": "int64"}
+    assert TIMELINES == {"step": "sequence", "sim_time": "duration", "episode": "sequence"}
+    assert rec.counts["stages/X"] == N
+    assert len(RrdReader(path).blueprints()) >= 1  # the default blueprint is in the file
+
+
+def test_timeline_values_and_recorded_values(camera90):
+    path, rec, infos, _ = camera90
+    _, _, store = read(path)
+    # step 1..N, sim_time = step * dt, episode = resets so far (max_steps=12 -> new episodes).
+    for chunk in store.stream():
+        if chunk.entity_path != "/world/robot" or chunk.is_static:
+            continue
+        rb = chunk.to_record_batch()
+        step = np.array(rb.column(rb.schema.names.index("step")).to_pylist())
+        sim = rb.column(rb.schema.names.index("sim_time")).cast("int64").to_numpy()
+        np.testing.assert_array_equal(sim, np.round(step * 0.2e9).astype(np.int64))
+    episodes = []
+    e = 0
+    for i in infos:
+        episodes.append(e)
+        if i["collision"] or i["steps"] == 12:
+            e += 1
+    got = column(store, "/world/robot", "Transform3D:translation")
+    assert len(got) == N
+    np.testing.assert_allclose([g[0][:2] for g in got], [i["pose"][:2] for i in infos], atol=1e-6)
+    # The final beams: Arrows2D top-down (u, v) = (-y, -x) of range at the slot angle.
+    env_angles = hsr.PaperLayout(90).slot_angles
+    vec = column(store, "/stages/ranges", "Arrows2D:vectors")
+    for v, info in zip(vec, infos):
+        v = np.array(v)
+        r = np.hypot(v[:, 0], v[:, 1])
+        np.testing.assert_allclose(r, info["ranges"], atol=1e-5)
+        np.testing.assert_allclose(np.arctan2(-v[:, 0], -v[:, 1]), env_angles, atol=1e-5)
+    cls = column(store, "/stages/ranges", "Arrows2D:class_ids")
+    np.testing.assert_array_equal(np.array(cls), np.stack([i["source"] for i in infos]))
+    # The per-slot error bar chart, read back.
+    err = column(store, "/stages/error", "BarChart:values")
+    assert len(err) == N and len(err[0][0]["buffer"]) == 24 and err[0][0]["shape"] == [24]
+
+
+def test_sorted_slots_match_layout_sort(camera90):
+    """stages/Y: known slots at layout.sort(X) (vectorized in the recorder), unknown in grey."""
+    path, rec, _, _ = camera90
+    _, _, store = read(path)
+    layout = hsr.PaperLayout(90)
+    xs = column(store, "/stages/X", "Arrows2D:vectors")
+    ys = column(store, "/stages/Y", "Arrows2D:vectors")
+    colors = column(store, "/stages/Y", "Arrows2D:colors")
+    for x, y, c in zip(xs, ys, colors):
+        x = np.hypot(*np.array(x).T).astype(np.float32)
+        ref = layout.sort(x)
+        y = np.hypot(*np.array(y).T)
+        known = ~np.isnan(ref)
+        np.testing.assert_allclose(y[known], ref[known], atol=1e-5)
+        np.testing.assert_allclose(y[~known], 3.5, atol=1e-5)  # unknown: drawn to range_max
+        grey = np.array(c)[~known]
+        assert len(set(grey.tolist())) == 1  # Fig. 2: the unknown slots share one colour
+        assert len(set(np.array(c)[known].tolist())) == known.sum()  # known: one per beam
+
+
+def test_every_k_and_stage_switches(tmp_path):
+    path = tmp_path / "k.rrd"
+    with Recorder(path, every=4, stages=("world", "rl")) as rec:
+        drive(rec.wrap(NavEnv("camera90", seed=1)), N)
+    ents, _, store = read(path)
+    for p in WORLD_STEP + RL_ENV_STEP:
+        assert ents[p]["rows"] == N // 4, p
+    assert not [p for p in ents if p.startswith(("/stages", "/world/robot/sensors", "/sync", "/eval"))]
+    steps = []
+    for chunk in store.stream():
+        if chunk.entity_path == "/world/robot" and not chunk.is_static:
+            rb = chunk.to_record_batch()
+            steps += rb.column(rb.schema.names.index("step")).to_pylist()
+    assert sorted(steps) == list(range(4, N + 1, 4))
+
+
+@pytest.mark.parametrize("sensor", ["camera90", "camera360"])
+def test_recording_leaves_the_run_unchanged(tmp_path, sensor):
+    a, b = [], []
+    env = NavEnv(sensor, seed=3, odom_noise=0.01)
+    drive(env, 20, seed=3, infos=a)
+    env.close()
+    with Recorder(tmp_path / "x.rrd") as rec:
+        env = rec.wrap(NavEnv(sensor, seed=3, odom_noise=0.01))
+        drive(env, 20, seed=3, infos=b)
+        u = env.unwrapped
+    for ia, ib in zip(a, b):
+        for k in ("ranges", "source", "laser_scan", "pose", "odometry"):
+            np.testing.assert_array_equal(ia[k], ib[k])
+    # The taps are gone after close(): the instances use their classes' methods again.
+    assert "scan" not in vars(u.pipeline)
+    assert "capture" not in vars(u.camera or u.rig) and "poll" not in vars(u.rig or u.camera)
+    if u.pipeline.sync is not None:
+        assert "push" not in vars(u.pipeline.sync)
+
+
+def test_camera360_sync_rows_follow_the_pairs(tmp_path):
+    """A 4 Hz back camera: some steps get no new pair. Pipeline stages and sync/offset have a
+    row per synchronized step, depth images one per frame, per-step entities N."""
+    rig = Rig360Config(back_timing=FrameTiming(4.0, 0.05, 0.002))
+    path = tmp_path / "rig.rrd"
+    infos = []
+    frames = {k: 0 for k in range(4)}
+    with Recorder(path) as rec:
+        env = rec.wrap(NavEnv("camera360", seed=0, rig=rig))
+        u = env.unwrapped
+        poll = u.rig.poll  # (the recorder's tap) count the frames per camera
+
+        def counting_poll(*a):
+            out = poll(*a)
+            for cam, *_ in out:
+                for j in range(2):
+                    frames[2 * cam + j] += 1
+            return out
+
+        u.rig.poll = counting_poll
+        env.reset(seed=0)
+        reset_frames = dict(frames)
+        rng = np.random.default_rng(0)
+        for _ in range(N):
+            *_, term, trunc, info = env.step(int(rng.integers(5)))
+            infos.append(info)
+            assert not (term or trunc)
+        u.rig.poll = poll
+    ents, _, store = read(path)
+    synced = sum(i["synced"] for i in infos)
+    assert 0 < synced < N
+    for p in ("/stages/X", "/stages/Y", "/sync/offset") + tuple(
+            f"/world/robot/sensors/cam{k}/cloud" for k in range(4)):
+        assert ents[p]["rows"] == synced, p
+    for p in ("/sync/synced", "/sync/dropped", "/stages/ranges", "/stages/estimates", "/stages/error"):
+        assert ents[p]["rows"] == N, p
+    for k in range(4):
+        assert ents[f"/world/robot/sensors/cam{k}/image/depth"]["rows"] == frames[k] - reset_frames[k]
+    flags = column(store, "/sync/synced", "Scalars:scalars")
+    assert [f[0] for f in flags] == [float(i["synced"]) for i in infos]
+    off = np.array([o[0] for o in column(store, "/sync/offset", "Scalars:scalars")])
+    assert np.all(np.abs(off) < 0.1)  # within the synchronizer's max_interval
+    drops = column(store, "/sync/dropped", "Scalars:scalars")
+    assert len(drops[0]) == 4
+
+
+def test_laser_has_no_pipeline_stages_and_truth_is_the_laser(tmp_path):
+    path = tmp_path / "laser.rrd"
+    infos = []
+    with Recorder(path) as rec:
+        drive(rec.wrap(NavEnv("laser", seed=0)), N, infos=infos)
+    ents, _, store = read(path)
+    for p in ("/stages/ranges", "/stages/error", "/stages/mae", "/world/robot/sensors/laser"):
+        assert ents[p]["rows"] == N
+    for p in ("/stages/X", "/stages/Y", "/stages/estimates", "/stages/laser"):
+        assert p not in ents
+    assert not [p for p in ents if "/cam" in p]
+    err = column(store, "/stages/error", "BarChart:values")
+    for e, i in zip(err, infos):  # measured minus noise-free laser
+        np.testing.assert_allclose(e[0]["buffer"], i["laser_scan"] - i["laser_scan_exact"], atol=1e-6)
+
+
+def test_truth_is_exact_at_the_slot_angles():
+    """The paper layouts' truth: World.ray_distances broadcast over a batch equals one call a
+    pose (the recorder relies on it)."""
+    w = hsr.sim.World.stage()
+    rng = np.random.default_rng(1)
+    poses = np.c_[rng.uniform(-2.3, 2.3, (40, 2)), rng.uniform(-math.pi, math.pi, 40)]
+    angles = poses[:, 2:3] + hsr.PaperLayout(120).slot_angles
+    batch = w.ray_distances(poses[:, 0, None, None], poses[:, 1, None, None], angles, 3.5)
+    one = np.stack([w.ray_distances(float(x), float(y), a, 3.5) for (x, y, _), a in zip(poses, angles)])
+    np.testing.assert_array_equal(batch, one)
+
+
+def test_bar_chart_columns_roundtrip(tmp_path):
+    """The hand-built tensor column has the SDK's own type and reads back bar for bar."""
+    v = np.random.default_rng(0).normal(size=(9, 5)).astype(np.float32)
+    single = rr.components.TensorDataBatch(v[0]).as_arrow_array()
+    assert tensor_array(v).type == single.type
+    assert tensor_array(v[:1]).to_pylist()[0]["buffer"] == single.to_pylist()[0]["buffer"]
+    from hsr.viz._arrow import bar_chart_column
+
+    path = tmp_path / "bars.rrd"
+    st = rr.RecordingStream("hsr_test")
+    st.save(path)
+    st.send_columns("q", indexes=[rr.TimeColumn("step", sequence=np.arange(9))],
+                    columns=[bar_chart_column(v)], strict=True)
+    st.flush()
+    st.disconnect()
+    _, _, store = read(path)
+    got = column(store, "/q", "BarChart:values")
+    np.testing.assert_array_equal(np.array([g[0]["buffer"] for g in got], np.float32), v)
+
+
+def test_train_and_eval_log_the_agent(tmp_path):
+    from hsr.rl import DDQNConfig, evaluate, train
+
+    cfg = DDQNConfig(hidden=(16, 16), learning_starts=8, batch_size=8, buffer_size=200, train_every=2,
+                     eps_decay_steps=20, seed=0)
+    losses = []
+    path = tmp_path / "train.rrd"
+    with Recorder(path) as rec:
+        def on_step(d):
+            losses.append(d["loss"])
+            rec.on_train_step(d)
+
+        train(lambda: rec.wrap(NavEnv("laser", max_steps=15)), N, tmp_path / "run", config=cfg,
+              progress=False, on_step=on_step)
+    ents, _, store = read(path)
+    assert ents["/rl/q"]["rows"] == ents["/rl/epsilon"]["rows"] == ents["/rl/action"]["rows"] == N
+    assert ents["/rl/loss"]["rows"] == sum(x is not None for x in losses) > 0
+    assert ents["/rl/return"]["rows"] >= 1
+    q = column(store, "/rl/q", "BarChart:values")
+    assert q[0][0]["shape"] == [5]
+    eps = [e[0] for e in column(store, "/rl/epsilon", "Scalars:scalars")]
+    assert eps[0] == pytest.approx(cfg.epsilon(0)) and eps[-1] < eps[0]
+
+    path = tmp_path / "eval.rrd"
+    steps = 25
+    with Recorder(path) as rec:
+        report = evaluate(tmp_path / "run" / "policy.pt", lambda: rec.wrap(NavEnv("camera90")),
+                          minutes=steps * 0.2 / 60, repeats=2, on_step=rec.on_eval_step)
+        rec.log_eval_report(report)
+    ents, _, store = read(path)
+    for p in ("/eval/goals", "/eval/collisions", "/eval/success", "/eval/repeat", "/rl/q", "/rl/action"):
+        assert ents[p]["rows"] == 2 * steps, p
+    assert "/rl/epsilon" not in ents and ents["/eval/report"]["rows"] == 1
+    rep = [r[0] for r in column(store, "/eval/repeat", "Scalars:scalars")]
+    assert rep == [0.0] * steps + [1.0] * steps
+    goals = [g[0] for g in column(store, "/eval/goals", "Scalars:scalars")]
+    assert goals[steps - 1] == report["repeats"][0]["goals"] and goals[-1] == report["repeats"][1]["goals"]
+
+
+def test_bad_arguments(tmp_path):
+    with pytest.raises(ValueError, match="every"):
+        Recorder(tmp_path / "a.rrd", every=0)
+    with pytest.raises(TypeError, match="every"):
+        Recorder(tmp_path / "a.rrd", every=1.5)
+    with pytest.raises(ValueError, match="stages"):
+        Recorder(tmp_path / "a.rrd", stages=("world", "nope"))
+    with pytest.raises(ValueError, match="path"):
+        Recorder()
+    with pytest.raises(TypeError, match="stream"):
+        Recorder(stream="x")
+    rec = Recorder(tmp_path / "b.rrd")
+    rec.close()
+    rec.close()  # idempotent
+    with pytest.raises(RuntimeError, match="closed"):
+        rec.wrap(NavEnv("laser"))
+    assert set(STAGES) == {"world", "sensors", "stages", "sync", "rl", "eval"}
+
+
+def test_cli_demo_and_eval_write_recordings(tmp_path, capsys, monkeypatch):
+    from hsr import cli
+
+    out = tmp_path / "demo.rrd"
+    assert cli.main(["demo", "--out", str(out), "--steps", "15"]) == 0
+    text = capsys.readouterr().out
+    assert f"rerun {out}" in text and "laser" in text and "camera90" in text
+    ents, _, _ = read(out)
+    assert ents["/world/robot"]["rows"] == 30 and ents["/stages/X"]["rows"] == 15
+    assert ents["/eval/report"]["rows"] == 2
+    # A sensor without a shipped policy is driven by the laser policy, and says so.
+    import hsr.rl
+
+    monkeypatch.setattr(hsr.rl, "shipped_policies",
+                        lambda: {k: v for k, v in hsr.rl.policy.shipped_policies().items() if k == "laser"})
+    assert cli.main(["demo", "--out", str(out), "--steps", "5", "--sensor", "camera120"]) == 0
+    assert "no shipped 'camera120' policy" in capsys.readouterr().out
+    monkeypatch.setattr(hsr.rl, "shipped_policies", lambda: {})
+    assert cli.main(["demo", "--out", str(out), "--steps", "5", "--sensor", "laser"]) == 0
+    assert "random actions" in capsys.readouterr().out
+    assert cli.main(["demo", "--out", str(out), "--steps", "5", "--rrd-stages", "world,bogus"]) == 2
+
+    rrd = tmp_path / "eval.rrd"
+    assert cli.main(["eval", "--policy", "laser", "--sensor", "laser", "--minutes", str(10 * 0.2 / 60),
+                     "--repeats", "1", "--rrd", str(rrd), "--rrd-every", "2"]) == 0
+    ents, _, _ = read(rrd)
+    assert ents["/world/robot"]["rows"] == 5 and ents["/eval/report"]["rows"] == 1
