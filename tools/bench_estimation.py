@@ -45,6 +45,8 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import numpy as np
 
+from _machine import cpu_model  # tools/_machine.py (this script's folder is on sys.path)
+
 import hsr
 from hsr import _core
 
@@ -58,15 +60,6 @@ START = (0.75, 0.62, 0.37)
 SOURCES = {1: "geom", 2: "back", 3: "interp", 4: "prior"}
 
 
-def cpu_model() -> str:
-    try:
-        with open("/proc/cpuinfo") as f:
-            for line in f:
-                if line.lower().startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
 
 
 def make_layout(kind: str, fov: float) -> hsr.Layout:

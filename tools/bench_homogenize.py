@@ -34,6 +34,8 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import numpy as np
 
+from _machine import cpu_model  # tools/_machine.py (this script's folder is on sys.path)
+
 import hsr
 
 TWO_PI = 2.0 * math.pi
@@ -44,15 +46,6 @@ T_CAM[:3, 3] = [0.05, 0.0, 0.2]
 MIN_H, MAX_H = 0.02, 0.5
 
 
-def cpu_model():
-    try:
-        with open("/proc/cpuinfo") as f:
-            for line in f:
-                if line.lower().startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
 
 
 def scene(width, height, rng, invalid=0.05):

@@ -54,18 +54,23 @@ def save_policy(path: str | os.PathLike, agent: DDQNAgent, observation_layout: s
     return atomic_write(path, lambda tmp: torch.save(blob, tmp))
 
 
+def load_versioned(path, fmt: str, version: int, what: str, weights_only: bool = True) -> dict:
+    """A dict saved by torch.save carrying ``format`` and ``version``; ValueError naming the
+    file when it is unreadable, of another format, or of another version."""
+    try:
+        blob = torch.load(path, map_location="cpu", weights_only=weights_only)
+    except Exception as e:  # noqa: BLE001 - any unpickling failure means a bad file
+        raise ValueError(f"{path} is not a readable hsr {what} file (corrupt or unreadable): {e}") from None
+    if not isinstance(blob, dict) or blob.get("format") != fmt:
+        raise ValueError(f"{path} is not an hsr {what} file")
+    if blob.get("version") != version:
+        raise ValueError(f"{path}: {what} format version {blob.get('version')}, this hsr reads {version}")
+    return blob
+
+
 def load_policy_file(path: str | os.PathLike) -> dict:
     """The raw contents of a policy file, validated; ValueError if it is not one."""
-    path = resolve_policy(path)
-    try:
-        blob = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as e:  # noqa: BLE001 - any unpickling failure means a bad file
-        raise ValueError(f"{path} is not a readable hsr policy file: {e}") from None
-    if not isinstance(blob, dict) or blob.get("format") != POLICY_FORMAT:
-        raise ValueError(f"{path} is not an hsr policy file")
-    if blob.get("version") != POLICY_VERSION:
-        raise ValueError(f"{path}: policy format version {blob.get('version')}, this hsr reads {POLICY_VERSION}")
-    return blob
+    return load_versioned(resolve_policy(path), POLICY_FORMAT, POLICY_VERSION, "policy")
 
 
 def load_policy(

@@ -26,7 +26,7 @@ import torch
 from hsr._io import atomic_write
 from hsr.rl.agent import DDQNAgent
 from hsr.rl.config import DDQNConfig
-from hsr.rl.policy import save_policy
+from hsr.rl.policy import load_versioned, save_policy
 from hsr.rl.nstep import NStepWriter
 from hsr.rl.replay import ReplayBuffer
 
@@ -92,15 +92,8 @@ def save_checkpoint(path: Path, agent: DDQNAgent, replay: ReplayBuffer, rng, cou
 
 
 def load_checkpoint(path: Path) -> dict:
-    try:
-        blob = torch.load(path, map_location="cpu", weights_only=False)
-    except Exception as e:  # noqa: BLE001 - truncated or foreign files
-        raise ValueError(f"checkpoint {path} is corrupt or unreadable: {e}") from None
-    if not isinstance(blob, dict) or blob.get("format") != CHECKPOINT_FORMAT:
-        raise ValueError(f"{path} is not an hsr checkpoint")
-    if blob.get("version") != CHECKPOINT_VERSION:
-        raise ValueError(f"{path}: checkpoint version {blob.get('version')}, this hsr reads {CHECKPOINT_VERSION}")
-    return blob
+    # weights_only=False: a checkpoint also holds RNG states (the run's own files only).
+    return load_versioned(path, CHECKPOINT_FORMAT, CHECKPOINT_VERSION, "checkpoint", weights_only=False)
 
 
 def _truncate_metrics(path: Path, fields: list[str], episodes: int) -> None:
