@@ -135,6 +135,17 @@ def test_timeline_values_and_recorded_values(camera90):
     got = column(store, "/world/robot", "Transform3D:translation")
     assert len(got) == N
     np.testing.assert_allclose([g[0][:2] for g in got], [i["pose"][:2] for i in infos], atol=1e-6)
+    goals = column(store, "/world/goal", "Points3D:positions")
+    np.testing.assert_allclose([g[0][:2] for g in goals], [i["goal"] for i in infos], atol=1e-6)
+    # The trajectory: one segment per step, from the previous step's pose (the reset pose for
+    # an episode's first step) to this one's.
+    strips = column(store, "/world/trajectory", "LineStrips3D:strips")
+    ends = np.array([[p[:2] for p in s[0]] for s in strips])
+    np.testing.assert_allclose(ends[:, 1], [i["pose"][:2] for i in infos], atol=1e-6)
+    ep = np.array(episodes)
+    same = ep[1:] == ep[:-1]
+    assert same.sum() > N // 2
+    np.testing.assert_allclose(ends[1:, 0][same], ends[:-1, 1][same], atol=1e-6)
     # The final beams: Arrows2D top-down (u, v) = (-y, -x) of range at the slot angle.
     env_angles = hsr.PaperLayout(90).slot_angles
     vec = column(store, "/stages/ranges", "Arrows2D:vectors")

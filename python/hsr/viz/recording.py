@@ -13,7 +13,7 @@ sink. Stages log through it:
 Timelines, always of the same type: ``step`` (sequence: environment steps since the recorder
 started, the first step is 1), ``sim_time`` (duration: ``step * dt``), ``episode`` (sequence:
 resets of the wrapped environment, the first is 0). Per-step data is buffered and sent in
-columns (``send_columns``) every ``batch`` recorded steps, so a step costs a few list appends.
+columns (``send_columns``) every ``batch`` recorded steps, so a step costs a few array copies.
 ``every=k`` records one step in k; ``stages`` switches whole entity families off. The entity
 tree, the blueprint and the costs are documented in docs/recording.md.
 
@@ -103,6 +103,63 @@ class _Times(list):
         self.n = n
 
 
+#: NavEnv ``info`` keys a recorded step keeps, as (column, info key); optional ones only when
+#: the first row of a batch has them.
+_INFO_COLUMNS = (("pose", "pose"), ("goal", "goal"), ("laser", "laser_scan"), ("ranges", "ranges"),
+                 ("source", "source"))
+_OPTIONAL_INFO_COLUMNS = (("exact", "laser_scan_exact"), ("laser360", "laser_scan_360"),
+                          ("synced", "synced"))
+
+
+class _StepColumns:
+    """One batch of recorded environment steps as preallocated numpy columns.
+
+    A step writes one row (a few small array copies); a flush reads the filled slices: no
+    per-row stacking or list comprehension. Each batch gets fresh arrays (the previous ones
+    may still be referenced by the Rerun SDK, which converts without copying)."""
+
+    def __init__(self, capacity: int) -> None:
+        self.capacity = capacity
+        self.n = 0
+        self.arrays: dict[str, np.ndarray] = {}
+        self.info_keys: tuple = ()
+        self.taps: list[dict] = []
+
+    def _start(self, info: dict) -> None:
+        cap = self.capacity
+        a = {"step": np.empty(cap, np.int64), "episode": np.empty(cap, np.int64),
+             "action": np.empty(cap, np.float64), "reward": np.empty(cap, np.float64)}
+        keys = []
+        if all(k in info for _, k in _INFO_COLUMNS):  # a NavEnv: the world, sensors, stages
+            keys = list(_INFO_COLUMNS) + [c for c in _OPTIONAL_INFO_COLUMNS if c[1] in info]
+            for name, k in keys:
+                v = np.asarray(info[k])
+                a[name] = np.empty((cap,) + v.shape, v.dtype)
+            a["prev"] = np.empty_like(a["pose"])
+        self.arrays, self.info_keys = a, tuple(keys)
+
+    def append(self, step: int, episode: int, action, reward, info: dict, tap: dict, prev) -> None:
+        if self.n == 0:
+            self._start(info)
+        i, a = self.n, self.arrays
+        a["step"][i] = step
+        a["episode"][i] = episode
+        a["action"][i] = action
+        a["reward"][i] = reward
+        for name, k in self.info_keys:
+            a[name][i] = info[k]
+        if self.info_keys:
+            a["prev"][i] = prev
+        self.taps.append(tap)
+        self.n = i + 1
+
+    def take(self) -> tuple[int, dict, list]:
+        """The filled rows (n, {column: array[:n]}, taps), and a fresh, empty batch."""
+        n, a, taps = self.n, {k: v[:self.n] for k, v in self.arrays.items()}, self.taps
+        self.n, self.arrays, self.info_keys, self.taps = 0, {}, (), []
+        return n, a, taps
+
+
 class _Tap:
     """A pass-through wrapper installed as an instance attribute over ``obj.name``."""
 
@@ -169,7 +226,7 @@ class Recorder:
         *,
         every: int = 1,
         stages: Iterable[str] = STAGES,
-        batch: int = 1024,
+        batch: int = 4096,
         stream: rr.RecordingStream | None = None,
         application_id: str = "hsr",
         recording_id: str | None = None,
@@ -205,7 +262,7 @@ class Recorder:
         self._sync = None
         self._taps: list[_Tap] = []
         self._tap: dict = {}
-        self._rows: list[tuple] = []  # per recorded env step
+        self._rows = _StepColumns(self.batch)  # recorded env steps
         self._agent_rows: list[tuple] = []  # (step, episode, q, epsilon, loss)
         self._eval_rows: list[tuple] = []  # (step, episode, repeat, goals, collisions)
         self._returns: list[tuple] = []  # (step, episode, return, length)
@@ -450,8 +507,8 @@ class Recorder:
             pose = info.get("pose")
             prev = pose if self._traj_last is None else self._traj_last
             self._traj_last = pose
-            self._rows.append((self.step, self.episode, int(action), float(reward), info, tap, prev))
-            if len(self._rows) >= self.batch:
+            self._rows.append(self.step, self.episode, action, reward, info, tap, prev)
+            if self._rows.n >= self.batch:
                 self.flush()
         if (terminated or truncated) and "rl" in self.stages:
             self._returns.append((self.step, self.episode, self._ep_return, self._ep_length))
@@ -483,11 +540,13 @@ class Recorder:
             return
         self.step += d_step
         self.episode += d_episode
-        self._rows = [(r[0] + d_step, r[1] + d_episode) + r[2:] for r in self._rows]
+        if self._rows.n:
+            self._rows.arrays["step"][:self._rows.n] += d_step
+            self._rows.arrays["episode"][:self._rows.n] += d_episode
         self._returns = [(r[0] + d_step, r[1] + d_episode) + r[2:] for r in self._returns]
 
     def _maybe_flush(self) -> None:
-        if (len(self._rows) >= self.batch or len(self._agent_rows) >= self.batch
+        if (self._rows.n >= self.batch or len(self._agent_rows) >= self.batch
                 or len(self._eval_rows) >= self.batch):
             self.flush()
 
@@ -633,51 +692,41 @@ class Recorder:
     # --- flushes
 
     def _flush_env(self) -> None:
-        rows, self._rows = self._rows, []
-        if not rows:
+        n, c, taps = self._rows.take()
+        if not n:
             return
-        steps = np.fromiter((r[0] for r in rows), np.int64, len(rows))
-        episodes = np.fromiter((r[1] for r in rows), np.int64, len(rows))
+        steps, episodes = c["step"], c["episode"]
         times = self._times(steps, episodes)
-        infos = [r[4] for r in rows]
-        taps = [r[5] for r in rows]
-        n = len(rows)
         st = self.stages
         if "rl" in st:
-            self._send("rl/action", times, rr.Scalars.columns(
-                scalars=np.fromiter((r[2] for r in rows), np.float64, n)))
-            self._send("rl/reward", times, rr.Scalars.columns(
-                scalars=np.fromiter((r[3] for r in rows), np.float64, n)))
-        if not all(k in infos[0] for k in ("pose", "goal", "laser_scan", "ranges", "source")):
+            self._send("rl/action", times, rr.Scalars.columns(scalars=c["action"]))
+            self._send("rl/reward", times, rr.Scalars.columns(scalars=c["reward"]))
+        if "pose" not in c:
             return  # not a NavEnv: only the rl family applies
-        poses = _stack([i["pose"] for i in infos])
+        poses = c["pose"]
         if "world" in st:
             self._send("world/robot", times, rr.Transform3D.columns(
                 translation=np.c_[poses[:, :2], np.zeros(n)].astype(np.float32),
                 quaternion=_quat_z(poses[:, 2])))
-            goals = _stack([i["goal"] for i in infos])
             self._send("world/goal", times, rr.Points3D.columns(
-                positions=np.c_[goals, np.full(n, 0.01)].astype(np.float32)))
-            prev = _stack([r[6] for r in rows])
+                positions=np.c_[c["goal"], np.full(n, 0.01)].astype(np.float32)))
             seg = np.empty((n, 2, 3), np.float32)
-            seg[:, 0, :2], seg[:, 1, :2] = prev[:, :2], poses[:, :2]
+            seg[:, 0, :2], seg[:, 1, :2] = c["prev"][:, :2], poses[:, :2]
             seg[:, :, 2] = 0.02
             self._send("world/trajectory", times, rr.LineStrips3D.columns(strips=seg))
         if "sensors" in st:
-            self._flush_laser(infos, times, n)
+            self._flush_laser(c, times, n)
             self._flush_cameras(taps, steps, episodes)
         if "stages" in st:
-            self._flush_stages(infos, taps, steps, episodes, poses, times)
+            self._flush_stages(c, taps, times, n)
         if "sync" in st and self.rig is not None:
-            self._flush_sync(infos, taps, steps, episodes, times)
+            self._flush_sync(c, taps, times, n)
 
-    def _flush_laser(self, infos, times, n) -> None:
-        if "laser_scan_360" in infos[0]:
-            r = _stack([i["laser_scan_360"] for i in infos]).astype(np.float64)
-            a = self.laser_angles_360
+    def _flush_laser(self, c: dict, times, n: int) -> None:
+        if "laser360" in c:
+            r, a = c["laser360"].astype(np.float64), self.laser_angles_360
         else:
-            r = _stack([i["laser_scan"] for i in infos]).astype(np.float64)
-            a = self.laser_angles
+            r, a = c["laser"].astype(np.float64), self.laser_angles
         k = r.shape[1]
         pts = np.empty((n, k, 3), np.float32)
         pts[..., 0] = r * np.cos(a)
@@ -732,31 +781,32 @@ class Recorder:
                 t = self._times([steps[i] for i in cloud_idx], [episodes[i] for i in cloud_idx])
                 self._send(f"{base}/cloud", t, rr.Points3D.columns(positions=pts).partition(ok.sum(axis=1)))
 
-    def _truth(self, poses: np.ndarray, infos) -> np.ndarray:
+    def _truth(self, c: dict) -> np.ndarray:
         """(n, 24) exact ranges at each slot's angle from the true pose, clamped into the
         planner's band (no return = range_max), as tools/bench_estimation.py defines it."""
-        if self._truth_from_laser:
-            return _stack([i["laser_scan_exact"] for i in infos]).astype(np.float64)
-        world = self._u.world
+        if self._truth_from_laser and "exact" in c:
+            return c["exact"].astype(np.float64)
+        poses = c["pose"]
         # One vectorized call for the whole batch: World.ray_distances is numpy code that
         # broadcasts an (n, 1, 1) origin against (n, k) angles (tested against one call a row).
         angles = poses[:, 2:3] + self.slot_angles[None, :]
-        out = world.ray_distances(poses[:, 0, None, None], poses[:, 1, None, None], angles, self.range_max)
+        out = self._u.world.ray_distances(poses[:, 0, None, None], poses[:, 1, None, None], angles,
+                                          self.range_max)
         out = np.where(np.isfinite(out), out, self.range_max)
         return np.clip(out, self.range_min, self.range_max)
 
-    def _flush_stages(self, infos, taps, steps, episodes, poses, times) -> None:
-        n = len(infos)
+    def _flush_stages(self, c: dict, taps: list, times, n: int) -> None:
         rmax = self.range_max
-        ranges = _stack([i["ranges"] for i in infos]).astype(np.float64)
-        source = _stack([i["source"] for i in infos]).astype(np.uint16)
+        steps, episodes = c["step"], c["episode"]
+        ranges = c["ranges"].astype(np.float64)
+        source = c["source"].astype(np.uint16)
         k = ranges.shape[1]
         sa = self.slot_angles
         self._send("stages/ranges", times, rr.Arrows2D.columns(
             vectors=_top_down(ranges, sa).reshape(-1, 2),
             class_ids=source.reshape(-1)).partition(np.full(n, k)))
         if self.pipeline is not None:  # cameras (for the laser, stages/ranges is the laser)
-            laser = _stack([i["laser_scan"] for i in infos]).astype(np.float64)
+            laser = c["laser"].astype(np.float64)
             self._send("stages/laser", times, rr.Points2D.columns(
                 positions=_top_down(laser, self.laser_angles).reshape(-1, 2)).partition(
                     np.full(n, laser.shape[1])))
@@ -765,9 +815,9 @@ class Recorder:
                 positions=_top_down(ranges, sa)[est].reshape(-1, 2),
                 class_ids=source[est]).partition(est.sum(axis=1)))
         if self._truth_from_laser or hasattr(self._u, "world"):
-            err = ranges - self._truth(poses, infos)
+            err = ranges - self._truth(c)
         else:
-            err = ranges - _stack([i["laser_scan"] for i in infos]).astype(np.float64)
+            err = ranges - c["laser"].astype(np.float64)
         self._send("stages/error", times, [bar_chart_column(err.astype(np.float32))])
         measured = source == 0
         with np.errstate(invalid="ignore"):
@@ -808,9 +858,9 @@ class Recorder:
             vectors=_top_down(np.where(unknown | no_ret, rmax, Y), sa).reshape(-1, 2),
             colors=ycol.reshape(-1, 4)).partition(np.full(m, k)))
 
-    def _flush_sync(self, infos, taps, steps, episodes, times) -> None:
-        n = len(infos)
-        synced = np.fromiter((bool(i.get("synced", True)) for i in infos), bool, n)
+    def _flush_sync(self, c: dict, taps: list, times, n: int) -> None:
+        steps, episodes = c["step"], c["episode"]
+        synced = c["synced"] if "synced" in c else np.ones(n, bool)
         self._send("sync/synced", times, rr.Scalars.columns(scalars=synced.astype(np.float64)))
         dropped = np.array([t.get("dropped", (0,) * len(self.sub_cameras)) for t in taps], np.float64)
         off_s, off_e, off_v = [], [], []
