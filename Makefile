@@ -7,7 +7,7 @@ CPP_BUILD := build/cpp
 SAN_BUILD := build/cpp-sanitize
 CMAKE_ARGS = -DHSR_BUILD_PYTHON=OFF -DHSR_BUILD_TESTS=ON -DCMAKE_PREFIX_PATH=$(SITE) -DPython_EXECUTABLE=$(abspath $(PY))
 
-.PHONY: venv install demo test test-cpp test-py test-sanitize bench bench-env clean
+.PHONY: venv install demo test test-cpp test-py test-sanitize bench bench-env reproduce reproduce-quick clean
 
 $(PY):
 	$(PYTHON) -m venv $(VENV)
@@ -48,6 +48,14 @@ bench: install
 
 bench-env: install
 	$(PY) tools/bench_env.py
+
+# The paper's Tests 1-5, Table 3 and figures into docs/results (about an hour on 2 cores;
+# resumable: cached per job). reproduce-quick: the same pipeline on a tiny budget.
+reproduce: install
+	$(VENV)/bin/hsr reproduce --out docs/results
+
+reproduce-quick: install
+	$(VENV)/bin/hsr reproduce --quick --out runs/reproduce-quick
 
 clean:
 	rm -rf build dist

@@ -291,6 +291,29 @@ def test_truth_is_exact_at_the_slot_angles():
     np.testing.assert_array_equal(batch, one)
 
 
+def test_true_ranges_closed_form_in_the_empty_arena():
+    """NavEnv.true_ranges against the closed form: from (x, y) inside the bare square arena
+    [-2.5, 2.5]^2 the wall along world angle a is at min over the axes of the distance to the
+    wall the ray points at; clamped into [range_min, range_max]."""
+    env = NavEnv("camera120", world=hsr.sim.World.empty(), seed=0)
+    try:
+        rng = np.random.default_rng(3)
+        poses = np.c_[rng.uniform(-2.0, 2.0, (25, 2)), rng.uniform(-math.pi, math.pi, 25)]
+        got = env.true_ranges(poses)
+        a = poses[:, 2:3] + np.asarray(env.slot_angles)[None, :]
+        c, s_ = np.cos(a), np.sin(a)
+        with np.errstate(divide="ignore"):
+            tx = np.where(c > 0, (2.5 - poses[:, :1]) / c, np.where(c < 0, (-2.5 - poses[:, :1]) / c, np.inf))
+            ty = np.where(s_ > 0, (2.5 - poses[:, 1:2]) / s_, np.where(s_ < 0, (-2.5 - poses[:, 1:2]) / s_, np.inf))
+        want = np.clip(np.minimum(tx, ty), env.range_min, env.range_max)
+        np.testing.assert_allclose(got, want, atol=1e-9)
+        np.testing.assert_allclose(env.true_ranges(poses[3]), want[3], atol=1e-9)
+        with pytest.raises(ValueError, match="poses"):
+            env.true_ranges(np.zeros((4, 2)))
+    finally:
+        env.close()
+
+
 def test_bar_chart_columns_roundtrip(tmp_path):
     """The hand-built tensor column has the SDK's own type and reads back bar for bar."""
     v = np.random.default_rng(0).normal(size=(9, 5)).astype(np.float32)

@@ -34,7 +34,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import numpy as np
 
-from _machine import cpu_model  # tools/_machine.py (this script's folder is on sys.path)
+from hsr._machine import cpu_model
 
 import hsr
 

@@ -2,30 +2,17 @@
 
     python tools/heuristic_baseline.py [--sensor laser] [--repeats 5] [--minutes 5]
 
-Turn toward the goal (the action whose turn over one 0.2 s step best matches twice the
-heading error); if the front sector (-45..45 degrees) reads under 0.45 m, turn hard to the
-side with more room. It uses only the policy's observation. Prints goals, collisions and the
-success rate goals / (goals + collisions) over all repeats.
+The controller is hsr.rl.heuristic.reactive_action: turn toward the goal, turn hard away
+from anything closer than 0.45 m in front. It uses only the policy's observation. Prints
+goals, collisions and the success rate goals / (goals + collisions) over all repeats.
 """
 
 from __future__ import annotations
 
 import argparse
 
-import numpy as np
-
+from hsr.rl.heuristic import reactive_action as act
 from hsr.sim import NavEnv
-
-W = np.array([1.5, 0.75, 0.0, -0.75, -1.5])  # the five actions' angular velocities, rad/s
-
-
-def act(obs: np.ndarray) -> int:
-    r = obs[:24] * 3.5
-    heading = obs[24] * np.pi
-    front = np.r_[r[21:], r[:4]]
-    if front.min() < 0.45:
-        return 0 if r[1:6].min() > r[19:24].min() else 4
-    return int(np.argmin(np.abs(W * 0.2 * 2 - heading)))
 
 
 def main(argv=None) -> int:

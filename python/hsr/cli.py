@@ -3,6 +3,7 @@
     hsr train --sensor laser --steps 60000 --out runs/laser
     hsr eval --policy laser --sensor camera90 --minutes 5 --repeats 5 --json out.json
     hsr demo --out demo.rrd                  # shipped policies, every stage recorded; rerun demo.rrd
+    hsr reproduce --out docs/results [--quick]   # the paper's Tests 1-5, Table 3, figures
 
 ``--rrd PATH`` (train, eval, demo) records every stage to a Rerun file (docs/recording.md).
 """
@@ -139,6 +140,56 @@ def cmd_demo(args: argparse.Namespace) -> int:
     return run(args)
 
 
+def cmd_reproduce(args: argparse.Namespace) -> int:
+    from hsr.reproduce import Protocol, plan, reproduce
+    from hsr.reproduce.jobs import cached_result
+
+    kw = {"layout": args.layout, "estimator": args.estimator}
+    if args.sensors:
+        kw["sensors"] = tuple(s.strip() for s in args.sensors.split(",") if s.strip())
+    if args.seeds is not None:
+        kw["seeds"] = tuple(range(args.seeds))
+    if args.steps is not None:
+        kw["train_steps"] = args.steps
+    for name in ("repeats", "finetune_minutes", "eval_minutes"):
+        if getattr(args, name) is not None:
+            kw[name] = getattr(args, name)
+    try:
+        protocol = Protocol.quick(**kw) if args.quick else Protocol(**kw)
+    except (TypeError, ValueError) as e:
+        print(f"hsr reproduce: {e}", file=sys.stderr)
+        return 2
+    if args.plan:
+        jobs = plan(protocol).all()
+        cached = sum(cached_result(args.out / "cache", j) is not None for j in jobs)
+        kinds = {}
+        for j in jobs:
+            kinds[j.kind] = kinds.get(j.kind, 0) + 1
+        print(f"{len(jobs)} jobs ({', '.join(f'{n} {k}' for k, n in kinds.items())}); "
+              f"{cached} cached in {args.out / 'cache'}, {len(jobs) - cached} to run")
+        return 0
+    try:
+        results = reproduce(args.out, protocol, backend=args.backend, workers=args.workers)
+    except (RuntimeError, ValueError, FileNotFoundError) as e:
+        print(f"hsr reproduce: {e}", file=sys.stderr)
+        return 2
+    print(f"results: {args.out / 'README.md'} (table3.md, figures, results.json)")
+    for row in _table3_lines(results):
+        print(row)
+    return 0
+
+
+def _table3_lines(results: dict) -> list[str]:
+    from hsr.reproduce.report import TABLE3_COLUMNS, table3_rows
+
+    head = ["sensor"] + [c.removesuffix("_median") for c in TABLE3_COLUMNS]
+    out = ["  ".join(f"{h:>14}" for h in head)]
+    for row in table3_rows(results):
+        cells = [row["sensor"]] + ["-" if row[c] is None else f"{100 * row[c]:.0f}%" for c in TABLE3_COLUMNS]
+        out.append("  ".join(f"{c:>14}" for c in cells))
+    return out
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="hsr", description="heterogeneous sensors, one laser scan")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -171,6 +222,23 @@ def build_parser() -> argparse.ArgumentParser:
     d = sub.add_parser("demo", help="the shipped policies on the laser and a camera, every stage recorded")
     add_arguments(d)
     d.set_defaults(func=cmd_demo)
+    r = sub.add_parser("reproduce", help="the paper's Tests 1-5, Table 3 and figures, and more")
+    r.add_argument("--out", type=Path, default=Path("docs/results"), help="output folder (default docs/results)")
+    r.add_argument("--quick", action="store_true", help="the whole pipeline on a tiny budget (minutes)")
+    r.add_argument("--layout", choices=("paper", "aligned"), default="paper", help="camera slot layout")
+    r.add_argument("--estimator", choices=("paper", "reproject"), default="reproject",
+                   help="how unseen slots are estimated")
+    r.add_argument("--sensors", default=None, metavar="LIST", help="comma-separated subset of the sensors")
+    r.add_argument("--seeds", type=int, default=None, metavar="N", help="training seeds per sensor (default 1)")
+    r.add_argument("--steps", type=int, default=None, help="training steps per policy")
+    r.add_argument("--repeats", type=int, default=None, help="repeats per evaluation (default 5)")
+    r.add_argument("--eval-minutes", type=float, default=None, help="minutes per 5-minute-test repeat")
+    r.add_argument("--finetune-minutes", type=float, default=None, help="minutes per fine-tuning repeat")
+    r.add_argument("--backend", choices=("local", "ray"), default="local",
+                   help="local worker processes, or a Ray cluster (pip install hsr[ray])")
+    r.add_argument("--workers", type=int, default=None, help="local worker processes (default: one per CPU)")
+    r.add_argument("--plan", action="store_true", help="print the jobs and how many are cached, run nothing")
+    r.set_defaults(func=cmd_reproduce)
     return parser
 
 

@@ -33,16 +33,25 @@ def evaluate(
     finetune: bool = False,
     seed: int = 0,
     on_step: Callable[[dict], None] | None = None,
+    first_repeat: int = 0,
 ) -> dict:
+    """Run ``policy`` (a file, a shipped name or an agent) on ``make_env()``: ``repeats``
+    repeats of ``minutes`` simulated minutes each, fine-tuning online when ``finetune``.
+
+    Repeat ``r`` depends only on (policy, env, minutes, finetune, seed, r): ``first_repeat``
+    runs repeats ``first_repeat .. first_repeat + repeats - 1`` alone, with the results those
+    repeats have in one longer call (a job runner spreads repeats over workers this way)."""
     if minutes <= 0 or repeats < 1:
         raise ValueError("minutes must be > 0 and repeats >= 1")
+    if int(first_repeat) != first_repeat or first_repeat < 0:
+        raise ValueError(f"first_repeat must be an integer >= 0, got {first_repeat!r}")
     env = make_env()
     dt = float(getattr(getattr(env.unwrapped, "robot", None), "dt", 0.2))
     steps = int(round(minutes * 60.0 / dt))
     obs_dim, n_actions = int(env.observation_space.shape[0]), int(env.action_space.n)
     layout = observation_layout(env)
     results = []
-    for rep in range(repeats):
+    for rep in range(int(first_repeat), int(first_repeat) + repeats):
         agent, meta = load_policy(policy, obs_dim, n_actions, layout)
         cfg = agent.config
         rng = np.random.default_rng([seed, rep])

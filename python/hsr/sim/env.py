@@ -474,6 +474,24 @@ class NavEnv(gym.Env):
             info["laser_scan_360"] = sense["laser_360"].copy()
         return info
 
+    def true_ranges(self, poses) -> np.ndarray:
+        """The exact ranges the planner's slots should hold: for each true pose (x, y, yaw)
+        of ``poses`` (shape (3,) or (n, 3)), the 2-D ray-cast distance at every slot angle
+        (``slot_angles``, robot frame, from the robot's centre), clamped into
+        [range_min, range_max], no return = range_max. Shape (24,) or (n, 24), float64.
+        The reference the estimation accuracy and the recordings' per-slot error use."""
+        q = np.asarray(poses, dtype=np.float64)
+        if q.shape[-1:] != (3,) or q.ndim not in (1, 2):
+            raise ValueError(f"poses must have shape (3,) or (n, 3), got {q.shape}")
+        one = q.ndim == 1
+        q = q.reshape(-1, 3)
+        # One vectorized call: World.ray_distances broadcasts an (n, 1, 1) origin against
+        # (n, k) angles (tested against one call a row).
+        angles = q[:, 2:3] + np.asarray(self.slot_angles)[None, :]
+        out = self.world.ray_distances(q[:, 0, None, None], q[:, 1, None, None], angles, self.range_max)
+        out = np.clip(np.where(np.isfinite(out), out, self.range_max), self.range_min, self.range_max)
+        return out[0] if one else out
+
     @property
     def client(self) -> int:
         """The pybullet physics client id of this environment."""

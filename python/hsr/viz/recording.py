@@ -782,18 +782,11 @@ class Recorder:
                 self._send(f"{base}/cloud", t, rr.Points3D.columns(positions=pts).partition(ok.sum(axis=1)))
 
     def _truth(self, c: dict) -> np.ndarray:
-        """(n, 24) exact ranges at each slot's angle from the true pose, clamped into the
-        planner's band (no return = range_max), as tools/bench_estimation.py defines it."""
+        """(n, 24) exact ranges at each slot's angle from the true pose (NavEnv.true_ranges);
+        where the slots sit on the laser's rays, the env's noise-free laser reading."""
         if self._truth_from_laser and "exact" in c:
             return c["exact"].astype(np.float64)
-        poses = c["pose"]
-        # One vectorized call for the whole batch: World.ray_distances is numpy code that
-        # broadcasts an (n, 1, 1) origin against (n, k) angles (tested against one call a row).
-        angles = poses[:, 2:3] + self.slot_angles[None, :]
-        out = self._u.world.ray_distances(poses[:, 0, None, None], poses[:, 1, None, None], angles,
-                                          self.range_max)
-        out = np.where(np.isfinite(out), out, self.range_max)
-        return np.clip(out, self.range_min, self.range_max)
+        return self._u.true_ranges(c["pose"])
 
     def _flush_stages(self, c: dict, taps: list, times, n: int) -> None:
         rmax = self.range_max
@@ -814,7 +807,7 @@ class Recorder:
             self._send("stages/estimates", times, rr.Points2D.columns(
                 positions=_top_down(ranges, sa)[est].reshape(-1, 2),
                 class_ids=source[est]).partition(est.sum(axis=1)))
-        if self._truth_from_laser or hasattr(self._u, "world"):
+        if self._truth_from_laser or hasattr(self._u, "true_ranges"):
             err = ranges - self._truth(c)
         else:
             err = ranges - c["laser"].astype(np.float64)

@@ -1,4 +1,4 @@
-"""What the benchmarks print about the machine they ran on."""
+"""What the benchmarks and `hsr reproduce` report about the machine they ran on."""
 
 from __future__ import annotations
 

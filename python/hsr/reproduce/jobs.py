@@ -1,0 +1,226 @@
+"""The independent units of work of ``hsr reproduce``, cached by a hash of their config.
+
+A :class:`Job` is a kind (``train``, ``eval`` or ``estimation``) and a JSON-able dict of
+parameters. Its :attr:`Job.key` hashes both (and :data:`JOB_VERSION`), so a result on disk is
+reused exactly when the same work was asked for; anything that changes the work changes the
+key. :func:`run_job` is the one function every backend calls: it returns the cached result
+when ``<cache>/<key>.json`` exists, else runs the job and writes that file atomically. Every
+job seeds all its randomness from its parameters, so its result does not depend on the
+process, the machine or the order it ran in.
+
+- ``train``: :func:`hsr.rl.train` into ``<cache>/<key>/`` (policy.pt, metrics.csv). It
+  checkpoints as it goes and resumes after an interruption; the checkpoint (mostly the replay
+  buffer) is deleted once the job is done.
+- ``eval``: one repeat of the paper's protocol (:func:`hsr.rl.evaluate` with
+  ``first_repeat``) of a trained policy (named by its train job's key) on a sensor.
+- ``estimation``: the estimator's accuracy on one sensor, layout and estimator method: the
+  reactive controller (:mod:`hsr.rl.heuristic`) drives on the true laser scan, and each
+  output range's error is summed per source code against each of :data:`REFERENCES`: the
+  noise-free laser the planner was trained on (``laser``), and the exact range at the slot's
+  own angle (``slot``, :meth:`hsr.sim.NavEnv.true_ranges`).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+import shutil
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from hsr._io import atomic_write
+
+#: Bumped when a job's computation changes in a way its parameters do not show.
+JOB_VERSION = 1
+KINDS = ("train", "eval", "estimation")
+#: hsr.Source codes, by value
+SOURCE_NAMES = ("measured", "geometric", "back value", "interpolated", "prior")
+
+
+@dataclass(frozen=True)
+class Job:
+    """One unit of work: ``kind`` and its parameters (JSON-able; see the module docstring)."""
+
+    kind: str
+    params: dict = field(hash=False)
+
+    def __post_init__(self) -> None:
+        if self.kind not in KINDS:
+            raise ValueError(f"kind must be one of {KINDS}, got {self.kind!r}")
+        if not isinstance(self.params, dict):
+            raise TypeError(f"params must be a dict, got {type(self.params).__name__}")
+        json.dumps(self.params)  # TypeError now rather than in a worker
+
+    @property
+    def key(self) -> str:
+        """``<kind>-<16 hex digits>``: a hash of the kind, the parameters and JOB_VERSION."""
+        blob = json.dumps({"kind": self.kind, "params": self.params, "version": JOB_VERSION},
+                          sort_keys=True, separators=(",", ":"))
+        return f"{self.kind}-{hashlib.sha256(blob.encode()).hexdigest()[:16]}"
+
+    def describe(self) -> str:
+        p = self.params
+        if self.kind == "train":
+            return f"train {p['sensor']} seed {p['config'].get('seed', 0)}"
+        if self.kind == "eval":
+            ft = f" {p['minutes']:g} min fine-tuned" if p["finetune"] else f" {p['minutes']:g} min"
+            return f"eval {p['policy_sensor']} policy on {p['sensor']}{ft} repeat {p['repeat']}"
+        return f"estimation {p['sensor']} {p['layout']} layout, {p['estimator']} estimator"
+
+
+def result_path(cache: str | os.PathLike, job: Job) -> Path:
+    return Path(cache) / f"{job.key}.json"
+
+
+def cached_result(cache: str | os.PathLike, job: Job) -> dict | None:
+    """The stored result of ``job``, or None (missing, or unreadable: it is redone)."""
+    path = result_path(cache, job)
+    try:
+        with open(path) as f:
+            out = json.load(f)
+    except (OSError, ValueError):
+        return None
+    return out if isinstance(out, dict) and out.get("key") == job.key else None
+
+
+def run_job(job: Job, cache: str) -> dict:
+    """Run ``job`` (or return its cached result); its result is also written to the cache."""
+    done = cached_result(cache, job)
+    if done is not None:
+        return done
+    Path(cache).mkdir(parents=True, exist_ok=True)
+    start = time.perf_counter()
+    result = {"train": _train, "eval": _eval, "estimation": _estimation}[job.kind](job, Path(cache))
+    result.update(key=job.key, kind=job.kind, params=job.params,
+                  wall_s=round(time.perf_counter() - start, 3))
+    text = json.dumps(result, indent=1, sort_keys=True, allow_nan=True)
+    atomic_write(result_path(cache, job), lambda tmp: Path(tmp).write_text(text))
+    return json.loads(text)  # the same values a cached call returns
+
+
+def _make_env(p: dict):
+    from hsr.sim import NavEnv, World
+
+    world = {"stage": World.stage, "empty": World.empty, "dense": World.dense}[p.get("world", "stage")]()
+    return NavEnv(sensor=p["sensor"], layout=p["layout"], estimator=p["estimator"], world=world)
+
+
+def _train(job: Job, cache: Path) -> dict:
+    import csv
+
+    import torch
+
+    from hsr.rl import DDQNConfig, train
+
+    p = job.params
+    torch.set_num_threads(1)
+    out = cache / job.key
+    config = DDQNConfig.from_dict(p["config"])
+    meta = {"sensor": p["sensor"], "layout": p["layout"], "estimator": p["estimator"],
+            "world": p.get("world", "stage")}
+    res = train(lambda: _make_env(p), int(p["steps"]), out, config=config,
+                checkpoint_every=int(p.get("checkpoint_every", 10_000)), resume=True,
+                progress=False, meta=meta)
+    # Per-goal successes and collisions over the whole run (the paper's Fig. 9).
+    succ, coll = None, None
+    with open(out / "metrics.csv", newline="") as f:
+        for row in csv.DictReader(f):
+            n = sum(1 for k in row if k.endswith("_success"))
+            if succ is None:
+                succ, coll = [0] * n, [0] * n
+            for k in range(n):
+                succ[k] += int(row[f"goal{k}_success"])
+                coll[k] += int(row[f"goal{k}_collision"])
+    ckpt = out / "checkpoint.pt"
+    if ckpt.exists():
+        ckpt.unlink()  # ~50 MB of replay buffer; the policy and the metrics are what is kept
+    # train_wall_s: the training's own clock, summed over resumed sessions.
+    return {"policy": f"{job.key}/policy.pt", "metrics": f"{job.key}/metrics.csv",
+            "steps": res.steps, "episodes": res.episodes, "train_wall_s": round(res.wall_s, 3),
+            "goal_success": succ or [], "goal_collision": coll or []}
+
+
+def _eval(job: Job, cache: Path) -> dict:
+    import torch
+
+    from hsr.rl import evaluate
+
+    p = job.params
+    torch.set_num_threads(1)
+    policy = cache / p["policy_job"] / "policy.pt"
+    if not policy.exists():
+        raise FileNotFoundError(f"{job.describe()}: the policy {policy} is missing (its train job has not run)")
+    rep = evaluate(str(policy), lambda: _make_env(p), minutes=float(p["minutes"]), repeats=1,
+                   finetune=bool(p["finetune"]), seed=int(p["seed"]), first_repeat=int(p["repeat"]))
+    r = rep["repeats"][0]
+    return {"goals": r["goals"], "collisions": r["collisions"], "success": r["success"], "steps": r["steps"]}
+
+
+#: The references an estimation job scores the 24 output ranges against.
+REFERENCES = {
+    # what the planner was trained on: the noise-free laser, ray k at k * 15 degrees
+    "laser": lambda env, info: np.asarray(info["laser_scan_exact"], np.float64),
+    # the estimator's own geometry: exact ranges at each slot's angle (NavEnv.true_ranges)
+    "slot": lambda env, info: env.true_ranges(info["pose"]),
+}
+
+
+def _estimation(job: Job, cache: Path) -> dict:
+    from hsr.rl.heuristic import reactive_action
+
+    p = job.params
+    refs = list(p.get("references", ["slot"]))
+    unknown = [r for r in refs if r not in REFERENCES]
+    if unknown:
+        raise ValueError(f"references: unknown {unknown} (known: {sorted(REFERENCES)})")
+    env = _make_env(p)
+    n_src = len(SOURCE_NAMES)
+    sums = {r: np.zeros(n_src) for r in refs}  # sum |error| per source code
+    signed = {r: np.zeros(n_src) for r in refs}  # sum of (output - reference)
+    counts = np.zeros(n_src, np.int64)
+    try:
+        obs, info = env.reset(seed=int(p["seed"]))
+        rmax = float(env.range_max)
+        episode = 0
+        for _ in range(int(p["steps"])):
+            # Drive on the true laser scan (the same trajectories whatever the camera sees).
+            view = np.concatenate([info["laser_scan"] / rmax, obs[24:]])
+            obs, _, terminated, truncated, info = env.step(reactive_action(view, rmax, env.robot.dt))
+            out = np.asarray(info["ranges"], np.float64)
+            src = np.asarray(info["source"], np.int64)
+            for r in refs:
+                err = out - REFERENCES[r](env, info)
+                np.add.at(sums[r], src, np.abs(err))
+                np.add.at(signed[r], src, err)
+            np.add.at(counts, src, 1)
+            if terminated or truncated:
+                episode += 1
+                obs, info = env.reset(seed=int(p["seed"]) * 1000 + episode)
+    finally:
+        env.close()
+    result: dict = {"fov": _fov(p["sensor"])}
+    for r in refs:
+        rows = {name: {"sum_abs": float(sums[r][k]), "sum_err": float(signed[r][k]), "count": int(counts[k])}
+                for k, name in enumerate(SOURCE_NAMES)}
+        rows["all unknown"] = {"sum_abs": float(sums[r][1:].sum()), "sum_err": float(signed[r][1:].sum()),
+                               "count": int(counts[1:].sum())}
+        for row in rows.values():
+            row["mae"] = row["sum_abs"] / row["count"] if row["count"] else math.nan
+            row["bias"] = row["sum_err"] / row["count"] if row["count"] else math.nan
+        result[r] = rows
+    return result
+
+
+def _fov(sensor: str) -> int:
+    return 360 if sensor in ("laser", "camera360") else int(sensor.removeprefix("camera"))
+
+
+def remove_job_files(cache: str | os.PathLike, job: Job) -> None:
+    """Forget a job's result (and a train job's folder): it runs again next time."""
+    result_path(cache, job).unlink(missing_ok=True)
+    shutil.rmtree(Path(cache) / job.key, ignore_errors=True)

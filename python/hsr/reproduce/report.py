@@ -1,0 +1,580 @@
+"""Report of a reproduction run: the paper's Table 3 (CSV + markdown) and PNG figures.
+
+Input is the results dict a reproduction run writes::
+
+    {"sensors": [...],                                    # a subset of SENSORS, in order
+     "transfer": {policy: {eval_sensor: {"repeats": [...], "median": m}}},   # 5 min, greedy
+     "finetune": {"camera90" | "camera360": {eval_sensor: {...}}},            # 60 min, online
+     "training": {sensor: {"goal_success": [16 ints], "goal_collision": [16 ints],
+                           "steps": int, "wall_s": float}},
+     "estimation": [{"layout", "estimator", "sensor", "fov", "source", "mae", "count"}, ...]}
+
+Success values are fractions in [0, 1]. Any part may be missing or partial (``--quick`` runs):
+every function skips what is absent, a figure without data is not written, and each writer
+returns the paths it wrote. Files are written atomically (a temporary file in the same folder,
+then ``os.replace``), so an interrupted run never leaves a half-written table or figure.
+
+Only the standard library, numpy and matplotlib (Agg backend, imported lazily) are used, so
+the report can be rebuilt from a saved results file without the compiled core.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+import os
+import re
+from collections.abc import Iterable, Iterator, Mapping, Sequence
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = [
+    "SENSORS",
+    "PAPER_TABLE3",
+    "TABLE3_COLUMNS",
+    "table3_rows",
+    "write_table3",
+    "fig9_training",
+    "fig10_own",
+    "fig11",
+    "fig_transfer_heatmap",
+    "fig_estimation",
+    "write_estimation_table",
+    "write_figures",
+]
+
+SENSORS = ("laser", "camera90", "camera120", "camera150", "camera180", "camera360")
+#: Table 3 of the paper, medians in percent; None = not reported ("-").
+PAPER_TABLE3 = {
+    # sensor: (own_5min, load360_5min, load90_5min, load360_60min, load90_60min)
+    "camera90": (68, 68, 68, 69, 72),
+    "camera120": (74, 72, 74, 75, 76),
+    "camera150": (82, 75, 78, 83, 77),
+    "camera180": (84, 78, 78, 84, 78),
+    "camera360": (94, 94, 79, 93, 79),
+    "laser": (93, None, None, None, None),
+}
+TABLE3_COLUMNS = ("own_5min_median", "load360_5min_median", "load90_5min_median",
+                  "load360_60min_median", "load90_60min_median")
+
+#: Column headers of the markdown Table 3, in TABLE3_COLUMNS order.
+_TABLE3_HEADERS = ("own policy, 5 min", "360° policy, 5 min", "90° policy, 5 min",
+                   "360° policy, 60 min", "90° policy, 60 min")
+#: Fig. 11 panels: letter -> (policy, kind, file name).
+_FIG11_PANELS = {
+    "a": ("camera90", "5min", "fig11a_load90_5min.png"),
+    "b": ("camera90", "60min", "fig11b_load90_60min.png"),
+    "c": ("camera360", "5min", "fig11c_load360_5min.png"),
+    "d": ("camera360", "60min", "fig11d_load360_60min.png"),
+}
+#: (policy, kind) -> the Table 3 column that panel shows.
+_FIG11_COLUMN = {
+    ("camera360", "5min"): "load360_5min_median",
+    ("camera90", "5min"): "load90_5min_median",
+    ("camera360", "60min"): "load360_60min_median",
+    ("camera90", "60min"): "load90_60min_median",
+}
+_LAYOUTS = ("paper", "aligned")
+_ESTIMATORS = ("paper", "reproject")
+_SOURCES = ("measured", "geometric", "back value", "interpolated", "prior", "all unknown")
+_DPI = 110
+_MISSING = "–"
+
+
+# --------------------------------------------------------------------------- data access
+
+
+def _section(results: Mapping[str, Any], key: str) -> Mapping[str, Any]:
+    """``results[key]`` when it is a mapping, else an empty one (absent or malformed part)."""
+    value = results.get(key)
+    return value if isinstance(value, Mapping) else {}
+
+
+def _cell(block: Mapping[str, Any], policy: str, sensor: str) -> Mapping[str, Any]:
+    """The evaluation of ``policy`` on ``sensor`` in a transfer/finetune block, or {}."""
+    row = block.get(policy)
+    cell = row.get(sensor) if isinstance(row, Mapping) else None
+    return cell if isinstance(cell, Mapping) else {}
+
+
+def _repeats(cell: Mapping[str, Any]) -> np.ndarray:
+    """The finite success fractions of an evaluation's repeats (possibly empty)."""
+    values = np.asarray(cell.get("repeats") or [], dtype=float).ravel()
+    return values[np.isfinite(values)]
+
+
+def _median(cell: Mapping[str, Any]) -> float | None:
+    """An evaluation's median success: its ``median``, else the repeats' median, else None."""
+    value = cell.get("median")
+    if value is not None and math.isfinite(float(value)):
+        return float(value)
+    repeats = _repeats(cell)
+    return float(np.median(repeats)) if repeats.size else None
+
+
+def _sensor_order(results: Mapping[str, Any]) -> list[str]:
+    """The run's sensors; when absent, every sensor named anywhere in the results."""
+    sensors = results.get("sensors")
+    if isinstance(sensors, Sequence) and not isinstance(sensors, str):
+        return [str(s) for s in sensors]
+    names: set[str] = set()
+    for key in ("transfer", "finetune"):
+        for row in _section(results, key).values():
+            if isinstance(row, Mapping):
+                names.update(row)
+    names.update(_section(results, "transfer"))
+    names.update(_section(results, "training"))
+    return _ordered(results, names, sensors=[])
+
+
+def _ordered(results: Mapping[str, Any], names: Iterable[str],
+             sensors: Sequence[str] | None = None) -> list[str]:
+    """``names`` in the run's sensor order, then the order of SENSORS, then alphabetical."""
+    run = list(_sensor_order(results) if sensors is None else sensors)
+
+    def key(name: str) -> tuple[int, int, str]:
+        if name in run:
+            return (0, run.index(name), name)
+        if name in SENSORS:
+            return (1, SENSORS.index(name), name)
+        return (2, 0, name)
+
+    return sorted(set(names), key=key)
+
+
+def _fov(entry: Mapping[str, Any]) -> float | None:
+    """An estimation entry's field of view in degrees (from ``fov``, else the sensor name)."""
+    if entry.get("fov") is not None:
+        return float(entry["fov"])
+    match = re.fullmatch(r"camera(\d+)", str(entry.get("sensor", "")))
+    return float(match.group(1)) if match else None
+
+
+def _estimation(results: Mapping[str, Any]) -> list[Mapping[str, Any]]:
+    """The estimation entries that are mappings (the list may be absent)."""
+    entries = results.get("estimation")
+    if not isinstance(entries, Sequence) or isinstance(entries, str):
+        return []
+    return [e for e in entries if isinstance(e, Mapping)]
+
+
+def _combos(entries: Sequence[Mapping[str, Any]]) -> list[tuple[str, str]]:
+    """The (layout, estimator) pairs present, paper before aligned, paper before reproject."""
+    def rank(value: str, known: Sequence[str]) -> tuple[int, str]:
+        return (known.index(value), value) if value in known else (len(known), value)
+
+    pairs = {(str(e.get("layout")), str(e.get("estimator"))) for e in entries}
+    return sorted(pairs, key=lambda p: (rank(p[0], _LAYOUTS), rank(p[1], _ESTIMATORS)))
+
+
+def _source_order(sources: Iterable[str]) -> list[str]:
+    """Source codes in the estimator's order (measured ... all unknown), unknown ones last."""
+    return sorted(set(sources), key=lambda s: (_SOURCES.index(s) if s in _SOURCES
+                                               else len(_SOURCES), s))
+
+
+# --------------------------------------------------------------------------- atomic writes
+
+
+def _temp_path(path: Path) -> Path:
+    """A temporary sibling of ``path`` with the same suffix (so savefig picks the format)."""
+    return path.with_name(f".{path.stem}.{os.getpid()}.tmp{path.suffix}")
+
+
+def _write_text(path: Path, text: str) -> Path:
+    """Write ``text`` to ``path`` atomically."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = _temp_path(path)
+    try:
+        with open(tmp, "w", encoding="utf-8", newline="") as f:
+            f.write(text)
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+    return path
+
+
+def _pyplot() -> Any:
+    """matplotlib.pyplot on the Agg backend (no windows), imported only when drawing."""
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+@contextmanager
+def _figure(path: Path | str, nrows: int, ncols: int,
+            figsize: tuple[float, float]) -> Iterator[tuple[Any, np.ndarray]]:
+    """A figure with an (nrows, ncols) grid of axes; saved atomically to ``path`` when the
+    block completes, closed in every case."""
+    plt = _pyplot()
+    fig, axes = plt.subplots(nrows, ncols, figsize=figsize, squeeze=False)
+    try:
+        yield fig, axes
+        fig.tight_layout()
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = _temp_path(path)
+        try:
+            fig.savefig(tmp, dpi=_DPI, bbox_inches="tight")
+            os.replace(tmp, path)
+        finally:
+            tmp.unlink(missing_ok=True)
+    finally:
+        plt.close(fig)
+
+
+def _csv_text(header: Sequence[str], rows: Iterable[Sequence[str]]) -> str:
+    """A CSV document (excel dialect, \\n line ends) as a string."""
+    buf = io.StringIO()
+    writer = csv.writer(buf, lineterminator="\n")
+    writer.writerow(header)
+    writer.writerows(rows)
+    return buf.getvalue()
+
+
+def _md_table(header: Sequence[str], rows: Iterable[Sequence[str]]) -> list[str]:
+    """A markdown table's lines."""
+    lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
+    lines += ["| " + " | ".join(row) + " |" for row in rows]
+    return lines
+
+
+# --------------------------------------------------------------------------- Table 3
+
+
+def table3_rows(results: Mapping[str, Any]) -> list[dict[str, Any]]:
+    """One row of Table 3 per sensor of the run: our medians (fractions, None when not
+    evaluated) next to the paper's (``paper_<column>``, fractions, None when not reported).
+
+    own = the sensor's own policy; load360/load90 = the camera360/camera90 policy evaluated on
+    the sensor, 5 min greedy (``transfer``) or 60 min with online fine-tuning (``finetune``).
+    """
+    transfer, finetune = _section(results, "transfer"), _section(results, "finetune")
+    rows = []
+    for sensor in _sensor_order(results):
+        ours = (
+            _median(_cell(transfer, sensor, sensor)),
+            _median(_cell(transfer, "camera360", sensor)),
+            _median(_cell(transfer, "camera90", sensor)),
+            _median(_cell(finetune, "camera360", sensor)),
+            _median(_cell(finetune, "camera90", sensor)),
+        )
+        paper = PAPER_TABLE3.get(sensor, (None,) * len(TABLE3_COLUMNS))
+        row: dict[str, Any] = {"sensor": sensor}
+        row.update(zip(TABLE3_COLUMNS, ours))
+        row.update((f"paper_{c}", None if p is None else p / 100)
+                   for c, p in zip(TABLE3_COLUMNS, paper))
+        rows.append(row)
+    return rows
+
+
+def _percent(value: float | None) -> str:
+    """A fraction as a whole percent, or the missing mark."""
+    return _MISSING if value is None else f"{value * 100:.0f}"
+
+
+def write_table3(results: Mapping[str, Any], out_dir: Path | str) -> list[Path]:
+    """Write ``table3.csv`` (fractions, 4 decimals, empty = missing) and ``table3.md``
+    (the paper's Table 3 with "ours / paper" percent cells); nothing when the run has no
+    sensors."""
+    rows = table3_rows(results)
+    if not rows:
+        return []
+    out_dir = Path(out_dir)
+    header = ["sensor", *TABLE3_COLUMNS, *(f"paper_{c}" for c in TABLE3_COLUMNS)]
+    csv_rows = [[row["sensor"], *("" if row[k] is None else f"{row[k]:.4f}" for k in header[1:])]
+                for row in rows]
+    md_rows = []
+    for row in rows:
+        cells = []
+        for column in TABLE3_COLUMNS:
+            ours, paper = row[column], row[f"paper_{column}"]
+            cells.append(_MISSING if ours is None and paper is None
+                         else f"{_percent(ours)} / {_percent(paper)}")
+        md_rows.append([row["sensor"], *cells])
+    lines = ["# Table 3: median success rate (%), ours / paper", "",
+             *_md_table(["sensor", *_TABLE3_HEADERS], md_rows), "",
+             "Cells: our median / the paper's median, in percent; – = not evaluated or not "
+             "reported. own policy: the policy trained on that sensor; 360° / 90° policy: the "
+             "camera360 / camera90 policy loaded on that sensor; 5 min: greedy evaluation; "
+             "60 min: with online fine-tuning.", ""]
+    return [_write_text(out_dir / "table3.csv", _csv_text(header, csv_rows)),
+            _write_text(out_dir / "table3.md", "\n".join(lines))]
+
+
+# --------------------------------------------------------------------------- figures
+
+
+def fig9_training(results: Mapping[str, Any], path: Path | str) -> list[Path]:
+    """Fig. 9: per sensor, how often each goal (index 0..15) was reached or ended in a
+    collision during training, as grouped bars; one subplot per sensor."""
+    training = _section(results, "training")
+    panels = []
+    for sensor in _ordered(results, training):
+        entry = training[sensor]
+        if not isinstance(entry, Mapping):
+            continue
+        success = np.asarray(entry.get("goal_success") or [], dtype=float).ravel()
+        collision = np.asarray(entry.get("goal_collision") or [], dtype=float).ravel()
+        if success.size or collision.size:
+            panels.append((sensor, entry, success, collision))
+    if not panels:
+        return []
+    ncols = min(3, len(panels))
+    nrows = math.ceil(len(panels) / ncols)
+    with _figure(path, nrows, ncols, (4.6 * ncols, 3.4 * nrows)) as (fig, axes):
+        for ax, (sensor, entry, success, collision) in zip(axes.flat, panels):
+            x = np.arange(max(success.size, collision.size))
+            ax.bar(x[:success.size] - 0.2, success, width=0.4, color="tab:green",
+                   label="goal reached")
+            ax.bar(x[:collision.size] + 0.2, collision, width=0.4, color="tab:red",
+                   label="collision")
+            title = sensor
+            if entry.get("steps") is not None and entry.get("wall_s") is not None:
+                title += f" ({int(entry['steps']):,} steps, {float(entry['wall_s']) / 60:.0f} min)"
+            ax.set_title(title, fontsize=10)
+            ax.set_xticks(x)
+            ax.tick_params(axis="x", labelsize=7)
+            ax.set_xlabel("goal index")
+            ax.set_ylabel("episodes (count)")
+            ax.grid(axis="y", alpha=0.3)
+        for ax in axes.flat[len(panels):]:
+            ax.set_visible(False)
+        handles, labels = axes.flat[0].get_legend_handles_labels()
+        fig.legend(handles, labels, loc="upper center", bbox_to_anchor=(0.5, 0.0), ncols=2)
+        fig.suptitle("Fig. 9: goals reached and collisions per goal during training")
+    return [Path(path)]
+
+
+def _success_boxes(ax: Any, data: Sequence[np.ndarray], labels: Sequence[str]) -> np.ndarray:
+    """Box plots of success repeats (fractions) in percent at x = 1..n; returns x."""
+    x = np.arange(1, len(data) + 1)
+    ax.boxplot([d * 100 for d in data], positions=x, widths=0.5,
+               medianprops={"color": "tab:blue", "linewidth": 2})
+    ax.set_xticks(x, labels)
+    ax.set_xlim(0.4, len(data) + 0.6)
+    ax.set_ylim(0, 105)
+    ax.set_ylabel("success rate (%)")
+    ax.grid(axis="y", alpha=0.3)
+    return x
+
+
+def _paper_markers(ax: Any, x: np.ndarray, sensors: Sequence[str], column: str) -> None:
+    """The paper's Table 3 values of ``column`` as black crosses at the sensors' x."""
+    index = TABLE3_COLUMNS.index(column)
+    points = [(xi, PAPER_TABLE3[s][index]) for xi, s in zip(x, sensors)
+              if s in PAPER_TABLE3 and PAPER_TABLE3[s][index] is not None]
+    if points:
+        px, py = zip(*points)
+        ax.scatter(px, py, marker="x", color="black", s=60, zorder=5, label="paper median")
+
+
+def _box_legend(ax: Any) -> None:
+    """The legend of a success box plot, with a proxy entry for our medians."""
+    from matplotlib.lines import Line2D
+
+    handles, labels = ax.get_legend_handles_labels()
+    handles.insert(0, Line2D([], [], color="tab:blue", linewidth=2))
+    labels.insert(0, "ours: median (box: repeats)")
+    ax.legend(handles, labels, loc="lower left", fontsize=8)
+
+
+def _repeats_by_sensor(results: Mapping[str, Any], block: Mapping[str, Any],
+                       policy: str | None) -> tuple[list[str], list[np.ndarray]]:
+    """Sensors with repeats and their repeats: of ``policy`` on each sensor, or of each
+    sensor's own policy when ``policy`` is None."""
+    names = block if policy is None else block.get(policy)
+    if not isinstance(names, Mapping):
+        return [], []
+    sensors, data = [], []
+    for sensor in _ordered(results, names):
+        repeats = _repeats(_cell(block, sensor if policy is None else policy, sensor))
+        if repeats.size:
+            sensors.append(sensor)
+            data.append(repeats)
+    return sensors, data
+
+
+def fig10_own(results: Mapping[str, Any], path: Path | str) -> list[Path]:
+    """Fig. 10: success of each sensor's own policy (box plots of the repeats, percent),
+    the laser's own median as the reference line and the paper's medians as crosses."""
+    transfer = _section(results, "transfer")
+    sensors, data = _repeats_by_sensor(results, transfer, None)
+    if not sensors:
+        return []
+    with _figure(path, 1, 1, (1.3 * len(sensors) + 3.5, 4.5)) as (_, axes):
+        ax = axes[0, 0]
+        x = _success_boxes(ax, data, sensors)
+        laser = _median(_cell(transfer, "laser", "laser"))
+        if laser is not None:
+            ax.axhline(laser * 100, color="tab:gray", linestyle="--", label="laser reference")
+        _paper_markers(ax, x, sensors, "own_5min_median")
+        _box_legend(ax)
+        ax.set_xlabel("sensor (policy trained and evaluated on it)")
+        ax.set_title("Fig. 10: own-policy success, 5 min greedy evaluation")
+    return [Path(path)]
+
+
+def fig11(results: Mapping[str, Any], path: Path | str, policy: str, kind: str) -> list[Path]:
+    """One panel of Fig. 11: the ``policy`` (camera90 / camera360) loaded on every sensor,
+    5 min greedy (``kind="5min"``) or 60 min with online fine-tuning (``"60min"``).
+
+    Box plots of the repeats in percent; a gray segment per sensor at the median of the
+    sensor's own policy (what loading a foreign policy is compared with); the paper's value
+    as a cross.
+    """
+    if (policy, kind) not in _FIG11_COLUMN:
+        raise ValueError(f"fig11: policy must be camera90/camera360 and kind 5min/60min, "
+                         f"got {policy!r}, {kind!r}")
+    block = _section(results, "transfer" if kind == "5min" else "finetune")
+    sensors, data = _repeats_by_sensor(results, block, policy)
+    if not sensors:
+        return []
+    transfer = _section(results, "transfer")
+    letter = next(k for k, (p, q, _) in _FIG11_PANELS.items() if (p, q) == (policy, kind))
+    mode = "5 min greedy" if kind == "5min" else "60 min with online fine-tuning"
+    with _figure(path, 1, 1, (1.3 * len(sensors) + 3.5, 4.5)) as (_, axes):
+        ax = axes[0, 0]
+        x = _success_boxes(ax, data, sensors)
+        label = "own-policy median"
+        for xi, sensor in zip(x, sensors):
+            own = _median(_cell(transfer, sensor, sensor))
+            if own is not None:
+                ax.hlines(own * 100, xi - 0.35, xi + 0.35, colors="tab:gray", linewidth=3,
+                          zorder=4, label=label)
+                label = "_nolegend_"
+        _paper_markers(ax, x, sensors, _FIG11_COLUMN[(policy, kind)])
+        _box_legend(ax)
+        ax.set_xlabel(f"sensor the {policy} policy is loaded on")
+        ax.set_title(f"Fig. 11{letter}: {policy} policy on every sensor, {mode}")
+    return [Path(path)]
+
+
+def fig_transfer_heatmap(results: Mapping[str, Any], path: Path | str) -> list[Path]:
+    """The full 5 min transfer matrix: median success (%) of the policy trained on each row's
+    sensor evaluated on each column's sensor; gray = not evaluated."""
+    transfer = _section(results, "transfer")
+    policies = [p for p in _ordered(results, transfer) if isinstance(transfer[p], Mapping)]
+    evals = _ordered(results, {s for p in policies for s in transfer[p]})
+    matrix = np.full((len(policies), len(evals)), np.nan)
+    for i, policy in enumerate(policies):
+        for j, sensor in enumerate(evals):
+            value = _median(_cell(transfer, policy, sensor))
+            if value is not None:
+                matrix[i, j] = value * 100
+    if not np.isfinite(matrix).any():
+        return []
+    with _figure(path, 1, 1, (1.1 * len(evals) + 3.0, 0.8 * len(policies) + 2.2)) as (fig, axes):
+        ax = axes[0, 0]
+        cmap = _pyplot().get_cmap("viridis").with_extremes(bad="lightgray")
+        image = ax.imshow(np.ma.masked_invalid(matrix), cmap=cmap, vmin=0, vmax=100)
+        for (i, j), value in np.ndenumerate(matrix):
+            finite = math.isfinite(value)
+            ax.text(j, i, f"{value:.0f}" if finite else _MISSING, ha="center", va="center",
+                    fontsize=9, color="black" if finite and value > 60 else "white")
+        ax.set_xticks(range(len(evals)), evals, rotation=30, ha="right")
+        ax.set_yticks(range(len(policies)), policies)
+        ax.set_xlabel("evaluated on")
+        ax.set_ylabel("policy trained on")
+        ax.set_title("Transfer matrix: median success (%), 5 min greedy")
+        fig.colorbar(image, ax=ax, label="median success (%)")
+    return [Path(path)]
+
+
+def fig_estimation(results: Mapping[str, Any], path: Path | str,
+                   title: str = "Range estimation error per source of the estimate") -> list[Path]:
+    """Estimation error: one subplot per (layout, estimator) present, MAE (m) against the
+    camera FOV, one line per source code, "all unknown" in bold; NaN points skipped."""
+    entries = [e for e in _estimation(results) if _fov(e) is not None
+               and e.get("mae") is not None and math.isfinite(float(e["mae"]))]
+    combos = _combos(entries)
+    if not combos:
+        return []
+    ncols = min(2, len(combos))
+    nrows = math.ceil(len(combos) / ncols)
+    with _figure(path, nrows, ncols, (5.5 * ncols, 3.8 * nrows)) as (fig, axes):
+        for ax, (layout, estimator) in zip(axes.flat, combos):
+            group = [e for e in entries
+                     if (str(e.get("layout")), str(e.get("estimator"))) == (layout, estimator)]
+            fovs = sorted({_fov(e) for e in group})
+            for source in _source_order(str(e.get("source")) for e in group):
+                fx, my = zip(*sorted((_fov(e), float(e["mae"])) for e in group
+                                     if str(e.get("source")) == source))
+                bold = source == "all unknown"
+                ax.plot(fx, my, marker="o", label=source, linewidth=2.8 if bold else 1.4,
+                        color="black" if bold else None, zorder=3 if bold else 2)
+            ax.set_xticks(fovs, [f"{f:g}" for f in fovs])
+            ax.set_xlabel("camera FOV (°)")
+            ax.set_ylabel("MAE (m)")
+            ax.set_title(f"layout: {layout}, estimator: {estimator}", fontsize=10)
+            ax.grid(alpha=0.3)
+            ax.legend(fontsize=7, title="source", title_fontsize=8)
+        for ax in axes.flat[len(combos):]:
+            ax.set_visible(False)
+        fig.suptitle(title)
+    return [Path(path)]
+
+
+# --------------------------------------------------------------------------- estimation table
+
+
+def write_estimation_table(results: Mapping[str, Any], out_dir: Path | str, stem: str = "estimation",
+                           title: str = "Range estimation error") -> list[Path]:
+    """Write ``<stem>.csv`` (one line per entry; mae in metres, ``nan`` when undefined)
+    and ``<stem>.md`` (per (layout, estimator): rows = source, columns = FOV, cells =
+    "MAE (count)"); nothing when the results have no estimation entries."""
+    entries = _estimation(results)
+    if not entries:
+        return []
+    out_dir = Path(out_dir)
+    header = ["layout", "estimator", "sensor", "fov", "source", "mae", "count"]
+    csv_rows = []
+    for e in entries:
+        fov, mae = _fov(e), e.get("mae")
+        csv_rows.append([str(e.get("layout")), str(e.get("estimator")), str(e.get("sensor", "")),
+                         "" if fov is None else f"{fov:g}", str(e.get("source")),
+                         "nan" if mae is None else f"{float(mae):.6f}",
+                         "" if e.get("count") is None else str(int(e["count"]))])
+    lines = [f"# {title} (MAE in m, count of beams in parentheses)", ""]
+    for layout, estimator in _combos(entries):
+        group = [e for e in entries
+                 if (str(e.get("layout")), str(e.get("estimator"))) == (layout, estimator)]
+        fovs = sorted({f for f in map(_fov, group) if f is not None})
+        cells: dict[tuple[str, float], str] = {}
+        for e in group:
+            fov, mae = _fov(e), e.get("mae")
+            if fov is None:
+                continue
+            value = (_MISSING if mae is None or not math.isfinite(float(mae))
+                     else f"{float(mae):.3f}")
+            count = "" if e.get("count") is None else f" ({int(e['count'])})"
+            cells[(str(e.get("source")), fov)] = value + count
+        sources = _source_order(str(e.get("source")) for e in group)
+        rows = [[source, *(cells.get((source, f), _MISSING) for f in fovs)] for source in sources]
+        lines += [f"## layout `{layout}`, estimator `{estimator}`", "",
+                  *_md_table(["source", *(f"{f:g}°" for f in fovs)], rows), ""]
+    return [_write_text(out_dir / f"{stem}.csv", _csv_text(header, csv_rows)),
+            _write_text(out_dir / f"{stem}.md", "\n".join(lines))]
+
+
+# --------------------------------------------------------------------------- all figures
+
+
+def write_figures(results: Mapping[str, Any], out_dir: Path | str) -> list[Path]:
+    """Write every figure whose data exist (Fig. 9, 10, 11 a-d, the transfer heatmap, the
+    estimation MAE) into ``out_dir``; returns the paths written."""
+    out_dir = Path(out_dir)
+    written = fig9_training(results, out_dir / "fig9_training.png")
+    written += fig10_own(results, out_dir / "fig10_own.png")
+    for policy, kind, name in _FIG11_PANELS.values():
+        written += fig11(results, out_dir / name, policy, kind)
+    written += fig_transfer_heatmap(results, out_dir / "transfer_heatmap.png")
+    written += fig_estimation(results, out_dir / "estimation_mae.png")
+    return written
