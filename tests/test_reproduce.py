@@ -180,6 +180,11 @@ def test_plan_has_every_test_of_the_paper():
     other = plan(Protocol(seeds=(0, 1), train_steps=50_000))
     assert other.transfer["camera90", 1, "laser", 3].key != job.key
     assert len({j.key for j in p.all()}) == len(p.all())
+    # The laser has no layout or estimator: another camera layout reuses its training.
+    aligned = plan(Protocol(seeds=(0, 1), layout="aligned"))
+    assert aligned.train["laser", 0].key == p.train["laser", 0].key
+    assert aligned.train["camera90", 0].key != p.train["camera90", 0].key
+    assert aligned.transfer["laser", 0, "laser", 0].key == p.transfer["laser", 0, "laser", 0].key
 
 
 def test_quick_pipeline_end_to_end_and_resumed(tmp_path):
@@ -213,6 +218,20 @@ def test_quick_pipeline_end_to_end_and_resumed(tmp_path):
     assert not lines and (out / "table3.md").exists()
     assert again["transfer"] == res["transfer"]
     assert len(json.loads((out / "sessions.json").read_text())) == 2
+    # A variant sharing the cache runs only the jobs it does not share (not the laser's
+    # training and own evaluations, nor the estimation runs).
+    variant = Protocol.quick(**{**{k: getattr(pr, k) for k in ("sensors", "train_steps", "repeats",
+                                                                "eval_minutes", "finetune_minutes",
+                                                                "estimation_steps")},
+                                "layout": "aligned"})
+    shared = {j.key for j in plan(pr).all()}
+    new = [j for j in plan(variant).all() if j.key not in shared]
+    assert 0 < len(new) < len(plan(variant).all())
+    lines.clear()
+    res2 = reproduce(tmp_path / "aligned", variant, workers=2, log=lines.append, cache=out / "cache")
+    assert len(lines) == len(new)
+    assert res2["transfer"]["laser"]["laser"] == res["transfer"]["laser"]["laser"]
+    assert res2["training"]["laser"]["metrics"][0].startswith("../results/cache/")
 
 
 def test_cli_plan_and_bad_arguments(tmp_path, capsys):

@@ -161,15 +161,17 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         return 2
     if args.plan:
         jobs = plan(protocol).all()
-        cached = sum(cached_result(args.out / "cache", j) is not None for j in jobs)
+        cache = args.cache or args.out / "cache"
+        cached = sum(cached_result(cache, j) is not None for j in jobs)
         kinds = {}
         for j in jobs:
             kinds[j.kind] = kinds.get(j.kind, 0) + 1
         print(f"{len(jobs)} jobs ({', '.join(f'{n} {k}' for k, n in kinds.items())}); "
-              f"{cached} cached in {args.out / 'cache'}, {len(jobs) - cached} to run")
+              f"{cached} cached in {cache}, {len(jobs) - cached} to run")
         return 0
     try:
-        results = reproduce(args.out, protocol, backend=args.backend, workers=args.workers)
+        results = reproduce(args.out, protocol, backend=args.backend, workers=args.workers,
+                            cache=args.cache)
     except (RuntimeError, ValueError, FileNotFoundError) as e:
         print(f"hsr reproduce: {e}", file=sys.stderr)
         return 2
@@ -237,6 +239,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--backend", choices=("local", "ray"), default="local",
                    help="local worker processes, or a Ray cluster (pip install hsr[ray])")
     r.add_argument("--workers", type=int, default=None, help="local worker processes (default: one per CPU)")
+    r.add_argument("--cache", type=Path, default=None,
+                   help="job cache folder (default OUT/cache); variants can share one")
     r.add_argument("--plan", action="store_true", help="print the jobs and how many are cached, run nothing")
     r.set_defaults(func=cmd_reproduce)
     return parser

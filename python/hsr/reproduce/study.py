@@ -14,7 +14,8 @@ and 4 are rows of it) and the estimation accuracy of both layouts and both estim
 (:mod:`hsr.reproduce.jobs`). Outputs, in ``out``: ``results.json`` (everything, with the
 protocol and the compute used), ``table3.csv``/``table3.md``, ``estimation.csv``/``.md``, the
 PNG figures (:mod:`hsr.reproduce.report`) and ``README.md``. Job results are cached in
-``out/cache`` by a hash of their config, so an interrupted run continues where it stopped and
+``out/cache`` (or a ``cache`` folder that several output folders share) by a hash of their
+config, so an interrupted run continues where it stopped and
 a finished one only rewrites the outputs.
 """
 
@@ -125,11 +126,17 @@ class Plan:
 def plan(protocol: Protocol) -> Plan:
     """Every job of ``protocol`` (nothing runs)."""
     pr = protocol
-    env = {"layout": pr.layout, "estimator": pr.estimator, "world": pr.world}
+
+    def env(sensor: str) -> dict:
+        # The laser has no layout or estimator: its jobs are shared by every protocol variant.
+        if sensor == "laser":
+            return {"layout": "paper", "estimator": "reproject", "world": pr.world}
+        return {"layout": pr.layout, "estimator": pr.estimator, "world": pr.world}
+
     train = {}
     for s in pr.sensors:
         for seed in pr.seeds:
-            train[s, seed] = Job("train", {"sensor": s, **env, "steps": pr.train_steps,
+            train[s, seed] = Job("train", {"sensor": s, **env(s), "steps": pr.train_steps,
                                            "config": pr.config(seed), "checkpoint_every": pr.checkpoint_every})
 
     def evals(policies, minutes, finetune):
@@ -140,7 +147,7 @@ def plan(protocol: Protocol) -> Plan:
                     for r in range(pr.repeats):
                         out[ps, seed, s, r] = Job("eval", {
                             "policy_job": train[ps, seed].key, "policy_sensor": ps, "policy_seed": seed,
-                            "sensor": s, **env, "minutes": float(minutes), "finetune": finetune,
+                            "sensor": s, **env(s), "minutes": float(minutes), "finetune": finetune,
                             "seed": pr.eval_seed, "repeat": r})
         return out
 
@@ -175,13 +182,16 @@ def reproduce(
     backend: str = "local",
     workers: int | None = None,
     log=None,
+    cache: str | os.PathLike | None = None,
 ) -> dict:
     """Run ``protocol`` (default: the full one) and write every output into ``out``.
 
+    ``cache``: where job results live (default ``out/cache``); variants of a protocol that
+    share one reuse each other's common jobs (the laser's, the estimation runs).
     Returns the results dict (also ``out/results.json``)."""
     protocol = protocol or Protocol()
     out = Path(out)
-    cache = out / "cache"
+    cache = Path(cache) if cache is not None else out / "cache"
     out.mkdir(parents=True, exist_ok=True)
     p = plan(protocol)
     started = time.time()
@@ -194,7 +204,7 @@ def reproduce(
     session = {"started": time.strftime("%Y-%m-%dT%H:%M:%S", time.localtime(started)),
                "wall_s": round(time.perf_counter() - t0, 1), "backend": backend,
                "workers": workers or os.cpu_count()}
-    results = collect(out, protocol, p, session)
+    results = collect(out, protocol, p, session, cache)
     write_outputs(out, results)
     return results
 
@@ -205,12 +215,14 @@ def _summary(res: list[dict]) -> dict:
             "goals": [r["goals"] for r in res], "collisions": [r["collisions"] for r in res]}
 
 
-def collect(out: Path, protocol: Protocol, p: Plan, session: dict | None = None) -> dict:
+def collect(out: Path, protocol: Protocol, p: Plan, session: dict | None = None,
+            cache: Path | None = None) -> dict:
     """The results dict (the schema of :mod:`hsr.reproduce.report`) from the cached jobs."""
     from hsr._machine import cpu_model
     from hsr.reproduce.jobs import cached_result
 
-    cache = out / "cache"
+    cache = Path(cache) if cache is not None else out / "cache"
+    rel = os.path.relpath(cache, out)
     got = {j.key: cached_result(cache, j) for j in p.all()}
     missing = [j.describe() for j in p.all() if got[j.key] is None]
     if missing:
@@ -233,8 +245,8 @@ def collect(out: Path, protocol: Protocol, p: Plan, session: dict | None = None)
             "goal_success": [sum(r["goal_success"][k] for r in runs) for k in range(n)],
             "goal_collision": [sum(r["goal_collision"][k] for r in runs) for k in range(n)],
             "steps": sum(r["steps"] for r in runs), "wall_s": round(sum(r["train_wall_s"] for r in runs), 1),
-            "metrics": [os.path.join("cache", r["metrics"]) for r in runs],
-            "policies": [os.path.join("cache", r["policy"]) for r in runs],
+            "metrics": [os.path.join(rel, r["metrics"]) for r in runs],
+            "policies": [os.path.join(rel, r["policy"]) for r in runs],
         }
     estimation: dict = {"laser": [], "slot": []}
     for (layout, est, s), job in sorted(p.estimation.items()):
@@ -254,6 +266,7 @@ def collect(out: Path, protocol: Protocol, p: Plan, session: dict | None = None)
         "training": training,
         "estimation": estimation["laser"],
         "estimation_slot_angles": estimation["slot"],
+        "cache": rel,
         "compute": {
             "machine": f"{cpu_model()}, {os.cpu_count()} CPUs, {platform.system()} {platform.machine()}",
             "job_cpu_s": {k: round(v, 1) for k, v in by_kind.items()},
@@ -386,6 +399,7 @@ def _readme(out: Path, results: dict) -> str:
     if discussion.exists():
         lines += ["", discussion.read_text().strip()]
     lines += ["", "Raw data: `results.json`; per-job results, policies and training metrics: "
-              "`cache/` (one file per job, named by the hash of its config; delete one to redo it)."]
+              f"`{results.get('cache', 'cache')}/` (one file per job, named by the hash of its config; "
+              "delete one to redo it)."]
     return "\n".join(lines) + "\n"
 
