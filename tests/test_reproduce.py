@@ -217,7 +217,8 @@ def test_quick_pipeline_end_to_end_and_resumed(tmp_path):
     again = reproduce(out, pr, workers=2, log=lines.append)
     assert not lines and (out / "table3.md").exists()
     assert again["transfer"] == res["transfer"]
-    assert len(json.loads((out / "sessions.json").read_text())) == 2
+    sessions = json.loads((out / "sessions.json").read_text())  # the rewrite ran nothing: not logged
+    assert len(sessions) == 1 and sessions[0]["jobs_run"] == len(plan(pr).all())
     # A variant sharing the cache runs only the jobs it does not share (not the laser's
     # training and own evaluations, nor the estimation runs).
     variant = Protocol.quick(**{**{k: getattr(pr, k) for k in ("sensors", "train_steps", "repeats",

@@ -58,6 +58,9 @@ PAPER_TABLE3 = {
     "camera360": (94, 94, 79, 93, 79),
     "laser": (93, None, None, None, None),
 }
+#: Line colours of the estimation figure: hsr.viz's source-code colours, "all unknown" black.
+SOURCE_COLORS = {"measured": "#2ea043", "geometric": "#1f77b4", "back value": "#9467bd",
+                 "interpolated": "#ff7f0e", "prior": "#d62728", "all unknown": "black"}
 TABLE3_COLUMNS = ("own_5min_median", "load360_5min_median", "load90_5min_median",
                   "load360_60min_median", "load90_60min_median")
 
@@ -210,11 +213,11 @@ def _pyplot() -> Any:
 
 @contextmanager
 def _figure(path: Path | str, nrows: int, ncols: int,
-            figsize: tuple[float, float]) -> Iterator[tuple[Any, np.ndarray]]:
+            figsize: tuple[float, float], **subplots: Any) -> Iterator[tuple[Any, np.ndarray]]:
     """A figure with an (nrows, ncols) grid of axes; saved atomically to ``path`` when the
     block completes, closed in every case."""
     plt = _pyplot()
-    fig, axes = plt.subplots(nrows, ncols, figsize=figsize, squeeze=False)
+    fig, axes = plt.subplots(nrows, ncols, figsize=figsize, squeeze=False, **subplots)
     try:
         yield fig, axes
         fig.tight_layout()
@@ -499,7 +502,8 @@ def fig_estimation(results: Mapping[str, Any], path: Path | str,
         return []
     ncols = min(2, len(combos))
     nrows = math.ceil(len(combos) / ncols)
-    with _figure(path, nrows, ncols, (5.5 * ncols, 3.8 * nrows)) as (fig, axes):
+    # One scale and one colour per source code in every panel (the recordings' colours).
+    with _figure(path, nrows, ncols, (5.5 * ncols, 3.8 * nrows), sharey=True) as (fig, axes):
         for ax, (layout, estimator) in zip(axes.flat, combos):
             group = [e for e in entries
                      if (str(e.get("layout")), str(e.get("estimator"))) == (layout, estimator)]
@@ -509,7 +513,7 @@ def fig_estimation(results: Mapping[str, Any], path: Path | str,
                                      if str(e.get("source")) == source))
                 bold = source == "all unknown"
                 ax.plot(fx, my, marker="o", label=source, linewidth=2.8 if bold else 1.4,
-                        color="black" if bold else None, zorder=3 if bold else 2)
+                        color=SOURCE_COLORS.get(source), zorder=3 if bold else 2)
             ax.set_xticks(fovs, [f"{f:g}" for f in fovs])
             ax.set_xlabel("camera FOV (°)")
             ax.set_ylabel("MAE (m)")

@@ -196,14 +196,19 @@ def reproduce(
     p = plan(protocol)
     started = time.time()
     t0 = time.perf_counter()
+    from hsr.reproduce.jobs import cached_result
+
+    to_run = sum(cached_result(cache, j) is None for j in p.all())
     # Stage 1: the trainings and the estimation runs; stage 2: the evaluations (they load the
     # policies stage 1 wrote).
     for stage in ([*p.train.values(), *p.estimation.values()], [*p.finetune.values(), *p.transfer.values()]):
         stage = sorted(stage, key=_cost, reverse=True)
         run_jobs(stage, cache, backend=backend, workers=workers, log=log)
-    session = {"started": time.strftime("%Y-%m-%dT%H:%M:%S", time.localtime(started)),
-               "wall_s": round(time.perf_counter() - t0, 1), "backend": backend,
-               "workers": workers or os.cpu_count()}
+    # A session that only rewrote the outputs from the cache is not compute: not logged.
+    session = None if not to_run else {
+        "started": time.strftime("%Y-%m-%dT%H:%M:%S", time.localtime(started)),
+        "wall_s": round(time.perf_counter() - t0, 1), "backend": backend,
+        "workers": workers or os.cpu_count(), "jobs_run": to_run}
     results = collect(out, protocol, p, session, cache)
     write_outputs(out, results)
     return results
@@ -231,7 +236,7 @@ def collect(out: Path, protocol: Protocol, p: Plan, session: dict | None = None,
 
     def table(jobs: dict) -> dict:
         out_: dict = {}
-        for ps in {k[0] for k in jobs}:
+        for ps in [s for s in pr.sensors if any(k[0] == s for k in jobs)]:
             for s in pr.sensors:
                 res = [got[jobs[ps, seed, s, r].key] for seed in pr.seeds for r in range(pr.repeats)]
                 out_.setdefault(ps, {})[s] = _summary(res)
@@ -316,10 +321,19 @@ def _pct(x) -> str:
     return "–" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{100 * x:.0f}"
 
 
+def _embed(path: Path) -> str:
+    """A generated markdown file inside the README: its title dropped, headings demoted."""
+    if not path.exists():
+        return "(not written)"
+    lines = path.read_text().strip().splitlines()
+    if lines and lines[0].startswith("# "):
+        lines = lines[1:]
+    return "\n".join("#" + ln if ln.startswith("#") else ln for ln in lines).strip()
+
+
 def _readme(out: Path, results: dict) -> str:
     pr = results["protocol"]
     comp = results["compute"]
-    wall = sum(s["wall_s"] for s in comp["sessions"])
     quick = pr["train_steps"] < 10_000
     lines = [
         "# hsr reproduce: the paper's Tests 1–5, Table 3, Figs. 9–11, and more",
@@ -355,14 +369,17 @@ def _readme(out: Path, results: dict) -> str:
         "## Compute",
         "",
         f"- Machine: {comp['machine']}.",
-        f"- Wall time: {wall / 60:.1f} min over {len(comp['sessions'])} session(s) "
-        f"({', '.join(s['backend'] + ' x' + str(s['workers']) for s in comp['sessions'])}); "
-        f"{comp['jobs']} jobs; CPU time by job kind: "
+        f"- {comp['jobs']} jobs; their run time (one worker each) by kind: "
         + ", ".join(f"{k} {v / 60:.1f} min" for k, v in comp["job_cpu_s"].items()) + ".",
+        "- Sessions (`sessions.json`; jobs another output folder ran into a shared cache are "
+        "not counted here):",
+        *(f"  - {s['started']}: {s['wall_s'] / 60:.1f} min wall, {s['backend']} backend, "
+          f"{s['workers']} worker(s), {s.get('jobs_run', '?')} jobs run"
+          + (f" ({s['note']})" if s.get("note") else "") for s in comp["sessions"]),
         "",
         "## Table 3 (ours / paper, median success %)",
         "",
-        (out / "table3.md").read_text().strip() if (out / "table3.md").exists() else "(no table)",
+        _embed(out / "table3.md"),
         "",
         "## Training (Fig. 9)",
         "",
@@ -380,8 +397,7 @@ def _readme(out: Path, results: dict) -> str:
     for ps, row in results["transfer"].items():
         lines.append(f"| {ps} | " + " | ".join(_pct(row[s]["median"]) for s in results["sensors"]) + " |")
     lines += ["", "## Estimation accuracy", "",
-              (out / "estimation.md").read_text().strip().replace("\n# ", "\n### ").lstrip("# ")
-              if (out / "estimation.md").exists() else "(none)",
+              _embed(out / "estimation.md"),
               "", "Against each slot's own angle: [estimation_slot_angles.md](estimation_slot_angles.md).",
               "", "## Figures", ""]
     for name, what in (("fig9_training.png", "Fig. 9: goals and collisions per goal during training"),
