@@ -242,3 +242,15 @@ def test_cli_plan_and_bad_arguments(tmp_path, capsys):
     assert "266 jobs" in capsys.readouterr().out
     assert main(["reproduce", "--quick", "--sensors", "laser,sonar", "--out", str(tmp_path)]) == 2
     assert "sensors" in capsys.readouterr().err
+    assert main(["reproduce", "--quick", "--steps", "0", "--out", str(tmp_path)]) == 2
+    assert "train_steps" in capsys.readouterr().err
+    # --quick through the CLI, end to end (the camera90 policy only: no camera360 columns).
+    out = tmp_path / "cli"
+    assert main(["reproduce", "--quick", "--sensors", "laser,camera90", "--steps", "300", "--repeats", "1",
+                 "--eval-minutes", "0.1", "--finetune-minutes", "0.1", "--workers", "1", "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "README.md" in printed and "camera90" in printed
+    with open(out / "table3.csv", newline="") as f:
+        rows = {r["sensor"]: r for r in csv.DictReader(f)}
+    assert set(rows) == {"laser", "camera90"} and rows["camera90"]["load360_5min_median"] == ""
+    assert rows["laser"]["paper_own_5min_median"] == "0.9300"
