@@ -100,6 +100,10 @@ def run_job(job: Job, cache: str) -> dict:
                   wall_s=round(time.perf_counter() - start, 3))
     text = json.dumps(result, indent=1, sort_keys=True, allow_nan=True)
     atomic_write(result_path(cache, job), lambda tmp: Path(tmp).write_text(text))
+    if job.kind == "train":
+        # ~50 MB of replay buffer; the policy and the metrics are what is kept. Removed only
+        # once the result is on disk: a run killed before that resumes the finished training.
+        (Path(cache) / job.key / "checkpoint.pt").unlink(missing_ok=True)
     return json.loads(text)  # the same values a cached call returns
 
 
@@ -136,9 +140,6 @@ def _train(job: Job, cache: Path) -> dict:
             for k in range(n):
                 succ[k] += int(row[f"goal{k}_success"])
                 coll[k] += int(row[f"goal{k}_collision"])
-    ckpt = out / "checkpoint.pt"
-    if ckpt.exists():
-        ckpt.unlink()  # ~50 MB of replay buffer; the policy and the metrics are what is kept
     # train_wall_s: the training's own clock, summed over resumed sessions.
     return {"policy": f"{job.key}/policy.pt", "metrics": f"{job.key}/metrics.csv",
             "steps": res.steps, "episodes": res.episodes, "train_wall_s": round(res.wall_s, 3),
