@@ -112,7 +112,8 @@ def ref_homogenize(points, ref, T=None, zmin=-INF, zmax=INF):
     ok = np.isfinite(q).all(axis=1) & np.isfinite(p).all(axis=1)
     q = q[ok]
     q = q[(q[:, 2] >= zmin) & (q[:, 2] <= zmax)]
-    r = np.hypot(q[:, 0], q[:, 1])
+    with np.errstate(over="ignore"):  # huge finite coordinates: r = inf, dropped as out of range
+        r = np.hypot(q[:, 0], q[:, 1])
     keep = (r >= ref.rmin) & (r <= ref.rmax)
     q, r = q[keep], r[keep]
     k = ref.beam(np.arctan2(q[:, 1], q[:, 0]))
