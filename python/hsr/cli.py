@@ -16,18 +16,15 @@ import sys
 from pathlib import Path
 
 from hsr._io import atomic_write
-
-SENSORS = ("laser", "camera90", "camera120", "camera150", "camera180", "camera360")
+from hsr.names import SENSORS, WORLDS
 
 
 def _env_factory(args: argparse.Namespace):
     from hsr.sim import NavEnv, World
 
-    worlds = {"stage": World.stage, "empty": World.empty, "dense": World.dense}
-
     def make():
         return NavEnv(sensor=args.sensor, layout=args.layout, estimator=args.estimator,
-                      world=worlds[args.world]())
+                      world=World.named(args.world))
 
     return make
 
@@ -57,7 +54,7 @@ def _add_env_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--layout", choices=("paper", "aligned"), default="paper", help="slot layout")
     p.add_argument("--estimator", choices=("paper", "reproject"), default="reproject",
                    help="how unseen slots are estimated")
-    p.add_argument("--world", choices=("stage", "empty", "dense"), default="stage")
+    p.add_argument("--world", choices=WORLDS, default="stage")
 
 
 def cmd_train(args: argparse.Namespace) -> int:

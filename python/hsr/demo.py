@@ -20,7 +20,8 @@ import sys
 import time
 from pathlib import Path
 
-SENSORS = ("laser", "camera90", "camera120", "camera150", "camera180", "camera360")
+from hsr.names import SENSORS, WORLDS
+
 DEFAULT_SENSORS = ("laser", "camera90")
 
 
@@ -34,7 +35,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="drive every sensor with this policy (a file or a shipped name) instead")
     p.add_argument("--layout", choices=("paper", "aligned"), default="paper")
     p.add_argument("--estimator", choices=("paper", "reproject"), default="reproject")
-    p.add_argument("--world", choices=("stage", "empty", "dense"), default="stage")
+    p.add_argument("--world", choices=WORLDS, default="stage")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--rrd-every", type=int, default=1, metavar="K", help="record one step in K")
     p.add_argument("--rrd-stages", default=None, metavar="LIST",
@@ -90,7 +91,6 @@ def run(args: argparse.Namespace) -> int:
         except FileNotFoundError as e:
             print(f"hsr demo: {e}", file=sys.stderr)
             return 2
-    worlds = {"stage": World.stage, "empty": World.empty, "dense": World.dense}
     stages = STAGES if args.rrd_stages is None else [s.strip() for s in args.rrd_stages.split(",") if s.strip()]
     try:
         rec = Recorder(args.rrd, every=args.rrd_every, stages=stages, application_id="hsr demo")
@@ -109,7 +109,7 @@ def run(args: argparse.Namespace) -> int:
 
             def make_env(sensor=sensor):
                 return rec.wrap(NavEnv(sensor=sensor, layout=args.layout, estimator=args.estimator,
-                                       world=worlds[args.world]()))
+                                       world=World.named(args.world)))
 
             first = rec.step + 1
             t0 = time.perf_counter()

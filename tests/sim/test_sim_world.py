@@ -28,6 +28,13 @@ def test_factories_have_16_valid_goals_at_varied_distances():
         assert world.clearance(0.0, 0.0) >= 0.5
 
 
+def test_named_worlds_are_the_factories():
+    for name, factory in (("stage", World.stage), ("empty", World.empty), ("dense", World.dense)):
+        assert World.named(name).to_dict() == factory().to_dict()
+    with pytest.raises(ValueError, match="world"):
+        World.named("maze")
+
+
 def test_clearance_hand_cases():
     world = World("t", (Cylinder(1.0, 1.0, 0.2), Box(-1.0, -1.0, 0.3, 0.1, math.pi / 2)), GOALS)
     # Walls: inner faces at +-2.5.

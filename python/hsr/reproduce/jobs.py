@@ -110,7 +110,7 @@ def run_job(job: Job, cache: str) -> dict:
 def _make_env(p: dict):
     from hsr.sim import NavEnv, World
 
-    world = {"stage": World.stage, "empty": World.empty, "dense": World.dense}[p.get("world", "stage")]()
+    world = World.named(p.get("world", "stage"))
     return NavEnv(sensor=p["sensor"], layout=p["layout"], estimator=p["estimator"], world=world)
 
 

@@ -32,6 +32,8 @@ from typing import Any
 
 import numpy as np
 
+from hsr.names import SENSORS
+
 __all__ = [
     "SENSORS",
     "PAPER_TABLE3",
@@ -47,7 +49,6 @@ __all__ = [
     "write_figures",
 ]
 
-SENSORS = ("laser", "camera90", "camera120", "camera150", "camera180", "camera360")
 #: Table 3 of the paper, medians in percent; None = not reported ("-").
 PAPER_TABLE3 = {
     # sensor: (own_5min, load360_5min, load90_5min, load360_60min, load90_60min)

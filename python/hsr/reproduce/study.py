@@ -31,11 +31,10 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 from hsr._io import atomic_write
-from hsr.reproduce.jobs import Job, _fov
+from hsr.reproduce.jobs import Job, _fov, cached_result
+from hsr.names import CAMERAS, SENSORS
 from hsr.reproduce.runner import run_jobs
 
-SENSORS = ("laser", "camera90", "camera120", "camera150", "camera180", "camera360")
-CAMERAS = SENSORS[1:]
 #: The training settings of the shipped laser policy (docs/rl.md), over DDQNConfig's defaults:
 #: n-step returns are what reach the paper's success rates in a few minutes of training.
 RECIPE = {"hidden": [256, 256], "lr": 1e-3, "target_every": 500, "n_step": 5}
@@ -196,8 +195,6 @@ def reproduce(
     p = plan(protocol)
     started = time.time()
     t0 = time.perf_counter()
-    from hsr.reproduce.jobs import cached_result
-
     to_run = sum(cached_result(cache, j) is None for j in p.all())
     # Stage 1: the trainings and the estimation runs; stage 2: the evaluations (they load the
     # policies stage 1 wrote).
@@ -224,7 +221,6 @@ def collect(out: Path, protocol: Protocol, p: Plan, session: dict | None = None,
             cache: Path | None = None) -> dict:
     """The results dict (the schema of :mod:`hsr.reproduce.report`) from the cached jobs."""
     from hsr._machine import cpu_model
-    from hsr.reproduce.jobs import cached_result
 
     cache = Path(cache) if cache is not None else out / "cache"
     rel = os.path.relpath(cache, out)

@@ -28,6 +28,7 @@ import pybullet as p
 from gymnasium import spaces
 
 from hsr.layout import make_layout
+from hsr.names import SENSORS
 from hsr.pipeline import Pipeline
 from hsr.sim.robot import Odometry, RobotConfig, compose_motion, integrate, wrap_angle
 from hsr.sim.sensors import (
@@ -44,7 +45,6 @@ from hsr.sim.world import World
 __all__ = ["NavEnv", "RewardConfig", "SENSORS", "N_BEAMS", "make_vec"]
 
 #: Sensor names: the laser, one camera of 90-180 degrees, or the two-camera 360 rig.
-SENSORS = ("laser", "camera90", "camera120", "camera150", "camera180", "camera360")
 #: The planner's input: 24 ranges (the laser's beams at k * 15 degrees).
 N_BEAMS = 24
 _STREAMS = ("goal", "laser", "camera", "odometry", "stamp")

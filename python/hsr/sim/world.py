@@ -21,6 +21,7 @@ import numpy as np
 
 from hsr._checks import finite as _real
 from hsr._checks import positive as _positive
+from hsr.names import WORLDS
 
 __all__ = ["Cylinder", "Box", "Obstacle", "World"]
 
@@ -359,6 +360,13 @@ class World:
         return cls(obstacles=tuple(obstacles), **d)
 
     # ---------------------------------------------------------------- factories
+
+    @classmethod
+    def named(cls, name: str) -> World:
+        """One of the built-in arenas by name: ``"stage"``, ``"empty"`` or ``"dense"``."""
+        if name not in WORLDS:
+            raise ValueError(f"world must be one of {WORLDS}, got {name!r}")
+        return getattr(cls, name)()
 
     @classmethod
     def stage(cls) -> World:
