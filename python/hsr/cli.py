@@ -6,17 +6,85 @@
     hsr reproduce --out docs/results [--quick]   # the paper's Tests 1-5, Table 3, figures
 
 ``--rrd PATH`` (train, eval, demo) records every stage to a Rerun file (docs/recording.md).
+
+Errors a user can cause (bad flags, unwritable output paths, bad files) print one line naming
+the argument and exit with status 2; output paths are checked before any work starts; Ctrl-C
+prints one line and exits with 130 (docs/robustness.md).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
+import os
 import sys
 from pathlib import Path
 
-from hsr._io import atomic_write
+from hsr._io import atomic_write, check_output_dir, check_output_file
 from hsr.names import SENSORS, WORLDS
+
+#: the largest seed (numpy, python and torch.manual_seed all take it); = DDQNConfig's MAX_SEED
+MAX_SEED = 2**63 - 1
+
+
+def int_at_least(minimum: int, maximum: int | None = None):
+    """An argparse ``type``: an integer in [minimum, maximum] (argparse names the flag)."""
+
+    def parse(text: str) -> int:
+        try:
+            v = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+        if v < minimum or (maximum is not None and v > maximum):
+            bound = f"in [{minimum}, {maximum}]" if maximum is not None else f">= {minimum}"
+            raise argparse.ArgumentTypeError(f"must be {bound}, got {text}")
+        return v
+
+    parse.__name__ = "integer"
+    return parse
+
+
+def positive_float(text: str) -> float:
+    """An argparse ``type``: a finite number > 0 (``inf``, ``nan`` and 0 refused)."""
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not math.isfinite(v) or v <= 0:
+        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text}")
+    return v
+
+
+seed_type = int_at_least(0, MAX_SEED)
+
+
+def parse_overrides(items: list[str]) -> dict:
+    """``--set KEY=VALUE`` items as a dict of DDQNConfig fields; ValueError naming the item.
+
+    VALUE is JSON (``lr=1e-3``, ``hidden=[256,256]``, ``target_update="polyak"``); a field
+    that takes a string also takes the bare word (``target_update=polyak``). Types and ranges
+    (``batch_size=1.5``, ``lr=1e400``, ``lr=NaN``) are checked by DDQNConfig itself."""
+    from dataclasses import fields
+
+    from hsr.rl import DDQNConfig
+
+    kinds = {f.name: f.type for f in fields(DDQNConfig)}
+    out = {}
+    for item in items:
+        key, eq, value = item.partition("=")
+        key = key.strip()
+        if not eq or not key:
+            raise ValueError(f"--set {item!r}: expected KEY=VALUE")
+        if key not in kinds:
+            raise ValueError(f"--set {item!r}: unknown field {key!r} (DDQNConfig fields: {', '.join(kinds)})")
+        try:
+            out[key] = json.loads(value)
+        except ValueError:
+            if kinds[key] not in (str, "str"):
+                raise ValueError(f"--set {item!r}: {value!r} is not a JSON value") from None
+            out[key] = value
+    return out
 
 
 def _env_factory(args: argparse.Namespace):
@@ -33,7 +101,7 @@ def _add_rrd_args(p: argparse.ArgumentParser, default: Path | None = None) -> No
     p.add_argument("--rrd", type=Path, default=default, metavar="PATH",
                    help="record every stage to this Rerun file (open it with: rerun PATH)"
                    + (f"; default {default}" if default else ""))
-    p.add_argument("--rrd-every", type=int, default=1, metavar="K", help="record one step in K")
+    p.add_argument("--rrd-every", type=int_at_least(1), default=1, metavar="K", help="record one step in K")
     p.add_argument("--rrd-stages", default=None, metavar="LIST",
                    help="comma-separated entity families to record (default all: "
                         "world,sensors,stages,sync,rl,eval)")
@@ -60,18 +128,19 @@ def _add_env_args(p: argparse.ArgumentParser) -> None:
 def cmd_train(args: argparse.Namespace) -> int:
     from hsr.rl import DDQNConfig, train
 
-    overrides = {}
-    for item in args.set or []:
-        key, _, value = item.partition("=")
-        overrides[key] = json.loads(value) if value[:1] in "[{0123456789-." or value in ("true", "false") else value
     config = None
-    if overrides or args.seed is not None:
-        try:
+    try:
+        overrides = parse_overrides(args.set or [])
+    except ValueError as e:
+        print(f"hsr train: {e}", file=sys.stderr)
+        return 2
+    try:
+        if overrides or args.seed is not None:
             config = DDQNConfig.from_dict({**DDQNConfig().to_dict(), **overrides,
                                            **({"seed": args.seed} if args.seed is not None else {})})
-        except (TypeError, ValueError) as e:
-            print(f"hsr train: bad --set/--seed: {e}", file=sys.stderr)
-            return 2
+    except (TypeError, ValueError) as e:
+        print(f"hsr train: bad --set/--seed: {e}", file=sys.stderr)
+        return 2
     meta = {"sensor": args.sensor, "layout": args.layout, "estimator": args.estimator, "world": args.world}
     try:
         rec = _recorder(args, "train")
@@ -195,32 +264,32 @@ def build_parser() -> argparse.ArgumentParser:
 
     t = sub.add_parser("train", help="train a Double DQN policy")
     _add_env_args(t)
-    t.add_argument("--steps", type=int, required=True, help="environment steps (0.2 s each)")
+    t.add_argument("--steps", type=int_at_least(1), required=True, help="environment steps (0.2 s each)")
     t.add_argument("--out", type=Path, required=True, help="run directory")
-    t.add_argument("--seed", type=int, default=None)
+    t.add_argument("--seed", type=seed_type, default=None)
     t.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint.pt")
-    t.add_argument("--checkpoint-every", type=int, default=10_000, help="steps between checkpoints")
+    t.add_argument("--checkpoint-every", type=int_at_least(1), default=10_000, help="steps between checkpoints")
     t.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a DDQNConfig field")
     t.add_argument("--quiet", action="store_true", help="no progress bar")
     _add_rrd_args(t)
-    t.set_defaults(func=cmd_train)
+    t.set_defaults(func=cmd_train, outputs={"out": ("--out", "dir"), "rrd": ("--rrd", "file")})
 
     e = sub.add_parser("eval", help="the paper's evaluation protocol")
     _add_env_args(e)
     e.add_argument("--policy", required=True, help="a policy file or a shipped policy name")
-    e.add_argument("--minutes", type=float, default=5.0, help="simulated minutes per repeat")
-    e.add_argument("--repeats", type=int, default=5)
+    e.add_argument("--minutes", type=positive_float, default=5.0, help="simulated minutes per repeat")
+    e.add_argument("--repeats", type=int_at_least(1), default=5)
     e.add_argument("--finetune", action="store_true", help="keep learning online")
-    e.add_argument("--seed", type=int, default=0)
+    e.add_argument("--seed", type=seed_type, default=0)
     e.add_argument("--json", type=Path, default=None, help="write the report here")
     _add_rrd_args(e)
-    e.set_defaults(func=cmd_eval)
+    e.set_defaults(func=cmd_eval, outputs={"json": ("--json", "file"), "rrd": ("--rrd", "file")})
 
     from hsr.demo import add_arguments
 
     d = sub.add_parser("demo", help="the shipped policies on the laser and a camera, every stage recorded")
     add_arguments(d)
-    d.set_defaults(func=cmd_demo)
+    d.set_defaults(func=cmd_demo, outputs={"rrd": ("--out", "file")})
     r = sub.add_parser("reproduce", help="the paper's Tests 1-5, Table 3 and figures, and more")
     r.add_argument("--out", type=Path, default=Path("docs/results"), help="output folder (default docs/results)")
     r.add_argument("--quick", action="store_true", help="the whole pipeline on a tiny budget (minutes)")
@@ -228,24 +297,69 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--estimator", choices=("paper", "reproject"), default="reproject",
                    help="how unseen slots are estimated")
     r.add_argument("--sensors", default=None, metavar="LIST", help="comma-separated subset of the sensors")
-    r.add_argument("--seeds", type=int, default=None, metavar="N", help="training seeds per sensor (default 1)")
-    r.add_argument("--steps", type=int, default=None, help="training steps per policy")
-    r.add_argument("--repeats", type=int, default=None, help="repeats per evaluation (default 5)")
-    r.add_argument("--eval-minutes", type=float, default=None, help="minutes per 5-minute-test repeat")
-    r.add_argument("--finetune-minutes", type=float, default=None, help="minutes per fine-tuning repeat")
+    r.add_argument("--seeds", type=int_at_least(1), default=None, metavar="N", help="training seeds per sensor (default 1)")
+    r.add_argument("--steps", type=int_at_least(1), default=None, help="training steps per policy")
+    r.add_argument("--repeats", type=int_at_least(1), default=None, help="repeats per evaluation (default 5)")
+    r.add_argument("--eval-minutes", type=positive_float, default=None, help="minutes per 5-minute-test repeat")
+    r.add_argument("--finetune-minutes", type=positive_float, default=None, help="minutes per fine-tuning repeat")
     r.add_argument("--backend", choices=("local", "ray"), default="local",
                    help="local worker processes, or a Ray cluster (pip install hsr[ray])")
-    r.add_argument("--workers", type=int, default=None, help="local worker processes (default: one per CPU)")
+    r.add_argument("--workers", type=int_at_least(1), default=None, help="local worker processes (default: one per CPU)")
     r.add_argument("--cache", type=Path, default=None,
                    help="job cache folder (default OUT/cache); variants can share one")
     r.add_argument("--plan", action="store_true", help="print the jobs and how many are cached, run nothing")
-    r.set_defaults(func=cmd_reproduce)
+    r.set_defaults(func=cmd_reproduce, outputs={"out": ("--out", "dir"), "cache": ("--cache", "dir")})
     return parser
+
+
+def check_outputs(args: argparse.Namespace) -> None:
+    """Every output path of the command, checked before the work starts (ValueError naming
+    the flag); ``hsr reproduce --plan`` writes nothing and is not checked."""
+    if getattr(args, "plan", False):
+        return
+    for dest, (flag, kind) in getattr(args, "outputs", {}).items():
+        path = getattr(args, dest, None)
+        if path is not None:
+            (check_output_dir if kind == "dir" else check_output_file)(path, flag)
+
+
+def _flag_of(args: argparse.Namespace, filename: object) -> str | None:
+    """The output flag whose path is ``filename`` or a folder above it."""
+    if not filename:
+        return None
+    target = os.path.abspath(os.fsdecode(filename))
+    for dest, (flag, _) in getattr(args, "outputs", {}).items():
+        path = getattr(args, dest, None)
+        if path is not None:
+            p = os.path.abspath(path)
+            if target == p or target.startswith(p.rstrip(os.sep) + os.sep):
+                return flag
+    return None
 
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    return args.func(args)
+    prog = f"hsr {args.command}"
+    try:
+        check_outputs(args)
+    except ValueError as e:
+        print(f"{prog}: {e}", file=sys.stderr)
+        return 2
+    try:
+        return args.func(args)
+    except OSError as e:  # what the checks could not foresee (a full disk, a file removed)
+        flag = _flag_of(args, e.filename)
+        where = f"{flag} {e.filename}" if flag else (e.filename or "")
+        print(f"{prog}: {where + ': ' if where else ''}{e.strerror or e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"{prog}: interrupted", file=sys.stderr)
+        return 130
+    except ValueError as e:
+        # A ValueError escaping a command is a bad input the command did not catch itself
+        # (each catches its own and names the flag): one line, not a traceback.
+        print(f"{prog}: {e}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

@@ -4,6 +4,16 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass, fields
 
+from hsr._checks import as_int, finite
+
+#: torch_threads above this are refused: torch's thread pool crashes the process on absurd
+#: counts (100000 segfaults), and no CPU this runs on has more cores than this.
+MAX_TORCH_THREADS = 256
+#: seeds go to random, numpy and torch.manual_seed (which takes at most 64 bits)
+MAX_SEED = 2**63 - 1
+#: a wider hidden layer is certainly a typo (2**16 x 2**16 weights are 16 GiB)
+MAX_HIDDEN = 2**16
+
 
 @dataclass(frozen=True)
 class DDQNConfig:
@@ -37,25 +47,44 @@ class DDQNConfig:
     seed: int = 0  #: seeds python, numpy, torch and the environment
 
     def __post_init__(self) -> None:
-        if self.target_update not in ("hard", "polyak"):
+        # Types first (TypeError naming the field: ``batch_size=1.5`` is not silently 1), then
+        # ranges; every float must be finite (``lr=1e400`` parses as inf and would train NaNs).
+        for f in fields(self):
+            if f.name == "hidden":
+                continue
+            v = getattr(self, f.name)
+            if f.name in _INT_FIELDS:
+                object.__setattr__(self, f.name, as_int(v, f.name))
+            elif f.name in _FLOAT_FIELDS:
+                object.__setattr__(self, f.name, finite(v, f.name))
+        if not isinstance(self.target_update, str) or self.target_update not in ("hard", "polyak"):
             raise ValueError(f"target_update must be 'hard' or 'polyak', got {self.target_update!r}")
         for name in ("batch_size", "buffer_size", "train_every", "target_every", "torch_threads", "n_step"):
-            if int(getattr(self, name)) < 1:
-                raise ValueError(f"{name} must be >= 1")
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
         for name in ("learning_starts", "eps_decay_steps"):
-            if int(getattr(self, name)) < 0:
-                raise ValueError(f"{name} must be >= 0")
+            if getattr(self, name) < 0:
+                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
+        if self.torch_threads > MAX_TORCH_THREADS:
+            raise ValueError(f"torch_threads must be <= {MAX_TORCH_THREADS}, got {self.torch_threads}")
+        if not 0 <= self.seed <= MAX_SEED:
+            raise ValueError(f"seed must be in [0, {MAX_SEED}], got {self.seed}")
         if not 0.0 <= self.gamma <= 1.0:
-            raise ValueError("gamma must be in [0, 1]")
+            raise ValueError(f"gamma must be in [0, 1], got {self.gamma}")
         if not (0.0 < self.tau <= 1.0):
-            raise ValueError("tau must be in (0, 1]")
-        if not (0.0 <= self.eps_end <= 1.0 and 0.0 <= self.eps_start <= 1.0):
-            raise ValueError("eps_start and eps_end must be in [0, 1]")
-        if self.lr <= 0 or self.huber_delta <= 0 or self.grad_clip <= 0 or self.reward_scale <= 0:
-            raise ValueError("lr, huber_delta, grad_clip and reward_scale must be > 0")
-        if not self.hidden or any(int(h) < 1 for h in self.hidden):
-            raise ValueError("hidden must list positive layer widths")
-        object.__setattr__(self, "hidden", tuple(int(h) for h in self.hidden))
+            raise ValueError(f"tau must be in (0, 1], got {self.tau}")
+        for name in ("eps_start", "eps_end"):
+            if not 0.0 <= getattr(self, name) <= 1.0:
+                raise ValueError(f"{name} must be in [0, 1], got {getattr(self, name)}")
+        for name in ("lr", "huber_delta", "grad_clip", "reward_scale"):
+            if getattr(self, name) <= 0:
+                raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
+        if isinstance(self.hidden, (str, bytes)) or not hasattr(self.hidden, "__iter__"):
+            raise TypeError(f"hidden must be a sequence of layer widths, got {type(self.hidden).__name__}")
+        hidden = tuple(as_int(h, f"hidden[{i}]") for i, h in enumerate(self.hidden))
+        if not hidden or any(h < 1 or h > MAX_HIDDEN for h in hidden):
+            raise ValueError(f"hidden must list layer widths in [1, {MAX_HIDDEN}], got {list(hidden)}")
+        object.__setattr__(self, "hidden", hidden)
 
     def epsilon(self, step: int) -> float:
         """The linear epsilon schedule at a given environment step."""
@@ -70,11 +99,17 @@ class DDQNConfig:
 
     @classmethod
     def from_dict(cls, d: dict) -> DDQNConfig:
+        if not isinstance(d, dict):
+            raise TypeError(f"a DDQNConfig must be read from a dict, got {type(d).__name__}")
         known = {f.name for f in fields(cls)}
         unknown = set(d) - known
         if unknown:
             raise ValueError(f"unknown DDQNConfig fields: {sorted(unknown)}")
         d = dict(d)
-        if "hidden" in d:
+        if isinstance(d.get("hidden"), list):
             d["hidden"] = tuple(d["hidden"])
         return cls(**d)
+
+
+_INT_FIELDS = {f.name for f in fields(DDQNConfig) if f.type in (int, "int")}
+_FLOAT_FIELDS = {f.name for f in fields(DDQNConfig) if f.type in (float, "float")}

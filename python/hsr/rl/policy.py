@@ -3,11 +3,21 @@
 A policy file holds the format and version, the DDQN config, the observation layout and size,
 the number of actions, the sensor (and layout/estimator) it was trained on, and the weights.
 Loading it into an environment with another observation layout fails with a clear message.
+
+On disk (format version 2; checkpoints of hsr.rl.train use the same container) a file is a
+``torch.save`` of ``{"format", "version", "sha256", "payload"}``: ``payload`` is the
+``torch.save`` bytes of the contents above and ``sha256`` their SHA-256, verified before the
+payload is unpickled, so a flipped byte anywhere in it is an error naming the file, not a
+policy that silently scores less. Weights (and a checkpoint's whole agent) must be finite to be
+saved or loaded. Version 1 files (no checksum) are still read, with every other check.
 """
 
 from __future__ import annotations
 
+import hashlib
+import io
 import os
+from collections.abc import Iterator, Mapping
 from pathlib import Path
 
 import torch
@@ -17,7 +27,12 @@ from hsr.rl.agent import DDQNAgent
 from hsr.rl.config import DDQNConfig
 
 POLICY_FORMAT = "hsr-policy"
-POLICY_VERSION = 1
+POLICY_VERSION = 2
+#: older versions still read (no checksum to verify)
+READABLE_VERSIONS = (1, 2)
+#: what a policy file's contents must hold, and of which type
+POLICY_KEYS = {"config": dict, "obs_dim": int, "n_actions": int, "observation_layout": str,
+               "meta": dict, "weights": dict}
 SHIPPED_DIR = Path(__file__).resolve().parent.parent / "policies"
 
 
@@ -40,10 +55,89 @@ def resolve_policy(policy: str | os.PathLike) -> Path:
     raise FileNotFoundError(f"policy {str(policy)!r} is neither a file nor a shipped policy ({names})")
 
 
+def _tensors(tree: object, prefix: str) -> Iterator[tuple[str, torch.Tensor]]:
+    """(dotted name, tensor) of every tensor in nested dicts, lists and tuples."""
+    if torch.is_tensor(tree):
+        yield prefix, tree
+    elif isinstance(tree, Mapping):
+        for k, v in tree.items():
+            yield from _tensors(v, f"{prefix}.{k}" if prefix else str(k))
+    elif isinstance(tree, (list, tuple)):
+        for i, v in enumerate(tree):
+            yield from _tensors(v, f"{prefix}[{i}]")
+
+
+def nonfinite_tensors(tree: object) -> list[str]:
+    """Names of the floating tensors in ``tree`` holding NaN or +-inf."""
+    return [name for name, t in _tensors(tree, "")
+            if t.is_floating_point() and not bool(torch.isfinite(t).all())]
+
+
+def save_versioned(path: str | os.PathLike, fmt: str, version: int, contents: dict, what: str,
+                   finite: tuple[str, ...] = ()) -> Path:
+    """Write ``contents`` atomically in the checksummed container (module docstring).
+
+    ``finite``: keys of ``contents`` whose tensors must all be finite; a ValueError naming the
+    file and the first bad tensors refuses the save (a diverged network is not a policy)."""
+    bad = [b for key in finite for b in nonfinite_tensors({key: contents[key]})]
+    if bad:
+        raise ValueError(f"refusing to save {what} {path}: non-finite values in {', '.join(bad[:3])}"
+                         + (f" and {len(bad) - 3} more" if len(bad) > 3 else "") + " (training diverged?)")
+    buf = io.BytesIO()
+    torch.save(contents, buf)
+    payload = buf.getvalue()
+    blob = {"format": fmt, "version": version, "sha256": hashlib.sha256(payload).hexdigest(),
+            "payload": payload}
+    return atomic_write(path, lambda tmp: torch.save(blob, tmp))
+
+
+def _torch_load(source, path, what: str) -> object:
+    try:
+        # weights_only: plain containers and tensors only, no arbitrary objects from a file.
+        return torch.load(source, map_location="cpu", weights_only=True)
+    except Exception as e:  # noqa: BLE001 - any unpickling failure means a bad file
+        raise ValueError(f"{path} is not a readable hsr {what} file (corrupt or unreadable): {e}") from None
+
+
+def load_versioned(path: str | os.PathLike, fmt: str, version: int, what: str,
+                   required: Mapping[str, type] | None = None, finite: tuple[str, ...] = ()) -> dict:
+    """The contents of a file written by :func:`save_versioned` (or a version-1 file).
+
+    ValueError naming the file when it is unreadable, of another format or version, fails its
+    checksum, lacks a key of ``required`` (or holds one of another type), or holds non-finite
+    tensors under a key of ``finite``."""
+    blob = _torch_load(path, path, what)
+    if not isinstance(blob, dict) or blob.get("format") != fmt:
+        raise ValueError(f"{path} is not an hsr {what} file")
+    got = blob.get("version")
+    if got == 1:
+        contents = blob  # legacy: the contents at the top level, no checksum
+    elif got == version:
+        payload, digest = blob.get("payload"), blob.get("sha256")
+        if not isinstance(payload, bytes) or not isinstance(digest, str):
+            raise ValueError(f"{path}: {what} file without its payload or checksum")
+        if hashlib.sha256(payload).hexdigest() != digest:
+            raise ValueError(f"{path}: {what} file is corrupt (SHA-256 checksum mismatch)")
+        contents = _torch_load(io.BytesIO(payload), path, what)
+        if not isinstance(contents, dict):
+            raise ValueError(f"{path}: {what} payload is not a dict")
+    else:
+        raise ValueError(f"{path}: {what} format version {got!r}, this hsr reads {READABLE_VERSIONS}")
+    for key, kind in (required or {}).items():
+        if key not in contents:
+            raise ValueError(f"{path}: {what} file has no {key!r}")
+        if kind is int and (isinstance(contents[key], bool) or not isinstance(contents[key], int)):
+            raise ValueError(f"{path}: {what} file's {key!r} is not an int")
+        if kind is not int and not isinstance(contents[key], kind):
+            raise ValueError(f"{path}: {what} file's {key!r} is not a {kind.__name__}")
+    bad = [b for key in finite for b in nonfinite_tensors({key: contents.get(key)})]
+    if bad:
+        raise ValueError(f"{path}: {what} file holds non-finite values in {', '.join(bad[:3])}")
+    return contents
+
+
 def save_policy(path: str | os.PathLike, agent: DDQNAgent, observation_layout: str, meta: dict) -> Path:
-    blob = {
-        "format": POLICY_FORMAT,
-        "version": POLICY_VERSION,
+    contents = {
         "config": agent.config.to_dict(),
         "obs_dim": agent.obs_dim,
         "n_actions": agent.n_actions,
@@ -51,26 +145,31 @@ def save_policy(path: str | os.PathLike, agent: DDQNAgent, observation_layout: s
         "meta": dict(meta),
         "weights": agent.online.state_dict(),
     }
-    return atomic_write(path, lambda tmp: torch.save(blob, tmp))
-
-
-def load_versioned(path, fmt: str, version: int, what: str, weights_only: bool = True) -> dict:
-    """A dict saved by torch.save carrying ``format`` and ``version``; ValueError naming the
-    file when it is unreadable, of another format, or of another version."""
-    try:
-        blob = torch.load(path, map_location="cpu", weights_only=weights_only)
-    except Exception as e:  # noqa: BLE001 - any unpickling failure means a bad file
-        raise ValueError(f"{path} is not a readable hsr {what} file (corrupt or unreadable): {e}") from None
-    if not isinstance(blob, dict) or blob.get("format") != fmt:
-        raise ValueError(f"{path} is not an hsr {what} file")
-    if blob.get("version") != version:
-        raise ValueError(f"{path}: {what} format version {blob.get('version')}, this hsr reads {version}")
-    return blob
+    return save_versioned(path, POLICY_FORMAT, POLICY_VERSION, contents, "policy", finite=("weights",))
 
 
 def load_policy_file(path: str | os.PathLike) -> dict:
-    """The raw contents of a policy file, validated; ValueError if it is not one."""
-    return load_versioned(resolve_policy(path), POLICY_FORMAT, POLICY_VERSION, "policy")
+    """The contents of a policy file, validated; ValueError naming the file if it is not one."""
+    return load_versioned(resolve_policy(path), POLICY_FORMAT, POLICY_VERSION, "policy",
+                          required=POLICY_KEYS, finite=("weights",))
+
+
+def load_state_checked(module: torch.nn.Module, state: object, path, what: str) -> None:
+    """``module.load_state_dict(state)``, with a ValueError naming the file and the first
+    missing, unexpected or wrongly shaped tensor instead of torch's RuntimeError."""
+    if not isinstance(state, Mapping):
+        raise ValueError(f"{path}: {what} is not a dict of tensors")
+    want = module.state_dict()
+    missing = [k for k in want if k not in state]
+    extra = [k for k in state if k not in want]
+    if missing or extra:
+        raise ValueError(f"{path}: {what} do not fit the network: missing {missing[:3]}, unexpected {extra[:3]}")
+    for k, t in want.items():
+        v = state[k]
+        if not torch.is_tensor(v) or tuple(v.shape) != tuple(t.shape):
+            shape = tuple(v.shape) if torch.is_tensor(v) else type(v).__name__
+            raise ValueError(f"{path}: {what} {k!r} has shape {shape}, the network needs {tuple(t.shape)}")
+    module.load_state_dict(state)
 
 
 def load_policy(
@@ -85,7 +184,11 @@ def load_policy(
         )
     if int(blob["n_actions"]) != n_actions:
         raise ValueError(f"policy {path} has {blob['n_actions']} actions; the environment has {n_actions}")
-    agent = DDQNAgent(obs_dim, n_actions, DDQNConfig.from_dict(blob["config"]))
-    agent.online.load_state_dict(blob["weights"])
+    try:
+        config = DDQNConfig.from_dict(blob["config"])
+    except (TypeError, ValueError) as e:
+        raise ValueError(f"{path}: policy file's config is invalid: {e}") from None
+    agent = DDQNAgent(obs_dim, n_actions, config)
+    load_state_checked(agent.online, blob["weights"], path, "policy weights")
     agent.sync_target()
     return agent, dict(blob["meta"])

@@ -26,12 +26,12 @@ import torch
 from hsr._io import atomic_write
 from hsr.rl.agent import DDQNAgent
 from hsr.rl.config import DDQNConfig
-from hsr.rl.policy import load_versioned, save_policy
+from hsr.rl.policy import load_versioned, save_policy, save_versioned
 from hsr.rl.nstep import NStepWriter
 from hsr.rl.replay import ReplayBuffer
 
 CHECKPOINT_FORMAT = "hsr-checkpoint"
-CHECKPOINT_VERSION = 1
+CHECKPOINT_VERSION = 2
 CHECKPOINT_NAME = "checkpoint.pt"
 POLICY_NAME = "policy.pt"
 METRICS_NAME = "metrics.csv"
@@ -77,10 +77,9 @@ def _set_rng_state(rng: np.random.Generator, state: dict) -> None:
 
 
 def save_checkpoint(path: Path, agent: DDQNAgent, replay: ReplayBuffer, rng, counters: dict, meta: dict) -> None:
+    """Checksummed, atomic; refused (ValueError) when the agent holds non-finite values."""
     rb = replay.state_dict()
-    blob = {
-        "format": CHECKPOINT_FORMAT,
-        "version": CHECKPOINT_VERSION,
+    contents = {
         "config": agent.config.to_dict(),
         "meta": meta,
         "counters": counters,
@@ -88,12 +87,26 @@ def save_checkpoint(path: Path, agent: DDQNAgent, replay: ReplayBuffer, rng, cou
         "replay": {k: (torch.from_numpy(v) if isinstance(v, np.ndarray) else v) for k, v in rb.items()},
         "rng": _rng_state(rng),
     }
-    atomic_write(path, lambda tmp: torch.save(blob, tmp))
+    save_versioned(path, CHECKPOINT_FORMAT, CHECKPOINT_VERSION, contents, "checkpoint", finite=("agent",))
+
+
+#: what a checkpoint must hold (the nested keys are checked by load_checkpoint)
+_CHECKPOINT_KEYS = {"config": dict, "meta": dict, "counters": dict, "agent": dict, "replay": dict, "rng": dict}
 
 
 def load_checkpoint(path: Path) -> dict:
-    # weights_only=False: a checkpoint also holds RNG states (the run's own files only).
-    return load_versioned(path, CHECKPOINT_FORMAT, CHECKPOINT_VERSION, "checkpoint", weights_only=False)
+    """The contents of a checkpoint; ValueError naming the file and what is wrong with it
+    (unreadable, checksum, a missing part, non-finite weights)."""
+    blob = load_versioned(path, CHECKPOINT_FORMAT, CHECKPOINT_VERSION, "checkpoint",
+                          required=_CHECKPOINT_KEYS, finite=("agent",))
+    for part, keys in (("counters", ("step", "episode", "wall_s")), ("rng", ("numpy", "python", "torch")),
+                       ("agent", ("online", "target", "optimizer", "updates")),
+                       ("replay", ("capacity", "obs_dim", "obs", "next_obs", "actions", "rewards",
+                                   "terminated", "discounts"))):
+        missing = [k for k in keys if k not in blob[part]]
+        if missing:
+            raise ValueError(f"{path}: checkpoint's {part!r} has no {', '.join(map(repr, missing))}")
+    return blob
 
 
 def _truncate_metrics(path: Path, fields: list[str], episodes: int) -> None:
