@@ -313,9 +313,11 @@ def test_evaluation_protocol_counts(tmp_path):
 
 def test_finetune_changes_weights_only_in_the_run(tmp_path):
     path = save_policy(tmp_path / "p.pt", DDQNAgent(3, 3, SMALL), "corridor-v1", {})
-    before = torch.load(path, weights_only=True)["weights"]
+    from hsr.rl.policy import load_policy_file
+
+    before = load_policy_file(path)["weights"]
     report = evaluate(path, Corridor, minutes=0.5, repeats=1, finetune=True)
-    after = torch.load(path, weights_only=True)["weights"]
+    after = load_policy_file(path)["weights"]
     assert report["finetune"] is True
     for k in before:  # the file itself is untouched
         assert torch.equal(before[k], after[k])

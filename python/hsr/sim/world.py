@@ -310,11 +310,11 @@ class World:
         bodies = []
 
         def add(vertices: np.ndarray, indices: list[int]) -> None:
-            v = vertices.tolist()
-            col = p.createCollisionShape(p.GEOM_MESH, vertices=v, indices=indices, physicsClientId=client)
+            v, idx = _mesh_lists(vertices, indices)
+            col = p.createCollisionShape(p.GEOM_MESH, vertices=v, indices=idx, physicsClientId=client)
             vis = -1
             if visual:
-                vis = p.createVisualShape(p.GEOM_MESH, vertices=v, indices=indices, physicsClientId=client)
+                vis = p.createVisualShape(p.GEOM_MESH, vertices=v, indices=idx, physicsClientId=client)
             bodies.append(p.createMultiBody(0, col, vis, [0, 0, 0], physicsClientId=client))
 
         # The floor: the camera sees it below the horizon (the height band drops it).
@@ -398,6 +398,30 @@ class World:
             Box(2.0, -0.8, 0.3, 0.075, math.pi / 4), Box(-2.0, 0.9, 0.3, 0.075, -math.pi / 4),
         )
         return cls("dense", obstacles, _DENSE_GOALS)
+
+
+#: the vertex and index lists handed to pybullet, by a hash of the mesh (see _mesh_lists)
+_MESH_LISTS: dict[str, tuple[list, list]] = {}
+
+
+def _mesh_lists(vertices: np.ndarray, indices: list[int]) -> tuple[list, list]:
+    """The mesh as the Python lists pybullet takes, the same list objects for the same mesh.
+
+    pybullet's createCollisionShape/createVisualShape keep two references to the ``vertices``
+    list, to each vertex in it and to the ``indices`` list on every call and never release
+    them (measured with sys.getrefcount: +2 per call), so fresh lists per build leaked about
+    25 KB per cylinder, ~140-280 KB per environment. Handing over the same objects for the
+    same mesh bounds that to one copy per distinct solid in the process: the leaked references
+    then point at lists this cache keeps alive anyway."""
+    import hashlib
+
+    v = np.ascontiguousarray(vertices, dtype=np.float64)
+    idx = np.ascontiguousarray(indices, dtype=np.int64)
+    key = hashlib.sha256(v.tobytes() + b"|" + idx.tobytes()).hexdigest()
+    hit = _MESH_LISTS.get(key)
+    if hit is None:
+        hit = _MESH_LISTS[key] = (v.tolist(), idx.tolist())
+    return hit
 
 
 def _prism(footprint: np.ndarray, height: float) -> tuple[np.ndarray, list[int]]:
