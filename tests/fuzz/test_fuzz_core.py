@@ -1,0 +1,229 @@
+"""Fuzzing the C++ core through its Python API: homogenization, ScanSpec, layouts, the
+estimator and the synchronizer. Every call ends in a valid result or a TypeError/ValueError."""
+
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+from _strategies import HOSTILE_FLOAT, HOSTILE_INT, NOT_A_NUMBER, arrays, shapes
+from hypothesis import given
+from hypothesis import strategies as st
+
+import hsr
+
+DOCUMENTED = (TypeError, ValueError)
+
+
+def _call(f, *args, **kw):
+    """f(...) or None when it raised a documented exception."""
+    try:
+        return f(*args, **kw)
+    except DOCUMENTED:
+        return None
+
+
+def _raises_named(f, name: str) -> None:
+    """f() raises TypeError/ValueError naming ``name`` in a sentence, not pybind11's
+    "incompatible function arguments" signature dump (which names every argument)."""
+    with pytest.raises((TypeError, ValueError), match=name) as info:
+        f()
+    assert "incompatible" not in str(info.value), str(info.value)[:200]
+
+
+# --- homogenization -----------------------------------------------------------------------
+
+SPECS = [hsr.ScanSpec.laser(24), hsr.ScanSpec.from_fov(90.0), hsr.ScanSpec.laser(360)]
+
+
+@given(st.sampled_from(SPECS), shapes(3).flatmap(arrays))
+def test_homogenize_any_cloud(spec, points):
+    out = _call(hsr.homogenize, points, spec)
+    if out is None:
+        return
+    assert out.shape == (spec.n_beams,) and out.dtype == np.float32
+    finite = out[np.isfinite(out)]
+    # the range band, with float32 rounding of the band's ends
+    assert np.all(finite >= np.float32(spec.range_min)) and np.all(finite <= np.float32(spec.range_max))
+    assert not np.any(np.isnan(out)) and not np.any(out == -np.inf)
+
+
+@given(st.sampled_from(SPECS), arrays((12, 3)), arrays((12, 3)))
+def test_homogenize_more_points_never_lengthen_a_beam(spec, a, b):
+    """Each beam is the minimum over its points: adding points can only shorten it."""
+    a, b = np.asarray(a, np.float64), np.asarray(b, np.float64)  # valid dtype, hostile values
+    one = hsr.homogenize(a, spec)
+    both = hsr.homogenize(np.concatenate([a, b]), spec)
+    assert np.all(both <= one)
+
+
+@given(st.one_of(HOSTILE_FLOAT, NOT_A_NUMBER), st.one_of(HOSTILE_FLOAT, NOT_A_NUMBER),
+       st.one_of(st.none(), arrays((4, 4)), arrays((3, 3))))
+def test_homogenizer_construction(lo, hi, extrinsic):
+    h = _call(hsr.Homogenizer, SPECS[0], extrinsic, lo, hi)
+    if h is not None:
+        out = h(np.zeros((1, 3)))
+        assert out.shape == (24,)
+
+
+@given(st.tuples(st.integers(0, 6), st.integers(0, 9)).flatmap(arrays),
+       st.tuples(HOSTILE_FLOAT, HOSTILE_FLOAT, HOSTILE_FLOAT, HOSTILE_FLOAT),
+       HOSTILE_FLOAT, st.booleans())
+def test_from_depth_any_image(depth, intrinsics, scale, footprint):
+    h = hsr.Homogenizer(SPECS[1], None, -0.5, 0.5)
+    out = _call(h.from_depth, depth, *intrinsics, depth_scale=scale, footprint=footprint)
+    if out is not None:
+        assert out.shape == (SPECS[1].n_beams,) and not np.any(np.isnan(out))
+    pts = _call(hsr.depth_to_points, depth, *intrinsics, depth_scale=scale)
+    if pts is not None:
+        assert pts.shape == depth.shape + (3,) and pts.dtype == np.float32  # organized cloud
+
+
+# --- ScanSpec and layouts -----------------------------------------------------------------
+
+@given(st.tuples(*[st.one_of(HOSTILE_FLOAT, NOT_A_NUMBER)] * 5))
+def test_scan_spec_any_numbers(args):
+    s = _call(hsr.ScanSpec, *args)
+    if s is not None:
+        # a spec that exists is usable: a bounded, positive number of beams
+        assert 1 <= s.n_beams <= 2**31 and s.range_min < s.range_max
+
+
+@given(st.one_of(HOSTILE_FLOAT, st.integers(-10, 400)), st.integers(-4, 100))
+def test_layouts_any_fov(fov, n_total):
+    for cls in (hsr.PaperLayout, hsr.AlignedLayout):
+        L = _call(cls, fov, n_total)
+        if L is not None:
+            assert L.n_total == n_total and 0 < L.fov_deg <= 360
+            y = L.sort(np.full(L.scan_spec.n_beams, 2.0, np.float32))
+            assert y.shape == (n_total,)
+
+
+@pytest.mark.xfail(strict=True, reason="fixed on branch h-estimator (PaperLayout argument types)")
+def test_paper_layout_refuses_non_numbers_and_fractional_slots():
+    for args in [("90",), (True,), (90, 24.7)]:
+        with pytest.raises((TypeError, ValueError)):
+            hsr.PaperLayout(*args)
+
+
+@pytest.mark.xfail(strict=True, reason="fixed on branch h-estimator (out-of-range C++ ints)")
+def test_out_of_range_ints_get_named_errors():
+    for f, name in [(lambda: hsr.ScanSpec.laser(2**40), "n_beams"),
+                    (lambda: hsr.Estimator(hsr.PaperLayout(90), max_points=2**31), "max_points"),
+                    (lambda: hsr.Estimator(hsr.PaperLayout(90)).step(np.zeros(24, np.float32), "1", 0, 0), "dx")]:
+        _raises_named(f, name)
+
+
+@pytest.mark.xfail(strict=True, reason="fixed on branch h-homogenizer (n_threads=2**40)")
+def test_homogenizer_huge_thread_count_named():
+    _raises_named(lambda: hsr.Homogenizer(SPECS[0], n_threads=2**40), "n_threads")
+
+
+# --- the estimator: random call sequences -------------------------------------------------
+
+#: motions the estimator must survive. Beyond ~1e154, d*d overflows and the paper estimator
+#: segfaults (issue 16; fixed on branch h-estimator): excluded here until that fix lands,
+#: pinned by test_estimator_huge_motion_does_not_crash below. Then widen to HOSTILE_FLOAT.
+MOTION = st.one_of(st.floats(-1e150, 1e150), st.sampled_from([0.0, 1e-300, -1e-300]))
+
+STEP = st.tuples(st.just("step"), st.one_of(shapes(), st.just((24,))).flatmap(
+    lambda s: arrays(s, st.one_of(st.floats(0, 10), HOSTILE_FLOAT))), MOTION, MOTION, MOTION)
+CALL = st.one_of(STEP, STEP, STEP, st.just(("reset",)), st.just(("memory",)))
+
+
+@given(st.sampled_from(["paper", "reproject"]), st.sampled_from([90.0, 120.0, 180.0]),
+       st.lists(CALL, max_size=12))
+def test_estimator_random_sequences(method, fov, calls):
+    L = hsr.PaperLayout(fov)
+    E = hsr.Estimator(L, method=method)
+    lo, hi = E.config.range_min, E.config.range_max
+    for c in calls:
+        if c[0] == "reset":
+            E.reset()
+        elif c[0] == "memory":
+            m = E.memory
+            assert m.ndim == 2 and m.shape[1] == 2 and np.all(np.isfinite(m))
+        else:
+            _, y, dx, dy, dth = c
+            r = _call(E.step, y, dx, dy, dth)
+            if r is None:
+                continue
+            ranges, source = (np.asarray(v) for v in r)
+            assert ranges.shape == (24,) and source.shape == (24,)
+            assert np.all((ranges >= np.float32(lo)) & (ranges <= np.float32(hi))), ranges
+            assert set(source.tolist()) <= {int(s) for s in hsr.Source}
+            # Measured slots read the measurement clamped into the band (+inf: range_max).
+            ym = np.asarray(y, np.float64)
+            meas = source == int(hsr.Source.MEASURED)
+            want = np.clip(np.where(np.isposinf(ym), hi, ym), lo, hi)[meas]
+            np.testing.assert_allclose(ranges[meas], want, rtol=1e-6, atol=1e-6)
+
+
+ESTIMATOR_REPRO = """
+import numpy as np, hsr
+L = hsr.PaperLayout(90); E = hsr.Estimator(L, method="paper")
+y = L.sort(np.full(L.scan_spec.n_beams, 2, np.float32))
+E.step(y, .01, 0, .01)
+try:
+    E.step(y, {dx}, 0, 0)
+except (TypeError, ValueError):
+    pass
+"""
+
+
+@pytest.mark.xfail(strict=True, reason="fixed on branch h-estimator (segfault on huge finite motion)")
+def test_estimator_huge_motion_does_not_crash():
+    """Issue 16's repro, in a child process (a segfault must not take pytest down)."""
+    for dx in ("1e300", "1e154", "-1e200"):
+        r = subprocess.run([sys.executable, "-c", textwrap.dedent(ESTIMATOR_REPRO.format(dx=dx))],
+                           capture_output=True, text=True, timeout=120)
+        assert r.returncode == 0, f"dx={dx}: exit {r.returncode} {r.stderr[-300:]}"
+
+
+# --- the synchronizer: random push sequences -----------------------------------------------
+
+PUSH = st.tuples(st.one_of(st.integers(-1, 3), NOT_A_NUMBER),
+                 st.one_of(st.floats(0, 100), HOSTILE_FLOAT, NOT_A_NUMBER))
+
+
+@given(st.integers(2, 3), st.integers(1, 4), st.one_of(st.floats(0, 5), st.just(math.inf)),
+       st.lists(st.one_of(PUSH, st.just("reset")), max_size=40))
+def test_sync_random_sequences(n, q, max_interval, pushes):
+    s = hsr.ApproximateTimeSync(n, q, max_interval)
+    used, last_set = set(), [-math.inf] * n
+    for k, item in enumerate(pushes):
+        if item == "reset":
+            s.reset()
+            last_set = [-math.inf] * n
+            continue
+        source, stamp = item
+        sets = _call(s.push, source, stamp, k)
+        for st_ in sets or ():
+            assert len(st_) == n
+            stamps = [m[0] for m in st_]
+            assert max(stamps) - min(stamps) <= max_interval
+            for i, (t, payload) in enumerate(st_):
+                assert payload not in used  # each message in at most one set
+                used.add(payload)
+                assert t >= last_set[i]  # sets do not cross
+                last_set[i] = t
+        assert all(0 <= p <= q for p in s.pending)
+
+
+@given(st.one_of(HOSTILE_INT, NOT_A_NUMBER), st.one_of(HOSTILE_INT, NOT_A_NUMBER),
+       st.one_of(HOSTILE_FLOAT, NOT_A_NUMBER), st.one_of(HOSTILE_FLOAT, NOT_A_NUMBER))
+def test_sync_construction(n, q, mi, ap):
+    s = _call(hsr.ApproximateTimeSync, n, q, mi, ap)
+    if s is not None:
+        assert s.n_sources == n and s.queue_size == q
+
+
+@pytest.mark.xfail(strict=True, reason="fixed on branch h-pipeline (Pipeline.push checks its payload)")
+def test_pipeline_push_checks_the_cloud_when_pushed():
+    p = hsr.Pipeline.rig360() if hasattr(hsr.Pipeline, "rig360") else None
+    with pytest.raises((TypeError, ValueError)):
+        p.push(0, 0.0, "not a cloud")
