@@ -224,6 +224,7 @@ def test_sync_construction(n, q, mi, ap):
 
 @pytest.mark.xfail(strict=True, reason="fixed on branch h-pipeline (Pipeline.push checks its payload)")
 def test_pipeline_push_checks_the_cloud_when_pushed():
-    p = hsr.Pipeline.rig360() if hasattr(hsr.Pipeline, "rig360") else None
-    with pytest.raises((TypeError, ValueError)):
-        p.push(0, 0.0, "not a cloud")
+    p = hsr.Pipeline.rig360(np.eye(4), np.diag([-1.0, -1.0, 1.0, 1.0]))
+    for bad in ("not a cloud", np.zeros((5, 2)), np.zeros(3)):
+        with pytest.raises((TypeError, ValueError)):
+            p.push(0, 0.0, bad)

@@ -84,6 +84,17 @@ class RewardConfig:
         return 1.0 - 2.0 * abs(err) / math.pi
 
 
+def _check_seed(seed: object) -> int | None:
+    """None or an int >= 0 (TypeError / ValueError naming ``seed``)."""
+    if seed is None:
+        return None
+    if isinstance(seed, bool) or not isinstance(seed, (Integral, np.integer)):
+        raise TypeError(f"seed must be an int or None, got {type(seed).__name__}")
+    if seed < 0:
+        raise ValueError(f"seed must be >= 0, got {seed}")
+    return int(seed)
+
+
 def _disconnect(client: int) -> None:
     try:
         if p.isConnected(physicsClientId=client):
@@ -173,11 +184,7 @@ class NavEnv(gym.Env):
         self.estimator_kind = _check_choice(estimator, "estimator", ("paper", "reproject"))
         self.render_backend = _check_choice(render_backend, "render_backend", BACKENDS)
         self.world = _check_type(world, "world", World) or World.stage()
-        if seed is not None and (isinstance(seed, bool) or not isinstance(seed, (Integral, np.integer))):
-            raise TypeError(f"seed must be an int or None, got {type(seed).__name__}")
-        if seed is not None and seed < 0:
-            raise ValueError(f"seed must be >= 0, got {seed}")
-        self._init_seed = None if seed is None else int(seed)
+        self._init_seed = _check_seed(seed)
         if isinstance(max_steps, bool) or not isinstance(max_steps, (Integral, np.integer)):
             raise TypeError(f"max_steps must be an int, got {type(max_steps).__name__}")
         if max_steps < 1:
@@ -273,6 +280,7 @@ class NavEnv(gym.Env):
         starts elsewhere (it must be collision-free)."""
         if not self._finalizer.alive:
             raise RuntimeError("the environment is closed")
+        seed = _check_seed(seed)  # gymnasium's own check raises its own error class
         if seed is None and self._init_seed is not None and self._np_random is None:
             seed = self._init_seed
         super().reset(seed=seed)
@@ -336,6 +344,8 @@ class NavEnv(gym.Env):
         return obs, info
 
     def step(self, action):
+        if not self._finalizer.alive:
+            raise RuntimeError("the environment is closed")
         if self._pose is None:
             raise RuntimeError("call reset() before step()")
         if self._done:
