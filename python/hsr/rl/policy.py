@@ -5,8 +5,8 @@ the number of actions, the sensor (and layout/estimator) it was trained on, and 
 Loading it into an environment with another observation layout fails with a clear message.
 
 On disk (format version 2; checkpoints of hsr.rl.train use the same container) a file is a
-``torch.save`` of ``{"format", "version", "sha256", "payload"}``: ``payload`` is the
-``torch.save`` bytes of the contents above and ``sha256`` their SHA-256, verified before the
+``torch.save`` of ``{"format", "version", "sha256", "payload"}``: ``payload`` is a uint8
+tensor of the ``torch.save`` bytes of the contents above and ``sha256`` their SHA-256, verified before the
 payload is unpickled, so a flipped byte anywhere in it is an error naming the file, not a
 policy that silently scores less. Weights (and a checkpoint's whole agent) must be finite to be
 saved or loaded. Version 1 files (no checksum) are still read, with every other check.
@@ -86,8 +86,10 @@ def save_versioned(path: str | os.PathLike, fmt: str, version: int, contents: di
     buf = io.BytesIO()
     torch.save(contents, buf)
     payload = buf.getvalue()
+    # The payload as a uint8 tensor: stored raw in torch's zip (a bytes object would be
+    # pickled as a latin-1 string, half again as large), and still weights_only-loadable.
     blob = {"format": fmt, "version": version, "sha256": hashlib.sha256(payload).hexdigest(),
-            "payload": payload}
+            "payload": torch.frombuffer(bytearray(payload), dtype=torch.uint8)}
     return atomic_write(path, lambda tmp: torch.save(blob, tmp))
 
 
@@ -114,8 +116,10 @@ def load_versioned(path: str | os.PathLike, fmt: str, version: int, what: str,
         contents = blob  # legacy: the contents at the top level, no checksum
     elif got == version:
         payload, digest = blob.get("payload"), blob.get("sha256")
-        if not isinstance(payload, bytes) or not isinstance(digest, str):
+        if not (torch.is_tensor(payload) and payload.dtype == torch.uint8 and payload.dim() == 1) \
+                or not isinstance(digest, str):
             raise ValueError(f"{path}: {what} file without its payload or checksum")
+        payload = payload.numpy().tobytes()
         if hashlib.sha256(payload).hexdigest() != digest:
             raise ValueError(f"{path}: {what} file is corrupt (SHA-256 checksum mismatch)")
         contents = _torch_load(io.BytesIO(payload), path, what)
