@@ -4,6 +4,7 @@ project(hsr VERSION 0.1.0 LANGUAGES CXX)
 option(HSR_BUILD_PYTHON "Build the pybind11 module hsr._core" ON)
 option(HSR_BUILD_TESTS "Build the C++ unit tests (ctest)" OFF)
 option(HSR_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
+option(HSR_BUILD_FUZZ "Build the fuzz targets of cpp/fuzz (make fuzz)" OFF)
 
 set(CMAKE_CXX_STANDARD 17)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)

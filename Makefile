@@ -7,7 +7,7 @@ CPP_BUILD := build/cpp
 SAN_BUILD := build/cpp-sanitize
 CMAKE_ARGS = -DHSR_BUILD_PYTHON=OFF -DHSR_BUILD_TESTS=ON -DCMAKE_PREFIX_PATH=$(SITE) -DPython_EXECUTABLE=$(abspath $(PY))
 
-.PHONY: venv install demo test test-cpp test-py test-sanitize bench bench-env reproduce reproduce-quick clean
+.PHONY: venv install demo test test-cpp test-py test-sanitize fuzz bench bench-env reproduce reproduce-quick clean
 
 $(PY):
 	$(PYTHON) -m venv $(VENV)
@@ -41,6 +41,29 @@ test-sanitize: install
 	cmake -S . -B $(SAN_BUILD) $(CMAKE_ARGS) -DCMAKE_BUILD_TYPE=Debug -DHSR_SANITIZE=ON
 	cmake --build $(SAN_BUILD) -j 2
 	ctest --test-dir $(SAN_BUILD) --output-on-failure
+
+# libFuzzer (clang) over the homogenizer, the estimator and the synchronizer, with ASan + UBSan,
+# FUZZ_SECONDS each (another compiler: a standalone driver replaying random inputs). The corpus
+# grows in build/cpp-fuzz/corpus. FUZZ_FULL_MOTION=ON also fuzzes the estimator with motions
+# beyond 1e150 (issue 16's segfault, fixed on branch h-estimator). See docs/robustness.md.
+FUZZ_BUILD := build/cpp-fuzz
+FUZZ_SECONDS ?= 20
+FUZZ_FULL_MOTION ?= OFF
+FUZZ_CXX ?= $(shell command -v clang++ 2>/dev/null || echo c++)
+FUZZ_TARGETS := fuzz_homogenize fuzz_estimator fuzz_sync
+
+fuzz: install
+	cmake -S . -B $(FUZZ_BUILD) $(CMAKE_ARGS) -DHSR_BUILD_TESTS=OFF -DHSR_BUILD_FUZZ=ON \
+	  -DCMAKE_CXX_COMPILER=$(FUZZ_CXX) -DCMAKE_BUILD_TYPE=RelWithDebInfo -DHSR_FUZZ_FULL_MOTION=$(FUZZ_FULL_MOTION)
+	cmake --build $(FUZZ_BUILD) -j 2 --target $(FUZZ_TARGETS)
+	set -e; for t in $(FUZZ_TARGETS); do \
+	  mkdir -p $(FUZZ_BUILD)/corpus/$$t; \
+	  echo "== $$t ($(FUZZ_SECONDS) s)"; \
+	  if ! $(FUZZ_BUILD)/cpp/fuzz/$$t -max_total_time=$(FUZZ_SECONDS) -rss_limit_mb=2048 -print_final_stats=1 \
+	      -artifact_prefix=$(FUZZ_BUILD)/$$t- $(FUZZ_BUILD)/corpus/$$t > $(FUZZ_BUILD)/$$t.log 2>&1; then \
+	    tail -60 $(FUZZ_BUILD)/$$t.log; echo "$$t: FAILED (input saved as $(FUZZ_BUILD)/$$t-*)"; exit 1; fi; \
+	  grep -E "number_of_executed_units|standalone fuzz driver" $(FUZZ_BUILD)/$$t.log || true; \
+	done
 
 bench: install
 	$(PY) tools/bench_homogenize.py

@@ -1,10 +1,11 @@
-add_library(hsr_core STATIC
-  src/scan_spec.cpp
-  src/homogenize.cpp
-  src/layout.cpp
-  src/sync.cpp
-  src/estimator.cpp
+set(HSR_CORE_SOURCES
+  ${CMAKE_CURRENT_SOURCE_DIR}/src/scan_spec.cpp
+  ${CMAKE_CURRENT_SOURCE_DIR}/src/homogenize.cpp
+  ${CMAKE_CURRENT_SOURCE_DIR}/src/layout.cpp
+  ${CMAKE_CURRENT_SOURCE_DIR}/src/sync.cpp
+  ${CMAKE_CURRENT_SOURCE_DIR}/src/estimator.cpp
 )
+add_library(hsr_core STATIC ${HSR_CORE_SOURCES})
 add_library(hsr::core ALIAS hsr_core)
 target_include_directories(hsr_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(hsr_core PUBLIC Eigen3::Eigen)
@@ -16,4 +17,7 @@ target_compile_options(hsr_core PRIVATE -fno-math-errno -fno-trapping-math -Wall
 
 if(HSR_BUILD_TESTS)
   add_subdirectory(tests)
+endif()
+if(HSR_BUILD_FUZZ)
+  add_subdirectory(fuzz)
 endif()

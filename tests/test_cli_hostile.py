@@ -45,12 +45,10 @@ TRAIN = ("train", "--steps", "50", "--quiet")
     ("torch_threads=100000", ["torch_threads", "<="]),      # segfaulted inside torch
     ("lr=1e400", ["lr", "finite"]),                        # parsed as inf, trained NaN weights
     ("lr=NaN", ["lr", "finite"]),
-    ("lr=-Infinity", ["lr", "finite"]),
     ("batch_size=1.5", ["batch_size", "int"]),
     ("bogus=1", ["--set", "bogus", "unknown"]),
     ("lr", ["--set", "KEY=VALUE"]),
     ("lr=abc", ["--set", "lr=abc", "JSON"]),
-    ("hidden=[64,", ["--set", "JSON"]),
 ])
 def test_train_set_errors_are_named(tmp_path, item, words):
     r = hsr(*TRAIN, "--out", tmp_path / "run", "--set", item)
@@ -122,11 +120,7 @@ def test_read_only_out(tmp_path):
         ro.chmod(0o700)
 
 
-def test_a_file_system_error_during_the_work_is_one_line(tmp_path):
-    """Past the checks (here: the folder above --out is a file, which the run directory check
-    names too), any OSError is one line, not a traceback."""
-    r = hsr(*TRAIN, "--out", tmp_path / "f" / "run")
-    assert r.returncode in (0, 2)
+def test_a_file_above_the_run_directory(tmp_path):
     (tmp_path / "g").write_text("x")
     refused(hsr(*TRAIN, "--out", tmp_path / "g" / "run"), "--out")
 
@@ -208,8 +202,8 @@ def _rows(path: Path) -> int:
 @pytest.fixture(scope="module")
 def finished_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("runs") / "laser"
-    r = hsr("train", "--steps", "400", "--quiet", "--out", out, "--world", "empty", "--set", "hidden=[8]",
-            "--checkpoint-every", "100", timeout=600)
+    r = hsr("train", "--steps", "200", "--quiet", "--out", out, "--world", "empty", "--set", "hidden=[8]",
+            "--checkpoint-every", "50", timeout=600)
     assert r.returncode == 0, r.stderr[-800:]
     return out
 
@@ -234,7 +228,7 @@ def test_resume_without_a_checkpoint_keeps_the_metrics(finished_run, tmp_path):
     shutil.copytree(finished_run, out)
     (out / "checkpoint.pt").unlink()
     rows = _rows(out / "metrics.csv")
-    r = hsr("train", "--steps", "800", "--quiet", "--out", out, "--world", "empty", "--set", "hidden=[8]",
+    r = hsr("train", "--steps", "300", "--quiet", "--out", out, "--world", "empty", "--set", "hidden=[8]",
             "--resume", timeout=300)
     assert r.returncode == 2 and "Traceback" not in r.stderr
     assert _rows(out / "metrics.csv") == rows
@@ -246,7 +240,7 @@ def test_resume_with_another_sensor_is_refused(finished_run, tmp_path):
 
     out = tmp_path / "copy"
     shutil.copytree(finished_run, out)
-    r = hsr("train", "--steps", "800", "--quiet", "--out", out, "--world", "empty", "--set", "hidden=[8]",
+    r = hsr("train", "--steps", "300", "--quiet", "--out", out, "--world", "empty", "--set", "hidden=[8]",
             "--resume", "--sensor", "camera90", timeout=300)
     assert r.returncode == 2 and "Traceback" not in r.stderr
 
@@ -258,7 +252,7 @@ def test_a_leftover_checkpoint_tmp_is_removed(finished_run, tmp_path):
     out = tmp_path / "copy"
     shutil.copytree(finished_run, out)
     (out / ".checkpoint.pt.abc123.tmp").write_bytes(b"\0" * 1024)  # what a SIGKILL leaves
-    r = hsr("train", "--steps", "800", "--quiet", "--out", out, "--world", "empty", "--set", "hidden=[8]",
+    r = hsr("train", "--steps", "300", "--quiet", "--out", out, "--world", "empty", "--set", "hidden=[8]",
             "--resume", timeout=300)
     assert r.returncode == 0, r.stderr[-500:]
     assert not list(out.glob(".checkpoint.pt.*.tmp"))

@@ -1,0 +1,71 @@
+// libFuzzer target: Layout (paper, aligned) and Estimator (paper, reproject): random step /
+// reset sequences with any ranges and motions, and any config.
+//
+// Known crash, fixed on branch h-estimator: the paper estimator segfaults when a motion
+// exceeds about 1e154 (d*d overflows, NaN is cast to an index; issue 16). Until that fix is
+// merged, motions are clamped to |d| <= 1e150 unless HSR_FUZZ_FULL_MOTION is defined
+// (`make fuzz FUZZ_FULL_MOTION=1`); drop the clamp after the merge.
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
+#include <stdexcept>
+#include <vector>
+
+#include "fuzz_input.hpp"
+#include "hsr/estimator.hpp"
+
+namespace {
+
+double motion(hsr_fuzz::Input& in) {
+  double d = in.real();
+#ifndef HSR_FUZZ_FULL_MOTION
+  if (!(std::fabs(d) <= 1e150)) d = std::isnan(d) ? 0.0 : std::copysign(1e150, d);
+#endif
+  return d;
+}
+
+}  // namespace
+
+extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
+  hsr_fuzz::Input in(data, size);
+  try {
+    const double fov = (in.byte() & 1) ? in.real() : 60.0 + 15.0 * (in.byte() % 9);
+    const int n_total = in.in_range(1, 64);
+    const hsr::Layout layout = (in.byte() & 1) ? hsr::Layout::paper(fov, n_total)
+                                               : hsr::Layout::aligned(fov, n_total);
+    hsr::EstimatorConfig c;
+    if (in.byte() & 1) {
+      c.range_min = in.real();
+      c.range_max = in.real();
+      c.back_init = in.real();
+      c.prior = in.real();
+      c.max_age = in.in_range(-2, 200);
+      c.max_points = in.in_range(-2, 5000);
+      c.robot_radius = in.real();
+      c.free_space_margin = in.real();
+    }
+    hsr::Estimator e(layout, (in.byte() & 1) ? hsr::Estimator::Method::Paper
+                                              : hsr::Estimator::Method::Reproject, c);
+    const std::size_t n = static_cast<std::size_t>(layout.n_total());
+    std::vector<float> y(n), out(n);
+    std::vector<std::uint8_t> source(n);
+    while (!in.empty()) {
+      if (in.byte() % 8 == 0) {
+        e.reset();
+        continue;
+      }
+      for (auto& v : y) v = (in.byte() & 1) ? in.real32() : static_cast<float>(in.byte()) / 50.0f;
+      const double dx = motion(in), dy = motion(in), dth = motion(in);
+      e.step(y.data(), dx, dy, dth, out.data(), source.data());
+      for (std::size_t i = 0; i < n; ++i) {
+        // every slot is filled: inside the band, with a known source code
+        if (!(out[i] >= static_cast<float>(c.range_min) && out[i] <= static_cast<float>(c.range_max)) ||
+            source[i] > hsr::kPrior) {
+          __builtin_trap();
+        }
+      }
+    }
+  } catch (const std::invalid_argument&) {
+  }
+  return 0;
+}
