@@ -105,7 +105,7 @@ def test_replay_ring_buffer():
     assert len(rb) == 4
     # Oldest two (0, 1) were overwritten: slots hold 4, 5, 2, 3.
     assert sorted(rb.rewards.tolist()) == [2.0, 3.0, 4.0, 5.0]
-    obs, a, r, nxt, term, disc = rb.sample(1000, np.random.default_rng(0))
+    obs, a, r, nxt, term, disc = (t.numpy() for t in rb.sample(1000, np.random.default_rng(0)))
     assert np.all(disc == np.float32(0.99))
     assert obs.shape == (1000, 2) and obs.dtype == np.float32 and a.dtype == np.int64
     np.testing.assert_array_equal(obs[:, 0], r)  # obs[0] == reward == i: rows stay together

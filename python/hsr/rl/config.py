@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, fields
+from dataclasses import InitVar, asdict, dataclass, fields
 
 
 @dataclass(frozen=True)
@@ -20,7 +20,10 @@ class DDQNConfig:
     batch_size: int = 64  #: transitions per gradient step
     buffer_size: int = 200_000  #: replay capacity, transitions (ring buffer)
     learning_starts: int = 1_000  #: steps of experience before the first gradient step
-    train_every: int = 1  #: environment steps per gradient step
+    #: the replay ratio: gradient steps per environment step (fractional allowed: 0.25 is one
+    #: step every 4 environment steps); with N environments, the steps owed after each batched
+    #: environment step are taken together (``DDQNAgent.learn``)
+    replay_ratio: float = 1.0
     target_update: str = "hard"  #: "hard": copy every target_every steps; "polyak": soft
     target_every: int = 1_000  #: steps between hard target copies
     tau: float = 0.005  #: Polyak factor per gradient step (target_update="polyak")
@@ -35,11 +38,21 @@ class DDQNConfig:
     grad_clip: float = 10.0  #: max global gradient norm
     torch_threads: int = 1  #: torch intra-op threads (fixed, for speed and determinism)
     seed: int = 0  #: seeds python, numpy, torch and the environment
+    #: environments stepped at once in one process (batched action selection, one replay)
+    n_envs: int = 1
+    #: legacy alias, not stored: ``train_every=k`` (older files and scripts) is replay_ratio 1/k
+    train_every: InitVar[int | None] = None
 
-    def __post_init__(self) -> None:
+    def __post_init__(self, train_every: int | None) -> None:
+        if train_every is not None:
+            if int(train_every) < 1:
+                raise ValueError("train_every must be >= 1")
+            object.__setattr__(self, "replay_ratio", 1.0 / int(train_every))
+        if not (0.0 < float(self.replay_ratio) <= 64.0):
+            raise ValueError(f"replay_ratio must be in (0, 64] gradient steps per environment step, got {self.replay_ratio!r}")
         if self.target_update not in ("hard", "polyak"):
             raise ValueError(f"target_update must be 'hard' or 'polyak', got {self.target_update!r}")
-        for name in ("batch_size", "buffer_size", "train_every", "target_every", "torch_threads", "n_step"):
+        for name in ("batch_size", "buffer_size", "target_every", "torch_threads", "n_step", "n_envs"):
             if int(getattr(self, name)) < 1:
                 raise ValueError(f"{name} must be >= 1")
         for name in ("learning_starts", "eps_decay_steps"):
@@ -70,7 +83,7 @@ class DDQNConfig:
 
     @classmethod
     def from_dict(cls, d: dict) -> DDQNConfig:
-        known = {f.name for f in fields(cls)}
+        known = {f.name for f in fields(cls)} | {"train_every"}
         unknown = set(d) - known
         if unknown:
             raise ValueError(f"unknown DDQNConfig fields: {sorted(unknown)}")

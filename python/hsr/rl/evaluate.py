@@ -5,6 +5,10 @@ time (5 min = 1,500 steps of 0.2 s); a collision or the 500-step episode limit r
 robot to the start and the count goes on. Success rate = goals / (goals + collisions) (0 when
 neither happened). With ``finetune`` the agent keeps learning online, epsilon-greedy at the
 config's eps_end (the paper's Tests 3 and 5). The result holds every repeat and the median.
+
+Greedy repeats run all at once through :class:`~hsr.rl.rollout.Rollout`, each in its own
+environment with its own seeds, acting in one batched forward pass; fine-tuning repeats (each
+needs its own agent) run one after the other through the same routine.
 """
 
 from __future__ import annotations
@@ -15,14 +19,48 @@ from collections.abc import Callable
 import numpy as np
 
 from hsr.rl.policy import load_policy
-from hsr.rl.nstep import NStepWriter
 from hsr.rl.replay import ReplayBuffer
+from hsr.rl.rollout import Rollout
 from hsr.rl.train import episode_seed, observation_layout
 
 
 def success_rate(goals: int, collisions: int) -> float:
     """goals / (goals + collisions); 0.0 when the robot neither reached a goal nor crashed."""
     return goals / (goals + collisions) if goals + collisions else 0.0
+
+
+def _run_repeats(agent, envs: list, reps: list[int], steps: int, seed: int, finetune: bool,
+                 on_step: Callable[[dict], None] | None) -> list[dict]:
+    """Repeats ``reps`` side by side, lane i in ``envs[i]``; each lane's episodes are reset
+    with seeds of (seed, its repeat, its episode count) only."""
+    cfg = agent.config
+    replay = None
+    rng = None
+    if finetune:  # one repeat (its own agent): learning online at eps_end
+        agent.start_finetuning()
+        replay = ReplayBuffer(cfg.buffer_size, agent.obs_dim)
+        rng = np.random.default_rng([seed, reps[0]])
+    rollout = Rollout(agent, envs, replay)
+    n = len(reps)
+    goals, collisions, episodes = [0] * n, [0] * n, [0] * n
+    for i, rep in enumerate(reps):
+        rollout.reset(i, episode_seed(seed * 7919 + rep, 0))
+    eps = cfg.eps_end if finetune else 0.0
+    for t in range(steps):
+        st = rollout.step(eps, rng)
+        for i, rep in enumerate(reps):
+            info = st.infos[i]
+            goals[i] += bool(info.get("goal_reached"))
+            collisions[i] += bool(info.get("collision"))
+            if on_step is not None:
+                on_step({"repeat": rep, "step": t, "obs": st.next_obs[i], "action": int(st.actions[i]),
+                         "reward": float(st.rewards[i]), "info": info, "agent": agent,
+                         "goals": goals[i], "collisions": collisions[i]})
+            if st.ended[i]:
+                episodes[i] += 1
+                rollout.reset(i, episode_seed(seed * 7919 + rep, episodes[i]))
+    return [{"repeat": rep, "goals": goals[i], "collisions": collisions[i],
+             "success": success_rate(goals[i], collisions[i]), "steps": steps} for i, rep in enumerate(reps)]
 
 
 def evaluate(
@@ -35,52 +73,54 @@ def evaluate(
     on_step: Callable[[dict], None] | None = None,
     first_repeat: int = 0,
 ) -> dict:
-    """Run ``policy`` (a file, a shipped name or an agent) on ``make_env()``: ``repeats``
-    repeats of ``minutes`` simulated minutes each, fine-tuning online when ``finetune``.
+    """Run ``policy`` (a file or a shipped name) on ``make_env()``: ``repeats`` repeats of
+    ``minutes`` simulated minutes each, fine-tuning online when ``finetune``.
 
     Repeat ``r`` depends only on (policy, env, minutes, finetune, seed, r): ``first_repeat``
     runs repeats ``first_repeat .. first_repeat + repeats - 1`` alone, with the results those
-    repeats have in one longer call (a job runner spreads repeats over workers this way)."""
-    if minutes <= 0 or repeats < 1:
-        raise ValueError("minutes must be > 0 and repeats >= 1")
+    repeats have in one longer call (a job runner spreads repeats over workers this way).
+    Greedy repeats step side by side, one environment each from ``make_env()``; fine-tuning
+    repeats, and every repeat when ``on_step`` is given (a recording follows one environment),
+    run one after the other in one environment."""
+    try:
+        minutes_ok = bool(np.isfinite(float(minutes)) and float(minutes) > 0)
+    except (TypeError, ValueError):
+        minutes_ok = False
+    if not minutes_ok:
+        raise ValueError(f"minutes must be a finite number > 0, got {minutes!r}")
+    if int(repeats) != repeats or repeats < 1:
+        raise ValueError(f"repeats must be an integer >= 1, got {repeats!r}")
     if int(first_repeat) != first_repeat or first_repeat < 0:
         raise ValueError(f"first_repeat must be an integer >= 0, got {first_repeat!r}")
+    reps = list(range(int(first_repeat), int(first_repeat) + int(repeats)))
     env = make_env()
-    dt = float(getattr(getattr(env.unwrapped, "robot", None), "dt", 0.2))
-    steps = int(round(minutes * 60.0 / dt))
-    obs_dim, n_actions = int(env.observation_space.shape[0]), int(env.action_space.n)
-    layout = observation_layout(env)
-    results = []
-    for rep in range(int(first_repeat), int(first_repeat) + repeats):
-        agent, meta = load_policy(policy, obs_dim, n_actions, layout)
-        cfg = agent.config
-        rng = np.random.default_rng([seed, rep])
-        replay = ReplayBuffer(cfg.buffer_size, obs_dim) if finetune else None
-        writer = NStepWriter(replay, cfg.n_step, cfg.gamma) if finetune else None
-        goals = collisions = episodes = 0
-        obs, info = env.reset(seed=episode_seed(seed * 7919 + rep, 0))
-        for t in range(steps):
-            eps = cfg.eps_end if finetune else 0.0
-            action = agent.act(obs, eps, rng)
-            next_obs, reward, terminated, truncated, info = env.step(action)
-            goals += bool(info.get("goal_reached"))
-            collisions += bool(info.get("collision"))
-            if finetune:
-                writer.add(obs, action, reward * cfg.reward_scale, next_obs, terminated, truncated)
-                if len(replay) >= cfg.batch_size:
-                    agent.update(replay.sample(cfg.batch_size, rng))
-                if cfg.target_update == "hard" and (t + 1) % cfg.target_every == 0:
-                    agent.sync_target()
-            if on_step is not None:
-                on_step({"repeat": rep, "step": t, "obs": next_obs, "action": action, "reward": reward,
-                         "info": info, "agent": agent, "goals": goals, "collisions": collisions})
-            obs = next_obs
-            if terminated or truncated:
-                episodes += 1
-                obs, info = env.reset(seed=episode_seed(seed * 7919 + rep, episodes))
-        results.append({"repeat": rep, "goals": goals, "collisions": collisions,
-                        "success": success_rate(goals, collisions), "steps": steps})
-    env.close()
+    envs = [env]
+    try:
+        dt = float(getattr(getattr(env.unwrapped, "robot", None), "dt", 0.2))
+        steps = int(round(minutes * 60.0 / dt))
+        if steps < 1:
+            raise ValueError(f"minutes={minutes!r} is shorter than one {dt:g} s step: nothing to evaluate")
+        obs_dim, n_actions = int(env.observation_space.shape[0]), int(env.action_space.n)
+        layout = observation_layout(env)
+        results = []
+        if finetune or on_step is not None:
+            for rep in reps:
+                agent, _ = load_policy(policy, obs_dim, n_actions, layout)
+                results += _run_repeats(agent, [env], [rep], steps, seed, finetune, on_step)
+        else:
+            agent, _ = load_policy(policy, obs_dim, n_actions, layout)
+            envs += [make_env() for _ in reps[1:]]
+            if len({id(e) for e in envs}) < len(envs):  # make_env hands out one environment
+                envs = [env]
+                for rep in reps:
+                    results += _run_repeats(agent, envs, [rep], steps, seed, False, None)
+            else:
+                results = _run_repeats(agent, envs, reps, steps, seed, False, None)
+    finally:
+        for e in envs:
+            close = getattr(e, "close", None)
+            if close:
+                close()
     return {
         "policy": str(policy),
         "minutes": minutes,

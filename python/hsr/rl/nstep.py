@@ -26,8 +26,19 @@ class NStepWriter:
         if len(self.pending) == self.n:
             self._write_front(next_obs, terminated)
         if terminated or truncated:
-            while self.pending:
-                self._write_front(next_obs, terminated)
+            self.flush(next_obs, terminated)
+
+    def flush(self, next_obs, terminated: bool) -> None:
+        """Write every pending transition (shorter than n), ending in ``next_obs``."""
+        while self.pending:
+            self._write_front(next_obs, terminated)
+
+    def state(self) -> list:
+        """The pending (obs, action, reward) triples, for a checkpoint."""
+        return [(obs.copy(), int(a), float(r)) for obs, a, r in self.pending]
+
+    def load_state(self, pending: list) -> None:
+        self.pending = deque((obs.copy(), int(a), float(r)) for obs, a, r in pending)
 
     def _write_front(self, next_obs, terminated: bool) -> None:
         ret, g = 0.0, 1.0

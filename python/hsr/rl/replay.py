@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import torch
 
 
 class ReplayBuffer:
@@ -25,6 +26,9 @@ class ReplayBuffer:
         self.discounts = np.zeros(self.capacity, np.float32)
         self.pos = 0  # next slot to write
         self.size = 0
+        # torch views of the same memory: a sample is six index_selects, no numpy round trip
+        self._columns = tuple(torch.from_numpy(a) for a in (
+            self.obs, self.actions, self.rewards, self.next_obs, self.terminated, self.discounts))
 
     def __len__(self) -> int:
         return self.size
@@ -40,14 +44,13 @@ class ReplayBuffer:
         self.pos = (i + 1) % self.capacity
         self.size = min(self.size + 1, self.capacity)
 
-    def sample(self, batch_size: int, rng: np.random.Generator) -> tuple[np.ndarray, ...]:
-        """Uniform sample with replacement: (obs, actions, rewards, next_obs, terminated,
-        discounts)."""
+    def sample(self, batch_size: int, rng: np.random.Generator) -> tuple[torch.Tensor, ...]:
+        """Uniform sample with replacement, as tensors (copies): (obs, actions, rewards,
+        next_obs, terminated, discounts)."""
         if self.size == 0:
             raise ValueError("cannot sample from an empty buffer")
-        idx = rng.integers(0, self.size, size=batch_size)
-        return (self.obs[idx], self.actions[idx], self.rewards[idx], self.next_obs[idx],
-                self.terminated[idx], self.discounts[idx])
+        idx = torch.from_numpy(rng.integers(0, self.size, size=batch_size))
+        return tuple(c.index_select(0, idx) for c in self._columns)
 
     def state_dict(self) -> dict:
         n = self.size

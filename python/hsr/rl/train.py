@@ -1,12 +1,18 @@
-"""Training loop: epsilon-greedy Double DQN with replay, checkpoints and resume.
+"""Training: epsilon-greedy Double DQN on N environments at once, checkpoints and resume.
 
-Checkpoints are taken at episode ends (the first one after every ``checkpoint_every`` steps,
-and at the end), written atomically, and hold everything the next episodes depend on: both
-networks, the optimizer, the replay buffer, the RNG states and the counters. Each episode's
-environment is reset with a seed derived from (config.seed, episode index), so a run resumed
-after a crash, even a SIGKILL, repeats exactly what the uninterrupted run would have done;
-at most the steps since the last checkpoint are redone. (Extending a run that finished, with
-a larger ``total_steps``, starts a new episode where the finished run had cut its last one.)
+The loop is :class:`~hsr.rl.rollout.Rollout` (act on all N lanes in one forward pass, step
+them, feed the one replay buffer, let the agent learn on its schedule) plus the bookkeeping:
+episode numbering, metrics rows, checkpoints. Episodes are numbered in the order they start
+(lanes in order within a step) and each is reset with a seed derived from (config.seed,
+episode number), so a run is fixed by its config (seed and ``n_envs`` included).
+
+Checkpoints are taken after the first batched step past every ``checkpoint_every`` steps
+(and at the start and the end), written atomically, and hold everything the rest of the run
+depends on: both networks, the optimizer, the replay buffer, the RNG states, the counters,
+and each lane's episode so far (its seed and actions: a resumed run rebuilds it by replaying
+them). A run resumed after a crash, even a SIGKILL, repeats exactly what the uninterrupted
+run would have done; at most the steps since the last checkpoint are redone. (Extending a
+finished run with a larger ``total_steps`` starts new episodes where it had cut its last.)
 """
 
 from __future__ import annotations
@@ -17,7 +23,7 @@ import random
 import time
 from collections import deque
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field, fields as dc_fields
 from pathlib import Path
 
 import numpy as np
@@ -27,14 +33,17 @@ from hsr._io import atomic_write
 from hsr.rl.agent import DDQNAgent
 from hsr.rl.config import DDQNConfig
 from hsr.rl.policy import load_versioned, save_policy
-from hsr.rl.nstep import NStepWriter
 from hsr.rl.replay import ReplayBuffer
+from hsr.rl.rollout import Rollout
 
 CHECKPOINT_FORMAT = "hsr-checkpoint"
-CHECKPOINT_VERSION = 1
+CHECKPOINT_VERSION = 2  # 2: N environments, mid-episode lane states, metrics row count
 CHECKPOINT_NAME = "checkpoint.pt"
 POLICY_NAME = "policy.pt"
 METRICS_NAME = "metrics.csv"
+RUN_FILES = (CHECKPOINT_NAME, POLICY_NAME, METRICS_NAME)
+#: the run's description (``meta``) a resumed run must match
+RUN_FIELDS = ("sensor", "layout", "estimator", "world")
 
 
 def observation_layout(env) -> str:
@@ -57,6 +66,40 @@ class TrainResult:
     out_dir: Path
 
 
+@dataclass
+class EpisodeStats:
+    """One lane's episode so far: what its metrics row will say."""
+
+    episode: int
+    pursued: int  # the goal index being pursued (per-goal columns)
+    n_goals: int
+    ret: float = 0.0
+    length: int = 0
+    loss_sum: float = 0.0
+    loss_n: int = 0
+    epsilon: float = 0.0
+    succ: list = field(default_factory=list)
+    coll: list = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        self.succ = list(self.succ) or [0] * self.n_goals
+        self.coll = list(self.coll) or [0] * self.n_goals
+
+    def row(self, step: int, wall_s: float) -> dict:
+        row = {
+            "episode": self.episode, "step": step, "return": round(self.ret, 4), "length": self.length,
+            "goals": sum(self.succ), "collisions": sum(self.coll), "epsilon": round(self.epsilon, 4),
+            "loss": round(self.loss_sum / self.loss_n, 6) if self.loss_n else "",
+            "wall_s": round(wall_s, 2),
+        }
+        row.update({f"goal{k}_success": self.succ[k] for k in range(self.n_goals)})
+        row.update({f"goal{k}_collision": self.coll[k] for k in range(self.n_goals)})
+        return row
+
+    def state(self) -> dict:
+        return {f.name: getattr(self, f.name) for f in dc_fields(self)}
+
+
 def _metric_fields(n_goals: int) -> list[str]:
     base = ["episode", "step", "return", "length", "goals", "collisions", "epsilon", "loss", "wall_s"]
     return base + [f"goal{k}_success" for k in range(n_goals)] + [f"goal{k}_collision" for k in range(n_goals)]
@@ -76,7 +119,8 @@ def _set_rng_state(rng: np.random.Generator, state: dict) -> None:
     torch.set_rng_state(state["torch"])
 
 
-def save_checkpoint(path: Path, agent: DDQNAgent, replay: ReplayBuffer, rng, counters: dict, meta: dict) -> None:
+def save_checkpoint(path: Path, agent: DDQNAgent, replay: ReplayBuffer, rng, counters: dict, meta: dict,
+                    lanes: dict | None = None) -> None:
     rb = replay.state_dict()
     blob = {
         "format": CHECKPOINT_FORMAT,
@@ -87,6 +131,7 @@ def save_checkpoint(path: Path, agent: DDQNAgent, replay: ReplayBuffer, rng, cou
         "agent": agent.state_dict(),
         "replay": {k: (torch.from_numpy(v) if isinstance(v, np.ndarray) else v) for k, v in rb.items()},
         "rng": _rng_state(rng),
+        "lanes": lanes,
     }
     atomic_write(path, lambda tmp: torch.save(blob, tmp))
 
@@ -96,13 +141,13 @@ def load_checkpoint(path: Path) -> dict:
     return load_versioned(path, CHECKPOINT_FORMAT, CHECKPOINT_VERSION, "checkpoint", weights_only=False)
 
 
-def _truncate_metrics(path: Path, fields: list[str], episodes: int) -> None:
-    """Keep the header and the rows of episodes before ``episodes`` (work after the last
-    checkpoint is redone and must not be counted twice)."""
+def _truncate_metrics(path: Path, fields: list[str], rows_kept: int) -> None:
+    """Keep the header and the first ``rows_kept`` rows (work after the last checkpoint is
+    redone and must not be counted twice)."""
     rows = []
     if path.exists():
         with open(path, newline="") as f:
-            rows = [r for r in csv.DictReader(f) if int(r["episode"]) < episodes]
+            rows = list(csv.DictReader(f))[:rows_kept]
 
     def write(tmp: str) -> None:
         with open(tmp, "w", newline="") as f:
@@ -111,6 +156,33 @@ def _truncate_metrics(path: Path, fields: list[str], episodes: int) -> None:
             w.writerows(rows)
 
     atomic_write(path, write)
+
+
+def _remove_stale_temporaries(out: Path) -> None:
+    """Temporary files of atomic writes that a SIGKILL interrupted (``.NAME.*.tmp``)."""
+    for name in RUN_FILES:
+        for tmp in out.glob(f".{name}.*.tmp"):
+            tmp.unlink(missing_ok=True)
+
+
+def _check_resume(out: Path, blob: dict | None, config: DDQNConfig | None, meta: dict) -> None:
+    """Refuse to resume a run into something else: a missing checkpoint beside metrics, a
+    different config field or run description (named)."""
+    if blob is None:
+        if (out / METRICS_NAME).exists():
+            raise ValueError(f"--resume: {out} has {METRICS_NAME} but no {CHECKPOINT_NAME} to resume from "
+                             "(start a new run with --force to discard it)")
+        return
+    saved = DDQNConfig.from_dict(blob["config"]).to_dict()
+    if config is not None:
+        for name, value in config.to_dict().items():
+            if saved.get(name) != value:
+                raise ValueError(f"--resume: the checkpoint in {out} was trained with a different config: "
+                                 f"{name}={saved.get(name)!r}, not {value!r}")
+    for name in RUN_FIELDS:
+        if name in meta and name in blob["meta"] and blob["meta"][name] != meta[name]:
+            raise ValueError(f"--resume: the checkpoint in {out} was trained with {name} "
+                             f"{blob['meta'][name]!r}, not {meta[name]!r}")
 
 
 def train(
@@ -123,36 +195,50 @@ def train(
     progress: bool = True,
     meta: dict | None = None,
     on_step: Callable[[dict], None] | None = None,
+    overwrite: bool = False,
 ) -> TrainResult:
-    """Train a DDQN on ``make_env()`` for ``total_steps`` environment steps into ``out_dir``.
+    """Train a DDQN on ``config.n_envs`` environments from ``make_env()`` for ``total_steps``
+    environment steps (all environments together) into ``out_dir``.
 
     Writes ``metrics.csv`` (one row per episode), ``checkpoint.pt`` and ``policy.pt``. With
-    ``resume``, continues from ``checkpoint.pt`` (its config wins; a different one given here
-    is an error). ``on_step`` receives a dict per step (for recordings).
+    ``resume``, continues from ``checkpoint.pt`` (its config and run description win; a
+    different one given here is an error naming the field). A folder that already holds a run
+    is refused unless ``resume`` or ``overwrite``. ``on_step`` receives a dict per
+    environment step (``lane`` says which environment; for recordings).
     """
-    if total_steps < 1:
-        raise ValueError("total_steps must be >= 1")
-    if checkpoint_every < 1:
-        raise ValueError("checkpoint_every must be >= 1")
+    if int(total_steps) != total_steps or total_steps < 1:
+        raise ValueError(f"total_steps must be an integer >= 1, got {total_steps!r}")
+    if int(checkpoint_every) != checkpoint_every or checkpoint_every < 1:
+        raise ValueError(f"checkpoint_every must be an integer >= 1, got {checkpoint_every!r}")
+    total_steps = int(total_steps)
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"--out {out} is a file, not a run directory")
     ckpt_path, metrics_path = out / CHECKPOINT_NAME, out / METRICS_NAME
     meta = dict(meta or {})
+    if not resume and not overwrite and out.is_dir():
+        found = [n for n in RUN_FILES if (out / n).exists()]
+        if found:
+            raise FileExistsError(f"--out {out} already holds a run ({', '.join(found)}): continue it with "
+                                  "--resume, or overwrite it with --force")
+    out.mkdir(parents=True, exist_ok=True)
+    _remove_stale_temporaries(out)
 
     blob = None
-    if resume and ckpt_path.exists():
-        blob = load_checkpoint(ckpt_path)
-        saved = DDQNConfig.from_dict(blob["config"])
-        if config is not None and config != saved:
-            raise ValueError(f"--resume: the checkpoint in {out} was trained with a different config")
-        config = saved
+    if resume:
+        blob = load_checkpoint(ckpt_path) if ckpt_path.exists() else None
+        _check_resume(out, blob, config, meta)
+        if blob is not None:
+            config = DDQNConfig.from_dict(blob["config"])
+            meta = {**blob["meta"], **meta}
     config = config or DDQNConfig()
 
-    env = make_env()
-    obs_dim, n_actions = int(env.observation_space.shape[0]), int(env.action_space.n)
-    layout = observation_layout(env)
-    n_goals = len(getattr(getattr(env, "unwrapped", env), "world").goals) if hasattr(
-        getattr(env, "unwrapped", env), "world") else 16
+    envs = [make_env() for _ in range(config.n_envs)]
+    env0 = envs[0]
+    obs_dim, n_actions = int(env0.observation_space.shape[0]), int(env0.action_space.n)
+    layout = observation_layout(env0)
+    world = getattr(getattr(env0, "unwrapped", env0), "world", None)
+    n_goals = len(world.goals) if world is not None else 16
     fields = _metric_fields(n_goals)
 
     random.seed(config.seed)
@@ -160,8 +246,9 @@ def train(
     rng = np.random.default_rng(config.seed)
     agent = DDQNAgent(obs_dim, n_actions, config)
     replay = ReplayBuffer(config.buffer_size, obs_dim)
-    nstep = NStepWriter(replay, config.n_step, config.gamma)
-    step = episode = 0
+    rollout = Rollout(agent, envs, replay)
+    stats: list[EpisodeStats | None] = [None] * rollout.n
+    step = episode = rows = 0
     wall_before = 0.0
     if blob is not None:
         if int(blob["meta"].get("obs_dim", obs_dim)) != obs_dim or blob["meta"].get("observation_layout", layout) != layout:
@@ -169,9 +256,11 @@ def train(
         agent.load_state_dict(blob["agent"])
         replay.load_state_dict({k: (v.numpy() if torch.is_tensor(v) else v) for k, v in blob["replay"].items()})
         _set_rng_state(rng, blob["rng"])
-        step, episode = int(blob["counters"]["step"]), int(blob["counters"]["episode"])
-        wall_before = float(blob["counters"]["wall_s"])
-    _truncate_metrics(metrics_path, fields, episode)
+        c = blob["counters"]
+        step, episode, rows, wall_before = int(c["step"]), int(c["episode"]), int(c["rows"]), float(c["wall_s"])
+        rollout.load_state_dict(blob["lanes"]["rollout"])
+        stats = [None if s is None else EpisodeStats(**s) for s in blob["lanes"]["stats"]]
+    _truncate_metrics(metrics_path, fields, rows)
     meta.update(obs_dim=obs_dim, observation_layout=layout)
 
     bar = None
@@ -181,69 +270,81 @@ def train(
         bar = tqdm(total=total_steps, initial=step, unit="step", dynamic_ncols=True, smoothing=0.05)
     recent = deque(maxlen=20)  # (goals, collisions) of recent episodes
     start = time.perf_counter()
-    last_ckpt = step
+
+    def wall() -> float:
+        return wall_before + time.perf_counter() - start
 
     def checkpoint() -> None:
-        counters = {"step": step, "episode": episode, "wall_s": wall_before + time.perf_counter() - start}
-        save_checkpoint(ckpt_path, agent, replay, rng, counters, meta)
+        counters = {"step": step, "episode": episode, "rows": rows, "wall_s": wall()}
+        lanes = {"rollout": rollout.state_dict(), "stats": [None if s is None else s.state() for s in stats]}
+        save_checkpoint(ckpt_path, agent, replay, rng, counters, meta, lanes)
         save_policy(out / POLICY_NAME, agent, layout, {**meta, "steps": step})
+
+    if blob is None:
+        checkpoint()  # a run on disk always has a checkpoint to resume from
+    last_ckpt = step
 
     with open(metrics_path, "a", newline="") as mf:
         writer = csv.DictWriter(mf, fieldnames=fields)
+
+        def end_episode(lane: int, at_step: int) -> None:
+            nonlocal rows
+            s = stats[lane]
+            writer.writerow(s.row(at_step, wall()))
+            rows += 1
+            recent.append((sum(s.succ), sum(s.coll)))
+            stats[lane] = None
+
         while step < total_steps:
-            obs, info = env.reset(seed=episode_seed(config.seed, episode))
-            pursued = int(info.get("goal_index", 0))
-            ep_return, ep_len, losses = 0.0, 0, []
-            succ, coll = np.zeros(n_goals, int), np.zeros(n_goals, int)
-            while True:
-                eps = config.epsilon(step)
-                action = agent.act(obs, eps, rng)
-                next_obs, reward, terminated, truncated, info = env.step(action)
-                cut = truncated or step + 1 >= total_steps
-                nstep.add(obs, action, reward * config.reward_scale, next_obs, terminated, cut)
-                step += 1
-                ep_len += 1
-                ep_return += float(reward)
+            for lane in range(rollout.n):  # lanes without an episode start one, in lane order
+                if stats[lane] is None:
+                    info = rollout.reset(lane, episode_seed(config.seed, episode))
+                    stats[lane] = EpisodeStats(episode, int(info.get("goal_index", 0)), n_goals)
+                    episode += 1
+            k = min(rollout.n, total_steps - step)
+            eps = config.epsilon(step)
+            last = step + k >= total_steps
+            st = rollout.step(eps, rng, lanes=k, cut=last)
+            loss = st.losses[-1] if st.losses else None
+            for i in range(k):
+                s, info = stats[i], st.infos[i]
+                s.ret += float(st.rewards[i])
+                s.length += 1
+                s.epsilon = eps
+                s.loss_sum += sum(st.losses)
+                s.loss_n += len(st.losses)
                 if info.get("goal_reached"):
-                    succ[pursued] += 1
+                    s.succ[s.pursued] += 1
                 if info.get("collision"):
-                    coll[pursued] += 1
-                pursued = int(info.get("goal_index", pursued))
-                loss = None
-                if step >= config.learning_starts and step % config.train_every == 0:
-                    loss = agent.update(replay.sample(config.batch_size, rng))
-                    losses.append(loss)
-                if config.target_update == "hard" and step % config.target_every == 0:
-                    agent.sync_target()
+                    s.coll[s.pursued] += 1
+                s.pursued = int(info.get("goal_index", s.pursued))
                 if on_step is not None:
-                    on_step({"step": step, "episode": episode, "obs": next_obs, "action": action,
-                             "reward": reward, "epsilon": eps, "loss": loss, "info": info, "agent": agent})
-                obs = next_obs
-                if bar is not None:
-                    bar.update(1)
-                if terminated or truncated or step >= total_steps:
-                    break
-            row = {
-                "episode": episode, "step": step, "return": round(ep_return, 4), "length": ep_len,
-                "goals": int(succ.sum()), "collisions": int(coll.sum()), "epsilon": round(eps, 4),
-                "loss": round(float(np.mean(losses)), 6) if losses else "",
-                "wall_s": round(wall_before + time.perf_counter() - start, 2),
-            }
-            row.update({f"goal{k}_success": int(succ[k]) for k in range(n_goals)})
-            row.update({f"goal{k}_collision": int(coll[k]) for k in range(n_goals)})
-            writer.writerow(row)
+                    on_step({"step": step + i + 1, "episode": s.episode, "lane": i, "obs": st.next_obs[i],
+                             "action": int(st.actions[i]), "reward": float(st.rewards[i]), "epsilon": eps,
+                             "loss": loss, "info": info, "agent": agent})
+                if st.ended[i] or last:
+                    rollout.cut(i)
+                    end_episode(i, step + i + 1)
+            step += k
+            if last:  # the lanes that sat out the final step end too
+                for i in range(k, rollout.n):
+                    if stats[i] is not None:
+                        rollout.cut(i)
+                        end_episode(i, step)
             mf.flush()
-            episode += 1
-            recent.append((int(succ.sum()), int(coll.sum())))
             if bar is not None:
+                bar.update(k)
                 g, c = sum(r[0] for r in recent), sum(r[1] for r in recent)
-                bar.set_postfix(eps=f"{eps:.2f}", success=f"{g / max(1, g + c):.0%}", goals=g, collisions=c)
+                bar.set_postfix(eps=f"{eps:.2f}", success=f"{g / max(1, g + c):.0%}", goals=g, collisions=c,
+                                refresh=False)
             if step - last_ckpt >= checkpoint_every or step >= total_steps:
+                mf.flush()
                 checkpoint()
                 last_ckpt = step
     if bar is not None:
         bar.close()
-    close = getattr(env, "close", None)
-    if close:
-        close()
-    return TrainResult(step, episode, wall_before + time.perf_counter() - start, out)
+    for env in envs:
+        close = getattr(env, "close", None)
+        if close:
+            close()
+    return TrainResult(step, episode, wall(), out)
