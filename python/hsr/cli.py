@@ -59,19 +59,28 @@ def _add_env_args(p: argparse.ArgumentParser) -> None:
 
 def cmd_train(args: argparse.Namespace) -> int:
     from hsr.rl import DDQNConfig, train
+    from hsr.rl.config import RECIPES
 
-    overrides = {}
+    if args.recipe is not None and args.recipe not in RECIPES:
+        print(f"hsr train: --recipe must be one of {', '.join(RECIPES)}, got {args.recipe!r}", file=sys.stderr)
+        return 2
+    overrides = dict(RECIPES[args.recipe]) if args.recipe else {}
     for item in args.set or []:
         key, _, value = item.partition("=")
         overrides[key] = json.loads(value) if value[:1] in "[{0123456789-." or value in ("true", "false") else value
+    if args.envs is not None:
+        overrides["n_envs"] = args.envs
     config = None
     if overrides or args.seed is not None:
         try:
             config = DDQNConfig.from_dict({**DDQNConfig().to_dict(), **overrides,
                                            **({"seed": args.seed} if args.seed is not None else {})})
         except (TypeError, ValueError) as e:
-            print(f"hsr train: bad --set/--seed: {e}", file=sys.stderr)
+            print(f"hsr train: bad --recipe/--set/--seed/--envs: {e}", file=sys.stderr)
             return 2
+    if args.rrd is not None and config is not None and config.n_envs > 1:
+        print("hsr train: --rrd records one environment: use it with --envs 1", file=sys.stderr)
+        return 2
     meta = {"sensor": args.sensor, "layout": args.layout, "estimator": args.estimator, "world": args.world}
     try:
         rec = _recorder(args, "train")
@@ -83,8 +92,8 @@ def cmd_train(args: argparse.Namespace) -> int:
         result = train((lambda: rec.wrap(make_env())) if rec else make_env, args.steps, args.out,
                        config=config, checkpoint_every=args.checkpoint_every, resume=args.resume,
                        progress=not args.quiet, meta=meta,
-                       on_step=rec.on_train_step if rec else None)
-    except ValueError as e:
+                       on_step=rec.on_train_step if rec else None, overwrite=args.force)
+    except (ValueError, FileExistsError) as e:
         print(f"hsr train: {e}", file=sys.stderr)
         return 2
     finally:
@@ -199,6 +208,11 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--out", type=Path, required=True, help="run directory")
     t.add_argument("--seed", type=int, default=None)
     t.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint.pt")
+    t.add_argument("--force", action="store_true", help="start over in an OUT that already holds a run")
+    t.add_argument("--recipe", default=None, metavar="NAME",
+                   help="a named DDQNConfig preset (hsr.rl.config.RECIPES, docs/rl.md); --set overrides it")
+    t.add_argument("--envs", type=int, default=None, metavar="N",
+                   help="environments stepped at once (DDQNConfig.n_envs; default 1)")
     t.add_argument("--checkpoint-every", type=int, default=10_000, help="steps between checkpoints")
     t.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a DDQNConfig field")
     t.add_argument("--quiet", action="store_true", help="no progress bar")

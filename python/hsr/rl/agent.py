@@ -80,8 +80,8 @@ class DDQNAgent:
         self.target = QNetwork(obs_dim, n_actions, config.hidden)
         self.target.load_state_dict(self.online.state_dict())
         self.target.requires_grad_(False)
-        # foreach: one fused kernel per step over all parameters instead of one per tensor
-        self.optimizer = torch.optim.Adam(self.online.parameters(), lr=config.lr, foreach=True)
+        # fused: one kernel per step over all parameters, not a dozen per tensor
+        self.optimizer = torch.optim.Adam(self.online.parameters(), lr=config.lr, fused=True)
         self.updates = 0  # gradient steps taken
         self.learning_starts = config.learning_starts  # env steps before the first update
 

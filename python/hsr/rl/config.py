@@ -91,3 +91,16 @@ class DDQNConfig:
         if "hidden" in d:
             d["hidden"] = tuple(d["hidden"])
         return cls(**d)
+
+
+#: Named training recipes: DDQNConfig overrides over the defaults (``hsr train --recipe NAME``,
+#: ``hsr reproduce``'s Protocol). Their measured speeds and results: docs/rl.md.
+RECIPES: dict[str, dict] = {
+    #: the recipe of the shipped laser policy and of ``hsr reproduce`` until the vectorized
+    #: engine: one environment, one gradient step of 64 per environment step, n-step returns
+    "reproduce-v1": {"hidden": [256, 256], "lr": 1e-3, "target_every": 500, "n_step": 5},
+    #: the vectorized engine: 8 environments, one gradient step of 256 per 4 environment steps
+    #: (the same 64 replayed transitions per environment step, in 4x fewer, larger updates)
+    "fast": {"hidden": [256, 256], "lr": 1e-3, "target_every": 500, "n_step": 5,
+             "n_envs": 8, "replay_ratio": 0.25, "batch_size": 256},
+}
