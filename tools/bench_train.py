@@ -1,12 +1,26 @@
-"""Training throughput: environment steps per second with Double-DQN learning.
+"""Training and evaluation throughput, against baselines run in the same process.
 
-    python tools/bench_train.py                 # laser and camera90, 3000 learning steps each
-    python tools/bench_train.py --sensors laser --steps 5000 --set train_every=4
+    python tools/bench_train.py                          # laser and camera90, every figure
+    python tools/bench_train.py --sensors laser --steps 5000 --no-sb3
+    python tools/bench_train.py --recipes fast --set fast:replay_ratio=0.125
 
-For each sensor, in one process: (a) the environment alone with random actions, (b) hsr's
-training loop (epsilon-greedy acting, replay, one gradient step per ``train_every`` steps)
-from step ``learning_starts`` on, timed over the learning phase only. Prints steps/s and the
-ratio (b)/(a): how much of the time learning takes.
+For each sensor, one after the other in this process, on one torch thread:
+
+- ``env``: the environment alone (``gymnasium.make("hsr/Nav-v0")``), random actions;
+- one line per recipe (``hsr.rl.config.RECIPES``): ``hsr.rl.train`` with learning, timed over
+  ``--steps`` environment steps after ``learning_starts`` (set to 500 for all, so the timing
+  covers learning, not warm-up);
+- ``sb3``: stable-baselines3's DQN (net [256, 256], train_freq 1, batch 64, one gradient step
+  per environment step, target copies every 500 steps) on the same environment, timed the
+  same way (``pip install 'hsr[bench]'``; skipped with a note when it is not installed);
+- for the first sensor, the paper's evaluation: 5 repeats x 5 simulated minutes of the
+  shipped laser policy, greedy: wall time batched (the repeats side by side) and one repeat
+  after the other.
+
+Prints steps/s by the wall clock and per CPU second of this process (in parentheses: less
+sensitive to other jobs on a shared machine), and ratios: each recipe against SB3 and against
+the first recipe. A loaded machine slows every line; compare ratios, not absolute figures,
+across runs.
 """
 
 from __future__ import annotations
@@ -19,6 +33,8 @@ import tempfile
 import time
 
 import numpy as np
+
+LEARNING_STARTS = 500
 
 
 def env_only(make_env, steps: int) -> float:
@@ -35,48 +51,138 @@ def env_only(make_env, steps: int) -> float:
     return steps / dt
 
 
-def with_learning(make_env, steps: int, config) -> float:
+def _mark(marks: dict, step: int) -> None:
+    """Clock marks: wall and this process's CPU time at the first learning step and the last."""
+    if step >= LEARNING_STARTS and "t0" not in marks:
+        marks["t0"], marks["c0"], marks["s0"] = time.perf_counter(), time.process_time(), step
+    marks["t1"], marks["c1"], marks["s1"] = time.perf_counter(), time.process_time(), step
+
+
+def _rates(m: dict) -> tuple[float, float]:
+    """(steps per wall second, steps per CPU second of this process)."""
+    n = m["s1"] - m["s0"]
+    return n / (m["t1"] - m["t0"]), n / (m["c1"] - m["c0"])
+
+
+def hsr_train(make_env, steps: int, config) -> tuple[float, float]:
+    """hsr's environment steps per second during learning (after learning_starts)."""
     from hsr.rl import train
 
     marks = {}
-
-    def on_step(s):
-        if s["step"] == config.learning_starts:
-            marks["t0"] = time.perf_counter()
-        marks["t1"] = time.perf_counter()
-
     with tempfile.TemporaryDirectory() as out:
         train(make_env, config.learning_starts + steps, out, config, checkpoint_every=10**9,
-              progress=False, on_step=on_step)
-    return steps / (marks["t1"] - marks["t0"])
+              progress=False, on_step=lambda s: _mark(marks, s["step"]))
+    return _rates(marks)
+
+
+def sb3_train(make_env, steps: int) -> tuple[float, float] | None:
+    """SB3 DQN's environment steps per second during learning, or None if not installed."""
+    try:
+        from stable_baselines3 import DQN
+        from stable_baselines3.common.callbacks import BaseCallback
+    except ImportError:
+        return None
+
+    class Clock(BaseCallback):
+        def __init__(self):
+            super().__init__()
+            self.marks = {}
+
+        def _on_step(self) -> bool:
+            _mark(self.marks, self.num_timesteps)
+            return True
+
+    env = make_env()
+    model = DQN("MlpPolicy", env, policy_kwargs={"net_arch": [256, 256]}, learning_rate=1e-3,
+                buffer_size=200_000, learning_starts=LEARNING_STARTS, batch_size=64, train_freq=1,
+                gradient_steps=1, target_update_interval=500, seed=0, device="cpu", verbose=0)
+    clock = Clock()
+    model.learn(total_timesteps=LEARNING_STARTS + steps, callback=clock)
+    env.close()
+    return _rates(clock.marks)
+
+
+def evaluation_wall(make_env, batched: bool) -> float:
+    """Wall seconds of one 5 x 5-minute greedy evaluation of the shipped laser policy
+    (``on_step`` makes the repeats run one after the other: the unbatched baseline)."""
+    from hsr.rl import evaluate
+
+    t = time.perf_counter()
+    evaluate("laser", make_env, minutes=5.0, repeats=5, seed=0,
+             on_step=None if batched else (lambda d: None))
+    return time.perf_counter() - t
 
 
 def main(argv=None) -> int:
+    import gymnasium as gym
+    import torch
+
+    import hsr.sim  # noqa: F401  (registers hsr/Nav-v0)
     from hsr.rl import DDQNConfig
-    from hsr.sim import NavEnv
+    from hsr.rl.config import RECIPES
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sensors", default="laser,camera90")
-    ap.add_argument("--steps", type=int, default=3000, help="learning steps timed per sensor")
-    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="DDQNConfig override")
+    ap.add_argument("--recipes", default="reproduce-v1,fast", help="comma-separated RECIPES names")
+    ap.add_argument("--steps", type=int, default=3000, help="learning steps timed per line")
+    ap.add_argument("--set", action="append", default=[], metavar="RECIPE:KEY=VALUE",
+                    help="override a recipe's DDQNConfig field")
+    ap.add_argument("--no-sb3", action="store_true", help="skip the stable-baselines3 line")
+    ap.add_argument("--no-eval", action="store_true", help="skip the evaluation timing")
     ap.add_argument("--json", default=None)
     args = ap.parse_args(argv)
-    overrides = {k: json.loads(v) for k, _, v in (s.partition("=") for s in args.set)}
-    config = DDQNConfig.from_dict({**DDQNConfig().to_dict(), "learning_starts": 500, **overrides})
-    print(f"{os.cpu_count()} CPUs, {platform.processor() or platform.machine()}, torch threads "
-          f"{config.torch_threads}, hidden {config.hidden}, batch {config.batch_size}, "
-          f"train_every {config.train_every}")
-    print(f"{'sensor':<10}{'env steps/s':>14}{'train steps/s':>16}{'ratio':>8}")
-    results = {}
+    torch.set_num_threads(1)
+    recipes = [r.strip() for r in args.recipes.split(",") if r.strip()]
+    configs = {}
+    for name in recipes:
+        over = dict(RECIPES[name])
+        for item in args.set:
+            target, _, kv = item.partition(":")
+            k, _, v = kv.partition("=")
+            if target == name:
+                over[k] = json.loads(v)
+        configs[name] = DDQNConfig.from_dict({**DDQNConfig().to_dict(), **over, "learning_starts": LEARNING_STARTS})
+    print(f"{os.cpu_count()} CPUs, {platform.processor() or platform.machine()}, torch "
+          f"{torch.__version__}, 1 torch thread, load average {os.getloadavg()[0]:.1f}, "
+          f"{args.steps} learning steps per line")
+    for name, c in configs.items():
+        print(f"  {name}: n_envs {c.n_envs}, replay_ratio {c.replay_ratio}, batch {c.batch_size}, "
+              f"hidden {list(c.hidden)}, n_step {c.n_step}")
+    results = {"load_average": os.getloadavg()[0], "steps": args.steps, "sensors": {}}
     for sensor in args.sensors.split(","):
-        make = lambda sensor=sensor: NavEnv(sensor=sensor)  # noqa: E731
-        a = env_only(make, args.steps)
-        b = with_learning(make, args.steps, config)
-        results[sensor] = {"env_steps_per_s": a, "train_steps_per_s": b}
-        print(f"{sensor:<10}{a:>14.0f}{b:>16.0f}{b / a:>8.3f}")
+        def make(sensor=sensor):
+            return gym.make("hsr/Nav-v0", sensor=sensor)
+
+        r = {"env": env_only(make, args.steps)}
+        for name, c in configs.items():
+            r[name] = hsr_train(make, args.steps, c)
+        if not args.no_sb3:
+            r["sb3"] = sb3_train(make, args.steps)
+        print(f"\n{sensor}: environment steps per second (wall clock; per CPU second of this process)")
+        print(f"  {'env alone':<16}{r['env']:>9.0f}")
+        first = recipes[0] if recipes else None
+        for name in recipes:
+            (w, c) = r[name]
+            line = f"  {'hsr ' + name:<16}{w:>9.0f} ({c:.0f})"
+            if r.get("sb3"):
+                line += f"   x{w / r['sb3'][0]:.2f} SB3 (x{c / r['sb3'][1]:.2f})"
+            if name != first:
+                line += f"   x{w / r[first][0]:.2f} {first} (x{c / r[first][1]:.2f})"
+            print(line)
+        if not args.no_sb3:
+            print(f"  {'sb3 DQN':<16}{r['sb3'][0]:>9.0f} ({r['sb3'][1]:.0f})" if r["sb3"] else
+                  "  sb3 DQN         not installed (pip install 'hsr[bench]')")
+        if not args.no_eval and sensor == args.sensors.split(",")[0]:
+            r["eval_batched_s"] = evaluation_wall(make, batched=True)
+            r["eval_sequential_s"] = evaluation_wall(make, batched=False)
+            print(f"  evaluation 5 x 5 min, shipped laser policy: {r['eval_batched_s']:.1f} s batched, "
+                  f"{r['eval_sequential_s']:.1f} s one repeat at a time "
+                  f"(x{r['eval_sequential_s'] / r['eval_batched_s']:.2f})")
+        results["sensors"][sensor] = r
     if args.json:
-        with open(args.json, "w") as f:
-            json.dump(results, f, indent=2)
+        from hsr._io import atomic_write
+
+        atomic_write(args.json, lambda tmp: open(tmp, "w").write(json.dumps(results, indent=2)))
     return 0
 
 
