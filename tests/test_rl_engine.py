@@ -305,3 +305,5 @@ def test_cli_train_refuses_existing_out_and_mismatched_resume(tmp_path):
     assert _hsr(*base, "--force", "--envs", "2").returncode == 0
     r = _hsr("eval", "--policy", "laser", "--minutes", "0.0001")
     assert r.returncode == 2 and "minutes" in r.stderr
+    r = _hsr("train", "--steps", "10", "--out", str(tmp_path / "x"), "--recipe", "nope")
+    assert r.returncode == 2 and "--recipe" in r.stderr and "reproduce-v1" in r.stderr
