@@ -45,8 +45,8 @@ def ccw(a_from, a_to):
     return rm.ccw(a_from, a_to)
 
 
-def make_layout(kind, fov, n_total=24):
-    return (hsr.PaperLayout if kind == "paper" else hsr.AlignedLayout)(fov, n_total)
+def make_layout(kind, fov, n_total=24, range_min=RMIN, range_max=RMAX):
+    return (hsr.PaperLayout if kind == "paper" else hsr.AlignedLayout)(fov, n_total, range_min, range_max)
 
 
 # ======================================================================================
@@ -842,10 +842,11 @@ _motion = st.tuples(st.floats(-2, 2), st.floats(-2, 2), st.floats(-7, 7))
     f64=st.booleans(),
 )
 def test_output_contract(layout, method, steps, band, f64):
-    L = make_layout(*layout)
-    g = Geo(L)
     rmin, rmax = band
-    est = hsr.Estimator(L, method, range_min=rmin, range_max=rmax, back_init=rmax, robot_radius=0.0)
+    # The band is the layout's (it used to be passed to the Estimator alone).
+    L = make_layout(*layout, range_min=rmin, range_max=rmax)
+    g = Geo(L)
+    est = hsr.Estimator(L, method, back_init=rmax, robot_radius=0.0)
     twin = hsr.Estimator(L, method, range_min=rmin, range_max=rmax, back_init=rmax, robot_radius=0.0)
     for vals, motion in steps:
         y = np.array(vals, dtype=np.float64 if f64 else F32)

@@ -25,6 +25,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import hsr
+from hsr.layout import make_layout
 
 TWO_PI = 2.0 * math.pi
 
@@ -287,6 +288,115 @@ def test_bad_types():
         hsr.PaperLayout(None)
     with pytest.raises(TypeError):
         hsr.AlignedLayout(90, None)
+
+
+@pytest.mark.parametrize("cls", [hsr.PaperLayout, hsr.AlignedLayout])
+def test_bad_argument_types_name_the_argument(cls):
+    # 24.7 slots used to become 24; "90" and True used to be accepted.
+    with pytest.raises(TypeError, match="n_total"):
+        cls(90, 24.7)
+    with pytest.raises(TypeError, match="fov_deg"):
+        cls("90")
+    with pytest.raises(TypeError, match="fov_deg"):
+        cls(True)
+    with pytest.raises(TypeError, match="n_total"):
+        cls(90, True)
+    with pytest.raises(TypeError, match="range_max"):
+        cls(90, range_max="5")
+    with pytest.raises(ValueError, match="n_total"):
+        cls(90, 2**40)  # beyond a C++ int: a ValueError, not pybind11's signature dump
+    with pytest.raises(ValueError, match="n_total"):
+        cls(90, 2000)
+    cls(90, np.int64(24))  # numpy integers are ints
+
+
+# ======================================================================================
+# the planner spec: slot count and range band, owned by the layout
+# ======================================================================================
+
+
+def test_planner_spec_defaults_are_the_papers():
+    # The paper's planner: a TurtleBot3 LDS-01, 24 slots, 0.12-3.5 m (Section V).
+    p = hsr.PlannerSpec()
+    assert (p.n_total, p.range_min, p.range_max) == (24, 0.12, 3.5)
+    assert hsr.PlannerSpec(30, 0.2, 5.0) == hsr.PlannerSpec(n_total=30, range_min=0.2, range_max=5.0)
+    assert hsr.PlannerSpec(30, 0.2, 5.0) != p
+    assert hash(hsr.PlannerSpec()) == hash(p)
+    with pytest.raises(AttributeError):
+        p.range_max = 5.0  # immutable: a layout's band cannot drift from its ScanSpec's
+    for bad in (dict(range_min=-0.1), dict(range_min=3.5), dict(range_max=math.inf),
+                dict(range_max=math.nan), dict(n_total=1)):
+        with pytest.raises(ValueError, match=next(iter(bad))):
+            hsr.PlannerSpec(**bad)
+    with pytest.raises(TypeError, match="n_total"):
+        hsr.PlannerSpec(n_total=24.0)
+
+
+@pytest.mark.parametrize("cls", [hsr.PaperLayout, hsr.AlignedLayout])
+@pytest.mark.parametrize("fov", [90, 180, 360])
+def test_layout_band_flows_into_its_scan_spec(cls, fov):
+    L = cls(fov, 24, range_min=0.2, range_max=5.0)
+    assert (L.range_min, L.range_max, L.n_total) == (0.2, 5.0, 24)
+    assert L.planner == hsr.PlannerSpec(24, 0.2, 5.0)
+    assert (L.scan_spec.range_min, L.scan_spec.range_max) == (0.2, 5.0)
+    # the angles do not depend on the band
+    np.testing.assert_array_equal(L.scan_spec.angles(), cls(fov).scan_spec.angles())
+    D = cls(fov)
+    assert (D.range_min, D.range_max) == (0.12, 3.5)
+    assert (D.scan_spec.range_min, D.scan_spec.range_max) == (0.12, 3.5)
+    assert "range_max=5" in repr(L)
+
+
+def _hits(L, r):
+    """A cloud in the robot frame: one point at range r on each beam centre of L's camera."""
+    a = L.scan_spec.angles()
+    return np.stack([r * np.cos(a), r * np.sin(a), np.zeros_like(a)], axis=1)
+
+
+@pytest.mark.parametrize("layout", ["paper", "aligned"])
+@pytest.mark.parametrize("estimator", ["paper", "reproject"])
+def test_range_max_5_keeps_a_hit_at_4m(layout, estimator):
+    """The bug of issue 13: the layout built its ScanSpec with the default band (3.5 m) while
+    the estimator got range_max 5; the homogenizer dropped a hit at 4 m (+inf) and the
+    estimator read it as 5 m. Through Pipeline the hit now reads 4 m, a hit at 6 m (beyond the
+    band: no return) reads 5 m, and with the default band the 4 m hit reads 3.5 m."""
+    p = hsr.Pipeline.camera(90, layout=layout, estimator=estimator, range_max=5.0)
+    assert p.layout.range_max == 5.0 and p.layout.scan_spec.range_max == 5.0
+    assert p.estimator.range_max == 5.0
+    known = p.layout.known_slots
+    out, src = p(_hits(p.layout, 4.0), 0.0, 0.0, 0.0)
+    np.testing.assert_array_equal(out[known], np.float32(4.0))
+    assert np.all(src[known] == hsr.Source.MEASURED)
+    assert np.all(out <= 5.0)
+    out, src = p(_hits(p.layout, 6.0), 0.0, 0.0, 0.0)
+    np.testing.assert_array_equal(out[known], np.float32(5.0))
+    assert np.all(src[known] == hsr.Source.MEASURED)
+    d = hsr.Pipeline.camera(90, layout=layout, estimator=estimator)
+    out, _ = d(_hits(d.layout, 4.0), 0.0, 0.0, 0.0)
+    np.testing.assert_array_equal(out[d.layout.known_slots], np.float32(3.5))
+    # the same through a layout built with the band and Pipeline's own constructor
+    L = make_layout(layout, 90, range_max=5.0)
+    q = hsr.Pipeline(L, estimator=estimator)
+    out, _ = q(_hits(L, 4.0), 0.0, 0.0, 0.0)
+    np.testing.assert_array_equal(out[known], np.float32(4.0))
+
+
+def test_estimator_band_comes_from_the_layout():
+    L = hsr.PaperLayout(90, range_min=0.3, range_max=5.0)
+    e = hsr.Estimator(L)
+    assert (e.range_min, e.range_max) == (0.3, 5.0)
+    hsr.Estimator(L, range_min=0.3, range_max=5.0)  # agreeing explicit values are fine
+    with pytest.raises(ValueError, match="range_max"):
+        hsr.Estimator(L, range_max=3.5)
+    with pytest.raises(ValueError, match="range_min"):
+        hsr.Estimator(L, range_min=0.12)
+    with pytest.raises(ValueError, match="range_max"):
+        hsr.Pipeline(L, range_max=3.5)
+    # every output lies in the layout's band
+    y = L.sort(np.array([0.01, 4.5, np.inf, 9.0, 0.2, 1.0, 2.0, 3.0], np.float32))
+    out, _ = e.step(y, 0.0, 0.0, 0.0)
+    assert np.all(out >= np.float32(0.3)) and np.all(out <= np.float32(5.0))
+    np.testing.assert_array_equal(out[L.slot_of_beam], np.float32([0.3, 4.5, 5.0, 5.0, 0.3, 1.0, 2.0, 3.0]))
 
 
 # ======================================================================================

@@ -74,12 +74,10 @@ void interpolate_circular(const Eigen::VectorXd& angles, float* values, std::uin
 Estimator::Estimator(const Layout& layout, Method method, const EstimatorConfig& config)
     : layout_(layout), method_(method), config_(config) {
   const EstimatorConfig& c = config_;
-  if (!std::isfinite(c.range_min) || !std::isfinite(c.range_max) || c.range_min < 0 ||
-      !(c.range_min < c.range_max))
-    throw std::invalid_argument("range_min and range_max must be finite with 0 <= range_min < range_max");
-  if (!std::isfinite(c.back_init) || c.back_init < c.range_min || c.back_init > c.range_max)
+  const PlannerSpec& band = layout_.planner();
+  if (!std::isfinite(c.back_init) || c.back_init < band.range_min || c.back_init > band.range_max)
     throw std::invalid_argument("back_init must lie in [range_min, range_max]");
-  if (!std::isnan(c.prior) && (c.prior < c.range_min || c.prior > c.range_max))
+  if (!std::isnan(c.prior) && (c.prior < band.range_min || c.prior > band.range_max))
     throw std::invalid_argument("prior must be NaN or lie in [range_min, range_max]");
   if (c.max_age < 0) throw std::invalid_argument("max_age must be >= 0");
   if (c.max_points < 0) throw std::invalid_argument("max_points must be >= 0");
@@ -87,7 +85,7 @@ Estimator::Estimator(const Layout& layout, Method method, const EstimatorConfig&
     throw std::invalid_argument("robot_radius must be finite and >= 0");
   if (!std::isfinite(c.free_space_margin) || c.free_space_margin < 0)
     throw std::invalid_argument("free_space_margin must be finite and >= 0");
-  if (std::isnan(config_.prior)) config_.prior = config_.range_max;
+  if (std::isnan(config_.prior)) config_.prior = band.range_max;
 
   // Alg. 3's back slots: the unknown slots nearest the back (slots 10-13 of the paper).
   std::vector<int> unknown = layout_.unknown_slots();
@@ -152,7 +150,7 @@ void Estimator::step(const float* y, double dx, double dy, double dtheta, float*
     if (!layout_.is_known(s)) continue;
     const float v = y[s];
     if (std::isnan(v) || v == -std::numeric_limits<float>::infinity()) continue;
-    out[s] = std::isinf(v) ? static_cast<float>(config_.range_max) : v;
+    out[s] = std::isinf(v) ? static_cast<float>(layout_.planner().range_max) : v;
     source[s] = kMeasured;
   }
   if (method_ == Method::Paper) {
@@ -280,8 +278,8 @@ void Estimator::step_reproject(const float*, double dx, double dy, double dtheta
   // at their ranges clamped into the band (as the output reads them); no return is no point.
   const Eigen::VectorXd& phi = layout_.slot_angles();
   for (int k : layout_.known_slots()) {
-    if (source[k] != kMeasured || !(out[k] < config_.range_max) || remembered[k]) continue;
-    const double r = std::max<double>(out[k], config_.range_min);
+    if (source[k] != kMeasured || !(out[k] < layout_.planner().range_max) || remembered[k]) continue;
+    const double r = std::max<double>(out[k], layout_.planner().range_min);
     memory_.emplace_back(r * std::cos(phi[k]), r * std::sin(phi[k]));
     age_.push_back(0);
   }
@@ -294,7 +292,7 @@ void Estimator::step_reproject(const float*, double dx, double dy, double dtheta
 
 void Estimator::finish(float* out, std::uint8_t* source) const {
   const int n = layout_.n_total();
-  const float lo = static_cast<float>(config_.range_min), hi = static_cast<float>(config_.range_max);
+  const float lo = static_cast<float>(layout_.planner().range_min), hi = static_cast<float>(layout_.planner().range_max);
   for (int s = 0; s < n; ++s)
     if (!std::isnan(out[s])) out[s] = std::clamp(out[s], lo, hi);
   interpolate_circular(layout_.slot_angles(), out, source, static_cast<float>(config_.prior));

@@ -16,26 +16,26 @@ double wrap_angle(double a) {
 
 namespace {
 
-void check_args(double fov_deg, int n_total) {
+void check_args(double fov_deg, const PlannerSpec& planner) {
   if (!std::isfinite(fov_deg) || fov_deg <= 0.0 || fov_deg > 360.0) {
     std::ostringstream os;
     os << "fov_deg must be finite and in (0, 360], got " << fov_deg;
     throw std::invalid_argument(os.str());
   }
-  // Up to 1024 slots: the estimator's nearest-slot table assumes slots wider than 2 of its
-  // 4096 bins.
-  if (n_total < 2 || n_total > 1024) throw std::invalid_argument("n_total must be in [2, 1024]");
+  planner.validate();
 }
 
 }  // namespace
 
-Layout Layout::paper(double fov_deg, int n_total) {
-  check_args(fov_deg, n_total);
+Layout Layout::paper(double fov_deg, const PlannerSpec& planner) {
+  check_args(fov_deg, planner);
+  const int n_total = planner.n_total;
+  const double rmin = planner.range_min, rmax = planner.range_max;
   // 360 degrees: eqs. (5)-(7) with N = n_total (24 in the paper) beams from -pi.
   const ScanSpec spec = fov_deg == 360.0
                             ? ScanSpec(-kPi, -kPi + (n_total - 1) * (kTwoPi / n_total),
-                                       kTwoPi / n_total)
-                            : ScanSpec::from_fov(fov_deg);
+                                       kTwoPi / n_total, rmin, rmax)
+                            : ScanSpec::from_fov(fov_deg, rmin, rmax);
   const int n = spec.n_beams();
   if (n > n_total) {
     std::ostringstream os;
@@ -43,7 +43,7 @@ Layout Layout::paper(double fov_deg, int n_total) {
        << n_total;
     throw std::invalid_argument(os.str());
   }
-  Layout L(Kind::Paper, fov_deg, spec);
+  Layout L(Kind::Paper, fov_deg, planner, spec);
   // Eq. (8) as Table 1 reads it: the N/2 beams left of the front (X[N/2] .. X[N-1], counter-
   // clockwise) fill slots 0 .. N/2-1, and the N/2 right of it (X[0] .. X[N/2-1]) end at the
   // last slot. For an odd N the left half takes the extra beam.
@@ -69,11 +69,13 @@ Layout Layout::paper(double fov_deg, int n_total) {
   return L;
 }
 
-Layout Layout::aligned(double fov_deg, int n_total) {
-  check_args(fov_deg, n_total);
+Layout Layout::aligned(double fov_deg, const PlannerSpec& planner) {
+  check_args(fov_deg, planner);
+  const int n_total = planner.n_total;
+  const double rmin = planner.range_min, rmax = planner.range_max;
   const double inc = kTwoPi / n_total;
   if (fov_deg == 360.0) {
-    Layout L(Kind::Aligned, fov_deg, ScanSpec::laser(n_total));
+    Layout L(Kind::Aligned, fov_deg, planner, ScanSpec::laser(n_total, rmin, rmax));
     L.slot_angles_ = L.spec_.angles().unaryExpr([](double v) { return wrap_angle(v); });
     L.slot_of_beam_.resize(n_total);
     for (int i = 0; i < n_total; ++i) L.slot_of_beam_[i] = i;
@@ -84,7 +86,7 @@ Layout Layout::aligned(double fov_deg, int n_total) {
   const double half = 0.5 * fov_deg * kPi / 180.0;
   // At most n_total beams (an FOV a hair under 360 degrees must not wrap onto itself).
   const int m = std::min(static_cast<int>(std::floor(half / inc + 1e-9)), (n_total - 1) / 2);
-  Layout L(Kind::Aligned, fov_deg, ScanSpec(-m * inc, m * inc, inc));
+  Layout L(Kind::Aligned, fov_deg, planner, ScanSpec(-m * inc, m * inc, inc, rmin, rmax));
   L.slot_angles_.resize(n_total);
   for (int k = 0; k < n_total; ++k) L.slot_angles_[k] = wrap_angle(k * inc);
   L.slot_of_beam_.resize(2 * m + 1);

@@ -3,6 +3,7 @@
 #include <cmath>
 #include <sstream>
 #include <stdexcept>
+#include <string>
 
 namespace hsr {
 namespace {
@@ -22,6 +23,17 @@ void require_finite(double v, const char* name) {
 }
 
 }  // namespace
+
+void PlannerSpec::validate() const {
+  // Up to 1024 slots: the estimator's nearest-slot table assumes slots wider than 2 of its
+  // 4096 bins.
+  if (n_total < 2 || n_total > 1024)
+    fail("n_total must be in [2, 1024], got " + std::to_string(n_total));
+  require_finite(range_min, "range_min");
+  require_finite(range_max, "range_max");
+  if (range_min < 0.0) fail("range_min must be >= 0");
+  if (!(range_min < range_max)) fail("range_min must be < range_max");
+}
 
 ScanSpec::ScanSpec(double angle_min, double angle_max, double angle_increment, double range_min,
                    double range_max)
@@ -73,7 +85,8 @@ ScanSpec ScanSpec::from_fov(double fov_deg, double range_min, double range_max) 
 }
 
 ScanSpec ScanSpec::laser(int n_beams, double range_min, double range_max) {
-  if (n_beams < 1) fail("n_beams must be >= 1");
+  if (n_beams < 1 || n_beams > 10000000)
+    fail("n_beams must be in [1, 10000000], got " + std::to_string(n_beams));
   const double inc = kTwoPi / n_beams;
   return ScanSpec(0.0, (n_beams - 1) * inc, inc, range_min, range_max);
 }

@@ -225,10 +225,6 @@ TEST_CASE(outputs_always_finite_and_in_range) {
 TEST_CASE(estimator_errors) {
   const Layout L = Layout::paper(90);
   hsr::EstimatorConfig c;
-  c.range_min = 2.0;
-  c.range_max = 1.0;
-  CHECK_THROWS(Estimator(L, Estimator::Method::Paper, c));
-  c = {};
   c.back_init = 9.0;
   CHECK_THROWS(Estimator(L, Estimator::Method::Paper, c));
   c = {};

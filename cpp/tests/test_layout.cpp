@@ -102,9 +102,34 @@ TEST_CASE(layout_errors) {
   CHECK_THROWS(Layout::paper(0));
   CHECK_THROWS(Layout::paper(400));
   CHECK_THROWS(Layout::paper(std::nan("")));
-  CHECK_THROWS(Layout::paper(90, 1));
-  CHECK_THROWS(Layout::paper(300, 20));  // 22 beams by eq. (4): more than the slots
+  CHECK_THROWS(Layout::paper(90, {1}));
+  CHECK_THROWS(Layout::paper(300, {20}));  // 22 beams by eq. (4): more than the slots
   CHECK_THROWS(Layout::aligned(-1));
+}
+
+TEST_CASE(planner_band_flows_into_the_scan_spec) {
+  // The defaults are the paper's planner: 24 slots, 0.12-3.5 m.
+  const hsr::PlannerSpec d;
+  CHECK(d.n_total == 24);
+  CHECK_NEAR(d.range_min, 0.12, 0);
+  CHECK_NEAR(d.range_max, 3.5, 0);
+  for (double fov : {90.0, 180.0, 360.0}) {
+    for (int paper = 0; paper < 2; ++paper) {
+      const hsr::PlannerSpec p{30, 0.2, 5.0};
+      const Layout L = paper ? Layout::paper(fov, p) : Layout::aligned(fov, p);
+      CHECK(L.planner() == p);
+      CHECK(L.n_total() == 30);
+      CHECK_NEAR(L.scan_spec().range_min(), 0.2, 0);
+      CHECK_NEAR(L.scan_spec().range_max(), 5.0, 0);
+      const Layout D = paper ? Layout::paper(fov) : Layout::aligned(fov);
+      CHECK_NEAR(D.scan_spec().range_max(), 3.5, 0);
+    }
+  }
+  CHECK_THROWS((Layout::paper(90, hsr::PlannerSpec{24, 0.5, 0.5})));
+  CHECK_THROWS((Layout::paper(90, hsr::PlannerSpec{24, -0.1, 3.5})));
+  CHECK_THROWS((Layout::aligned(90, hsr::PlannerSpec{24, 0.1, std::nan("")})));
+  CHECK_THROWS((Layout::aligned(90, hsr::PlannerSpec{24, 0.1, HUGE_VAL})));
+  CHECK_THROWS((Layout::aligned(90, hsr::PlannerSpec{2000, 0.1, 3.5})));
 }
 
 TEST_CASE(wrap_angle_range) {

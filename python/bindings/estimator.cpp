@@ -9,8 +9,6 @@ namespace hsr::py_bind {
 void init_estimator(py::module_& m) {
   py::class_<EstimatorConfig>(m, "EstimatorConfig")
       .def(py::init<>())
-      .def_readwrite("range_min", &EstimatorConfig::range_min)
-      .def_readwrite("range_max", &EstimatorConfig::range_max)
       .def_readwrite("back_init", &EstimatorConfig::back_init)
       .def_readwrite("prior", &EstimatorConfig::prior)
       .def_readwrite("max_age", &EstimatorConfig::max_age)

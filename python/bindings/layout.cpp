@@ -21,9 +21,20 @@ py::array_t<float> require_ranges(const py::handle& obj, const char* name, py::s
 void init_layout(py::module_& m) {
   py::class_<Layout> cls(m, "Layout");
   py::enum_<Layout::Kind>(cls, "Kind").value("Paper", Layout::Kind::Paper).value("Aligned", Layout::Kind::Aligned);
-  cls.def_static("paper", &Layout::paper, py::arg("fov_deg"), py::arg("n_total") = 24)
-      .def_static("aligned", &Layout::aligned, py::arg("fov_deg"), py::arg("n_total") = 24)
+  cls.def_static(
+         "paper",
+         [](const py::handle& fov, const PlannerSpec& p) {
+           return Layout::paper(require_real(fov, "fov_deg"), p);
+         },
+         py::arg("fov_deg"), py::arg("planner") = PlannerSpec{})
+      .def_static(
+          "aligned",
+          [](const py::handle& fov, const PlannerSpec& p) {
+            return Layout::aligned(require_real(fov, "fov_deg"), p);
+          },
+          py::arg("fov_deg"), py::arg("planner") = PlannerSpec{})
       .def_property_readonly("kind", &Layout::kind)
+      .def_property_readonly("planner", &Layout::planner)
       .def_property_readonly("fov_deg", &Layout::fov_deg)
       .def_property_readonly("scan_spec", &Layout::scan_spec)
       .def_property_readonly("n_total", &Layout::n_total)
@@ -41,7 +52,9 @@ void init_layout(py::module_& m) {
         L.sort(a.data(), out.mutable_data());
         return out;
       }, py::arg("ranges"));
-  m.def("wrap_angle", &wrap_angle, py::arg("angle"), "Wrap an angle to (-pi, pi].");
+  m.def(
+      "wrap_angle", [](const py::handle& a) { return wrap_angle(require_real(a, "angle")); },
+      py::arg("angle"), "Wrap an angle to (-pi, pi].");
 }
 
 }  // namespace hsr::py_bind

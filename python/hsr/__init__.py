@@ -8,7 +8,7 @@ See docs/method.md.
 
 from hsr.estimator import Estimator, EstimatorConfig, Source, motion_from_velocity
 from hsr.homogenize import Homogenizer, depth_to_points, homogenize
-from hsr.layout import AlignedLayout, Layout, PaperLayout
+from hsr.layout import AlignedLayout, Layout, PaperLayout, PlannerSpec
 from hsr.pipeline import Pipeline
 from hsr.scan_spec import ScanSpec
 from hsr.sync import ApproximateTimeSync
@@ -19,6 +19,7 @@ __all__ = [
     "homogenize",
     "depth_to_points",
     "Layout",
+    "PlannerSpec",
     "PaperLayout",
     "AlignedLayout",
     "Estimator",

@@ -36,10 +36,9 @@ class Source(enum.IntEnum):
 
 @dataclass(frozen=True)
 class EstimatorConfig:
-    """Estimator settings. Units: metres and steps."""
+    """Estimator settings. Units: metres and steps. The range band is the layout's
+    (``layout.range_min``, ``layout.range_max``): outputs are clamped into it."""
 
-    range_min: float = 0.12  #: outputs are clamped into [range_min, range_max]
-    range_max: float = 3.5  #: a measured +inf (no return) reads range_max
     back_init: float = 3.0  #: paper: Alg. 3's initial back value (collision-free, < range_max)
     prior: float = math.nan  #: value when nothing is known; NaN means range_max
     max_age: int = 50  #: reproject: forget measured points older than this many steps
@@ -74,8 +73,8 @@ class Estimator:
         self,
         layout: Layout,
         method: str = "reproject",
-        range_min: float = 0.12,
-        range_max: float = 3.5,
+        range_min: float | None = None,
+        range_max: float | None = None,
         config: EstimatorConfig | None = None,
         **options: float,
     ) -> None:
@@ -83,8 +82,16 @@ class Estimator:
             raise TypeError(f"layout must be a hsr Layout, got {type(layout).__name__}")
         if method not in _METHODS:
             raise ValueError(f"method must be 'paper' or 'reproject', got {method!r}")
+        # The band is the layout's; an explicit one is accepted only where it agrees (a
+        # different one would clamp to a band the homogenizer did not use).
+        for name, value in (("range_min", range_min), ("range_max", range_max)):
+            if value is not None and as_float(value, name) != getattr(layout, name):
+                raise ValueError(
+                    f"{name}={value} disagrees with the layout's {name}={getattr(layout, name)}: "
+                    f"build the layout with the band, e.g. PaperLayout(fov, {name}={value})"
+                )
         base = config or EstimatorConfig()
-        fields = dict(base.__dict__, range_min=float(range_min), range_max=float(range_max))
+        fields = dict(base.__dict__)
         for key, value in options.items():
             if key not in EstimatorConfig.__dataclass_fields__:
                 raise TypeError(f"unknown estimator option {key!r}")
@@ -105,6 +112,15 @@ class Estimator:
     def reset(self) -> None:
         """Forget everything: the next step has no memory."""
         self._impl.reset()
+
+    @property
+    def range_min(self) -> float:
+        """The range band (the layout's), metres."""
+        return self.layout.range_min
+
+    @property
+    def range_max(self) -> float:
+        return self.layout.range_max
 
     @property
     def back_slots(self) -> np.ndarray:

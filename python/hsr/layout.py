@@ -9,6 +9,11 @@ and the last one is just right of the front. ``sort`` puts homogenized beams (fr
   spread evenly over the unseen angle Gamma (eqs. 10, 14, 15; see docs/method.md).
 - :class:`AlignedLayout`: slots at the laser's own angles ``k * 360/n_total`` degrees; the
   camera's beams are the laser beams inside its field of view.
+
+Every layout holds the planner's :class:`PlannerSpec` (``n_total`` slots and the range band
+``range_min``/``range_max``, metres; defaults 24, 0.12, 3.5 from the C++ core): its
+``scan_spec`` is built with that band and an :class:`~hsr.estimator.Estimator` takes its band
+from it, so a hit between 3.5 m and a larger ``range_max`` is kept as measured.
 """
 
 from __future__ import annotations
@@ -16,9 +21,22 @@ from __future__ import annotations
 import numpy as np
 
 from hsr import _core
+from hsr._checks import as_float, as_int, choice
 from hsr.scan_spec import ScanSpec
 
-__all__ = ["Layout", "PaperLayout", "AlignedLayout"]
+__all__ = ["Layout", "PaperLayout", "AlignedLayout", "PlannerSpec", "make_layout", "LAYOUTS"]
+
+PlannerSpec = _core.PlannerSpec
+#: The defaults of the planner (the C++ core's): n_total, range_min, range_max.
+DEFAULT_PLANNER = PlannerSpec()
+#: The layout kinds by name, for make_layout and the CLI.
+LAYOUTS = ("paper", "aligned")
+
+
+def _planner(n_total: object, range_min: object, range_max: object) -> PlannerSpec:
+    return PlannerSpec(
+        as_int(n_total, "n_total"), as_float(range_min, "range_min"), as_float(range_max, "range_max")
+    )
 
 
 class Layout:
@@ -40,8 +58,23 @@ class Layout:
         return self._impl.scan_spec
 
     @property
+    def planner(self) -> PlannerSpec:
+        """The planner's slot count and range band (the core's PlannerSpec)."""
+        return self._impl.planner
+
+    @property
     def n_total(self) -> int:
         return self._impl.n_total
+
+    @property
+    def range_min(self) -> float:
+        """The planner's range band, metres: nearer readings read range_min."""
+        return self._impl.planner.range_min
+
+    @property
+    def range_max(self) -> float:
+        """The planner's range band, metres: no return reads range_max."""
+        return self._impl.planner.range_max
 
     @property
     def slot_angles(self) -> np.ndarray:
@@ -81,27 +114,47 @@ class Layout:
         return self._impl.sort(ranges)
 
     def __repr__(self) -> str:
-        return f"{type(self).__name__}({self.fov_deg:g}, n_total={self.n_total})"
+        return (
+            f"{type(self).__name__}({self.fov_deg:g}, n_total={self.n_total}, "
+            f"range_min={self.range_min:g}, range_max={self.range_max:g})"
+        )
 
 
 class PaperLayout(Layout):
-    """The paper's layout for a camera of ``fov_deg`` degrees (Table 1)."""
+    """The paper's layout for a camera of ``fov_deg`` degrees (Table 1), for a planner of
+    ``n_total`` slots and the range band ``[range_min, range_max]`` (metres)."""
 
-    def __init__(self, fov_deg: float, n_total: int = 24) -> None:
-        self._impl = _core.Layout.paper(float(fov_deg), int(n_total))
+    def __init__(
+        self,
+        fov_deg: float,
+        n_total: int = DEFAULT_PLANNER.n_total,
+        range_min: float = DEFAULT_PLANNER.range_min,
+        range_max: float = DEFAULT_PLANNER.range_max,
+    ) -> None:
+        self._impl = _core.Layout.paper(as_float(fov_deg, "fov_deg"), _planner(n_total, range_min, range_max))
 
 
 class AlignedLayout(Layout):
-    """Slots at the laser's beam angles; the camera fills those inside its field of view."""
+    """Slots at the laser's beam angles; the camera fills those inside its field of view.
+    Arguments as :class:`PaperLayout`."""
 
-    def __init__(self, fov_deg: float, n_total: int = 24) -> None:
-        self._impl = _core.Layout.aligned(float(fov_deg), int(n_total))
+    def __init__(
+        self,
+        fov_deg: float,
+        n_total: int = DEFAULT_PLANNER.n_total,
+        range_min: float = DEFAULT_PLANNER.range_min,
+        range_max: float = DEFAULT_PLANNER.range_max,
+    ) -> None:
+        self._impl = _core.Layout.aligned(as_float(fov_deg, "fov_deg"), _planner(n_total, range_min, range_max))
 
 
-def make_layout(kind: str, fov_deg: float, n_total: int = 24) -> Layout:
-    """``"paper"`` or ``"aligned"`` by name."""
-    if kind == "paper":
-        return PaperLayout(fov_deg, n_total)
-    if kind == "aligned":
-        return AlignedLayout(fov_deg, n_total)
-    raise ValueError(f"layout must be 'paper' or 'aligned', got {kind!r}")
+def make_layout(
+    kind: str,
+    fov_deg: float,
+    n_total: int = DEFAULT_PLANNER.n_total,
+    range_min: float = DEFAULT_PLANNER.range_min,
+    range_max: float = DEFAULT_PLANNER.range_max,
+) -> Layout:
+    """A layout by name (one of :data:`LAYOUTS`: ``"paper"`` or ``"aligned"``)."""
+    cls = {"paper": PaperLayout, "aligned": AlignedLayout}[choice(kind, "layout", LAYOUTS)]
+    return cls(fov_deg, n_total, range_min, range_max)

@@ -19,6 +19,11 @@ from hsr.layout import Layout, make_layout
 __all__ = ["Pipeline"]
 
 
+def _band(kw: dict) -> dict:
+    """The range band among a factory's keyword arguments, for the layout it builds."""
+    return {k: kw[k] for k in ("range_min", "range_max") if kw.get(k) is not None}
+
+
 class Pipeline:
     """Owns a sensor's homogenizer(s), layout, synchronizer (rigs) and estimator.
 
@@ -27,7 +32,8 @@ class Pipeline:
         extrinsics: one 4x4 camera pose in the robot base frame per camera (None = identity).
         estimator: ``"reproject"`` or ``"paper"``.
         min_height, max_height: the band of robot-frame z kept by homogenization, metres.
-        range_min, range_max: the planner's range band, metres.
+        range_min, range_max: the planner's range band, metres; None (default): the
+            layout's (``layout.range_min``, ``layout.range_max``), which must agree if given.
         queue_size, max_interval, inter_message_lower_bound: the synchronizer's, for rigs of
             several cameras (see :class:`~hsr.sync.ApproximateTimeSync`).
         n_threads: homogenization threads per camera.
@@ -41,8 +47,8 @@ class Pipeline:
         estimator: str = "reproject",
         min_height: float = -math.inf,
         max_height: float = math.inf,
-        range_min: float = 0.12,
-        range_max: float = 3.5,
+        range_min: float | None = None,
+        range_max: float | None = None,
         queue_size: int = 10,
         max_interval: float = math.inf,
         inter_message_lower_bound: float | Sequence[float] | None = None,
@@ -74,15 +80,16 @@ class Pipeline:
     def camera(
         cls, fov_deg: float, extrinsic: np.ndarray | None = None, layout: str = "paper", **kw
     ) -> Pipeline:
-        """One camera of ``fov_deg`` degrees; ``layout`` is ``"paper"`` or ``"aligned"``."""
-        return cls(make_layout(layout, fov_deg), (extrinsic,), **kw)
+        """One camera of ``fov_deg`` degrees; ``layout`` is ``"paper"`` or ``"aligned"``; the
+        layout is built with ``range_min``/``range_max`` when given."""
+        return cls(make_layout(layout, fov_deg, **_band(kw)), (extrinsic,), **kw)
 
     @classmethod
     def rig360(
         cls, front: np.ndarray, back: np.ndarray, layout: str = "paper", **kw
     ) -> Pipeline:
         """Two 180-degree cameras (front, back), merged into one full circle."""
-        return cls(make_layout(layout, 360.0), (front, back), **kw)
+        return cls(make_layout(layout, 360.0, **_band(kw)), (front, back), **kw)
 
     @property
     def n_cameras(self) -> int:

@@ -19,8 +19,7 @@ enum Source : std::uint8_t {
 };
 
 struct EstimatorConfig {
-  double range_min = 0.12;  // m; outputs are clamped into [range_min, range_max]
-  double range_max = 3.5;   // m; a measured +inf (no return) reads range_max
+  // The range band is the layout's (layout.planner()): outputs are clamped into it.
   // method "paper": Alg. 3's initial back value, a collision-free distance below range_max.
   double back_init = 3.0;
   // The value of a slot when nothing at all is known (NaN: range_max).

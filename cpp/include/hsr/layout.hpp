@@ -17,15 +17,18 @@ class Layout {
   // The paper's layout: homogenize with ScanSpec::from_fov(fov_deg); the left half of the
   // camera's beams fill slots 0.. counter-clockwise, the right half end at slot n_total-1, and
   // the N_u unknown slots share the unseen angle Gamma evenly (docs/method.md, section 3).
-  static Layout paper(double fov_deg, int n_total = 24);
+  // planner: the slot count and the range band; the ScanSpec is built with this band.
+  static Layout paper(double fov_deg, const PlannerSpec& planner = {});
   // Slots at the laser's own angles k * 2*pi / n_total; the camera's beams are the laser's
   // beams inside its field of view, so they sit exactly where the laser's do.
-  static Layout aligned(double fov_deg, int n_total = 24);
+  static Layout aligned(double fov_deg, const PlannerSpec& planner = {});
 
   Kind kind() const { return kind_; }
   double fov_deg() const { return fov_deg_; }
   const ScanSpec& scan_spec() const { return spec_; }
-  int n_total() const { return static_cast<int>(slot_angles_.size()); }
+  // The planner's slot count and range band (scan_spec() has the same band).
+  const PlannerSpec& planner() const { return planner_; }
+  int n_total() const { return planner_.n_total; }
   const Eigen::VectorXd& slot_angles() const { return slot_angles_; }
   const std::vector<int>& known_slots() const { return known_; }
   const std::vector<int>& unknown_slots() const { return unknown_; }
@@ -43,11 +46,13 @@ class Layout {
   double xi() const { return xi_; }        // the spacing of the unknown slots, radians
 
  private:
-  Layout(Kind kind, double fov_deg, const ScanSpec& spec) : kind_(kind), fov_deg_(fov_deg), spec_(spec) {}
+  Layout(Kind kind, double fov_deg, const PlannerSpec& planner, const ScanSpec& spec)
+      : kind_(kind), fov_deg_(fov_deg), planner_(planner), spec_(spec) {}
   void finish();
 
   Kind kind_;
   double fov_deg_;
+  PlannerSpec planner_;
   ScanSpec spec_;
   Eigen::VectorXd slot_angles_;
   std::vector<int> known_, unknown_, slot_of_beam_;

@@ -7,19 +7,39 @@ namespace hsr {
 inline constexpr double kPi = 3.14159265358979323846;
 inline constexpr double kTwoPi = 2.0 * kPi;
 
+// The scan the planner expects: its slot count and range band. The defaults are the paper's
+// planner (a TurtleBot3 LDS-01: 24 slots of 15 degrees, 0.12-3.5 m); they are defined here
+// only, and Python reads them from the core. A Layout holds one, builds its ScanSpec with its
+// band and hands it to the Estimator.
+struct PlannerSpec {
+  int n_total = 24;         // slots round the circle
+  double range_min = 0.12;  // m; nearer readings read range_min
+  double range_max = 3.5;   // m; no return reads range_max
+  // Throws std::invalid_argument unless 2 <= n_total <= 1024 and 0 <= range_min < range_max,
+  // both finite.
+  void validate() const;
+  bool operator==(const PlannerSpec& o) const {
+    return n_total == o.n_total && range_min == o.range_min && range_max == o.range_max;
+  }
+  bool operator!=(const PlannerSpec& o) const { return !(*this == o); }
+};
+
 // Beam i is centred at angle_min + i * angle_increment (radians, counter-clockwise, 0 = front)
 // and covers [a_i - inc/2, a_i + inc/2). Immutable once built: every constructor validates.
 class ScanSpec {
  public:
   // Throws std::invalid_argument on non-finite values, increment <= 0, angle_max < angle_min,
   // a span over 2*pi, range_min < 0 or range_min >= range_max.
-  ScanSpec(double angle_min, double angle_max, double angle_increment, double range_min = 0.12,
-           double range_max = 3.5);
+  ScanSpec(double angle_min, double angle_max, double angle_increment,
+           double range_min = PlannerSpec{}.range_min, double range_max = PlannerSpec{}.range_max);
 
   // The paper's equations (2)-(7) for a camera of horizontal field of view fov_deg (degrees).
-  static ScanSpec from_fov(double fov_deg, double range_min = 0.12, double range_max = 3.5);
+  static ScanSpec from_fov(double fov_deg, double range_min = PlannerSpec{}.range_min,
+                           double range_max = PlannerSpec{}.range_max);
   // A full-circle laser: beam 0 at angle 0, counter-clockwise, increment 2*pi / n_beams.
-  static ScanSpec laser(int n_beams = 24, double range_min = 0.12, double range_max = 3.5);
+  static ScanSpec laser(int n_beams = PlannerSpec{}.n_total,
+                        double range_min = PlannerSpec{}.range_min,
+                        double range_max = PlannerSpec{}.range_max);
 
   double angle_min() const { return angle_min_; }
   double angle_max() const { return angle_max_; }
