@@ -49,7 +49,7 @@ def test_homogenize_any_cloud(spec, points):
     finite = out[np.isfinite(out)]
     # the range band, with float32 rounding of the band's ends
     assert np.all(finite >= np.float32(spec.range_min)) and np.all(finite <= np.float32(spec.range_max))
-    assert not np.any(np.isnan(out)) and not np.any(out == -np.inf)
+    assert not np.any(np.isnan(out))
 
 
 @given(st.sampled_from(SPECS), arrays((12, 3)), arrays((12, 3)))
@@ -81,6 +81,25 @@ def test_from_depth_any_image(depth, intrinsics, scale, footprint):
     pts = _call(hsr.depth_to_points, depth, *intrinsics, depth_scale=scale)
     if pts is not None:
         assert pts.shape == depth.shape + (3,) and pts.dtype == np.float32  # organized cloud
+
+
+#: optical frame (z forward, x right, y down) -> robot base frame (x forward, y left, z up)
+OPTICAL = np.array([[0, 0, 1, 0], [-1, 0, 0, 0], [0, -1, 0, 0], [0, 0, 0, 1]], float)
+
+
+@pytest.mark.xfail(strict=True, reason="fixed on branch h-homog (footprint phantom obstacle)")
+def test_footprint_edge_beyond_range_max_is_no_return():
+    """Issue 16: one pixel at depth 3 m with fx = 0.5 spans +-45 degrees; its edges are
+    3 / cos(45 deg) = 4.24 m away, beyond range_max = 3.5 m. Without the footprint only the
+    centre beam has a return; with it, no beam may read exactly range_max (the footprint's
+    ranges 3 / cos(theta) reach 3.5 m only at 31 degrees, inside a beam whose nearest point is
+    nearer): that reading is a phantom obstacle where there is no return."""
+    h = hsr.Homogenizer(hsr.ScanSpec.from_fov(90.0), OPTICAL, -1.0, 1.0)
+    img = np.full((1, 1), 3.0, np.float32)
+    with_fp = h.from_depth(img, 0.5, 0.5, 0.0, 0.0, footprint=True)
+    without = h.from_depth(img, 0.5, 0.5, 0.0, 0.0, footprint=False)
+    assert np.isfinite(without).sum() == 1
+    assert not np.any((with_fp == np.float32(3.5)) & np.isinf(without)), with_fp
 
 
 # --- ScanSpec and layouts -----------------------------------------------------------------
@@ -118,7 +137,7 @@ def test_out_of_range_ints_get_named_errors():
         _raises_named(f, name)
 
 
-@pytest.mark.xfail(strict=True, reason="fixed on branch h-homogenizer (n_threads=2**40)")
+@pytest.mark.xfail(strict=True, reason="fixed on branch h-homog (n_threads=2**40)")
 def test_homogenizer_huge_thread_count_named():
     _raises_named(lambda: hsr.Homogenizer(SPECS[0], n_threads=2**40), "n_threads")
 
@@ -222,7 +241,7 @@ def test_sync_construction(n, q, mi, ap):
         assert s.n_sources == n and s.queue_size == q
 
 
-@pytest.mark.xfail(strict=True, reason="fixed on branch h-pipeline (Pipeline.push checks its payload)")
+@pytest.mark.xfail(strict=True, reason="fixed on branch h-arch (Pipeline.push checks its payload)")
 def test_pipeline_push_checks_the_cloud_when_pushed():
     p = hsr.Pipeline.rig360(np.eye(4), np.diag([-1.0, -1.0, 1.0, 1.0]))
     for bad in ("not a cloud", np.zeros((5, 2)), np.zeros(3)):

@@ -9,7 +9,8 @@ On disk (format version 2; checkpoints of hsr.rl.train use the same container) a
 tensor of the ``torch.save`` bytes of the contents above and ``sha256`` their SHA-256, verified before the
 payload is unpickled, so a flipped byte anywhere in it is an error naming the file, not a
 policy that silently scores less. Weights (and a checkpoint's whole agent) must be finite to be
-saved or loaded. Version 1 files (no checksum) are still read, with every other check.
+saved or loaded. Version 1 policy files and version 2 checkpoints (no checksum) are still read,
+with every other check.
 """
 
 from __future__ import annotations
@@ -28,8 +29,8 @@ from hsr.rl.config import DDQNConfig
 
 POLICY_FORMAT = "hsr-policy"
 POLICY_VERSION = 2
-#: older versions still read (no checksum to verify)
-READABLE_VERSIONS = (1, 2)
+#: older policy versions still read (no checksum to verify)
+LEGACY_POLICY_VERSIONS = (1,)
 #: what a policy file's contents must hold, and of which type
 POLICY_KEYS = {"config": dict, "obs_dim": int, "n_actions": int, "observation_layout": str,
                "meta": dict, "weights": dict}
@@ -93,27 +94,30 @@ def save_versioned(path: str | os.PathLike, fmt: str, version: int, contents: di
     return atomic_write(path, lambda tmp: torch.save(blob, tmp))
 
 
-def _torch_load(source, path, what: str) -> object:
+def _torch_load(source, path, what: str, weights_only: bool = True) -> object:
     try:
         # weights_only: plain containers and tensors only, no arbitrary objects from a file.
-        return torch.load(source, map_location="cpu", weights_only=True)
+        return torch.load(source, map_location="cpu", weights_only=weights_only)
     except Exception as e:  # noqa: BLE001 - any unpickling failure means a bad file
         raise ValueError(f"{path} is not a readable hsr {what} file (corrupt or unreadable): {e}") from None
 
 
 def load_versioned(path: str | os.PathLike, fmt: str, version: int, what: str,
-                   required: Mapping[str, type] | None = None, finite: tuple[str, ...] = ()) -> dict:
-    """The contents of a file written by :func:`save_versioned` (or a version-1 file).
+                   required: Mapping[str, type] | None = None, finite: tuple[str, ...] = (),
+                   legacy: tuple[int, ...] = (), weights_only: bool = True) -> dict:
+    """The contents of a file written by :func:`save_versioned`, or of an older version in
+    ``legacy`` (the contents at the top level, no checksum).
 
     ValueError naming the file when it is unreadable, of another format or version, fails its
     checksum, lacks a key of ``required`` (or holds one of another type), or holds non-finite
-    tensors under a key of ``finite``."""
-    blob = _torch_load(path, path, what)
+    tensors under a key of ``finite``. ``weights_only=False`` unpickles a checksummed payload
+    (or a legacy file) with arbitrary objects: for a run's own files (checkpoints) only."""
+    blob = _torch_load(path, path, what, weights_only=weights_only)
     if not isinstance(blob, dict) or blob.get("format") != fmt:
         raise ValueError(f"{path} is not an hsr {what} file")
     got = blob.get("version")
-    if got == 1:
-        contents = blob  # legacy: the contents at the top level, no checksum
+    if got in legacy:
+        contents = blob
     elif got == version:
         payload, digest = blob.get("payload"), blob.get("sha256")
         if not (torch.is_tensor(payload) and payload.dtype == torch.uint8 and payload.dim() == 1) \
@@ -122,11 +126,11 @@ def load_versioned(path: str | os.PathLike, fmt: str, version: int, what: str,
         payload = payload.numpy().tobytes()
         if hashlib.sha256(payload).hexdigest() != digest:
             raise ValueError(f"{path}: {what} file is corrupt (SHA-256 checksum mismatch)")
-        contents = _torch_load(io.BytesIO(payload), path, what)
+        contents = _torch_load(io.BytesIO(payload), path, what, weights_only=weights_only)
         if not isinstance(contents, dict):
             raise ValueError(f"{path}: {what} payload is not a dict")
     else:
-        raise ValueError(f"{path}: {what} format version {got!r}, this hsr reads {READABLE_VERSIONS}")
+        raise ValueError(f"{path}: {what} format version {got!r}, this hsr reads {(*legacy, version)}")
     for key, kind in (required or {}).items():
         if key not in contents:
             raise ValueError(f"{path}: {what} file has no {key!r}")
@@ -155,7 +159,7 @@ def save_policy(path: str | os.PathLike, agent: DDQNAgent, observation_layout: s
 def load_policy_file(path: str | os.PathLike) -> dict:
     """The contents of a policy file, validated; ValueError naming the file if it is not one."""
     return load_versioned(resolve_policy(path), POLICY_FORMAT, POLICY_VERSION, "policy",
-                          required=POLICY_KEYS, finite=("weights",))
+                          required=POLICY_KEYS, finite=("weights",), legacy=LEGACY_POLICY_VERSIONS)
 
 
 def load_state_checked(module: torch.nn.Module, state: object, path, what: str) -> None:
