@@ -30,13 +30,16 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   hsr_fuzz::Input in(data, size);
   try {
     const double fov = (in.byte() & 1) ? in.real() : 60.0 + 15.0 * (in.byte() % 9);
-    const int n_total = in.in_range(1, 64);
-    const hsr::Layout layout = (in.byte() & 1) ? hsr::Layout::paper(fov, n_total)
-                                               : hsr::Layout::aligned(fov, n_total);
+    hsr::PlannerSpec planner;
+    if (in.byte() & 1) {
+      planner.n_total = in.in_range(-1, 64);
+      planner.range_min = in.real();
+      planner.range_max = in.real();
+    }
+    const hsr::Layout layout = (in.byte() & 1) ? hsr::Layout::paper(fov, planner)
+                                               : hsr::Layout::aligned(fov, planner);
     hsr::EstimatorConfig c;
     if (in.byte() & 1) {
-      c.range_min = in.real();
-      c.range_max = in.real();
       c.back_init = in.real();
       c.prior = in.real();
       c.max_age = in.in_range(-2, 200);
@@ -59,7 +62,8 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
       e.step(y.data(), dx, dy, dth, out.data(), source.data());
       for (std::size_t i = 0; i < n; ++i) {
         // every slot is filled: inside the band, with a known source code
-        if (!(out[i] >= static_cast<float>(c.range_min) && out[i] <= static_cast<float>(c.range_max)) ||
+        if (!(out[i] >= static_cast<float>(planner.range_min) &&
+              out[i] <= static_cast<float>(planner.range_max)) ||
             source[i] > hsr::kPrior) {
           __builtin_trap();
         }

@@ -122,8 +122,9 @@ def test_layouts_any_fov(fov, n_total):
             assert y.shape == (n_total,)
 
 
-@pytest.mark.xfail(strict=True, reason="fixed on branch h-estimator (PaperLayout argument types)")
 def test_paper_layout_refuses_non_numbers_and_fractional_slots():
+    """Issue 16 (fixed on h-estimator): PaperLayout(90, 24.7) became 24 slots; "90" and True
+    were accepted."""
     for args in [("90",), (True,), (90, 24.7)]:
         with pytest.raises((TypeError, ValueError)):
             hsr.PaperLayout(*args)
@@ -159,7 +160,7 @@ CALL = st.one_of(STEP, STEP, STEP, st.just(("reset",)), st.just(("memory",)))
 def test_estimator_random_sequences(method, fov, calls):
     L = hsr.PaperLayout(fov)
     E = hsr.Estimator(L, method=method)
-    lo, hi = E.config.range_min, E.config.range_max
+    lo, hi = L.range_min, L.range_max
     for c in calls:
         if c[0] == "reset":
             E.reset()
