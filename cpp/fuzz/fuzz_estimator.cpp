@@ -8,6 +8,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <limits>
 #include <stdexcept>
 #include <vector>
 
@@ -17,7 +18,9 @@
 namespace {
 
 double motion(hsr_fuzz::Input& in) {
-  double d = in.real();
+  // Often no motion at all on an axis, so single huge components are reached quickly.
+  const std::uint8_t k = in.byte();
+  double d = (k % 3 == 0) ? 0.0 : (k % 3 == 1) ? static_cast<double>(in.raw<std::int8_t>()) / 100.0 : in.real();
 #ifndef HSR_FUZZ_FULL_MOTION
   if (!(std::fabs(d) <= 1e150)) d = std::isnan(d) ? 0.0 : std::copysign(1e150, d);
 #endif
@@ -57,7 +60,15 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
         e.reset();
         continue;
       }
-      for (auto& v : y) v = (in.byte() & 1) ? in.real32() : static_cast<float>(in.byte()) / 50.0f;
+      // Mostly what Layout::sort gives (NaN in the slots the camera cannot see), sometimes anything.
+      const bool sorted = in.byte() & 1;
+      for (std::size_t i = 0; i < n; ++i) {
+        if (sorted && !layout.is_known(static_cast<int>(i))) {
+          y[i] = std::numeric_limits<float>::quiet_NaN();
+        } else {
+          y[i] = (in.byte() & 1) ? in.real32() : static_cast<float>(in.byte()) / 50.0f;
+        }
+      }
       const double dx = motion(in), dy = motion(in), dth = motion(in);
       e.step(y.data(), dx, dy, dth, out.data(), source.data());
       for (std::size_t i = 0; i < n; ++i) {
