@@ -16,7 +16,8 @@ venv: $(PY)
 
 # pip rebuilds and reinstalls the package whenever a source file is newer than the stamp.
 STAMP := $(VENV)/.hsr-installed
-SOURCES := $(shell find cpp python cmake -type f -not -name '*.pyc' 2>/dev/null) CMakeLists.txt pyproject.toml
+# cpp/fuzz is not part of the package: editing a fuzz target does not reinstall it
+SOURCES := $(shell find cpp python cmake -type f -not -name '*.pyc' -not -path 'cpp/fuzz/*' 2>/dev/null) CMakeLists.txt pyproject.toml
 
 $(STAMP): $(PY) $(SOURCES)
 	$(PY) -m pip install ".[test]"
