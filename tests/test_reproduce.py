@@ -122,8 +122,8 @@ def test_local_pool_and_inline_runs_give_identical_results(tmp_path, tiny_policy
     (tmp_path / "b" / "train-0123456789abcdef").symlink_to(train_dir)
     evals = [Job("eval", {"policy_job": "train-0123456789abcdef", "policy_sensor": "camera90",
                           "policy_seed": 0, "sensor": s, "layout": "paper", "estimator": "reproject",
-                          "world": "stage", "minutes": 0.2, "finetune": ft, "seed": 0, "repeat": r})
-             for s, ft, r in (("camera90", False, 0), ("laser", True, 1), ("camera360", False, 1))]
+                          "world": "stage", "minutes": 0.2, "finetune": ft, "seed": 0, "repeats": r})
+             for s, ft, r in (("camera90", False, 1), ("laser", True, 2), ("camera360", False, 1))]
     jobs = evals + [_estimation_job(steps=15)]
     lines = []
     inline = run_jobs(jobs, tmp_path / "a", workers=1, log=lines.append)
@@ -142,7 +142,7 @@ def test_local_pool_and_inline_runs_give_identical_results(tmp_path, tiny_policy
 def test_a_failing_job_stops_the_run_with_its_error(tmp_path):
     bad = Job("eval", {"policy_job": "train-ffffffffffffffff", "policy_sensor": "camera90", "policy_seed": 0,
                        "sensor": "laser", "layout": "paper", "estimator": "reproject", "world": "stage",
-                       "minutes": 0.2, "finetune": False, "seed": 0, "repeat": 0})
+                       "minutes": 0.2, "finetune": False, "seed": 0, "repeats": 1})
     with pytest.raises(FileNotFoundError, match="policy"):
         run_jobs([bad], tmp_path, workers=1, log=lambda _: None)
 
@@ -160,36 +160,103 @@ def test_protocol_validation():
                       ({"train_steps": 0}, "train_steps"), ({"repeats": 1.5}, "repeats"),
                       ({"layout": "x"}, "layout"), ({"estimator": "x"}, "estimator"),
                       ({"eval_minutes": -1.0}, "eval_minutes"), ({"seeds": ()}, "seeds"),
+                      ({"seeds": (0, 0)}, "seeds"), ({"precision_minutes": 0}, "precision_minutes"),
+                      ({"curve_bins": 0}, "curve_bins"), ({"recipe": "nope"}, "recipe"),
                       ({"ddqn": {"lr": -1}}, "lr"), ({"sensors": ("laser", "laser")}, "twice")):
         with pytest.raises(ValueError, match=match):
             Protocol(**kw)
+
+
+def test_protocol_defaults_are_the_papers_method_over_five_seeds():
+    from hsr.reproduce.study import recipes
+
+    pr = Protocol()
+    assert pr.seeds == (0, 1, 2, 3, 4) and pr.layout == "paper" and pr.estimator == "paper"
+    assert pr.recipe == "reproduce-v1" and "reproduce-v1" in recipes()
+    # The recipe's fields reach the training config; ddqn overrides them.
+    cfg = pr.config(3)
+    for k, v in recipes()["reproduce-v1"].items():
+        assert cfg[k] == (list(v) if isinstance(v, tuple) else v), k
+    assert cfg["seed"] == 3
+    assert Protocol(ddqn={"lr": 5e-4}).config(0)["lr"] == 5e-4
+
+
+def test_train_job_keys_of_the_committed_cache_are_unchanged():
+    # docs/results/cache holds the one-seed reproject run: its trainings stay reusable.
+    from pathlib import Path
+
+    cache = Path(__file__).resolve().parents[1] / "docs" / "results" / "cache"
+    if not cache.is_dir():
+        pytest.skip("no committed cache")
+    p = plan(Protocol(seeds=(0,), estimator="reproject"))
+    for s in ("laser", "camera90", "camera360"):
+        assert cached_result(cache, p.train[s, 0]) is not None, s
 
 
 def test_plan_has_every_test_of_the_paper():
     pr = Protocol(seeds=(0, 1))
     p = plan(pr)
     assert len(p.train) == 6 * 2
-    assert len(p.transfer) == 6 * 2 * 6 * 5  # every policy x seed x sensor x repeat
-    assert len(p.finetune) == 2 * 2 * 6 * 5  # the camera90 and camera360 policies
+    assert len(p.transfer) == 6 * 2 * 6  # every policy x seed x sensor, all repeats in one job
+    assert all(j.params["repeats"] == 5 and j.params["minutes"] == 5.0 for j in p.transfer.values())
+    assert len(p.finetune) == 2 * 2 * 6  # the camera90 and camera360 policies
     assert {k[0] for k in p.finetune} == {"camera90", "camera360"}
     assert all(j.params["minutes"] == 60.0 and j.params["finetune"] for j in p.finetune.values())
+    # Precision: Table 3's greedy cells (own policy; camera90/camera360 on every other sensor),
+    # one 60-minute greedy run each.
+    assert len(p.precision) == (6 + 2 * 5) * 2
+    assert all(j.params["repeats"] == 1 and j.params["minutes"] == 60.0 and not j.params["finetune"]
+               for j in p.precision.values())
+    assert ("camera120", 0, "laser") not in p.precision and ("camera120", 0, "camera120") in p.precision
     assert len(p.estimation) == 2 * 2 * 5
     # Eval jobs name the exact train job they load: its key changes with the training config.
-    job = p.transfer["camera90", 1, "laser", 3]
+    job = p.transfer["camera90", 1, "laser"]
     assert job.params["policy_job"] == p.train["camera90", 1].key
     other = plan(Protocol(seeds=(0, 1), train_steps=50_000))
-    assert other.transfer["camera90", 1, "laser", 3].key != job.key
+    assert other.transfer["camera90", 1, "laser"].key != job.key
     assert len({j.key for j in p.all()}) == len(p.all())
     # The laser has no layout or estimator: another camera layout reuses its training.
     aligned = plan(Protocol(seeds=(0, 1), layout="aligned"))
     assert aligned.train["laser", 0].key == p.train["laser", 0].key
     assert aligned.train["camera90", 0].key != p.train["camera90", 0].key
-    assert aligned.transfer["laser", 0, "laser", 0].key == p.transfer["laser", 0, "laser", 0].key
+    assert aligned.transfer["laser", 0, "laser"].key == p.transfer["laser", 0, "laser"].key
+
+
+def test_budget_counts_cached_jobs_and_uses_measured_rates(tmp_path):
+    from hsr.reproduce.jobs import result_path
+    from hsr.reproduce.study import DEFAULT_RATES, budget
+
+    pr = Protocol(sensors=("laser", "camera90"), seeds=(0,), repeats=2)
+    p = plan(pr)
+    b = budget(p, tmp_path)
+    assert b["jobs"] == len(p.all()) and b["cached"] == 0
+    train = p.train["laser", 0]
+    expect = pr.train_steps / DEFAULT_RATES["train", "laser"]
+    assert b["kinds"]["train"]["cpu_s"] == pytest.approx(expect + pr.train_steps / DEFAULT_RATES["train", "camera"])
+    # A finished laser eval that took 10 s for its 2 x 5 minutes (3,000 steps): 300 steps/s.
+    done = p.transfer["laser", 0, "laser"]
+    result_path(tmp_path, done).write_text(json.dumps({"key": done.key, "wall_s": 10.0}))
+    b2 = budget(p, tmp_path)
+    assert b2["cached"] == 1 and b2["measured_rates"] == [("eval", "laser")]
+    # Every other eval job: its steps over its class's rate (greedy on the laser: measured).
+    def rate(j):
+        cls = "laser" if j.params["sensor"] == "laser" else "camera"
+        if j.params["finetune"]:
+            return DEFAULT_RATES["finetune", cls]
+        return 300.0 if cls == "laser" else DEFAULT_RATES["eval", cls]
+
+    evals = [j for j in (*p.transfer.values(), *p.finetune.values(), *p.precision.values()) if j.key != done.key]
+    assert len(evals) == 3 + 2 + 3
+    want = sum(j.params["minutes"] * 300 * j.params["repeats"] / rate(j) for j in evals)
+    assert b2["kinds"]["eval"]["cpu_s"] == pytest.approx(want)
+    assert train.key  # (the training's estimate is unchanged by an eval's rate)
+    assert b2["kinds"]["train"]["cpu_s"] == pytest.approx(b["kinds"]["train"]["cpu_s"])
 
 
 def test_quick_pipeline_end_to_end_and_resumed(tmp_path):
     pr = Protocol.quick(sensors=("laser", "camera90", "camera360"), train_steps=400, repeats=2,
-                        eval_minutes=0.2, finetune_minutes=0.3, estimation_steps=20)
+                        eval_minutes=0.2, finetune_minutes=0.3, precision_minutes=0.3, estimation_steps=20)
+    assert pr.seeds == (0, 1)
     out = tmp_path / "results"
     lines = []
     res = reproduce(out, pr, workers=2, log=lines.append)
@@ -201,13 +268,55 @@ def test_quick_pipeline_end_to_end_and_resumed(tmp_path):
     with open(out / "table3.csv", newline="") as f:
         rows = list(csv.DictReader(f))
     assert [r["sensor"] for r in rows] == ["laser", "camera90", "camera360"]
-    # Table 3's cells are the medians of the right repeats, read from the per-job results.
+    # Table 3's cells: per training seed the median of its repeats (read from the per-job
+    # results), then the median over the seeds; the IQM over all runs (by hand: 4 runs, the
+    # middle two) inside its CI.
     p = plan(pr)
+    cache = out / "cache"
+
+    def runs(jobs, ps, s):
+        return [[r["success"] for r in cached_result(cache, jobs[ps, seed, s])["repeats"]] for seed in pr.seeds]
+
     for s in pr.sensors:
-        own = [cached_result(out / "cache", p.transfer[s, 0, s, r])["success"] for r in range(2)]
-        assert float(rows[pr.sensors.index(s)]["own_5min_median"]) == pytest.approx(np.median(own), abs=1e-4)
-        ft = [cached_result(out / "cache", p.finetune["camera90", 0, s, r])["success"] for r in range(2)]
-        assert res["finetune"]["camera90"][s]["median"] == pytest.approx(np.median(ft))
+        own = runs(p.transfer, s, s)
+        assert float(rows[pr.sensors.index(s)]["own_5min_median"]) == pytest.approx(
+            np.median([np.median(r) for r in own]), abs=1e-4)
+        cell = res["transfer"][s][s]
+        flat = np.sort(np.concatenate(own))
+        assert len(flat) == 4 and cell["iqm"] == pytest.approx(flat[1:3].mean())
+        assert cell["ci"][0] <= cell["iqm"] <= cell["ci"][1]
+        ft = runs(p.finetune, "camera90", s)
+        assert res["finetune"]["camera90"][s]["median"] == pytest.approx(np.median([np.median(r) for r in ft]))
+        assert res["finetune"]["camera90"][s]["per_seed"] == pytest.approx([np.median(r) for r in ft])
+    # Precision: one long greedy run per seed; pooled goals and collisions with a Wilson CI.
+    prec = res["precision"]["camera90"]["camera90"]
+    one = [cached_result(cache, p.precision["camera90", seed, "camera90"])["repeats"] for seed in pr.seeds]
+    assert [len(x) for x in one] == [1, 1] and prec["goals"] == [x[0]["goals"] for x in one]
+    g, c = sum(prec["goals"]), sum(prec["collisions"])
+    if g + c:
+        assert prec["pooled"]["success"] == pytest.approx(g / (g + c))
+        assert prec["pooled"]["ci"][0] <= prec["pooled"]["success"] <= prec["pooled"]["ci"][1]
+    assert ("camera360", "laser") in {(k, s) for k, v in res["precision"].items() for s in v}
+    # Paired comparisons: every loaded policy against the own policy of each other sensor.
+    pairs = {(c["a"]["policy"], c["a"]["sensor"], c["a"]["test"]) for c in res["comparisons"]}
+    assert ("camera90", "laser", "5min") in pairs and ("laser", "camera360", "5min") in pairs
+    assert ("camera360", "camera90", "60min") in pairs and ("camera90", "camera90", "5min") not in pairs
+    comp = next(c for c in res["comparisons"] if (c["a"]["policy"], c["a"]["sensor"], c["a"]["test"])
+                == ("camera90", "laser", "5min"))
+    a, b = np.concatenate(runs(p.transfer, "camera90", "laser")), np.concatenate(runs(p.transfer, "laser", "laser"))
+    assert comp["mean_diff"] == pytest.approx(np.mean(a - b)) and comp["n"] == 4
+    # Learning curves: per seed, goals / (goals + collisions) of the episodes ending in each bin.
+    curve = res["training"]["laser"]["curve"]
+    assert len(curve["steps"]) == pr.curve_bins and len(curve["per_seed"]) == 2
+    with open(cache / res["training"]["laser"]["metrics"][0].removeprefix("cache/"), newline="") as f:
+        episodes = [(int(r["step"]), int(r["goals"]), int(r["collisions"])) for r in csv.DictReader(f)]
+    width = pr.train_steps / pr.curve_bins
+    for k in range(pr.curve_bins):
+        inside = [(g, c) for st, g, c in episodes if k * width < st <= (k + 1) * width]
+        g, c = sum(x[0] for x in inside), sum(x[1] for x in inside)
+        assert curve["per_seed"][0][k] == (pytest.approx(g / (g + c)) if g + c else None), k
+    for name in ("precision.md", "comparisons.md", "fig9_goals.png"):
+        assert (out / name).stat().st_size > 100, name
     assert not list((out / "cache").glob("*/checkpoint.pt"))  # replay buffers are not kept
     readme = (out / "README.md").read_text()
     assert "--quick" in readme and "Table 3" in readme
@@ -223,7 +332,7 @@ def test_quick_pipeline_end_to_end_and_resumed(tmp_path):
     # training and own evaluations, nor the estimation runs).
     variant = Protocol.quick(**{**{k: getattr(pr, k) for k in ("sensors", "train_steps", "repeats",
                                                                 "eval_minutes", "finetune_minutes",
-                                                                "estimation_steps")},
+                                                                "precision_minutes", "estimation_steps")},
                                 "layout": "aligned"})
     shared = {j.key for j in plan(pr).all()}
     new = [j for j in plan(variant).all() if j.key not in shared]
@@ -231,7 +340,7 @@ def test_quick_pipeline_end_to_end_and_resumed(tmp_path):
     lines.clear()
     res2 = reproduce(tmp_path / "aligned", variant, workers=2, log=lines.append, cache=out / "cache")
     assert len(lines) == len(new)
-    assert res2["transfer"]["laser"]["laser"] == res["transfer"]["laser"]["laser"]
+    assert res2["transfer"]["laser"]["laser"]["runs"] == res["transfer"]["laser"]["laser"]["runs"]
     assert res2["training"]["laser"]["metrics"][0].startswith("../results/cache/")
 
 
@@ -239,7 +348,10 @@ def test_cli_plan_and_bad_arguments(tmp_path, capsys):
     from hsr.cli import main
 
     assert main(["reproduce", "--plan", "--out", str(tmp_path)]) == 0
-    assert "266 jobs" in capsys.readouterr().out
+    # 6 sensors x 5 seeds: 30 trainings, 180 transfer cells, 2 x 6 x 5 fine-tuning cells,
+    # (6 own + 2 x 5 loaded) x 5 precision runs, 2 x 2 x 5 estimation runs.
+    printed = capsys.readouterr().out
+    assert f"{30 + 180 + 60 + 80 + 20} jobs" in printed and "estimated CPU time" in printed
     assert main(["reproduce", "--quick", "--sensors", "laser,sonar", "--out", str(tmp_path)]) == 2
     assert "sensors" in capsys.readouterr().err
     assert main(["reproduce", "--quick", "--steps", "0", "--out", str(tmp_path)]) == 2
@@ -247,7 +359,8 @@ def test_cli_plan_and_bad_arguments(tmp_path, capsys):
     # --quick through the CLI, end to end (the camera90 policy only: no camera360 columns).
     out = tmp_path / "cli"
     assert main(["reproduce", "--quick", "--sensors", "laser,camera90", "--steps", "300", "--repeats", "1",
-                 "--eval-minutes", "0.1", "--finetune-minutes", "0.1", "--workers", "1", "--out", str(out)]) == 0
+                 "--eval-minutes", "0.1", "--finetune-minutes", "0.1", "--precision-minutes", "0.1",
+                 "--workers", "1", "--out", str(out)]) == 0
     printed = capsys.readouterr().out
     assert "README.md" in printed and "camera90" in printed
     with open(out / "table3.csv", newline="") as f:

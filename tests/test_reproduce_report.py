@@ -37,15 +37,18 @@ PUBLISHED = {
 }
 COLUMNS = ["own_5min_median", "load360_5min_median", "load90_5min_median",
            "load360_60min_median", "load90_60min_median"]
-FIGURES = {"fig9_training.png", "fig10_own.png", "fig11a_load90_5min.png",
+FIGURES = {"fig9_training.png", "fig9_goals.png", "fig10_own.png", "fig11a_load90_5min.png",
            "fig11b_load90_60min.png", "fig11c_load360_5min.png", "fig11d_load360_60min.png",
            "transfer_heatmap.png", "estimation_mae.png"}
 OFFSETS = np.array([-0.05, -0.02, 0.0, 0.01, 0.04])  # median 0 -> np.median(repeats) = m
 
 
 def evaluation(median: float) -> dict:
-    """One evaluation cell whose repeats have exactly ``median`` as their median."""
-    return {"repeats": (median + OFFSETS).tolist(), "median": median}
+    """One evaluation cell whose repeats have exactly ``median`` as their median; two seeds
+    of these repeats, IQM = the median + 0.002 and a CI 0.05 either side (as collected)."""
+    runs = [(median + OFFSETS).tolist(), (median + OFFSETS[::-1]).tolist()]
+    return {"repeats": runs[0] + runs[1], "runs": runs, "per_seed": [median, median], "median": median,
+            "iqm": median + 0.002, "ci": [median - 0.048, median + 0.052]}
 
 
 def make_results(sensors: list[str]) -> dict:
@@ -59,7 +62,12 @@ def make_results(sensors: list[str]) -> dict:
     rng = np.random.default_rng(0)
     training = {s: {"goal_success": rng.integers(0, 20, 16).tolist(),
                     "goal_collision": rng.integers(0, 5, 16).tolist(),
-                    "steps": 100_000, "wall_s": 3600.0} for s in sensors}
+                    "steps": 100_000, "wall_s": 3600.0,
+                    "curve": {"steps": [12_500.0 * (k + 0.5) for k in range(8)],
+                              "per_seed": [[0.1 * k for k in range(8)], [None] + [0.1 * k + 0.05 for k in range(1, 8)]],
+                              "mean": [0.0] + [0.1 * k + 0.025 for k in range(1, 8)],
+                              "ci": [None] + [[0.1 * k, 0.1 * k + 0.05] for k in range(1, 8)]}}
+                for s in sensors}
     estimation = [{"layout": layout, "estimator": est, "sensor": f"camera{fov}", "fov": fov,
                    "source": source, "mae": 0.01 * (k + 1) + fov / 10_000, "count": 10 * (k + 1)}
                   for layout in ("paper", "aligned") for est in ("paper", "reproject")
@@ -119,13 +127,20 @@ def test_table3_csv_and_markdown(full, tmp_path):
     assert {p.name for p in written} == {"table3.csv", "table3.md"}
     with open(tmp_path / "table3.csv", newline="") as fh:
         reader = csv.DictReader(fh)
-        assert reader.fieldnames == ["sensor", *COLUMNS, *(f"paper_{c}" for c in COLUMNS)]
+        stats = [f"{c.removesuffix('_median')}_{k}" for c in COLUMNS for k in ("iqm", "ci_low", "ci_high")]
+        assert reader.fieldnames == ["sensor", *COLUMNS, *(f"paper_{c}" for c in COLUMNS), *stats]
         rows = list(reader)
+    # The IQM and CI columns are the cells' own, e.g. camera90's policy on camera150.
+    cell = full["transfer"]["camera90"]["camera150"]
+    got150 = next(r for r in rows if r["sensor"] == "camera150")
+    assert float(got150["load90_5min_iqm"]) == pytest.approx(cell["iqm"], abs=5e-5)
+    assert float(got150["load90_5min_ci_low"]) == pytest.approx(cell["ci"][0], abs=5e-5)
+    assert float(got150["load90_5min_ci_high"]) == pytest.approx(cell["ci"][1], abs=5e-5)
     expected = report.table3_rows(full)
     assert [r["sensor"] for r in rows] == ALL
     for got, want in zip(rows, expected):
         for key, value in want.items():
-            if key == "sensor":
+            if key == "sensor" or key not in got:
                 continue
             if value is None:
                 assert got[key] == ""
@@ -142,7 +157,19 @@ def test_table3_csv_and_markdown(full, tmp_path):
     own = round(full["transfer"]["laser"]["laser"]["median"] * 100)
     on_laser = round(full["transfer"]["camera360"]["laser"]["median"] * 100)
     assert laser[1] == f"{own} / 93" and laser[2] == f"{on_laser} / –"
-    assert "own" in md.split(laser[0])[-1]  # the legend line under the table
+    assert "own" in md.split("## Interquartile")[0].split("| laser ")[-1]  # the legend under the table
+    # The IQM table: camera90's policy on camera150, its IQM and CI in whole percent.
+    iqm_part = md.split("## Interquartile mean")[1].split("## Ours minus")[0]
+    row150 = next(x for x in iqm_part.splitlines() if x.startswith("| camera150 "))
+    want = f"{cell['iqm'] * 100:.0f} [{cell['ci'][0] * 100:.0f}, {cell['ci'][1] * 100:.0f}]"
+    assert [c.strip() for c in row150.strip("|").split("|")][3] == want
+    # Ours minus the paper: IQM - 78 % and the CI shifted, * when it excludes 0.
+    diff_part = md.split("## Ours minus")[1]
+    row150 = next(x for x in diff_part.splitlines() if x.startswith("| camera150 "))
+    lo, hi = (cell["ci"][0] - 0.78) * 100, (cell["ci"][1] - 0.78) * 100
+    assert hi < 0  # 64.5 - 78
+    want = f"{(cell['iqm'] - 0.78) * 100:+.0f} [{lo:+.0f}, {hi:+.0f}] *"
+    assert [c.strip() for c in row150.strip("|").split("|")][3] == want
     assert no_temp_files(tmp_path)
 
 
@@ -166,7 +193,7 @@ def test_quick_run_with_two_sensors(tmp_path):
     results = make_results(["laser", "camera90"])
     del results["estimation"]
     names = {p.name for p in report.write_figures(results, tmp_path)}
-    assert names == {"fig9_training.png", "fig10_own.png", "fig11a_load90_5min.png",
+    assert names == {"fig9_training.png", "fig9_goals.png", "fig10_own.png", "fig11a_load90_5min.png",
                      "fig11b_load90_60min.png", "transfer_heatmap.png"}
     rows = report.table3_rows(results)
     assert [r["sensor"] for r in rows] == ["laser", "camera90"]
@@ -229,3 +256,30 @@ def test_fig11_rejects_unknown_panels(full, tmp_path):
         report.fig11(full, tmp_path / "x.png", "camera120", "5min")
     with pytest.raises(ValueError):
         report.fig11(full, tmp_path / "x.png", "camera90", "10min")
+
+
+def test_precision_and_comparison_tables(tmp_path):
+    results = {"sensors": ["laser", "camera90"], "protocol": {"precision_minutes": 60.0},
+               "precision": {"camera90": {"laser": {
+                   "seeds": [0, 1], "goals": [40, 50], "collisions": [10, 0], "success": [0.8, 1.0],
+                   "ci": [[0.67, 0.89], [0.93, 1.0]], "median": 0.9,
+                   "pooled": {"goals": 90, "collisions": 10, "success": 0.9, "ci": [0.8256, 0.9448]}}}},
+               "comparisons": [{"a": {"policy": "camera90", "sensor": "laser", "test": "5min"},
+                                "b": {"policy": "laser", "sensor": "laser", "test": "5min"},
+                                "diff": -0.1234, "mean_diff": -0.1, "ci": [-0.2, -0.03], "n": 10},
+                               {"a": {"policy": "laser", "sensor": "camera90", "test": "60min"},
+                                "b": {"policy": "camera90", "sensor": "camera90", "test": "5min"},
+                                "diff": 0.02, "mean_diff": 0.01, "ci": [-0.05, 0.08], "n": 10}]}
+    (p,) = report.write_precision_table(results, tmp_path)
+    line = next(x for x in p.read_text().splitlines() if x.startswith("| camera90 "))
+    assert [c.strip() for c in line.strip("|").split("|")] == ["camera90", "laser", "90", "10", "90",
+                                                              "[83, 94]", "80 100"]
+    (c,) = report.write_comparisons(results, tmp_path)
+    lines = [x for x in c.read_text().splitlines() if x.startswith("| laser ") or x.startswith("| camera90 ")]
+    first = [x.strip() for x in lines[0].strip("|").split("|")]
+    assert first == ["laser", "camera90 policy, 5 min", "laser policy, 5 min", "-12.3", "-10.0",
+                     "[-20, -3]", "yes", "10"]
+    assert [x.strip() for x in lines[1].strip("|").split("|")][6] == "no"
+    assert report.write_precision_table({}, tmp_path / "none") == []
+    assert report.write_comparisons({}, tmp_path / "none") == []
+    assert no_temp_files(tmp_path)

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from pathlib import Path
 
@@ -139,16 +140,18 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
 def cmd_reproduce(args: argparse.Namespace) -> int:
     from hsr.reproduce import Protocol, plan, reproduce
-    from hsr.reproduce.jobs import cached_result
+    from hsr.reproduce.study import budget
 
     kw = {"layout": args.layout, "estimator": args.estimator}
+    if args.recipe is not None:
+        kw["recipe"] = args.recipe
     if args.sensors:
         kw["sensors"] = tuple(s.strip() for s in args.sensors.split(",") if s.strip())
     if args.seeds is not None:
         kw["seeds"] = tuple(range(args.seeds))
     if args.steps is not None:
         kw["train_steps"] = args.steps
-    for name in ("repeats", "finetune_minutes", "eval_minutes"):
+    for name in ("repeats", "finetune_minutes", "eval_minutes", "precision_minutes"):
         if getattr(args, name) is not None:
             kw[name] = getattr(args, name)
     try:
@@ -157,14 +160,17 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         print(f"hsr reproduce: {e}", file=sys.stderr)
         return 2
     if args.plan:
-        jobs = plan(protocol).all()
         cache = args.cache or args.out / "cache"
-        cached = sum(cached_result(cache, j) is not None for j in jobs)
-        kinds = {}
-        for j in jobs:
-            kinds[j.kind] = kinds.get(j.kind, 0) + 1
-        print(f"{len(jobs)} jobs ({', '.join(f'{n} {k}' for k, n in kinds.items())}); "
-              f"{cached} cached in {cache}, {len(jobs) - cached} to run")
+        b = budget(plan(protocol), cache)
+        workers = args.workers or os.cpu_count() or 1
+        kinds = ", ".join(f"{v['jobs']} {k}" for k, v in b["kinds"].items())
+        print(f"{b['jobs']} jobs ({kinds}); "
+              f"{b['cached']} cached in {cache}, {b['jobs'] - b['cached']} to run")
+        for k, v in b["kinds"].items():
+            print(f"  {k:>10}: {v['jobs']:5d} jobs, {v['cached']:5d} cached, ~{v['cpu_s'] / 3600:.2f} h CPU to run")
+        print(f"estimated CPU time: {b['cpu_s'] / 3600:.2f} h (~{b['cpu_s'] / 3600 / workers:.2f} h wall on "
+              f"{workers} worker(s)); rates measured from the cache for {len(b['measured_rates'])} "
+              "job classes, the defaults of hsr.reproduce.study.DEFAULT_RATES elsewhere")
         return 0
     try:
         results = reproduce(args.out, protocol, backend=args.backend, workers=args.workers,
@@ -225,14 +231,17 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--out", type=Path, default=Path("docs/results"), help="output folder (default docs/results)")
     r.add_argument("--quick", action="store_true", help="the whole pipeline on a tiny budget (minutes)")
     r.add_argument("--layout", choices=("paper", "aligned"), default="paper", help="camera slot layout")
-    r.add_argument("--estimator", choices=("paper", "reproject"), default="reproject",
-                   help="how unseen slots are estimated")
+    r.add_argument("--estimator", choices=("paper", "reproject"), default="paper",
+                   help="how unseen slots are estimated (default: the paper's Algorithms 1-3)")
+    r.add_argument("--recipe", default=None, help="training recipe (default reproduce-v1)")
     r.add_argument("--sensors", default=None, metavar="LIST", help="comma-separated subset of the sensors")
-    r.add_argument("--seeds", type=int, default=None, metavar="N", help="training seeds per sensor (default 1)")
+    r.add_argument("--seeds", type=int, default=None, metavar="N", help="training seeds per sensor (default 5)")
     r.add_argument("--steps", type=int, default=None, help="training steps per policy")
     r.add_argument("--repeats", type=int, default=None, help="repeats per evaluation (default 5)")
     r.add_argument("--eval-minutes", type=float, default=None, help="minutes per 5-minute-test repeat")
     r.add_argument("--finetune-minutes", type=float, default=None, help="minutes per fine-tuning repeat")
+    r.add_argument("--precision-minutes", type=float, default=None,
+                   help="minutes of the one long greedy run per policy and cell (default 60)")
     r.add_argument("--backend", choices=("local", "ray"), default="local",
                    help="local worker processes, or a Ray cluster (pip install hsr[ray])")
     r.add_argument("--workers", type=int, default=None, help="local worker processes (default: one per CPU)")

@@ -11,8 +11,12 @@ process, the machine or the order it ran in.
 - ``train``: :func:`hsr.rl.train` into ``<cache>/<key>/`` (policy.pt, metrics.csv). It
   checkpoints as it goes and resumes after an interruption; the checkpoint (mostly the replay
   buffer) is deleted once the job is done.
-- ``eval``: one repeat of the paper's protocol (:func:`hsr.rl.evaluate` with
-  ``first_repeat``) of a trained policy (named by its train job's key) on a sensor.
+- ``eval``: ``repeats`` repeats of the paper's protocol (:func:`hsr.rl.evaluate`) of a trained
+  policy (named by its train job's key) on a sensor: the 5-minute tests, the 60-minute
+  fine-tuning and the 60-minute precision run (``repeats=1``).
+
+:func:`run_training` and :func:`run_evaluation` are the only calls into the RL engine: a
+faster engine replaces those two functions, nothing else.
 - ``estimation``: the estimator's accuracy on one sensor, layout and estimator method: the
   reactive controller (:mod:`hsr.rl.heuristic`) drives on the true laser scan, and each
   output range's error is summed per source code against each of :data:`REFERENCES`: the
@@ -69,7 +73,8 @@ class Job:
             return f"train {p['sensor']} seed {p['config'].get('seed', 0)}"
         if self.kind == "eval":
             ft = f" {p['minutes']:g} min fine-tuned" if p["finetune"] else f" {p['minutes']:g} min"
-            return f"eval {p['policy_sensor']} policy on {p['sensor']}{ft} repeat {p['repeat']}"
+            return (f"eval {p['policy_sensor']} policy seed {p['policy_seed']} on {p['sensor']}{ft}, "
+                    f"{p['repeats']} repeat(s)")
         return f"estimation {p['sensor']} {p['layout']} layout, {p['estimator']} estimator"
 
 
@@ -114,22 +119,46 @@ def _make_env(p: dict):
     return NavEnv(sensor=p["sensor"], layout=p["layout"], estimator=p["estimator"], world=world)
 
 
-def _train(job: Job, cache: Path) -> dict:
-    import csv
+# --------------------------------------------------------------------------- the RL engine
 
+
+def run_training(make_env, steps: int, out: Path, config: dict, checkpoint_every: int, meta: dict) -> dict:
+    """Train (resuming from ``out``) a policy into ``out`` (policy.pt, metrics.csv): steps,
+    episodes and the training's own wall time, summed over resumed sessions."""
     import torch
 
     from hsr.rl import DDQNConfig, train
 
-    p = job.params
     torch.set_num_threads(1)
+    res = train(make_env, int(steps), out, config=DDQNConfig.from_dict(config),
+                checkpoint_every=int(checkpoint_every), resume=True, progress=False, meta=meta)
+    return {"steps": res.steps, "episodes": res.episodes, "train_wall_s": round(res.wall_s, 3)}
+
+
+def run_evaluation(policy: Path, make_env, minutes: float, repeats: int, finetune: bool, seed: int) -> list[dict]:
+    """Repeats 0 .. ``repeats`` - 1 of ``policy`` on ``make_env()``: goals, collisions,
+    success and steps of each (repeat r seeded by (``seed``, r), as :func:`hsr.rl.evaluate`)."""
+    import torch
+
+    from hsr.rl import evaluate
+
+    torch.set_num_threads(1)
+    rep = evaluate(str(policy), make_env, minutes=float(minutes), repeats=int(repeats),
+                   finetune=bool(finetune), seed=int(seed))
+    return [{k: r[k] for k in ("goals", "collisions", "success", "steps")} for r in rep["repeats"]]
+
+
+# --------------------------------------------------------------------------- jobs
+
+
+def _train(job: Job, cache: Path) -> dict:
+    import csv
+
+    p = job.params
     out = cache / job.key
-    config = DDQNConfig.from_dict(p["config"])
     meta = {"sensor": p["sensor"], "layout": p["layout"], "estimator": p["estimator"],
             "world": p.get("world", "stage")}
-    res = train(lambda: _make_env(p), int(p["steps"]), out, config=config,
-                checkpoint_every=int(p.get("checkpoint_every", 10_000)), resume=True,
-                progress=False, meta=meta)
+    res = run_training(lambda: _make_env(p), p["steps"], out, p["config"], p.get("checkpoint_every", 10_000), meta)
     # Per-goal successes and collisions over the whole run (the paper's Fig. 9).
     succ, coll = None, None
     with open(out / "metrics.csv", newline="") as f:
@@ -140,26 +169,17 @@ def _train(job: Job, cache: Path) -> dict:
             for k in range(n):
                 succ[k] += int(row[f"goal{k}_success"])
                 coll[k] += int(row[f"goal{k}_collision"])
-    # train_wall_s: the training's own clock, summed over resumed sessions.
-    return {"policy": f"{job.key}/policy.pt", "metrics": f"{job.key}/metrics.csv",
-            "steps": res.steps, "episodes": res.episodes, "train_wall_s": round(res.wall_s, 3),
+    return {"policy": f"{job.key}/policy.pt", "metrics": f"{job.key}/metrics.csv", **res,
             "goal_success": succ or [], "goal_collision": coll or []}
 
 
 def _eval(job: Job, cache: Path) -> dict:
-    import torch
-
-    from hsr.rl import evaluate
-
     p = job.params
-    torch.set_num_threads(1)
     policy = cache / p["policy_job"] / "policy.pt"
     if not policy.exists():
         raise FileNotFoundError(f"{job.describe()}: the policy {policy} is missing (its train job has not run)")
-    rep = evaluate(str(policy), lambda: _make_env(p), minutes=float(p["minutes"]), repeats=1,
-                   finetune=bool(p["finetune"]), seed=int(p["seed"]), first_repeat=int(p["repeat"]))
-    r = rep["repeats"][0]
-    return {"goals": r["goals"], "collisions": r["collisions"], "success": r["success"], "steps": r["steps"]}
+    repeats = run_evaluation(policy, lambda: _make_env(p), p["minutes"], p["repeats"], p["finetune"], p["seed"])
+    return {"repeats": repeats}
 
 
 #: The references an estimation job scores the 24 output ranges against.

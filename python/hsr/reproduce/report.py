@@ -3,11 +3,18 @@
 Input is the results dict a reproduction run writes::
 
     {"sensors": [...],                                    # a subset of SENSORS, in order
-     "transfer": {policy: {eval_sensor: {"repeats": [...], "median": m}}},   # 5 min, greedy
-     "finetune": {"camera90" | "camera360": {eval_sensor: {...}}},            # 60 min, online
+     "transfer": {policy: {eval_sensor: cell}},           # 5 min, greedy
+     "finetune": {"camera90" | "camera360": {eval_sensor: cell}},   # 60 min, online
+     "precision": {policy: {eval_sensor: {"seeds", "goals", "collisions", "success", "ci",
+                                          "median", "pooled": {...}}}},  # one 60 min greedy run
+     "comparisons": [{"a": {policy, sensor, test}, "b": {...}, "diff", "mean_diff", "ci", "n"}],
      "training": {sensor: {"goal_success": [16 ints], "goal_collision": [16 ints],
-                           "steps": int, "wall_s": float}},
+                           "steps": int, "wall_s": float,
+                           "curve": {"steps", "per_seed", "mean", "ci"}}},
      "estimation": [{"layout", "estimator", "sensor", "fov", "source", "mae", "count"}, ...]}
+
+    cell = {"repeats": [all runs], "median": the median over seeds of the per-seed medians,
+            "runs": [[repeats of seed k]], "per_seed": [medians], "iqm": float, "ci": [lo, hi]}
 
 Success values are fractions in [0, 1]. Any part may be missing or partial (``--quick`` runs):
 every function skips what is absent, a figure without data is not written, and each writer
@@ -15,7 +22,8 @@ returns the paths it wrote. Files are written atomically (a temporary file in th
 then ``os.replace``), so an interrupted run never leaves a half-written table or figure.
 
 Only the standard library, numpy and matplotlib (Agg backend, imported lazily) are used, so
-the report can be rebuilt from a saved results file without the compiled core.
+the report can be rebuilt from a saved results file without the compiled core; the
+statistics are computed when the results are collected (:mod:`hsr.stats`).
 """
 
 from __future__ import annotations
@@ -41,6 +49,9 @@ __all__ = [
     "table3_rows",
     "write_table3",
     "fig9_training",
+    "fig9_goals",
+    "write_precision_table",
+    "write_comparisons",
     "fig10_own",
     "fig11",
     "fig_transfer_heatmap",
@@ -253,28 +264,57 @@ def _md_table(header: Sequence[str], rows: Iterable[Sequence[str]]) -> list[str]
 # --------------------------------------------------------------------------- Table 3
 
 
+def _cells(results: Mapping[str, Any], sensor: str) -> list[Mapping[str, Any]]:
+    """The five Table 3 cells of ``sensor``, in TABLE3_COLUMNS order ({} when absent)."""
+    transfer, finetune = _section(results, "transfer"), _section(results, "finetune")
+    return [_cell(transfer, sensor, sensor), _cell(transfer, "camera360", sensor),
+            _cell(transfer, "camera90", sensor), _cell(finetune, "camera360", sensor),
+            _cell(finetune, "camera90", sensor)]
+
+
+def _ci(cell: Mapping[str, Any]) -> tuple[float, float] | None:
+    ci = cell.get("ci")
+    if isinstance(ci, Sequence) and len(ci) == 2 and all(isinstance(v, (int, float)) for v in ci):
+        return float(ci[0]), float(ci[1])
+    return None
+
+
+def _iqm(cell: Mapping[str, Any]) -> float | None:
+    v = cell.get("iqm")
+    return float(v) if isinstance(v, (int, float)) and math.isfinite(float(v)) else None
+
+
+def _base(column: str) -> str:
+    """``own_5min_median`` -> ``own_5min``: the stem of a Table 3 column's other statistics."""
+    return column.removesuffix("_median")
+
+
 def table3_rows(results: Mapping[str, Any]) -> list[dict[str, Any]]:
     """One row of Table 3 per sensor of the run: our medians (fractions, None when not
-    evaluated) next to the paper's (``paper_<column>``, fractions, None when not reported).
+    evaluated) next to the paper's (``paper_<column>``, fractions, None when not reported),
+    and per column, e.g. ``own_5min_iqm`` / ``own_5min_ci`` (the IQM over all seed x repeat
+    runs and its 95 % stratified bootstrap CI, None when absent) and ``own_5min_seeds``
+    (the per-seed medians).
 
     own = the sensor's own policy; load360/load90 = the camera360/camera90 policy evaluated on
     the sensor, 5 min greedy (``transfer``) or 60 min with online fine-tuning (``finetune``).
+    The median is the median over training seeds of the paper's metric (the median over
+    repeats); with one seed it is the paper's metric.
     """
-    transfer, finetune = _section(results, "transfer"), _section(results, "finetune")
     rows = []
     for sensor in _sensor_order(results):
-        ours = (
-            _median(_cell(transfer, sensor, sensor)),
-            _median(_cell(transfer, "camera360", sensor)),
-            _median(_cell(transfer, "camera90", sensor)),
-            _median(_cell(finetune, "camera360", sensor)),
-            _median(_cell(finetune, "camera90", sensor)),
-        )
+        cells = _cells(results, sensor)
         paper = PAPER_TABLE3.get(sensor, (None,) * len(TABLE3_COLUMNS))
         row: dict[str, Any] = {"sensor": sensor}
-        row.update(zip(TABLE3_COLUMNS, ours))
+        row.update(zip(TABLE3_COLUMNS, map(_median, cells)))
         row.update((f"paper_{c}", None if p is None else p / 100)
                    for c, p in zip(TABLE3_COLUMNS, paper))
+        for c, cell in zip(TABLE3_COLUMNS, cells):
+            base = _base(c)
+            row[f"{base}_iqm"] = _iqm(cell)
+            row[f"{base}_ci"] = _ci(cell)
+            seeds = cell.get("per_seed")
+            row[f"{base}_seeds"] = [float(v) for v in seeds] if isinstance(seeds, Sequence) else None
         rows.append(row)
     return rows
 
@@ -284,40 +324,183 @@ def _percent(value: float | None) -> str:
     return _MISSING if value is None else f"{value * 100:.0f}"
 
 
+def _interval(ci: tuple[float, float] | None, shift: float = 0.0, signed: bool = False) -> str:
+    """``[lo, hi]`` in whole percent (minus ``shift``), or the missing mark."""
+    if ci is None:
+        return _MISSING
+    fmt = "{:+.0f}" if signed else "{:.0f}"
+    return "[" + fmt.format(100 * (ci[0] - shift)) + ", " + fmt.format(100 * (ci[1] - shift)) + "]"
+
+
+def excludes_zero(ci: tuple[float, float] | Sequence[float] | None) -> bool:
+    """True when an interval of a difference lies wholly on one side of 0."""
+    return ci is not None and (ci[0] > 0 or ci[1] < 0)
+
+
 def write_table3(results: Mapping[str, Any], out_dir: Path | str) -> list[Path]:
-    """Write ``table3.csv`` (fractions, 4 decimals, empty = missing) and ``table3.md``
-    (the paper's Table 3 with "ours / paper" percent cells); nothing when the run has no
-    sensors."""
+    """Write ``table3.csv`` (fractions, 4 decimals, empty = missing: medians, the paper's,
+    then per column IQM and CI bounds) and ``table3.md`` (the paper's Table 3 with "ours /
+    paper" median cells; the IQM with its 95 % CI; ours minus the paper); nothing when the
+    run has no sensors."""
     rows = table3_rows(results)
     if not rows:
         return []
     out_dir = Path(out_dir)
-    header = ["sensor", *TABLE3_COLUMNS, *(f"paper_{c}" for c in TABLE3_COLUMNS)]
-    csv_rows = [[row["sensor"], *("" if row[k] is None else f"{row[k]:.4f}" for k in header[1:])]
+    stat_cols = [f"{_base(c)}_{k}" for c in TABLE3_COLUMNS for k in ("iqm", "ci_low", "ci_high")]
+    header = ["sensor", *TABLE3_COLUMNS, *(f"paper_{c}" for c in TABLE3_COLUMNS), *stat_cols]
+
+    def value(row, key):
+        for end, i in (("_ci_low", 0), ("_ci_high", 1)):
+            if key.endswith(end):
+                ci = row[key.removesuffix(end) + "_ci"]
+                return None if ci is None else ci[i]
+        return row[key]
+
+    csv_rows = [[row["sensor"], *("" if value(row, k) is None else f"{value(row, k):.4f}" for k in header[1:])]
                 for row in rows]
-    md_rows = []
+    md_rows, iqm_rows, diff_rows = [], [], []
     for row in rows:
-        cells = []
+        cells, iqms, diffs = [], [], []
         for column in TABLE3_COLUMNS:
             ours, paper = row[column], row[f"paper_{column}"]
             cells.append(_MISSING if ours is None and paper is None
                          else f"{_percent(ours)} / {_percent(paper)}")
+            iqm, ci = row[f"{_base(column)}_iqm"], row[f"{_base(column)}_ci"]
+            iqms.append(_MISSING if iqm is None else f"{_percent(iqm)} {_interval(ci)}".strip())
+            if iqm is None or paper is None:
+                diffs.append(_MISSING)
+            else:
+                mark = " *" if ci is not None and excludes_zero((ci[0] - paper, ci[1] - paper)) else ""
+                diffs.append(f"{100 * (iqm - paper):+.0f} {_interval(ci, paper, signed=True)}{mark}")
         md_rows.append([row["sensor"], *cells])
+        iqm_rows.append([row["sensor"], *iqms])
+        diff_rows.append([row["sensor"], *diffs])
+    n_seeds = max((len(row[f"{_base(c)}_seeds"]) for row in rows for c in TABLE3_COLUMNS
+                   if row[f"{_base(c)}_seeds"]), default=1)
     lines = ["# Table 3: median success rate (%), ours / paper", "",
              *_md_table(["sensor", *_TABLE3_HEADERS], md_rows), "",
              "Cells: our median / the paper's median, in percent; – = not evaluated or not "
              "reported. own policy: the policy trained on that sensor; 360° / 90° policy: the "
              "camera360 / camera90 policy loaded on that sensor; 5 min: greedy evaluation; "
-             "60 min: with online fine-tuning.", ""]
+             "60 min: with online fine-tuning. Ours: the paper's metric (the median over the "
+             f"repeats) per training seed, then the median over the {n_seeds} seed(s).", "",
+             "## Interquartile mean and its 95 % confidence interval (%)", "",
+             *_md_table(["sensor", *_TABLE3_HEADERS], iqm_rows), "",
+             "IQM: the mean of the middle half of all seed × repeat runs of the cell; [lo, hi]: "
+             "95 % percentile bootstrap interval, repeats resampled within each training seed "
+             "(docs/reproduce.md). It measures how precisely these policies' success is known "
+             "from this many repeats, not the spread between seeds (per-seed medians: "
+             "results.json, and the points of Figs. 10-11).", "",
+             "## Ours minus the paper (points)", "",
+             *_md_table(["sensor", *_TABLE3_HEADERS], diff_rows), "",
+             "Our IQM minus the paper's median, with our interval shifted by the paper's value "
+             "(the paper publishes one number per cell and no spread, so this is not a paired "
+             "comparison); * = the interval excludes 0.", ""]
     return [_write_text(out_dir / "table3.csv", _csv_text(header, csv_rows)),
             _write_text(out_dir / "table3.md", "\n".join(lines))]
+
+
+def write_precision_table(results: Mapping[str, Any], out_dir: Path | str) -> list[Path]:
+    """``precision.md``: the 60-minute greedy runs, per (policy, sensor): goals and collisions
+    pooled over seeds, success with its 95 % Wilson interval, and each seed's success."""
+    block = _section(results, "precision")
+    rows = []
+    for policy in _ordered(results, block):
+        for sensor in _ordered(results, block.get(policy) or {}):
+            cell = _cell(block, policy, sensor)
+            pooled = cell.get("pooled") if isinstance(cell.get("pooled"), Mapping) else {}
+            if not pooled:
+                continue
+            seeds = " ".join(_percent(v) for v in cell.get("success") or [])
+            rows.append([policy, sensor, str(pooled.get("goals")), str(pooled.get("collisions")),
+                         _percent(pooled.get("success")), _interval(_ci(pooled)), seeds])
+    if not rows:
+        return []
+    minutes = _section(results, "protocol").get("precision_minutes", 60)
+    lines = [f"# Precision evaluation: one {minutes:g}-minute greedy run per policy (training seed) "
+             "and sensor", "",
+             *_md_table(["policy", "sensor", "goals", "collisions", "success %",
+                         "95 % Wilson CI", "per seed %"], rows), "",
+             "Success = goals / (goals + collisions), pooled over the training seeds' runs; the "
+             "Wilson interval treats every goal attempt as a Bernoulli trial, so it measures "
+             "evaluation noise only: the per-seed values show the spread between trainings.", ""]
+    return [_write_text(Path(out_dir) / "precision.md", "\n".join(lines))]
+
+
+def _describe(side: Mapping[str, Any]) -> str:
+    test = "5 min" if side.get("test") == "5min" else "60 min fine-tuned"
+    return f"{side.get('policy')} policy, {test}"
+
+
+def write_comparisons(results: Mapping[str, Any], out_dir: Path | str) -> list[Path]:
+    """``comparisons.md``: every paired comparison (A minus B on the same evaluation seeds):
+    the IQM difference, the mean paired difference and the 95 % CI of the former."""
+    comps = [c for c in results.get("comparisons") or [] if isinstance(c, Mapping)]
+    if not comps:
+        return []
+    rows = []
+    for c in comps:
+        a, b = c.get("a") or {}, c.get("b") or {}
+        ci = c.get("ci")
+        rows.append([str(a.get("sensor")), _describe(a), _describe(b),
+                     f"{100 * c['diff']:+.1f}", f"{100 * c['mean_diff']:+.1f}",
+                     _interval(tuple(ci) if ci else None, signed=True),
+                     "yes" if excludes_zero(ci) else "no", str(c.get("n"))])
+    lines = ["# Paired comparisons: A minus B on the same evaluation seeds (points)", "",
+             *_md_table(["sensor", "A", "B", "IQM(A) − IQM(B)", "mean of paired differences",
+                         "95 % CI", "CI excludes 0", "pairs"], rows), "",
+             "Each pair is one training seed's repeat r of A and of B: the same goal sequence "
+             "(evaluation seed, r), so the difficulty of the sequence cancels. The interval "
+             "resamples pairs within each training seed (docs/reproduce.md). A 60-minute "
+             "fine-tuned run is paired with the 5-minute greedy run that starts on the same "
+             "goal sequence.", ""]
+    return [_write_text(Path(out_dir) / "comparisons.md", "\n".join(lines))]
 
 
 # --------------------------------------------------------------------------- figures
 
 
 def fig9_training(results: Mapping[str, Any], path: Path | str) -> list[Path]:
-    """Fig. 9: per sensor, how often each goal (index 0..15) was reached or ended in a
+    """Fig. 9 as learning curves: success during training (goals / (goals + collisions) per
+    bin of training steps), the mean over seeds with its 95 % bootstrap band, one line per
+    sensor (the thin lines: each seed)."""
+    training = _section(results, "training")
+    curves = []
+    for sensor in _ordered(results, training):
+        entry = training[sensor]
+        curve = entry.get("curve") if isinstance(entry, Mapping) else None
+        if isinstance(curve, Mapping) and curve.get("steps") and curve.get("mean"):
+            curves.append((sensor, curve))
+    if not curves:
+        return []
+    plt = _pyplot()
+    colors = plt.get_cmap("tab10")
+    with _figure(path, 1, 1, (8.0, 4.8)) as (_, axes):
+        ax = axes[0, 0]
+        for i, (sensor, curve) in enumerate(curves):
+            x = np.asarray(curve["steps"], float)
+            color = colors(i % 10)
+            mean = np.array([np.nan if v is None else 100 * v for v in curve["mean"]])
+            for seed_curve in curve.get("per_seed") or []:
+                y = np.array([np.nan if v is None else 100 * v for v in seed_curve])
+                ax.plot(x, y, color=color, linewidth=0.6, alpha=0.35)
+            ax.plot(x, mean, color=color, linewidth=2, label=f"{sensor} ({len(curve.get('per_seed') or [])} seeds)")
+            band = curve.get("ci") or []
+            lo = np.array([np.nan if b is None else 100 * b[0] for b in band])
+            hi = np.array([np.nan if b is None else 100 * b[1] for b in band])
+            if band and np.isfinite(lo).any():
+                ax.fill_between(x, lo, hi, color=color, alpha=0.18, linewidth=0)
+        ax.set_ylim(0, 105)
+        ax.set_xlabel("training steps (0.2 s each)")
+        ax.set_ylabel("success during training (%)")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8, loc="lower right")
+        ax.set_title("Fig. 9: learning curves, mean over seeds and 95 % CI band (ε-greedy, learning)")
+    return [Path(path)]
+
+
+def fig9_goals(results: Mapping[str, Any], path: Path | str) -> list[Path]:
+    """The paper's Fig. 9: per sensor, how often each goal (index 0..15) was reached or ended in a
     collision during training, as grouped bars; one subplot per sensor."""
     training = _section(results, "training")
     panels = []
@@ -357,13 +540,27 @@ def fig9_training(results: Mapping[str, Any], path: Path | str) -> list[Path]:
     return [Path(path)]
 
 
-def _success_boxes(ax: Any, data: Sequence[np.ndarray], labels: Sequence[str]) -> np.ndarray:
-    """Box plots of success repeats (fractions) in percent at x = 1..n; returns x."""
-    x = np.arange(1, len(data) + 1)
-    ax.boxplot([d * 100 for d in data], positions=x, widths=0.5,
-               medianprops={"color": "tab:blue", "linewidth": 2})
+def _seed_points(ax: Any, cells: Sequence[Mapping[str, Any]], labels: Sequence[str]) -> np.ndarray:
+    """Per cell at x = 1..n: every training seed's median (the paper's metric) as a dot, the
+    IQM over all runs as a bar with its 95 % CI as the error bar; percent. Returns x."""
+    x = np.arange(1, len(cells) + 1)
+    dots, iqm_label = "each seed (median of repeats)", "ours: IQM, 95 % CI"
+    for xi, cell in zip(x, cells):
+        seeds = cell.get("per_seed")
+        values = np.asarray(seeds if isinstance(seeds, Sequence) and seeds else _repeats(cell), float)
+        offsets = np.linspace(-0.15, 0.15, values.size) if values.size > 1 else np.zeros(values.size)
+        ax.scatter(xi + offsets, values * 100, s=22, color="tab:blue", alpha=0.75, zorder=3, label=dots)
+        dots = "_nolegend_"
+        iqm, ci = _iqm(cell), _ci(cell)
+        centre = iqm if iqm is not None else _median(cell)
+        if centre is None:
+            continue
+        err = None if ci is None else [[100 * (centre - ci[0])], [100 * (ci[1] - centre)]]
+        ax.errorbar([xi + 0.28], [100 * centre], yerr=err, fmt="s", color="tab:orange", capsize=4,
+                    markersize=6, zorder=4, label=iqm_label)
+        iqm_label = "_nolegend_"
     ax.set_xticks(x, labels)
-    ax.set_xlim(0.4, len(data) + 0.6)
+    ax.set_xlim(0.4, len(cells) + 0.6)
     ax.set_ylim(0, 105)
     ax.set_ylabel("success rate (%)")
     ax.grid(axis="y", alpha=0.3)
@@ -380,14 +577,8 @@ def _paper_markers(ax: Any, x: np.ndarray, sensors: Sequence[str], column: str) 
         ax.scatter(px, py, marker="x", color="black", s=60, zorder=5, label="paper median")
 
 
-def _box_legend(ax: Any) -> None:
-    """The legend of a success box plot, with a proxy entry for our medians."""
-    from matplotlib.lines import Line2D
-
-    handles, labels = ax.get_legend_handles_labels()
-    handles.insert(0, Line2D([], [], color="tab:blue", linewidth=2))
-    labels.insert(0, "ours: median (box: repeats)")
-    ax.legend(handles, labels, loc="lower left", fontsize=8)
+def _legend(ax: Any) -> None:
+    ax.legend(loc="lower left", fontsize=8)
 
 
 def _repeats_by_sensor(results: Mapping[str, Any], block: Mapping[str, Any],
@@ -407,20 +598,22 @@ def _repeats_by_sensor(results: Mapping[str, Any], block: Mapping[str, Any],
 
 
 def fig10_own(results: Mapping[str, Any], path: Path | str) -> list[Path]:
-    """Fig. 10: success of each sensor's own policy (box plots of the repeats, percent),
-    the laser's own median as the reference line and the paper's medians as crosses."""
+    """Fig. 10: success of each sensor's own policy: every seed's median and the IQM with its
+    95 % CI (percent), the laser's own IQM as the reference line and the paper's medians as
+    crosses."""
     transfer = _section(results, "transfer")
-    sensors, data = _repeats_by_sensor(results, transfer, None)
+    sensors, _ = _repeats_by_sensor(results, transfer, None)
     if not sensors:
         return []
     with _figure(path, 1, 1, (1.3 * len(sensors) + 3.5, 4.5)) as (_, axes):
         ax = axes[0, 0]
-        x = _success_boxes(ax, data, sensors)
-        laser = _median(_cell(transfer, "laser", "laser"))
+        x = _seed_points(ax, [_cell(transfer, s, s) for s in sensors], sensors)
+        laser_cell = _cell(transfer, "laser", "laser")
+        laser = _iqm(laser_cell) if _iqm(laser_cell) is not None else _median(laser_cell)
         if laser is not None:
             ax.axhline(laser * 100, color="tab:gray", linestyle="--", label="laser reference")
         _paper_markers(ax, x, sensors, "own_5min_median")
-        _box_legend(ax)
+        _legend(ax)
         ax.set_xlabel("sensor (policy trained and evaluated on it)")
         ax.set_title("Fig. 10: own-policy success, 5 min greedy evaluation")
     return [Path(path)]
@@ -430,15 +623,15 @@ def fig11(results: Mapping[str, Any], path: Path | str, policy: str, kind: str) 
     """One panel of Fig. 11: the ``policy`` (camera90 / camera360) loaded on every sensor,
     5 min greedy (``kind="5min"``) or 60 min with online fine-tuning (``"60min"``).
 
-    Box plots of the repeats in percent; a gray segment per sensor at the median of the
-    sensor's own policy (what loading a foreign policy is compared with); the paper's value
+    Every seed's median and the IQM with its 95 % CI, percent; a gray segment per sensor at
+    the IQM of the sensor's own policy (what loading a foreign policy is compared with); the paper's value
     as a cross.
     """
     if (policy, kind) not in _FIG11_COLUMN:
         raise ValueError(f"fig11: policy must be camera90/camera360 and kind 5min/60min, "
                          f"got {policy!r}, {kind!r}")
     block = _section(results, "transfer" if kind == "5min" else "finetune")
-    sensors, data = _repeats_by_sensor(results, block, policy)
+    sensors, _ = _repeats_by_sensor(results, block, policy)
     if not sensors:
         return []
     transfer = _section(results, "transfer")
@@ -446,16 +639,17 @@ def fig11(results: Mapping[str, Any], path: Path | str, policy: str, kind: str) 
     mode = "5 min greedy" if kind == "5min" else "60 min with online fine-tuning"
     with _figure(path, 1, 1, (1.3 * len(sensors) + 3.5, 4.5)) as (_, axes):
         ax = axes[0, 0]
-        x = _success_boxes(ax, data, sensors)
-        label = "own-policy median"
+        x = _seed_points(ax, [_cell(block, policy, s) for s in sensors], sensors)
+        label = "own-policy IQM"
         for xi, sensor in zip(x, sensors):
-            own = _median(_cell(transfer, sensor, sensor))
+            own_cell = _cell(transfer, sensor, sensor)
+            own = _iqm(own_cell) if _iqm(own_cell) is not None else _median(own_cell)
             if own is not None:
                 ax.hlines(own * 100, xi - 0.35, xi + 0.35, colors="tab:gray", linewidth=3,
                           zorder=4, label=label)
                 label = "_nolegend_"
         _paper_markers(ax, x, sensors, _FIG11_COLUMN[(policy, kind)])
-        _box_legend(ax)
+        _legend(ax)
         ax.set_xlabel(f"sensor the {policy} policy is loaded on")
         ax.set_title(f"Fig. 11{letter}: {policy} policy on every sensor, {mode}")
     return [Path(path)]
@@ -573,10 +767,12 @@ def write_estimation_table(results: Mapping[str, Any], out_dir: Path | str, stem
 
 
 def write_figures(results: Mapping[str, Any], out_dir: Path | str) -> list[Path]:
-    """Write every figure whose data exist (Fig. 9, 10, 11 a-d, the transfer heatmap, the
-    estimation MAE) into ``out_dir``; returns the paths written."""
+    """Write every figure whose data exist (Fig. 9 as learning curves and per goal, 10,
+    11 a-d, the transfer heatmap, the estimation MAE) into ``out_dir``; returns the paths
+    written."""
     out_dir = Path(out_dir)
     written = fig9_training(results, out_dir / "fig9_training.png")
+    written += fig9_goals(results, out_dir / "fig9_goals.png")
     written += fig10_own(results, out_dir / "fig10_own.png")
     for policy, kind, name in _FIG11_PANELS.values():
         written += fig11(results, out_dir / name, policy, kind)

@@ -57,7 +57,8 @@ def run_jobs(
         nonlocal done
         results[i] = res
         done += 1
-        extra = f": {res['success']:.1%}" if "success" in res else ""
+        reps = res.get("repeats") if isinstance(res.get("repeats"), list) else []
+        extra = (": " + " ".join(f"{r['success']:.0%}" for r in reps)) if reps else ""
         log(f"[{done}/{n_total}] {jobs[i].describe()}{extra} ({res['wall_s']:.0f} s; "
             f"{time.perf_counter() - start:.0f} s elapsed)")
 

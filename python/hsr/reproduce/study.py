@@ -30,6 +30,8 @@ import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
+import numpy as np
+
 from hsr._io import atomic_write
 from hsr.reproduce.jobs import Job, _fov, cached_result
 from hsr.names import CAMERAS, SENSORS
@@ -38,6 +40,18 @@ from hsr.reproduce.runner import run_jobs
 #: The training settings of the shipped laser policy (docs/rl.md), over DDQNConfig's defaults:
 #: n-step returns are what reach the paper's success rates in a few minutes of training.
 RECIPE = {"hidden": [256, 256], "lr": 1e-3, "target_every": 500, "n_step": 5}
+
+
+def recipes() -> dict:
+    """Training recipes by name (DDQNConfig overrides): ``hsr.rl.config.RECIPES`` when the
+    engine defines them, else today's :data:`RECIPE` as ``reproduce-v1``."""
+    try:
+        from hsr.rl.config import RECIPES
+    except ImportError:
+        return {"reproduce-v1": dict(RECIPE)}
+    return {k: dict(v) for k, v in RECIPES.items()}
+
+
 #: Policies the cross-loading tests load (Tests 2-3 and 4-5).
 LOADED = ("camera90", "camera360")
 
@@ -48,19 +62,22 @@ class Protocol:
 
     sensors: tuple[str, ...] = SENSORS  #: policies trained and sensors evaluated
     layout: str = "paper"  #: slot layout of the cameras (hsr.PaperLayout / AlignedLayout)
-    estimator: str = "reproject"  #: estimator method of the cameras
+    estimator: str = "paper"  #: estimator method of the cameras (the paper's Algorithms 1-3)
     world: str = "stage"
     train_steps: int = 100_000  #: environment steps of training per policy
-    seeds: tuple[int, ...] = (0,)  #: training seeds: one policy per sensor and seed
-    ddqn: dict = field(default_factory=lambda: dict(RECIPE))  #: DDQNConfig overrides
+    seeds: tuple[int, ...] = (0, 1, 2, 3, 4)  #: training seeds: one policy per sensor and seed
+    recipe: str = "reproduce-v1"  #: training recipe (:func:`recipes`), DDQNConfig overrides
+    ddqn: dict = field(default_factory=dict)  #: further DDQNConfig overrides, over the recipe
     checkpoint_every: int = 10_000  #: training steps between checkpoints (resume granularity)
     repeats: int = 5  #: repeats per evaluation (the paper: 5)
     eval_minutes: float = 5.0  #: Tests 1, 2, 4 and the transfer matrix (the paper: 5)
     finetune_minutes: float = 60.0  #: Tests 3 and 5, fine-tuning online (the paper: 60)
+    precision_minutes: float = 60.0  #: one long greedy run per policy and Table 3 cell (not in the paper)
     eval_seed: int = 0  #: seeds the evaluation episodes (the same for every policy)
     estimation_steps: int = 3_000  #: steps per (sensor, layout, estimator) accuracy run
     estimation_layouts: tuple[str, ...] = ("paper", "aligned")
     estimation_estimators: tuple[str, ...] = ("paper", "reproject")
+    curve_bins: int = 20  #: training-step bins of the learning curves (Fig. 9)
 
     def __post_init__(self) -> None:
         unknown = [s for s in self.sensors if s not in SENSORS]
@@ -72,33 +89,38 @@ class Protocol:
             raise ValueError("layout: 'paper' or 'aligned'")
         if self.estimator not in ("paper", "reproject") or not set(self.estimation_estimators) <= {"paper", "reproject"}:
             raise ValueError("estimator: 'paper' or 'reproject'")
-        for name in ("train_steps", "repeats", "estimation_steps", "checkpoint_every"):
+        if self.recipe not in recipes():
+            raise ValueError(f"recipe: unknown {self.recipe!r}; choose from {sorted(recipes())}")
+        for name in ("train_steps", "repeats", "estimation_steps", "checkpoint_every", "curve_bins"):
             v = getattr(self, name)
             if not isinstance(v, int) or isinstance(v, bool) or v < 1:
                 raise ValueError(f"{name} must be an integer >= 1, got {v!r}")
-        if not self.seeds or any(not isinstance(s, int) or s < 0 for s in self.seeds):
-            raise ValueError(f"seeds must be integers >= 0, got {self.seeds!r}")
-        for name in ("eval_minutes", "finetune_minutes"):
+        if (not self.seeds or any(not isinstance(s, int) or isinstance(s, bool) or s < 0 for s in self.seeds)
+                or len(set(self.seeds)) != len(self.seeds)):
+            raise ValueError(f"seeds must be distinct integers >= 0, got {self.seeds!r}")
+        for name in ("eval_minutes", "finetune_minutes", "precision_minutes"):
             v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+            if not (isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and v > 0):
                 raise ValueError(f"{name} must be > 0, got {v!r}")
-        from hsr.rl import DDQNConfig
-
-        DDQNConfig.from_dict({**DDQNConfig().to_dict(), **self.ddqn})  # ValueError names the field
+        if not isinstance(self.ddqn, dict):
+            raise ValueError(f"ddqn must be a dict of DDQNConfig overrides, got {self.ddqn!r}")
+        self.config(0)  # ValueError names the field
 
     @classmethod
     def quick(cls, **overrides) -> Protocol:
         """The whole pipeline on a tiny budget (minutes on two cores): the plumbing, not results."""
-        base = dict(train_steps=1_500, checkpoint_every=500, repeats=2, eval_minutes=0.5,
-                    finetune_minutes=1.0, estimation_steps=100,
-                    ddqn={**RECIPE, "learning_starts": 200, "eps_decay_steps": 1_000, "buffer_size": 5_000})
+        base = dict(train_steps=1_500, checkpoint_every=500, seeds=(0, 1), repeats=2, eval_minutes=0.5,
+                    finetune_minutes=1.0, precision_minutes=1.0, estimation_steps=100, curve_bins=5,
+                    ddqn={"learning_starts": 200, "eps_decay_steps": 1_000, "buffer_size": 5_000})
         return cls(**{**base, **overrides})
 
     def config(self, seed: int) -> dict:
-        """The full DDQNConfig (as a dict) of the policy trained with ``seed``."""
+        """The full DDQNConfig (as a dict) of the policy trained with ``seed``: DDQNConfig's
+        defaults, then the recipe, then ``ddqn``."""
         from hsr.rl import DDQNConfig
 
-        return DDQNConfig.from_dict({**DDQNConfig().to_dict(), **self.ddqn, "seed": seed}).to_dict()
+        return DDQNConfig.from_dict({**DDQNConfig().to_dict(), **recipes()[self.recipe], **self.ddqn,
+                                     "seed": seed}).to_dict()
 
     def to_dict(self) -> dict:
         d = asdict(self)
@@ -113,13 +135,14 @@ class Plan:
     """The jobs of a protocol, by role."""
 
     train: dict  #: (sensor, seed) -> Job
-    transfer: dict  #: (policy sensor, seed, sensor, repeat) -> Job (5-minute, greedy)
-    finetune: dict  #: (policy sensor, seed, sensor, repeat) -> Job (fine-tuning)
+    transfer: dict  #: (policy sensor, seed, sensor) -> Job (``repeats`` x 5 minutes, greedy)
+    finetune: dict  #: (policy sensor, seed, sensor) -> Job (``repeats`` x 60 minutes, fine-tuning)
+    precision: dict  #: (policy sensor, seed, sensor) -> Job (one 60-minute greedy run)
     estimation: dict  #: (layout, estimator, sensor) -> Job
 
     def all(self) -> list[Job]:
         return [*self.train.values(), *self.estimation.values(), *self.finetune.values(),
-                *self.transfer.values()]
+                *self.precision.values(), *self.transfer.values()]
 
 
 def plan(protocol: Protocol) -> Plan:
@@ -138,20 +161,22 @@ def plan(protocol: Protocol) -> Plan:
             train[s, seed] = Job("train", {"sensor": s, **env(s), "steps": pr.train_steps,
                                            "config": pr.config(seed), "checkpoint_every": pr.checkpoint_every})
 
-    def evals(policies, minutes, finetune):
+    def evals(cells, minutes, finetune, repeats):
         out = {}
-        for ps in policies:
+        for ps, s in cells:
             for seed in pr.seeds:
-                for s in pr.sensors:
-                    for r in range(pr.repeats):
-                        out[ps, seed, s, r] = Job("eval", {
-                            "policy_job": train[ps, seed].key, "policy_sensor": ps, "policy_seed": seed,
-                            "sensor": s, **env(s), "minutes": float(minutes), "finetune": finetune,
-                            "seed": pr.eval_seed, "repeat": r})
+                out[ps, seed, s] = Job("eval", {
+                    "policy_job": train[ps, seed].key, "policy_sensor": ps, "policy_seed": seed,
+                    "sensor": s, **env(s), "minutes": float(minutes), "finetune": finetune,
+                    "seed": pr.eval_seed, "repeats": repeats})
         return out
 
-    transfer = evals(pr.sensors, pr.eval_minutes, False)
-    finetune = evals([p for p in LOADED if p in pr.sensors], pr.finetune_minutes, True)
+    loaded = [p for p in LOADED if p in pr.sensors]
+    transfer = evals([(ps, s) for ps in pr.sensors for s in pr.sensors], pr.eval_minutes, False, pr.repeats)
+    finetune = evals([(ps, s) for ps in loaded for s in pr.sensors], pr.finetune_minutes, True, pr.repeats)
+    # The precision run: Table 3's greedy cells (own policy; the loaded policies on every sensor).
+    cells = [(s, s) for s in pr.sensors] + [(ps, s) for ps in loaded for s in pr.sensors if s != ps]
+    precision = evals(cells, pr.precision_minutes, False, 1)
     estimation = {}
     for layout in pr.estimation_layouts:
         for est in pr.estimation_estimators:
@@ -161,18 +186,64 @@ def plan(protocol: Protocol) -> Plan:
                         "sensor": s, "layout": layout, "estimator": est, "world": pr.world,
                         "steps": pr.estimation_steps, "seed": pr.eval_seed,
                         "references": ["laser", "slot"]})
-    return Plan(train, transfer, finetune, estimation)
+    return Plan(train, transfer, finetune, precision, estimation)
+
+
+#: Environment steps per second of one worker, by (job kind, sensor): what :func:`budget`
+#: assumes where the cache has no finished job of that kind to measure. Measured on the
+#: project's 2-core VM with the per-repeat engine (docs/results/cache, December 2026).
+DEFAULT_RATES = {
+    ("train", "laser"): 320, ("train", "camera360"): 210, ("train", "camera"): 240,
+    ("eval", "laser"): 6700, ("eval", "camera360"): 710, ("eval", "camera"): 1600,
+    ("finetune", "laser"): 420, ("finetune", "camera360"): 260, ("finetune", "camera"): 335,
+    ("estimation", "camera360"): 310, ("estimation", "camera"): 650,
+}
+
+
+def _rate_key(job: Job) -> tuple[str, str]:
+    p = job.params
+    kind = "finetune" if job.kind == "eval" and p["finetune"] else job.kind
+    return kind, p["sensor"] if p["sensor"] in ("laser", "camera360") else "camera"
+
+
+def _job_steps(job: Job) -> float:
+    """Environment steps a job simulates (0.2 s per step)."""
+    p = job.params
+    if job.kind == "eval":
+        return p["minutes"] * 300 * p["repeats"]
+    return float(p["steps"])
 
 
 def _cost(job: Job) -> float:
     """A rough relative duration, to start the longest jobs first (better packing)."""
-    p = job.params
-    camera = {"laser": 1.0, "camera360": 2.0}.get(p["sensor"], 1.4)
-    if job.kind == "train":
-        return p["steps"] * 3.0 * camera
-    if job.kind == "eval":
-        return p["minutes"] * 300 * (3.0 if p["finetune"] else 0.3) * camera
-    return p["steps"] * 0.5 * camera
+    return _job_steps(job) / DEFAULT_RATES.get(_rate_key(job), 300)
+
+
+def budget(p: Plan, cache: str | os.PathLike) -> dict:
+    """What running ``p`` costs: jobs (by kind), how many are cached, and the estimated CPU
+    seconds of the rest (one worker per job), from the rates of the cached jobs of the same
+    kind and sensor class (their steps / wall_s), else :data:`DEFAULT_RATES`."""
+    jobs = p.all()
+    done = {j.key: cached_result(cache, j) for j in jobs}
+    measured: dict = {}
+    for j in jobs:
+        r = done[j.key]
+        if r is not None and r.get("wall_s"):
+            measured.setdefault(_rate_key(j), []).append(_job_steps(j) / float(r["wall_s"]))
+    rates = {**DEFAULT_RATES, **{k: statistics.median(v) for k, v in measured.items()}}
+    kinds: dict = {}
+    cpu = 0.0
+    for j in jobs:
+        k = kinds.setdefault(j.kind, {"jobs": 0, "cached": 0, "cpu_s": 0.0})
+        k["jobs"] += 1
+        if done[j.key] is not None:
+            k["cached"] += 1
+            continue
+        s = _job_steps(j) / rates.get(_rate_key(j), 300)
+        k["cpu_s"] += s
+        cpu += s
+    return {"jobs": len(jobs), "cached": sum(r is not None for r in done.values()),
+            "cpu_s": cpu, "kinds": kinds, "measured_rates": sorted(measured)}
 
 
 def reproduce(
@@ -195,26 +266,108 @@ def reproduce(
     p = plan(protocol)
     started = time.time()
     t0 = time.perf_counter()
+    cpu0 = _cpu_s()
     to_run = sum(cached_result(cache, j) is None for j in p.all())
     # Stage 1: the trainings and the estimation runs; stage 2: the evaluations (they load the
     # policies stage 1 wrote).
-    for stage in ([*p.train.values(), *p.estimation.values()], [*p.finetune.values(), *p.transfer.values()]):
+    for stage in ([*p.train.values(), *p.estimation.values()],
+                  [*p.finetune.values(), *p.precision.values(), *p.transfer.values()]):
         stage = sorted(stage, key=_cost, reverse=True)
         run_jobs(stage, cache, backend=backend, workers=workers, log=log)
     # A session that only rewrote the outputs from the cache is not compute: not logged.
     session = None if not to_run else {
         "started": time.strftime("%Y-%m-%dT%H:%M:%S", time.localtime(started)),
-        "wall_s": round(time.perf_counter() - t0, 1), "backend": backend,
+        "wall_s": round(time.perf_counter() - t0, 1), "cpu_s": round(_cpu_s() - cpu0, 1), "backend": backend,
         "workers": workers or os.cpu_count(), "jobs_run": to_run}
     results = collect(out, protocol, p, session, cache)
     write_outputs(out, results)
     return results
 
 
-def _summary(res: list[dict]) -> dict:
-    succ = [r["success"] for r in res]
-    return {"repeats": succ, "median": statistics.median(succ),
-            "goals": [r["goals"] for r in res], "collisions": [r["collisions"] for r in res]}
+def _cpu_s() -> float:
+    """CPU seconds of this process and of its finished children (the local worker pool; Ray's
+    workers are not children, so a Ray session's CPU is its jobs' run time)."""
+    import resource
+
+    return sum(resource.getrusage(who).ru_utime + resource.getrusage(who).ru_stime
+               for who in (resource.RUSAGE_SELF, resource.RUSAGE_CHILDREN))
+
+
+def _cell(results: list[dict], seeds) -> dict:
+    """One evaluation cell from its jobs' results (one per training seed, in ``seeds`` order):
+    the runs per seed and :func:`hsr.stats.summary` (per-seed medians, their median, IQM, CI)."""
+    from hsr import stats
+
+    runs = [[r["success"] for r in res["repeats"]] for res in results]
+    flat = [r for res in results for r in res["repeats"]]
+    return {"seeds": list(seeds), "runs": runs, "repeats": [r["success"] for r in flat],
+            "goals": [r["goals"] for r in flat], "collisions": [r["collisions"] for r in flat],
+            **stats.summary(runs)}
+
+
+def _precision_cell(results: list[dict], seeds) -> dict:
+    """A precision cell: one long greedy run per training seed, each with its Wilson interval,
+    and the runs pooled (evaluation noise of these policies only; the spread over seeds is
+    the per-seed values)."""
+    from hsr import stats
+
+    runs = [res["repeats"][0] for res in results]
+    goals, colls = [r["goals"] for r in runs], [r["collisions"] for r in runs]
+    ci = [stats.wilson_ci(g, c) for g, c in zip(goals, colls)]
+    g, c = sum(goals), sum(colls)
+    pooled_ci = stats.wilson_ci(g, c)
+    return {"seeds": list(seeds), "goals": goals, "collisions": colls,
+            "success": [r["success"] for r in runs], "ci": [None if x is None else list(x) for x in ci],
+            "median": statistics.median(r["success"] for r in runs),
+            "pooled": {"goals": g, "collisions": c, "success": g / (g + c) if g + c else None,
+                       "ci": None if pooled_ci is None else list(pooled_ci)}}
+
+
+def _learning_curve(metrics: list[Path], steps: int, bins: int) -> dict:
+    """Success during training, goals / (goals + collisions) per bin of training steps (an
+    episode counts in the bin its last step falls in), per seed; the mean over seeds and its
+    95 % bootstrap CI (resampling seeds; None with one seed) per bin."""
+    import csv
+
+    from hsr import stats
+
+    edges = np.linspace(0, steps, bins + 1)
+    per_seed = []
+    for path in metrics:
+        g, c = np.zeros(bins), np.zeros(bins)
+        with open(path, newline="") as f:
+            for row in csv.DictReader(f):
+                k = min(bins - 1, max(0, int(np.searchsorted(edges, int(row["step"]), side="left")) - 1))
+                g[k] += int(row["goals"])
+                c[k] += int(row["collisions"])
+        per_seed.append([float(a / (a + b)) if a + b else None for a, b in zip(g, c)])
+    mean, ci = [], []
+    for k in range(bins):
+        vals = [s[k] for s in per_seed if s[k] is not None]
+        mean.append(float(np.mean(vals)) if vals else None)
+        band = stats.stratified_ci([vals], "mean") if len(vals) > 1 else None
+        ci.append(None if band is None else list(band))
+    return {"steps": [float(x) for x in (edges[:-1] + edges[1:]) / 2], "per_seed": per_seed,
+            "mean": mean, "ci": ci}
+
+
+def comparisons(transfer: dict, finetune: dict, sensors) -> list[dict]:
+    """The paired comparisons the discussion makes, on the same evaluation seeds: every loaded
+    policy (camera90, camera360, laser) against the sensor's own policy, greedy 5 minutes
+    (Tests 2 and 4), and fine-tuned for 60 minutes (Tests 3 and 5; the runs are paired by
+    training seed and repeat, which start from the same goal sequence)."""
+    from hsr import stats
+
+    out = []
+    for block, kind in ((transfer, "5min"), (finetune, "60min")):
+        for ps in [p for p in (*LOADED, "laser") if p in block]:
+            for s in sensors:
+                if s == ps or s not in block[ps] or s not in transfer.get(s, {}):
+                    continue
+                d = stats.paired_difference(block[ps][s]["runs"], transfer[s][s]["runs"])
+                out.append({"a": {"policy": ps, "sensor": s, "test": kind},
+                            "b": {"policy": s, "sensor": s, "test": "5min"}, **d})
+    return out
 
 
 def collect(out: Path, protocol: Protocol, p: Plan, session: dict | None = None,
@@ -230,12 +383,12 @@ def collect(out: Path, protocol: Protocol, p: Plan, session: dict | None = None,
         raise RuntimeError(f"{len(missing)} jobs have no result yet, e.g. {missing[0]}")
     pr = protocol
 
-    def table(jobs: dict) -> dict:
+    def table(jobs: dict, cell=_cell) -> dict:
         out_: dict = {}
         for ps in [s for s in pr.sensors if any(k[0] == s for k in jobs)]:
             for s in pr.sensors:
-                res = [got[jobs[ps, seed, s, r].key] for seed in pr.seeds for r in range(pr.repeats)]
-                out_.setdefault(ps, {})[s] = _summary(res)
+                if (ps, pr.seeds[0], s) in jobs:
+                    out_.setdefault(ps, {})[s] = cell([got[jobs[ps, seed, s].key] for seed in pr.seeds], pr.seeds)
         return out_
 
     training = {}
@@ -248,7 +401,9 @@ def collect(out: Path, protocol: Protocol, p: Plan, session: dict | None = None,
             "steps": sum(r["steps"] for r in runs), "wall_s": round(sum(r["train_wall_s"] for r in runs), 1),
             "metrics": [os.path.join(rel, r["metrics"]) for r in runs],
             "policies": [os.path.join(rel, r["policy"]) for r in runs],
+            "curve": _learning_curve([cache / r["metrics"] for r in runs], pr.train_steps, pr.curve_bins),
         }
+    transfer, finetune = table(p.transfer), table(p.finetune)
     estimation: dict = {"laser": [], "slot": []}
     for (layout, est, s), job in sorted(p.estimation.items()):
         for ref, rows in estimation.items():
@@ -262,8 +417,10 @@ def collect(out: Path, protocol: Protocol, p: Plan, session: dict | None = None,
     return {
         "protocol": pr.to_dict(),
         "sensors": list(pr.sensors),
-        "transfer": table(p.transfer),
-        "finetune": table(p.finetune),
+        "transfer": transfer,
+        "finetune": finetune,
+        "precision": table(p.precision, _precision_cell),
+        "comparisons": comparisons(transfer, finetune, pr.sensors),
         "training": training,
         "estimation": estimation["laser"],
         "estimation_slot_angles": estimation["slot"],
@@ -299,6 +456,8 @@ def write_outputs(out: Path, results: dict) -> list[Path]:
     atomic_write(out / "results.json", lambda tmp: Path(tmp).write_text(text))
     written = [out / "results.json"]
     written += report.write_table3(results, out)
+    written += report.write_precision_table(results, out)
+    written += report.write_comparisons(results, out)
     written += report.write_estimation_table(results, out)
     slot = {"estimation": results.get("estimation_slot_angles", [])}
     written += report.write_estimation_table(
@@ -331,6 +490,10 @@ def _readme(out: Path, results: dict) -> str:
     pr = results["protocol"]
     comp = results["compute"]
     quick = pr["train_steps"] < 10_000
+    seeds = pr["seeds"]
+    sessions = comp["sessions"]
+    wall = sum(s["wall_s"] for s in sessions)
+    cpu = sum(s.get("cpu_s") or 0.0 for s in sessions)
     lines = [
         "# hsr reproduce: the paper's Tests 1–5, Table 3, Figs. 9–11, and more",
         "",
@@ -342,15 +505,24 @@ def _readme(out: Path, results: dict) -> str:
         "",
         f"- Sensors: {', '.join(pr['sensors'])}; camera layout `{pr['layout']}`, estimator "
         f"`{pr['estimator']}`, world `{pr['world']}`.",
-        f"- Training: one Double DQN per sensor and seed (seeds {pr['seeds']}), {pr['train_steps']:,} "
-        f"environment steps each ({pr['train_steps'] * 0.2 / 3600:.1f} simulated hours), DDQNConfig "
-        f"defaults with {json.dumps(pr['ddqn'])}. The policy evaluated is the one at the end of "
-        "training (no checkpoint selection).",
+        f"- Training: one Double DQN per sensor and training seed ({len(seeds)} seeds: {seeds}), "
+        f"{pr['train_steps']:,} environment steps each ({pr['train_steps'] * 0.2 / 3600:.1f} simulated "
+        f"hours), recipe `{pr.get('recipe', 'reproduce-v1')}`"
+        + (f" with {json.dumps(pr['ddqn'])}" if pr.get("ddqn") else "") + ". The policy evaluated is "
+        "the one at the end of training (no checkpoint selection).",
         f"- Tests 1, 2, 4 and the transfer matrix: {pr['repeats']} repeats × {pr['eval_minutes']:g} "
-        "simulated minutes, greedy; Tests 3 and 5: "
+        "simulated minutes per policy, greedy; Tests 3 and 5: "
         f"{pr['repeats']} × {pr['finetune_minutes']:g} min, learning online (ε = eps_end). "
-        "Success = goals / (goals + collisions) per repeat; the tables give the median over repeats"
-        + (" and seeds." if len(pr["seeds"]) > 1 else "."),
+        "Success = goals / (goals + collisions) per repeat: our reading of the paper's success "
+        "rate, which the paper does not define.",
+        "- Per cell: the paper's metric (the median over the repeats) for each training seed; "
+        "the **median** over seeds (Table 3's first table); the **IQM** (interquartile mean) "
+        "over all seed × repeat runs with its **95 % bootstrap CI**, repeats resampled within "
+        "each seed (hsr.stats, docs/reproduce.md).",
+        f"- Precision evaluation (not in the paper): one {pr.get('precision_minutes', 60):g}-minute "
+        "greedy run per policy and Table 3 cell, with a 95 % Wilson interval (`precision.md`).",
+        "- Paired comparisons (`comparisons.md`): policy A minus policy B on the same evaluation "
+        "seeds, with a 95 % CI; a difference whose CI includes 0 is not established.",
         f"- Evaluation episodes are seeded by (eval seed {pr['eval_seed']}, repeat, episode): every "
         "policy meets the same goal sequences.",
         f"- Estimation accuracy: the reactive controller (hsr.rl.heuristic) drives "
@@ -365,39 +537,64 @@ def _readme(out: Path, results: dict) -> str:
         "## Compute",
         "",
         f"- Machine: {comp['machine']}.",
-        f"- {comp['jobs']} jobs; their run time (one worker each) by kind: "
-        + ", ".join(f"{k} {v / 60:.1f} min" for k, v in comp["job_cpu_s"].items()) + ".",
-        "- Sessions (`sessions.json`; jobs another output folder ran into a shared cache are "
-        "not counted here):",
-        *(f"  - {s['started']}: {s['wall_s'] / 60:.1f} min wall, {s['backend']} backend, "
-          f"{s['workers']} worker(s), {s.get('jobs_run', '?')} jobs run"
-          + (f" ({s['note']})" if s.get("note") else "") for s in comp["sessions"]),
+        f"- {comp['jobs']} jobs; their run time (one worker each, about their CPU time) by kind: "
+        + ", ".join(f"{k} {v / 60:.1f} min" for k, v in comp["job_cpu_s"].items())
+        + f"; in all {sum(comp['job_cpu_s'].values()) / 3600:.2f} h.",
+        f"- Sessions that ran jobs into this folder: {wall / 60:.1f} min wall"
+        + (f", {cpu / 3600:.2f} h CPU (this process and its worker processes)" if cpu else "")
+        + " (`sessions.json`; jobs another output folder ran into a shared cache are not counted here):",
+        *(f"  - {s['started']}: {s['wall_s'] / 60:.1f} min wall"
+          + (f", {s['cpu_s'] / 60:.1f} min CPU" if s.get("cpu_s") else "")
+          + f", {s['backend']} backend, {s['workers']} worker(s), {s.get('jobs_run', '?')} jobs run"
+          + (f" ({s['note']})" if s.get("note") else "") for s in sessions),
         "",
-        "## Table 3 (ours / paper, median success %)",
+        "## Table 3",
         "",
         _embed(out / "table3.md"),
         "",
+        "## Precision evaluation",
+        "",
+        _embed(out / "precision.md"),
+        "",
+        "## Paired comparisons",
+        "",
+        _embed(out / "comparisons.md"),
+        "",
         "## Training (Fig. 9)",
         "",
-        "| sensor | steps | training wall time | goals | collisions | success during training |",
-        "|---|---:|---:|---:|---:|---:|",
+        "Learning curves: `fig9_training.png`; goals and collisions per goal: `fig9_goals.png`.",
+        "",
+        "| sensor | seeds | steps (all seeds) | training wall time (all seeds) | goals | collisions | "
+        "success during training | last bin, mean over seeds |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for s, t in results["training"].items():
         g, c = sum(t["goal_success"]), sum(t["goal_collision"])
-        lines.append(f"| {s} | {t['steps']:,} | {t['wall_s'] / 60:.1f} min | {g} | {c} | "
-                     f"{_pct(g / (g + c) if g + c else None)} % |")
-    lines += ["", "## Transfer matrix (5-minute protocol, median success %; rows: policy, "
-              "columns: sensor)", "",
+        curve = t.get("curve") or {}
+        last = (curve.get("mean") or [None])[-1]
+        band = (curve.get("ci") or [None])[-1]
+        lines.append(f"| {s} | {len(t.get('policies') or [])} | {t['steps']:,} | {t['wall_s'] / 60:.1f} min | "
+                     f"{g} | {c} | {_pct(g / (g + c) if g + c else None)} % | {_pct(last)} %"
+                     + (f" [{_pct(band[0])}, {_pct(band[1])}]" if band else "") + " |")
+    lines += ["", "## Transfer matrix (5-minute protocol; rows: policy, columns: sensor)", "",
+              "Median over seeds, then IQM [95 % CI], success %.", "",
               "| policy \\ sensor | " + " | ".join(results["sensors"]) + " |",
               "|---|" + "---:|" * len(results["sensors"])]
     for ps, row in results["transfer"].items():
-        lines.append(f"| {ps} | " + " | ".join(_pct(row[s]["median"]) for s in results["sensors"]) + " |")
+        cells = []
+        for s in results["sensors"]:
+            c = row.get(s) or {}
+            ci = c.get("ci")
+            cells.append(f"{_pct(c.get('median'))} · {_pct(c.get('iqm'))}"
+                         + (f" [{_pct(ci[0])}, {_pct(ci[1])}]" if ci else ""))
+        lines.append(f"| {ps} | " + " | ".join(cells) + " |")
     lines += ["", "## Estimation accuracy", "",
               _embed(out / "estimation.md"),
               "", "Against each slot's own angle: [estimation_slot_angles.md](estimation_slot_angles.md).",
               "", "## Figures", ""]
-    for name, what in (("fig9_training.png", "Fig. 9: goals and collisions per goal during training"),
-                       ("fig10_own.png", "Fig. 10: own-policy success per sensor, laser reference"),
+    for name, what in (("fig9_training.png", "Fig. 9: learning curves, mean and 95 % CI band over seeds"),
+                       ("fig9_goals.png", "the paper's Fig. 9: goals and collisions per goal during training"),
+                       ("fig10_own.png", "Fig. 10: own-policy success per sensor, every seed and the CI"),
                        ("fig11a_load90_5min.png", "Fig. 11a: the camera90 policy on every sensor, 5 min"),
                        ("fig11b_load90_60min.png", "Fig. 11b: the same, fine-tuning"),
                        ("fig11c_load360_5min.png", "Fig. 11c: the camera360 policy on every sensor, 5 min"),
@@ -414,4 +611,3 @@ def _readme(out: Path, results: dict) -> str:
               f"`{results.get('cache', 'cache')}/` (one file per job, named by the hash of its config; "
               "delete one to redo it)."]
     return "\n".join(lines) + "\n"
-
