@@ -6,6 +6,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+import os
 
 import numpy as np
 import pytest
@@ -148,7 +149,11 @@ def test_a_failing_job_stops_the_run_with_its_error(tmp_path):
 
 
 def test_ray_backend_matches_local(tmp_path, tiny_policy):
-    pytest.importorskip("ray")
+    # CI sets HSR_REQUIRE_RAY (.ci/run installs hsr[ray]): there a missing Ray fails the test.
+    if os.environ.get("HSR_REQUIRE_RAY"):
+        import ray  # noqa: F401
+    else:
+        pytest.importorskip("ray")
     jobs = [_estimation_job(steps=12), _estimation_job(sensor="camera150", estimator="paper", steps=12)]
     local = run_jobs(jobs, tmp_path / "local", workers=1, log=lambda _: None)
     ray_res = run_jobs(jobs, tmp_path / "ray", backend="ray", log=lambda _: None)

@@ -1,0 +1,71 @@
+"""The statistics of hsr.stats on a results.json of ``hsr reproduce``, old or new schema.
+
+    python tools/results_stats.py docs/results/results.json [docs/results/aligned/results.json]
+
+Prints, per sensor, the own policy's median, IQM and 95 % CI beside the paper's Table 3; the
+paired difference (IQM(A) - IQM(B), its CI) of every loaded policy against each sensor's own
+policy, greedy and fine-tuned; and with a second file, that run minus the first on the same
+policy and sensor (e.g. the aligned layout against the paper layout). A results file written
+before the 5-seed protocol has one seed: its cells hold only ``repeats``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+from hsr import stats
+from hsr.reproduce.report import PAPER_TABLE3
+
+
+def _runs(cell: dict) -> list[list[float]]:
+    return cell.get("runs") or [cell["repeats"]]
+
+
+def _ci(ci, signed: bool = True) -> str:
+    fmt = "{:+.1f}" if signed else "{:.1f}"
+    return "[–]" if ci is None else "[" + fmt.format(100 * ci[0]) + ", " + fmt.format(100 * ci[1]) + "]"
+
+
+def _pair(a: dict, b: dict, label: str) -> None:
+    d = stats.paired_difference(_runs(a), _runs(b))
+    flag = "  (CI excludes 0)" if d["ci"] and (d["ci"][0] > 0 or d["ci"][1] < 0) else ""
+    print(f"  {label:32s} {100 * d['diff']:+6.1f} {_ci(d['ci'])}  mean of pairs {100 * d['mean_diff']:+.1f}{flag}")
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("results")
+    ap.add_argument("other", nargs="?", help="a second results.json: its cells minus the first's")
+    args = ap.parse_args(argv)
+    with open(args.results) as f:
+        r = json.load(f)
+    t, ft = r["transfer"], r.get("finetune", {})
+    print("own policy, 5 min: median, IQM [95 % CI], paper; IQM minus paper [CI shifted]")
+    for s in r["sensors"]:
+        su = stats.summary(_runs(t[s][s]))
+        paper = PAPER_TABLE3.get(s, (None,))[0]
+        line = f"  {s:10s} median {100 * su['median']:5.1f}  IQM {100 * su['iqm']:5.1f} {_ci(su['ci'], signed=False)}"
+        if paper is not None and su["ci"]:
+            line += (f"  paper {paper}  {100 * su['iqm'] - paper:+.1f} "
+                     f"[{100 * su['ci'][0] - paper:+.1f}, {100 * su['ci'][1] - paper:+.1f}]")
+        print(line)
+    print("loaded policy minus the sensor's own policy (points), paired on the evaluation seeds")
+    for block, kind in ((t, "5 min"), (ft, "60 min fine-tuned")):
+        for ps in block:
+            for s in r["sensors"]:
+                if s != ps and s in block[ps]:
+                    _pair(block[ps][s], t[s][s], f"{ps} on {s}, {kind}")
+    if args.other:
+        with open(args.other) as f:
+            o = json.load(f)["transfer"]
+        print(f"{args.other} minus {args.results}, same policy sensor and sensor, 5 min")
+        for ps in t:
+            for s in r["sensors"]:
+                if ps in o and s in o[ps]:
+                    _pair(o[ps][s], t[ps][s], f"{ps} on {s}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
