@@ -343,8 +343,22 @@ def test_quick_pipeline_end_to_end_and_resumed(tmp_path):
     new = [j for j in plan(variant).all() if j.key not in shared]
     assert 0 < len(new) < len(plan(variant).all())
     lines.clear()
-    res2 = reproduce(tmp_path / "aligned", variant, workers=2, log=lines.append, cache=out / "cache")
+    with pytest.raises(ValueError, match="versus"):
+        reproduce(tmp_path / "aligned", variant, workers=2, cache=out / "cache", versus=tmp_path / "nothing")
+    res2 = reproduce(tmp_path / "aligned", variant, workers=2, log=lines.append, cache=out / "cache",
+                     versus=out)
     assert len(lines) == len(new)
+    # Versus: this variant minus the first run, paired cell by cell; the laser's own cell is
+    # the same jobs in both and is left out.
+    v = res2["versus"]
+    assert v["differs"] == {"layout": ["aligned", "paper"]}
+    cells = {(c["test"], c["policy"], c["sensor"]): c for c in v["cells"]}
+    assert ("5min", "laser", "laser") not in cells
+    got = cells["5min", "camera90", "camera90"]
+    mid = lambda x: float(np.mean(np.sort(np.concatenate(x))[1:3]))  # noqa: E731  IQM of 4 runs
+    assert got["diff"] == pytest.approx(mid(res2["transfer"]["camera90"]["camera90"]["runs"])
+                                        - mid(res["transfer"]["camera90"]["camera90"]["runs"]))
+    assert (tmp_path / "aligned" / "versus.md").exists()
     assert res2["transfer"]["laser"]["laser"]["runs"] == res["transfer"]["laser"]["laser"]["runs"]
     assert res2["training"]["laser"]["metrics"][0].startswith("../results/cache/")
 

@@ -174,7 +174,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         return 0
     try:
         results = reproduce(args.out, protocol, backend=args.backend, workers=args.workers,
-                            cache=args.cache)
+                            cache=args.cache, versus=args.versus)
     except (RuntimeError, ValueError, FileNotFoundError) as e:
         print(f"hsr reproduce: {e}", file=sys.stderr)
         return 2
@@ -248,6 +248,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--cache", type=Path, default=None,
                    help="job cache folder (default OUT/cache); variants can share one")
     r.add_argument("--plan", action="store_true", help="print the jobs and how many are cached, run nothing")
+    r.add_argument("--versus", type=Path, default=None, metavar="DIR",
+                   help="another variant's output folder: paired differences of every shared cell (versus.md)")
     r.set_defaults(func=cmd_reproduce)
     return parser
 

@@ -52,6 +52,7 @@ __all__ = [
     "fig9_goals",
     "write_precision_table",
     "write_comparisons",
+    "write_versus",
     "fig10_own",
     "fig11",
     "fig_transfer_heatmap",
@@ -427,6 +428,25 @@ def write_precision_table(results: Mapping[str, Any], out_dir: Path | str) -> li
     return [_write_text(Path(out_dir) / "precision.md", "\n".join(lines))]
 
 
+def write_versus(results: Mapping[str, Any], out_dir: Path | str) -> list[Path]:
+    """``versus.md``: this run minus another variant's (``results["versus"]``), per cell."""
+    v = results.get("versus")
+    if not isinstance(v, Mapping) or not v.get("cells"):
+        return []
+    differs = ", ".join(f"{k} `{a}` against `{b}`" for k, (a, b) in (v.get("differs") or {}).items())
+    rows = []
+    for c in v["cells"]:
+        ci = c.get("ci")
+        rows.append([str(c["policy"]), str(c["sensor"]), "5 min" if c["test"] == "5min" else "60 min fine-tuned",
+                     f"{100 * c['diff']:+.1f}", _interval(tuple(ci) if ci else None, signed=True),
+                     "yes" if excludes_zero(ci) else "no"])
+    lines = [f"# This run minus [{v['other']}]({v['other']}/README.md) (points)", "",
+             f"The runs differ in: {differs or 'nothing recorded in the protocol'}. Paired on the "
+             "evaluation seeds: repeat r of training seed k of each run meets the same goal sequence.", "",
+             *_md_table(["policy", "sensor", "test", "IQM difference", "95 % CI", "CI excludes 0"], rows), ""]
+    return [_write_text(Path(out_dir) / "versus.md", "\n".join(lines))]
+
+
 def _describe(side: Mapping[str, Any]) -> str:
     test = "5 min" if side.get("test") == "5min" else "60 min fine-tuned"
     return f"{side.get('policy')} policy, {test}"
@@ -561,7 +581,7 @@ def _seed_points(ax: Any, cells: Sequence[Mapping[str, Any]], labels: Sequence[s
         iqm_label = "_nolegend_"
     ax.set_xticks(x, labels)
     ax.set_xlim(0.4, len(cells) + 0.6)
-    ax.set_ylim(0, 105)
+    ax.set_ylim(-3, 105)  # points at 0 % stay visible
     ax.set_ylabel("success rate (%)")
     ax.grid(axis="y", alpha=0.3)
     return x

@@ -253,12 +253,16 @@ def reproduce(
     workers: int | None = None,
     log=None,
     cache: str | os.PathLike | None = None,
+    versus: str | os.PathLike | None = None,
 ) -> dict:
     """Run ``protocol`` (default: the full one) and write every output into ``out``.
 
     ``cache``: where job results live (default ``out/cache``); variants of a protocol that
     share one reuse each other's common jobs (the laser's, the estimation runs).
-    Returns the results dict (also ``out/results.json``)."""
+    ``versus``: the output folder of another variant (e.g. the other estimator): every cell
+    both have is compared, this run minus that one, paired on the evaluation seeds
+    (``versus.md``). Returns the results dict (also ``out/results.json``)."""
+    other = _load_versus(versus) if versus is not None else None
     protocol = protocol or Protocol()
     out = Path(out)
     cache = Path(cache) if cache is not None else out / "cache"
@@ -280,8 +284,49 @@ def reproduce(
         "wall_s": round(time.perf_counter() - t0, 1), "cpu_s": round(_cpu_s() - cpu0, 1), "backend": backend,
         "workers": workers or os.cpu_count(), "jobs_run": to_run}
     results = collect(out, protocol, p, session, cache)
+    if other is not None:
+        results["versus"] = versus_comparisons(results, other, os.path.relpath(versus, out))
     write_outputs(out, results)
     return results
+
+
+def _load_versus(folder: str | os.PathLike) -> dict:
+    path = Path(folder) / "results.json"
+    try:
+        other = json.loads(path.read_text())
+    except (OSError, ValueError) as e:
+        raise ValueError(f"versus: cannot read {path}: {e}") from e
+    if not isinstance(other, dict) or not isinstance(other.get("transfer"), dict) or "protocol" not in other:
+        raise ValueError(f"versus: {path} is not the results.json of hsr reproduce")
+    return other
+
+
+def versus_comparisons(results: dict, other: dict, label: str) -> dict:
+    """This run minus ``other`` on every (test, policy sensor, sensor) cell both evaluated with
+    the same seeds and repeats: :func:`hsr.stats.paired_difference` (repeat r of training seed
+    k of each run meets the same goal sequence when both used the same ``eval_seed``)."""
+    from hsr import stats
+
+    mine, theirs = results["protocol"], other["protocol"]
+    if mine.get("eval_seed") != theirs.get("eval_seed"):
+        raise ValueError(f"versus: evaluation seeds differ ({mine.get('eval_seed')} against "
+                         f"{theirs.get('eval_seed')}): the runs cannot be paired")
+    diff = {k: (mine.get(k), theirs.get(k)) for k in ("layout", "estimator", "recipe", "train_steps")
+            if mine.get(k) != theirs.get(k)}
+    rows = []
+    for block, test in (("transfer", "5min"), ("finetune", "60min")):
+        for ps, row in results.get(block, {}).items():
+            for s, cell in row.items():
+                o = other.get(block, {}).get(ps, {}).get(s)
+                if not isinstance(o, dict) or not o.get("runs") or o.get("seeds") != cell["seeds"]:
+                    continue
+                if [len(r) for r in o["runs"]] != [len(r) for r in cell["runs"]]:
+                    continue
+                if o["runs"] == cell["runs"] and ps == s == "laser":
+                    continue  # the same jobs: the laser's are shared by every camera variant
+                rows.append({"test": test, "policy": ps, "sensor": s,
+                             **stats.paired_difference(cell["runs"], o["runs"])})
+    return {"other": label, "differs": {k: list(v) for k, v in diff.items()}, "cells": rows}
 
 
 def _cpu_s() -> float:
@@ -458,6 +503,7 @@ def write_outputs(out: Path, results: dict) -> list[Path]:
     written += report.write_table3(results, out)
     written += report.write_precision_table(results, out)
     written += report.write_comparisons(results, out)
+    written += report.write_versus(results, out)
     written += report.write_estimation_table(results, out)
     slot = {"estimation": results.get("estimation_slot_angles", [])}
     written += report.write_estimation_table(
@@ -537,7 +583,7 @@ def _readme(out: Path, results: dict) -> str:
         "## Compute",
         "",
         f"- Machine: {comp['machine']}.",
-        f"- {comp['jobs']} jobs; their run time (one worker each, about their CPU time) by kind: "
+        f"- {comp['jobs']} jobs; their run time (wall clock of one worker each; above the CPU time on a loaded machine) by kind: "
         + ", ".join(f"{k} {v / 60:.1f} min" for k, v in comp["job_cpu_s"].items())
         + f"; in all {sum(comp['job_cpu_s'].values()) / 3600:.2f} h.",
         f"- Sessions that ran jobs into this folder: {wall / 60:.1f} min wall"
@@ -560,6 +606,7 @@ def _readme(out: Path, results: dict) -> str:
         "",
         _embed(out / "comparisons.md"),
         "",
+        *((["## Against the other variant", "", _embed(out / "versus.md"), ""]) if results.get("versus") else []),
         "## Training (Fig. 9)",
         "",
         "Learning curves: `fig9_training.png`; goals and collisions per goal: `fig9_goals.png`.",
