@@ -1,7 +1,7 @@
 """The paper's evaluation, end to end: plan the jobs, run them, write the results.
 
-:func:`reproduce` trains one policy per sensor (and per seed) with the same budget, then runs
-the paper's five tests and what the paper did not measure:
+:func:`reproduce` trains one policy per sensor and training seed (5 by default) with the same
+budget, then runs the paper's five tests and what the paper did not measure:
 
 1. each policy on its own sensor, ``repeats`` x ``eval_minutes`` (Fig. 10);
 2. the camera90 policy on every sensor, same protocol (Fig. 11a);
@@ -10,10 +10,13 @@ the paper's five tests and what the paper did not measure:
 5. the same with fine-tuning (Fig. 11d);
 
 plus the full transfer matrix (every policy on every sensor, 5-minute protocol: Tests 1, 2
-and 4 are rows of it) and the estimation accuracy of both layouts and both estimator methods
-(:mod:`hsr.reproduce.jobs`). Outputs, in ``out``: ``results.json`` (everything, with the
-protocol and the compute used), ``table3.csv``/``table3.md``, ``estimation.csv``/``.md``, the
-PNG figures (:mod:`hsr.reproduce.report`) and ``README.md``. Job results are cached in
+and 4 are rows of it), a 60-minute greedy precision run per Table 3 cell, and the estimation
+accuracy of both layouts and both estimator methods (:mod:`hsr.reproduce.jobs`). Every cell
+gets the paper's metric per seed, the median over seeds, the IQM and a stratified bootstrap
+CI; loaded policies are compared with the own policies by paired differences (:mod:`hsr.stats`).
+Outputs, in ``out``: ``results.json`` (everything, with the protocol and the compute used),
+``table3.csv``/``table3.md``, ``precision.md``, ``comparisons.md``, ``estimation.csv``/``.md``,
+the PNG figures (:mod:`hsr.reproduce.report`) and ``README.md``. Job results are cached in
 ``out/cache`` (or a ``cache`` folder that several output folders share) by a hash of their
 config, so an interrupted run continues where it stopped and
 a finished one only rewrites the outputs.
