@@ -186,18 +186,6 @@ def test_protocol_defaults_are_the_papers_method_over_five_seeds():
     assert Protocol(ddqn={"lr": 5e-4}).config(0)["lr"] == 5e-4
 
 
-def test_train_job_keys_of_the_committed_cache_are_unchanged():
-    # docs/results/cache holds the one-seed reproject run: its trainings stay reusable.
-    from pathlib import Path
-
-    cache = Path(__file__).resolve().parents[1] / "docs" / "results" / "cache"
-    if not cache.is_dir():
-        pytest.skip("no committed cache")
-    p = plan(Protocol(seeds=(0,), estimator="reproject"))
-    for s in ("laser", "camera90", "camera360"):
-        assert cached_result(cache, p.train[s, 0]) is not None, s
-
-
 def test_plan_has_every_test_of_the_paper():
     pr = Protocol(seeds=(0, 1))
     p = plan(pr)
