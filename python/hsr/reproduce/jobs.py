@@ -14,14 +14,15 @@ process, the machine or the order it ran in.
 - ``eval``: ``repeats`` repeats of the paper's protocol (:func:`hsr.rl.evaluate`) of a trained
   policy (named by its train job's key) on a sensor: the 5-minute tests, the 60-minute
   fine-tuning and the 60-minute precision run (``repeats=1``).
-
-:func:`run_training` and :func:`run_evaluation` are the only calls into the RL engine: a
-faster engine replaces those two functions, nothing else.
 - ``estimation``: the estimator's accuracy on one sensor, layout and estimator method: the
   reactive controller (:mod:`hsr.rl.heuristic`) drives on the true laser scan, and each
   output range's error is summed per source code against each of :data:`REFERENCES`: the
   noise-free laser the planner was trained on (``laser``), and the exact range at the slot's
   own angle (``slot``, :meth:`hsr.sim.NavEnv.true_ranges`).
+
+:func:`run_training` and :func:`run_evaluation` are the only calls into the RL engine
+(:func:`hsr.rl.train`, :func:`hsr.rl.evaluate`, which steps greedy repeats side by side):
+another engine replaces those two functions, nothing else.
 """
 
 from __future__ import annotations
