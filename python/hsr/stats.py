@@ -24,7 +24,6 @@ results stay JSON-able. ``None`` stands for "not defined" (too few runs).
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -146,7 +145,3 @@ def wilson_ci(goals: int, collisions: int) -> tuple[float, float] | None:
     ci = binomtest(int(goals), n).proportion_ci(confidence_level=CONFIDENCE, method="wilson")
     return float(ci.low), float(ci.high)
 
-
-def finite(x) -> bool:
-    """True for a real, finite number (not None, not NaN)."""
-    return x is not None and isinstance(x, (int, float, np.floating)) and math.isfinite(float(x))
