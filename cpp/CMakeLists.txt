@@ -4,6 +4,9 @@ add_library(hsr_core STATIC
   src/layout.cpp
   src/sync.cpp
   src/estimator.cpp
+  src/estimator_paper.cpp
+  src/estimator_reproject.cpp
+  src/estimator_memoryless.cpp
 )
 add_library(hsr::core ALIAS hsr_core)
 target_include_directories(hsr_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)

@@ -112,15 +112,16 @@ class Geo:
 
 
 def measured(geo, y, rmin=RMIN, rmax=RMAX):
-    """The measured slots as the contract states: +inf -> range_max; NaN / -inf: none."""
+    """The measured slots as the intake contract states: +inf -> range_max; -inf (too close)
+    -> range_min; NaN: not measured."""
     out = np.full(geo.n, np.nan)
     src = np.full(geo.n, 4, np.uint8)
     yy = np.asarray(y, dtype=F32)
     for s in geo.known:
         v = yy[s]
-        if np.isnan(v) or v == -np.inf:
+        if np.isnan(v):
             continue
-        out[s] = rmax if np.isinf(v) else float(v)
+        out[s] = rmax if v == np.inf else rmin if v == -np.inf else float(v)
         src[s] = 0
     return out, src
 
@@ -216,10 +217,10 @@ class ReprojectRef:
             out[s], src[s] = v, 1
         self.win_pts = {s: (wpts[i], b[i]) for s, i in winner.items()}
         # remember this step's valid measurements (never estimates)
-        yy = np.asarray(y, dtype=F32)
-        new = [s for s in g.known if np.isfinite(yy[s]) and float(yy[s]) < self.rmax and not remembered[s]]
+        m, msrc = measured(g, y, self.rmin, self.rmax)
+        new = [s for s in g.known if msrc[s] == 0 and m[s] < self.rmax and not remembered[s]]
         if new:
-            rr = np.maximum(yy[new].astype(np.float64), float(F32(self.rmin)))
+            rr = np.maximum(m[new], float(F32(self.rmin)))
             pts = np.stack([rr * np.cos(g.phi[new]), rr * np.sin(g.phi[new])], 1)
             self.world = np.concatenate([self.world, rm.to_world(pose, pts)])
             self.birth = np.concatenate([self.birth, np.full(len(new), self.t)])
@@ -836,7 +837,7 @@ _motion = st.tuples(st.floats(-2, 2), st.floats(-2, 2), st.floats(-7, 7))
 @settings(deadline=None, max_examples=150, suppress_health_check=[HealthCheck.too_slow])
 @given(
     layout=st.sampled_from(CONTRACT_LAYOUTS),
-    method=st.sampled_from(["reproject", "paper"]),
+    method=st.sampled_from(["reproject", "paper", "none", "interpolate"]),
     steps=st.lists(st.tuples(st.lists(_value, min_size=24, max_size=24), _motion), min_size=1, max_size=6),
     band=st.sampled_from([(0.12, 3.5), (0.0, 1.0), (0.5, 10.0)]),
     f64=st.booleans(),
@@ -861,21 +862,28 @@ def test_output_contract(layout, method, steps, band, f64):
             v = y32[s]
             if not g.is_known[s]:
                 assert src[s] != 0
-            elif np.isnan(v) or v == -np.inf:
+            elif np.isnan(v):
                 assert src[s] != 0
             else:
+                # the intake contract: +inf no return (range_max), -inf too close (range_min)
                 assert src[s] == 0
-                assert out[s] == (F32(rmax) if v == np.inf else np.clip(v, F32(rmin), F32(rmax)))
+                want = F32(rmax) if v == np.inf else F32(rmin) if v == -np.inf else np.clip(v, F32(rmin), F32(rmax))
+                assert out[s] == want
         # values in the unknown slots of y are ignored
         y_clean = y.copy()
         y_clean[g.unknown] = np.nan
         out2, src2 = twin.step(y_clean, *motion)
         np.testing.assert_array_equal(out2, out)
         np.testing.assert_array_equal(src2, src)
-        if method == "reproject" or len(g.unknown) == 0:
+        if method != "paper" or len(g.unknown) == 0:
             assert not np.any(src == 2)
+        if method == "none":
+            assert set(np.unique(src)) <= {0, 4} and np.all(out[src == 4] == F32(rmax))
+        if method == "interpolate":
+            assert set(np.unique(src)) <= {0, 3, 4}
         if len(g.unknown) == 0:
-            assert not np.any(src == 1)
+            # all slots known: only a NaN (not measured now) can take a memory's estimate
+            assert np.all(np.isnan(y32[src == 1]))
         if np.all(src != 0) and np.all(src != 1) and np.all(src != 2):
             # nothing known at all
             assert np.all(src == 4) and np.all(out == F32(rmax))
@@ -1056,14 +1064,17 @@ def test_memory_points_lie_on_their_beams():
 
 def test_negative_range_no_phantom_behind():
     """Minimal: a single negative reading in front, then a step without motion or measurement:
-    nothing was seen, so nothing can be 'geometric' behind the robot."""
+    nothing was seen behind, so nothing can be 'geometric' there. (The NaN now in slot 0 is
+    handed to the strategy, which puts the remembered point back on its own beam, in front, at
+    range_min: that is no phantom.)"""
     L = hsr.AlignedLayout(90)
     y = np.full(24, np.nan, F32)
     y[0] = -0.5
     est = hsr.Estimator(L)
     est.step(y, 0.0, 0.0, 0.0)
     out, src = est.step(np.full(24, np.nan, F32), 0.0, 0.0, 0.0)
-    assert not np.any(src == 1), f"phantom estimate {out[src == 1]} at slots {np.flatnonzero(src == 1)}"
+    assert np.flatnonzero(src == 1).tolist() in ([], [0]), f"phantom estimate {out[src == 1]} at slots {np.flatnonzero(src == 1)}"
+    assert out[0] == F32(RMIN)
 
 
 # ======================================================================================
@@ -1140,3 +1151,180 @@ def test_bad_layout_and_unknown_option():
         hsr.Estimator(hsr.ScanSpec.from_fov(90))
     with pytest.raises(TypeError, match="colour"):
         hsr.Estimator(hsr.PaperLayout(90), colour=1.0)
+
+
+# ======================================================================================
+# methods "none" and "interpolate" (issue 12), the intake contract, hostile input (issue 16)
+# ======================================================================================
+
+
+def interpolate_numpy(angles, y, known, rmax):
+    """Independent reference of method "interpolate": per unmeasured slot, the measured slots
+    just before and after it counter-clockwise, and np.interp over ccw angle between them."""
+    a = np.asarray(angles, dtype=np.float64)
+    yy = np.asarray(y, dtype=F32).astype(np.float64)
+    meas = [s for s in known if not np.isnan(yy[s])]
+    n = len(a)
+    out = np.empty(n)
+    src = np.empty(n, np.uint8)
+    if not meas:
+        return np.full(n, rmax), np.full(n, 4, np.uint8)
+    val = {s: (rmax if yy[s] == np.inf else RMIN if yy[s] == -np.inf else yy[s]) for s in meas}
+    for s in range(n):
+        if s in val:
+            out[s], src[s] = val[s], 0
+            continue
+        back = np.array([np.remainder(a[s] - a[m], TWO_PI) for m in meas])
+        fwd = np.array([np.remainder(a[m] - a[s], TWO_PI) for m in meas])
+        p, q = meas[int(np.argmin(back))], meas[int(np.argmin(fwd))]
+        db, df = back.min(), fwd.min()
+        out[s] = np.interp(db, [0.0, db + df], [val[p], val[q]])
+        src[s] = 3
+    return np.clip(out, F32(RMIN), F32(rmax)), src
+
+
+@pytest.mark.parametrize("kind,fov", [("paper", 90), ("paper", 180), ("aligned", 120), ("aligned", 200)])
+def test_method_interpolate_matches_numpy(kind, fov):
+    L = make_layout(kind, fov)
+    g = Geo(L)
+    rng = np.random.default_rng(7)
+    est = hsr.Estimator(L, "interpolate")
+    fresh_each_step = []
+    for i in range(12):
+        x = rng.uniform(0.2, 4.0, L.scan_spec.n_beams).astype(F32)
+        x[rng.random(len(x)) < 0.2] = np.inf
+        if i % 3 == 1:
+            x[rng.integers(len(x))] = np.nan  # a beam outside the real view: not measured
+        y = L.sort(np.where(x > RMAX, np.inf, x).astype(F32))
+        motion = rng.uniform(-0.3, 0.3, 3)
+        out, src = est.step(y, *motion)
+        want, wsrc = interpolate_numpy(g.phi, y, g.known, RMAX)
+        np.testing.assert_allclose(out, want, atol=2e-6)
+        np.testing.assert_array_equal(src, wsrc)
+        fresh_each_step.append(hsr.Estimator(L, "interpolate").step(y, 0.0, 0.0, 0.0))
+        # memoryless: the same as a fresh estimator, whatever came before and the motion
+        np.testing.assert_array_equal(out, fresh_each_step[-1][0])
+    out, src = est.step(np.full(24, np.nan, F32), 0, 0, 0)
+    assert np.all(src == 4) and np.all(out == F32(RMAX))
+    out, src = hsr.Estimator(L, "interpolate", prior=1.5).step(np.full(24, np.nan, F32), 0, 0, 0)
+    assert np.all(out == F32(1.5))
+
+
+@pytest.mark.parametrize("kind,fov", [("paper", 90), ("aligned", 120), ("paper", 360)])
+def test_method_none_reads_range_max(kind, fov):
+    L = make_layout(kind, fov, range_max=4.0)
+    g = Geo(L)
+    est = hsr.Estimator(L, "none")
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        y = np.full(24, np.nan, F32)
+        y[g.known] = rng.uniform(0.0, 5.0, len(g.known))
+        if len(g.known) > 2:
+            y[g.known[1]] = np.nan
+            y[g.known[2]] = -np.inf
+        out, src = est.step(y, *rng.uniform(-1, 1, 3))
+        meas = ~np.isnan(y) & g.is_known
+        want = np.where(meas, np.clip(np.nan_to_num(y, neginf=RMIN), F32(RMIN), F32(4.0)), F32(4.0))
+        np.testing.assert_array_equal(out, want.astype(F32))
+        np.testing.assert_array_equal(src, np.where(meas, 0, 4))
+        assert est.memory.shape == (0, 2)
+
+
+@pytest.mark.parametrize("method", hsr.estimator.METHODS)
+def test_intake_minus_inf_reads_range_min_and_nan_is_not_measured(method):
+    L = hsr.PaperLayout(90, range_min=0.2, range_max=5.0)
+    y = L.sort(np.array([-np.inf, np.inf, np.nan, 4.0, 1.0, 1.0, 1.0, 1.0], F32))
+    s_minf, s_inf, s_nan, s_4 = L.slot_of_beam[:4]
+    out, src = hsr.Estimator(L, method).step(y, 0, 0, 0)
+    assert out[s_minf] == F32(0.2) and src[s_minf] == hsr.Source.MEASURED  # never range_max
+    assert out[s_inf] == F32(5.0) and src[s_inf] == hsr.Source.MEASURED
+    assert src[s_nan] != hsr.Source.MEASURED
+    assert out[s_4] == F32(4.0) and src[s_4] == hsr.Source.MEASURED
+
+
+@pytest.mark.parametrize("method", ["paper", "reproject"])
+def test_nan_in_a_known_slot_is_filled_from_memory(method):
+    """A beam that leaves the camera's real view (NaN) is handed to the strategy: standing
+    still, the remembered 1 m point fills it (geometric), not range_max."""
+    L = hsr.AlignedLayout(90)
+    g = Geo(L)
+    est = hsr.Estimator(L, method)
+    y = np.full(24, np.nan, F32)
+    y[g.known] = 2.0
+    y[0] = 1.0
+    est.step(y, 0, 0, 0)
+    y[0] = np.nan
+    out, src = est.step(y, 0, 0, 0)
+    assert src[0] == hsr.Source.GEOMETRIC and out[0] == pytest.approx(1.0, abs=1e-6)
+
+
+def test_source_comes_from_the_core():
+    assert {m.name: int(m) for m in hsr.Source} == {
+        k: int(v) for k, v in _core.Source.__members__.items()
+    }
+    assert [m.name for m in hsr.Source] == ["MEASURED", "GEOMETRIC", "BACK_VALUE", "INTERPOLATED", "PRIOR"]
+
+
+def test_strategies_are_separate_core_classes():
+    L = hsr.PaperLayout(90)
+    kinds = {m: type(hsr.Estimator(L, m)._impl) for m in hsr.estimator.METHODS}
+    assert kinds == {"paper": _core.PaperEstimator, "reproject": _core.ReprojectEstimator,
+                     "none": _core.NoneEstimator, "interpolate": _core.InterpolateEstimator}
+    assert all(issubclass(k, _core.Estimator) for k in kinds.values())
+    assert not hasattr(_core.NoneConfig(), "back_init")
+    assert hsr.Estimator(L, "paper", back_init=2.0)._impl.config.back_init == 2.0
+    assert hsr.Estimator(L, "reproject", max_age=7)._impl.config.max_age == 7
+
+
+@pytest.mark.parametrize("method", hsr.estimator.METHODS)
+def test_huge_motion_does_not_crash(method):
+    """Issue 16: this sequence segfaulted the paper estimator (d*d overflowed, eta became NaN,
+    NaN was cast to an index)."""
+    L = hsr.PaperLayout(90)
+    E = hsr.Estimator(L, method=method)
+    y = L.sort(np.full(8, 2, np.float32))
+    E.step(y, 0.01, 0, 0.01)
+    for motion in [(1e300, 0, 0), (0, 1e300, 0), (-1.7e308, 0, 0), (1e154, 1e154, 0.5), (0, 0, 1e300),
+                   (1.7e308, 0, 0), (-1.7e308, 0, 0), (1e200, 0, 1e-12)]:
+        out, src = E.step(y, *motion)
+        assert np.all(np.isfinite(out)) and np.all(out >= F32(RMIN)) and np.all(out <= F32(RMAX))
+        assert np.all(src <= 4)
+
+
+@pytest.mark.parametrize("method", hsr.estimator.METHODS)
+def test_bad_motion_names_the_argument(method):
+    E = hsr.Estimator(hsr.PaperLayout(90), method)
+    y = np.full(24, 1.0, F32)
+    for i, name in enumerate(("dx", "dy", "dtheta")):
+        for bad in (math.nan, math.inf, -math.inf):
+            m = [0.0, 0.0, 0.0]
+            m[i] = bad
+            with pytest.raises(ValueError, match=name):
+                E.step(y, *m)
+        for bad in ("1", None, True, 1j):
+            m = [0.0, 0.0, 0.0]
+            m[i] = bad
+            with pytest.raises(TypeError, match=name):
+                E.step(y, *m)
+    E.step(y, np.float32(0.1), np.int64(0), 0)  # numpy scalars are numbers
+    with pytest.raises(ValueError, match="v"):
+        E.step_velocity(y, math.nan, 0.0, 0.1)
+    with pytest.raises(TypeError, match="dt"):
+        E.step_velocity(y, 0.1, 0.0, "0.2")
+
+
+def test_out_of_range_ints_are_value_errors_naming_the_argument():
+    L = hsr.PaperLayout(90)
+    with pytest.raises(ValueError, match="max_points"):
+        hsr.Estimator(L, max_points=2**31)
+    with pytest.raises(ValueError, match="max_age"):
+        hsr.Estimator(L, max_age=2**63)
+    with pytest.raises(ValueError, match="max_age"):
+        hsr.Estimator(L, "paper", max_age=-1)  # every field is checked, whichever the method
+    with pytest.raises(ValueError, match="back_init"):
+        hsr.Estimator(L, "none", back_init=9.0)
+    hsr.Estimator(L, max_points=2**31 - 1)
+    with pytest.raises(TypeError, match="method"):
+        hsr.Estimator(L, method=1)
+    with pytest.raises(ValueError, match="method"):
+        hsr.Estimator(L, method="kalman")

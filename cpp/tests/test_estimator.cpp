@@ -1,10 +1,15 @@
+#include <algorithm>
 #include <cmath>
 #include <limits>
 #include <random>
+#include <string>
 #include <vector>
 
 #include "check.hpp"
 #include "hsr/estimator.hpp"
+#include "hsr/estimator_memoryless.hpp"
+#include "hsr/estimator_paper.hpp"
+#include "hsr/estimator_reproject.hpp"
 
 using hsr::Estimator;
 using hsr::kPi;
@@ -13,6 +18,8 @@ using hsr::Layout;
 namespace {
 const float kNaN = std::numeric_limits<float>::quiet_NaN();
 const float kInf = std::numeric_limits<float>::infinity();
+const Estimator::Method kMethods[] = {Estimator::Method::Paper, Estimator::Method::Reproject,
+                                      Estimator::Method::None, Estimator::Method::Interpolate};
 
 struct Out {
   std::vector<float> r;
@@ -31,6 +38,10 @@ std::vector<float> known(const Layout& L, F f) {
   std::vector<float> y(L.n_total(), kNaN);
   for (int s : L.known_slots()) y[s] = f(s);
   return y;
+}
+double ccw(double from, double to) {
+  double d = std::fmod(to - from, 2 * kPi);
+  return d < 0 ? d + 2 * kPi : d;
 }
 }  // namespace
 
@@ -76,8 +87,9 @@ TEST_CASE(interpolation_exact_on_linear_profiles) {
 
 TEST_CASE(measured_slots_pass_through) {
   const Layout L = Layout::paper(90);
-  for (auto method : {Estimator::Method::Paper, Estimator::Method::Reproject}) {
-    Estimator e(L, method);
+  for (auto method : kMethods) {
+    auto owned = hsr::make_estimator(L, method);
+    Estimator& e = *owned;
     auto y = known(L, [](int s) { return 0.5f + 0.1f * s; });
     y[21] = kInf;  // no return: range_max
     y[22] = 0.01f;  // below range_min: clamped
@@ -94,7 +106,7 @@ TEST_CASE(reproject_rotation_and_translation_exact) {
   // One point measured at slot 3 (45 degrees, 1 m). Turning in place by -90 degrees puts it at
   // 135 degrees (slot 9), then 0.2 m forward: at 1 - ... exactly as SE(2) says.
   const Layout L = Layout::aligned(90);
-  Estimator e(L, Estimator::Method::Reproject);
+  hsr::ReprojectEstimator e(L);
   auto y = known(L, [](int s) { return s == 3 ? 1.0f : kInf; });
   step(e, y, 0, 0, 0);
   const auto none = known(L, [](int) { return kInf; });
@@ -120,7 +132,7 @@ TEST_CASE(reproject_forgets_points_seen_through) {
   // was, so it is forgotten. Measured at 0.5 m instead (something in front of it): kept.
   const Layout L = Layout::aligned(90);
   for (float now : {2.0f, 0.5f, 1.02f}) {
-    Estimator e(L, Estimator::Method::Reproject);
+    hsr::ReprojectEstimator e(L);
     step(e, known(L, [](int s) { return s == 0 ? 1.0f : kInf; }), 0, 0, 0);
     step(e, known(L, [&](int s) { return s == 0 ? now : kInf; }), 0, 0, 0);
     // Seen through (2 m): only the new point. Occluded (0.5 m): both. Re-measured (1.02 m):
@@ -132,13 +144,13 @@ TEST_CASE(reproject_forgets_points_seen_through) {
 
 TEST_CASE(reproject_drops_points_inside_the_robot) {
   const Layout L = Layout::aligned(90);
-  Estimator e(L, Estimator::Method::Reproject);
+  hsr::ReprojectEstimator e(L);
   step(e, known(L, [](int s) { return s == 0 ? 0.3f : kInf; }), 0, 0, 0);
   // Drive 0.25 m straight at it: 0.05 m away, inside the 0.105 m robot.
   step(e, known(L, [](int) { return kInf; }), 0.25, 0, 0);
   CHECK(e.memory().empty());
   // A range below range_min is remembered at range_min, on its beam (no phantom behind).
-  Estimator f(L, Estimator::Method::Reproject);
+  hsr::ReprojectEstimator f(L);
   step(f, known(L, [](int s) { return s == 0 ? -0.5f : kInf; }), 0, 0, 0);
   CHECK(f.memory().size() == 1);
   CHECK_NEAR(f.memory()[0].x(), 0.12, 1e-12);
@@ -148,7 +160,7 @@ TEST_CASE(paper_algorithm1_matches_closed_form) {
   // Straight motion: Alg. 1's law of cosines is exact, so every estimated slot must equal
   // the nearest of the previous vector's points, moved by (d, 0) in closed form.
   const Layout L = Layout::aligned(90);
-  Estimator e(L, Estimator::Method::Paper);
+  hsr::PaperEstimator e(L);
   const auto y = known(L, [](int s) { return 1.0f + 0.2f * (s % 5); });
   const Out first = step(e, y, 0, 0, 0);
   const double d = 0.03;
@@ -188,7 +200,7 @@ TEST_CASE(paper_algorithm1_matches_closed_form) {
 TEST_CASE(paper_back_slots_and_first_step) {
   for (double fov : {90.0, 120.0, 150.0, 180.0}) {
     const Layout L = Layout::paper(fov);
-    Estimator e(L, Estimator::Method::Paper);
+    hsr::PaperEstimator e(L);
     CHECK((e.back_slots() == std::vector<int>{10, 11, 12, 13}));
     const Out o = step(e, known(L, [](int) { return 2.0f; }), 0, 0, 0);
     for (int b : e.back_slots()) {
@@ -205,8 +217,9 @@ TEST_CASE(outputs_always_finite_and_in_range) {
   for (double fov : {90.0, 180.0, 360.0}) {
     for (bool paper : {true, false}) {
       const Layout L = paper ? Layout::paper(fov) : Layout::aligned(fov);
-      for (auto method : {Estimator::Method::Paper, Estimator::Method::Reproject}) {
-        Estimator e(L, method);
+      for (auto method : kMethods) {
+        auto owned = hsr::make_estimator(L, method);
+    Estimator& e = *owned;
         for (int i = 0; i < 300; ++i) {
           std::vector<float> y(L.n_total());
           for (auto& v : y) v = specials[rng() % 8];
@@ -222,18 +235,166 @@ TEST_CASE(outputs_always_finite_and_in_range) {
   }
 }
 
+TEST_CASE(intake_contract) {
+  // finite: measured (clamped); +inf: range_max, measured; -inf: range_min, measured (never
+  // range_max); NaN: not measured, even in a slot the layout calls known.
+  const Layout L = Layout::paper(90, hsr::PlannerSpec{24, 0.2, 5.0});
+  for (auto method : kMethods) {
+    auto e = hsr::make_estimator(L, method);
+    auto y = known(L, [](int) { return 2.0f; });
+    y[0] = kInf;
+    y[1] = -kInf;
+    y[2] = kNaN;
+    y[3] = 4.0f;  // beyond the default 3.5 m band: kept with range_max 5
+    y[10] = 1.0f;  // an unknown slot: ignored
+    const Out o = step(*e, y, 0, 0, 0);
+    CHECK(o.src[0] == hsr::kMeasured && o.r[0] == 5.0f);
+    CHECK(o.src[1] == hsr::kMeasured && o.r[1] == 0.2f);
+    CHECK(o.src[2] != hsr::kMeasured);
+    CHECK(o.src[3] == hsr::kMeasured && o.r[3] == 4.0f);
+    CHECK(o.src[10] != hsr::kMeasured);
+    for (int s = 0; s < 24; ++s) CHECK(o.r[s] >= 0.2f && o.r[s] <= 5.0f);
+  }
+}
+
+TEST_CASE(method_none_reads_range_max) {
+  const Layout L = Layout::aligned(120);
+  hsr::NoneEstimator e(L);
+  auto y = known(L, [](int s) { return 0.5f + 0.1f * s; });
+  y[L.known_slots()[1]] = kNaN;
+  for (int i = 0; i < 3; ++i) {
+    const Out o = step(e, y, 0.1 * i, 0.0, 0.3 * i);
+    for (int s = 0; s < 24; ++s) {
+      if (L.is_known(s) && s != L.known_slots()[1]) {
+        CHECK(o.src[s] == hsr::kMeasured);
+        CHECK(o.r[s] == 0.5f + 0.1f * s);
+      } else {
+        CHECK(o.src[s] == hsr::kPrior);
+        CHECK(o.r[s] == 3.5f);
+      }
+    }
+  }
+}
+
+TEST_CASE(method_interpolate_is_memoryless_circular_interpolation) {
+  // Reference: for each slot not measured, the measured slots before and after it counter-
+  // clockwise, and the value linear in ccw angle between them.
+  for (bool paper : {true, false}) {
+    const Layout L = paper ? Layout::paper(150) : Layout::aligned(200);
+    hsr::InterpolateEstimator e(L);
+    std::mt19937 rng(3);
+    std::uniform_real_distribution<double> U(0.3, 3.2);
+    for (int i = 0; i < 20; ++i) {
+      auto y = known(L, [&](int) { return static_cast<float>(U(rng)); });
+      if (i % 4 == 1) y[L.known_slots()[2]] = kNaN;
+      const Out o = step(e, y, 0.3, -0.1, 1.0);  // the motion is ignored: memoryless
+      const auto& a = L.slot_angles();
+      std::vector<int> meas;
+      for (int s : L.known_slots())
+        if (!std::isnan(y[s])) meas.push_back(s);
+      for (int s = 0; s < 24; ++s) {
+        if (std::find(meas.begin(), meas.end(), s) != meas.end()) {
+          CHECK(o.src[s] == hsr::kMeasured && o.r[s] == y[s]);
+          continue;
+        }
+        int prev = -1, next = -1;
+        double dp = 1e9, dn = 1e9;
+        for (int m : meas) {
+          const double back = ccw(a[m], a[s]), fwd = ccw(a[s], a[m]);
+          if (back < dp) dp = back, prev = m;
+          if (fwd < dn) dn = fwd, next = m;
+        }
+        const double want = y[prev] + (y[next] - y[prev]) * dp / (dp + dn);
+        CHECK(o.src[s] == hsr::kInterpolated);
+        CHECK_NEAR(o.r[s], want, 1e-5);
+      }
+    }
+    // nothing measured: the prior (range_max)
+    const Out o = step(e, std::vector<float>(24, kNaN), 0, 0, 0);
+    for (int s = 0; s < 24; ++s) CHECK(o.src[s] == hsr::kPrior && o.r[s] == 3.5f);
+  }
+}
+
+TEST_CASE(nan_in_a_known_slot_is_estimated_from_memory) {
+  // Slot 0 measured at 1 m, then NaN (the beam left the camera's real view): both memories
+  // put the point back where it was.
+  const Layout L = Layout::aligned(90);
+  for (auto method : {Estimator::Method::Paper, Estimator::Method::Reproject}) {
+    auto e = hsr::make_estimator(L, method);
+    auto y = known(L, [](int s) { return s == 0 ? 1.0f : 2.0f; });
+    step(*e, y, 0, 0, 0);
+    y[0] = kNaN;
+    const Out o = step(*e, y, 0, 0, 0);
+    CHECK(o.src[0] == hsr::kGeometric);
+    CHECK_NEAR(o.r[0], 1.0, 1e-6);
+  }
+}
+
+TEST_CASE(huge_motion_never_crashes) {
+  // Issue 16: d * d overflowed, eta became NaN and NaN was cast to an index (exit 139).
+  const Layout L = Layout::paper(90);
+  std::vector<float> x(8, 2.0f), y(24);
+  L.sort(x.data(), y.data());
+  hsr::PaperEstimator p(L);
+  step(p, y, 0.01, 0, 0.01);
+  const Out first = step(p, y, 1e300, 0, 0);
+  for (float v : first.r) CHECK(std::isfinite(v) && v >= 0.12f && v <= 3.5f);
+  const double big[] = {1e150, 1e154, 1e155, 1e200, 1e300, 1.7e308, -1.7e308};
+  for (auto method : kMethods) {
+    for (bool aligned : {false, true}) {
+      const Layout M = aligned ? Layout::aligned(120) : Layout::paper(120);
+      auto e = hsr::make_estimator(M, method);
+      std::vector<float> z(24);
+      std::vector<float> xs(M.scan_spec().n_beams(), 1.5f);
+      M.sort(xs.data(), z.data());
+      for (double b : big) {
+        for (int k = 0; k < 6; ++k) {
+          const double dx = k % 3 == 0 ? b : 0.0, dy = k % 3 == 1 ? b : 0.0;
+          const double dth = k < 3 ? 0.0 : (k == 3 ? b : 0.5);
+          const Out o = step(*e, z, dx, dy, dth);
+          for (float v : o.r) CHECK(std::isfinite(v) && v >= 0.12f && v <= 3.5f);
+          const Out back = step(*e, z, -dx, -dy, 0.0);  // and back: inf - inf in memory
+          for (float v : back.r) CHECK(std::isfinite(v) && v >= 0.12f && v <= 3.5f);
+        }
+      }
+    }
+  }
+}
+
 TEST_CASE(estimator_errors) {
   const Layout L = Layout::paper(90);
-  hsr::EstimatorConfig c;
+  hsr::PaperConfig c;
   c.back_init = 9.0;
-  CHECK_THROWS(Estimator(L, Estimator::Method::Paper, c));
+  CHECK_THROWS(hsr::PaperEstimator(L, c));
   c = {};
-  c.max_age = -1;
-  CHECK_THROWS(Estimator(L, Estimator::Method::Reproject, c));
-  Estimator e(L, Estimator::Method::Reproject);
-  std::vector<float> y(24, kNaN), out(24);
-  std::vector<std::uint8_t> src(24);
-  CHECK_THROWS(e.step(y.data(), std::nan(""), 0, 0, out.data(), src.data()));
+  c.prior = 0.0;  // outside the band
+  CHECK_THROWS(hsr::PaperEstimator(L, c));
+  hsr::ReprojectConfig r;
+  r.max_age = -1;
+  CHECK_THROWS(hsr::ReprojectEstimator(L, r));
+  r = {};
+  r.free_space_margin = std::nan("");
+  CHECK_THROWS(hsr::ReprojectEstimator(L, r));
+  hsr::InterpolateConfig ic;
+  ic.prior = 4.0;
+  CHECK_THROWS(hsr::InterpolateEstimator(L, ic));
+  for (auto method : kMethods) {
+    auto e = hsr::make_estimator(L, method);
+    CHECK(e->method() == method);
+    std::vector<float> y(24, kNaN), out(24);
+    std::vector<std::uint8_t> src(24);
+    // non-finite motion names the argument
+    for (double bad : {std::nan(""), HUGE_VAL, -HUGE_VAL}) {
+      CHECK_THROWS(e->step(y.data(), bad, 0, 0, out.data(), src.data()));
+      CHECK_THROWS(e->step(y.data(), 0, bad, 0, out.data(), src.data()));
+      CHECK_THROWS(e->step(y.data(), 0, 0, bad, out.data(), src.data()));
+    }
+    try {
+      e->step(y.data(), 0, 0, std::nan(""), out.data(), src.data());
+    } catch (const std::invalid_argument& err) {
+      CHECK(std::string(err.what()).find("dtheta") != std::string::npos);
+    }
+  }
 }
 
 TEST_MAIN

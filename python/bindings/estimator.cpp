@@ -1,49 +1,126 @@
+// Bindings of the estimator strategies: one class and one config per method, sharing the base
+// class's step. hsr.Estimator (python/hsr/estimator.py) is the façade that picks one by name.
 #include <pybind11/eigen.h>
 #include <pybind11/stl.h>
 
 #include "common.hpp"
 #include "hsr/estimator.hpp"
+#include "hsr/estimator_memoryless.hpp"
+#include "hsr/estimator_paper.hpp"
+#include "hsr/estimator_reproject.hpp"
 
 namespace hsr::py_bind {
+namespace {
+
+// A config field set through require_real / require_int, so that a wrong type or an int
+// beyond a C++ int is a TypeError / ValueError naming the field.
+template <typename C>
+void real_field(py::class_<C>& cls, const char* name, double C::*field) {
+  cls.def_property(
+      name, [field](const C& c) { return c.*field; },
+      [field, name](C& c, const py::handle& v) { c.*field = require_real(v, name); });
+}
+
+template <typename C>
+void int_field(py::class_<C>& cls, const char* name, int C::*field) {
+  cls.def_property(
+      name, [field](const C& c) { return c.*field; },
+      [field, name](C& c, const py::handle& v) {
+        c.*field = static_cast<int>(require_int(v, name, 0, INT_MAX));
+      });
+}
+
+}  // namespace
 
 void init_estimator(py::module_& m) {
-  py::class_<EstimatorConfig>(m, "EstimatorConfig")
-      .def(py::init<>())
-      .def_readwrite("back_init", &EstimatorConfig::back_init)
-      .def_readwrite("prior", &EstimatorConfig::prior)
-      .def_readwrite("max_age", &EstimatorConfig::max_age)
-      .def_readwrite("max_points", &EstimatorConfig::max_points)
-      .def_readwrite("robot_radius", &EstimatorConfig::robot_radius)
-      .def_readwrite("free_space_margin", &EstimatorConfig::free_space_margin);
+  py::enum_<Source>(m, "Source", "Where each output range came from.")
+      .value("MEASURED", kMeasured)
+      .value("GEOMETRIC", kGeometric)
+      .value("BACK_VALUE", kBackValue)
+      .value("INTERPOLATED", kInterpolated)
+      .value("PRIOR", kPrior);
 
-  py::class_<Estimator> cls(m, "Estimator");
-  py::enum_<Estimator::Method>(cls, "Method")
+  py::class_<PaperConfig> paper_cfg(m, "PaperConfig", "Method 'paper': Algorithms 1-3.");
+  paper_cfg.def(py::init<>()).def("validate", &PaperConfig::validate, py::arg("planner"));
+  real_field(paper_cfg, "back_init", &PaperConfig::back_init);
+  real_field(paper_cfg, "prior", &PaperConfig::prior);
+
+  py::class_<ReprojectConfig> rep_cfg(m, "ReprojectConfig",
+                                      "Method 'reproject': SE(2) reprojection of measured points.");
+  rep_cfg.def(py::init<>()).def("validate", &ReprojectConfig::validate, py::arg("planner"));
+  int_field(rep_cfg, "max_age", &ReprojectConfig::max_age);
+  int_field(rep_cfg, "max_points", &ReprojectConfig::max_points);
+  real_field(rep_cfg, "robot_radius", &ReprojectConfig::robot_radius);
+  real_field(rep_cfg, "free_space_margin", &ReprojectConfig::free_space_margin);
+  real_field(rep_cfg, "prior", &ReprojectConfig::prior);
+
+  py::class_<NoneConfig>(m, "NoneConfig", "Method 'none': nothing to set.")
+      .def(py::init<>())
+      .def("validate", &NoneConfig::validate, py::arg("planner"));
+  py::class_<InterpolateConfig> int_cfg(m, "InterpolateConfig",
+                                        "Method 'interpolate': memoryless interpolation.");
+  int_cfg.def(py::init<>()).def("validate", &InterpolateConfig::validate, py::arg("planner"));
+  real_field(int_cfg, "prior", &InterpolateConfig::prior);
+
+  py::class_<Estimator> base(m, "Estimator", "The shared intake, step and finish.");
+  // "None" is a Python keyword: the value is None_.
+  py::enum_<Estimator::Method>(base, "Method")
       .value("Paper", Estimator::Method::Paper)
-      .value("Reproject", Estimator::Method::Reproject);
-  cls.def(py::init<const Layout&, Estimator::Method, const EstimatorConfig&>(), py::arg("layout"),
-          py::arg("method"), py::arg("config"))
-      .def("step",
-           [](Estimator& e, const py::handle& y, double dx, double dy, double dtheta) {
-             const int n = e.layout().n_total();
-             const py::array_t<float> a = require_ranges(y, "y", n);
-             py::array_t<float> out(n);
-             py::array_t<std::uint8_t> src(n);
-             e.step(a.data(), dx, dy, dtheta, out.mutable_data(), src.mutable_data());
-             return py::make_tuple(out, src);
-           },
-           py::arg("y"), py::arg("dx"), py::arg("dy"), py::arg("dtheta"))
+      .value("Reproject", Estimator::Method::Reproject)
+      .value("None_", Estimator::Method::None)
+      .value("Interpolate", Estimator::Method::Interpolate);
+  base.def(
+          "step",
+          [](Estimator& e, const py::handle& y, const py::handle& dx, const py::handle& dy,
+             const py::handle& dtheta) {
+            const int n = e.layout().n_total();
+            const py::array_t<float> a = require_ranges(y, "y", n);
+            const double mx = require_real(dx, "dx"), my = require_real(dy, "dy");
+            const double mt = require_real(dtheta, "dtheta");
+            py::array_t<float> out(n);
+            py::array_t<std::uint8_t> src(n);
+            e.step(a.data(), mx, my, mt, out.mutable_data(), src.mutable_data());
+            return py::make_tuple(out, src);
+          },
+          py::arg("y"), py::arg("dx"), py::arg("dy"), py::arg("dtheta"))
       .def("reset", &Estimator::reset)
       .def_property_readonly("layout", &Estimator::layout)
       .def_property_readonly("method", &Estimator::method)
-      .def_property_readonly("config", &Estimator::config)
-      .def_property_readonly("back_slots", &Estimator::back_slots)
-      .def_property_readonly("memory", [](const Estimator& e) {
+      .def_property_readonly("prior", &Estimator::prior);
+
+  py::class_<PaperEstimator, Estimator>(m, "PaperEstimator")
+      .def(py::init<const Layout&, const PaperConfig&>(), py::arg("layout"),
+           py::arg("config") = PaperConfig{})
+      .def_property_readonly("config", &PaperEstimator::config)
+      .def_property_readonly("back_slots", &PaperEstimator::back_slots);
+  py::class_<ReprojectEstimator, Estimator>(m, "ReprojectEstimator")
+      .def(py::init<const Layout&, const ReprojectConfig&>(), py::arg("layout"),
+           py::arg("config") = ReprojectConfig{})
+      .def_property_readonly("config", &ReprojectEstimator::config)
+      .def_property_readonly("memory", [](const ReprojectEstimator& e) {
         Eigen::MatrixX2d pts(e.memory().size(), 2);
         for (size_t i = 0; i < e.memory().size(); ++i) pts.row(i) = e.memory()[i].transpose();
         return pts;
       });
-  m.def("motion_from_velocity", &motion_from_velocity, py::arg("v"), py::arg("w"), py::arg("dt"),
-        "(dx, dy, dtheta) of a unicycle holding (v, w) for dt, integrated exactly on the arc.");
+  py::class_<NoneEstimator, Estimator>(m, "NoneEstimator")
+      .def(py::init<const Layout&, const NoneConfig&>(), py::arg("layout"),
+           py::arg("config") = NoneConfig{})
+      .def_property_readonly("config", &NoneEstimator::config);
+  py::class_<InterpolateEstimator, Estimator>(m, "InterpolateEstimator")
+      .def(py::init<const Layout&, const InterpolateConfig&>(), py::arg("layout"),
+           py::arg("config") = InterpolateConfig{})
+      .def_property_readonly("config", &InterpolateEstimator::config);
+
+  m.def("back_slots", &back_slots, py::arg("layout"),
+        "The slots Alg. 3 estimates: the (up to) four unknown slots nearest the back.");
+  m.def(
+      "motion_from_velocity",
+      [](const py::handle& v, const py::handle& w, const py::handle& dt) {
+        return motion_from_velocity(require_real(v, "v"), require_real(w, "w"),
+                                    require_real(dt, "dt"));
+      },
+      py::arg("v"), py::arg("w"), py::arg("dt"),
+      "(dx, dy, dtheta) of a unicycle holding (v, w) for dt, integrated exactly on the arc.");
   m.def("interpolate_circular",
         [](const Eigen::VectorXd& angles, const py::handle& values, float prior) {
           const py::array_t<float> a = require_ranges(values, "values", angles.size());

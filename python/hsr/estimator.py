@@ -1,14 +1,29 @@
-"""Estimation of the unseen slots (paper Section IV): geometry from motion, then interpolation.
+"""Estimation of the unseen slots (paper Section IV): one strategy per method, one config each.
 
 ``Estimator(layout, method)``; ``step(y, dx, dy, dtheta)`` takes the sorted ranges ``y``
-(NaN unknown, +inf no return) and the robot's motion since the previous step in the previous
-step's frame, and returns ``(ranges, source)``: ``n_total`` finite float32 ranges within
+(``layout.sort``) and the robot's motion since the previous step in the previous step's frame,
+and returns ``(ranges, source)``: ``n_total`` finite float32 ranges within the layout's band
 ``[range_min, range_max]`` and a uint8 code per slot (:class:`Source`).
 
-- ``method="paper"``: Algorithms 1-3 of the paper, with the previous step's full vector as
-  memory, then linear interpolation.
-- ``method="reproject"`` (default): exact SE(2) reprojection of remembered *measured* points,
-  binned into the unknown slots (nearest wins), then circular interpolation.
+The intake contract for ``y``, in the slots the layout calls known (values in unknown slots
+are ignored):
+
+- finite: measured (clamped into the band);
+- ``+inf``: no return, reads ``range_max``, measured;
+- ``-inf``: too close (the camera saw something nearer than its minimum depth), reads
+  ``range_min``, measured (never ``range_max``);
+- ``NaN``: unknown (e.g. a beam outside the camera's real view): handed to the strategy like
+  an unknown slot, and never labelled measured.
+
+Methods (each a C++ class with its own config; they share the intake and the final circular
+interpolation of whatever is left):
+
+- ``"paper"``: Algorithms 1-3 of the paper, with the previous step's full vector as memory.
+- ``"reproject"`` (default): exact SE(2) reprojection of remembered *measured* points, binned
+  into the slots not measured now (nearest wins).
+- ``"none"``: no estimation: every slot not measured reads ``range_max`` ("nothing there"),
+  source ``PRIOR``.
+- ``"interpolate"``: memoryless circular interpolation between the slots measured now.
 """
 
 from __future__ import annotations
@@ -20,32 +35,41 @@ from dataclasses import dataclass
 import numpy as np
 
 from hsr import _core
-from hsr._checks import as_float, as_int
+from hsr._checks import as_float, as_int, choice
 from hsr.layout import Layout
 
-__all__ = ["Estimator", "EstimatorConfig", "Source", "motion_from_velocity"]
+__all__ = ["Estimator", "EstimatorConfig", "Source", "METHODS", "motion_from_velocity"]
 
+#: Where each output range came from; the codes are the C++ core's (hsr::Source).
+Source = enum.IntEnum("Source", {name: int(v) for name, v in _core.Source.__members__.items()})
+Source.__doc__ = "Where each output range came from (the C++ core's codes)."
+Source.__module__ = __name__
 
-class Source(enum.IntEnum):
-    MEASURED = 0
-    GEOMETRIC = 1
-    BACK_VALUE = 2
-    INTERPOLATED = 3
-    PRIOR = 4
+#: The estimation methods by name: the C++ strategy class and its config class.
+_STRATEGIES = {
+    "paper": (_core.PaperEstimator, _core.PaperConfig),
+    "reproject": (_core.ReprojectEstimator, _core.ReprojectConfig),
+    "none": (_core.NoneEstimator, _core.NoneConfig),
+    "interpolate": (_core.InterpolateEstimator, _core.InterpolateConfig),
+}
+METHODS = tuple(_STRATEGIES)
+
+_PAPER, _REPROJECT = _core.PaperConfig(), _core.ReprojectConfig()
 
 
 @dataclass(frozen=True)
 class EstimatorConfig:
-    """Estimator settings. Units: metres and steps. The range band is the layout's
+    """Estimator settings, every method's in one place (a method reads only its own; the
+    defaults are the C++ configs'). Units: metres and steps. The range band is the layout's
     (``layout.range_min``, ``layout.range_max``): outputs are clamped into it."""
 
-    back_init: float = 3.0  #: paper: Alg. 3's initial back value (collision-free, < range_max)
-    prior: float = math.nan  #: value when nothing is known; NaN means range_max
-    max_age: int = 50  #: reproject: forget measured points older than this many steps
-    max_points: int = 4096  #: reproject: keep at most this many remembered points (newest)
-    robot_radius: float = 0.105  #: reproject: drop remembered points now inside the robot
+    back_init: float = _PAPER.back_init  #: paper: Alg. 3's initial back value (in the band)
+    prior: float = math.nan  #: paper/reproject/interpolate: value when nothing is known; NaN: range_max
+    max_age: int = _REPROJECT.max_age  #: reproject: forget measured points older than this many steps
+    max_points: int = _REPROJECT.max_points  #: reproject: keep at most this many points (newest)
+    robot_radius: float = _REPROJECT.robot_radius  #: reproject: drop points now inside the robot, m
     #: reproject: forget a point in view when the camera measures this far beyond it, m
-    free_space_margin: float = 0.05
+    free_space_margin: float = _REPROJECT.free_space_margin
 
     def __post_init__(self) -> None:
         # Type checks naming the field; the C++ core checks the values.
@@ -53,17 +77,17 @@ class EstimatorConfig:
             check = as_int if kind is int else as_float
             object.__setattr__(self, name, check(getattr(self, name), name))
 
-    def _to_core(self) -> _core.EstimatorConfig:
-        c = _core.EstimatorConfig()
+    def _to_core(self, method: str) -> object:
+        """The C++ config of ``method``, with the fields it has."""
+        c = _STRATEGIES[method][1]()
         for name in self.__dataclass_fields__:
-            setattr(c, name, getattr(self, name))
+            if hasattr(c, name):
+                setattr(c, name, getattr(self, name))
         return c
 
 
 _FIELD_TYPES = {name: f.type for name, f in EstimatorConfig.__dataclass_fields__.items()}
 _FIELD_TYPES = {n: (int if t in (int, "int") else float) for n, t in _FIELD_TYPES.items()}
-
-_METHODS = {"paper": _core.Estimator.Method.Paper, "reproject": _core.Estimator.Method.Reproject}
 
 
 class Estimator:
@@ -80,8 +104,7 @@ class Estimator:
     ) -> None:
         if not isinstance(layout, Layout):
             raise TypeError(f"layout must be a hsr Layout, got {type(layout).__name__}")
-        if method not in _METHODS:
-            raise ValueError(f"method must be 'paper' or 'reproject', got {method!r}")
+        choice(method, "method", METHODS)
         # The band is the layout's; an explicit one is accepted only where it agrees (a
         # different one would clamp to a band the homogenizer did not use).
         for name, value in (("range_min", range_min), ("range_max", range_max)):
@@ -97,12 +120,17 @@ class Estimator:
                 raise TypeError(f"unknown estimator option {key!r}")
             fields[key] = value
         self.config = EstimatorConfig(**fields)
+        # Every field is checked, also those the method does not read: a bad value is an
+        # error whichever method is picked.
+        for m in METHODS:
+            self.config._to_core(m).validate(layout.planner)
         self.layout = layout
         self.method = method
-        self._impl = _core.Estimator(layout._impl, _METHODS[method], self.config._to_core())
+        self._impl = _STRATEGIES[method][0](layout._impl, self.config._to_core(method))
 
     def step(self, y: np.ndarray, dx: float, dy: float, dtheta: float) -> tuple[np.ndarray, np.ndarray]:
-        """One step: sorted ranges and the motion since the last step -> (ranges, source)."""
+        """One step: sorted ranges (the intake contract above) and the motion since the last
+        step (finite; ValueError naming the argument otherwise) -> (ranges, source)."""
         return self._impl.step(y, dx, dy, dtheta)
 
     def step_velocity(self, y: np.ndarray, v: float, w: float, dt: float) -> tuple[np.ndarray, np.ndarray]:
@@ -124,12 +152,16 @@ class Estimator:
 
     @property
     def back_slots(self) -> np.ndarray:
-        """The slots Algorithm 3 estimates (slots 10-13 of the paper's 24-slot layouts)."""
-        return np.asarray(self._impl.back_slots, dtype=np.int64)
+        """The slots Algorithm 3 estimates (slots 10-13 of the paper's 24-slot layouts); for
+        the other methods, the slots it would estimate."""
+        return np.asarray(_core.back_slots(self.layout._impl), dtype=np.int64)
 
     @property
     def memory(self) -> np.ndarray:
-        """reproject: (M, 2) remembered measured points in the current robot frame."""
+        """reproject: (M, 2) remembered measured points in the current robot frame, oldest
+        first; the other methods remember no points: (0, 2)."""
+        if self.method != "reproject":
+            return np.zeros((0, 2))
         return np.asarray(self._impl.memory)
 
 
