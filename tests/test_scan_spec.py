@@ -445,3 +445,51 @@ def test_laser_defaults():
 def test_laser_invalid_ranges():
     with pytest.raises(ValueError):
         hsr.ScanSpec.laser(24, range_min=3.0, range_max=1.0)
+
+
+# ----------------------------------------------------------------------------------------
+# hostile scalars (issue 16): a named TypeError/ValueError, never pybind11's signature dump
+
+
+@pytest.mark.parametrize(
+    "call,exc,name",
+    [
+        (lambda: hsr.ScanSpec.laser(2**40), ValueError, "n_beams"),
+        (lambda: hsr.ScanSpec.laser(2**31), ValueError, "n_beams"),
+        (lambda: hsr.ScanSpec.laser(10**7 + 1), ValueError, "n_beams"),
+        (lambda: hsr.ScanSpec.laser(0), ValueError, "n_beams"),
+        (lambda: hsr.ScanSpec.laser(24.0), TypeError, "n_beams"),
+        (lambda: hsr.ScanSpec.laser(True), TypeError, "n_beams"),
+        (lambda: hsr.ScanSpec.laser("24"), TypeError, "n_beams"),
+        (lambda: hsr.ScanSpec.laser(24, range_max="5"), TypeError, "range_max"),
+        (lambda: hsr.ScanSpec.from_fov("90"), TypeError, "fov_deg"),
+        (lambda: hsr.ScanSpec.from_fov(None), TypeError, "fov_deg"),
+        (lambda: hsr.ScanSpec.from_fov(90, range_min=[0.1]), TypeError, "range_min"),
+        (lambda: hsr.ScanSpec("0", 1.0, 0.1), TypeError, "angle_min"),
+        (lambda: hsr.ScanSpec(0, 1.0, 1j), TypeError, "angle_increment"),
+        (lambda: hsr.ScanSpec(0, 10**400, 0.1), ValueError, "angle_max"),
+        (lambda: hsr.ScanSpec.laser().beam_index("0"), TypeError, "angle"),
+        (lambda: hsr._core.wrap_angle(None), TypeError, "angle"),
+    ],
+)
+def test_bad_scalars_name_the_argument(call, exc, name):
+    with pytest.raises(exc, match=name):
+        call()
+
+
+def test_numpy_scalars_and_beam_index_of_non_finite():
+    s = hsr.ScanSpec.laser(np.int64(24), np.float32(0.5), np.float64(4.0))
+    assert s.n_beams == 24 and s.range_min == pytest.approx(0.5) and s.range_max == 4.0
+    for a in (math.nan, math.inf, -math.inf):
+        assert s.beam_index(a) == -1
+        assert hsr.ScanSpec.from_fov(90).beam_index(a) == -1
+    # a huge finite angle is an ordinary direction (modulo 2*pi)
+    assert 0 <= s.beam_index(1e300) < 24
+    assert s.beam_index(10**30) == s.beam_index(float(10**30))
+
+
+def test_defaults_come_from_the_planner_spec():
+    p = hsr.PlannerSpec()
+    s = hsr.ScanSpec(0.0, 1.0, 0.1)
+    assert (s.range_min, s.range_max) == (p.range_min, p.range_max)
+    assert hsr.ScanSpec.laser().n_beams == p.n_total
