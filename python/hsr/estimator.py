@@ -29,7 +29,6 @@ interpolation of whatever is left):
 from __future__ import annotations
 
 import enum
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -64,7 +63,7 @@ class EstimatorConfig:
     (``layout.range_min``, ``layout.range_max``): outputs are clamped into it."""
 
     back_init: float = _PAPER.back_init  #: paper: Alg. 3's initial back value (in the band)
-    prior: float = math.nan  #: paper/reproject/interpolate: value when nothing is known; NaN: range_max
+    prior: float = _PAPER.prior  #: paper/reproject/interpolate: value when nothing is known; NaN: range_max
     max_age: int = _REPROJECT.max_age  #: reproject: forget measured points older than this many steps
     max_points: int = _REPROJECT.max_points  #: reproject: keep at most this many points (newest)
     robot_radius: float = _REPROJECT.robot_radius  #: reproject: drop points now inside the robot, m
