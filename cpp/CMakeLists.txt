@@ -1,6 +1,7 @@
 add_library(hsr_core STATIC
   src/scan_spec.cpp
   src/homogenize.cpp
+  src/thread_pool.cpp
   src/layout.cpp
   src/sync.cpp
   src/estimator.cpp

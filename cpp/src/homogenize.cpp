@@ -1,10 +1,14 @@
 #include "hsr/homogenize.hpp"
 
+#include "hsr/thread_pool.hpp"
+
 #include <Eigen/LU>
 
 #include <algorithm>
 #include <cmath>
 #include <cstdlib>
+#include <memory>
+#include <mutex>
 #include <sstream>
 #include <stdexcept>
 #include <thread>
@@ -21,8 +25,8 @@ constexpr int kChunk = 256;
 constexpr std::int32_t kDrop = -1;   // filtered out, or outside every beam
 constexpr std::int32_t kExact = -2;  // too close to a bin edge for the fast angle: redo exactly
 constexpr std::int32_t kSplat = -3;  // depth footprint may cross a bin edge: splat it exactly
-// Below this many points per thread, starting a thread costs more than it saves.
-constexpr Eigen::Index kMinPointsPerThread = 32768;
+// Below this many points per task, waking a pool worker costs more than it saves.
+constexpr Eigen::Index kMinPointsPerThread = 16384;
 
 // atan(q) for q in [0, 1]; odd polynomial fitted in the minimax sense, |error| < 2.5e-7 rad.
 template <typename T>
@@ -35,27 +39,37 @@ inline T atan01(T q) {
                              s * (T(0.07962356) + s * (T(-0.03360411) + s * T(0.00681175)))))));
 }
 
+// The aperture's half-width in beams, or 2 (never reached: |frac - 1/2| <= 1/2) for the
+// whole bin.
+double aperture_in_beams(const Homogenizer& h) {
+  const double a = h.options().aperture / h.spec().angle_increment();
+  return a < 0.5 ? a : 2.0;
+}
+
 // The per-call constants of binning, in the compute precision T.
 template <typename T>
 struct Binner {
+  const Homogenizer* h;
   const ScanSpec* spec;
   T R[9], t[3];
   T zmin, zmax, rmin, rmax;
   T start, inv_inc;
-  // The fast angle is trusted only this far (in units of beams) from a bin edge; its error is
-  // the polynomial's plus a few roundings of values up to 2*pi, well under this margin.
+  // The fast angle is trusted only this far (in units of beams) from a bin edge or an aperture
+  // boundary; its error is the polynomial's plus a few roundings of values up to 2*pi, well
+  // under this margin.
   T margin;
+  T ap;  // aperture_in_beams
   std::int32_t n;
   bool full;
 
-  Binner(const Homogenizer& h) : spec(&h.spec()) {
-    const Eigen::Matrix4d& E = h.extrinsic();
+  Binner(const Homogenizer& hom) : h(&hom), spec(&hom.spec()) {
+    const Eigen::Matrix4d& E = hom.extrinsic();
     for (int i = 0; i < 3; ++i) {
       for (int j = 0; j < 3; ++j) R[3 * i + j] = static_cast<T>(E(i, j));
       t[i] = static_cast<T>(E(i, 3));
     }
-    zmin = static_cast<T>(h.min_height());
-    zmax = static_cast<T>(h.max_height());
+    zmin = static_cast<T>(hom.min_height());
+    zmax = static_cast<T>(hom.max_height());
     rmin = static_cast<T>(spec->range_min());
     rmax = static_cast<T>(spec->range_max());
     const double inc = spec->angle_increment();
@@ -64,27 +78,30 @@ struct Binner {
     start = static_cast<T>(s);
     inv_inc = static_cast<T>(1.0 / inc);
     margin = static_cast<T>((std::is_same<T, float>::value ? 1e-5 : 1e-6) / inc);
+    ap = static_cast<T>(aperture_in_beams(hom));
     n = spec->n_beams();
     full = spec->full_circle();
   }
 
-  // Vectorizable. X, Y, Z: robot-frame points; hw (optional): footprint half-width numerator,
-  // in beams times range (divided by r below). Writes a beam index or a code, and the range.
   // The vectorizable kernel. X, Y, Z: robot-frame points; hw (footprint only): the
-  // footprint's half-width numerator in beams times metres (divided by r here). Writes a beam
-  // index or a code, and the range. Two loops, no calls, no short-circuits, selects on T only:
-  // shaped for the auto-vectorizer. kFloor: std::floor vectorizes (SSE4.1 and up); else the
-  // truncating cast does (f >= 0 here, so both are floor).
-  template <bool kFootprint, bool kFloor>
-  void classify(int m, const T* __restrict X, const T* __restrict Y,
-                       const T* __restrict Z, const T* __restrict hw,
-                       std::int32_t* __restrict idx, T* __restrict r) const {
+  // footprint's half-width numerator in beams times metres (divided by r here); tc (kTooClose
+  // only): 1 for a too-close point, else 0. Writes a beam index or a code, and the range
+  // (kTooCloseValue for a too-close point); with ext, folds the finite points' positions (in
+  // beams from the first edge) into ext[0] = min and ext[1] = min of the negation. Two loops,
+  // no calls, no short-circuits, selects on T only: shaped for the auto-vectorizer. kFloor:
+  // std::floor vectorizes (SSE4.1 and up); else the truncating cast does (f >= 0 here, so
+  // both are floor).
+  template <bool kFootprint, bool kFloor, bool kTooClose>
+  void classify(int m, const T* __restrict X, const T* __restrict Y, const T* __restrict Z,
+                const T* __restrict hw, const T* __restrict tc, std::int32_t* __restrict idx,
+                T* __restrict r, float* ext = nullptr) const {
     constexpr T kPiT = T(kPi), kHalfPiT = T(kPi / 2), kTwoPiT = T(kTwoPi);
     constexpr T kMaxT = std::numeric_limits<T>::max();
     const T zlo = zmin, zhi = zmax, rlo = rmin, rhi = rmax, s0 = start, ii = inv_inc;
     const T nf = static_cast<T>(n), lastf = static_cast<T>(full ? n - 1 : kDrop);
     const T nearf = static_cast<T>(kFootprint ? kSplat : kExact), dropf = T(kDrop);
     const T turn = kTwoPiT * ii;  // a full turn, in beams: the wrap point is an edge too
+    const T apw = ap;
     alignas(64) T F[kChunk];
     for (int j = 0; j < m; ++j) {
       const T x = X[j], y = Y[j];
@@ -100,6 +117,15 @@ struct Binner {
       off = (off >= kTwoPiT) ? off - kTwoPiT : off;
       F[j] = off * ii;  // position in beams from the first beam's lower edge
     }
+    if (ext != nullptr) {
+      T lo = static_cast<T>(ext[0]), nhi = static_cast<T>(ext[1]);
+      for (int j = 0; j < m; ++j) {  // NaN (a non-finite point) compares false: skipped
+        lo = F[j] < lo ? F[j] : lo;
+        nhi = -F[j] < nhi ? -F[j] : nhi;
+      }
+      ext[0] = static_cast<float>(lo);
+      ext[1] = static_cast<float>(nhi);
+    }
     for (int j = 0; j < m; ++j) {
       const T z = Z[j], rr = r[j];
       T f = F[j];
@@ -114,13 +140,22 @@ struct Binner {
       const T frac = f - kf;
       T band = margin;
       if constexpr (kFootprint) band += hw[j] / rr;
+      const T dc = std::abs(frac - T(0.5));  // from the beam's centre, in beams
       T code = (kf < nf) ? kf : lastf;
-      code = (sane & (frac >= band) & (frac <= T(1) - band) & (f <= turn - band))
+      code = (dc <= apw) ? code : dropf;
+      code = (sane & (frac >= band) & (frac <= T(1) - band) & (f <= turn - band) &
+              (std::abs(dc - apw) >= band))
                  ? code
                  : nearf;
-      code = ((z >= zlo) & (z <= zhi) & (std::abs(z) <= kMaxT) & (rr >= rlo) & (rr <= rhi))
-                 ? code
-                 : dropf;
+      const bool height = (z >= zlo) & (z <= zhi) & (std::abs(z) <= kMaxT);
+      const bool range = (rr >= rlo) & (rr <= rhi);
+      if constexpr (kTooClose) {
+        const bool close = tc[j] != T(0);
+        code = (height & (range | close)) ? code : dropf;
+        r[j] = close ? T(kTooCloseValue) : rr;
+      } else {
+        code = (height & range) ? code : dropf;
+      }
       idx[j] = static_cast<std::int32_t>(code);
     }
   }
@@ -136,7 +171,7 @@ struct Binner {
 
   // The reference definition, in double precision.
   int exact_beam(T x, T y) const {
-    return spec->beam_index(std::atan2(static_cast<double>(y), static_cast<double>(x)));
+    return h->beam_index(std::atan2(static_cast<double>(y), static_cast<double>(x)));
   }
 
   static void keep_min(float* bins, int b, double r) {
@@ -220,13 +255,15 @@ void run_dispatched(const F& f) {
   f(std::false_type{});
 }
 
-// Runs body(begin, end, bins) over [0, n) split across threads, each with its own bins, and
-// merges by min: the result is identical to one thread since min is exact and associative.
+// Runs body(begin, end, bins) over [0, n) split into tasks on the persistent pool, each with
+// its own bins, and merges by min: the result is identical to one thread since min is exact
+// and associative.
 template <typename Body>
 void parallel_bins(Eigen::Index n, Eigen::Index min_per_thread, int n_threads, int n_beams,
                    float* out, const Body& body) {
   std::fill(out, out + n_beams, std::numeric_limits<float>::infinity());
-  const Eigen::Index by_size = std::max<Eigen::Index>(1, n / std::max<Eigen::Index>(1, min_per_thread));
+  const Eigen::Index by_size =
+      std::max<Eigen::Index>(1, n / std::max<Eigen::Index>(1, min_per_thread));
   const int workers = static_cast<int>(std::min<Eigen::Index>(n_threads, by_size));
   if (workers <= 1) {
     body(Eigen::Index(0), n, out);
@@ -234,21 +271,244 @@ void parallel_bins(Eigen::Index n, Eigen::Index min_per_thread, int n_threads, i
   }
   std::vector<std::vector<float>> partial(
       workers, std::vector<float>(n_beams, std::numeric_limits<float>::infinity()));
-  std::vector<std::thread> threads;
-  threads.reserve(workers - 1);
   const Eigen::Index step = (n + workers - 1) / workers;
-  for (int w = 1; w < workers; ++w) {
+  parallel_for(workers, [&](int w) {
     const Eigen::Index b = std::min(n, w * step), e = std::min(n, (w + 1) * step);
-    threads.emplace_back([&, b, e, w] { body(b, e, partial[w].data()); });
-  }
-  body(Eigen::Index(0), std::min(n, step), partial[0].data());
-  for (auto& th : threads) th.join();
+    body(b, e, partial[w].data());
+  });
   for (const auto& p : partial)
     for (int i = 0; i < n_beams; ++i) out[i] = std::min(out[i], p[i]);
 }
 
 template <typename T>
 using Compute = std::conditional_t<std::is_same<T, double>::value, double, float>;
+
+// Beams mostly outside the view [lo, hi] (in beams from the first bin edge, lo <= hi):
+// a beam is unseen where less than half of its aperture (its bin for the whole-bin default)
+// overlaps the view, trying the view shifted by a turn either way for views that wrap.
+std::vector<unsigned char> unseen_beams(const Homogenizer& h, double lo, double hi) {
+  const int n = h.spec().n_beams();
+  const double a = std::min(0.5, aperture_in_beams(h));
+  const double turn = kTwoPi / h.spec().angle_increment();
+  std::vector<unsigned char> unseen(n, 1);
+  if (!(lo <= hi)) return unseen;  // nothing seen (NaN: no finite point)
+  for (int i = 0; i < n; ++i) {
+    double seen = 0.0;
+    for (double shift : {-turn, 0.0, turn}) {
+      const double c = i + 0.5;
+      seen += std::max(0.0, std::min(hi + shift, c + a) - std::max(lo + shift, c - a));
+    }
+    unseen[i] = seen < a;  // a is half the aperture's width
+  }
+  return unseen;
+}
+
+// Turns the binning's accumulators into the output: the too-close value into -inf, unseen
+// beams into NaN.
+void finish(const Homogenizer& h, const std::vector<unsigned char>* unseen, float* out) {
+  const int n = h.spec().n_beams();
+  if (h.options().min_depth)
+    for (int i = 0; i < n; ++i)
+      if (out[i] == kTooCloseValue) out[i] = -std::numeric_limits<float>::infinity();
+  if (unseen != nullptr)
+    for (int i = 0; i < n; ++i)
+      if ((*unseen)[i]) out[i] = std::numeric_limits<float>::quiet_NaN();
+}
+
+// The smallest s with sqrt(s) >= r (above = false: the largest s with sqrt(s) <= r), in T:
+// comparing x*x + y*y with it is comparing sqrt(x*x + y*y) with r, exactly, without a sqrt.
+template <typename T>
+T squared_threshold(T r, bool above) {
+  constexpr T kInf = std::numeric_limits<T>::infinity();
+  if (!(r > T(0))) return above ? T(0) : (r == T(0) ? T(0) : -kInf);
+  if (r == kInf) return kInf;
+  T s = r * r;
+  if (above) {
+    while (s > T(0) && std::sqrt(std::nextafter(s, T(0))) >= r) s = std::nextafter(s, T(0));
+    while (std::sqrt(s) < r) s = std::nextafter(s, kInf);
+  } else {
+    while (s < kInf && std::sqrt(std::nextafter(s, kInf)) <= r) s = std::nextafter(s, kInf);
+    while (s > T(0) && std::sqrt(s) > r) s = std::nextafter(s, T(0));
+  }
+  return s;
+}
+
+}  // namespace
+
+// Tables of a depth image geometry: (size, intrinsics) under the Homogenizer's extrinsic,
+// spec and options, in the compute precision C.
+//
+// The ray through pixel (u, v) in the robot frame is R [(u-cx)/fx, (v-cy)/fy, 1]: a column
+// part plus a row part. A pixel's point P = d a + t (xy) lies in the wedge of one membership
+// (a beam's aperture or the gap beside it) when n.P > 0 for the wedge's two inward edge
+// normals n. Over a column the directions a (footprint corners u +- 1/2, rows 0 and H-1)
+// form a parallelogram, so n.a >= m (the smallest n.a over its corners) and n.P >= d m + n.t:
+// beyond dsafe = (delta - n.t) / m, every pixel of the column is at least delta inside the
+// wedge, far beyond any rounding of P. Those pixels need no angle: a multiply-add per
+// coordinate, a compare and a min. Nearer pixels (rare), too-close pixels, and the columns
+// whose directions straddle an edge ("complex") go through the exact per-point kernel.
+template <typename C>
+struct DepthTablesT {
+  Eigen::Index W = -1, H = -1;
+  PinholeIntrinsics K;
+  std::vector<C> colx, coly, colz, rowx, rowy, rowz;
+  Eigen::Matrix3Xd edge;           // the robot-frame column-edge rays u - 1/2, for the footprint
+  std::vector<C> dsafe;            // per column; -inf for complex columns (never flagged)
+  std::vector<std::int32_t> beam;  // per column: beam, kDrop, or kExact (complex)
+  std::vector<Eigen::Index> complex_cols, risky_cols;  // risky: fast, but d < dsafe possible
+  std::vector<unsigned char> unseen;                   // per beam (mark_unseen)
+
+  bool matches(Eigen::Index w, Eigen::Index hgt, const PinholeIntrinsics& k) const {
+    return W == w && H == hgt && K.fx == k.fx && K.fy == k.fy && K.cx == k.cx && K.cy == k.cy;
+  }
+};
+
+struct DepthCache {
+  std::mutex mu;
+  std::shared_ptr<const DepthTablesT<float>> f;
+  std::shared_ptr<const DepthTablesT<double>> d;
+  std::shared_ptr<const DepthTablesT<float>>& slot(float*) { return f; }
+  std::shared_ptr<const DepthTablesT<double>>& slot(double*) { return d; }
+};
+
+namespace {
+
+// The membership interval (in beams from the first bin edge) around position f, and its
+// membership (a beam or kDrop), under the Homogenizer's aperture: [lo, hi] and code.
+void membership_interval(const Homogenizer& h, double f, double& lo, double& hi,
+                         std::int32_t& code) {
+  const ScanSpec& s = h.spec();
+  const int n = s.n_beams();
+  const double turn = kTwoPi / s.angle_increment();
+  const double k = std::floor(f);
+  const double a = aperture_in_beams(h);
+  if (k >= n && !s.full_circle()) {
+    lo = n, hi = turn, code = kDrop;
+    return;
+  }
+  const double kb = std::min<double>(k, n - 1);
+  lo = kb;
+  hi = (kb == n - 1 && s.full_circle()) ? turn : kb + 1;
+  code = static_cast<std::int32_t>(kb);
+  if (a < 0.5) {
+    const double c = kb + 0.5;
+    if (f < c - a) {
+      hi = c - a, code = kDrop;
+    } else if (f > c + a) {
+      lo = c + a, code = kDrop;
+    } else {
+      lo = c - a, hi = c + a;
+    }
+  }
+}
+
+template <typename C>
+std::shared_ptr<const DepthTablesT<C>> build_tables(const Homogenizer& h, Eigen::Index W,
+                                                    Eigen::Index H, const PinholeIntrinsics& K) {
+  auto tab = std::make_shared<DepthTablesT<C>>();
+  DepthTablesT<C>& T = *tab;
+  T.W = W, T.H = H, T.K = K;
+  const Eigen::Matrix4d& E = h.extrinsic();
+  const Eigen::Matrix3d R = E.topLeftCorner<3, 3>();
+  const Eigen::Vector2d t = E.topRightCorner<2, 1>();
+  const ScanSpec& spec = h.spec();
+  const double inc = spec.angle_increment();
+  const double start = spec.angle_min() - 0.5 * inc;
+  T.colx.resize(W), T.coly.resize(W), T.colz.resize(W);
+  T.rowx.resize(H), T.rowy.resize(H), T.rowz.resize(H);
+  T.edge.resize(3, W + 1);
+  for (Eigen::Index u = 0; u <= W; ++u)
+    T.edge.col(u) = R.col(0) * ((u - 0.5 - K.cx) / K.fx) + R.col(2);
+  for (Eigen::Index u = 0; u < W; ++u) {
+    const Eigen::Vector3d c = R.col(0) * ((u - K.cx) / K.fx) + R.col(2);
+    T.colx[u] = static_cast<C>(c.x()), T.coly[u] = static_cast<C>(c.y());
+    T.colz[u] = static_cast<C>(c.z());
+  }
+  for (Eigen::Index v = 0; v < H; ++v) {
+    const Eigen::Vector3d rp = R.col(1) * ((v - K.cy) / K.fy);
+    T.rowx[v] = static_cast<C>(rp.x()), T.rowy[v] = static_cast<C>(rp.y());
+    T.rowz[v] = static_cast<C>(rp.z());
+  }
+  // delta: 1e-5 of the largest |P| + |t| a valid point can have, in metres; float rounding
+  // of P is below 1e-6 of it.
+  const double delta = 1e-5 * (spec.range_max() + 2.0 * t.norm());
+  auto dir = [&](double u, double v) -> Eigen::Vector2d {
+    return (R.col(0) * ((u - K.cx) / K.fx) + R.col(1) * ((v - K.cy) / K.fy) + R.col(2))
+        .head<2>();
+  };
+  T.dsafe.assign(W, -std::numeric_limits<C>::infinity());
+  T.beam.assign(W, kExact);
+  for (Eigen::Index u = 0; u < W; ++u) {
+    const Eigen::Vector2d mid = dir(double(u), 0.5 * (H - 1));
+    if (H == 0 || !mid.allFinite() || mid.norm() < 1e-12) continue;
+    const double f = spec.offset(std::atan2(mid.y(), mid.x())) / inc;
+    double lo, hi;
+    std::int32_t code;
+    membership_interval(h, f, lo, hi, code);
+    if (!((hi - lo) * inc < kPi - 1e-6)) continue;  // the half-plane test needs a wedge < pi
+    const double th1 = start + lo * inc, th2 = start + hi * inc;
+    const Eigen::Vector2d n1(-std::sin(th1), std::cos(th1)), n2(std::sin(th2), -std::cos(th2));
+    double ds = 0.0;
+    bool ok = true;
+    for (const Eigen::Vector2d& nrm : {n1, n2}) {
+      double m = std::numeric_limits<double>::infinity();
+      for (double du : {-0.5, 0.5})
+        for (double v : {0.0, double(H - 1)}) m = std::min(m, nrm.dot(dir(u + du, v)));
+      if (!(m > 1e-12)) {  // also NaN
+        ok = false;
+        break;
+      }
+      ds = std::max(ds, (delta - nrm.dot(t)) / m);
+    }
+    if (!ok || !(ds < 1e30)) continue;
+    C dc = static_cast<C>(ds);
+    if (static_cast<double>(dc) < ds) dc = std::nextafter(dc, std::numeric_limits<C>::infinity());
+    T.dsafe[u] = dc;
+    T.beam[u] = code;
+  }
+  // A valid pixel has r >= range_min, so d |a| + |t| >= range_min: d >= dmin below. A fast
+  // column whose dsafe lies below that never needs the exact kernel.
+  for (Eigen::Index u = 0; u < W; ++u) {
+    if (T.beam[u] == kExact) {
+      T.complex_cols.push_back(u);
+      continue;
+    }
+    double amax = 0.0;
+    for (double du : {-0.5, 0.5})
+      for (double v : {0.0, double(H - 1)}) amax = std::max(amax, dir(u + du, v).norm());
+    const double dmin = (spec.range_min() - t.norm()) / amax;
+    if (!(static_cast<double>(T.dsafe[u]) <= dmin)) T.risky_cols.push_back(u);
+  }
+  if (h.options().mark_unseen) {
+    // The view: azimuths of the rays through the image border (pixel edges), relative to the
+    // central ray's, ignoring the camera's offset from the robot's origin.
+    const Eigen::Vector2d c = dir(0.5 * (W - 1), 0.5 * (H - 1));
+    double lo = 0.0, hi = 0.0;
+    bool ok = W > 0 && H > 0 && c.norm() > 1e-12;
+    const double c_az = std::atan2(c.y(), c.x());
+    auto take = [&](double u, double v) {
+      const Eigen::Vector2d a = dir(u, v);
+      if (!(a.norm() > 1e-12)) ok = false;  // a border ray straight up or down: all around
+      const double d = std::remainder(std::atan2(a.y(), a.x()) - c_az, kTwoPi);
+      lo = std::min(lo, d), hi = std::max(hi, d);
+    };
+    for (Eigen::Index u = 0; ok && u <= W; ++u) {
+      take(u - 0.5, -0.5);
+      take(u - 0.5, H - 0.5);
+    }
+    for (Eigen::Index v = 0; ok && v <= H; ++v) {
+      take(-0.5, v - 0.5);
+      take(W - 0.5, v - 0.5);
+    }
+    if (ok) {
+      const double off = spec.offset(c_az) / inc;
+      T.unseen = unseen_beams(h, off + lo / inc, off + hi / inc);
+    } else {
+      T.unseen.assign(spec.n_beams(), W == 0 || H == 0);
+    }
+  }
+  return tab;
+}
 
 }  // namespace
 
@@ -281,18 +541,35 @@ void check_intrinsics(const PinholeIntrinsics& K, double depth_scale) {
 }
 
 Homogenizer::Homogenizer(const ScanSpec& spec, const Eigen::Matrix4d& extrinsic,
-                         double min_height, double max_height, int n_threads)
+                         double min_height, double max_height, int n_threads,
+                         const HomogenizerOptions& options)
     : spec_(spec),
       extrinsic_(extrinsic),
       min_height_(min_height),
       max_height_(max_height),
-      n_threads_(n_threads) {
+      n_threads_(n_threads),
+      options_(options),
+      depth_cache_(std::make_shared<DepthCache>()) {
   check_rigid(extrinsic, "extrinsic");
   if (std::isnan(min_height) || std::isnan(max_height))
     throw std::invalid_argument("min_height and max_height must not be NaN");
   if (min_height > max_height) throw std::invalid_argument("min_height must be <= max_height");
-  if (n_threads < 0) throw std::invalid_argument("n_threads must be >= 0 (0: all cores)");
-  if (n_threads == 0) n_threads_ = std::max(1u, std::thread::hardware_concurrency());
+  if (n_threads < 0 || n_threads > kMaxThreads)
+    throw std::invalid_argument("n_threads must be in [0, " + std::to_string(kMaxThreads) +
+                                "] (0: all cores)");
+  if (!(options.aperture > 0.0))  // also NaN
+    throw std::invalid_argument("aperture must be > 0 (radians; inf: the whole bin)");
+  if (options.min_depth && !(std::isfinite(*options.min_depth) && *options.min_depth >= 0.0))
+    throw std::invalid_argument("min_depth must be finite and >= 0 (metres)");
+  if (n_threads == 0)
+    n_threads_ = std::clamp(static_cast<int>(std::thread::hardware_concurrency()), 1, kMaxThreads);
+}
+
+int Homogenizer::beam_index(double angle) const {
+  const int b = spec_.beam_index(angle);
+  if (b < 0 || !(options_.aperture < 0.5 * spec_.angle_increment())) return b;
+  const double centre = spec_.angle_min() + b * spec_.angle_increment();
+  return std::abs(std::remainder(angle - centre, kTwoPi)) <= options_.aperture ? b : -1;
 }
 
 template <typename T>
@@ -301,41 +578,60 @@ void Homogenizer::homogenize(const PointsView<T>& P, float* out) const {
   const Binner<C> bin(*this);
   const Eigen::Index total = P.rows * P.cols;
   const bool dense = P.col_stride == 3 && P.coord_stride == 1;
-  parallel_bins(total, kMinPointsPerThread, n_threads_, spec_.n_beams(), out,
-                [&](Eigen::Index begin, Eigen::Index end, float* bins) {
-                 run_dispatched([&](auto simd) {
-                  constexpr bool kSimd = decltype(simd)::value;
-                  alignas(64) C x[kChunk], y[kChunk], z[kChunk], X[kChunk], Y[kChunk], Z[kChunk],
-                      r[kChunk];
-                  alignas(64) std::int32_t idx[kChunk];
-                  Eigen::Index i = begin;
-                  while (i < end) {
-                    // A chunk never crosses a row, so a row's points are one strided run.
-                    const Eigen::Index row = i / P.cols, col = i % P.cols;
-                    const int m = static_cast<int>(std::min<Eigen::Index>(
-                        {Eigen::Index(kChunk), end - i, P.cols - col}));
-                    const T* p = P.data + row * P.row_stride + col * P.col_stride;
-                    if (dense) {
-                      for (int j = 0; j < m; ++j) {
-                        x[j] = static_cast<C>(p[3 * j]);
-                        y[j] = static_cast<C>(p[3 * j + 1]);
-                        z[j] = static_cast<C>(p[3 * j + 2]);
-                      }
-                    } else {
-                      for (int j = 0; j < m; ++j) {
-                        const T* q = p + j * P.col_stride;
-                        x[j] = static_cast<C>(q[0]);
-                        y[j] = static_cast<C>(q[P.coord_stride]);
-                        z[j] = static_cast<C>(q[2 * P.coord_stride]);
-                      }
-                    }
-                    bin.transform(m, x, y, z, X, Y, Z);
-                    bin.template classify<false, kSimd>(m, X, Y, Z, nullptr, idx, r);
-                    bin.scatter(m, idx, r, X, Y, bins);
-                    i += m;
-                  }
-                 });
-                });
+  const int n = spec_.n_beams();
+  const bool too_close = options_.min_depth.has_value();
+  const C md = too_close ? static_cast<C>(*options_.min_depth) : C(0);
+  // With mark_unseen the bins carry two more accumulators: the view's extent, merged by min.
+  const bool extent = options_.mark_unseen;
+  std::vector<float> acc(n + (extent ? 2 : 0));
+  parallel_bins(total, kMinPointsPerThread, n_threads_, static_cast<int>(acc.size()),
+                acc.data(), [&](Eigen::Index begin, Eigen::Index end, float* bins) {
+    run_dispatched([&](auto simd) {
+      constexpr bool kSimd = decltype(simd)::value;
+      alignas(64) C x[kChunk], y[kChunk], z[kChunk], X[kChunk], Y[kChunk], Z[kChunk], r[kChunk],
+          tc[kChunk];
+      alignas(64) std::int32_t idx[kChunk];
+      float* ext = extent ? bins + n : nullptr;
+      Eigen::Index i = begin;
+      while (i < end) {
+        // A chunk never crosses a row, so a row's points are one strided run.
+        const Eigen::Index row = i / P.cols, col = i % P.cols;
+        const int m = static_cast<int>(
+            std::min<Eigen::Index>({Eigen::Index(kChunk), end - i, P.cols - col}));
+        const T* p = P.data + row * P.row_stride + col * P.col_stride;
+        if (dense) {
+          for (int j = 0; j < m; ++j) {
+            x[j] = static_cast<C>(p[3 * j]);
+            y[j] = static_cast<C>(p[3 * j + 1]);
+            z[j] = static_cast<C>(p[3 * j + 2]);
+          }
+        } else {
+          for (int j = 0; j < m; ++j) {
+            const T* q = p + j * P.col_stride;
+            x[j] = static_cast<C>(q[0]);
+            y[j] = static_cast<C>(q[P.coord_stride]);
+            z[j] = static_cast<C>(q[2 * P.coord_stride]);
+          }
+        }
+        bin.transform(m, x, y, z, X, Y, Z);
+        if (too_close) {
+          for (int j = 0; j < m; ++j) tc[j] = (z[j] < md) ? C(1) : C(0);
+          bin.template classify<false, kSimd, true>(m, X, Y, Z, nullptr, tc, idx, r, ext);
+        } else {
+          bin.template classify<false, kSimd, false>(m, X, Y, Z, nullptr, nullptr, idx, r, ext);
+        }
+        bin.scatter(m, idx, r, X, Y, bins);
+        i += m;
+      }
+    });
+  });
+  std::copy(acc.begin(), acc.begin() + n, out);
+  if (extent) {
+    const std::vector<unsigned char> unseen = unseen_beams(*this, acc[n], -acc[n + 1]);
+    finish(*this, &unseen, out);
+  } else {
+    finish(*this, nullptr, out);
+  }
 }
 
 template <typename T>
@@ -343,96 +639,168 @@ void Homogenizer::from_depth(const DepthView<T>& D, const PinholeIntrinsics& K, 
                              float* out) const {
   check_intrinsics(K, D.scale);
   using C = Compute<T>;
+  constexpr C kInfC = std::numeric_limits<C>::infinity();
   const Binner<C> bin(*this);
-  const Eigen::Matrix3d R = extrinsic_.topLeftCorner<3, 3>();
-  const Eigen::Vector3d t = extrinsic_.topRightCorner<3, 1>();
-  // The ray through pixel (u, v) in the robot frame is R * [(u-cx)/fx, (v-cy)/fy, 1]: a part
-  // that depends on the column plus a part that depends on the row, so both are tabulated.
-  // Column edges (u +- 1/2) are tabulated too, for the footprint.
   const Eigen::Index W = D.cols, H = D.rows;
-  std::vector<C> colx(W), coly(W), colz(W);
-  Eigen::Matrix3Xd edge(3, W + 1);
-  for (Eigen::Index u = 0; u <= W; ++u)
-    edge.col(u) = R.col(0) * ((u - 0.5 - K.cx) / K.fx) + R.col(2);
-  for (Eigen::Index u = 0; u < W; ++u) {
-    const Eigen::Vector3d c = R.col(0) * ((u - K.cx) / K.fx) + R.col(2);
-    colx[u] = static_cast<C>(c.x());
-    coly[u] = static_cast<C>(c.y());
-    colz[u] = static_cast<C>(c.z());
+  std::shared_ptr<const DepthTablesT<C>> tables;
+  {
+    std::lock_guard<std::mutex> lock(depth_cache_->mu);
+    auto& slot = depth_cache_->slot(static_cast<C*>(nullptr));
+    if (!slot || !slot->matches(W, H, K)) slot = build_tables<C>(*this, W, H, K);
+    tables = slot;
   }
+  const DepthTablesT<C>& tab = *tables;
+  const Eigen::Vector3d t = extrinsic_.topRightCorner<3, 1>();
   // The footprint's half-length in the robot's xy plane per metre of depth; seen from the
   // origin at range r it spans at most asin(h/r) <= 1.05 h/r rad while h/r <= 1/2.
-  const double h_unit = 0.5 * R.col(0).head<2>().norm() / K.fx;
+  const double h_unit = 0.5 * extrinsic_.block<2, 1>(0, 0).norm() / K.fx;
   const C hw_unit = static_cast<C>(1.05 * h_unit / spec_.angle_increment());
-  const double scale = D.scale;
+  const C scale = static_cast<C>(D.scale);
+  const bool too_close = options_.min_depth.has_value();
+  const C md = too_close ? static_cast<C>(*options_.min_depth) : C(0);
+  const C r2lo = squared_threshold(bin.rmin, true), r2hi = squared_threshold(bin.rmax, false);
+  const C tx = static_cast<C>(t.x()), ty = static_cast<C>(t.y()), tz = static_cast<C>(t.z());
+  const double inc = spec_.angle_increment();
+  const double first = spec_.angle_min() - 0.5 * inc;
+  const double ap = aperture_in_beams(*this);
+  const int n = spec_.n_beams();
 
   parallel_bins(H, std::max<Eigen::Index>(1, kMinPointsPerThread / std::max<Eigen::Index>(1, W)),
-                n_threads_, spec_.n_beams(), out,
-                [&](Eigen::Index v0, Eigen::Index v1, float* bins) {
-                 run_dispatched([&](auto simd) {
-                  constexpr bool kSimd = decltype(simd)::value;
-                  alignas(64) C d[kChunk], X[kChunk], Y[kChunk], Z[kChunk], hw[kChunk],
-                      r[kChunk];
-                  alignas(64) std::int32_t idx[kChunk];
-                  for (Eigen::Index v = v0; v < v1; ++v) {
-                    const Eigen::Vector3d rowpart = R.col(1) * ((v - K.cy) / K.fy);
-                    const C rx = static_cast<C>(rowpart.x()), ry = static_cast<C>(rowpart.y()),
-                            rz = static_cast<C>(rowpart.z());
-                    const C tx = static_cast<C>(t.x()), ty = static_cast<C>(t.y()),
-                            tz = static_cast<C>(t.z());
-                    const T* row = D.data + v * D.row_stride;
-                    for (Eigen::Index u0 = 0; u0 < W; u0 += kChunk) {
-                      const int m = static_cast<int>(std::min<Eigen::Index>(kChunk, W - u0));
-                      for (int j = 0; j < m; ++j) {
-                        const C dv = static_cast<C>(row[(u0 + j) * D.col_stride]) *
-                                     static_cast<C>(scale);
-                        // No return: NaN makes classify drop the point.
-                        d[j] = (dv > C(0)) ? dv : std::numeric_limits<C>::quiet_NaN();
-                      }
-                      for (int j = 0; j < m; ++j) {
-                        const Eigen::Index u = u0 + j;
-                        X[j] = d[j] * (colx[u] + rx) + tx;
-                        Y[j] = d[j] * (coly[u] + ry) + ty;
-                        Z[j] = d[j] * (colz[u] + rz) + tz;
-                        hw[j] = d[j] * hw_unit;
-                      }
-                      if (!footprint) {
-                        bin.template classify<false, kSimd>(m, X, Y, Z, nullptr, idx, r);
-                        bin.scatter(m, idx, r, X, Y, bins);
-                        continue;
-                      }
-                      bin.template classify<true, kSimd>(m, X, Y, Z, hw, idx, r);
-                      bin.scatter(m, idx, r, bins, [&](int j, float* out) {
-                        // The centre, exactly, then every beam between it and each edge of the
-                        // pixel, which takes that edge's range (the nearer side wins).
-                        const double phi_c = std::atan2(double(Y[j]), double(X[j]));
-                        const int bc = spec_.beam_index(phi_c);
-                        if (bc >= 0) Binner<C>::keep_min(out, bc, r[j]);
-                        const double inc = spec_.angle_increment();
-                        const double off_c = spec_.offset(phi_c);
-                        const double kc = std::floor(off_c / inc);
-                        const double first = spec_.angle_min() - 0.5 * inc;
-                        for (int side = 0; side < 2; ++side) {
-                          const Eigen::Vector3d pe =
-                              double(d[j]) * (edge.col(u0 + j + side) + rowpart) + t;
-                          const double dphi =
-                              std::remainder(std::atan2(pe.y(), pe.x()) - phi_c, kTwoPi);
-                          const double ke = std::floor((off_c + dphi) / inc);
-                          const double re = std::clamp(std::hypot(pe.x(), pe.y()),
-                                                       spec_.range_min(), spec_.range_max());
-                          const int step = ke > kc ? 1 : -1;
-                          const int count =
-                              static_cast<int>(std::min(std::abs(ke - kc), double(bin.n)));
-                          for (int k = 1; k <= count; ++k) {
-                            const int b = spec_.beam_index(first + (kc + step * k + 0.5) * inc);
-                            if (b >= 0) Binner<C>::keep_min(out, b, re);
-                          }
-                        }
-                      });
-                    }
-                  }
-                 });
-                });
+                n_threads_, n, out, [&](Eigen::Index v0, Eigen::Index v1, float* bins) {
+    run_dispatched([&](auto simd) {
+      constexpr bool kSimd = decltype(simd)::value;
+      std::vector<C> dbuf(W), colmin(W, kInfC), exc(W);
+      std::vector<C> tcd(too_close ? W : 0);
+      for (Eigen::Index u = 0; too_close && u < W; ++u)
+        tcd[u] = tab.beam[u] == kExact ? -kInfC : md;  // complex columns go the exact way
+      std::vector<Eigen::Index> cols;
+      cols.reserve(W);
+      alignas(64) C d[kChunk], X[kChunk], Y[kChunk], Z[kChunk], hw[kChunk], r[kChunk],
+          tc[kChunk];
+      alignas(64) std::int32_t idx[kChunk];
+      const C* __restrict cxp = tab.colx.data();
+      const C* __restrict cyp = tab.coly.data();
+      const C* __restrict czp = tab.colz.data();
+      const C* __restrict dsp = tab.dsafe.data();
+      const C zlo = bin.zmin, zhi = bin.zmax;
+      constexpr C kMaxC = std::numeric_limits<C>::max();
+
+      // The exact kernel on the pixels of row v in `cols`.
+      auto exact = [&](Eigen::Index v, C rx, C ry, C rz) {
+        const Eigen::Vector3d rowd =
+            extrinsic_.block<3, 1>(0, 1) * ((static_cast<double>(v) - K.cy) / K.fy);
+        for (std::size_t c0 = 0; c0 < cols.size(); c0 += kChunk) {
+          const int m = static_cast<int>(std::min<std::size_t>(kChunk, cols.size() - c0));
+          for (int j = 0; j < m; ++j) {
+            const C dv = dbuf[cols[c0 + j]];
+            const bool close = too_close & (dv < md) & ((dv > C(0)) | (dv == -kInfC));
+            tc[j] = close ? C(1) : C(0);
+            const C de = (dv == -kInfC) ? md : dv;  // -inf: placed at min_depth on its ray
+            d[j] = (close | (de > C(0))) ? de : std::numeric_limits<C>::quiet_NaN();
+          }
+          for (int j = 0; j < m; ++j) {
+            const Eigen::Index u = cols[c0 + j];
+            X[j] = d[j] * (cxp[u] + rx) + tx;
+            Y[j] = d[j] * (cyp[u] + ry) + ty;
+            Z[j] = d[j] * (czp[u] + rz) + tz;
+            hw[j] = d[j] * hw_unit;
+          }
+          if (!footprint) {
+            if (too_close)
+              bin.template classify<false, kSimd, true>(m, X, Y, Z, nullptr, tc, idx, r);
+            else
+              bin.template classify<false, kSimd, false>(m, X, Y, Z, nullptr, nullptr, idx, r);
+            bin.scatter(m, idx, r, X, Y, bins);
+            continue;
+          }
+          if (too_close)
+            bin.template classify<true, kSimd, true>(m, X, Y, Z, hw, tc, idx, r);
+          else
+            bin.template classify<true, kSimd, false>(m, X, Y, Z, hw, nullptr, idx, r);
+          bin.scatter(m, idx, r, bins, [&](int j, float* o) {
+            // The centre, exactly; a too-close pixel stops there. Then, per side, every beam
+            // whose aperture the segment from the centre to that edge of the pixel reaches
+            // takes the edge's range (the nearer side wins), except the centre's own beam
+            // when the centre is in its aperture; an edge beyond range_max reaches nothing
+            // (footprint=False has no point there either).
+            const double phi_c = std::atan2(double(Y[j]), double(X[j]));
+            const int bc = beam_index(phi_c);
+            if (bc >= 0) Binner<C>::keep_min(o, bc, r[j]);
+            if (tc[j] != C(0) && too_close) return;
+            const double fc = spec_.offset(phi_c) / inc;
+            if (!std::isfinite(fc)) return;
+            const double kc = std::floor(fc);
+            const Eigen::Index u = cols[c0 + j];
+            for (int side = 0; side < 2; ++side) {
+              const Eigen::Vector3d pe = double(d[j]) * (tab.edge.col(u + side) + rowd) + t;
+              const double re = std::max(std::hypot(pe.x(), pe.y()), spec_.range_min());
+              if (!(re <= spec_.range_max())) continue;  // also NaN
+              const double dphi = std::remainder(std::atan2(pe.y(), pe.x()) - phi_c, kTwoPi);
+              const double fe = fc + dphi / inc;
+              if (!std::isfinite(fe)) continue;
+              const double lo = std::min(fc, fe), hi = std::max(fc, fe);
+              const double k_lo = std::max(std::floor(lo), kc - n),
+                           k_hi = std::min(std::floor(hi), kc + n);
+              for (double k = k_lo; k <= k_hi; ++k) {
+                if (k == kc && bc >= 0) continue;  // the centre's beam holds the centre
+                const double a = std::min(ap, 0.5);
+                if (k + 0.5 - a > hi || k + 0.5 + a < lo) continue;  // misses the aperture
+                const int b = spec_.beam_index(first + (k + 0.5) * inc);
+                if (b >= 0) Binner<C>::keep_min(o, b, re);
+              }
+            }
+          });
+        }
+      };
+
+      for (Eigen::Index v = v0; v < v1; ++v) {
+        const C rx = tab.rowx[v], ry = tab.rowy[v], rz = tab.rowz[v];
+        const T* row = D.data + v * D.row_stride;
+        C* __restrict db = dbuf.data();
+        if (D.col_stride == 1) {
+          for (Eigen::Index u = 0; u < W; ++u) db[u] = static_cast<C>(row[u]) * scale;
+        } else {
+          for (Eigen::Index u = 0; u < W; ++u)
+            db[u] = static_cast<C>(row[u * D.col_stride]) * scale;
+        }
+        // The fast pass over every column (complex columns' values are ignored): valid pixels
+        // beyond dsafe fold into their column's minimum of x^2 + y^2; the others are flagged.
+        C any = C(0);
+        C* __restrict cm = colmin.data();
+        C* __restrict ex = exc.data();
+        const C* __restrict tcp = tcd.data();
+        for (Eigen::Index u = 0; u < W; ++u) {
+          const C dv = db[u];
+          const C Xv = dv * (cxp[u] + rx) + tx, Yv = dv * (cyp[u] + ry) + ty,
+                  Zv = dv * (czp[u] + rz) + tz;
+          const C r2 = Xv * Xv + Yv * Yv;
+          const bool ok = (dv > C(0)) & (Zv >= zlo) & (Zv <= zhi) & (std::abs(Zv) <= kMaxC) &
+                          (r2 >= r2lo) & (r2 <= r2hi);
+          bool e = ok & (dv < dsp[u]);
+          if (too_close) e = e | ((dv < tcp[u]) & ((dv > C(0)) | (dv == -kInfC)));
+          const C cur = cm[u];
+          cm[u] = (ok & !e & (r2 < cur)) ? r2 : cur;
+          ex[u] = e ? C(1) : C(0);
+          any = e ? C(1) : any;
+        }
+        cols.assign(tab.complex_cols.begin(), tab.complex_cols.end());
+        if (any != C(0)) {
+          if (too_close) {
+            for (Eigen::Index u = 0; u < W; ++u)
+              if (ex[u] != C(0)) cols.push_back(u);
+          } else {
+            for (Eigen::Index u : tab.risky_cols)
+              if (ex[u] != C(0)) cols.push_back(u);
+          }
+        }
+        if (!cols.empty()) exact(v, rx, ry, rz);
+      }
+      for (Eigen::Index u = 0; u < W; ++u)
+        if (tab.beam[u] >= 0 && colmin[u] < kInfC)
+          Binner<C>::keep_min(bins, tab.beam[u], std::sqrt(colmin[u]));
+    });
+  });
+  finish(*this, options_.mark_unseen ? &tab.unseen : nullptr, out);
 }
 
 Eigen::VectorXf Homogenizer::homogenize(

@@ -1,5 +1,7 @@
 #include <pybind11/eigen.h>
+#include <pybind11/stl.h>
 
+#include <cmath>
 #include <cstdint>
 
 #include "common.hpp"
@@ -84,6 +86,49 @@ py::array_t<float> homogenize_depth(const Homogenizer& h, const py::handle& obj,
                    : run_depth<double>(h, a, K, depth_scale, footprint);
 }
 
+// The benchmark's baseline, pointcloud_to_laserscan's per-point loop (transform, NaN check,
+// height filter, hypot, atan2, bin, min) in plain scalar C++, on h's configuration; bins as
+// hsr's (centred on the beam angles). Not public API: tools/bench_homogenize.py only.
+py::array_t<float> classic_loop(const Homogenizer& h,
+                                const py::array_t<float, py::array::c_style>& points) {
+  if (points.ndim() != 2 || points.shape(1) != 3)
+    throw py::value_error("points must have shape (P, 3), got " + shape_str(points));
+  const ScanSpec& s = h.spec();
+  const int n = s.n_beams();
+  py::array_t<float> out(n);
+  float* ranges = out.mutable_data();
+  const float* p = points.data();
+  const py::ssize_t count = points.shape(0);
+  float R[9], t[3];
+  for (int i = 0; i < 3; ++i) {
+    for (int j = 0; j < 3; ++j) R[3 * i + j] = static_cast<float>(h.extrinsic()(i, j));
+    t[i] = static_cast<float>(h.extrinsic()(i, 3));
+  }
+  const double zmin = h.min_height(), zmax = h.max_height();
+  const double inc = s.angle_increment(), start = s.angle_min() - 0.5 * inc;
+  const double rmin = s.range_min(), rmax = s.range_max();
+  {
+    py::gil_scoped_release release;
+    for (int i = 0; i < n; ++i) ranges[i] = std::numeric_limits<float>::infinity();
+    for (py::ssize_t i = 0; i < count; ++i) {
+      const float* q = p + 3 * i;
+      const float x = R[0] * q[0] + R[1] * q[1] + R[2] * q[2] + t[0];
+      const float y = R[3] * q[0] + R[4] * q[1] + R[5] * q[2] + t[1];
+      const float z = R[6] * q[0] + R[7] * q[1] + R[8] * q[2] + t[2];
+      if (std::isnan(x) || std::isnan(y) || std::isnan(z)) continue;
+      if (z > zmax || z < zmin) continue;
+      const double range = std::hypot(static_cast<double>(x), static_cast<double>(y));
+      if (range < rmin || range > rmax) continue;
+      double a = std::atan2(static_cast<double>(y), static_cast<double>(x)) - start;
+      if (a < 0) a += kTwoPi;
+      const int index = static_cast<int>(a / inc);
+      if (index >= n) continue;
+      if (range < ranges[index]) ranges[index] = static_cast<float>(range);
+    }
+  }
+  return out;
+}
+
 }  // namespace
 
 void init_homogenize(py::module_& m) {
@@ -95,17 +140,35 @@ void init_homogenize(py::module_& m) {
       py::arg("fx"), py::arg("fy"), py::arg("cx"), py::arg("cy"), py::arg("depth_scale"),
       "Raise ValueError naming the first invalid pinhole parameter.");
   py::class_<Homogenizer>(m, "Homogenizer")
-      .def(py::init<const ScanSpec&, const Eigen::Matrix4d&, double, double, int>(),
+      .def(py::init([](const ScanSpec& spec, const Eigen::Matrix4d& extrinsic, double min_height,
+                       double max_height, int n_threads, double aperture,
+                       std::optional<double> min_depth, bool mark_unseen) {
+             HomogenizerOptions o;
+             o.aperture = aperture;
+             o.min_depth = min_depth;
+             o.mark_unseen = mark_unseen;
+             return Homogenizer(spec, extrinsic, min_height, max_height, n_threads, o);
+           }),
            py::arg("spec"), py::arg("extrinsic"), py::arg("min_height"), py::arg("max_height"),
-           py::arg("n_threads"))
+           py::arg("n_threads"), py::arg("aperture"), py::arg("min_depth"),
+           py::arg("mark_unseen"))
       .def_property_readonly("spec", &Homogenizer::spec)
       .def_property_readonly("extrinsic", &Homogenizer::extrinsic)
       .def_property_readonly("min_height", &Homogenizer::min_height)
       .def_property_readonly("max_height", &Homogenizer::max_height)
       .def_property_readonly("n_threads", &Homogenizer::n_threads)
+      .def_property_readonly("aperture",
+                             [](const Homogenizer& h) { return h.options().aperture; })
+      .def_property_readonly("min_depth",
+                             [](const Homogenizer& h) { return h.options().min_depth; })
+      .def_property_readonly("mark_unseen",
+                             [](const Homogenizer& h) { return h.options().mark_unseen; })
+      .def("beam_index", &Homogenizer::beam_index, py::arg("angle"))
       .def("homogenize", &homogenize_points, py::arg("points"))
       .def("from_depth", &homogenize_depth, py::arg("depth"), py::arg("fx"), py::arg("fy"),
            py::arg("cx"), py::arg("cy"), py::arg("depth_scale"), py::arg("footprint"));
+  py::module_ bench = m.def_submodule("_bench", "Benchmark baselines (not public API).");
+  bench.def("classic_loop", &classic_loop, py::arg("homogenizer"), py::arg("points"));
 }
 
 }  // namespace hsr::py_bind

@@ -10,12 +10,14 @@ from typing import Any
 import numpy as np
 
 
-def as_int(value: object, name: str, minimum: int | None = None) -> int:
-    """``value`` as an int (bools refused), at least ``minimum`` when given."""
+def as_int(value: object, name: str, minimum: int | None = None, maximum: int | None = None) -> int:
+    """``value`` as an int (bools refused), within ``[minimum, maximum]`` where given."""
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, (Integral, np.integer)):
         raise TypeError(f"{name} must be an int, got {type(value).__name__}")
     if minimum is not None and value < minimum:
         raise ValueError(f"{name} must be >= {minimum}, got {value}")
+    if maximum is not None and value > maximum:
+        raise ValueError(f"{name} must be <= {maximum}, got {value}")
     return int(value)
 
 
