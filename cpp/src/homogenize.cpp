@@ -510,6 +510,38 @@ std::shared_ptr<const DepthTablesT<C>> build_tables(const Homogenizer& h, Eigen:
   return tab;
 }
 
+// The depth kernel's fast pass over one row (see DepthTablesT), shaped for the
+// auto-vectorizer: one loop, selects on C only; reads the image's row as it is (uint16 too).
+// Folds each valid pixel at or beyond its column's
+// dsafe into colmin (x^2 + y^2); flags (exc = 1) the valid pixels nearer than dsafe and, with
+// kTooClose, the too-close ones (depth < tcd: -inf or in (0, min_depth)); returns 1 if any.
+template <typename C, bool kTooClose, typename T>
+bool fast_row(Eigen::Index W, const T* __restrict db, C scale, const C* __restrict cxp,
+              const C* __restrict cyp, const C* __restrict czp, const C* __restrict dsp,
+              const C* __restrict tcp, C rx, C ry, C rz, C tx, C ty, C tz, C zlo, C zhi,
+              C r2lo, C r2hi, C* __restrict cm, C* __restrict ex) {
+  constexpr C kMaxC = std::numeric_limits<C>::max();
+  constexpr C kInfC = std::numeric_limits<C>::infinity();
+  int any = 0;  // an int OR: a float max reduction does not vectorize without fast-math
+  for (Eigen::Index u = 0; u < W; ++u) {
+    const C dv = static_cast<C>(db[u]) * scale;  // as DepthView defines it
+    const C Xv = dv * (cxp[u] + rx) + tx, Yv = dv * (cyp[u] + ry) + ty,
+            Zv = dv * (czp[u] + rz) + tz;
+    const C r2 = Xv * Xv + Yv * Yv;
+    const C okz = ((Zv >= zlo) & (Zv <= zhi)) ? C(1) : C(0);
+    const C okr = ((r2 >= r2lo) & (r2 <= r2hi)) ? okz : C(0);
+    const C ok = ((dv > C(0)) & (std::abs(Zv) <= kMaxC)) ? okr : C(0);
+    C e = (dv < dsp[u]) ? ok : C(0);
+    if constexpr (kTooClose) e = ((dv < tcp[u]) & ((dv > C(0)) | (dv == -kInfC))) ? C(1) : e;
+    const C cand = (ok > e) ? r2 : kInfC;
+    const C cur = cm[u];
+    cm[u] = cand < cur ? cand : cur;
+    ex[u] = e;
+    any |= static_cast<int>(e);
+  }
+  return any != 0;
+}
+
 }  // namespace
 
 void check_rigid(const Eigen::Matrix4d& m, const char* name) {
@@ -669,7 +701,8 @@ void Homogenizer::from_depth(const DepthView<T>& D, const PinholeIntrinsics& K, 
                 n_threads_, n, out, [&](Eigen::Index v0, Eigen::Index v1, float* bins) {
     run_dispatched([&](auto simd) {
       constexpr bool kSimd = decltype(simd)::value;
-      std::vector<C> dbuf(W), colmin(W, kInfC), exc(W);
+      std::vector<T> rowbuf(D.col_stride != 1 ? W : 0);
+      std::vector<C> colmin(W, kInfC), exc(W);
       std::vector<C> tcd(too_close ? W : 0);
       for (Eigen::Index u = 0; too_close && u < W; ++u)
         tcd[u] = tab.beam[u] == kExact ? -kInfC : md;  // complex columns go the exact way
@@ -683,16 +716,15 @@ void Homogenizer::from_depth(const DepthView<T>& D, const PinholeIntrinsics& K, 
       const C* __restrict czp = tab.colz.data();
       const C* __restrict dsp = tab.dsafe.data();
       const C zlo = bin.zmin, zhi = bin.zmax;
-      constexpr C kMaxC = std::numeric_limits<C>::max();
 
       // The exact kernel on the pixels of row v in `cols`.
-      auto exact = [&](Eigen::Index v, C rx, C ry, C rz) {
+      auto exact = [&](Eigen::Index v, C rx, C ry, C rz, const auto& depth_at) {
         const Eigen::Vector3d rowd =
             extrinsic_.block<3, 1>(0, 1) * ((static_cast<double>(v) - K.cy) / K.fy);
         for (std::size_t c0 = 0; c0 < cols.size(); c0 += kChunk) {
           const int m = static_cast<int>(std::min<std::size_t>(kChunk, cols.size() - c0));
           for (int j = 0; j < m; ++j) {
-            const C dv = dbuf[cols[c0 + j]];
+            const C dv = depth_at(cols[c0 + j]);
             const bool close = too_close & (dv < md) & ((dv > C(0)) | (dv == -kInfC));
             tc[j] = close ? C(1) : C(0);
             const C de = (dv == -kInfC) ? md : dv;  // -inf: placed at min_depth on its ray
@@ -756,35 +788,24 @@ void Homogenizer::from_depth(const DepthView<T>& D, const PinholeIntrinsics& K, 
       for (Eigen::Index v = v0; v < v1; ++v) {
         const C rx = tab.rowx[v], ry = tab.rowy[v], rz = tab.rowz[v];
         const T* row = D.data + v * D.row_stride;
-        C* __restrict db = dbuf.data();
-        if (D.col_stride == 1) {
-          for (Eigen::Index u = 0; u < W; ++u) db[u] = static_cast<C>(row[u]) * scale;
-        } else {
-          for (Eigen::Index u = 0; u < W; ++u)
-            db[u] = static_cast<C>(row[u * D.col_stride]) * scale;
+        // A strided row is gathered first (scale 1 then keeps the values bit for bit).
+        const T* src = row;
+        if (D.col_stride != 1) {
+          for (Eigen::Index u = 0; u < W; ++u) rowbuf[u] = row[u * D.col_stride];
+          src = rowbuf.data();
         }
+        auto depth_at = [&](Eigen::Index u) { return static_cast<C>(src[u]) * scale; };
         // The fast pass over every column (complex columns' values are ignored): valid pixels
         // beyond dsafe fold into their column's minimum of x^2 + y^2; the others are flagged.
-        C any = C(0);
-        C* __restrict cm = colmin.data();
-        C* __restrict ex = exc.data();
-        const C* __restrict tcp = tcd.data();
-        for (Eigen::Index u = 0; u < W; ++u) {
-          const C dv = db[u];
-          const C Xv = dv * (cxp[u] + rx) + tx, Yv = dv * (cyp[u] + ry) + ty,
-                  Zv = dv * (czp[u] + rz) + tz;
-          const C r2 = Xv * Xv + Yv * Yv;
-          const bool ok = (dv > C(0)) & (Zv >= zlo) & (Zv <= zhi) & (std::abs(Zv) <= kMaxC) &
-                          (r2 >= r2lo) & (r2 <= r2hi);
-          bool e = ok & (dv < dsp[u]);
-          if (too_close) e = e | ((dv < tcp[u]) & ((dv > C(0)) | (dv == -kInfC)));
-          const C cur = cm[u];
-          cm[u] = (ok & !e & (r2 < cur)) ? r2 : cur;
-          ex[u] = e ? C(1) : C(0);
-          any = e ? C(1) : any;
-        }
+        const bool any = too_close ? fast_row<C, true>(W, src, scale, cxp, cyp, czp, dsp,
+                                                       tcd.data(), rx, ry, rz, tx, ty, tz, zlo,
+                                                       zhi, r2lo, r2hi, colmin.data(), exc.data())
+                                   : fast_row<C, false>(W, src, scale, cxp, cyp, czp, dsp,
+                                                        nullptr, rx, ry, rz, tx, ty, tz, zlo, zhi,
+                                                        r2lo, r2hi, colmin.data(), exc.data());
+        const C* ex = exc.data();
         cols.assign(tab.complex_cols.begin(), tab.complex_cols.end());
-        if (any != C(0)) {
+        if (any) {
           if (too_close) {
             for (Eigen::Index u = 0; u < W; ++u)
               if (ex[u] != C(0)) cols.push_back(u);
@@ -793,7 +814,7 @@ void Homogenizer::from_depth(const DepthView<T>& D, const PinholeIntrinsics& K, 
               if (ex[u] != C(0)) cols.push_back(u);
           }
         }
-        if (!cols.empty()) exact(v, rx, ry, rz);
+        if (!cols.empty()) exact(v, rx, ry, rz, depth_at);
       }
       for (Eigen::Index u = 0; u < W; ++u)
         if (tab.beam[u] >= 0 && colmin[u] < kInfC)
