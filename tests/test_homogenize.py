@@ -1348,3 +1348,411 @@ def test_from_depth_roundtrip_through_depth_to_points():
     assert_scan(h.from_depth(d, fx, fy, cx, cy, footprint=False), expected, ref, atol=5e-6)
     pts = hsr.depth_to_points(d, fx, fy, cx, cy)
     assert_scan(h(pts), expected, ref, atol=5e-6)
+
+
+# ======================================================================================
+# the depth kernel's tables against the cloud path, on tilted and rolled cameras
+# ======================================================================================
+
+
+def camera_pose(yaw=0.0, pitch=0.0, roll=0.0, t=(0.05, 0.0, 0.2)):
+    """The forward camera (R_CAM) turned by yaw, pitched down by pitch, rolled by roll."""
+    return rigid(rot(yaw, pitch, 0.0) @ rot(0.0, 0.0, roll) @ R_CAM, t)
+
+
+POSES = {
+    "level": camera_pose(),
+    "pitch_down": camera_pose(pitch=0.35),
+    "pitch_up": camera_pose(pitch=-0.25, t=(0.3, -0.1, 0.5)),
+    "roll": camera_pose(roll=0.3),
+    "tilt_roll_yaw": camera_pose(yaw=0.3, pitch=0.2, roll=-0.4, t=(-0.2, 0.3, 0.3)),
+    "no_offset": camera_pose(t=(0.0, 0.0, 0.25)),
+}
+
+
+@pytest.mark.parametrize("kind", ["f32", "u16mm"])
+@pytest.mark.parametrize("spec_name", ["fov90", "laser24", "fine"])
+@pytest.mark.parametrize("pose", sorted(POSES))
+def test_from_depth_equals_cloud_path_on_tilted_and_rolled_cameras(pose, spec_name, kind):
+    # 96x128 over 90 degrees: most columns take the table path, the columns at a bin edge
+    # (and every column of a rolled camera near one) the exact kernel; both must give the
+    # reference's beam_index membership.
+    spec, ref = get_spec(spec_name)
+    rng = np.random.default_rng(seed_of(pose, spec_name, kind))
+    H, W = 96, 128
+    fx, fy, cx, cy = intrinsics(H, W)
+    T = POSES[pose]
+    zmin, zmax = -0.1, 0.45
+    h = hsr.Homogenizer(spec, extrinsic=T, min_height=zmin, max_height=zmax)
+    for _ in range(2):
+        d = scene_depth(rng, H, W, fx, fy, cx, cy)
+        scale = 1.0
+        if kind == "u16mm":
+            with np.errstate(invalid="ignore"):
+                mm = np.where(np.isfinite(d) & (d > 0), np.round(d * 1000), 0)
+            d, scale = np.clip(mm, 0, 65535).astype(np.uint16), 0.001
+        else:
+            d = d.astype(np.float32)
+        d = sanitize_depth(d, ref, T, zmin, zmax, fx, fy, cx, cy, scale)
+        pts = ref_backproject(d, fx, fy, cx, cy, scale)
+        expected = ref_homogenize(pts, ref, T, zmin, zmax)
+        out = h.from_depth(d, fx, fy, cx, cy, depth_scale=scale, footprint=False)
+        assert_scan(out, expected, ref, atol=5e-6, msg=pose)
+        cloud = hsr.homogenize(pts, spec, extrinsic=T, min_height=zmin, max_height=zmax)
+        assert_scan(out, cloud, ref, atol=5e-6, msg=pose)
+        assert np.isfinite(expected).sum() >= 2
+        # the footprint only adds beams (nearer or equal, never farther)
+        fp = h.from_depth(d, fx, fy, cx, cy, depth_scale=scale, footprint=True)
+        fin = np.isfinite(out)
+        assert (fp[fin] <= out[fin]).all()
+
+
+def test_from_depth_tables_follow_size_and_intrinsics():
+    # the cached tables are per (size, intrinsics): alternating frames give what a fresh
+    # Homogenizer gives
+    spec = hsr.ScanSpec.from_fov(90)
+    rng = np.random.default_rng(5)
+    h = hsr.Homogenizer(spec, extrinsic=T_CAM)
+    frames = []
+    for H, W, hfov in [(24, 32, 90.0), (30, 40, 80.0), (24, 32, 100.0)]:
+        fx, fy, cx, cy = intrinsics(H, W, hfov)
+        frames.append((scene_depth(rng, H, W, fx, fy, cx, cy), (fx, fy, cx, cy)))
+    for _ in range(2):
+        for d, K in frames:
+            for fp in (False, True):
+                fresh = hsr.Homogenizer(spec, extrinsic=T_CAM).from_depth(d, *K, footprint=fp)
+                np.testing.assert_array_equal(h.from_depth(d, *K, footprint=fp), fresh)
+
+
+# ======================================================================================
+# ray-like beams: aperture
+# ======================================================================================
+
+
+def ref_aperture(points, ref, a, T=None, zmin=-INF, zmax=INF):
+    """ref_homogenize, keeping only points within +-a of their beam's centre angle."""
+    p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    q = to_robot(p, T)
+    phi = np.arctan2(q[:, 1], q[:, 0])
+    with np.errstate(invalid="ignore"):  # NaN points: any beam, dropped below anyway
+        k = ref.beam(phi)
+        centre = ref.amin + k * ref.inc
+        dev = np.abs(np.remainder(phi - centre + math.pi, TWO_PI) - math.pi)
+        keep = (k >= 0) & (dev <= a)
+    p = np.where(keep[:, None], p, np.nan)
+    return ref_homogenize(p, ref, T, zmin, zmax)
+
+
+def aperture_generic(points, ref, a, T=None):
+    """NaN for points within 1e-4 rad of an aperture boundary (float vs double)."""
+    p = np.array(points, dtype=np.float64).reshape(-1, 3)
+    q = to_robot(p, T)
+    phi = np.arctan2(q[:, 1], q[:, 0])
+    with np.errstate(invalid="ignore"):
+        k = ref.beam(phi)
+        centre = ref.amin + k * ref.inc
+        dev = np.abs(np.remainder(phi - centre + math.pi, TWO_PI) - math.pi)
+        bad = np.abs(dev - a) < 1e-4
+    p[bad] = np.nan
+    return p
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+@pytest.mark.parametrize("spec_name", ["fov90", "laser24", "wrap", "fine"])
+@pytest.mark.parametrize("frac", [0.02, 0.1, 0.3, 0.499])
+def test_aperture_matches_numpy_reference(spec_name, dtype, frac):
+    spec, ref = get_spec(spec_name)
+    a = frac * ref.inc
+    rng = np.random.default_rng(seed_of(spec_name, frac, str(dtype)))
+    T = random_extrinsic(rng)
+    h = hsr.Homogenizer(spec, extrinsic=T, min_height=-0.3, max_height=0.3, aperture=a)
+    assert h.aperture == pytest.approx(a)
+    for _ in range(3):
+        pts = make_cloud(rng, 4000, ref, T, -0.3, 0.3, dtype)
+        pts = sanitize(aperture_generic(pts, ref, a, T).astype(dtype), ref, T, -0.3, 0.3)
+        expected = ref_aperture(pts, ref, a, T, -0.3, 0.3)
+        out = h(pts)
+        assert_scan(out, expected, ref, atol=atol_for(pts, T))
+        whole = hsr.Homogenizer(spec, extrinsic=T, min_height=-0.3, max_height=0.3)(pts)
+        fin = np.isfinite(out)
+        assert (out[fin] >= whole[fin]).all()  # a subset of the bin's points
+    # the reference definition, one direction at a time
+    phis = rng.uniform(-4, 4, 500)
+    got = np.array([h.beam_index(float(x)) for x in phis])
+    k = ref.beam(phis)
+    dev = np.abs(np.remainder(phis - (ref.amin + k * ref.inc) + math.pi, TWO_PI) - math.pi)
+    np.testing.assert_array_equal(got, np.where((k >= 0) & (dev <= a), k, -1))
+
+
+@pytest.mark.parametrize("pose", ["level", "roll", "pitch_down"])
+def test_aperture_from_depth_matches_reference(pose):
+    spec, ref = get_spec("fov90")
+    a = math.radians(1.5)
+    H, W = 48, 160
+    fx, fy, cx, cy = intrinsics(H, W)
+    T = POSES[pose]
+    rng = np.random.default_rng(seed_of("apdepth", pose))
+    h = hsr.Homogenizer(spec, extrinsic=T, min_height=-0.1, max_height=0.45, aperture=a)
+    d = scene_depth(rng, H, W, fx, fy, cx, cy).astype(np.float32)
+    d = sanitize_depth(d, ref, T, -0.1, 0.45, fx, fy, cx, cy)
+    pts = ref_backproject(d, fx, fy, cx, cy)
+    bad = ~np.isfinite(aperture_generic(pts, ref, a, T)).all(axis=1).reshape(d.shape)
+    d[bad & np.isfinite(pts).all(axis=-1)] = 0
+    pts = ref_backproject(d, fx, fy, cx, cy)
+    expected = ref_aperture(pts, ref, a, T, -0.1, 0.45)
+    assert np.isfinite(expected).sum() >= 3
+    out = h.from_depth(d, fx, fy, cx, cy, footprint=False)
+    assert_scan(out, expected, ref, atol=5e-6)
+    assert_scan(h(pts.astype(np.float32)), out, ref, atol=5e-6)
+
+
+def test_aperture_whole_bin_is_the_default():
+    spec, ref = get_spec("fov90")
+    rng = np.random.default_rng(8)
+    pts = make_cloud(rng, 3000, ref, T_CAM, -INF, INF, np.float64)
+    base = hsr.Homogenizer(spec, extrinsic=T_CAM)
+    assert base.aperture is None
+    for a in (ref.inc / 2, 1.0, math.inf):
+        np.testing.assert_array_equal(hsr.Homogenizer(spec, extrinsic=T_CAM, aperture=a)(pts),
+                                      base(pts))
+
+
+def test_aperture_footprint_reaches_the_ray():
+    # 4 columns over 90 degrees and 1-degree apertures: without the footprint only the beams
+    # whose aperture holds a pixel centre (at +-14 and +-37 degrees) see the wall; with it,
+    # each beam whose aperture the image's extent covers reads it.
+    spec = hsr.ScanSpec.from_fov(90, range_max=10.0)
+    a = math.radians(1.0)
+    d, fx, fy, cx, cy = _wall(H=1, W=4)
+    R_only = rigid(R_CAM, [0, 0, 0])
+    h = hsr.Homogenizer(spec, extrinsic=R_only, aperture=a)
+    plain = h.from_depth(d, fx, fy, cx, cy, footprint=False)
+    fp = h.from_depth(d, fx, fy, cx, cy, footprint=True)
+    centres = spec.angle_min + spec.angle_increment * np.arange(spec.n_beams)
+    seen = np.abs(centres) <= math.pi / 4 - a  # the image's extent is +-45 degrees
+    pix = -np.arctan((np.arange(4) - cx) / fx)
+    hit = (np.abs(centres[:, None] - pix[None, :]) <= a).any(axis=1)
+    assert 0 < hit.sum() < seen.sum()
+    assert np.isfinite(plain[hit]).all() and np.isposinf(plain[~hit]).all()
+    assert np.isfinite(fp[seen]).all() and np.isposinf(fp[~seen]).all()
+    # a flat wall 1 m ahead: the range along any direction phi is between 1 and 1/cos(phi)
+    assert (fp[seen] >= 1.0 - 1e-6).all() and (fp[seen] <= 1 / np.cos(np.pi / 4) + 1e-6).all()
+
+
+# ======================================================================================
+# beams outside the view: mark_unseen
+# ======================================================================================
+
+
+def unseen_ref(spec, lo, hi, a=None):
+    """Beams with less than half of their aperture (bin) inside [lo, hi] (radians)."""
+    half = spec.angle_increment / 2 if a is None else min(a, spec.angle_increment / 2)
+    c = spec.angle_min + spec.angle_increment * np.arange(spec.n_beams)
+    overlap = np.clip(np.minimum(hi, c + half) - np.maximum(lo, c - half), 0, None)
+    return overlap < half
+
+
+@pytest.mark.parametrize("fov", [60, 90, 120])
+def test_mark_unseen_depth_from_intrinsics(fov):
+    spec = hsr.ScanSpec.from_fov(90)  # the 90-degree layout on cameras of other widths
+    H, W = 8, 64
+    fx, fy, cx, cy = intrinsics(H, W, fov)
+    d = np.full((H, W), 2.0, np.float32)  # a wall 2 m ahead of the lens
+    R_only = rigid(R_CAM, [0, 0, 0])
+    h = hsr.Homogenizer(spec, extrinsic=R_only, mark_unseen=True)
+    assert h.mark_unseen
+    out = h.from_depth(d, fx, fy, cx, cy)
+    half = math.atan((W / 2) / fx)  # the border rays of a level camera
+    expected = unseen_ref(spec, -half, half)
+    np.testing.assert_array_equal(np.isnan(out), expected)
+    off = hsr.Homogenizer(spec, extrinsic=R_only).from_depth(d, fx, fy, cx, cy)
+    assert not np.isnan(off).any()
+    np.testing.assert_array_equal(out[~expected], off[~expected])
+    if fov == 90:
+        # eq. 2's +0.1 rad puts the last beam at 50.7 degrees, mostly outside a 45-degree half
+        assert expected.tolist() == [False] * 7 + [True]
+
+
+def test_mark_unseen_cloud_from_its_extent():
+    spec = hsr.ScanSpec.from_fov(90)
+    phi = np.linspace(-math.pi / 4, math.pi / 4, 500)
+    pts = np.stack([2 * np.cos(phi), 2 * np.sin(phi), np.zeros_like(phi)], axis=1)
+    out = hsr.Homogenizer(spec, mark_unseen=True)(pts)
+    expected = unseen_ref(spec, -math.pi / 4, math.pi / 4)
+    np.testing.assert_array_equal(np.isnan(out), expected)
+    np.testing.assert_allclose(out[~expected], 2.0, rtol=1e-6)
+    # points filtered out by height still show where the sensor looked
+    pts[:, 2] = 5.0
+    out = hsr.Homogenizer(spec, mark_unseen=True, max_height=1.0)(pts)
+    np.testing.assert_array_equal(np.isnan(out), expected)
+    assert np.isposinf(out[~expected]).all()
+    # nothing finite: nothing seen
+    assert np.isnan(hsr.Homogenizer(spec, mark_unseen=True)(np.full((4, 3), np.nan))).all()
+    # with an aperture, the aperture decides
+    a = math.radians(2)
+    out = hsr.Homogenizer(spec, mark_unseen=True, aperture=a)(pts * [1, 1, 0])
+    np.testing.assert_array_equal(np.isnan(out), unseen_ref(spec, -math.pi / 4, math.pi / 4, a))
+
+
+def test_mark_unseen_threads_identical(big_cloud):
+    spec, ref, T, a = big_cloud
+    outs = [hsr.Homogenizer(spec, extrinsic=T, n_threads=n, mark_unseen=True, min_depth=0.3,
+                            aperture=0.05)(a) for n in (1, 2, 3)]
+    for o in outs[1:]:
+        np.testing.assert_array_equal(o, outs[0])
+
+
+# ======================================================================================
+# too close: min_depth
+# ======================================================================================
+
+
+def test_too_close_wall_reads_minus_inf():
+    # closed form: a wall 0.1 m ahead of the lens with min_depth 0.2 is too close
+    spec = hsr.ScanSpec.from_fov(90, range_max=10.0)
+    H, W = 4, 32
+    fx, fy, cx, cy = intrinsics(H, W)
+    R_only = rigid(R_CAM, [0, 0, 0])
+    h = hsr.Homogenizer(spec, extrinsic=R_only, min_depth=0.2)
+    assert h.min_depth == 0.2
+    wall = np.full((H, W), 0.1)
+    for fp in (False, True):
+        out = h.from_depth(wall, fx, fy, cx, cy, footprint=fp)
+        seen = out[:7]  # beam 7 (50.7 degrees) is outside the 45-degree half-view
+        assert np.isneginf(seen).all(), out
+        assert np.isposinf(out[7])
+    # the paper's reading (no min_depth): the wall's middle, nearer than range_min (0.12 m),
+    # reads +inf, "nothing there" (what the too-close state fixes)
+    plain = hsr.Homogenizer(spec, extrinsic=R_only).from_depth(wall, fx, fy, cx, cy)
+    assert np.isposinf(plain[1:6]).all()
+    # REP-117 marks: -inf pixels are too close with min_depth, no return without
+    marks = np.full((H, W), -np.inf)
+    assert np.isneginf(h.from_depth(marks, fx, fy, cx, cy)[:7]).all()
+    assert np.isposinf(hsr.Homogenizer(spec, extrinsic=R_only).from_depth(marks, fx, fy, cx, cy)).all()
+    # 0 stays "no return" (a camera's invalid pixel)
+    assert np.isposinf(h.from_depth(np.zeros((H, W)), fx, fy, cx, cy)).all()
+
+
+def test_too_close_loses_to_any_valid_return():
+    spec = hsr.ScanSpec.from_fov(90, range_max=10.0)
+    H, W = 4, 64
+    fx, fy, cx, cy = intrinsics(H, W)
+    R_only = rigid(R_CAM, [0, 0, 0])
+    h = hsr.Homogenizer(spec, extrinsic=R_only, min_depth=0.3)
+    d = np.full((H, W), 0.1)
+    d[2, 40] = 1.5  # one valid pixel; column 40 is at atan((40 - 31.5) / 32) = 14.9 deg right
+    out = h.from_depth(d, fx, fy, cx, cy, footprint=False)
+    phi = -math.atan((40 - cx) / fx)
+    b = spec_beam(spec, phi)
+    assert out[b] == pytest.approx(1.5 / math.cos(phi), rel=1e-6)
+    others = [i for i in range(7) if i != b]
+    assert np.isneginf(out[others]).all()
+
+
+def spec_beam(spec, phi):
+    return int(np.floor(np.mod(phi - (spec.angle_min - spec.angle_increment / 2), TWO_PI)
+                        / spec.angle_increment))
+
+
+def test_too_close_cloud_uses_sensor_z_and_height_band():
+    spec = hsr.ScanSpec.laser(24, range_max=10.0)
+    # optical-frame points 0.1 m ahead (z), some below the height band
+    pts = np.array([[0.0, 0.0, 0.1], [0.0, 0.3, 0.15], [0.02, 0.0, 0.5]], np.float64)
+    h = hsr.Homogenizer(spec, extrinsic=T_CAM, min_depth=0.2, min_height=0.0, max_height=0.5)
+    out = h(pts)
+    # points 0 and 1 are too close, but point 1 sits 0.3 m below the lens (robot z = -0.1),
+    # out of the band: it marks nothing; point 2 is a valid return in beam 0 and wins there
+    assert out[0] == pytest.approx(math.hypot(0.55, 0.02), rel=1e-6)
+    assert np.isposinf(np.delete(out, 0)).all()
+    out2 = h(pts[:2])
+    assert np.isneginf(out2[0]) and np.isposinf(np.delete(out2, 0)).all()
+    # without min_depth, point 0 is a return at 0.15 m
+    plain = hsr.Homogenizer(spec, extrinsic=T_CAM, min_height=0.0, max_height=0.5)(pts[:2])
+    assert plain[0] == pytest.approx(0.15, rel=1e-6)
+
+
+@pytest.mark.parametrize("bad", [-0.1, math.nan, math.inf])
+def test_min_depth_bad_values(bad):
+    with pytest.raises(ValueError, match="min_depth"):
+        hsr.Homogenizer(hsr.ScanSpec.laser(24), min_depth=bad)
+
+
+# ======================================================================================
+# footprint beyond range_max, float->index audit, out-of-range ints
+# ======================================================================================
+
+
+def test_footprint_edge_beyond_range_max_is_no_phantom():
+    # one row of 4 pixels over 90 degrees on a flat wall 1 m ahead: the outer pixels' centres
+    # (36.9 degrees) are at 1.25 m, their outer edges (45 degrees) at 1.414 m; range_max 1.3.
+    spec = hsr.ScanSpec(-math.radians(50), math.radians(50), math.radians(1), 0.1, 1.3)
+    d, fx, fy, cx, cy = _wall(H=1, W=4)
+    R_only = rigid(R_CAM, [0, 0, 0])
+    h = hsr.Homogenizer(spec, extrinsic=R_only)
+    fp = h.from_depth(d, fx, fy, cx, cy, footprint=True)
+    plain = h.from_depth(d, fx, fy, cx, cy, footprint=False)
+    centres = np.degrees(spec.angle_min + spec.angle_increment * np.arange(spec.n_beams))
+    beyond = (np.abs(centres) > 37.5) & (np.abs(centres) < 44.5)
+    assert np.isposinf(plain[beyond]).all()
+    assert np.isposinf(fp[beyond]).all(), fp[beyond]
+    assert not (fp == np.float32(1.3)).any()
+    fin = np.isfinite(fp)
+    assert (fp[fin] < 1.3).all()
+
+
+EXTREME_K = [
+    dict(fx=1e-300, fy=1.0, cx=1.5, cy=1.0),
+    dict(fx=1e300, fy=1e300, cx=1.5, cy=1.0),
+    dict(fx=2.0, fy=1e-300, cx=1.5, cy=1.0),
+    dict(fx=2.0, fy=2.0, cx=1e300, cy=-1e300),
+    dict(fx=5e-324, fy=5e-324, cx=0.0, cy=0.0),
+]
+
+
+@pytest.mark.parametrize("k", range(len(EXTREME_K)))
+@pytest.mark.parametrize("opts", [{}, dict(aperture=0.01, min_depth=0.3, mark_unseen=True)])
+def test_extreme_intrinsics_and_depths_never_crash(k, opts):
+    spec = hsr.ScanSpec.laser(24, range_max=10.0)
+    h = hsr.Homogenizer(spec, extrinsic=T_CAM, **opts)
+    depths = [np.array([[1.0, 3.4e38, np.inf, -np.inf], [1e-38, 5e-45, np.nan, 2.0],
+                        [0.5, 1.0, 1.5, 1e30]], np.float32)]
+    with np.errstate(over="ignore"):
+        depths.append(depths[0].astype(np.float64) * 1e270)
+    depths.append(np.array([[65535, 0, 1, 1000]] * 3, np.uint16))
+    for d in depths:
+        for fp in (False, True):
+            out = h.from_depth(d, footprint=fp, **EXTREME_K[k])
+            assert out.shape == (24,) and out.dtype == np.float32
+            fin = out[np.isfinite(out)]
+            assert ((fin >= spec.range_min) & (fin <= spec.range_max)).all()
+
+
+def test_huge_clouds_with_options_never_crash():
+    spec = hsr.ScanSpec.from_fov(90)
+    pts = np.array([[1e300, 1e300, 1e300], [-1e308, 1e-308, 0.5], [1.0, 0.0, 1e300],
+                    [np.inf, 0, 0], [1.0, 0.0, 0.1]], np.float64)
+    for opts in ({}, dict(aperture=1e-12), dict(min_depth=1e300, mark_unseen=True)):
+        for T in (None, T_CAM):
+            out = hsr.Homogenizer(spec, extrinsic=T, **opts)(pts)
+            assert out.shape == (8,)
+            with np.errstate(over="ignore"):
+                p32 = pts.astype(np.float32)
+            out = hsr.Homogenizer(spec, extrinsic=T, **opts)(p32)
+            assert out.shape == (8,)
+
+
+@pytest.mark.parametrize("n", [2**40, 257, 2**31, -(2**40)])
+def test_out_of_range_threads_name_the_argument(n):
+    with pytest.raises(ValueError, match="n_threads"):
+        hsr.Homogenizer(hsr.ScanSpec.laser(24), n_threads=n)
+
+
+@pytest.mark.parametrize("kw,exc", [
+    (dict(aperture=0.0), ValueError), (dict(aperture=-0.1), ValueError),
+    (dict(aperture=math.nan), ValueError), (dict(aperture="1"), TypeError),
+    (dict(min_depth="0.2"), TypeError), (dict(mark_unseen="yes"), TypeError),
+    (dict(n_threads=1.5), TypeError),
+])
+def test_bad_options_name_the_argument(kw, exc):
+    with pytest.raises(exc, match=next(iter(kw))):
+        hsr.Homogenizer(hsr.ScanSpec.laser(24), **kw)
