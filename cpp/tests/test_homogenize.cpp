@@ -6,6 +6,10 @@
 
 #include "check.hpp"
 #include "hsr/homogenize.hpp"
+#include "hsr/thread_pool.hpp"
+
+#include <atomic>
+#include <thread>
 
 using hsr::Homogenizer;
 using hsr::kPi;
@@ -311,6 +315,144 @@ TEST_CASE(depth_footprint_fills_narrow_beams) {
     CHECK(splat[i] >= 1.0f - 1e-6f && splat[i] <= std::sqrt(2.0f) + 1e-6f);
   }
   CHECK(empty_plain == 4);
+}
+
+TEST_CASE(depth_too_close_wall_reads_minus_inf) {
+  // Closed form: a wall 0.1 m ahead of the lens, min_depth 0.2: every beam the camera sees
+  // in full is too close (-inf); without min_depth they read +inf (nearer than range_min).
+  const int W = 32, H = 4;
+  const hsr::PinholeIntrinsics K{16.0, 16.0, 15.5, 1.5};
+  std::vector<float> depth(W * H, 0.1f);
+  const ScanSpec s = ScanSpec::from_fov(90, 0.12, 10.0);
+  hsr::HomogenizerOptions o;
+  o.min_depth = 0.2;
+  const Homogenizer h(s, camera_extrinsic(0.0), -1.0, 1.0, 1, o);
+  const Homogenizer plain(s, camera_extrinsic(0.0), -1.0, 1.0);
+  const hsr::DepthView<float> dv = dense_depth(depth, H, W);
+  for (bool fp : {false, true}) {
+    std::vector<float> out(s.n_beams()), ref(s.n_beams());
+    h.from_depth(dv, K, fp, out.data());
+    plain.from_depth(dv, K, fp, ref.data());
+    for (int i = 0; i < 7; ++i) CHECK(std::isinf(out[i]) && out[i] < 0);
+    CHECK(std::isinf(out[7]) && out[7] > 0);  // 50.7 degrees: outside the 45-degree half-view
+    for (int i = 1; i < 6; ++i) CHECK(ref[i] == kInf);
+  }
+  // One valid return wins over the too-close pixels of its beam.
+  depth[2 * W + 16] = 1.0f;
+  std::vector<float> out(s.n_beams());
+  h.from_depth(dense_depth(depth, H, W), K, false, out.data());
+  const int b = s.beam_index(-std::atan((16 - K.cx) / K.fx));
+  CHECK_NEAR(out[b], std::hypot(1.0, (16 - K.cx) / K.fx), 1e-6);
+}
+
+TEST_CASE(aperture_closed_form) {
+  // Points at each beam's centre +- (a - 1e-7) are kept, at +- (a + 1e-5) dropped.
+  const ScanSpec s = ScanSpec::laser(24);
+  hsr::HomogenizerOptions o;
+  o.aperture = 0.02;
+  const Homogenizer h(s, Eigen::Matrix4d::Identity(), -1.0, 1.0, 1, o);
+  for (double side : {-1.0, 1.0}) {
+    std::vector<double> in, out;
+    for (int i = 0; i < 24; ++i) {
+      const double c = i * 2 * kPi / 24;
+      const auto p = polar(c + side * (0.02 - 1e-7), 1.0 + 0.01 * i);
+      in.insert(in.end(), p.begin(), p.end());
+      const auto q = polar(c + side * (0.02 + 1e-5), 0.5);
+      out.insert(out.end(), q.begin(), q.end());
+    }
+    const auto kept = run(h, in);
+    const auto dropped = run(h, out);
+    for (int i = 0; i < 24; ++i) {
+      CHECK_NEAR(kept[i], 1.0 + 0.01 * i, 1e-6);
+      CHECK(dropped[i] == kInf);
+      CHECK(h.beam_index(i * 2 * kPi / 24 + side * 0.021) == -1);
+      CHECK(h.beam_index(i * 2 * kPi / 24 + side * 0.019) == i);
+    }
+  }
+  hsr::HomogenizerOptions bad;
+  bad.aperture = 0.0;
+  CHECK_THROWS(Homogenizer(s, Eigen::Matrix4d::Identity(), -1.0, 1.0, 1, bad));
+  bad.aperture = kNan;
+  CHECK_THROWS(Homogenizer(s, Eigen::Matrix4d::Identity(), -1.0, 1.0, 1, bad));
+  bad.aperture = 1.0;
+  bad.min_depth = -1.0;
+  CHECK_THROWS(Homogenizer(s, Eigen::Matrix4d::Identity(), -1.0, 1.0, 1, bad));
+  CHECK_THROWS(Homogenizer(s, Eigen::Matrix4d::Identity(), 0.0, 1.0, Homogenizer::kMaxThreads + 1));
+}
+
+TEST_CASE(extreme_intrinsics_and_depths_are_defined) {
+  // Every float -> index cast must stay defined (the sanitizer build checks): tiny and huge
+  // focal lengths and centres, huge and denormal depths, with every option on.
+  const int W = 5, H = 3;
+  std::vector<float> depth = {1.0f, 3.4e38f, kInf, -kInf, 1e-38f, 1e-45f, std::nanf(""), 2.0f,
+                              0.5f, 1e30f, 1.0f, 1.5f, 0.0f, -1.0f, 3.0f};
+  std::vector<std::uint16_t> mm = {65535, 0, 1, 1000, 2000, 3000, 1, 1, 1, 1, 400, 500, 600, 0, 9};
+  const ScanSpec s = ScanSpec::laser(24, 0.12, 10.0);
+  hsr::HomogenizerOptions o;
+  o.aperture = 0.01;
+  o.min_depth = 0.3;
+  o.mark_unseen = true;
+  const hsr::PinholeIntrinsics Ks[] = {{1e-300, 1.0, 2.0, 1.0}, {1e300, 1e300, 2.0, 1.0},
+                                       {2.0, 1e-300, 2.0, 1.0}, {2.0, 2.0, 1e300, -1e300},
+                                       {5e-324, 5e-324, 0.0, 0.0}};
+  for (const hsr::HomogenizerOptions& opt : {hsr::HomogenizerOptions{}, o}) {
+    const Homogenizer h(s, camera_extrinsic(0.2), -1.0, 1.0, 2, opt);
+    for (const auto& K : Ks)
+      for (bool fp : {false, true}) {
+        std::vector<float> out(s.n_beams());
+        h.from_depth(dense_depth(depth, H, W), K, fp, out.data());
+        hsr::DepthView<std::uint16_t> dv;
+        dv.data = mm.data();
+        dv.rows = H;
+        dv.cols = W;
+        dv.row_stride = W;
+        dv.scale = 0.001;
+        h.from_depth(dv, K, fp, out.data());
+        for (float v : out) CHECK(std::isnan(v) || std::isinf(v) || (v >= 0.12f && v <= 10.0f));
+      }
+  }
+}
+
+TEST_CASE(pool_runs_every_task_once_from_concurrent_callers) {
+  std::vector<std::thread> callers;
+  std::atomic<int> bad{0};
+  for (int c = 0; c < 4; ++c)
+    callers.emplace_back([&, c] {
+      for (int rep = 0; rep < 50; ++rep) {
+        const int n = 1 + (c + rep) % 7;
+        std::vector<int> hits(n, 0);
+        hsr::parallel_for(n, [&](int i) {
+          ++hits[i];
+          if (i == 0 && rep % 10 == 0) hsr::parallel_for(3, [](int) {});  // nested call
+        });
+        for (int v : hits) bad += v != 1;
+      }
+    });
+  for (auto& t : callers) t.join();
+  CHECK(bad == 0);
+}
+
+TEST_CASE(depth_threads_identical_with_options) {
+  const int W = 200, H = 400;
+  const hsr::PinholeIntrinsics K{100.0, 100.0, 99.5, 199.5};
+  std::vector<float> depth(W * H);
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<float> U(0.05f, 4.0f);
+  for (float& d : depth) d = U(rng);
+  hsr::HomogenizerOptions o;
+  o.aperture = 0.05;
+  o.min_depth = 0.3;
+  o.mark_unseen = true;
+  Eigen::Matrix4d E = camera_extrinsic(0.2);
+  E(0, 3) = 0.1;
+  const ScanSpec s = ScanSpec::from_fov(90);
+  std::vector<float> one(s.n_beams()), four(s.n_beams());
+  for (bool fp : {false, true}) {
+    Homogenizer(s, E, 0.0, 0.5, 1, o).from_depth(dense_depth(depth, H, W), K, fp, one.data());
+    Homogenizer(s, E, 0.0, 0.5, 4, o).from_depth(dense_depth(depth, H, W), K, fp, four.data());
+    for (int i = 0; i < s.n_beams(); ++i)
+      CHECK((std::isnan(one[i]) && std::isnan(four[i])) || one[i] == four[i]);
+  }
 }
 
 TEST_MAIN
