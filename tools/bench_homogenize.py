@@ -1,22 +1,30 @@
 #!/usr/bin/env python3
-"""Benchmark hsr.homogenize against a vectorized numpy implementation of the same semantics.
+"""Benchmark hsr.homogenize against the classic per-point loop, numpy and a plain copy.
 
-A realistic organized cloud: a depth camera (default 640x480, 90 degree horizontal FOV) in
-its optical frame looking at a room (back wall, side walls, floor, boxes; ~5% invalid
-pixels), mounted at (0.05, 0, 0.2) in the robot frame looking along +x, height filter
-[0.02, 0.5] m, spec = ScanSpec.from_fov(90) with range_max 3.5.
+Two clouds of 640x480 (default) points from a depth camera (90 degree horizontal FOV) in its
+optical frame, mounted at (0.05, 0, 0.2) in the robot frame looking along +x, height filter
+[0.02, 0.5] m, spec = ScanSpec.from_fov(90) with range_max 3.5:
+  room    a structured room (back wall, side walls, floor, boxes; ~5% invalid pixels)
+  random  independent uniform depths in [0.2, 4] m per pixel (~5% invalid)
 
-Timed, interleaved round-robin in one process (medians over --repeats, time.perf_counter),
-for each --threads value:
+Timed, interleaved round-robin in one process (medians and minima over --repeats,
+time.perf_counter), per scene and for each --threads value:
   hsr organized   Homogenizer(...)(cloud) on the (H, W, 3) cloud
   hsr flat        the same cloud as (P, 3)
-  from_depth fp   Homogenizer.from_depth on the depth image, footprint=True
-  from_depth      Homogenizer.from_depth, footprint=False
+  depth u16       Homogenizer.from_depth on the uint16 millimetre image, footprint=False
+  depth u16 fp    the same, footprint=True (the default)
+  depth f32       from_depth on the float32 metre image, footprint=False
+  classic loop    pointcloud_to_laserscan's per-point loop (transform, NaN check, height
+                  filter, hypot, atan2, bin, min) compiled in the same extension
+                  (hsr._core._bench.classic_loop), on the (P, 3) cloud, one thread
   numpy           a vectorized numpy implementation (below) on the (P, 3) cloud
-  copy            cloud.copy(), a memory-bandwidth yardstick
+  copy cloud / copy u16 / copy f32   a copy of the input: the memory-bandwidth yardstick
+Ratios: "vs classic" = classic loop time / case time; "vs copy" = case time / the time to
+copy that case's input (the cloud, or the depth image). The pool's wake-up cost against
+starting threads per call is printed at the end.
 
-Usage: python tools/bench_homogenize.py [--repeats 30] [--width 640 --height 480]
-                                       [--threads 1,2] [--json out.json]
+Usage: python tools/bench_homogenize.py [--repeats 50] [--width 640 --height 480]
+                                       [--threads 1,2] [--scenes room,random] [--json out.json]
 """
 
 import argparse
@@ -34,6 +42,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import numpy as np
 
+from hsr._io import atomic_write
 from hsr._machine import cpu_model
 
 import hsr
@@ -76,6 +85,14 @@ def backproject(depth, fx, fy, cx, cy):
     return np.stack([(u - cx) / fx * d, (v - cy) / fy * d, d], axis=-1)
 
 
+def random_scene(width, height, rng, invalid=0.05):
+    """Independent uniform depths: no two neighbours share anything."""
+    fx = (width / 2) / math.tan(math.radians(45.0))
+    d = rng.uniform(0.2, 4.0, (height, width))
+    d[rng.random(d.shape) < invalid] = np.nan
+    return d.astype(np.float32), (fx, fx, (width - 1) / 2, (height - 1) / 2)
+
+
 class NumpyHomogenizer:
     """Vectorized numpy version of the hsr.homogenize contract (float64 math)."""
 
@@ -115,98 +132,137 @@ def mismatches(a, b, rtol=1e-5):
     return int(bad.sum())
 
 
+def to_mm(depth):
+    with np.errstate(invalid="ignore"):
+        mm = np.where(np.isfinite(depth) & (depth > 0), np.round(depth * 1000.0), 0)
+    return np.clip(mm, 0, 65535).astype(np.uint16)
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--repeats", type=int, default=30)
+    ap.add_argument("--repeats", type=int, default=50)
     ap.add_argument("--width", type=int, default=640)
     ap.add_argument("--height", type=int, default=480)
     ap.add_argument("--threads", default="1,2", help="comma-separated n_threads values")
+    ap.add_argument("--scenes", default="room,random", help="comma-separated: room, random")
+    ap.add_argument("--no-numpy", action="store_true", help="skip the (slow) numpy baseline")
     ap.add_argument("--json", default=None, help="write the results to this path")
     args = ap.parse_args(argv)
     threads = [int(x) for x in args.threads.split(",") if x.strip()]
-
-    rng = np.random.default_rng(0)
-    depth, (fx, fy, cx, cy) = scene(args.width, args.height, rng)
-    cloud = backproject(depth, fx, fy, cx, cy)          # (H, W, 3) float32, NaN invalid
-    flat = np.ascontiguousarray(cloud.reshape(-1, 3))  # (P, 3)
-    n_points = flat.shape[0]
-
+    scenes = [x.strip() for x in args.scenes.split(",") if x.strip()]
+    for name in scenes:
+        if name not in ("room", "random"):
+            ap.error(f"--scenes: unknown scene {name!r}")
     spec = hsr.ScanSpec.from_fov(90, range_max=3.5)
-    npimpl = NumpyHomogenizer(spec.angle_min, spec.angle_increment, spec.n_beams,
-                              spec.full_circle, spec.range_min, spec.range_max, T_CAM,
-                              MIN_H, MAX_H)
     hs = {n: hsr.Homogenizer(spec, extrinsic=T_CAM, min_height=MIN_H, max_height=MAX_H,
                              n_threads=n) for n in threads}
+    classic = hsr._core._bench.classic_loop
 
-    cases = {}  # name -> (callable, threads or None)
-    for n, h in hs.items():
-        cases[f"hsr organized t={n}"] = (lambda h=h: h(cloud), n)
-        cases[f"hsr flat t={n}"] = (lambda h=h: h(flat), n)
-        cases[f"from_depth fp t={n}"] = (
-            lambda h=h: h.from_depth(depth, fx, fy, cx, cy, footprint=True), n)
-        cases[f"from_depth t={n}"] = (
-            lambda h=h: h.from_depth(depth, fx, fy, cx, cy, footprint=False), n)
-    cases["numpy"] = (lambda: npimpl(flat), None)
-    cases["copy"] = (lambda: cloud.copy(), None)
-
-    # correctness check (not a failure: report mismatching beams)
-    ref = npimpl(flat)
-    checks = {}
-    for n, h in hs.items():
-        checks[f"hsr organized t={n}"] = mismatches(h(cloud), ref)
-        checks[f"hsr flat t={n}"] = mismatches(h(flat), ref)
-        checks[f"from_depth t={n}"] = mismatches(
-            h.from_depth(depth, fx, fy, cx, cy, footprint=False), ref)
-        fp = h.from_depth(depth, fx, fy, cx, cy, footprint=True)
-        fin = np.isfinite(ref)
-        checks[f"from_depth fp t={n} (> no-fp)"] = int(
-            (~np.isfinite(fp[fin]) | (fp[fin] > ref[fin] * (1 + 1e-5))).sum())
-
-    # warm up, then round-robin timing
-    for fn, _ in cases.values():
-        fn()
-    times = {name: [] for name in cases}
-    for _ in range(args.repeats):
-        for name, (fn, _) in cases.items():
-            t0 = time.perf_counter()
-            fn()
-            times[name].append(time.perf_counter() - t0)
-    med = {name: statistics.median(ts) for name, ts in times.items()}
-
-    print(f"machine: {platform.node()}  nproc={os.cpu_count()}  cpu={cpu_model()}")
+    print(f"machine: {platform.node()}  nproc={os.cpu_count()}  cpu={cpu_model()}  "
+          f"load average {os.getloadavg()[0]:.1f}")
     print(f"python {platform.python_version()}  numpy {np.__version__}  "
           f"hsr {getattr(hsr, '__version__', '?')}")
-    print(f"cloud: {args.width}x{args.height} = {n_points} points, "
-          f"{int(np.isnan(flat[:, 0]).sum())} NaN; spec from_fov(90): {spec.n_beams} beams; "
-          f"height [{MIN_H}, {MAX_H}]; repeats={args.repeats} (median)")
-    print()
-    hdr = f"{'case':<24}{'ms':>10}{'Mpts/s':>10}{'vs numpy':>11}{'vs copy':>10}"
-    print(hdr)
-    print("-" * len(hdr))
-    for name in cases:
-        t = med[name]
-        print(f"{name:<24}{t * 1e3:>10.3f}{n_points / t / 1e6:>10.1f}"
-              f"{med['numpy'] / t:>10.1f}x{t / med['copy']:>9.2f}x")
-    print()
-    print("speedup = numpy time / case time; 'vs copy' = case time / cloud.copy() time")
-    print(f"numpy reference scan: {int(np.isfinite(ref).sum())}/{spec.n_beams} beams finite: "
-          + " ".join(f"{x:.3f}" for x in ref))
-    print("output check against the numpy implementation (mismatching beams, tol 1e-5):")
-    for name, m in checks.items():
-        print(f"  {name:<32}{m}")
+    results = {}
+    for scene_name in scenes:
+        rng = np.random.default_rng(0)
+        make = scene if scene_name == "room" else random_scene
+        depth, (fx, fy, cx, cy) = make(args.width, args.height, rng)
+        mm = to_mm(depth)
+        metres = mm.astype(np.float32) / np.float32(1000.0)  # the u16 image, in metres
+        metres[mm == 0] = np.nan
+        cloud = backproject(metres, fx, fy, cx, cy)         # (H, W, 3) float32, NaN invalid
+        flat = np.ascontiguousarray(cloud.reshape(-1, 3))  # (P, 3)
+        n_points = flat.shape[0]
+        npimpl = NumpyHomogenizer(spec.angle_min, spec.angle_increment, spec.n_beams,
+                                  spec.full_circle, spec.range_min, spec.range_max, T_CAM,
+                                  MIN_H, MAX_H)
+        cases = {}  # name -> (callable, the copy it is compared with)
+        h1 = hs[threads[0]]
+        cases["classic loop"] = (lambda: classic(h1._impl, flat), "copy cloud")
+        for n, h in hs.items():
+            cases[f"hsr organized t={n}"] = (lambda h=h: h(cloud), "copy cloud")
+            cases[f"hsr flat t={n}"] = (lambda h=h: h(flat), "copy cloud")
+            cases[f"depth u16 t={n}"] = (
+                lambda h=h: h.from_depth(mm, fx, fy, cx, cy, 0.001, footprint=False), "copy u16")
+            cases[f"depth u16 fp t={n}"] = (
+                lambda h=h: h.from_depth(mm, fx, fy, cx, cy, 0.001, footprint=True), "copy u16")
+            cases[f"depth f32 t={n}"] = (
+                lambda h=h: h.from_depth(metres, fx, fy, cx, cy, footprint=False), "copy f32")
+        if not args.no_numpy:
+            cases["numpy"] = (lambda: npimpl(flat), "copy cloud")
+        cases["copy cloud"] = (lambda: cloud.copy(), "copy cloud")
+        cases["copy u16"] = (lambda: mm.copy(), "copy u16")
+        cases["copy f32"] = (lambda: metres.copy(), "copy f32")
 
+        # correctness (reported, not a failure): against the numpy implementation
+        ref = npimpl(flat)
+        checks = {"classic loop": mismatches(classic(h1._impl, flat), ref)}
+        for n, h in hs.items():
+            checks[f"hsr organized t={n}"] = mismatches(h(cloud), ref)
+            checks[f"hsr flat t={n}"] = mismatches(h(flat), ref)
+            checks[f"depth u16 t={n}"] = mismatches(
+                h.from_depth(mm, fx, fy, cx, cy, 0.001, footprint=False), ref)
+            checks[f"depth f32 t={n}"] = mismatches(
+                h.from_depth(metres, fx, fy, cx, cy, footprint=False), ref)
+            fp = h.from_depth(mm, fx, fy, cx, cy, 0.001, footprint=True)
+            fin = np.isfinite(ref)
+            checks[f"depth u16 fp t={n} (> no-fp)"] = int(
+                (~np.isfinite(fp[fin]) | (fp[fin] > ref[fin] * (1 + 1e-5))).sum())
+        both = np.isfinite(ref)
+        max_diff = float(np.max(np.abs(h1(flat)[both] - classic(h1._impl, flat)[both]),
+                                initial=0.0))
+
+        for fn, _ in cases.values():  # warm up (the depth tables are built here)
+            fn()
+        times = {name: [] for name in cases}
+        for _ in range(args.repeats):
+            for name, (fn, _) in cases.items():
+                t0 = time.perf_counter()
+                fn()
+                times[name].append(time.perf_counter() - t0)
+        med = {name: statistics.median(ts) for name, ts in times.items()}
+        best = {name: min(ts) for name, ts in times.items()}
+
+        print()
+        print(f"scene {scene_name}: {args.width}x{args.height} = {n_points} points, "
+              f"{int(np.isnan(flat[:, 0]).sum())} invalid; spec from_fov(90): {spec.n_beams} "
+              f"beams; height [{MIN_H}, {MAX_H}]; repeats={args.repeats}")
+        hdr = (f"{'case':<22}{'median ms':>10}{'min ms':>9}{'Mpts/s':>9}{'vs classic':>12}"
+               f"{'vs copy':>9}")
+        print(hdr)
+        print("-" * len(hdr))
+        for name, (_, copy_name) in cases.items():
+            t = med[name]
+            print(f"{name:<22}{t * 1e3:>10.3f}{best[name] * 1e3:>9.3f}{n_points / t / 1e6:>9.1f}"
+                  f"{med['classic loop'] / t:>11.2f}x{t / med[copy_name]:>8.2f}x")
+        print(f"hsr vs classic loop, largest difference on finite beams: {max_diff:.2e} m")
+        print("mismatching beams against the numpy implementation (tol 1e-5):")
+        for name, m in checks.items():
+            print(f"  {name:<32}{m}")
+        results[scene_name] = {
+            "points": n_points, "median_s": med, "min_s": best,
+            "speedup_vs_classic": {k: med["classic loop"] / v for k, v in med.items()},
+            "ratio_vs_copy": {k: med[k] / med[c] for k, (_, c) in cases.items()},
+            "mismatching_beams": checks, "max_diff_vs_classic_m": max_diff,
+        }
+
+    pool_us, spawn_us = hsr._core._bench.pool_overhead(2, 2000)
+    print()
+    print(f"two tasks per call: persistent pool {pool_us:.1f} us, "
+          f"a thread started and joined per call {spawn_us:.1f} us")
     if args.json:
         result = {
-            "machine": {"node": platform.node(), "nproc": os.cpu_count(), "cpu": cpu_model()},
-            "width": args.width, "height": args.height, "points": n_points,
-            "repeats": args.repeats, "threads": threads, "n_beams": spec.n_beams,
-            "median_s": med, "mpts_per_s": {k: n_points / v / 1e6 for k, v in med.items()},
-            "speedup_vs_numpy": {k: med["numpy"] / v for k, v in med.items()},
-            "ratio_vs_copy": {k: v / med["copy"] for k, v in med.items()},
-            "mismatching_beams": checks,
+            "machine": {"node": platform.node(), "nproc": os.cpu_count(), "cpu": cpu_model(),
+                        "loadavg": os.getloadavg()[0]},
+            "width": args.width, "height": args.height, "repeats": args.repeats,
+            "threads": threads, "n_beams": spec.n_beams, "scenes": results,
+            "pool_us": pool_us, "spawn_us": spawn_us,
         }
-        with open(args.json, "w") as f:
-            json.dump(result, f, indent=2)
+        def write(tmp):
+            with open(tmp, "w") as f:
+                json.dump(result, f, indent=2)
+
+        atomic_write(args.json, write)
         print(f"wrote {args.json}")
     return 0
 
