@@ -276,24 +276,71 @@ def test_push_pairs_frames():
     np.testing.assert_allclose(out, np.minimum(room.ranges(POSE, pipe.layout.slot_angles), RMAX), rtol=1e-6)
 
 
+def _tagged(camera: int, k: int) -> np.ndarray:
+    """A one-point cloud that says which camera and frame it is (x = camera, y = frame)."""
+    return np.array([[camera, k, 0.0]], np.float32)
+
+
 def test_push_out_of_order_arrival_and_reset():
     _need_sync()
     pipe = hsr.Pipeline.rig360(FRONT, BACK)
     got = []
     # camera 1 runs ahead by two frames
     for k in range(6):
-        got += pipe.push(1, 0.1 * k + 0.02, ("b", k))
+        got += pipe.push(1, 0.1 * k + 0.02, _tagged(1, k))
         if k >= 2:
-            got += pipe.push(0, 0.1 * (k - 2), ("f", k - 2))
+            got += pipe.push(0, 0.1 * (k - 2), _tagged(0, k - 2))
     for stamp, (f, b) in got:
-        assert f[0] == "f" and b[0] == "b" and f[1] == b[1]
-        assert stamp == pytest.approx(0.1 * f[1] + 0.01)
+        assert f[0, 0] == 0 and b[0, 0] == 1 and f[0, 1] == b[0, 1]
+        assert stamp == pytest.approx(0.1 * f[0, 1] + 0.01)
     assert len(got) >= 2
     pipe.reset()
     # after reset, nothing old is paired with the new frames
-    after = pipe.push(0, 5.0, ("f", 50)) + pipe.push(1, 5.01, ("b", 50)) + pipe.push(0, 5.1, ("f", 51)) + pipe.push(1, 5.11, ("b", 51))
+    after = (pipe.push(0, 5.0, _tagged(0, 50)) + pipe.push(1, 5.01, _tagged(1, 50))
+             + pipe.push(0, 5.1, _tagged(0, 51)) + pipe.push(1, 5.11, _tagged(1, 51)))
+    assert after
     for stamp, (f, b) in after:
-        assert f[1] >= 50 and b[1] >= 50
+        assert f[0, 1] >= 50 and b[0, 1] >= 50
+
+
+def test_push_checks_its_payload_when_pushed():
+    """A bad cloud or depth image is refused by push, naming it, before it is queued."""
+    _need_sync()
+    pipe = hsr.Pipeline.rig360(FRONT, BACK)
+    for bad, err in ((("x", 1), TypeError), (np.zeros((4, 2)), ValueError),
+                     (np.zeros((4, 3), np.int32), TypeError), (np.zeros(3), ValueError)):
+        with pytest.raises(err, match="cloud"):
+            pipe.push(0, 0.0, bad)
+    for bad, err in ((np.zeros((2, 2, 1)), ValueError), (np.zeros((2, 2), bool), TypeError),
+                     ([[1.0]], TypeError)):
+        with pytest.raises(err, match="depth"):
+            pipe.push_depth(0, 0.0, bad)
+    assert pipe.sync.pending == (0, 0)  # nothing was queued
+
+
+def test_push_depth_pairs_depth_images_and_traces_the_sets():
+    """push_depth + step_depth on a rig equals the cloud path on the same images (pixel
+    centres), and the trace holds each set's stamps, X, Y = layout.sort(X) and the clouds."""
+    _need_sync()
+    # The stamps' minimum spacing lets the set be published as soon as both images are in.
+    pipe = hsr.Pipeline.rig360(FRONT, BACK, inter_message_lower_bound=0.05)
+    k = (40.0, 40.0, 31.5, 1.5)
+    rng = np.random.default_rng(0)
+    d0, d1 = (rng.uniform(0.5, 3.0, (4, 64)).astype(np.float32) for _ in range(2))
+    trace = hsr.StepTrace()
+    sets = pipe.push_depth(0, 1.0, d0, trace) + pipe.push_depth(1, 1.02, d1, trace)
+    assert len(sets) == 1 and trace.sets == [(1.0, 1.02)] and trace.dropped == (0, 0)
+    stamp, depths = sets[0]
+    assert stamp == pytest.approx(1.01) and depths[0] is d0 and depths[1] is d1
+    out = pipe.step_depth(depths, k, 0.0, 0.0, 0.0, footprint=False, trace=trace)
+    clouds = [hsr.depth_to_points(d, *k) for d in (d0, d1)]
+    ref = hsr.Pipeline.rig360(FRONT, BACK)
+    np.testing.assert_allclose(trace.x, ref.scan(clouds), rtol=1e-6)
+    np.testing.assert_array_equal(trace.y, pipe.layout.sort(trace.x))
+    for got, want in zip(trace.clouds, clouds):
+        np.testing.assert_array_equal(got, want)
+    np.testing.assert_allclose(out[0], ref.step(clouds, 0.0, 0.0, 0.0)[0], rtol=1e-6)
+    assert trace.stepped
 
 
 def test_push_needs_a_rig():

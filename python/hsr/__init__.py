@@ -12,6 +12,7 @@ from hsr.layout import AlignedLayout, Layout, PaperLayout
 from hsr.pipeline import Pipeline
 from hsr.scan_spec import ScanSpec
 from hsr.sync import ApproximateTimeSync
+from hsr.trace import StepTrace
 
 __all__ = [
     "ScanSpec",
@@ -27,5 +28,23 @@ __all__ = [
     "motion_from_velocity",
     "Pipeline",
     "ApproximateTimeSync",
+    "StepTrace",
 ]
 __version__ = "0.1.0"
+
+
+def _register_env() -> None:
+    """``gymnasium.make("hsr/Nav-v0")`` after ``import hsr``: registered by an entry-point
+    string, so neither hsr.sim nor pybullet is imported until an environment is made."""
+    try:
+        from gymnasium.envs.registration import register, registry
+    except ImportError:  # gymnasium is a dependency; without it there is nothing to register
+        return
+    from hsr.names import ENV_ID
+
+    if ENV_ID not in registry:
+        # No max_episode_steps: NavEnv truncates at its own max_steps (default 500, the paper's).
+        register(id=ENV_ID, entry_point="hsr.sim.env:NavEnv")
+
+
+_register_env()

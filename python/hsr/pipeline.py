@@ -2,7 +2,9 @@
 
 homogenize (one Homogenizer per camera, each with its own extrinsic) -> merge (the smallest
 range per beam, for a rig of several cameras) -> ``layout.sort`` -> ``estimator.step``.
-A rig's cameras are paired first by :class:`~hsr.sync.ApproximateTimeSync` (``push``).
+A rig's cameras are paired first by :class:`~hsr.sync.ApproximateTimeSync` (``push`` /
+``push_depth``). Every step method takes an optional :class:`~hsr.trace.StepTrace` that it
+fills with what the step produced (X, Y, the clouds, the synchronized sets); see docs/design.md.
 """
 
 from __future__ import annotations
@@ -13,8 +15,10 @@ from collections.abc import Sequence
 import numpy as np
 
 from hsr.estimator import Estimator
-from hsr.homogenize import Homogenizer
+from hsr.homogenize import Homogenizer, depth_to_points
 from hsr.layout import Layout, make_layout
+from hsr.names import RANGE_MAX, RANGE_MIN
+from hsr.trace import StepTrace
 
 __all__ = ["Pipeline"]
 
@@ -41,8 +45,8 @@ class Pipeline:
         estimator: str = "reproject",
         min_height: float = -math.inf,
         max_height: float = math.inf,
-        range_min: float = 0.12,
-        range_max: float = 3.5,
+        range_min: float = RANGE_MIN,
+        range_max: float = RANGE_MAX,
         queue_size: int = 10,
         max_interval: float = math.inf,
         inter_message_lower_bound: float | Sequence[float] | None = None,
@@ -106,13 +110,7 @@ class Pipeline:
         footprint: bool = True,
     ) -> np.ndarray:
         """``scan`` from depth images: one (H, W) image and one (fx, fy, cx, cy) per camera."""
-        if isinstance(depths, np.ndarray):
-            depths = (depths,)
-        depths = tuple(depths)
-        if len(intrinsics) == 4 and all(np.isscalar(v) for v in intrinsics):
-            intrinsics = (intrinsics,) * len(depths)
-        if len(depths) != self.n_cameras or len(intrinsics) != self.n_cameras:
-            raise ValueError(f"depths and intrinsics must hold {self.n_cameras} entries each")
+        depths, intrinsics = self._depth_inputs(depths, intrinsics)
         scans = [
             h.from_depth(d, *k, depth_scale=depth_scale, footprint=footprint)
             for h, d, k in zip(self.homogenizers, depths, intrinsics)
@@ -128,28 +126,80 @@ class Pipeline:
         dtheta: float,
         depth_scale: float = 1.0,
         footprint: bool = True,
+        trace: StepTrace | None = None,
     ) -> tuple[np.ndarray, np.ndarray]:
-        """``step`` from depth images (see :meth:`Homogenizer.from_depth`)."""
+        """``step`` from depth images (see :meth:`Homogenizer.from_depth`). With ``trace``, it
+        also gets the clouds of the images (built only then: the planner does not need them)."""
         x = self.scan_depth(depths, intrinsics, depth_scale, footprint)
-        return self.estimator.step(self.layout.sort(x), dx, dy, dtheta)
+        if trace is not None:
+            depths, intrinsics = self._depth_inputs(depths, intrinsics)
+            trace.clouds = tuple(
+                depth_to_points(d, *k, depth_scale=depth_scale) for d, k in zip(depths, intrinsics)
+            )
+        return self._estimate(x, dx, dy, dtheta, trace)
 
     def __call__(
-        self, clouds: np.ndarray | Sequence[np.ndarray], dx: float, dy: float, dtheta: float
+        self,
+        clouds: np.ndarray | Sequence[np.ndarray],
+        dx: float,
+        dy: float,
+        dtheta: float,
+        trace: StepTrace | None = None,
     ) -> tuple[np.ndarray, np.ndarray]:
         """Cloud(s) in the camera frame(s) + motion since the last step -> (ranges, source)."""
-        return self.estimator.step(self.layout.sort(self.scan(clouds)), dx, dy, dtheta)
+        x = self.scan(clouds)
+        if trace is not None:
+            trace.clouds = (clouds,) if isinstance(clouds, np.ndarray) else tuple(clouds)
+        return self._estimate(x, dx, dy, dtheta, trace)
 
     step = __call__
 
-    def push(self, camera: int, stamp: float, cloud: np.ndarray) -> list[tuple[float, tuple]]:
-        """Rigs: queue one camera's cloud; returns the synchronized sets it completed, oldest
-        first, each as (mean stamp, clouds in camera order), ready for ``step``."""
+    def _estimate(self, x, dx, dy, dtheta, trace: StepTrace | None):
+        """sort -> estimate: the part of a step both input kinds share."""
+        y = self.layout.sort(x)
+        if trace is not None:
+            trace.x, trace.y, trace.stepped = x, y, True
+        return self.estimator.step(y, dx, dy, dtheta)
+
+    def _depth_inputs(self, depths, intrinsics) -> tuple[tuple, tuple]:
+        if isinstance(depths, np.ndarray):
+            depths = (depths,)
+        depths = tuple(depths)
+        if len(intrinsics) == 4 and all(np.isscalar(v) for v in intrinsics):
+            intrinsics = (intrinsics,) * len(depths)
+        if len(depths) != self.n_cameras or len(intrinsics) != self.n_cameras:
+            raise ValueError(f"depths and intrinsics must hold {self.n_cameras} entries each")
+        return depths, tuple(intrinsics)
+
+    def push(
+        self, camera: int, stamp: float, cloud: np.ndarray, trace: StepTrace | None = None
+    ) -> list[tuple[float, tuple]]:
+        """Rigs: queue one camera's cloud ((P, 3) or (H, W, 3) float32/float64); returns the
+        synchronized sets it completed, oldest first, each as (mean stamp, clouds in camera
+        order), ready for ``step``. The cloud is checked here, not when a set is stepped."""
+        cloud = _checked(cloud, "cloud", lambda a: a.ndim in (2, 3) and a.shape[-1] == 3,
+                         "(P, 3) or (H, W, 3)", _CLOUD_DTYPES)
+        return self._push(camera, stamp, cloud, trace)
+
+    def push_depth(
+        self, camera: int, stamp: float, depth: np.ndarray, trace: StepTrace | None = None
+    ) -> list[tuple[float, tuple]]:
+        """``push`` for a depth image ((H, W) float32/float64/uint16, see
+        :meth:`Homogenizer.from_depth`); the sets hold depth images, ready for ``step_depth``."""
+        depth = _checked(depth, "depth", lambda a: a.ndim == 2, "(H, W)", _DEPTH_DTYPES)
+        return self._push(camera, stamp, depth, trace)
+
+    def _push(self, camera, stamp, payload, trace: StepTrace | None) -> list[tuple[float, tuple]]:
         if self.sync is None:
             raise ValueError("push is for rigs of several cameras; call step(cloud, ...) instead")
         out = []
-        for s in self.sync.push(camera, stamp, cloud):
-            stamps = [m[0] for m in s]
+        for s in self.sync.push(camera, stamp, payload):
+            stamps = tuple(m[0] for m in s)
+            if trace is not None:
+                trace.sets.append(stamps)
             out.append((float(np.mean(stamps)), tuple(m[1] for m in s)))
+        if trace is not None:
+            trace.dropped = self.sync.dropped
         return out
 
     def reset(self) -> None:
@@ -157,3 +207,20 @@ class Pipeline:
         self.estimator.reset()
         if self.sync is not None:
             self.sync.reset()
+
+
+#: What the homogenizer bins (Homogenizer.__call__, from_depth).
+_CLOUD_DTYPES = (np.dtype(np.float32), np.dtype(np.float64))
+_DEPTH_DTYPES = _CLOUD_DTYPES + (np.dtype(np.uint16),)
+
+
+def _checked(a: object, name: str, shape_ok, shape: str, dtypes: tuple) -> np.ndarray:
+    """``a`` if it is an ndarray of one of ``dtypes`` and an accepted shape, else a named
+    TypeError / ValueError (a bad payload is refused when pushed, not when its set is stepped)."""
+    if not isinstance(a, np.ndarray):
+        raise TypeError(f"{name} must be a numpy array, got {type(a).__name__}")
+    if a.dtype not in dtypes:
+        raise TypeError(f"{name} must be {' or '.join(map(str, dtypes))}, got {a.dtype}")
+    if not shape_ok(a):
+        raise ValueError(f"{name} must have shape {shape}, got {a.shape}")
+    return a

@@ -100,8 +100,10 @@ def test_camera_chain_is_exact(sensor, layout):
                  camera=DepthCameraConfig(**NOISE_FREE), rig=_noise_free_rig())
     try:
         for pose in _poses(env.world, 8, seed=len(sensor)):
-            clouds = [c for cam in _cameras(env) for c in cam.clouds(cam.capture(pose, None))]
-            got = env.pipeline.scan(clouds)
+            depths = [d for cam in _cameras(env) for d in cam.capture(pose, None)]
+            # The env's own depth path (NavEnv._sense): from_depth, pixel centres.
+            got = env.pipeline.scan_depth(depths, [sc.intrinsics for sc in env.sub_cameras],
+                                          footprint=False)
             want = _analytic_beams(env, pose)
             assert np.array_equal(np.isinf(got), np.isinf(want))
             np.testing.assert_allclose(got[np.isfinite(got)], want[np.isfinite(want)], atol=1e-3)

@@ -152,7 +152,8 @@ def _world_points(cam, depths, pose):
     x, y, yaw = pose
     c, s = math.cos(yaw), math.sin(yaw)
     out = []
-    for sc, cloud in zip(cam.sub_cameras, cam.clouds(depths)):
+    for sc, depth in zip(cam.sub_cameras, depths):
+        cloud = hsr.depth_to_points(depth, *sc.intrinsics)
         pts = cloud.reshape(-1, 3).astype(np.float64)
         pts = pts[np.all(np.isfinite(pts), axis=1)]
         rob = pts @ sc.extrinsic[:3, :3].T + sc.extrinsic[:3, 3]
@@ -284,12 +285,3 @@ def test_slow_camera_skips_steps(stage_client):
         got.append(sorted(f[0] for f in frames))
     assert got == [[0, 1], [0], [0, 1], [0], [0, 1], [0]]
     assert rig.inter_message_lower_bound()[1] == pytest.approx(0.4)
-
-
-def test_depth_to_points_is_the_cloud_path(stage_client):
-    cam = DepthCamera(stage_client, DepthCameraConfig(noise_sigma=0.0, depth_resolution=0.0))
-    depths = cam.capture((0.1, 0.2, 0.3), None)
-    (cloud,) = cam.clouds(depths)
-    sc = cam.sub_cameras[0]
-    np.testing.assert_array_equal(cloud, hsr.depth_to_points(depths[0], *sc.intrinsics))
-    np.testing.assert_allclose(cloud[..., 2], depths[0])

@@ -8,13 +8,12 @@
 - :mod:`hsr.sim.env`: :class:`NavEnv`, registered with Gymnasium as ``"hsr/Nav-v0"``;
   :func:`make_vec` for vectorized environments.
 
-Importing this package registers ``"hsr/Nav-v0"``; ``gymnasium.make("hsr.sim:hsr/Nav-v0")``
-imports it on demand. See docs/sim.md.
+``import hsr`` registers ``"hsr/Nav-v0"`` (an entry-point string: pybullet is loaded only when
+an environment is made). See docs/sim.md.
 """
 
-from gymnasium.envs.registration import register, registry
-
-from hsr.sim.env import N_BEAMS, SENSORS, NavEnv, RewardConfig, make_vec
+from hsr.names import ENV_ID
+from hsr.sim.env import N_BEAMS, SENSORS, NavEnv, NavEnvConfig, RewardConfig, make_vec
 from hsr.sim.robot import ACTIONS, Odometry, OdometryNoise, RobotConfig
 from hsr.sim.sensors import (
     CameraRig360,
@@ -28,15 +27,10 @@ from hsr.sim.sensors import (
 )
 from hsr.sim.world import Box, Cylinder, World
 
-ENV_ID = "hsr/Nav-v0"
-
-if ENV_ID not in registry:
-    # No max_episode_steps: NavEnv truncates at its own max_steps (default 500, the paper's).
-    register(id=ENV_ID, entry_point="hsr.sim.env:NavEnv")
-
 __all__ = [
     "ENV_ID",
     "NavEnv",
+    "NavEnvConfig",
     "RewardConfig",
     "SENSORS",
     "N_BEAMS",

@@ -28,7 +28,15 @@ import pybullet as p
 from gymnasium import spaces
 
 from hsr.layout import make_layout
-from hsr.names import SENSORS
+from hsr.names import (
+    DEFAULT_ESTIMATOR,
+    DEFAULT_LAYOUT,
+    ESTIMATORS,
+    LAYOUTS,
+    N_SLOTS,
+    PRIOR,
+    SENSORS,
+)
 from hsr.pipeline import Pipeline
 from hsr.sim.robot import Odometry, RobotConfig, compose_motion, integrate, wrap_angle
 from hsr.sim.sensors import (
@@ -41,12 +49,15 @@ from hsr.sim.sensors import (
     Rig360Config,
 )
 from hsr.sim.world import World
+from hsr.trace import StepTrace
 
-__all__ = ["NavEnv", "RewardConfig", "SENSORS", "N_BEAMS", "make_vec"]
+__all__ = ["NavEnv", "NavEnvConfig", "RewardConfig", "SENSORS", "N_BEAMS", "make_vec"]
 
-#: Sensor names: the laser, one camera of 90-180 degrees, or the two-camera 360 rig.
 #: The planner's input: 24 ranges (the laser's beams at k * 15 degrees).
-N_BEAMS = 24
+N_BEAMS = N_SLOTS
+#: The cameras' depth path homogenizes each pixel at its centre (``Homogenizer.from_depth``
+#: without the pixel footprint), as the paper's point clouds are: see docs/sim.md.
+_FOOTPRINT = False
 _STREAMS = ("goal", "laser", "camera", "odometry", "stamp")
 
 
@@ -92,44 +103,103 @@ def _disconnect(client: int) -> None:
         pass
 
 
+def _int_field(value: object, name: str, minimum: int | None = None) -> int:
+    if isinstance(value, bool) or not isinstance(value, (Integral, np.integer)):
+        raise TypeError(f"{name} must be an int, got {type(value).__name__}")
+    if minimum is not None and value < minimum:
+        raise ValueError(f"{name} must be >= {minimum}, got {value}")
+    return int(value)
 
 
+@dataclass(frozen=True)
+class NavEnvConfig:
+    """Everything a :class:`NavEnv` is built from. Metres, seconds, radians.
 
+    ``NavEnv(config)``, or ``NavEnv("camera90", max_steps=100, ...)`` with these fields as
+    keywords (also through ``gymnasium.make("hsr/Nav-v0", ...)``). Validated when built.
+    """
 
+    #: ``"laser"``, ``"camera90"`` ... ``"camera180"`` or ``"camera360"`` (two 180-degree
+    #: cameras, front and back): :data:`hsr.names.SENSORS`
+    sensor: str = "laser"
+    #: cameras: ``"paper"`` (Table 1) or ``"aligned"`` (slots at the laser's angles)
+    layout: str = DEFAULT_LAYOUT
+    #: cameras: ``"paper"`` (Algorithms 1-3) or ``"reproject"``
+    estimator: str = DEFAULT_ESTIMATOR
+    #: the arena; None = ``World.stage()``
+    world: World | None = None
+    #: steps after which an episode is truncated (the paper's 500)
+    max_steps: int = 500
+    #: cameras: ``"raycast"`` or ``"render"`` (``getCameraImage``)
+    render_backend: str = "raycast"
+    #: odometry noise fed to the estimator: a number (the same sigma for dx, dy in metres and
+    #: dtheta in radians, per step), a ``(dx, dy, dtheta)`` triple or an
+    #: :class:`~hsr.sim.robot.OdometryNoise`. Poses, goals and collisions stay true.
+    odom_noise: object = 0.0
+    #: collision when the ground-truth clearance (robot centre to the nearest surface) is below
+    collision_distance: float = 0.15
+    #: a goal is reached when the robot's centre is closer than this
+    goal_radius: float = 0.2
+    reward: RewardConfig = RewardConfig()  #: None = the default
+    robot: RobotConfig = RobotConfig()  #: None = the default
+    #: the laser, also the planner's range band; None = the default
+    laser: LaserConfig = LaserConfig()
+    #: the single cameras (its ``fov_deg`` is set from ``sensor``); None = the default
+    camera: DepthCameraConfig = DepthCameraConfig()
+    rig: Rig360Config = Rig360Config()  #: None = the default
+    #: the robot-frame height band kept by homogenization (drops the floor; keeps what the
+    #: 0.19 m robot can hit)
+    min_height: float = 0.05
+    max_height: float = 0.25
+    #: passed to ``hsr.Estimator`` (e.g. ``{"max_age": 50}``)
+    estimator_options: dict | None = None
+    #: ``numThreads`` of ``p.rayTestBatch`` (-1: single-threaded)
+    ray_threads: int = -1
+    #: also put the 360-ray laser scan in ``info["laser_scan_360"]`` (the 24 beams are then its
+    #: rays at k * 15 degrees; all 360 draw noise, so the laser's noise sequence differs)
+    full_laser_scan: bool = False
+    #: put a :class:`hsr.trace.StepTrace` in ``info["trace"]`` (what the sensors, the
+    #: synchronizer and the pipeline produced); off: no cost. ``NavEnv.trace`` switches it.
+    trace: bool = False
 
-
+    def __post_init__(self) -> None:
+        _check_choice(self.sensor, "sensor", SENSORS)
+        _check_choice(self.layout, "layout", LAYOUTS)
+        _check_choice(self.estimator, "estimator", ESTIMATORS)
+        _check_choice(self.render_backend, "render_backend", BACKENDS)
+        _check_type(self.world, "world", World)
+        object.__setattr__(self, "max_steps", _int_field(self.max_steps, "max_steps", 1))
+        for name in ("collision_distance", "goal_radius"):
+            object.__setattr__(self, name, _check_positive(getattr(self, name), name))
+        for name, cls in (("reward", RewardConfig), ("robot", RobotConfig), ("laser", LaserConfig),
+                          ("camera", DepthCameraConfig), ("rig", Rig360Config)):
+            if getattr(self, name) is None:  # None: the default (as the keyword API always took)
+                object.__setattr__(self, name, cls())
+            if not isinstance(getattr(self, name), cls):
+                raise TypeError(f"{name} must be a {cls.__name__}, got {type(getattr(self, name)).__name__}")
+        if self.laser.n_rays % N_BEAMS:
+            raise ValueError(f"laser.n_rays must be a multiple of {N_BEAMS}, got {self.laser.n_rays}")
+        for name in ("min_height", "max_height"):
+            object.__setattr__(self, name, _check_real(getattr(self, name), name))
+        if not self.min_height < self.max_height:
+            raise ValueError(f"min_height ({self.min_height}) must be < max_height ({self.max_height})")
+        if self.estimator_options is not None and not isinstance(self.estimator_options, dict):
+            raise TypeError(
+                f"estimator_options must be a dict or None, got {type(self.estimator_options).__name__}"
+            )
+        object.__setattr__(self, "ray_threads", _int_field(self.ray_threads, "ray_threads"))
+        object.__setattr__(self, "full_laser_scan", bool(self.full_laser_scan))
+        object.__setattr__(self, "trace", bool(self.trace))
 
 
 class NavEnv(gym.Env):
     """Goal-reaching navigation with a laser or a depth camera (Gymnasium API).
 
     Args:
-        sensor: ``"laser"``, ``"camera90"``, ``"camera120"``, ``"camera150"``, ``"camera180"``
-            or ``"camera360"`` (two 180-degree cameras, front and back).
-        layout: cameras: ``"paper"`` (Table 1) or ``"aligned"`` (slots at the laser's angles).
-        estimator: cameras: ``"reproject"`` or ``"paper"`` (Algorithms 1-3).
-        world: the arena (default ``World.stage()``).
+        sensor: a :class:`NavEnvConfig`, or its ``sensor`` (then ``options`` are its other
+            fields as keywords, e.g. ``NavEnv("camera90", layout="aligned", max_steps=100)``).
         seed: used by the first ``reset()`` that is given no seed (Gymnasium seeds through
             ``reset(seed=...)``; this is a convenience for vectorized or registered envs).
-        max_steps: steps after which an episode is truncated (the paper's 500).
-        render_backend: cameras: ``"raycast"`` or ``"render"`` (``getCameraImage``).
-        odom_noise: odometry noise fed to the estimator: a number (the same sigma for dx, dy in
-            metres and dtheta in radians, per step), a ``(dx, dy, dtheta)`` triple or an
-            :class:`~hsr.sim.robot.OdometryNoise`. Poses, goals and collisions stay true.
-        collision_distance: collision when the ground-truth clearance (distance from the
-            robot's centre to the nearest obstacle or wall surface) is below this, metres.
-        goal_radius: a goal is reached when the robot's centre is closer than this, metres.
-        reward: :class:`RewardConfig`. robot: :class:`~hsr.sim.robot.RobotConfig`.
-        laser: :class:`~hsr.sim.sensors.LaserConfig` (also the planner's range band).
-        camera: :class:`~hsr.sim.sensors.DepthCameraConfig` for the single cameras (its
-            ``fov_deg`` is set from ``sensor``). rig: :class:`~hsr.sim.sensors.Rig360Config`.
-        min_height, max_height: the robot-frame height band kept by homogenization, metres
-            (drops the floor; keeps what the 0.19 m robot can hit).
-        estimator_options: passed to ``hsr.Estimator`` (e.g. ``{"max_age": 50}``).
-        ray_threads: ``numThreads`` of ``p.rayTestBatch`` (-1: single-threaded).
-        full_laser_scan: also put the 360-ray laser scan in ``info["laser_scan_360"]`` (the 24
-            beams are then its rays at k * 15 degrees; all 360 draw noise, so the laser's noise
-            sequence differs from a run without it).
         render_mode: only None (Rerun recording is the visualization path).
 
     Observation (float32, 26 values, all bounds finite): 24 ranges / range_max in [0, 1]
@@ -142,71 +212,30 @@ class NavEnv(gym.Env):
     #: The observation's meaning; policy files record it and refuse another one.
     observation_layout = "hsr-nav-v1: 24 ranges/range_max, heading/pi, distance/diagonal"
 
-    def __init__(
-        self,
-        sensor: str = "laser",
-        layout: str = "paper",
-        estimator: str = "reproject",
-        world: World | None = None,
-        seed: int | None = None,
-        max_steps: int = 500,
-        render_backend: str = "raycast",
-        odom_noise: object = 0.0,
-        *,
-        collision_distance: float = 0.15,
-        goal_radius: float = 0.2,
-        reward: RewardConfig | None = None,
-        robot: RobotConfig | None = None,
-        laser: LaserConfig | None = None,
-        camera: DepthCameraConfig | None = None,
-        rig: Rig360Config | None = None,
-        min_height: float = 0.05,
-        max_height: float = 0.25,
-        estimator_options: dict | None = None,
-        ray_threads: int = -1,
-        full_laser_scan: bool = False,
-        render_mode: str | None = None,
-    ) -> None:
+    def __init__(self, sensor: str | NavEnvConfig = "laser", *, seed: int | None = None,
+                 render_mode: str | None = None, **options) -> None:
         super().__init__()
-        self.sensor = _check_choice(sensor, "sensor", SENSORS)
-        self.layout_kind = _check_choice(layout, "layout", ("paper", "aligned"))
-        self.estimator_kind = _check_choice(estimator, "estimator", ("paper", "reproject"))
-        self.render_backend = _check_choice(render_backend, "render_backend", BACKENDS)
-        self.world = _check_type(world, "world", World) or World.stage()
-        if seed is not None and (isinstance(seed, bool) or not isinstance(seed, (Integral, np.integer))):
-            raise TypeError(f"seed must be an int or None, got {type(seed).__name__}")
-        if seed is not None and seed < 0:
-            raise ValueError(f"seed must be >= 0, got {seed}")
+        if isinstance(sensor, NavEnvConfig):
+            cfg = dataclasses.replace(sensor, **options) if options else sensor
+        else:
+            unknown = set(options) - {f.name for f in dataclasses.fields(NavEnvConfig)}
+            if unknown:
+                raise TypeError(f"NavEnv got unknown options {sorted(unknown)} (see NavEnvConfig)")
+            cfg = NavEnvConfig(sensor=sensor, **options)
+        self.config = cfg
+        if seed is not None:
+            _int_field(seed, "seed", 0)
         self._init_seed = None if seed is None else int(seed)
-        if isinstance(max_steps, bool) or not isinstance(max_steps, (Integral, np.integer)):
-            raise TypeError(f"max_steps must be an int, got {type(max_steps).__name__}")
-        if max_steps < 1:
-            raise ValueError(f"max_steps must be >= 1, got {max_steps}")
-        self.max_steps = int(max_steps)
-        self.collision_distance = _check_positive(collision_distance, "collision_distance")
-        self.goal_radius = _check_positive(goal_radius, "goal_radius")
-        self.reward_config = _check_type(reward, "reward", RewardConfig) or RewardConfig()
-        self.robot = _check_type(robot, "robot", RobotConfig) or RobotConfig()
-        laser_cfg = _check_type(laser, "laser", LaserConfig) or LaserConfig()
-        if laser_cfg.n_rays % N_BEAMS:
-            raise ValueError(f"laser.n_rays must be a multiple of {N_BEAMS}, got {laser_cfg.n_rays}")
-        camera_cfg = _check_type(camera, "camera", DepthCameraConfig) or DepthCameraConfig()
-        rig_cfg = _check_type(rig, "rig", Rig360Config) or Rig360Config()
         if render_mode is not None:
             raise ValueError(f"render_mode must be None (no render modes), got {render_mode!r}")
         self.render_mode = None
-        if estimator_options is not None and not isinstance(estimator_options, dict):
-            raise TypeError(
-                f"estimator_options must be a dict or None, got {type(estimator_options).__name__}"
-            )
-        if isinstance(ray_threads, bool) or not isinstance(ray_threads, (Integral, np.integer)):
-            raise TypeError(f"ray_threads must be an int, got {type(ray_threads).__name__}")
-        min_height = _check_real(min_height, "min_height")
-        max_height = _check_real(max_height, "max_height")
-        if not min_height < max_height:
-            raise ValueError(f"min_height ({min_height}) must be < max_height ({max_height})")
-        self.odometry = Odometry(odom_noise)
-        self.full_laser_scan = bool(full_laser_scan)
+        self.sensor = cfg.sensor
+        self.world = cfg.world or World.stage()
+        self.max_steps, self.robot = cfg.max_steps, cfg.robot
+        self.collision_distance, self.goal_radius = cfg.collision_distance, cfg.goal_radius
+        self.reward_config = cfg.reward
+        self.odometry = Odometry(cfg.odom_noise)
+        self.trace = cfg.trace  #: put a StepTrace in info["trace"] (switchable between steps)
 
         self.action_space = spaces.Discrete(self.robot.n_actions)
         low = np.zeros(N_BEAMS + 2, dtype=np.float32)
@@ -218,51 +247,75 @@ class NavEnv(gym.Env):
         if self._client < 0:
             raise RuntimeError("pybullet could not start a DIRECT client")
         self._finalizer = weakref.finalize(self, _disconnect, self._client)
-        is_camera = self.sensor != "laser"
-        self.world.build(self._client, visual=is_camera and self.render_backend == "render")
+        self.world.build(self._client, visual=self.sensor != "laser" and cfg.render_backend == "render")
+        self._build_sensors(cfg)
 
+        self._rng: dict[str, np.random.Generator] = {}
+        self._rng_parent = None
+        self._pose: tuple[float, float, float] | None = None
+        self._done = False
+
+    def _build_sensors(self, cfg: NavEnvConfig) -> None:
+        """The laser (always: it is the reference), the camera or rig and its pipeline."""
         # The planner reads the laser's rays at k * 15 degrees: only those are cast, unless the
         # full scan is wanted in info (then the 24 beams are taken from it, the same rays).
-        self.laser = Laser(self._client, laser_cfg, n_beams=None if full_laser_scan else N_BEAMS,
-                           ray_threads=ray_threads)
-        self._beam_step = laser_cfg.n_rays // N_BEAMS if full_laser_scan else 1
-        self.range_min, self.range_max = laser_cfg.range_min, laser_cfg.range_max
+        self.full_laser_scan = cfg.full_laser_scan
+        self.laser = Laser(self._client, cfg.laser, n_beams=None if cfg.full_laser_scan else N_BEAMS,
+                           ray_threads=cfg.ray_threads)
+        self._beam_step = cfg.laser.n_rays // N_BEAMS if cfg.full_laser_scan else 1
+        self.range_min, self.range_max = cfg.laser.range_min, cfg.laser.range_max
         self.camera: DepthCamera | None = None
         self.rig: CameraRig360 | None = None
         self.pipeline: Pipeline | None = None
+        #: every pinhole the pipeline homogenizes, in its camera order, and the physical camera
+        #: of each (0; a rig: 0 front, 1 back)
+        self.sub_cameras: tuple = ()
+        self.sub_camera_owner: tuple[int, ...] = ()
         popts = dict(
-            estimator=self.estimator_kind, min_height=min_height, max_height=max_height,
-            range_min=self.range_min, range_max=self.range_max, **(estimator_options or {}),
+            estimator=cfg.estimator, min_height=cfg.min_height, max_height=cfg.max_height,
+            range_min=self.range_min, range_max=self.range_max, **(cfg.estimator_options or {}),
         )
         if self.sensor == "camera360":
-            self.rig = CameraRig360(self._client, rig_cfg, self.render_backend, ray_threads, self.robot.dt)
-            front, back = self.rig.cameras
-            self._sub_offset = (0, len(front.sub_cameras))
+            self.rig = CameraRig360(self._client, cfg.rig, cfg.render_backend, cfg.ray_threads, self.robot.dt)
+            cams = self.rig.cameras
             # The rig's sub-cameras are the synchronizer's sources; those of one camera share
             # its stamp. The minimum stamp spacing lets a set be published as soon as both
             # cameras' frames are in, instead of one control step later.
-            bf, bb = self.rig.inter_message_lower_bound()
+            bounds = self.rig.inter_message_lower_bound()
+            self.sub_cameras = sum((c.sub_cameras for c in cams), ())
+            self.sub_camera_owner = tuple(i for i, c in enumerate(cams) for _ in c.sub_cameras)
             self.pipeline = Pipeline(
-                make_layout(self.layout_kind, 360.0), front.extrinsics + back.extrinsics,
-                queue_size=rig_cfg.queue_size, max_interval=rig_cfg.max_interval,
-                inter_message_lower_bound=[bf] * len(front.sub_cameras) + [bb] * len(back.sub_cameras),
-                **popts,
+                make_layout(cfg.layout, 360.0), sum((c.extrinsics for c in cams), ()),
+                queue_size=cfg.rig.queue_size, max_interval=cfg.rig.max_interval,
+                inter_message_lower_bound=[bounds[i] for i in self.sub_camera_owner], **popts,
             )
-        elif is_camera:
+        elif self.sensor != "laser":
             fov = float(self.sensor[len("camera"):])
-            self.camera = DepthCamera(self._client, dataclasses.replace(camera_cfg, fov_deg=fov),
-                                      self.render_backend, ray_threads)
-            self.pipeline = Pipeline(make_layout(self.layout_kind, fov), self.camera.extrinsics, **popts)
+            self.camera = DepthCamera(self._client, dataclasses.replace(cfg.camera, fov_deg=fov),
+                                      cfg.render_backend, cfg.ray_threads)
+            self.sub_cameras = self.camera.sub_cameras
+            self.sub_camera_owner = (0,) * len(self.sub_cameras)
+            self.pipeline = Pipeline(make_layout(cfg.layout, fov), self.camera.extrinsics, **popts)
+        self._intrinsics = tuple(sc.intrinsics for sc in self.sub_cameras)
+        # The first sub-camera index of each physical camera (the rig's front, then back).
+        self._first_sub = tuple(self.sub_camera_owner.index(i) for i in sorted(set(self.sub_camera_owner)))
         if self.pipeline is not None:
             self.slot_angles = self.pipeline.layout.slot_angles
         else:
             self.slot_angles = self.laser.angles[:: self._beam_step].copy()
             self.slot_angles[self.slot_angles > math.pi] -= 2 * math.pi
 
-        self._rng: dict[str, np.random.Generator] = {}
-        self._rng_parent = None
-        self._pose: tuple[float, float, float] | None = None
-        self._done = False
+    @property
+    def layout_kind(self) -> str:
+        return self.config.layout
+
+    @property
+    def estimator_kind(self) -> str:
+        return self.config.estimator
+
+    @property
+    def render_backend(self) -> str:
+        return self.config.render_backend
 
     # ------------------------------------------------------------------ Gymnasium API
 
@@ -270,7 +323,7 @@ class NavEnv(gym.Env):
         """Start an episode at the world's start pose with a goal drawn at random.
 
         ``options``: ``{"goal_index": i}`` picks the first goal; ``{"start_pose": (x, y, yaw)}``
-        starts elsewhere (it must be collision-free)."""
+        starts elsewhere (inside the arena and collision-free, else a ValueError)."""
         if not self._finalizer.alive:
             raise RuntimeError("the environment is closed")
         if seed is None and self._init_seed is not None and self._np_random is None:
@@ -298,6 +351,9 @@ class NavEnv(gym.Env):
                 raise ValueError(
                     f"options['start_pose'] must be a finite (x, y, yaw), got {options['start_pose']!r}"
                 )
+            h = self.world.half_size  # outside the walls the clearance is positive again
+            if not (abs(start[0]) < h and abs(start[1]) < h):
+                raise ValueError(f"options['start_pose'] ({start[0]}, {start[1]}) is outside the arena")
             c = self.world.clearance_at(start[0], start[1])
             if c < self.collision_distance:
                 raise ValueError(f"options['start_pose'] has clearance {c:.3f} m, below collision_distance")
@@ -326,7 +382,7 @@ class NavEnv(gym.Env):
         if self.rig is not None:
             self.rig.reset()
         self._last_ranges = np.full(N_BEAMS, self.range_max, dtype=np.float32)
-        self._last_source = np.full(N_BEAMS, 4, dtype=np.uint8)
+        self._last_source = np.full(N_BEAMS, PRIOR, dtype=np.uint8)
         zero = (0.0, 0.0, 0.0)
         sense = self._sense(start, start, 0.0, 0.0, zero)
         distance, heading = self._goal_geometry()
@@ -402,7 +458,8 @@ class NavEnv(gym.Env):
     def _sense(self, prev, pose, v, w, odom) -> dict:
         """All sensor readings at ``pose``, reached from ``prev`` by holding (v, w) for dt."""
         exact, laser = self.laser.scan(pose, self._rng["laser"])
-        out = {"synced": True}
+        trace = StepTrace() if self.trace else None
+        out = {"synced": True, "trace": trace}
         if self.full_laser_scan:
             out["laser_360"] = laser
             exact, laser = exact[:: self._beam_step], laser[:: self._beam_step].copy()
@@ -411,12 +468,15 @@ class NavEnv(gym.Env):
             out["ranges"], out["source"] = laser, np.zeros(N_BEAMS, dtype=np.uint8)
         elif self.camera is not None:
             depths = self.camera.capture(pose, self._rng["camera"])
-            out["ranges"], out["source"] = self.pipeline.step(self.camera.clouds(depths), *odom)
+            if trace is not None:
+                trace.depths.extend(enumerate(depths))
+            out["ranges"], out["source"] = self.pipeline.step_depth(
+                depths, self._intrinsics, *odom, footprint=_FOOTPRINT, trace=trace)
         else:
-            out.update(self._sense_rig(prev, v, w, odom))
+            out.update(self._sense_rig(prev, v, w, odom, trace))
         return out
 
-    def _sense_rig(self, prev, v, w, odom) -> dict:
+    def _sense_rig(self, prev, v, w, odom, trace) -> dict:
         t_now = self._steps * self.robot.dt
         t_prev = t_now - self.robot.dt if self._steps else t_now
 
@@ -429,16 +489,19 @@ class NavEnv(gym.Env):
         sets = []
         frames = self.rig.poll(t_now, pose_at, self._rng["camera"], self._rng["stamp"])
         for cam_index, stamp, _, depths in frames:
-            offset = self._sub_offset[cam_index]
-            for j, cloud in enumerate(self.rig.cameras[cam_index].clouds(depths)):
-                sets.extend(self.pipeline.push(offset + j, stamp, cloud))
+            first = self._first_sub[cam_index]
+            for j, depth in enumerate(depths, first):
+                if trace is not None:
+                    trace.depths.append((j, depth))
+                sets.extend(self.pipeline.push_depth(j, stamp, depth, trace=trace))
         self._pending_motion = compose_motion(self._pending_motion, odom)
         if not sets:
             # No new synchronized pair: the planner keeps the last scan (what a ROS node
             # holding the latest message does); the motion is kept for the next estimator step.
             return {"ranges": self._last_ranges.copy(), "source": self._last_source.copy(), "synced": False}
-        _, clouds = sets[-1]
-        ranges, source = self.pipeline.step(clouds, *self._pending_motion)
+        _, depths = sets[-1]
+        ranges, source = self.pipeline.step_depth(depths, self._intrinsics, *self._pending_motion,
+                                                  footprint=_FOOTPRINT, trace=trace)
         self._pending_motion = (0.0, 0.0, 0.0)
         self._last_ranges, self._last_source = ranges, source
         return {"ranges": ranges.copy(), "source": source.copy(), "synced": True}
@@ -470,6 +533,8 @@ class NavEnv(gym.Env):
             "goals_reached": int(self._goals_reached),
             "synced": bool(sense["synced"]),
         }
+        if sense["trace"] is not None:
+            info["trace"] = sense["trace"]
         if "laser_360" in sense:
             info["laser_scan_360"] = sense["laser_360"].copy()
         return info

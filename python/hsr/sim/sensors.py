@@ -7,9 +7,9 @@
   around one optical centre, each with its own extrinsic (see docs/sim.md). Backends:
   ``"raycast"`` (``rayTestBatch`` through the pixel centres) and ``"render"``
   (``p.getCameraImage`` with ``ER_TINY_RENDERER``, z-buffer -> metric depth). Both give
-  depth images of the same pinhole model; :meth:`DepthCamera.clouds` turns them into
-  organized clouds in each sub-camera's optical frame (z forward, x right, y down) with
-  ``hsr.depth_to_points``.
+  depth images of the same pinhole model (optical frame: z forward, x right, y down), which
+  the pipeline homogenizes directly (``hsr.Pipeline.step_depth``; clouds are only built for
+  a trace, with ``hsr.depth_to_points``).
 - :class:`CameraRig360`: two 180-degree cameras, front and back, each with its own frame rate,
   phase and stamp jitter (:class:`FrameTiming`), for pairing by ``hsr.ApproximateTimeSync``.
 
@@ -31,7 +31,6 @@ from hsr._checks import nonnegative as _nonneg
 from hsr._checks import positive as _pos
 import pybullet as p
 
-from hsr.homogenize import depth_to_points
 
 __all__ = [
     "LaserConfig",
@@ -305,7 +304,7 @@ def _tiny_projection(sc: SubCamera, near: float, far: float) -> list[float]:
 
 
 class DepthCamera:
-    """A depth camera in pybullet client ``client``: depth images -> organized clouds.
+    """A depth camera in pybullet client ``client``: depth images, one per sub-camera.
 
     Args:
         client: pybullet physics client id.
@@ -420,11 +419,6 @@ class DepthCamera:
                 d[~((d >= cfg.depth_min) & (d <= cfg.depth_max))] = np.nan
             out.append(d.astype(np.float32))
         return tuple(out)
-
-    def clouds(self, depths) -> tuple[np.ndarray, ...]:
-        """Organized (H, W, 3) float32 clouds in each sub-camera's optical frame (NaN = no
-        return), ``hsr.depth_to_points`` of each depth image."""
-        return tuple(depth_to_points(d, *sc.intrinsics) for d, sc in zip(depths, self.sub_cameras))
 
 
 # ====================================================================== the 360-degree rig
