@@ -207,14 +207,18 @@ def test_recording_leaves_the_run_unchanged(tmp_path, sensor):
         env = rec.wrap(NavEnv(sensor, seed=3, odom_noise=0.01))
         drive(env, 20, seed=3, infos=b)
         u = env.unwrapped
+        assert u.trace  # the wrapper records from the env's step trace
+        env.close()
+    assert len(a) == len(b) == 20
     for ia, ib in zip(a, b):
-        for k in ("ranges", "source", "laser_scan", "pose", "odometry"):
-            np.testing.assert_array_equal(ia[k], ib[k])
-    # The taps are gone after close(): the instances use their classes' methods again.
-    assert "scan" not in vars(u.pipeline)
-    assert "capture" not in vars(u.camera or u.rig) and "poll" not in vars(u.rig or u.camera)
-    if u.pipeline.sync is not None:
-        assert "push" not in vars(u.pipeline.sync)
+        assert "trace" not in ia and "trace" in ib
+        for k in ia:
+            np.testing.assert_array_equal(ia[k], ib[k], err_msg=k)
+    # Nothing is patched: the objects keep their classes' methods; the trace is off again.
+    assert not u.trace
+    for obj in (u, u.pipeline, u.camera, u.rig, u.pipeline.sync):
+        if obj is not None:
+            assert not [k for k in vars(obj) if callable(getattr(type(obj), k, None))], obj
 
 
 def test_camera360_sync_rows_follow_the_pairs(tmp_path):
@@ -227,7 +231,7 @@ def test_camera360_sync_rows_follow_the_pairs(tmp_path):
     with Recorder(path) as rec:
         env = rec.wrap(NavEnv("camera360", seed=0, rig=rig))
         u = env.unwrapped
-        poll = u.rig.poll  # (the recorder's tap) count the frames per camera
+        poll = u.rig.poll  # count the frames per camera (the test's own wrapper)
 
         def counting_poll(*a):
             out = poll(*a)

@@ -5,6 +5,7 @@
     python tools/bench_env.py --profile camera360   # cProfile of one sensor, top functions
     python tools/bench_env.py --record           # steps/s with and without a full Rerun recording
     python tools/bench_env.py --record --record-every 10 --sensors laser,camera90
+    python tools/bench_env.py --depth-path       # the cameras' sensing: cloud path vs depth path
 
 Each row: a fresh NavEnv (stage world, default configs, seed 0), one warm-up episode step,
 then ``--steps`` steps with uniformly random actions (seeded), resetting whenever an
@@ -19,6 +20,12 @@ Run it after ``make install`` (``make bench-env`` does both): it benchmarks the 
 last batch and the file's footer). ``wall`` is the slowdown in steps/s; ``cpu`` counts the
 process's CPU time, Rerun's encoder and file-writer threads included (on a machine with
 idle cores those run beside the loop). Target (issue 6): <= 25 % slowdown at full logging.
+
+``--depth-path``: for each camera sensor, the pipeline's work per control step on the same
+depth images (captured once along a random drive), both ways in one process, alternated
+``--repeats`` times, best runs compared: the cloud path the simulator used before
+(``hsr.depth_to_points`` per image, then ``Pipeline.step``) and the depth path it uses now
+(``Pipeline.step_depth``: the C++ ``from_depth``, no cloud built).
 """
 
 from __future__ import annotations
@@ -131,6 +138,54 @@ def bench_record(sim, sensors, backend: str, steps: int, repeats: int, every: in
     return 0 if worst <= 0.25 else 1
 
 
+def bench_depth_path(sim, sensors, backend: str, steps: int, repeats: int) -> int:
+    """The --depth-path table: us per sensing step, cloud path against depth path."""
+    from hsr import depth_to_points
+
+    print(f"Cameras' sensing per control step, {steps} depth image sets per run, best of "
+          f"{repeats} alternated runs; backend {backend}")
+    cols = [f"{'sensor':<10}", f"{'cloud us':>9}", f"{'depth us':>9}", f"{'speed-up':>8}"]
+    header = "| " + " | ".join(cols) + " |"
+    print(header)
+    print("|" + "|".join("-" * len(c) for c in header.split("|")[1:-1]) + "|")
+    for sensor in sensors:
+        if sensor == "laser":
+            continue
+        env = sim.NavEnv(sensor, render_backend=backend, seed=0)
+        cams = [env.camera] if env.camera is not None else list(env.rig.cameras)
+        rng = np.random.default_rng(0)
+        env.reset()
+        frames = []
+        for a in rng.integers(env.action_space.n, size=steps):
+            *_, te, tr, _ = env.step(int(a))
+            frames.append(tuple(d for c in cams for d in c.capture(env.pose, rng)))
+            if te or tr:
+                env.reset()
+        k = [sc.intrinsics for sc in env.sub_cameras]
+        pipe = env.pipeline
+
+        def clouds() -> None:
+            for depths in frames:
+                pipe.step([depth_to_points(d, *ki) for d, ki in zip(depths, k)], 0.0, 0.0, 0.0)
+
+        def depth() -> None:
+            for depths in frames:
+                pipe.step_depth(depths, k, 0.0, 0.0, 0.0, footprint=False)
+
+        best = {clouds: float("inf"), depth: float("inf")}
+        for _ in range(repeats):
+            for fn in best:
+                pipe.reset()
+                t0 = time.perf_counter()
+                fn()
+                best[fn] = min(best[fn], (time.perf_counter() - t0) / steps)
+        env.close()
+        a, b = best[clouds] * 1e6, best[depth] * 1e6
+        print("| " + " | ".join([f"{sensor:<10}", f"{a:9.1f}", f"{b:9.1f}", f"{a / b:7.2f}x"]) + " |",
+              flush=True)
+    return 0
+
+
 def profile(sim, sensor: str, backend: str, steps: int) -> None:
     env = sim.NavEnv(sensor, render_backend=backend, seed=0)
     rng = np.random.default_rng(0)
@@ -161,7 +216,10 @@ def main() -> int:
                     help="steps/s with and without a full Rerun recording (hsr.viz) instead")
     ap.add_argument("--record-every", type=int, default=1, metavar="K",
                     help="with --record: record one step in K (default 1: every step)")
-    ap.add_argument("--repeats", type=int, default=3, help="with --record: alternated runs (default 3)")
+    ap.add_argument("--depth-path", action="store_true",
+                    help="the cameras' sensing: cloud path against depth path, instead")
+    ap.add_argument("--repeats", type=int, default=3,
+                    help="with --record / --depth-path: alternated runs (default 3)")
     args = ap.parse_args()
     if args.steps < 1:
         ap.error("--steps must be >= 1")
@@ -179,6 +237,10 @@ def main() -> int:
     for s in sensors:
         if s not in sim.SENSORS:
             ap.error(f"unknown sensor {s!r}")
+    if args.depth_path:
+        if args.repeats < 1:
+            ap.error("--repeats must be >= 1")
+        return bench_depth_path(sim, sensors, backends[0], args.steps, args.repeats)
     if args.record:
         if args.repeats < 1 or args.record_every < 1:
             ap.error("--repeats and --record-every must be >= 1")

@@ -104,19 +104,10 @@ class Recorder:
         if unknown:
             raise ValueError(f"stages: unknown {unknown} (known: {', '.join(STAGES)})")
         self.stages = frozenset(stages)
-        if stream is None and path is None:
-            raise ValueError("give a path (an .rrd file) or a stream")
-        if stream is not None and not isinstance(stream, rr.RecordingStream):
-            raise TypeError(f"stream must be a rerun.RecordingStream, got {type(stream).__name__}")
         self.path = None if path is None else Path(path)
         self._own_stream = stream is None  # created here: closed by close()
-        if stream is None:
-            self.path.parent.mkdir(parents=True, exist_ok=True)
-            stream = rr.RecordingStream(application_id, recording_id=recording_id)
-            stream.save(self.path)
-        self.stream = stream
-        stream.set_log_time_enabled(False)  # only hsr's three timelines
-        self.sink = Sink(stream)
+        self.stream = _open_stream(self.path, stream, application_id, recording_id)
+        self.sink = Sink(self.stream)
         self.loggers = {name: cls(self.sink) for name, cls in LOGGERS.items() if name in self.stages}
         self._blueprint, self._blueprint_sent = blueprint, False
         self.step = 0  #: environment steps seen (the ``step`` timeline)
@@ -233,14 +224,8 @@ class Recorder:
         with self.sink.at_step(self.step + 1, self.episode + 1):
             for logger in self.loggers.values():
                 logger.attach(view, self.seen)
-        seen = dict(self.seen, envs=self.seen["envs"] + 1, pipeline=self.seen["pipeline"] or view.has_pipeline,
-                    rig=self.seen["rig"] or view.is_rig, cameras=max(self.seen["cameras"], len(view.sub_cameras)),
-                    max_steps=max(self.seen["max_steps"], view.max_steps),
-                    range_max=max(self.seen["range_max"], view.range_max))
-        changed = {k: v for k, v in seen.items() if k != "envs"} != {
-            k: v for k, v in self.seen.items() if k != "envs"}
-        self.seen = seen
-        if not self._blueprint_sent or changed:
+        seen, self.seen = self.seen, _seen_with(self.seen, view)
+        if not self._blueprint_sent or dict(seen, envs=0) != dict(self.seen, envs=0):
             self._send_blueprint()
 
     def _detach(self, wrapper: RecordedEnv) -> None:
@@ -300,18 +285,34 @@ class Recorder:
             self.loggers["rl"].shift(d_step, d_episode)
 
     def _maybe_flush(self) -> None:
-        buffered = [self._rows.n] + [len(self.loggers[k].agent_rows) for k in ("rl",) if k in self.loggers]
-        buffered += [len(self.loggers[k].rows) for k in ("eval",) if k in self.loggers]
-        if max(buffered) >= self.batch:
+        if max(self._rows.n, *(lg.pending for lg in self.loggers.values())) >= self.batch:
             self.flush()
 
     def _send_blueprint(self) -> None:
         self._blueprint_sent = True
-        bp = self._blueprint
-        if bp is False or bp is None:
-            return
-        if bp is True:
+        if self._blueprint is not False and self._blueprint is not None:
             from hsr.viz.blueprint import default_blueprint
 
-            bp = default_blueprint(self)
-        self.stream.send_blueprint(bp)
+            self.stream.send_blueprint(default_blueprint(self) if self._blueprint is True else self._blueprint)
+
+
+def _open_stream(path: Path | None, stream, application_id: str, recording_id) -> rr.RecordingStream:
+    """``stream``, or a new one saving to ``path``; on hsr's three timelines only."""
+    if stream is None and path is None:
+        raise ValueError("give a path (an .rrd file) or a stream")
+    if stream is not None and not isinstance(stream, rr.RecordingStream):
+        raise TypeError(f"stream must be a rerun.RecordingStream, got {type(stream).__name__}")
+    if stream is None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        stream = rr.RecordingStream(application_id, recording_id=recording_id)
+        stream.save(path)
+    stream.set_log_time_enabled(False)
+    return stream
+
+
+def _seen_with(seen: dict, view: EnvView) -> dict:
+    """What the recording holds once ``view``'s environment is attached (for the blueprint)."""
+    return dict(seen, envs=seen["envs"] + 1, pipeline=seen["pipeline"] or view.has_pipeline,
+                rig=seen["rig"] or view.is_rig, cameras=max(seen["cameras"], len(view.sub_cameras)),
+                max_steps=max(seen["max_steps"], view.max_steps),
+                range_max=max(seen["range_max"], view.range_max))

@@ -18,6 +18,11 @@ class EvalLogger:
         for name in SERIES:
             sink.later(f"eval/{name}", rr.SeriesLines(names=name))
 
+    @property
+    def pending(self) -> int:
+        """Rows buffered (the recorder flushes at its batch size)."""
+        return len(self.rows)
+
     def attach(self, view, seen: dict) -> None:
         pass
 

@@ -22,6 +22,11 @@ class RLLogger:
         for name, color in SERIES:
             sink.later(f"rl/{name}", rr.SeriesLines(names=name, colors=color))
 
+    @property
+    def pending(self) -> int:
+        """Rows buffered (the recorder flushes at its batch size)."""
+        return len(self.agent_rows)
+
     def attach(self, view, seen: dict) -> None:
         pass
 

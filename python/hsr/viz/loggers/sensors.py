@@ -19,6 +19,8 @@ def _camera(k: int) -> str:
 
 
 class SensorsLogger:
+    pending = 0  #: rows buffered here (none: it sends from the recorder's batches)
+
     def __init__(self, sink: Sink) -> None:
         self.sink = sink
 

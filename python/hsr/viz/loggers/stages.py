@@ -19,6 +19,8 @@ _MEASURED, _ESTIMATED = SOURCES[0].code, (SOURCES[1].code, SOURCES[2].code)
 
 
 class StagesLogger:
+    pending = 0  #: rows buffered here (none: it sends from the recorder's batches)
+
     def __init__(self, sink: Sink) -> None:
         self.sink = sink
 

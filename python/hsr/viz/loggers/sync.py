@@ -12,6 +12,8 @@ from hsr.viz._sink import Sink
 
 
 class SyncLogger:
+    pending = 0  #: rows buffered here (none: it sends from the recorder's batches)
+
     def __init__(self, sink: Sink) -> None:
         self.sink = sink
 

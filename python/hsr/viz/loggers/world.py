@@ -15,6 +15,8 @@ OBSTACLE_COLOR = (160, 110, 70)
 
 
 class WorldLogger:
+    pending = 0  #: rows buffered here (none: it sends from the recorder's batches)
+
     def __init__(self, sink: Sink) -> None:
         self.sink = sink
 
