@@ -1,7 +1,7 @@
 """Tests for hsr.homogenize, hsr.Homogenizer, Homogenizer.from_depth and hsr.depth_to_points.
 
 The expected outputs come from an independent float64 numpy reference of the written
-contract (shared/DESIGN.md):
+contract (docs/method.md):
 
   p' = R p + t; drop non-finite p'; keep min_height <= z' <= max_height;
   r = hypot(x', y'), keep range_min <= r <= range_max;

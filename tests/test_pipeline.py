@@ -3,7 +3,7 @@
 Clouds are made here by ray casting a known room (tests/room.py) and expressed in each
 camera's optical frame (z forward, x right, y down); the extrinsic maps optical -> robot base
 (x forward, y left, z up). Expected scans come from a float64 numpy implementation of the
-homogenization contract (shared/DESIGN.md) or directly from the room's true ranges.
+homogenization contract (docs/method.md) or directly from the room's true ranges.
 """
 
 import math

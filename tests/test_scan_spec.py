@@ -1,7 +1,7 @@
 """Tests for hsr.ScanSpec: construction, beam counting, the paper's eqs (2)-(7) and Table 1.
 
 Every expected value here is computed in the test from the written contract
-(shared/DESIGN.md and the paper), never from the library's own output.
+(docs/method.md and the paper), never from the library's own output.
 """
 
 import copy

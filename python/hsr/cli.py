@@ -16,7 +16,7 @@ import sys
 from pathlib import Path
 
 from hsr._io import atomic_write
-from hsr.names import SENSORS, WORLDS
+from hsr.names import DEFAULT_ESTIMATOR, DEFAULT_LAYOUT, ESTIMATORS, LAYOUTS, SENSORS, WORLDS
 
 
 def _env_factory(args: argparse.Namespace):
@@ -51,8 +51,8 @@ def _recorder(args: argparse.Namespace, command: str):
 
 def _add_env_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--sensor", choices=SENSORS, default="laser", help="sensor the robot carries")
-    p.add_argument("--layout", choices=("paper", "aligned"), default="paper", help="slot layout")
-    p.add_argument("--estimator", choices=("paper", "reproject"), default="reproject",
+    p.add_argument("--layout", choices=LAYOUTS, default=DEFAULT_LAYOUT, help="slot layout")
+    p.add_argument("--estimator", choices=ESTIMATORS, default=DEFAULT_ESTIMATOR,
                    help="how unseen slots are estimated")
     p.add_argument("--world", choices=WORLDS, default="stage")
 
@@ -224,8 +224,8 @@ def build_parser() -> argparse.ArgumentParser:
     r = sub.add_parser("reproduce", help="the paper's Tests 1-5, Table 3 and figures, and more")
     r.add_argument("--out", type=Path, default=Path("docs/results"), help="output folder (default docs/results)")
     r.add_argument("--quick", action="store_true", help="the whole pipeline on a tiny budget (minutes)")
-    r.add_argument("--layout", choices=("paper", "aligned"), default="paper", help="camera slot layout")
-    r.add_argument("--estimator", choices=("paper", "reproject"), default="reproject",
+    r.add_argument("--layout", choices=LAYOUTS, default=DEFAULT_LAYOUT, help="camera slot layout")
+    r.add_argument("--estimator", choices=ESTIMATORS, default=DEFAULT_ESTIMATOR,
                    help="how unseen slots are estimated")
     r.add_argument("--sensors", default=None, metavar="LIST", help="comma-separated subset of the sensors")
     r.add_argument("--seeds", type=int, default=None, metavar="N", help="training seeds per sensor (default 1)")

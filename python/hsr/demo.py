@@ -20,7 +20,7 @@ import sys
 import time
 from pathlib import Path
 
-from hsr.names import SENSORS, WORLDS
+from hsr.names import DEFAULT_ESTIMATOR, DEFAULT_LAYOUT, ESTIMATORS, LAYOUTS, SENSORS, WORLDS
 
 DEFAULT_SENSORS = ("laser", "camera90")
 
@@ -33,8 +33,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--steps", type=int, default=300, help="control steps per sensor (default 300 = 1 min)")
     p.add_argument("--policy", default=None,
                    help="drive every sensor with this policy (a file or a shipped name) instead")
-    p.add_argument("--layout", choices=("paper", "aligned"), default="paper")
-    p.add_argument("--estimator", choices=("paper", "reproject"), default="reproject")
+    p.add_argument("--layout", choices=LAYOUTS, default=DEFAULT_LAYOUT)
+    p.add_argument("--estimator", choices=ESTIMATORS, default=DEFAULT_ESTIMATOR)
     p.add_argument("--world", choices=WORLDS, default="stage")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--rrd-every", type=int, default=1, metavar="K", help="record one step in K")

@@ -22,24 +22,23 @@ import numpy as np
 from hsr import _core
 from hsr._checks import as_float, as_int
 from hsr.layout import Layout
+from hsr.names import RANGE_MAX, RANGE_MIN, SOURCES
 
 __all__ = ["Estimator", "EstimatorConfig", "Source", "motion_from_velocity"]
 
 
-class Source(enum.IntEnum):
-    MEASURED = 0
-    GEOMETRIC = 1
-    BACK_VALUE = 2
-    INTERPOLATED = 3
-    PRIOR = 4
+#: Where a slot's range came from: MEASURED, GEOMETRIC, BACK_VALUE, INTERPOLATED, PRIOR
+#: (hsr.names.SOURCES, by value).
+Source = enum.IntEnum("Source", [(s.name.upper().replace(" ", "_"), s.code) for s in SOURCES],
+                      module=__name__)
 
 
 @dataclass(frozen=True)
 class EstimatorConfig:
     """Estimator settings. Units: metres and steps."""
 
-    range_min: float = 0.12  #: outputs are clamped into [range_min, range_max]
-    range_max: float = 3.5  #: a measured +inf (no return) reads range_max
+    range_min: float = RANGE_MIN  #: outputs are clamped into [range_min, range_max]
+    range_max: float = RANGE_MAX  #: a measured +inf (no return) reads range_max
     back_init: float = 3.0  #: paper: Alg. 3's initial back value (collision-free, < range_max)
     prior: float = math.nan  #: value when nothing is known; NaN means range_max
     max_age: int = 50  #: reproject: forget measured points older than this many steps
@@ -74,8 +73,8 @@ class Estimator:
         self,
         layout: Layout,
         method: str = "reproject",
-        range_min: float = 0.12,
-        range_max: float = 3.5,
+        range_min: float = RANGE_MIN,
+        range_max: float = RANGE_MAX,
         config: EstimatorConfig | None = None,
         **options: float,
     ) -> None:

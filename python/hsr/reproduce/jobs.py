@@ -34,12 +34,11 @@ from pathlib import Path
 import numpy as np
 
 from hsr._io import atomic_write
+from hsr.names import SOURCE_NAMES  # hsr.Source codes, by value
 
 #: Bumped when a job's computation changes in a way its parameters do not show.
 JOB_VERSION = 1
 KINDS = ("train", "eval", "estimation")
-#: hsr.Source codes, by value
-SOURCE_NAMES = ("measured", "geometric", "back value", "interpolated", "prior")
 
 
 @dataclass(frozen=True)

@@ -32,7 +32,7 @@ from typing import Any
 
 import numpy as np
 
-from hsr.names import SENSORS
+from hsr.names import ESTIMATORS, LAYOUTS, SENSORS, SOURCES
 
 __all__ = [
     "SENSORS",
@@ -60,8 +60,7 @@ PAPER_TABLE3 = {
     "laser": (93, None, None, None, None),
 }
 #: Line colours of the estimation figure: hsr.viz's source-code colours, "all unknown" black.
-SOURCE_COLORS = {"measured": "#2ea043", "geometric": "#1f77b4", "back value": "#9467bd",
-                 "interpolated": "#ff7f0e", "prior": "#d62728", "all unknown": "black"}
+SOURCE_COLORS = {**{s.name: s.hex for s in SOURCES}, "all unknown": "black"}
 TABLE3_COLUMNS = ("own_5min_median", "load360_5min_median", "load90_5min_median",
                   "load360_60min_median", "load90_60min_median")
 
@@ -82,9 +81,9 @@ _FIG11_COLUMN = {
     ("camera360", "60min"): "load360_60min_median",
     ("camera90", "60min"): "load90_60min_median",
 }
-_LAYOUTS = ("paper", "aligned")
-_ESTIMATORS = ("paper", "reproject")
-_SOURCES = ("measured", "geometric", "back value", "interpolated", "prior", "all unknown")
+_LAYOUTS = LAYOUTS
+_ESTIMATORS = ESTIMATORS
+_SOURCES = (*(s.name for s in SOURCES), "all unknown")
 _DPI = 110
 _MISSING = "–"
 

@@ -32,7 +32,7 @@ from pathlib import Path
 
 from hsr._io import atomic_write
 from hsr.reproduce.jobs import Job, _fov, cached_result
-from hsr.names import CAMERAS, SENSORS
+from hsr.names import CAMERAS, DEFAULT_VARIANT, ESTIMATORS, LAYOUTS, SENSORS
 from hsr.reproduce.runner import run_jobs
 
 #: The training settings of the shipped laser policy (docs/rl.md), over DDQNConfig's defaults:
@@ -59,8 +59,8 @@ class Protocol:
     finetune_minutes: float = 60.0  #: Tests 3 and 5, fine-tuning online (the paper: 60)
     eval_seed: int = 0  #: seeds the evaluation episodes (the same for every policy)
     estimation_steps: int = 3_000  #: steps per (sensor, layout, estimator) accuracy run
-    estimation_layouts: tuple[str, ...] = ("paper", "aligned")
-    estimation_estimators: tuple[str, ...] = ("paper", "reproject")
+    estimation_layouts: tuple[str, ...] = LAYOUTS
+    estimation_estimators: tuple[str, ...] = ESTIMATORS
 
     def __post_init__(self) -> None:
         unknown = [s for s in self.sensors if s not in SENSORS]
@@ -68,9 +68,9 @@ class Protocol:
             raise ValueError(f"sensors: unknown {unknown}; choose from {SENSORS}")
         if len(set(self.sensors)) != len(self.sensors):
             raise ValueError("sensors: listed twice")
-        if self.layout not in ("paper", "aligned") or not set(self.estimation_layouts) <= {"paper", "aligned"}:
+        if self.layout not in LAYOUTS or not set(self.estimation_layouts) <= set(LAYOUTS):
             raise ValueError("layout: 'paper' or 'aligned'")
-        if self.estimator not in ("paper", "reproject") or not set(self.estimation_estimators) <= {"paper", "reproject"}:
+        if self.estimator not in ESTIMATORS or not set(self.estimation_estimators) <= set(ESTIMATORS):
             raise ValueError("estimator: 'paper' or 'reproject'")
         for name in ("train_steps", "repeats", "estimation_steps", "checkpoint_every"):
             v = getattr(self, name)
@@ -129,7 +129,7 @@ def plan(protocol: Protocol) -> Plan:
     def env(sensor: str) -> dict:
         # The laser has no layout or estimator: its jobs are shared by every protocol variant.
         if sensor == "laser":
-            return {"layout": "paper", "estimator": "reproject", "world": pr.world}
+            return {"layout": DEFAULT_VARIANT[0], "estimator": DEFAULT_VARIANT[1], "world": pr.world}
         return {"layout": pr.layout, "estimator": pr.estimator, "world": pr.world}
 
     train = {}

@@ -29,6 +29,7 @@ from hsr._checks import as_int as _int
 from hsr._checks import finite as _real
 from hsr._checks import nonnegative as _nonneg
 from hsr._checks import positive as _pos
+from hsr.names import RANGE_MAX, RANGE_MIN
 import pybullet as p
 
 
@@ -77,8 +78,8 @@ class LaserConfig:
     n_rays: int = 360  #: rays over the full circle, ray i at i * 360/n_rays degrees from the front
     height: float = 0.172  #: height of the scan plane above the floor
     x: float = 0.0  #: mount, forward of the robot centre (ranges are from the laser)
-    range_min: float = 0.12  #: closer hits read range_min
-    range_max: float = 3.5  #: no return within this reads range_max
+    range_min: float = RANGE_MIN  #: closer hits read range_min (0.12, the planner's band)
+    range_max: float = RANGE_MAX  #: no return within this reads range_max (3.5)
     noise_sigma: float = 0.01  #: Gaussian range noise (standard deviation)
     resolution: float = 0.015  #: readings are rounded to a multiple of this; 0 = no rounding
 
@@ -203,7 +204,7 @@ class DepthCameraConfig:
     z: float = 0.15
     yaw: float = 0.0  #: viewing direction, radians counter-clockwise from the robot's front
     depth_min: float = 0.05  #: z-depth band: nearer or farther pixels are no return
-    depth_max: float = 3.5  #: >= range_max covers every horizontal range up to it
+    depth_max: float = RANGE_MAX  #: >= range_max covers every horizontal range up to it
     noise_sigma: float = 0.01  #: Gaussian depth noise along the pixel's ray (std, metres)
     depth_resolution: float = 0.001  #: depth is rounded to this (uint16 millimetres); 0 = none
     max_pinhole_fov_deg: float = 120.0  #: wider FOVs are split into equal pinhole sub-cameras
