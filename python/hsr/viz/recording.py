@@ -126,10 +126,6 @@ class Recorder:
         """Rows sent per entity path (for summaries and tests)."""
         return self.sink.counts
 
-    @property
-    def dt(self) -> float:
-        return self.sink.dt
-
     # ------------------------------------------------------------------ public API
 
     def wrap(self, env: gym.Env) -> RecordedEnv:
@@ -238,8 +234,7 @@ class Recorder:
         self.episode += 1
         self._obs = obs
         self._ep_return, self._ep_length = 0.0, 0
-        pose = info.get("pose")
-        self._traj_last = None if pose is None else pose.copy()
+        self._traj_last = None if info.get("pose") is None else info["pose"].copy()
 
     def _on_step(self, action, obs, reward, terminated, truncated, info) -> None:
         if self._closed:
@@ -268,10 +263,9 @@ class Recorder:
         if "rl" not in self.loggers or not self._recorded_now:
             return
         q, agent = d.get("q_values"), d.get("agent")
-        if q is None and agent is not None:
-            obs = self._obs_before if self._env is not None else d.get("obs")
-            if obs is not None:
-                q = agent.q_values(obs)
+        obs = self._obs_before if self._env is not None else d.get("obs")
+        if q is None and agent is not None and obs is not None:
+            q = agent.q_values(obs)
         self.loggers["rl"].add_agent(self.step, self.episode, q, epsilon, loss)
         self._maybe_flush()
 
