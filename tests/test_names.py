@@ -48,12 +48,15 @@ def test_everything_reads_the_one_list():
     assert Protocol().estimation_estimators == names.ESTIMATORS
     args = hsr.cli.build_parser().parse_args(["eval", "--policy", "laser"])
     assert (args.layout, args.estimator) == names.DEFAULT_VARIANT
+    from hsr.layout import DEFAULT_PLANNER, LAYOUTS
+
+    assert LAYOUTS is names.LAYOUTS
     cfg = hsr.sim.NavEnvConfig()
     assert (cfg.layout, cfg.estimator) == names.DEFAULT_VARIANT
-    assert cfg.laser.range_min == names.RANGE_MIN and cfg.laser.range_max == names.RANGE_MAX
-    assert hsr.EstimatorConfig().range_max == names.RANGE_MAX
-    assert hsr.sim.N_BEAMS == names.N_SLOTS == hsr.PaperLayout(90).n_total
-    assert math.isclose(hsr.ScanSpec.laser(24).range_max, names.RANGE_MAX)
+    # The planner's band: the layout's PlannerSpec, also the simulated laser's default.
+    assert (cfg.laser.range_min, cfg.laser.range_max) == (DEFAULT_PLANNER.range_min, DEFAULT_PLANNER.range_max)
+    assert hsr.sim.N_BEAMS == DEFAULT_PLANNER.n_total == hsr.PaperLayout(90).n_total
+    assert math.isclose(hsr.ScanSpec.laser(24).range_max, DEFAULT_PLANNER.range_max)
 
 
 def test_names_imports_nothing_heavy():

@@ -2,13 +2,15 @@
 
 Stages, each callable alone: ``homogenize`` a point cloud into the beams of a ``ScanSpec``;
 ``PaperLayout`` / ``AlignedLayout`` ``.sort`` them into the planner's slots; an ``Estimator``
-fills the slots the camera cannot see; a ``Pipeline`` chains them for one sensor.
-See docs/method.md.
+fills the slots the camera cannot see; a ``Pipeline`` chains them for one sensor; a
+``StepTrace`` passed to it collects what a step produced. ``import hsr`` also registers the
+Gymnasium environment ``"hsr/Nav-v0"`` (loaded on ``gymnasium.make``). See docs/method.md and
+docs/design.md.
 """
 
 from hsr.estimator import Estimator, EstimatorConfig, Source, motion_from_velocity
 from hsr.homogenize import Homogenizer, depth_to_points, homogenize
-from hsr.layout import AlignedLayout, Layout, PaperLayout
+from hsr.layout import AlignedLayout, Layout, PaperLayout, PlannerSpec
 from hsr.pipeline import Pipeline
 from hsr.scan_spec import ScanSpec
 from hsr.sync import ApproximateTimeSync
@@ -20,6 +22,7 @@ __all__ = [
     "homogenize",
     "depth_to_points",
     "Layout",
+    "PlannerSpec",
     "PaperLayout",
     "AlignedLayout",
     "Estimator",

@@ -1,5 +1,6 @@
-"""hsr's vocabulary, defined once: sensors, worlds, layouts, estimators, the estimator's source
-codes (names and colours) and the planner's scan (slot count, range band).
+"""hsr's vocabulary, defined once: sensors, worlds, layouts, estimators and the estimator's
+source codes (names and colours). The planner's slot count and range band are the layout's
+``PlannerSpec`` (defaults in the C++ core: ``hsr.layout.DEFAULT_PLANNER``).
 
 No heavy imports: the CLI's argument parser reads these before anything loads pybullet or the
 C++ core. Everything else that lists one of these reads it from here.
@@ -53,10 +54,3 @@ SOURCES = (
 SOURCE_NAMES = tuple(s.name for s in SOURCES)
 #: The code of a slot nothing is known about (before the first measurement).
 PRIOR = SOURCES[-1].code
-
-#: The planner's input: N_SLOTS ranges in the band [RANGE_MIN, RANGE_MAX] metres (the
-#: TurtleBot3's LDS-01 laser at k * 15 degrees). The simulator, the pipeline and the
-#: recorder take their defaults from here.
-N_SLOTS = 24
-RANGE_MIN = 0.12
-RANGE_MAX = 3.5

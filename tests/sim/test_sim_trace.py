@@ -148,3 +148,25 @@ def test_start_pose_outside_the_arena_is_refused(pose):
             env.reset(options={"start_pose": (2.45, 0.0, 0.0)})
     finally:
         env.close()
+
+
+def test_the_lasers_band_reaches_the_layout():
+    """A laser of range_max 5 m: the camera's layout (its PlannerSpec) gets the band, so a wall
+    4.5 m ahead reads 4.5 m on the measured slots (with the default band it would be no
+    return and read range_max), and the observation scales by 5."""
+    from hsr.sim import LaserConfig, World
+    from hsr.sim.sensors import DepthCameraConfig
+
+    env = NavEnv("camera90", world=World.empty(), laser=LaserConfig(range_max=5.0, noise_sigma=0.0),
+                 camera=DepthCameraConfig(depth_max=5.0, noise_sigma=0.0))
+    try:
+        assert (env.pipeline.layout.range_min, env.pipeline.layout.range_max) == (0.12, 5.0)
+        assert env.pipeline.estimator.range_max == 5.0
+        obs, info = env.reset(options={"start_pose": (-2.0, 0.0, 0.0)})
+        lay = env.pipeline.layout
+        ahead = [s for s in lay.known_slots if abs(lay.slot_angles[s]) < 0.05]
+        assert ahead and info["source"][ahead].tolist() == [0] * len(ahead)
+        np.testing.assert_allclose(info["ranges"][ahead], 4.5, atol=0.01)
+        np.testing.assert_allclose(obs[ahead], info["ranges"][ahead] / 5.0, rtol=1e-6)
+    finally:
+        env.close()

@@ -27,13 +27,12 @@ from hsr._checks import positive as _check_positive
 import pybullet as p
 from gymnasium import spaces
 
-from hsr.layout import make_layout
+from hsr.layout import DEFAULT_PLANNER, make_layout
 from hsr.names import (
     DEFAULT_ESTIMATOR,
     DEFAULT_LAYOUT,
     ESTIMATORS,
     LAYOUTS,
-    N_SLOTS,
     PRIOR,
     SENSORS,
 )
@@ -54,7 +53,7 @@ from hsr.trace import StepTrace
 __all__ = ["NavEnv", "NavEnvConfig", "RewardConfig", "SENSORS", "N_BEAMS", "make_vec"]
 
 #: The planner's input: 24 ranges (the laser's beams at k * 15 degrees).
-N_BEAMS = N_SLOTS
+N_BEAMS = DEFAULT_PLANNER.n_total
 #: The cameras' depth path homogenizes each pixel at its centre (``Homogenizer.from_depth``
 #: without the pixel footprint), as the paper's point clouds are: see docs/sim.md.
 _FOOTPRINT = False
@@ -271,10 +270,11 @@ class NavEnv(gym.Env):
         #: of each (0; a rig: 0 front, 1 back)
         self.sub_cameras: tuple = ()
         self.sub_camera_owner: tuple[int, ...] = ()
-        popts = dict(
-            estimator=cfg.estimator, min_height=cfg.min_height, max_height=cfg.max_height,
-            range_min=self.range_min, range_max=self.range_max, **(cfg.estimator_options or {}),
-        )
+        # The laser's band is the planner's: the layout carries it to the homogenizer and the
+        # estimator (its PlannerSpec).
+        band = dict(n_total=N_BEAMS, range_min=self.range_min, range_max=self.range_max)
+        popts = dict(estimator=cfg.estimator, min_height=cfg.min_height, max_height=cfg.max_height,
+                     **(cfg.estimator_options or {}))
         if self.sensor == "camera360":
             self.rig = CameraRig360(self._client, cfg.rig, cfg.render_backend, cfg.ray_threads, self.robot.dt)
             cams = self.rig.cameras
@@ -285,7 +285,7 @@ class NavEnv(gym.Env):
             self.sub_cameras = sum((c.sub_cameras for c in cams), ())
             self.sub_camera_owner = tuple(i for i, c in enumerate(cams) for _ in c.sub_cameras)
             self.pipeline = Pipeline(
-                make_layout(cfg.layout, 360.0), sum((c.extrinsics for c in cams), ()),
+                make_layout(cfg.layout, 360.0, **band), sum((c.extrinsics for c in cams), ()),
                 queue_size=cfg.rig.queue_size, max_interval=cfg.rig.max_interval,
                 inter_message_lower_bound=[bounds[i] for i in self.sub_camera_owner], **popts,
             )
@@ -295,7 +295,7 @@ class NavEnv(gym.Env):
                                       cfg.render_backend, cfg.ray_threads)
             self.sub_cameras = self.camera.sub_cameras
             self.sub_camera_owner = (0,) * len(self.sub_cameras)
-            self.pipeline = Pipeline(make_layout(cfg.layout, fov), self.camera.extrinsics, **popts)
+            self.pipeline = Pipeline(make_layout(cfg.layout, fov, **band), self.camera.extrinsics, **popts)
         self._intrinsics = tuple(sc.intrinsics for sc in self.sub_cameras)
         # The first sub-camera index of each physical camera (the rig's front, then back).
         self._first_sub = tuple(self.sub_camera_owner.index(i) for i in sorted(set(self.sub_camera_owner)))

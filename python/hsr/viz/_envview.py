@@ -9,8 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hsr.names import N_SLOTS
-from hsr.sim.env import NavEnv
+from hsr.sim.env import N_BEAMS, NavEnv
 
 
 @dataclass(frozen=True, eq=False)
@@ -46,13 +45,13 @@ class EnvView:
             return None
         laser = u.laser.config
         slots = np.asarray(u.slot_angles, np.float64)
-        on_rays = len(slots) == N_SLOTS and np.allclose(
-            np.mod(slots, 2 * math.pi), np.arange(N_SLOTS) * (2 * math.pi / N_SLOTS), rtol=0, atol=1e-9)
+        on_rays = len(slots) == N_BEAMS and np.allclose(
+            np.mod(slots, 2 * math.pi), np.arange(N_BEAMS) * (2 * math.pi / N_BEAMS), rtol=0, atol=1e-9)
         layout = u.pipeline.layout if u.pipeline is not None else None
         return cls(
             env=u, dt=float(u.robot.dt), range_max=float(u.range_max), max_steps=int(u.max_steps),
             slot_angles=slots, laser_height=float(laser.height),
-            laser_angles=np.arange(N_SLOTS) * (2 * math.pi / N_SLOTS),
+            laser_angles=np.arange(N_BEAMS) * (2 * math.pi / N_BEAMS),
             laser_angles_360=np.arange(laser.n_rays) * (2 * math.pi / laser.n_rays),
             sub_cameras=tuple(u.sub_cameras), sub_camera_owner=tuple(u.sub_camera_owner),
             is_rig=u.rig is not None, has_pipeline=layout is not None,
