@@ -20,6 +20,7 @@ from numbers import Integral, Real
 import gymnasium as gym
 import numpy as np
 
+from hsr._checks import as_int as _as_int
 from hsr._checks import choice as _check_choice
 from hsr._checks import finite as _check_real
 from hsr._checks import optional_instance as _check_type
@@ -102,14 +103,6 @@ def _disconnect(client: int) -> None:
         pass
 
 
-def _int_field(value: object, name: str, minimum: int | None = None) -> int:
-    if isinstance(value, bool) or not isinstance(value, (Integral, np.integer)):
-        raise TypeError(f"{name} must be an int, got {type(value).__name__}")
-    if minimum is not None and value < minimum:
-        raise ValueError(f"{name} must be >= {minimum}, got {value}")
-    return int(value)
-
-
 @dataclass(frozen=True)
 class NavEnvConfig:
     """Everything a :class:`NavEnv` is built from. Metres, seconds, radians.
@@ -167,7 +160,7 @@ class NavEnvConfig:
         _check_choice(self.estimator, "estimator", ESTIMATORS)
         _check_choice(self.render_backend, "render_backend", BACKENDS)
         _check_type(self.world, "world", World)
-        object.__setattr__(self, "max_steps", _int_field(self.max_steps, "max_steps", 1))
+        object.__setattr__(self, "max_steps", _as_int(self.max_steps, "max_steps", 1))
         for name in ("collision_distance", "goal_radius"):
             object.__setattr__(self, name, _check_positive(getattr(self, name), name))
         for name, cls in (("reward", RewardConfig), ("robot", RobotConfig), ("laser", LaserConfig),
@@ -186,7 +179,7 @@ class NavEnvConfig:
             raise TypeError(
                 f"estimator_options must be a dict or None, got {type(self.estimator_options).__name__}"
             )
-        object.__setattr__(self, "ray_threads", _int_field(self.ray_threads, "ray_threads"))
+        object.__setattr__(self, "ray_threads", _as_int(self.ray_threads, "ray_threads"))
         object.__setattr__(self, "full_laser_scan", bool(self.full_laser_scan))
         object.__setattr__(self, "trace", bool(self.trace))
 
@@ -223,7 +216,7 @@ class NavEnv(gym.Env):
             cfg = NavEnvConfig(sensor=sensor, **options)
         self.config = cfg
         if seed is not None:
-            _int_field(seed, "seed", 0)
+            _as_int(seed, "seed", 0)
         self._init_seed = None if seed is None else int(seed)
         if render_mode is not None:
             raise ValueError(f"render_mode must be None (no render modes), got {render_mode!r}")
