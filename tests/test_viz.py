@@ -423,3 +423,27 @@ def test_cli_demo_and_eval_write_recordings(tmp_path, capsys, monkeypatch):
                      "--repeats", "1", "--rrd", str(rrd), "--rrd-every", "2"]) == 0
     ents, _, _ = read(rrd)
     assert ents["/world/robot"]["rows"] == 5 and ents["/eval/report"]["rows"] == 1
+
+
+def test_the_recorder_stays_small():
+    """Issue 13: the recorder is a wrapper plus one small logger per family; no class over
+    ~200 lines, no function over ~60, nothing replaces another object's attributes."""
+    import ast
+    from pathlib import Path
+
+    import hsr.viz
+
+    root = Path(hsr.viz.__file__).parent
+    files = [f for f in root.rglob("*.py") if f.name != "blueprint.py"]  # the viewer's own
+    assert {f.stem for f in (root / "loggers").glob("*.py")} >= {
+        "world", "sensors", "stages", "sync", "rl", "evaluation"}
+    for f in files:
+        tree = ast.parse(f.read_text())
+        for node in ast.walk(tree):
+            n = getattr(node, "end_lineno", 0) - getattr(node, "lineno", 0) + 1
+            if isinstance(node, ast.ClassDef):
+                assert n <= 220, (f.name, node.name, n)
+            elif isinstance(node, ast.FunctionDef):
+                assert n <= 60, (f.name, node.name, n)
+            elif isinstance(node, ast.Call) and getattr(node.func, "id", None) == "setattr":
+                raise AssertionError(f"{f.name}:{node.lineno}: setattr (monkeypatching)")
