@@ -36,6 +36,7 @@ import numpy as np
 from hsr import _core
 from hsr._checks import as_float, as_int, choice
 from hsr.layout import Layout
+from hsr.names import ESTIMATORS
 
 __all__ = ["Estimator", "EstimatorConfig", "Source", "METHODS", "motion_from_velocity"]
 
@@ -51,7 +52,7 @@ _STRATEGIES = {
     "none": (_core.NoneEstimator, _core.NoneConfig),
     "interpolate": (_core.InterpolateEstimator, _core.InterpolateConfig),
 }
-METHODS = tuple(_STRATEGIES)
+METHODS = ESTIMATORS  #: the strategies above, in hsr.names order (tests/test_names.py checks)
 
 _PAPER, _REPROJECT = _core.PaperConfig(), _core.ReprojectConfig()
 
