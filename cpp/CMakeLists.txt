@@ -1,9 +1,13 @@
 set(HSR_CORE_SOURCES
   ${CMAKE_CURRENT_SOURCE_DIR}/src/scan_spec.cpp
   ${CMAKE_CURRENT_SOURCE_DIR}/src/homogenize.cpp
+  ${CMAKE_CURRENT_SOURCE_DIR}/src/thread_pool.cpp
   ${CMAKE_CURRENT_SOURCE_DIR}/src/layout.cpp
   ${CMAKE_CURRENT_SOURCE_DIR}/src/sync.cpp
   ${CMAKE_CURRENT_SOURCE_DIR}/src/estimator.cpp
+  ${CMAKE_CURRENT_SOURCE_DIR}/src/estimator_paper.cpp
+  ${CMAKE_CURRENT_SOURCE_DIR}/src/estimator_reproject.cpp
+  ${CMAKE_CURRENT_SOURCE_DIR}/src/estimator_memoryless.cpp
 )
 add_library(hsr_core STATIC ${HSR_CORE_SOURCES})
 add_library(hsr::core ALIAS hsr_core)
@@ -20,4 +24,11 @@ if(HSR_BUILD_TESTS)
 endif()
 if(HSR_BUILD_FUZZ)
   add_subdirectory(fuzz)
+endif()
+
+if(HSR_SANITIZE)
+  # GCC's -fsanitize=undefined leaves out float -> integer casts; a NaN or an out-of-range value
+  # cast to an index (issue 16's segfault) must fail the sanitizer build.
+  target_compile_options(hsr_core PUBLIC -fsanitize=float-cast-overflow)
+  target_link_options(hsr_core PUBLIC -fsanitize=float-cast-overflow)
 endif()

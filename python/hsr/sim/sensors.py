@@ -7,9 +7,9 @@
   around one optical centre, each with its own extrinsic (see docs/sim.md). Backends:
   ``"raycast"`` (``rayTestBatch`` through the pixel centres) and ``"render"``
   (``p.getCameraImage`` with ``ER_TINY_RENDERER``, z-buffer -> metric depth). Both give
-  depth images of the same pinhole model; :meth:`DepthCamera.clouds` turns them into
-  organized clouds in each sub-camera's optical frame (z forward, x right, y down) with
-  ``hsr.depth_to_points``.
+  depth images of the same pinhole model (optical frame: z forward, x right, y down), which
+  the pipeline homogenizes directly (``hsr.Pipeline.step_depth``; clouds are only built for
+  a trace, with ``hsr.depth_to_points``).
 - :class:`CameraRig360`: two 180-degree cameras, front and back, each with its own frame rate,
   phase and stamp jitter (:class:`FrameTiming`), for pairing by ``hsr.ApproximateTimeSync``.
 
@@ -29,9 +29,9 @@ from hsr._checks import as_int as _int
 from hsr._checks import finite as _real
 from hsr._checks import nonnegative as _nonneg
 from hsr._checks import positive as _pos
+from hsr.layout import DEFAULT_PLANNER
 import pybullet as p
 
-from hsr.homogenize import depth_to_points
 
 __all__ = [
     "LaserConfig",
@@ -78,8 +78,8 @@ class LaserConfig:
     n_rays: int = 360  #: rays over the full circle, ray i at i * 360/n_rays degrees from the front
     height: float = 0.172  #: height of the scan plane above the floor
     x: float = 0.0  #: mount, forward of the robot centre (ranges are from the laser)
-    range_min: float = 0.12  #: closer hits read range_min
-    range_max: float = 3.5  #: no return within this reads range_max
+    range_min: float = DEFAULT_PLANNER.range_min  #: closer hits read range_min (0.12 m)
+    range_max: float = DEFAULT_PLANNER.range_max  #: no return within this reads range_max (3.5 m)
     noise_sigma: float = 0.01  #: Gaussian range noise (standard deviation)
     resolution: float = 0.015  #: readings are rounded to a multiple of this; 0 = no rounding
 
@@ -204,7 +204,7 @@ class DepthCameraConfig:
     z: float = 0.15
     yaw: float = 0.0  #: viewing direction, radians counter-clockwise from the robot's front
     depth_min: float = 0.05  #: z-depth band: nearer or farther pixels are no return
-    depth_max: float = 3.5  #: >= range_max covers every horizontal range up to it
+    depth_max: float = DEFAULT_PLANNER.range_max  #: >= range_max covers every horizontal range up to it
     noise_sigma: float = 0.01  #: Gaussian depth noise along the pixel's ray (std, metres)
     depth_resolution: float = 0.001  #: depth is rounded to this (uint16 millimetres); 0 = none
     max_pinhole_fov_deg: float = 120.0  #: wider FOVs are split into equal pinhole sub-cameras
@@ -305,7 +305,7 @@ def _tiny_projection(sc: SubCamera, near: float, far: float) -> list[float]:
 
 
 class DepthCamera:
-    """A depth camera in pybullet client ``client``: depth images -> organized clouds.
+    """A depth camera in pybullet client ``client``: depth images, one per sub-camera.
 
     Args:
         client: pybullet physics client id.
@@ -420,11 +420,6 @@ class DepthCamera:
                 d[~((d >= cfg.depth_min) & (d <= cfg.depth_max))] = np.nan
             out.append(d.astype(np.float32))
         return tuple(out)
-
-    def clouds(self, depths) -> tuple[np.ndarray, ...]:
-        """Organized (H, W, 3) float32 clouds in each sub-camera's optical frame (NaN = no
-        return), ``hsr.depth_to_points`` of each depth image."""
-        return tuple(depth_to_points(d, *sc.intrinsics) for d, sc in zip(depths, self.sub_cameras))
 
 
 # ====================================================================== the 360-degree rig
