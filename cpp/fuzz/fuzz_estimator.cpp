@@ -1,5 +1,6 @@
-// libFuzzer target: Layout (paper, aligned) and Estimator (paper, reproject): random step /
-// reset sequences with any ranges and motions, and any config.
+// libFuzzer target: Layout (paper, aligned, any planner spec) and the four estimators (paper,
+// reproject, none, interpolate): random step / reset sequences with any ranges and motions,
+// and any config.
 //
 // Known crash, fixed on branch h-estimator: the paper estimator segfaults when a motion
 // exceeds about 1e154 (d*d overflows, NaN is cast to an index; issue 16). Until that fix is
@@ -9,11 +10,15 @@
 #include <cmath>
 #include <cstdint>
 #include <limits>
+#include <memory>
 #include <stdexcept>
 #include <vector>
 
 #include "fuzz_input.hpp"
 #include "hsr/estimator.hpp"
+#include "hsr/estimator_memoryless.hpp"
+#include "hsr/estimator_paper.hpp"
+#include "hsr/estimator_reproject.hpp"
 
 namespace {
 
@@ -41,17 +46,40 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
     }
     const hsr::Layout layout = (in.byte() & 1) ? hsr::Layout::paper(fov, planner)
                                                : hsr::Layout::aligned(fov, planner);
-    hsr::EstimatorConfig c;
-    if (in.byte() & 1) {
-      c.back_init = in.real();
-      c.prior = in.real();
-      c.max_age = in.in_range(-2, 200);
-      c.max_points = in.in_range(-2, 5000);
-      c.robot_radius = in.real();
-      c.free_space_margin = in.real();
+    // One of the four strategies, with any config half the time.
+    std::unique_ptr<hsr::Estimator> owner;
+    const bool custom = in.byte() & 1;
+    switch (in.byte() % 4) {
+      case 0: {
+        hsr::PaperConfig c;
+        if (custom) {
+          c.back_init = in.real();
+          c.prior = in.real();
+        }
+        owner = std::make_unique<hsr::PaperEstimator>(layout, c);
+        break;
+      }
+      case 1: {
+        hsr::ReprojectConfig c;
+        if (custom) {
+          c.max_age = in.in_range(-2, 200);
+          c.max_points = in.in_range(-2, 5000);
+          c.robot_radius = in.real();
+          c.free_space_margin = in.real();
+          c.prior = in.real();
+        }
+        owner = std::make_unique<hsr::ReprojectEstimator>(layout, c);
+        break;
+      }
+      case 2: owner = std::make_unique<hsr::NoneEstimator>(layout); break;
+      default: {
+        hsr::InterpolateConfig c;
+        if (custom) c.prior = in.real();
+        owner = std::make_unique<hsr::InterpolateEstimator>(layout, c);
+        break;
+      }
     }
-    hsr::Estimator e(layout, (in.byte() & 1) ? hsr::Estimator::Method::Paper
-                                              : hsr::Estimator::Method::Reproject, c);
+    hsr::Estimator& e = *owner;
     const std::size_t n = static_cast<std::size_t>(layout.n_total());
     std::vector<float> y(n), out(n);
     std::vector<std::uint8_t> source(n);
@@ -73,8 +101,8 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
       e.step(y.data(), dx, dy, dth, out.data(), source.data());
       for (std::size_t i = 0; i < n; ++i) {
         // every slot is filled: inside the band, with a known source code
-        if (!(out[i] >= static_cast<float>(planner.range_min) &&
-              out[i] <= static_cast<float>(planner.range_max)) ||
+        if (!(out[i] >= static_cast<float>(layout.planner().range_min) &&
+              out[i] <= static_cast<float>(layout.planner().range_max)) ||
             source[i] > hsr::kPrior) {
           __builtin_trap();
         }
