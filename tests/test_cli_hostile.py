@@ -208,7 +208,6 @@ def finished_run(tmp_path_factory):
     return out
 
 
-@pytest.mark.xfail(strict=True, reason="fixed on branch h-engine (train --out EXISTING refuses)")
 def test_train_into_an_existing_run_is_refused(finished_run, tmp_path):
     import shutil
 
@@ -220,7 +219,6 @@ def test_train_into_an_existing_run_is_refused(finished_run, tmp_path):
     assert (out / "metrics.csv").read_bytes() == before
 
 
-@pytest.mark.xfail(strict=True, reason="fixed on branch h-engine (--resume without a checkpoint)")
 def test_resume_without_a_checkpoint_keeps_the_metrics(finished_run, tmp_path):
     import shutil
 
@@ -234,7 +232,6 @@ def test_resume_without_a_checkpoint_keeps_the_metrics(finished_run, tmp_path):
     assert _rows(out / "metrics.csv") == rows
 
 
-@pytest.mark.xfail(strict=True, reason="fixed on branch h-engine (--resume with another sensor or layout)")
 def test_resume_with_another_sensor_is_refused(finished_run, tmp_path):
     import shutil
 
@@ -245,7 +242,6 @@ def test_resume_with_another_sensor_is_refused(finished_run, tmp_path):
     assert r.returncode == 2 and "Traceback" not in r.stderr
 
 
-@pytest.mark.xfail(strict=True, reason="fixed on branch h-engine (leftover .checkpoint.pt.*.tmp)")
 def test_a_leftover_checkpoint_tmp_is_removed(finished_run, tmp_path):
     import shutil
 

@@ -361,8 +361,10 @@ def test_cli_plan_and_bad_arguments(tmp_path, capsys):
     assert f"{30 + 180 + 60 + 80 + 20} jobs" in printed and "estimated CPU time" in printed
     assert main(["reproduce", "--quick", "--sensors", "laser,sonar", "--out", str(tmp_path)]) == 2
     assert "sensors" in capsys.readouterr().err
-    assert main(["reproduce", "--quick", "--steps", "0", "--out", str(tmp_path)]) == 2
-    assert "train_steps" in capsys.readouterr().err
+    # --steps 0 is refused by argparse now (the flag is typed, issue 16): exit 2 naming --steps
+    with pytest.raises(SystemExit) as info:
+        main(["reproduce", "--quick", "--steps", "0", "--out", str(tmp_path)])
+    assert info.value.code == 2 and "--steps" in capsys.readouterr().err
     # --quick through the CLI, end to end (the camera90 policy only: no camera360 columns).
     out = tmp_path / "cli"
     assert main(["reproduce", "--quick", "--sensors", "laser,camera90", "--steps", "300", "--repeats", "1",
