@@ -305,5 +305,7 @@ def test_cli_train_refuses_existing_out_and_mismatched_resume(tmp_path):
     assert _hsr(*base, "--force", "--envs", "2").returncode == 0
     r = _hsr("eval", "--policy", "laser", "--minutes", "0.0001")
     assert r.returncode == 2 and "minutes" in r.stderr
+    r = _hsr("train", "--steps", "10", "--out", str(tmp_path / "x"), "--envs", "2", "--rrd", str(tmp_path / "x.rrd"))
+    assert r.returncode == 2 and "--envs 1" in r.stderr and not (tmp_path / "x").exists()
     r = _hsr("train", "--steps", "10", "--out", str(tmp_path / "x"), "--recipe", "nope")
     assert r.returncode == 2 and "--recipe" in r.stderr and "reproduce-v1" in r.stderr

@@ -48,8 +48,11 @@ class DDQNConfig:
             if int(train_every) < 1:
                 raise ValueError("train_every must be >= 1")
             object.__setattr__(self, "replay_ratio", 1.0 / int(train_every))
+        if not 1 <= int(self.n_envs) <= 256:  # each one is a simulator instance
+            raise ValueError(f"n_envs must be in [1, 256], got {self.n_envs!r}")
         if not (0.0 < float(self.replay_ratio) <= 64.0):
             raise ValueError(f"replay_ratio must be in (0, 64] gradient steps per environment step, got {self.replay_ratio!r}")
+        object.__setattr__(self, "replay_ratio", float(self.replay_ratio))
         if self.target_update not in ("hard", "polyak"):
             raise ValueError(f"target_update must be 'hard' or 'polyak', got {self.target_update!r}")
         for name in ("batch_size", "buffer_size", "target_every", "torch_threads", "n_step", "n_envs"):
@@ -94,7 +97,7 @@ class DDQNConfig:
 
 
 #: Named training recipes: DDQNConfig overrides over the defaults (``hsr train --recipe NAME``,
-#: ``hsr reproduce``'s Protocol). Their measured speeds and results: docs/rl.md.
+#: ``hsr reproduce``'s Protocol). What they are: docs/rl.md; their speeds: docs/benchmarks.md.
 RECIPES: dict[str, dict] = {
     #: the recipe of the shipped laser policy and of ``hsr reproduce`` until the vectorized
     #: engine: one environment, one gradient step of 64 per environment step, n-step returns
