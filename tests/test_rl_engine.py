@@ -180,7 +180,7 @@ def test_vectorized_sigkill_then_resume(tmp_path):
     train(Corridor, 1_800, full, VEC, checkpoint_every=300, progress=False)
     code = SCRIPT.format(tests=str(Path(__file__).parent), steps=1_800, out=str(killed), delay=0.001)
     proc = subprocess.Popen([sys.executable, "-c", code])
-    deadline = time.monotonic() + 120
+    deadline = time.monotonic() + 300  # a loaded machine starts python slowly
     while time.monotonic() < deadline:
         if (killed / CHECKPOINT_NAME).exists() and int(load_checkpoint(killed / CHECKPOINT_NAME)["counters"]["step"]) > 0:
             break
