@@ -2,9 +2,10 @@
 
 For each repeat: the policy as saved (greedy repeats share one copy: nothing changes it)
 drives the robot for ``minutes`` of simulated time (5 min = 1,500 steps of 0.2 s); a
-collision or the 500-step episode limit resets the robot to the start and the count goes on. Success rate = goals / (goals + collisions) (0 when
-neither happened). With ``finetune`` the agent keeps learning online, epsilon-greedy at the
-config's eps_end (the paper's Tests 3 and 5). The result holds every repeat and the median.
+collision or the 500-step episode limit resets the robot to the start and the count goes
+on. Success rate = goals / (goals + collisions) (0 when neither happened). With
+``finetune`` the agent keeps learning online, epsilon-greedy at the config's eps_end (the
+paper's Tests 3 and 5). The result holds every repeat and the median.
 
 Greedy repeats run all at once through :class:`~hsr.rl.rollout.Rollout`, each in its own
 environment with its own seeds, acting in one batched forward pass; fine-tuning repeats (each
