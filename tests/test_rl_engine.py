@@ -85,6 +85,22 @@ def test_replay_ratio_schedule(ratio, n):
         assert agent.update_steps == list(range(10, 120))
 
 
+def test_finetuning_learns_from_the_first_batch():
+    """A loaded policy fine-tuned online starts learning once one batch of steps is in, not
+    after learning_starts (5 minutes are only 1,500 steps), then follows the replay ratio."""
+    cfg = DDQNConfig(hidden=(8,), learning_starts=1_000, replay_ratio=0.5, batch_size=16, target_every=10**6)
+    agent = _Counting(2, 3, cfg)
+    agent.start_finetuning()
+    rb = ReplayBuffer(100, 2)
+    rng = np.random.default_rng(0)
+    for steps in range(1, 41):
+        rb.add([steps, 0], 0, 0.0, [steps, 1], False, 0.9)
+        agent.now = steps
+        agent.learn(rb, steps, rng)
+    # from step 16 on, one update per 2 steps: at 17, 19, ..., 39 (16 + 1 steps counted at 17)
+    assert agent.update_steps == list(range(17, 41, 2))
+
+
 def test_train_every_is_a_legacy_alias():
     assert DDQNConfig(train_every=4).replay_ratio == 0.25
     assert DDQNConfig.from_dict({"train_every": 1}).replay_ratio == 1.0
