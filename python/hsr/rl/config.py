@@ -103,7 +103,8 @@ RECIPES: dict[str, dict] = {
     #: engine: one environment, one gradient step of 64 per environment step, n-step returns
     "reproduce-v1": {"hidden": [256, 256], "lr": 1e-3, "target_every": 500, "n_step": 5},
     #: the vectorized engine: 8 environments, one gradient step of 256 per 4 environment steps
-    #: (the same 64 replayed transitions per environment step, in 4x fewer, larger updates)
+    #: (the same 64 replayed transitions per environment step, in 4x fewer, larger updates);
+    #: ~2.8x the speed of reproduce-v1, but not yet shown as good (docs/rl.md: one seed, lower)
     "fast": {"hidden": [256, 256], "lr": 1e-3, "target_every": 500, "n_step": 5,
              "n_envs": 8, "replay_ratio": 0.25, "batch_size": 256},
 }
