@@ -22,6 +22,7 @@ import numpy as np
 
 from hsr import _core
 from hsr._checks import as_float, as_int, choice
+from hsr.names import LAYOUTS  # the layout kinds by name, for make_layout and the CLI
 from hsr.scan_spec import ScanSpec
 
 __all__ = ["Layout", "PaperLayout", "AlignedLayout", "PlannerSpec", "make_layout", "LAYOUTS"]
@@ -29,8 +30,6 @@ __all__ = ["Layout", "PaperLayout", "AlignedLayout", "PlannerSpec", "make_layout
 PlannerSpec = _core.PlannerSpec
 #: The defaults of the planner (the C++ core's): n_total, range_min, range_max.
 DEFAULT_PLANNER = PlannerSpec()
-#: The layout kinds by name, for make_layout and the CLI.
-LAYOUTS = ("paper", "aligned")
 
 
 def _planner(n_total: object, range_min: object, range_max: object) -> PlannerSpec:
