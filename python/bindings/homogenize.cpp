@@ -1,8 +1,14 @@
 #include <pybind11/eigen.h>
 #include <pybind11/stl.h>
 
+#include <atomic>
+#include <chrono>
 #include <cmath>
 #include <cstdint>
+#include <thread>
+#include <vector>
+
+#include "hsr/thread_pool.hpp"
 
 #include "common.hpp"
 #include "hsr/homogenize.hpp"
@@ -129,6 +135,31 @@ py::array_t<float> classic_loop(const Homogenizer& h,
   return out;
 }
 
+// Microseconds per call of waking the persistent pool for n tasks, and of starting and
+// joining n - 1 threads per call (what the kernels did before the pool), over `calls` calls
+// of empty tasks.
+std::pair<double, double> pool_overhead(int n, int calls) {
+  if (n < 2 || n > Homogenizer::kMaxThreads || calls < 1)
+    throw py::value_error("n must be in [2, 256] and calls >= 1");
+  py::gil_scoped_release release;
+  std::atomic<int> sink{0};
+  auto task = [&](int i) { sink += i; };
+  hsr::parallel_for(n, task);  // start the workers
+  const auto t0 = std::chrono::steady_clock::now();
+  for (int c = 0; c < calls; ++c) hsr::parallel_for(n, task);
+  const auto t1 = std::chrono::steady_clock::now();
+  for (int c = 0; c < calls; ++c) {
+    std::vector<std::thread> th;
+    for (int i = 1; i < n; ++i) th.emplace_back(task, i);
+    task(0);
+    for (auto& t : th) t.join();
+  }
+  const auto t2 = std::chrono::steady_clock::now();
+  const double us = 1e6 / calls;
+  return {std::chrono::duration<double>(t1 - t0).count() * us,
+          std::chrono::duration<double>(t2 - t1).count() * us};
+}
+
 }  // namespace
 
 void init_homogenize(py::module_& m) {
@@ -169,6 +200,7 @@ void init_homogenize(py::module_& m) {
            py::arg("cx"), py::arg("cy"), py::arg("depth_scale"), py::arg("footprint"));
   py::module_ bench = m.def_submodule("_bench", "Benchmark baselines (not public API).");
   bench.def("classic_loop", &classic_loop, py::arg("homogenizer"), py::arg("points"));
+  bench.def("pool_overhead", &pool_overhead, py::arg("n"), py::arg("calls"));
 }
 
 }  // namespace hsr::py_bind
