@@ -14,6 +14,7 @@ from hsr import names
 
 
 def test_source_codes_are_the_cores():
+    # hsr.Source is the C++ core's enum; names.SOURCES gives each code its label and colour.
     assert [(s.name, s.value) for s in hsr.Source] == [
         (n.name.upper().replace(" ", "_"), n.code) for n in names.SOURCES]
     assert names.SOURCE_NAMES == ("measured", "geometric", "back value", "interpolated", "prior")
@@ -45,7 +46,8 @@ def test_everything_reads_the_one_list():
 
     assert hsr.sim.SENSORS is names.SENSORS
     assert Protocol().estimation_layouts == names.LAYOUTS
-    assert Protocol().estimation_estimators == names.ESTIMATORS
+    assert Protocol().estimation_estimators == names.NAV_ESTIMATORS
+    assert hsr.estimator.METHODS == names.ESTIMATORS  # the library's methods, by name
     args = hsr.cli.build_parser().parse_args(["eval", "--policy", "laser"])
     assert (args.layout, args.estimator) == names.DEFAULT_VARIANT
     from hsr.layout import DEFAULT_PLANNER, LAYOUTS

@@ -23,8 +23,11 @@ WORLDS = ("stage", "empty", "dense")
 #: the laser's angles (``hsr.AlignedLayout``, ours).
 LAYOUTS = ("paper", "aligned")
 DEFAULT_LAYOUT = "paper"
-#: Estimator methods: the paper's Algorithms 1-3 first, then ours (docs/method.md).
-ESTIMATORS = ("paper", "reproject")
+#: Estimator methods of ``hsr.Estimator`` (docs/method.md): the paper's Algorithms 1-3 first,
+#: then ours, then two baselines (no estimation; interpolation only).
+ESTIMATORS = ("paper", "reproject", "none", "interpolate")
+#: The estimators the navigation stack offers (``NavEnv``, the CLI, ``hsr reproduce``).
+NAV_ESTIMATORS = ESTIMATORS[:2]
 DEFAULT_ESTIMATOR = "reproject"
 #: A (layout, estimator) pair is a variant: the paper's reading, and the default.
 PAPER_VARIANT = ("paper", "paper")

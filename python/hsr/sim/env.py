@@ -32,8 +32,8 @@ from hsr.layout import DEFAULT_PLANNER, make_layout
 from hsr.names import (
     DEFAULT_ESTIMATOR,
     DEFAULT_LAYOUT,
-    ESTIMATORS,
     LAYOUTS,
+    NAV_ESTIMATORS,
     PRIOR,
     SENSORS,
 )
@@ -157,7 +157,7 @@ class NavEnvConfig:
     def __post_init__(self) -> None:
         _check_choice(self.sensor, "sensor", SENSORS)
         _check_choice(self.layout, "layout", LAYOUTS)
-        _check_choice(self.estimator, "estimator", ESTIMATORS)
+        _check_choice(self.estimator, "estimator", NAV_ESTIMATORS)
         _check_choice(self.render_backend, "render_backend", BACKENDS)
         _check_type(self.world, "world", World)
         object.__setattr__(self, "max_steps", _as_int(self.max_steps, "max_steps", 1))
