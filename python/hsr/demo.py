@@ -20,7 +20,7 @@ import sys
 import time
 from pathlib import Path
 
-from hsr.names import DEFAULT_ESTIMATOR, DEFAULT_LAYOUT, ESTIMATORS, LAYOUTS, SENSORS, WORLDS
+from hsr.names import DEFAULT_ESTIMATOR, DEFAULT_LAYOUT, LAYOUTS, ESTIMATORS, SENSORS, WORLDS
 
 DEFAULT_SENSORS = ("laser", "camera90")
 

@@ -37,7 +37,7 @@ import numpy as np
 
 from hsr._io import atomic_write
 from hsr.reproduce.jobs import Job, _fov, cached_result
-from hsr.names import CAMERAS, DEFAULT_VARIANT, ESTIMATORS, LAYOUTS, SENSORS
+from hsr.names import CAMERAS, DEFAULT_VARIANT, LAYOUTS, ESTIMATORS, SENSORS
 from hsr.reproduce.runner import run_jobs
 
 #: The training settings of the shipped laser policy (docs/rl.md), over DDQNConfig's defaults:

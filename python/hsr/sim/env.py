@@ -32,8 +32,8 @@ from hsr.layout import DEFAULT_PLANNER, make_layout
 from hsr.names import (
     DEFAULT_ESTIMATOR,
     DEFAULT_LAYOUT,
-    ESTIMATORS,
     LAYOUTS,
+    ESTIMATORS,
     PRIOR,
     SENSORS,
 )
