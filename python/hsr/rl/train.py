@@ -32,12 +32,14 @@ import torch
 from hsr._io import atomic_write
 from hsr.rl.agent import DDQNAgent
 from hsr.rl.config import DDQNConfig
-from hsr.rl.policy import load_versioned, save_policy
+from hsr.rl.policy import load_versioned, save_policy, save_versioned
 from hsr.rl.replay import ReplayBuffer
 from hsr.rl.rollout import Rollout
 
 CHECKPOINT_FORMAT = "hsr-checkpoint"
-CHECKPOINT_VERSION = 2  # 2: N environments, mid-episode lane states, metrics row count
+#: 2: N environments, mid-episode lane states, metrics row count; 3: the checksummed container
+#: of hsr.rl.policy (version 2 files are still read, without a checksum)
+CHECKPOINT_VERSION = 3
 CHECKPOINT_NAME = "checkpoint.pt"
 POLICY_NAME = "policy.pt"
 METRICS_NAME = "metrics.csv"
@@ -121,10 +123,9 @@ def _set_rng_state(rng: np.random.Generator, state: dict) -> None:
 
 def save_checkpoint(path: Path, agent: DDQNAgent, replay: ReplayBuffer, rng, counters: dict, meta: dict,
                     lanes: dict | None = None) -> None:
+    """Checksummed, atomic; refused (ValueError) when the agent holds non-finite values."""
     rb = replay.state_dict()
-    blob = {
-        "format": CHECKPOINT_FORMAT,
-        "version": CHECKPOINT_VERSION,
+    contents = {
         "config": agent.config.to_dict(),
         "meta": meta,
         "counters": counters,
@@ -133,12 +134,28 @@ def save_checkpoint(path: Path, agent: DDQNAgent, replay: ReplayBuffer, rng, cou
         "rng": _rng_state(rng),
         "lanes": lanes,
     }
-    atomic_write(path, lambda tmp: torch.save(blob, tmp))
+    save_versioned(path, CHECKPOINT_FORMAT, CHECKPOINT_VERSION, contents, "checkpoint", finite=("agent",))
+
+
+#: what a checkpoint must hold (the nested keys are checked by load_checkpoint)
+_CHECKPOINT_KEYS = {"config": dict, "meta": dict, "counters": dict, "agent": dict, "replay": dict, "rng": dict}
 
 
 def load_checkpoint(path: Path) -> dict:
-    # weights_only=False: a checkpoint also holds RNG states (the run's own files only).
-    return load_versioned(path, CHECKPOINT_FORMAT, CHECKPOINT_VERSION, "checkpoint", weights_only=False)
+    """The contents of a checkpoint; ValueError naming the file and what is wrong with it
+    (unreadable, checksum, a missing part, non-finite weights)."""
+    # weights_only=False for the payload (verified by its checksum first): a checkpoint also
+    # holds RNG states and numpy lane states (the run's own files only).
+    blob = load_versioned(path, CHECKPOINT_FORMAT, CHECKPOINT_VERSION, "checkpoint", required=_CHECKPOINT_KEYS,
+                          finite=("agent",), legacy=(2,), weights_only=False)
+    for part, keys in (("counters", ("step", "episode", "wall_s")), ("rng", ("numpy", "python", "torch")),
+                       ("agent", ("online", "target", "optimizer", "updates")),
+                       ("replay", ("capacity", "obs_dim", "obs", "next_obs", "actions", "rewards",
+                                   "terminated", "discounts"))):
+        missing = [k for k in keys if k not in blob[part]]
+        if missing:
+            raise ValueError(f"{path}: checkpoint's {part!r} has no {', '.join(map(repr, missing))}")
+    return blob
 
 
 def _truncate_metrics(path: Path, fields: list[str], rows_kept: int) -> None:

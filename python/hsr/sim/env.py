@@ -319,6 +319,8 @@ class NavEnv(gym.Env):
         starts elsewhere (inside the arena and collision-free, else a ValueError)."""
         if not self._finalizer.alive:
             raise RuntimeError("the environment is closed")
+        if seed is not None:  # gymnasium's own check raises its own error class
+            seed = _as_int(seed, "seed", 0)
         if seed is None and self._init_seed is not None and self._np_random is None:
             seed = self._init_seed
         super().reset(seed=seed)
@@ -385,6 +387,8 @@ class NavEnv(gym.Env):
         return obs, info
 
     def step(self, action):
+        if not self._finalizer.alive:
+            raise RuntimeError("the environment is closed")
         if self._pose is None:
             raise RuntimeError("call reset() before step()")
         if self._done:
