@@ -4,6 +4,7 @@
     hsr eval --policy laser --sensor camera90 --minutes 5 --repeats 5 --json out.json
     hsr demo --out demo.rrd                  # shipped policies, every stage recorded; rerun demo.rrd
     hsr reproduce --out docs/results [--quick]   # the paper's Tests 1-5, Table 3, figures
+    hsr scan run.bag --out scan.bag --depth-topic /camera/depth/image_raw --odom-topic /odom
 
 ``--rrd PATH`` (train, eval, demo) records every stage to a Rerun file (docs/recording.md).
 """
@@ -137,6 +138,60 @@ def cmd_demo(args: argparse.Namespace) -> int:
     return run(args)
 
 
+def _camera_pose(text: str) -> tuple[float, ...]:
+    """--camera-pose "x y z roll pitch yaw": metres and radians (numbers or pi expressions
+    such as -pi/2)."""
+    import math
+    import re
+
+    out = []
+    for tok in text.replace(",", " ").split():
+        m = re.fullmatch(r"([+-]?)(?:(\d+(?:\.\d*)?)\*?)?pi(?:/(\d+(?:\.\d*)?))?", tok)
+        try:
+            v = (-1 if m.group(1) == "-" else 1) * float(m.group(2) or 1) * math.pi / float(m.group(3) or 1) \
+                if m else float(tok)
+        except (ValueError, ZeroDivisionError):
+            raise argparse.ArgumentTypeError(f"--camera-pose: {tok!r} is not a number") from None
+        out.append(v)
+    if len(out) != 6 or not all(math.isfinite(v) for v in out):
+        raise argparse.ArgumentTypeError(
+            f"--camera-pose must be 6 finite numbers \"x y z roll pitch yaw\", got {text!r}")
+    return tuple(out)
+
+
+def cmd_scan(args: argparse.Namespace) -> int:
+    try:
+        from hsr.io import BagError, ScanConfig, convert
+    except ImportError as e:
+        print(f"hsr scan: {e}", file=sys.stderr)
+        return 2
+    try:
+        config = ScanConfig(
+            depth_topics=tuple(args.depth_topic or ()), info_topics=tuple(args.info_topic) if args.info_topic else None,
+            cloud_topics=tuple(args.cloud_topic or ()), odom_topic=args.odom_topic,
+            laser_topic=args.laser_topic, camera_poses=tuple(args.camera_pose) if args.camera_pose else None,
+            base_frame=args.base_frame, fov_deg=args.fov, layout=args.layout, estimator=args.estimator,
+            min_height=args.min_height, max_height=args.max_height, max_interval=args.max_interval)
+        report = convert(args.input, args.out, config, progress=not args.quiet, overwrite=args.overwrite)
+    except (BagError, TypeError, ValueError, FileExistsError, FileNotFoundError) as e:
+        print(f"hsr scan: {str(e).splitlines()[0] if str(e) else type(e).__name__}", file=sys.stderr)
+        return 2
+    print(f"{report.scans} scans from {report.frames} frames -> {report.output} ({report.format}; "
+          f"/hsr/scan LaserScan, /hsr/scan_source UInt8MultiArray)")
+    if report.fidelity is not None:
+        for group, f in report.fidelity.items():
+            if f["n"]:
+                print(f"fidelity vs {args.laser_topic}, {group} slots: MAE {f['mae']:.3f} m, "
+                      f"median {f['median']:.3f} m ({f['n']} slot readings, {report.compared} scans)")
+            else:
+                print(f"fidelity vs {args.laser_topic}, {group} slots: none compared")
+    for note in report.notes:
+        print(f"note: {note}")
+    if args.json:
+        atomic_write(args.json, lambda tmp: Path(tmp).write_text(json.dumps(report.to_dict(), indent=2)))
+    return 0
+
+
 def cmd_reproduce(args: argparse.Namespace) -> int:
     from hsr.reproduce import Protocol, plan, reproduce
     from hsr.reproduce.jobs import cached_result
@@ -240,6 +295,35 @@ def build_parser() -> argparse.ArgumentParser:
                    help="job cache folder (default OUT/cache); variants can share one")
     r.add_argument("--plan", action="store_true", help="print the jobs and how many are cached, run nothing")
     r.set_defaults(func=cmd_reproduce)
+
+    s = sub.add_parser("scan", help="a robot log (ROS 1 bag, ROS 2 bag, MCAP) -> the planner's scan (docs/io.md)")
+    s.add_argument("input", type=Path, help="a .bag file, a ROS 2 bag folder or a .mcap file")
+    s.add_argument("--out", type=Path, required=True,
+                   help="output log: .bag = ROS 1, .mcap = MCAP file, else the input's format")
+    s.add_argument("--depth-topic", action="append", metavar="TOPIC",
+                   help="sensor_msgs/Image (16UC1 mm or 32FC1 m); twice: front and back of the 360 rig")
+    s.add_argument("--info-topic", action="append", metavar="TOPIC",
+                   help="CameraInfo per depth topic (default: camera_info next to it)")
+    s.add_argument("--cloud-topic", action="append", metavar="TOPIC",
+                   help="sensor_msgs/PointCloud2 instead of depth; twice: the 360 rig")
+    s.add_argument("--odom-topic", metavar="TOPIC", help="nav_msgs/Odometry: the motion between frames")
+    s.add_argument("--laser-topic", metavar="TOPIC", help="sensor_msgs/LaserScan: report the fidelity against it")
+    s.add_argument("--camera-pose", action="append", type=_camera_pose, metavar='"X Y Z ROLL PITCH YAW"',
+                   help="pose of the camera message's frame in the base frame, m and rad, once per "
+                        "camera (default: from /tf_static)")
+    s.add_argument("--base-frame", default="base_link", help="the robot base frame (default base_link)")
+    s.add_argument("--fov", type=float, default=None, help="camera FOV, degrees (default: from CameraInfo)")
+    s.add_argument("--layout", choices=("paper", "aligned"), default="paper", help="slot layout")
+    s.add_argument("--estimator", choices=("paper", "reproject"), default="reproject",
+                   help="how unseen slots are estimated")
+    s.add_argument("--min-height", type=float, default=0.05, help="lowest base-frame z kept, m (default 0.05)")
+    s.add_argument("--max-height", type=float, default=0.25, help="highest base-frame z kept, m (default 0.25)")
+    s.add_argument("--max-interval", type=float, default=0.1,
+                   help="two cameras: widest pair the synchronizer forms, s (default 0.1)")
+    s.add_argument("--overwrite", action="store_true", help="replace OUTPUT if it exists")
+    s.add_argument("--json", type=Path, default=None, help="write the report (counts, fidelity) here")
+    s.add_argument("--quiet", action="store_true", help="no progress bar")
+    s.set_defaults(func=cmd_scan)
     return parser
 
 

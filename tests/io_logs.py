@@ -1,0 +1,293 @@
+"""Robot logs for the hsr.io tests, written with ``rosbags`` directly from the simulator.
+
+:func:`simulate` drives a robot along a fixed arc path in the stage world and records, per
+camera frame, the noise-free depth images of hsr.sim's cameras, the true laser (360 rays of
+the exact numpy geometry, ``World.ray_distances``) and the true poses; :func:`write_log`
+writes them as a log of any format: depth (16UC1 or 32FC1) with CameraInfo, or PointCloud2,
+plus Odometry at 4x the frame rate, the LaserScan and /tf_static (base_link -> <cam>_link ->
+<cam>_optical_frame). Nothing here uses hsr.io.
+"""
+
+from __future__ import annotations
+
+import math
+import shutil
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+T0 = 100.0  #: first frame stamp, seconds
+DT = 0.2  #: frame period
+ODOM_PER_FRAME = 4
+V = 0.15
+OMEGAS = (0.0, 0.75, 0.75, 0.0, -0.75, -1.5, 0.0, 0.75, 0.0, 0.0, -0.75, 0.0, 1.5, 0.0)
+START = (0.3, -0.2, 0.4)
+# The optical frame (z forward, x right, y down) in the camera's body frame (x forward).
+OPTICAL = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
+
+
+def arc(pose, w, dt):
+    x, y, th = pose
+    if abs(w) < 1e-12:
+        return (x + V * dt * math.cos(th), y + V * dt * math.sin(th), th)
+    r = V / w
+    return (x + r * (math.sin(th + w * dt) - math.sin(th)), y - r * (math.cos(th + w * dt) - math.cos(th)),
+            th + w * dt)
+
+
+def pose_at(t: float):
+    """The robot's true world pose at time t >= T0 (the path of OMEGAS, one per frame)."""
+    pose, k = START, 0
+    while k < len(OMEGAS) and t > T0 + (k + 1) * DT - 1e-12:
+        pose = arc(pose, OMEGAS[k], DT)
+        k += 1
+    return arc(pose, OMEGAS[min(k, len(OMEGAS) - 1)], t - (T0 + k * DT))
+
+
+@dataclass
+class Camera:
+    name: str  #: topics /<name>/depth/image_raw, frames <name>_link, <name>_optical_frame
+    fov_deg: float
+    yaw: float = 0.0  #: mount, robot frame
+    x: float = 0.05
+    z: float = 0.15
+    delay: float = 0.0  #: its frames are taken delay seconds after the frame clock
+    frames: list = field(default_factory=list)  #: (t, [(depth (H, W) float64 NaN=none, sub)])
+    sim: object = None
+
+    @property
+    def body(self) -> np.ndarray:
+        """4x4 pose of <name>_link in base_link."""
+        c, s = math.cos(self.yaw), math.sin(self.yaw)
+        m = np.eye(4)
+        m[:3, :3] = [[c, -s, 0], [s, c, 0], [0, 0, 1]]
+        m[:3, 3] = (self.x, 0.0, self.z)
+        return m
+
+
+def simulate(cameras: list[Camera], n_frames: int = 12) -> dict:
+    """Depth of each camera at its frame times, the true laser and poses at the frame clock."""
+    import pybullet as p
+
+    from hsr.sim import DepthCamera, DepthCameraConfig, World
+
+    world = World.stage()
+    cid = p.connect(p.DIRECT)
+    try:
+        world.build(cid)
+        for cam in cameras:
+            cfg = DepthCameraConfig(fov_deg=cam.fov_deg, x=cam.x, z=cam.z, yaw=cam.yaw, noise_sigma=0.0,
+                                    depth_resolution=0.0)
+            cam.sim = DepthCamera(cid, cfg)
+            cam.frames = []
+            for k in range(n_frames):
+                t = T0 + k * DT + cam.delay
+                cam.frames.append((t, list(zip(cam.sim.true_depth(pose_at(t)), cam.sim.sub_cameras))))
+    finally:
+        p.disconnect(cid)
+    laser_angles = np.arange(360) * (2 * math.pi / 360)
+    times = [T0 + k * DT for k in range(n_frames)]
+    lasers = [world.ray_distances(*pose_at(t)[:2], pose_at(t)[2] + laser_angles, 3.5) for t in times]
+    return {"world": world, "times": times, "laser_angles": laser_angles, "lasers": lasers}
+
+
+# ------------------------------------------------------------------ writing
+
+
+class _Log:
+    def __init__(self, path: Path, fmt: str):
+        from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+        self.fmt, self.path = fmt, Path(path)
+        self.ros1 = fmt == "ros1"
+        if self.ros1:
+            from rosbags.rosbag1 import Writer
+
+            self.ts = get_typestore(Stores.ROS1_NOETIC)
+            self.ts.register(get_types_from_msg("geometry_msgs/TransformStamped[] transforms",
+                                                "tf2_msgs/msg/TFMessage"))
+            self.w = Writer(self.path)
+        else:
+            from rosbags.rosbag2 import StoragePlugin, Writer
+
+            self.ts = get_typestore(Stores.LATEST)
+            folder = self.path.with_name(self.path.name + ".d") if fmt == "mcap" else self.path
+            plugin = StoragePlugin.SQLITE3 if fmt == "ros2-sqlite3" else StoragePlugin.MCAP
+            self.w = Writer(folder, version=9, storage_plugin=plugin)
+            self.folder = folder
+        self.w.open()
+        self.conns = {}
+        self.T = self.ts.types
+
+    def header(self, t: float, frame: str):
+        sec = int(math.floor(t))
+        stamp = self.T["builtin_interfaces/msg/Time"](sec=sec, nanosec=int(round((t - sec) * 1e9)))
+        if self.ros1:
+            return self.T["std_msgs/msg/Header"](seq=0, stamp=stamp, frame_id=frame)
+        return self.T["std_msgs/msg/Header"](stamp=stamp, frame_id=frame)
+
+    def write(self, topic: str, msgtype: str, t: float, msg) -> None:
+        if topic not in self.conns:
+            self.conns[topic] = self.w.add_connection(topic, msgtype, typestore=self.ts)
+        ser = self.ts.serialize_ros1 if self.ros1 else self.ts.serialize_cdr
+        self.w.write(self.conns[topic], int(round(t * 1e9)), ser(msg, msgtype))
+
+    def close(self) -> Path:
+        self.w.close()
+        if self.fmt == "mcap":
+            f = next(self.folder.glob("*.mcap"))
+            f.rename(self.path)
+            shutil.rmtree(self.folder)
+        return self.path
+
+    # messages
+
+    def image(self, t, frame, depth_m, encoding):
+        h, w = depth_m.shape
+        if encoding == "16UC1":
+            d = np.where(np.isfinite(depth_m), np.round(depth_m * 1000.0), 0).astype("<u2")
+        else:
+            d = np.where(np.isfinite(depth_m), depth_m, np.nan).astype("<f4")
+        return self.T["sensor_msgs/msg/Image"](header=self.header(t, frame), height=h, width=w,
+                                               encoding=encoding, is_bigendian=0, step=w * d.itemsize,
+                                               data=np.frombuffer(d.tobytes(), np.uint8))
+
+    def info(self, t, frame, sub):
+        T = self.T
+        k = np.array([sub.fx, 0, sub.cx, 0, sub.fy, sub.cy, 0, 0, 1], float)
+        pm = np.array([sub.fx, 0, sub.cx, 0, 0, sub.fy, sub.cy, 0, 0, 0, 1, 0], float)
+        roi = T["sensor_msgs/msg/RegionOfInterest"](x_offset=0, y_offset=0, height=0, width=0, do_rectify=False)
+        names = ("D", "K", "R", "P") if self.ros1 else ("d", "k", "r", "p")
+        vals = (np.zeros(5), k, np.eye(3).ravel(), pm)
+        return T["sensor_msgs/msg/CameraInfo"](header=self.header(t, frame), height=sub.height, width=sub.width,
+                                               distortion_model="plumb_bob", binning_x=0, binning_y=0, roi=roi,
+                                               **dict(zip(names, vals)))
+
+    def cloud(self, t, frame, pts):
+        """PointCloud2 with x, y, z float32 at 0, 4, 8, padding, an rgb uint32 at 16."""
+        T = self.T
+        n = pts.shape[0]
+        rec = np.zeros(n, dtype=np.dtype({"names": ["x", "y", "z", "rgb"], "formats": ["<f4"] * 3 + ["<u4"],
+                                          "offsets": [0, 4, 8, 16], "itemsize": 20}))
+        rec["x"], rec["y"], rec["z"], rec["rgb"] = pts[:, 0], pts[:, 1], pts[:, 2], 0xFF00FF
+        PF = T["sensor_msgs/msg/PointField"]
+        fields = [PF(name=nm, offset=o, datatype=dt, count=1) for nm, o, dt in
+                  (("x", 0, 7), ("y", 4, 7), ("z", 8, 7), ("rgb", 16, 6))]
+        return T["sensor_msgs/msg/PointCloud2"](header=self.header(t, frame), height=1, width=n, fields=fields,
+                                                is_bigendian=False, point_step=20, row_step=20 * n,
+                                                data=np.frombuffer(rec.tobytes(), np.uint8), is_dense=False)
+
+    def odom(self, t, pose):
+        T = self.T
+        x, y, th = pose
+        P = T["geometry_msgs/msg/Pose"](position=T["geometry_msgs/msg/Point"](x=x, y=y, z=0.0),
+                                        orientation=T["geometry_msgs/msg/Quaternion"](
+                                            x=0.0, y=0.0, z=math.sin(th / 2), w=math.cos(th / 2)))
+        Tw = T["geometry_msgs/msg/Twist"](linear=T["geometry_msgs/msg/Vector3"](x=V, y=0.0, z=0.0),
+                                          angular=T["geometry_msgs/msg/Vector3"](x=0.0, y=0.0, z=0.0))
+        return T["nav_msgs/msg/Odometry"](
+            header=self.header(t, "odom"), child_frame_id="base_link",
+            pose=T["geometry_msgs/msg/PoseWithCovariance"](pose=P, covariance=np.zeros(36)),
+            twist=T["geometry_msgs/msg/TwistWithCovariance"](twist=Tw, covariance=np.zeros(36)))
+
+    def laser(self, t, ranges):
+        return self.T["sensor_msgs/msg/LaserScan"](
+            header=self.header(t, "base_link"), angle_min=0.0, angle_max=2 * math.pi * 359 / 360,
+            angle_increment=2 * math.pi / 360, time_increment=0.0, scan_time=DT, range_min=0.12,
+            range_max=3.5, ranges=np.asarray(ranges, np.float32), intensities=np.zeros(0, np.float32))
+
+    def tf(self, t, pairs):
+        T = self.T
+        out = []
+        for parent, child, m in pairs:
+            q = _quat(m[:3, :3])
+            tr = T["geometry_msgs/msg/Transform"](
+                translation=T["geometry_msgs/msg/Vector3"](x=m[0, 3], y=m[1, 3], z=m[2, 3]),
+                rotation=T["geometry_msgs/msg/Quaternion"](x=q[0], y=q[1], z=q[2], w=q[3]))
+            out.append(T["geometry_msgs/msg/TransformStamped"](header=self.header(t, parent),
+                                                               child_frame_id=child, transform=tr))
+        return T["tf2_msgs/msg/TFMessage"](transforms=out)
+
+
+def _quat(r: np.ndarray):
+    """Rotation matrix -> (x, y, z, w) (Shepperd's method)."""
+    tr = np.trace(r)
+    if tr > 0:
+        s = math.sqrt(tr + 1.0) * 2
+        return ((r[2, 1] - r[1, 2]) / s, (r[0, 2] - r[2, 0]) / s, (r[1, 0] - r[0, 1]) / s, 0.25 * s)
+    i = int(np.argmax(np.diag(r)))
+    j, k = (i + 1) % 3, (i + 2) % 3
+    s = math.sqrt(1.0 + r[i, i] - r[j, j] - r[k, k]) * 2
+    q = [0.0, 0.0, 0.0, 0.0]
+    q[i] = 0.25 * s
+    q[j] = (r[j, i] + r[i, j]) / s
+    q[k] = (r[k, i] + r[i, k]) / s
+    q[3] = (r[k, j] - r[j, k]) / s
+    return tuple(q)
+
+
+def optical_pose(cam: Camera, sub) -> np.ndarray:
+    """4x4 pose of the sub-camera's optical frame in the camera's body frame."""
+    return np.linalg.inv(cam.body) @ sub.extrinsic
+
+
+def write_log(path, fmt: str, cameras: list[Camera], sim: dict, kind: str = "depth",
+              encoding: str = "16UC1", tf: bool = True, laser: bool = True, odom: bool = True,
+              tweak=None) -> Path:
+    """Write the simulated run as a log. ``kind`` "depth": one pinhole per camera (its single
+    sub-camera) as Image + CameraInfo in <name>_optical_frame; "cloud": the camera's
+    sub-camera clouds, concatenated, in <name>_link. ``tweak(topic, index, msg)`` may return
+    a changed message (bad-input tests)."""
+    log = _Log(Path(path), fmt)
+    counts = {}
+    if tweak is not None:
+        write = log.write
+
+        def tweaked(topic, msgtype, t, msg):
+            i = counts[topic] = counts.get(topic, -1) + 1
+            write(topic, msgtype, t, tweak(topic, i, msg))
+
+        log.write = tweaked
+    if tf:
+        pairs = []
+        for cam in cameras:
+            pairs.append(("base_link", f"{cam.name}_link", cam.body))
+            if kind == "depth":
+                pairs.append((f"{cam.name}_link", f"{cam.name}_optical_frame",
+                              optical_pose(cam, cam.sim.sub_cameras[0])))
+        log.write("/tf_static", "tf2_msgs/msg/TFMessage", T0 - 1.0, log.tf(T0 - 1.0, pairs))
+    if odom:
+        n = len(sim["times"])
+        for i in range(ODOM_PER_FRAME * (n + 1) + 1):
+            t = T0 - DT + i * DT / ODOM_PER_FRAME
+            log.write("/odom", "nav_msgs/msg/Odometry", t, log.odom(t, pose_at(max(t, T0))))
+    events = []
+    for cam in cameras:
+        for t, subs in cam.frames:
+            events.append((t, cam, subs))
+    if laser:
+        for t, r in zip(sim["times"], sim["lasers"]):
+            events.append((t, None, r))
+    events.sort(key=lambda e: (e[0], e[1] is not None))
+    for t, cam, data in events:
+        if cam is None:
+            log.write("/scan", "sensor_msgs/msg/LaserScan", t, log.laser(t, data))
+        elif kind == "depth":
+            assert len(data) == 1, "depth logs need single-pinhole cameras"
+            depth, sub = data[0]
+            frame = f"{cam.name}_optical_frame"
+            log.write(f"/{cam.name}/depth/camera_info", "sensor_msgs/msg/CameraInfo", t, log.info(t, frame, sub))
+            log.write(f"/{cam.name}/depth/image_raw", "sensor_msgs/msg/Image", t,
+                      log.image(t, frame, depth, encoding))
+        else:
+            pts = []
+            for depth, sub in data:
+                u, v = np.meshgrid(np.arange(sub.width), np.arange(sub.height))
+                ok = np.isfinite(depth)
+                xyz = np.stack([(u - sub.cx) / sub.fx * depth, (v - sub.cy) / sub.fy * depth, depth], -1)[ok]
+                m = optical_pose(cam, sub)
+                pts.append(xyz @ m[:3, :3].T + m[:3, 3])
+            log.write(f"/{cam.name}/points", "sensor_msgs/msg/PointCloud2", t,
+                      log.cloud(t, f"{cam.name}_link", np.concatenate(pts)))
+    return log.close()
