@@ -145,11 +145,11 @@ def camera_fov_deg(intrinsics: Sequence[float], width: int) -> float:
 def slot_laser_ranges(angles: np.ndarray, ranges: np.ndarray, slot_angles: np.ndarray,
                       range_min: float, range_max: float) -> np.ndarray:
     """The laser at each slot angle: the beam nearest in angle, read as the planner reads a
-    laser (no return or out of band -> range_max, clamped into [range_min, range_max])."""
+    laser: clamped into [range_min, range_max], so +inf (no return) reads range_max and -inf
+    (too close, REP-117) range_min; NaN reads range_max."""
     d = np.angle(np.exp(1j * (np.asarray(slot_angles)[:, None] - np.asarray(angles)[None, :])))
     r = np.asarray(ranges, dtype=np.float64)[np.argmin(np.abs(d), axis=1)]
-    r = np.where(np.isfinite(r) & (r > 0), r, range_max)
-    return np.clip(r, range_min, range_max)
+    return np.clip(np.where(np.isnan(r), range_max, r), range_min, range_max)
 
 
 def fidelity(errors: dict[str, list]) -> dict:
@@ -236,44 +236,65 @@ def convert(input: str | os.PathLike, output: str | os.PathLike, config: ScanCon
         with ScanWriter(out_path, fmt, cfg.base_frame, cfg.range_min, cfg.range_max,
                         cfg.scan_topic, cfg.source_topic, overwrite=overwrite) as writer, \
                 tqdm(total=total, unit="frame", desc="hsr scan", disable=not progress) as bar:
+            last = -math.inf
+
+            def sets_of(frame):
+                """The frame sets ready for a step (a rig publishes a pair once it is sure)."""
+                if pipe.sync is None:
+                    return [(frame,)]
+                return [s for _, s in pipe.push(frame.camera, frame.stamp, frame)]
+
+            def flush():
+                """End of log: a far later sentinel on every camera releases the pairs still
+                held (max_interval keeps the sentinels out of them); their own set is dropped."""
+                if pipe.sync is None:
+                    return []
+                out = []
+                for c in range(cfg.n_cameras):
+                    out += [s for _, s in pipe.push(c, last + 1e3, None)]
+                return [s for s in out if all(f is not None for f in s)]
+
+            def step(frames):
+                nonlocal prev_stamp
+                stamp_ns = int(round(np.mean([f.stamp_ns for f in frames])))
+                stamp = stamp_ns * 1e-9
+                log_ns = max(f.log_time_ns for f in frames)
+                if cfg.depth_topics:
+                    scales = {f.depth_scale for f in frames}
+                    if len(scales) == 1:
+                        depths, scale = [f.depth for f in frames], scales.pop()
+                    else:  # cameras of different encodings: both in metres
+                        depths = [f.depth.astype(np.float32) * np.float32(f.depth_scale) for f in frames]
+                        scale = 1.0
+                    x = pipe.scan_depth(depths, [f.intrinsics for f in frames], depth_scale=scale)
+                else:
+                    x = pipe.scan([f.points for f in frames])
+                motion = (0.0, 0.0, 0.0)
+                if odom is not None and prev_stamp is not None:
+                    motion = odom.motion(prev_stamp, stamp)
+                prev_stamp = stamp
+                ranges, source = pipe.estimator.step(layout.sort(x), *motion)
+                writer.write(stamp_ns, log_ns, ranges, source)
+                report.scans += 1
+                if laser_t.size:
+                    j = int(np.argmin(np.abs(laser_t - stamp)))
+                    if abs(laser_t[j] - stamp) <= cfg.laser_max_gap:
+                        ref = slot_laser_ranges(lasers[j].angles, lasers[j].ranges,
+                                                layout.slot_angles, cfg.range_min, cfg.range_max)
+                        e = np.asarray(ranges, np.float64) - ref
+                        meas = np.asarray(source) == Source.MEASURED
+                        errors["measured"] += e[meas].tolist()
+                        errors["estimated"] += e[~meas].tolist()
+                        report.compared += 1
+
             for frame in _frames(bag, cfg):
                 report.frames += 1
                 bar.update()
-                if pipe.sync is None:
-                    sets = [(frame,)]
-                else:
-                    sets = [s for _, s in pipe.push(frame.camera, frame.stamp, frame)]
-                for frames in sets:
-                    stamp_ns = int(round(np.mean([f.stamp_ns for f in frames])))
-                    stamp = stamp_ns * 1e-9
-                    log_ns = max(f.log_time_ns for f in frames)
-                    if cfg.depth_topics:
-                        scales = {f.depth_scale for f in frames}
-                        if len(scales) == 1:
-                            depths, scale = [f.depth for f in frames], scales.pop()
-                        else:  # cameras of different encodings: both in metres
-                            depths = [f.depth.astype(np.float32) * np.float32(f.depth_scale) for f in frames]
-                            scale = 1.0
-                        x = pipe.scan_depth(depths, [f.intrinsics for f in frames], depth_scale=scale)
-                    else:
-                        x = pipe.scan([f.points for f in frames])
-                    motion = (0.0, 0.0, 0.0)
-                    if odom is not None and prev_stamp is not None:
-                        motion = odom.motion(prev_stamp, stamp)
-                    prev_stamp = stamp
-                    ranges, source = pipe.estimator.step(layout.sort(x), *motion)
-                    writer.write(stamp_ns, log_ns, ranges, source)
-                    report.scans += 1
-                    if laser_t.size:
-                        j = int(np.argmin(np.abs(laser_t - stamp)))
-                        if abs(laser_t[j] - stamp) <= cfg.laser_max_gap:
-                            ref = slot_laser_ranges(lasers[j].angles, lasers[j].ranges,
-                                                    layout.slot_angles, cfg.range_min, cfg.range_max)
-                            e = np.asarray(ranges, np.float64) - ref
-                            meas = np.asarray(source) == Source.MEASURED
-                            errors["measured"] += e[meas].tolist()
-                            errors["estimated"] += e[~meas].tolist()
-                            report.compared += 1
+                last = max(last, frame.stamp)
+                for frames in sets_of(frame):
+                    step(frames)
+            for frames in flush():
+                step(frames)
             if report.scans == 0:
                 raise BagError(f"{', '.join(cfg.topics)}: no frame could be used "
                                "(two cameras: no pair within --max-interval)")

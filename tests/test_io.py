@@ -1,0 +1,485 @@
+"""hsr.io and ``hsr scan``: message decoding against numpy, and whole logs written by the tests
+themselves (tests/io_logs.py, straight from the simulator with rosbags) converted in all
+formats, one and two cameras, depth and clouds.
+
+References: the planner's scan computed by hsr.Pipeline from the simulator's own arrays, true
+extrinsics and true poses (so everything hsr.io adds -- decoding, K, /tf_static, odometry to
+motion, synchronization, writing -- must reproduce it), and the true 2-D geometry
+(World.ray_distances) for the measured slots.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+pytest.importorskip("rosbags")
+
+import io_logs as L  # noqa: E402
+from rosbags.highlevel import AnyReader  # noqa: E402
+
+from hsr import Pipeline  # noqa: E402
+from hsr.cli import main  # noqa: E402
+from hsr.io import (  # noqa: E402
+    Bag,
+    BagError,
+    OdometryTrack,
+    ScanConfig,
+    camera_intrinsics,
+    convert,
+    depth_image,
+    frame_pose,
+    pointcloud2_xyz,
+    pose_matrix,
+)
+from hsr.io.scan import camera_fov_deg, slot_laser_ranges  # noqa: E402
+from hsr.layout import make_layout  # noqa: E402
+
+DEPTH = "/camera/depth/image_raw"
+SUFFIX = {"ros1": ".bag", "mcap": ".mcap", "ros2-sqlite3": "", "ros2-mcap": ""}
+
+
+# ------------------------------------------------------------------ decoding
+
+
+def _image(arr: np.ndarray, encoding: str, big: bool = False, pad: int = 0):
+    a = arr.astype(arr.dtype.newbyteorder(">" if big else "<"))
+    h, w = a.shape
+    rows = np.zeros((h, w * a.itemsize + pad), np.uint8)
+    rows[:, : w * a.itemsize] = np.frombuffer(a.tobytes(), np.uint8).reshape(h, -1)
+    return SimpleNamespace(encoding=encoding, height=h, width=w, step=w * a.itemsize + pad,
+                           is_bigendian=int(big), data=rows.ravel())
+
+
+@pytest.mark.parametrize("big", [False, True])
+def test_depth_image_16uc1_honours_step_and_byte_order(big):
+    mm = np.arange(12, dtype=np.uint16).reshape(3, 4) * 500
+    depth, scale = depth_image(_image(mm, "16UC1", big, pad=6), "/d")
+    assert scale == 0.001 and depth.dtype == np.uint16
+    np.testing.assert_array_equal(depth, mm)
+
+
+def test_depth_image_32fc1_keeps_special_values():
+    m = np.array([[1.5, 0.0, -np.inf], [np.inf, np.nan, 2.25]], np.float32)
+    depth, scale = depth_image(_image(m, "32FC1"), "/d")
+    assert scale == 1.0
+    np.testing.assert_array_equal(depth, m)  # NaN == NaN positions too
+
+
+def test_depth_image_rejects_unknown_encoding_and_short_data():
+    with pytest.raises(BagError, match=r"/cam.*unknown depth encoding 'rgb8'"):
+        depth_image(_image(np.zeros((2, 2), np.uint16), "rgb8"), "/cam")
+    msg = _image(np.zeros((2, 2), np.uint16), "16UC1")
+    msg.data = msg.data[:5]
+    with pytest.raises(BagError, match="/cam: data holds 5 bytes"):
+        depth_image(msg, "/cam")
+
+
+def test_camera_intrinsics_reads_k_and_refuses_zero_focal_length():
+    k = [100.0, 0, 31.5, 0, 101.0, 3.5, 0, 0, 1]
+    (fx, fy, cx, cy), size = camera_intrinsics(SimpleNamespace(k=k, height=8, width=64), "/i")
+    assert (fx, fy, cx, cy, size) == (100.0, 101.0, 31.5, 3.5, (8, 64))
+    ros1 = SimpleNamespace(K=[0.0] * 9, height=8, width=64)
+    with pytest.raises(BagError, match=r"/i: K has focal length fx=0.0"):
+        camera_intrinsics(ros1, "/i")
+
+
+def test_camera_fov_from_pixel_edges():
+    # A pinhole whose outer pixel edges are at +-45 deg: fx = W / (2 tan 45), cx = (W - 1)/2.
+    assert camera_fov_deg((32.0, 32.0, 31.5, 0.0), 64) == pytest.approx(90.0)
+
+
+def _cloud(points: np.ndarray, layout: list[tuple[str, int, int]], point_step: int, big: bool,
+           height: int = 1, row_pad: int = 0):
+    """PointCloud2 with ``layout`` = [(name, offset, datatype)], filled with numpy."""
+    kinds = {7: "f4", 8: "f8", 5: "i4", 2: "u1"}
+    order = ">" if big else "<"
+    n = points.shape[0]
+    rec = np.zeros(n, dtype=np.dtype({"names": [f[0] for f in layout],
+                                      "formats": [order + kinds[f[2]] for f in layout],
+                                      "offsets": [f[1] for f in layout], "itemsize": point_step}))
+    for j, name in enumerate("xyz"):
+        rec[name] = points[:, j]
+    width = n // height
+    raw = np.frombuffer(rec.tobytes(), np.uint8).reshape(height, width * point_step)
+    rows = np.zeros((height, width * point_step + row_pad), np.uint8)
+    rows[:, : width * point_step] = raw
+    fields = [SimpleNamespace(name=f[0], offset=f[1], datatype=f[2], count=1) for f in layout]
+    return SimpleNamespace(fields=fields, height=height, width=width, point_step=point_step,
+                           row_step=width * point_step + row_pad, is_bigendian=big, data=rows.ravel())
+
+
+@pytest.mark.parametrize("big", [False, True])
+def test_pointcloud2_any_layout(big):
+    rng = np.random.default_rng(0)
+    pts = rng.normal(size=(12, 3))
+    # z first, then a uint8 tag, then y as float64 and x: offsets, types and order all odd.
+    layout = [("z", 0, 7), ("tag", 4, 2), ("y", 8, 8), ("x", 16, 7)]
+    out = pointcloud2_xyz(_cloud(pts, layout, 24, big), "/c")
+    assert out.shape == (12, 3) and out.dtype == np.float32
+    np.testing.assert_allclose(out, pts.astype(np.float32), rtol=1e-6)
+    org = pointcloud2_xyz(_cloud(pts, layout, 24, big, height=3, row_pad=5), "/c")
+    assert org.shape == (3, 4, 3)
+    np.testing.assert_allclose(org.reshape(-1, 3), pts.astype(np.float32), rtol=1e-6)
+
+
+def test_pointcloud2_errors_name_the_field():
+    pts = np.zeros((2, 3))
+    with pytest.raises(BagError, match="/c: PointCloud2 has no field z"):
+        pointcloud2_xyz(_cloud(pts, [("x", 0, 7), ("y", 4, 7), ("z", 8, 7)], 12, False).__class__(
+            **{**vars(_cloud(pts, [("x", 0, 7), ("y", 4, 7), ("z", 8, 7)], 12, False)),
+               "fields": [SimpleNamespace(name=n, offset=o, datatype=7, count=1) for n, o in (("x", 0), ("y", 4))]}),
+            "/c")
+    bad = _cloud(pts, [("x", 0, 7), ("y", 4, 7), ("z", 8, 7)], 12, False)
+    bad.fields[2].datatype = 42
+    with pytest.raises(BagError, match="field z has unknown datatype 42"):
+        pointcloud2_xyz(bad, "/c")
+
+
+def _rot(axis: str, a: float) -> np.ndarray:
+    c, s = math.cos(a), math.sin(a)
+    return {"x": np.array([[1, 0, 0], [0, c, -s], [0, s, c]]),
+            "y": np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]]),
+            "z": np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])}[axis]
+
+
+def test_pose_matrix_is_rz_ry_rx():
+    m = pose_matrix(1.0, 2.0, 3.0, 0.3, -0.4, 1.1)
+    np.testing.assert_allclose(m[:3, :3], _rot("z", 1.1) @ _rot("y", -0.4) @ _rot("x", 0.3), atol=1e-12)
+    np.testing.assert_allclose(m[:3, 3], (1, 2, 3))
+    # The optical frame looking forward: roll -pi/2, yaw -pi/2.
+    np.testing.assert_allclose(pose_matrix(0, 0, 0, -math.pi / 2, 0, -math.pi / 2)[:3, :3], L.OPTICAL, atol=1e-12)
+
+
+def test_frame_pose_chains_static_transforms():
+    a, b = pose_matrix(0.1, 0, 0.2, 0, 0, 0.5), pose_matrix(0, 0.3, 0, -1.0, 0.2, 0)
+    tree = {"cam_link": ("base_link", a), "cam_optical": ("cam_link", b), "laser": ("base_link", np.eye(4))}
+    np.testing.assert_allclose(frame_pose(tree, "cam_optical", "base_link"), a @ b, atol=1e-12)
+    np.testing.assert_allclose(frame_pose(tree, "/cam_optical", "laser"), a @ b, atol=1e-12)
+    np.testing.assert_allclose(frame_pose(tree, "base_link", "cam_optical"), np.linalg.inv(a @ b), atol=1e-12)
+    assert frame_pose(tree, "cam_optical", "map") is None
+
+
+def test_odometry_motion_is_the_relative_pose_and_refuses_time_going_back():
+    from hsr.sim.robot import relative_motion
+
+    poses = [(0.0, 0.0, 3.0), (0.5, 0.2, 3.1), (0.9, 0.1, -3.0)]  # yaw crosses +-pi
+    track = OdometryTrack([1.0, 2.0, 3.0], *zip(*poses))
+    np.testing.assert_allclose(track.motion(1.0, 3.0), relative_motion(poses[0], poses[2]), atol=1e-12)
+    mid = track.pose_at(2.5)
+    np.testing.assert_allclose(mid[:2], (0.7, 0.15))
+    assert math.remainder(mid[2] - (3.1 + (2 * math.pi - 6.1) / 2), 2 * math.pi) == pytest.approx(0, abs=1e-12)
+    with pytest.raises(BagError, match=r"/odom: odometry goes backwards in time: message 2"):
+        OdometryTrack([1.0, 2.0, 1.5], [0] * 3, [0] * 3, [0] * 3, "/odom")
+
+
+def test_slot_laser_ranges_takes_the_nearest_beam_as_the_planner_reads_it():
+    angles = np.deg2rad(np.arange(360))
+    ranges = np.arange(360) * 0.01
+    ranges[10] = np.inf
+    out = slot_laser_ranges(angles, ranges, np.deg2rad([0.4, 10.2, 100.0, 359.7, -20.0]), 0.12, 3.5)
+    np.testing.assert_allclose(out, [0.12, 3.5, 1.0, 0.12, 3.4])
+
+
+# ------------------------------------------------------------------ whole logs
+
+
+@pytest.fixture(scope="module")
+def one_camera():
+    cams = [L.Camera("camera", 90.0)]
+    return cams, L.simulate(cams)
+
+
+def _read_scans(path: Path):
+    """(header stamps ns, log times ns, ranges, sources, intensities) of /hsr/scan and
+    /hsr/scan_source, read with rosbags."""
+    stamps, logs, ranges, inten, sources = [], [], [], [], []
+    with AnyReader([Path(path)]) as r:
+        conns = [c for c in r.connections if c.topic == "/hsr/scan"]
+        for c, t, raw in r.messages(conns):
+            m = r.deserialize(raw, c.msgtype)
+            stamps.append(m.header.stamp.sec * 10**9 + m.header.stamp.nanosec)
+            logs.append(t)
+            ranges.append(np.array(m.ranges))
+            inten.append(np.array(m.intensities))
+            assert m.angle_min == 0 and m.angle_increment == pytest.approx(2 * math.pi / 24)
+            assert m.header.frame_id == "base_link"
+        conns = [c for c in r.connections if c.topic == "/hsr/scan_source"]
+        assert conns and conns[0].msgtype == "std_msgs/msg/UInt8MultiArray"
+        for c, t, raw in r.messages(conns):
+            sources.append(np.array(r.deserialize(raw, c.msgtype).data))
+    return np.array(stamps), np.array(logs), np.array(ranges), np.array(sources), np.array(inten)
+
+
+def _reference_depth(cams, layout="paper", encoding="16UC1", two=False):
+    """The planner's scans from the simulator's arrays through hsr.Pipeline, true motion."""
+    from hsr.sim.robot import relative_motion
+
+    subs = [c.sim.sub_cameras[0] for c in cams]
+    kw = dict(min_height=0.05, max_height=0.25)
+    if two:
+        pipe = Pipeline(make_layout(layout, 360.0), [s.extrinsic for s in subs], **kw)
+    else:
+        pipe = Pipeline.camera(90.0, subs[0].extrinsic, layout=layout, **kw)
+    out, prev = [], None
+    for k in range(len(cams[0].frames)):
+        frames = [c.frames[k] for c in cams]
+        t = float(np.mean([f[0] for f in frames]))
+        depths = []
+        for _, data in frames:
+            d = data[0][0]
+            if encoding == "16UC1":  # what the log holds: whole millimetres, 0 = no return
+                d = np.where(np.isfinite(d), np.round(d * 1000.0), 0).astype(np.uint16)
+            depths.append(d.astype(np.float32) * (np.float32(0.001) if encoding == "16UC1" else 1))
+        pose = L.pose_at(t)
+        motion = (0.0, 0.0, 0.0) if prev is None else relative_motion(prev, pose)
+        prev = pose
+        out.append(pipe.step_depth(depths, [s.intrinsics for s in subs], *motion))
+    return pipe.layout, out
+
+
+@pytest.mark.parametrize("fmt", ["ros1", "ros2-sqlite3", "ros2-mcap", "mcap"])
+def test_scan_depth_one_camera_every_format(tmp_path, one_camera, fmt):
+    cams, sim = one_camera
+    src = L.write_log(tmp_path / f"in{SUFFIX[fmt]}", fmt, cams, sim)
+    out = tmp_path / f"out{SUFFIX[fmt]}"
+    cfg = ScanConfig(depth_topics=(DEPTH,), odom_topic="/odom", laser_topic="/scan")
+    report = convert(src, out, cfg)
+    assert report.format == fmt and report.frames == report.scans == 12
+    assert report.fov_deg == pytest.approx(90.0)
+    stamps, logs, ranges, sources, inten = _read_scans(out)
+    times = [f[0] for f in cams[0].frames]
+    np.testing.assert_array_equal(stamps, [round(t * 1e9) for t in times])  # stamped like the frames
+    np.testing.assert_array_equal(logs, stamps)
+    layout, ref = _reference_depth(cams)
+    np.testing.assert_allclose(ranges, [r for r, _ in ref], atol=1e-5)
+    np.testing.assert_array_equal(sources, [s for _, s in ref])
+    np.testing.assert_array_equal(inten, sources.astype(np.float32))
+    # /tf_static gave the camera's true optical pose.
+    np.testing.assert_allclose(report.extrinsics[0], cams[0].sim.sub_cameras[0].extrinsic, atol=1e-9)
+    _check_fidelity(report, sim, layout, ranges, sources)
+
+
+def _check_fidelity(report, sim, layout, ranges, sources):
+    """The report's figures, recomputed in numpy from the written scans and the true laser."""
+    errs = {"measured": [], "estimated": []}
+    for k, (r, s) in enumerate(zip(ranges, sources)):
+        i = np.rint(np.mod(layout.slot_angles, 2 * math.pi) / (2 * math.pi / 360)).astype(int) % 360
+        ref = np.clip(np.where(np.isfinite(sim["lasers"][k][i]), sim["lasers"][k][i], 3.5), 0.12, 3.5)
+        e = np.abs(r - ref.astype(np.float32))
+        errs["measured"] += list(e[s == 0])
+        errs["estimated"] += list(e[s != 0])
+    assert report.compared == len(ranges)
+    for g, e in errs.items():
+        assert report.fidelity[g]["n"] == len(e)
+        assert report.fidelity[g]["mae"] == pytest.approx(np.mean(e), abs=1e-5)
+        assert report.fidelity[g]["median"] == pytest.approx(np.median(e), abs=1e-5)
+
+
+def test_measured_slots_lie_within_the_true_geometry_of_their_beams(tmp_path, one_camera):
+    """Each measured slot of the paper layout reads the nearest surface in its beam: between
+    the true nearest range over the beam widened by one pixel spacing and over the beam
+    narrowed by one, within half a pixel of depth error (the footprint's edge, at incidence
+    up to 45 deg) plus a millimetre (16UC1). World.ray_distances is the truth."""
+    cams, sim = one_camera
+    src = L.write_log(tmp_path / "in.bag", "ros1", cams, sim)
+    convert(src, tmp_path / "out.bag", ScanConfig(depth_topics=(DEPTH,), odom_topic="/odom"))
+    _, _, ranges, sources, _ = _read_scans(tmp_path / "out.bag")
+    sub = cams[0].sim.sub_cameras[0]
+    layout = make_layout("paper", 90.0)
+    spec, delta, half = layout.scan_spec, 1.0 / sub.fx, math.radians(45.0)
+    slot = layout.slot_of_beam
+    checked = 0
+    for k, (t, _) in enumerate(cams[0].frames):
+        x, y, th = L.pose_at(t)
+
+        def nearest(lo, hi):
+            lo, hi = max(lo, -half), min(hi, half)  # the part of the beam the camera sees
+            a = np.linspace(lo, hi, 301)
+            return sim["world"].ray_distances(x, y, th + a, math.inf).min() if hi > lo else None
+
+        for b, a in enumerate(spec.angles()):
+            inc = spec.angle_increment
+            lo, hi = nearest(a - inc / 2 - delta, a + inc / 2 + delta), nearest(a - inc / 2 + delta, a + inc / 2 - delta)
+            if hi is None or hi > 3.5:
+                continue
+            r = ranges[k][slot[b]]
+            assert sources[k][slot[b]] == 0
+            tol = 0.5 * delta * r + 0.001
+            assert lo - tol <= r <= hi + tol, (k, b, lo, r, hi)
+            checked += 1
+    assert checked >= 60
+
+
+def test_scan_depth_32fc1_aligned_layout(tmp_path, one_camera):
+    cams, sim = one_camera
+    src = L.write_log(tmp_path / "in", "ros2-sqlite3", cams, sim, encoding="32FC1")
+    out = tmp_path / "out.mcap"  # the suffix names the format
+    report = convert(src, out, ScanConfig(depth_topics=(DEPTH,), odom_topic="/odom", layout="aligned"))
+    assert report.format == "mcap" and out.is_file()
+    _, _, ranges, sources, _ = _read_scans(out)
+    _, ref = _reference_depth(cams, layout="aligned", encoding="32FC1")
+    np.testing.assert_allclose(ranges, [r for r, _ in ref], atol=1e-5)
+    np.testing.assert_array_equal(sources, [s for _, s in ref])
+
+
+def test_scan_camera_pose_flag_instead_of_tf_static(tmp_path, one_camera):
+    cams, sim = one_camera
+    src = L.write_log(tmp_path / "in.mcap", "mcap", cams, sim, tf=False)
+    with pytest.raises(BagError, match="has no /tf_static; pass --camera-pose"):
+        convert(src, tmp_path / "o.mcap", ScanConfig(depth_topics=(DEPTH,)))
+    pose = (0.05, 0.0, 0.15, -math.pi / 2, 0.0, -math.pi / 2)
+    report = convert(src, tmp_path / "o.mcap", ScanConfig(depth_topics=(DEPTH,), odom_topic="/odom",
+                                                          camera_poses=(pose,)))
+    np.testing.assert_allclose(report.extrinsics[0], cams[0].sim.sub_cameras[0].extrinsic, atol=1e-12)
+    _, _, ranges, _, _ = _read_scans(tmp_path / "o.mcap")
+    np.testing.assert_allclose(ranges, [r for r, _ in _reference_depth(cams)[1]], atol=1e-5)
+
+
+def test_scan_two_depth_cameras_are_synchronized_into_the_360_rig(tmp_path):
+    cams = [L.Camera("front", 120.0, 0.0, 0.05), L.Camera("back", 120.0, math.pi, -0.05, delay=0.03)]
+    sim = L.simulate(cams)
+    src = L.write_log(tmp_path / "in", "ros2-mcap", cams, sim)
+    cfg = ScanConfig(depth_topics=("/front/depth/image_raw", "/back/depth/image_raw"), odom_topic="/odom")
+    report = convert(src, tmp_path / "out", cfg)
+    assert report.frames == 24 and report.scans == 12 and report.fov_deg == 360
+    stamps, _, ranges, sources, _ = _read_scans(tmp_path / "out")
+    # Each pair is stamped with its mean stamp.
+    np.testing.assert_allclose(stamps, [round((t + 0.015) * 1e9) for t, _ in cams[0].frames], atol=1)
+    _, ref = _reference_depth(cams, two=True)
+    np.testing.assert_allclose(ranges, [r for r, _ in ref], atol=1e-5)
+    np.testing.assert_array_equal(sources, [s for _, s in ref])
+
+
+def _reference_cloud(cams, two: bool):
+    """Clouds built from the simulator's depth in the base frame, homogenized with identity."""
+    kw = dict(min_height=0.05, max_height=0.25)
+    if two:
+        pipe = Pipeline(make_layout("paper", 360.0), [None, None], **kw)
+    else:
+        pipe = Pipeline.camera(cams[0].fov_deg, None, **kw)
+    out = []
+    for k in range(len(cams[0].frames)):
+        clouds = []
+        for c in cams:
+            pts = []
+            for depth, sub in c.frames[k][1]:
+                u, v = np.meshgrid(np.arange(sub.width), np.arange(sub.height))
+                ok = np.isfinite(depth)
+                xyz = np.stack([(u - sub.cx) / sub.fx * depth, (v - sub.cy) / sub.fy * depth, depth], -1)[ok]
+                pts.append(xyz @ sub.extrinsic[:3, :3].T + sub.extrinsic[:3, 3])
+            clouds.append(np.concatenate(pts).astype(np.float32))
+        out.append(pipe.scan(clouds))
+    return out
+
+
+@pytest.mark.parametrize("fmt,two", [("ros1", False), ("ros2-sqlite3", True), ("mcap", True)])
+def test_scan_point_clouds(tmp_path, fmt, two):
+    """180-degree cameras (two pinholes each) publish clouds in their body frame."""
+    cams = [L.Camera("front", 180.0, 0.0, 0.05)] + ([L.Camera("back", 180.0, math.pi, -0.05, delay=0.02)]
+                                                   if two else [])
+    sim = L.simulate(cams, n_frames=6)
+    src = L.write_log(tmp_path / f"in{SUFFIX[fmt]}", fmt, cams, sim, kind="cloud")
+    topics = tuple(f"/{c.name}/points" for c in cams)
+    cfg = ScanConfig(cloud_topics=topics, odom_topic="/odom", fov_deg=None if two else 180.0,
+                     laser_topic="/scan")
+    report = convert(src, tmp_path / f"out{SUFFIX[fmt]}", cfg)
+    assert report.scans == 6
+    _, _, ranges, sources, _ = _read_scans(tmp_path / f"out{SUFFIX[fmt]}")
+    layout = make_layout("paper", 360.0 if two else 180.0)
+    for k, x in enumerate(_reference_cloud(cams, two)):
+        y = layout.sort(x)
+        meas = sources[k] == 0
+        # Measured slots: the homogenized beams of the same points (float rounding only).
+        np.testing.assert_allclose(ranges[k][meas], np.clip(np.nan_to_num(y[meas], posinf=3.5), 0.12, 3.5),
+                                   atol=1e-4)
+        assert not np.any(meas[np.isnan(y)])
+    if two:  # the rig sees every slot
+        assert np.all(sources == 0)
+        assert report.fidelity["estimated"]["n"] == 0
+
+
+# ------------------------------------------------------------------ bad input, through the CLI
+
+
+def _run(capsys, *argv) -> tuple[int, str]:
+    rc = main(["scan", *map(str, argv), "--quiet"])
+    return rc, capsys.readouterr().err.strip()
+
+
+def _leftovers(folder: Path, keep: set[str]) -> list[str]:
+    return sorted(p.name for p in folder.iterdir() if p.name not in keep)
+
+
+def _set(msg, **fields):
+    return dataclasses.replace(msg, **fields)
+
+
+@pytest.mark.parametrize("case,pattern", [
+    ("topic", r"^hsr scan: depth topic /nope/image_raw: no such topic"),
+    ("encoding", r"^hsr scan: /camera/depth/image_raw: unknown depth encoding 'rgb8'"),
+    ("focal", r"^hsr scan: /camera/depth/camera_info: K has focal length fx=0.0"),
+    ("odom", r"^hsr scan: /odom: odometry goes backwards in time: message 7"),
+    ("empty", r"^hsr scan: .*: the log is empty"),
+])
+def test_bad_logs_exit_2_with_one_line_and_write_nothing(tmp_path, capsys, one_camera, case, pattern):
+    cams, sim = one_camera
+
+    def tweak(topic, i, msg):
+        if case == "encoding" and topic == DEPTH:
+            return _set(msg, encoding="rgb8")
+        if case == "focal" and topic.endswith("camera_info") and i == 3:
+            return _set(msg, k=np.zeros(9))
+        if case == "odom" and topic == "/odom" and i == 7:
+            return _set(msg, header=_set(msg.header, stamp=_set(msg.header.stamp, sec=50)))
+        return msg
+
+    if case == "empty":
+        from rosbags.rosbag2 import Writer
+
+        src = tmp_path / "in"
+        with Writer(src, version=9) as w:
+            from rosbags.typesys import Stores, get_typestore
+
+            w.add_connection(DEPTH, "sensor_msgs/msg/Image", typestore=get_typestore(Stores.LATEST))
+    else:
+        src = L.write_log(tmp_path / "in", "ros2-sqlite3", cams, sim, tweak=tweak)
+    topic = "/nope/image_raw" if case == "topic" else DEPTH
+    rc, err = _run(capsys, src, "--out", tmp_path / "out", "--depth-topic", topic, "--odom-topic", "/odom")
+    assert rc == 2
+    assert len(err.splitlines()) == 1 and __import__("re").match(pattern, err), err
+    assert _leftovers(tmp_path, {"in"}) == []  # no output, no temporary
+
+
+def test_output_is_never_overwritten_unasked(tmp_path, capsys, one_camera):
+    cams, sim = one_camera
+    src = L.write_log(tmp_path / "in.bag", "ros1", cams, sim)
+    out = tmp_path / "out.bag"
+    out.write_text("mine")
+    rc, err = _run(capsys, src, "--out", out, "--depth-topic", DEPTH)
+    assert rc == 2 and "exists" in err and out.read_text() == "mine"
+    rc, _ = _run(capsys, src, "--out", out, "--depth-topic", DEPTH, "--overwrite", "--json", tmp_path / "r.json")
+    assert rc == 0
+    with Bag(out) as bag:
+        assert bag.format == "ros1" and bag.count("/hsr/scan") == 12 and bag.count("/hsr/scan_source") == 12
+    assert _leftovers(tmp_path, {"in.bag", "out.bag", "r.json"}) == []
+
+
+def test_cli_camera_pose_and_report(tmp_path, capsys, one_camera):
+    cams, sim = one_camera
+    src = L.write_log(tmp_path / "in.mcap", "mcap", cams, sim, tf=False)
+    rc = main(["scan", str(src), "--out", str(tmp_path / "o.mcap"), "--depth-topic", DEPTH, "--quiet",
+               "--odom-topic", "/odom", "--laser-topic", "/scan", "--camera-pose", "0.05 0 0.15 -pi/2 0 -pi/2"])
+    out = capsys.readouterr().out
+    assert rc == 0
+    assert "12 scans from 12 frames" in out and "fidelity vs /scan, measured slots: MAE" in out
+    with pytest.raises(SystemExit) as e:
+        main(["scan", str(src), "--out", str(tmp_path / "p.mcap"), "--depth-topic", DEPTH,
+              "--camera-pose", "1 2 three 0 0 0"])
+    assert e.value.code == 2
+    assert "--camera-pose: 'three' is not a number" in capsys.readouterr().err
