@@ -25,9 +25,26 @@ def _env_factory(args: argparse.Namespace):
 
     def make():
         return NavEnv(sensor=args.sensor, layout=args.layout, estimator=args.estimator,
-                      world=World.named(args.world))
+                      world=World.load(args.world))
 
     return make
+
+
+def world_arg(value: str) -> str:
+    """--world NAME|PATH: a built-in world, or a world file checked when the flag is parsed
+    (a bad file is reported with the field it names, exit code 2)."""
+    if value in WORLDS:
+        return value
+    from hsr.sim.world import World
+
+    try:
+        World.load(value)
+    except (TypeError, ValueError, FileNotFoundError) as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
+    return value
+
+
+WORLD_HELP = f"arena: one of {', '.join(WORLDS)}, or a .json/.yaml world file (docs/sim.md)"
 
 
 def _add_rrd_args(p: argparse.ArgumentParser, default: Path | None = None) -> None:
@@ -55,7 +72,7 @@ def _add_env_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--layout", choices=("paper", "aligned"), default="paper", help="slot layout")
     p.add_argument("--estimator", choices=("paper", "reproject"), default="reproject",
                    help="how unseen slots are estimated")
-    p.add_argument("--world", choices=WORLDS, default="stage")
+    p.add_argument("--world", type=world_arg, default="stage", metavar="NAME|PATH", help=WORLD_HELP)
 
 
 def cmd_train(args: argparse.Namespace) -> int:
@@ -201,6 +218,12 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         kw["sensors"] = tuple(s.strip() for s in args.sensors.split(",") if s.strip())
     if args.seeds is not None:
         kw["seeds"] = tuple(range(args.seeds))
+    if args.world not in WORLDS:  # a file: its content goes into the jobs (and their cache keys)
+        from hsr.sim.world import World
+
+        kw["world"] = World.load(args.world).to_dict()
+    else:
+        kw["world"] = args.world
     if args.steps is not None:
         kw["train_steps"] = args.steps
     for name in ("repeats", "finetune_minutes", "eval_minutes"):
@@ -282,6 +305,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--layout", choices=("paper", "aligned"), default="paper", help="camera slot layout")
     r.add_argument("--estimator", choices=("paper", "reproject"), default="reproject",
                    help="how unseen slots are estimated")
+    r.add_argument("--world", type=world_arg, default="stage", metavar="NAME|PATH", help=WORLD_HELP)
     r.add_argument("--sensors", default=None, metavar="LIST", help="comma-separated subset of the sensors")
     r.add_argument("--seeds", type=int, default=None, metavar="N", help="training seeds per sensor (default 1)")
     r.add_argument("--steps", type=int, default=None, help="training steps per policy")

@@ -20,7 +20,7 @@ import sys
 import time
 from pathlib import Path
 
-from hsr.names import SENSORS, WORLDS
+from hsr.names import SENSORS
 
 DEFAULT_SENSORS = ("laser", "camera90")
 
@@ -35,7 +35,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="drive every sensor with this policy (a file or a shipped name) instead")
     p.add_argument("--layout", choices=("paper", "aligned"), default="paper")
     p.add_argument("--estimator", choices=("paper", "reproject"), default="reproject")
-    p.add_argument("--world", choices=WORLDS, default="stage")
+    from hsr.cli import WORLD_HELP, world_arg
+
+    p.add_argument("--world", type=world_arg, default="stage", metavar="NAME|PATH", help=WORLD_HELP)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--rrd-every", type=int, default=1, metavar="K", help="record one step in K")
     p.add_argument("--rrd-stages", default=None, metavar="LIST",
@@ -109,7 +111,7 @@ def run(args: argparse.Namespace) -> int:
 
             def make_env(sensor=sensor):
                 return rec.wrap(NavEnv(sensor=sensor, layout=args.layout, estimator=args.estimator,
-                                       world=World.named(args.world)))
+                                       world=World.load(args.world)))
 
             first = rec.step + 1
             t0 = time.perf_counter()

@@ -107,10 +107,16 @@ def run_job(job: Job, cache: str) -> dict:
     return json.loads(text)  # the same values a cached call returns
 
 
+def _world_name(p: dict) -> str:
+    w = p.get("world", "stage")
+    return w["name"] if isinstance(w, dict) else w
+
+
 def _make_env(p: dict):
     from hsr.sim import NavEnv, World
 
-    world = World.named(p.get("world", "stage"))
+    w = p.get("world", "stage")  # a built-in name, or a world file's World.to_dict()
+    world = World.from_dict(w) if isinstance(w, dict) else World.named(w)
     return NavEnv(sensor=p["sensor"], layout=p["layout"], estimator=p["estimator"], world=world)
 
 
@@ -126,7 +132,7 @@ def _train(job: Job, cache: Path) -> dict:
     out = cache / job.key
     config = DDQNConfig.from_dict(p["config"])
     meta = {"sensor": p["sensor"], "layout": p["layout"], "estimator": p["estimator"],
-            "world": p.get("world", "stage")}
+            "world": _world_name(p)}
     res = train(lambda: _make_env(p), int(p["steps"]), out, config=config,
                 checkpoint_every=int(p.get("checkpoint_every", 10_000)), resume=True,
                 progress=False, meta=meta)

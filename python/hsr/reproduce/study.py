@@ -49,7 +49,7 @@ class Protocol:
     sensors: tuple[str, ...] = SENSORS  #: policies trained and sensors evaluated
     layout: str = "paper"  #: slot layout of the cameras (hsr.PaperLayout / AlignedLayout)
     estimator: str = "reproject"  #: estimator method of the cameras
-    world: str = "stage"
+    world: str | dict = "stage"  #: a built-in world's name, or a world file's World.to_dict()
     train_steps: int = 100_000  #: environment steps of training per policy
     seeds: tuple[int, ...] = (0,)  #: training seeds: one policy per sensor and seed
     ddqn: dict = field(default_factory=lambda: dict(RECIPE))  #: DDQNConfig overrides
@@ -341,7 +341,7 @@ def _readme(out: Path, results: dict) -> str:
         "## Protocol",
         "",
         f"- Sensors: {', '.join(pr['sensors'])}; camera layout `{pr['layout']}`, estimator "
-        f"`{pr['estimator']}`, world `{pr['world']}`.",
+        f"`{pr['estimator']}`, world `{pr['world']['name'] if isinstance(pr['world'], dict) else pr['world']}`.",
         f"- Training: one Double DQN per sensor and seed (seeds {pr['seeds']}), {pr['train_steps']:,} "
         f"environment steps each ({pr['train_steps'] * 0.2 / 3600:.1f} simulated hours), DDQNConfig "
         f"defaults with {json.dumps(pr['ddqn'])}. The policy evaluated is the one at the end of "

@@ -14,8 +14,11 @@ outside the interior.
 
 from __future__ import annotations
 
+import json
 import math
+import os
 from dataclasses import asdict, dataclass, field
+from pathlib import Path
 
 import numpy as np
 
@@ -359,6 +362,47 @@ class World:
             d["start"] = tuple(d["start"])
         return cls(obstacles=tuple(obstacles), **d)
 
+    # ---------------------------------------------------------------- files
+
+    @classmethod
+    def from_file(cls, path: str | os.PathLike) -> World:
+        """A world file (docs/sim.md, "World files"): JSON (``.json``) or YAML (``.yaml``,
+        ``.yml``; needs PyYAML). Errors (ValueError, TypeError) start with the path and name
+        the field, e.g. ``boxes[2].size: must be 3 positive numbers``."""
+        path = Path(path)
+        if not path.is_file():
+            raise FileNotFoundError(f"world file {path}: no such file")
+        text = path.read_text()
+        try:
+            if path.suffix in (".yaml", ".yml"):
+                try:
+                    import yaml
+                except ImportError:
+                    raise ValueError("YAML world files need PyYAML (pip install pyyaml); "
+                                     "or write the world as JSON") from None
+                data = yaml.safe_load(text)
+            elif path.suffix == ".json":
+                data = json.loads(text)
+            else:
+                raise ValueError("a world file ends in .json, .yaml or .yml")
+        except ValueError as e:  # json.JSONDecodeError and yaml.YAMLError's message
+            raise ValueError(f"world file {path}: {e}") from None
+        except Exception as e:  # yaml.YAMLError
+            raise ValueError(f"world file {path}: not valid YAML: {e}") from None
+        try:
+            return cls(**_world_fields(data, path.stem))
+        except (TypeError, ValueError) as e:
+            raise type(e)(f"world file {path}: {e}") from None
+
+    @classmethod
+    def load(cls, world: str | os.PathLike) -> World:
+        """A built-in world by name (:meth:`named`) or a world file by path."""
+        if isinstance(world, str) and world in WORLDS:
+            return cls.named(world)
+        if isinstance(world, str) and not world.endswith((".json", ".yaml", ".yml")):
+            raise ValueError(f"world must be one of {WORLDS} or a .json/.yaml world file, got {world!r}")
+        return cls.from_file(world)
+
     # ---------------------------------------------------------------- factories
 
     @classmethod
@@ -398,6 +442,89 @@ class World:
             Box(2.0, -0.8, 0.3, 0.075, math.pi / 4), Box(-2.0, 0.9, 0.3, 0.075, -math.pi / 4),
         )
         return cls("dense", obstacles, _DENSE_GOALS)
+
+
+_FILE_KEYS = ("name", "arena", "walls", "boxes", "cylinders", "goals", "start")
+_ARENA_KEYS = {"size": "half_size", "wall_thickness": "wall_thickness", "wall_height": "wall_height"}
+
+
+def _numbers(value, n: int, name: str, positive: bool = False) -> tuple[float, ...]:
+    """``value`` as ``n`` finite (and positive) numbers, or a ValueError naming ``name``."""
+    what = f"{n} {'positive' if positive else 'finite'} number{'s' if n > 1 else ''}"
+    seq = value if isinstance(value, (list, tuple)) else [value]
+    if len(seq) != n or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in seq):
+        raise ValueError(f"{name}: must be {what}, got {value!r}")
+    out = tuple(float(v) for v in seq)
+    if not all(math.isfinite(v) and (v > 0 or not positive) for v in out):
+        raise ValueError(f"{name}: must be {what}, got {value!r}")
+    return out
+
+
+def _entries(data: dict, key: str, allowed: dict[str, bool]) -> list[dict]:
+    """The list ``data[key]`` of mappings with only ``allowed`` keys (name -> required)."""
+    items = data.get(key, [])
+    if not isinstance(items, list):
+        raise ValueError(f"{key}: must be a list, got {type(items).__name__}")
+    for i, item in enumerate(items):
+        if not isinstance(item, dict):
+            raise ValueError(f"{key}[{i}]: must be a mapping, got {item!r}")
+        for k in item:
+            if k not in allowed:
+                raise ValueError(f"{key}[{i}].{k}: unknown field (fields: {', '.join(allowed)})")
+        for k, required in allowed.items():
+            if required and k not in item:
+                raise ValueError(f"{key}[{i}].{k}: missing")
+    return items
+
+
+def _world_fields(data, default_name: str) -> dict:
+    """A world file's content -> :class:`World` arguments (the format of docs/sim.md)."""
+    if not isinstance(data, dict):
+        raise ValueError(f"must hold a mapping with {', '.join(_FILE_KEYS)}, got {type(data).__name__}")
+    for k in data:
+        if k not in _FILE_KEYS:
+            raise ValueError(f"{k}: unknown field (fields: {', '.join(_FILE_KEYS)})")
+    name = data.get("name", default_name)
+    if not isinstance(name, str) or not name:
+        raise ValueError(f"name: must be a non-empty string, got {name!r}")
+    out: dict = {"name": name}
+    arena = data.get("arena", {})
+    if not isinstance(arena, dict):
+        raise ValueError(f"arena: must be a mapping, got {arena!r}")
+    for k, v in arena.items():
+        if k not in _ARENA_KEYS:
+            raise ValueError(f"arena.{k}: unknown field (fields: {', '.join(_ARENA_KEYS)})")
+        (x,) = _numbers(v, 1, f"arena.{k}", positive=True)
+        out[_ARENA_KEYS[k]] = x / 2 if k == "size" else x
+    obstacles: list = []
+    for i, w in enumerate(_entries(data, "walls", {"from": True, "to": True, "thickness": False, "height": False})):
+        a = np.array(_numbers(w["from"], 2, f"walls[{i}].from"))
+        b = np.array(_numbers(w["to"], 2, f"walls[{i}].to"))
+        (t,) = _numbers(w.get("thickness", 0.1), 1, f"walls[{i}].thickness", positive=True)
+        (h,) = _numbers(w.get("height", 0.5), 1, f"walls[{i}].height", positive=True)
+        length = float(np.hypot(*(b - a)))
+        if length <= 0:
+            raise ValueError(f"walls[{i}]: from and to must differ")
+        c = (a + b) / 2
+        obstacles.append(Box(c[0], c[1], length / 2, t / 2, math.atan2(b[1] - a[1], b[0] - a[0]), h))
+    for i, b in enumerate(_entries(data, "boxes", {"center": True, "size": True, "yaw": False})):
+        cx, cy = _numbers(b["center"], 2, f"boxes[{i}].center")
+        sx, sy, sz = _numbers(b["size"], 3, f"boxes[{i}].size", positive=True)
+        (yaw,) = _numbers(b.get("yaw", 0.0), 1, f"boxes[{i}].yaw")
+        obstacles.append(Box(cx, cy, sx / 2, sy / 2, yaw, sz))
+    for i, c in enumerate(_entries(data, "cylinders", {"center": True, "radius": True, "height": False})):
+        cx, cy = _numbers(c["center"], 2, f"cylinders[{i}].center")
+        (r,) = _numbers(c["radius"], 1, f"cylinders[{i}].radius", positive=True)
+        (h,) = _numbers(c.get("height", 0.5), 1, f"cylinders[{i}].height", positive=True)
+        obstacles.append(Cylinder(cx, cy, r, h))
+    out["obstacles"] = tuple(obstacles)
+    goals = data.get("goals")
+    if not isinstance(goals, list) or len(goals) < 2:
+        raise ValueError(f"goals: must be a list of at least two [x, y], got {goals!r}")
+    out["goals"] = tuple(_numbers(g, 2, f"goals[{i}]") for i, g in enumerate(goals))
+    if "start" in data:
+        out["start"] = _numbers(data["start"], 3, "start")
+    return out
 
 
 def _prism(footprint: np.ndarray, height: float) -> tuple[np.ndarray, list[int]]:

@@ -1,0 +1,137 @@
+"""World files (docs/sim.md): JSON and YAML, validated field by field; --world PATH end to end."""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hsr.cli import main
+from hsr.sim import Box, Cylinder, World
+
+EXAMPLE = Path(__file__).resolve().parents[2] / "examples" / "worlds" / "corridor.json"
+
+
+def _write(tmp_path: Path, data, suffix: str = ".json") -> Path:
+    p = tmp_path / f"w{suffix}"
+    p.write_text(json.dumps(data) if suffix == ".json" else data)
+    return p
+
+
+BASE = {"goals": [[1.0, 0.0], [-1.0, 0.0]], "start": [0.0, 0.0, 0.5]}
+
+
+def _segment_distance(p, a, b) -> float:
+    """Distance from point p to segment ab (closed form)."""
+    p, a, b = map(np.asarray, (p, a, b))
+    t = np.clip(np.dot(p - a, b - a) / np.dot(b - a, b - a), 0.0, 1.0)
+    return float(np.hypot(*(p - (a + t * (b - a)))))
+
+
+def test_example_file_builds_the_geometry_it_describes():
+    w = World.from_file(EXAMPLE)
+    data = json.loads(EXAMPLE.read_text())
+    assert w.name == "corridor" and w.half_size == pytest.approx(data["arena"]["size"] / 2)
+    assert len(w.goals) == len(data["goals"]) and w.start == tuple(data["start"])
+    walls = [o for o in w.obstacles if isinstance(o, Box)][:2]
+    for wall, spec in zip(walls, data["walls"]):
+        # A wall of thickness t is the set of points within t/2 of its segment (a capsule),
+        # squared off at the ends: sample points along the normal at its midpoint.
+        a, b = np.array(spec["from"]), np.array(spec["to"])
+        n = np.array([-(b - a)[1], (b - a)[0]]) / np.hypot(*(b - a))
+        for off in (0.3, 0.6):
+            q = (a + b) / 2 + off * n
+            expect = _segment_distance(q, a, b) - spec["thickness"] / 2
+            # The wall alone in the arena: its clearance, or the arena's walls when nearer.
+            one = World("one", (wall,), ((2.0, 2.0), (-2.0, 2.0)), start=(2.0, -2.0, 0.0))
+            assert one.clearance(*q) == pytest.approx(min(expect, 2.5 - abs(q[0]), 2.5 - abs(q[1])), abs=1e-12)
+    cyl = [o for o in w.obstacles if isinstance(o, Cylinder)]
+    assert [(c.x, c.y, c.radius, c.height) for c in cyl] == [(-1.0, 0.0, 0.15, 0.5), (1.4, 0.3, 0.12, 0.4)]
+    box = [o for o in w.obstacles if isinstance(o, Box)][2]
+    assert (box.half_x, box.half_y, box.height, box.yaw) == (0.2, 0.2, 0.5, 0.785)
+
+
+def test_yaml_and_json_give_the_same_world(tmp_path):
+    yaml = pytest.importorskip("yaml")
+    data = json.loads(EXAMPLE.read_text())
+    p = _write(tmp_path, yaml.safe_dump(data), ".yaml")
+    a, b = World.from_file(p), World.from_file(EXAMPLE)
+    assert a.to_dict() == b.to_dict()
+    assert World.load(str(p)).to_dict() == a.to_dict()
+    assert World.load("stage") == World.stage()
+
+
+@pytest.mark.parametrize("patch,message", [
+    ({"boxes": [{"center": [1, 1], "size": [1, 1, 1]}] * 2 + [{"center": [1, 1], "size": [1, 1]}]},
+     "boxes[2].size: must be 3 positive numbers"),
+    ({"boxes": [{"center": [1, 1], "size": [1, -1, 1]}]}, "boxes[0].size: must be 3 positive numbers"),
+    ({"boxes": [{"center": [1, 1], "size": [1, 1, 1], "colour": "red"}]}, "boxes[0].colour: unknown field"),
+    ({"cylinders": [{"center": [1, "a"], "radius": 0.1}]}, "cylinders[0].center: must be 2 finite numbers"),
+    ({"cylinders": [{"center": [1, 1]}]}, "cylinders[0].radius: missing"),
+    ({"cylinders": [{"center": [1, 1], "radius": True}]}, "cylinders[0].radius: must be 1 positive number"),
+    ({"walls": [{"from": [0, 1], "to": [0, 1]}]}, "walls[0]: from and to must differ"),
+    ({"walls": {"from": [0, 1]}}, "walls: must be a list"),
+    ({"arena": {"size": 0}}, "arena.size: must be 1 positive number"),
+    ({"arena": {"radius": 3}}, "arena.radius: unknown field"),
+    ({"goals": [[1, 0]]}, "goals: must be a list of at least two"),
+    ({"goals": [[1, 0], [1, 2, 3]]}, "goals[1]: must be 2 finite numbers"),
+    ({"start": [0, 0]}, "start: must be 3 finite numbers"),
+    ({"obstacles": []}, "obstacles: unknown field"),
+    ({"cylinders": [{"center": [1.0, 0.1], "radius": 0.2}]}, "goals[0] = (1.0, 0.0) has clearance"),
+])
+def test_bad_fields_are_named(tmp_path, patch, message):
+    p = _write(tmp_path, {**BASE, **patch})
+    with pytest.raises((ValueError, TypeError), match="^" + re.escape(f"world file {p}: ") + ".*" + re.escape(message)):
+        World.from_file(p)
+
+
+def test_bad_files(tmp_path):
+    with pytest.raises(FileNotFoundError, match="no such file"):
+        World.from_file(tmp_path / "none.json")
+    bad = tmp_path / "bad.json"
+    bad.write_text("{not json")
+    with pytest.raises(ValueError, match=rf"world file {bad}: Expecting"):
+        World.from_file(bad)
+    txt = tmp_path / "w.txt"
+    txt.write_text("{}")
+    with pytest.raises(ValueError, match="ends in .json, .yaml or .yml"):
+        World.from_file(txt)
+    with pytest.raises(ValueError, match="world must be one of"):
+        World.load("moon")
+    with pytest.raises(ValueError, match="must hold a mapping"):
+        World.from_file(_write(tmp_path, [1, 2]))
+
+
+def test_cli_rejects_a_bad_world_file_naming_the_field(tmp_path, capsys):
+    p = _write(tmp_path, {**BASE, "boxes": [{"center": [1, 1], "size": [1, 1]}]})
+    with pytest.raises(SystemExit) as e:
+        main(["train", "--world", str(p), "--steps", "10", "--out", str(tmp_path / "run")])
+    assert e.value.code == 2
+    assert "boxes[0].size: must be 3 positive numbers" in capsys.readouterr().err
+    assert not (tmp_path / "run").exists()
+
+
+def test_train_and_eval_on_a_world_file_through_the_cli(tmp_path, capsys):
+    """A few hundred steps of training and an evaluation in the example world, through the CLI;
+    the environment really is the file's world (its goals are the file's goals)."""
+    out = tmp_path / "run"
+    assert main(["train", "--world", str(EXAMPLE), "--steps", "300", "--out", str(out), "--quiet",
+                 "--set", "learning_starts=100", "--checkpoint-every", "300"]) == 0
+    assert (out / "policy.pt").is_file()
+    rep = tmp_path / "eval.json"
+    assert main(["eval", "--world", str(EXAMPLE), "--policy", str(out / "policy.pt"), "--minutes", "0.2",
+                 "--repeats", "1", "--json", str(rep)]) == 0
+    report = json.loads(rep.read_text())
+    assert report["world"] == str(EXAMPLE) and len(report["repeats"]) == 1
+    from hsr.cli import _env_factory, build_parser
+
+    env = _env_factory(build_parser().parse_args(["eval", "--world", str(EXAMPLE), "--policy", "x"]))()
+    try:
+        assert env.unwrapped.world.goals == World.from_file(EXAMPLE).goals
+        assert math.isclose(env.unwrapped.world.half_size, 2.5)
+    finally:
+        env.close()
