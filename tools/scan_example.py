@@ -1,0 +1,51 @@
+"""``hsr scan`` on a simulated log: fidelity of the planner's scan against the true laser.
+
+    .venv/bin/python tools/scan_example.py [--frames 12] [--layout paper] [--estimator reproject]
+
+Writes, with tests/io_logs.py (rosbags, straight from the simulator), a ROS 2 log of the stage
+world: one noise-free 90-degree depth camera (64 x 4, 16UC1), CameraInfo, /tf_static, odometry
+and the exact 360-ray laser; converts it with hsr.io.convert and prints the report (the
+figures docs/io.md quotes). The two-camera line uses two 120-degree cameras, front and back.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import tempfile
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+
+import io_logs as L  # noqa: E402
+
+from hsr.io import ScanConfig, convert  # noqa: E402
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--frames", type=int, default=12)
+    ap.add_argument("--layout", default="paper")
+    ap.add_argument("--estimator", default="reproject")
+    a = ap.parse_args()
+    runs = {
+        "one 90-degree camera": ([L.Camera("camera", 90.0)], ("/camera/depth/image_raw",)),
+        "two 120-degree cameras": ([L.Camera("front", 120.0), L.Camera("back", 120.0, math.pi, -0.05, delay=0.03)],
+                                   ("/front/depth/image_raw", "/back/depth/image_raw")),
+    }
+    with tempfile.TemporaryDirectory() as d:
+        for i, (what, (cams, topics)) in enumerate(runs.items()):
+            sim = L.simulate(cams, n_frames=a.frames)
+            src = L.write_log(Path(d) / f"in{i}", "ros2-sqlite3", cams, sim)
+            r = convert(src, Path(d) / f"out{i}", ScanConfig(depth_topics=topics, odom_topic="/odom",
+                                                             laser_topic="/scan", layout=a.layout,
+                                                             estimator=a.estimator))
+            print(f"{what} ({a.layout}, {a.estimator}): {r.scans} scans")
+            for g, f in r.fidelity.items():
+                if f["n"]:
+                    print(f"  {g:9s} n={f['n']:4d}  MAE {f['mae']:.3f} m  median {f['median']:.3f} m")
+
+
+if __name__ == "__main__":
+    main()
