@@ -176,6 +176,8 @@ def test_odometry_motion_is_the_relative_pose_and_refuses_time_going_back():
     assert math.remainder(mid[2] - (3.1 + (2 * math.pi - 6.1) / 2), 2 * math.pi) == pytest.approx(0, abs=1e-12)
     with pytest.raises(BagError, match=r"/odom: odometry goes backwards in time: message 2"):
         OdometryTrack([1.0, 2.0, 1.5], [0] * 3, [0] * 3, [0] * 3, "/odom")
+    twice = OdometryTrack([1.0, 2.0, 2.0, 3.0], [0.0, 1.0, 5.0, 2.0], [0.0] * 4, [0.0] * 4)
+    assert twice.pose_at(2.0)[0] == 1.0 and twice.pose_at(2.5)[0] == 1.5  # the first of a repeated stamp
 
 
 def test_slot_laser_ranges_takes_the_nearest_beam_as_the_planner_reads_it():

@@ -190,7 +190,7 @@ def cmd_scan(args: argparse.Namespace) -> int:
             base_frame=args.base_frame, fov_deg=args.fov, layout=args.layout, estimator=args.estimator,
             min_height=args.min_height, max_height=args.max_height, max_interval=args.max_interval)
         report = convert(args.input, args.out, config, progress=not args.quiet, overwrite=args.overwrite)
-    except (BagError, TypeError, ValueError, FileExistsError, FileNotFoundError) as e:
+    except (BagError, TypeError, ValueError, FileExistsError, FileNotFoundError, ImportError) as e:
         print(f"hsr scan: {str(e).splitlines()[0] if str(e) else type(e).__name__}", file=sys.stderr)
         return 2
     print(f"{report.scans} scans from {report.frames} frames -> {report.output} ({report.format}; "

@@ -152,8 +152,9 @@ class OdometryTrack:
     """A robot's planar odometry poses over time, and the motion between two instants.
 
     Poses are linearly interpolated between messages (yaw unwrapped), and held at the first
-    or last pose outside the log's odometry. Stamps must increase strictly: a log whose
-    odometry goes backwards in time is refused (:class:`BagError` naming the topic).
+    or last pose outside the log's odometry. Stamps must not decrease: a log whose odometry
+    goes backwards in time is refused (:class:`BagError` naming the topic); of messages with
+    the same stamp the first is kept.
     """
 
     def __init__(self, stamps, x, y, yaw, topic: str = "odometry") -> None:
@@ -163,11 +164,16 @@ class OdometryTrack:
         self.yaw = np.unwrap(np.asarray(yaw, dtype=np.float64))
         if self.t.size == 0:
             raise BagError(f"{topic}: no odometry")
-        back = np.flatnonzero(np.diff(self.t) <= 0)
+        if not (self.t.shape == self.x.shape == self.y.shape == self.yaw.shape) or self.t.ndim != 1:
+            raise ValueError("stamps, x, y and yaw must be 1-D and of one length")
+        back = np.flatnonzero(np.diff(self.t) < 0)
         if back.size:
             i = int(back[0])
             raise BagError(f"{topic}: odometry goes backwards in time: message {i + 1} is stamped "
-                           f"{self.t[i + 1]:.9f} s, not after message {i} at {self.t[i]:.9f} s")
+                           f"{self.t[i + 1]:.9f} s, before message {i} at {self.t[i]:.9f} s")
+        # A repeated stamp (a republished message) keeps its first pose.
+        keep = np.concatenate([[True], np.diff(self.t) > 0])
+        self.t, self.x, self.y, self.yaw = self.t[keep], self.x[keep], self.y[keep], self.yaw[keep]
 
     @classmethod
     def from_bag(cls, bag: Bag, topic: str) -> OdometryTrack:

@@ -25,7 +25,6 @@ from hsr.io.decode import pose_matrix
 from hsr.io.frames import (
     OdometryTrack,
     cloud_frames,
-    default_info_topic,
     depth_frames,
     frame_pose,
     laser_scans,
