@@ -135,3 +135,20 @@ def test_train_and_eval_on_a_world_file_through_the_cli(tmp_path, capsys):
         assert math.isclose(env.unwrapped.world.half_size, 2.5)
     finally:
         env.close()
+
+
+def test_reproduce_jobs_carry_the_file_world_and_key_on_its_content(tmp_path):
+    from hsr.reproduce import Protocol, plan
+    from hsr.reproduce.jobs import _make_env
+
+    data = json.loads(EXAMPLE.read_text())
+    a = plan(Protocol.quick(world=World.from_file(EXAMPLE).to_dict())).all()
+    data["goals"][0] = [0.8, 0.0]
+    edited = World.from_file(_write(tmp_path, data))
+    b = plan(Protocol.quick(world=edited.to_dict())).all()
+    assert a[0].key != b[0].key  # an edited file is a different job
+    env = _make_env(b[0].params)
+    try:
+        assert env.world.goals == edited.goals
+    finally:
+        env.close()
