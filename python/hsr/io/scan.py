@@ -31,7 +31,7 @@ from hsr.io.frames import (
     static_transforms,
 )
 from hsr.io.write import ScanWriter, output_format
-from hsr.layout import make_layout
+from hsr.layout import DEFAULT_PLANNER, make_layout
 from hsr.pipeline import Pipeline
 
 __all__ = ["ScanConfig", "ScanReport", "convert", "camera_fov_deg", "slot_laser_ranges", "fidelity"]
@@ -60,8 +60,8 @@ class ScanConfig:
     estimator: str = "reproject"  #: "reproject" or "paper"
     min_height: float = 0.05  #: the band of base-frame z kept (the simulator's defaults)
     max_height: float = 0.25
-    range_min: float = 0.12  #: the planner's range band
-    range_max: float = 3.5
+    range_min: float = DEFAULT_PLANNER.range_min  #: the planner's range band (0.12, 3.5 m)
+    range_max: float = DEFAULT_PLANNER.range_max
     max_interval: float = 0.1  #: rig: widest pair of frames the synchronizer forms, seconds
     queue_size: int = 10  #: rig: the synchronizer's per-camera queue
     laser_max_gap: float = 0.05  #: fidelity: a scan is compared with a laser scan this close in time
@@ -210,18 +210,18 @@ def convert(input: str | os.PathLike, output: str | os.PathLike, config: ScanCon
             raise BagError(f"{missing[0]}: no messages")
         first = [first[c] for c in range(cfg.n_cameras)]
         extrinsics = _extrinsics(bag, cfg, [f.frame_id for f in first])
-        popts = dict(estimator=cfg.estimator, min_height=cfg.min_height, max_height=cfg.max_height,
-                     range_min=cfg.range_min, range_max=cfg.range_max)
+        band = dict(range_min=cfg.range_min, range_max=cfg.range_max)
+        popts = dict(estimator=cfg.estimator, min_height=cfg.min_height, max_height=cfg.max_height, **band)
         if cfg.n_cameras == 2:
             fov = 360.0
-            pipe = Pipeline(make_layout(cfg.layout, fov), extrinsics, queue_size=cfg.queue_size,
+            pipe = Pipeline(make_layout(cfg.layout, fov, **band), extrinsics, queue_size=cfg.queue_size,
                             max_interval=cfg.max_interval, **popts)
         else:
             fov = cfg.fov_deg or camera_fov_deg(first[0].intrinsics, first[0].depth.shape[1])
             if not 0 < fov <= 180:
                 raise BagError(f"{cfg.topics[0]}: CameraInfo gives a FOV of {fov:.1f} degrees, "
                                "outside (0, 180]; give --fov")
-            pipe = Pipeline(make_layout(cfg.layout, fov), extrinsics, **popts)
+            pipe = Pipeline(make_layout(cfg.layout, fov, **band), extrinsics, **popts)
         layout = pipe.layout
         fmt = output_format(out_path, bag.format)
         total = sum(bag.count(t) for t in cfg.topics)

@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from hsr.io.bag import FORMATS, require_rosbags
+from hsr.layout import DEFAULT_PLANNER
 
 __all__ = ["ScanWriter", "output_format"]
 
@@ -52,7 +53,8 @@ class ScanWriter:
     """
 
     def __init__(self, path: str | os.PathLike, fmt: str, frame_id: str = "base_link",
-                 range_min: float = 0.12, range_max: float = 3.5, scan_topic: str = "/hsr/scan",
+                 range_min: float = DEFAULT_PLANNER.range_min,
+                 range_max: float = DEFAULT_PLANNER.range_max, scan_topic: str = "/hsr/scan",
                  source_topic: str = "/hsr/scan_source", overwrite: bool = False) -> None:
         require_rosbags()
         from rosbags.typesys import Stores, get_typestore
