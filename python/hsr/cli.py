@@ -18,7 +18,7 @@ import sys
 from pathlib import Path
 
 from hsr._io import atomic_write
-from hsr.names import SENSORS, WORLDS
+from hsr.names import DEFAULT_ESTIMATOR, DEFAULT_LAYOUT, ESTIMATORS, LAYOUTS, PAPER_VARIANT, SENSORS, WORLDS
 
 
 def _env_factory(args: argparse.Namespace):
@@ -70,8 +70,8 @@ def _recorder(args: argparse.Namespace, command: str):
 
 def _add_env_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--sensor", choices=SENSORS, default="laser", help="sensor the robot carries")
-    p.add_argument("--layout", choices=("paper", "aligned"), default="paper", help="slot layout")
-    p.add_argument("--estimator", choices=("paper", "reproject"), default="reproject",
+    p.add_argument("--layout", choices=LAYOUTS, default=DEFAULT_LAYOUT, help="slot layout")
+    p.add_argument("--estimator", choices=ESTIMATORS, default=DEFAULT_ESTIMATOR,
                    help="how unseen slots are estimated")
     p.add_argument("--world", type=world_arg, default="stage", metavar="NAME|PATH", help=WORLD_HELP)
 
@@ -322,8 +322,8 @@ def build_parser() -> argparse.ArgumentParser:
     r = sub.add_parser("reproduce", help="the paper's Tests 1-5, Table 3 and figures, and more")
     r.add_argument("--out", type=Path, default=Path("docs/results"), help="output folder (default docs/results)")
     r.add_argument("--quick", action="store_true", help="the whole pipeline on a tiny budget (minutes)")
-    r.add_argument("--layout", choices=("paper", "aligned"), default="paper", help="camera slot layout")
-    r.add_argument("--estimator", choices=("paper", "reproject"), default="paper",
+    r.add_argument("--layout", choices=LAYOUTS, default=DEFAULT_LAYOUT, help="camera slot layout")
+    r.add_argument("--estimator", choices=ESTIMATORS, default=PAPER_VARIANT[1],
                    help="how unseen slots are estimated (default: the paper's Algorithms 1-3)")
     r.add_argument("--recipe", default=None, help="training recipe (default reproduce-v1)")
     r.add_argument("--world", type=world_arg, default="stage", metavar="NAME|PATH", help=WORLD_HELP)
@@ -362,8 +362,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "camera (default: from /tf_static)")
     s.add_argument("--base-frame", default="base_link", help="the robot base frame (default base_link)")
     s.add_argument("--fov", type=float, default=None, help="camera FOV, degrees (default: from CameraInfo)")
-    s.add_argument("--layout", choices=("paper", "aligned"), default="paper", help="slot layout")
-    s.add_argument("--estimator", choices=("paper", "reproject"), default="reproject",
+    s.add_argument("--layout", choices=LAYOUTS, default=DEFAULT_LAYOUT, help="slot layout")
+    s.add_argument("--estimator", choices=ESTIMATORS, default=DEFAULT_ESTIMATOR,
                    help="how unseen slots are estimated")
     s.add_argument("--min-height", type=float, default=0.05, help="lowest base-frame z kept, m (default 0.05)")
     s.add_argument("--max-height", type=float, default=0.25, help="highest base-frame z kept, m (default 0.25)")

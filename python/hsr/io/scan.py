@@ -32,6 +32,7 @@ from hsr.io.frames import (
 )
 from hsr.io.write import ScanWriter, output_format
 from hsr.layout import DEFAULT_PLANNER, make_layout
+from hsr.names import DEFAULT_ESTIMATOR, DEFAULT_LAYOUT, ESTIMATORS, LAYOUTS
 from hsr.pipeline import Pipeline
 
 __all__ = ["ScanConfig", "ScanReport", "convert", "camera_fov_deg", "slot_laser_ranges", "fidelity"]
@@ -56,8 +57,8 @@ class ScanConfig:
     base_frame: str = "base_link"  #: the robot base (x forward, y left, z up); the scan's frame
     tf_topic: str = "/tf_static"
     fov_deg: float | None = None  #: one camera: None = from CameraInfo (required for clouds)
-    layout: str = "paper"  #: "paper" or "aligned"
-    estimator: str = "reproject"  #: "reproject" or "paper"
+    layout: str = DEFAULT_LAYOUT  #: one of hsr.names.LAYOUTS
+    estimator: str = DEFAULT_ESTIMATOR  #: one of hsr.names.ESTIMATORS
     min_height: float = 0.05  #: the band of base-frame z kept (the simulator's defaults)
     max_height: float = 0.25
     range_min: float = DEFAULT_PLANNER.range_min  #: the planner's range band (0.12, 3.5 m)
@@ -89,8 +90,8 @@ class ScanConfig:
                 raise ValueError(f"camera_poses must hold {n} pose(s) of 6 finite numbers "
                                  "(x y z roll pitch yaw), one per camera")
             object.__setattr__(self, "camera_poses", poses)
-        choice(self.layout, "layout", ("paper", "aligned"))
-        choice(self.estimator, "estimator", ("reproject", "paper"))
+        choice(self.layout, "layout", LAYOUTS)
+        choice(self.estimator, "estimator", ESTIMATORS)
         if self.fov_deg is not None:
             fov = positive(self.fov_deg, "fov_deg")
             if n == 2 and fov != 360:
@@ -241,7 +242,8 @@ def convert(input: str | os.PathLike, output: str | os.PathLike, config: ScanCon
                 """The frame sets ready for a step (a rig publishes a pair once it is sure)."""
                 if pipe.sync is None:
                     return [(frame,)]
-                return [s for _, s in pipe.push(frame.camera, frame.stamp, frame)]
+                # The rig's synchronizer itself: its sets carry the whole frames (stamps, K).
+                return [tuple(f for _, f in s) for s in pipe.sync.push(frame.camera, frame.stamp, frame)]
 
             def flush():
                 """End of log: a far later sentinel on every camera releases the pairs still
@@ -250,7 +252,7 @@ def convert(input: str | os.PathLike, output: str | os.PathLike, config: ScanCon
                     return []
                 out = []
                 for c in range(cfg.n_cameras):
-                    out += [s for _, s in pipe.push(c, last + 1e3, None)]
+                    out += [tuple(f for _, f in s) for s in pipe.sync.push(c, last + 1e3, None)]
                 return [s for s in out if all(f is not None for f in s)]
 
             def step(frames):

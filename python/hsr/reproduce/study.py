@@ -37,7 +37,7 @@ import numpy as np
 
 from hsr._io import atomic_write
 from hsr.reproduce.jobs import Job, _fov, cached_result
-from hsr.names import CAMERAS, SENSORS
+from hsr.names import CAMERAS, DEFAULT_VARIANT, ESTIMATORS, LAYOUTS, SENSORS
 from hsr.reproduce.runner import run_jobs
 
 #: The training settings of the shipped laser policy (docs/rl.md), over DDQNConfig's defaults:
@@ -78,8 +78,8 @@ class Protocol:
     precision_minutes: float = 60.0  #: one long greedy run per policy and Table 3 cell (not in the paper)
     eval_seed: int = 0  #: seeds the evaluation episodes (the same for every policy)
     estimation_steps: int = 3_000  #: steps per (sensor, layout, estimator) accuracy run
-    estimation_layouts: tuple[str, ...] = ("paper", "aligned")
-    estimation_estimators: tuple[str, ...] = ("paper", "reproject")
+    estimation_layouts: tuple[str, ...] = LAYOUTS
+    estimation_estimators: tuple[str, ...] = ESTIMATORS
     curve_bins: int = 20  #: training-step bins of the learning curves (Fig. 9)
 
     def __post_init__(self) -> None:
@@ -88,10 +88,10 @@ class Protocol:
             raise ValueError(f"sensors: unknown {unknown}; choose from {SENSORS}")
         if len(set(self.sensors)) != len(self.sensors):
             raise ValueError("sensors: listed twice")
-        if self.layout not in ("paper", "aligned") or not set(self.estimation_layouts) <= {"paper", "aligned"}:
-            raise ValueError("layout: 'paper' or 'aligned'")
-        if self.estimator not in ("paper", "reproject") or not set(self.estimation_estimators) <= {"paper", "reproject"}:
-            raise ValueError("estimator: 'paper' or 'reproject'")
+        if self.layout not in LAYOUTS or not set(self.estimation_layouts) <= set(LAYOUTS):
+            raise ValueError(f"layout: choose from {LAYOUTS}")
+        if self.estimator not in ESTIMATORS or not set(self.estimation_estimators) <= set(ESTIMATORS):
+            raise ValueError(f"estimator: choose from {ESTIMATORS}")
         if self.recipe not in recipes():
             raise ValueError(f"recipe: unknown {self.recipe!r}; choose from {sorted(recipes())}")
         for name in ("train_steps", "repeats", "estimation_steps", "checkpoint_every", "curve_bins"):
@@ -155,7 +155,7 @@ def plan(protocol: Protocol) -> Plan:
     def env(sensor: str) -> dict:
         # The laser has no layout or estimator: its jobs are shared by every protocol variant.
         if sensor == "laser":
-            return {"layout": "paper", "estimator": "reproject", "world": pr.world}
+            return {"layout": DEFAULT_VARIANT[0], "estimator": DEFAULT_VARIANT[1], "world": pr.world}
         return {"layout": pr.layout, "estimator": pr.estimator, "world": pr.world}
 
     train = {}
