@@ -4,6 +4,7 @@
     hsr eval --policy laser --sensor camera90 --minutes 5 --repeats 5 --json out.json
     hsr demo --out demo.rrd                  # shipped policies, every stage recorded; rerun demo.rrd
     hsr reproduce --out docs/results [--quick]   # the paper's Tests 1-5, Table 3, figures
+    hsr scan run.bag --out scan.bag --depth-topic /camera/depth/image_raw --odom-topic /odom
 
 ``--rrd PATH`` (train, eval, demo) records every stage to a Rerun file (docs/recording.md).
 
@@ -93,9 +94,26 @@ def _env_factory(args: argparse.Namespace):
 
     def make():
         return NavEnv(sensor=args.sensor, layout=args.layout, estimator=args.estimator,
-                      world=World.named(args.world))
+                      world=World.load(args.world))
 
     return make
+
+
+def world_arg(value: str) -> str:
+    """--world NAME|PATH: a built-in world, or a world file checked when the flag is parsed
+    (a bad file is reported with the field it names, exit code 2)."""
+    if value in WORLDS:
+        return value
+    from hsr.sim.world import World
+
+    try:
+        World.load(value)
+    except (TypeError, ValueError, FileNotFoundError) as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
+    return value
+
+
+WORLD_HELP = f"arena: one of {', '.join(WORLDS)}, or a .json/.yaml world file (docs/sim.md)"
 
 
 def _add_rrd_args(p: argparse.ArgumentParser, default: Path | None = None) -> None:
@@ -123,7 +141,7 @@ def _add_env_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--layout", choices=LAYOUTS, default=DEFAULT_LAYOUT, help="slot layout")
     p.add_argument("--estimator", choices=ESTIMATORS, default=DEFAULT_ESTIMATOR,
                    help="how unseen slots are estimated")
-    p.add_argument("--world", choices=WORLDS, default="stage")
+    p.add_argument("--world", type=world_arg, default="stage", metavar="NAME|PATH", help=WORLD_HELP)
 
 
 def cmd_train(args: argparse.Namespace) -> int:
@@ -217,6 +235,60 @@ def cmd_demo(args: argparse.Namespace) -> int:
     return run(args)
 
 
+def _camera_pose(text: str) -> tuple[float, ...]:
+    """--camera-pose "x y z roll pitch yaw": metres and radians (numbers or pi expressions
+    such as -pi/2)."""
+    import math
+    import re
+
+    out = []
+    for tok in text.replace(",", " ").split():
+        m = re.fullmatch(r"([+-]?)(?:(\d+(?:\.\d*)?)\*?)?pi(?:/(\d+(?:\.\d*)?))?", tok)
+        try:
+            v = (-1 if m.group(1) == "-" else 1) * float(m.group(2) or 1) * math.pi / float(m.group(3) or 1) \
+                if m else float(tok)
+        except (ValueError, ZeroDivisionError):
+            raise argparse.ArgumentTypeError(f"--camera-pose: {tok!r} is not a number") from None
+        out.append(v)
+    if len(out) != 6 or not all(math.isfinite(v) for v in out):
+        raise argparse.ArgumentTypeError(
+            f"--camera-pose must be 6 finite numbers \"x y z roll pitch yaw\", got {text!r}")
+    return tuple(out)
+
+
+def cmd_scan(args: argparse.Namespace) -> int:
+    try:
+        from hsr.io import BagError, ScanConfig, convert
+    except ImportError as e:
+        print(f"hsr scan: {e}", file=sys.stderr)
+        return 2
+    try:
+        config = ScanConfig(
+            depth_topics=tuple(args.depth_topic or ()), info_topics=tuple(args.info_topic) if args.info_topic else None,
+            cloud_topics=tuple(args.cloud_topic or ()), odom_topic=args.odom_topic,
+            laser_topic=args.laser_topic, camera_poses=tuple(args.camera_pose) if args.camera_pose else None,
+            base_frame=args.base_frame, fov_deg=args.fov, layout=args.layout, estimator=args.estimator,
+            min_height=args.min_height, max_height=args.max_height, max_interval=args.max_interval)
+        report = convert(args.input, args.out, config, progress=not args.quiet, overwrite=args.overwrite)
+    except (BagError, TypeError, ValueError, FileExistsError, FileNotFoundError, ImportError) as e:
+        print(f"hsr scan: {str(e).splitlines()[0] if str(e) else type(e).__name__}", file=sys.stderr)
+        return 2
+    print(f"{report.scans} scans from {report.frames} frames -> {report.output} ({report.format}; "
+          f"/hsr/scan LaserScan, /hsr/scan_source UInt8MultiArray)")
+    if report.fidelity is not None:
+        for group, f in report.fidelity.items():
+            if f["n"]:
+                print(f"fidelity vs {args.laser_topic}, {group} slots: MAE {f['mae']:.3f} m, "
+                      f"median {f['median']:.3f} m ({f['n']} slot readings, {report.compared} scans)")
+            else:
+                print(f"fidelity vs {args.laser_topic}, {group} slots: none compared")
+    for note in report.notes:
+        print(f"note: {note}")
+    if args.json:
+        atomic_write(args.json, lambda tmp: Path(tmp).write_text(json.dumps(report.to_dict(), indent=2)))
+    return 0
+
+
 def cmd_reproduce(args: argparse.Namespace) -> int:
     from hsr.reproduce import Protocol, plan, reproduce
     from hsr.reproduce.study import budget
@@ -228,6 +300,12 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         kw["sensors"] = tuple(s.strip() for s in args.sensors.split(",") if s.strip())
     if args.seeds is not None:
         kw["seeds"] = tuple(range(args.seeds))
+    if args.world not in WORLDS:  # a file: its content goes into the jobs (and their cache keys)
+        from hsr.sim.world import World
+
+        kw["world"] = World.load(args.world).to_dict()
+    else:
+        kw["world"] = args.world
     if args.steps is not None:
         kw["train_steps"] = args.steps
     for name in ("repeats", "finetune_minutes", "eval_minutes", "precision_minutes"):
@@ -318,6 +396,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--estimator", choices=ESTIMATORS, default=PAPER_VARIANT[1],
                    help="how unseen slots are estimated (default: the paper's Algorithms 1-3)")
     r.add_argument("--recipe", default=None, help="training recipe (default reproduce-v1)")
+    r.add_argument("--world", type=world_arg, default="stage", metavar="NAME|PATH", help=WORLD_HELP)
     r.add_argument("--sensors", default=None, metavar="LIST", help="comma-separated subset of the sensors")
     r.add_argument("--seeds", type=int_at_least(1), default=None, metavar="N", help="training seeds per sensor (default 5)")
     r.add_argument("--steps", type=int_at_least(1), default=None, help="training steps per policy")
@@ -335,6 +414,36 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--versus", type=Path, default=None, metavar="DIR",
                    help="another variant's output folder: paired differences of every shared cell (versus.md)")
     r.set_defaults(func=cmd_reproduce, outputs={"out": ("--out", "dir"), "cache": ("--cache", "dir")})
+
+    s = sub.add_parser("scan", help="a robot log (ROS 1 bag, ROS 2 bag, MCAP) -> the planner's scan (docs/io.md)")
+    s.add_argument("input", type=Path, help="a .bag file, a ROS 2 bag folder or a .mcap file")
+    s.add_argument("--out", type=Path, required=True,
+                   help="output log: .bag = ROS 1, .mcap = MCAP file, else the input's format")
+    s.add_argument("--depth-topic", action="append", metavar="TOPIC",
+                   help="sensor_msgs/Image (16UC1 mm or 32FC1 m); twice: front and back of the 360 rig")
+    s.add_argument("--info-topic", action="append", metavar="TOPIC",
+                   help="CameraInfo per depth topic (default: camera_info next to it)")
+    s.add_argument("--cloud-topic", action="append", metavar="TOPIC",
+                   help="sensor_msgs/PointCloud2 instead of depth; twice: the 360 rig")
+    s.add_argument("--odom-topic", metavar="TOPIC", help="nav_msgs/Odometry: the motion between frames")
+    s.add_argument("--laser-topic", metavar="TOPIC", help="sensor_msgs/LaserScan: report the fidelity against it")
+    s.add_argument("--camera-pose", action="append", type=_camera_pose, metavar='"X Y Z ROLL PITCH YAW"',
+                   help="pose of the camera message's frame in the base frame, m and rad, once per "
+                        "camera (default: from /tf_static)")
+    s.add_argument("--base-frame", default="base_link", help="the robot base frame (default base_link)")
+    s.add_argument("--fov", type=float, default=None, help="camera FOV, degrees (default: from CameraInfo)")
+    s.add_argument("--layout", choices=LAYOUTS, default=DEFAULT_LAYOUT, help="slot layout")
+    s.add_argument("--estimator", choices=ESTIMATORS, default=DEFAULT_ESTIMATOR,
+                   help="how unseen slots are estimated")
+    s.add_argument("--min-height", type=float, default=0.05, help="lowest base-frame z kept, m (default 0.05)")
+    s.add_argument("--max-height", type=float, default=0.25, help="highest base-frame z kept, m (default 0.25)")
+    s.add_argument("--max-interval", type=float, default=0.1,
+                   help="two cameras: widest pair the synchronizer forms, s (default 0.1)")
+    s.add_argument("--overwrite", action="store_true", help="replace OUTPUT if it exists")
+    s.add_argument("--json", type=Path, default=None, help="write the report (counts, fidelity) here")
+    s.add_argument("--quiet", action="store_true", help="no progress bar")
+    # --out may be a ROS 2 bag folder: hsr.io.convert checks it (and --overwrite) itself.
+    s.set_defaults(func=cmd_scan, outputs={"json": ("--json", "file")})
     return parser
 
 

@@ -20,7 +20,7 @@ import sys
 import time
 from pathlib import Path
 
-from hsr.names import DEFAULT_ESTIMATOR, DEFAULT_LAYOUT, LAYOUTS, ESTIMATORS, SENSORS, WORLDS
+from hsr.names import DEFAULT_ESTIMATOR, DEFAULT_LAYOUT, ESTIMATORS, LAYOUTS, SENSORS
 
 DEFAULT_SENSORS = ("laser", "camera90")
 
@@ -37,7 +37,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="drive every sensor with this policy (a file or a shipped name) instead")
     p.add_argument("--layout", choices=LAYOUTS, default=DEFAULT_LAYOUT)
     p.add_argument("--estimator", choices=ESTIMATORS, default=DEFAULT_ESTIMATOR)
-    p.add_argument("--world", choices=WORLDS, default="stage")
+    from hsr.cli import WORLD_HELP, world_arg
+
+    p.add_argument("--world", type=world_arg, default="stage", metavar="NAME|PATH", help=WORLD_HELP)
     p.add_argument("--seed", type=seed_type, default=0)
     p.add_argument("--rrd-every", type=int_at_least(1), default=1, metavar="K", help="record one step in K")
     p.add_argument("--rrd-stages", default=None, metavar="LIST",
@@ -111,7 +113,7 @@ def run(args: argparse.Namespace) -> int:
 
             def make_env(sensor=sensor):
                 return rec.wrap(NavEnv(sensor=sensor, layout=args.layout, estimator=args.estimator,
-                                       world=World.named(args.world)))
+                                       world=World.load(args.world)))
 
             first = rec.step + 1
             t0 = time.perf_counter()

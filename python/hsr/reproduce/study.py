@@ -66,7 +66,7 @@ class Protocol:
     sensors: tuple[str, ...] = SENSORS  #: policies trained and sensors evaluated
     layout: str = "paper"  #: slot layout of the cameras (hsr.PaperLayout / AlignedLayout)
     estimator: str = "paper"  #: estimator method of the cameras (the paper's Algorithms 1-3)
-    world: str = "stage"
+    world: str | dict = "stage"  #: a built-in world's name, or a world file's World.to_dict()
     train_steps: int = 100_000  #: environment steps of training per policy
     seeds: tuple[int, ...] = (0, 1, 2, 3, 4)  #: training seeds: one policy per sensor and seed
     recipe: str = "reproduce-v1"  #: training recipe (:func:`recipes`), DDQNConfig overrides
@@ -553,7 +553,7 @@ def _readme(out: Path, results: dict) -> str:
         "## Protocol",
         "",
         f"- Sensors: {', '.join(pr['sensors'])}; camera layout `{pr['layout']}`, estimator "
-        f"`{pr['estimator']}`, world `{pr['world']}`.",
+        f"`{pr['estimator']}`, world `{pr['world']['name'] if isinstance(pr['world'], dict) else pr['world']}`.",
         f"- Training: one Double DQN per sensor and training seed ({len(seeds)} seeds: {seeds}), "
         f"{pr['train_steps']:,} environment steps each ({pr['train_steps'] * 0.2 / 3600:.1f} simulated "
         f"hours), recipe `{pr.get('recipe', 'reproduce-v1')}`"
