@@ -183,8 +183,12 @@ def _tab_containers(bp: dict) -> list[tuple[str, list[str]]]:
     out = []
     for path, archetypes in bp.items():
         c = archetypes.get("ContainerBlueprint") if isinstance(archetypes, dict) else None
-        if c and c.get("container_kind") == "Tabs" and len(c.get("contents") or []) > 1:
-            out.append((path, list(c["contents"])))
+        if not c or c.get("container_kind") != "Tabs":
+            continue
+        children = c.get("contents") or []
+        children = [children] if isinstance(children, str) else list(children)  # one child: a string
+        if len(children) > 1:
+            out.append((path, children))
     return out
 
 
