@@ -7,7 +7,7 @@ CPP_BUILD := build/cpp
 SAN_BUILD := build/cpp-sanitize
 CMAKE_ARGS = -DHSR_BUILD_PYTHON=OFF -DHSR_BUILD_TESTS=ON -DCMAKE_PREFIX_PATH=$(SITE) -DPython_EXECUTABLE=$(abspath $(PY))
 
-.PHONY: venv install demo test test-cpp test-py test-sanitize bench bench-env reproduce reproduce-quick clean
+.PHONY: venv install demo test test-cpp test-py test-sanitize bench bench-env reproduce reproduce-quick screenshots clean
 
 $(PY):
 	$(PYTHON) -m venv $(VENV)
@@ -56,6 +56,17 @@ reproduce: install
 
 reproduce-quick: install
 	$(VENV)/bin/hsr reproduce --quick --out runs/reproduce-quick
+
+# The README's two screenshots (docs/img/), from the real Rerun viewer, headless: the demo and
+# a camera360 evaluation at 1600x1000. Needs a Vulkan driver (software: mesa-vulkan-drivers;
+# see tools/viewer_screenshots.py). The recordings go to build/screenshots/.
+SHOTS := build/screenshots
+screenshots: install
+	mkdir -p $(SHOTS)
+	$(VENV)/bin/hsr demo --out $(SHOTS)/demo.rrd
+	$(VENV)/bin/hsr eval --policy laser --sensor camera360 --minutes 1 --repeats 1 --rrd $(SHOTS)/c360.rrd
+	$(PY) tools/viewer_screenshots.py $(SHOTS)/demo.rrd --steps 420 --size 1600x1000 --out docs/img --name demo --force
+	$(PY) tools/viewer_screenshots.py $(SHOTS)/c360.rrd --steps 300 --size 1600x1000 --out docs/img --name camera360 --force
 
 clean:
 	rm -rf build dist

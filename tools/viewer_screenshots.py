@@ -192,14 +192,15 @@ def _tab_containers(bp: dict) -> list[tuple[str, list[str]]]:
     return out
 
 
-def _reports(state, step: int, shown: set[str]) -> tuple[list[Report], set[str]]:
+def _reports(state, step: int, shown: set[str]) -> list[Report]:
+    """The reports of the views in ``shown`` (their reports are fresh: they were just drawn)."""
     out = []
     for v in state.views:
         if v.view_id not in shown:
             continue
         for r in v.reports:
             out.append(Report(step, v.name, v.view_class, v.origin, r.severity, r.summary))
-    return out, shown
+    return out
 
 
 def _shown_views(client, views) -> set[str]:
@@ -239,16 +240,19 @@ def capture(client, rrd: Path, steps: list[int], out: Path, *, name: str, timeli
         client.set_time(timeline, sequence=step, play_state="paused")
         write(out / f"{name}_step{step}.png", _settled_screenshot(client))
         state = client.get_state()
-        shown = _shown_views(client, state.views)
+        tabs = _tab_containers(base_bp) if base_bp else []
+        # Without tabs every visible view is drawn; with tabs ask the viewer which ones are.
+        shown = _shown_views(client, state.views) if tabs or not all_tabs else {
+            v.view_id for v in state.views if v.visible}
         if views:
             for v in state.views:
                 if v.view_id in shown:
                     slug = re.sub(r"[^A-Za-z0-9]+", "-", v.name).strip("-").lower() or v.view_id[:8]
                     write(out / f"{name}_step{step}_{slug}.png", _settled_screenshot(client, v.view_id))
-        found, checked = _reports(client.get_state(), step, shown)
-        reports += found
-        if all_tabs and base_bp:
-            for path, children in _tab_containers(base_bp):
+        reports += _reports(client.get_state(), step, shown)
+        checked = set(shown)
+        if tabs:
+            for path, children in tabs:
                 active = base_bp[path]["ContainerBlueprint"].get("active_tab") or children[0]
                 for child in children:
                     if child == active:
@@ -259,8 +263,7 @@ def capture(client, rrd: Path, steps: list[int], out: Path, *, name: str, timeli
                     _settled_screenshot(client)
                     state = client.get_state()
                     now = _shown_views(client, state.views) - checked
-                    found, _ = _reports(client.get_state(), step, now)
-                    reports += found
+                    reports += _reports(state, step, now)
                     checked |= now
             client.set_blueprint(base_bp, store_id=sid)
         unchecked = [v.name for v in client.get_state().views if v.view_id not in checked]

@@ -120,7 +120,7 @@ def default_blueprint(recorder=None, *, arena_half_size: float | None = None,
 
     plots = []
     if "rl" in stages:
-        plots += [_plot(f"action: {_ACTION_AXIS}", "rl/action", color=SERIES_COLORS[0], y_range=[-0.3, 4.3]),
+        plots += [_plot("action (0…4)", "rl/action", color=SERIES_COLORS[0], y_range=[-0.3, 4.3]),
                   _plot("reward", "rl/reward", color=SERIES_COLORS[2]),
                   _plot("episode return", "rl/return", color=SERIES_COLORS[1], points=True)]
         if training:
@@ -134,9 +134,9 @@ def default_blueprint(recorder=None, *, arena_half_size: float | None = None,
                   _plot("collisions", "eval/collisions", color=SERIES_COLORS[3]),
                   _plot("success (repeat)", "eval/success", color=SERIES_COLORS[0], y_range=[0.0, 1.05])]
     if "sync" in stages and has_rig:
-        plots += [_plot("sync: new pair 1, held 0", "sync/synced", color=SERIES_COLORS[2], points=True,
+        plots += [_plot("sync: new pair", "sync/synced", color=SERIES_COLORS[2], points=True,
                         y_range=[-0.1, 1.1]),
-                  _plot("sync: back−front (s)", "sync/offset", color=SERIES_COLORS[4]),
+                  _plot("sync: offset (s)", "sync/offset", color=SERIES_COLORS[4]),
                   _plot("sync: dropped", "sync/dropped", legend=True,
                         colors=list(SERIES_COLORS[:max(n_cams, 1)]))]
     if "rl" in stages:
