@@ -65,8 +65,8 @@ screenshots: install
 	mkdir -p $(SHOTS)
 	$(VENV)/bin/hsr demo --out $(SHOTS)/demo.rrd
 	$(VENV)/bin/hsr eval --policy laser --sensor camera360 --minutes 1 --repeats 1 --rrd $(SHOTS)/c360.rrd
-	$(PY) tools/viewer_screenshots.py $(SHOTS)/demo.rrd --steps 420 --size 1600x1000 --out docs/img --name demo --force
-	$(PY) tools/viewer_screenshots.py $(SHOTS)/c360.rrd --steps 300 --size 1600x1000 --out docs/img --name camera360 --force
+	$(PY) tools/viewer_screenshots.py $(SHOTS)/demo.rrd --steps 420 --size 1600x1000 --max-size 1280 --out docs/img --name demo --force
+	$(PY) tools/viewer_screenshots.py $(SHOTS)/c360.rrd --steps 300 --size 1600x1000 --max-size 1280 --out docs/img --name camera360 --force
 
 clean:
 	rm -rf build dist

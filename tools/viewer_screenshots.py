@@ -165,12 +165,12 @@ def _open(client, rrd: Path, timeline: str):
         time.sleep(0.2)
 
 
-def _settled_screenshot(client, view_id=None) -> bytes:
+def _settled_screenshot(client, view_id=None, max_size: int | None = None) -> bytes:
     """Screenshots until two successive ones are identical (or MAX_SETTLE_SHOTS): the viewer
     loads chunks lazily and lays plots out over a few frames."""
     prev = None
     for _ in range(MAX_SETTLE_SHOTS):
-        png = client.take_screenshot(view_id)
+        png = client.take_screenshot(view_id, max_size=max_size)
         h = hashlib.sha1(png).digest()
         if h == prev:
             return png
@@ -216,7 +216,8 @@ def _shown_views(client, views) -> set[str]:
 
 
 def capture(client, rrd: Path, steps: list[int], out: Path, *, name: str, timeline: str = "step",
-            views: bool = False, all_tabs: bool = True, force: bool = False) -> tuple[list[Path], list[Report]]:
+            views: bool = False, all_tabs: bool = True, force: bool = False,
+            max_size: int | None = None) -> tuple[list[Path], list[Report]]:
     """Screenshots of ``rrd`` at ``steps`` into ``out``; returns (files, reports of every view)."""
     rec, tl = _open(client, rrd, timeline)
     bad = [s for s in steps if not (tl.start <= s <= tl.end)]
@@ -233,12 +234,16 @@ def capture(client, rrd: Path, steps: list[int], out: Path, *, name: str, timeli
             raise FileExistsError(f"{path} exists (pass --force to overwrite)")
         from hsr._io import atomic_write
 
-        atomic_write(path, lambda tmp: Path(tmp).write_bytes(png))
+        def put(tmp: str) -> None:
+            Path(tmp).write_bytes(png)
+            os.chmod(tmp, 0o644)  # mkstemp makes it private; a screenshot is for reading
+
+        atomic_write(path, put)
         files.append(path)
 
     for step in steps:
         client.set_time(timeline, sequence=step, play_state="paused")
-        write(out / f"{name}_step{step}.png", _settled_screenshot(client))
+        write(out / f"{name}_step{step}.png", _settled_screenshot(client, max_size=max_size))
         state = client.get_state()
         tabs = _tab_containers(base_bp) if base_bp else []
         # Without tabs every visible view is drawn; with tabs ask the viewer which ones are.
@@ -281,6 +286,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--size", default="1600x1000", help="viewer window, logical points (default 1600x1000)")
     p.add_argument("--out", default="screenshots", help="output folder (default screenshots/)")
     p.add_argument("--name", default=None, help="file name prefix (default: the recording's stem)")
+    p.add_argument("--max-size", type=int, default=None,
+                   help="scale the whole-viewer PNGs down to this longest side, pixels (default: full size)")
     p.add_argument("--views", action="store_true", help="also one PNG per drawn view")
     p.add_argument("--no-tabs", action="store_true", help="check only the views of the active tabs")
     p.add_argument("--force", action="store_true", help="overwrite existing PNGs")
@@ -291,6 +298,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         size = parse_size(a.size)
         steps = parse_steps(a.steps)
+        if a.max_size is not None and not 64 <= a.max_size <= 8192:
+            raise ValueError(f"--max-size must be in 64..8192 pixels, got {a.max_size}")
         if not a.check:
             if not a.rrd:
                 raise ValueError("rrd: a recording is required (or --check)")
@@ -309,7 +318,7 @@ def main(argv: list[str] | None = None) -> int:
                 return EXIT_OK
             files, reports = capture(client, rrd, steps, Path(a.out), name=a.name or rrd.stem,
                                      timeline=a.timeline, views=a.views, all_tabs=not a.no_tabs,
-                                     force=a.force)
+                                     force=a.force, max_size=a.max_size)
     except ViewerUnavailable as e:
         print(f"viewer unavailable: {e}", file=sys.stderr)
         return EXIT_NO_VIEWER
