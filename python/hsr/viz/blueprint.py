@@ -86,8 +86,8 @@ def default_blueprint(recorder=None, *, arena_half_size: float | None = None,
         top.append(rrb.Spatial3DView(
             name="world", origin="world", contents=contents,
             # From behind the start (-y) and above: the whole arena fills the view.
-            eye_controls=rrb.EyeControls3D(kind="Orbital", position=(0.0, -1.55 * half, 2.6 * half),
-                                           look_target=(0.0, -0.12 * half, 0.0), eye_up=(0.0, 0.0, 1.0)),
+            eye_controls=rrb.EyeControls3D(kind="Orbital", position=(0.0, -1.5 * half, 2.5 * half),
+                                           look_target=(0.0, -0.1 * half, 0.0), eye_up=(0.0, 0.0, 1.0)),
             line_grid=rrb.LineGrid3D(visible=False),
             overrides={
                 "world/trajectory": [trail, rr.LineStrips3D.from_fields(
@@ -127,8 +127,7 @@ def default_blueprint(recorder=None, *, arena_half_size: float | None = None,
             plots += [_plot("epsilon", "rl/epsilon", color=SERIES_COLORS[4], y_range=[0.0, 1.05]),
                       _plot("loss", "rl/loss", color=SERIES_COLORS[3])]
     if "stages" in stages:
-        plots.append(_plot("mean |error| (m)", "stages/mae", legend=True,
-                           colors=[(46, 160, 67), (255, 127, 14)]))
+        plots.append(_plot("mean |error| (m)", "stages/mae", legend=True))  # the logger's colours
     if "eval" in stages:
         plots += [_plot("goals", "eval/goals", color=SERIES_COLORS[2]),
                   _plot("collisions", "eval/collisions", color=SERIES_COLORS[3]),
