@@ -16,7 +16,8 @@ front in turn (through the viewer's blueprint, restored afterwards) and checked 
 Exit status: 0 when no view reported an error at any step; 1 when some did (each one is
 printed as ``step N: view 'NAME' (CLASS, ORIGIN): SUMMARY``); 2 for bad arguments (a missing
 file, a step outside the recording's timeline, an existing PNG without ``--force``); 3 when
-the viewer cannot run here (no Vulkan adapter: see below). Warnings are printed, not fatal.
+the viewer cannot run here (no Vulkan adapter: see below); 4 when it stopped answering during
+the run (a ViewerClient call timed out or failed). Warnings are printed, not fatal.
 
 One-time set-up (Debian/Ubuntu, no GPU): the viewer renders with wgpu on Vulkan; Mesa's
 software rasterizer (lavapipe, llvmpipe) is enough::
@@ -43,7 +44,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-EXIT_OK, EXIT_VIEW_ERRORS, EXIT_USAGE, EXIT_NO_VIEWER = 0, 1, 2, 3
+EXIT_OK, EXIT_VIEW_ERRORS, EXIT_USAGE, EXIT_NO_VIEWER, EXIT_VIEWER_FAILED = 0, 1, 2, 3, 4
 STARTUP_TIMEOUT_S = 60.0  #: the viewer's gRPC server answers within ~1 s on a loaded 2-core VM
 LOAD_TIMEOUT_S = 60.0
 MAX_SETTLE_SHOTS = 12  #: screenshots per step at most while waiting for a stable frame
@@ -175,6 +176,8 @@ def _settled_screenshot(client, view_id=None, max_size: int | None = None) -> by
         if h == prev:
             return png
         prev = h
+    print(f"warning: the frame did not settle in {MAX_SETTLE_SHOTS} screenshots (kept the last)",
+          file=sys.stderr)
     return png
 
 
@@ -325,6 +328,10 @@ def main(argv: list[str] | None = None) -> int:
     except (ValueError, FileExistsError) as e:
         print(f"error: {e}", file=sys.stderr)
         return EXIT_USAGE
+    except (ConnectionError, RuntimeError, TimeoutError) as e:
+        # Not a view error: keep exit status 1 for those.
+        print(f"the viewer failed during the run: {type(e).__name__}: {e}", file=sys.stderr)
+        return EXIT_VIEWER_FAILED
     for f in files:
         print(f)
     for r in reports:
