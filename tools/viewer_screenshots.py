@@ -48,6 +48,7 @@ EXIT_OK, EXIT_VIEW_ERRORS, EXIT_USAGE, EXIT_NO_VIEWER, EXIT_VIEWER_FAILED = 0, 1
 STARTUP_TIMEOUT_S = 60.0  #: the viewer's gRPC server answers within ~1 s on a loaded 2-core VM
 LOAD_TIMEOUT_S = 60.0
 MAX_SETTLE_SHOTS = 12  #: screenshots per step at most while waiting for a stable frame
+SCREENSHOT_TRIES = 3  #: a screenshot that times out (15 s) is asked for again, this often in all
 NO_ADAPTER_HINT = ("no Vulkan adapter: install a driver, e.g. `apt-get install -y mesa-vulkan-drivers` "
                    "(software rendering)")
 
@@ -166,12 +167,24 @@ def _open(client, rrd: Path, timeline: str):
         time.sleep(0.2)
 
 
+def _screenshot(client, view_id=None, max_size: int | None = None) -> bytes:
+    """``take_screenshot``, tried again on a timeout: each call waits at most 15 s for a painted
+    frame, which a software rasterizer on a loaded machine can miss once."""
+    for attempt in range(SCREENSHOT_TRIES):
+        try:
+            return client.take_screenshot(view_id, max_size=max_size)
+        except TimeoutError:
+            if attempt == SCREENSHOT_TRIES - 1:
+                raise
+    raise AssertionError("unreachable")
+
+
 def _settled_screenshot(client, view_id=None, max_size: int | None = None) -> bytes:
     """Screenshots until two successive ones are identical (or MAX_SETTLE_SHOTS): the viewer
     loads chunks lazily and lays plots out over a few frames."""
     prev = None
     for _ in range(MAX_SETTLE_SHOTS):
-        png = client.take_screenshot(view_id, max_size=max_size)
+        png = _screenshot(client, view_id, max_size)
         h = hashlib.sha1(png).digest()
         if h == prev:
             return png
