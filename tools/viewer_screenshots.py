@@ -36,6 +36,7 @@ import hashlib
 import os
 import re
 import shutil
+import signal
 import socket
 import subprocess
 import sys
@@ -90,8 +91,16 @@ def parse_steps(text: str) -> list[int]:
 
 
 def find_rerun(path: str | None = None) -> str:
-    """The viewer binary: ``path``, else the ``rerun`` beside this Python, else on PATH."""
-    cands = [path] if path else [str(Path(sys.executable).with_name("rerun")), shutil.which("rerun")]
+    """The viewer binary: ``path``; else rerun-sdk's own binary (``rerun_cli/rerun``, not its
+    Python launcher), the ``rerun`` beside this Python, or on PATH."""
+    cands = [path] if path else []
+    if not path:
+        import importlib.util
+
+        spec = importlib.util.find_spec("rerun_cli")
+        if spec and spec.submodule_search_locations:
+            cands.append(str(Path(next(iter(spec.submodule_search_locations)), "rerun")))
+        cands += [str(Path(sys.executable).with_name("rerun")), shutil.which("rerun")]
     for c in cands:
         if c and os.path.isfile(c) and os.access(c, os.X_OK):
             return c
@@ -102,6 +111,33 @@ def _free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
+
+
+def _die_with_parent() -> None:
+    """In the child before exec (Linux): SIGTERM when this tool dies, even by SIGKILL."""
+    if sys.platform.startswith("linux"):
+        import ctypes
+
+        with contextlib.suppress(OSError, AttributeError):
+            ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG = 1
+
+
+def _end_group(proc: subprocess.Popen) -> None:
+    """SIGTERM to the viewer's process group (the launcher and the binary), SIGKILL after 10 s."""
+    for sig in (signal.SIGTERM, signal.SIGKILL):
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(proc.pid, sig)
+        try:
+            proc.wait(10)
+            # The launcher may exit before its child: wait until the group is empty.
+            deadline = time.monotonic() + 10
+            while time.monotonic() < deadline:
+                os.killpg(proc.pid, 0)
+                time.sleep(0.1)
+        except ProcessLookupError:
+            return
+        except subprocess.TimeoutExpired:
+            pass
 
 
 @contextlib.contextmanager
@@ -121,7 +157,11 @@ def headless_viewer(size: tuple[int, int], *, rerun: str | None = None, log_path
             proc = subprocess.Popen(
                 [exe, "--headless", "--window-size", f"{size[0]}x{size[1]}", "--port", str(port),
                  "--hide-welcome-screen", "--memory-limit", "2GiB"],
-                stdout=out, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, env=env)
+                stdout=out, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, env=env,
+                # `rerun` in a venv is a Python launcher that runs the real binary as its child:
+                # a group of their own, so that both are ended (a leftover headless viewer keeps
+                # rendering and eats a core).
+                start_new_session=True, preexec_fn=_die_with_parent)
         try:
             client = None
             deadline = time.monotonic() + STARTUP_TIMEOUT_S
@@ -141,12 +181,7 @@ def headless_viewer(size: tuple[int, int], *, rerun: str | None = None, log_path
                     time.sleep(0.3)
             yield client
         finally:
-            proc.terminate()
-            try:
-                proc.wait(10)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait(10)
+            _end_group(proc)
 
 
 def _open(client, rrd: Path, timeline: str):
