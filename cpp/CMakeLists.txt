@@ -1,9 +1,13 @@
 add_library(hsr_core STATIC
   src/scan_spec.cpp
   src/homogenize.cpp
+  src/thread_pool.cpp
   src/layout.cpp
   src/sync.cpp
   src/estimator.cpp
+  src/estimator_paper.cpp
+  src/estimator_reproject.cpp
+  src/estimator_memoryless.cpp
 )
 add_library(hsr::core ALIAS hsr_core)
 target_include_directories(hsr_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
@@ -16,4 +20,11 @@ target_compile_options(hsr_core PRIVATE -fno-math-errno -fno-trapping-math -Wall
 
 if(HSR_BUILD_TESTS)
   add_subdirectory(tests)
+endif()
+
+if(HSR_SANITIZE)
+  # GCC's -fsanitize=undefined leaves out float -> integer casts; a NaN or an out-of-range value
+  # cast to an index (issue 16's segfault) must fail the sanitizer build.
+  target_compile_options(hsr_core PUBLIC -fsanitize=float-cast-overflow)
+  target_link_options(hsr_core PUBLIC -fsanitize=float-cast-overflow)
 endif()

@@ -207,14 +207,18 @@ def test_recording_leaves_the_run_unchanged(tmp_path, sensor):
         env = rec.wrap(NavEnv(sensor, seed=3, odom_noise=0.01))
         drive(env, 20, seed=3, infos=b)
         u = env.unwrapped
+        assert u.trace  # the wrapper records from the env's step trace
+        env.close()
+    assert len(a) == len(b) == 20
     for ia, ib in zip(a, b):
-        for k in ("ranges", "source", "laser_scan", "pose", "odometry"):
-            np.testing.assert_array_equal(ia[k], ib[k])
-    # The taps are gone after close(): the instances use their classes' methods again.
-    assert "scan" not in vars(u.pipeline)
-    assert "capture" not in vars(u.camera or u.rig) and "poll" not in vars(u.rig or u.camera)
-    if u.pipeline.sync is not None:
-        assert "push" not in vars(u.pipeline.sync)
+        assert "trace" not in ia and "trace" in ib
+        for k in ia:
+            np.testing.assert_array_equal(ia[k], ib[k], err_msg=k)
+    # Nothing is patched: the objects keep their classes' methods; the trace is off again.
+    assert not u.trace
+    for obj in (u, u.pipeline, u.camera, u.rig, u.pipeline.sync):
+        if obj is not None:
+            assert not [k for k in vars(obj) if callable(getattr(type(obj), k, None))], obj
 
 
 def test_camera360_sync_rows_follow_the_pairs(tmp_path):
@@ -227,7 +231,7 @@ def test_camera360_sync_rows_follow_the_pairs(tmp_path):
     with Recorder(path) as rec:
         env = rec.wrap(NavEnv("camera360", seed=0, rig=rig))
         u = env.unwrapped
-        poll = u.rig.poll  # (the recorder's tap) count the frames per camera
+        poll = u.rig.poll  # count the frames per camera (the test's own wrapper)
 
         def counting_poll(*a):
             out = poll(*a)
@@ -419,3 +423,27 @@ def test_cli_demo_and_eval_write_recordings(tmp_path, capsys, monkeypatch):
                      "--repeats", "1", "--rrd", str(rrd), "--rrd-every", "2"]) == 0
     ents, _, _ = read(rrd)
     assert ents["/world/robot"]["rows"] == 5 and ents["/eval/report"]["rows"] == 1
+
+
+def test_the_recorder_stays_small():
+    """Issue 13: the recorder is a wrapper plus one small logger per family; no class over
+    ~200 lines, no function over ~60, nothing replaces another object's attributes."""
+    import ast
+    from pathlib import Path
+
+    import hsr.viz
+
+    root = Path(hsr.viz.__file__).parent
+    files = [f for f in root.rglob("*.py") if f.name != "blueprint.py"]  # the viewer's own
+    assert {f.stem for f in (root / "loggers").glob("*.py")} >= {
+        "world", "sensors", "stages", "sync", "rl", "evaluation"}
+    for f in files:
+        tree = ast.parse(f.read_text())
+        for node in ast.walk(tree):
+            n = getattr(node, "end_lineno", 0) - getattr(node, "lineno", 0) + 1
+            if isinstance(node, ast.ClassDef):
+                assert n <= 220, (f.name, node.name, n)
+            elif isinstance(node, ast.FunctionDef):
+                assert n <= 60, (f.name, node.name, n)
+            elif isinstance(node, ast.Call) and getattr(node.func, "id", None) == "setattr":
+                raise AssertionError(f"{f.name}:{node.lineno}: setattr (monkeypatching)")
