@@ -45,17 +45,15 @@ test-sanitize: install
 
 # libFuzzer (clang) over the homogenizer, the estimator and the synchronizer, with ASan + UBSan,
 # FUZZ_SECONDS each (another compiler: a standalone driver replaying random inputs). The corpus
-# grows in build/cpp-fuzz/corpus. FUZZ_FULL_MOTION=ON also fuzzes the estimator with motions
-# beyond 1e150 (issue 16's segfault, fixed on branch h-estimator). See docs/robustness.md.
+# grows in build/cpp-fuzz/corpus. See docs/robustness.md.
 FUZZ_BUILD := build/cpp-fuzz
 FUZZ_SECONDS ?= 20
-FUZZ_FULL_MOTION ?= OFF
 FUZZ_CXX ?= $(shell command -v clang++ 2>/dev/null || echo c++)
 FUZZ_TARGETS := fuzz_homogenize fuzz_estimator fuzz_sync
 
 fuzz: install
 	cmake -S . -B $(FUZZ_BUILD) $(CMAKE_ARGS) -DHSR_BUILD_TESTS=OFF -DHSR_BUILD_FUZZ=ON \
-	  -DCMAKE_CXX_COMPILER=$(FUZZ_CXX) -DCMAKE_BUILD_TYPE=RelWithDebInfo -DHSR_FUZZ_FULL_MOTION=$(FUZZ_FULL_MOTION)
+	  -DCMAKE_CXX_COMPILER=$(FUZZ_CXX) -DCMAKE_BUILD_TYPE=RelWithDebInfo
 	cmake --build $(FUZZ_BUILD) -j 2 --target $(FUZZ_TARGETS)
 	set -e; for t in $(FUZZ_TARGETS); do \
 	  mkdir -p $(FUZZ_BUILD)/corpus/$$t; \

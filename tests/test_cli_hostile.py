@@ -1,7 +1,6 @@
 """The hsr command under hostile input (issue 16), one test per defect, each in a subprocess
 (``python -m hsr.cli``): one line on stderr naming the argument, exit status 2, no traceback,
-nothing written; Ctrl-C: one line, status 130. Tests marked xfail pin defects fixed on other
-branches (drop the marker when that branch is merged)."""
+nothing written; Ctrl-C: one line, status 130."""
 
 from __future__ import annotations
 
@@ -208,7 +207,6 @@ def finished_run(tmp_path_factory):
     return out
 
 
-@pytest.mark.xfail(strict=True, reason="fixed on branch h-engine (train --out EXISTING refuses)")
 def test_train_into_an_existing_run_is_refused(finished_run, tmp_path):
     import shutil
 
@@ -220,7 +218,6 @@ def test_train_into_an_existing_run_is_refused(finished_run, tmp_path):
     assert (out / "metrics.csv").read_bytes() == before
 
 
-@pytest.mark.xfail(strict=True, reason="fixed on branch h-engine (--resume without a checkpoint)")
 def test_resume_without_a_checkpoint_keeps_the_metrics(finished_run, tmp_path):
     import shutil
 
@@ -234,7 +231,6 @@ def test_resume_without_a_checkpoint_keeps_the_metrics(finished_run, tmp_path):
     assert _rows(out / "metrics.csv") == rows
 
 
-@pytest.mark.xfail(strict=True, reason="fixed on branch h-engine (--resume with another sensor or layout)")
 def test_resume_with_another_sensor_is_refused(finished_run, tmp_path):
     import shutil
 
@@ -245,7 +241,6 @@ def test_resume_with_another_sensor_is_refused(finished_run, tmp_path):
     assert r.returncode == 2 and "Traceback" not in r.stderr
 
 
-@pytest.mark.xfail(strict=True, reason="fixed on branch h-engine (leftover .checkpoint.pt.*.tmp)")
 def test_a_leftover_checkpoint_tmp_is_removed(finished_run, tmp_path):
     import shutil
 
@@ -258,7 +253,6 @@ def test_a_leftover_checkpoint_tmp_is_removed(finished_run, tmp_path):
     assert not list(out.glob(".checkpoint.pt.*.tmp"))
 
 
-@pytest.mark.xfail(strict=True, reason="fixed on branch h-engine (eval --minutes 0.0001 runs 0 steps)")
 def test_eval_with_less_than_one_step_is_refused():
     r = hsr("eval", "--policy", "laser", "--minutes", "0.0001", "--repeats", "1")
     assert r.returncode == 2 and "--minutes" in r.stderr and "Traceback" not in r.stderr

@@ -1,10 +1,7 @@
 // libFuzzer target: Layout (paper, aligned) and Estimator (paper, reproject): random step /
 // reset sequences with any ranges and motions, and any config.
-//
-// Known crash, fixed on branch h-estimator: the paper estimator segfaults when a motion
-// exceeds about 1e154 (d*d overflows, NaN is cast to an index; issue 16). Until that fix is
-// merged, motions are clamped to |d| <= 1e150 unless HSR_FUZZ_FULL_MOTION is defined
-// (`make fuzz FUZZ_FULL_MOTION=1`); drop the clamp after the merge.
+// Motions of any size reach the core (issue 16: the paper estimator used to segfault beyond
+// about 1e154, when d*d overflowed and NaN was cast to an index).
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
@@ -21,9 +18,6 @@ double motion(hsr_fuzz::Input& in) {
   // Often no motion at all on an axis, so single huge components are reached quickly.
   const std::uint8_t k = in.byte();
   double d = (k % 3 == 0) ? 0.0 : (k % 3 == 1) ? static_cast<double>(in.raw<std::int8_t>()) / 100.0 : in.real();
-#ifndef HSR_FUZZ_FULL_MOTION
-  if (!(std::fabs(d) <= 1e150)) d = std::isnan(d) ? 0.0 : std::copysign(1e150, d);
-#endif
   return d;
 }
 

@@ -87,7 +87,6 @@ def test_from_depth_any_image(depth, intrinsics, scale, footprint):
 OPTICAL = np.array([[0, 0, 1, 0], [-1, 0, 0, 0], [0, -1, 0, 0], [0, 0, 0, 1]], float)
 
 
-@pytest.mark.xfail(strict=True, reason="fixed on branch h-homog (footprint phantom obstacle)")
 def test_footprint_edge_beyond_range_max_is_no_return():
     """Issue 16: one pixel at depth 3 m with fx = 0.5 spans +-45 degrees; its edges are
     3 / cos(45 deg) = 4.24 m away, beyond range_max = 3.5 m. Without the footprint only the
@@ -123,14 +122,12 @@ def test_layouts_any_fov(fov, n_total):
 
 
 def test_paper_layout_refuses_non_numbers_and_fractional_slots():
-    """Issue 16 (fixed on h-estimator): PaperLayout(90, 24.7) became 24 slots; "90" and True
-    were accepted."""
+    """Issue 16: PaperLayout(90, 24.7) became 24 slots; "90" and True were accepted."""
     for args in [("90",), (True,), (90, 24.7)]:
         with pytest.raises((TypeError, ValueError)):
             hsr.PaperLayout(*args)
 
 
-@pytest.mark.xfail(strict=True, reason="fixed on branch h-estimator (out-of-range C++ ints)")
 def test_out_of_range_ints_get_named_errors():
     for f, name in [(lambda: hsr.ScanSpec.laser(2**40), "n_beams"),
                     (lambda: hsr.Estimator(hsr.PaperLayout(90), max_points=2**31), "max_points"),
@@ -138,24 +135,22 @@ def test_out_of_range_ints_get_named_errors():
         _raises_named(f, name)
 
 
-@pytest.mark.xfail(strict=True, reason="fixed on branch h-homog (n_threads=2**40)")
 def test_homogenizer_huge_thread_count_named():
     _raises_named(lambda: hsr.Homogenizer(SPECS[0], n_threads=2**40), "n_threads")
 
 
 # --- the estimator: random call sequences -------------------------------------------------
 
-#: motions the estimator must survive. Beyond ~1e154, d*d overflows and the paper estimator
-#: segfaults (issue 16; fixed on branch h-estimator): excluded here until that fix lands,
-#: pinned by test_estimator_huge_motion_does_not_crash below. Then widen to HOSTILE_FLOAT.
-MOTION = st.one_of(st.floats(-1e150, 1e150), st.sampled_from([0.0, 1e-300, -1e-300]))
+#: motions the estimator must survive: any float (beyond ~1e154, d*d overflowed and the paper
+#: estimator segfaulted, issue 16; NaN/inf motion is a ValueError naming the argument).
+MOTION = st.one_of(st.floats(-1e150, 1e150), st.sampled_from([0.0, 1e-300, -1e-300]), HOSTILE_FLOAT)
 
 STEP = st.tuples(st.just("step"), st.one_of(shapes(), st.just((24,))).flatmap(
     lambda s: arrays(s, st.one_of(st.floats(0, 10), HOSTILE_FLOAT))), MOTION, MOTION, MOTION)
 CALL = st.one_of(STEP, STEP, STEP, st.just(("reset",)), st.just(("memory",)))
 
 
-@given(st.sampled_from(["paper", "reproject"]), st.sampled_from([90.0, 120.0, 180.0]),
+@given(st.sampled_from(hsr.estimator.METHODS), st.sampled_from([90.0, 120.0, 180.0]),
        st.lists(CALL, max_size=12))
 def test_estimator_random_sequences(method, fov, calls):
     L = hsr.PaperLayout(fov)
@@ -195,7 +190,6 @@ except (TypeError, ValueError):
 """
 
 
-@pytest.mark.xfail(strict=True, reason="fixed on branch h-estimator (segfault on huge finite motion)")
 def test_estimator_huge_motion_does_not_crash():
     """Issue 16's repro, in a child process (a segfault must not take pytest down)."""
     for dx in ("1e300", "1e154", "-1e200"):
@@ -242,7 +236,6 @@ def test_sync_construction(n, q, mi, ap):
         assert s.n_sources == n and s.queue_size == q
 
 
-@pytest.mark.xfail(strict=True, reason="fixed on branch h-arch (Pipeline.push checks its payload)")
 def test_pipeline_push_checks_the_cloud_when_pushed():
     p = hsr.Pipeline.rig360(np.eye(4), np.diag([-1.0, -1.0, 1.0, 1.0]))
     for bad in ("not a cloud", np.zeros((5, 2)), np.zeros(3)):

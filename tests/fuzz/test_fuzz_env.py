@@ -63,7 +63,6 @@ def test_navenv_random_sequences(calls):
             e.close()
 
 
-@pytest.mark.xfail(strict=True, reason="fixed on branch h-arch (start_pose outside the arena)")
 def test_start_pose_outside_the_arena_is_refused(env):
     with pytest.raises(ValueError, match="start_pose"):
         env.reset(options={"start_pose": (1e9, 0.0, 0.0)})
