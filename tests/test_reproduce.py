@@ -201,7 +201,7 @@ def test_plan_has_every_test_of_the_paper():
     assert all(j.params["repeats"] == 1 and j.params["minutes"] == 60.0 and not j.params["finetune"]
                for j in p.precision.values())
     assert ("camera120", 0, "laser") not in p.precision and ("camera120", 0, "camera120") in p.precision
-    assert len(p.estimation) == 2 * 2 * 5
+    assert len(p.estimation) == 2 * 4 * 5  # 2 layouts x 4 estimator methods x 5 cameras
     # Eval jobs name the exact train job they load: its key changes with the training config.
     job = p.transfer["camera90", 1, "laser"]
     assert job.params["policy_job"] == p.train["camera90", 1].key
@@ -356,9 +356,9 @@ def test_cli_plan_and_bad_arguments(tmp_path, capsys):
 
     assert main(["reproduce", "--plan", "--out", str(tmp_path)]) == 0
     # 6 sensors x 5 seeds: 30 trainings, 180 transfer cells, 2 x 6 x 5 fine-tuning cells,
-    # (6 own + 2 x 5 loaded) x 5 precision runs, 2 x 2 x 5 estimation runs.
+    # (6 own + 2 x 5 loaded) x 5 precision runs, 2 layouts x 4 estimators x 5 cameras estimation runs.
     printed = capsys.readouterr().out
-    assert f"{30 + 180 + 60 + 80 + 20} jobs" in printed and "estimated CPU time" in printed
+    assert f"{30 + 180 + 60 + 80 + 40} jobs" in printed and "estimated CPU time" in printed
     assert main(["reproduce", "--quick", "--sensors", "laser,sonar", "--out", str(tmp_path)]) == 2
     assert "sensors" in capsys.readouterr().err
     assert main(["reproduce", "--quick", "--steps", "0", "--out", str(tmp_path)]) == 2
