@@ -85,6 +85,22 @@ def test_replay_ratio_schedule(ratio, n):
         assert agent.update_steps == list(range(10, 120))
 
 
+def test_finetuning_learns_from_the_first_batch():
+    """A loaded policy fine-tuned online starts learning once one batch of steps is in, not
+    after learning_starts (5 minutes are only 1,500 steps), then follows the replay ratio."""
+    cfg = DDQNConfig(hidden=(8,), learning_starts=1_000, replay_ratio=0.5, batch_size=16, target_every=10**6)
+    agent = _Counting(2, 3, cfg)
+    agent.start_finetuning()
+    rb = ReplayBuffer(100, 2)
+    rng = np.random.default_rng(0)
+    for steps in range(1, 41):
+        rb.add([steps, 0], 0, 0.0, [steps, 1], False, 0.9)
+        agent.now = steps
+        agent.learn(rb, steps, rng)
+    # from step 16 on, one update per 2 steps: at 17, 19, ..., 39 (16 + 1 steps counted at 17)
+    assert agent.update_steps == list(range(17, 41, 2))
+
+
 def test_train_every_is_a_legacy_alias():
     assert DDQNConfig(train_every=4).replay_ratio == 0.25
     assert DDQNConfig.from_dict({"train_every": 1}).replay_ratio == 1.0
@@ -180,7 +196,7 @@ def test_vectorized_sigkill_then_resume(tmp_path):
     train(Corridor, 1_800, full, VEC, checkpoint_every=300, progress=False)
     code = SCRIPT.format(tests=str(Path(__file__).parent), steps=1_800, out=str(killed), delay=0.001)
     proc = subprocess.Popen([sys.executable, "-c", code])
-    deadline = time.monotonic() + 120
+    deadline = time.monotonic() + 300  # a loaded machine starts python slowly
     while time.monotonic() < deadline:
         if (killed / CHECKPOINT_NAME).exists() and int(load_checkpoint(killed / CHECKPOINT_NAME)["counters"]["step"]) > 0:
             break
@@ -305,5 +321,7 @@ def test_cli_train_refuses_existing_out_and_mismatched_resume(tmp_path):
     assert _hsr(*base, "--force", "--envs", "2").returncode == 0
     r = _hsr("eval", "--policy", "laser", "--minutes", "0.0001")
     assert r.returncode == 2 and "minutes" in r.stderr
+    r = _hsr("train", "--steps", "10", "--out", str(tmp_path / "x"), "--envs", "2", "--rrd", str(tmp_path / "x.rrd"))
+    assert r.returncode == 2 and "--envs 1" in r.stderr and not (tmp_path / "x").exists()
     r = _hsr("train", "--steps", "10", "--out", str(tmp_path / "x"), "--recipe", "nope")
     assert r.returncode == 2 and "--recipe" in r.stderr and "reproduce-v1" in r.stderr

@@ -1,24 +1,16 @@
-// libFuzzer target: Layout (paper, aligned, any planner spec) and the four estimators (paper,
-// reproject, none, interpolate): random step / reset sequences with any ranges and motions,
-// and any config.
-//
-// Known crash, fixed on branch h-estimator: the paper estimator segfaults when a motion
-// exceeds about 1e154 (d*d overflows, NaN is cast to an index; issue 16). Until that fix is
-// merged, motions are clamped to |d| <= 1e150 unless HSR_FUZZ_FULL_MOTION is defined
-// (`make fuzz FUZZ_FULL_MOTION=1`); drop the clamp after the merge.
+// libFuzzer target: Layout (paper, aligned) and Estimator (paper, reproject): random step /
+// reset sequences with any ranges and motions, and any config.
+// Motions of any size reach the core (issue 16: the paper estimator used to segfault beyond
+// about 1e154, when d*d overflowed and NaN was cast to an index).
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
 #include <limits>
-#include <memory>
 #include <stdexcept>
 #include <vector>
 
 #include "fuzz_input.hpp"
 #include "hsr/estimator.hpp"
-#include "hsr/estimator_memoryless.hpp"
-#include "hsr/estimator_paper.hpp"
-#include "hsr/estimator_reproject.hpp"
 
 namespace {
 
@@ -26,9 +18,6 @@ double motion(hsr_fuzz::Input& in) {
   // Often no motion at all on an axis, so single huge components are reached quickly.
   const std::uint8_t k = in.byte();
   double d = (k % 3 == 0) ? 0.0 : (k % 3 == 1) ? static_cast<double>(in.raw<std::int8_t>()) / 100.0 : in.real();
-#ifndef HSR_FUZZ_FULL_MOTION
-  if (!(std::fabs(d) <= 1e150)) d = std::isnan(d) ? 0.0 : std::copysign(1e150, d);
-#endif
   return d;
 }
 
@@ -46,40 +35,17 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
     }
     const hsr::Layout layout = (in.byte() & 1) ? hsr::Layout::paper(fov, planner)
                                                : hsr::Layout::aligned(fov, planner);
-    // One of the four strategies, with any config half the time.
-    std::unique_ptr<hsr::Estimator> owner;
-    const bool custom = in.byte() & 1;
-    switch (in.byte() % 4) {
-      case 0: {
-        hsr::PaperConfig c;
-        if (custom) {
-          c.back_init = in.real();
-          c.prior = in.real();
-        }
-        owner = std::make_unique<hsr::PaperEstimator>(layout, c);
-        break;
-      }
-      case 1: {
-        hsr::ReprojectConfig c;
-        if (custom) {
-          c.max_age = in.in_range(-2, 200);
-          c.max_points = in.in_range(-2, 5000);
-          c.robot_radius = in.real();
-          c.free_space_margin = in.real();
-          c.prior = in.real();
-        }
-        owner = std::make_unique<hsr::ReprojectEstimator>(layout, c);
-        break;
-      }
-      case 2: owner = std::make_unique<hsr::NoneEstimator>(layout); break;
-      default: {
-        hsr::InterpolateConfig c;
-        if (custom) c.prior = in.real();
-        owner = std::make_unique<hsr::InterpolateEstimator>(layout, c);
-        break;
-      }
+    hsr::EstimatorConfig c;
+    if (in.byte() & 1) {
+      c.back_init = in.real();
+      c.prior = in.real();
+      c.max_age = in.in_range(-2, 200);
+      c.max_points = in.in_range(-2, 5000);
+      c.robot_radius = in.real();
+      c.free_space_margin = in.real();
     }
-    hsr::Estimator& e = *owner;
+    hsr::Estimator e(layout, (in.byte() & 1) ? hsr::Estimator::Method::Paper
+                                              : hsr::Estimator::Method::Reproject, c);
     const std::size_t n = static_cast<std::size_t>(layout.n_total());
     std::vector<float> y(n), out(n);
     std::vector<std::uint8_t> source(n);
@@ -101,8 +67,8 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
       e.step(y.data(), dx, dy, dth, out.data(), source.data());
       for (std::size_t i = 0; i < n; ++i) {
         // every slot is filled: inside the band, with a known source code
-        if (!(out[i] >= static_cast<float>(layout.planner().range_min) &&
-              out[i] <= static_cast<float>(layout.planner().range_max)) ||
+        if (!(out[i] >= static_cast<float>(planner.range_min) &&
+              out[i] <= static_cast<float>(planner.range_max)) ||
             source[i] > hsr::kPrior) {
           __builtin_trap();
         }

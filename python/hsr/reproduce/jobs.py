@@ -112,10 +112,16 @@ def run_job(job: Job, cache: str) -> dict:
     return json.loads(text)  # the same values a cached call returns
 
 
+def _world_name(p: dict) -> str:
+    w = p.get("world", "stage")
+    return w["name"] if isinstance(w, dict) else w
+
+
 def _make_env(p: dict):
     from hsr.sim import NavEnv, World
 
-    world = World.named(p.get("world", "stage"))
+    w = p.get("world", "stage")  # a built-in name, or a world file's World.to_dict()
+    world = World.from_dict(w) if isinstance(w, dict) else World.named(w)
     return NavEnv(sensor=p["sensor"], layout=p["layout"], estimator=p["estimator"], world=world)
 
 
@@ -157,7 +163,7 @@ def _train(job: Job, cache: Path) -> dict:
     p = job.params
     out = cache / job.key
     meta = {"sensor": p["sensor"], "layout": p["layout"], "estimator": p["estimator"],
-            "world": p.get("world", "stage")}
+            "world": _world_name(p)}
     res = run_training(lambda: _make_env(p), p["steps"], out, p["config"], p.get("checkpoint_every", 10_000), meta)
     # Per-goal successes and collisions over the whole run (the paper's Fig. 9).
     succ, coll = None, None

@@ -68,6 +68,8 @@ class DDQNConfig:
             if as_int(train_every, "train_every") < 1:
                 raise ValueError(f"train_every must be >= 1, got {train_every}")
             object.__setattr__(self, "replay_ratio", 1.0 / int(train_every))
+        if not 1 <= self.n_envs <= 256:  # each one is a simulator instance
+            raise ValueError(f"n_envs must be in [1, 256], got {self.n_envs!r}")
         if not (0.0 < self.replay_ratio <= 64.0):
             raise ValueError(f"replay_ratio must be in (0, 64] gradient steps per environment step, got {self.replay_ratio!r}")
         if not isinstance(self.target_update, str) or self.target_update not in ("hard", "polyak"):
@@ -125,13 +127,14 @@ class DDQNConfig:
 
 
 #: Named training recipes: DDQNConfig overrides over the defaults (``hsr train --recipe NAME``,
-#: ``hsr reproduce``'s Protocol). Their measured speeds and results: docs/rl.md.
+#: ``hsr reproduce``'s Protocol). What they are: docs/rl.md; their speeds: docs/benchmarks.md.
 RECIPES: dict[str, dict] = {
     #: the recipe of the shipped laser policy and of ``hsr reproduce`` until the vectorized
     #: engine: one environment, one gradient step of 64 per environment step, n-step returns
     "reproduce-v1": {"hidden": [256, 256], "lr": 1e-3, "target_every": 500, "n_step": 5},
     #: the vectorized engine: 8 environments, one gradient step of 256 per 4 environment steps
-    #: (the same 64 replayed transitions per environment step, in 4x fewer, larger updates)
+    #: (the same 64 replayed transitions per environment step, in 4x fewer, larger updates);
+    #: ~2.8x the speed of reproduce-v1, but not yet shown as good (docs/rl.md: one seed, lower)
     "fast": {"hidden": [256, 256], "lr": 1e-3, "target_every": 500, "n_step": 5,
              "n_envs": 8, "replay_ratio": 0.25, "batch_size": 256},
 }
