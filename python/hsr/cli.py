@@ -144,32 +144,34 @@ def _add_env_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--world", type=world_arg, default="stage", metavar="NAME|PATH", help=WORLD_HELP)
 
 
-def cmd_train(args: argparse.Namespace) -> int:
-    from hsr.rl import DDQNConfig, train
+def _train_config(args: argparse.Namespace) -> None:
+    """``args.config``: the DDQNConfig that --recipe/--set/--seed/--envs ask for (None: the
+    defaults), checked before any output path is touched (ValueError naming the flag)."""
+    from hsr.rl import DDQNConfig
     from hsr.rl.config import RECIPES
 
     if args.recipe is not None and args.recipe not in RECIPES:
-        print(f"hsr train: --recipe must be one of {', '.join(RECIPES)}, got {args.recipe!r}", file=sys.stderr)
-        return 2
+        raise ValueError(f"--recipe must be one of {', '.join(RECIPES)}, got {args.recipe!r}")
     overrides = dict(RECIPES[args.recipe]) if args.recipe else {}
-    config = None
-    try:
-        overrides.update(parse_overrides(args.set or []))
-    except ValueError as e:
-        print(f"hsr train: {e}", file=sys.stderr)
-        return 2
+    overrides.update(parse_overrides(args.set or []))
     if args.envs is not None:
         overrides["n_envs"] = args.envs
+    config = None
     try:
         if overrides or args.seed is not None:
             config = DDQNConfig.from_dict({**DDQNConfig().to_dict(), **overrides,
                                            **({"seed": args.seed} if args.seed is not None else {})})
     except (TypeError, ValueError) as e:
-        print(f"hsr train: bad --recipe/--set/--seed/--envs: {e}", file=sys.stderr)
-        return 2
+        raise ValueError(f"bad --recipe/--set/--seed/--envs: {e}") from e
     if args.rrd is not None and config is not None and config.n_envs > 1:
-        print("hsr train: --rrd records one environment: use it with --envs 1", file=sys.stderr)
-        return 2
+        raise ValueError("--rrd records one environment: use it with --envs 1")
+    args.config = config
+
+
+def cmd_train(args: argparse.Namespace) -> int:
+    from hsr.rl import train
+
+    config = args.config
     meta = {"sensor": args.sensor, "layout": args.layout, "estimator": args.estimator, "world": args.world}
     try:
         rec = _recorder(args, "train")
@@ -211,7 +213,12 @@ def cmd_eval(args: argparse.Namespace) -> int:
         if rec:
             rec.log_eval_report(report)
     except (ValueError, FileNotFoundError) as e:
-        print(f"hsr eval: {e}", file=sys.stderr)
+        # evaluate() names its own arguments (minutes=..., repeats=...): say the flag instead.
+        msg = str(e)
+        for name in ("minutes", "repeats"):
+            if msg.startswith(f"{name}="):
+                msg = f"--{msg}"
+        print(f"hsr eval: {msg}", file=sys.stderr)
         return 2
     finally:
         if rec:
@@ -371,7 +378,7 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a DDQNConfig field")
     t.add_argument("--quiet", action="store_true", help="no progress bar")
     _add_rrd_args(t)
-    t.set_defaults(func=cmd_train, outputs={"out": ("--out", "dir"), "rrd": ("--rrd", "file")})
+    t.set_defaults(func=cmd_train, prepare=_train_config, outputs={"out": ("--out", "dir"), "rrd": ("--rrd", "file")})
 
     e = sub.add_parser("eval", help="the paper's evaluation protocol")
     _add_env_args(e)
@@ -476,6 +483,11 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     prog = f"hsr {args.command}"
     try:
+        # A command's argument checks that need more than argparse (prepare), then its output
+        # paths: both before any work, and nothing is created when the arguments are bad.
+        prepare = getattr(args, "prepare", None)
+        if prepare is not None:
+            prepare(args)
         check_outputs(args)
     except ValueError as e:
         print(f"{prog}: {e}", file=sys.stderr)
