@@ -163,23 +163,20 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     for name in ("repeats", "finetune_minutes", "eval_minutes", "precision_minutes"):
         if getattr(args, name) is not None:
             kw[name] = getattr(args, name)
+    if args.ablation:  # the ablation varies the cameras' settings itself; --sensors is its own
+        for k in ("layout", "estimator", "sensors"):
+            kw.pop(k, None)
+        if args.out == Path("docs/results"):
+            args.out = Path("docs/results/ablation")
     try:
         protocol = Protocol.quick(**kw) if args.quick else Protocol(**kw)
     except (TypeError, ValueError) as e:
         print(f"hsr reproduce: {e}", file=sys.stderr)
         return 2
+    if args.ablation:
+        return _reproduce_ablation(args, protocol)
     if args.plan:
-        cache = args.cache or args.out / "cache"
-        b = budget(plan(protocol), cache)
-        workers = args.workers or os.cpu_count() or 1
-        kinds = ", ".join(f"{v['jobs']} {k}" for k, v in b["kinds"].items())
-        print(f"{b['jobs']} jobs ({kinds}); "
-              f"{b['cached']} cached in {cache}, {b['jobs'] - b['cached']} to run")
-        for k, v in b["kinds"].items():
-            print(f"  {k:>10}: {v['jobs']:5d} jobs, {v['cached']:5d} cached, ~{v['cpu_s'] / 3600:.2f} h CPU to run")
-        print(f"estimated CPU time: {b['cpu_s'] / 3600:.2f} h (~{b['cpu_s'] / 3600 / workers:.2f} h wall on "
-              f"{workers} worker(s)); rates measured from the cache for {len(b['measured_rates'])} "
-              "job classes, the defaults of hsr.reproduce.study.DEFAULT_RATES elsewhere")
+        _print_budget(budget(plan(protocol), args.cache or args.out / "cache"), args)
         return 0
     try:
         results = reproduce(args.out, protocol, backend=args.backend, workers=args.workers,
@@ -191,6 +188,53 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     for row in _table3_lines(results):
         print(row)
     return 0
+
+
+def _reproduce_ablation(args: argparse.Namespace, protocol) -> int:
+    """``hsr reproduce --ablation``: issue 12's study on ``protocol``'s budget."""
+    import types
+
+    from hsr.reproduce.ablation import PARTS, Ablation, ablation_plan, reproduce_ablation
+    from hsr.reproduce.study import budget
+
+    parts = tuple(x.strip() for x in (args.part or ",".join(PARTS)).split(",") if x.strip())
+    kw = {"base": protocol}
+    if args.best is not None:
+        kw["best"] = args.best
+    if args.sensors:
+        kw["sensors"] = tuple(s.strip() for s in args.sensors.split(",") if s.strip())
+    try:
+        if set(parts) - set(PARTS) or not parts:
+            raise ValueError(f"--part: choose from {PARTS}, got {parts}")
+        ab = Ablation.quick(**kw) if args.quick else Ablation(**kw)
+    except (TypeError, ValueError) as e:
+        print(f"hsr reproduce: {e}", file=sys.stderr)
+        return 2
+    if args.plan:
+        p = ablation_plan(ab)
+        _print_budget(budget(types.SimpleNamespace(all=lambda: p.all(parts)), args.cache or args.out / "cache"), args)
+        return 0
+    try:
+        reproduce_ablation(args.out, ab, parts, backend=args.backend, workers=args.workers, cache=args.cache)
+    except (RuntimeError, ValueError, FileNotFoundError) as e:
+        print(f"hsr reproduce: {e}", file=sys.stderr)
+        return 2
+    print(f"results: {args.out / 'README.md'} (fidelity.md, learning.md, figures, results.json)")
+    return 0
+
+
+def _print_budget(b: dict, args: argparse.Namespace) -> None:
+    """What ``--plan`` prints: jobs by kind, how many are cached, the CPU time of the rest."""
+    cache = args.cache or args.out / "cache"
+    workers = args.workers or os.cpu_count() or 1
+    kinds = ", ".join(f"{v['jobs']} {k}" for k, v in b["kinds"].items())
+    print(f"{b['jobs']} jobs ({kinds}); "
+          f"{b['cached']} cached in {cache}, {b['jobs'] - b['cached']} to run")
+    for k, v in b["kinds"].items():
+        print(f"  {k:>10}: {v['jobs']:5d} jobs, {v['cached']:5d} cached, ~{v['cpu_s'] / 3600:.2f} h CPU to run")
+    print(f"estimated CPU time: {b['cpu_s'] / 3600:.2f} h (~{b['cpu_s'] / 3600 / workers:.2f} h wall on "
+          f"{workers} worker(s)); rates measured from the cache for {len(b['measured_rates'])} "
+          "job classes, the defaults of hsr.reproduce.study.DEFAULT_RATES elsewhere")
 
 
 def _table3_lines(results: dict) -> list[str]:
@@ -242,7 +286,8 @@ def build_parser() -> argparse.ArgumentParser:
     add_arguments(d)
     d.set_defaults(func=cmd_demo)
     r = sub.add_parser("reproduce", help="the paper's Tests 1-5, Table 3 and figures, and more")
-    r.add_argument("--out", type=Path, default=Path("docs/results"), help="output folder (default docs/results)")
+    r.add_argument("--out", type=Path, default=Path("docs/results"),
+                   help="output folder (default docs/results; with --ablation docs/results/ablation)")
     r.add_argument("--quick", action="store_true", help="the whole pipeline on a tiny budget (minutes)")
     r.add_argument("--layout", choices=LAYOUTS, default=DEFAULT_LAYOUT, help="camera slot layout")
     r.add_argument("--estimator", choices=ESTIMATORS, default=PAPER_VARIANT[1],
@@ -264,6 +309,13 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--plan", action="store_true", help="print the jobs and how many are cached, run nothing")
     r.add_argument("--versus", type=Path, default=None, metavar="DIR",
                    help="another variant's output folder: paired differences of every shared cell (versus.md)")
+    r.add_argument("--ablation", action="store_true",
+                   help="issue 12's ablation instead (estimators, layout, aperture, unseen beams; "
+                        "hsr.reproduce.ablation); --sensors, --seeds, --steps, --repeats set its budget")
+    r.add_argument("--part", default=None, metavar="LIST",
+                   help="with --ablation: fidelity and/or learning (default both)")
+    r.add_argument("--best", choices=ESTIMATORS, default=None,
+                   help="with --ablation: the estimator of stage 2 (aligned layout, aperture, unseen; default paper)")
     r.set_defaults(func=cmd_reproduce)
     return parser
 

@@ -41,6 +41,9 @@ class Pipeline:
         queue_size, max_interval, inter_message_lower_bound: the synchronizer's, for rigs of
             several cameras (see :class:`~hsr.sync.ApproximateTimeSync`).
         n_threads: homogenization threads per camera.
+        aperture, mark_unseen: every camera's :class:`~hsr.homogenize.Homogenizer` options
+            (ray-like beams, radians; beams mostly outside the view read NaN = unknown, handed
+            to the estimator). Defaults: the paper's reading (whole bin, nothing marked).
         estimator_options: passed to :class:`~hsr.estimator.Estimator` (e.g. ``max_age``).
     """
 
@@ -57,6 +60,8 @@ class Pipeline:
         max_interval: float = math.inf,
         inter_message_lower_bound: float | Sequence[float] | None = None,
         n_threads: int = 1,
+        aperture: float | None = None,
+        mark_unseen: bool = False,
         **estimator_options: float,
     ) -> None:
         if not isinstance(layout, Layout):
@@ -68,7 +73,8 @@ class Pipeline:
             raise ValueError("extrinsics must name at least one camera")
         self.layout = layout
         self.homogenizers = tuple(
-            Homogenizer(layout.scan_spec, e, min_height, max_height, n_threads) for e in extrinsics
+            Homogenizer(layout.scan_spec, e, min_height, max_height, n_threads,
+                        aperture=aperture, mark_unseen=mark_unseen) for e in extrinsics
         )
         self.estimator = Estimator(layout, estimator, range_min, range_max, **estimator_options)
         self.sync = None

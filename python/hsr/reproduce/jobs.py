@@ -18,7 +18,9 @@ process, the machine or the order it ran in.
   reactive controller (:mod:`hsr.rl.heuristic`) drives on the true laser scan, and each
   output range's error is summed per source code against each of :data:`REFERENCES`: the
   noise-free laser the planner was trained on (``laser``), and the exact range at the slot's
-  own angle (``slot``, :meth:`hsr.sim.NavEnv.true_ranges`).
+  own angle (``slot``, :meth:`hsr.sim.NavEnv.true_ranges`). With ``median`` (the ablation's
+  fidelity runs) it also gives the MAE and median |error| of the measured slots, the
+  estimated ones and all 24 (``<reference>_median``, :func:`fidelity_split`).
 
 :func:`run_training` and :func:`run_evaluation` are the only calls into the RL engine
 (:func:`hsr.rl.train`, :func:`hsr.rl.evaluate`, which steps greedy repeats side by side):
@@ -69,13 +71,15 @@ class Job:
 
     def describe(self) -> str:
         p = self.params
+        opts = (f", aperture {math.degrees(p['aperture']):g} deg" if "aperture" in p else "") + (
+            ", unseen marked" if p.get("mark_unseen") else "")
         if self.kind == "train":
-            return f"train {p['sensor']} seed {p['config'].get('seed', 0)}"
+            return f"train {p['sensor']} seed {p['config'].get('seed', 0)}{opts}"
         if self.kind == "eval":
             ft = f" {p['minutes']:g} min fine-tuned" if p["finetune"] else f" {p['minutes']:g} min"
             return (f"eval {p['policy_sensor']} policy seed {p['policy_seed']} on {p['sensor']}{ft}, "
-                    f"{p['repeats']} repeat(s)")
-        return f"estimation {p['sensor']} {p['layout']} layout, {p['estimator']} estimator"
+                    f"{p['repeats']} repeat(s){opts}")
+        return f"estimation {p['sensor']} {p['layout']} layout, {p['estimator']} estimator{opts}"
 
 
 def result_path(cache: str | os.PathLike, job: Job) -> Path:
@@ -116,7 +120,10 @@ def _make_env(p: dict):
     from hsr.sim import NavEnv, World
 
     world = World.named(p.get("world", "stage"))
-    return NavEnv(sensor=p["sensor"], layout=p["layout"], estimator=p["estimator"], world=world)
+    # The homogenizer options are in a job's parameters only when set (the ablation's cells):
+    # the paper's jobs keep their keys.
+    return NavEnv(sensor=p["sensor"], layout=p["layout"], estimator=p["estimator"], world=world,
+                  aperture=p.get("aperture"), mark_unseen=bool(p.get("mark_unseen", False)))
 
 
 # --------------------------------------------------------------------------- the RL engine
@@ -204,6 +211,9 @@ def _estimation(job: Job, cache: Path) -> dict:
     sums = {r: np.zeros(n_src) for r in refs}  # sum |error| per source code
     signed = {r: np.zeros(n_src) for r in refs}  # sum of (output - reference)
     counts = np.zeros(n_src, np.int64)
+    keep = bool(p.get("median", False))
+    errors = {r: [] for r in refs}  # |error| per step (24,) and the sources, for the medians
+    sources = []
     try:
         obs, info = env.reset(seed=int(p["seed"]))
         rmax = float(env.range_max)
@@ -218,6 +228,10 @@ def _estimation(job: Job, cache: Path) -> dict:
                 err = out - REFERENCES[r](env, info)
                 np.add.at(sums[r], src, np.abs(err))
                 np.add.at(signed[r], src, err)
+                if keep:
+                    errors[r].append(np.abs(err))
+            if keep:
+                sources.append(src)
             np.add.at(counts, src, 1)
             if terminated or truncated:
                 episode += 1
@@ -234,7 +248,23 @@ def _estimation(job: Job, cache: Path) -> dict:
             row["mae"] = row["sum_abs"] / row["count"] if row["count"] else math.nan
             row["bias"] = row["sum_err"] / row["count"] if row["count"] else math.nan
         result[r] = rows
+        if keep:
+            result[r + "_median"] = fidelity_split(np.asarray(errors[r]), np.asarray(sources))
     return result
+
+
+def fidelity_split(abs_err: np.ndarray, source: np.ndarray) -> dict:
+    """MAE and median of |error| over the measured slots (source 0), the estimated ones (every
+    other code) and all: ``abs_err`` and ``source`` of the same shape (steps x slots)."""
+    abs_err, source = np.asarray(abs_err, np.float64), np.asarray(source)
+    if abs_err.shape != source.shape:
+        raise ValueError(f"abs_err {abs_err.shape} and source {source.shape} must have one shape")
+    out = {}
+    for name, mask in (("measured", source == 0), ("estimated", source != 0), ("all", np.ones(source.shape, bool))):
+        e = abs_err[mask]
+        out[name] = {"count": int(e.size), "mae": float(e.mean()) if e.size else math.nan,
+                     "median": float(np.median(e)) if e.size else math.nan}
+    return out
 
 
 def _fov(sensor: str) -> int:

@@ -66,6 +66,9 @@ class Protocol:
     sensors: tuple[str, ...] = SENSORS  #: policies trained and sensors evaluated
     layout: str = "paper"  #: slot layout of the cameras (hsr.PaperLayout / AlignedLayout)
     estimator: str = "paper"  #: estimator method of the cameras (the paper's Algorithms 1-3)
+    #: cameras' beam aperture, radians (NavEnvConfig.aperture); None = the whole bin (the paper's)
+    aperture: float | None = None
+    mark_unseen: bool = False  #: cameras: beams outside the view are unknown (NavEnvConfig.mark_unseen)
     world: str = "stage"
     train_steps: int = 100_000  #: environment steps of training per policy
     seeds: tuple[int, ...] = (0, 1, 2, 3, 4)  #: training seeds: one policy per sensor and seed
@@ -105,6 +108,11 @@ class Protocol:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and v > 0):
                 raise ValueError(f"{name} must be > 0, got {v!r}")
+        if self.aperture is not None and not (isinstance(self.aperture, (int, float)) and not isinstance(
+                self.aperture, bool) and math.isfinite(self.aperture) and self.aperture > 0):
+            raise ValueError(f"aperture must be None or > 0 radians, got {self.aperture!r}")
+        if not isinstance(self.mark_unseen, bool):
+            raise TypeError(f"mark_unseen must be a bool, got {type(self.mark_unseen).__name__}")
         if not isinstance(self.ddqn, dict):
             raise ValueError(f"ddqn must be a dict of DDQNConfig overrides, got {self.ddqn!r}")
         self.config(0)  # ValueError names the field
@@ -148,15 +156,39 @@ class Plan:
                 *self.precision.values(), *self.transfer.values()]
 
 
+def env_params(protocol: Protocol, sensor: str, layout: str | None = None, estimator: str | None = None) -> dict:
+    """The environment part of a job's parameters: ``protocol``'s camera settings (or
+    ``layout``/``estimator``). The homogenizer options appear only when set, so the paper's
+    jobs keep their keys and every variant that runs the same work shares its job."""
+    pr = protocol
+    # The laser has no layout or estimator: its jobs are shared by every protocol variant.
+    if sensor == "laser":
+        return {"layout": DEFAULT_VARIANT[0], "estimator": DEFAULT_VARIANT[1], "world": pr.world}
+    out = {"layout": layout or pr.layout, "estimator": estimator or pr.estimator, "world": pr.world}
+    if pr.aperture is not None:
+        out["aperture"] = float(pr.aperture)
+    if pr.mark_unseen:
+        out["mark_unseen"] = True
+    return out
+
+
+def estimation_job(protocol: Protocol, layout: str, estimator: str, sensor: str, median: bool = False) -> Job:
+    """The accuracy run of one camera, layout and estimator under ``protocol``'s homogenizer
+    options (``median``: also the medians and the measured/estimated split, the ablation's)."""
+    pr = protocol
+    params = {"sensor": sensor, **env_params(pr, sensor, layout, estimator),
+              "steps": pr.estimation_steps, "seed": pr.eval_seed, "references": ["laser", "slot"]}
+    if median:
+        params["median"] = True
+    return Job("estimation", params)
+
+
 def plan(protocol: Protocol) -> Plan:
     """Every job of ``protocol`` (nothing runs)."""
     pr = protocol
 
     def env(sensor: str) -> dict:
-        # The laser has no layout or estimator: its jobs are shared by every protocol variant.
-        if sensor == "laser":
-            return {"layout": DEFAULT_VARIANT[0], "estimator": DEFAULT_VARIANT[1], "world": pr.world}
-        return {"layout": pr.layout, "estimator": pr.estimator, "world": pr.world}
+        return env_params(pr, sensor)
 
     train = {}
     for s in pr.sensors:
@@ -185,10 +217,7 @@ def plan(protocol: Protocol) -> Plan:
         for est in pr.estimation_estimators:
             for s in CAMERAS:
                 if s in pr.sensors:
-                    estimation[layout, est, s] = Job("estimation", {
-                        "sensor": s, "layout": layout, "estimator": est, "world": pr.world,
-                        "steps": pr.estimation_steps, "seed": pr.eval_seed,
-                        "references": ["laser", "slot"]})
+                    estimation[layout, est, s] = estimation_job(pr, layout, est, s)
     return Plan(train, transfer, finetune, precision, estimation)
 
 

@@ -145,6 +145,12 @@ class NavEnvConfig:
     max_height: float = 0.25
     #: passed to ``hsr.Estimator`` (e.g. ``{"max_age": 50}``)
     estimator_options: dict | None = None
+    #: cameras: ray-like beams, radians: a beam keeps the returns within +-aperture of its
+    #: centre angle (``hsr.Homogenizer``); None = the whole bin (the paper's)
+    aperture: float | None = None
+    #: cameras: beams mostly outside the view are unknown (NaN, handed to the estimator)
+    #: instead of a "measured" range_max; False = the paper's
+    mark_unseen: bool = False
     #: ``numThreads`` of ``p.rayTestBatch`` (-1: single-threaded)
     ray_threads: int = -1
     #: also put the 360-ray laser scan in ``info["laser_scan_360"]`` (the 24 beams are then its
@@ -179,6 +185,11 @@ class NavEnvConfig:
             raise TypeError(
                 f"estimator_options must be a dict or None, got {type(self.estimator_options).__name__}"
             )
+        if self.aperture is not None:
+            object.__setattr__(self, "aperture", _check_positive(self.aperture, "aperture"))
+        if not isinstance(self.mark_unseen, (bool, np.bool_)):
+            raise TypeError(f"mark_unseen must be a bool, got {type(self.mark_unseen).__name__}")
+        object.__setattr__(self, "mark_unseen", bool(self.mark_unseen))
         object.__setattr__(self, "ray_threads", _as_int(self.ray_threads, "ray_threads"))
         object.__setattr__(self, "full_laser_scan", bool(self.full_laser_scan))
         object.__setattr__(self, "trace", bool(self.trace))
@@ -267,7 +278,7 @@ class NavEnv(gym.Env):
         # estimator (its PlannerSpec).
         band = dict(n_total=N_BEAMS, range_min=self.range_min, range_max=self.range_max)
         popts = dict(estimator=cfg.estimator, min_height=cfg.min_height, max_height=cfg.max_height,
-                     **(cfg.estimator_options or {}))
+                     aperture=cfg.aperture, mark_unseen=cfg.mark_unseen, **(cfg.estimator_options or {}))
         if self.sensor == "camera360":
             self.rig = CameraRig360(self._client, cfg.rig, cfg.render_backend, cfg.ray_threads, self.robot.dt)
             cams = self.rig.cameras

@@ -1,0 +1,188 @@
+"""The ablation study of issue 12 (hsr.reproduce.ablation): its plan and job keys, the learning
+speed, the fidelity split, the homogenizer options reaching the environment, a tiny run."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from hsr.reproduce import Protocol, plan
+from hsr.reproduce.ablation import Ablation, Cell, ablation_plan, learning_speed, reproduce_ablation, steps_to_reach
+from hsr.reproduce.jobs import cached_result, fidelity_split, run_job
+from hsr.reproduce.study import _learning_curve, estimation_job
+from hsr.sim import NavEnv
+
+
+def test_cells_are_the_four_estimators_then_the_best_one_varied():
+    ab = Ablation(best="interpolate")
+    assert ab.cells == [Cell("paper", e, None, False) for e in ("paper", "reproject", "none", "interpolate")] + [
+        Cell("aligned", "interpolate", None, False), Cell("paper", "interpolate", 1.0, False),
+        Cell("paper", "interpolate", None, True)]
+    pr = ab.protocol(ab.cells[-2])
+    assert pr.aperture == pytest.approx(math.radians(1.0)) and pr.seeds == (0, 1, 2, 3, 4)
+
+
+def test_plan_counts_and_keys_shared_with_the_papers_protocol():
+    ab = Ablation()
+    p = ablation_plan(ab)
+    seeds, cams = 5, ("camera90", "camera180")
+    # 7 cells x 3 cameras (camera90, camera180, camera360) x 5 seeds, plus the laser's 5, shared.
+    assert len({j.key for j in p.train.values()}) == 7 * 3 * seeds + seeds
+    # Own, laser and camera360 policies on the two single cameras of every cell.
+    assert len({j.key for j in p.transfer.values()}) == 7 * 3 * len(cams) * seeds
+    # 2 layouts x 4 estimators x 3 apertures x 2 unseen options x 2 cameras.
+    assert len({j.key for j in p.fidelity.values()}) == 2 * 4 * 3 * 2 * 2
+    assert len(p.all()) == len({j.key for j in p.all()})
+    # The paper's configuration is the paper protocol's jobs (same keys, same cache files).
+    paper = plan(Protocol(sensors=ab.sensors))
+    cell = Cell("paper", "paper", None, False)
+    for s in ab.sensors:
+        for seed in range(seeds):
+            assert p.train[cell, s, seed].key == paper.train[s, seed].key
+    assert p.transfer[cell, "laser", 0, "camera90"].key == paper.transfer["laser", 0, "camera90"].key
+    # The laser's training is one job for every cell; a camera's depends on the cell.
+    assert len({p.train[c, "laser", 0].key for c in ab.cells}) == 1
+    keys = {p.train[c, "camera90", 0].key for c in ab.cells}
+    assert len(keys) == len(ab.cells)
+    ap = p.train[Cell("paper", "paper", 1.0, False), "camera90", 0].params
+    assert ap["aperture"] == pytest.approx(math.radians(1.0)) and "mark_unseen" not in ap
+    assert p.train[Cell("paper", "paper", None, True), "camera90", 0].params["mark_unseen"] is True
+    # Fidelity jobs ask for the medians; without options they are the paper's accuracy job + median.
+    f = p.fidelity[Cell("aligned", "none", None, False), "camera180"].params
+    assert f["median"] is True and f["layout"] == "aligned" and f["steps"] == ab.fidelity_steps
+    assert "aperture" not in f and "mark_unseen" not in f
+    pr = Protocol(estimation_steps=ab.fidelity_steps)
+    assert estimation_job(pr, "aligned", "none", "camera180").params == {k: v for k, v in f.items() if k != "median"}
+
+
+def test_ablation_validation():
+    with pytest.raises(ValueError, match="sensors"):
+        Ablation(sensors=("camera90",))
+    with pytest.raises(ValueError, match="estimators"):
+        Ablation(best="magic")
+    with pytest.raises(ValueError, match="apertures"):
+        Ablation(aperture_deg=0.0)
+    with pytest.raises(ValueError, match="target"):
+        Ablation(target=1.5)
+    with pytest.raises(TypeError, match="base"):
+        Ablation(base={"seeds": (0,)})
+    with pytest.raises(ValueError, match="aperture"):
+        Protocol(aperture=-1.0)
+    with pytest.raises(TypeError, match="mark_unseen"):
+        Protocol(mark_unseen=1)
+
+
+def _metrics(path, rows):
+    path.write_text("episode,step,goals,collisions\n" + "".join(f"{i},{s},{g},{c}\n" for i, (s, g, c) in enumerate(rows)))
+    return path
+
+
+def test_steps_to_80_percent_against_a_hand_computation(tmp_path):
+    # 100 training steps in 4 bins of 25: an episode counts in the bin its last step falls in.
+    a = _metrics(tmp_path / "a.csv", [(10, 1, 1), (25, 0, 0), (40, 4, 1), (90, 1, 0)])  # 50 %, 80 %: reached at 50
+    b = _metrics(tmp_path / "b.csv", [(20, 1, 3), (60, 3, 1), (99, 7, 3)])  # 25 %, -, 75 %, 70 %: never
+    c = _metrics(tmp_path / "c.csv", [(5, 0, 1), (30, 1, 1), (70, 4, 0)])  # 0, 50 %, 100 %: reached at 75
+    d = _metrics(tmp_path / "d.csv", [(1, 9, 1)])  # 90 % in the first bin: 25
+    curve = _learning_curve([a, b, c, d], 100, 4)
+    assert curve["per_seed"][0] == [0.5, 0.8, None, 1.0]
+    assert curve["per_seed"][1] == [0.25, None, 0.75, 0.7]
+    assert steps_to_reach(curve, 0.8) == [50.0, None, 75.0, 25.0]
+    sp = learning_speed(curve, 0.8)
+    assert (sp["reached"], sp["seeds"]) == (3, 4)
+    assert sp["mean"] == pytest.approx(50.0)
+    assert sp["ci"][0] <= 50.0 <= sp["ci"][1] and 25.0 <= sp["ci"][0] and sp["ci"][1] <= 75.0
+    one = learning_speed(_learning_curve([a, b], 100, 4), 0.8)
+    assert one["per_seed"] == [50.0, None] and one["mean"] == 50.0 and one["ci"] is None
+    none = learning_speed(_learning_curve([b], 100, 4), 0.8)
+    assert none["reached"] == 0 and none["mean"] is None
+
+
+def test_fidelity_split_against_numpy():
+    rng = np.random.default_rng(3)
+    err = np.abs(rng.normal(0, 0.3, (50, 24)))
+    src = rng.integers(0, 5, (50, 24))
+    out = fidelity_split(err, src)
+    flat_e, flat_s = err.ravel(), src.ravel()
+    meas = [e for e, s in zip(flat_e, flat_s) if s == 0]
+    est = [e for e, s in zip(flat_e, flat_s) if s != 0]
+    assert out["measured"]["count"] == len(meas) and out["estimated"]["count"] == len(est)
+    assert out["measured"]["mae"] == pytest.approx(sum(meas) / len(meas))
+    assert out["measured"]["median"] == pytest.approx(sorted(meas)[len(meas) // 2] if len(meas) % 2 else
+                                                      (sorted(meas)[len(meas) // 2 - 1] + sorted(meas)[len(meas) // 2]) / 2)
+    assert out["estimated"]["median"] == pytest.approx(np.percentile(est, 50))
+    assert out["all"]["mae"] == pytest.approx(flat_e.sum() / flat_e.size)
+    none = fidelity_split(err, np.ones_like(src))
+    assert none["measured"]["count"] == 0 and math.isnan(none["measured"]["mae"])
+    with pytest.raises(ValueError, match="shape"):
+        fidelity_split(err, src[:, :3])
+
+
+def test_env_passes_the_homogenizer_options_through():
+    env = NavEnv("camera90", aperture=math.radians(1.0), mark_unseen=True)
+    try:
+        h = env.pipeline.homogenizers[0]
+        assert h.aperture == pytest.approx(math.radians(1.0)) and h.mark_unseen is True
+    finally:
+        env.close()
+    with pytest.raises(ValueError, match="aperture"):
+        NavEnv("camera90", aperture=0.0)
+    with pytest.raises(TypeError, match="mark_unseen"):
+        NavEnv("camera90", mark_unseen="yes")
+
+
+def test_fidelity_job_split_agrees_with_its_sums_and_unseen_beams_become_estimated(tmp_path):
+    pr = Protocol(estimation_steps=40)
+    plain = run_job(estimation_job(pr, "paper", "paper", "camera90", median=True), str(tmp_path))
+    unseen = run_job(estimation_job(Protocol(estimation_steps=40, mark_unseen=True), "paper", "paper", "camera90",
+                                    median=True), str(tmp_path))
+    for r in (plain, unseen):
+        split, rows = r["laser_median"], r["laser"]
+        # Two computations of one quantity: the per-source sums and the stored errors.
+        assert split["measured"]["count"] == rows["measured"]["count"]
+        assert split["measured"]["mae"] == pytest.approx(rows["measured"]["mae"])
+        assert split["estimated"]["count"] == rows["all unknown"]["count"]
+        assert split["all"]["count"] == 40 * 24
+    # The 90-degree camera's last paper-layout beam (50.7 degrees) is mostly outside the view:
+    # marked unseen, it is estimated instead of "measured" on every step.
+    assert unseen["laser_median"]["measured"]["count"] <= plain["laser_median"]["measured"]["count"] - 40
+
+
+def test_tiny_ablation_end_to_end(tmp_path):
+    base = Protocol.quick(train_steps=300, checkpoint_every=300, repeats=2, eval_minutes=0.1,
+                          ddqn={"learning_starts": 100, "eps_decay_steps": 200, "buffer_size": 1_000})
+    ab = Ablation.quick(base=base, sensors=("laser", "camera90", "camera360"), estimators=("none",), best="none",
+                        fidelity_steps=20)
+    out = tmp_path / "ablation"
+    (out).mkdir()
+    (out / "discussion.md").write_text("## Discussion\n\nhand-written words\n")
+    res = reproduce_ablation(out, ab, workers=2)
+    for name in ("results.json", "fidelity.md", "fidelity.csv", "fidelity.png", "learning.md",
+                 "learning_curves.png", "README.md"):
+        assert (out / name).stat().st_size > 100, name
+    readme = (out / "README.md").read_text()
+    assert "hand-written words" in readme and "tiny-budget" in readme
+    assert json.loads((out / "results.json").read_text())["study"] == "ablation"
+    # One learning entry per cell and camera (the laser once); the reuse differences are the
+    # paired IQM differences of the cached runs.
+    p = ablation_plan(ab)
+    entries = {(e["cell"], e["sensor"]) for e in res["learning"]}
+    assert len(entries) == len(ab.cells) * 2 + 1
+    e = next(e for e in res["learning"] if e["sensor"] == "camera90" and e["cell"] == ab.cells[0].name)
+    cache = out / "cache"
+
+    def runs(ps):
+        return [[r["success"] for r in cached_result(cache, p.transfer[ab.cells[0], ps, s, "camera90"])["repeats"]]
+                for s in base.seeds]
+
+    own, laser = np.concatenate(runs("camera90")), np.concatenate(runs("laser"))
+    assert e["reuse"]["laser"]["mean_diff"] == pytest.approx(np.mean(laser - own))
+    assert len(e["speed"]["per_seed"]) == 2
+    # The fidelity rows: every configuration x camera x split.
+    assert len(res["fidelity"]) == len(ab.fidelity_cells) * 3
+    # A second call only rewrites the outputs (every job cached).
+    lines = []
+    reproduce_ablation(out, ab, workers=1, log=lines.append)
+    assert lines == []
