@@ -186,3 +186,18 @@ def test_tiny_ablation_end_to_end(tmp_path):
     lines = []
     reproduce_ablation(out, ab, workers=1, log=lines.append)
     assert lines == []
+
+
+def test_unseen_beams_of_one_sub_camera_do_not_blank_the_merged_scan():
+    # camera180 is several pinholes merged; a beam outside one pinhole's view (NaN) but inside
+    # another's must keep that one's reading, as without mark_unseen.
+    seen = {}
+    for mu in (False, True):
+        env = NavEnv("camera180", mark_unseen=mu)
+        try:
+            env.reset(seed=4)
+            src = np.asarray(env.step(0)[4]["source"])
+            seen[mu] = int((src == 0).sum())
+        finally:
+            env.close()
+    assert seen[False] > 0 and seen[True] >= seen[False] - 2

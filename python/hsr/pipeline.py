@@ -28,6 +28,13 @@ def _band(kw: dict) -> dict:
     return {k: kw[k] for k in ("range_min", "range_max") if kw.get(k) is not None}
 
 
+def _merge(scans: list[np.ndarray]) -> np.ndarray:
+    """The cameras' scans into one: the nearest range per beam. A beam one camera cannot see
+    (NaN, ``mark_unseen``) takes the others' reading (``fmin`` skips NaN); NaN only when no
+    camera sees it."""
+    return scans[0] if len(scans) == 1 else np.fmin.reduce(scans)
+
+
 class Pipeline:
     """Owns a sensor's homogenizer(s), layout, synchronizer (rigs) and estimator.
 
@@ -112,8 +119,7 @@ class Pipeline:
         clouds = tuple(clouds)
         if len(clouds) != self.n_cameras:
             raise ValueError(f"clouds must hold {self.n_cameras} cloud(s), got {len(clouds)}")
-        scans = [h(c) for h, c in zip(self.homogenizers, clouds)]
-        return scans[0] if len(scans) == 1 else np.minimum.reduce(scans)
+        return _merge([h(c) for h, c in zip(self.homogenizers, clouds)])
 
     def scan_depth(
         self,
@@ -128,7 +134,7 @@ class Pipeline:
             h.from_depth(d, *k, depth_scale=depth_scale, footprint=footprint)
             for h, d, k in zip(self.homogenizers, depths, intrinsics)
         ]
-        return scans[0] if len(scans) == 1 else np.minimum.reduce(scans)
+        return _merge(scans)
 
     def step_depth(
         self,
