@@ -7,7 +7,7 @@ CPP_BUILD := build/cpp
 SAN_BUILD := build/cpp-sanitize
 CMAKE_ARGS = -DHSR_BUILD_PYTHON=OFF -DHSR_BUILD_TESTS=ON -DCMAKE_PREFIX_PATH=$(SITE) -DPython_EXECUTABLE=$(abspath $(PY))
 
-.PHONY: venv install demo test test-cpp test-py test-sanitize bench bench-env reproduce reproduce-quick clean
+.PHONY: venv install demo test test-cpp test-py test-sanitize fuzz bench bench-env reproduce reproduce-quick screenshots clean
 
 $(PY):
 	$(PYTHON) -m venv $(VENV)
@@ -16,7 +16,8 @@ venv: $(PY)
 
 # pip rebuilds and reinstalls the package whenever a source file is newer than the stamp.
 STAMP := $(VENV)/.hsr-installed
-SOURCES := $(shell find cpp python cmake -type f -not -name '*.pyc' 2>/dev/null) CMakeLists.txt pyproject.toml
+# cpp/fuzz is not part of the package: editing a fuzz target does not reinstall it
+SOURCES := $(shell find cpp python cmake -type f -not -name '*.pyc' -not -path 'cpp/fuzz/*' 2>/dev/null) CMakeLists.txt pyproject.toml
 
 $(STAMP): $(PY) $(SOURCES)
 	$(PY) -m pip install ".[test]"
@@ -42,6 +43,27 @@ test-sanitize: install
 	cmake --build $(SAN_BUILD) -j 2
 	ctest --test-dir $(SAN_BUILD) --output-on-failure
 
+# libFuzzer (clang) over the homogenizer, the estimator and the synchronizer, with ASan + UBSan,
+# FUZZ_SECONDS each (another compiler: a standalone driver replaying random inputs). The corpus
+# grows in build/cpp-fuzz/corpus. See docs/robustness.md.
+FUZZ_BUILD := build/cpp-fuzz
+FUZZ_SECONDS ?= 20
+FUZZ_CXX ?= $(shell command -v clang++ 2>/dev/null || echo c++)
+FUZZ_TARGETS := fuzz_homogenize fuzz_estimator fuzz_sync
+
+fuzz: install
+	cmake -S . -B $(FUZZ_BUILD) $(CMAKE_ARGS) -DHSR_BUILD_TESTS=OFF -DHSR_BUILD_FUZZ=ON \
+	  -DCMAKE_CXX_COMPILER=$(FUZZ_CXX) -DCMAKE_BUILD_TYPE=RelWithDebInfo
+	cmake --build $(FUZZ_BUILD) -j 2 --target $(FUZZ_TARGETS)
+	set -e; for t in $(FUZZ_TARGETS); do \
+	  mkdir -p $(FUZZ_BUILD)/corpus/$$t; \
+	  echo "== $$t ($(FUZZ_SECONDS) s)"; \
+	  if ! $(FUZZ_BUILD)/cpp/fuzz/$$t -max_total_time=$(FUZZ_SECONDS) -rss_limit_mb=2048 -print_final_stats=1 \
+	      -artifact_prefix=$(FUZZ_BUILD)/$$t- $(FUZZ_BUILD)/corpus/$$t > $(FUZZ_BUILD)/$$t.log 2>&1; then \
+	    tail -60 $(FUZZ_BUILD)/$$t.log; echo "$$t: FAILED (input saved as $(FUZZ_BUILD)/$$t-*)"; exit 1; fi; \
+	  grep -E "number_of_executed_units|standalone fuzz driver" $(FUZZ_BUILD)/$$t.log || true; \
+	done
+
 bench: install
 	$(PY) tools/bench_homogenize.py
 	$(PY) tools/bench_estimation.py
@@ -56,6 +78,17 @@ reproduce: install
 
 reproduce-quick: install
 	$(VENV)/bin/hsr reproduce --quick --out runs/reproduce-quick
+
+# The README's two screenshots (docs/img/), from the real Rerun viewer, headless: the demo and
+# a camera360 evaluation at 1600x1000. Needs a Vulkan driver (software: mesa-vulkan-drivers;
+# see tools/viewer_screenshots.py). The recordings go to build/screenshots/.
+SHOTS := build/screenshots
+screenshots: install
+	mkdir -p $(SHOTS)
+	$(VENV)/bin/hsr demo --out $(SHOTS)/demo.rrd
+	$(VENV)/bin/hsr eval --policy laser --sensor camera360 --minutes 1 --repeats 1 --rrd $(SHOTS)/c360.rrd
+	$(PY) tools/viewer_screenshots.py $(SHOTS)/demo.rrd --steps 420 --size 1600x1000 --max-size 1280 --out docs/img --name demo --force
+	$(PY) tools/viewer_screenshots.py $(SHOTS)/c360.rrd --steps 300 --size 1600x1000 --max-size 1280 --out docs/img --name camera360 --force
 
 clean:
 	rm -rf build dist

@@ -1,14 +1,15 @@
-add_library(hsr_core STATIC
-  src/scan_spec.cpp
-  src/homogenize.cpp
-  src/thread_pool.cpp
-  src/layout.cpp
-  src/sync.cpp
-  src/estimator.cpp
-  src/estimator_paper.cpp
-  src/estimator_reproject.cpp
-  src/estimator_memoryless.cpp
+set(HSR_CORE_SOURCES
+  ${CMAKE_CURRENT_SOURCE_DIR}/src/scan_spec.cpp
+  ${CMAKE_CURRENT_SOURCE_DIR}/src/homogenize.cpp
+  ${CMAKE_CURRENT_SOURCE_DIR}/src/thread_pool.cpp
+  ${CMAKE_CURRENT_SOURCE_DIR}/src/layout.cpp
+  ${CMAKE_CURRENT_SOURCE_DIR}/src/sync.cpp
+  ${CMAKE_CURRENT_SOURCE_DIR}/src/estimator.cpp
+  ${CMAKE_CURRENT_SOURCE_DIR}/src/estimator_paper.cpp
+  ${CMAKE_CURRENT_SOURCE_DIR}/src/estimator_reproject.cpp
+  ${CMAKE_CURRENT_SOURCE_DIR}/src/estimator_memoryless.cpp
 )
+add_library(hsr_core STATIC ${HSR_CORE_SOURCES})
 add_library(hsr::core ALIAS hsr_core)
 target_include_directories(hsr_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(hsr_core PUBLIC Eigen3::Eigen)
@@ -20,6 +21,9 @@ target_compile_options(hsr_core PRIVATE -fno-math-errno -fno-trapping-math -Wall
 
 if(HSR_BUILD_TESTS)
   add_subdirectory(tests)
+endif()
+if(HSR_BUILD_FUZZ)
+  add_subdirectory(fuzz)
 endif()
 
 if(HSR_SANITIZE)

@@ -14,6 +14,7 @@ from hsr import names
 
 
 def test_source_codes_are_the_cores():
+    # hsr.Source is the C++ core's enum; names.SOURCES gives each code its label and colour.
     assert [(s.name, s.value) for s in hsr.Source] == [
         (n.name.upper().replace(" ", "_"), n.code) for n in names.SOURCES]
     assert names.SOURCE_NAMES == ("measured", "geometric", "back value", "interpolated", "prior")

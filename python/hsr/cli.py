@@ -4,20 +4,89 @@
     hsr eval --policy laser --sensor camera90 --minutes 5 --repeats 5 --json out.json
     hsr demo --out demo.rrd                  # shipped policies, every stage recorded; rerun demo.rrd
     hsr reproduce --out docs/results [--quick]   # the paper's Tests 1-5, Table 3, figures
+    hsr scan run.bag --out scan.bag --depth-topic /camera/depth/image_raw --odom-topic /odom
 
 ``--rrd PATH`` (train, eval, demo) records every stage to a Rerun file (docs/recording.md).
+
+Errors a user can cause (bad flags, unwritable output paths, bad files) print one line naming
+the argument and exit with status 2; output paths are checked before any work starts; Ctrl-C
+prints one line and exits with 130 (docs/robustness.md).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import sys
 from pathlib import Path
 
-from hsr._io import atomic_write
+from hsr._io import atomic_write, check_output_dir, check_output_file
 from hsr.names import DEFAULT_ESTIMATOR, DEFAULT_LAYOUT, ESTIMATORS, LAYOUTS, PAPER_VARIANT, SENSORS, WORLDS
+
+#: the largest seed (numpy, python and torch.manual_seed all take it); = DDQNConfig's MAX_SEED
+MAX_SEED = 2**63 - 1
+
+
+def int_at_least(minimum: int, maximum: int | None = None):
+    """An argparse ``type``: an integer in [minimum, maximum] (argparse names the flag)."""
+
+    def parse(text: str) -> int:
+        try:
+            v = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+        if v < minimum or (maximum is not None and v > maximum):
+            bound = f"in [{minimum}, {maximum}]" if maximum is not None else f">= {minimum}"
+            raise argparse.ArgumentTypeError(f"must be {bound}, got {text}")
+        return v
+
+    parse.__name__ = "integer"
+    return parse
+
+
+def positive_float(text: str) -> float:
+    """An argparse ``type``: a finite number > 0 (``inf``, ``nan`` and 0 refused)."""
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not math.isfinite(v) or v <= 0:
+        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text}")
+    return v
+
+
+seed_type = int_at_least(0, MAX_SEED)
+
+
+def parse_overrides(items: list[str]) -> dict:
+    """``--set KEY=VALUE`` items as a dict of DDQNConfig fields; ValueError naming the item.
+
+    VALUE is JSON (``lr=1e-3``, ``hidden=[256,256]``, ``target_update="polyak"``); a field
+    that takes a string also takes the bare word (``target_update=polyak``). Types and ranges
+    (``batch_size=1.5``, ``lr=1e400``, ``lr=NaN``) are checked by DDQNConfig itself."""
+    from dataclasses import fields
+
+    from hsr.rl import DDQNConfig
+
+    kinds = {f.name: f.type for f in fields(DDQNConfig)}
+    kinds["train_every"] = "int"  # DDQNConfig's legacy alias of replay_ratio (an InitVar)
+    out = {}
+    for item in items:
+        key, eq, value = item.partition("=")
+        key = key.strip()
+        if not eq or not key:
+            raise ValueError(f"--set {item!r}: expected KEY=VALUE")
+        if key not in kinds:
+            raise ValueError(f"--set {item!r}: unknown field {key!r} (DDQNConfig fields: {', '.join(kinds)})")
+        try:
+            out[key] = json.loads(value)
+        except ValueError:
+            if kinds[key] not in (str, "str"):
+                raise ValueError(f"--set {item!r}: {value!r} is not a JSON value") from None
+            out[key] = value
+    return out
 
 
 def _env_factory(args: argparse.Namespace):
@@ -25,16 +94,33 @@ def _env_factory(args: argparse.Namespace):
 
     def make():
         return NavEnv(sensor=args.sensor, layout=args.layout, estimator=args.estimator,
-                      world=World.named(args.world))
+                      world=World.load(args.world))
 
     return make
+
+
+def world_arg(value: str) -> str:
+    """--world NAME|PATH: a built-in world, or a world file checked when the flag is parsed
+    (a bad file is reported with the field it names, exit code 2)."""
+    if value in WORLDS:
+        return value
+    from hsr.sim.world import World
+
+    try:
+        World.load(value)
+    except (TypeError, ValueError, FileNotFoundError) as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
+    return value
+
+
+WORLD_HELP = f"arena: one of {', '.join(WORLDS)}, or a .json/.yaml world file (docs/sim.md)"
 
 
 def _add_rrd_args(p: argparse.ArgumentParser, default: Path | None = None) -> None:
     p.add_argument("--rrd", type=Path, default=default, metavar="PATH",
                    help="record every stage to this Rerun file (open it with: rerun PATH)"
                    + (f"; default {default}" if default else ""))
-    p.add_argument("--rrd-every", type=int, default=1, metavar="K", help="record one step in K")
+    p.add_argument("--rrd-every", type=int_at_least(1), default=1, metavar="K", help="record one step in K")
     p.add_argument("--rrd-stages", default=None, metavar="LIST",
                    help="comma-separated entity families to record (default all: "
                         "world,sensors,stages,sync,rl,eval)")
@@ -55,7 +141,7 @@ def _add_env_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--layout", choices=LAYOUTS, default=DEFAULT_LAYOUT, help="slot layout")
     p.add_argument("--estimator", choices=ESTIMATORS, default=DEFAULT_ESTIMATOR,
                    help="how unseen slots are estimated")
-    p.add_argument("--world", choices=WORLDS, default="stage")
+    p.add_argument("--world", type=world_arg, default="stage", metavar="NAME|PATH", help=WORLD_HELP)
 
 
 def cmd_train(args: argparse.Namespace) -> int:
@@ -66,19 +152,21 @@ def cmd_train(args: argparse.Namespace) -> int:
         print(f"hsr train: --recipe must be one of {', '.join(RECIPES)}, got {args.recipe!r}", file=sys.stderr)
         return 2
     overrides = dict(RECIPES[args.recipe]) if args.recipe else {}
-    for item in args.set or []:
-        key, _, value = item.partition("=")
-        overrides[key] = json.loads(value) if value[:1] in "[{0123456789-." or value in ("true", "false") else value
+    config = None
+    try:
+        overrides.update(parse_overrides(args.set or []))
+    except ValueError as e:
+        print(f"hsr train: {e}", file=sys.stderr)
+        return 2
     if args.envs is not None:
         overrides["n_envs"] = args.envs
-    config = None
-    if overrides or args.seed is not None:
-        try:
+    try:
+        if overrides or args.seed is not None:
             config = DDQNConfig.from_dict({**DDQNConfig().to_dict(), **overrides,
                                            **({"seed": args.seed} if args.seed is not None else {})})
-        except (TypeError, ValueError) as e:
-            print(f"hsr train: bad --recipe/--set/--seed/--envs: {e}", file=sys.stderr)
-            return 2
+    except (TypeError, ValueError) as e:
+        print(f"hsr train: bad --recipe/--set/--seed/--envs: {e}", file=sys.stderr)
+        return 2
     if args.rrd is not None and config is not None and config.n_envs > 1:
         print("hsr train: --rrd records one environment: use it with --envs 1", file=sys.stderr)
         return 2
@@ -147,6 +235,60 @@ def cmd_demo(args: argparse.Namespace) -> int:
     return run(args)
 
 
+def _camera_pose(text: str) -> tuple[float, ...]:
+    """--camera-pose "x y z roll pitch yaw": metres and radians (numbers or pi expressions
+    such as -pi/2)."""
+    import math
+    import re
+
+    out = []
+    for tok in text.replace(",", " ").split():
+        m = re.fullmatch(r"([+-]?)(?:(\d+(?:\.\d*)?)\*?)?pi(?:/(\d+(?:\.\d*)?))?", tok)
+        try:
+            v = (-1 if m.group(1) == "-" else 1) * float(m.group(2) or 1) * math.pi / float(m.group(3) or 1) \
+                if m else float(tok)
+        except (ValueError, ZeroDivisionError):
+            raise argparse.ArgumentTypeError(f"--camera-pose: {tok!r} is not a number") from None
+        out.append(v)
+    if len(out) != 6 or not all(math.isfinite(v) for v in out):
+        raise argparse.ArgumentTypeError(
+            f"--camera-pose must be 6 finite numbers \"x y z roll pitch yaw\", got {text!r}")
+    return tuple(out)
+
+
+def cmd_scan(args: argparse.Namespace) -> int:
+    try:
+        from hsr.io import BagError, ScanConfig, convert
+    except ImportError as e:
+        print(f"hsr scan: {e}", file=sys.stderr)
+        return 2
+    try:
+        config = ScanConfig(
+            depth_topics=tuple(args.depth_topic or ()), info_topics=tuple(args.info_topic) if args.info_topic else None,
+            cloud_topics=tuple(args.cloud_topic or ()), odom_topic=args.odom_topic,
+            laser_topic=args.laser_topic, camera_poses=tuple(args.camera_pose) if args.camera_pose else None,
+            base_frame=args.base_frame, fov_deg=args.fov, layout=args.layout, estimator=args.estimator,
+            min_height=args.min_height, max_height=args.max_height, max_interval=args.max_interval)
+        report = convert(args.input, args.out, config, progress=not args.quiet, overwrite=args.overwrite)
+    except (BagError, TypeError, ValueError, FileExistsError, FileNotFoundError, ImportError) as e:
+        print(f"hsr scan: {str(e).splitlines()[0] if str(e) else type(e).__name__}", file=sys.stderr)
+        return 2
+    print(f"{report.scans} scans from {report.frames} frames -> {report.output} ({report.format}; "
+          f"/hsr/scan LaserScan, /hsr/scan_source UInt8MultiArray)")
+    if report.fidelity is not None:
+        for group, f in report.fidelity.items():
+            if f["n"]:
+                print(f"fidelity vs {args.laser_topic}, {group} slots: MAE {f['mae']:.3f} m, "
+                      f"median {f['median']:.3f} m ({f['n']} slot readings, {report.compared} scans)")
+            else:
+                print(f"fidelity vs {args.laser_topic}, {group} slots: none compared")
+    for note in report.notes:
+        print(f"note: {note}")
+    if args.json:
+        atomic_write(args.json, lambda tmp: Path(tmp).write_text(json.dumps(report.to_dict(), indent=2)))
+    return 0
+
+
 def cmd_reproduce(args: argparse.Namespace) -> int:
     from hsr.reproduce import Protocol, plan, reproduce
     from hsr.reproduce.study import budget
@@ -158,6 +300,12 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         kw["sensors"] = tuple(s.strip() for s in args.sensors.split(",") if s.strip())
     if args.seeds is not None:
         kw["seeds"] = tuple(range(args.seeds))
+    if args.world not in WORLDS:  # a file: its content goes into the jobs (and their cache keys)
+        from hsr.sim.world import World
+
+        kw["world"] = World.load(args.world).to_dict()
+    else:
+        kw["world"] = args.world
     if args.steps is not None:
         kw["train_steps"] = args.steps
     for name in ("repeats", "finetune_minutes", "eval_minutes", "precision_minutes"):
@@ -254,37 +402,37 @@ def build_parser() -> argparse.ArgumentParser:
 
     t = sub.add_parser("train", help="train a Double DQN policy")
     _add_env_args(t)
-    t.add_argument("--steps", type=int, required=True, help="environment steps (0.2 s each)")
+    t.add_argument("--steps", type=int_at_least(1), required=True, help="environment steps (0.2 s each)")
     t.add_argument("--out", type=Path, required=True, help="run directory")
-    t.add_argument("--seed", type=int, default=None)
+    t.add_argument("--seed", type=seed_type, default=None)
     t.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint.pt")
     t.add_argument("--force", action="store_true", help="start over in an OUT that already holds a run")
     t.add_argument("--recipe", default=None, metavar="NAME",
                    help="a named DDQNConfig preset (hsr.rl.config.RECIPES, docs/rl.md); --set overrides it")
-    t.add_argument("--envs", type=int, default=None, metavar="N",
+    t.add_argument("--envs", type=int_at_least(1), default=None, metavar="N",
                    help="environments stepped at once (DDQNConfig.n_envs; default 1)")
-    t.add_argument("--checkpoint-every", type=int, default=10_000, help="steps between checkpoints")
+    t.add_argument("--checkpoint-every", type=int_at_least(1), default=10_000, help="steps between checkpoints")
     t.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a DDQNConfig field")
     t.add_argument("--quiet", action="store_true", help="no progress bar")
     _add_rrd_args(t)
-    t.set_defaults(func=cmd_train)
+    t.set_defaults(func=cmd_train, outputs={"out": ("--out", "dir"), "rrd": ("--rrd", "file")})
 
     e = sub.add_parser("eval", help="the paper's evaluation protocol")
     _add_env_args(e)
     e.add_argument("--policy", required=True, help="a policy file or a shipped policy name")
-    e.add_argument("--minutes", type=float, default=5.0, help="simulated minutes per repeat")
-    e.add_argument("--repeats", type=int, default=5)
+    e.add_argument("--minutes", type=positive_float, default=5.0, help="simulated minutes per repeat")
+    e.add_argument("--repeats", type=int_at_least(1), default=5)
     e.add_argument("--finetune", action="store_true", help="keep learning online")
-    e.add_argument("--seed", type=int, default=0)
+    e.add_argument("--seed", type=seed_type, default=0)
     e.add_argument("--json", type=Path, default=None, help="write the report here")
     _add_rrd_args(e)
-    e.set_defaults(func=cmd_eval)
+    e.set_defaults(func=cmd_eval, outputs={"json": ("--json", "file"), "rrd": ("--rrd", "file")})
 
     from hsr.demo import add_arguments
 
     d = sub.add_parser("demo", help="the shipped policies on the laser and a camera, every stage recorded")
     add_arguments(d)
-    d.set_defaults(func=cmd_demo)
+    d.set_defaults(func=cmd_demo, outputs={"rrd": ("--out", "file")})
     r = sub.add_parser("reproduce", help="the paper's Tests 1-5, Table 3 and figures, and more")
     r.add_argument("--out", type=Path, default=Path("docs/results"),
                    help="output folder (default docs/results; with --ablation docs/results/ablation)")
@@ -293,17 +441,18 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--estimator", choices=ESTIMATORS, default=PAPER_VARIANT[1],
                    help="how unseen slots are estimated (default: the paper's Algorithms 1-3)")
     r.add_argument("--recipe", default=None, help="training recipe (default reproduce-v1)")
+    r.add_argument("--world", type=world_arg, default="stage", metavar="NAME|PATH", help=WORLD_HELP)
     r.add_argument("--sensors", default=None, metavar="LIST", help="comma-separated subset of the sensors")
-    r.add_argument("--seeds", type=int, default=None, metavar="N", help="training seeds per sensor (default 5)")
-    r.add_argument("--steps", type=int, default=None, help="training steps per policy")
-    r.add_argument("--repeats", type=int, default=None, help="repeats per evaluation (default 5)")
-    r.add_argument("--eval-minutes", type=float, default=None, help="minutes per 5-minute-test repeat")
-    r.add_argument("--finetune-minutes", type=float, default=None, help="minutes per fine-tuning repeat")
-    r.add_argument("--precision-minutes", type=float, default=None,
+    r.add_argument("--seeds", type=int_at_least(1), default=None, metavar="N", help="training seeds per sensor (default 5)")
+    r.add_argument("--steps", type=int_at_least(1), default=None, help="training steps per policy")
+    r.add_argument("--repeats", type=int_at_least(1), default=None, help="repeats per evaluation (default 5)")
+    r.add_argument("--eval-minutes", type=positive_float, default=None, help="minutes per 5-minute-test repeat")
+    r.add_argument("--finetune-minutes", type=positive_float, default=None, help="minutes per fine-tuning repeat")
+    r.add_argument("--precision-minutes", type=positive_float, default=None,
                    help="minutes of the one long greedy run per policy and cell (default 60)")
     r.add_argument("--backend", choices=("local", "ray"), default="local",
                    help="local worker processes, or a Ray cluster (pip install hsr[ray])")
-    r.add_argument("--workers", type=int, default=None, help="local worker processes (default: one per CPU)")
+    r.add_argument("--workers", type=int_at_least(1), default=None, help="local worker processes (default: one per CPU)")
     r.add_argument("--cache", type=Path, default=None,
                    help="job cache folder (default OUT/cache); variants can share one")
     r.add_argument("--plan", action="store_true", help="print the jobs and how many are cached, run nothing")
@@ -316,13 +465,88 @@ def build_parser() -> argparse.ArgumentParser:
                    help="with --ablation: fidelity and/or learning (default both)")
     r.add_argument("--best", choices=ESTIMATORS, default=None,
                    help="with --ablation: the estimator of stage 2 (aligned layout, aperture, unseen; default paper)")
-    r.set_defaults(func=cmd_reproduce)
+    r.set_defaults(func=cmd_reproduce, outputs={"out": ("--out", "dir"), "cache": ("--cache", "dir")})
+
+    s = sub.add_parser("scan", help="a robot log (ROS 1 bag, ROS 2 bag, MCAP) -> the planner's scan (docs/io.md)")
+    s.add_argument("input", type=Path, help="a .bag file, a ROS 2 bag folder or a .mcap file")
+    s.add_argument("--out", type=Path, required=True,
+                   help="output log: .bag = ROS 1, .mcap = MCAP file, else the input's format")
+    s.add_argument("--depth-topic", action="append", metavar="TOPIC",
+                   help="sensor_msgs/Image (16UC1 mm or 32FC1 m); twice: front and back of the 360 rig")
+    s.add_argument("--info-topic", action="append", metavar="TOPIC",
+                   help="CameraInfo per depth topic (default: camera_info next to it)")
+    s.add_argument("--cloud-topic", action="append", metavar="TOPIC",
+                   help="sensor_msgs/PointCloud2 instead of depth; twice: the 360 rig")
+    s.add_argument("--odom-topic", metavar="TOPIC", help="nav_msgs/Odometry: the motion between frames")
+    s.add_argument("--laser-topic", metavar="TOPIC", help="sensor_msgs/LaserScan: report the fidelity against it")
+    s.add_argument("--camera-pose", action="append", type=_camera_pose, metavar='"X Y Z ROLL PITCH YAW"',
+                   help="pose of the camera message's frame in the base frame, m and rad, once per "
+                        "camera (default: from /tf_static)")
+    s.add_argument("--base-frame", default="base_link", help="the robot base frame (default base_link)")
+    s.add_argument("--fov", type=float, default=None, help="camera FOV, degrees (default: from CameraInfo)")
+    s.add_argument("--layout", choices=LAYOUTS, default=DEFAULT_LAYOUT, help="slot layout")
+    s.add_argument("--estimator", choices=ESTIMATORS, default=DEFAULT_ESTIMATOR,
+                   help="how unseen slots are estimated")
+    s.add_argument("--min-height", type=float, default=0.05, help="lowest base-frame z kept, m (default 0.05)")
+    s.add_argument("--max-height", type=float, default=0.25, help="highest base-frame z kept, m (default 0.25)")
+    s.add_argument("--max-interval", type=float, default=0.1,
+                   help="two cameras: widest pair the synchronizer forms, s (default 0.1)")
+    s.add_argument("--overwrite", action="store_true", help="replace OUTPUT if it exists")
+    s.add_argument("--json", type=Path, default=None, help="write the report (counts, fidelity) here")
+    s.add_argument("--quiet", action="store_true", help="no progress bar")
+    # --out may be a ROS 2 bag folder: hsr.io.convert checks it (and --overwrite) itself.
+    s.set_defaults(func=cmd_scan, outputs={"json": ("--json", "file")})
     return parser
+
+
+def check_outputs(args: argparse.Namespace) -> None:
+    """Every output path of the command, checked before the work starts (ValueError naming
+    the flag); ``hsr reproduce --plan`` writes nothing and is not checked."""
+    if getattr(args, "plan", False):
+        return
+    for dest, (flag, kind) in getattr(args, "outputs", {}).items():
+        path = getattr(args, dest, None)
+        if path is not None:
+            (check_output_dir if kind == "dir" else check_output_file)(path, flag)
+
+
+def _flag_of(args: argparse.Namespace, filename: object) -> str | None:
+    """The output flag whose path is ``filename`` or a folder above it."""
+    if not filename:
+        return None
+    target = os.path.abspath(os.fsdecode(filename))
+    for dest, (flag, _) in getattr(args, "outputs", {}).items():
+        path = getattr(args, dest, None)
+        if path is not None:
+            p = os.path.abspath(path)
+            if target == p or target.startswith(p.rstrip(os.sep) + os.sep):
+                return flag
+    return None
 
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    return args.func(args)
+    prog = f"hsr {args.command}"
+    try:
+        check_outputs(args)
+    except ValueError as e:
+        print(f"{prog}: {e}", file=sys.stderr)
+        return 2
+    try:
+        return args.func(args)
+    except OSError as e:  # what the checks could not foresee (a full disk, a file removed)
+        flag = _flag_of(args, e.filename)
+        where = f"{flag} {e.filename}" if flag else (e.filename or "")
+        print(f"{prog}: {where + ': ' if where else ''}{e.strerror or e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"{prog}: interrupted", file=sys.stderr)
+        return 130
+    except ValueError as e:
+        # A ValueError escaping a command is a bad input the command did not catch itself
+        # (each catches its own and names the flag): one line, not a traceback.
+        print(f"{prog}: {e}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

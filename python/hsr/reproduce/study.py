@@ -37,7 +37,7 @@ import numpy as np
 
 from hsr._io import atomic_write
 from hsr.reproduce.jobs import Job, _fov, cached_result
-from hsr.names import CAMERAS, DEFAULT_VARIANT, ESTIMATORS, LAYOUTS, SENSORS
+from hsr.names import CAMERAS, DEFAULT_VARIANT, LAYOUTS, ESTIMATORS, SENSORS
 from hsr.reproduce.runner import run_jobs
 
 #: The training settings of the shipped laser policy (docs/rl.md), over DDQNConfig's defaults:
@@ -69,7 +69,7 @@ class Protocol:
     #: cameras' beam aperture, radians (NavEnvConfig.aperture); None = the whole bin (the paper's)
     aperture: float | None = None
     mark_unseen: bool = False  #: cameras: beams outside the view are unknown (NavEnvConfig.mark_unseen)
-    world: str = "stage"
+    world: str | dict = "stage"  #: a built-in world's name, or a world file's World.to_dict()
     train_steps: int = 100_000  #: environment steps of training per policy
     seeds: tuple[int, ...] = (0, 1, 2, 3, 4)  #: training seeds: one policy per sensor and seed
     recipe: str = "reproduce-v1"  #: training recipe (:func:`recipes`), DDQNConfig overrides
@@ -584,7 +584,7 @@ def _readme(out: Path, results: dict) -> str:
         "## Protocol",
         "",
         f"- Sensors: {', '.join(pr['sensors'])}; camera layout `{pr['layout']}`, estimator "
-        f"`{pr['estimator']}`, world `{pr['world']}`.",
+        f"`{pr['estimator']}`, world `{pr['world']['name'] if isinstance(pr['world'], dict) else pr['world']}`.",
         f"- Training: one Double DQN per sensor and training seed ({len(seeds)} seeds: {seeds}), "
         f"{pr['train_steps']:,} environment steps each ({pr['train_steps'] * 0.2 / 3600:.1f} simulated "
         f"hours), recipe `{pr.get('recipe', 'reproduce-v1')}`"

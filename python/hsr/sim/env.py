@@ -32,8 +32,8 @@ from hsr.layout import DEFAULT_PLANNER, make_layout
 from hsr.names import (
     DEFAULT_ESTIMATOR,
     DEFAULT_LAYOUT,
-    ESTIMATORS,
     LAYOUTS,
+    ESTIMATORS,
     PRIOR,
     SENSORS,
 )
@@ -330,6 +330,8 @@ class NavEnv(gym.Env):
         starts elsewhere (inside the arena and collision-free, else a ValueError)."""
         if not self._finalizer.alive:
             raise RuntimeError("the environment is closed")
+        if seed is not None:  # gymnasium's own check raises its own error class
+            seed = _as_int(seed, "seed", 0)
         if seed is None and self._init_seed is not None and self._np_random is None:
             seed = self._init_seed
         super().reset(seed=seed)
@@ -396,6 +398,8 @@ class NavEnv(gym.Env):
         return obs, info
 
     def step(self, action):
+        if not self._finalizer.alive:
+            raise RuntimeError("the environment is closed")
         if self._pose is None:
             raise RuntimeError("call reset() before step()")
         if self._done:
