@@ -82,9 +82,7 @@ class Protocol:
     eval_seed: int = 0  #: seeds the evaluation episodes (the same for every policy)
     estimation_steps: int = 3_000  #: steps per (sensor, layout, estimator) accuracy run
     estimation_layouts: tuple[str, ...] = LAYOUTS
-    #: the paper's and ours; the two baselines (none, interpolate) are the ablation's
-    #: (hsr.reproduce.ablation), which measures all four
-    estimation_estimators: tuple[str, ...] = ESTIMATORS[:2]
+    estimation_estimators: tuple[str, ...] = ESTIMATORS
     curve_bins: int = 20  #: training-step bins of the learning curves (Fig. 9)
 
     def __post_init__(self) -> None:
