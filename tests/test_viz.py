@@ -18,6 +18,7 @@ from hsr.sim import NavEnv  # noqa: E402
 from hsr.sim.sensors import FrameTiming, Rig360Config  # noqa: E402
 from hsr.viz import STAGES, TIMELINES, Recorder  # noqa: E402
 from hsr.viz._arrow import tensor_array  # noqa: E402
+from hsr.viz.blueprint import ACTION_NAMES, HEADING_COLOR, ROBOT_COLOR, SERIES_COLORS, TRAIL_COLOR  # noqa: E402
 
 N = 30
 TIMES = {"step", "sim_time", "episode"}
@@ -30,6 +31,7 @@ WORLD_STEP = ["/world/robot", "/world/goal", "/world/trajectory"]
 SENSORS_STEP = ["/world/robot/sensors/laser", "/world/robot/sensors/cam0/image/depth",
                 "/world/robot/sensors/cam0/cloud"]
 SENSORS_ONCE = ["/world/robot/sensors/cam0", "/world/robot/sensors/cam0/image"]  # once per env
+STAGES_STATIC = ["/stages", "/stages/rings"]
 STAGES_STEP = ["/stages/X", "/stages/Y", "/stages/estimates", "/stages/ranges", "/stages/laser",
                "/stages/error", "/stages/mae"]
 RL_ENV_STEP = ["/rl/action", "/rl/reward"]
@@ -68,6 +70,24 @@ def column(store, entity, component):
     return [v for _, v in sorted(vals, key=lambda t: t[0])]
 
 
+def static(store, entity, component):
+    """The static value of ``entity``'s ``component`` (the last one logged)."""
+    val = None
+    for chunk in store.stream():
+        if chunk.entity_path == entity and chunk.is_static:
+            rb = chunk.to_record_batch()
+            if component in rb.schema.names:
+                val = rb.column(rb.schema.names.index(component)).to_pylist()[-1]
+    assert val is not None, (entity, component)
+    return val
+
+
+def rgba(c) -> int:
+    """A colour as Rerun stores it: 0xRRGGBBAA."""
+    r, g, b, a = (*c, 255)[:4]
+    return (r << 24) | (g << 16) | (b << 8) | a
+
+
 def drive(env, steps, seed=0, infos=None):
     rng = np.random.default_rng(seed)
     env.reset(seed=seed)
@@ -104,6 +124,8 @@ def test_every_documented_entity_on_the_right_timelines(camera90):
     for p in SENSORS_ONCE:
         assert ents[p]["rows"] == 1 and ents[p]["timelines"] == {frozenset(TIMES)}, p
     assert ents["/stages"]["static"] == 1  # the source-code annotation context
+    for p in STAGES_STATIC:
+        assert ents[p]["static"] >= 1 and ents[p]["rows"] == 0, p
     # rl/return: one row per finished episode (max_steps=12 truncates), no agent entities.
     finished = sum(bool(i["collision"]) or i["steps"] == 12 for i in infos)
     assert ents["/rl/return"]["rows"] == finished == episodes - 1
@@ -137,15 +159,23 @@ def test_timeline_values_and_recorded_values(camera90):
     np.testing.assert_allclose([g[0][:2] for g in got], [i["pose"][:2] for i in infos], atol=1e-6)
     goals = column(store, "/world/goal", "Points3D:positions")
     np.testing.assert_allclose([g[0][:2] for g in goals], [i["goal"] for i in infos], atol=1e-6)
-    # The trajectory: one segment per step, from the previous step's pose (the reset pose for
-    # an episode's first step) to this one's.
+    # The trajectory: each row one strip, its episode's poses so far after the reset pose
+    # (the poses column of the same episode; batch=7 splits episodes across flushes).
     strips = column(store, "/world/trajectory", "LineStrips3D:strips")
-    ends = np.array([[p[:2] for p in s[0]] for s in strips])
-    np.testing.assert_allclose(ends[:, 1], [i["pose"][:2] for i in infos], atol=1e-6)
+    assert len(strips) == N and all(len(s) == 1 for s in strips)
+    poses = np.array([i["pose"][:2] for i in infos])
     ep = np.array(episodes)
-    same = ep[1:] == ep[:-1]
-    assert same.sum() > N // 2
-    np.testing.assert_allclose(ends[1:, 0][same], ends[:-1, 1][same], atol=1e-6)
+    for j, (s,) in enumerate(strips):
+        s = np.array(s)
+        mine = poses[: j + 1][ep[: j + 1] == ep[j]]
+        assert len(s) == len(mine) + 1, j
+        np.testing.assert_allclose(s[1:, :2], mine, atol=1e-6)
+        np.testing.assert_allclose(s[:, 2], 0.02)
+    starts = [j for j in range(N) if j == 0 or ep[j] != ep[j - 1]]
+    assert len(starts) > 1  # a new episode starts a new strip
+    for j in range(N):
+        if j not in starts:  # within an episode each strip extends the previous one
+            np.testing.assert_array_equal(np.array(strips[j][0])[:-1], np.array(strips[j - 1][0]))
     # The final beams: Arrows2D top-down (u, v) = (-y, -x) of range at the slot angle.
     env_angles = hsr.PaperLayout(90).slot_angles
     vec = column(store, "/stages/ranges", "Arrows2D:vectors")
@@ -159,6 +189,51 @@ def test_timeline_values_and_recorded_values(camera90):
     # The per-slot error bar chart, read back.
     err = column(store, "/stages/error", "BarChart:values")
     assert len(err) == N and len(err[0][0]["buffer"]) == 24 and err[0][0]["shape"] == [24]
+
+
+def test_range_rings_and_static_styles(camera90):
+    path, _, _, _ = camera90
+    _, _, store = read(path)
+    range_max = NavEnv("camera90").range_max
+    rings = [np.array(r) for r in static(store, "/stages/rings", "LineStrips2D:strips")]
+    radii = [r for r in (1.0, 2.0, 3.0) if r < range_max] + [range_max]
+    assert len(rings) == len(radii)
+    for ring, r in zip(rings, radii):
+        np.testing.assert_allclose(np.hypot(ring[:, 0], ring[:, 1]), r, atol=1e-5)  # a circle
+        np.testing.assert_allclose(ring[0], ring[-1], atol=1e-5)  # closed
+        ang = np.unwrap(np.arctan2(ring[:, 0], ring[:, 1]))
+        assert abs(ang[-1] - ang[0]) == pytest.approx(2 * np.pi, abs=1e-4)  # all the way round
+    assert static(store, "/stages/rings", "LineStrips2D:labels") == [f"{r:g} m" for r in radii]
+    assert static(store, "/stages/rings", "LineStrips2D:show_labels") is True
+    # The robot, its heading and trail: the blueprint's colours; no per-arrow source labels.
+    assert static(store, "/world/robot/body", "Cylinders3D:colors") == [rgba(ROBOT_COLOR)]
+    assert static(store, "/world/robot/heading", "Arrows3D:colors") == [rgba(HEADING_COLOR)]
+    robot = NavEnv("camera90").robot
+    np.testing.assert_allclose(static(store, "/world/robot/heading", "Arrows3D:vectors"),
+                               [[robot.radius + 0.2, 0, 0]], atol=1e-6)
+    assert static(store, "/world/robot/heading", "Arrows3D:radii") == [pytest.approx(0.05)]
+    assert static(store, "/world/trajectory", "LineStrips3D:colors") == [rgba(TRAIL_COLOR)]
+    assert static(store, "/world/trajectory", "LineStrips3D:radii") == [pytest.approx(0.025)]
+    assert static(store, "/stages/ranges", "Arrows2D:show_labels") is False
+    assert static(store, "/stages/estimates", "Points2D:show_labels") is False
+    assert static(store, "/rl/action", "SeriesLines:colors") == [rgba(SERIES_COLORS[0])]
+    assert static(store, "/rl/reward", "SeriesLines:colors") == [rgba(SERIES_COLORS[2])]
+    assert static(store, "/rl/return", "SeriesPoints:colors") == [rgba(SERIES_COLORS[1])]
+
+
+def test_trajectory_strip_decimation():
+    """At most 250 points a strip: every k-th pose from the first, the last always kept."""
+    from hsr.viz.loggers.world import TRAIL_POINTS, _strip
+
+    pts = np.c_[np.arange(2000.0), np.zeros(2000)]
+    for m in (1, 2, 249, 250, 251, 500, 1000, 1999, 2000):
+        s = _strip(pts, m)
+        assert 1 <= len(s) <= TRAIL_POINTS, m
+        assert s[0, 0] == 0 and s[-1, 0] == m - 1, m
+        step = np.diff(s[:-1, 0])
+        assert len(set(step)) <= 1 and (not len(step) or step[0] >= 1), m  # evenly spaced
+        if m <= TRAIL_POINTS:
+            np.testing.assert_array_equal(s[:, 0], np.arange(m))  # nothing dropped
 
 
 def test_sorted_slots_match_layout_sort(camera90):
@@ -358,6 +433,14 @@ def test_train_and_eval_log_the_agent(tmp_path):
     assert ents["/rl/return"]["rows"] >= 1
     q = column(store, "/rl/q", "BarChart:values")
     assert q[0][0]["shape"] == [5]
+    # rl/q_rel: q - max q of the same row (the greedy action at 0), named by action.
+    q_raw = np.array([v[0]["buffer"] for v in q])
+    q_rel = np.array(column(store, "/rl/q_rel", "Scalars:scalars"))
+    np.testing.assert_allclose(q_rel, q_raw - q_raw.max(axis=1, keepdims=True), atol=1e-5)
+    assert (q_rel.max(axis=1) == 0).all()
+    assert static(store, "/rl/q_rel", "SeriesLines:names") == list(ACTION_NAMES)
+    assert static(store, "/rl/q_rel", "SeriesLines:colors") == [rgba(c) for c in SERIES_COLORS[:5]]
+    assert rec.seen["training"] and len(RrdReader(path).blueprints()) >= 1
     eps = [e[0] for e in column(store, "/rl/epsilon", "Scalars:scalars")]
     assert eps[0] == pytest.approx(cfg.epsilon(0)) and eps[-1] < eps[0]
 
@@ -375,6 +458,12 @@ def test_train_and_eval_log_the_agent(tmp_path):
     assert rep == [0.0] * steps + [1.0] * steps
     goals = [g[0] for g in column(store, "/eval/goals", "Scalars:scalars")]
     assert goals[steps - 1] == report["repeats"][0]["goals"] and goals[-1] == report["repeats"][1]["goals"]
+    text = column(store, "/eval/report", "TextDocument:text")[0]
+    assert text.startswith("### Evaluation: ")  # not an H1
+    assert f"{report['minutes']:.6g} simulated minutes" in text and "3333333" not in text
+    assert static(store, "/eval/goals", "SeriesLines:colors") == [rgba(SERIES_COLORS[2])]
+    assert static(store, "/eval/collisions", "SeriesLines:colors") == [rgba(SERIES_COLORS[3])]
+    assert static(store, "/eval/success", "SeriesLines:colors") == [rgba(SERIES_COLORS[0])]
 
 
 def test_bad_arguments(tmp_path):

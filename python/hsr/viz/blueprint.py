@@ -12,14 +12,12 @@ No tabs: every view is drawn at once (the screenshot tool checks each one). The 
 start collapsed. Views are only added for what the recording holds (no X/Y for the laser, no
 sync outside the 360 rig, ...).
 
-Presentation that the loggers' static styling gets wrong for a person is set here as view
-overrides (robot colour, heading and trail size, no per-arrow labels, series colours, the
-return drawn as points): docs/viewer_todo.md lists what the loggers should log instead.
+Colours, sizes and labels are the loggers' own static styling (:mod:`hsr.viz.loggers`, which
+take the colours below); the blueprint only picks views, eyes, axes and legends.
 """
 
 from __future__ import annotations
 
-import rerun as rr
 import rerun.blueprint as rrb
 
 __all__ = ["default_blueprint", "ROBOT_COLOR", "HEADING_COLOR", "TRAIL_COLOR", "SERIES_COLORS",
@@ -36,17 +34,10 @@ ACTION_NAMES = ("hard left", "left", "straight", "right", "hard right")
 _ACTION_AXIS = "0 left … 4 right"
 
 
-def _plot(name: str, path: str, *, color=None, points: bool = False, y_range=None, legend: bool = False,
-          names=None, colors=None) -> rrb.TimeSeriesView:
-    """One time series view of one entity (one quantity scale)."""
-    if points:
-        style = rr.SeriesPoints.from_fields(colors=[color] if color else None, marker_sizes=4.0)
-    else:
-        style = rr.SeriesLines.from_fields(colors=colors or ([color] if color else None), widths=1.5,
-                                           names=names)
+def _plot(name: str, path: str, *, y_range=None, legend: bool = False) -> rrb.TimeSeriesView:
+    """One time series view of one entity (one quantity scale; its style is the logger's)."""
     return rrb.TimeSeriesView(
         name=name, origin=path, contents="$origin",
-        overrides={path: style.visualizer()},
         axis_y=rrb.ScalarAxis(range=y_range, zoom_lock=False) if y_range else None,
         plot_legend=rrb.PlotLegend(corner="LeftTop", visible=legend))
 
@@ -56,7 +47,7 @@ def default_blueprint(recorder=None, *, arena_half_size: float | None = None,
     """The blueprint for ``recorder`` (a :class:`hsr.viz.Recorder`; None: every view).
 
     It reads ``recorder.stages`` (the recorded entity families) and ``recorder.seen`` (what the
-    attached environments had: ``envs``, ``pipeline``, ``rig``, ``cameras``, ``max_steps``,
+    attached environments had: ``envs``, ``pipeline``, ``rig``, ``cameras``,
     ``range_max``, and, where the recorder provides them, ``arena_half_size`` (m, default 2.5)
     and ``training`` (bool: show epsilon and loss)). The keyword arguments override those.
     """
@@ -66,9 +57,8 @@ def default_blueprint(recorder=None, *, arena_half_size: float | None = None,
     has_pipeline = seen.get("pipeline", False) or not attached
     has_rig = seen.get("rig", False) or not attached
     n_cams = int(seen.get("cameras", 0))
-    max_steps = int(seen.get("max_steps", 0) or 500)
     range_max = float(seen.get("range_max", 0.0) or 3.5)
-    half = float(arena_half_size if arena_half_size is not None else seen.get("arena_half_size", 2.5))
+    half = float(arena_half_size if arena_half_size is not None else seen.get("arena_half_size") or 2.5)
     if training is None:
         training = bool(seen.get("training", False))
     bound = range_max + 0.3
@@ -76,10 +66,6 @@ def default_blueprint(recorder=None, *, arena_half_size: float | None = None,
 
     top = []
     if stages & {"world", "sensors"}:
-        # The trajectory is one segment per step: show the last episode's worth of them.
-        trail = rrb.VisibleTimeRanges(rrb.VisibleTimeRange(
-            "step", start=rrb.TimeRangeBoundary.cursor_relative(seq=-max_steps),
-            end=rrb.TimeRangeBoundary.cursor_relative(seq=0)))
         # A depth image under a camera whose Pinhole is not logged yet (a later run of the
         # demo) is an error in a 3D view; the images have their own 2D views below.
         contents = ["+ $origin/**"] + [f"- $origin/robot/sensors/cam{k}/image/depth" for k in range(n_cams)]
@@ -88,22 +74,12 @@ def default_blueprint(recorder=None, *, arena_half_size: float | None = None,
             # From behind the start (-y) and above: the whole arena fills the view.
             eye_controls=rrb.EyeControls3D(kind="Orbital", position=(0.0, -1.5 * half, 2.5 * half),
                                            look_target=(0.0, -0.1 * half, 0.0), eye_up=(0.0, 0.0, 1.0)),
-            line_grid=rrb.LineGrid3D(visible=False),
-            overrides={
-                "world/trajectory": [trail, rr.LineStrips3D.from_fields(
-                    radii=0.025, colors=[TRAIL_COLOR]).visualizer()],
-                "world/robot/body": rr.Cylinders3D.from_fields(colors=[ROBOT_COLOR]).visualizer(),
-                "world/robot/heading": rr.Arrows3D.from_fields(
-                    colors=[HEADING_COLOR], radii=0.05).visualizer(),
-            }))
+            line_grid=rrb.LineGrid3D(visible=False)))
     if "stages" in stages:
         top.append(rrb.Spatial2DView(
             name="scan (m), forward up; grey: laser",
             origin="stages", contents=["$origin/rings", "$origin/ranges", "$origin/laser", "$origin/estimates"],
-            visual_bounds=bounds,
-            # The source of each arrow is its colour (class legend on hover), not 24 labels.
-            overrides={"stages/ranges": rr.Arrows2D.from_fields(show_labels=False).visualizer(),
-                       "stages/estimates": rr.Points2D.from_fields(show_labels=False).visualizer()}))
+            visual_bounds=bounds))
         side = []
         if has_pipeline:
             side += [rrb.Spatial2DView(name="X: beams", origin="stages", contents=["$origin/rings", "$origin/X"],
@@ -120,27 +96,24 @@ def default_blueprint(recorder=None, *, arena_half_size: float | None = None,
 
     plots = []
     if "rl" in stages:
-        plots += [_plot("action (0…4)", "rl/action", color=SERIES_COLORS[0], y_range=[-0.3, 4.3]),
-                  _plot("reward", "rl/reward", color=SERIES_COLORS[2]),
-                  _plot("episode return", "rl/return", color=SERIES_COLORS[1], points=True)]
+        plots += [_plot("action (0…4)", "rl/action", y_range=[-0.3, 4.3]),
+                  _plot("reward", "rl/reward"),
+                  _plot("episode return", "rl/return")]
         if training:
-            plots += [_plot("epsilon", "rl/epsilon", color=SERIES_COLORS[4], y_range=[0.0, 1.05]),
-                      _plot("loss", "rl/loss", color=SERIES_COLORS[3])]
+            plots += [_plot("epsilon", "rl/epsilon", y_range=[0.0, 1.05]), _plot("loss", "rl/loss")]
     if "stages" in stages:
         plots.append(_plot("mean |error| (m)", "stages/mae", legend=True))  # the logger's colours
     if "eval" in stages:
-        plots += [_plot("goals", "eval/goals", color=SERIES_COLORS[2]),
-                  _plot("collisions", "eval/collisions", color=SERIES_COLORS[3]),
-                  _plot("success (repeat)", "eval/success", color=SERIES_COLORS[0], y_range=[0.0, 1.05])]
+        plots += [_plot("goals", "eval/goals"), _plot("collisions", "eval/collisions"),
+                  _plot("success (repeat)", "eval/success", y_range=[0.0, 1.05])]
     if "sync" in stages and has_rig:
-        plots += [_plot("sync: new pair", "sync/synced", color=SERIES_COLORS[2], points=True,
-                        y_range=[-0.1, 1.1]),
-                  _plot("sync: offset (s)", "sync/offset", color=SERIES_COLORS[4]),
-                  _plot("sync: dropped", "sync/dropped", legend=True,
-                        colors=list(SERIES_COLORS[:max(n_cams, 1)]))]
+        plots += [_plot("sync: new pair", "sync/synced", y_range=[-0.1, 1.1]),
+                  _plot("sync: offset (s)", "sync/offset"),
+                  _plot("sync: dropped", "sync/dropped", legend=True)]
     if "rl" in stages:
-        plots.append(rrb.BarChartView(name=f"Q: {_ACTION_AXIS}", origin="rl/q",
-                                      plot_legend=rrb.PlotLegend(visible=False)))
+        plots += [rrb.BarChartView(name=f"Q: {_ACTION_AXIS}", origin="rl/q",
+                                   plot_legend=rrb.PlotLegend(visible=False)),
+                  _plot("Q − max Q", "rl/q_rel", legend=True)]
     if "stages" in stages:
         plots.append(rrb.BarChartView(name="error per slot (m)", origin="stages/error",
                                       plot_legend=rrb.PlotLegend(visible=False)))

@@ -119,7 +119,7 @@ class Recorder:
         self._recorded_now = self._closed = self._synced_counters = False
         #: what the attached environments had, for the blueprint (views for what exists)
         self.seen = {"envs": 0, "pipeline": False, "rig": False, "cameras": 0, "max_steps": 0,
-                     "range_max": 0.0}
+                     "range_max": 0.0, "arena_half_size": 0.0, "training": False}
 
     @property
     def counts(self) -> dict[str, int]:
@@ -142,6 +142,9 @@ class Recorder:
             self._synced_counters = True
             self._shift_counters(int(d["step"]) - self.step, int(d.get("episode", self.episode)) - self.episode)
         self._agent_step(d, d.get("epsilon"), d.get("loss"))
+        if not self.seen.get("training"):  # the blueprint adds the epsilon and loss plots
+            self.seen = dict(self.seen, training=True)
+            self._send_blueprint()
 
     def on_eval_step(self, d: dict) -> None:
         """``hsr.rl.evaluate(..., on_step=recorder.on_eval_step)``: Q-values and the running
@@ -309,4 +312,5 @@ def _seen_with(seen: dict, view: EnvView) -> dict:
     return dict(seen, envs=seen["envs"] + 1, pipeline=seen["pipeline"] or view.has_pipeline,
                 rig=seen["rig"] or view.is_rig, cameras=max(seen["cameras"], len(view.sub_cameras)),
                 max_steps=max(seen["max_steps"], view.max_steps),
-                range_max=max(seen["range_max"], view.range_max))
+                range_max=max(seen["range_max"], view.range_max),
+                arena_half_size=max(seen["arena_half_size"], float(view.env.world.half_size)))

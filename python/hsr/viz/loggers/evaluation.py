@@ -7,16 +7,19 @@ import numpy as np
 import rerun as rr
 
 from hsr.viz._sink import Sink
+from hsr.viz.blueprint import SERIES_COLORS
 
 SERIES = ("goals", "collisions", "success", "repeat")
+#: ``eval/repeat`` has no view (it is in the report); kept for scripts
+COLORS = (SERIES_COLORS[2], SERIES_COLORS[3], SERIES_COLORS[0], SERIES_COLORS[7])
 
 
 class EvalLogger:
     def __init__(self, sink: Sink) -> None:
         self.sink = sink
         self.rows: list[tuple] = []  # (step, episode, repeat, goals, collisions)
-        for name in SERIES:
-            sink.later(f"eval/{name}", rr.SeriesLines(names=name))
+        for name, color in zip(SERIES, COLORS):
+            sink.later(f"eval/{name}", rr.SeriesLines(names=name, colors=color, widths=1.5))
 
     @property
     def pending(self) -> int:
@@ -46,9 +49,12 @@ class EvalLogger:
 
     def report(self, report: dict, step: int, episode: int) -> None:
         """The report of :func:`hsr.rl.evaluate` at ``eval/report``."""
-        lines = [f"# Evaluation: {report.get('policy', '?')}", "",
-                 f"{report.get('minutes', '?')} simulated minutes per repeat"
-                 f"{', fine-tuning' if report.get('finetune') else ''}", "",
+        minutes = report.get("minutes", "?")
+        minutes = f"{minutes:g}" if isinstance(minutes, (int, float)) else str(minutes)
+        # ###: an H1 fills the small text view
+        lines = [f"### Evaluation: {report.get('policy', '?')}", "",
+                 f"{minutes} simulated minutes per repeat{', fine-tuning' if report.get('finetune') else ''}",
+                 "",
                  "| repeat | goals | collisions | success |", "|---:|---:|---:|---:|"]
         for r in report.get("repeats", []):
             lines.append(f"| {r['repeat']} | {r['goals']} | {r['collisions']} | {r['success']:.1%} |")

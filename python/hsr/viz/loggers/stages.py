@@ -15,6 +15,8 @@ from hsr.viz._sink import Sink
 UNKNOWN_COLOR = (150, 150, 150, 255)  #: Fig. 2: the unknown slots Z, one colour
 LASER_COLOR = (230, 230, 230, 255)
 NO_RETURN_ALPHA = 70  #: beams with no return (+inf) are drawn to range_max, faded
+RING_COLOR = (80, 80, 80, 255)
+RING_RADII = (1.0, 2.0, 3.0)  #: m, range rings of the 2-D views, and one at range_max
 _MEASURED, _ESTIMATED = SOURCES[0].code, (SOURCES[1].code, SOURCES[2].code)
 
 
@@ -30,8 +32,11 @@ class StagesLogger:
             for path in ("stages/X", "stages/Y", "stages/estimates", "stages/laser"):
                 sink.log(path, rr.Clear(recursive=False))
         sink.log("stages", rr.AnnotationContext([(s.code, s.name, s.color) for s in SOURCES]), static=True)
+        sink.log("stages/rings", range_rings(view.range_max), static=True)  # a later env's wins
         sink.later("stages/laser", rr.Points2D.from_fields(radii=0.05, colors=LASER_COLOR, draw_order=30.0))
-        sink.later("stages/estimates", rr.Points2D.from_fields(radii=0.09, draw_order=20.0))
+        # show_labels=False: the class (source) label stays on hover; 24 labels are a pile of text.
+        sink.later("stages/ranges", rr.Arrows2D.from_fields(show_labels=False))
+        sink.later("stages/estimates", rr.Points2D.from_fields(radii=0.09, draw_order=20.0, show_labels=False))
         sink.later("stages/mae", rr.SeriesLines(names=["measured slots", "estimated slots"],
                                                 colors=[SOURCES[0].color, SOURCES[3].color]))
         if view.has_pipeline:
@@ -94,3 +99,13 @@ class StagesLogger:
         self.sink.send("stages/Y", tx, rr.Arrows2D.columns(
             vectors=top_down(np.where(unknown | no_ret, rmax, Y), view.slot_angles).reshape(-1, 2),
             colors=ycol.reshape(-1, 4)).partition(np.full(m, k)))
+
+
+def range_rings(range_max: float) -> rr.LineStrips2D:
+    """Closed circles at :data:`RING_RADII` below ``range_max`` and at ``range_max``, labelled
+    in metres (a circle is the same in the scans' (u, v) = (-y, -x) frame)."""
+    radii = [r for r in RING_RADII if r < range_max] + [range_max]
+    t = np.linspace(0.0, 2 * np.pi, 73)
+    circle = np.c_[np.sin(t), np.cos(t)]
+    return rr.LineStrips2D([r * circle for r in radii], colors=RING_COLOR, radii=0.006,
+                           labels=[f"{r:g} m" for r in radii], show_labels=True, draw_order=0.0)

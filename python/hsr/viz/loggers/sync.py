@@ -9,6 +9,7 @@ import rerun as rr
 from hsr.viz._columns import Batch
 from hsr.viz._envview import EnvView
 from hsr.viz._sink import Sink
+from hsr.viz.blueprint import SERIES_COLORS
 
 
 class SyncLogger:
@@ -23,9 +24,13 @@ class SyncLogger:
                 self.sink.log("sync", rr.Clear(recursive=True))
             return
         n = len(view.sub_cameras)
-        self.sink.later("sync/offset", rr.SeriesLines(names="back - front stamp (s)"))
-        self.sink.later("sync/dropped", rr.SeriesLines(names=[f"cam{k}" for k in range(n)]))
-        self.sink.later("sync/synced", rr.SeriesPoints(names="new pair", marker_sizes=2.0))
+        self.sink.later("sync/offset", rr.SeriesLines(names="back - front stamp (s)", colors=SERIES_COLORS[4],
+                                                      widths=1.5))
+        # One colour per camera (SERIES_COLORS has 8; more cameras cycle).
+        self.sink.later("sync/dropped", rr.SeriesLines(
+            names=[f"cam{k}" for k in range(n)],
+            colors=[SERIES_COLORS[k % len(SERIES_COLORS)] for k in range(n)], widths=1.5))
+        self.sink.later("sync/synced", rr.SeriesPoints(names="new pair", colors=SERIES_COLORS[2], marker_sizes=4.0))
 
     def flush(self, b: Batch, view: EnvView) -> None:
         if not view.is_rig:
