@@ -204,7 +204,7 @@ def test_range_rings_and_static_styles(camera90):
         ang = np.unwrap(np.arctan2(ring[:, 0], ring[:, 1]))
         assert abs(ang[-1] - ang[0]) == pytest.approx(2 * np.pi, abs=1e-4)  # all the way round
     assert static(store, "/stages/rings", "LineStrips2D:labels") == [f"{r:g} m" for r in radii]
-    assert static(store, "/stages/rings", "LineStrips2D:show_labels") is True
+    assert static(store, "/stages/rings", "LineStrips2D:show_labels") == [True]
     # The robot, its heading and trail: the blueprint's colours; no per-arrow source labels.
     assert static(store, "/world/robot/body", "Cylinders3D:colors") == [rgba(ROBOT_COLOR)]
     assert static(store, "/world/robot/heading", "Arrows3D:colors") == [rgba(HEADING_COLOR)]
@@ -214,8 +214,8 @@ def test_range_rings_and_static_styles(camera90):
     assert static(store, "/world/robot/heading", "Arrows3D:radii") == [pytest.approx(0.05)]
     assert static(store, "/world/trajectory", "LineStrips3D:colors") == [rgba(TRAIL_COLOR)]
     assert static(store, "/world/trajectory", "LineStrips3D:radii") == [pytest.approx(0.025)]
-    assert static(store, "/stages/ranges", "Arrows2D:show_labels") is False
-    assert static(store, "/stages/estimates", "Points2D:show_labels") is False
+    assert static(store, "/stages/ranges", "Arrows2D:show_labels") == [False]
+    assert static(store, "/stages/estimates", "Points2D:show_labels") == [False]
     assert static(store, "/rl/action", "SeriesLines:colors") == [rgba(SERIES_COLORS[0])]
     assert static(store, "/rl/reward", "SeriesLines:colors") == [rgba(SERIES_COLORS[2])]
     assert static(store, "/rl/return", "SeriesPoints:colors") == [rgba(SERIES_COLORS[1])]
@@ -458,7 +458,7 @@ def test_train_and_eval_log_the_agent(tmp_path):
     assert rep == [0.0] * steps + [1.0] * steps
     goals = [g[0] for g in column(store, "/eval/goals", "Scalars:scalars")]
     assert goals[steps - 1] == report["repeats"][0]["goals"] and goals[-1] == report["repeats"][1]["goals"]
-    text = column(store, "/eval/report", "TextDocument:text")[0]
+    text = column(store, "/eval/report", "TextDocument:text")[0][0]
     assert text.startswith("### Evaluation: ")  # not an H1
     assert f"{report['minutes']:.6g} simulated minutes" in text and "3333333" not in text
     assert static(store, "/eval/goals", "SeriesLines:colors") == [rgba(SERIES_COLORS[2])]
