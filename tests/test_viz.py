@@ -203,8 +203,11 @@ def test_range_rings_and_static_styles(camera90):
         np.testing.assert_allclose(ring[0], ring[-1], atol=1e-5)  # closed
         ang = np.unwrap(np.arctan2(ring[:, 0], ring[:, 1]))
         assert abs(ang[-1] - ang[0]) == pytest.approx(2 * np.pi, abs=1e-4)  # all the way round
-    assert static(store, "/stages/rings", "LineStrips2D:labels") == [f"{r:g} m" for r in radii]
-    assert static(store, "/stages/rings", "LineStrips2D:show_labels") == [True]
+    # Labelled in metres at a point of each ring (a strip's own label sits at its centre).
+    assert static(store, "/stages/rings", "Points2D:labels") == [f"{r:g} m" for r in radii]
+    assert static(store, "/stages/rings", "Points2D:show_labels") == [True]
+    marks = np.array(static(store, "/stages/rings", "Points2D:positions"))
+    np.testing.assert_allclose(np.hypot(marks[:, 0], marks[:, 1]), radii, atol=1e-5)
     # The robot, its heading and trail: the blueprint's colours; no per-arrow source labels.
     assert static(store, "/world/robot/body", "Cylinders3D:colors") == [rgba(ROBOT_COLOR)]
     assert static(store, "/world/robot/heading", "Arrows3D:colors") == [rgba(HEADING_COLOR)]

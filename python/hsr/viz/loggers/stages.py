@@ -32,7 +32,8 @@ class StagesLogger:
             for path in ("stages/X", "stages/Y", "stages/estimates", "stages/laser"):
                 sink.log(path, rr.Clear(recursive=False))
         sink.log("stages", rr.AnnotationContext([(s.code, s.name, s.color) for s in SOURCES]), static=True)
-        sink.log("stages/rings", range_rings(view.range_max), static=True)  # a later env's wins
+        for ring in range_rings(view.range_max):  # static: a later environment's rings win
+            sink.log("stages/rings", ring, static=True)
         sink.later("stages/laser", rr.Points2D.from_fields(radii=0.05, colors=LASER_COLOR, draw_order=30.0))
         # show_labels=False: the class (source) label stays on hover; 24 labels are a pile of text.
         sink.later("stages/ranges", rr.Arrows2D.from_fields(show_labels=False))
@@ -101,11 +102,15 @@ class StagesLogger:
             colors=ycol.reshape(-1, 4)).partition(np.full(m, k)))
 
 
-def range_rings(range_max: float) -> rr.LineStrips2D:
-    """Closed circles at :data:`RING_RADII` below ``range_max`` and at ``range_max``, labelled
-    in metres (a circle is the same in the scans' (u, v) = (-y, -x) frame)."""
-    radii = [r for r in RING_RADII if r < range_max] + [range_max]
+def range_rings(range_max: float) -> tuple[rr.LineStrips2D, rr.Points2D]:
+    """Closed circles at :data:`RING_RADII` below ``range_max`` and at ``range_max``, and their
+    labels in metres as points on each circle, behind and to the right (a strip's label sits at
+    its centroid: the centre, for every circle). A circle is the same in the scans' (u, v) =
+    (-y, -x) frame."""
+    radii = np.array([r for r in RING_RADII if r < range_max] + [range_max])
     t = np.linspace(0.0, 2 * np.pi, 73)
     circle = np.c_[np.sin(t), np.cos(t)]
-    return rr.LineStrips2D([r * circle for r in radii], colors=RING_COLOR, radii=0.006,
-                           labels=[f"{r:g} m" for r in radii], show_labels=True, draw_order=0.0)
+    lines = rr.LineStrips2D([r * circle for r in radii], colors=RING_COLOR, radii=0.006, draw_order=0.0)
+    marks = rr.Points2D(np.c_[radii, radii] * np.sqrt(0.5), radii=0.01, colors=RING_COLOR,
+                        labels=[f"{r:g} m" for r in radii], show_labels=True, draw_order=0.0)
+    return lines, marks
