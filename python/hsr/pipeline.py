@@ -41,6 +41,8 @@ class Pipeline:
         queue_size, max_interval, inter_message_lower_bound: the synchronizer's, for rigs of
             several cameras (see :class:`~hsr.sync.ApproximateTimeSync`).
         n_threads: homogenization threads per camera.
+        min_depth: the homogenizers' too-close state (see :class:`~hsr.homogenize.Homogenizer`);
+            None (default): off.
         estimator_options: passed to :class:`~hsr.estimator.Estimator` (e.g. ``max_age``).
     """
 
@@ -57,6 +59,7 @@ class Pipeline:
         max_interval: float = math.inf,
         inter_message_lower_bound: float | Sequence[float] | None = None,
         n_threads: int = 1,
+        min_depth: float | None = None,
         **estimator_options: float,
     ) -> None:
         if not isinstance(layout, Layout):
@@ -68,7 +71,8 @@ class Pipeline:
             raise ValueError("extrinsics must name at least one camera")
         self.layout = layout
         self.homogenizers = tuple(
-            Homogenizer(layout.scan_spec, e, min_height, max_height, n_threads) for e in extrinsics
+            Homogenizer(layout.scan_spec, e, min_height, max_height, n_threads, min_depth=min_depth)
+            for e in extrinsics
         )
         self.estimator = Estimator(layout, estimator, range_min, range_max, **estimator_options)
         self.sync = None

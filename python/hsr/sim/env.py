@@ -41,6 +41,8 @@ from hsr.pipeline import Pipeline
 from hsr.sim.robot import Odometry, RobotConfig, compose_motion, integrate, wrap_angle
 from hsr.sim.sensors import (
     BACKENDS,
+    CAMERA_MODELS,
+    CameraModel,
     CameraRig360,
     DepthCamera,
     DepthCameraConfig,
@@ -139,6 +141,13 @@ class NavEnvConfig:
     #: the single cameras (its ``fov_deg`` is set from ``sensor``); None = the default
     camera: DepthCameraConfig = DepthCameraConfig()
     rig: Rig360Config = Rig360Config()  #: None = the default
+    #: cameras: :data:`hsr.sim.sensors.CAMERA_MODELS` name applied to ``camera`` and the rig's
+    #: cameras (:class:`~hsr.sim.sensors.CameraModel`): ``"ideal"`` (the configs as given, the
+    #: training camera) or ``"realsense"`` (D435: resolution, z^2 noise, holes, drops, Min-Z)
+    camera_model: str = "ideal"
+    #: cameras: the too-close state (min depth -> -inf beam -> range_min) when the camera model
+    #: has it; False reads too-close pixels as no return (the ablation: +inf, range_max)
+    too_close: bool = True
     #: the robot-frame height band kept by homogenization (drops the floor; keeps what the
     #: 0.19 m robot can hit)
     min_height: float = 0.05
@@ -159,6 +168,7 @@ class NavEnvConfig:
         _check_choice(self.layout, "layout", LAYOUTS)
         _check_choice(self.estimator, "estimator", ESTIMATORS)
         _check_choice(self.render_backend, "render_backend", BACKENDS)
+        _check_choice(self.camera_model, "camera_model", CAMERA_MODELS)
         _check_type(self.world, "world", World)
         object.__setattr__(self, "max_steps", _as_int(self.max_steps, "max_steps", 1))
         for name in ("collision_distance", "goal_radius"):
@@ -182,6 +192,8 @@ class NavEnvConfig:
         object.__setattr__(self, "ray_threads", _as_int(self.ray_threads, "ray_threads"))
         object.__setattr__(self, "full_laser_scan", bool(self.full_laser_scan))
         object.__setattr__(self, "trace", bool(self.trace))
+        if not isinstance(self.too_close, bool):
+            raise TypeError(f"too_close must be a bool, got {type(self.too_close).__name__}")
 
 
 class NavEnv(gym.Env):
@@ -266,10 +278,21 @@ class NavEnv(gym.Env):
         # The laser's band is the planner's: the layout carries it to the homogenizer and the
         # estimator (its PlannerSpec).
         band = dict(n_total=N_BEAMS, range_min=self.range_min, range_max=self.range_max)
+        model = CameraModel.named(cfg.camera_model)
+        cam_cfg = model.apply(cfg.camera)
+        rig_cfg = dataclasses.replace(cfg.rig, front=model.apply(cfg.rig.front), back=model.apply(cfg.rig.back))
+        if not cfg.too_close:
+            cam_cfg = dataclasses.replace(cam_cfg, too_close=False)
+            rig_cfg = dataclasses.replace(rig_cfg, front=dataclasses.replace(rig_cfg.front, too_close=False),
+                                          back=dataclasses.replace(rig_cfg.back, too_close=False))
+        # A too-close camera marks its pixels -inf; the homogenizer then reads a beam of only
+        # too-close pixels as -inf and the estimator as range_min (hsr.estimator).
+        min_depth = cam_cfg.depth_min if self.sensor != "camera360" else rig_cfg.front.depth_min
+        too_close = (rig_cfg.front if self.sensor == "camera360" else cam_cfg).too_close
         popts = dict(estimator=cfg.estimator, min_height=cfg.min_height, max_height=cfg.max_height,
-                     **(cfg.estimator_options or {}))
+                     min_depth=min_depth if too_close else None, **(cfg.estimator_options or {}))
         if self.sensor == "camera360":
-            self.rig = CameraRig360(self._client, cfg.rig, cfg.render_backend, cfg.ray_threads, self.robot.dt)
+            self.rig = CameraRig360(self._client, rig_cfg, cfg.render_backend, cfg.ray_threads, self.robot.dt)
             cams = self.rig.cameras
             # The rig's sub-cameras are the synchronizer's sources; those of one camera share
             # its stamp. The minimum stamp spacing lets a set be published as soon as both
@@ -284,7 +307,7 @@ class NavEnv(gym.Env):
             )
         elif self.sensor != "laser":
             fov = float(self.sensor[len("camera"):])
-            self.camera = DepthCamera(self._client, dataclasses.replace(cfg.camera, fov_deg=fov),
+            self.camera = DepthCamera(self._client, dataclasses.replace(cam_cfg, fov_deg=fov),
                                       cfg.render_backend, cfg.ray_threads)
             self.sub_cameras = self.camera.sub_cameras
             self.sub_camera_owner = (0,) * len(self.sub_cameras)
@@ -465,10 +488,20 @@ class NavEnv(gym.Env):
             out["ranges"], out["source"] = laser, np.zeros(N_BEAMS, dtype=np.uint8)
         elif self.camera is not None:
             depths = self.camera.capture(pose, self._rng["camera"])
+            if depths is None:
+                # A dropped frame: the planner keeps the last scan, as for a rig without a
+                # new pair; the motion waits for the next estimator step.
+                self._pending_motion = compose_motion(self._pending_motion, odom)
+                return {**out, "ranges": self._last_ranges.copy(), "source": self._last_source.copy(),
+                        "synced": False}
+            if self._pending_motion != (0.0, 0.0, 0.0):  # motion during dropped frames
+                odom = compose_motion(self._pending_motion, odom)
+                self._pending_motion = (0.0, 0.0, 0.0)
             if trace is not None:
                 trace.depths.extend(enumerate(depths))
             out["ranges"], out["source"] = self.pipeline.step_depth(
                 depths, self._intrinsics, *odom, footprint=_FOOTPRINT, trace=trace)
+            self._last_ranges, self._last_source = out["ranges"].copy(), out["source"].copy()
         else:
             out.update(self._sense_rig(prev, v, w, odom, trace))
         return out

@@ -10,6 +10,10 @@
   depth images of the same pinhole model (optical frame: z forward, x right, y down), which
   the pipeline homogenizes directly (``hsr.Pipeline.step_depth``; clouds are only built for
   a trace, with ``hsr.depth_to_points``).
+- :class:`CameraModel`: what kind of depth sensor a camera is (resolution, depth band, noise
+  sigma(z) = sigma0 + k z^2, holes at depth edges and on far surfaces, frame drops, the
+  too-close state): ``CameraModel.ideal()`` (today's camera, the paper's and the shipped
+  policies') and ``CameraModel.realsense()`` (an Intel RealSense D435, see docs/sim.md).
 - :class:`CameraRig360`: two 180-degree cameras, front and back, each with its own frame rate,
   phase and stamp jitter (:class:`FrameTiming`), for pairing by ``hsr.ApproximateTimeSync``.
 
@@ -20,6 +24,7 @@ to each call.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 
@@ -43,6 +48,8 @@ __all__ = [
     "Rig360Config",
     "CameraRig360",
     "BACKENDS",
+    "CameraModel",
+    "CAMERA_MODELS",
 ]
 
 BACKENDS = ("raycast", "render")
@@ -208,6 +215,20 @@ class DepthCameraConfig:
     noise_sigma: float = 0.01  #: Gaussian depth noise along the pixel's ray (std, metres)
     depth_resolution: float = 0.001  #: depth is rounded to this (uint16 millimetres); 0 = none
     max_pinhole_fov_deg: float = 120.0  #: wider FOVs are split into equal pinhole sub-cameras
+    #: range-dependent noise: the depth's standard deviation is noise_sigma + noise_k * z^2
+    #: (stereo: the disparity error is constant, so the depth error grows with z^2), 1/m
+    noise_k: float = 0.0
+    #: probability that a pixel at a depth edge (a jump of more than edge_jump to a horizontal
+    #: neighbour) is a hole (stereo occlusion shadows and edge invalidation)
+    edge_hole_rate: float = 0.0
+    edge_jump: float = 0.1  #: metres
+    #: probability that a pixel farther than far_hole_depth is a hole (low texture, fill rate)
+    far_hole_rate: float = 0.0
+    far_hole_depth: float = 2.5  #: metres
+    frame_drop_rate: float = 0.0  #: probability that a frame is not delivered
+    #: nearer than depth_min: False (the ideal camera) no return (NaN); True the too-close
+    #: state, -inf pixels, which hsr's homogenizer (min_depth) turns into a -inf beam
+    too_close: bool = False
 
     def __post_init__(self) -> None:
         fov = _real(self.fov_deg, "fov_deg")
@@ -233,6 +254,117 @@ class DepthCameraConfig:
         if not 0 < m < 180:
             raise ValueError(f"max_pinhole_fov_deg must be in (0, 180), got {m}")
         object.__setattr__(self, "max_pinhole_fov_deg", m)
+        for name in ("noise_k", "edge_jump", "far_hole_depth"):
+            object.__setattr__(self, name, _nonneg(getattr(self, name), name))
+        for name in ("edge_hole_rate", "far_hole_rate", "frame_drop_rate"):
+            r = _real(getattr(self, name), name)
+            if not 0.0 <= r <= 1.0:
+                raise ValueError(f"{name} must be a probability in [0, 1], got {r}")
+            object.__setattr__(self, name, r)
+        if self.frame_drop_rate >= 1.0:
+            raise ValueError("frame_drop_rate must be < 1 (a camera that delivers no frame)")
+        if not isinstance(self.too_close, bool):
+            raise TypeError(f"too_close must be a bool, got {type(self.too_close).__name__}")
+
+    @property
+    def realistic(self) -> bool:
+        """Whether any imperfection beyond the constant noise is on (they draw extra noise)."""
+        return bool(self.noise_k or self.edge_hole_rate or self.far_hole_rate or self.frame_drop_rate)
+
+
+#: DepthCameraConfig fields that describe the sensor (not its mount or FOV): a CameraModel.
+_MODEL_FIELDS = ("columns_per_90deg", "rows", "vertical_fov_deg", "depth_min", "depth_max", "noise_sigma",
+                 "noise_k", "depth_resolution", "edge_hole_rate", "edge_jump", "far_hole_rate",
+                 "far_hole_depth", "frame_drop_rate", "too_close")
+
+
+@dataclass(frozen=True)
+class CameraModel:
+    """A kind of depth sensor: :class:`DepthCameraConfig`'s sensor fields (same names, same
+    meaning and units, validated there), applied to a camera's mount and FOV by :meth:`apply`.
+
+    ``name``: ``"ideal"`` leaves a config as it is (today's camera: 64 columns per 90 degrees,
+    4 rows, 1 cm constant noise, no holes, no drops, nothing nearer than 5 cm is no return);
+    ``"realsense"`` is :meth:`realsense`. Fields left None are not changed by :meth:`apply`.
+    """
+
+    name: str = "ideal"
+    columns_per_90deg: int | None = None
+    rows: int | None = None
+    vertical_fov_deg: float | None = None
+    depth_min: float | None = None
+    depth_max: float | None = None
+    noise_sigma: float | None = None
+    noise_k: float | None = None
+    depth_resolution: float | None = None
+    edge_hole_rate: float | None = None
+    edge_jump: float | None = None
+    far_hole_rate: float | None = None
+    far_hole_depth: float | None = None
+    frame_drop_rate: float | None = None
+    too_close: bool | None = None
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.name, str) or not self.name:
+            raise TypeError(f"name must be a non-empty str, got {self.name!r}")
+        self.apply(DepthCameraConfig())  # validates the fields with DepthCameraConfig's checks
+
+    @classmethod
+    def ideal(cls) -> "CameraModel":
+        """Today's simulated camera (the training camera of the paper's and the shipped policies)."""
+        return cls("ideal")
+
+    @classmethod
+    def realsense(cls) -> "CameraModel":
+        """An Intel RealSense D435 at its 848 x 480 depth mode (the paper's R200 has no public
+        figures this complete; the D435 is its successor). Sources, Intel RealSense D400 Series
+        Product Family Datasheet (rev. 13, 2023) and Intel's "Tuning depth cameras for best
+        performance" (Grunnet-Jepsen et al.):
+
+        - 848 columns over the D435's 87-degree horizontal depth FOV: 877 per 90 degrees
+          (datasheet, depth FOV and resolution). 16 rows of square pixels (a 1.6-degree strip
+          around the horizon) instead of 480: the planner keeps only a 0.05-0.25 m height
+          band, and rendering all 480 rows would cost 30 x more for rows the homogenizer drops.
+        - depth_min 0.28 m: the D435's Min-Z at 848 x 480 (datasheet, "Minimum Z").
+        - noise_k 0.0036 /m: the whitepaper's RMS error = z^2 * subpixel / (f * baseline) with
+          subpixel 0.08, baseline 50 mm (datasheet) and f = 424 / tan(43.5 deg) = 447 px:
+          0.08 / (447 * 0.05) = 0.0036, so 1.4 cm at 2 m (the datasheet's bound: < 2 % at 2 m).
+          noise_sigma 0: no constant term.
+        - depth_resolution 1 mm: the 16UC1 millimetre stream (depth unit 0.001 m, datasheet).
+        - depth_max 3.5 m: the planner's range_max (the camera sees farther; farther returns
+          would be clamped to range_max anyway).
+        - holes, drops (hsr's choices, not datasheet figures; stated in docs/sim.md):
+          edge_hole_rate 0.5 at jumps > 0.1 m (stereo occlusion shadows on one side of every
+          edge), far_hole_rate 0.2 beyond 2.5 m (fill rate falls with range on low texture),
+          frame_drop_rate 0.02 (a USB camera at 15-30 Hz loses a frame now and then).
+        - too_close True: nearer than Min-Z the camera reports nothing; hsr marks it -inf.
+        """
+        return cls("realsense", columns_per_90deg=877, rows=16, vertical_fov_deg=None, depth_min=0.28,
+                   depth_max=DEFAULT_PLANNER.range_max, noise_sigma=0.0, noise_k=0.0036,
+                   depth_resolution=0.001, edge_hole_rate=0.5, edge_jump=0.1, far_hole_rate=0.2,
+                   far_hole_depth=2.5, frame_drop_rate=0.02, too_close=True)
+
+    @classmethod
+    def named(cls, name: str) -> "CameraModel":
+        """:data:`CAMERA_MODELS`' model ``name``."""
+        if name not in CAMERA_MODELS:
+            raise ValueError(f"camera model must be one of {', '.join(CAMERA_MODELS)}, got {name!r}")
+        return getattr(cls, name)()
+
+    def apply(self, config: DepthCameraConfig) -> DepthCameraConfig:
+        """``config`` with this model's sensor fields (its mount and FOV kept)."""
+        if not isinstance(config, DepthCameraConfig):
+            raise TypeError(f"config must be a DepthCameraConfig, got {type(config).__name__}")
+        if self.name == "ideal" and all(getattr(self, n) is None for n in _MODEL_FIELDS):
+            return config
+        changes = {n: getattr(self, n) for n in _MODEL_FIELDS if getattr(self, n) is not None}
+        if self.name != "ideal":
+            changes["vertical_fov_deg"] = self.vertical_fov_deg
+        return dataclasses.replace(config, **changes)
+
+
+#: The camera models by name (``NavEnvConfig.camera_model``, ``hsr eval --camera-model``).
+CAMERA_MODELS = ("ideal", "realsense")
 
 
 @dataclass(frozen=True, eq=False)
@@ -343,7 +475,10 @@ class DepthCamera:
         self._to = np.empty((n, 3))
         self._from[:, 2] = self._origins[:, 2]
         self._to[:, 2] = self._origins[:, 2] + self._dirs[:, 2]
-        self._projections = [_tiny_projection(sc, cfg.depth_min, cfg.depth_max) for sc in self.sub_cameras]
+        # With the too-close state the renderer must see nearer than depth_min (its near plane
+        # clips): 1 cm, nearer than any robot's camera gets to a surface.
+        self._near = min(cfg.depth_min, 0.01) if cfg.too_close else cfg.depth_min
+        self._projections = [_tiny_projection(sc, self._near, cfg.depth_max) for sc in self.sub_cameras]
 
     @property
     def extrinsics(self) -> tuple[np.ndarray, ...]:
@@ -380,7 +515,7 @@ class DepthCamera:
     def _render(self, pose) -> tuple[np.ndarray, ...]:
         x, y, yaw = pose
         c, s = math.cos(yaw), math.sin(yaw)
-        near, far = self.config.depth_min, self.config.depth_max
+        near, far = self._near, self.config.depth_max
         out = []
         for sc, proj in zip(self.sub_cameras, self._projections):
             e = sc.extrinsic
@@ -399,27 +534,59 @@ class DepthCamera:
             out.append(depth)
         return tuple(out)
 
-    def capture(self, pose, rng: np.random.Generator | None) -> tuple[np.ndarray, ...]:
+    def capture(self, pose, rng: np.random.Generator | None) -> tuple[np.ndarray, ...] | None:
         """Depth images (H, W) float32 in metres per sub-camera at world ``pose``: Gaussian noise
-        along the ray, rounding to depth_resolution, then the [depth_min, depth_max] band;
-        NaN = no return. ``rng`` may be None only when noise_sigma is 0."""
+        along the ray (sigma = noise_sigma + noise_k z^2), rounding to depth_resolution, holes
+        (NaN) at depth edges and far surfaces, then the [depth_min, depth_max] band: farther is
+        NaN (no return), nearer NaN or, with ``too_close``, -inf. None: the frame was dropped
+        (frame_drop_rate). ``rng`` may be None only when the camera draws no noise."""
         cfg = self.config
         images = self.true_depth(pose)
+        if (cfg.noise_sigma > 0 or cfg.realistic) and rng is None:
+            raise ValueError("rng must be a numpy Generator when the camera has noise")
+        # The draws of one frame come in a fixed order (drop, noise, holes), so a seeded
+        # episode is reproducible; the ideal camera draws exactly what it always did.
+        if cfg.frame_drop_rate > 0 and rng.random() < cfg.frame_drop_rate:
+            return None
         noise = None
-        if cfg.noise_sigma > 0:
-            if rng is None:
-                raise ValueError("rng must be a numpy Generator when the camera has noise")
-            noise = rng.standard_normal(self.n_pixels) * cfg.noise_sigma
+        if cfg.noise_sigma > 0 or cfg.noise_k > 0:
+            noise = rng.standard_normal(self.n_pixels)
+        holes = None
+        if cfg.edge_hole_rate > 0 or cfg.far_hole_rate > 0:
+            holes = rng.random(self.n_pixels)
         out, k = [], 0
         for img, size in zip(images, self._sizes):
-            d = img if noise is None else img + noise[k:k + size].reshape(img.shape)
-            k += size
+            d = img
+            if noise is not None:
+                sigma = cfg.noise_sigma if cfg.noise_k == 0 else cfg.noise_sigma + cfg.noise_k * img * img
+                d = img + noise[k:k + size].reshape(img.shape) * sigma
             if cfg.depth_resolution > 0:
                 d = np.round(d / cfg.depth_resolution) * cfg.depth_resolution
+            if holes is not None:
+                d = np.where(_hole_mask(img, holes[k:k + size].reshape(img.shape), cfg), np.nan, d)
+            k += size
             with np.errstate(invalid="ignore"):
+                near = img < cfg.depth_min  # the true depth decides: noise does not move Min-Z
                 d[~((d >= cfg.depth_min) & (d <= cfg.depth_max))] = np.nan
+                if cfg.too_close:
+                    d[near] = -np.inf
             out.append(d.astype(np.float32))
         return tuple(out)
+
+
+def _hole_mask(true: np.ndarray, u: np.ndarray, cfg: DepthCameraConfig) -> np.ndarray:
+    """Pixels that are holes: ``u`` uniform [0, 1) per pixel; at a depth edge (a jump of more
+    than edge_jump to the left or right neighbour, or a return beside no return) with
+    probability edge_hole_rate, farther than far_hole_depth with probability far_hole_rate."""
+    z = np.where(np.isfinite(true), true, 1e9)  # no return is far: an edge against the sky
+    jump = np.zeros(true.shape, dtype=bool)
+    if true.shape[1] > 1:
+        dz = np.abs(np.diff(z, axis=1)) > cfg.edge_jump
+        jump[:, 1:] |= dz
+        jump[:, :-1] |= dz
+    with np.errstate(invalid="ignore"):
+        far = true > cfg.far_hole_depth
+    return (jump & (u < cfg.edge_hole_rate)) | (far & (u < cfg.far_hole_rate))
 
 
 # ====================================================================== the 360-degree rig
@@ -533,6 +700,8 @@ class CameraRig360:
                 if stamp_rng is None:
                     raise ValueError("stamp_rng must be a numpy Generator when stamps jitter")
                 jitter = timing.jitter_s * float(np.clip(stamp_rng.standard_normal(), -3.0, 3.0))
-            frames.append((i, t_c + jitter, t_c, cam.capture(pose_at(t_c), noise_rng)))
+            images = cam.capture(pose_at(t_c), noise_rng)
+            if images is not None:  # a dropped frame never reaches the synchronizer
+                frames.append((i, t_c + jitter, t_c, images))
         frames.sort(key=lambda f: f[1])
         return frames
