@@ -91,7 +91,8 @@ def test_holes_at_edges_and_far_surfaces_at_their_rates(client):
     holes = np.isnan(frames)
     far = exact > 2.5
     edge = np.zeros_like(far)
-    jump = np.abs(np.diff(exact, axis=1)) > 0.1
+    with np.errstate(invalid='ignore'):  # a return beside no return is an edge
+        jump = np.abs(np.diff(np.where(np.isfinite(exact), exact, np.inf), axis=1)) > 0.1
     edge[:, 1:] |= jump
     edge[:, :-1] |= jump
     assert far.any() and edge.any() and (~far & ~edge).any()
@@ -99,7 +100,7 @@ def test_holes_at_edges_and_far_surfaces_at_their_rates(client):
     # far-only pixels: rate 0.2; near edge pixels: 0.5; near non-edge pixels: never
     assert holes[:, far & ~edge].mean() == pytest.approx(0.2, abs=4 * math.sqrt(0.16 / n_far))
     assert holes[:, edge & ~far].mean() == pytest.approx(0.5, abs=4 * math.sqrt(0.25 / n_edge))
-    assert not holes[:, ~far & ~edge].any()
+    assert not holes[:, ~far & ~edge & np.isfinite(exact)].any()
 
 
 def test_seeded_noise_is_deterministic_per_env_seed():

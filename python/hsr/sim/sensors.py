@@ -69,10 +69,19 @@ _OPTICAL_TO_BASE = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]
 
 def _hit_fractions(client: int, ray_from: np.ndarray, ray_to: np.ndarray, threads: int) -> np.ndarray:
     """One ``rayTestBatch``; the hit fraction of each ray, 1.0 where it hit nothing."""
+    n = len(ray_from)
+    if n > _MAX_RAY_BATCH:  # pybullet refuses larger batches (a RealSense-sized image)
+        return np.concatenate([_hit_fractions(client, ray_from[i:i + _MAX_RAY_BATCH],
+                                              ray_to[i:i + _MAX_RAY_BATCH], threads)
+                               for i in range(0, n, _MAX_RAY_BATCH)])
     hits = p.rayTestBatch(ray_from, ray_to, numThreads=threads, physicsClientId=client)
     # Each hit is (objectUniqueId, linkIndex, hit_fraction, position, normal); no hit is
     # (-1, -1, 1.0, ...). fromiter over the tuples is the cheapest way to the fractions.
-    return np.fromiter((h[2] for h in hits), dtype=np.float64, count=len(ray_from))
+    return np.fromiter((h[2] for h in hits), dtype=np.float64, count=n)
+
+
+#: rays per rayTestBatch call: pybullet refuses more than 16384, and returns nothing at 16384
+_MAX_RAY_BATCH = 8192
 
 
 # ====================================================================== laser
