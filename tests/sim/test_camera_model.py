@@ -95,6 +95,7 @@ def test_holes_at_edges_and_far_surfaces_at_their_rates(client):
         jump = np.abs(np.diff(np.where(np.isfinite(exact), exact, np.inf), axis=1)) > 0.1
     edge[:, 1:] |= jump
     edge[:, :-1] |= jump
+    edge &= np.isfinite(exact)  # a no-return pixel is NaN anyway
     assert far.any() and edge.any() and (~far & ~edge).any()
     n_far, n_edge = 10 * (far & ~edge).sum(), 10 * (edge & ~far).sum()
     # far-only pixels: rate 0.2; near edge pixels: 0.5; near non-edge pixels: never
