@@ -94,7 +94,8 @@ def _env_factory(args: argparse.Namespace):
 
     def make():
         return NavEnv(sensor=args.sensor, layout=args.layout, estimator=args.estimator,
-                      world=World.load(args.world))
+                      world=World.load(args.world), camera_model=getattr(args, "camera_model", "ideal"),
+                      too_close=not getattr(args, "no_too_close", False))
 
     return make
 
@@ -142,6 +143,12 @@ def _add_env_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--estimator", choices=ESTIMATORS, default=DEFAULT_ESTIMATOR,
                    help="how unseen slots are estimated")
     p.add_argument("--world", type=world_arg, default="stage", metavar="NAME|PATH", help=WORLD_HELP)
+    from hsr.sim.sensors import CAMERA_MODELS
+
+    p.add_argument("--camera-model", choices=CAMERA_MODELS, default="ideal",
+                   help="cameras: ideal (the training camera) or realsense (D435 noise, holes, drops, Min-Z)")
+    p.add_argument("--no-too-close", action="store_true",
+                   help="cameras: read pixels nearer than Min-Z as no return (range_max), not range_min")
 
 
 def cmd_train(args: argparse.Namespace) -> int:
@@ -216,7 +223,8 @@ def cmd_eval(args: argparse.Namespace) -> int:
     finally:
         if rec:
             rec.close()
-    report.update(sensor=args.sensor, layout=args.layout, estimator=args.estimator, world=args.world)
+    report.update(sensor=args.sensor, layout=args.layout, estimator=args.estimator, world=args.world,
+                  camera_model=args.camera_model, too_close=not args.no_too_close)
     for r in report["repeats"]:
         print(f"repeat {r['repeat']}: goals {r['goals']:3d}  collisions {r['collisions']:3d}  "
               f"success {r['success']:.1%}")
