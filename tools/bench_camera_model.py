@@ -1,0 +1,52 @@
+"""Camera step and capture time per camera model, camera90, raycast backend, in one process.
+
+    nice python tools/bench_camera_model.py [--steps 150] [--rounds 2]
+
+Per model and round: a fresh NavEnv("camera90", camera_model=...), ``--steps`` random steps
+(seeded; resets included), then 50 captures at the final pose. Prints ms per step, ms per
+capture, pixels, and the ratio to the ideal camera's step time in the same round.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--steps", type=int, default=150)
+    ap.add_argument("--rounds", type=int, default=2)
+    a = ap.parse_args()
+    from hsr.sim import NavEnv
+    from hsr.sim.sensors import CAMERA_MODELS
+
+    for rnd in range(a.rounds):
+        base = None
+        for model in CAMERA_MODELS:
+            env = NavEnv("camera90", camera_model=model, max_steps=500)
+            try:
+                env.reset(seed=0)
+                rng = np.random.default_rng(0)
+                t = time.perf_counter()
+                for _ in range(a.steps):
+                    _, _, term, trunc, _ = env.step(int(rng.integers(env.action_space.n)))
+                    if term or trunc:
+                        env.reset()
+                step = (time.perf_counter() - t) / a.steps
+                noise = np.random.default_rng(1)
+                t = time.perf_counter()
+                for _ in range(50):
+                    env.camera.capture(env.pose, noise)
+                cap = (time.perf_counter() - t) / 50
+                base = base or step
+                print(f"round {rnd} {model:10s} step {step * 1e3:7.2f} ms  capture {cap * 1e3:7.2f} ms  "
+                      f"pixels {env.camera.n_pixels:6d}  step ratio to ideal {step / base:6.1f}")
+            finally:
+                env.close()
+
+
+if __name__ == "__main__":
+    main()
