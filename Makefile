@@ -7,7 +7,7 @@ CPP_BUILD := build/cpp
 SAN_BUILD := build/cpp-sanitize
 CMAKE_ARGS = -DHSR_BUILD_PYTHON=OFF -DHSR_BUILD_TESTS=ON -DCMAKE_PREFIX_PATH=$(SITE) -DPython_EXECUTABLE=$(abspath $(PY))
 
-.PHONY: venv install demo test test-cpp test-py test-sanitize fuzz bench bench-env reproduce reproduce-quick screenshots clean
+.PHONY: venv install demo test test-cpp test-py test-sanitize fuzz lint format bench bench-env reproduce reproduce-quick screenshots clean
 
 $(PY):
 	$(PYTHON) -m venv $(VENV)
@@ -63,6 +63,19 @@ fuzz: install
 	    tail -60 $(FUZZ_BUILD)/$$t.log; echo "$$t: FAILED (input saved as $(FUZZ_BUILD)/$$t-*)"; exit 1; fi; \
 	  grep -E "number_of_executed_units|standalone fuzz driver" $(FUZZ_BUILD)/$$t.log || true; \
 	done
+
+# ruff (lint and format, [tool.ruff] in pyproject.toml) and clang-format (.clang-format) on
+# every tracked Python and C++ file; `make format` applies both.
+CXX_FILES = $(shell git ls-files 'cpp/*.cpp' 'cpp/*.hpp' 'python/bindings/*.cpp' 'python/bindings/*.hpp')
+lint: install
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/ruff format --check .
+	$(VENV)/bin/clang-format --dry-run --Werror $(CXX_FILES)
+
+format: install
+	$(VENV)/bin/ruff check --fix .
+	$(VENV)/bin/ruff format .
+	$(VENV)/bin/clang-format -i $(CXX_FILES)
 
 bench: install
 	$(PY) tools/bench_homogenize.py

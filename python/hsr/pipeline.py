@@ -51,6 +51,8 @@ class Pipeline:
         aperture, mark_unseen: every camera's :class:`~hsr.homogenize.Homogenizer` options
             (ray-like beams, radians; beams mostly outside the view read NaN = unknown, handed
             to the estimator). Defaults: the paper's reading (whole bin, nothing marked).
+        min_depth: the homogenizers' too-close state (see :class:`~hsr.homogenize.Homogenizer`);
+            None (default): off.
         estimator_options: passed to :class:`~hsr.estimator.Estimator` (e.g. ``max_age``).
     """
 
@@ -69,6 +71,7 @@ class Pipeline:
         n_threads: int = 1,
         aperture: float | None = None,
         mark_unseen: bool = False,
+        min_depth: float | None = None,
         **estimator_options: float,
     ) -> None:
         if not isinstance(layout, Layout):
@@ -81,7 +84,8 @@ class Pipeline:
         self.layout = layout
         self.homogenizers = tuple(
             Homogenizer(layout.scan_spec, e, min_height, max_height, n_threads,
-                        aperture=aperture, mark_unseen=mark_unseen) for e in extrinsics
+                        aperture=aperture, mark_unseen=mark_unseen, min_depth=min_depth)
+            for e in extrinsics
         )
         self.estimator = Estimator(layout, estimator, range_min, range_max, **estimator_options)
         self.sync = None
