@@ -7,6 +7,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdlib>
+#include <cstring>
 #include <memory>
 #include <mutex>
 #include <sstream>
@@ -357,6 +358,13 @@ struct DepthTablesT {
   std::vector<std::int32_t> beam;  // per column: beam, kDrop, or kExact (complex)
   std::vector<Eigen::Index> complex_cols, risky_cols;  // risky: fast, but d < dsafe possible
   std::vector<unsigned char> unseen;                   // per beam (mark_unseen)
+  // Cameras without roll (every column's height factor colz is the same): a pixel's height
+  // Z = d (colz + rowz) + tz depends on the row and the depth only, and rounding is monotone,
+  // so the depths d whose Z passes the height band (and d > 0, Z finite) are one interval of
+  // floats per row, [dlo, dhi], found exactly by bisection over the representable values:
+  // the fast pass then tests the band with two compares on d. Empty: dlo = inf, dhi = 0.
+  bool windows = false;
+  std::vector<C> dlo, dhi;
 
   bool matches(Eigen::Index w, Eigen::Index hgt, const PinholeIntrinsics& k) const {
     return W == w && H == hgt && K.fx == k.fx && K.fy == k.fy && K.cx == k.cx && K.cy == k.cy;
@@ -402,6 +410,51 @@ void membership_interval(const Homogenizer& h, double f, double& lo, double& hi,
   }
 }
 
+// The interval [dlo, dhi] of finite depths d > 0 with height_ok (see DepthTablesT::windows):
+// Z is monotone in d, so each band edge is one crossing, found by bisection over the bit
+// patterns of the positive finite floats (ordered as the values are).
+template <typename C>
+std::pair<C, C> height_window(C cz, C rz, C tz, C zlo, C zhi) {
+  using Bits = std::conditional_t<std::is_same<C, float>::value, std::uint32_t, std::uint64_t>;
+  constexpr C kInfC = std::numeric_limits<C>::infinity();
+  auto val = [](Bits b) {
+    C x;
+    std::memcpy(&x, &b, sizeof x);
+    return x;
+  };
+  Bits lo_b, hi_b;
+  {
+    const C one = std::numeric_limits<C>::denorm_min(), top = std::numeric_limits<C>::max();
+    std::memcpy(&lo_b, &one, sizeof one);
+    std::memcpy(&hi_b, &top, sizeof top);
+  }
+  // The first bit pattern in [a, b] where the monotone (false..true) pred holds; b + 1: none.
+  auto first_true = [&](Bits a, Bits b, auto pred) {
+    Bits l = a, r = b + 1;
+    while (l < r) {
+      const Bits m = l + (r - l) / 2;
+      if (pred(val(m))) r = m; else l = m + 1;
+    }
+    return l;
+  };
+  const C k = cz + rz;
+  auto above_lo = [&](C d) { const C Zv = d * k + tz; return Zv >= zlo; };
+  auto below_hi = [&](C d) {
+    const C Zv = d * k + tz;
+    return (Zv <= zhi) & (std::abs(Zv) <= std::numeric_limits<C>::max());
+  };
+  Bits a, b;  // the window as bit patterns, [a, b - 1]
+  if (k >= C(0)) {  // Z non-decreasing in d (k = 0: constant)
+    a = first_true(lo_b, hi_b, above_lo);
+    b = first_true(lo_b, hi_b, [&](C d) { return !below_hi(d); });
+  } else {
+    a = first_true(lo_b, hi_b, below_hi);
+    b = first_true(lo_b, hi_b, [&](C d) { return !above_lo(d); });
+  }
+  if (a >= b) return {kInfC, C(0)};
+  return {val(a), val(b - 1)};
+}
+
 template <typename C>
 std::shared_ptr<const DepthTablesT<C>> build_tables(const Homogenizer& h, Eigen::Index W,
                                                     Eigen::Index H, const PinholeIntrinsics& K) {
@@ -428,6 +481,17 @@ std::shared_ptr<const DepthTablesT<C>> build_tables(const Homogenizer& h, Eigen:
     const Eigen::Vector3d rp = R.col(1) * ((v - K.cy) / K.fy);
     T.rowx[v] = static_cast<C>(rp.x()), T.rowy[v] = static_cast<C>(rp.y());
     T.rowz[v] = static_cast<C>(rp.z());
+  }
+  T.windows = W > 0 && std::all_of(T.colz.begin(), T.colz.end(),
+                                   [&](C z) { return z == T.colz[0]; });
+  if (T.windows) {
+    const C tz = static_cast<C>(E(2, 3)), zlo = static_cast<C>(h.min_height()),
+            zhi = static_cast<C>(h.max_height());
+    T.dlo.resize(H), T.dhi.resize(H);
+    for (Eigen::Index v = 0; v < H; ++v) {
+      const auto w = height_window<C>(T.colz[0], T.rowz[v], tz, zlo, zhi);
+      T.dlo[v] = w.first, T.dhi[v] = w.second;
+    }
   }
   // delta: 1e-5 of the largest |P| + |t| a valid point can have, in metres; float rounding
   // of P is below 1e-6 of it.
@@ -515,22 +579,29 @@ std::shared_ptr<const DepthTablesT<C>> build_tables(const Homogenizer& h, Eigen:
 // Folds each valid pixel at or beyond its column's
 // dsafe into colmin (x^2 + y^2); flags (exc = 1) the valid pixels nearer than dsafe and, with
 // kTooClose, the too-close ones (depth < tcd: -inf or in (0, min_depth)); returns 1 if any.
-template <typename C, bool kTooClose, typename T>
+// kWindow: the height band is the row's depth window [dlo, dhi] (DepthTablesT::windows).
+template <typename C, bool kTooClose, bool kWindow, typename T>
 bool fast_row(Eigen::Index W, const T* __restrict db, C scale, const C* __restrict cxp,
               const C* __restrict cyp, const C* __restrict czp, const C* __restrict dsp,
               const C* __restrict tcp, C rx, C ry, C rz, C tx, C ty, C tz, C zlo, C zhi,
-              C r2lo, C r2hi, C* __restrict cm, C* __restrict ex) {
+              C r2lo, C r2hi, C dlo, C dhi, C* __restrict cm, C* __restrict ex) {
   constexpr C kMaxC = std::numeric_limits<C>::max();
   constexpr C kInfC = std::numeric_limits<C>::infinity();
   int any = 0;  // an int OR: a float max reduction does not vectorize without fast-math
   for (Eigen::Index u = 0; u < W; ++u) {
     const C dv = static_cast<C>(db[u]) * scale;  // as DepthView defines it
-    const C Xv = dv * (cxp[u] + rx) + tx, Yv = dv * (cyp[u] + ry) + ty,
-            Zv = dv * (czp[u] + rz) + tz;
+    const C Xv = dv * (cxp[u] + rx) + tx, Yv = dv * (cyp[u] + ry) + ty;
     const C r2 = Xv * Xv + Yv * Yv;
-    const C okz = ((Zv >= zlo) & (Zv <= zhi)) ? C(1) : C(0);
-    const C okr = ((r2 >= r2lo) & (r2 <= r2hi)) ? okz : C(0);
-    const C ok = ((dv > C(0)) & (std::abs(Zv) <= kMaxC)) ? okr : C(0);
+    C ok;
+    if constexpr (kWindow) {
+      const C okz = ((dv >= dlo) & (dv <= dhi)) ? C(1) : C(0);
+      ok = ((r2 >= r2lo) & (r2 <= r2hi)) ? okz : C(0);
+    } else {
+      const C Zv = dv * (czp[u] + rz) + tz;
+      const C okz = ((Zv >= zlo) & (Zv <= zhi)) ? C(1) : C(0);
+      const C okr = ((r2 >= r2lo) & (r2 <= r2hi)) ? okz : C(0);
+      ok = ((dv > C(0)) & (std::abs(Zv) <= kMaxC)) ? okr : C(0);
+    }
     C e = (dv < dsp[u]) ? ok : C(0);
     if constexpr (kTooClose) e = ((dv < tcp[u]) & ((dv > C(0)) | (dv == -kInfC))) ? C(1) : e;
     const C cand = (ok > e) ? r2 : kInfC;
@@ -797,12 +868,16 @@ void Homogenizer::from_depth(const DepthView<T>& D, const PinholeIntrinsics& K, 
         auto depth_at = [&](Eigen::Index u) { return static_cast<C>(src[u]) * scale; };
         // The fast pass over every column (complex columns' values are ignored): valid pixels
         // beyond dsafe fold into their column's minimum of x^2 + y^2; the others are flagged.
-        const bool any = too_close ? fast_row<C, true>(W, src, scale, cxp, cyp, czp, dsp,
-                                                       tcd.data(), rx, ry, rz, tx, ty, tz, zlo,
-                                                       zhi, r2lo, r2hi, colmin.data(), exc.data())
-                                   : fast_row<C, false>(W, src, scale, cxp, cyp, czp, dsp,
-                                                        nullptr, rx, ry, rz, tx, ty, tz, zlo, zhi,
-                                                        r2lo, r2hi, colmin.data(), exc.data());
+        const C dlo = tab.windows ? tab.dlo[v] : C(0), dhi = tab.windows ? tab.dhi[v] : C(0);
+        auto fast = [&](auto close, auto window) {
+          return fast_row<C, decltype(close)::value, decltype(window)::value>(
+              W, src, scale, cxp, cyp, czp, dsp, too_close ? tcd.data() : nullptr, rx, ry, rz,
+              tx, ty, tz, zlo, zhi, r2lo, r2hi, dlo, dhi, colmin.data(), exc.data());
+        };
+        using Yes = std::true_type;
+        using No = std::false_type;
+        const bool any = too_close ? (tab.windows ? fast(Yes{}, Yes{}) : fast(Yes{}, No{}))
+                                   : (tab.windows ? fast(No{}, Yes{}) : fast(No{}, No{}));
         const C* ex = exc.data();
         cols.assign(tab.complex_cols.begin(), tab.complex_cols.end());
         if (any) {

@@ -455,4 +455,43 @@ TEST_CASE(depth_threads_identical_with_options) {
   }
 }
 
+// An unrolled camera's fast pass tests the height band with a per-row depth window; at the
+// band's edges and at range_min/range_max it must keep exactly the pixels whose float point
+// (X = d (colx + rowx) + tx, likewise Y and Z, r = sqrt(X^2 + Y^2): the documented float
+// arithmetic) passes. One-pixel images (pixel (0, 0), fx = fy = 1000): the ray is base
+// (1, cx / fx, cy / fy), aimed at beam 4's centre so that the column is a fast one, not a
+// straddling one; depths sweep 200 consecutive floats around each crossing.
+TEST_CASE(depth_window_band_and_range_edges_exact) {
+  const float tz = 0.2f, zlo = 0.05f, zhi = 0.4f;
+  const ScanSpec s = ScanSpec::from_fov(90, 0.3, 3.5);
+  const Homogenizer h(s, camera_extrinsic(0.2), zlo, zhi);
+  const double f = 1000.0, tan_c = std::tan(s.angle_min() + 4 * s.angle_increment());
+  const int b = s.beam_index(std::atan2(tan_c, 1.0));
+  CHECK(b == 4);
+  int kept = 0, dropped = 0;
+  auto sweep = [&](double tan_v, double d0) {
+    const hsr::PinholeIntrinsics K{f, f, f * tan_c, f * tan_v};
+    float d = static_cast<float>(d0);
+    for (int i = 0; i < 100; ++i) d = std::nextafter(d, 0.0f);
+    for (int i = 0; i < 200; ++i, d = std::nextafter(d, 10.0f)) {
+      std::vector<float> img{d};
+      std::vector<float> out(s.n_beams());
+      h.from_depth(dense_depth(img, 1, 1), K, false, out.data());
+      // The reference, in float: the column's factors are (1, cx / fx, 0), the row's
+      // (0, 0, cy / fy).
+      const float X = d * (1.0f + 0.0f), Y = d * (static_cast<float>(K.cx / K.fx) + 0.0f);
+      const float Z = d * (0.0f + static_cast<float>(K.cy / K.fy)) + tz;
+      const float r = std::sqrt(X * X + Y * Y);
+      const bool in = Z >= zlo && Z <= zhi && r >= 0.3f && r <= 3.5f;
+      CHECK(in ? out[b] == r : std::isinf(out[b]));
+      (in ? kept : dropped)++;
+    }
+  };
+  sweep(-0.3, 0.15 / 0.3);  // looking down: Z crosses min_height
+  sweep(0.3, 0.2 / 0.3);    // looking up: Z crosses max_height
+  sweep(0.0, 0.3 / std::hypot(1.0, tan_c));  // level: r crosses range_min
+  sweep(0.0, 3.5 / std::hypot(1.0, tan_c));  // level: r crosses range_max
+  CHECK(kept > 300 && dropped > 300);  // every sweep straddles its edge
+}
+
 TEST_MAIN
