@@ -1095,6 +1095,41 @@ def test_from_depth_uint16_equals_float_metres():
     assert_scan(b, expected, ref, atol=1e-6)
 
 
+@pytest.mark.parametrize("edge", ["min_height", "max_height", "range_min", "range_max"])
+def test_from_depth_uint16_band_and_range_edges_exact(edge):
+    # An unrolled camera's fast pass tests the height band with a per-row depth window; a
+    # uint16 pixel must pass exactly when its float32 point does (the documented float
+    # arithmetic: d = q * scale, X = d * (colx + rowx) + tx, ...). One-pixel images at beam 4's
+    # centre, q sweeping across min_height (looking down), max_height (looking up),
+    # range_min and range_max (level).
+    spec = hsr.ScanSpec.from_fov(90, range_min=0.3, range_max=3.5)
+    zlo, zhi, scale = 0.05, 0.4, 1e-4
+    h = hsr.Homogenizer(spec, extrinsic=rigid(R_CAM, [0.0, 0.0, 0.2]), min_height=zlo,
+                        max_height=zhi)
+    tan_c = math.tan(spec.angle_min + 4 * spec.angle_increment)
+    # the depth (in q units) where the edge is crossed, in float64
+    tan_v, edge_d = {"min_height": (-0.3, (0.2 - zlo) / 0.3),
+                     "max_height": (0.3, (zhi - 0.2) / 0.3),
+                     "range_min": (0.0, 0.3 / math.hypot(1, tan_c)),
+                     "range_max": (0.0, 3.5 / math.hypot(1, tan_c))}[edge]
+    q0 = round(edge_d / scale)
+    f = 1000.0
+    K = (f, f, f * tan_c, f * tan_v)
+    f32 = np.float32
+    kept = dropped = 0
+    for q in range(q0 - 100, q0 + 101):
+        out = h.from_depth(np.array([[q]], np.uint16), *K, depth_scale=scale, footprint=False)
+        d = f32(q) * f32(scale)
+        X, Y = d * (f32(1) + f32(0)), d * (f32(K[2] / f) + f32(0))
+        Z = d * (f32(0) + f32(K[3] / f)) + f32(0.2)
+        r = np.sqrt(X * X + Y * Y)
+        inside = (f32(zlo) <= Z <= f32(zhi)) and (f32(0.3) <= r <= f32(3.5))
+        assert out[4] == r if inside else np.isposinf(out[4]), q
+        assert np.isposinf(np.delete(out, 4)).all()
+        kept, dropped = kept + inside, dropped + (not inside)
+    assert kept > 0 and dropped > 0  # the sweep straddles its edge
+
+
 @pytest.mark.parametrize("bad", [0.0, -1.0, -0.5, np.nan, np.inf, -np.inf])
 def test_from_depth_invalid_depth_is_no_point(bad):
     # a full-circle laser sees behind the camera too: a negative depth must not show up there
