@@ -1107,7 +1107,7 @@ def test_from_depth_uint16_band_and_range_edges_exact(edge):
     h = hsr.Homogenizer(spec, extrinsic=rigid(R_CAM, [0.0, 0.0, 0.2]), min_height=zlo,
                         max_height=zhi)
     tan_c = math.tan(spec.angle_min + 4 * spec.angle_increment)
-    # the depth (in q units) where the edge is crossed, in float64
+    # the depth (metres) where the edge is crossed, in float64
     tan_v, edge_d = {"min_height": (-0.3, (0.2 - zlo) / 0.3),
                      "max_height": (0.3, (zhi - 0.2) / 0.3),
                      "range_min": (0.0, 0.3 / math.hypot(1, tan_c)),
