@@ -144,32 +144,34 @@ def _add_env_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--world", type=world_arg, default="stage", metavar="NAME|PATH", help=WORLD_HELP)
 
 
-def cmd_train(args: argparse.Namespace) -> int:
-    from hsr.rl import DDQNConfig, train
+def _train_config(args: argparse.Namespace) -> None:
+    """``args.config``: the DDQNConfig that --recipe/--set/--seed/--envs ask for (None: the
+    defaults), checked before any output path is touched (ValueError naming the flag)."""
+    from hsr.rl import DDQNConfig
     from hsr.rl.config import RECIPES
 
     if args.recipe is not None and args.recipe not in RECIPES:
-        print(f"hsr train: --recipe must be one of {', '.join(RECIPES)}, got {args.recipe!r}", file=sys.stderr)
-        return 2
+        raise ValueError(f"--recipe must be one of {', '.join(RECIPES)}, got {args.recipe!r}")
     overrides = dict(RECIPES[args.recipe]) if args.recipe else {}
-    config = None
-    try:
-        overrides.update(parse_overrides(args.set or []))
-    except ValueError as e:
-        print(f"hsr train: {e}", file=sys.stderr)
-        return 2
+    overrides.update(parse_overrides(args.set or []))
     if args.envs is not None:
         overrides["n_envs"] = args.envs
+    config = None
     try:
         if overrides or args.seed is not None:
             config = DDQNConfig.from_dict({**DDQNConfig().to_dict(), **overrides,
                                            **({"seed": args.seed} if args.seed is not None else {})})
     except (TypeError, ValueError) as e:
-        print(f"hsr train: bad --recipe/--set/--seed/--envs: {e}", file=sys.stderr)
-        return 2
+        raise ValueError(f"bad --recipe/--set/--seed/--envs: {e}") from e
     if args.rrd is not None and config is not None and config.n_envs > 1:
-        print("hsr train: --rrd records one environment: use it with --envs 1", file=sys.stderr)
-        return 2
+        raise ValueError("--rrd records one environment: use it with --envs 1")
+    args.config = config
+
+
+def cmd_train(args: argparse.Namespace) -> int:
+    from hsr.rl import train
+
+    config = args.config
     meta = {"sensor": args.sensor, "layout": args.layout, "estimator": args.estimator, "world": args.world}
     try:
         rec = _recorder(args, "train")
@@ -211,7 +213,12 @@ def cmd_eval(args: argparse.Namespace) -> int:
         if rec:
             rec.log_eval_report(report)
     except (ValueError, FileNotFoundError) as e:
-        print(f"hsr eval: {e}", file=sys.stderr)
+        # evaluate() names its own arguments (minutes=..., repeats=...): say the flag instead.
+        msg = str(e)
+        for name in ("minutes", "repeats"):
+            if msg.startswith(f"{name}="):
+                msg = f"--{msg}"
+        print(f"hsr eval: {msg}", file=sys.stderr)
         return 2
     finally:
         if rec:
@@ -311,23 +318,20 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     for name in ("repeats", "finetune_minutes", "eval_minutes", "precision_minutes"):
         if getattr(args, name) is not None:
             kw[name] = getattr(args, name)
+    if args.ablation:  # the ablation varies the cameras' settings itself; --sensors is its own
+        for k in ("layout", "estimator", "sensors"):
+            kw.pop(k, None)
+        if args.out == Path("docs/results"):
+            args.out = Path("docs/results/ablation")
     try:
         protocol = Protocol.quick(**kw) if args.quick else Protocol(**kw)
     except (TypeError, ValueError) as e:
         print(f"hsr reproduce: {e}", file=sys.stderr)
         return 2
+    if args.ablation:
+        return _reproduce_ablation(args, protocol)
     if args.plan:
-        cache = args.cache or args.out / "cache"
-        b = budget(plan(protocol), cache)
-        workers = args.workers or os.cpu_count() or 1
-        kinds = ", ".join(f"{v['jobs']} {k}" for k, v in b["kinds"].items())
-        print(f"{b['jobs']} jobs ({kinds}); "
-              f"{b['cached']} cached in {cache}, {b['jobs'] - b['cached']} to run")
-        for k, v in b["kinds"].items():
-            print(f"  {k:>10}: {v['jobs']:5d} jobs, {v['cached']:5d} cached, ~{v['cpu_s'] / 3600:.2f} h CPU to run")
-        print(f"estimated CPU time: {b['cpu_s'] / 3600:.2f} h (~{b['cpu_s'] / 3600 / workers:.2f} h wall on "
-              f"{workers} worker(s)); rates measured from the cache for {len(b['measured_rates'])} "
-              "job classes, the defaults of hsr.reproduce.study.DEFAULT_RATES elsewhere")
+        _print_budget(budget(plan(protocol), args.cache or args.out / "cache"), args)
         return 0
     try:
         results = reproduce(args.out, protocol, backend=args.backend, workers=args.workers,
@@ -339,6 +343,53 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     for row in _table3_lines(results):
         print(row)
     return 0
+
+
+def _reproduce_ablation(args: argparse.Namespace, protocol) -> int:
+    """``hsr reproduce --ablation``: issue 12's study on ``protocol``'s budget."""
+    import types
+
+    from hsr.reproduce.ablation import PARTS, Ablation, ablation_plan, reproduce_ablation
+    from hsr.reproduce.study import budget
+
+    parts = tuple(x.strip() for x in (args.part or ",".join(PARTS)).split(",") if x.strip())
+    kw = {"base": protocol}
+    if args.best is not None:
+        kw["best"] = args.best
+    if args.sensors:
+        kw["sensors"] = tuple(s.strip() for s in args.sensors.split(",") if s.strip())
+    try:
+        if set(parts) - set(PARTS) or not parts:
+            raise ValueError(f"--part: choose from {PARTS}, got {parts}")
+        ab = Ablation.quick(**kw) if args.quick else Ablation(**kw)
+    except (TypeError, ValueError) as e:
+        print(f"hsr reproduce: {e}", file=sys.stderr)
+        return 2
+    if args.plan:
+        p = ablation_plan(ab)
+        _print_budget(budget(types.SimpleNamespace(all=lambda: p.all(parts)), args.cache or args.out / "cache"), args)
+        return 0
+    try:
+        reproduce_ablation(args.out, ab, parts, backend=args.backend, workers=args.workers, cache=args.cache)
+    except (RuntimeError, ValueError, FileNotFoundError) as e:
+        print(f"hsr reproduce: {e}", file=sys.stderr)
+        return 2
+    print(f"results: {args.out / 'README.md'} (fidelity.md, learning.md, figures, results.json)")
+    return 0
+
+
+def _print_budget(b: dict, args: argparse.Namespace) -> None:
+    """What ``--plan`` prints: jobs by kind, how many are cached, the CPU time of the rest."""
+    cache = args.cache or args.out / "cache"
+    workers = args.workers or os.cpu_count() or 1
+    kinds = ", ".join(f"{v['jobs']} {k}" for k, v in b["kinds"].items())
+    print(f"{b['jobs']} jobs ({kinds}); "
+          f"{b['cached']} cached in {cache}, {b['jobs'] - b['cached']} to run")
+    for k, v in b["kinds"].items():
+        print(f"  {k:>10}: {v['jobs']:5d} jobs, {v['cached']:5d} cached, ~{v['cpu_s'] / 3600:.2f} h CPU to run")
+    print(f"estimated CPU time: {b['cpu_s'] / 3600:.2f} h (~{b['cpu_s'] / 3600 / workers:.2f} h wall on "
+          f"{workers} worker(s)); rates measured from the cache for {len(b['measured_rates'])} "
+          "job classes, the defaults of hsr.reproduce.study.DEFAULT_RATES elsewhere")
 
 
 def _table3_lines(results: dict) -> list[str]:
@@ -371,7 +422,7 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a DDQNConfig field")
     t.add_argument("--quiet", action="store_true", help="no progress bar")
     _add_rrd_args(t)
-    t.set_defaults(func=cmd_train, outputs={"out": ("--out", "dir"), "rrd": ("--rrd", "file")})
+    t.set_defaults(func=cmd_train, prepare=_train_config, outputs={"out": ("--out", "dir"), "rrd": ("--rrd", "file")})
 
     e = sub.add_parser("eval", help="the paper's evaluation protocol")
     _add_env_args(e)
@@ -390,7 +441,8 @@ def build_parser() -> argparse.ArgumentParser:
     add_arguments(d)
     d.set_defaults(func=cmd_demo, outputs={"rrd": ("--out", "file")})
     r = sub.add_parser("reproduce", help="the paper's Tests 1-5, Table 3 and figures, and more")
-    r.add_argument("--out", type=Path, default=Path("docs/results"), help="output folder (default docs/results)")
+    r.add_argument("--out", type=Path, default=Path("docs/results"),
+                   help="output folder (default docs/results; with --ablation docs/results/ablation)")
     r.add_argument("--quick", action="store_true", help="the whole pipeline on a tiny budget (minutes)")
     r.add_argument("--layout", choices=LAYOUTS, default=DEFAULT_LAYOUT, help="camera slot layout")
     r.add_argument("--estimator", choices=ESTIMATORS, default=PAPER_VARIANT[1],
@@ -413,6 +465,13 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--plan", action="store_true", help="print the jobs and how many are cached, run nothing")
     r.add_argument("--versus", type=Path, default=None, metavar="DIR",
                    help="another variant's output folder: paired differences of every shared cell (versus.md)")
+    r.add_argument("--ablation", action="store_true",
+                   help="issue 12's ablation instead (estimators, layout, aperture, unseen beams; "
+                        "hsr.reproduce.ablation); --sensors, --seeds, --steps, --repeats set its budget")
+    r.add_argument("--part", default=None, metavar="LIST",
+                   help="with --ablation: fidelity and/or learning (default both)")
+    r.add_argument("--best", choices=ESTIMATORS, default=None,
+                   help="with --ablation: the estimator of stage 2 (aligned layout, aperture, unseen; default paper)")
     r.set_defaults(func=cmd_reproduce, outputs={"out": ("--out", "dir"), "cache": ("--cache", "dir")})
 
     s = sub.add_parser("scan", help="a robot log (ROS 1 bag, ROS 2 bag, MCAP) -> the planner's scan (docs/io.md)")
@@ -476,6 +535,11 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     prog = f"hsr {args.command}"
     try:
+        # A command's argument checks that need more than argparse (prepare), then its output
+        # paths: both before any work, and nothing is created when the arguments are bad.
+        prepare = getattr(args, "prepare", None)
+        if prepare is not None:
+            prepare(args)
         check_outputs(args)
     except ValueError as e:
         print(f"{prog}: {e}", file=sys.stderr)

@@ -28,6 +28,13 @@ def _band(kw: dict) -> dict:
     return {k: kw[k] for k in ("range_min", "range_max") if kw.get(k) is not None}
 
 
+def _merge(scans: list[np.ndarray]) -> np.ndarray:
+    """The cameras' scans into one: the nearest range per beam. A beam one camera cannot see
+    (NaN, ``mark_unseen``) takes the others' reading (``fmin`` skips NaN); NaN only when no
+    camera sees it."""
+    return scans[0] if len(scans) == 1 else np.fmin.reduce(scans)
+
+
 class Pipeline:
     """Owns a sensor's homogenizer(s), layout, synchronizer (rigs) and estimator.
 
@@ -41,6 +48,9 @@ class Pipeline:
         queue_size, max_interval, inter_message_lower_bound: the synchronizer's, for rigs of
             several cameras (see :class:`~hsr.sync.ApproximateTimeSync`).
         n_threads: homogenization threads per camera.
+        aperture, mark_unseen: every camera's :class:`~hsr.homogenize.Homogenizer` options
+            (ray-like beams, radians; beams mostly outside the view read NaN = unknown, handed
+            to the estimator). Defaults: the paper's reading (whole bin, nothing marked).
         estimator_options: passed to :class:`~hsr.estimator.Estimator` (e.g. ``max_age``).
     """
 
@@ -57,6 +67,8 @@ class Pipeline:
         max_interval: float = math.inf,
         inter_message_lower_bound: float | Sequence[float] | None = None,
         n_threads: int = 1,
+        aperture: float | None = None,
+        mark_unseen: bool = False,
         **estimator_options: float,
     ) -> None:
         if not isinstance(layout, Layout):
@@ -68,7 +80,8 @@ class Pipeline:
             raise ValueError("extrinsics must name at least one camera")
         self.layout = layout
         self.homogenizers = tuple(
-            Homogenizer(layout.scan_spec, e, min_height, max_height, n_threads) for e in extrinsics
+            Homogenizer(layout.scan_spec, e, min_height, max_height, n_threads,
+                        aperture=aperture, mark_unseen=mark_unseen) for e in extrinsics
         )
         self.estimator = Estimator(layout, estimator, range_min, range_max, **estimator_options)
         self.sync = None
@@ -106,8 +119,7 @@ class Pipeline:
         clouds = tuple(clouds)
         if len(clouds) != self.n_cameras:
             raise ValueError(f"clouds must hold {self.n_cameras} cloud(s), got {len(clouds)}")
-        scans = [h(c) for h, c in zip(self.homogenizers, clouds)]
-        return scans[0] if len(scans) == 1 else np.minimum.reduce(scans)
+        return _merge([h(c) for h, c in zip(self.homogenizers, clouds)])
 
     def scan_depth(
         self,
@@ -122,7 +134,7 @@ class Pipeline:
             h.from_depth(d, *k, depth_scale=depth_scale, footprint=footprint)
             for h, d, k in zip(self.homogenizers, depths, intrinsics)
         ]
-        return scans[0] if len(scans) == 1 else np.minimum.reduce(scans)
+        return _merge(scans)
 
     def step_depth(
         self,
