@@ -32,8 +32,7 @@ def arc(pose, w, dt):
     if abs(w) < 1e-12:
         return (x + V * dt * math.cos(th), y + V * dt * math.sin(th), th)
     r = V / w
-    return (x + r * (math.sin(th + w * dt) - math.sin(th)), y - r * (math.cos(th + w * dt) - math.cos(th)),
-            th + w * dt)
+    return (x + r * (math.sin(th + w * dt) - math.sin(th)), y - r * (math.cos(th + w * dt) - math.cos(th)), th + w * dt)
 
 
 def pose_at(t: float):
@@ -69,7 +68,6 @@ class Camera:
 def simulate(cameras: list[Camera], n_frames: int = 12) -> dict:
     """Depth of each camera at its frame times, the true laser and poses at the frame clock."""
     import pybullet as p
-
     from hsr.sim import DepthCamera, DepthCameraConfig, World
 
     world = World.stage()
@@ -77,8 +75,9 @@ def simulate(cameras: list[Camera], n_frames: int = 12) -> dict:
     try:
         world.build(cid)
         for cam in cameras:
-            cfg = DepthCameraConfig(fov_deg=cam.fov_deg, x=cam.x, z=cam.z, yaw=cam.yaw, noise_sigma=0.0,
-                                    depth_resolution=0.0)
+            cfg = DepthCameraConfig(
+                fov_deg=cam.fov_deg, x=cam.x, z=cam.z, yaw=cam.yaw, noise_sigma=0.0, depth_resolution=0.0
+            )
             cam.sim = DepthCamera(cid, cfg)
             cam.frames = []
             for k in range(n_frames):
@@ -105,8 +104,9 @@ class _Log:
             from rosbags.rosbag1 import Writer
 
             self.ts = get_typestore(Stores.ROS1_NOETIC)
-            self.ts.register(get_types_from_msg("geometry_msgs/TransformStamped[] transforms",
-                                                "tf2_msgs/msg/TFMessage"))
+            self.ts.register(
+                get_types_from_msg("geometry_msgs/TransformStamped[] transforms", "tf2_msgs/msg/TFMessage")
+            )
             self.w = Writer(self.path)
         else:
             from rosbags.rosbag2 import StoragePlugin, Writer
@@ -149,9 +149,15 @@ class _Log:
             d = np.where(np.isfinite(depth_m), np.round(depth_m * 1000.0), 0).astype("<u2")
         else:
             d = np.where(np.isfinite(depth_m), depth_m, np.nan).astype("<f4")
-        return self.T["sensor_msgs/msg/Image"](header=self.header(t, frame), height=h, width=w,
-                                               encoding=encoding, is_bigendian=0, step=w * d.itemsize,
-                                               data=np.frombuffer(d.tobytes(), np.uint8))
+        return self.T["sensor_msgs/msg/Image"](
+            header=self.header(t, frame),
+            height=h,
+            width=w,
+            encoding=encoding,
+            is_bigendian=0,
+            step=w * d.itemsize,
+            data=np.frombuffer(d.tobytes(), np.uint8),
+        )
 
     def info(self, t, frame, sub):
         T = self.T
@@ -160,42 +166,81 @@ class _Log:
         roi = T["sensor_msgs/msg/RegionOfInterest"](x_offset=0, y_offset=0, height=0, width=0, do_rectify=False)
         names = ("D", "K", "R", "P") if self.ros1 else ("d", "k", "r", "p")
         vals = (np.zeros(5), k, np.eye(3).ravel(), pm)
-        return T["sensor_msgs/msg/CameraInfo"](header=self.header(t, frame), height=sub.height, width=sub.width,
-                                               distortion_model="plumb_bob", binning_x=0, binning_y=0, roi=roi,
-                                               **dict(zip(names, vals)))
+        return T["sensor_msgs/msg/CameraInfo"](
+            header=self.header(t, frame),
+            height=sub.height,
+            width=sub.width,
+            distortion_model="plumb_bob",
+            binning_x=0,
+            binning_y=0,
+            roi=roi,
+            **dict(zip(names, vals)),
+        )
 
     def cloud(self, t, frame, pts):
         """PointCloud2 with x, y, z float32 at 0, 4, 8, padding, an rgb uint32 at 16."""
         T = self.T
         n = pts.shape[0]
-        rec = np.zeros(n, dtype=np.dtype({"names": ["x", "y", "z", "rgb"], "formats": ["<f4"] * 3 + ["<u4"],
-                                          "offsets": [0, 4, 8, 16], "itemsize": 20}))
+        rec = np.zeros(
+            n,
+            dtype=np.dtype(
+                {
+                    "names": ["x", "y", "z", "rgb"],
+                    "formats": ["<f4"] * 3 + ["<u4"],
+                    "offsets": [0, 4, 8, 16],
+                    "itemsize": 20,
+                }
+            ),
+        )
         rec["x"], rec["y"], rec["z"], rec["rgb"] = pts[:, 0], pts[:, 1], pts[:, 2], 0xFF00FF
         PF = T["sensor_msgs/msg/PointField"]
-        fields = [PF(name=nm, offset=o, datatype=dt, count=1) for nm, o, dt in
-                  (("x", 0, 7), ("y", 4, 7), ("z", 8, 7), ("rgb", 16, 6))]
-        return T["sensor_msgs/msg/PointCloud2"](header=self.header(t, frame), height=1, width=n, fields=fields,
-                                                is_bigendian=False, point_step=20, row_step=20 * n,
-                                                data=np.frombuffer(rec.tobytes(), np.uint8), is_dense=False)
+        fields = [
+            PF(name=nm, offset=o, datatype=dt, count=1)
+            for nm, o, dt in (("x", 0, 7), ("y", 4, 7), ("z", 8, 7), ("rgb", 16, 6))
+        ]
+        return T["sensor_msgs/msg/PointCloud2"](
+            header=self.header(t, frame),
+            height=1,
+            width=n,
+            fields=fields,
+            is_bigendian=False,
+            point_step=20,
+            row_step=20 * n,
+            data=np.frombuffer(rec.tobytes(), np.uint8),
+            is_dense=False,
+        )
 
     def odom(self, t, pose):
         T = self.T
         x, y, th = pose
-        P = T["geometry_msgs/msg/Pose"](position=T["geometry_msgs/msg/Point"](x=x, y=y, z=0.0),
-                                        orientation=T["geometry_msgs/msg/Quaternion"](
-                                            x=0.0, y=0.0, z=math.sin(th / 2), w=math.cos(th / 2)))
-        Tw = T["geometry_msgs/msg/Twist"](linear=T["geometry_msgs/msg/Vector3"](x=V, y=0.0, z=0.0),
-                                          angular=T["geometry_msgs/msg/Vector3"](x=0.0, y=0.0, z=0.0))
+        P = T["geometry_msgs/msg/Pose"](
+            position=T["geometry_msgs/msg/Point"](x=x, y=y, z=0.0),
+            orientation=T["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=math.sin(th / 2), w=math.cos(th / 2)),
+        )
+        Tw = T["geometry_msgs/msg/Twist"](
+            linear=T["geometry_msgs/msg/Vector3"](x=V, y=0.0, z=0.0),
+            angular=T["geometry_msgs/msg/Vector3"](x=0.0, y=0.0, z=0.0),
+        )
         return T["nav_msgs/msg/Odometry"](
-            header=self.header(t, "odom"), child_frame_id="base_link",
+            header=self.header(t, "odom"),
+            child_frame_id="base_link",
             pose=T["geometry_msgs/msg/PoseWithCovariance"](pose=P, covariance=np.zeros(36)),
-            twist=T["geometry_msgs/msg/TwistWithCovariance"](twist=Tw, covariance=np.zeros(36)))
+            twist=T["geometry_msgs/msg/TwistWithCovariance"](twist=Tw, covariance=np.zeros(36)),
+        )
 
     def laser(self, t, ranges):
         return self.T["sensor_msgs/msg/LaserScan"](
-            header=self.header(t, "base_link"), angle_min=0.0, angle_max=2 * math.pi * 359 / 360,
-            angle_increment=2 * math.pi / 360, time_increment=0.0, scan_time=DT, range_min=0.12,
-            range_max=3.5, ranges=np.asarray(ranges, np.float32), intensities=np.zeros(0, np.float32))
+            header=self.header(t, "base_link"),
+            angle_min=0.0,
+            angle_max=2 * math.pi * 359 / 360,
+            angle_increment=2 * math.pi / 360,
+            time_increment=0.0,
+            scan_time=DT,
+            range_min=0.12,
+            range_max=3.5,
+            ranges=np.asarray(ranges, np.float32),
+            intensities=np.zeros(0, np.float32),
+        )
 
     def tf(self, t, pairs):
         T = self.T
@@ -204,9 +249,13 @@ class _Log:
             q = _quat(m[:3, :3])
             tr = T["geometry_msgs/msg/Transform"](
                 translation=T["geometry_msgs/msg/Vector3"](x=m[0, 3], y=m[1, 3], z=m[2, 3]),
-                rotation=T["geometry_msgs/msg/Quaternion"](x=q[0], y=q[1], z=q[2], w=q[3]))
-            out.append(T["geometry_msgs/msg/TransformStamped"](header=self.header(t, parent),
-                                                               child_frame_id=child, transform=tr))
+                rotation=T["geometry_msgs/msg/Quaternion"](x=q[0], y=q[1], z=q[2], w=q[3]),
+            )
+            out.append(
+                T["geometry_msgs/msg/TransformStamped"](
+                    header=self.header(t, parent), child_frame_id=child, transform=tr
+                )
+            )
         return T["tf2_msgs/msg/TFMessage"](transforms=out)
 
 
@@ -232,9 +281,18 @@ def optical_pose(cam: Camera, sub) -> np.ndarray:
     return np.linalg.inv(cam.body) @ sub.extrinsic
 
 
-def write_log(path, fmt: str, cameras: list[Camera], sim: dict, kind: str = "depth",
-              encoding: str = "16UC1", tf: bool = True, laser: bool = True, odom: bool = True,
-              tweak=None) -> Path:
+def write_log(
+    path,
+    fmt: str,
+    cameras: list[Camera],
+    sim: dict,
+    kind: str = "depth",
+    encoding: str = "16UC1",
+    tf: bool = True,
+    laser: bool = True,
+    odom: bool = True,
+    tweak=None,
+) -> Path:
     """Write the simulated run as a log. ``kind`` "depth": one pinhole per camera (its single
     sub-camera) as Image + CameraInfo in <name>_optical_frame; "cloud": the camera's
     sub-camera clouds, concatenated, in <name>_link. ``tweak(topic, index, msg)`` may return
@@ -254,8 +312,9 @@ def write_log(path, fmt: str, cameras: list[Camera], sim: dict, kind: str = "dep
         for cam in cameras:
             pairs.append(("base_link", f"{cam.name}_link", cam.body))
             if kind == "depth":
-                pairs.append((f"{cam.name}_link", f"{cam.name}_optical_frame",
-                              optical_pose(cam, cam.sim.sub_cameras[0])))
+                pairs.append(
+                    (f"{cam.name}_link", f"{cam.name}_optical_frame", optical_pose(cam, cam.sim.sub_cameras[0]))
+                )
         log.write("/tf_static", "tf2_msgs/msg/TFMessage", T0 - 1.0, log.tf(T0 - 1.0, pairs))
     if odom:
         n = len(sim["times"])
@@ -278,8 +337,7 @@ def write_log(path, fmt: str, cameras: list[Camera], sim: dict, kind: str = "dep
             depth, sub = data[0]
             frame = f"{cam.name}_optical_frame"
             log.write(f"/{cam.name}/depth/camera_info", "sensor_msgs/msg/CameraInfo", t, log.info(t, frame, sub))
-            log.write(f"/{cam.name}/depth/image_raw", "sensor_msgs/msg/Image", t,
-                      log.image(t, frame, depth, encoding))
+            log.write(f"/{cam.name}/depth/image_raw", "sensor_msgs/msg/Image", t, log.image(t, frame, depth, encoding))
         else:
             pts = []
             for depth, sub in data:
@@ -288,6 +346,10 @@ def write_log(path, fmt: str, cameras: list[Camera], sim: dict, kind: str = "dep
                 xyz = np.stack([(u - sub.cx) / sub.fx * depth, (v - sub.cy) / sub.fy * depth, depth], -1)[ok]
                 m = optical_pose(cam, sub)
                 pts.append(xyz @ m[:3, :3].T + m[:3, 3])
-            log.write(f"/{cam.name}/points", "sensor_msgs/msg/PointCloud2", t,
-                      log.cloud(t, f"{cam.name}_link", np.concatenate(pts)))
+            log.write(
+                f"/{cam.name}/points",
+                "sensor_msgs/msg/PointCloud2",
+                t,
+                log.cloud(t, f"{cam.name}_link", np.concatenate(pts)),
+            )
     return log.close()

@@ -148,8 +148,9 @@ def to_robot(pose, pts) -> np.ndarray:
     return np.stack([c * q[:, 0] + s * q[:, 1], -s * q[:, 0] + c * q[:, 1]], axis=1)
 
 
-def drive(room: Room, pose, n_steps: int, rng: np.random.Generator, omegas=OMEGAS, v=V, dt=DT,
-          margin=0.2, lookahead=12):
+def drive(
+    room: Room, pose, n_steps: int, rng: np.random.Generator, omegas=OMEGAS, v=V, dt=DT, margin=0.2, lookahead=12
+):
     """A collision-free sequence of the planner's actions from ``pose``.
 
     Each step picks a random action among those whose ``lookahead``-step continuation keeps

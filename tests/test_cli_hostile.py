@@ -16,8 +16,9 @@ import pytest
 
 
 def hsr(*args: str, timeout: float = 120, cwd=None) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "hsr.cli", *map(str, args)], capture_output=True,
-                          text=True, timeout=timeout, cwd=cwd)
+    return subprocess.run(
+        [sys.executable, "-m", "hsr.cli", *map(str, args)], capture_output=True, text=True, timeout=timeout, cwd=cwd
+    )
 
 
 def _errors(r: subprocess.CompletedProcess) -> list[str]:
@@ -40,15 +41,19 @@ TRAIN = ("train", "--steps", "50", "--quiet")
 
 # --- --set and flags ------------------------------------------------------------------------------
 
-@pytest.mark.parametrize("item,words", [
-    ("torch_threads=100000", ["torch_threads", "<="]),      # segfaulted inside torch
-    ("lr=1e400", ["lr", "finite"]),                        # parsed as inf, trained NaN weights
-    ("lr=NaN", ["lr", "finite"]),
-    ("batch_size=1.5", ["batch_size", "int"]),
-    ("bogus=1", ["--set", "bogus", "unknown"]),
-    ("lr", ["--set", "KEY=VALUE"]),
-    ("lr=abc", ["--set", "lr=abc", "JSON"]),
-])
+
+@pytest.mark.parametrize(
+    "item,words",
+    [
+        ("torch_threads=100000", ["torch_threads", "<="]),  # segfaulted inside torch
+        ("lr=1e400", ["lr", "finite"]),  # parsed as inf, trained NaN weights
+        ("lr=NaN", ["lr", "finite"]),
+        ("batch_size=1.5", ["batch_size", "int"]),
+        ("bogus=1", ["--set", "bogus", "unknown"]),
+        ("lr", ["--set", "KEY=VALUE"]),
+        ("lr=abc", ["--set", "lr=abc", "JSON"]),
+    ],
+)
 def test_train_set_errors_are_named(tmp_path, item, words):
     r = hsr(*TRAIN, "--out", tmp_path / "run", "--set", item)
     refused(r, *words)
@@ -58,29 +63,55 @@ def test_train_set_errors_are_named(tmp_path, item, words):
 def test_set_takes_a_bare_word_for_a_string_field(tmp_path):
     """target_update=polyak (no JSON quotes) is accepted; the run itself is checked by
     test_rl, so a 1-step budget shows the flag got through."""
-    r = hsr("train", "--steps", "1", "--quiet", "--out", tmp_path / "run", "--set", "target_update=polyak",
-            "--set", "hidden=[8]", "--world", "empty", timeout=300)
+    r = hsr(
+        "train",
+        "--steps",
+        "1",
+        "--quiet",
+        "--out",
+        tmp_path / "run",
+        "--set",
+        "target_update=polyak",
+        "--set",
+        "hidden=[8]",
+        "--world",
+        "empty",
+        timeout=300,
+    )
     assert r.returncode == 0, r.stderr[-800:]
 
 
-@pytest.mark.parametrize("flag,value", [("--minutes", "inf"), ("--minutes", "nan"), ("--minutes", "0"),
-                                        ("--seed", "-1"), ("--seed", "1e20"), ("--seed", str(2**64)),
-                                        ("--repeats", "0")])
+@pytest.mark.parametrize(
+    "flag,value",
+    [
+        ("--minutes", "inf"),
+        ("--minutes", "nan"),
+        ("--minutes", "0"),
+        ("--seed", "-1"),
+        ("--seed", "1e20"),
+        ("--seed", str(2**64)),
+        ("--repeats", "0"),
+    ],
+)
 def test_eval_numeric_flags_are_named(tmp_path, flag, value):
     r = hsr("eval", "--policy", "laser", flag, value, "--json", tmp_path / "r.json")
     refused(r, flag)
     assert not (tmp_path / "r.json").exists()
 
 
-@pytest.mark.parametrize("flag,value", [("--seed", "-1"), ("--seed", "1e20"), ("--steps", "0"),
-                                        ("--checkpoint-every", "-5"), ("--rrd-every", "0")])
+@pytest.mark.parametrize(
+    "flag,value",
+    [("--seed", "-1"), ("--seed", "1e20"), ("--steps", "0"), ("--checkpoint-every", "-5"), ("--rrd-every", "0")],
+)
 def test_train_numeric_flags_are_named(tmp_path, flag, value):
-    r = hsr(*[a for a in TRAIN if a != "50" and a != "--steps"], "--steps", "10", "--out", tmp_path / "run",
-            flag, value)
+    r = hsr(
+        *[a for a in TRAIN if a != "50" and a != "--steps"], "--steps", "10", "--out", tmp_path / "run", flag, value
+    )
     refused(r, flag)
 
 
 # --- output paths, checked before the work ------------------------------------------------------
+
 
 def test_eval_json_to_an_unwritable_path_fails_at_once(tmp_path):
     """It used to fail only after the whole evaluation: nothing is evaluated now (no
@@ -126,6 +157,7 @@ def test_a_file_above_the_run_directory(tmp_path):
 
 # --- files -----------------------------------------------------------------------------------
 
+
 def _laser_policy_copy(tmp_path: Path) -> Path:
     from hsr.rl import shipped_policies
 
@@ -146,7 +178,6 @@ def test_a_corrupted_policy_is_refused(tmp_path):
 
 def test_a_nan_policy_is_refused(tmp_path):
     import torch
-
     from hsr.rl.policy import load_policy_file, save_versioned
 
     blob = load_policy_file("laser")
@@ -171,10 +202,15 @@ def test_a_policy_with_a_missing_key(tmp_path):
 
 # --- Ctrl-C ------------------------------------------------------------------------------------
 
+
 def test_ctrl_c_is_one_line(tmp_path):
     run = tmp_path / "run"
-    proc = subprocess.Popen([sys.executable, "-m", "hsr.cli", *TRAIN[:2], "100000", "--quiet", "--out", str(run)],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "hsr.cli", *TRAIN[:2], "100000", "--quiet", "--out", str(run)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     try:
         deadline = time.monotonic() + 120
         while not (run / "metrics.csv").exists() and time.monotonic() < deadline:
@@ -193,6 +229,7 @@ def test_ctrl_c_is_one_line(tmp_path):
 
 # --- defects fixed on other branches ---------------------------------------------------------------
 
+
 def _rows(path: Path) -> int:
     with open(path, newline="") as f:
         return sum(1 for _ in csv.DictReader(f))
@@ -201,8 +238,21 @@ def _rows(path: Path) -> int:
 @pytest.fixture(scope="module")
 def finished_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("runs") / "laser"
-    r = hsr("train", "--steps", "200", "--quiet", "--out", out, "--world", "empty", "--set", "hidden=[8]",
-            "--checkpoint-every", "50", timeout=600)
+    r = hsr(
+        "train",
+        "--steps",
+        "200",
+        "--quiet",
+        "--out",
+        out,
+        "--world",
+        "empty",
+        "--set",
+        "hidden=[8]",
+        "--checkpoint-every",
+        "50",
+        timeout=600,
+    )
     assert r.returncode == 0, r.stderr[-800:]
     return out
 
@@ -225,8 +275,20 @@ def test_resume_without_a_checkpoint_keeps_the_metrics(finished_run, tmp_path):
     shutil.copytree(finished_run, out)
     (out / "checkpoint.pt").unlink()
     rows = _rows(out / "metrics.csv")
-    r = hsr("train", "--steps", "300", "--quiet", "--out", out, "--world", "empty", "--set", "hidden=[8]",
-            "--resume", timeout=300)
+    r = hsr(
+        "train",
+        "--steps",
+        "300",
+        "--quiet",
+        "--out",
+        out,
+        "--world",
+        "empty",
+        "--set",
+        "hidden=[8]",
+        "--resume",
+        timeout=300,
+    )
     assert r.returncode == 2 and "Traceback" not in r.stderr
     assert _rows(out / "metrics.csv") == rows
 
@@ -236,8 +298,22 @@ def test_resume_with_another_sensor_is_refused(finished_run, tmp_path):
 
     out = tmp_path / "copy"
     shutil.copytree(finished_run, out)
-    r = hsr("train", "--steps", "300", "--quiet", "--out", out, "--world", "empty", "--set", "hidden=[8]",
-            "--resume", "--sensor", "camera90", timeout=300)
+    r = hsr(
+        "train",
+        "--steps",
+        "300",
+        "--quiet",
+        "--out",
+        out,
+        "--world",
+        "empty",
+        "--set",
+        "hidden=[8]",
+        "--resume",
+        "--sensor",
+        "camera90",
+        timeout=300,
+    )
     assert r.returncode == 2 and "Traceback" not in r.stderr
 
 
@@ -247,8 +323,20 @@ def test_a_leftover_checkpoint_tmp_is_removed(finished_run, tmp_path):
     out = tmp_path / "copy"
     shutil.copytree(finished_run, out)
     (out / ".checkpoint.pt.abc123.tmp").write_bytes(b"\0" * 1024)  # what a SIGKILL leaves
-    r = hsr("train", "--steps", "300", "--quiet", "--out", out, "--world", "empty", "--set", "hidden=[8]",
-            "--resume", timeout=300)
+    r = hsr(
+        "train",
+        "--steps",
+        "300",
+        "--quiet",
+        "--out",
+        out,
+        "--world",
+        "empty",
+        "--set",
+        "hidden=[8]",
+        "--resume",
+        timeout=300,
+    )
     assert r.returncode == 0, r.stderr[-500:]
     assert not list(out.glob(".checkpoint.pt.*.tmp"))
 

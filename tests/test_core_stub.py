@@ -11,7 +11,6 @@ import os
 import re
 
 import pytest
-
 from hsr import _core
 
 STUB = os.path.join(os.path.dirname(__file__), os.pardir, "python", "hsr", "_core.pyi")
@@ -130,8 +129,6 @@ def test_class_members_match(name):
             _check_signature(fn, item, f"{name}.{member}")
 
 
-@pytest.mark.parametrize(
-    "name", [n for n, v in _members(_stub()).items() if isinstance(v, ast.FunctionDef)]
-)
+@pytest.mark.parametrize("name", [n for n, v in _members(_stub()).items() if isinstance(v, ast.FunctionDef)])
 def test_function_signatures_match(name):
     _check_signature(getattr(_core, name), _members(_stub())[name], name)

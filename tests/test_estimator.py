@@ -20,13 +20,12 @@ import math
 import os
 import sys
 
+import hsr
 import numpy as np
 import pytest
+from hsr import _core
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-
-import hsr
-from hsr import _core
 
 sys.path.insert(0, os.path.dirname(__file__))
 import room as rm  # noqa: E402
@@ -159,8 +158,17 @@ def finish_ref(geo, out, src, rmin, rmax, prior):
 class ReprojectRef:
     """Method "reproject" with remembered points held in world coordinates."""
 
-    def __init__(self, geo, rmin=RMIN, rmax=RMAX, max_age=50, max_points=4096, robot_radius=0.105,
-                 prior=None, free_space_margin=0.05):
+    def __init__(
+        self,
+        geo,
+        rmin=RMIN,
+        rmax=RMAX,
+        max_age=50,
+        max_points=4096,
+        robot_radius=0.105,
+        prior=None,
+        free_space_margin=0.05,
+    ):
         self.geo, self.rmin, self.rmax = geo, rmin, rmax
         self.free = free_space_margin
         self.max_age, self.max_points, self.rr = max_age, max_points, robot_radius
@@ -695,7 +703,12 @@ def test_paper_alg1_single_slot_law_of_cosines():
     assert src[k] == 1
     assert out[k] == pytest.approx(x, abs=1e-6)
     # and the law of cosines of the reference agrees for every slot, in any direction
-    for p, ph, dx, dy in [(1.0, 0.3, 0.2, 0.0), (2.0, -2.5, 0.1, -0.05), (0.7, math.pi, -0.2, 0.1), (1.5, 0.0, 0.0, 0.3)]:
+    for p, ph, dx, dy in [
+        (1.0, 0.3, 0.2, 0.0),
+        (2.0, -2.5, 0.1, -0.05),
+        (0.7, math.pi, -0.2, 0.1),
+        (1.5, 0.0, 0.0, 0.3),
+    ]:
         xa, ea = alg1_law_of_cosines(p, ph, dx, dy)
         xb, eb = exact_move(p, ph, dx, dy, 0.0)
         assert xa == pytest.approx(xb, abs=1e-12) and abs(float(wrap(ea - eb))) < 1e-7
@@ -1018,7 +1031,9 @@ def test_memory_max_points_keeps_the_newest(max_points):
         assert not np.any(src == 1)
 
 
-@pytest.mark.parametrize("radius,back,kept", [(0.105, 0.25, False), (0.105, 0.15, True), (0.2, 0.15, False), (0.0, 0.299, True)])
+@pytest.mark.parametrize(
+    "radius,back,kept", [(0.105, 0.25, False), (0.105, 0.15, True), (0.2, 0.15, False), (0.0, 0.299, True)]
+)
 def test_memory_robot_radius(radius, back, kept):
     """A point measured 0.3 m ahead; turn around (it is now 0.3 m behind); back up towards it:
     once it is within robot_radius of the centre it is dropped."""
@@ -1073,7 +1088,9 @@ def test_negative_range_no_phantom_behind():
     est = hsr.Estimator(L)
     est.step(y, 0.0, 0.0, 0.0)
     out, src = est.step(np.full(24, np.nan, F32), 0.0, 0.0, 0.0)
-    assert np.flatnonzero(src == 1).tolist() in ([], [0]), f"phantom estimate {out[src == 1]} at slots {np.flatnonzero(src == 1)}"
+    assert np.flatnonzero(src == 1).tolist() in ([], [0]), (
+        f"phantom estimate {out[src == 1]} at slots {np.flatnonzero(src == 1)}"
+    )
     assert out[0] == F32(RMIN)
 
 
@@ -1259,17 +1276,19 @@ def test_nan_in_a_known_slot_is_filled_from_memory(method):
 
 
 def test_source_comes_from_the_core():
-    assert {m.name: int(m) for m in hsr.Source} == {
-        k: int(v) for k, v in _core.Source.__members__.items()
-    }
+    assert {m.name: int(m) for m in hsr.Source} == {k: int(v) for k, v in _core.Source.__members__.items()}
     assert [m.name for m in hsr.Source] == ["MEASURED", "GEOMETRIC", "BACK_VALUE", "INTERPOLATED", "PRIOR"]
 
 
 def test_strategies_are_separate_core_classes():
     L = hsr.PaperLayout(90)
     kinds = {m: type(hsr.Estimator(L, m)._impl) for m in hsr.estimator.METHODS}
-    assert kinds == {"paper": _core.PaperEstimator, "reproject": _core.ReprojectEstimator,
-                     "none": _core.NoneEstimator, "interpolate": _core.InterpolateEstimator}
+    assert kinds == {
+        "paper": _core.PaperEstimator,
+        "reproject": _core.ReprojectEstimator,
+        "none": _core.NoneEstimator,
+        "interpolate": _core.InterpolateEstimator,
+    }
     assert all(issubclass(k, _core.Estimator) for k in kinds.values())
     assert not hasattr(_core.NoneConfig(), "back_init")
     assert hsr.Estimator(L, "paper", back_init=2.0)._impl.config.back_init == 2.0
@@ -1284,8 +1303,16 @@ def test_huge_motion_does_not_crash(method):
     E = hsr.Estimator(L, method=method)
     y = L.sort(np.full(8, 2, np.float32))
     E.step(y, 0.01, 0, 0.01)
-    for motion in [(1e300, 0, 0), (0, 1e300, 0), (-1.7e308, 0, 0), (1e154, 1e154, 0.5), (0, 0, 1e300),
-                   (1.7e308, 0, 0), (-1.7e308, 0, 0), (1e200, 0, 1e-12)]:
+    for motion in [
+        (1e300, 0, 0),
+        (0, 1e300, 0),
+        (-1.7e308, 0, 0),
+        (1e154, 1e154, 0.5),
+        (0, 0, 1e300),
+        (1.7e308, 0, 0),
+        (-1.7e308, 0, 0),
+        (1e200, 0, 1e-12),
+    ]:
         out, src = E.step(y, *motion)
         assert np.all(np.isfinite(out)) and np.all(out >= F32(RMIN)) and np.all(out <= F32(RMAX))
         assert np.all(src <= 4)

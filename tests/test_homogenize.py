@@ -20,13 +20,12 @@ import math
 import zlib
 from concurrent.futures import ThreadPoolExecutor
 
+import hsr
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
-
-import hsr
 
 TWO_PI = 2.0 * math.pi
 INF = float("inf")
@@ -197,20 +196,20 @@ def assert_valid_values(out, ref):
 _I90 = (math.pi / 2) / 7
 _I180 = math.pi / 13
 SPECS = {
-    "fov90": (lambda: hsr.ScanSpec.from_fov(90),
-              Ref(math.pi / 4 + 0.1 - 7 * _I90, math.pi / 4 + 0.1, _I90)),
-    "fov180_r": (lambda: hsr.ScanSpec.from_fov(180, range_min=0.3, range_max=2.5),
-                 Ref(math.pi / 2 + 0.1 - 13 * _I180, math.pi / 2 + 0.1, _I180, 0.3, 2.5)),
-    "laser24": (lambda: hsr.ScanSpec.laser(24),
-                Ref(0.0, TWO_PI - TWO_PI / 24, TWO_PI / 24)),
-    "laser360": (lambda: hsr.ScanSpec.laser(360, 0.05, 6.0),
-                 Ref(0.0, TWO_PI - TWO_PI / 360, TWO_PI / 360, 0.05, 6.0)),
-    "pm_pi": (lambda: hsr.ScanSpec(-math.pi, math.pi, TWO_PI / 24),
-              Ref(-math.pi, math.pi, TWO_PI / 24)),
+    "fov90": (lambda: hsr.ScanSpec.from_fov(90), Ref(math.pi / 4 + 0.1 - 7 * _I90, math.pi / 4 + 0.1, _I90)),
+    "fov180_r": (
+        lambda: hsr.ScanSpec.from_fov(180, range_min=0.3, range_max=2.5),
+        Ref(math.pi / 2 + 0.1 - 13 * _I180, math.pi / 2 + 0.1, _I180, 0.3, 2.5),
+    ),
+    "laser24": (lambda: hsr.ScanSpec.laser(24), Ref(0.0, TWO_PI - TWO_PI / 24, TWO_PI / 24)),
+    "laser360": (lambda: hsr.ScanSpec.laser(360, 0.05, 6.0), Ref(0.0, TWO_PI - TWO_PI / 360, TWO_PI / 360, 0.05, 6.0)),
+    "pm_pi": (lambda: hsr.ScanSpec(-math.pi, math.pi, TWO_PI / 24), Ref(-math.pi, math.pi, TWO_PI / 24)),
     "wrap": (lambda: hsr.ScanSpec(3.0, 4.0, 0.2, 0.2, 3.0), Ref(3.0, 4.0, 0.2, 0.2, 3.0)),
     "wrap_neg": (lambda: hsr.ScanSpec(-4.0, -3.0, 0.25), Ref(-4.0, -3.0, 0.25)),
-    "odd_full": (lambda: hsr.ScanSpec(1.0, 1.0 + 6 * TWO_PI / 7, TWO_PI / 7),
-                 Ref(1.0, 1.0 + 6 * TWO_PI / 7, TWO_PI / 7)),
+    "odd_full": (
+        lambda: hsr.ScanSpec(1.0, 1.0 + 6 * TWO_PI / 7, TWO_PI / 7),
+        Ref(1.0, 1.0 + 6 * TWO_PI / 7, TWO_PI / 7),
+    ),
     "fine": (lambda: hsr.ScanSpec(-0.3, 0.3, 0.01), Ref(-0.3, 0.3, 0.01)),
 }
 
@@ -226,8 +225,17 @@ def get_spec(name):
 
 def test_reference_layouts_are_what_the_library_builds():
     # Sanity of the test's own reference (and of the library's counting).
-    expect_n = {"fov90": 8, "fov180_r": 14, "laser24": 24, "laser360": 360, "pm_pi": 24,
-                "wrap": 6, "wrap_neg": 5, "odd_full": 7, "fine": 61}
+    expect_n = {
+        "fov90": 8,
+        "fov180_r": 14,
+        "laser24": 24,
+        "laser360": 360,
+        "pm_pi": 24,
+        "wrap": 6,
+        "wrap_neg": 5,
+        "odd_full": 7,
+        "fine": 61,
+    }
     expect_full = {"laser24", "laser360", "pm_pi", "odd_full"}
     for name, (make, ref) in SPECS.items():
         s = make()
@@ -244,8 +252,7 @@ def test_reference_layouts_are_what_the_library_builds():
 
 def random_robot_points(rng, n, zlo=-0.6, zhi=1.2, rmax=4.5):
     """Points in the robot frame: a mix of uniform and log-uniform ranges, all directions."""
-    r = np.where(rng.random(n) < 0.5, rng.uniform(0.0, rmax, n),
-                 np.exp(rng.uniform(math.log(0.03), math.log(rmax), n)))
+    r = np.where(rng.random(n) < 0.5, rng.uniform(0.0, rmax, n), np.exp(rng.uniform(math.log(0.03), math.log(rmax), n)))
     phi = rng.uniform(-math.pi, math.pi, n)
     z = rng.uniform(zlo, zhi, n)
     return np.stack([r * np.cos(phi), r * np.sin(phi), z], axis=1)
@@ -356,8 +363,7 @@ def test_random_clouds_match_reference(spec_name, dtype, ext, heights):
                 kwargs["min_height"] = zmin
                 kwargs["max_height"] = zmax
             out = hsr.homogenize(v, spec, **kwargs)
-            assert_scan(out, expected, ref, atol=atol_for(v, T),
-                        msg=f"{spec_name} {layout} {view} ext={ext}")
+            assert_scan(out, expected, ref, atol=atol_for(v, T), msg=f"{spec_name} {layout} {view} ext={ext}")
             np.testing.assert_array_equal(np.array(v), before)  # input not modified
 
 
@@ -417,8 +423,17 @@ def test_full_circle_every_direction_lands_somewhere(dtype):
         spec, ref = get_spec(spec_name)
         phi = np.linspace(-math.pi, math.pi, 2001)
         # include the exact lower edge of beam 0, and directions just below it
-        extra = np.array([ref.start, ref.start - 1e-12, ref.start + TWO_PI - 1e-12, math.pi,
-                          -math.pi, np.nextafter(math.pi, 0), np.nextafter(-math.pi, 0)])
+        extra = np.array(
+            [
+                ref.start,
+                ref.start - 1e-12,
+                ref.start + TWO_PI - 1e-12,
+                math.pi,
+                -math.pi,
+                np.nextafter(math.pi, 0),
+                np.nextafter(-math.pi, 0),
+            ]
+        )
         phi = np.concatenate([phi, extra])
         for p in phi:
             pts = np.array([polar(1.0, p)], dtype=dtype)
@@ -469,7 +484,7 @@ def test_lower_and_upper_edges(dtype):
 
     none = np.full(11, np.inf, np.float32)
     check(run(-0.55 + d), one(0))  # just inside the first beam's lower edge: in
-    check(run(-0.55 - d), none)    # just below it: out
+    check(run(-0.55 - d), none)  # just below it: out
     check(run(0.55 - d), one(10))  # ROS off-by-one: just below the last upper edge is the last beam
     check(run(0.55 + d), none)
     for j in range(1, 11):  # interior edges: [a_i - inc/2, a_i + inc/2)
@@ -496,8 +511,7 @@ def test_first_beam_lower_edge_float64(amin):
 def test_last_beam_edge_many_points_never_out_of_bounds(dtype):
     # angle_max + inc/2 - tiny must be the last beam; far past it must be dropped, never
     # written past the end.
-    for amin, amax, inc in [(-0.5, 0.5, 0.1), (-math.pi / 4, math.pi / 4, math.pi / 14),
-                            (0.0, 3.0, 0.3)]:
+    for amin, amax, inc in [(-0.5, 0.5, 0.1), (-math.pi / 4, math.pi / 4, math.pi / 14), (0.0, 3.0, 0.3)]:
         spec = hsr.ScanSpec(amin, amax, inc)
         ref = Ref(amin, amax, inc)
         d = _edge_delta(dtype)
@@ -517,8 +531,7 @@ def test_span_not_a_multiple_of_increment(dtype):
     spec = hsr.ScanSpec(0.0, 0.95, 0.1)  # 10 beams, last centred at 0.9, upper edge 0.95
     assert spec.n_beams == 10
     d = _edge_delta(dtype)
-    pts = np.array([polar(1.0, 0.95 - d), polar(2.0, 0.95 + d), polar(0.5, 0.999),
-                    polar(0.7, 1.0 + d)], dtype=dtype)
+    pts = np.array([polar(1.0, 0.95 - d), polar(2.0, 0.95 + d), polar(0.5, 0.999), polar(0.7, 1.0 + d)], dtype=dtype)
     out = hsr.homogenize(pts, spec)
     e = np.full(10, np.inf, np.float32)
     e[9] = 1.0
@@ -532,14 +545,14 @@ def test_wrap_around_spec(dtype):
     assert spec.n_beams == 6
     cases = [  # (angle as passed to atan2 space, range, expected beam or -1)
         (3.0, 1.0, 0),
-        (3.14, 1.1, 1),                # just below +pi
-        (-3.14, 1.2, 1),               # just above -pi: 3.143 in spec terms
+        (3.14, 1.1, 1),  # just below +pi
+        (-3.14, 1.2, 1),  # just above -pi: 3.143 in spec terms
         (3.2 - TWO_PI, 1.3, 1),
         (3.75 - TWO_PI, 1.4, 4),
         (4.0 - TWO_PI, 1.5, 5),
         (4.09 - TWO_PI, 1.6, 5),
-        (4.11 - TWO_PI, 0.2, -1),      # past the last edge
-        (2.89, 0.3, -1),               # before the first edge
+        (4.11 - TWO_PI, 0.2, -1),  # past the last edge
+        (2.89, 0.3, -1),  # before the first edge
         (0.0, 0.4, -1),
         (1.5, 0.5, -1),
     ]
@@ -557,8 +570,9 @@ def test_wrap_around_spec(dtype):
 @pytest.mark.parametrize("dtype", [np.float32, np.float64])
 def test_negative_angle_min_below_minus_pi(dtype):
     spec = hsr.ScanSpec(-4.0, -3.0, 0.25)  # [-4.125, -2.875): beams at -4, -3.75, ..., -3
-    pts = np.array([polar(1.0, -4.0 + TWO_PI), polar(1.1, -3.5), polar(1.2, -3.0),
-                    polar(1.3, -2.8), polar(1.4, 2.0)], dtype=dtype)
+    pts = np.array(
+        [polar(1.0, -4.0 + TWO_PI), polar(1.1, -3.5), polar(1.2, -3.0), polar(1.3, -2.8), polar(1.4, 2.0)], dtype=dtype
+    )
     out = hsr.homogenize(pts, spec)
     e = np.full(5, np.inf, np.float32)
     e[0], e[2], e[4] = 1.0, 1.1, 1.2
@@ -587,8 +601,7 @@ def test_inclusive_range_and_height_limits():
     assert out[5] == np.float32(0.12)
     out = hsr.homogenize(np.array([[np.nextafter(0.12, 0.0), 0.0, 0.0]]), spec)
     assert np.isinf(out).all()
-    pts = np.array([polar(1.0, beam0, 0.5), polar(2.0, 0.0, 0.02), polar(1.5, 0.5, 0.51),
-                    polar(1.6, 0.3, 0.0199)])
+    pts = np.array([polar(1.0, beam0, 0.5), polar(2.0, 0.0, 0.02), polar(1.5, 0.5, 0.51), polar(1.6, 0.3, 0.0199)])
     out = hsr.homogenize(pts, spec, min_height=0.02, max_height=0.5)
     e = np.full(11, np.inf, np.float32)
     e[0], e[5] = 1.0, 2.0
@@ -653,12 +666,16 @@ def test_all_points_filtered_gives_all_inf(dtype):
     phi = rng.uniform(-0.7, 0.9, 500)
     far = np.stack([5 * np.cos(phi), 5 * np.sin(phi), np.zeros(500)], 1).astype(dtype)
     near = (far / 100).astype(dtype)
-    behind = np.stack([-np.abs(rng.uniform(0.5, 3, 500)), rng.uniform(-0.1, 0.1, 500),
-                       np.zeros(500)], 1).astype(dtype)
+    behind = np.stack([-np.abs(rng.uniform(0.5, 3, 500)), rng.uniform(-0.1, 0.1, 500), np.zeros(500)], 1).astype(dtype)
     ok = np.stack([np.cos(phi), np.sin(phi), np.zeros(500)], 1).astype(dtype)
-    for pts, kw in [(far, {}), (near, {}), (behind, {}),
-                    (ok, dict(min_height=0.1)), (ok, dict(max_height=-0.1)),
-                    (np.concatenate([far, near, behind]), {})]:
+    for pts, kw in [
+        (far, {}),
+        (near, {}),
+        (behind, {}),
+        (ok, dict(min_height=0.1)),
+        (ok, dict(max_height=-0.1)),
+        (np.concatenate([far, near, behind]), {}),
+    ]:
         out = hsr.homogenize(pts, spec, **kw)
         assert out.dtype == np.float32 and out.shape == (8,)
         assert np.isposinf(out).all()
@@ -702,8 +719,9 @@ def test_huge_non_finite_cloud(dtype, fill):
 def test_partially_non_finite_points_are_dropped(dtype):
     spec = hsr.ScanSpec.laser(24)
     # each point would be the closest in beam 0 if its finite coordinates were used
-    pts = np.array([[0.5, 0.0, np.nan], [0.6, np.inf, 0.0], [np.nan, 0.0, 0.0],
-                    [0.7, 0.0, -np.inf], [2.0, 0.0, 0.0]], dtype=dtype)
+    pts = np.array(
+        [[0.5, 0.0, np.nan], [0.6, np.inf, 0.0], [np.nan, 0.0, 0.0], [0.7, 0.0, -np.inf], [2.0, 0.0, 0.0]], dtype=dtype
+    )
     out = hsr.homogenize(pts, spec)
     e = np.full(24, np.inf, np.float32)
     e[0] = 2.0
@@ -733,16 +751,16 @@ def test_points_not_an_ndarray(points):
         hsr.homogenize(points, hsr.ScanSpec.laser(24))
 
 
-@pytest.mark.parametrize("dtype", [np.int32, np.int64, np.uint16, np.float16, np.complex64,
-                                   np.complex128, object, bool])
+@pytest.mark.parametrize(
+    "dtype", [np.int32, np.int64, np.uint16, np.float16, np.complex64, np.complex128, object, bool]
+)
 def test_points_wrong_dtype(dtype):
     a = np.ones((4, 3)).astype(dtype)
     with pytest.raises(TypeError, match="points"):
         hsr.homogenize(a, hsr.ScanSpec.laser(24))
 
 
-@pytest.mark.parametrize("shape", [(5, 2), (5,), (5, 4), (3, 5), (2, 3, 4), (2, 2, 2, 3), (),
-                                   (3, 1), (1, 2, 3, 3)])
+@pytest.mark.parametrize("shape", [(5, 2), (5,), (5, 4), (3, 5), (2, 3, 4), (2, 2, 2, 3), (), (3, 1), (1, 2, 3, 3)])
 @pytest.mark.parametrize("dtype", [np.float32, np.float64])
 def test_points_wrong_shape(shape, dtype):
     a = np.ones(shape, dtype=dtype)
@@ -757,21 +775,38 @@ def _bad_extrinsics_value():
     bad.append(("3x4", np.eye(4)[:3].copy()))
     bad.append(("16", np.eye(4).ravel()))
     bad.append(("4x4x1", np.eye(4)[..., None]))
-    m = np.eye(4); m[0, 3] = np.nan; bad.append(("nan_t", m))
-    m = np.eye(4); m[1, 1] = np.inf; bad.append(("inf_R", m))
-    m = np.eye(4); m[3] = [0, 0, 0, 2]; bad.append(("last_row_2", m))
-    m = np.eye(4); m[3] = [0.1, 0, 0, 1]; bad.append(("last_row_shear", m))
-    m = np.eye(4) * 2; m[3, 3] = 1; bad.append(("scale", m))
-    m = np.diag([1.0, 1.0, -1.0, 1.0]); bad.append(("reflection", m))
-    m = np.diag([-1.0, -1.0, -1.0, 1.0]); bad.append(("point_reflection", m))
-    m = np.eye(4); m[0, 1] = 0.3; bad.append(("shear", m))
-    m = rigid(rot(0.3, 0.1, 0.2), [1, 2, 3]); m[:3, :3] *= 1 + 1e-3; bad.append(("near_rot", m))
-    m = np.zeros((4, 4)); m[3, 3] = 1; bad.append(("zero_R", m))
+    m = np.eye(4)
+    m[0, 3] = np.nan
+    bad.append(("nan_t", m))
+    m = np.eye(4)
+    m[1, 1] = np.inf
+    bad.append(("inf_R", m))
+    m = np.eye(4)
+    m[3] = [0, 0, 0, 2]
+    bad.append(("last_row_2", m))
+    m = np.eye(4)
+    m[3] = [0.1, 0, 0, 1]
+    bad.append(("last_row_shear", m))
+    m = np.eye(4) * 2
+    m[3, 3] = 1
+    bad.append(("scale", m))
+    m = np.diag([1.0, 1.0, -1.0, 1.0])
+    bad.append(("reflection", m))
+    m = np.diag([-1.0, -1.0, -1.0, 1.0])
+    bad.append(("point_reflection", m))
+    m = np.eye(4)
+    m[0, 1] = 0.3
+    bad.append(("shear", m))
+    m = rigid(rot(0.3, 0.1, 0.2), [1, 2, 3])
+    m[:3, :3] *= 1 + 1e-3
+    bad.append(("near_rot", m))
+    m = np.zeros((4, 4))
+    m[3, 3] = 1
+    bad.append(("zero_R", m))
     return bad
 
 
-@pytest.mark.parametrize("name, T", _bad_extrinsics_value(),
-                         ids=[b[0] for b in _bad_extrinsics_value()])
+@pytest.mark.parametrize("name, T", _bad_extrinsics_value(), ids=[b[0] for b in _bad_extrinsics_value()])
 def test_bad_extrinsic_value_error(name, T):
     pts = np.ones((3, 3))
     spec = hsr.ScanSpec.laser(24)
@@ -781,8 +816,7 @@ def test_bad_extrinsic_value_error(name, T):
         hsr.Homogenizer(spec, extrinsic=T)
 
 
-@pytest.mark.parametrize("T", [np.full((4, 4), "a"), "identity", object()],
-                         ids=["str_array", "str", "object"])
+@pytest.mark.parametrize("T", [np.full((4, 4), "a"), "identity", object()], ids=["str_array", "str", "object"])
 def test_bad_extrinsic_type_error(T):
     with pytest.raises(TypeError, match="extrinsic"):
         hsr.homogenize(np.ones((3, 3)), hsr.ScanSpec.laser(24), extrinsic=T)
@@ -829,7 +863,7 @@ def wild_points(draw):
     width = 32 if dt == np.float32 else 64
     wild = st.floats(allow_nan=True, allow_infinity=True, allow_subnormal=True, width=width)
     tame = st.floats(-5.0, 5.0, width=width)
-    tiny = st.floats(-2.0**-100, 2.0**-100, width=width)
+    tiny = st.floats(-(2.0**-100), 2.0**-100, width=width)
     elems = st.one_of(wild, tame, tame, tiny, st.sampled_from([0.0, -0.0, 1.0, -1.0]))
     if draw(st.booleans()):
         shape = (draw(st.integers(0, 60)), 3)
@@ -839,8 +873,12 @@ def wild_points(draw):
 
 
 @settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(pts=wild_points(), spec_i=st.sampled_from(PROP_SPECS),
-       ext_i=st.integers(0, len(PROP_EXT) - 1), h_i=st.integers(0, len(PROP_HEIGHTS) - 1))
+@given(
+    pts=wild_points(),
+    spec_i=st.sampled_from(PROP_SPECS),
+    ext_i=st.integers(0, len(PROP_EXT) - 1),
+    h_i=st.integers(0, len(PROP_HEIGHTS) - 1),
+)
 def test_property_arbitrary_floats_never_raise(pts, spec_i, ext_i, h_i):
     spec, ref = get_spec(spec_i)
     T = PROP_EXT[ext_i]
@@ -865,15 +903,19 @@ def test_property_arbitrary_floats_never_raise(pts, spec_i, ext_i, h_i):
 
 
 @settings(max_examples=200, deadline=None)
-@given(seed=st.integers(0, 2**32 - 1), n=st.integers(0, 300),
-       spec_i=st.sampled_from(PROP_SPECS), dt=st.sampled_from([np.float32, np.float64]),
-       use_ext=st.booleans(), use_h=st.booleans())
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    n=st.integers(0, 300),
+    spec_i=st.sampled_from(PROP_SPECS),
+    dt=st.sampled_from([np.float32, np.float64]),
+    use_ext=st.booleans(),
+    use_h=st.booleans(),
+)
 def test_property_random_generic_clouds(seed, n, spec_i, dt, use_ext, use_h):
     rng = np.random.default_rng(seed)
     spec, ref = get_spec(spec_i)
     T = random_extrinsic(rng) if use_ext else None
-    zmin, zmax = (float(rng.uniform(-0.5, 0.2)), float(rng.uniform(0.3, 1.0))) if use_h \
-        else (-INF, INF)
+    zmin, zmax = (float(rng.uniform(-0.5, 0.2)), float(rng.uniform(0.3, 1.0))) if use_h else (-INF, INF)
     a = make_cloud(rng, n, ref, T, zmin, zmax, dt)
     out = hsr.homogenize(a, spec, extrinsic=T, min_height=zmin, max_height=zmax)
     assert_scan(out, ref_homogenize(a, ref, T, zmin, zmax), ref, atol=atol_for(a, T))
@@ -924,16 +966,14 @@ def test_homogenizer_extrinsic_is_a_copy():
 def test_homogenizer_matches_homogenize_and_reference(spec_name, dtype):
     rng = np.random.default_rng(7)
     spec, ref = get_spec(spec_name)
-    for ext, (zmin, zmax) in [(None, (-INF, INF)), ("camera", (0.02, 0.5)),
-                              ("random", (-0.2, 0.6))]:
+    for ext, (zmin, zmax) in [(None, (-INF, INF)), ("camera", (0.02, 0.5)), ("random", (-0.2, 0.6))]:
         T = extrinsic_for(ext, rng)
         h = hsr.Homogenizer(spec, extrinsic=T, min_height=zmin, max_height=zmax)
         for _ in range(3):  # reusable: no state leaks between calls
             a = make_cloud(rng, int(rng.integers(0, 2000)), ref, T, zmin, zmax, dtype)
             out = h(a)
             assert_scan(out, ref_homogenize(a, ref, T, zmin, zmax), ref, atol=atol_for(a, T))
-            np.testing.assert_array_equal(
-                out, hsr.homogenize(a, spec, extrinsic=T, min_height=zmin, max_height=zmax))
+            np.testing.assert_array_equal(out, hsr.homogenize(a, spec, extrinsic=T, min_height=zmin, max_height=zmax))
             np.testing.assert_array_equal(h(a.reshape(1, -1, 3)), out)
 
 
@@ -1104,14 +1144,15 @@ def test_from_depth_uint16_band_and_range_edges_exact(edge):
     # range_min and range_max (level).
     spec = hsr.ScanSpec.from_fov(90, range_min=0.3, range_max=3.5)
     zlo, zhi, scale = 0.05, 0.4, 1e-4
-    h = hsr.Homogenizer(spec, extrinsic=rigid(R_CAM, [0.0, 0.0, 0.2]), min_height=zlo,
-                        max_height=zhi)
+    h = hsr.Homogenizer(spec, extrinsic=rigid(R_CAM, [0.0, 0.0, 0.2]), min_height=zlo, max_height=zhi)
     tan_c = math.tan(spec.angle_min + 4 * spec.angle_increment)
     # the depth (metres) where the edge is crossed, in float64
-    tan_v, edge_d = {"min_height": (-0.3, (0.2 - zlo) / 0.3),
-                     "max_height": (0.3, (zhi - 0.2) / 0.3),
-                     "range_min": (0.0, 0.3 / math.hypot(1, tan_c)),
-                     "range_max": (0.0, 3.5 / math.hypot(1, tan_c))}[edge]
+    tan_v, edge_d = {
+        "min_height": (-0.3, (0.2 - zlo) / 0.3),
+        "max_height": (0.3, (zhi - 0.2) / 0.3),
+        "range_min": (0.0, 0.3 / math.hypot(1, tan_c)),
+        "range_max": (0.0, 3.5 / math.hypot(1, tan_c)),
+    }[edge]
     q0 = round(edge_d / scale)
     f = 1000.0
     K = (f, f, f * tan_c, f * tan_v)
@@ -1244,8 +1285,7 @@ def test_footprint_properties(spec_name, res):
             continue
         r = np.hypot(S[..., 0], S[..., 1])
         z = S[..., 2]
-        comfy = ((r > ref.rmin * 1.01) & (r < ref.rmax * 0.99) & (z > zmin + 1e-3)
-                 & (z < zmax - 1e-3)).all(axis=1)
+        comfy = ((r > ref.rmin * 1.01) & (r < ref.rmax * 0.99) & (z > zmin + 1e-3) & (z < zmax - 1e-3)).all(axis=1)
         inner = S[comfy][:, 1:-1]  # drop the extreme end samples
         if len(inner):
             phi = np.arctan2(inner[..., 1], inner[..., 0]).ravel()
@@ -1268,14 +1308,14 @@ def test_footprint_threads_identical():
     res = []
     for n in (1, 2, 0):
         h = hsr.Homogenizer(spec, extrinsic=T_CAM, min_height=0.02, max_height=0.5, n_threads=n)
-        res.append((h.from_depth(d, fx, fy, cx, cy), h.from_depth(d, fx, fy, cx, cy,
-                                                                    footprint=False)))
+        res.append((h.from_depth(d, fx, fy, cx, cy), h.from_depth(d, fx, fy, cx, cy, footprint=False)))
     for r in res[1:]:
         assert np.array_equal(r[0], res[0][0]) and np.array_equal(r[1], res[0][1])
 
 
-@pytest.mark.parametrize("depth", [np.ones(5), np.ones((2, 2, 1)), np.ones((2, 2, 3)),
-                                   np.float64(1.0)], ids=["1d", "3d1", "3d3", "0d"])
+@pytest.mark.parametrize(
+    "depth", [np.ones(5), np.ones((2, 2, 1)), np.ones((2, 2, 3)), np.float64(1.0)], ids=["1d", "3d1", "3d3", "0d"]
+)
 def test_from_depth_bad_shape(depth):
     h = hsr.Homogenizer(hsr.ScanSpec.from_fov(90))
     with pytest.raises((TypeError, ValueError), match="depth"):
@@ -1296,17 +1336,25 @@ def test_from_depth_not_an_array():
 
 
 BAD_INTRINSICS = [
-    ("fx", dict(fx=0.0)), ("fx", dict(fx=-1.0)), ("fx", dict(fx=np.nan)), ("fx", dict(fx=np.inf)),
-    ("fy", dict(fy=0.0)), ("fy", dict(fy=-2.0)), ("fy", dict(fy=np.nan)),
-    ("cx", dict(cx=np.nan)), ("cx", dict(cx=np.inf)),
-    ("cy", dict(cy=np.nan)), ("cy", dict(cy=-np.inf)),
-    ("depth_scale", dict(depth_scale=0.0)), ("depth_scale", dict(depth_scale=-0.001)),
-    ("depth_scale", dict(depth_scale=np.nan)), ("depth_scale", dict(depth_scale=np.inf)),
+    ("fx", dict(fx=0.0)),
+    ("fx", dict(fx=-1.0)),
+    ("fx", dict(fx=np.nan)),
+    ("fx", dict(fx=np.inf)),
+    ("fy", dict(fy=0.0)),
+    ("fy", dict(fy=-2.0)),
+    ("fy", dict(fy=np.nan)),
+    ("cx", dict(cx=np.nan)),
+    ("cx", dict(cx=np.inf)),
+    ("cy", dict(cy=np.nan)),
+    ("cy", dict(cy=-np.inf)),
+    ("depth_scale", dict(depth_scale=0.0)),
+    ("depth_scale", dict(depth_scale=-0.001)),
+    ("depth_scale", dict(depth_scale=np.nan)),
+    ("depth_scale", dict(depth_scale=np.inf)),
 ]
 
 
-@pytest.mark.parametrize("name, kw", BAD_INTRINSICS, ids=[f"{n}{i}" for i, (n, _) in
-                                                          enumerate(BAD_INTRINSICS)])
+@pytest.mark.parametrize("name, kw", BAD_INTRINSICS, ids=[f"{n}{i}" for i, (n, _) in enumerate(BAD_INTRINSICS)])
 def test_from_depth_bad_intrinsics(name, kw):
     h = hsr.Homogenizer(hsr.ScanSpec.from_fov(90))
     args = dict(fx=10.0, fy=10.0, cx=2.0, cy=2.0)
@@ -1376,8 +1424,7 @@ def test_from_depth_roundtrip_through_depth_to_points():
     rng = np.random.default_rng(9)
     H, W = 48, 64
     fx, fy, cx, cy = intrinsics(H, W)
-    d = sanitize_depth(scene_depth(rng, H, W, fx, fy, cx, cy), ref, T_CAM, 0.02, 0.5,
-                       fx, fy, cx, cy)
+    d = sanitize_depth(scene_depth(rng, H, W, fx, fy, cx, cy), ref, T_CAM, 0.02, 0.5, fx, fy, cx, cy)
     h = hsr.Homogenizer(spec, extrinsic=T_CAM, min_height=0.02, max_height=0.5)
     expected = ref_homogenize(ref_backproject(d, fx, fy, cx, cy), ref, T_CAM, 0.02, 0.5)
     assert_scan(h.from_depth(d, fx, fy, cx, cy, footprint=False), expected, ref, atol=5e-6)
@@ -1548,8 +1595,7 @@ def test_aperture_whole_bin_is_the_default():
     base = hsr.Homogenizer(spec, extrinsic=T_CAM)
     assert base.aperture is None
     for a in (ref.inc / 2, 1.0, math.inf):
-        np.testing.assert_array_equal(hsr.Homogenizer(spec, extrinsic=T_CAM, aperture=a)(pts),
-                                      base(pts))
+        np.testing.assert_array_equal(hsr.Homogenizer(spec, extrinsic=T_CAM, aperture=a)(pts), base(pts))
 
 
 def test_aperture_footprint_reaches_the_ray():
@@ -1631,8 +1677,10 @@ def test_mark_unseen_cloud_from_its_extent():
 
 def test_mark_unseen_threads_identical(big_cloud):
     spec, ref, T, a = big_cloud
-    outs = [hsr.Homogenizer(spec, extrinsic=T, n_threads=n, mark_unseen=True, min_depth=0.3,
-                            aperture=0.05)(a) for n in (1, 2, 3)]
+    outs = [
+        hsr.Homogenizer(spec, extrinsic=T, n_threads=n, mark_unseen=True, min_depth=0.3, aperture=0.05)(a)
+        for n in (1, 2, 3)
+    ]
     for o in outs[1:]:
         np.testing.assert_array_equal(o, outs[0])
 
@@ -1685,8 +1733,7 @@ def test_too_close_loses_to_any_valid_return():
 
 
 def spec_beam(spec, phi):
-    return int(np.floor(np.mod(phi - (spec.angle_min - spec.angle_increment / 2), TWO_PI)
-                        / spec.angle_increment))
+    return int(np.floor(np.mod(phi - (spec.angle_min - spec.angle_increment / 2), TWO_PI) / spec.angle_increment))
 
 
 def test_too_close_cloud_uses_sensor_z_and_height_band():
@@ -1749,8 +1796,9 @@ EXTREME_K = [
 def test_extreme_intrinsics_and_depths_never_crash(k, opts):
     spec = hsr.ScanSpec.laser(24, range_max=10.0)
     h = hsr.Homogenizer(spec, extrinsic=T_CAM, **opts)
-    depths = [np.array([[1.0, 3.4e38, np.inf, -np.inf], [1e-38, 5e-45, np.nan, 2.0],
-                        [0.5, 1.0, 1.5, 1e30]], np.float32)]
+    depths = [
+        np.array([[1.0, 3.4e38, np.inf, -np.inf], [1e-38, 5e-45, np.nan, 2.0], [0.5, 1.0, 1.5, 1e30]], np.float32)
+    ]
     with np.errstate(over="ignore"):
         depths.append(depths[0].astype(np.float64) * 1e270)
     depths.append(np.array([[65535, 0, 1, 1000]] * 3, np.uint16))
@@ -1764,8 +1812,9 @@ def test_extreme_intrinsics_and_depths_never_crash(k, opts):
 
 def test_huge_clouds_with_options_never_crash():
     spec = hsr.ScanSpec.from_fov(90)
-    pts = np.array([[1e300, 1e300, 1e300], [-1e308, 1e-308, 0.5], [1.0, 0.0, 1e300],
-                    [np.inf, 0, 0], [1.0, 0.0, 0.1]], np.float64)
+    pts = np.array(
+        [[1e300, 1e300, 1e300], [-1e308, 1e-308, 0.5], [1.0, 0.0, 1e300], [np.inf, 0, 0], [1.0, 0.0, 0.1]], np.float64
+    )
     for opts in ({}, dict(aperture=1e-12), dict(min_depth=1e300, mark_unseen=True)):
         for T in (None, T_CAM):
             out = hsr.Homogenizer(spec, extrinsic=T, **opts)(pts)
@@ -1782,12 +1831,18 @@ def test_out_of_range_threads_name_the_argument(n):
         hsr.Homogenizer(hsr.ScanSpec.laser(24), n_threads=n)
 
 
-@pytest.mark.parametrize("kw,exc", [
-    (dict(aperture=0.0), ValueError), (dict(aperture=-0.1), ValueError),
-    (dict(aperture=math.nan), ValueError), (dict(aperture="1"), TypeError),
-    (dict(min_depth="0.2"), TypeError), (dict(mark_unseen="yes"), TypeError),
-    (dict(n_threads=1.5), TypeError),
-])
+@pytest.mark.parametrize(
+    "kw,exc",
+    [
+        (dict(aperture=0.0), ValueError),
+        (dict(aperture=-0.1), ValueError),
+        (dict(aperture=math.nan), ValueError),
+        (dict(aperture="1"), TypeError),
+        (dict(min_depth="0.2"), TypeError),
+        (dict(mark_unseen="yes"), TypeError),
+        (dict(n_threads=1.5), TypeError),
+    ],
+)
 def test_bad_options_name_the_argument(kw, exc):
     with pytest.raises(exc, match=next(iter(kw))):
         hsr.Homogenizer(hsr.ScanSpec.laser(24), **kw)

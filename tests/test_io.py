@@ -21,8 +21,6 @@ import pytest
 pytest.importorskip("rosbags")
 
 import io_logs as L  # noqa: E402
-from rosbags.highlevel import AnyReader  # noqa: E402
-
 from hsr import Pipeline  # noqa: E402
 from hsr.cli import main  # noqa: E402
 from hsr.io import (  # noqa: E402
@@ -39,6 +37,7 @@ from hsr.io import (  # noqa: E402
 )
 from hsr.io.scan import camera_fov_deg, slot_laser_ranges  # noqa: E402
 from hsr.layout import make_layout  # noqa: E402
+from rosbags.highlevel import AnyReader  # noqa: E402
 
 DEPTH = "/camera/depth/image_raw"
 SUFFIX = {"ros1": ".bag", "mcap": ".mcap", "ros2-sqlite3": "", "ros2-mcap": ""}
@@ -52,8 +51,9 @@ def _image(arr: np.ndarray, encoding: str, big: bool = False, pad: int = 0):
     h, w = a.shape
     rows = np.zeros((h, w * a.itemsize + pad), np.uint8)
     rows[:, : w * a.itemsize] = np.frombuffer(a.tobytes(), np.uint8).reshape(h, -1)
-    return SimpleNamespace(encoding=encoding, height=h, width=w, step=w * a.itemsize + pad,
-                           is_bigendian=int(big), data=rows.ravel())
+    return SimpleNamespace(
+        encoding=encoding, height=h, width=w, step=w * a.itemsize + pad, is_bigendian=int(big), data=rows.ravel()
+    )
 
 
 @pytest.mark.parametrize("big", [False, True])
@@ -94,15 +94,29 @@ def test_camera_fov_from_pixel_edges():
     assert camera_fov_deg((32.0, 32.0, 31.5, 0.0), 64) == pytest.approx(90.0)
 
 
-def _cloud(points: np.ndarray, layout: list[tuple[str, int, int]], point_step: int, big: bool,
-           height: int = 1, row_pad: int = 0):
+def _cloud(
+    points: np.ndarray,
+    layout: list[tuple[str, int, int]],
+    point_step: int,
+    big: bool,
+    height: int = 1,
+    row_pad: int = 0,
+):
     """PointCloud2 with ``layout`` = [(name, offset, datatype)], filled with numpy."""
     kinds = {7: "f4", 8: "f8", 5: "i4", 2: "u1"}
     order = ">" if big else "<"
     n = points.shape[0]
-    rec = np.zeros(n, dtype=np.dtype({"names": [f[0] for f in layout],
-                                      "formats": [order + kinds[f[2]] for f in layout],
-                                      "offsets": [f[1] for f in layout], "itemsize": point_step}))
+    rec = np.zeros(
+        n,
+        dtype=np.dtype(
+            {
+                "names": [f[0] for f in layout],
+                "formats": [order + kinds[f[2]] for f in layout],
+                "offsets": [f[1] for f in layout],
+                "itemsize": point_step,
+            }
+        ),
+    )
     for j, name in enumerate("xyz"):
         rec[name] = points[:, j]
     width = n // height
@@ -110,8 +124,15 @@ def _cloud(points: np.ndarray, layout: list[tuple[str, int, int]], point_step: i
     rows = np.zeros((height, width * point_step + row_pad), np.uint8)
     rows[:, : width * point_step] = raw
     fields = [SimpleNamespace(name=f[0], offset=f[1], datatype=f[2], count=1) for f in layout]
-    return SimpleNamespace(fields=fields, height=height, width=width, point_step=point_step,
-                           row_step=width * point_step + row_pad, is_bigendian=big, data=rows.ravel())
+    return SimpleNamespace(
+        fields=fields,
+        height=height,
+        width=width,
+        point_step=point_step,
+        row_step=width * point_step + row_pad,
+        is_bigendian=big,
+        data=rows.ravel(),
+    )
 
 
 @pytest.mark.parametrize("big", [False, True])
@@ -131,10 +152,15 @@ def test_pointcloud2_any_layout(big):
 def test_pointcloud2_errors_name_the_field():
     pts = np.zeros((2, 3))
     with pytest.raises(BagError, match="/c: PointCloud2 has no field z"):
-        pointcloud2_xyz(_cloud(pts, [("x", 0, 7), ("y", 4, 7), ("z", 8, 7)], 12, False).__class__(
-            **{**vars(_cloud(pts, [("x", 0, 7), ("y", 4, 7), ("z", 8, 7)], 12, False)),
-               "fields": [SimpleNamespace(name=n, offset=o, datatype=7, count=1) for n, o in (("x", 0), ("y", 4))]}),
-            "/c")
+        pointcloud2_xyz(
+            _cloud(pts, [("x", 0, 7), ("y", 4, 7), ("z", 8, 7)], 12, False).__class__(
+                **{
+                    **vars(_cloud(pts, [("x", 0, 7), ("y", 4, 7), ("z", 8, 7)], 12, False)),
+                    "fields": [SimpleNamespace(name=n, offset=o, datatype=7, count=1) for n, o in (("x", 0), ("y", 4))],
+                }
+            ),
+            "/c",
+        )
     bad = _cloud(pts, [("x", 0, 7), ("y", 4, 7), ("z", 8, 7)], 12, False)
     bad.fields[2].datatype = 42
     with pytest.raises(BagError, match="field z has unknown datatype 42"):
@@ -143,9 +169,11 @@ def test_pointcloud2_errors_name_the_field():
 
 def _rot(axis: str, a: float) -> np.ndarray:
     c, s = math.cos(a), math.sin(a)
-    return {"x": np.array([[1, 0, 0], [0, c, -s], [0, s, c]]),
-            "y": np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]]),
-            "z": np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])}[axis]
+    return {
+        "x": np.array([[1, 0, 0], [0, c, -s], [0, s, c]]),
+        "y": np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]]),
+        "z": np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]]),
+    }[axis]
 
 
 def test_pose_matrix_is_rz_ry_rx():
@@ -307,7 +335,10 @@ def test_measured_slots_lie_within_the_true_geometry_of_their_beams(tmp_path, on
 
         for b, a in enumerate(spec.angles()):
             inc = spec.angle_increment
-            lo, hi = nearest(a - inc / 2 - delta, a + inc / 2 + delta), nearest(a - inc / 2 + delta, a + inc / 2 - delta)
+            lo, hi = (
+                nearest(a - inc / 2 - delta, a + inc / 2 + delta),
+                nearest(a - inc / 2 + delta, a + inc / 2 - delta),
+            )
             if hi is None or hi > 3.5:
                 continue
             r = ranges[k][slot[b]]
@@ -336,8 +367,9 @@ def test_scan_camera_pose_flag_instead_of_tf_static(tmp_path, one_camera):
     with pytest.raises(BagError, match="has no /tf_static; pass --camera-pose"):
         convert(src, tmp_path / "o.mcap", ScanConfig(depth_topics=(DEPTH,)))
     pose = (0.05, 0.0, 0.15, -math.pi / 2, 0.0, -math.pi / 2)
-    report = convert(src, tmp_path / "o.mcap", ScanConfig(depth_topics=(DEPTH,), odom_topic="/odom",
-                                                          camera_poses=(pose,)))
+    report = convert(
+        src, tmp_path / "o.mcap", ScanConfig(depth_topics=(DEPTH,), odom_topic="/odom", camera_poses=(pose,))
+    )
     np.testing.assert_allclose(report.extrinsics[0], cams[0].sim.sub_cameras[0].extrinsic, atol=1e-12)
     _, _, ranges, _, _ = _read_scans(tmp_path / "o.mcap")
     np.testing.assert_allclose(ranges, [r for r, _ in _reference_depth(cams)[1]], atol=1e-5)
@@ -383,13 +415,13 @@ def _reference_cloud(cams, two: bool):
 @pytest.mark.parametrize("fmt,two", [("ros1", False), ("ros2-sqlite3", True), ("mcap", True)])
 def test_scan_point_clouds(tmp_path, fmt, two):
     """180-degree cameras (two pinholes each) publish clouds in their body frame."""
-    cams = [L.Camera("front", 180.0, 0.0, 0.05)] + ([L.Camera("back", 180.0, math.pi, -0.05, delay=0.02)]
-                                                   if two else [])
+    cams = [L.Camera("front", 180.0, 0.0, 0.05)] + (
+        [L.Camera("back", 180.0, math.pi, -0.05, delay=0.02)] if two else []
+    )
     sim = L.simulate(cams, n_frames=6)
     src = L.write_log(tmp_path / f"in{SUFFIX[fmt]}", fmt, cams, sim, kind="cloud")
     topics = tuple(f"/{c.name}/points" for c in cams)
-    cfg = ScanConfig(cloud_topics=topics, odom_topic="/odom", fov_deg=None if two else 180.0,
-                     laser_topic="/scan")
+    cfg = ScanConfig(cloud_topics=topics, odom_topic="/odom", fov_deg=None if two else 180.0, laser_topic="/scan")
     report = convert(src, tmp_path / f"out{SUFFIX[fmt]}", cfg)
     assert report.scans == 6
     _, _, ranges, sources, _ = _read_scans(tmp_path / f"out{SUFFIX[fmt]}")
@@ -398,8 +430,7 @@ def test_scan_point_clouds(tmp_path, fmt, two):
         y = layout.sort(x)
         meas = sources[k] == 0
         # Measured slots: the homogenized beams of the same points (float rounding only).
-        np.testing.assert_allclose(ranges[k][meas], np.clip(np.nan_to_num(y[meas], posinf=3.5), 0.12, 3.5),
-                                   atol=1e-4)
+        np.testing.assert_allclose(ranges[k][meas], np.clip(np.nan_to_num(y[meas], posinf=3.5), 0.12, 3.5), atol=1e-4)
         assert not np.any(meas[np.isnan(y)])
     if two:  # the rig sees every slot
         assert np.all(sources == 0)
@@ -422,13 +453,16 @@ def _set(msg, **fields):
     return dataclasses.replace(msg, **fields)
 
 
-@pytest.mark.parametrize("case,pattern", [
-    ("topic", r"^hsr scan: depth topic /nope/image_raw: no such topic"),
-    ("encoding", r"^hsr scan: /camera/depth/image_raw: unknown depth encoding 'rgb8'"),
-    ("focal", r"^hsr scan: /camera/depth/camera_info: K has focal length fx=0.0"),
-    ("odom", r"^hsr scan: /odom: odometry goes backwards in time: message 7"),
-    ("empty", r"^hsr scan: .*: the log is empty"),
-])
+@pytest.mark.parametrize(
+    "case,pattern",
+    [
+        ("topic", r"^hsr scan: depth topic /nope/image_raw: no such topic"),
+        ("encoding", r"^hsr scan: /camera/depth/image_raw: unknown depth encoding 'rgb8'"),
+        ("focal", r"^hsr scan: /camera/depth/camera_info: K has focal length fx=0.0"),
+        ("odom", r"^hsr scan: /odom: odometry goes backwards in time: message 7"),
+        ("empty", r"^hsr scan: .*: the log is empty"),
+    ],
+)
 def test_bad_logs_exit_2_with_one_line_and_write_nothing(tmp_path, capsys, one_camera, case, pattern):
     cams, sim = one_camera
 
@@ -475,13 +509,38 @@ def test_output_is_never_overwritten_unasked(tmp_path, capsys, one_camera):
 def test_cli_camera_pose_and_report(tmp_path, capsys, one_camera):
     cams, sim = one_camera
     src = L.write_log(tmp_path / "in.mcap", "mcap", cams, sim, tf=False)
-    rc = main(["scan", str(src), "--out", str(tmp_path / "o.mcap"), "--depth-topic", DEPTH, "--quiet",
-               "--odom-topic", "/odom", "--laser-topic", "/scan", "--camera-pose", "0.05 0 0.15 -pi/2 0 -pi/2"])
+    rc = main(
+        [
+            "scan",
+            str(src),
+            "--out",
+            str(tmp_path / "o.mcap"),
+            "--depth-topic",
+            DEPTH,
+            "--quiet",
+            "--odom-topic",
+            "/odom",
+            "--laser-topic",
+            "/scan",
+            "--camera-pose",
+            "0.05 0 0.15 -pi/2 0 -pi/2",
+        ]
+    )
     out = capsys.readouterr().out
     assert rc == 0
     assert "12 scans from 12 frames" in out and "fidelity vs /scan, measured slots: MAE" in out
     with pytest.raises(SystemExit) as e:
-        main(["scan", str(src), "--out", str(tmp_path / "p.mcap"), "--depth-topic", DEPTH,
-              "--camera-pose", "1 2 three 0 0 0"])
+        main(
+            [
+                "scan",
+                str(src),
+                "--out",
+                str(tmp_path / "p.mcap"),
+                "--depth-topic",
+                DEPTH,
+                "--camera-pose",
+                "1 2 three 0 0 0",
+            ]
+        )
     assert e.value.code == 2
     assert "--camera-pose: 'three' is not a number" in capsys.readouterr().err

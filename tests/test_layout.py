@@ -19,13 +19,12 @@ Table 1, as the library's contract does.)
 
 import math
 
+import hsr
 import numpy as np
 import pytest
+from hsr.layout import make_layout
 from hypothesis import given, settings
 from hypothesis import strategies as st
-
-import hsr
-from hsr.layout import make_layout
 
 TWO_PI = 2.0 * math.pi
 
@@ -324,8 +323,13 @@ def test_planner_spec_defaults_are_the_papers():
     assert hash(hsr.PlannerSpec()) == hash(p)
     with pytest.raises(AttributeError):
         p.range_max = 5.0  # immutable: a layout's band cannot drift from its ScanSpec's
-    for bad in (dict(range_min=-0.1), dict(range_min=3.5), dict(range_max=math.inf),
-                dict(range_max=math.nan), dict(n_total=1)):
+    for bad in (
+        dict(range_min=-0.1),
+        dict(range_min=3.5),
+        dict(range_max=math.inf),
+        dict(range_max=math.nan),
+        dict(n_total=1),
+    ):
         with pytest.raises(ValueError, match=next(iter(bad))):
             hsr.PlannerSpec(**bad)
     with pytest.raises(TypeError, match="n_total"):

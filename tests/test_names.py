@@ -7,16 +7,16 @@ import math
 import subprocess
 import sys
 
-import numpy as np
-
 import hsr
+import numpy as np
 from hsr import names
 
 
 def test_source_codes_are_the_cores():
     # hsr.Source is the C++ core's enum; names.SOURCES gives each code its label and colour.
     assert [(s.name, s.value) for s in hsr.Source] == [
-        (n.name.upper().replace(" ", "_"), n.code) for n in names.SOURCES]
+        (n.name.upper().replace(" ", "_"), n.code) for n in names.SOURCES
+    ]
     assert names.SOURCE_NAMES == ("measured", "geometric", "back value", "interpolated", "prior")
     # What the estimator emits: a fresh estimator knows nothing of an unseen slot (prior), and
     # a slot the camera measured is measured.
@@ -35,7 +35,7 @@ def test_colours_are_shared_by_the_recorder_and_the_report():
     from hsr.viz import SOURCE_CLASSES
 
     for s in names.SOURCES:
-        assert SOURCE_COLORS[s.name] == "#%02x%02x%02x" % s.color
+        assert SOURCE_COLORS[s.name] == "#{:02x}{:02x}{:02x}".format(*s.color)
         assert (s.code, s.name, s.color) in SOURCE_CLASSES
 
 
@@ -64,7 +64,9 @@ def test_everything_reads_the_one_list():
 
 
 def test_names_imports_nothing_heavy():
-    code = "import sys; import hsr.names; print(sorted(m for m in ('numpy', 'pybullet', 'hsr._core') if m in sys.modules))"
+    code = (
+        "import sys; import hsr.names; print(sorted(m for m in ('numpy', 'pybullet', 'hsr._core') if m in sys.modules))"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert out.returncode == 0, out.stderr
     assert "pybullet" not in out.stdout

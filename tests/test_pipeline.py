@@ -10,10 +10,9 @@ import math
 import os
 import sys
 
+import hsr
 import numpy as np
 import pytest
-
-import hsr
 
 sys.path.insert(0, os.path.dirname(__file__))
 import room as rm  # noqa: E402
@@ -163,7 +162,9 @@ def test_camera_pinhole_cloud(kind, dtype):
         y = L.sort(ref)
         known = L.known_slots
         assert np.all(src[known] == 0)
-        np.testing.assert_allclose(out[known], np.clip(np.where(np.isinf(y[known]), RMAX, y[known]), RMIN, RMAX), rtol=1e-3)
+        np.testing.assert_allclose(
+            out[known], np.clip(np.where(np.isinf(y[known]), RMAX, y[known]), RMIN, RMAX), rtol=1e-3
+        )
         prev = p
 
 
@@ -296,8 +297,12 @@ def test_push_out_of_order_arrival_and_reset():
     assert len(got) >= 2
     pipe.reset()
     # after reset, nothing old is paired with the new frames
-    after = (pipe.push(0, 5.0, _tagged(0, 50)) + pipe.push(1, 5.01, _tagged(1, 50))
-             + pipe.push(0, 5.1, _tagged(0, 51)) + pipe.push(1, 5.11, _tagged(1, 51)))
+    after = (
+        pipe.push(0, 5.0, _tagged(0, 50))
+        + pipe.push(1, 5.01, _tagged(1, 50))
+        + pipe.push(0, 5.1, _tagged(0, 51))
+        + pipe.push(1, 5.11, _tagged(1, 51))
+    )
     assert after
     for stamp, (f, b) in after:
         assert f[0, 1] >= 50 and b[0, 1] >= 50
@@ -307,12 +312,15 @@ def test_push_checks_its_payload_when_pushed():
     """A bad cloud or depth image is refused by push, naming it, before it is queued."""
     _need_sync()
     pipe = hsr.Pipeline.rig360(FRONT, BACK)
-    for bad, err in ((("x", 1), TypeError), (np.zeros((4, 2)), ValueError),
-                     (np.zeros((4, 3), np.int32), TypeError), (np.zeros(3), ValueError)):
+    for bad, err in (
+        (("x", 1), TypeError),
+        (np.zeros((4, 2)), ValueError),
+        (np.zeros((4, 3), np.int32), TypeError),
+        (np.zeros(3), ValueError),
+    ):
         with pytest.raises(err, match="cloud"):
             pipe.push(0, 0.0, bad)
-    for bad, err in ((np.zeros((2, 2, 1)), ValueError), (np.zeros((2, 2), bool), TypeError),
-                     ([[1.0]], TypeError)):
+    for bad, err in ((np.zeros((2, 2, 1)), ValueError), (np.zeros((2, 2), bool), TypeError), ([[1.0]], TypeError)):
         with pytest.raises(err, match="depth"):
             pipe.push_depth(0, 0.0, bad)
     assert pipe.sync.pending == (0, 0)  # nothing was queued

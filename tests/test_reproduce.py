@@ -10,15 +10,13 @@ import os
 
 import numpy as np
 import pytest
-
 from hsr.layout import PaperLayout
 from hsr.reproduce import Job, Protocol, plan, reproduce, run_job, run_jobs
 from hsr.reproduce.jobs import cached_result, result_path
 from hsr.rl import DDQNConfig, evaluate, train
 from hsr.sim import NavEnv
 
-TINY = dict(hidden=(16, 16), learning_starts=20, batch_size=8, buffer_size=500, eps_decay_steps=100,
-            n_step=3)
+TINY = dict(hidden=(16, 16), learning_starts=20, batch_size=8, buffer_size=500, eps_decay_steps=100, n_step=3)
 
 
 @pytest.fixture(scope="module")
@@ -48,16 +46,25 @@ def test_evaluate_first_repeat_equals_the_same_repeat_of_a_longer_call(tiny_poli
     for finetune in (False, True):
         full = evaluate(str(tiny_policy), make, minutes=0.2, repeats=3, finetune=finetune, seed=4)
         for r in (1, 2):
-            one = evaluate(str(tiny_policy), make, minutes=0.2, repeats=1, finetune=finetune, seed=4,
-                           first_repeat=r)
+            one = evaluate(str(tiny_policy), make, minutes=0.2, repeats=1, finetune=finetune, seed=4, first_repeat=r)
             assert one["repeats"] == [full["repeats"][r]], (finetune, r)
     with pytest.raises(ValueError, match="first_repeat"):
         evaluate(str(tiny_policy), make, minutes=0.2, repeats=1, first_repeat=-1)
 
 
 def _estimation_job(sensor="camera90", layout="paper", estimator="reproject", steps=40):
-    return Job("estimation", {"sensor": sensor, "layout": layout, "estimator": estimator,
-                              "world": "stage", "steps": steps, "seed": 0, "references": ["laser", "slot"]})
+    return Job(
+        "estimation",
+        {
+            "sensor": sensor,
+            "layout": layout,
+            "estimator": estimator,
+            "world": "stage",
+            "steps": steps,
+            "seed": 0,
+            "references": ["laser", "slot"],
+        },
+    )
 
 
 def _same(a: dict, b: dict, *ignore: str) -> bool:
@@ -121,10 +128,25 @@ def test_local_pool_and_inline_runs_give_identical_results(tmp_path, tiny_policy
     (train_dir / "policy.pt").write_bytes(tiny_policy.read_bytes())
     (tmp_path / "b").mkdir()
     (tmp_path / "b" / "train-0123456789abcdef").symlink_to(train_dir)
-    evals = [Job("eval", {"policy_job": "train-0123456789abcdef", "policy_sensor": "camera90",
-                          "policy_seed": 0, "sensor": s, "layout": "paper", "estimator": "reproject",
-                          "world": "stage", "minutes": 0.2, "finetune": ft, "seed": 0, "repeats": r})
-             for s, ft, r in (("camera90", False, 1), ("laser", True, 2), ("camera360", False, 1))]
+    evals = [
+        Job(
+            "eval",
+            {
+                "policy_job": "train-0123456789abcdef",
+                "policy_sensor": "camera90",
+                "policy_seed": 0,
+                "sensor": s,
+                "layout": "paper",
+                "estimator": "reproject",
+                "world": "stage",
+                "minutes": 0.2,
+                "finetune": ft,
+                "seed": 0,
+                "repeats": r,
+            },
+        )
+        for s, ft, r in (("camera90", False, 1), ("laser", True, 2), ("camera360", False, 1))
+    ]
     jobs = evals + [_estimation_job(steps=15)]
     lines = []
     inline = run_jobs(jobs, tmp_path / "a", workers=1, log=lines.append)
@@ -141,9 +163,22 @@ def test_local_pool_and_inline_runs_give_identical_results(tmp_path, tiny_policy
 
 
 def test_a_failing_job_stops_the_run_with_its_error(tmp_path):
-    bad = Job("eval", {"policy_job": "train-ffffffffffffffff", "policy_sensor": "camera90", "policy_seed": 0,
-                       "sensor": "laser", "layout": "paper", "estimator": "reproject", "world": "stage",
-                       "minutes": 0.2, "finetune": False, "seed": 0, "repeats": 1})
+    bad = Job(
+        "eval",
+        {
+            "policy_job": "train-ffffffffffffffff",
+            "policy_sensor": "camera90",
+            "policy_seed": 0,
+            "sensor": "laser",
+            "layout": "paper",
+            "estimator": "reproject",
+            "world": "stage",
+            "minutes": 0.2,
+            "finetune": False,
+            "seed": 0,
+            "repeats": 1,
+        },
+    )
     with pytest.raises(FileNotFoundError, match="policy"):
         run_jobs([bad], tmp_path, workers=1, log=lambda _: None)
 
@@ -161,13 +196,22 @@ def test_ray_backend_matches_local(tmp_path, tiny_policy):
 
 
 def test_protocol_validation():
-    for kw, match in (({"sensors": ("sonar",)}, "sensors"), ({"sensors": ()}, "sensors"),
-                      ({"train_steps": 0}, "train_steps"), ({"repeats": 1.5}, "repeats"),
-                      ({"layout": "x"}, "layout"), ({"estimator": "x"}, "estimator"),
-                      ({"eval_minutes": -1.0}, "eval_minutes"), ({"seeds": ()}, "seeds"),
-                      ({"seeds": (0, 0)}, "seeds"), ({"precision_minutes": 0}, "precision_minutes"),
-                      ({"curve_bins": 0}, "curve_bins"), ({"recipe": "nope"}, "recipe"),
-                      ({"ddqn": {"lr": -1}}, "lr"), ({"sensors": ("laser", "laser")}, "twice")):
+    for kw, match in (
+        ({"sensors": ("sonar",)}, "sensors"),
+        ({"sensors": ()}, "sensors"),
+        ({"train_steps": 0}, "train_steps"),
+        ({"repeats": 1.5}, "repeats"),
+        ({"layout": "x"}, "layout"),
+        ({"estimator": "x"}, "estimator"),
+        ({"eval_minutes": -1.0}, "eval_minutes"),
+        ({"seeds": ()}, "seeds"),
+        ({"seeds": (0, 0)}, "seeds"),
+        ({"precision_minutes": 0}, "precision_minutes"),
+        ({"curve_bins": 0}, "curve_bins"),
+        ({"recipe": "nope"}, "recipe"),
+        ({"ddqn": {"lr": -1}}, "lr"),
+        ({"sensors": ("laser", "laser")}, "twice"),
+    ):
         with pytest.raises(ValueError, match=match):
             Protocol(**kw)
 
@@ -198,8 +242,10 @@ def test_plan_has_every_test_of_the_paper():
     # Precision: Table 3's greedy cells (own policy; camera90/camera360 on every other sensor),
     # one 60-minute greedy run each.
     assert len(p.precision) == (6 + 2 * 5) * 2
-    assert all(j.params["repeats"] == 1 and j.params["minutes"] == 60.0 and not j.params["finetune"]
-               for j in p.precision.values())
+    assert all(
+        j.params["repeats"] == 1 and j.params["minutes"] == 60.0 and not j.params["finetune"]
+        for j in p.precision.values()
+    )
     assert ("camera120", 0, "laser") not in p.precision and ("camera120", 0, "camera120") in p.precision
     assert len(p.estimation) == 2 * 4 * 5  # 2 layouts x 4 estimator methods x 5 cameras
     # Eval jobs name the exact train job they load: its key changes with the training config.
@@ -231,6 +277,7 @@ def test_budget_counts_cached_jobs_and_uses_measured_rates(tmp_path):
     result_path(tmp_path, done).write_text(json.dumps({"key": done.key, "wall_s": 10.0}))
     b2 = budget(p, tmp_path)
     assert b2["cached"] == 1 and b2["measured_rates"] == [("eval", "laser")]
+
     # Every other eval job: its steps over its class's rate (greedy on the laser: measured).
     def rate(j):
         cls = "laser" if j.params["sensor"] == "laser" else "camera"
@@ -247,16 +294,33 @@ def test_budget_counts_cached_jobs_and_uses_measured_rates(tmp_path):
 
 
 def test_quick_pipeline_end_to_end_and_resumed(tmp_path):
-    pr = Protocol.quick(sensors=("laser", "camera90", "camera360"), train_steps=400, repeats=2,
-                        eval_minutes=0.2, finetune_minutes=0.3, precision_minutes=0.3, estimation_steps=20)
+    pr = Protocol.quick(
+        sensors=("laser", "camera90", "camera360"),
+        train_steps=400,
+        repeats=2,
+        eval_minutes=0.2,
+        finetune_minutes=0.3,
+        precision_minutes=0.3,
+        estimation_steps=20,
+    )
     assert pr.seeds == (0, 1)
     out = tmp_path / "results"
     lines = []
     res = reproduce(out, pr, workers=2, log=lines.append)
     assert len(lines) == len(plan(pr).all())
-    for name in ("results.json", "table3.csv", "table3.md", "estimation.csv", "README.md",
-                 "fig9_training.png", "fig10_own.png", "fig11a_load90_5min.png", "fig11d_load360_60min.png",
-                 "transfer_heatmap.png", "estimation_mae.png"):
+    for name in (
+        "results.json",
+        "table3.csv",
+        "table3.md",
+        "estimation.csv",
+        "README.md",
+        "fig9_training.png",
+        "fig10_own.png",
+        "fig11a_load90_5min.png",
+        "fig11d_load360_60min.png",
+        "transfer_heatmap.png",
+        "estimation_mae.png",
+    ):
         assert (out / name).stat().st_size > 100, name
     with open(out / "table3.csv", newline="") as f:
         rows = list(csv.DictReader(f))
@@ -273,7 +337,8 @@ def test_quick_pipeline_end_to_end_and_resumed(tmp_path):
     for s in pr.sensors:
         own = runs(p.transfer, s, s)
         assert float(rows[pr.sensors.index(s)]["own_5min_median"]) == pytest.approx(
-            np.median([np.median(r) for r in own]), abs=1e-4)
+            np.median([np.median(r) for r in own]), abs=1e-4
+        )
         cell = res["transfer"][s][s]
         flat = np.sort(np.concatenate(own))
         assert len(flat) == 4 and cell["iqm"] == pytest.approx(flat[1:3].mean())
@@ -294,8 +359,11 @@ def test_quick_pipeline_end_to_end_and_resumed(tmp_path):
     pairs = {(c["a"]["policy"], c["a"]["sensor"], c["a"]["test"]) for c in res["comparisons"]}
     assert ("camera90", "laser", "5min") in pairs and ("laser", "camera360", "5min") in pairs
     assert ("camera360", "camera90", "60min") in pairs and ("camera90", "camera90", "5min") not in pairs
-    comp = next(c for c in res["comparisons"] if (c["a"]["policy"], c["a"]["sensor"], c["a"]["test"])
-                == ("camera90", "laser", "5min"))
+    comp = next(
+        c
+        for c in res["comparisons"]
+        if (c["a"]["policy"], c["a"]["sensor"], c["a"]["test"]) == ("camera90", "laser", "5min")
+    )
     a, b = np.concatenate(runs(p.transfer, "camera90", "laser")), np.concatenate(runs(p.transfer, "laser", "laser"))
     assert comp["mean_diff"] == pytest.approx(np.mean(a - b)) and comp["n"] == 4
     # Learning curves: per seed, goals / (goals + collisions) of the episodes ending in each bin.
@@ -323,18 +391,30 @@ def test_quick_pipeline_end_to_end_and_resumed(tmp_path):
     assert len(sessions) == 1 and sessions[0]["jobs_run"] == len(plan(pr).all())
     # A variant sharing the cache runs only the jobs it does not share (not the laser's
     # training and own evaluations, nor the estimation runs).
-    variant = Protocol.quick(**{**{k: getattr(pr, k) for k in ("sensors", "train_steps", "repeats",
-                                                                "eval_minutes", "finetune_minutes",
-                                                                "precision_minutes", "estimation_steps")},
-                                "layout": "aligned"})
+    variant = Protocol.quick(
+        **{
+            **{
+                k: getattr(pr, k)
+                for k in (
+                    "sensors",
+                    "train_steps",
+                    "repeats",
+                    "eval_minutes",
+                    "finetune_minutes",
+                    "precision_minutes",
+                    "estimation_steps",
+                )
+            },
+            "layout": "aligned",
+        }
+    )
     shared = {j.key for j in plan(pr).all()}
     new = [j for j in plan(variant).all() if j.key not in shared]
     assert 0 < len(new) < len(plan(variant).all())
     lines.clear()
     with pytest.raises(ValueError, match="versus"):
         reproduce(tmp_path / "aligned", variant, workers=2, cache=out / "cache", versus=tmp_path / "nothing")
-    res2 = reproduce(tmp_path / "aligned", variant, workers=2, log=lines.append, cache=out / "cache",
-                     versus=out)
+    res2 = reproduce(tmp_path / "aligned", variant, workers=2, log=lines.append, cache=out / "cache", versus=out)
     assert len(lines) == len(new)
     # Versus: this variant minus the first run, paired cell by cell; the laser's own cell is
     # the same jobs in both and is left out.
@@ -344,8 +424,9 @@ def test_quick_pipeline_end_to_end_and_resumed(tmp_path):
     assert ("5min", "laser", "laser") not in cells
     got = cells["5min", "camera90", "camera90"]
     mid = lambda x: float(np.mean(np.sort(np.concatenate(x))[1:3]))  # noqa: E731  IQM of 4 runs
-    assert got["diff"] == pytest.approx(mid(res2["transfer"]["camera90"]["camera90"]["runs"])
-                                        - mid(res["transfer"]["camera90"]["camera90"]["runs"]))
+    assert got["diff"] == pytest.approx(
+        mid(res2["transfer"]["camera90"]["camera90"]["runs"]) - mid(res["transfer"]["camera90"]["camera90"]["runs"])
+    )
     assert (tmp_path / "aligned" / "versus.md").exists()
     assert res2["transfer"]["laser"]["laser"]["runs"] == res["transfer"]["laser"]["laser"]["runs"]
     assert res2["training"]["laser"]["metrics"][0].startswith("../results/cache/")
@@ -367,9 +448,31 @@ def test_cli_plan_and_bad_arguments(tmp_path, capsys):
     assert info.value.code == 2 and "--steps" in capsys.readouterr().err
     # --quick through the CLI, end to end (the camera90 policy only: no camera360 columns).
     out = tmp_path / "cli"
-    assert main(["reproduce", "--quick", "--sensors", "laser,camera90", "--steps", "300", "--repeats", "1",
-                 "--eval-minutes", "0.1", "--finetune-minutes", "0.1", "--precision-minutes", "0.1",
-                 "--workers", "1", "--out", str(out)]) == 0
+    assert (
+        main(
+            [
+                "reproduce",
+                "--quick",
+                "--sensors",
+                "laser,camera90",
+                "--steps",
+                "300",
+                "--repeats",
+                "1",
+                "--eval-minutes",
+                "0.1",
+                "--finetune-minutes",
+                "0.1",
+                "--precision-minutes",
+                "0.1",
+                "--workers",
+                "1",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     printed = capsys.readouterr().out
     assert "README.md" in printed and "camera90" in printed
     with open(out / "table3.csv", newline="") as f:

@@ -8,7 +8,6 @@ import math
 
 import numpy as np
 import pytest
-
 from hsr.reproduce import Protocol, plan
 from hsr.reproduce.ablation import Ablation, Cell, ablation_plan, learning_speed, reproduce_ablation, steps_to_reach
 from hsr.reproduce.jobs import cached_result, fidelity_split, run_job
@@ -19,8 +18,10 @@ from hsr.sim import NavEnv
 def test_cells_are_the_four_estimators_then_the_best_one_varied():
     ab = Ablation(best="interpolate")
     assert ab.cells == [Cell("paper", e, None, False) for e in ("paper", "reproject", "none", "interpolate")] + [
-        Cell("aligned", "interpolate", None, False), Cell("paper", "interpolate", 1.0, False),
-        Cell("paper", "interpolate", None, True)]
+        Cell("aligned", "interpolate", None, False),
+        Cell("paper", "interpolate", 1.0, False),
+        Cell("paper", "interpolate", None, True),
+    ]
     pr = ab.protocol(ab.cells[-2])
     assert pr.aperture == pytest.approx(math.radians(1.0)) and pr.seeds == (0, 1, 2, 3, 4)
 
@@ -76,7 +77,9 @@ def test_ablation_validation():
 
 
 def _metrics(path, rows):
-    path.write_text("episode,step,goals,collisions\n" + "".join(f"{i},{s},{g},{c}\n" for i, (s, g, c) in enumerate(rows)))
+    path.write_text(
+        "episode,step,goals,collisions\n" + "".join(f"{i},{s},{g},{c}\n" for i, (s, g, c) in enumerate(rows))
+    )
     return path
 
 
@@ -110,8 +113,11 @@ def test_fidelity_split_against_numpy():
     est = [e for e, s in zip(flat_e, flat_s) if s != 0]
     assert out["measured"]["count"] == len(meas) and out["estimated"]["count"] == len(est)
     assert out["measured"]["mae"] == pytest.approx(sum(meas) / len(meas))
-    assert out["measured"]["median"] == pytest.approx(sorted(meas)[len(meas) // 2] if len(meas) % 2 else
-                                                      (sorted(meas)[len(meas) // 2 - 1] + sorted(meas)[len(meas) // 2]) / 2)
+    assert out["measured"]["median"] == pytest.approx(
+        sorted(meas)[len(meas) // 2]
+        if len(meas) % 2
+        else (sorted(meas)[len(meas) // 2 - 1] + sorted(meas)[len(meas) // 2]) / 2
+    )
     assert out["estimated"]["median"] == pytest.approx(np.percentile(est, 50))
     assert out["all"]["mae"] == pytest.approx(flat_e.sum() / flat_e.size)
     none = fidelity_split(err, np.ones_like(src))
@@ -136,8 +142,10 @@ def test_env_passes_the_homogenizer_options_through():
 def test_fidelity_job_split_agrees_with_its_sums_and_unseen_beams_become_estimated(tmp_path):
     pr = Protocol(estimation_steps=40)
     plain = run_job(estimation_job(pr, "paper", "paper", "camera90", median=True), str(tmp_path))
-    unseen = run_job(estimation_job(Protocol(estimation_steps=40, mark_unseen=True), "paper", "paper", "camera90",
-                                    median=True), str(tmp_path))
+    unseen = run_job(
+        estimation_job(Protocol(estimation_steps=40, mark_unseen=True), "paper", "paper", "camera90", median=True),
+        str(tmp_path),
+    )
     for r in (plain, unseen):
         split, rows = r["laser_median"], r["laser"]
         # Two computations of one quantity: the per-source sums and the stored errors.
@@ -151,16 +159,29 @@ def test_fidelity_job_split_agrees_with_its_sums_and_unseen_beams_become_estimat
 
 
 def test_tiny_ablation_end_to_end(tmp_path):
-    base = Protocol.quick(train_steps=300, checkpoint_every=300, repeats=2, eval_minutes=0.1,
-                          ddqn={"learning_starts": 100, "eps_decay_steps": 200, "buffer_size": 1_000})
-    ab = Ablation.quick(base=base, sensors=("laser", "camera90", "camera360"), estimators=("none",), best="none",
-                        fidelity_steps=20)
+    base = Protocol.quick(
+        train_steps=300,
+        checkpoint_every=300,
+        repeats=2,
+        eval_minutes=0.1,
+        ddqn={"learning_starts": 100, "eps_decay_steps": 200, "buffer_size": 1_000},
+    )
+    ab = Ablation.quick(
+        base=base, sensors=("laser", "camera90", "camera360"), estimators=("none",), best="none", fidelity_steps=20
+    )
     out = tmp_path / "ablation"
     (out).mkdir()
     (out / "discussion.md").write_text("## Discussion\n\nhand-written words\n")
     res = reproduce_ablation(out, ab, workers=2)
-    for name in ("results.json", "fidelity.md", "fidelity.csv", "fidelity.png", "learning.md",
-                 "learning_curves.png", "README.md"):
+    for name in (
+        "results.json",
+        "fidelity.md",
+        "fidelity.csv",
+        "fidelity.png",
+        "learning.md",
+        "learning_curves.png",
+        "README.md",
+    ):
         assert (out / name).stat().st_size > 100, name
     readme = (out / "README.md").read_text()
     assert "hand-written words" in readme and "tiny-budget" in readme
@@ -174,8 +195,10 @@ def test_tiny_ablation_end_to_end(tmp_path):
     cache = out / "cache"
 
     def runs(ps):
-        return [[r["success"] for r in cached_result(cache, p.transfer[ab.cells[0], ps, s, "camera90"])["repeats"]]
-                for s in base.seeds]
+        return [
+            [r["success"] for r in cached_result(cache, p.transfer[ab.cells[0], ps, s, "camera90"])["repeats"]]
+            for s in base.seeds
+        ]
 
     own, laser = np.concatenate(runs("camera90")), np.concatenate(runs("laser"))
     assert e["reuse"]["laser"]["mean_diff"] == pytest.approx(np.mean(laser - own))

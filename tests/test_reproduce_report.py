@@ -18,8 +18,8 @@ try:
     from hsr.reproduce import report
 except ImportError:  # package not (re)installed yet: load the pure-Python module by path
     _spec = importlib.util.spec_from_file_location(
-        "hsr_reproduce_report",
-        Path(__file__).resolve().parents[1] / "python" / "hsr" / "reproduce" / "report.py")
+        "hsr_reproduce_report", Path(__file__).resolve().parents[1] / "python" / "hsr" / "reproduce" / "report.py"
+    )
     report = importlib.util.module_from_spec(_spec)
     _spec.loader.exec_module(report)
 
@@ -35,11 +35,24 @@ PUBLISHED = {
     "camera360": (94, 94, 79, 93, 79),
     "laser": (93, None, None, None, None),
 }
-COLUMNS = ["own_5min_median", "load360_5min_median", "load90_5min_median",
-           "load360_60min_median", "load90_60min_median"]
-FIGURES = {"fig9_training.png", "fig9_goals.png", "fig10_own.png", "fig11a_load90_5min.png",
-           "fig11b_load90_60min.png", "fig11c_load360_5min.png", "fig11d_load360_60min.png",
-           "transfer_heatmap.png", "estimation_mae.png"}
+COLUMNS = [
+    "own_5min_median",
+    "load360_5min_median",
+    "load90_5min_median",
+    "load360_60min_median",
+    "load90_60min_median",
+]
+FIGURES = {
+    "fig9_training.png",
+    "fig9_goals.png",
+    "fig10_own.png",
+    "fig11a_load90_5min.png",
+    "fig11b_load90_60min.png",
+    "fig11c_load360_5min.png",
+    "fig11d_load360_60min.png",
+    "transfer_heatmap.png",
+    "estimation_mae.png",
+}
 OFFSETS = np.array([-0.05, -0.02, 0.0, 0.01, 0.04])  # median 0 -> np.median(repeats) = m
 
 
@@ -47,36 +60,66 @@ def evaluation(median: float) -> dict:
     """One evaluation cell whose repeats have exactly ``median`` as their median; two seeds
     of these repeats, IQM = the median + 0.002 and a CI 0.05 either side (as collected)."""
     runs = [(median + OFFSETS).tolist(), (median + OFFSETS[::-1]).tolist()]
-    return {"repeats": runs[0] + runs[1], "runs": runs, "per_seed": [median, median], "median": median,
-            "iqm": median + 0.002, "ci": [median - 0.048, median + 0.052]}
+    return {
+        "repeats": runs[0] + runs[1],
+        "runs": runs,
+        "per_seed": [median, median],
+        "median": median,
+        "iqm": median + 0.002,
+        "ci": [median - 0.048, median + 0.052],
+    }
 
 
 def make_results(sensors: list[str]) -> dict:
     """Results with distinct medians ending in .3 percent (no rounding ties): transfer
     0.50 + 0.01 (6 i + j) + 0.003, finetune 0.60 + 0.01 j + 0.003 (camera90) / + 0.02 j."""
-    transfer = {p: {s: evaluation(0.503 + 0.01 * (6 * i + j)) for j, s in enumerate(sensors)}
-                for i, p in enumerate(sensors)}
-    finetune = {p: {s: evaluation(0.603 + (0.01 if p == "camera90" else 0.02) * j)
-                    for j, s in enumerate(sensors)}
-                for p in ("camera90", "camera360") if p in sensors}
+    transfer = {
+        p: {s: evaluation(0.503 + 0.01 * (6 * i + j)) for j, s in enumerate(sensors)} for i, p in enumerate(sensors)
+    }
+    finetune = {
+        p: {s: evaluation(0.603 + (0.01 if p == "camera90" else 0.02) * j) for j, s in enumerate(sensors)}
+        for p in ("camera90", "camera360")
+        if p in sensors
+    }
     rng = np.random.default_rng(0)
-    training = {s: {"goal_success": rng.integers(0, 20, 16).tolist(),
-                    "goal_collision": rng.integers(0, 5, 16).tolist(),
-                    "steps": 100_000, "wall_s": 3600.0,
-                    "curve": {"steps": [12_500.0 * (k + 0.5) for k in range(8)],
-                              "per_seed": [[0.1 * k for k in range(8)], [None] + [0.1 * k + 0.05 for k in range(1, 8)]],
-                              "mean": [0.0] + [0.1 * k + 0.025 for k in range(1, 8)],
-                              "ci": [None] + [[0.1 * k, 0.1 * k + 0.05] for k in range(1, 8)]}}
-                for s in sensors}
-    estimation = [{"layout": layout, "estimator": est, "sensor": f"camera{fov}", "fov": fov,
-                   "source": source, "mae": 0.01 * (k + 1) + fov / 10_000, "count": 10 * (k + 1)}
-                  for layout in ("paper", "aligned") for est in ("paper", "reproject")
-                  for fov in (90, 120, 150, 180)
-                  for k, source in enumerate(["measured", "geometric", "back value",
-                                              "interpolated", "prior", "all unknown"])]
+    training = {
+        s: {
+            "goal_success": rng.integers(0, 20, 16).tolist(),
+            "goal_collision": rng.integers(0, 5, 16).tolist(),
+            "steps": 100_000,
+            "wall_s": 3600.0,
+            "curve": {
+                "steps": [12_500.0 * (k + 0.5) for k in range(8)],
+                "per_seed": [[0.1 * k for k in range(8)], [None] + [0.1 * k + 0.05 for k in range(1, 8)]],
+                "mean": [0.0] + [0.1 * k + 0.025 for k in range(1, 8)],
+                "ci": [None] + [[0.1 * k, 0.1 * k + 0.05] for k in range(1, 8)],
+            },
+        }
+        for s in sensors
+    }
+    estimation = [
+        {
+            "layout": layout,
+            "estimator": est,
+            "sensor": f"camera{fov}",
+            "fov": fov,
+            "source": source,
+            "mae": 0.01 * (k + 1) + fov / 10_000,
+            "count": 10 * (k + 1),
+        }
+        for layout in ("paper", "aligned")
+        for est in ("paper", "reproject")
+        for fov in (90, 120, 150, 180)
+        for k, source in enumerate(["measured", "geometric", "back value", "interpolated", "prior", "all unknown"])
+    ]
     estimation[0]["mae"] = float("nan")
-    return {"sensors": sensors, "transfer": transfer, "finetune": finetune,
-            "training": training, "estimation": estimation}
+    return {
+        "sensors": sensors,
+        "transfer": transfer,
+        "finetune": finetune,
+        "training": training,
+        "estimation": estimation,
+    }
 
 
 @pytest.fixture(scope="module")
@@ -152,8 +195,9 @@ def test_table3_csv_and_markdown(full, tmp_path):
     camera150 = next(line for line in md.splitlines() if line.startswith("| camera150 "))
     cells = [c.strip() for c in camera150.strip("|").split("|")]
     assert cells[3] == f"{round(m * 100)} / 78" == "59 / 78"
-    laser = [c.strip() for c in next(line for line in md.splitlines()
-                                     if line.startswith("| laser ")).strip("|").split("|")]
+    laser = [
+        c.strip() for c in next(line for line in md.splitlines() if line.startswith("| laser ")).strip("|").split("|")
+    ]
     own = round(full["transfer"]["laser"]["laser"]["median"] * 100)
     on_laser = round(full["transfer"]["camera360"]["laser"]["median"] * 100)
     assert laser[1] == f"{own} / 93" and laser[2] == f"{on_laser} / –"
@@ -193,8 +237,14 @@ def test_quick_run_with_two_sensors(tmp_path):
     results = make_results(["laser", "camera90"])
     del results["estimation"]
     names = {p.name for p in report.write_figures(results, tmp_path)}
-    assert names == {"fig9_training.png", "fig9_goals.png", "fig10_own.png", "fig11a_load90_5min.png",
-                     "fig11b_load90_60min.png", "transfer_heatmap.png"}
+    assert names == {
+        "fig9_training.png",
+        "fig9_goals.png",
+        "fig10_own.png",
+        "fig11a_load90_5min.png",
+        "fig11b_load90_60min.png",
+        "transfer_heatmap.png",
+    }
     rows = report.table3_rows(results)
     assert [r["sensor"] for r in rows] == ["laser", "camera90"]
     assert rows[1]["load360_5min_median"] is None
@@ -241,9 +291,18 @@ def test_estimation_table_round_trip(full, tmp_path):
 
 
 def test_estimation_figure_partial_and_nan(tmp_path):
-    entries = [{"layout": "aligned", "estimator": "reproject", "sensor": f"camera{fov}",
-                "fov": fov, "source": "all unknown", "mae": mae, "count": 5}
-               for fov, mae in ((90, 0.2), (120, float("nan")), (150, 0.1))]
+    entries = [
+        {
+            "layout": "aligned",
+            "estimator": "reproject",
+            "sensor": f"camera{fov}",
+            "fov": fov,
+            "source": "all unknown",
+            "mae": mae,
+            "count": 5,
+        }
+        for fov, mae in ((90, 0.2), (120, float("nan")), (150, 0.1))
+    ]
     assert len(report.fig_estimation({"estimation": entries}, tmp_path / "e.png")) == 1
     assert_png(tmp_path / "e.png")
     nan_only = [dict(e, mae=float("nan")) for e in entries]
@@ -259,26 +318,65 @@ def test_fig11_rejects_unknown_panels(full, tmp_path):
 
 
 def test_precision_and_comparison_tables(tmp_path):
-    results = {"sensors": ["laser", "camera90"], "protocol": {"precision_minutes": 60.0},
-               "precision": {"camera90": {"laser": {
-                   "seeds": [0, 1], "goals": [40, 50], "collisions": [10, 0], "success": [0.8, 1.0],
-                   "ci": [[0.67, 0.89], [0.93, 1.0]], "median": 0.9,
-                   "pooled": {"goals": 90, "collisions": 10, "success": 0.9, "ci": [0.8256, 0.9448]}}}},
-               "comparisons": [{"a": {"policy": "camera90", "sensor": "laser", "test": "5min"},
-                                "b": {"policy": "laser", "sensor": "laser", "test": "5min"},
-                                "diff": -0.1234, "mean_diff": -0.1, "ci": [-0.2, -0.03], "n": 10},
-                               {"a": {"policy": "laser", "sensor": "camera90", "test": "60min"},
-                                "b": {"policy": "camera90", "sensor": "camera90", "test": "5min"},
-                                "diff": 0.02, "mean_diff": 0.01, "ci": [-0.05, 0.08], "n": 10}]}
+    results = {
+        "sensors": ["laser", "camera90"],
+        "protocol": {"precision_minutes": 60.0},
+        "precision": {
+            "camera90": {
+                "laser": {
+                    "seeds": [0, 1],
+                    "goals": [40, 50],
+                    "collisions": [10, 0],
+                    "success": [0.8, 1.0],
+                    "ci": [[0.67, 0.89], [0.93, 1.0]],
+                    "median": 0.9,
+                    "pooled": {"goals": 90, "collisions": 10, "success": 0.9, "ci": [0.8256, 0.9448]},
+                }
+            }
+        },
+        "comparisons": [
+            {
+                "a": {"policy": "camera90", "sensor": "laser", "test": "5min"},
+                "b": {"policy": "laser", "sensor": "laser", "test": "5min"},
+                "diff": -0.1234,
+                "mean_diff": -0.1,
+                "ci": [-0.2, -0.03],
+                "n": 10,
+            },
+            {
+                "a": {"policy": "laser", "sensor": "camera90", "test": "60min"},
+                "b": {"policy": "camera90", "sensor": "camera90", "test": "5min"},
+                "diff": 0.02,
+                "mean_diff": 0.01,
+                "ci": [-0.05, 0.08],
+                "n": 10,
+            },
+        ],
+    }
     (p,) = report.write_precision_table(results, tmp_path)
     line = next(x for x in p.read_text().splitlines() if x.startswith("| camera90 "))
-    assert [c.strip() for c in line.strip("|").split("|")] == ["camera90", "laser", "90", "10", "90",
-                                                              "[83, 94]", "80 100"]
+    assert [c.strip() for c in line.strip("|").split("|")] == [
+        "camera90",
+        "laser",
+        "90",
+        "10",
+        "90",
+        "[83, 94]",
+        "80 100",
+    ]
     (c,) = report.write_comparisons(results, tmp_path)
     lines = [x for x in c.read_text().splitlines() if x.startswith("| laser ") or x.startswith("| camera90 ")]
     first = [x.strip() for x in lines[0].strip("|").split("|")]
-    assert first == ["laser", "camera90 policy, 5 min", "laser policy, 5 min", "-12.3", "-10.0",
-                     "[-20, -3]", "yes", "10"]
+    assert first == [
+        "laser",
+        "camera90 policy, 5 min",
+        "laser policy, 5 min",
+        "-12.3",
+        "-10.0",
+        "[-20, -3]",
+        "yes",
+        "10",
+    ]
     assert [x.strip() for x in lines[1].strip("|").split("|")][6] == "no"
     assert report.write_precision_table({}, tmp_path / "none") == []
     assert report.write_comparisons({}, tmp_path / "none") == []

@@ -15,7 +15,6 @@ import numpy as np
 import pytest
 import torch
 from gymnasium import spaces
-
 from hsr.rl import DDQNAgent, DDQNConfig, ReplayBuffer, double_q_target, evaluate, success_rate, train
 from hsr.rl.policy import load_policy, save_policy
 from hsr.rl.train import CHECKPOINT_NAME, load_checkpoint
@@ -51,11 +50,20 @@ class Corridor(gym.Env):
         return self._obs(), r, crash, self.t >= 40 and not crash, info
 
 
-SMALL = DDQNConfig(hidden=(32, 32), learning_starts=100, batch_size=16, buffer_size=2_000,
-                   eps_decay_steps=1_500, target_every=200, lr=1e-3, seed=3)
+SMALL = DDQNConfig(
+    hidden=(32, 32),
+    learning_starts=100,
+    batch_size=16,
+    buffer_size=2_000,
+    eps_decay_steps=1_500,
+    target_every=200,
+    lr=1e-3,
+    seed=3,
+)
 
 
 # --- the pieces ----------------------------------------------------------------------------
+
 
 def test_double_q_target_hand_computed():
     """Online argmax picks the action, the target net values it (not the target's max)."""
@@ -131,13 +139,20 @@ def test_nstep_returns_hand_computed():
     # rewards 1, 2, 4, 8 then terminal at the 5th step (reward 16)
     for t, r in enumerate([1.0, 2.0, 4.0, 8.0, 16.0]):
         w.add([t], 0, r, [t + 1], t == 4, False)
-    got = sorted(zip(rb.obs[: len(rb), 0], rb.rewards[: len(rb)], rb.next_obs[: len(rb), 0],
-                     rb.terminated[: len(rb)], rb.discounts[: len(rb)]))
+    got = sorted(
+        zip(
+            rb.obs[: len(rb), 0],
+            rb.rewards[: len(rb)],
+            rb.next_obs[: len(rb), 0],
+            rb.terminated[: len(rb)],
+            rb.discounts[: len(rb)],
+        )
+    )
     expect = [
-        (0, 1 + 0.5 * 2 + 0.25 * 4, 3, 0, 0.125),   # full 3-step
+        (0, 1 + 0.5 * 2 + 0.25 * 4, 3, 0, 0.125),  # full 3-step
         (1, 2 + 0.5 * 4 + 0.25 * 8, 4, 0, 0.125),
         (2, 4 + 0.5 * 8 + 0.25 * 16, 5, 1, 0.125),  # ends in the terminal step
-        (3, 8 + 0.5 * 16, 5, 1, 0.25),              # flushed short at the terminal
+        (3, 8 + 0.5 * 16, 5, 1, 0.25),  # flushed short at the terminal
         (4, 16, 5, 1, 0.5),
     ]
     np.testing.assert_allclose(np.array(got, dtype=float), np.array(expect, dtype=float))
@@ -157,6 +172,7 @@ def test_success_rate_arithmetic():
 
 
 # --- training, checkpoints, resume -----------------------------------------------------------
+
 
 def _rows(path):
     with open(path, newline="") as f:
@@ -255,6 +271,7 @@ def test_sigkill_then_resume(tmp_path):
 
 # --- policy files and evaluation ---------------------------------------------------------------
 
+
 def test_policy_roundtrip_and_mismatch(tmp_path):
     agent = DDQNAgent(3, 3, SMALL)
     path = save_policy(tmp_path / "p.pt", agent, "corridor-v1", {"sensor": "test"})
@@ -328,8 +345,7 @@ def test_training_on_the_empty_arena_beats_random(tmp_path):
     (about 10 s here) against uniformly random actions, same protocol and seeds."""
     from hsr.sim import NavEnv, World
 
-    cfg = DDQNConfig(hidden=(64, 64), learning_starts=500, eps_decay_steps=4_000, target_every=500,
-                     lr=1e-3, seed=1)
+    cfg = DDQNConfig(hidden=(64, 64), learning_starts=500, eps_decay_steps=4_000, target_every=500, lr=1e-3, seed=1)
 
     def make():
         return NavEnv(sensor="laser", world=World.empty())

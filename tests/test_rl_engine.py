@@ -15,7 +15,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-
 from hsr.rl import DDQNAgent, DDQNConfig, ReplayBuffer, evaluate, success_rate, train
 from hsr.rl.config import RECIPES
 from hsr.rl.train import CHECKPOINT_NAME, episode_seed, load_checkpoint
@@ -40,6 +39,7 @@ def _same_weights(a, b):
 
 
 # --- the schedule ----------------------------------------------------------------------------
+
 
 class _Counting(DDQNAgent):
     """Records the environment step count at every gradient step and target copy."""
@@ -135,6 +135,7 @@ def test_batched_act_equals_one_at_a_time():
 
 # --- training on N environments ----------------------------------------------------------------
 
+
 def test_vectorized_training_learns(tmp_path):
     train(Corridor, 3_000, tmp_path / "run", VEC, checkpoint_every=1_000, progress=False)
     rows = _rows(tmp_path / "run" / "metrics.csv")
@@ -198,7 +199,9 @@ def test_vectorized_sigkill_then_resume(tmp_path):
     proc = subprocess.Popen([sys.executable, "-c", code])
     deadline = time.monotonic() + 300  # a loaded machine starts python slowly
     while time.monotonic() < deadline:
-        if (killed / CHECKPOINT_NAME).exists() and int(load_checkpoint(killed / CHECKPOINT_NAME)["counters"]["step"]) > 0:
+        if (killed / CHECKPOINT_NAME).exists() and int(
+            load_checkpoint(killed / CHECKPOINT_NAME)["counters"]["step"]
+        ) > 0:
             break
         time.sleep(0.05)
     proc.send_signal(signal.SIGKILL)
@@ -211,6 +214,7 @@ def test_vectorized_sigkill_then_resume(tmp_path):
 
 
 # --- the run folder -----------------------------------------------------------------------------
+
 
 def test_existing_run_is_not_overwritten(tmp_path):
     run = tmp_path / "run"
@@ -251,6 +255,7 @@ def test_stale_temporary_checkpoint_is_removed(tmp_path):
 
 
 # --- batched evaluation --------------------------------------------------------------------------
+
 
 def _plain_repeat(agent, make_env, steps, seed, rep):
     """The protocol written out for one repeat: the reference for the batched evaluation."""
@@ -300,6 +305,7 @@ def test_evaluation_rejects_minutes_below_one_step():
 
 
 # --- the CLI -------------------------------------------------------------------------------------
+
 
 def _hsr(*args, cwd=None):
     return subprocess.run([sys.executable, "-m", "hsr.cli", *args], capture_output=True, text=True, cwd=cwd)

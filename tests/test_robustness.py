@@ -16,18 +16,17 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-
 from hsr._io import atomic_write, check_output_dir, check_output_file
 from hsr.rl import DDQNAgent, DDQNConfig, ReplayBuffer
 from hsr.rl.config import MAX_TORCH_THREADS
-from hsr.rl.policy import (POLICY_FORMAT, POLICY_VERSION, load_policy, load_policy_file, save_policy,
-                           save_versioned)
+from hsr.rl.policy import POLICY_FORMAT, POLICY_VERSION, load_policy, load_policy_file, save_policy, save_versioned
 from hsr.rl.train import CHECKPOINT_FORMAT, CHECKPOINT_VERSION, load_checkpoint, save_checkpoint
 
 SMALL = DDQNConfig(hidden=(8,))
 
 
 # --- atomic writes ----------------------------------------------------------------------------
+
 
 @pytest.mark.parametrize("mask", [0o022, 0o077, 0o002])
 def test_atomic_write_applies_the_umask(tmp_path, mask):
@@ -69,14 +68,21 @@ def test_output_checks_catch_a_read_only_folder(tmp_path):
 
 # --- policy files -------------------------------------------------------------------------------
 
+
 def _agent():
     torch.manual_seed(0)
     return DDQNAgent(4, 3, SMALL)
 
 
 def _contents(agent, **over):
-    c = {"config": agent.config.to_dict(), "obs_dim": 4, "n_actions": 3, "observation_layout": "t-v1",
-         "meta": {}, "weights": agent.online.state_dict()}
+    c = {
+        "config": agent.config.to_dict(),
+        "obs_dim": 4,
+        "n_actions": 3,
+        "observation_layout": "t-v1",
+        "meta": {},
+        "weights": agent.online.state_dict(),
+    }
     c.update(over)
     return c
 
@@ -86,9 +92,15 @@ def _write_container(path, contents, digest=None):
     buf = io.BytesIO()
     torch.save(contents, buf)
     payload = buf.getvalue()
-    torch.save({"format": POLICY_FORMAT, "version": POLICY_VERSION,
-                "sha256": digest or hashlib.sha256(payload).hexdigest(),
-                "payload": torch.frombuffer(bytearray(payload), dtype=torch.uint8)}, path)
+    torch.save(
+        {
+            "format": POLICY_FORMAT,
+            "version": POLICY_VERSION,
+            "sha256": digest or hashlib.sha256(payload).hexdigest(),
+            "payload": torch.frombuffer(bytearray(payload), dtype=torch.uint8),
+        },
+        path,
+    )
     return payload
 
 
@@ -99,7 +111,7 @@ def test_policy_checksum_catches_a_flipped_payload_byte(tmp_path):
     data = bytearray(path.read_bytes())
     # a window of the payload found once in the file (zip padding is zeros everywhere)
     for i in range(len(payload) // 2, len(payload) - 32, 32):
-        window = payload[i:i + 32]
+        window = payload[i : i + 32]
         if bytes(data).count(window) == 1:
             break
     at = bytes(data).find(window)
@@ -113,8 +125,7 @@ def test_policy_checksum_catches_a_flipped_payload_byte(tmp_path):
 def test_policy_file_structure_errors(tmp_path):
     agent = _agent()
     p = tmp_path / "p.pt"
-    for over, msg in [({"weights": None}, "'weights' is not a dict"),
-                      ({"obs_dim": "4"}, "'obs_dim' is not an int")]:
+    for over, msg in [({"weights": None}, "'weights' is not a dict"), ({"obs_dim": "4"}, "'obs_dim' is not an int")]:
         _write_container(p, _contents(agent, **over))
         with pytest.raises(ValueError, match=msg):
             load_policy(p, 4, 3, "t-v1")
@@ -179,13 +190,15 @@ def test_shipped_policies_are_checksummed():
 
 # --- checkpoints --------------------------------------------------------------------------------
 
+
 def _checkpoint(tmp_path):
     agent = _agent()
     replay = ReplayBuffer(16, 4)
     replay.add(np.zeros(4, np.float32), 1, 0.5, np.ones(4, np.float32), False, 0.99)
     path = tmp_path / "checkpoint.pt"
-    save_checkpoint(path, agent, replay, np.random.default_rng(0), {"step": 1, "episode": 0, "wall_s": 0.0},
-                    {"obs_dim": 4})
+    save_checkpoint(
+        path, agent, replay, np.random.default_rng(0), {"step": 1, "episode": 0, "wall_s": 0.0}, {"obs_dim": 4}
+    )
     return path, agent
 
 
@@ -200,9 +213,15 @@ def test_checkpoint_roundtrip_and_checks(tmp_path):
     buf = io.BytesIO()
     torch.save(contents, buf)
     payload = buf.getvalue()
-    torch.save({"format": CHECKPOINT_FORMAT, "version": CHECKPOINT_VERSION,
-                "sha256": hashlib.sha256(payload).hexdigest(),
-                "payload": torch.frombuffer(bytearray(payload), dtype=torch.uint8)}, path)
+    torch.save(
+        {
+            "format": CHECKPOINT_FORMAT,
+            "version": CHECKPOINT_VERSION,
+            "sha256": hashlib.sha256(payload).hexdigest(),
+            "payload": torch.frombuffer(bytearray(payload), dtype=torch.uint8),
+        },
+        path,
+    )
     with pytest.raises(ValueError, match=rf"{path}: checkpoint file has no 'rng'"):
         load_checkpoint(path)
     contents["rng"] = {"numpy": 1}
@@ -223,22 +242,26 @@ def test_checkpoint_with_non_finite_weights_is_refused(tmp_path):
 
 # --- config validation --------------------------------------------------------------------------
 
-@pytest.mark.parametrize("field,value,exc,msg", [
-    ("lr", float("inf"), ValueError, "lr must be finite"),
-    ("lr", float("nan"), ValueError, "lr must be finite"),
-    ("gamma", float("nan"), ValueError, "gamma must be finite"),
-    ("tau", -float("inf"), ValueError, "tau must be finite"),
-    ("grad_clip", 1e400, ValueError, "grad_clip must be finite"),
-    ("torch_threads", 100_000, ValueError, "torch_threads must be <="),
-    ("torch_threads", MAX_TORCH_THREADS + 1, ValueError, "torch_threads"),
-    ("batch_size", 1.5, TypeError, "batch_size must be an int"),
-    ("batch_size", True, TypeError, "batch_size must be an int"),
-    ("seed", -1, ValueError, "seed must be in"),
-    ("seed", 2**64, ValueError, "seed must be in"),
-    ("hidden", (64, 2.5), TypeError, r"hidden\[1\]"),
-    ("hidden", "64", TypeError, "hidden must be a sequence"),
-    ("target_update", 3, ValueError, "target_update"),
-])
+
+@pytest.mark.parametrize(
+    "field,value,exc,msg",
+    [
+        ("lr", float("inf"), ValueError, "lr must be finite"),
+        ("lr", float("nan"), ValueError, "lr must be finite"),
+        ("gamma", float("nan"), ValueError, "gamma must be finite"),
+        ("tau", -float("inf"), ValueError, "tau must be finite"),
+        ("grad_clip", 1e400, ValueError, "grad_clip must be finite"),
+        ("torch_threads", 100_000, ValueError, "torch_threads must be <="),
+        ("torch_threads", MAX_TORCH_THREADS + 1, ValueError, "torch_threads"),
+        ("batch_size", 1.5, TypeError, "batch_size must be an int"),
+        ("batch_size", True, TypeError, "batch_size must be an int"),
+        ("seed", -1, ValueError, "seed must be in"),
+        ("seed", 2**64, ValueError, "seed must be in"),
+        ("hidden", (64, 2.5), TypeError, r"hidden\[1\]"),
+        ("hidden", "64", TypeError, "hidden must be a sequence"),
+        ("target_update", 3, ValueError, "target_update"),
+    ],
+)
 def test_ddqn_config_rejects(field, value, exc, msg):
     with pytest.raises(exc, match=msg):
         DDQNConfig(**{field: value})

@@ -8,12 +8,11 @@ import copy
 import math
 import pickle
 
+import hsr
 import numpy as np
 import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
-
-import hsr
 
 TWO_PI = 2.0 * math.pi
 
@@ -60,15 +59,15 @@ def test_keyword_ranges():
 
 
 def test_keyword_arguments():
-    s = hsr.ScanSpec(angle_min=-1.0, angle_max=1.0, angle_increment=0.5, range_min=0.2,
-                     range_max=4.0)
+    s = hsr.ScanSpec(angle_min=-1.0, angle_max=1.0, angle_increment=0.5, range_min=0.2, range_max=4.0)
     assert fields(s) == (-1.0, 1.0, 0.5, 0.2, 4.0)
     assert s.n_beams == 5
     assert hsr.ScanSpec.from_fov(fov_deg=90) == hsr.ScanSpec.from_fov(90)
 
 
-@pytest.mark.parametrize("name", ["angle_min", "angle_max", "angle_increment", "range_min",
-                                  "range_max", "n_beams", "full_circle"])
+@pytest.mark.parametrize(
+    "name", ["angle_min", "angle_max", "angle_increment", "range_min", "range_max", "n_beams", "full_circle"]
+)
 def test_attributes_are_read_only(name):
     s = hsr.ScanSpec(-0.5, 0.5, 0.1)
     before = getattr(s, name)
@@ -81,15 +80,15 @@ def test_attributes_are_read_only(name):
     "amin, amax, inc, n",
     [
         (-0.5, 0.5, 0.1, 11),
-        (0.0, 0.0, 0.1, 1),            # a single beam
-        (0.0, 0.95, 0.1, 10),          # span not a multiple of inc: floor
+        (0.0, 0.0, 0.1, 1),  # a single beam
+        (0.0, 0.95, 0.1, 10),  # span not a multiple of inc: floor
         (0.0, 0.25, 0.1, 3),
-        (3.0, 4.0, 0.2, 6),            # straddles +-pi
+        (3.0, 4.0, 0.2, 6),  # straddles +-pi
         (-4.0, -3.0, 0.25, 5),
-        (-math.pi, math.pi, TWO_PI / 24, 24),   # not 25: the last beam would overlap the first
+        (-math.pi, math.pi, TWO_PI / 24, 24),  # not 25: the last beam would overlap the first
         (0.0, TWO_PI, TWO_PI / 24, 24),
         (-math.pi, math.pi - TWO_PI / 24, TWO_PI / 24, 24),
-        (0.0, TWO_PI, 1.0, 6),         # 7 by span, 6 by turn
+        (0.0, TWO_PI, 1.0, 6),  # 7 by span, 6 by turn
         (0.0, TWO_PI - 0.3, 0.3, 20),
         (1.0, 1.0 + 6 * TWO_PI / 7, TWO_PI / 7, 7),
     ],
@@ -107,10 +106,10 @@ def test_n_beams_examples(amin, amax, inc, n):
         (0.0, TWO_PI, TWO_PI / 24, True),
         (-math.pi, math.pi - TWO_PI / 24, TWO_PI / 24, True),
         (1.0, 1.0 + 6 * TWO_PI / 7, TWO_PI / 7, True),
-        (0.0, 0.0, TWO_PI, True),            # one beam covering everything
+        (0.0, 0.0, TWO_PI, True),  # one beam covering everything
         (-0.5, 0.5, 0.1, False),
-        (0.0, TWO_PI - 0.3, 0.3, False),     # 20 * 0.3 = 6 < 2*pi
-        (0.0, TWO_PI, 1.0, False),           # 6 beams of 1 rad leave a gap
+        (0.0, TWO_PI - 0.3, 0.3, False),  # 20 * 0.3 = 6 < 2*pi
+        (0.0, TWO_PI, 1.0, False),  # 6 beams of 1 rad leave a gap
         (-math.pi, math.pi - 2 * TWO_PI / 24, TWO_PI / 24, False),  # 23 of 24
     ],
 )
@@ -192,16 +191,16 @@ NAN, INF = float("nan"), float("inf")
         (-0.5, 0.5, 0.1, 0.12, NAN),
         (-0.5, 0.5, 0.1, 0.12, INF),
         (-0.5, 0.5, 0.1, -INF, 3.5),
-        (-0.5, 0.5, 0.0),                 # inc <= 0
+        (-0.5, 0.5, 0.0),  # inc <= 0
         (-0.5, 0.5, -0.1),
         (-0.5, 0.5, -0.0),
-        (0.5, -0.5, 0.1),                 # angle_max < angle_min
+        (0.5, -0.5, 0.1),  # angle_max < angle_min
         (0.0, -1e-6, 0.1),
         (-math.pi, math.pi + 1e-6, 0.1),  # span > 2*pi
         (0.0, 7.0, 0.1),
         (0.0, 100.0, 1.0),
-        (-0.5, 0.5, 0.1, -0.01, 3.5),     # range_min < 0
-        (-0.5, 0.5, 0.1, 1.0, 1.0),       # range_min >= range_max
+        (-0.5, 0.5, 0.1, -0.01, 3.5),  # range_min < 0
+        (-0.5, 0.5, 0.1, 1.0, 1.0),  # range_min >= range_max
         (-0.5, 0.5, 0.1, 2.0, 1.0),
     ],
 )
@@ -213,10 +212,10 @@ def test_invalid_spec_raises(args):
 @pytest.mark.parametrize(
     "args",
     [
-        (-math.pi, math.pi, 0.1),       # span exactly 2*pi is allowed
+        (-math.pi, math.pi, 0.1),  # span exactly 2*pi is allowed
         (0.0, TWO_PI, TWO_PI / 24),
-        (0.0, 0.0, 0.1),                # a single beam
-        (-0.5, 0.5, 0.1, 0.0, 3.5),     # range_min 0 is allowed
+        (0.0, 0.0, 0.1),  # a single beam
+        (-0.5, 0.5, 0.1, 0.0, 3.5),  # range_min 0 is allowed
         (-0.5, 0.5, 0.1, 0.0, 1e-9),
     ],
 )
@@ -262,9 +261,12 @@ def test_equality_with_other_types():
 )
 def test_pickle_and_copy_round_trip(make):
     s = make()
-    for t in (pickle.loads(pickle.dumps(s)),
-              pickle.loads(pickle.dumps(s, protocol=pickle.HIGHEST_PROTOCOL)),
-              copy.copy(s), copy.deepcopy(s)):
+    for t in (
+        pickle.loads(pickle.dumps(s)),
+        pickle.loads(pickle.dumps(s, protocol=pickle.HIGHEST_PROTOCOL)),
+        copy.copy(s),
+        copy.deepcopy(s),
+    ):
         assert isinstance(t, hsr.ScanSpec)
         assert t == s
         assert fields(t) == fields(s)
@@ -349,8 +351,9 @@ def test_from_fov_360():
     np.testing.assert_allclose(s.angles(), -math.pi + np.arange(24) * TWO_PI / 24, atol=1e-12)
 
 
-@pytest.mark.parametrize("fov", [15, 30, 45, 60, 75, 90, 105, 120, 135, 150, 165, 180, 195,
-                                 210, 225, 240, 270, 300, 330, 345, 360])
+@pytest.mark.parametrize(
+    "fov", [15, 30, 45, 60, 75, 90, 105, 120, 135, 150, 165, 180, 195, 210, 225, 240, 270, 300, 330, 345, 360]
+)
 def test_from_fov_equations_multiples_of_15(fov):
     n, amin, amax, inc = fov_equations(fov)
     if fov < 360:
@@ -362,12 +365,12 @@ def test_from_fov_equations_multiples_of_15(fov):
     assert s.n_beams == expected_n_beams(amin, amax, inc)
     assert s.n_beams == min(n, math.floor(TWO_PI / inc + 1e-9))
     # the beams are symmetric about +0.1 rad
-    assert (s.angle_min + s.angle_max) / 2 == pytest.approx(0.1 if fov < 360 else -TWO_PI / 48,
-                                                            abs=1e-12)
+    assert (s.angle_min + s.angle_max) / 2 == pytest.approx(0.1 if fov < 360 else -TWO_PI / 48, abs=1e-12)
 
 
-@pytest.mark.parametrize("fov, n", [(7.5, 3), (22.5, 4), (97.5, 9), (1.0, 2), (7.0, 2),
-                                    (8.0, 3), (100.0, 9), (96.0, 8)])
+@pytest.mark.parametrize(
+    "fov, n", [(7.5, 3), (22.5, 4), (97.5, 9), (1.0, 2), (7.0, 2), (8.0, 3), (100.0, 9), (96.0, 8)]
+)
 def test_from_fov_rounds_half_up(fov, n):
     s = hsr.ScanSpec.from_fov(fov)
     assert s.n_beams == n

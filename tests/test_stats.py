@@ -19,7 +19,7 @@ def _iqm_by_hand(x) -> float:
     x = np.sort(np.asarray(x, float))
     n = len(x)
     assert n % 4 == 0
-    return float(x[n // 4: n - n // 4].mean())
+    return float(x[n // 4 : n - n // 4].mean())
 
 
 def test_iqm_is_the_mean_of_the_middle_half():
@@ -126,8 +126,7 @@ def test_wilson_matches_the_closed_form(goals, collisions):
 
 
 def test_bad_input_is_named():
-    for bad, match in (([], "runs"), ([[0.5], []], r"runs\[1\]"), ([[0.5, float("nan")]], "finite"),
-                       ("abc", "runs")):
+    for bad, match in (([], "runs"), ([[0.5], []], r"runs\[1\]"), ([[0.5, float("nan")]], "finite"), ("abc", "runs")):
         with pytest.raises(ValueError, match=match):
             stats.summary(bad)
     with pytest.raises(ValueError, match="statistic"):

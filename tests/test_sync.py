@@ -22,10 +22,9 @@ from collections import deque
 
 import numpy as np
 import pytest
+from hsr.sync import ApproximateTimeSync
 from hypothesis import given, settings
 from hypothesis import strategies as st
-
-from hsr.sync import ApproximateTimeSync
 
 INF = math.inf
 

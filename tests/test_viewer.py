@@ -19,10 +19,9 @@ import pytest
 
 rr = pytest.importorskip("rerun")
 import rerun.blueprint as rrb  # noqa: E402
-from rerun.chunk import RrdReader  # noqa: E402
-
 from hsr.sim import NavEnv  # noqa: E402
 from hsr.viz import Recorder, default_blueprint  # noqa: E402
+from rerun.chunk import RrdReader  # noqa: E402
 
 TOOL = Path(__file__).resolve().parents[1] / "tools" / "viewer_screenshots.py"
 _spec = importlib.util.spec_from_file_location("viewer_screenshots", TOOL)
@@ -54,12 +53,24 @@ def record(path, sensors=("laser", "camera90"), steps=12, seed=0):
             env.reset(seed=seed)
             for i in range(steps):
                 _, _, term, trunc, _ = env.step(int(rng.integers(5)))
-                rec.on_eval_step({"q_values": rng.normal(size=5).astype(np.float32), "repeat": 0,
-                                  "goals": i // 4, "collisions": i // 6})
+                rec.on_eval_step(
+                    {
+                        "q_values": rng.normal(size=5).astype(np.float32),
+                        "repeat": 0,
+                        "goals": i // 4,
+                        "collisions": i // 6,
+                    }
+                )
                 if term or trunc:
                     env.reset()
-        rec.log_eval_report({"policy": "test", "minutes": 1, "repeats": [
-            {"repeat": 0, "goals": 1, "collisions": 0, "success": 1.0}], "median_success": 1.0})
+        rec.log_eval_report(
+            {
+                "policy": "test",
+                "minutes": 1,
+                "repeats": [{"repeat": 0, "goals": 1, "collisions": 0, "success": 1.0}],
+                "median_success": 1.0,
+            }
+        )
         return rec
 
 
@@ -110,6 +121,7 @@ def test_blueprint_only_recorded_families():
     class Rec:
         stages = ("rl",)
         seen = {"envs": 1}
+
     views, _ = views_of(default_blueprint(Rec()))
     assert views and all(str(v.origin).startswith("rl") for v in views)
     training = {v.name for v in views_of(default_blueprint(Rec(), training=True))[0]}
@@ -140,8 +152,7 @@ def test_missing_file_exits_2(tmp_path, capsys):
 
 
 def run_tool(*args, timeout=600):
-    p = subprocess.run([sys.executable, str(TOOL), *map(str, args)], capture_output=True, text=True,
-                       timeout=timeout)
+    p = subprocess.run([sys.executable, str(TOOL), *map(str, args)], capture_output=True, text=True, timeout=timeout)
     if p.returncode == vs.EXIT_VIEWER_FAILED:
         # The viewer stopped answering (its calls wait 15 s; a software rasterizer on an
         # overloaded machine can miss that three times): not a verdict on the blueprint.

@@ -11,29 +11,45 @@ import numpy as np
 import pytest
 
 rr = pytest.importorskip("rerun")
-from rerun.chunk import RrdReader  # noqa: E402
-
 import hsr  # noqa: E402
 from hsr.sim import NavEnv  # noqa: E402
 from hsr.sim.sensors import FrameTiming, Rig360Config  # noqa: E402
 from hsr.viz import STAGES, TIMELINES, Recorder  # noqa: E402
 from hsr.viz._arrow import tensor_array  # noqa: E402
 from hsr.viz.blueprint import ACTION_NAMES, HEADING_COLOR, ROBOT_COLOR, SERIES_COLORS, TRAIL_COLOR  # noqa: E402
+from rerun.chunk import RrdReader  # noqa: E402
 
 N = 30
 TIMES = {"step", "sim_time", "episode"}
 
 # docs/recording.md, per family: the per-step entities (one row per recorded step) and the
 # static ones, for one camera with one sub-camera (camera90).
-WORLD_STATIC = ["/world", "/world/arena/walls", "/world/arena/boxes", "/world/arena/cylinders",
-                "/world/goals", "/world/robot/body", "/world/robot/heading"]
+WORLD_STATIC = [
+    "/world",
+    "/world/arena/walls",
+    "/world/arena/boxes",
+    "/world/arena/cylinders",
+    "/world/goals",
+    "/world/robot/body",
+    "/world/robot/heading",
+]
 WORLD_STEP = ["/world/robot", "/world/goal", "/world/trajectory"]
-SENSORS_STEP = ["/world/robot/sensors/laser", "/world/robot/sensors/cam0/image/depth",
-                "/world/robot/sensors/cam0/cloud"]
+SENSORS_STEP = [
+    "/world/robot/sensors/laser",
+    "/world/robot/sensors/cam0/image/depth",
+    "/world/robot/sensors/cam0/cloud",
+]
 SENSORS_ONCE = ["/world/robot/sensors/cam0", "/world/robot/sensors/cam0/image"]  # once per env
 STAGES_STATIC = ["/stages", "/stages/rings"]
-STAGES_STEP = ["/stages/X", "/stages/Y", "/stages/estimates", "/stages/ranges", "/stages/laser",
-               "/stages/error", "/stages/mae"]
+STAGES_STEP = [
+    "/stages/X",
+    "/stages/Y",
+    "/stages/estimates",
+    "/stages/ranges",
+    "/stages/laser",
+    "/stages/error",
+    "/stages/mae",
+]
 RL_ENV_STEP = ["/rl/action", "/rl/reward"]
 
 
@@ -212,8 +228,9 @@ def test_range_rings_and_static_styles(camera90):
     assert static(store, "/world/robot/body", "Cylinders3D:colors") == [rgba(ROBOT_COLOR)]
     assert static(store, "/world/robot/heading", "Arrows3D:colors") == [rgba(HEADING_COLOR)]
     robot = NavEnv("camera90").robot
-    np.testing.assert_allclose(static(store, "/world/robot/heading", "Arrows3D:vectors"),
-                               [[robot.radius + 0.2, 0, 0]], atol=1e-6)
+    np.testing.assert_allclose(
+        static(store, "/world/robot/heading", "Arrows3D:vectors"), [[robot.radius + 0.2, 0, 0]], atol=1e-6
+    )
     assert static(store, "/world/robot/heading", "Arrows3D:radii") == [pytest.approx(0.05)]
     assert static(store, "/world/trajectory", "LineStrips3D:colors") == [rgba(TRAIL_COLOR)]
     assert static(store, "/world/trajectory", "LineStrips3D:radii") == [pytest.approx(0.025)]
@@ -330,8 +347,7 @@ def test_camera360_sync_rows_follow_the_pairs(tmp_path):
     ents, _, store = read(path)
     synced = sum(i["synced"] for i in infos)
     assert 0 < synced < N
-    for p in ("/stages/X", "/stages/Y", "/sync/offset") + tuple(
-            f"/world/robot/sensors/cam{k}/cloud" for k in range(4)):
+    for p in ("/stages/X", "/stages/Y", "/sync/offset") + tuple(f"/world/robot/sensors/cam{k}/cloud" for k in range(4)):
         assert ents[p]["rows"] == synced, p
     for p in ("/sync/synced", "/sync/dropped", "/stages/ranges", "/stages/estimates", "/stages/error"):
         assert ents[p]["rows"] == N, p
@@ -407,8 +423,9 @@ def test_bar_chart_columns_roundtrip(tmp_path):
     path = tmp_path / "bars.rrd"
     st = rr.RecordingStream("hsr_test")
     st.save(path)
-    st.send_columns("q", indexes=[rr.TimeColumn("step", sequence=np.arange(9))],
-                    columns=[bar_chart_column(v)], strict=True)
+    st.send_columns(
+        "q", indexes=[rr.TimeColumn("step", sequence=np.arange(9))], columns=[bar_chart_column(v)], strict=True
+    )
     st.flush()
     st.disconnect()
     _, _, store = read(path)
@@ -419,17 +436,25 @@ def test_bar_chart_columns_roundtrip(tmp_path):
 def test_train_and_eval_log_the_agent(tmp_path):
     from hsr.rl import DDQNConfig, evaluate, train
 
-    cfg = DDQNConfig(hidden=(16, 16), learning_starts=8, batch_size=8, buffer_size=200, train_every=2,
-                     eps_decay_steps=20, seed=0)
+    cfg = DDQNConfig(
+        hidden=(16, 16), learning_starts=8, batch_size=8, buffer_size=200, train_every=2, eps_decay_steps=20, seed=0
+    )
     losses = []
     path = tmp_path / "train.rrd"
     with Recorder(path) as rec:
+
         def on_step(d):
             losses.append(d["loss"])
             rec.on_train_step(d)
 
-        train(lambda: rec.wrap(NavEnv("laser", max_steps=15)), N, tmp_path / "run", config=cfg,
-              progress=False, on_step=on_step)
+        train(
+            lambda: rec.wrap(NavEnv("laser", max_steps=15)),
+            N,
+            tmp_path / "run",
+            config=cfg,
+            progress=False,
+            on_step=on_step,
+        )
     ents, _, store = read(path)
     assert ents["/rl/q"]["rows"] == ents["/rl/epsilon"]["rows"] == ents["/rl/action"]["rows"] == N
     assert ents["/rl/loss"]["rows"] == sum(x is not None for x in losses) > 0
@@ -450,8 +475,13 @@ def test_train_and_eval_log_the_agent(tmp_path):
     path = tmp_path / "eval.rrd"
     steps = 25
     with Recorder(path) as rec:
-        report = evaluate(tmp_path / "run" / "policy.pt", lambda: rec.wrap(NavEnv("camera90")),
-                          minutes=steps * 0.2 / 60, repeats=2, on_step=rec.on_eval_step)
+        report = evaluate(
+            tmp_path / "run" / "policy.pt",
+            lambda: rec.wrap(NavEnv("camera90")),
+            minutes=steps * 0.2 / 60,
+            repeats=2,
+            on_step=rec.on_eval_step,
+        )
         rec.log_eval_report(report)
     ents, _, store = read(path)
     for p in ("/eval/goals", "/eval/collisions", "/eval/success", "/eval/repeat", "/rl/q", "/rl/action"):
@@ -501,8 +531,9 @@ def test_cli_demo_and_eval_write_recordings(tmp_path, capsys, monkeypatch):
     # A sensor without a shipped policy is driven by the laser policy, and says so.
     import hsr.rl
 
-    monkeypatch.setattr(hsr.rl, "shipped_policies",
-                        lambda: {k: v for k, v in hsr.rl.policy.shipped_policies().items() if k == "laser"})
+    monkeypatch.setattr(
+        hsr.rl, "shipped_policies", lambda: {k: v for k, v in hsr.rl.policy.shipped_policies().items() if k == "laser"}
+    )
     assert cli.main(["demo", "--out", str(out), "--steps", "5", "--sensor", "camera120"]) == 0
     assert "no shipped 'camera120' policy" in capsys.readouterr().out
     monkeypatch.setattr(hsr.rl, "shipped_policies", lambda: {})
@@ -511,8 +542,26 @@ def test_cli_demo_and_eval_write_recordings(tmp_path, capsys, monkeypatch):
     assert cli.main(["demo", "--out", str(out), "--steps", "5", "--rrd-stages", "world,bogus"]) == 2
 
     rrd = tmp_path / "eval.rrd"
-    assert cli.main(["eval", "--policy", "laser", "--sensor", "laser", "--minutes", str(10 * 0.2 / 60),
-                     "--repeats", "1", "--rrd", str(rrd), "--rrd-every", "2"]) == 0
+    assert (
+        cli.main(
+            [
+                "eval",
+                "--policy",
+                "laser",
+                "--sensor",
+                "laser",
+                "--minutes",
+                str(10 * 0.2 / 60),
+                "--repeats",
+                "1",
+                "--rrd",
+                str(rrd),
+                "--rrd-every",
+                "2",
+            ]
+        )
+        == 0
+    )
     ents, _, _ = read(rrd)
     assert ents["/world/robot"]["rows"] == 5 and ents["/eval/report"]["rows"] == 1
 
@@ -528,7 +577,13 @@ def test_the_recorder_stays_small():
     root = Path(hsr.viz.__file__).parent
     files = [f for f in root.rglob("*.py") if f.name != "blueprint.py"]  # the viewer's own
     assert {f.stem for f in (root / "loggers").glob("*.py")} >= {
-        "world", "sensors", "stages", "sync", "rl", "evaluation"}
+        "world",
+        "sensors",
+        "stages",
+        "sync",
+        "rl",
+        "evaluation",
+    }
     for f in files:
         tree = ast.parse(f.read_text())
         for node in ast.walk(tree):

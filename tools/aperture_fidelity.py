@@ -26,9 +26,8 @@ import json
 import math
 import sys
 
-import numpy as np
-
 import hsr
+import numpy as np
 from hsr._io import atomic_write
 
 R_CAM = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
@@ -52,8 +51,7 @@ def random_room(rng):
         segs += [np.stack([b[i], b[(i + 1) % 4]]) for i in range(4)]
     while True:  # a robot pose clear of walls and boxes
         p = rng.uniform([0.4, 0.4], [w - 0.4, d - 0.4])
-        if all(not (x0 - 0.4 < p[0] < x1 + 0.4 and y0 - 0.4 < p[1] < y1 + 0.4)
-               for x0, y0, x1, y1 in boxes):
+        if all(not (x0 - 0.4 < p[0] < x1 + 0.4 and y0 - 0.4 < p[1] < y1 + 0.4) for x0, y0, x1, y1 in boxes):
             break
     yaw = rng.uniform(-math.pi, math.pi)
     c, s = math.cos(-yaw), math.sin(-yaw)
@@ -64,8 +62,8 @@ def random_room(rng):
 def cast(origin, dirs, segs):
     """Ray parameter t >= 0 of the first hit of origin + t * dir (dirs (N, 2)); inf on none."""
     a, b = segs[:, 0], segs[:, 1]
-    e = b - a                                   # (K, 2)
-    oa = a - origin                             # (K, 2)
+    e = b - a  # (K, 2)
+    oa = a - origin  # (K, 2)
     den = dirs[:, None, 0] * e[None, :, 1] - dirs[:, None, 1] * e[None, :, 0]  # (N, K)
     with np.errstate(divide="ignore", invalid="ignore"):
         t = (oa[None, :, 0] * e[None, :, 1] - oa[None, :, 1] * e[None, :, 0]) / den
@@ -115,14 +113,24 @@ def main(argv=None):
     centres = spec.angle_min + spec.angle_increment * np.arange(spec.n_beams)
     laser_dirs = np.stack([np.cos(centres), np.sin(centres)], axis=1)
     configs = [(a, fp) for a in APERTURES_DEG for fp in (True, False)]
-    hs = {(a, fp): hsr.Homogenizer(spec, extrinsic=T, min_height=MIN_H, max_height=MAX_H,
-                                   aperture=None if a is None else math.radians(a),
-                                   mark_unseen=True) for a, fp in configs}
+    hs = {
+        (a, fp): hsr.Homogenizer(
+            spec,
+            extrinsic=T,
+            min_height=MIN_H,
+            max_height=MAX_H,
+            aperture=None if a is None else math.radians(a),
+            mark_unseen=True,
+        )
+        for a, fp in configs
+    }
     rng = np.random.default_rng(args.seed)
     rooms = [random_room(rng) for _ in range(args.rooms)]
     truths = [np.minimum(cast(np.zeros(2), laser_dirs, s), spec.range_max) for s in rooms]
-    print(f"{args.rooms} closed-form rooms, seed {args.seed}, depth noise {args.noise} m; "
-          f"spec from_fov(90): {spec.n_beams} beams, camera at {CAM_T.tolist()} m")
+    print(
+        f"{args.rooms} closed-form rooms, seed {args.seed}, depth noise {args.noise} m; "
+        f"spec from_fov(90): {spec.n_beams} beams, camera at {CAM_T.tolist()} m"
+    )
     out = {}
     for w, hgt in res:
         errs = {c: [] for c in configs}
@@ -133,8 +141,7 @@ def main(argv=None):
                 y = hs[c].from_depth(depth, *K, footprint=c[1])
                 seen = ~np.isnan(y)
                 empty[c] += int(np.isposinf(y[seen]).sum())
-                r = np.clip(np.where(np.isposinf(y), spec.range_max, y), spec.range_min,
-                            spec.range_max)
+                r = np.clip(np.where(np.isposinf(y), spec.range_max, y), spec.range_min, spec.range_max)
                 errs[c].append(np.abs(r[seen] - truth[seen]))
         print()
         print(f"{w}x{hgt} ({w} columns per 90 degrees)")
@@ -145,18 +152,26 @@ def main(argv=None):
         for c in configs:
             e = np.concatenate(errs[c])
             name = "whole bin" if c[0] is None else f"{c[0]:g} deg"
-            row = dict(aperture_deg=c[0], footprint=c[1], mae=float(e.mean()),
-                       median=float(np.median(e)), p90=float(np.percentile(e, 90)),
-                       empty_share=empty[c] / max(1, e.size), beams=int(e.size))
+            row = dict(
+                aperture_deg=c[0],
+                footprint=c[1],
+                mae=float(e.mean()),
+                median=float(np.median(e)),
+                p90=float(np.percentile(e, 90)),
+                empty_share=empty[c] / max(1, e.size),
+                beams=int(e.size),
+            )
             rows.append(row)
-            print(f"{name:>12}{str(c[1]):>11}{row['mae']:>9.3f}{row['median']:>10.3f}"
-                  f"{row['p90']:>8.3f}{row['empty_share']:>8.1%}")
+            print(
+                f"{name:>12}{str(c[1]):>11}{row['mae']:>9.3f}{row['median']:>10.3f}"
+                f"{row['p90']:>8.3f}{row['empty_share']:>8.1%}"
+            )
         out[f"{w}x{hgt}"] = rows
     if args.json:
+
         def write(tmp):
             with open(tmp, "w") as f:
-                json.dump({"rooms": args.rooms, "seed": args.seed, "noise": args.noise,
-                           "results": out}, f, indent=2)
+                json.dump({"rooms": args.rooms, "seed": args.seed, "noise": args.noise, "results": out}, f, indent=2)
 
         atomic_write(args.json, write)
         print(f"wrote {args.json}")

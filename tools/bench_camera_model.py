@@ -42,8 +42,10 @@ def main() -> None:
                     env.camera.capture(env.pose, noise)
                 cap = (time.perf_counter() - t) / 50
                 base = base or step
-                print(f"round {rnd} {model:10s} step {step * 1e3:7.2f} ms  capture {cap * 1e3:7.2f} ms  "
-                      f"pixels {env.camera.n_pixels:6d}  step ratio to ideal {step / base:6.1f}")
+                print(
+                    f"round {rnd} {model:10s} step {step * 1e3:7.2f} ms  capture {cap * 1e3:7.2f} ms  "
+                    f"pixels {env.camera.n_pixels:6d}  step ratio to ideal {step / base:6.1f}"
+                )
             finally:
                 env.close()
 

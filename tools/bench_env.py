@@ -56,8 +56,9 @@ def bench(sim, sensor: str, backend: str, steps: int, seed: int = 0) -> tuple[fl
     return rate, episodes
 
 
-def _run(sim, sensor: str, backend: str, steps: int, seed: int = 0, record: dict | None = None,
-         rrd: str | None = None) -> tuple[float, float, int, float]:
+def _run(
+    sim, sensor: str, backend: str, steps: int, seed: int = 0, record: dict | None = None, rrd: str | None = None
+) -> tuple[float, float, int, float]:
     """(steps/s wall, steps/s of process CPU, episodes, main-thread CPU s) over ``steps``
     random steps; with ``record`` (Recorder keyword arguments) they are recorded into ``rrd``."""
     env = sim.NavEnv(sensor, render_backend=backend, seed=seed)
@@ -98,11 +99,22 @@ def bench_record(sim, sensors, backend: str, steps: int, repeats: int, every: in
     import statistics
     import tempfile
 
-    print(f"Rerun recording cost: {steps} random steps per run, {repeats} alternated runs each; "
-          f"recorder: all stages, every={every}; backend {backend}")
-    cols = [f"{'sensor':<10}", f"{'off st/s':>9}", f"{'rec st/s':>9}", f"{'slowdown':>8}",
-            f"{'median':>7}", f"{'+us/step':>8}", f"{'main':>6}", f"{'threads':>7}",
-            f"{'MB/1k st':>8}", f"{'target':>6}"]
+    print(
+        f"Rerun recording cost: {steps} random steps per run, {repeats} alternated runs each; "
+        f"recorder: all stages, every={every}; backend {backend}"
+    )
+    cols = [
+        f"{'sensor':<10}",
+        f"{'off st/s':>9}",
+        f"{'rec st/s':>9}",
+        f"{'slowdown':>8}",
+        f"{'median':>7}",
+        f"{'+us/step':>8}",
+        f"{'main':>6}",
+        f"{'threads':>7}",
+        f"{'MB/1k st':>8}",
+        f"{'target':>6}",
+    ]
     header = "| " + " | ".join(cols) + " |"
     print(header)
     print("|" + "|".join("-" * len(c) for c in header.split("|")[1:-1]) + "|")
@@ -127,14 +139,24 @@ def bench_record(sim, sensors, backend: str, steps: int, repeats: int, every: in
             proc_on = min(1.0 / r[1] for r in on)
             slow = 1.0 - b / a
             worst = max(worst, slow)
-            cells = [f"{sensor:<10}", f"{a:9.0f}", f"{b:9.0f}", f"{slow:8.1%}", f"{med:7.1%}",
-                     f"{1e6 / b - 1e6 / a:8.1f}", f"{1e6 * (main_on - main_off):6.1f}",
-                     f"{1e6 * ((proc_on - main_on) - (proc_off - main_off)):7.1f}",
-                     f"{size / 1e6 / steps * 1000:8.2f}", f"{'25%':>6}"]
+            cells = [
+                f"{sensor:<10}",
+                f"{a:9.0f}",
+                f"{b:9.0f}",
+                f"{slow:8.1%}",
+                f"{med:7.1%}",
+                f"{1e6 / b - 1e6 / a:8.1f}",
+                f"{1e6 * (main_on - main_off):6.1f}",
+                f"{1e6 * ((proc_on - main_on) - (proc_off - main_off)):7.1f}",
+                f"{size / 1e6 / steps * 1000:8.2f}",
+                f"{'25%':>6}",
+            ]
             print("| " + " | ".join(cells) + " |", flush=True)
-    print("slowdown: best recorded run against best unrecorded run (median: medians); +us/step: "
-          "added wall time per step; main / threads: added CPU us per step in the loop's thread "
-          "and in Rerun's threads; MB/1k st: file size per 1000 steps")
+    print(
+        "slowdown: best recorded run against best unrecorded run (median: medians); +us/step: "
+        "added wall time per step; main / threads: added CPU us per step in the loop's thread "
+        "and in Rerun's threads; MB/1k st: file size per 1000 steps"
+    )
     return 0 if worst <= 0.25 else 1
 
 
@@ -142,8 +164,10 @@ def bench_depth_path(sim, sensors, backend: str, steps: int, repeats: int) -> in
     """The --depth-path table: us per sensing step, cloud path against depth path."""
     from hsr import depth_to_points
 
-    print(f"Cameras' sensing per control step, {steps} depth image sets per run, best of "
-          f"{repeats} alternated runs; backend {backend}")
+    print(
+        f"Cameras' sensing per control step, {steps} depth image sets per run, best of "
+        f"{repeats} alternated runs; backend {backend}"
+    )
     cols = [f"{'sensor':<10}", f"{'cloud us':>9}", f"{'depth us':>9}", f"{'speed-up':>8}"]
     header = "| " + " | ".join(cols) + " |"
     print(header)
@@ -181,8 +205,7 @@ def bench_depth_path(sim, sensors, backend: str, steps: int, repeats: int) -> in
                 best[fn] = min(best[fn], (time.perf_counter() - t0) / steps)
         env.close()
         a, b = best[clouds] * 1e6, best[depth] * 1e6
-        print("| " + " | ".join([f"{sensor:<10}", f"{a:9.1f}", f"{b:9.1f}", f"{a / b:7.2f}x"]) + " |",
-              flush=True)
+        print("| " + " | ".join([f"{sensor:<10}", f"{a:9.1f}", f"{b:9.1f}", f"{a / b:7.2f}x"]) + " |", flush=True)
     return 0
 
 
@@ -208,18 +231,25 @@ def profile(sim, sensor: str, backend: str, steps: int) -> None:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--steps", type=int, default=3000, help="steps per sensor (default 3000)")
-    ap.add_argument("--backends", default="raycast,render",
-                    help="camera backends to run, comma-separated (default raycast,render)")
+    ap.add_argument(
+        "--backends", default="raycast,render", help="camera backends to run, comma-separated (default raycast,render)"
+    )
     ap.add_argument("--sensors", default=None, help="comma-separated subset of the sensors")
     ap.add_argument("--profile", metavar="SENSOR", help="cProfile one sensor instead")
-    ap.add_argument("--record", action="store_true",
-                    help="steps/s with and without a full Rerun recording (hsr.viz) instead")
-    ap.add_argument("--record-every", type=int, default=1, metavar="K",
-                    help="with --record: record one step in K (default 1: every step)")
-    ap.add_argument("--depth-path", action="store_true",
-                    help="the cameras' sensing: cloud path against depth path, instead")
-    ap.add_argument("--repeats", type=int, default=3,
-                    help="with --record / --depth-path: alternated runs (default 3)")
+    ap.add_argument(
+        "--record", action="store_true", help="steps/s with and without a full Rerun recording (hsr.viz) instead"
+    )
+    ap.add_argument(
+        "--record-every",
+        type=int,
+        default=1,
+        metavar="K",
+        help="with --record: record one step in K (default 1: every step)",
+    )
+    ap.add_argument(
+        "--depth-path", action="store_true", help="the cameras' sensing: cloud path against depth path, instead"
+    )
+    ap.add_argument("--repeats", type=int, default=3, help="with --record / --depth-path: alternated runs (default 3)")
     args = ap.parse_args()
     if args.steps < 1:
         ap.error("--steps must be >= 1")
@@ -248,12 +278,21 @@ def main() -> int:
 
     import pybullet
 
-    print(f"hsr.sim.NavEnv, stage world, {args.steps} random steps per row; "
-          f"{os.cpu_count()} CPUs, {platform.processor() or platform.machine()}, "
-          f"Python {platform.python_version()}, numpy {np.__version__}, "
-          f"pybullet API {pybullet.getAPIVersion()}")
-    columns = [f"{'sensor':<10}", f"{'backend':<8}", f"{'steps/s':>8}", f"{'us/step':>8}",
-               f"{'x laser':>7}", f"{'episodes':>8}", f"{'target':>7}"]
+    print(
+        f"hsr.sim.NavEnv, stage world, {args.steps} random steps per row; "
+        f"{os.cpu_count()} CPUs, {platform.processor() or platform.machine()}, "
+        f"Python {platform.python_version()}, numpy {np.__version__}, "
+        f"pybullet API {pybullet.getAPIVersion()}"
+    )
+    columns = [
+        f"{'sensor':<10}",
+        f"{'backend':<8}",
+        f"{'steps/s':>8}",
+        f"{'us/step':>8}",
+        f"{'x laser':>7}",
+        f"{'episodes':>8}",
+        f"{'target':>7}",
+    ]
     header = "| " + " | ".join(columns) + " |"
     print(header)
     print("|" + "|".join("-" * (len(c)) for c in header.split("|")[1:-1]) + "|")
@@ -272,8 +311,7 @@ def main() -> int:
             if target and rate < target:
                 failed.append(sensor)
             b = "-" if sensor == "laser" else backend
-            cells = [f"{sensor:<10}", f"{b:<8}", f"{rate:8.0f}", f"{1e6 / rate:8.1f}", ratio,
-                     f"{episodes:8d}", mark]
+            cells = [f"{sensor:<10}", f"{b:<8}", f"{rate:8.0f}", f"{1e6 / rate:8.1f}", ratio, f"{episodes:8d}", mark]
             print("| " + " | ".join(cells) + " |", flush=True)
     if failed:
         print(f"below target: {', '.join(failed)}")

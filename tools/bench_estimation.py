@@ -43,12 +43,10 @@ import time
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
-import numpy as np
-
-from hsr._machine import cpu_model
-
 import hsr
+import numpy as np
 from hsr import _core
+from hsr._machine import cpu_model
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "tests"))
 import room as rm  # noqa: E402
@@ -58,8 +56,6 @@ RMIN, RMAX = 0.12, 3.5
 FOVS = (90, 120, 150, 180)
 START = (0.75, 0.62, 0.37)
 SOURCES = {1: "geom", 2: "back", 3: "interp", 4: "prior"}
-
-
 
 
 def make_layout(kind: str, fov: float) -> hsr.Layout:
@@ -222,7 +218,12 @@ def timing(room, traj, n_calls, seed):
     out = {}
     for name, s in samples.items():
         med = statistics.median(s)
-        out[name] = {"median_us": med, "p90_us": float(np.percentile(s, 90)), "calls": len(s), "ratio_to_sort": med / base}
+        out[name] = {
+            "median_us": med,
+            "p90_us": float(np.percentile(s, 90)),
+            "calls": len(s),
+            "ratio_to_sort": med / base,
+        }
     out["_memory_points_reproject"] = int(len(est["reproject"].memory))
     out["_cloud_points"] = int(clouds[0].shape[0])
     return out

@@ -40,12 +40,10 @@ import time
 # thread runs on; one BLAS thread keeps the interleaved comparison fair to both sides.
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
+import hsr
 import numpy as np
-
 from hsr._io import atomic_write
 from hsr._machine import cpu_model
-
-import hsr
 
 TWO_PI = 2.0 * math.pi
 R_CAM = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
@@ -55,8 +53,6 @@ T_CAM[:3, 3] = [0.05, 0.0, 0.2]
 MIN_H, MAX_H = 0.02, 0.5
 
 
-
-
 def scene(width, height, rng, invalid=0.05):
     """Depth image (metres) of a room seen by the forward camera, plus its intrinsics."""
     fx = (width / 2) / math.tan(math.radians(45.0))
@@ -64,11 +60,11 @@ def scene(width, height, rng, invalid=0.05):
     cx, cy = (width - 1) / 2, (height - 1) / 2
     v, u = np.mgrid[0:height, 0:width].astype(np.float64)
     dx, dy = (u - cx) / fx, (v - cy) / fy  # ray (dx, dy, 1) in the optical frame
-    d = np.full((height, width), 4.0)       # back wall 4 m ahead
+    d = np.full((height, width), 4.0)  # back wall 4 m ahead
     with np.errstate(divide="ignore", invalid="ignore"):
-        d = np.minimum(d, np.where(dx > 1e-9, 1.2 / dx, np.inf))    # right wall at x = 1.2
+        d = np.minimum(d, np.where(dx > 1e-9, 1.2 / dx, np.inf))  # right wall at x = 1.2
         d = np.minimum(d, np.where(dx < -1e-9, -1.5 / dx, np.inf))  # left wall at x = -1.5
-        d = np.minimum(d, np.where(dy > 1e-9, 0.2 / dy, np.inf))    # floor 0.2 m below
+        d = np.minimum(d, np.where(dy > 1e-9, 0.2 / dy, np.inf))  # floor 0.2 m below
     boxes = [(-0.6, -0.1, 1.0, -0.25), (0.3, 0.9, 1.8, -0.45), (-1.2, -0.7, 2.5, -0.1)]
     for x0, x1, z, top in boxes:  # front face of a box: x in [x0, x1], from y=top down
         hit = (dx * z >= x0) & (dx * z <= x1) & (dy * z >= top)
@@ -154,14 +150,13 @@ def main(argv=None):
         if name not in ("room", "random"):
             ap.error(f"--scenes: unknown scene {name!r}")
     spec = hsr.ScanSpec.from_fov(90, range_max=3.5)
-    hs = {n: hsr.Homogenizer(spec, extrinsic=T_CAM, min_height=MIN_H, max_height=MAX_H,
-                             n_threads=n) for n in threads}
+    hs = {n: hsr.Homogenizer(spec, extrinsic=T_CAM, min_height=MIN_H, max_height=MAX_H, n_threads=n) for n in threads}
     classic = hsr._core._bench.classic_loop
 
-    print(f"machine: {platform.node()}  nproc={os.cpu_count()}  cpu={cpu_model()}  "
-          f"load average {os.getloadavg()[0]:.1f}")
-    print(f"python {platform.python_version()}  numpy {np.__version__}  "
-          f"hsr {getattr(hsr, '__version__', '?')}")
+    print(
+        f"machine: {platform.node()}  nproc={os.cpu_count()}  cpu={cpu_model()}  load average {os.getloadavg()[0]:.1f}"
+    )
+    print(f"python {platform.python_version()}  numpy {np.__version__}  hsr {getattr(hsr, '__version__', '?')}")
     results = {}
     for scene_name in scenes:
         rng = np.random.default_rng(0)
@@ -170,12 +165,20 @@ def main(argv=None):
         mm = to_mm(depth)
         metres = mm.astype(np.float32) / np.float32(1000.0)  # the u16 image, in metres
         metres[mm == 0] = np.nan
-        cloud = backproject(metres, fx, fy, cx, cy)         # (H, W, 3) float32, NaN invalid
+        cloud = backproject(metres, fx, fy, cx, cy)  # (H, W, 3) float32, NaN invalid
         flat = np.ascontiguousarray(cloud.reshape(-1, 3))  # (P, 3)
         n_points = flat.shape[0]
-        npimpl = NumpyHomogenizer(spec.angle_min, spec.angle_increment, spec.n_beams,
-                                  spec.full_circle, spec.range_min, spec.range_max, T_CAM,
-                                  MIN_H, MAX_H)
+        npimpl = NumpyHomogenizer(
+            spec.angle_min,
+            spec.angle_increment,
+            spec.n_beams,
+            spec.full_circle,
+            spec.range_min,
+            spec.range_max,
+            T_CAM,
+            MIN_H,
+            MAX_H,
+        )
         cases = {}  # name -> (callable, the copy it is compared with)
         h1 = hs[threads[0]]
         cases["classic loop"] = (lambda: classic(h1._impl, flat), "copy cloud")
@@ -183,11 +186,14 @@ def main(argv=None):
             cases[f"hsr organized t={n}"] = (lambda h=h: h(cloud), "copy cloud")
             cases[f"hsr flat t={n}"] = (lambda h=h: h(flat), "copy cloud")
             cases[f"depth u16 t={n}"] = (
-                lambda h=h: h.from_depth(mm, fx, fy, cx, cy, 0.001, footprint=False), "copy u16")
+                lambda h=h: h.from_depth(mm, fx, fy, cx, cy, 0.001, footprint=False),
+                "copy u16",
+            )
             cases[f"depth u16 fp t={n}"] = (
-                lambda h=h: h.from_depth(mm, fx, fy, cx, cy, 0.001, footprint=True), "copy u16")
-            cases[f"depth f32 t={n}"] = (
-                lambda h=h: h.from_depth(metres, fx, fy, cx, cy, footprint=False), "copy f32")
+                lambda h=h: h.from_depth(mm, fx, fy, cx, cy, 0.001, footprint=True),
+                "copy u16",
+            )
+            cases[f"depth f32 t={n}"] = (lambda h=h: h.from_depth(metres, fx, fy, cx, cy, footprint=False), "copy f32")
         if not args.no_numpy:
             cases["numpy"] = (lambda: npimpl(flat), "copy cloud")
         cases["copy cloud"] = (lambda: cloud.copy(), "copy cloud")
@@ -200,17 +206,15 @@ def main(argv=None):
         for n, h in hs.items():
             checks[f"hsr organized t={n}"] = mismatches(h(cloud), ref)
             checks[f"hsr flat t={n}"] = mismatches(h(flat), ref)
-            checks[f"depth u16 t={n}"] = mismatches(
-                h.from_depth(mm, fx, fy, cx, cy, 0.001, footprint=False), ref)
-            checks[f"depth f32 t={n}"] = mismatches(
-                h.from_depth(metres, fx, fy, cx, cy, footprint=False), ref)
+            checks[f"depth u16 t={n}"] = mismatches(h.from_depth(mm, fx, fy, cx, cy, 0.001, footprint=False), ref)
+            checks[f"depth f32 t={n}"] = mismatches(h.from_depth(metres, fx, fy, cx, cy, footprint=False), ref)
             fp = h.from_depth(mm, fx, fy, cx, cy, 0.001, footprint=True)
             fin = np.isfinite(ref)
             checks[f"depth u16 fp t={n} (> no-fp)"] = int(
-                (~np.isfinite(fp[fin]) | (fp[fin] > ref[fin] * (1 + 1e-5))).sum())
+                (~np.isfinite(fp[fin]) | (fp[fin] > ref[fin] * (1 + 1e-5))).sum()
+            )
         both = np.isfinite(ref)
-        max_diff = float(np.max(np.abs(h1(flat)[both] - classic(h1._impl, flat)[both]),
-                                initial=0.0))
+        max_diff = float(np.max(np.abs(h1(flat)[both] - classic(h1._impl, flat)[both]), initial=0.0))
 
         for fn, _ in cases.values():  # warm up (the depth tables are built here)
             fn()
@@ -224,40 +228,57 @@ def main(argv=None):
         best = {name: min(ts) for name, ts in times.items()}
 
         print()
-        print(f"scene {scene_name}: {args.width}x{args.height} = {n_points} points, "
-              f"{int(np.isnan(flat[:, 0]).sum())} invalid; spec from_fov(90): {spec.n_beams} "
-              f"beams; height [{MIN_H}, {MAX_H}]; repeats={args.repeats}")
-        hdr = (f"{'case':<22}{'median ms':>10}{'min ms':>9}{'Mpts/s':>9}{'vs classic':>12}"
-               f"{'vs copy':>9}")
+        print(
+            f"scene {scene_name}: {args.width}x{args.height} = {n_points} points, "
+            f"{int(np.isnan(flat[:, 0]).sum())} invalid; spec from_fov(90): {spec.n_beams} "
+            f"beams; height [{MIN_H}, {MAX_H}]; repeats={args.repeats}"
+        )
+        hdr = f"{'case':<22}{'median ms':>10}{'min ms':>9}{'Mpts/s':>9}{'vs classic':>12}{'vs copy':>9}"
         print(hdr)
         print("-" * len(hdr))
         for name, (_, copy_name) in cases.items():
             t = med[name]
-            print(f"{name:<22}{t * 1e3:>10.3f}{best[name] * 1e3:>9.3f}{n_points / t / 1e6:>9.1f}"
-                  f"{med['classic loop'] / t:>11.2f}x{t / med[copy_name]:>8.2f}x")
+            print(
+                f"{name:<22}{t * 1e3:>10.3f}{best[name] * 1e3:>9.3f}{n_points / t / 1e6:>9.1f}"
+                f"{med['classic loop'] / t:>11.2f}x{t / med[copy_name]:>8.2f}x"
+            )
         print(f"hsr vs classic loop, largest difference on finite beams: {max_diff:.2e} m")
         print("mismatching beams against the numpy implementation (tol 1e-5):")
         for name, m in checks.items():
             print(f"  {name:<32}{m}")
         results[scene_name] = {
-            "points": n_points, "median_s": med, "min_s": best,
+            "points": n_points,
+            "median_s": med,
+            "min_s": best,
             "speedup_vs_classic": {k: med["classic loop"] / v for k, v in med.items()},
             "ratio_vs_copy": {k: med[k] / med[c] for k, (_, c) in cases.items()},
-            "mismatching_beams": checks, "max_diff_vs_classic_m": max_diff,
+            "mismatching_beams": checks,
+            "max_diff_vs_classic_m": max_diff,
         }
 
     pool_us, spawn_us = hsr._core._bench.pool_overhead(2, 2000)
     print()
-    print(f"two tasks per call: persistent pool {pool_us:.1f} us, "
-          f"a thread started and joined per call {spawn_us:.1f} us")
+    print(
+        f"two tasks per call: persistent pool {pool_us:.1f} us, a thread started and joined per call {spawn_us:.1f} us"
+    )
     if args.json:
         result = {
-            "machine": {"node": platform.node(), "nproc": os.cpu_count(), "cpu": cpu_model(),
-                        "loadavg": os.getloadavg()[0]},
-            "width": args.width, "height": args.height, "repeats": args.repeats,
-            "threads": threads, "n_beams": spec.n_beams, "scenes": results,
-            "pool_us": pool_us, "spawn_us": spawn_us,
+            "machine": {
+                "node": platform.node(),
+                "nproc": os.cpu_count(),
+                "cpu": cpu_model(),
+                "loadavg": os.getloadavg()[0],
+            },
+            "width": args.width,
+            "height": args.height,
+            "repeats": args.repeats,
+            "threads": threads,
+            "n_beams": spec.n_beams,
+            "scenes": results,
+            "pool_us": pool_us,
+            "spawn_us": spawn_us,
         }
+
         def write(tmp):
             with open(tmp, "w") as f:
                 json.dump(result, f, indent=2)

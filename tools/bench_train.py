@@ -70,8 +70,15 @@ def hsr_train(make_env, steps: int, config) -> tuple[float, float]:
 
     marks = {}
     with tempfile.TemporaryDirectory() as out:
-        train(make_env, config.learning_starts + steps, out, config, checkpoint_every=10**9,
-              progress=False, on_step=lambda s: _mark(marks, s["step"]))
+        train(
+            make_env,
+            config.learning_starts + steps,
+            out,
+            config,
+            checkpoint_every=10**9,
+            progress=False,
+            on_step=lambda s: _mark(marks, s["step"]),
+        )
     return _rates(marks)
 
 
@@ -93,9 +100,21 @@ def sb3_train(make_env, steps: int) -> tuple[float, float] | None:
             return True
 
     env = make_env()
-    model = DQN("MlpPolicy", env, policy_kwargs={"net_arch": [256, 256]}, learning_rate=1e-3,
-                buffer_size=200_000, learning_starts=LEARNING_STARTS, batch_size=64, train_freq=1,
-                gradient_steps=1, target_update_interval=500, seed=0, device="cpu", verbose=0)
+    model = DQN(
+        "MlpPolicy",
+        env,
+        policy_kwargs={"net_arch": [256, 256]},
+        learning_rate=1e-3,
+        buffer_size=200_000,
+        learning_starts=LEARNING_STARTS,
+        batch_size=64,
+        train_freq=1,
+        gradient_steps=1,
+        target_update_interval=500,
+        seed=0,
+        device="cpu",
+        verbose=0,
+    )
     clock = Clock()
     model.learn(total_timesteps=LEARNING_STARTS + steps, callback=clock)
     env.close()
@@ -108,16 +127,14 @@ def evaluation_wall(make_env, batched: bool) -> float:
     from hsr.rl import evaluate
 
     t = time.perf_counter()
-    evaluate("laser", make_env, minutes=5.0, repeats=5, seed=0,
-             on_step=None if batched else (lambda d: None))
+    evaluate("laser", make_env, minutes=5.0, repeats=5, seed=0, on_step=None if batched else (lambda d: None))
     return time.perf_counter() - t
 
 
 def main(argv=None) -> int:
     import gymnasium as gym
-    import torch
-
     import hsr.sim  # noqa: F401  (registers hsr/Nav-v0)
+    import torch
     from hsr.rl import DDQNConfig
     from hsr.rl.config import RECIPES
 
@@ -125,8 +142,9 @@ def main(argv=None) -> int:
     ap.add_argument("--sensors", default="laser,camera90")
     ap.add_argument("--recipes", default="reproduce-v1,fast", help="comma-separated RECIPES names")
     ap.add_argument("--steps", type=int, default=3000, help="learning steps timed per line")
-    ap.add_argument("--set", action="append", default=[], metavar="RECIPE:KEY=VALUE",
-                    help="override a recipe's DDQNConfig field")
+    ap.add_argument(
+        "--set", action="append", default=[], metavar="RECIPE:KEY=VALUE", help="override a recipe's DDQNConfig field"
+    )
     ap.add_argument("--no-sb3", action="store_true", help="skip the stable-baselines3 line")
     ap.add_argument("--no-eval", action="store_true", help="skip the evaluation timing")
     ap.add_argument("--json", default=None)
@@ -142,14 +160,19 @@ def main(argv=None) -> int:
             if target == name:
                 over[k] = json.loads(v)
         configs[name] = DDQNConfig.from_dict({**DDQNConfig().to_dict(), **over, "learning_starts": LEARNING_STARTS})
-    print(f"{os.cpu_count()} CPUs, {platform.processor() or platform.machine()}, torch "
-          f"{torch.__version__}, 1 torch thread, load average {os.getloadavg()[0]:.1f}, "
-          f"{args.steps} learning steps per line")
+    print(
+        f"{os.cpu_count()} CPUs, {platform.processor() or platform.machine()}, torch "
+        f"{torch.__version__}, 1 torch thread, load average {os.getloadavg()[0]:.1f}, "
+        f"{args.steps} learning steps per line"
+    )
     for name, c in configs.items():
-        print(f"  {name}: n_envs {c.n_envs}, replay_ratio {c.replay_ratio}, batch {c.batch_size}, "
-              f"hidden {list(c.hidden)}, n_step {c.n_step}")
+        print(
+            f"  {name}: n_envs {c.n_envs}, replay_ratio {c.replay_ratio}, batch {c.batch_size}, "
+            f"hidden {list(c.hidden)}, n_step {c.n_step}"
+        )
     results = {"load_average": os.getloadavg()[0], "steps": args.steps, "sensors": {}}
     for sensor in args.sensors.split(","):
+
         def make(sensor=sensor):
             return gym.make("hsr/Nav-v0", sensor=sensor)
 
@@ -170,14 +193,19 @@ def main(argv=None) -> int:
                 line += f"   x{w / r[first][0]:.2f} {first} (x{c / r[first][1]:.2f})"
             print(line)
         if not args.no_sb3:
-            print(f"  {'sb3 DQN':<16}{r['sb3'][0]:>9.0f} ({r['sb3'][1]:.0f})" if r["sb3"] else
-                  "  sb3 DQN         not installed (pip install 'hsr[bench]')")
+            print(
+                f"  {'sb3 DQN':<16}{r['sb3'][0]:>9.0f} ({r['sb3'][1]:.0f})"
+                if r["sb3"]
+                else "  sb3 DQN         not installed (pip install 'hsr[bench]')"
+            )
         if not args.no_eval and sensor == args.sensors.split(",")[0]:
             r["eval_batched_s"] = evaluation_wall(make, batched=True)
             r["eval_sequential_s"] = evaluation_wall(make, batched=False)
-            print(f"  evaluation 5 x 5 min, shipped laser policy: {r['eval_batched_s']:.1f} s batched, "
-                  f"{r['eval_sequential_s']:.1f} s one repeat at a time "
-                  f"(x{r['eval_sequential_s'] / r['eval_batched_s']:.2f})")
+            print(
+                f"  evaluation 5 x 5 min, shipped laser policy: {r['eval_batched_s']:.1f} s batched, "
+                f"{r['eval_sequential_s']:.1f} s one repeat at a time "
+                f"(x{r['eval_sequential_s'] / r['eval_batched_s']:.2f})"
+            )
         results["sensors"][sensor] = r
     if args.json:
         from hsr._io import atomic_write

@@ -24,7 +24,6 @@ from pathlib import Path
 
 def main(argv=None) -> int:
     import torch
-
     from hsr._io import atomic_write
     from hsr.rl import DDQNConfig, evaluate, train
     from hsr.rl.config import RECIPES
@@ -54,20 +53,32 @@ def main(argv=None) -> int:
                 train(make, args.steps, out, config, checkpoint_every=10**9, progress=False)
                 wall, cpu = time.perf_counter() - t, time.process_time() - c
                 report = evaluate(Path(out) / "policy.pt", make, minutes=5.0, repeats=5, seed=0)
-            run = {"recipe": name, "seed": seed, "sensor": args.sensor, "steps": args.steps,
-                   "config": config.to_dict(), "train_wall_s": round(wall, 1), "train_cpu_s": round(cpu, 1),
-                   "load_average": round(os.getloadavg()[0], 1),
-                   "repeats": [r["success"] for r in report["repeats"]],
-                   "median_success": report["median_success"]}
+            run = {
+                "recipe": name,
+                "seed": seed,
+                "sensor": args.sensor,
+                "steps": args.steps,
+                "config": config.to_dict(),
+                "train_wall_s": round(wall, 1),
+                "train_cpu_s": round(cpu, 1),
+                "load_average": round(os.getloadavg()[0], 1),
+                "repeats": [r["success"] for r in report["repeats"]],
+                "median_success": report["median_success"],
+            }
             results["runs"].append(run)
             by = {}
             for r in results["runs"]:
                 by.setdefault(r["recipe"], []).append(r["median_success"])
-            results["summary"] = {k: {"seeds": len(v), "per_seed_median": v, "median_over_seeds": statistics.median(v)}
-                                  for k, v in by.items()}
+            results["summary"] = {
+                k: {"seeds": len(v), "per_seed_median": v, "median_over_seeds": statistics.median(v)}
+                for k, v in by.items()
+            }
             atomic_write(args.out, lambda tmp: Path(tmp).write_text(json.dumps(results, indent=2)))
-            print(f"{name} seed {seed}: median success {run['median_success']:.1%} "
-                  f"(train {wall:.0f} s wall, {cpu:.0f} s CPU)", flush=True)
+            print(
+                f"{name} seed {seed}: median success {run['median_success']:.1%} "
+                f"(train {wall:.0f} s wall, {cpu:.0f} s CPU)",
+                flush=True,
+            )
     return 0
 
 

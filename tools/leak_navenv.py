@@ -12,7 +12,6 @@ import argparse
 import os
 
 import pybullet as p
-
 from hsr.sim import NavEnv, World
 
 

@@ -12,7 +12,6 @@ from __future__ import annotations
 import sys
 
 import torch
-
 from hsr.rl.policy import POLICY_FORMAT, POLICY_VERSION, load_policy_file, save_versioned
 
 
@@ -26,7 +25,8 @@ def resave(path: str) -> str:
     save_versioned(path, POLICY_FORMAT, POLICY_VERSION, contents, "policy", finite=("weights",))
     new = load_policy_file(path)
     if set(new["weights"]) != set(old["weights"]) or not all(
-            torch.equal(new["weights"][k], old["weights"][k]) for k in old["weights"]):
+        torch.equal(new["weights"][k], old["weights"][k]) for k in old["weights"]
+    ):
         raise SystemExit(f"{path}: weights differ after re-saving")
     if {k: new[k] for k in contents if k != "weights"} != {k: old[k] for k in contents if k != "weights"}:
         raise SystemExit(f"{path}: metadata differs after re-saving")

@@ -47,8 +47,10 @@ def main(argv=None) -> int:
         paper = PAPER_TABLE3.get(s, (None,))[0]
         line = f"  {s:10s} median {100 * su['median']:5.1f}  IQM {100 * su['iqm']:5.1f} {_ci(su['ci'], signed=False)}"
         if paper is not None and su["ci"]:
-            line += (f"  paper {paper}  {100 * su['iqm'] - paper:+.1f} "
-                     f"[{100 * su['ci'][0] - paper:+.1f}, {100 * su['ci'][1] - paper:+.1f}]")
+            line += (
+                f"  paper {paper}  {100 * su['iqm'] - paper:+.1f} "
+                f"[{100 * su['ci'][0] - paper:+.1f}, {100 * su['ci'][1] - paper:+.1f}]"
+            )
         print(line)
     print("loaded policy minus the sensor's own policy (points), paired on the evaluation seeds")
     for block, kind in ((t, "5 min"), (ft, "60 min fine-tuned")):

@@ -19,7 +19,6 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
 import io_logs as L  # noqa: E402
-
 from hsr.io import ScanConfig, convert  # noqa: E402
 
 
@@ -31,16 +30,22 @@ def main() -> None:
     a = ap.parse_args()
     runs = {
         "one 90-degree camera": ([L.Camera("camera", 90.0)], ("/camera/depth/image_raw",)),
-        "two 120-degree cameras": ([L.Camera("front", 120.0), L.Camera("back", 120.0, math.pi, -0.05, delay=0.03)],
-                                   ("/front/depth/image_raw", "/back/depth/image_raw")),
+        "two 120-degree cameras": (
+            [L.Camera("front", 120.0), L.Camera("back", 120.0, math.pi, -0.05, delay=0.03)],
+            ("/front/depth/image_raw", "/back/depth/image_raw"),
+        ),
     }
     with tempfile.TemporaryDirectory() as d:
         for i, (what, (cams, topics)) in enumerate(runs.items()):
             sim = L.simulate(cams, n_frames=a.frames)
             src = L.write_log(Path(d) / f"in{i}", "ros2-sqlite3", cams, sim)
-            r = convert(src, Path(d) / f"out{i}", ScanConfig(depth_topics=topics, odom_topic="/odom",
-                                                             laser_topic="/scan", layout=a.layout,
-                                                             estimator=a.estimator))
+            r = convert(
+                src,
+                Path(d) / f"out{i}",
+                ScanConfig(
+                    depth_topics=topics, odom_topic="/odom", laser_topic="/scan", layout=a.layout, estimator=a.estimator
+                ),
+            )
             print(f"{what} ({a.layout}, {a.estimator}): {r.scans} scans")
             for g, f in r.fidelity.items():
                 if f["n"]:

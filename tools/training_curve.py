@@ -48,8 +48,15 @@ def main(argv=None) -> int:
         print("| steps | episodes | goals | collisions | success | epsilon | wall time |")
         print("|---|---|---|---|---|---|---|")
     for b in blocks(rows, args.block):
-        cells = (f"{b['from'] // 1000}k-{b['to'] // 1000}k", b["episodes"], b["goals"], b["collisions"],
-                 f"{b['success']:.1%}", f"{b['epsilon']:.2f}", f"{b['wall_s'] / 60:.1f} min")
+        cells = (
+            f"{b['from'] // 1000}k-{b['to'] // 1000}k",
+            b["episodes"],
+            b["goals"],
+            b["collisions"],
+            f"{b['success']:.1%}",
+            f"{b['epsilon']:.2f}",
+            f"{b['wall_s'] / 60:.1f} min",
+        )
         print("| " + " | ".join(map(str, cells)) + " |" if args.markdown else "  ".join(f"{c:>10}" for c in cells))
     if args.per_goal and rows:
         n_goals = sum(1 for k in rows[0] if k.endswith("_success"))

@@ -50,8 +50,9 @@ STARTUP_TIMEOUT_S = 60.0  #: the viewer's gRPC server answers within ~1 s on a l
 LOAD_TIMEOUT_S = 60.0
 MAX_SETTLE_SHOTS = 12  #: screenshots per step at most while waiting for a stable frame
 SCREENSHOT_TRIES = 3  #: a screenshot that times out (15 s) is asked for again, this often in all
-NO_ADAPTER_HINT = ("no Vulkan adapter: install a driver, e.g. `apt-get install -y mesa-vulkan-drivers` "
-                   "(software rendering)")
+NO_ADAPTER_HINT = (
+    "no Vulkan adapter: install a driver, e.g. `apt-get install -y mesa-vulkan-drivers` (software rendering)"
+)
 
 
 class ViewerUnavailable(RuntimeError):
@@ -155,13 +156,27 @@ def headless_viewer(size: tuple[int, int], *, rerun: str | None = None, log_path
         env = dict(os.environ, XDG_RUNTIME_DIR=os.environ.get("XDG_RUNTIME_DIR") or tmp, RERUN_ANALYTICS="0")
         with open(log, "wb") as out:
             proc = subprocess.Popen(
-                [exe, "--headless", "--window-size", f"{size[0]}x{size[1]}", "--port", str(port),
-                 "--hide-welcome-screen", "--memory-limit", "2GiB"],
-                stdout=out, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, env=env,
+                [
+                    exe,
+                    "--headless",
+                    "--window-size",
+                    f"{size[0]}x{size[1]}",
+                    "--port",
+                    str(port),
+                    "--hide-welcome-screen",
+                    "--memory-limit",
+                    "2GiB",
+                ],
+                stdout=out,
+                stderr=subprocess.STDOUT,
+                stdin=subprocess.DEVNULL,
+                env=env,
                 # `rerun` in a venv is a Python launcher that runs the real binary as its child:
                 # a group of their own, so that both are ended (a leftover headless viewer keeps
                 # rendering and eats a core).
-                start_new_session=True, preexec_fn=_die_with_parent)
+                start_new_session=True,
+                preexec_fn=_die_with_parent,
+            )
         try:
             client = None
             deadline = time.monotonic() + STARTUP_TIMEOUT_S
@@ -224,8 +239,7 @@ def _settled_screenshot(client, view_id=None, max_size: int | None = None) -> by
         if h == prev:
             return png
         prev = h
-    print(f"warning: the frame did not settle in {MAX_SETTLE_SHOTS} screenshots (kept the last)",
-          file=sys.stderr)
+    print(f"warning: the frame did not settle in {MAX_SETTLE_SHOTS} screenshots (kept the last)", file=sys.stderr)
     return png
 
 
@@ -266,9 +280,19 @@ def _shown_views(client, views) -> set[str]:
     return shown
 
 
-def capture(client, rrd: Path, steps: list[int], out: Path, *, name: str, timeline: str = "step",
-            views: bool = False, all_tabs: bool = True, force: bool = False,
-            max_size: int | None = None) -> tuple[list[Path], list[Report]]:
+def capture(
+    client,
+    rrd: Path,
+    steps: list[int],
+    out: Path,
+    *,
+    name: str,
+    timeline: str = "step",
+    views: bool = False,
+    all_tabs: bool = True,
+    force: bool = False,
+    max_size: int | None = None,
+) -> tuple[list[Path], list[Report]]:
     """Screenshots of ``rrd`` at ``steps`` into ``out``; returns (files, reports of every view)."""
     rec, tl = _open(client, rrd, timeline)
     bad = [s for s in steps if not (tl.start <= s <= tl.end)]
@@ -298,8 +322,9 @@ def capture(client, rrd: Path, steps: list[int], out: Path, *, name: str, timeli
         state = client.get_state()
         tabs = _tab_containers(base_bp) if base_bp else []
         # Without tabs every visible view is drawn; with tabs ask the viewer which ones are.
-        shown = _shown_views(client, state.views) if tabs or not all_tabs else {
-            v.view_id for v in state.views if v.visible}
+        shown = (
+            _shown_views(client, state.views) if tabs or not all_tabs else {v.view_id for v in state.views if v.visible}
+        )
         if views:
             for v in state.views:
                 if v.view_id in shown:
@@ -329,16 +354,21 @@ def capture(client, rrd: Path, steps: list[int], out: Path, *, name: str, timeli
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = argparse.ArgumentParser(
+        description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     p.add_argument("rrd", nargs="?", help="the recording (.rrd)")
     p.add_argument("--steps", default="1", help="comma-separated time values to capture (default 1)")
     p.add_argument("--timeline", default="step", help="sequence timeline the steps are on (default step)")
     p.add_argument("--size", default="1600x1000", help="viewer window, logical points (default 1600x1000)")
     p.add_argument("--out", default="screenshots", help="output folder (default screenshots/)")
     p.add_argument("--name", default=None, help="file name prefix (default: the recording's stem)")
-    p.add_argument("--max-size", type=int, default=None,
-                   help="scale the whole-viewer PNGs down to this longest side, pixels (default: full size)")
+    p.add_argument(
+        "--max-size",
+        type=int,
+        default=None,
+        help="scale the whole-viewer PNGs down to this longest side, pixels (default: full size)",
+    )
     p.add_argument("--views", action="store_true", help="also one PNG per drawn view")
     p.add_argument("--no-tabs", action="store_true", help="check only the views of the active tabs")
     p.add_argument("--force", action="store_true", help="overwrite existing PNGs")
@@ -364,12 +394,23 @@ def main(argv: list[str] | None = None) -> int:
     try:
         with headless_viewer(size, rerun=a.rerun, log_path=a.log) as client:
             if a.check:
-                print(f"viewer {client.get_state().viewer_version} runs headless here "
-                      f"({time.monotonic() - t0:.1f} s to start)")
+                print(
+                    f"viewer {client.get_state().viewer_version} runs headless here "
+                    f"({time.monotonic() - t0:.1f} s to start)"
+                )
                 return EXIT_OK
-            files, reports = capture(client, rrd, steps, Path(a.out), name=a.name or rrd.stem,
-                                     timeline=a.timeline, views=a.views, all_tabs=not a.no_tabs,
-                                     force=a.force, max_size=a.max_size)
+            files, reports = capture(
+                client,
+                rrd,
+                steps,
+                Path(a.out),
+                name=a.name or rrd.stem,
+                timeline=a.timeline,
+                views=a.views,
+                all_tabs=not a.no_tabs,
+                force=a.force,
+                max_size=a.max_size,
+            )
     except ViewerUnavailable as e:
         print(f"viewer unavailable: {e}", file=sys.stderr)
         return EXIT_NO_VIEWER
@@ -385,8 +426,11 @@ def main(argv: list[str] | None = None) -> int:
     for r in reports:
         print(("ERROR " if r.severity == "error" else "warning ") + str(r), file=sys.stderr)
     errors = [r for r in reports if r.severity == "error"]
-    print(f"{len(files)} screenshots, {len(errors)} view errors, "
-          f"{len(reports) - len(errors)} warnings, {time.monotonic() - t0:.1f} s", file=sys.stderr)
+    print(
+        f"{len(files)} screenshots, {len(errors)} view errors, "
+        f"{len(reports) - len(errors)} warnings, {time.monotonic() - t0:.1f} s",
+        file=sys.stderr,
+    )
     return EXIT_VIEW_ERRORS if errors else EXIT_OK
 
 

@@ -17,7 +17,9 @@ namespace {
 double motion(hsr_fuzz::Input& in) {
   // Often no motion at all on an axis, so single huge components are reached quickly.
   const std::uint8_t k = in.byte();
-  double d = (k % 3 == 0) ? 0.0 : (k % 3 == 1) ? static_cast<double>(in.raw<std::int8_t>()) / 100.0 : in.real();
+  double d = (k % 3 == 0)   ? 0.0
+             : (k % 3 == 1) ? static_cast<double>(in.raw<std::int8_t>()) / 100.0
+                            : in.real();
   return d;
 }
 
@@ -33,8 +35,8 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
       planner.range_min = in.real();
       planner.range_max = in.real();
     }
-    const hsr::Layout layout = (in.byte() & 1) ? hsr::Layout::paper(fov, planner)
-                                               : hsr::Layout::aligned(fov, planner);
+    const hsr::Layout layout =
+        (in.byte() & 1) ? hsr::Layout::paper(fov, planner) : hsr::Layout::aligned(fov, planner);
     hsr::EstimatorConfig c;
     if (in.byte() & 1) {
       c.back_init = in.real();
@@ -44,8 +46,9 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
       c.robot_radius = in.real();
       c.free_space_margin = in.real();
     }
-    hsr::Estimator e(layout, (in.byte() & 1) ? hsr::Estimator::Method::Paper
-                                              : hsr::Estimator::Method::Reproject, c);
+    hsr::Estimator e(
+        layout, (in.byte() & 1) ? hsr::Estimator::Method::Paper : hsr::Estimator::Method::Reproject,
+        c);
     const std::size_t n = static_cast<std::size_t>(layout.n_total());
     std::vector<float> y(n), out(n);
     std::vector<std::uint8_t> source(n);
@@ -54,7 +57,8 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
         e.reset();
         continue;
       }
-      // Mostly what Layout::sort gives (NaN in the slots the camera cannot see), sometimes anything.
+      // Mostly what Layout::sort gives (NaN in the slots the camera cannot see), sometimes
+      // anything.
       const bool sorted = in.byte() & 1;
       for (std::size_t i = 0; i < n; ++i) {
         if (sorted && !layout.is_known(static_cast<int>(i))) {

@@ -12,9 +12,12 @@ namespace {
 
 hsr::ScanSpec make_spec(hsr_fuzz::Input& in) {
   switch (in.byte() % 3) {
-    case 0: return hsr::ScanSpec::laser(in.in_range(1, 720), in.real(), in.real());
-    case 1: return hsr::ScanSpec::from_fov(in.real(), in.real(), in.real());
-    default: return hsr::ScanSpec(in.real(), in.real(), in.real(), in.real(), in.real());
+    case 0:
+      return hsr::ScanSpec::laser(in.in_range(1, 720), in.real(), in.real());
+    case 1:
+      return hsr::ScanSpec::from_fov(in.real(), in.real(), in.real());
+    default:
+      return hsr::ScanSpec(in.real(), in.real(), in.real(), in.real(), in.real());
   }
 }
 
@@ -28,7 +31,8 @@ void points(hsr_fuzz::Input& in, const hsr::Homogenizer& h) {
   view.coord_stride = 1 + in.byte() % 2;
   view.col_stride = 3 * view.coord_stride + in.byte() % 2;
   view.row_stride = view.cols * view.col_stride + in.byte() % 3;
-  std::vector<T> buf(static_cast<std::size_t>(view.rows * view.row_stride + 3 * view.coord_stride + 1));
+  std::vector<T> buf(
+      static_cast<std::size_t>(view.rows * view.row_stride + 3 * view.coord_stride + 1));
   for (auto& v : buf) v = in.value<T>();
   view.data = buf.data();
   std::vector<float> out(static_cast<std::size_t>(h.spec().n_beams()));
@@ -66,11 +70,21 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
     const hsr::Homogenizer h(spec, T, in.real(), in.real(), 1);
     while (!in.empty()) {
       switch (in.byte() % 5) {
-        case 0: points<float>(in, h); break;
-        case 1: points<double>(in, h); break;
-        case 2: depth<float>(in, h); break;
-        case 3: depth<double>(in, h); break;
-        default: depth<std::uint16_t>(in, h); break;
+        case 0:
+          points<float>(in, h);
+          break;
+        case 1:
+          points<double>(in, h);
+          break;
+        case 2:
+          depth<float>(in, h);
+          break;
+        case 3:
+          depth<double>(in, h);
+          break;
+        default:
+          depth<std::uint16_t>(in, h);
+          break;
       }
     }
   } catch (const std::invalid_argument&) {

@@ -34,10 +34,26 @@ class Input {
   // A double: one byte picks raw bits, a small "sane" value, or an extreme.
   double real() {
     static constexpr double kInf = std::numeric_limits<double>::infinity();
-    static const double kExtremes[] = {0.0, -0.0, 1.0, -1.0, 0.5, 3.5, 1e-300, 5e-324, 1e154, -1e154,
-                                       1e300, -1e300, std::numeric_limits<double>::max(), kInf, -kInf,
-                                       std::numeric_limits<double>::quiet_NaN(), 3.14159265358979,
-                                       6.28318530717959, 2147483648.0, -2147483649.0};
+    static const double kExtremes[] = {0.0,
+                                       -0.0,
+                                       1.0,
+                                       -1.0,
+                                       0.5,
+                                       3.5,
+                                       1e-300,
+                                       5e-324,
+                                       1e154,
+                                       -1e154,
+                                       1e300,
+                                       -1e300,
+                                       std::numeric_limits<double>::max(),
+                                       kInf,
+                                       -kInf,
+                                       std::numeric_limits<double>::quiet_NaN(),
+                                       3.14159265358979,
+                                       6.28318530717959,
+                                       2147483648.0,
+                                       -2147483649.0};
     const std::uint8_t k = byte();
     if (k < 96) return raw<double>();
     if (k < 192) return (static_cast<double>(raw<std::int16_t>()) / 1024.0);  // [-32, 32]

@@ -19,7 +19,8 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
 namespace {
 void run_file(const std::filesystem::path& p) {
   std::ifstream f(p, std::ios::binary);
-  std::vector<std::uint8_t> buf((std::istreambuf_iterator<char>(f)), std::istreambuf_iterator<char>());
+  std::vector<std::uint8_t> buf((std::istreambuf_iterator<char>(f)),
+                                std::istreambuf_iterator<char>());
   LLVMFuzzerTestOneInput(buf.data(), buf.size());
 }
 }  // namespace

@@ -95,7 +95,8 @@ Estimator::Estimator(const Layout& layout, double prior) : layout_(layout) {
 
 float Estimator::to_band(double v) const {
   if (std::isnan(v)) return kNaN;
-  return static_cast<float>(std::clamp(v, layout_.planner().range_min, layout_.planner().range_max));
+  return static_cast<float>(
+      std::clamp(v, layout_.planner().range_min, layout_.planner().range_max));
 }
 
 void Estimator::intake(const float* y, float* out, std::uint8_t* source) const {
@@ -106,7 +107,7 @@ void Estimator::intake(const float* y, float* out, std::uint8_t* source) const {
     if (!layout_.is_known(s)) continue;
     const float v = y[s];
     if (std::isnan(v)) continue;  // unknown even where the layout expects a beam
-    out[s] = v == kInf ? static_cast<float>(band.range_max)
+    out[s] = v == kInf    ? static_cast<float>(band.range_max)
              : v == -kInf ? static_cast<float>(band.range_min)
                           : v;
     source[s] = kMeasured;

@@ -91,17 +91,17 @@ void PaperEstimator::estimate(const Motion& m, float* out, std::uint8_t* source)
       // overflows (a huge motion: d * d is inf), gives no estimate.
       if (x < kTinyDistance || !std::isfinite(x)) continue;
       const double rho = std::acos(clamp_cos((d * d + x * x - p * p) / (2 * d * x)));  // (19)
-      eta = wrap_angle((kPi - rho) * sign_of(f) + mu);  // (16)
+      eta = wrap_angle((kPi - rho) * sign_of(f) + mu);                                 // (16)
     } else {
       // Alg. 2, angular motion (eqs. 20-28), with d the chord of the arc.
-      const double lambda = (kPi - turn) / 2;  // (22)
-      const double beta = kPi / 2 - lambda;    // (23)
-      const double alpha = std::abs(phi[s]) + beta;  // (24)
+      const double lambda = (kPi - turn) / 2;                                     // (22)
+      const double beta = kPi / 2 - lambda;                                       // (23)
+      const double alpha = std::abs(phi[s]) + beta;                               // (24)
       x = std::sqrt(std::max(0.0, p * p + d * d - 2 * p * d * std::cos(alpha)));  // (25)
       if (x < kTinyDistance || !std::isfinite(x)) continue;
       const double zeta = std::acos(clamp_cos((d * d + x * x - p * p) / (2 * d * x)));  // (26)
-      const double rho = zeta - beta;                       // (27)
-      eta = wrap_angle((kPi - rho) * sign_of(phi[s]));      // (28)
+      const double rho = zeta - beta;                                                   // (27)
+      eta = wrap_angle((kPi - rho) * sign_of(phi[s]));                                  // (28)
     }
     // "if eta < theta: pass; else compatible beam" (a NaN eta from an inf/inf gives -1).
     const int k = lookup_.slot_for(L, eta, source);

@@ -1,9 +1,6 @@
 #include "hsr/homogenize.hpp"
 
-#include "hsr/thread_pool.hpp"
-
 #include <Eigen/LU>
-
 #include <algorithm>
 #include <cmath>
 #include <cstdlib>
@@ -15,6 +12,8 @@
 #include <thread>
 #include <type_traits>
 #include <vector>
+
+#include "hsr/thread_pool.hpp"
 
 namespace hsr {
 namespace {
@@ -433,17 +432,23 @@ std::pair<C, C> height_window(C cz, C rz, C tz, C zlo, C zhi) {
     Bits l = a, r = b + 1;
     while (l < r) {
       const Bits m = l + (r - l) / 2;
-      if (pred(val(m))) r = m; else l = m + 1;
+      if (pred(val(m)))
+        r = m;
+      else
+        l = m + 1;
     }
     return l;
   };
   const C k = cz + rz;
-  auto above_lo = [&](C d) { const C Zv = d * k + tz; return Zv >= zlo; };
+  auto above_lo = [&](C d) {
+    const C Zv = d * k + tz;
+    return Zv >= zlo;
+  };
   auto below_hi = [&](C d) {
     const C Zv = d * k + tz;
     return (Zv <= zhi) & (std::abs(Zv) <= std::numeric_limits<C>::max());
   };
-  Bits a, b;  // the window as bit patterns, [a, b - 1]
+  Bits a, b;        // the window as bit patterns, [a, b - 1]
   if (k >= C(0)) {  // Z non-decreasing in d (k = 0: constant)
     a = first_true(lo_b, hi_b, above_lo);
     b = first_true(lo_b, hi_b, [&](C d) { return !below_hi(d); });
@@ -482,8 +487,8 @@ std::shared_ptr<const DepthTablesT<C>> build_tables(const Homogenizer& h, Eigen:
     T.rowx[v] = static_cast<C>(rp.x()), T.rowy[v] = static_cast<C>(rp.y());
     T.rowz[v] = static_cast<C>(rp.z());
   }
-  T.windows = W > 0 && std::all_of(T.colz.begin(), T.colz.end(),
-                                   [&](C z) { return z == T.colz[0]; });
+  T.windows =
+      W > 0 && std::all_of(T.colz.begin(), T.colz.end(), [&](C z) { return z == T.colz[0]; });
   if (T.windows) {
     const C tz = static_cast<C>(E(2, 3)), zlo = static_cast<C>(h.min_height()),
             zhi = static_cast<C>(h.max_height());
@@ -497,8 +502,7 @@ std::shared_ptr<const DepthTablesT<C>> build_tables(const Homogenizer& h, Eigen:
   // of P is below 1e-6 of it.
   const double delta = 1e-5 * (spec.range_max() + 2.0 * t.norm());
   auto dir = [&](double u, double v) -> Eigen::Vector2d {
-    return (R.col(0) * ((u - K.cx) / K.fx) + R.col(1) * ((v - K.cy) / K.fy) + R.col(2))
-        .head<2>();
+    return (R.col(0) * ((u - K.cx) / K.fx) + R.col(1) * ((v - K.cy) / K.fy) + R.col(2)).head<2>();
   };
   T.dsafe.assign(W, -std::numeric_limits<C>::infinity());
   T.beam.assign(W, kExact);
@@ -583,8 +587,8 @@ std::shared_ptr<const DepthTablesT<C>> build_tables(const Homogenizer& h, Eigen:
 template <typename C, bool kTooClose, bool kWindow, typename T>
 bool fast_row(Eigen::Index W, const T* __restrict db, C scale, const C* __restrict cxp,
               const C* __restrict cyp, const C* __restrict czp, const C* __restrict dsp,
-              const C* __restrict tcp, C rx, C ry, C rz, C tx, C ty, C tz, C zlo, C zhi,
-              C r2lo, C r2hi, C dlo, C dhi, C* __restrict cm, C* __restrict ex) {
+              const C* __restrict tcp, C rx, C ry, C rz, C tx, C ty, C tz, C zlo, C zhi, C r2lo,
+              C r2hi, C dlo, C dhi, C* __restrict cm, C* __restrict ex) {
   constexpr C kMaxC = std::numeric_limits<C>::max();
   constexpr C kInfC = std::numeric_limits<C>::infinity();
   int any = 0;  // an int OR: a float max reduction does not vectorize without fast-math
@@ -634,8 +638,8 @@ void check_rigid(const Eigen::Matrix4d& m, const char* name) {
 }
 
 void check_intrinsics(const PinholeIntrinsics& K, double depth_scale) {
-  const std::pair<const char*, double> positive[] = {{"fx", K.fx}, {"fy", K.fy},
-                                                     {"depth_scale", depth_scale}};
+  const std::pair<const char*, double> positive[] = {
+      {"fx", K.fx}, {"fy", K.fy}, {"depth_scale", depth_scale}};
   for (const auto& [name, v] : positive)
     if (!std::isfinite(v) || !(v > 0.0))
       throw std::invalid_argument(std::string(name) + " must be finite and > 0");
@@ -643,9 +647,8 @@ void check_intrinsics(const PinholeIntrinsics& K, double depth_scale) {
   if (!std::isfinite(K.cy)) throw std::invalid_argument("cy must be finite");
 }
 
-Homogenizer::Homogenizer(const ScanSpec& spec, const Eigen::Matrix4d& extrinsic,
-                         double min_height, double max_height, int n_threads,
-                         const HomogenizerOptions& options)
+Homogenizer::Homogenizer(const ScanSpec& spec, const Eigen::Matrix4d& extrinsic, double min_height,
+                         double max_height, int n_threads, const HomogenizerOptions& options)
     : spec_(spec),
       extrinsic_(extrinsic),
       min_height_(min_height),
@@ -687,47 +690,48 @@ void Homogenizer::homogenize(const PointsView<T>& P, float* out) const {
   // With mark_unseen the bins carry two more accumulators: the view's extent, merged by min.
   const bool extent = options_.mark_unseen;
   std::vector<float> acc(n + (extent ? 2 : 0));
-  parallel_bins(total, kMinPointsPerThread, n_threads_, static_cast<int>(acc.size()),
-                acc.data(), [&](Eigen::Index begin, Eigen::Index end, float* bins) {
-    run_dispatched([&](auto simd) {
-      constexpr bool kSimd = decltype(simd)::value;
-      alignas(64) C x[kChunk], y[kChunk], z[kChunk], X[kChunk], Y[kChunk], Z[kChunk], r[kChunk],
-          tc[kChunk];
-      alignas(64) std::int32_t idx[kChunk];
-      float* ext = extent ? bins + n : nullptr;
-      Eigen::Index i = begin;
-      while (i < end) {
-        // A chunk never crosses a row, so a row's points are one strided run.
-        const Eigen::Index row = i / P.cols, col = i % P.cols;
-        const int m = static_cast<int>(
-            std::min<Eigen::Index>({Eigen::Index(kChunk), end - i, P.cols - col}));
-        const T* p = P.data + row * P.row_stride + col * P.col_stride;
-        if (dense) {
-          for (int j = 0; j < m; ++j) {
-            x[j] = static_cast<C>(p[3 * j]);
-            y[j] = static_cast<C>(p[3 * j + 1]);
-            z[j] = static_cast<C>(p[3 * j + 2]);
+  parallel_bins(
+      total, kMinPointsPerThread, n_threads_, static_cast<int>(acc.size()), acc.data(),
+      [&](Eigen::Index begin, Eigen::Index end, float* bins) {
+        run_dispatched([&](auto simd) {
+          constexpr bool kSimd = decltype(simd)::value;
+          alignas(64) C x[kChunk], y[kChunk], z[kChunk], X[kChunk], Y[kChunk], Z[kChunk], r[kChunk],
+              tc[kChunk];
+          alignas(64) std::int32_t idx[kChunk];
+          float* ext = extent ? bins + n : nullptr;
+          Eigen::Index i = begin;
+          while (i < end) {
+            // A chunk never crosses a row, so a row's points are one strided run.
+            const Eigen::Index row = i / P.cols, col = i % P.cols;
+            const int m = static_cast<int>(
+                std::min<Eigen::Index>({Eigen::Index(kChunk), end - i, P.cols - col}));
+            const T* p = P.data + row * P.row_stride + col * P.col_stride;
+            if (dense) {
+              for (int j = 0; j < m; ++j) {
+                x[j] = static_cast<C>(p[3 * j]);
+                y[j] = static_cast<C>(p[3 * j + 1]);
+                z[j] = static_cast<C>(p[3 * j + 2]);
+              }
+            } else {
+              for (int j = 0; j < m; ++j) {
+                const T* q = p + j * P.col_stride;
+                x[j] = static_cast<C>(q[0]);
+                y[j] = static_cast<C>(q[P.coord_stride]);
+                z[j] = static_cast<C>(q[2 * P.coord_stride]);
+              }
+            }
+            bin.transform(m, x, y, z, X, Y, Z);
+            if (too_close) {
+              for (int j = 0; j < m; ++j) tc[j] = (z[j] < md) ? C(1) : C(0);
+              bin.template classify<false, kSimd, true>(m, X, Y, Z, nullptr, tc, idx, r, ext);
+            } else {
+              bin.template classify<false, kSimd, false>(m, X, Y, Z, nullptr, nullptr, idx, r, ext);
+            }
+            bin.scatter(m, idx, r, X, Y, bins);
+            i += m;
           }
-        } else {
-          for (int j = 0; j < m; ++j) {
-            const T* q = p + j * P.col_stride;
-            x[j] = static_cast<C>(q[0]);
-            y[j] = static_cast<C>(q[P.coord_stride]);
-            z[j] = static_cast<C>(q[2 * P.coord_stride]);
-          }
-        }
-        bin.transform(m, x, y, z, X, Y, Z);
-        if (too_close) {
-          for (int j = 0; j < m; ++j) tc[j] = (z[j] < md) ? C(1) : C(0);
-          bin.template classify<false, kSimd, true>(m, X, Y, Z, nullptr, tc, idx, r, ext);
-        } else {
-          bin.template classify<false, kSimd, false>(m, X, Y, Z, nullptr, nullptr, idx, r, ext);
-        }
-        bin.scatter(m, idx, r, X, Y, bins);
-        i += m;
-      }
-    });
-  });
+        });
+      });
   std::copy(acc.begin(), acc.begin() + n, out);
   if (extent) {
     const std::vector<unsigned char> unseen = unseen_beams(*this, acc[n], -acc[n + 1]);
@@ -768,134 +772,135 @@ void Homogenizer::from_depth(const DepthView<T>& D, const PinholeIntrinsics& K, 
   const double ap = aperture_in_beams(*this);
   const int n = spec_.n_beams();
 
-  parallel_bins(H, std::max<Eigen::Index>(1, kMinPointsPerThread / std::max<Eigen::Index>(1, W)),
-                n_threads_, n, out, [&](Eigen::Index v0, Eigen::Index v1, float* bins) {
-    run_dispatched([&](auto simd) {
-      constexpr bool kSimd = decltype(simd)::value;
-      std::vector<T> rowbuf(D.col_stride != 1 ? W : 0);
-      std::vector<C> colmin(W, kInfC), exc(W);
-      std::vector<C> tcd(too_close ? W : 0);
-      for (Eigen::Index u = 0; too_close && u < W; ++u)
-        tcd[u] = tab.beam[u] == kExact ? -kInfC : md;  // complex columns go the exact way
-      std::vector<Eigen::Index> cols;
-      cols.reserve(W);
-      alignas(64) C d[kChunk], X[kChunk], Y[kChunk], Z[kChunk], hw[kChunk], r[kChunk],
-          tc[kChunk];
-      alignas(64) std::int32_t idx[kChunk];
-      const C* __restrict cxp = tab.colx.data();
-      const C* __restrict cyp = tab.coly.data();
-      const C* __restrict czp = tab.colz.data();
-      const C* __restrict dsp = tab.dsafe.data();
-      const C zlo = bin.zmin, zhi = bin.zmax;
+  parallel_bins(
+      H, std::max<Eigen::Index>(1, kMinPointsPerThread / std::max<Eigen::Index>(1, W)), n_threads_,
+      n, out, [&](Eigen::Index v0, Eigen::Index v1, float* bins) {
+        run_dispatched([&](auto simd) {
+          constexpr bool kSimd = decltype(simd)::value;
+          std::vector<T> rowbuf(D.col_stride != 1 ? W : 0);
+          std::vector<C> colmin(W, kInfC), exc(W);
+          std::vector<C> tcd(too_close ? W : 0);
+          for (Eigen::Index u = 0; too_close && u < W; ++u)
+            tcd[u] = tab.beam[u] == kExact ? -kInfC : md;  // complex columns go the exact way
+          std::vector<Eigen::Index> cols;
+          cols.reserve(W);
+          alignas(64) C d[kChunk], X[kChunk], Y[kChunk], Z[kChunk], hw[kChunk], r[kChunk],
+              tc[kChunk];
+          alignas(64) std::int32_t idx[kChunk];
+          const C* __restrict cxp = tab.colx.data();
+          const C* __restrict cyp = tab.coly.data();
+          const C* __restrict czp = tab.colz.data();
+          const C* __restrict dsp = tab.dsafe.data();
+          const C zlo = bin.zmin, zhi = bin.zmax;
 
-      // The exact kernel on the pixels of row v in `cols`.
-      auto exact = [&](Eigen::Index v, C rx, C ry, C rz, const auto& depth_at) {
-        const Eigen::Vector3d rowd =
-            extrinsic_.block<3, 1>(0, 1) * ((static_cast<double>(v) - K.cy) / K.fy);
-        for (std::size_t c0 = 0; c0 < cols.size(); c0 += kChunk) {
-          const int m = static_cast<int>(std::min<std::size_t>(kChunk, cols.size() - c0));
-          for (int j = 0; j < m; ++j) {
-            const C dv = depth_at(cols[c0 + j]);
-            const bool close = too_close & (dv < md) & ((dv > C(0)) | (dv == -kInfC));
-            tc[j] = close ? C(1) : C(0);
-            const C de = (dv == -kInfC) ? md : dv;  // -inf: placed at min_depth on its ray
-            d[j] = (close | (de > C(0))) ? de : std::numeric_limits<C>::quiet_NaN();
-          }
-          for (int j = 0; j < m; ++j) {
-            const Eigen::Index u = cols[c0 + j];
-            X[j] = d[j] * (cxp[u] + rx) + tx;
-            Y[j] = d[j] * (cyp[u] + ry) + ty;
-            Z[j] = d[j] * (czp[u] + rz) + tz;
-            hw[j] = d[j] * hw_unit;
-          }
-          if (!footprint) {
-            if (too_close)
-              bin.template classify<false, kSimd, true>(m, X, Y, Z, nullptr, tc, idx, r);
-            else
-              bin.template classify<false, kSimd, false>(m, X, Y, Z, nullptr, nullptr, idx, r);
-            bin.scatter(m, idx, r, X, Y, bins);
-            continue;
-          }
-          if (too_close)
-            bin.template classify<true, kSimd, true>(m, X, Y, Z, hw, tc, idx, r);
-          else
-            bin.template classify<true, kSimd, false>(m, X, Y, Z, hw, nullptr, idx, r);
-          bin.scatter(m, idx, r, bins, [&](int j, float* o) {
-            // The centre, exactly; a too-close pixel stops there. Then, per side, every beam
-            // whose aperture the segment from the centre to that edge of the pixel reaches
-            // takes the edge's range (the nearer side wins), except the centre's own beam
-            // when the centre is in its aperture; an edge beyond range_max reaches nothing
-            // (footprint=False has no point there either).
-            const double phi_c = std::atan2(double(Y[j]), double(X[j]));
-            const int bc = beam_index(phi_c);
-            if (bc >= 0) Binner<C>::keep_min(o, bc, r[j]);
-            if (tc[j] != C(0) && too_close) return;
-            const double fc = spec_.offset(phi_c) / inc;
-            if (!std::isfinite(fc)) return;
-            const double kc = std::floor(fc);
-            const Eigen::Index u = cols[c0 + j];
-            for (int side = 0; side < 2; ++side) {
-              const Eigen::Vector3d pe = double(d[j]) * (tab.edge.col(u + side) + rowd) + t;
-              const double re = std::max(std::hypot(pe.x(), pe.y()), spec_.range_min());
-              if (!(re <= spec_.range_max())) continue;  // also NaN
-              const double dphi = std::remainder(std::atan2(pe.y(), pe.x()) - phi_c, kTwoPi);
-              const double fe = fc + dphi / inc;
-              if (!std::isfinite(fe)) continue;
-              const double lo = std::min(fc, fe), hi = std::max(fc, fe);
-              const double k_lo = std::max(std::floor(lo), kc - n),
-                           k_hi = std::min(std::floor(hi), kc + n);
-              for (double k = k_lo; k <= k_hi; ++k) {
-                if (k == kc && bc >= 0) continue;  // the centre's beam holds the centre
-                const double a = std::min(ap, 0.5);
-                if (k + 0.5 - a > hi || k + 0.5 + a < lo) continue;  // misses the aperture
-                const int b = spec_.beam_index(first + (k + 0.5) * inc);
-                if (b >= 0) Binner<C>::keep_min(o, b, re);
+          // The exact kernel on the pixels of row v in `cols`.
+          auto exact = [&](Eigen::Index v, C rx, C ry, C rz, const auto& depth_at) {
+            const Eigen::Vector3d rowd =
+                extrinsic_.block<3, 1>(0, 1) * ((static_cast<double>(v) - K.cy) / K.fy);
+            for (std::size_t c0 = 0; c0 < cols.size(); c0 += kChunk) {
+              const int m = static_cast<int>(std::min<std::size_t>(kChunk, cols.size() - c0));
+              for (int j = 0; j < m; ++j) {
+                const C dv = depth_at(cols[c0 + j]);
+                const bool close = too_close & (dv < md) & ((dv > C(0)) | (dv == -kInfC));
+                tc[j] = close ? C(1) : C(0);
+                const C de = (dv == -kInfC) ? md : dv;  // -inf: placed at min_depth on its ray
+                d[j] = (close | (de > C(0))) ? de : std::numeric_limits<C>::quiet_NaN();
+              }
+              for (int j = 0; j < m; ++j) {
+                const Eigen::Index u = cols[c0 + j];
+                X[j] = d[j] * (cxp[u] + rx) + tx;
+                Y[j] = d[j] * (cyp[u] + ry) + ty;
+                Z[j] = d[j] * (czp[u] + rz) + tz;
+                hw[j] = d[j] * hw_unit;
+              }
+              if (!footprint) {
+                if (too_close)
+                  bin.template classify<false, kSimd, true>(m, X, Y, Z, nullptr, tc, idx, r);
+                else
+                  bin.template classify<false, kSimd, false>(m, X, Y, Z, nullptr, nullptr, idx, r);
+                bin.scatter(m, idx, r, X, Y, bins);
+                continue;
+              }
+              if (too_close)
+                bin.template classify<true, kSimd, true>(m, X, Y, Z, hw, tc, idx, r);
+              else
+                bin.template classify<true, kSimd, false>(m, X, Y, Z, hw, nullptr, idx, r);
+              bin.scatter(m, idx, r, bins, [&](int j, float* o) {
+                // The centre, exactly; a too-close pixel stops there. Then, per side, every beam
+                // whose aperture the segment from the centre to that edge of the pixel reaches
+                // takes the edge's range (the nearer side wins), except the centre's own beam
+                // when the centre is in its aperture; an edge beyond range_max reaches nothing
+                // (footprint=False has no point there either).
+                const double phi_c = std::atan2(double(Y[j]), double(X[j]));
+                const int bc = beam_index(phi_c);
+                if (bc >= 0) Binner<C>::keep_min(o, bc, r[j]);
+                if (tc[j] != C(0) && too_close) return;
+                const double fc = spec_.offset(phi_c) / inc;
+                if (!std::isfinite(fc)) return;
+                const double kc = std::floor(fc);
+                const Eigen::Index u = cols[c0 + j];
+                for (int side = 0; side < 2; ++side) {
+                  const Eigen::Vector3d pe = double(d[j]) * (tab.edge.col(u + side) + rowd) + t;
+                  const double re = std::max(std::hypot(pe.x(), pe.y()), spec_.range_min());
+                  if (!(re <= spec_.range_max())) continue;  // also NaN
+                  const double dphi = std::remainder(std::atan2(pe.y(), pe.x()) - phi_c, kTwoPi);
+                  const double fe = fc + dphi / inc;
+                  if (!std::isfinite(fe)) continue;
+                  const double lo = std::min(fc, fe), hi = std::max(fc, fe);
+                  const double k_lo = std::max(std::floor(lo), kc - n),
+                               k_hi = std::min(std::floor(hi), kc + n);
+                  for (double k = k_lo; k <= k_hi; ++k) {
+                    if (k == kc && bc >= 0) continue;  // the centre's beam holds the centre
+                    const double a = std::min(ap, 0.5);
+                    if (k + 0.5 - a > hi || k + 0.5 + a < lo) continue;  // misses the aperture
+                    const int b = spec_.beam_index(first + (k + 0.5) * inc);
+                    if (b >= 0) Binner<C>::keep_min(o, b, re);
+                  }
+                }
+              });
+            }
+          };
+
+          for (Eigen::Index v = v0; v < v1; ++v) {
+            const C rx = tab.rowx[v], ry = tab.rowy[v], rz = tab.rowz[v];
+            const T* row = D.data + v * D.row_stride;
+            // A strided row is gathered first (scale 1 then keeps the values bit for bit).
+            const T* src = row;
+            if (D.col_stride != 1) {
+              for (Eigen::Index u = 0; u < W; ++u) rowbuf[u] = row[u * D.col_stride];
+              src = rowbuf.data();
+            }
+            auto depth_at = [&](Eigen::Index u) { return static_cast<C>(src[u]) * scale; };
+            // The fast pass over every column (complex columns' values are ignored): valid pixels
+            // beyond dsafe fold into their column's minimum of x^2 + y^2; the others are flagged.
+            const C dlo = tab.windows ? tab.dlo[v] : C(0), dhi = tab.windows ? tab.dhi[v] : C(0);
+            auto fast = [&](auto close, auto window) {
+              return fast_row<C, decltype(close)::value, decltype(window)::value>(
+                  W, src, scale, cxp, cyp, czp, dsp, too_close ? tcd.data() : nullptr, rx, ry, rz,
+                  tx, ty, tz, zlo, zhi, r2lo, r2hi, dlo, dhi, colmin.data(), exc.data());
+            };
+            using Yes = std::true_type;
+            using No = std::false_type;
+            const bool any = too_close ? (tab.windows ? fast(Yes{}, Yes{}) : fast(Yes{}, No{}))
+                                       : (tab.windows ? fast(No{}, Yes{}) : fast(No{}, No{}));
+            const C* ex = exc.data();
+            cols.assign(tab.complex_cols.begin(), tab.complex_cols.end());
+            if (any) {
+              if (too_close) {
+                for (Eigen::Index u = 0; u < W; ++u)
+                  if (ex[u] != C(0)) cols.push_back(u);
+              } else {
+                for (Eigen::Index u : tab.risky_cols)
+                  if (ex[u] != C(0)) cols.push_back(u);
               }
             }
-          });
-        }
-      };
-
-      for (Eigen::Index v = v0; v < v1; ++v) {
-        const C rx = tab.rowx[v], ry = tab.rowy[v], rz = tab.rowz[v];
-        const T* row = D.data + v * D.row_stride;
-        // A strided row is gathered first (scale 1 then keeps the values bit for bit).
-        const T* src = row;
-        if (D.col_stride != 1) {
-          for (Eigen::Index u = 0; u < W; ++u) rowbuf[u] = row[u * D.col_stride];
-          src = rowbuf.data();
-        }
-        auto depth_at = [&](Eigen::Index u) { return static_cast<C>(src[u]) * scale; };
-        // The fast pass over every column (complex columns' values are ignored): valid pixels
-        // beyond dsafe fold into their column's minimum of x^2 + y^2; the others are flagged.
-        const C dlo = tab.windows ? tab.dlo[v] : C(0), dhi = tab.windows ? tab.dhi[v] : C(0);
-        auto fast = [&](auto close, auto window) {
-          return fast_row<C, decltype(close)::value, decltype(window)::value>(
-              W, src, scale, cxp, cyp, czp, dsp, too_close ? tcd.data() : nullptr, rx, ry, rz,
-              tx, ty, tz, zlo, zhi, r2lo, r2hi, dlo, dhi, colmin.data(), exc.data());
-        };
-        using Yes = std::true_type;
-        using No = std::false_type;
-        const bool any = too_close ? (tab.windows ? fast(Yes{}, Yes{}) : fast(Yes{}, No{}))
-                                   : (tab.windows ? fast(No{}, Yes{}) : fast(No{}, No{}));
-        const C* ex = exc.data();
-        cols.assign(tab.complex_cols.begin(), tab.complex_cols.end());
-        if (any) {
-          if (too_close) {
-            for (Eigen::Index u = 0; u < W; ++u)
-              if (ex[u] != C(0)) cols.push_back(u);
-          } else {
-            for (Eigen::Index u : tab.risky_cols)
-              if (ex[u] != C(0)) cols.push_back(u);
+            if (!cols.empty()) exact(v, rx, ry, rz, depth_at);
           }
-        }
-        if (!cols.empty()) exact(v, rx, ry, rz, depth_at);
-      }
-      for (Eigen::Index u = 0; u < W; ++u)
-        if (tab.beam[u] >= 0 && colmin[u] < kInfC)
-          Binner<C>::keep_min(bins, tab.beam[u], std::sqrt(colmin[u]));
-    });
-  });
+          for (Eigen::Index u = 0; u < W; ++u)
+            if (tab.beam[u] >= 0 && colmin[u] < kInfC)
+              Binner<C>::keep_min(bins, tab.beam[u], std::sqrt(colmin[u]));
+        });
+      });
   finish(*this, options_.mark_unseen ? &tab.unseen : nullptr, out);
 }
 
@@ -915,8 +920,7 @@ Eigen::VectorXf Homogenizer::homogenize(
 
 Eigen::VectorXf homogenize(
     const Eigen::Ref<const Eigen::Matrix<float, Eigen::Dynamic, 3, Eigen::RowMajor>>& points,
-    const ScanSpec& spec, const Eigen::Matrix4d& extrinsic, double min_height,
-    double max_height) {
+    const ScanSpec& spec, const Eigen::Matrix4d& extrinsic, double min_height, double max_height) {
   return Homogenizer(spec, extrinsic, min_height, max_height).homogenize(points);
 }
 
@@ -927,7 +931,6 @@ template void Homogenizer::from_depth<float>(const DepthView<float>&, const Pinh
 template void Homogenizer::from_depth<double>(const DepthView<double>&, const PinholeIntrinsics&,
                                               bool, float*) const;
 template void Homogenizer::from_depth<std::uint16_t>(const DepthView<std::uint16_t>&,
-                                                     const PinholeIntrinsics&, bool,
-                                                     float*) const;
+                                                     const PinholeIntrinsics&, bool, float*) const;
 
 }  // namespace hsr

@@ -32,15 +32,14 @@ Layout Layout::paper(double fov_deg, const PlannerSpec& planner) {
   const int n_total = planner.n_total;
   const double rmin = planner.range_min, rmax = planner.range_max;
   // 360 degrees: eqs. (5)-(7) with N = n_total (24 in the paper) beams from -pi.
-  const ScanSpec spec = fov_deg == 360.0
-                            ? ScanSpec(-kPi, -kPi + (n_total - 1) * (kTwoPi / n_total),
-                                       kTwoPi / n_total, rmin, rmax)
-                            : ScanSpec::from_fov(fov_deg, rmin, rmax);
+  const ScanSpec spec = fov_deg == 360.0 ? ScanSpec(-kPi, -kPi + (n_total - 1) * (kTwoPi / n_total),
+                                                    kTwoPi / n_total, rmin, rmax)
+                                         : ScanSpec::from_fov(fov_deg, rmin, rmax);
   const int n = spec.n_beams();
   if (n > n_total) {
     std::ostringstream os;
-    os << "a " << fov_deg << " degree camera gives " << n << " beams (eq. 4), more than n_total = "
-       << n_total;
+    os << "a " << fov_deg << " degree camera gives " << n
+       << " beams (eq. 4), more than n_total = " << n_total;
     throw std::invalid_argument(os.str());
   }
   Layout L(Kind::Paper, fov_deg, planner, spec);

@@ -37,14 +37,13 @@ ApproximateTimeSync::ApproximateTimeSync(int n_sources, int queue_size, double m
     throw std::invalid_argument("age_penalty must be finite and >= 0, got " + num(age_penalty));
   if (lower_bound_.empty()) lower_bound_.assign(static_cast<std::size_t>(n_sources), 0.0);
   if (lower_bound_.size() != static_cast<std::size_t>(n_sources))
-    throw std::invalid_argument("inter_message_lower_bound must have n_sources = " +
-                                std::to_string(n_sources) + " values, got " +
-                                std::to_string(lower_bound_.size()));
+    throw std::invalid_argument(
+        "inter_message_lower_bound must have n_sources = " + std::to_string(n_sources) +
+        " values, got " + std::to_string(lower_bound_.size()));
   for (std::size_t i = 0; i < lower_bound_.size(); ++i)
     if (!std::isfinite(lower_bound_[i]) || lower_bound_[i] < 0)
       throw std::invalid_argument("inter_message_lower_bound[" + std::to_string(i) +
-                                  "] must be finite and >= 0 seconds, got " +
-                                  num(lower_bound_[i]));
+                                  "] must be finite and >= 0 seconds, got " + num(lower_bound_[i]));
   reset();
 }
 
@@ -64,8 +63,8 @@ void ApproximateTimeSync::reset() {
 
 std::size_t ApproximateTimeSync::pending(int source) const {
   if (source < 0 || source >= n_sources_)
-    throw std::invalid_argument("source must be in [0, " + std::to_string(n_sources_) +
-                                "), got " + std::to_string(source));
+    throw std::invalid_argument("source must be in [0, " + std::to_string(n_sources_) + "), got " +
+                                std::to_string(source));
   const Queue& q = queues_[static_cast<std::size_t>(source)];
   return q.deque.size() + q.past.size();
 }
@@ -247,10 +246,9 @@ void ApproximateTimeSync::process() {
 std::vector<SyncSet> ApproximateTimeSync::push(int source, double stamp, std::uint64_t id,
                                                std::vector<SyncDropped>* dropped) {
   if (source < 0 || source >= n_sources_)
-    throw std::invalid_argument("source must be in [0, " + std::to_string(n_sources_) +
-                                "), got " + std::to_string(source));
-  if (!std::isfinite(stamp))
-    throw std::invalid_argument("stamp must be finite, got " + num(stamp));
+    throw std::invalid_argument("source must be in [0, " + std::to_string(n_sources_) + "), got " +
+                                std::to_string(source));
+  if (!std::isfinite(stamp)) throw std::invalid_argument("stamp must be finite, got " + num(stamp));
 
   std::vector<SyncSet> sets;
   struct Outputs {  // points the helpers at this call's outputs, and away from them after

@@ -19,7 +19,9 @@ inline std::vector<std::pair<std::string, std::function<void()>>>& registry() {
 }
 
 struct Register {
-  Register(const char* name, std::function<void()> f) { registry().emplace_back(name, std::move(f)); }
+  Register(const char* name, std::function<void()> f) {
+    registry().emplace_back(name, std::move(f));
+  }
 };
 
 inline int run_all() {
@@ -45,41 +47,41 @@ inline int run_all() {
 
 }  // namespace check
 
-#define TEST_CASE(name)                                         \
-  static void name();                                           \
+#define TEST_CASE(name)                                        \
+  static void name();                                          \
   static const check::Register name##_registered(#name, name); \
   static void name()
 
-#define CHECK(cond)                                                                  \
-  do {                                                                               \
-    if (!(cond)) {                                                                   \
-      std::cerr << __FILE__ << ":" << __LINE__ << ": CHECK(" #cond ") failed\n";     \
-      ++check::failures();                                                           \
-    }                                                                                \
+#define CHECK(cond)                                                              \
+  do {                                                                           \
+    if (!(cond)) {                                                               \
+      std::cerr << __FILE__ << ":" << __LINE__ << ": CHECK(" #cond ") failed\n"; \
+      ++check::failures();                                                       \
+    }                                                                            \
   } while (0)
 
-#define CHECK_NEAR(a, b, tol)                                                             \
-  do {                                                                                    \
-    const double va_ = (a), vb_ = (b);                                                    \
-    if (!(std::abs(va_ - vb_) <= (tol))) {                                                \
-      std::cerr << __FILE__ << ":" << __LINE__ << ": " #a " = " << va_ << " vs " #b " = " \
-                << vb_ << " (tol " << (tol) << ")\n";                                     \
-      ++check::failures();                                                                \
-    }                                                                                     \
+#define CHECK_NEAR(a, b, tol)                                                                    \
+  do {                                                                                           \
+    const double va_ = (a), vb_ = (b);                                                           \
+    if (!(std::abs(va_ - vb_) <= (tol))) {                                                       \
+      std::cerr << __FILE__ << ":" << __LINE__ << ": " #a " = " << va_ << " vs " #b " = " << vb_ \
+                << " (tol " << (tol) << ")\n";                                                   \
+      ++check::failures();                                                                       \
+    }                                                                                            \
   } while (0)
 
-#define CHECK_THROWS(expr)                                                               \
-  do {                                                                                   \
-    bool threw_ = false;                                                                 \
-    try {                                                                                \
-      (void)(expr);                                                                      \
-    } catch (const std::invalid_argument&) {                                             \
-      threw_ = true;                                                                     \
-    }                                                                                    \
-    if (!threw_) {                                                                       \
-      std::cerr << __FILE__ << ":" << __LINE__ << ": " #expr " did not throw\n";         \
-      ++check::failures();                                                               \
-    }                                                                                    \
+#define CHECK_THROWS(expr)                                                       \
+  do {                                                                           \
+    bool threw_ = false;                                                         \
+    try {                                                                        \
+      (void)(expr);                                                              \
+    } catch (const std::invalid_argument&) {                                     \
+      threw_ = true;                                                             \
+    }                                                                            \
+    if (!threw_) {                                                               \
+      std::cerr << __FILE__ << ":" << __LINE__ << ": " #expr " did not throw\n"; \
+      ++check::failures();                                                       \
+    }                                                                            \
   } while (0)
 
 #define TEST_MAIN \

@@ -91,7 +91,7 @@ TEST_CASE(measured_slots_pass_through) {
     auto owned = hsr::make_estimator(L, method);
     Estimator& e = *owned;
     auto y = known(L, [](int s) { return 0.5f + 0.1f * s; });
-    y[21] = kInf;  // no return: range_max
+    y[21] = kInf;   // no return: range_max
     y[22] = 0.01f;  // below range_min: clamped
     const Out o = step(e, y, 0, 0, 0);
     for (int s : L.known_slots()) CHECK(o.src[s] == hsr::kMeasured);
@@ -219,7 +219,7 @@ TEST_CASE(outputs_always_finite_and_in_range) {
       const Layout L = paper ? Layout::paper(fov) : Layout::aligned(fov);
       for (auto method : kMethods) {
         auto owned = hsr::make_estimator(L, method);
-    Estimator& e = *owned;
+        Estimator& e = *owned;
         for (int i = 0; i < 300; ++i) {
           std::vector<float> y(L.n_total());
           for (auto& v : y) v = specials[rng() % 8];
@@ -245,7 +245,7 @@ TEST_CASE(intake_contract) {
     y[0] = kInf;
     y[1] = -kInf;
     y[2] = kNaN;
-    y[3] = 4.0f;  // beyond the default 3.5 m band: kept with range_max 5
+    y[3] = 4.0f;   // beyond the default 3.5 m band: kept with range_max 5
     y[10] = 1.0f;  // an unknown slot: ignored
     const Out o = step(*e, y, 0, 0, 0);
     CHECK(o.src[0] == hsr::kMeasured && o.r[0] == 5.0f);

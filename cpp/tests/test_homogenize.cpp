@@ -1,15 +1,14 @@
 #include <Eigen/Geometry>
+#include <atomic>
 #include <cmath>
 #include <limits>
 #include <random>
+#include <thread>
 #include <vector>
 
 #include "check.hpp"
 #include "hsr/homogenize.hpp"
 #include "hsr/thread_pool.hpp"
-
-#include <atomic>
-#include <thread>
 
 using hsr::Homogenizer;
 using hsr::kPi;
@@ -81,8 +80,8 @@ TEST_CASE(plus_minus_pi_and_empty) {
 TEST_CASE(non_finite_dropped) {
   const Homogenizer h(ScanSpec::laser(24));
   const double inf = std::numeric_limits<double>::infinity();
-  std::vector<double> pts = {kNan, 0, 0, 1, kNan, 0, 1, 0, kNan, inf, 0, 0, 1, 0, inf,
-                             1, 0, -inf, -inf, -inf, -inf, 1e300, 1e300, 0};
+  std::vector<double> pts = {kNan, 0, 0,   1, kNan, 0,    1,    0,    kNan, inf,   0,     0,
+                             1,    0, inf, 1, 0,    -inf, -inf, -inf, -inf, 1e300, 1e300, 0};
   const auto out = run(h, pts);
   for (float v : out) CHECK(v == kInf);
   const std::vector<float> pf = {std::nanf(""), 0, 0, 1, 0, kInf, 1e30f, 0, 0, 1.5f, 0, 0};
@@ -95,10 +94,10 @@ TEST_CASE(height_and_range_filters_inclusive) {
   const Homogenizer h(s, Eigen::Matrix4d::Identity(), 0.1, 0.3);
   // Doubles so that the boundaries are exact.
   std::vector<double> pts = {
-      1.0, 0, 0.1,    // on min_height: kept, beam 2
-      0.5, 0, 0.05,   // below: dropped
-      0.4, 0, 0.31,   // above: dropped
-      0.2, 0, 0.2,    // exactly range_min: kept
+      1.0,  0, 0.1,   // on min_height: kept, beam 2
+      0.5,  0, 0.05,  // below: dropped
+      0.4,  0, 0.31,  // above: dropped
+      0.2,  0, 0.2,   // exactly range_min: kept
       0.19, 0, 0.2,   // below range_min
   };
   auto out = run(h, pts);
@@ -385,15 +384,17 @@ TEST_CASE(extreme_intrinsics_and_depths_are_defined) {
   // focal lengths and centres, huge and denormal depths, with every option on.
   const int W = 5, H = 3;
   std::vector<float> depth = {1.0f, 3.4e38f, kInf, -kInf, 1e-38f, 1e-45f, std::nanf(""), 2.0f,
-                              0.5f, 1e30f, 1.0f, 1.5f, 0.0f, -1.0f, 3.0f};
+                              0.5f, 1e30f,   1.0f, 1.5f,  0.0f,   -1.0f,  3.0f};
   std::vector<std::uint16_t> mm = {65535, 0, 1, 1000, 2000, 3000, 1, 1, 1, 1, 400, 500, 600, 0, 9};
   const ScanSpec s = ScanSpec::laser(24, 0.12, 10.0);
   hsr::HomogenizerOptions o;
   o.aperture = 0.01;
   o.min_depth = 0.3;
   o.mark_unseen = true;
-  const hsr::PinholeIntrinsics Ks[] = {{1e-300, 1.0, 2.0, 1.0}, {1e300, 1e300, 2.0, 1.0},
-                                       {2.0, 1e-300, 2.0, 1.0}, {2.0, 2.0, 1e300, -1e300},
+  const hsr::PinholeIntrinsics Ks[] = {{1e-300, 1.0, 2.0, 1.0},
+                                       {1e300, 1e300, 2.0, 1.0},
+                                       {2.0, 1e-300, 2.0, 1.0},
+                                       {2.0, 2.0, 1e300, -1e300},
                                        {5e-324, 5e-324, 0.0, 0.0}};
   for (const hsr::HomogenizerOptions& opt : {hsr::HomogenizerOptions{}, o}) {
     const Homogenizer h(s, camera_extrinsic(0.2), -1.0, 1.0, 2, opt);
@@ -487,11 +488,11 @@ TEST_CASE(depth_window_band_and_range_edges_exact) {
       (in ? kept : dropped)++;
     }
   };
-  sweep(-0.3, 0.15 / 0.3);  // looking down: Z crosses min_height
-  sweep(0.3, 0.2 / 0.3);    // looking up: Z crosses max_height
+  sweep(-0.3, 0.15 / 0.3);                   // looking down: Z crosses min_height
+  sweep(0.3, 0.2 / 0.3);                     // looking up: Z crosses max_height
   sweep(0.0, 0.3 / std::hypot(1.0, tan_c));  // level: r crosses range_min
   sweep(0.0, 3.5 / std::hypot(1.0, tan_c));  // level: r crosses range_max
-  CHECK(kept > 300 && dropped > 300);  // every sweep straddles its edge
+  CHECK(kept > 300 && dropped > 300);        // every sweep straddles its edge
 }
 
 TEST_MAIN

@@ -31,7 +31,7 @@ TEST_CASE(paper_known_slots_match_table1) {
   CHECK(Layout::paper(180).known_slots() == cat(range(0, 6), range(17, 23)));
   CHECK(Layout::paper(360).known_slots() == range(0, 23));
   CHECK(Layout::paper(90).unknown_slots() == range(4, 19));
-  CHECK(Layout::paper(90).n_unknown() == 16);  // eq. (9)
+  CHECK(Layout::paper(90).n_unknown() == 16);   // eq. (9)
   CHECK_NEAR(Layout::paper(90).c_x(), 3.0, 0);  // eq. (11)
 }
 
@@ -39,7 +39,7 @@ TEST_CASE(paper_slots_go_counter_clockwise_from_the_front) {
   for (double fov : {90.0, 120.0, 150.0, 180.0, 360.0}) {
     const Layout L = Layout::paper(fov);
     const auto& a = L.slot_angles();
-    CHECK(a[0] >= (fov == 360.0 ? 0.0 : 1e-3) && a[0] < 0.5);  // at or just left of the front
+    CHECK(a[0] >= (fov == 360.0 ? 0.0 : 1e-3) && a[0] < 0.5);     // at or just left of the front
     CHECK(a[L.n_total() - 1] <= 0 && a[L.n_total() - 1] > -0.5);  // just right of it
     double total = 0;
     for (int s = 0; s < L.n_total(); ++s) {
@@ -78,7 +78,8 @@ TEST_CASE(paper_360) {
   const Layout L = Layout::paper(360);
   CHECK(L.scan_spec().n_beams() == 24);
   CHECK(L.scan_spec().full_circle());
-  for (int k = 0; k < 24; ++k) CHECK_NEAR(std::remainder(L.slot_angles()[k] - k * kPi / 12, 2 * kPi), 0, 1e-12);
+  for (int k = 0; k < 24; ++k)
+    CHECK_NEAR(std::remainder(L.slot_angles()[k] - k * kPi / 12, 2 * kPi), 0, 1e-12);
   CHECK(L.slot_of_beam()[12] == 0);
   CHECK(L.slot_of_beam()[0] == 12);
 }

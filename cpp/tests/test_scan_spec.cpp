@@ -14,8 +14,8 @@ TEST_CASE(table1_rows_follow_equations) {
     double fov, amin, amax, inc;
     int n;
   };
-  const Row rows[] = {{90, -0.68, 0.88, 0.22, 8}, {120, -0.95, 1.14, 0.23, 10},
-                      {150, -1.20, 1.40, 0.23, 12}};
+  const Row rows[] = {
+      {90, -0.68, 0.88, 0.22, 8}, {120, -0.95, 1.14, 0.23, 10}, {150, -1.20, 1.40, 0.23, 12}};
   for (const Row& row : rows) {
     const ScanSpec s = ScanSpec::from_fov(row.fov);
     CHECK(s.n_beams() == row.n);
@@ -98,7 +98,7 @@ TEST_CASE(beam_index_edges_and_wrap) {
   CHECK(l.beam_index(0.0) == 0);
   CHECK(l.beam_index(inc / 2 - 1e-12) == 0);
   CHECK(l.beam_index(inc / 2 + 1e-12) == 1);
-  CHECK(l.beam_index(-inc / 2 + 1e-12) == 0);   // lower edge is inside
+  CHECK(l.beam_index(-inc / 2 + 1e-12) == 0);  // lower edge is inside
   CHECK(l.beam_index(-inc / 2 - 1e-12) == 23);
   CHECK(l.beam_index(kPi) == 12);
   CHECK(l.beam_index(-kPi) == 12);

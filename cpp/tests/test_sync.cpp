@@ -89,8 +89,8 @@ TEST_CASE(Acceleration) {
 
 TEST_CASE(DroppedMessages) {
   // A: a...b...c.d..e.   B: .A.B...C...D..E
-  const Input in = {{0, 0},  {1, 1},  {3, 1},  {4, 0},  {7, 1},
-                    {8, 0},  {10, 0}, {11, 1}, {13, 0}, {14, 1}};
+  const Input in = {{0, 0}, {1, 1},  {3, 1},  {4, 0},  {7, 1},
+                    {8, 0}, {10, 0}, {11, 1}, {13, 0}, {14, 1}};
   // Queue size 1 (too small): (b,B) (d,D)
   CHECK(same(run_ros(2, 1, in), {{4, 3}, {10, 11}}));
   // Queue size 2 (just enough): (a,A) (b,B) (c,C) (d,D)
@@ -127,8 +127,8 @@ TEST_CASE(DoublePublish) {
 
 TEST_CASE(FourTopics) {
   // A: a....e..i.m..n.   B: .b....g..j....o   C: ..c...h...k....   D: ...d.f.....l...
-  const Input in = {{0, 0}, {1, 1},  {2, 2},  {3, 3},  {5, 0},  {5, 3},  {6, 1}, {6, 2},
-                    {8, 0}, {9, 1},  {10, 2}, {11, 3}, {10, 0}, {13, 0}, {14, 1}};
+  const Input in = {{0, 0}, {1, 1}, {2, 2},  {3, 3},  {5, 0},  {5, 3},  {6, 1}, {6, 2},
+                    {8, 0}, {9, 1}, {10, 2}, {11, 3}, {10, 0}, {13, 0}, {14, 1}};
   CHECK(same(run_ros(4, 10, in), {{0, 1, 2, 3}, {5, 6, 6, 5}, {10, 9, 10, 11}}));
 }
 
@@ -233,8 +233,7 @@ TEST_CASE(DuplicateStampsAreFine) {
   // pair is provably optimal and published at once.
   CHECK(sets.size() == 4);
   CHECK(dropped.empty());
-  for (int s = 0; s < 2; ++s)
-    CHECK(4 == sync.published() + sync.dropped()[s] + sync.pending(s));
+  for (int s = 0; s < 2; ++s) CHECK(4 == sync.published() + sync.dropped()[s] + sync.pending(s));
 }
 
 TEST_CASE(QueueOverflowReportsTheDroppedMessage) {

@@ -1,10 +1,11 @@
 // Bindings of the estimator strategies: one class and one config per method, sharing the base
 // class's step. hsr.Estimator (python/hsr/estimator.py) is the façade that picks one by name.
+#include "hsr/estimator.hpp"
+
 #include <pybind11/eigen.h>
 #include <pybind11/stl.h>
 
 #include "common.hpp"
-#include "hsr/estimator.hpp"
 #include "hsr/estimator_memoryless.hpp"
 #include "hsr/estimator_paper.hpp"
 #include "hsr/estimator_reproject.hpp"
@@ -15,14 +16,14 @@ namespace {
 // A config field set through require_real / require_int, so that a wrong type or an int
 // beyond a C++ int is a TypeError / ValueError naming the field.
 template <typename C>
-void real_field(py::class_<C>& cls, const char* name, double C::*field) {
+void real_field(py::class_<C>& cls, const char* name, double C::* field) {
   cls.def_property(
       name, [field](const C& c) { return c.*field; },
       [field, name](C& c, const py::handle& v) { c.*field = require_real(v, name); });
 }
 
 template <typename C>
-void int_field(py::class_<C>& cls, const char* name, int C::*field) {
+void int_field(py::class_<C>& cls, const char* name, int C::* field) {
   cls.def_property(
       name, [field](const C& c) { return c.*field; },
       [field, name](C& c, const py::handle& v) {
@@ -121,17 +122,18 @@ void init_estimator(py::module_& m) {
       },
       py::arg("v"), py::arg("w"), py::arg("dt"),
       "(dx, dy, dtheta) of a unicycle holding (v, w) for dt, integrated exactly on the arc.");
-  m.def("interpolate_circular",
-        [](const Eigen::VectorXd& angles, const py::handle& values, float prior) {
-          const py::array_t<float> a = require_ranges(values, "values", angles.size());
-          py::array_t<float> out(angles.size());
-          py::array_t<std::uint8_t> src(angles.size());
-          std::copy(a.data(), a.data() + angles.size(), out.mutable_data());
-          for (py::ssize_t i = 0; i < angles.size(); ++i) src.mutable_data()[i] = kMeasured;
-          interpolate_circular(angles, out.mutable_data(), src.mutable_data(), prior);
-          return py::make_tuple(out, src);
-        },
-        py::arg("angles"), py::arg("values"), py::arg("prior"));
+  m.def(
+      "interpolate_circular",
+      [](const Eigen::VectorXd& angles, const py::handle& values, float prior) {
+        const py::array_t<float> a = require_ranges(values, "values", angles.size());
+        py::array_t<float> out(angles.size());
+        py::array_t<std::uint8_t> src(angles.size());
+        std::copy(a.data(), a.data() + angles.size(), out.mutable_data());
+        for (py::ssize_t i = 0; i < angles.size(); ++i) src.mutable_data()[i] = kMeasured;
+        interpolate_circular(angles, out.mutable_data(), src.mutable_data(), prior);
+        return py::make_tuple(out, src);
+      },
+      py::arg("angles"), py::arg("values"), py::arg("prior"));
 }
 
 }  // namespace hsr::py_bind

@@ -1,3 +1,5 @@
+#include "hsr/homogenize.hpp"
+
 #include <pybind11/eigen.h>
 #include <pybind11/stl.h>
 
@@ -8,10 +10,8 @@
 #include <thread>
 #include <vector>
 
-#include "hsr/thread_pool.hpp"
-
 #include "common.hpp"
-#include "hsr/homogenize.hpp"
+#include "hsr/thread_pool.hpp"
 
 namespace hsr::py_bind {
 namespace {
@@ -55,8 +55,8 @@ py::array_t<float> homogenize_points(const Homogenizer& h, const py::handle& obj
 }
 
 template <typename T>
-py::array_t<float> run_depth(const Homogenizer& h, const py::array& arr,
-                             const PinholeIntrinsics& K, double scale, bool footprint) {
+py::array_t<float> run_depth(const Homogenizer& h, const py::array& arr, const PinholeIntrinsics& K,
+                             double scale, bool footprint) {
   const py::array a = native_elements<T>(arr);
   DepthView<T> v;
   v.data = static_cast<const T*>(a.data());
@@ -181,15 +181,13 @@ void init_homogenize(py::module_& m) {
              return Homogenizer(spec, extrinsic, min_height, max_height, n_threads, o);
            }),
            py::arg("spec"), py::arg("extrinsic"), py::arg("min_height"), py::arg("max_height"),
-           py::arg("n_threads"), py::arg("aperture"), py::arg("min_depth"),
-           py::arg("mark_unseen"))
+           py::arg("n_threads"), py::arg("aperture"), py::arg("min_depth"), py::arg("mark_unseen"))
       .def_property_readonly("spec", &Homogenizer::spec)
       .def_property_readonly("extrinsic", &Homogenizer::extrinsic)
       .def_property_readonly("min_height", &Homogenizer::min_height)
       .def_property_readonly("max_height", &Homogenizer::max_height)
       .def_property_readonly("n_threads", &Homogenizer::n_threads)
-      .def_property_readonly("aperture",
-                             [](const Homogenizer& h) { return h.options().aperture; })
+      .def_property_readonly("aperture", [](const Homogenizer& h) { return h.options().aperture; })
       .def_property_readonly("min_depth",
                              [](const Homogenizer& h) { return h.options().min_depth; })
       .def_property_readonly("mark_unseen",

@@ -1,8 +1,9 @@
+#include "hsr/layout.hpp"
+
 #include <pybind11/eigen.h>
 #include <pybind11/stl.h>
 
 #include "common.hpp"
-#include "hsr/layout.hpp"
 
 namespace hsr::py_bind {
 
@@ -20,7 +21,9 @@ py::array_t<float> require_ranges(const py::handle& obj, const char* name, py::s
 
 void init_layout(py::module_& m) {
   py::class_<Layout> cls(m, "Layout");
-  py::enum_<Layout::Kind>(cls, "Kind").value("Paper", Layout::Kind::Paper).value("Aligned", Layout::Kind::Aligned);
+  py::enum_<Layout::Kind>(cls, "Kind")
+      .value("Paper", Layout::Kind::Paper)
+      .value("Aligned", Layout::Kind::Aligned);
   cls.def_static(
          "paper",
          [](const py::handle& fov, const PlannerSpec& p) {
@@ -46,12 +49,15 @@ void init_layout(py::module_& m) {
       .def_property_readonly("n_unknown", &Layout::n_unknown)
       .def_property_readonly("gamma", &Layout::gamma)
       .def_property_readonly("xi", &Layout::xi)
-      .def("sort", [](const Layout& L, const py::handle& x) {
-        const py::array_t<float> a = require_ranges(x, "ranges", L.scan_spec().n_beams());
-        py::array_t<float> out(L.n_total());
-        L.sort(a.data(), out.mutable_data());
-        return out;
-      }, py::arg("ranges"));
+      .def(
+          "sort",
+          [](const Layout& L, const py::handle& x) {
+            const py::array_t<float> a = require_ranges(x, "ranges", L.scan_spec().n_beams());
+            py::array_t<float> out(L.n_total());
+            L.sort(a.data(), out.mutable_data());
+            return out;
+          },
+          py::arg("ranges"));
   m.def(
       "wrap_angle", [](const py::handle& a) { return wrap_angle(require_real(a, "angle")); },
       py::arg("angle"), "Wrap an angle to (-pi, pi].");

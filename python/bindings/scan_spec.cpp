@@ -1,10 +1,11 @@
+#include "hsr/scan_spec.hpp"
+
 #include <pybind11/eigen.h>
 #include <pybind11/operators.h>
 
 #include <sstream>
 
 #include "common.hpp"
-#include "hsr/scan_spec.hpp"
 
 namespace hsr::py_bind {
 
@@ -61,7 +62,8 @@ and covers [a_i - inc/2, a_i + inc/2). Ranges are in metres.
             return ScanSpec::from_fov(require_real(fov, "fov_deg"), require_real(lo, "range_min"),
                                       require_real(hi, "range_max"));
           },
-          py::arg("fov_deg"), py::arg("range_min") = d.range_min, py::arg("range_max") = d.range_max,
+          py::arg("fov_deg"), py::arg("range_min") = d.range_min,
+          py::arg("range_max") = d.range_max,
           "The paper's equations (2)-(7) for a camera of horizontal field of view fov_deg.")
       .def_static(
           "laser",
@@ -81,12 +83,12 @@ and covers [a_i - inc/2, a_i + inc/2). Ranges are in metres.
       .def_property_readonly("full_circle", &ScanSpec::full_circle,
                              "True when the beams tile the whole circle.")
       .def("angles", &ScanSpec::angles, "(n_beams,) float64 beam angles in radians.")
-      .def("beam_index",
-           [](const ScanSpec& s, const py::handle& a) {
-             return s.beam_index(require_real(a, "angle"));
-           },
-           py::arg("angle"),
-           "Beam index of a direction (radians), or -1 outside every beam.")
+      .def(
+          "beam_index",
+          [](const ScanSpec& s, const py::handle& a) {
+            return s.beam_index(require_real(a, "angle"));
+          },
+          py::arg("angle"), "Beam index of a direction (radians), or -1 outside every beam.")
       .def(py::self == py::self)
       .def(py::self != py::self)
       .def("__hash__",
@@ -105,8 +107,8 @@ and covers [a_i - inc/2, a_i + inc/2). Ranges are in metres.
            })
       .def(py::pickle(
           [](const ScanSpec& s) {
-            return py::make_tuple(s.angle_min(), s.angle_max(), s.angle_increment(),
-                                  s.range_min(), s.range_max());
+            return py::make_tuple(s.angle_min(), s.angle_max(), s.angle_increment(), s.range_min(),
+                                  s.range_max());
           },
           [](const py::tuple& t) {
             if (t.size() != 5) throw std::invalid_argument("ScanSpec pickle: expected 5 fields");

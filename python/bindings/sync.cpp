@@ -1,11 +1,12 @@
 // Bindings of hsr::ApproximateTimeSync. The Python class hsr.ApproximateTimeSync (python/hsr/
 // sync.py) wraps this one: it keeps the payloads and hands integer ids to the C++ core.
+#include "hsr/sync.hpp"
+
 #include <pybind11/stl.h>
 
 #include <vector>
 
 #include "common.hpp"
-#include "hsr/sync.hpp"
 
 namespace hsr::py_bind {
 namespace {
@@ -30,8 +31,7 @@ py::tuple push(ApproximateTimeSync& s, int source, double stamp, std::uint64_t i
   py::list out_sets;
   for (const SyncSet& set : sets) {
     py::tuple t(set.size());
-    for (std::size_t i = 0; i < set.size(); ++i)
-      t[i] = py::make_tuple(set[i].stamp, set[i].id);
+    for (std::size_t i = 0; i < set.size(); ++i) t[i] = py::make_tuple(set[i].stamp, set[i].id);
     out_sets.append(std::move(t));
   }
   py::list out_dropped;

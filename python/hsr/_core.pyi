@@ -95,13 +95,13 @@ class Homogenizer:
     ) -> npt.NDArray[np.float32]: ...
 
 def check_intrinsics(fx: float, fy: float, cx: float, cy: float, depth_scale: float) -> None: ...
-
 def wrap_angle(angle: float) -> float: ...
 
 class Layout:
     class Kind:
         Paper: Layout.Kind
         Aligned: Layout.Kind
+
     @staticmethod
     def paper(fov_deg: float, planner: PlannerSpec = ...) -> Layout: ...
     @staticmethod
@@ -177,6 +177,7 @@ class Estimator:
         Reproject: Estimator.Method
         None_: Estimator.Method
         Interpolate: Estimator.Method
+
     def step(
         self, y: npt.NDArray[np.floating], dx: float, dy: float, dtheta: float
     ) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.uint8]]: ...
@@ -227,9 +228,7 @@ class ApproximateTimeSync:
         age_penalty: float,
         inter_message_lower_bound: list[float],
     ) -> None: ...
-    def push(
-        self, source: int, stamp: float, id: int
-    ) -> tuple[list[tuple[tuple[float, int], ...]], list[int]]: ...
+    def push(self, source: int, stamp: float, id: int) -> tuple[list[tuple[tuple[float, int], ...]], list[int]]: ...
     def reset(self) -> None: ...
     @property
     def n_sources(self) -> int: ...

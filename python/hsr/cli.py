@@ -93,9 +93,14 @@ def _env_factory(args: argparse.Namespace):
     from hsr.sim import NavEnv, World
 
     def make():
-        return NavEnv(sensor=args.sensor, layout=args.layout, estimator=args.estimator,
-                      world=World.load(args.world), camera_model=getattr(args, "camera_model", "ideal"),
-                      too_close=not getattr(args, "no_too_close", False))
+        return NavEnv(
+            sensor=args.sensor,
+            layout=args.layout,
+            estimator=args.estimator,
+            world=World.load(args.world),
+            camera_model=getattr(args, "camera_model", "ideal"),
+            too_close=not getattr(args, "no_too_close", False),
+        )
 
     return make
 
@@ -118,13 +123,21 @@ WORLD_HELP = f"arena: one of {', '.join(WORLDS)}, or a .json/.yaml world file (d
 
 
 def _add_rrd_args(p: argparse.ArgumentParser, default: Path | None = None) -> None:
-    p.add_argument("--rrd", type=Path, default=default, metavar="PATH",
-                   help="record every stage to this Rerun file (open it with: rerun PATH)"
-                   + (f"; default {default}" if default else ""))
+    p.add_argument(
+        "--rrd",
+        type=Path,
+        default=default,
+        metavar="PATH",
+        help="record every stage to this Rerun file (open it with: rerun PATH)"
+        + (f"; default {default}" if default else ""),
+    )
     p.add_argument("--rrd-every", type=int_at_least(1), default=1, metavar="K", help="record one step in K")
-    p.add_argument("--rrd-stages", default=None, metavar="LIST",
-                   help="comma-separated entity families to record (default all: "
-                        "world,sensors,stages,sync,rl,eval)")
+    p.add_argument(
+        "--rrd-stages",
+        default=None,
+        metavar="LIST",
+        help="comma-separated entity families to record (default all: world,sensors,stages,sync,rl,eval)",
+    )
 
 
 def _recorder(args: argparse.Namespace, command: str):
@@ -140,15 +153,21 @@ def _recorder(args: argparse.Namespace, command: str):
 def _add_env_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--sensor", choices=SENSORS, default="laser", help="sensor the robot carries")
     p.add_argument("--layout", choices=LAYOUTS, default=DEFAULT_LAYOUT, help="slot layout")
-    p.add_argument("--estimator", choices=ESTIMATORS, default=DEFAULT_ESTIMATOR,
-                   help="how unseen slots are estimated")
+    p.add_argument("--estimator", choices=ESTIMATORS, default=DEFAULT_ESTIMATOR, help="how unseen slots are estimated")
     p.add_argument("--world", type=world_arg, default="stage", metavar="NAME|PATH", help=WORLD_HELP)
     from hsr.sim.sensors import CAMERA_MODELS
 
-    p.add_argument("--camera-model", choices=CAMERA_MODELS, default="ideal",
-                   help="cameras: ideal (the training camera) or realsense (D435 noise, holes, drops, Min-Z)")
-    p.add_argument("--no-too-close", action="store_true",
-                   help="cameras: read pixels nearer than Min-Z as no return (range_max), not range_min")
+    p.add_argument(
+        "--camera-model",
+        choices=CAMERA_MODELS,
+        default="ideal",
+        help="cameras: ideal (the training camera) or realsense (D435 noise, holes, drops, Min-Z)",
+    )
+    p.add_argument(
+        "--no-too-close",
+        action="store_true",
+        help="cameras: read pixels nearer than Min-Z as no return (range_max), not range_min",
+    )
 
 
 def _train_config(args: argparse.Namespace) -> None:
@@ -166,8 +185,9 @@ def _train_config(args: argparse.Namespace) -> None:
     config = None
     try:
         if overrides or args.seed is not None:
-            config = DDQNConfig.from_dict({**DDQNConfig().to_dict(), **overrides,
-                                           **({"seed": args.seed} if args.seed is not None else {})})
+            config = DDQNConfig.from_dict(
+                {**DDQNConfig().to_dict(), **overrides, **({"seed": args.seed} if args.seed is not None else {})}
+            )
     except (TypeError, ValueError) as e:
         raise ValueError(f"bad --recipe/--set/--seed/--envs: {e}") from e
     if args.rrd is not None and config is not None and config.n_envs > 1:
@@ -187,18 +207,28 @@ def cmd_train(args: argparse.Namespace) -> int:
         return 2
     make_env = _env_factory(args)
     try:
-        result = train((lambda: rec.wrap(make_env())) if rec else make_env, args.steps, args.out,
-                       config=config, checkpoint_every=args.checkpoint_every, resume=args.resume,
-                       progress=not args.quiet, meta=meta,
-                       on_step=rec.on_train_step if rec else None, overwrite=args.force)
+        result = train(
+            (lambda: rec.wrap(make_env())) if rec else make_env,
+            args.steps,
+            args.out,
+            config=config,
+            checkpoint_every=args.checkpoint_every,
+            resume=args.resume,
+            progress=not args.quiet,
+            meta=meta,
+            on_step=rec.on_train_step if rec else None,
+            overwrite=args.force,
+        )
     except (ValueError, FileExistsError) as e:
         print(f"hsr train: {e}", file=sys.stderr)
         return 2
     finally:
         if rec:
             rec.close()
-    print(f"trained {result.steps} steps, {result.episodes} episodes in {result.wall_s:.0f} s -> "
-          f"{result.out_dir / 'policy.pt'} (metrics: {result.out_dir / 'metrics.csv'})")
+    print(
+        f"trained {result.steps} steps, {result.episodes} episodes in {result.wall_s:.0f} s -> "
+        f"{result.out_dir / 'policy.pt'} (metrics: {result.out_dir / 'metrics.csv'})"
+    )
     if rec:
         print(f"recording: {args.rrd} (open it with: rerun {args.rrd})")
     return 0
@@ -214,9 +244,15 @@ def cmd_eval(args: argparse.Namespace) -> int:
         return 2
     make_env = _env_factory(args)
     try:
-        report = evaluate(args.policy, (lambda: rec.wrap(make_env())) if rec else make_env,
-                          minutes=args.minutes, repeats=args.repeats, finetune=args.finetune,
-                          seed=args.seed or 0, on_step=rec.on_eval_step if rec else None)
+        report = evaluate(
+            args.policy,
+            (lambda: rec.wrap(make_env())) if rec else make_env,
+            minutes=args.minutes,
+            repeats=args.repeats,
+            finetune=args.finetune,
+            seed=args.seed or 0,
+            on_step=rec.on_eval_step if rec else None,
+        )
         if rec:
             rec.log_eval_report(report)
     except (ValueError, FileNotFoundError) as e:
@@ -230,13 +266,22 @@ def cmd_eval(args: argparse.Namespace) -> int:
     finally:
         if rec:
             rec.close()
-    report.update(sensor=args.sensor, layout=args.layout, estimator=args.estimator, world=args.world,
-                  camera_model=args.camera_model, too_close=not args.no_too_close)
+    report.update(
+        sensor=args.sensor,
+        layout=args.layout,
+        estimator=args.estimator,
+        world=args.world,
+        camera_model=args.camera_model,
+        too_close=not args.no_too_close,
+    )
     for r in report["repeats"]:
-        print(f"repeat {r['repeat']}: goals {r['goals']:3d}  collisions {r['collisions']:3d}  "
-              f"success {r['success']:.1%}")
-    print(f"median success: {report['median_success']:.1%} ({args.repeats} x {args.minutes:g} min, "
-          f"policy {args.policy} on {args.sensor}{', fine-tuning' if args.finetune else ''})")
+        print(
+            f"repeat {r['repeat']}: goals {r['goals']:3d}  collisions {r['collisions']:3d}  success {r['success']:.1%}"
+        )
+    print(
+        f"median success: {report['median_success']:.1%} ({args.repeats} x {args.minutes:g} min, "
+        f"policy {args.policy} on {args.sensor}{', fine-tuning' if args.finetune else ''})"
+    )
     if args.json:
         atomic_write(args.json, lambda tmp: Path(tmp).write_text(json.dumps(report, indent=2)))
     if rec:
@@ -260,14 +305,16 @@ def _camera_pose(text: str) -> tuple[float, ...]:
     for tok in text.replace(",", " ").split():
         m = re.fullmatch(r"([+-]?)(?:(\d+(?:\.\d*)?)\*?)?pi(?:/(\d+(?:\.\d*)?))?", tok)
         try:
-            v = (-1 if m.group(1) == "-" else 1) * float(m.group(2) or 1) * math.pi / float(m.group(3) or 1) \
-                if m else float(tok)
+            v = (
+                (-1 if m.group(1) == "-" else 1) * float(m.group(2) or 1) * math.pi / float(m.group(3) or 1)
+                if m
+                else float(tok)
+            )
         except (ValueError, ZeroDivisionError):
             raise argparse.ArgumentTypeError(f"--camera-pose: {tok!r} is not a number") from None
         out.append(v)
     if len(out) != 6 or not all(math.isfinite(v) for v in out):
-        raise argparse.ArgumentTypeError(
-            f"--camera-pose must be 6 finite numbers \"x y z roll pitch yaw\", got {text!r}")
+        raise argparse.ArgumentTypeError(f'--camera-pose must be 6 finite numbers "x y z roll pitch yaw", got {text!r}')
     return tuple(out)
 
 
@@ -279,22 +326,35 @@ def cmd_scan(args: argparse.Namespace) -> int:
         return 2
     try:
         config = ScanConfig(
-            depth_topics=tuple(args.depth_topic or ()), info_topics=tuple(args.info_topic) if args.info_topic else None,
-            cloud_topics=tuple(args.cloud_topic or ()), odom_topic=args.odom_topic,
-            laser_topic=args.laser_topic, camera_poses=tuple(args.camera_pose) if args.camera_pose else None,
-            base_frame=args.base_frame, fov_deg=args.fov, layout=args.layout, estimator=args.estimator,
-            min_height=args.min_height, max_height=args.max_height, max_interval=args.max_interval)
+            depth_topics=tuple(args.depth_topic or ()),
+            info_topics=tuple(args.info_topic) if args.info_topic else None,
+            cloud_topics=tuple(args.cloud_topic or ()),
+            odom_topic=args.odom_topic,
+            laser_topic=args.laser_topic,
+            camera_poses=tuple(args.camera_pose) if args.camera_pose else None,
+            base_frame=args.base_frame,
+            fov_deg=args.fov,
+            layout=args.layout,
+            estimator=args.estimator,
+            min_height=args.min_height,
+            max_height=args.max_height,
+            max_interval=args.max_interval,
+        )
         report = convert(args.input, args.out, config, progress=not args.quiet, overwrite=args.overwrite)
     except (BagError, TypeError, ValueError, FileExistsError, FileNotFoundError, ImportError) as e:
         print(f"hsr scan: {str(e).splitlines()[0] if str(e) else type(e).__name__}", file=sys.stderr)
         return 2
-    print(f"{report.scans} scans from {report.frames} frames -> {report.output} ({report.format}; "
-          f"/hsr/scan LaserScan, /hsr/scan_source UInt8MultiArray)")
+    print(
+        f"{report.scans} scans from {report.frames} frames -> {report.output} ({report.format}; "
+        f"/hsr/scan LaserScan, /hsr/scan_source UInt8MultiArray)"
+    )
     if report.fidelity is not None:
         for group, f in report.fidelity.items():
             if f["n"]:
-                print(f"fidelity vs {args.laser_topic}, {group} slots: MAE {f['mae']:.3f} m, "
-                      f"median {f['median']:.3f} m ({f['n']} slot readings, {report.compared} scans)")
+                print(
+                    f"fidelity vs {args.laser_topic}, {group} slots: MAE {f['mae']:.3f} m, "
+                    f"median {f['median']:.3f} m ({f['n']} slot readings, {report.compared} scans)"
+                )
             else:
                 print(f"fidelity vs {args.laser_topic}, {group} slots: none compared")
     for note in report.notes:
@@ -342,8 +402,9 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         _print_budget(budget(plan(protocol), args.cache or args.out / "cache"), args)
         return 0
     try:
-        results = reproduce(args.out, protocol, backend=args.backend, workers=args.workers,
-                            cache=args.cache, versus=args.versus)
+        results = reproduce(
+            args.out, protocol, backend=args.backend, workers=args.workers, cache=args.cache, versus=args.versus
+        )
     except (RuntimeError, ValueError, FileNotFoundError) as e:
         print(f"hsr reproduce: {e}", file=sys.stderr)
         return 2
@@ -391,13 +452,14 @@ def _print_budget(b: dict, args: argparse.Namespace) -> None:
     cache = args.cache or args.out / "cache"
     workers = args.workers or os.cpu_count() or 1
     kinds = ", ".join(f"{v['jobs']} {k}" for k, v in b["kinds"].items())
-    print(f"{b['jobs']} jobs ({kinds}); "
-          f"{b['cached']} cached in {cache}, {b['jobs'] - b['cached']} to run")
+    print(f"{b['jobs']} jobs ({kinds}); {b['cached']} cached in {cache}, {b['jobs'] - b['cached']} to run")
     for k, v in b["kinds"].items():
         print(f"  {k:>10}: {v['jobs']:5d} jobs, {v['cached']:5d} cached, ~{v['cpu_s'] / 3600:.2f} h CPU to run")
-    print(f"estimated CPU time: {b['cpu_s'] / 3600:.2f} h (~{b['cpu_s'] / 3600 / workers:.2f} h wall on "
-          f"{workers} worker(s)); rates measured from the cache for {len(b['measured_rates'])} "
-          "job classes, the defaults of hsr.reproduce.study.DEFAULT_RATES elsewhere")
+    print(
+        f"estimated CPU time: {b['cpu_s'] / 3600:.2f} h (~{b['cpu_s'] / 3600 / workers:.2f} h wall on "
+        f"{workers} worker(s)); rates measured from the cache for {len(b['measured_rates'])} "
+        "job classes, the defaults of hsr.reproduce.study.DEFAULT_RATES elsewhere"
+    )
 
 
 def _table3_lines(results: dict) -> list[str]:
@@ -422,10 +484,19 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--seed", type=seed_type, default=None)
     t.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint.pt")
     t.add_argument("--force", action="store_true", help="start over in an OUT that already holds a run")
-    t.add_argument("--recipe", default=None, metavar="NAME",
-                   help="a named DDQNConfig preset (hsr.rl.config.RECIPES, docs/rl.md); --set overrides it")
-    t.add_argument("--envs", type=int_at_least(1), default=None, metavar="N",
-                   help="environments stepped at once (DDQNConfig.n_envs; default 1)")
+    t.add_argument(
+        "--recipe",
+        default=None,
+        metavar="NAME",
+        help="a named DDQNConfig preset (hsr.rl.config.RECIPES, docs/rl.md); --set overrides it",
+    )
+    t.add_argument(
+        "--envs",
+        type=int_at_least(1),
+        default=None,
+        metavar="N",
+        help="environments stepped at once (DDQNConfig.n_envs; default 1)",
+    )
     t.add_argument("--checkpoint-every", type=int_at_least(1), default=10_000, help="steps between checkpoints")
     t.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a DDQNConfig field")
     t.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -449,63 +520,118 @@ def build_parser() -> argparse.ArgumentParser:
     add_arguments(d)
     d.set_defaults(func=cmd_demo, outputs={"rrd": ("--out", "file")})
     r = sub.add_parser("reproduce", help="the paper's Tests 1-5, Table 3 and figures, and more")
-    r.add_argument("--out", type=Path, default=Path("docs/results"),
-                   help="output folder (default docs/results; with --ablation docs/results/ablation)")
+    r.add_argument(
+        "--out",
+        type=Path,
+        default=Path("docs/results"),
+        help="output folder (default docs/results; with --ablation docs/results/ablation)",
+    )
     r.add_argument("--quick", action="store_true", help="the whole pipeline on a tiny budget (minutes)")
     r.add_argument("--layout", choices=LAYOUTS, default=DEFAULT_LAYOUT, help="camera slot layout")
-    r.add_argument("--estimator", choices=ESTIMATORS, default=PAPER_VARIANT[1],
-                   help="how unseen slots are estimated (default: the paper's Algorithms 1-3)")
+    r.add_argument(
+        "--estimator",
+        choices=ESTIMATORS,
+        default=PAPER_VARIANT[1],
+        help="how unseen slots are estimated (default: the paper's Algorithms 1-3)",
+    )
     r.add_argument("--recipe", default=None, help="training recipe (default reproduce-v1)")
     r.add_argument("--world", type=world_arg, default="stage", metavar="NAME|PATH", help=WORLD_HELP)
     r.add_argument("--sensors", default=None, metavar="LIST", help="comma-separated subset of the sensors")
-    r.add_argument("--seeds", type=int_at_least(1), default=None, metavar="N", help="training seeds per sensor (default 5)")
+    r.add_argument(
+        "--seeds", type=int_at_least(1), default=None, metavar="N", help="training seeds per sensor (default 5)"
+    )
     r.add_argument("--steps", type=int_at_least(1), default=None, help="training steps per policy")
     r.add_argument("--repeats", type=int_at_least(1), default=None, help="repeats per evaluation (default 5)")
     r.add_argument("--eval-minutes", type=positive_float, default=None, help="minutes per 5-minute-test repeat")
     r.add_argument("--finetune-minutes", type=positive_float, default=None, help="minutes per fine-tuning repeat")
-    r.add_argument("--precision-minutes", type=positive_float, default=None,
-                   help="minutes of the one long greedy run per policy and cell (default 60)")
-    r.add_argument("--backend", choices=("local", "ray"), default="local",
-                   help="local worker processes, or a Ray cluster (pip install hsr[ray])")
-    r.add_argument("--workers", type=int_at_least(1), default=None, help="local worker processes (default: one per CPU)")
-    r.add_argument("--cache", type=Path, default=None,
-                   help="job cache folder (default OUT/cache); variants can share one")
+    r.add_argument(
+        "--precision-minutes",
+        type=positive_float,
+        default=None,
+        help="minutes of the one long greedy run per policy and cell (default 60)",
+    )
+    r.add_argument(
+        "--backend",
+        choices=("local", "ray"),
+        default="local",
+        help="local worker processes, or a Ray cluster (pip install hsr[ray])",
+    )
+    r.add_argument(
+        "--workers", type=int_at_least(1), default=None, help="local worker processes (default: one per CPU)"
+    )
+    r.add_argument(
+        "--cache", type=Path, default=None, help="job cache folder (default OUT/cache); variants can share one"
+    )
     r.add_argument("--plan", action="store_true", help="print the jobs and how many are cached, run nothing")
-    r.add_argument("--versus", type=Path, default=None, metavar="DIR",
-                   help="another variant's output folder: paired differences of every shared cell (versus.md)")
-    r.add_argument("--ablation", action="store_true",
-                   help="issue 12's ablation instead (estimators, layout, aperture, unseen beams; "
-                        "hsr.reproduce.ablation); --sensors, --seeds, --steps, --repeats set its budget")
-    r.add_argument("--part", default=None, metavar="LIST",
-                   help="with --ablation: fidelity and/or learning (default both)")
-    r.add_argument("--best", choices=ESTIMATORS, default=None,
-                   help="with --ablation: the estimator of stage 2 (aligned layout, aperture, unseen; default paper)")
+    r.add_argument(
+        "--versus",
+        type=Path,
+        default=None,
+        metavar="DIR",
+        help="another variant's output folder: paired differences of every shared cell (versus.md)",
+    )
+    r.add_argument(
+        "--ablation",
+        action="store_true",
+        help="issue 12's ablation instead (estimators, layout, aperture, unseen beams; "
+        "hsr.reproduce.ablation); --sensors, --seeds, --steps, --repeats set its budget",
+    )
+    r.add_argument(
+        "--part", default=None, metavar="LIST", help="with --ablation: fidelity and/or learning (default both)"
+    )
+    r.add_argument(
+        "--best",
+        choices=ESTIMATORS,
+        default=None,
+        help="with --ablation: the estimator of stage 2 (aligned layout, aperture, unseen; default paper)",
+    )
     r.set_defaults(func=cmd_reproduce, outputs={"out": ("--out", "dir"), "cache": ("--cache", "dir")})
 
     s = sub.add_parser("scan", help="a robot log (ROS 1 bag, ROS 2 bag, MCAP) -> the planner's scan (docs/io.md)")
     s.add_argument("input", type=Path, help="a .bag file, a ROS 2 bag folder or a .mcap file")
-    s.add_argument("--out", type=Path, required=True,
-                   help="output log: .bag = ROS 1, .mcap = MCAP file, else the input's format")
-    s.add_argument("--depth-topic", action="append", metavar="TOPIC",
-                   help="sensor_msgs/Image (16UC1 mm or 32FC1 m); twice: front and back of the 360 rig")
-    s.add_argument("--info-topic", action="append", metavar="TOPIC",
-                   help="CameraInfo per depth topic (default: camera_info next to it)")
-    s.add_argument("--cloud-topic", action="append", metavar="TOPIC",
-                   help="sensor_msgs/PointCloud2 instead of depth; twice: the 360 rig")
+    s.add_argument(
+        "--out", type=Path, required=True, help="output log: .bag = ROS 1, .mcap = MCAP file, else the input's format"
+    )
+    s.add_argument(
+        "--depth-topic",
+        action="append",
+        metavar="TOPIC",
+        help="sensor_msgs/Image (16UC1 mm or 32FC1 m); twice: front and back of the 360 rig",
+    )
+    s.add_argument(
+        "--info-topic",
+        action="append",
+        metavar="TOPIC",
+        help="CameraInfo per depth topic (default: camera_info next to it)",
+    )
+    s.add_argument(
+        "--cloud-topic",
+        action="append",
+        metavar="TOPIC",
+        help="sensor_msgs/PointCloud2 instead of depth; twice: the 360 rig",
+    )
     s.add_argument("--odom-topic", metavar="TOPIC", help="nav_msgs/Odometry: the motion between frames")
     s.add_argument("--laser-topic", metavar="TOPIC", help="sensor_msgs/LaserScan: report the fidelity against it")
-    s.add_argument("--camera-pose", action="append", type=_camera_pose, metavar='"X Y Z ROLL PITCH YAW"',
-                   help="pose of the camera message's frame in the base frame, m and rad, once per "
-                        "camera (default: from /tf_static)")
+    s.add_argument(
+        "--camera-pose",
+        action="append",
+        type=_camera_pose,
+        metavar='"X Y Z ROLL PITCH YAW"',
+        help="pose of the camera message's frame in the base frame, m and rad, once per "
+        "camera (default: from /tf_static)",
+    )
     s.add_argument("--base-frame", default="base_link", help="the robot base frame (default base_link)")
     s.add_argument("--fov", type=float, default=None, help="camera FOV, degrees (default: from CameraInfo)")
     s.add_argument("--layout", choices=LAYOUTS, default=DEFAULT_LAYOUT, help="slot layout")
-    s.add_argument("--estimator", choices=ESTIMATORS, default=DEFAULT_ESTIMATOR,
-                   help="how unseen slots are estimated")
+    s.add_argument("--estimator", choices=ESTIMATORS, default=DEFAULT_ESTIMATOR, help="how unseen slots are estimated")
     s.add_argument("--min-height", type=float, default=0.05, help="lowest base-frame z kept, m (default 0.05)")
     s.add_argument("--max-height", type=float, default=0.25, help="highest base-frame z kept, m (default 0.25)")
-    s.add_argument("--max-interval", type=float, default=0.1,
-                   help="two cameras: widest pair the synchronizer forms, s (default 0.1)")
+    s.add_argument(
+        "--max-interval",
+        type=float,
+        default=0.1,
+        help="two cameras: widest pair the synchronizer forms, s (default 0.1)",
+    )
     s.add_argument("--overwrite", action="store_true", help="replace OUTPUT if it exists")
     s.add_argument("--json", type=Path, default=None, help="write the report (counts, fidelity) here")
     s.add_argument("--quiet", action="store_true", help="no progress bar")

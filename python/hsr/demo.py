@@ -26,15 +26,28 @@ DEFAULT_SENSORS = ("laser", "camera90")
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--out", "--rrd", dest="rrd", type=Path, default=Path("demo.rrd"), metavar="PATH",
-                   help="the Rerun recording to write (default demo.rrd)")
-    p.add_argument("--sensor", nargs="+", choices=SENSORS, default=list(DEFAULT_SENSORS),
-                   help="sensors to run, one after another (default: laser camera90)")
+    p.add_argument(
+        "--out",
+        "--rrd",
+        dest="rrd",
+        type=Path,
+        default=Path("demo.rrd"),
+        metavar="PATH",
+        help="the Rerun recording to write (default demo.rrd)",
+    )
+    p.add_argument(
+        "--sensor",
+        nargs="+",
+        choices=SENSORS,
+        default=list(DEFAULT_SENSORS),
+        help="sensors to run, one after another (default: laser camera90)",
+    )
     from hsr.cli import int_at_least, seed_type
 
     p.add_argument("--steps", type=int_at_least(1), default=300, help="control steps per sensor (default 300 = 1 min)")
-    p.add_argument("--policy", default=None,
-                   help="drive every sensor with this policy (a file or a shipped name) instead")
+    p.add_argument(
+        "--policy", default=None, help="drive every sensor with this policy (a file or a shipped name) instead"
+    )
     p.add_argument("--layout", choices=LAYOUTS, default=DEFAULT_LAYOUT)
     p.add_argument("--estimator", choices=ESTIMATORS, default=DEFAULT_ESTIMATOR)
     from hsr.cli import WORLD_HELP, world_arg
@@ -42,8 +55,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--world", type=world_arg, default="stage", metavar="NAME|PATH", help=WORLD_HELP)
     p.add_argument("--seed", type=seed_type, default=0)
     p.add_argument("--rrd-every", type=int_at_least(1), default=1, metavar="K", help="record one step in K")
-    p.add_argument("--rrd-stages", default=None, metavar="LIST",
-                   help="comma-separated entity families (default all: world,sensors,stages,sync,rl,eval)")
+    p.add_argument(
+        "--rrd-stages",
+        default=None,
+        metavar="LIST",
+        help="comma-separated entity families (default all: world,sensors,stages,sync,rl,eval)",
+    )
 
 
 def choose_policy(sensor: str, override: str | None, shipped: dict) -> tuple[str | None, str]:
@@ -53,8 +70,10 @@ def choose_policy(sensor: str, override: str | None, shipped: dict) -> tuple[str
     if sensor in shipped:
         return sensor, f"shipped policy '{sensor}'"
     if "laser" in shipped:
-        return "laser", (f"no shipped '{sensor}' policy (python/hsr/policies/{sensor}.pt): the laser "
-                         "policy drives it (the paper's transfer test)")
+        return "laser", (
+            f"no shipped '{sensor}' policy (python/hsr/policies/{sensor}.pt): the laser "
+            "policy drives it (the paper's transfer test)"
+        )
     return None, "no shipped policy at all: random actions"
 
 
@@ -74,9 +93,13 @@ def _random_run(make_env, steps: int, seed: int, recorder) -> dict:
             env.reset()
     env.close()
     success = goals / (goals + collisions) if goals + collisions else 0.0
-    return {"policy": "random", "repeats": [{"repeat": 0, "goals": goals, "collisions": collisions,
-                                             "success": success, "steps": steps}],
-            "median_success": success, "minutes": steps * 0.2 / 60.0, "finetune": False}
+    return {
+        "policy": "random",
+        "repeats": [{"repeat": 0, "goals": goals, "collisions": collisions, "success": success, "steps": steps}],
+        "median_success": success,
+        "minutes": steps * 0.2 / 60.0,
+        "finetune": False,
+    }
 
 
 def run(args: argparse.Namespace) -> int:
@@ -102,9 +125,11 @@ def run(args: argparse.Namespace) -> int:
         print(f"hsr demo: bad recording option: {e}", file=sys.stderr)
         return 2
 
-    print(f"hsr demo: {len(args.sensor)} run(s) of {args.steps} steps ({args.steps * 0.2:g} s simulated), "
-          f"world '{args.world}', every stage recorded"
-          + (f" (one step in {args.rrd_every})" if args.rrd_every > 1 else ""))
+    print(
+        f"hsr demo: {len(args.sensor)} run(s) of {args.steps} steps ({args.steps * 0.2:g} s simulated), "
+        f"world '{args.world}', every stage recorded"
+        + (f" (one step in {args.rrd_every})" if args.rrd_every > 1 else "")
+    )
     rows = []
     with rec:
         for i, sensor in enumerate(args.sensor):
@@ -112,8 +137,9 @@ def run(args: argparse.Namespace) -> int:
             print(f"  {sensor}: {why}", flush=True)
 
             def make_env(sensor=sensor):
-                return rec.wrap(NavEnv(sensor=sensor, layout=args.layout, estimator=args.estimator,
-                                       world=World.load(args.world)))
+                return rec.wrap(
+                    NavEnv(sensor=sensor, layout=args.layout, estimator=args.estimator, world=World.load(args.world))
+                )
 
             first = rec.step + 1
             t0 = time.perf_counter()
@@ -121,30 +147,40 @@ def run(args: argparse.Namespace) -> int:
                 if policy is None:
                     report = _random_run(make_env, args.steps, args.seed + i, rec)
                 else:
-                    report = evaluate(policy, make_env, minutes=args.steps * 0.2 / 60.0, repeats=1,
-                                      seed=args.seed + i, on_step=rec.on_eval_step)
+                    report = evaluate(
+                        policy,
+                        make_env,
+                        minutes=args.steps * 0.2 / 60.0,
+                        repeats=1,
+                        seed=args.seed + i,
+                        on_step=rec.on_eval_step,
+                    )
             except (ValueError, FileNotFoundError) as e:
                 print(f"hsr demo: {sensor}: {e}", file=sys.stderr)
                 return 2
             wall = time.perf_counter() - t0
             rec.log_eval_report({**report, "policy": f"{report.get('policy')} on {sensor}"})
             r = report["repeats"][0]
-            rows.append((sensor, policy or "random", r["goals"], r["collisions"], r["success"],
-                         first, rec.step, wall))
+            rows.append((sensor, policy or "random", r["goals"], r["collisions"], r["success"], first, rec.step, wall))
     print()
-    print(f"{'sensor':<10} {'policy':<10} {'goals':>5} {'collisions':>10} {'success':>8} "
-          f"{'steps on the timeline':>22} {'wall':>7}")
+    print(
+        f"{'sensor':<10} {'policy':<10} {'goals':>5} {'collisions':>10} {'success':>8} "
+        f"{'steps on the timeline':>22} {'wall':>7}"
+    )
     for sensor, policy, g, c, s, a, b, wall in rows:
         label = Path(policy).stem if policy != "random" else policy
         print(f"{sensor:<10} {label:<10} {g:>5d} {c:>10d} {s:>8.0%} {f'{a}-{b}':>22} {wall:>6.1f}s")
     families = {}
-    for path, n in rec.counts.items():
+    for path in rec.counts:
         top = "sensors" if path.startswith("world/robot/sensors") else path.split("/")[0]
         families[top] = families.get(top, 0) + 1
     size = args.rrd.stat().st_size / 1e6 if args.rrd.exists() else 0.0
     print()
-    print(f"recording: {args.rrd.resolve()} ({size:.1f} MB; entities with data: "
-          + ", ".join(f"{k} {v}" for k, v in sorted(families.items())) + ")")
+    print(
+        f"recording: {args.rrd.resolve()} ({size:.1f} MB; entities with data: "
+        + ", ".join(f"{k} {v}" for k, v in sorted(families.items()))
+        + ")"
+    )
     print(f"open it with: rerun {args.rrd}")
     print("  timelines: step, sim_time, episode; the entity tree is in docs/recording.md")
     return 0

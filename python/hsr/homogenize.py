@@ -14,6 +14,7 @@ sensor cannot see).
 from __future__ import annotations
 
 import math
+
 import numpy as np
 
 from hsr import _core

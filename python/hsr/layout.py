@@ -33,9 +33,7 @@ DEFAULT_PLANNER = PlannerSpec()
 
 
 def _planner(n_total: object, range_min: object, range_max: object) -> PlannerSpec:
-    return PlannerSpec(
-        as_int(n_total, "n_total"), as_float(range_min, "range_min"), as_float(range_max, "range_max")
-    )
+    return PlannerSpec(as_int(n_total, "n_total"), as_float(range_min, "range_min"), as_float(range_max, "range_max"))
 
 
 class Layout:

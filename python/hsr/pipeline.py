@@ -83,8 +83,16 @@ class Pipeline:
             raise ValueError("extrinsics must name at least one camera")
         self.layout = layout
         self.homogenizers = tuple(
-            Homogenizer(layout.scan_spec, e, min_height, max_height, n_threads,
-                        aperture=aperture, mark_unseen=mark_unseen, min_depth=min_depth)
+            Homogenizer(
+                layout.scan_spec,
+                e,
+                min_height,
+                max_height,
+                n_threads,
+                aperture=aperture,
+                mark_unseen=mark_unseen,
+                min_depth=min_depth,
+            )
             for e in extrinsics
         )
         self.estimator = Estimator(layout, estimator, range_min, range_max, **estimator_options)
@@ -93,7 +101,9 @@ class Pipeline:
             from hsr.sync import ApproximateTimeSync
 
             self.sync = ApproximateTimeSync(
-                len(extrinsics), queue_size, max_interval,
+                len(extrinsics),
+                queue_size,
+                max_interval,
                 inter_message_lower_bound=inter_message_lower_bound,
             )
 
@@ -106,9 +116,7 @@ class Pipeline:
         return cls(make_layout(layout, fov_deg, **_band(kw)), (extrinsic,), **kw)
 
     @classmethod
-    def rig360(
-        cls, front: np.ndarray, back: np.ndarray, layout: str = DEFAULT_LAYOUT, **kw
-    ) -> Pipeline:
+    def rig360(cls, front: np.ndarray, back: np.ndarray, layout: str = DEFAULT_LAYOUT, **kw) -> Pipeline:
         """Two 180-degree cameras (front, back), merged into one full circle."""
         return cls(make_layout(layout, 360.0, **_band(kw)), (front, back), **kw)
 
@@ -156,9 +164,7 @@ class Pipeline:
         x = self.scan_depth(depths, intrinsics, depth_scale, footprint)
         if trace is not None:
             depths, intrinsics = self._depth_inputs(depths, intrinsics)
-            trace.clouds = tuple(
-                depth_to_points(d, *k, depth_scale=depth_scale) for d, k in zip(depths, intrinsics)
-            )
+            trace.clouds = tuple(depth_to_points(d, *k, depth_scale=depth_scale) for d, k in zip(depths, intrinsics))
         return self._estimate(x, dx, dy, dtheta, trace)
 
     def __call__(
@@ -200,8 +206,9 @@ class Pipeline:
         """Rigs: queue one camera's cloud ((P, 3) or (H, W, 3) float32/float64); returns the
         synchronized sets it completed, oldest first, each as (mean stamp, clouds in camera
         order), ready for ``step``. The cloud is checked here, not when a set is stepped."""
-        cloud = _checked(cloud, "cloud", lambda a: a.ndim in (2, 3) and a.shape[-1] == 3,
-                         "(P, 3) or (H, W, 3)", _CLOUD_DTYPES)
+        cloud = _checked(
+            cloud, "cloud", lambda a: a.ndim in (2, 3) and a.shape[-1] == 3, "(P, 3) or (H, W, 3)", _CLOUD_DTYPES
+        )
         return self._push(camera, stamp, cloud, trace)
 
     def push_depth(

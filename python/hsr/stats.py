@@ -67,15 +67,24 @@ def _bootstrap_indices(sizes: Sequence[int], statistic, n_resamples: int, seed: 
     from scipy.stats import bootstrap
 
     samples = [np.arange(n) for n in sizes]
-    res = bootstrap(samples, statistic, n_resamples=n_resamples, confidence_level=CONFIDENCE,
-                    method="percentile", vectorized=True, axis=-1, paired=False,
-                    random_state=np.random.default_rng(seed))
+    res = bootstrap(
+        samples,
+        statistic,
+        n_resamples=n_resamples,
+        confidence_level=CONFIDENCE,
+        method="percentile",
+        vectorized=True,
+        axis=-1,
+        paired=False,
+        random_state=np.random.default_rng(seed),
+    )
     lo, hi = float(res.confidence_interval.low), float(res.confidence_interval.high)
     return lo, hi
 
 
-def stratified_ci(runs: Sequence[Sequence[float]], statistic: str = "iqm",
-                  n_resamples: int = N_RESAMPLES, seed: int = BOOTSTRAP_SEED) -> tuple[float, float] | None:
+def stratified_ci(
+    runs: Sequence[Sequence[float]], statistic: str = "iqm", n_resamples: int = N_RESAMPLES, seed: int = BOOTSTRAP_SEED
+) -> tuple[float, float] | None:
     """95 % percentile-bootstrap CI of ``statistic`` ("iqm" or "mean") over all runs, the
     repeats resampled within each seed (``runs[k]``: the repeats of training seed k).
 
@@ -100,12 +109,20 @@ def summary(runs: Sequence[Sequence[float]]) -> dict:
     strata = _strata(runs)
     per_seed = [float(np.median(a)) for a in strata]
     ci = stratified_ci(strata)
-    return {"per_seed": per_seed, "median": float(np.median(per_seed)),
-            "iqm": float(iqm(np.concatenate(strata))), "ci": None if ci is None else list(ci)}
+    return {
+        "per_seed": per_seed,
+        "median": float(np.median(per_seed)),
+        "iqm": float(iqm(np.concatenate(strata))),
+        "ci": None if ci is None else list(ci),
+    }
 
 
-def paired_difference(a: Sequence[Sequence[float]], b: Sequence[Sequence[float]],
-                      n_resamples: int = N_RESAMPLES, seed: int = BOOTSTRAP_SEED) -> dict:
+def paired_difference(
+    a: Sequence[Sequence[float]],
+    b: Sequence[Sequence[float]],
+    n_resamples: int = N_RESAMPLES,
+    seed: int = BOOTSTRAP_SEED,
+) -> dict:
     """A minus B on the same evaluation seeds: ``a[k][r]`` and ``b[k][r]`` are repeat r of
     stratum k (a training seed) for each policy, the same goal sequence.
 
@@ -119,6 +136,7 @@ def paired_difference(a: Sequence[Sequence[float]], b: Sequence[Sequence[float]]
     mean_diff = float(np.mean(np.concatenate(sa) - np.concatenate(sb)))
     ci = None
     if any(x.size >= 2 for x in sa):
+
         def stat(*idx, axis=-1):
             xa = np.concatenate([x[i] for x, i in zip(sa, idx)], axis=-1)
             xb = np.concatenate([x[i] for x, i in zip(sb, idx)], axis=-1)
@@ -144,4 +162,3 @@ def wilson_ci(goals: int, collisions: int) -> tuple[float, float] | None:
 
     ci = binomtest(int(goals), n).proportion_ci(confidence_level=CONFIDENCE, method="wilson")
     return float(ci.low), float(ci.high)
-

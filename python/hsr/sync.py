@@ -69,27 +69,20 @@ class ApproximateTimeSync:
         bound = inter_message_lower_bound
         if bound is None:
             bounds = [0.0] * n
-        elif isinstance(bound, (Real, np.floating, np.integer)) and not isinstance(
-            bound, (bool, np.bool_)
-        ):
+        elif isinstance(bound, (Real, np.floating, np.integer)) and not isinstance(bound, (bool, np.bool_)):
             bounds = [float(bound)] * n
         elif isinstance(bound, (str, bytes)) or not isinstance(bound, (Iterable, np.ndarray)):
             raise TypeError(
-                "inter_message_lower_bound must be None, a number or a sequence of numbers, "
-                f"got {type(bound).__name__}"
+                f"inter_message_lower_bound must be None, a number or a sequence of numbers, got {type(bound).__name__}"
             )
         else:
-            bounds = [
-                _as_float(b, f"inter_message_lower_bound[{i}]") for i, b in enumerate(bound)
-            ]
+            bounds = [_as_float(b, f"inter_message_lower_bound[{i}]") for i, b in enumerate(bound)]
         self._impl = _core.ApproximateTimeSync(n, q, mi, ap, bounds)
         self._payloads: dict[int, Any] = {}
         self._next_id = 0
         self._lock = threading.Lock()
 
-    def push(
-        self, source: int, stamp: float, payload: Any = None
-    ) -> list[tuple[tuple[float, Any], ...]]:
+    def push(self, source: int, stamp: float, payload: Any = None) -> list[tuple[tuple[float, Any], ...]]:
         """Add ``payload`` stamped ``stamp`` (seconds) on stream ``source``.
 
         Returns the sets completed by this message, oldest first (usually zero or one, possibly

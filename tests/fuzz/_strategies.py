@@ -9,15 +9,17 @@ from hypothesis import strategies as st
 
 #: every float a user can type: huge, tiny, subnormal, signed zeros, inf and NaN
 FLOATS = st.floats(allow_nan=True, allow_infinity=True, allow_subnormal=True)
-EXTREMES = st.sampled_from([0.0, -0.0, 5e-324, 1e-300, 1e154, 1e300, 1.7976931348623157e308,
-                            -1e300, math.inf, -math.inf, math.nan])
+EXTREMES = st.sampled_from(
+    [0.0, -0.0, 5e-324, 1e-300, 1e154, 1e300, 1.7976931348623157e308, -1e300, math.inf, -math.inf, math.nan]
+)
 HOSTILE_FLOAT = st.one_of(FLOATS, EXTREMES)
 #: what else lands where a number is expected
 NOT_A_NUMBER = st.sampled_from(["1", b"1", None, [1.0], (1.0,), {"x": 1}, object(), 1j, True])
 HOSTILE_INT = st.one_of(st.integers(-(2**70), 2**70), st.sampled_from([0, -1, 2**31, 2**63, -(2**63)]))
 
-DTYPES = st.sampled_from([np.float32, np.float64, np.float16, np.int32, np.int64, np.uint16, np.uint8,
-                          np.bool_, np.complex64, object])
+DTYPES = st.sampled_from(
+    [np.float32, np.float64, np.float16, np.int32, np.int64, np.uint16, np.uint8, np.bool_, np.complex64, object]
+)
 
 
 @st.composite

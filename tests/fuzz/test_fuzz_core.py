@@ -8,13 +8,12 @@ import subprocess
 import sys
 import textwrap
 
+import hsr
 import numpy as np
 import pytest
 from _strategies import HOSTILE_FLOAT, HOSTILE_INT, NOT_A_NUMBER, arrays, shapes
 from hypothesis import given
 from hypothesis import strategies as st
-
-import hsr
 
 DOCUMENTED = (TypeError, ValueError)
 
@@ -61,8 +60,11 @@ def test_homogenize_more_points_never_lengthen_a_beam(spec, a, b):
     assert np.all(both <= one)
 
 
-@given(st.one_of(HOSTILE_FLOAT, NOT_A_NUMBER), st.one_of(HOSTILE_FLOAT, NOT_A_NUMBER),
-       st.one_of(st.none(), arrays((4, 4)), arrays((3, 3))))
+@given(
+    st.one_of(HOSTILE_FLOAT, NOT_A_NUMBER),
+    st.one_of(HOSTILE_FLOAT, NOT_A_NUMBER),
+    st.one_of(st.none(), arrays((4, 4)), arrays((3, 3))),
+)
 def test_homogenizer_construction(lo, hi, extrinsic):
     h = _call(hsr.Homogenizer, SPECS[0], extrinsic, lo, hi)
     if h is not None:
@@ -70,9 +72,12 @@ def test_homogenizer_construction(lo, hi, extrinsic):
         assert out.shape == (24,)
 
 
-@given(st.tuples(st.integers(0, 6), st.integers(0, 9)).flatmap(arrays),
-       st.tuples(HOSTILE_FLOAT, HOSTILE_FLOAT, HOSTILE_FLOAT, HOSTILE_FLOAT),
-       HOSTILE_FLOAT, st.booleans())
+@given(
+    st.tuples(st.integers(0, 6), st.integers(0, 9)).flatmap(arrays),
+    st.tuples(HOSTILE_FLOAT, HOSTILE_FLOAT, HOSTILE_FLOAT, HOSTILE_FLOAT),
+    HOSTILE_FLOAT,
+    st.booleans(),
+)
 def test_from_depth_any_image(depth, intrinsics, scale, footprint):
     h = hsr.Homogenizer(SPECS[1], None, -0.5, 0.5)
     out = _call(h.from_depth, depth, *intrinsics, depth_scale=scale, footprint=footprint)
@@ -103,6 +108,7 @@ def test_footprint_edge_beyond_range_max_is_no_return():
 
 # --- ScanSpec and layouts -----------------------------------------------------------------
 
+
 @given(st.tuples(*[st.one_of(HOSTILE_FLOAT, NOT_A_NUMBER)] * 5))
 def test_scan_spec_any_numbers(args):
     s = _call(hsr.ScanSpec, *args)
@@ -129,9 +135,11 @@ def test_paper_layout_refuses_non_numbers_and_fractional_slots():
 
 
 def test_out_of_range_ints_get_named_errors():
-    for f, name in [(lambda: hsr.ScanSpec.laser(2**40), "n_beams"),
-                    (lambda: hsr.Estimator(hsr.PaperLayout(90), max_points=2**31), "max_points"),
-                    (lambda: hsr.Estimator(hsr.PaperLayout(90)).step(np.zeros(24, np.float32), "1", 0, 0), "dx")]:
+    for f, name in [
+        (lambda: hsr.ScanSpec.laser(2**40), "n_beams"),
+        (lambda: hsr.Estimator(hsr.PaperLayout(90), max_points=2**31), "max_points"),
+        (lambda: hsr.Estimator(hsr.PaperLayout(90)).step(np.zeros(24, np.float32), "1", 0, 0), "dx"),
+    ]:
         _raises_named(f, name)
 
 
@@ -145,13 +153,17 @@ def test_homogenizer_huge_thread_count_named():
 #: estimator segfaulted, issue 16; NaN/inf motion is a ValueError naming the argument).
 MOTION = st.one_of(st.floats(-1e150, 1e150), st.sampled_from([0.0, 1e-300, -1e-300]), HOSTILE_FLOAT)
 
-STEP = st.tuples(st.just("step"), st.one_of(shapes(), st.just((24,))).flatmap(
-    lambda s: arrays(s, st.one_of(st.floats(0, 10), HOSTILE_FLOAT))), MOTION, MOTION, MOTION)
+STEP = st.tuples(
+    st.just("step"),
+    st.one_of(shapes(), st.just((24,))).flatmap(lambda s: arrays(s, st.one_of(st.floats(0, 10), HOSTILE_FLOAT))),
+    MOTION,
+    MOTION,
+    MOTION,
+)
 CALL = st.one_of(STEP, STEP, STEP, st.just(("reset",)), st.just(("memory",)))
 
 
-@given(st.sampled_from(hsr.estimator.METHODS), st.sampled_from([90.0, 120.0, 180.0]),
-       st.lists(CALL, max_size=12))
+@given(st.sampled_from(hsr.estimator.METHODS), st.sampled_from([90.0, 120.0, 180.0]), st.lists(CALL, max_size=12))
 def test_estimator_random_sequences(method, fov, calls):
     L = hsr.PaperLayout(fov)
     E = hsr.Estimator(L, method=method)
@@ -193,19 +205,26 @@ except (TypeError, ValueError):
 def test_estimator_huge_motion_does_not_crash():
     """Issue 16's repro, in a child process (a segfault must not take pytest down)."""
     for dx in ("1e300", "1e154", "-1e200"):
-        r = subprocess.run([sys.executable, "-c", textwrap.dedent(ESTIMATOR_REPRO.format(dx=dx))],
-                           capture_output=True, text=True, timeout=120)
+        r = subprocess.run(
+            [sys.executable, "-c", textwrap.dedent(ESTIMATOR_REPRO.format(dx=dx))],
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
         assert r.returncode == 0, f"dx={dx}: exit {r.returncode} {r.stderr[-300:]}"
 
 
 # --- the synchronizer: random push sequences -----------------------------------------------
 
-PUSH = st.tuples(st.one_of(st.integers(-1, 3), NOT_A_NUMBER),
-                 st.one_of(st.floats(0, 100), HOSTILE_FLOAT, NOT_A_NUMBER))
+PUSH = st.tuples(st.one_of(st.integers(-1, 3), NOT_A_NUMBER), st.one_of(st.floats(0, 100), HOSTILE_FLOAT, NOT_A_NUMBER))
 
 
-@given(st.integers(2, 3), st.integers(1, 4), st.one_of(st.floats(0, 5), st.just(math.inf)),
-       st.lists(st.one_of(PUSH, st.just("reset")), max_size=40))
+@given(
+    st.integers(2, 3),
+    st.integers(1, 4),
+    st.one_of(st.floats(0, 5), st.just(math.inf)),
+    st.lists(st.one_of(PUSH, st.just("reset")), max_size=40),
+)
 def test_sync_random_sequences(n, q, max_interval, pushes):
     s = hsr.ApproximateTimeSync(n, q, max_interval)
     used, last_set = set(), [-math.inf] * n
@@ -228,8 +247,12 @@ def test_sync_random_sequences(n, q, max_interval, pushes):
         assert all(0 <= p <= q for p in s.pending)
 
 
-@given(st.one_of(HOSTILE_INT, NOT_A_NUMBER), st.one_of(HOSTILE_INT, NOT_A_NUMBER),
-       st.one_of(HOSTILE_FLOAT, NOT_A_NUMBER), st.one_of(HOSTILE_FLOAT, NOT_A_NUMBER))
+@given(
+    st.one_of(HOSTILE_INT, NOT_A_NUMBER),
+    st.one_of(HOSTILE_INT, NOT_A_NUMBER),
+    st.one_of(HOSTILE_FLOAT, NOT_A_NUMBER),
+    st.one_of(HOSTILE_FLOAT, NOT_A_NUMBER),
+)
 def test_sync_construction(n, q, mi, ap):
     s = _call(hsr.ApproximateTimeSync, n, q, mi, ap)
     if s is not None:

@@ -10,10 +10,9 @@ import math
 import numpy as np
 import pytest
 from _strategies import HOSTILE_FLOAT, NOT_A_NUMBER
+from hsr.sim import NavEnv
 from hypothesis import given, settings
 from hypothesis import strategies as st
-
-from hsr.sim import NavEnv
 
 ACTION = st.one_of(st.integers(0, 4), st.integers(-3, 8), st.sampled_from([np.int64(2), 2.0, 1.5, "1", None, True]))
 SEED = st.one_of(st.none(), st.integers(0, 2**31), st.integers(-5, -1), st.sampled_from([2**70, 1.5, "3"]))
@@ -21,12 +20,17 @@ POSE = st.tuples(st.floats(-2.4, 2.4), st.floats(-2.4, 2.4), st.floats(-7, 7))
 OPTIONS = st.one_of(
     st.none(),
     st.fixed_dictionaries({"goal_index": st.one_of(st.integers(-2, 20), NOT_A_NUMBER)}),
-    st.fixed_dictionaries({"start_pose": st.one_of(POSE, st.tuples(HOSTILE_FLOAT, HOSTILE_FLOAT, HOSTILE_FLOAT),
-                                                   NOT_A_NUMBER)}),
+    st.fixed_dictionaries(
+        {"start_pose": st.one_of(POSE, st.tuples(HOSTILE_FLOAT, HOSTILE_FLOAT, HOSTILE_FLOAT), NOT_A_NUMBER)}
+    ),
     st.sampled_from([{"bogus": 1}, [], "options"]),
 )
-CALL = st.one_of(st.tuples(st.just("step"), ACTION), st.tuples(st.just("step"), ACTION),
-                 st.tuples(st.just("reset"), SEED, OPTIONS), st.just(("close",)))
+CALL = st.one_of(
+    st.tuples(st.just("step"), ACTION),
+    st.tuples(st.just("step"), ACTION),
+    st.tuples(st.just("reset"), SEED, OPTIONS),
+    st.just(("close",)),
+)
 
 
 @pytest.fixture(scope="module")

@@ -12,16 +12,20 @@ from dataclasses import fields
 import pytest
 import torch
 from _strategies import HOSTILE_FLOAT, HOSTILE_INT, NOT_A_NUMBER
-from hypothesis import given
-from hypothesis import strategies as st
-
 from hsr.rl import DDQNAgent, DDQNConfig
 from hsr.rl.config import MAX_TORCH_THREADS
 from hsr.rl.policy import load_policy, save_policy
+from hypothesis import given
+from hypothesis import strategies as st
 
 NAMES = [f.name for f in fields(DDQNConfig)]
-VALUE = st.one_of(HOSTILE_FLOAT, HOSTILE_INT, NOT_A_NUMBER, st.sampled_from(["hard", "polyak", "soft"]),
-                  st.lists(st.integers(-2, 600), max_size=3))
+VALUE = st.one_of(
+    HOSTILE_FLOAT,
+    HOSTILE_INT,
+    NOT_A_NUMBER,
+    st.sampled_from(["hard", "polyak", "soft"]),
+    st.lists(st.integers(-2, 600), max_size=3),
+)
 
 
 @given(st.dictionaries(st.sampled_from(NAMES + ["bogus"]), VALUE, max_size=4))

@@ -10,11 +10,10 @@ import math
 
 import numpy as np
 import pytest
-
 from hsr.layout import DEFAULT_PLANNER
 from hsr.sim import NavEnv
 from hsr.sim.sensors import CAMERA_MODELS, CameraModel, DepthCamera, DepthCameraConfig
-from hsr.sim.world import Box, World
+from hsr.sim.world import World
 
 RANGE_MIN, RANGE_MAX = DEFAULT_PLANNER.range_min, DEFAULT_PLANNER.range_max
 
@@ -43,10 +42,16 @@ def test_ideal_is_identity_and_realsense_has_the_datasheet_figures():
         CameraModel.named("kinect")
 
 
-@pytest.mark.parametrize("field,value,exc", [
-    ("edge_hole_rate", 1.5, ValueError), ("far_hole_rate", -0.1, ValueError),
-    ("frame_drop_rate", 1.0, ValueError), ("noise_k", -1.0, ValueError), ("too_close", 1, TypeError),
-])
+@pytest.mark.parametrize(
+    "field,value,exc",
+    [
+        ("edge_hole_rate", 1.5, ValueError),
+        ("far_hole_rate", -0.1, ValueError),
+        ("frame_drop_rate", 1.0, ValueError),
+        ("noise_k", -1.0, ValueError),
+        ("too_close", 1, TypeError),
+    ],
+)
 def test_bad_model_fields_are_named(field, value, exc):
     with pytest.raises(exc, match=field):
         DepthCameraConfig(**{field: value})
@@ -55,8 +60,9 @@ def test_bad_model_fields_are_named(field, value, exc):
 
 
 def test_noise_grows_with_the_square_of_depth(client):
-    cfg = DepthCameraConfig(fov_deg=60.0, columns_per_90deg=60, rows=20, noise_sigma=0.0, noise_k=0.004,
-                            depth_resolution=0.0, depth_max=6.0)
+    cfg = DepthCameraConfig(
+        fov_deg=60.0, columns_per_90deg=60, rows=20, noise_sigma=0.0, noise_k=0.004, depth_resolution=0.0, depth_max=6.0
+    )
     rng = np.random.default_rng(1)
     stds = {}
     for z in (1.0, 2.0):
@@ -68,7 +74,7 @@ def test_noise_grows_with_the_square_of_depth(client):
         cam = DepthCamera(client, cfg)
         exact = cam.true_depth((0.0, 0.0, 0.0))[0]
         err = np.concatenate([(cam.capture((0.0, 0.0, 0.0), rng)[0] - exact).ravel() for _ in range(20)])
-        sigma_true = cfg.noise_k * exact ** 2  # per pixel (off-axis pixels are deeper)
+        sigma_true = cfg.noise_k * exact**2  # per pixel (off-axis pixels are deeper)
         e = err / np.tile(sigma_true.ravel(), 20)
         assert np.isfinite(e).mean() > 0.5  # most pixels see the wall
         stds[z] = float(np.std(e[np.isfinite(e)]))
@@ -82,8 +88,17 @@ def test_holes_at_edges_and_far_surfaces_at_their_rates(client):
     _wall_client(client, 3.0)
     col = p.createCollisionShape(p.GEOM_BOX, halfExtents=[0.05, 1.0, 0.5], physicsClientId=client)
     p.createMultiBody(0, col, basePosition=[1.05, 1.0, 0.5], physicsClientId=client)  # y in [0, 2]
-    cfg = DepthCameraConfig(fov_deg=90.0, columns_per_90deg=200, rows=50, noise_sigma=0.0, depth_resolution=0.0,
-                            edge_hole_rate=0.5, far_hole_rate=0.2, far_hole_depth=2.5, depth_max=5.0)
+    cfg = DepthCameraConfig(
+        fov_deg=90.0,
+        columns_per_90deg=200,
+        rows=50,
+        noise_sigma=0.0,
+        depth_resolution=0.0,
+        edge_hole_rate=0.5,
+        far_hole_rate=0.2,
+        far_hole_depth=2.5,
+        depth_max=5.0,
+    )
     cam = DepthCamera(client, cfg)
     exact = cam.true_depth((0.0, 0.0, 0.0))[0]
     rng = np.random.default_rng(2)
@@ -91,7 +106,7 @@ def test_holes_at_edges_and_far_surfaces_at_their_rates(client):
     holes = np.isnan(frames)
     far = exact > 2.5
     edge = np.zeros_like(far)
-    with np.errstate(invalid='ignore'):  # a return beside no return is an edge
+    with np.errstate(invalid="ignore"):  # a return beside no return is an edge
         jump = np.abs(np.diff(np.where(np.isfinite(exact), exact, np.inf), axis=1)) > 0.1
     edge[:, 1:] |= jump
     edge[:, :-1] |= jump

@@ -8,12 +8,11 @@ import math
 import warnings
 
 import gymnasium as gym
+import hsr.sim
 import numpy as np
 import pybullet as p
 import pytest
 from gymnasium.utils.env_checker import check_env
-
-import hsr.sim
 from hsr.sim import SENSORS, NavEnv, RewardConfig, make_vec
 from hsr.sim.sensors import FrameTiming, Rig360Config
 from hsr.sim.world import World
@@ -59,8 +58,21 @@ def test_spaces(make):
     obs, info = env.reset(seed=0)
     assert obs in box and obs.dtype == np.float32
     assert env.slot_angles.shape == (24,)
-    for key in ("laser_scan", "laser_scan_exact", "ranges", "source", "goal_reached", "collision",
-                "pose", "goal_index", "goal", "goal_distance", "heading", "clearance", "odometry"):
+    for key in (
+        "laser_scan",
+        "laser_scan_exact",
+        "ranges",
+        "source",
+        "goal_reached",
+        "collision",
+        "pose",
+        "goal_index",
+        "goal",
+        "goal_distance",
+        "heading",
+        "clearance",
+        "odometry",
+    ):
         assert key in info
     np.testing.assert_allclose(obs[:24], info["ranges"] / 3.5, rtol=1e-6)
     assert obs[24] == pytest.approx(info["heading"] / math.pi)

@@ -6,7 +6,6 @@ import math
 
 import numpy as np
 import pytest
-
 from hsr.sim.robot import (
     ACTIONS,
     Odometry,
@@ -25,9 +24,11 @@ def closed_form(pose, v, w, t):
     x, y, th = pose
     if w == 0:
         return x + v * t * math.cos(th), y + v * t * math.sin(th), th
-    return (x + v / w * (math.sin(th + w * t) - math.sin(th)),
-            y - v / w * (math.cos(th + w * t) - math.cos(th)),
-            wrap_angle(th + w * t))
+    return (
+        x + v / w * (math.sin(th + w * t) - math.sin(th)),
+        y - v / w * (math.cos(th + w * t) - math.cos(th)),
+        wrap_angle(th + w * t),
+    )
 
 
 def test_defaults_are_the_papers():

@@ -29,7 +29,6 @@ import math
 
 import numpy as np
 import pytest
-
 from hsr.sim import NavEnv
 from hsr.sim.sensors import DepthCameraConfig, LaserConfig, Rig360Config
 from hsr.sim.world import World
@@ -39,8 +38,10 @@ NOISE_FREE = dict(noise_sigma=0.0, depth_resolution=0.0)
 
 
 def _noise_free_rig() -> Rig360Config:
-    return Rig360Config(front=DepthCameraConfig(fov_deg=180, x=0.05, **NOISE_FREE),
-                        back=DepthCameraConfig(fov_deg=180, x=-0.05, yaw=math.pi, **NOISE_FREE))
+    return Rig360Config(
+        front=DepthCameraConfig(fov_deg=180, x=0.05, **NOISE_FREE),
+        back=DepthCameraConfig(fov_deg=180, x=-0.05, yaw=math.pi, **NOISE_FREE),
+    )
 
 
 def _cameras(env):
@@ -96,14 +97,19 @@ def _poses(world, n, seed, min_clearance=0.5):
 @pytest.mark.parametrize("layout", ["paper", "aligned"])
 def test_camera_chain_is_exact(sensor, layout):
     backend = "render" if layout == "paper" and sensor in ("camera90", "camera180") else "raycast"
-    env = NavEnv(sensor, layout=layout, world=World.stage(), render_backend=backend,
-                 camera=DepthCameraConfig(**NOISE_FREE), rig=_noise_free_rig())
+    env = NavEnv(
+        sensor,
+        layout=layout,
+        world=World.stage(),
+        render_backend=backend,
+        camera=DepthCameraConfig(**NOISE_FREE),
+        rig=_noise_free_rig(),
+    )
     try:
         for pose in _poses(env.world, 8, seed=len(sensor)):
             depths = [d for cam in _cameras(env) for d in cam.capture(pose, None)]
             # The env's own depth path (NavEnv._sense): from_depth, pixel centres.
-            got = env.pipeline.scan_depth(depths, [sc.intrinsics for sc in env.sub_cameras],
-                                          footprint=False)
+            got = env.pipeline.scan_depth(depths, [sc.intrinsics for sc in env.sub_cameras], footprint=False)
             want = _analytic_beams(env, pose)
             assert np.array_equal(np.isinf(got), np.isinf(want))
             np.testing.assert_allclose(got[np.isfinite(got)], want[np.isfinite(want)], atol=1e-3)
@@ -126,8 +132,14 @@ def _sampling_error(world, pose, lo, hi, spacing) -> float:
 @pytest.mark.parametrize("layout", ["paper", "aligned"])
 def test_camera_scan_matches_the_true_laser_within_noise(sensor, layout):
     cam_cfg = DepthCameraConfig()  # the default noise: sigma 0.01 m, 1 mm resolution
-    env = NavEnv(sensor, layout=layout, world=World.empty(), camera=cam_cfg, full_laser_scan=True,
-                 laser=LaserConfig(noise_sigma=0.0, resolution=0.0))
+    env = NavEnv(
+        sensor,
+        layout=layout,
+        world=World.empty(),
+        camera=cam_cfg,
+        full_laser_scan=True,
+        laser=LaserConfig(noise_sigma=0.0, resolution=0.0),
+    )
     try:
         lay = env.pipeline.layout
         inc = lay.scan_spec.angle_increment

@@ -12,11 +12,10 @@ from __future__ import annotations
 
 import math
 
+import hsr
 import numpy as np
 import pybullet as p
 import pytest
-
-import hsr
 from hsr.sim.sensors import (
     CameraRig360,
     DepthCamera,
@@ -59,9 +58,7 @@ def stage_client():
 # ---------------------------------------------------------------------------- laser
 
 
-@pytest.mark.parametrize(
-    "pose", [(0.0, 0.0, 0.0), (1.2, -0.7, 0.4), (-2.0, 2.1, -2.5), (2.3, -2.3, math.pi)]
-)
+@pytest.mark.parametrize("pose", [(0.0, 0.0, 0.0), (1.2, -0.7, 0.4), (-2.0, 2.1, -2.5), (2.3, -2.3, math.pi)])
 def test_laser_ranges_match_the_analytic_wall_distances(empty_client, pose):
     laser = Laser(empty_client, NOISE_FREE_LASER)
     assert laser.n == 360
@@ -169,8 +166,7 @@ def test_camera_points_lie_on_the_true_surfaces(stage_client, backend, fov):
     """Noise-free: every point is on an obstacle or wall surface (|clearance| ~ 0) or on the
     floor (z ~ 0), to the 64-gon's 0.1 mm (0.5 mm allowed for float32 clouds)."""
     world = World.stage()
-    cfg = DepthCameraConfig(fov_deg=fov, rows=8, vertical_fov_deg=40.0, noise_sigma=0.0,
-                            depth_resolution=0.0)
+    cfg = DepthCameraConfig(fov_deg=fov, rows=8, vertical_fov_deg=40.0, noise_sigma=0.0, depth_resolution=0.0)
     cam = DepthCamera(stage_client, cfg, backend)
     rng = np.random.default_rng(fov)
     n_floor = n_wall = 0

@@ -8,10 +8,9 @@ import subprocess
 import sys
 
 import gymnasium as gym
+import hsr
 import numpy as np
 import pytest
-
-import hsr
 from hsr.sim import NavEnv, NavEnvConfig
 from hsr.sim.sensors import FrameTiming, Rig360Config
 
@@ -54,7 +53,7 @@ def test_camera_trace_against_the_stages_run_alone():
         h = hsr.Homogenizer(env.pipeline.layout.scan_spec, sc.extrinsic, 0.05, 0.25)
         for a in (0, 1, 2, 3, 4, 2, 2):
             t = env.step(a)[-1]["trace"]
-            (k, depth), = t.depths
+            ((k, depth),) = t.depths
             assert k == 0 and depth.dtype == np.float32 and depth.shape == (sc.height, sc.width)
             np.testing.assert_array_equal(t.clouds[0], hsr.depth_to_points(depth, *sc.intrinsics))
             # One pinhole looking ahead: the depth path equals the cloud path bit for bit.
@@ -128,10 +127,12 @@ def test_config_and_keywords_build_the_same_env():
 
 
 def test_import_hsr_registers_the_env_without_pybullet():
-    code = ("import sys, hsr, gymnasium; assert 'pybullet' not in sys.modules; "
-            "assert 'hsr.sim' not in sys.modules; "
-            "env = gymnasium.make('hsr/Nav-v0', sensor='laser', max_steps=3); env.reset(seed=0); "
-            "print(type(env.unwrapped).__name__); env.close()")
+    code = (
+        "import sys, hsr, gymnasium; assert 'pybullet' not in sys.modules; "
+        "assert 'hsr.sim' not in sys.modules; "
+        "env = gymnasium.make('hsr/Nav-v0', sensor='laser', max_steps=3); env.reset(seed=0); "
+        "print(type(env.unwrapped).__name__); env.close()"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip().endswith("NavEnv")
@@ -157,8 +158,12 @@ def test_the_lasers_band_reaches_the_layout():
     from hsr.sim import LaserConfig, World
     from hsr.sim.sensors import DepthCameraConfig
 
-    env = NavEnv("camera90", world=World.empty(), laser=LaserConfig(range_max=5.0, noise_sigma=0.0),
-                 camera=DepthCameraConfig(depth_max=5.0, noise_sigma=0.0))
+    env = NavEnv(
+        "camera90",
+        world=World.empty(),
+        laser=LaserConfig(range_max=5.0, noise_sigma=0.0),
+        camera=DepthCameraConfig(depth_max=5.0, noise_sigma=0.0),
+    )
     try:
         assert (env.pipeline.layout.range_min, env.pipeline.layout.range_max) == (0.12, 5.0)
         assert env.pipeline.estimator.range_max == 5.0

@@ -10,7 +10,6 @@ import math
 import numpy as np
 import pybullet as p
 import pytest
-
 from hsr.sim.world import Box, Cylinder, World
 
 GOALS = ((1.0, 0.0), (-1.0, 0.0))
@@ -87,8 +86,9 @@ def test_ray_distances_hand_cases():
     ],
 )
 def test_invalid_worlds_raise_naming_the_field(kwargs, match):
-    base = dict(name="t", obstacles=(Cylinder(0.0, 0.5, 0.1),), goals=((1.0, -1.0), (-1.0, -1.0)),
-                start=(0.0, -0.5, 0.0))
+    base = dict(
+        name="t", obstacles=(Cylinder(0.0, 0.5, 0.1),), goals=((1.0, -1.0), (-1.0, -1.0)), start=(0.0, -0.5, 0.0)
+    )
     base.update(kwargs)
     with pytest.raises(ValueError, match=match):
         World(**base)
@@ -115,8 +115,7 @@ def test_dict_round_trip_is_json_ready():
 
 def _with_radius_offset(world: World, delta: float) -> World:
     obstacles = tuple(
-        dataclasses.replace(o, radius=o.radius * (1 + delta)) if isinstance(o, Cylinder) else o
-        for o in world.obstacles
+        dataclasses.replace(o, radius=o.radius * (1 + delta)) if isinstance(o, Cylinder) else o for o in world.obstacles
     )
     return dataclasses.replace(world, obstacles=obstacles)
 

@@ -9,7 +9,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from hsr.cli import main
 from hsr.sim import Box, Cylinder, World
 
@@ -65,24 +64,29 @@ def test_yaml_and_json_give_the_same_world(tmp_path):
     assert World.load("stage") == World.stage()
 
 
-@pytest.mark.parametrize("patch,message", [
-    ({"boxes": [{"center": [1, 1], "size": [1, 1, 1]}] * 2 + [{"center": [1, 1], "size": [1, 1]}]},
-     "boxes[2].size: must be 3 positive numbers"),
-    ({"boxes": [{"center": [1, 1], "size": [1, -1, 1]}]}, "boxes[0].size: must be 3 positive numbers"),
-    ({"boxes": [{"center": [1, 1], "size": [1, 1, 1], "colour": "red"}]}, "boxes[0].colour: unknown field"),
-    ({"cylinders": [{"center": [1, "a"], "radius": 0.1}]}, "cylinders[0].center: must be 2 finite numbers"),
-    ({"cylinders": [{"center": [1, 1]}]}, "cylinders[0].radius: missing"),
-    ({"cylinders": [{"center": [1, 1], "radius": True}]}, "cylinders[0].radius: must be 1 positive number"),
-    ({"walls": [{"from": [0, 1], "to": [0, 1]}]}, "walls[0]: from and to must differ"),
-    ({"walls": {"from": [0, 1]}}, "walls: must be a list"),
-    ({"arena": {"size": 0}}, "arena.size: must be 1 positive number"),
-    ({"arena": {"radius": 3}}, "arena.radius: unknown field"),
-    ({"goals": [[1, 0]]}, "goals: must be a list of at least two"),
-    ({"goals": [[1, 0], [1, 2, 3]]}, "goals[1]: must be 2 finite numbers"),
-    ({"start": [0, 0]}, "start: must be 3 finite numbers"),
-    ({"obstacles": []}, "obstacles: unknown field"),
-    ({"cylinders": [{"center": [1.0, 0.1], "radius": 0.2}]}, "goals[0] = (1.0, 0.0) has clearance"),
-])
+@pytest.mark.parametrize(
+    "patch,message",
+    [
+        (
+            {"boxes": [{"center": [1, 1], "size": [1, 1, 1]}] * 2 + [{"center": [1, 1], "size": [1, 1]}]},
+            "boxes[2].size: must be 3 positive numbers",
+        ),
+        ({"boxes": [{"center": [1, 1], "size": [1, -1, 1]}]}, "boxes[0].size: must be 3 positive numbers"),
+        ({"boxes": [{"center": [1, 1], "size": [1, 1, 1], "colour": "red"}]}, "boxes[0].colour: unknown field"),
+        ({"cylinders": [{"center": [1, "a"], "radius": 0.1}]}, "cylinders[0].center: must be 2 finite numbers"),
+        ({"cylinders": [{"center": [1, 1]}]}, "cylinders[0].radius: missing"),
+        ({"cylinders": [{"center": [1, 1], "radius": True}]}, "cylinders[0].radius: must be 1 positive number"),
+        ({"walls": [{"from": [0, 1], "to": [0, 1]}]}, "walls[0]: from and to must differ"),
+        ({"walls": {"from": [0, 1]}}, "walls: must be a list"),
+        ({"arena": {"size": 0}}, "arena.size: must be 1 positive number"),
+        ({"arena": {"radius": 3}}, "arena.radius: unknown field"),
+        ({"goals": [[1, 0]]}, "goals: must be a list of at least two"),
+        ({"goals": [[1, 0], [1, 2, 3]]}, "goals[1]: must be 2 finite numbers"),
+        ({"start": [0, 0]}, "start: must be 3 finite numbers"),
+        ({"obstacles": []}, "obstacles: unknown field"),
+        ({"cylinders": [{"center": [1.0, 0.1], "radius": 0.2}]}, "goals[0] = (1.0, 0.0) has clearance"),
+    ],
+)
 def test_bad_fields_are_named(tmp_path, patch, message):
     p = _write(tmp_path, {**BASE, **patch})
     with pytest.raises((ValueError, TypeError), match="^" + re.escape(f"world file {p}: ") + ".*" + re.escape(message)):
@@ -119,12 +123,45 @@ def test_train_and_eval_on_a_world_file_through_the_cli(tmp_path, capsys):
     """A few hundred steps of training and an evaluation in the example world, through the CLI;
     the environment really is the file's world (its goals are the file's goals)."""
     out = tmp_path / "run"
-    assert main(["train", "--world", str(EXAMPLE), "--steps", "300", "--out", str(out), "--quiet",
-                 "--set", "learning_starts=100", "--checkpoint-every", "300"]) == 0
+    assert (
+        main(
+            [
+                "train",
+                "--world",
+                str(EXAMPLE),
+                "--steps",
+                "300",
+                "--out",
+                str(out),
+                "--quiet",
+                "--set",
+                "learning_starts=100",
+                "--checkpoint-every",
+                "300",
+            ]
+        )
+        == 0
+    )
     assert (out / "policy.pt").is_file()
     rep = tmp_path / "eval.json"
-    assert main(["eval", "--world", str(EXAMPLE), "--policy", str(out / "policy.pt"), "--minutes", "0.2",
-                 "--repeats", "1", "--json", str(rep)]) == 0
+    assert (
+        main(
+            [
+                "eval",
+                "--world",
+                str(EXAMPLE),
+                "--policy",
+                str(out / "policy.pt"),
+                "--minutes",
+                "0.2",
+                "--repeats",
+                "1",
+                "--json",
+                str(rep),
+            ]
+        )
+        == 0
+    )
     report = json.loads(rep.read_text())
     assert report["world"] == str(EXAMPLE) and len(report["repeats"]) == 1
     from hsr.cli import _env_factory, build_parser

@@ -45,8 +45,7 @@ class Estimator {
   // the strategy like an unknown slot. Values in unknown slots are ignored. (dx, dy, dtheta):
   // the motion (finite; std::invalid_argument naming the argument otherwise). Writes n_total
   // finite ranges in [range_min, range_max] and a Source per slot.
-  void step(const float* y, double dx, double dy, double dtheta, float* out,
-            std::uint8_t* source);
+  void step(const float* y, double dx, double dy, double dtheta, float* out, std::uint8_t* source);
   // Forget everything: the next step has no memory.
   virtual void reset() {}
 

@@ -96,8 +96,9 @@ class Homogenizer {
   // out must hold spec().n_beams() floats. Thread-safe: the object is not modified.
   template <typename T>
   void homogenize(const PointsView<T>& points, float* out) const;
-  Eigen::VectorXf homogenize(const Eigen::Ref<const Eigen::Matrix<float, Eigen::Dynamic, 3,
-                                                                  Eigen::RowMajor>>& points) const;
+  Eigen::VectorXf homogenize(
+      const Eigen::Ref<const Eigen::Matrix<float, Eigen::Dynamic, 3, Eigen::RowMajor>>& points)
+      const;
 
   // Back-projects a depth image in the camera's optical frame (z forward, x right, y down) and
   // bins it. With footprint, each pixel also covers its horizontal extent (u - 1/2, u + 1/2)

@@ -40,7 +40,7 @@ class Layout {
   void sort(const float* x, float* y) const;
 
   // The paper's quantities (eqs. 9-14), for the record and the tests.
-  double c_x() const { return 0.5 * spec_.n_beams() - 1.0; }            // eq. (11)
+  double c_x() const { return 0.5 * spec_.n_beams() - 1.0; }           // eq. (11)
   int n_unknown() const { return static_cast<int>(unknown_.size()); }  // eq. (9)
   double gamma() const { return gamma_; }  // eq. (14): the unseen angle, radians
   double xi() const { return xi_; }        // the spacing of the unknown slots, radians

@@ -52,9 +52,7 @@ def depth_image(msg, topic: str) -> tuple[np.ndarray, float]:
     """
     enc = str(msg.encoding)
     if enc not in DEPTH_ENCODINGS:
-        raise BagError(
-            f"{topic}: unknown depth encoding {enc!r} (hsr reads {', '.join(DEPTH_ENCODINGS)})"
-        )
+        raise BagError(f"{topic}: unknown depth encoding {enc!r} (hsr reads {', '.join(DEPTH_ENCODINGS)})")
     kind, scale = DEPTH_ENCODINGS[enc]
     h, w, step = int(msg.height), int(msg.width), int(msg.step)
     if h <= 0 or w <= 0:
@@ -77,8 +75,9 @@ def camera_intrinsics(msg, topic: str) -> tuple[tuple[float, float, float, float
         raise BagError(f"{topic}: K must hold 9 numbers, got {k.size}")
     fx, fy, cx, cy = float(k[0]), float(k[4]), float(k[2]), float(k[5])
     if not (math.isfinite(fx) and math.isfinite(fy) and fx > 0 and fy > 0):
-        raise BagError(f"{topic}: K has focal length fx={fx}, fy={fy}; both must be > 0 "
-                       "(an uncalibrated camera publishes zeros)")
+        raise BagError(
+            f"{topic}: K has focal length fx={fx}, fy={fy}; both must be > 0 (an uncalibrated camera publishes zeros)"
+        )
     if not (math.isfinite(cx) and math.isfinite(cy)):
         raise BagError(f"{topic}: K has a non-finite principal point ({cx}, {cy})")
     return (fx, fy, cx, cy), (int(msg.height), int(msg.width))
@@ -91,8 +90,9 @@ def pointcloud2_xyz(msg, topic: str) -> np.ndarray:
     fields = {str(f.name): f for f in msg.fields}
     missing = [n for n in ("x", "y", "z") if n not in fields]
     if missing:
-        raise BagError(f"{topic}: PointCloud2 has no field {', '.join(missing)} "
-                       f"(fields: {', '.join(fields) or 'none'})")
+        raise BagError(
+            f"{topic}: PointCloud2 has no field {', '.join(missing)} (fields: {', '.join(fields) or 'none'})"
+        )
     h, w = int(msg.height), int(msg.width)
     ps, rs = int(msg.point_step), int(msg.row_step)
     order = ">" if msg.is_bigendian else "<"
@@ -129,11 +129,13 @@ def _quaternion_matrix(q, what: str) -> np.ndarray:
     if not math.isfinite(n) or n < 1e-9:
         raise BagError(f"{what}: orientation quaternion ({x}, {y}, {z}, {w}) is not a rotation")
     x, y, z, w = x / n, y / n, z / n, w / n
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-    ])
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    )
 
 
 def odometry_pose(msg, topic: str) -> tuple[float, float, float]:
@@ -170,8 +172,14 @@ def transform_matrix(t, what: str) -> np.ndarray:
 def pose_matrix(x: float, y: float, z: float, roll: float, pitch: float, yaw: float) -> np.ndarray:
     """4x4 pose from a position and fixed-axis roll, pitch, yaw (radians): R = Rz Ry Rx, the
     convention of ROS's static_transform_publisher and URDF ``rpy``."""
-    cr, sr, cp, sp, cy, sy = (math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch),
-                              math.cos(yaw), math.sin(yaw))
+    cr, sr, cp, sp, cy, sy = (
+        math.cos(roll),
+        math.sin(roll),
+        math.cos(pitch),
+        math.sin(pitch),
+        math.cos(yaw),
+        math.sin(yaw),
+    )
     m = np.eye(4)
     m[:3, :3] = [
         [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],

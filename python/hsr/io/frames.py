@@ -100,8 +100,9 @@ def depth_frames(
     newest CameraInfo of its ``info_topics`` stamped at or before it (the first one for images
     older than every CameraInfo). ``info_topics`` default to :func:`default_info_topic`."""
     topics = _as_topics(topics, "depth topics")
-    infos = (tuple(default_info_topic(t) for t in topics) if info_topics is None
-             else _as_topics(info_topics, "info topics"))
+    infos = (
+        tuple(default_info_topic(t) for t in topics) if info_topics is None else _as_topics(info_topics, "info topics")
+    )
     if len(infos) != len(topics):
         raise ValueError(f"give one info topic per depth topic: {len(topics)} depth, {len(infos)} info")
     for t, i in zip(topics, infos):
@@ -124,8 +125,9 @@ def depth_frames(
         stamps, rows = tables[infos[c]]
         k, size = rows[max(0, bisect.bisect_right(stamps, stamp) - 1)]
         if size != depth.shape:
-            raise BagError(f"{m.topic}: image is {depth.shape[0]}x{depth.shape[1]} (HxW) but "
-                           f"{infos[c]} says {size[0]}x{size[1]}")
+            raise BagError(
+                f"{m.topic}: image is {depth.shape[0]}x{depth.shape[1]} (HxW) but {infos[c]} says {size[0]}x{size[1]}"
+            )
         yield DepthFrame(c, stamp, stamp_ns(m.msg.header), m.log_time_ns, str(m.msg.header.frame_id), depth, scale, k)
 
 
@@ -136,8 +138,14 @@ def cloud_frames(bag: Bag, topics: str | Sequence[str]) -> Iterator[CloudFrame]:
         bag.check_topic(t, (CLOUD,), "cloud topic")
     index = {t: c for c, t in enumerate(topics)}
     for m in bag.messages(topics):
-        yield CloudFrame(index[m.topic], stamp_seconds(m.msg.header), stamp_ns(m.msg.header), m.log_time_ns,
-                         str(m.msg.header.frame_id), pointcloud2_xyz(m.msg, m.topic))
+        yield CloudFrame(
+            index[m.topic],
+            stamp_seconds(m.msg.header),
+            stamp_ns(m.msg.header),
+            m.log_time_ns,
+            str(m.msg.header.frame_id),
+            pointcloud2_xyz(m.msg, m.topic),
+        )
 
 
 def laser_scans(bag: Bag, topic: str) -> Iterator[LaserFrame]:
@@ -169,8 +177,10 @@ class OdometryTrack:
         back = np.flatnonzero(np.diff(self.t) < 0)
         if back.size:
             i = int(back[0])
-            raise BagError(f"{topic}: odometry goes backwards in time: message {i + 1} is stamped "
-                           f"{self.t[i + 1]:.9f} s, before message {i} at {self.t[i]:.9f} s")
+            raise BagError(
+                f"{topic}: odometry goes backwards in time: message {i + 1} is stamped "
+                f"{self.t[i + 1]:.9f} s, before message {i} at {self.t[i]:.9f} s"
+            )
         # A repeated stamp (a republished message) keeps its first pose.
         keep = np.concatenate([[True], np.diff(self.t) > 0])
         self.t, self.x, self.y, self.yaw = self.t[keep], self.x[keep], self.y[keep], self.yaw[keep]
@@ -189,8 +199,11 @@ class OdometryTrack:
 
     def pose_at(self, t: float) -> tuple[float, float, float]:
         """``(x, y, yaw)`` at time ``t`` (seconds)."""
-        return (float(np.interp(t, self.t, self.x)), float(np.interp(t, self.t, self.y)),
-                float(np.interp(t, self.t, self.yaw)))
+        return (
+            float(np.interp(t, self.t, self.x)),
+            float(np.interp(t, self.t, self.y)),
+            float(np.interp(t, self.t, self.yaw)),
+        )
 
     def motion(self, t0: float, t1: float) -> tuple[float, float, float]:
         """``(dx, dy, dtheta)`` from ``t0`` to ``t1``, in the robot frame at ``t0``: what

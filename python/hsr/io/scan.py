@@ -82,13 +82,15 @@ class ScanConfig:
         if n not in (1, 2):
             raise ValueError(f"one camera or two (the 360 rig), got {n} topics")
         if self.info_topics is not None and len(self.info_topics) != len(self.depth_topics):
-            raise ValueError(f"give one info topic per depth topic ({len(self.depth_topics)}), "
-                             f"got {len(self.info_topics)}")
+            raise ValueError(
+                f"give one info topic per depth topic ({len(self.depth_topics)}), got {len(self.info_topics)}"
+            )
         if self.camera_poses is not None:
             poses = tuple(tuple(as_float(v, "camera pose") for v in p) for p in self.camera_poses)
             if len(poses) != n or any(len(p) != 6 or not all(map(math.isfinite, p)) for p in poses):
-                raise ValueError(f"camera_poses must hold {n} pose(s) of 6 finite numbers "
-                                 "(x y z roll pitch yaw), one per camera")
+                raise ValueError(
+                    f"camera_poses must hold {n} pose(s) of 6 finite numbers (x y z roll pitch yaw), one per camera"
+                )
             object.__setattr__(self, "camera_poses", poses)
         choice(self.layout, "layout", LAYOUTS)
         choice(self.estimator, "estimator", ESTIMATORS)
@@ -142,8 +144,9 @@ def camera_fov_deg(intrinsics: Sequence[float], width: int) -> float:
     return math.degrees(math.atan((cx + 0.5) / fx) + math.atan((width - 0.5 - cx) / fx))
 
 
-def slot_laser_ranges(angles: np.ndarray, ranges: np.ndarray, slot_angles: np.ndarray,
-                      range_min: float, range_max: float) -> np.ndarray:
+def slot_laser_ranges(
+    angles: np.ndarray, ranges: np.ndarray, slot_angles: np.ndarray, range_min: float, range_max: float
+) -> np.ndarray:
     """The laser at each slot angle: the beam nearest in angle, read as the planner reads a
     laser: clamped into [range_min, range_max], so +inf (no return) reads range_max and -inf
     (too close, REP-117) range_min; NaN reads range_max."""
@@ -157,8 +160,11 @@ def fidelity(errors: dict[str, list]) -> dict:
     out = {}
     for group, e in errors.items():
         a = np.abs(np.asarray(e, dtype=np.float64))
-        out[group] = {"n": int(a.size), "mae": float(a.mean()) if a.size else None,
-                      "median": float(np.median(a)) if a.size else None}
+        out[group] = {
+            "n": int(a.size),
+            "mae": float(a.mean()) if a.size else None,
+            "median": float(np.median(a)) if a.size else None,
+        }
     return out
 
 
@@ -170,9 +176,13 @@ def _extrinsics(bag: Bag, cfg: ScanConfig, first_frames: list[str]) -> list[np.n
     for topic, frame in zip(cfg.topics, first_frames):
         m = frame_pose(tree, frame, cfg.base_frame) if tree else None
         if m is None:
-            where = f"{cfg.tf_topic} does not link it to {cfg.base_frame!r}" if tree else f"the log has no {cfg.tf_topic}"
-            raise BagError(f"{topic}: camera frame {frame!r}: {where}; pass --camera-pose "
-                           "\"x y z roll pitch yaw\" (the frame's pose in the base frame)")
+            where = (
+                f"{cfg.tf_topic} does not link it to {cfg.base_frame!r}" if tree else f"the log has no {cfg.tf_topic}"
+            )
+            raise BagError(
+                f"{topic}: camera frame {frame!r}: {where}; pass --camera-pose "
+                '"x y z roll pitch yaw" (the frame\'s pose in the base frame)'
+            )
         out.append(m)
     return out
 
@@ -183,8 +193,13 @@ def _frames(bag: Bag, cfg: ScanConfig):
     return cloud_frames(bag, cfg.cloud_topics)
 
 
-def convert(input: str | os.PathLike, output: str | os.PathLike, config: ScanConfig,
-            progress: bool = False, overwrite: bool = False) -> ScanReport:
+def convert(
+    input: str | os.PathLike,
+    output: str | os.PathLike,
+    config: ScanConfig,
+    progress: bool = False,
+    overwrite: bool = False,
+) -> ScanReport:
     """Convert the log ``input`` into the planner's scans in ``output`` (see the module
     docstring). Raises :class:`~hsr.io.bag.BagError` (a ValueError naming the topic or
     field) for bad input, FileExistsError when ``output`` exists and not ``overwrite``;
@@ -215,13 +230,19 @@ def convert(input: str | os.PathLike, output: str | os.PathLike, config: ScanCon
         popts = dict(estimator=cfg.estimator, min_height=cfg.min_height, max_height=cfg.max_height, **band)
         if cfg.n_cameras == 2:
             fov = 360.0
-            pipe = Pipeline(make_layout(cfg.layout, fov, **band), extrinsics, queue_size=cfg.queue_size,
-                            max_interval=cfg.max_interval, **popts)
+            pipe = Pipeline(
+                make_layout(cfg.layout, fov, **band),
+                extrinsics,
+                queue_size=cfg.queue_size,
+                max_interval=cfg.max_interval,
+                **popts,
+            )
         else:
             fov = cfg.fov_deg or camera_fov_deg(first[0].intrinsics, first[0].depth.shape[1])
             if not 0 < fov <= 180:
-                raise BagError(f"{cfg.topics[0]}: CameraInfo gives a FOV of {fov:.1f} degrees, "
-                               "outside (0, 180]; give --fov")
+                raise BagError(
+                    f"{cfg.topics[0]}: CameraInfo gives a FOV of {fov:.1f} degrees, outside (0, 180]; give --fov"
+                )
             pipe = Pipeline(make_layout(cfg.layout, fov, **band), extrinsics, **popts)
         layout = pipe.layout
         fmt = output_format(out_path, bag.format)
@@ -233,9 +254,19 @@ def convert(input: str | os.PathLike, output: str | os.PathLike, config: ScanCon
 
         from tqdm import tqdm
 
-        with ScanWriter(out_path, fmt, cfg.base_frame, cfg.range_min, cfg.range_max,
-                        cfg.scan_topic, cfg.source_topic, overwrite=overwrite) as writer, \
-                tqdm(total=total, unit="frame", desc="hsr scan", disable=not progress) as bar:
+        with (
+            ScanWriter(
+                out_path,
+                fmt,
+                cfg.base_frame,
+                cfg.range_min,
+                cfg.range_max,
+                cfg.scan_topic,
+                cfg.source_topic,
+                overwrite=overwrite,
+            ) as writer,
+            tqdm(total=total, unit="frame", desc="hsr scan", disable=not progress) as bar,
+        ):
             last = -math.inf
 
             def sets_of(frame):
@@ -280,8 +311,9 @@ def convert(input: str | os.PathLike, output: str | os.PathLike, config: ScanCon
                 if laser_t.size:
                     j = int(np.argmin(np.abs(laser_t - stamp)))
                     if abs(laser_t[j] - stamp) <= cfg.laser_max_gap:
-                        ref = slot_laser_ranges(lasers[j].angles, lasers[j].ranges,
-                                                layout.slot_angles, cfg.range_min, cfg.range_max)
+                        ref = slot_laser_ranges(
+                            lasers[j].angles, lasers[j].ranges, layout.slot_angles, cfg.range_min, cfg.range_max
+                        )
                         e = np.asarray(ranges, np.float64) - ref
                         meas = np.asarray(source) == Source.MEASURED
                         errors["measured"] += e[meas].tolist()
@@ -297,8 +329,9 @@ def convert(input: str | os.PathLike, output: str | os.PathLike, config: ScanCon
             for frames in flush():
                 step(frames)
             if report.scans == 0:
-                raise BagError(f"{', '.join(cfg.topics)}: no frame could be used "
-                               "(two cameras: no pair within --max-interval)")
+                raise BagError(
+                    f"{', '.join(cfg.topics)}: no frame could be used (two cameras: no pair within --max-interval)"
+                )
             writer.commit()
         if odom is None:
             report.notes.append("no odometry topic: the robot was taken as still between frames")

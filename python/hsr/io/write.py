@@ -52,10 +52,17 @@ class ScanWriter:
         scan_topic, source_topic: the two output topics.
     """
 
-    def __init__(self, path: str | os.PathLike, fmt: str, frame_id: str = "base_link",
-                 range_min: float = DEFAULT_PLANNER.range_min,
-                 range_max: float = DEFAULT_PLANNER.range_max, scan_topic: str = "/hsr/scan",
-                 source_topic: str = "/hsr/scan_source", overwrite: bool = False) -> None:
+    def __init__(
+        self,
+        path: str | os.PathLike,
+        fmt: str,
+        frame_id: str = "base_link",
+        range_min: float = DEFAULT_PLANNER.range_min,
+        range_max: float = DEFAULT_PLANNER.range_max,
+        scan_topic: str = "/hsr/scan",
+        source_topic: str = "/hsr/scan_source",
+        overwrite: bool = False,
+    ) -> None:
         require_rosbags()
         from rosbags.typesys import Stores, get_typestore
 
@@ -104,17 +111,28 @@ class ScanWriter:
         """One scan: ``ranges`` (n_total,) float32 in slot order, ``source`` uint8 codes;
         header stamp ``stamp_ns``, log time ``log_time_ns`` (nanoseconds)."""
         T = self._ts.types
-        stamp = T["builtin_interfaces/msg/Time"](sec=int(stamp_ns // 1_000_000_000),
-                                                 nanosec=int(stamp_ns % 1_000_000_000))
-        header = (T["std_msgs/msg/Header"](seq=self.count, stamp=stamp, frame_id=self.frame_id)
-                  if self._ros1 else T["std_msgs/msg/Header"](stamp=stamp, frame_id=self.frame_id))
+        stamp = T["builtin_interfaces/msg/Time"](
+            sec=int(stamp_ns // 1_000_000_000), nanosec=int(stamp_ns % 1_000_000_000)
+        )
+        header = (
+            T["std_msgs/msg/Header"](seq=self.count, stamp=stamp, frame_id=self.frame_id)
+            if self._ros1
+            else T["std_msgs/msg/Header"](stamp=stamp, frame_id=self.frame_id)
+        )
         r = np.asarray(ranges, dtype=np.float32)
         codes = np.asarray(source, dtype=np.uint8)
         inc = 2.0 * math.pi / r.size
         scan = T[SCAN_TYPE](
-            header=header, angle_min=0.0, angle_max=inc * (r.size - 1), angle_increment=inc,
-            time_increment=0.0, scan_time=0.0, range_min=self.range_min, range_max=self.range_max,
-            ranges=r, intensities=codes.astype(np.float32),
+            header=header,
+            angle_min=0.0,
+            angle_max=inc * (r.size - 1),
+            angle_increment=inc,
+            time_increment=0.0,
+            scan_time=0.0,
+            range_min=self.range_min,
+            range_max=self.range_max,
+            ranges=r,
+            intensities=codes.astype(np.float32),
         )
         dim = T["std_msgs/msg/MultiArrayDimension"](label="slot", size=codes.size, stride=codes.size)
         src = T[SOURCE_TYPE](layout=T["std_msgs/msg/MultiArrayLayout"](dim=[dim], data_offset=0), data=codes)

@@ -14,5 +14,18 @@ from hsr.reproduce.jobs import Job, run_job
 from hsr.reproduce.runner import BACKENDS, run_jobs
 from hsr.reproduce.study import LOADED, RECIPE, SENSORS, Plan, Protocol, budget, plan, recipes, reproduce
 
-__all__ = ["BACKENDS", "Job", "LOADED", "Plan", "Protocol", "RECIPE", "SENSORS", "budget", "plan", "recipes",
-           "reproduce", "run_job", "run_jobs"]
+__all__ = [
+    "BACKENDS",
+    "Job",
+    "LOADED",
+    "Plan",
+    "Protocol",
+    "RECIPE",
+    "SENSORS",
+    "budget",
+    "plan",
+    "recipes",
+    "reproduce",
+    "run_job",
+    "run_jobs",
+]

@@ -97,37 +97,62 @@ class Ablation:
     @classmethod
     def quick(cls, **overrides) -> Ablation:
         """The whole pipeline on a tiny budget: the plumbing, not results."""
-        base = {"base": Protocol.quick(), "fidelity_steps": 60, "fidelity_sensors": ("camera90",),
-                    "fidelity_apertures_deg": (None, 1.0), "estimators": ("none", "paper")}
+        base = {
+            "base": Protocol.quick(),
+            "fidelity_steps": 60,
+            "fidelity_sensors": ("camera90",),
+            "fidelity_apertures_deg": (None, 1.0),
+            "estimators": ("none", "paper"),
+        }
         return cls(**{**base, **overrides})
 
     @property
     def cells(self) -> list[Cell]:
         """Stage 1 (every estimator, paper layout), then stage 2 on ``best``."""
         out = [Cell("paper", e, None, False) for e in self.estimators]
-        for c in (Cell("aligned", self.best, None, False), Cell("paper", self.best, self.aperture_deg, False),
-                  Cell("paper", self.best, None, True)):
+        for c in (
+            Cell("aligned", self.best, None, False),
+            Cell("paper", self.best, self.aperture_deg, False),
+            Cell("paper", self.best, None, True),
+        ):
             if c not in out:
                 out.append(c)
         return out
 
     def protocol(self, cell: Cell) -> Protocol:
         """The Protocol of one cell (its jobs are that protocol's)."""
-        return replace(self.base, sensors=tuple(self.sensors), layout=cell.layout, estimator=cell.estimator,
-                       aperture=None if cell.aperture_deg is None else math.radians(cell.aperture_deg),
-                       mark_unseen=cell.mark_unseen)
+        return replace(
+            self.base,
+            sensors=tuple(self.sensors),
+            layout=cell.layout,
+            estimator=cell.estimator,
+            aperture=None if cell.aperture_deg is None else math.radians(cell.aperture_deg),
+            mark_unseen=cell.mark_unseen,
+        )
 
     @property
     def fidelity_cells(self) -> list[Cell]:
-        return [Cell(lay, est, a, mu) for lay in LAYOUTS for est in ESTIMATORS
-                for a in self.fidelity_apertures_deg for mu in (False, True)]
+        return [
+            Cell(lay, est, a, mu)
+            for lay in LAYOUTS
+            for est in ESTIMATORS
+            for a in self.fidelity_apertures_deg
+            for mu in (False, True)
+        ]
 
     def to_dict(self) -> dict:
-        return {"base": self.base.to_dict(), "sensors": list(self.sensors), "estimators": list(self.estimators),
-                "best": self.best, "aperture_deg": self.aperture_deg, "target": self.target,
-                "fidelity_sensors": list(self.fidelity_sensors),
-                "fidelity_apertures_deg": list(self.fidelity_apertures_deg), "fidelity_steps": self.fidelity_steps,
-                "cells": [c.name for c in self.cells]}
+        return {
+            "base": self.base.to_dict(),
+            "sensors": list(self.sensors),
+            "estimators": list(self.estimators),
+            "best": self.best,
+            "aperture_deg": self.aperture_deg,
+            "target": self.target,
+            "fidelity_sensors": list(self.fidelity_sensors),
+            "fidelity_apertures_deg": list(self.fidelity_apertures_deg),
+            "fidelity_steps": self.fidelity_steps,
+            "cells": [c.name for c in self.cells],
+        }
 
 
 @dataclass
@@ -185,8 +210,14 @@ def learning_speed(curve: dict, target: float) -> dict:
     per_seed = steps_to_reach(curve, target)
     got = [v for v in per_seed if v is not None]
     ci = stats.stratified_ci([got], "mean") if len(got) > 1 else None
-    return {"target": target, "per_seed": per_seed, "reached": len(got), "seeds": len(per_seed),
-            "mean": float(np.mean(got)) if got else None, "ci": None if ci is None else list(ci)}
+    return {
+        "target": target,
+        "per_seed": per_seed,
+        "reached": len(got),
+        "seeds": len(per_seed),
+        "mean": float(np.mean(got)) if got else None,
+        "ci": None if ci is None else list(ci),
+    }
 
 
 def collect_ablation(ab: Ablation, p: AblationPlan, cache: Path, parts=PARTS) -> dict:
@@ -204,8 +235,17 @@ def collect_ablation(ab: Ablation, p: AblationPlan, cache: Path, parts=PARTS) ->
         for (cell, s), job in p.fidelity.items():
             r = got[job.key]
             for split, v in r["laser_median"].items():
-                rows.append({"layout": cell.layout, "estimator": cell.estimator, "aperture_deg": cell.aperture_deg,
-                             "mark_unseen": cell.mark_unseen, "sensor": s, "slots": split, **v})
+                rows.append(
+                    {
+                        "layout": cell.layout,
+                        "estimator": cell.estimator,
+                        "aperture_deg": cell.aperture_deg,
+                        "mark_unseen": cell.mark_unseen,
+                        "sensor": s,
+                        "slots": split,
+                        **v,
+                    }
+                )
         results["fidelity"] = rows
     if "learning" in parts:
         learning = []
@@ -221,8 +261,11 @@ def collect_ablation(ab: Ablation, p: AblationPlan, cache: Path, parts=PARTS) ->
                     for ps in REUSED:
                         if (cell, ps, seeds[0], s) in p.transfer:
                             other = _cell([got[p.transfer[cell, ps, seed, s].key] for seed in seeds], seeds)
-                            entry["reuse"][ps] = {"iqm": other["iqm"], "ci": other["ci"],
-                                                  **stats.paired_difference(other["runs"], own["runs"])}
+                            entry["reuse"][ps] = {
+                                "iqm": other["iqm"],
+                                "ci": other["ci"],
+                                **stats.paired_difference(other["runs"], own["runs"]),
+                            }
                 learning.append(entry)
         results["learning"] = learning
     return results
@@ -248,10 +291,15 @@ def write_ablation(out: Path, results: dict) -> list[Path]:
     write("results.json", json.dumps(results, indent=1, allow_nan=True))
     if "fidelity" in results:
         rows = results["fidelity"]
-        write("fidelity.csv", "layout,estimator,aperture_deg,mark_unseen,sensor,slots,count,mae,median\n" + "".join(
-            f"{r['layout']},{r['estimator']},{'' if r['aperture_deg'] is None else r['aperture_deg']},"
-            f"{int(r['mark_unseen'])},{r['sensor']},{r['slots']},{r['count']},{r['mae']:.6f},{r['median']:.6f}\n"
-            for r in rows))
+        write(
+            "fidelity.csv",
+            "layout,estimator,aperture_deg,mark_unseen,sensor,slots,count,mae,median\n"
+            + "".join(
+                f"{r['layout']},{r['estimator']},{'' if r['aperture_deg'] is None else r['aperture_deg']},"
+                f"{int(r['mark_unseen'])},{r['sensor']},{r['slots']},{r['count']},{r['mae']:.6f},{r['median']:.6f}\n"
+                for r in rows
+            ),
+        )
         write("fidelity.md", _fidelity_md(rows))
         written += fig_fidelity(rows, out / "fidelity.png")
     if "learning" in results:
@@ -262,18 +310,26 @@ def write_ablation(out: Path, results: dict) -> list[Path]:
 
 
 def _fidelity_md(rows: list[dict]) -> str:
-    idx = {(r["layout"], r["estimator"], r["aperture_deg"], r["mark_unseen"], r["sensor"], r["slots"]): r
-           for r in rows}
+    idx = {(r["layout"], r["estimator"], r["aperture_deg"], r["mark_unseen"], r["sensor"], r["slots"]): r for r in rows}
     sensors = sorted({r["sensor"] for r in rows}, key=lambda s: int(s.removeprefix("camera")))
-    lines = ["# Fidelity: the 24 outputs against the noise-free laser rays", "",
-             ("|output − laser ray| in metres, MAE / median, over the measured slots, the estimated "
-             "ones and all 24; share of slots measured. Reactive controller on the true laser scan "
-             "(the same trajectories for every configuration)."), "",
-             "| layout | estimator | aperture | unseen | " + " | ".join(
-                 f"{s} measured | {s} estimated | {s} all | {s} measured share" for s in sensors) + " |",
-             "|---|---|---|---|" + "---:|" * (4 * len(sensors))]
-    keys = sorted({k[:4] for k in idx}, key=lambda k: (LAYOUTS.index(k[0]), ESTIMATORS.index(k[1]),
-                                                       -1 if k[2] is None else -k[2], k[3]))
+    lines = [
+        "# Fidelity: the 24 outputs against the noise-free laser rays",
+        "",
+        (
+            "|output − laser ray| in metres, MAE / median, over the measured slots, the estimated "
+            "ones and all 24; share of slots measured. Reactive controller on the true laser scan "
+            "(the same trajectories for every configuration)."
+        ),
+        "",
+        "| layout | estimator | aperture | unseen | "
+        + " | ".join(f"{s} measured | {s} estimated | {s} all | {s} measured share" for s in sensors)
+        + " |",
+        "|---|---|---|---|" + "---:|" * (4 * len(sensors)),
+    ]
+    keys = sorted(
+        {k[:4] for k in idx},
+        key=lambda k: (LAYOUTS.index(k[0]), ESTIMATORS.index(k[1]), -1 if k[2] is None else -k[2], k[3]),
+    )
     for k in keys:
         cells = []
         for s in sensors:
@@ -287,25 +343,40 @@ def _fidelity_md(rows: list[dict]) -> str:
 
 
 def _learning_md(learning: list[dict], target: float) -> str:
-    lines = ["# Learning speed, final success and reuse", "",
-             (f"Steps to {100 * target:.0f} % success during training: the mean over the seeds that reached it "
-             "[95 % CI over seeds], and how many did. Test 1: the camera's own policy, IQM over seed × repeat "
-             "runs [95 % CI]. Reuse: the laser / camera360 policy on the camera minus the own policy, "
-             "paired on the evaluation seeds, IQM difference [95 % CI], points."), "",
-             ("| cell | sensor | steps to target | reached | own policy (Test 1) | laser policy − own | "
-             "camera360 policy − own |"), "|---|---|---:|---:|---:|---:|---:|"]
+    lines = [
+        "# Learning speed, final success and reuse",
+        "",
+        (
+            f"Steps to {100 * target:.0f} % success during training: the mean over the seeds that reached it "
+            "[95 % CI over seeds], and how many did. Test 1: the camera's own policy, IQM over seed × repeat "
+            "runs [95 % CI]. Reuse: the laser / camera360 policy on the camera minus the own policy, "
+            "paired on the evaluation seeds, IQM difference [95 % CI], points."
+        ),
+        "",
+        (
+            "| cell | sensor | steps to target | reached | own policy (Test 1) | laser policy − own | "
+            "camera360 policy − own |"
+        ),
+        "|---|---|---:|---:|---:|---:|---:|",
+    ]
     for e in learning:
         sp = e["speed"]
-        steps = "–" if sp["mean"] is None else f"{sp['mean']:,.0f}" + (
-            f" [{sp['ci'][0]:,.0f}, {sp['ci'][1]:,.0f}]" if sp["ci"] else "")
+        steps = (
+            "–"
+            if sp["mean"] is None
+            else f"{sp['mean']:,.0f}" + (f" [{sp['ci'][0]:,.0f}, {sp['ci'][1]:,.0f}]" if sp["ci"] else "")
+        )
         own = e.get("own")
         ownt = "–" if not own else f"{_num(own['iqm'], 100, '{:.0f}')}{_ci(own['ci'])}"
         reuse = []
         for ps in REUSED:
             d = (e.get("reuse") or {}).get(ps)
             reuse.append("–" if not d else f"{_num(d['diff'], 100, '{:+.0f}')}{_ci(d['ci'])}")
-        lines.append(f"| {e['cell']} | {e['sensor']} | {steps} | {sp['reached']}/{sp['seeds']} | {ownt} | "
-                     + " | ".join(reuse) + " |")
+        lines.append(
+            f"| {e['cell']} | {e['sensor']} | {steps} | {sp['reached']}/{sp['seeds']} | {ownt} | "
+            + " | ".join(reuse)
+            + " |"
+        )
     return "\n".join(lines) + "\n"
 
 
@@ -325,8 +396,11 @@ def _fidelity_panel(ax, rows: list[dict], s: str) -> None:
     labels = sorted({Cell(r["layout"], r["estimator"], r["aperture_deg"], r["mark_unseen"]).name for r in mine})
     y = np.arange(len(labels))
     for k, split in enumerate(("measured", "estimated")):
-        v = {Cell(r["layout"], r["estimator"], r["aperture_deg"], r["mark_unseen"]).name: r["mae"]
-             for r in mine if r["slots"] == split}
+        v = {
+            Cell(r["layout"], r["estimator"], r["aperture_deg"], r["mark_unseen"]).name: r["mae"]
+            for r in mine
+            if r["slots"] == split
+        }
         ax.barh(y + (k - 0.5) * 0.4, [v.get(lab, np.nan) for lab in labels], height=0.4, label=split)
     ax.axvline(0.10, color="k", ls="--", lw=0.8, label="0.10 m goal")
     ax.set_yticks(y, labels, fontsize=7)
@@ -366,18 +440,27 @@ def _learning_panel(ax, learning: list[dict], s: str) -> None:
 def _readme(out: Path, results: dict) -> str:
     ab = results["ablation"]
     quick = ab["base"]["train_steps"] < 10_000 or ab["fidelity_steps"] < 500
-    lines = ["# hsr reproduce --ablation: does estimation help learning and reuse? (issue 12)", "",
-             "Generated by `hsr reproduce --ablation` (python/hsr/reproduce/ablation.py); every number below "
-             "was measured by the run that wrote this folder." + (
-                 " **A tiny-budget run: it checks the pipeline; its numbers mean nothing.**" if quick else ""), "",
-             f"- Parts run: {', '.join(results['parts'])}. Cells (layout/estimator/aperture[/unseen]): "
-             + ", ".join(f"`{c}`" for c in ab["cells"]) + ".",
-             (f"- Learning: sensors {', '.join(ab['sensors'])}; {len(ab['base']['seeds'])} seeds, "
-             f"{ab['base']['train_steps']:,} steps each, recipe `{ab['base']['recipe']}`; "
-             f"{ab['base']['repeats']} × {ab['base']['eval_minutes']:g}-minute greedy repeats."),
-             f"- Fidelity: {ab['fidelity_steps']:,} steps per camera and configuration, the reactive controller "
-             f"driving on the true laser scan; cameras {', '.join(ab['fidelity_sensors'])}; apertures "
-             + ", ".join("bin" if a is None else f"{a:g}°" for a in ab["fidelity_apertures_deg"]) + ".", ""]
+    lines = [
+        "# hsr reproduce --ablation: does estimation help learning and reuse? (issue 12)",
+        "",
+        "Generated by `hsr reproduce --ablation` (python/hsr/reproduce/ablation.py); every number below "
+        "was measured by the run that wrote this folder."
+        + (" **A tiny-budget run: it checks the pipeline; its numbers mean nothing.**" if quick else ""),
+        "",
+        f"- Parts run: {', '.join(results['parts'])}. Cells (layout/estimator/aperture[/unseen]): "
+        + ", ".join(f"`{c}`" for c in ab["cells"])
+        + ".",
+        (
+            f"- Learning: sensors {', '.join(ab['sensors'])}; {len(ab['base']['seeds'])} seeds, "
+            f"{ab['base']['train_steps']:,} steps each, recipe `{ab['base']['recipe']}`; "
+            f"{ab['base']['repeats']} × {ab['base']['eval_minutes']:g}-minute greedy repeats."
+        ),
+        f"- Fidelity: {ab['fidelity_steps']:,} steps per camera and configuration, the reactive controller "
+        f"driving on the true laser scan; cameras {', '.join(ab['fidelity_sensors'])}; apertures "
+        + ", ".join("bin" if a is None else f"{a:g}°" for a in ab["fidelity_apertures_deg"])
+        + ".",
+        "",
+    ]
     for name, title in (("fidelity.md", "Fidelity"), ("learning.md", "Learning")):
         if (out / name).exists():
             body = (out / name).read_text().strip().splitlines()[1:]
@@ -391,8 +474,15 @@ def _readme(out: Path, results: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
-def reproduce_ablation(out: str | os.PathLike, ab: Ablation | None = None, parts=PARTS, backend: str = "local",
-                       workers: int | None = None, log=None, cache: str | os.PathLike | None = None) -> dict:
+def reproduce_ablation(
+    out: str | os.PathLike,
+    ab: Ablation | None = None,
+    parts=PARTS,
+    backend: str = "local",
+    workers: int | None = None,
+    log=None,
+    cache: str | os.PathLike | None = None,
+) -> dict:
     """Run ``parts`` of ``ab`` (default: the full study) and write the outputs into ``out``.
     ``cache``: the job cache (default ``out/cache``; the paper protocol's cache shares its
     equal jobs)."""
@@ -407,8 +497,10 @@ def reproduce_ablation(out: str | os.PathLike, ab: Ablation | None = None, parts
     if "fidelity" in parts:
         stages.append(list(p.fidelity.values()))
     if "learning" in parts:
-        stages += [list({j.key: j for j in p.train.values()}.values()),
-                   list({j.key: j for j in p.transfer.values()}.values())]
+        stages += [
+            list({j.key: j for j in p.train.values()}.values()),
+            list({j.key: j for j in p.transfer.values()}.values()),
+        ]
     for stage in stages:
         run_jobs(sorted(stage, key=_cost, reverse=True), cache, backend=backend, workers=workers, log=log)
     results = collect_ablation(ab, p, cache, parts)

@@ -65,20 +65,24 @@ class Job:
     @property
     def key(self) -> str:
         """``<kind>-<16 hex digits>``: a hash of the kind, the parameters and JOB_VERSION."""
-        blob = json.dumps({"kind": self.kind, "params": self.params, "version": JOB_VERSION},
-                          sort_keys=True, separators=(",", ":"))
+        blob = json.dumps(
+            {"kind": self.kind, "params": self.params, "version": JOB_VERSION}, sort_keys=True, separators=(",", ":")
+        )
         return f"{self.kind}-{hashlib.sha256(blob.encode()).hexdigest()[:16]}"
 
     def describe(self) -> str:
         p = self.params
         opts = (f", aperture {math.degrees(p['aperture']):g} deg" if "aperture" in p else "") + (
-            ", unseen marked" if p.get("mark_unseen") else "")
+            ", unseen marked" if p.get("mark_unseen") else ""
+        )
         if self.kind == "train":
             return f"train {p['sensor']} seed {p['config'].get('seed', 0)}{opts}"
         if self.kind == "eval":
             ft = f" {p['minutes']:g} min fine-tuned" if p["finetune"] else f" {p['minutes']:g} min"
-            return (f"eval {p['policy_sensor']} policy seed {p['policy_seed']} on {p['sensor']}{ft}, "
-                    f"{p['repeats']} repeat(s){opts}")
+            return (
+                f"eval {p['policy_sensor']} policy seed {p['policy_seed']} on {p['sensor']}{ft}, "
+                f"{p['repeats']} repeat(s){opts}"
+            )
         return f"estimation {p['sensor']} {p['layout']} layout, {p['estimator']} estimator{opts}"
 
 
@@ -105,8 +109,7 @@ def run_job(job: Job, cache: str) -> dict:
     Path(cache).mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
     result = {"train": _train, "eval": _eval, "estimation": _estimation}[job.kind](job, Path(cache))
-    result.update(key=job.key, kind=job.kind, params=job.params,
-                  wall_s=round(time.perf_counter() - start, 3))
+    result.update(key=job.key, kind=job.kind, params=job.params, wall_s=round(time.perf_counter() - start, 3))
     text = json.dumps(result, indent=1, sort_keys=True, allow_nan=True)
     atomic_write(result_path(cache, job), lambda tmp: Path(tmp).write_text(text))
     if job.kind == "train":
@@ -128,8 +131,14 @@ def _make_env(p: dict):
     world = World.from_dict(w) if isinstance(w, dict) else World.named(w)
     # The homogenizer options are in a job's parameters only when set (the ablation's cells):
     # the paper's jobs keep their keys.
-    return NavEnv(sensor=p["sensor"], layout=p["layout"], estimator=p["estimator"], world=world,
-                  aperture=p.get("aperture"), mark_unseen=bool(p.get("mark_unseen", False)))
+    return NavEnv(
+        sensor=p["sensor"],
+        layout=p["layout"],
+        estimator=p["estimator"],
+        world=world,
+        aperture=p.get("aperture"),
+        mark_unseen=bool(p.get("mark_unseen", False)),
+    )
 
 
 # --------------------------------------------------------------------------- the RL engine
@@ -143,8 +152,16 @@ def run_training(make_env, steps: int, out: Path, config: dict, checkpoint_every
     from hsr.rl import DDQNConfig, train
 
     torch.set_num_threads(1)
-    res = train(make_env, int(steps), out, config=DDQNConfig.from_dict(config),
-                checkpoint_every=int(checkpoint_every), resume=True, progress=False, meta=meta)
+    res = train(
+        make_env,
+        int(steps),
+        out,
+        config=DDQNConfig.from_dict(config),
+        checkpoint_every=int(checkpoint_every),
+        resume=True,
+        progress=False,
+        meta=meta,
+    )
     return {"steps": res.steps, "episodes": res.episodes, "train_wall_s": round(res.wall_s, 3)}
 
 
@@ -156,8 +173,9 @@ def run_evaluation(policy: Path, make_env, minutes: float, repeats: int, finetun
     from hsr.rl import evaluate
 
     torch.set_num_threads(1)
-    rep = evaluate(str(policy), make_env, minutes=float(minutes), repeats=int(repeats),
-                   finetune=bool(finetune), seed=int(seed))
+    rep = evaluate(
+        str(policy), make_env, minutes=float(minutes), repeats=int(repeats), finetune=bool(finetune), seed=int(seed)
+    )
     return [{k: r[k] for k in ("goals", "collisions", "success", "steps")} for r in rep["repeats"]]
 
 
@@ -169,8 +187,7 @@ def _train(job: Job, cache: Path) -> dict:
 
     p = job.params
     out = cache / job.key
-    meta = {"sensor": p["sensor"], "layout": p["layout"], "estimator": p["estimator"],
-            "world": _world_name(p)}
+    meta = {"sensor": p["sensor"], "layout": p["layout"], "estimator": p["estimator"], "world": _world_name(p)}
     res = run_training(lambda: _make_env(p), p["steps"], out, p["config"], p.get("checkpoint_every", 10_000), meta)
     # Per-goal successes and collisions over the whole run (the paper's Fig. 9).
     succ, coll = None, None
@@ -182,8 +199,13 @@ def _train(job: Job, cache: Path) -> dict:
             for k in range(n):
                 succ[k] += int(row[f"goal{k}_success"])
                 coll[k] += int(row[f"goal{k}_collision"])
-    return {"policy": f"{job.key}/policy.pt", "metrics": f"{job.key}/metrics.csv", **res,
-            "goal_success": succ or [], "goal_collision": coll or []}
+    return {
+        "policy": f"{job.key}/policy.pt",
+        "metrics": f"{job.key}/metrics.csv",
+        **res,
+        "goal_success": succ or [],
+        "goal_collision": coll or [],
+    }
 
 
 def _eval(job: Job, cache: Path) -> dict:
@@ -246,10 +268,15 @@ def _estimation(job: Job, cache: Path) -> dict:
         env.close()
     result: dict = {"fov": _fov(p["sensor"])}
     for r in refs:
-        rows = {name: {"sum_abs": float(sums[r][k]), "sum_err": float(signed[r][k]), "count": int(counts[k])}
-                for k, name in enumerate(SOURCE_NAMES)}
-        rows["all unknown"] = {"sum_abs": float(sums[r][1:].sum()), "sum_err": float(signed[r][1:].sum()),
-                               "count": int(counts[1:].sum())}
+        rows = {
+            name: {"sum_abs": float(sums[r][k]), "sum_err": float(signed[r][k]), "count": int(counts[k])}
+            for k, name in enumerate(SOURCE_NAMES)
+        }
+        rows["all unknown"] = {
+            "sum_abs": float(sums[r][1:].sum()),
+            "sum_err": float(signed[r][1:].sum()),
+            "count": int(counts[1:].sum()),
+        }
         for row in rows.values():
             row["mae"] = row["sum_abs"] / row["count"] if row["count"] else math.nan
             row["bias"] = row["sum_err"] / row["count"] if row["count"] else math.nan
@@ -268,8 +295,11 @@ def fidelity_split(abs_err: np.ndarray, source: np.ndarray) -> dict:
     out = {}
     for name, mask in (("measured", source == 0), ("estimated", source != 0), ("all", np.ones(source.shape, bool))):
         e = abs_err[mask]
-        out[name] = {"count": int(e.size), "mae": float(e.mean()) if e.size else math.nan,
-                     "median": float(np.median(e)) if e.size else math.nan}
+        out[name] = {
+            "count": int(e.size),
+            "mae": float(e.mean()) if e.size else math.nan,
+            "median": float(np.median(e)) if e.size else math.nan,
+        }
     return out
 
 

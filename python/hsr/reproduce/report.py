@@ -73,12 +73,22 @@ PAPER_TABLE3 = {
 }
 #: Line colours of the estimation figure: hsr.viz's source-code colours, "all unknown" black.
 SOURCE_COLORS = {**{s.name: s.hex for s in SOURCES}, "all unknown": "black"}
-TABLE3_COLUMNS = ("own_5min_median", "load360_5min_median", "load90_5min_median",
-                  "load360_60min_median", "load90_60min_median")
+TABLE3_COLUMNS = (
+    "own_5min_median",
+    "load360_5min_median",
+    "load90_5min_median",
+    "load360_60min_median",
+    "load90_60min_median",
+)
 
 #: Column headers of the markdown Table 3, in TABLE3_COLUMNS order.
-_TABLE3_HEADERS = ("own policy, 5 min", "360° policy, 5 min", "90° policy, 5 min",
-                   "360° policy, 60 min", "90° policy, 60 min")
+_TABLE3_HEADERS = (
+    "own policy, 5 min",
+    "360° policy, 5 min",
+    "90° policy, 5 min",
+    "360° policy, 60 min",
+    "90° policy, 60 min",
+)
 #: Fig. 11 panels: letter -> (policy, kind, file name).
 _FIG11_PANELS = {
     "a": ("camera90", "5min", "fig11a_load90_5min.png"),
@@ -146,8 +156,7 @@ def _sensor_order(results: Mapping[str, Any]) -> list[str]:
     return _ordered(results, names, sensors=[])
 
 
-def _ordered(results: Mapping[str, Any], names: Iterable[str],
-             sensors: Sequence[str] | None = None) -> list[str]:
+def _ordered(results: Mapping[str, Any], names: Iterable[str], sensors: Sequence[str] | None = None) -> list[str]:
     """``names`` in the run's sensor order, then the order of SENSORS, then alphabetical."""
     run = list(_sensor_order(results) if sensors is None else sensors)
 
@@ -179,6 +188,7 @@ def _estimation(results: Mapping[str, Any]) -> list[Mapping[str, Any]]:
 
 def _combos(entries: Sequence[Mapping[str, Any]]) -> list[tuple[str, str]]:
     """The (layout, estimator) pairs present, paper before aligned, paper before reproject."""
+
     def rank(value: str, known: Sequence[str]) -> tuple[int, str]:
         return (known.index(value), value) if value in known else (len(known), value)
 
@@ -188,8 +198,7 @@ def _combos(entries: Sequence[Mapping[str, Any]]) -> list[tuple[str, str]]:
 
 def _source_order(sources: Iterable[str]) -> list[str]:
     """Source codes in the estimator's order (measured ... all unknown), unknown ones last."""
-    return sorted(set(sources), key=lambda s: (_SOURCES.index(s) if s in _SOURCES
-                                               else len(_SOURCES), s))
+    return sorted(set(sources), key=lambda s: (_SOURCES.index(s) if s in _SOURCES else len(_SOURCES), s))
 
 
 # --------------------------------------------------------------------------- atomic writes
@@ -224,8 +233,9 @@ def _pyplot() -> Any:
 
 
 @contextmanager
-def _figure(path: Path | str, nrows: int, ncols: int,
-            figsize: tuple[float, float], **subplots: Any) -> Iterator[tuple[Any, np.ndarray]]:
+def _figure(
+    path: Path | str, nrows: int, ncols: int, figsize: tuple[float, float], **subplots: Any
+) -> Iterator[tuple[Any, np.ndarray]]:
     """A figure with an (nrows, ncols) grid of axes; saved atomically to ``path`` when the
     block completes, closed in every case."""
     plt = _pyplot()
@@ -267,9 +277,13 @@ def _md_table(header: Sequence[str], rows: Iterable[Sequence[str]]) -> list[str]
 def _cells(results: Mapping[str, Any], sensor: str) -> list[Mapping[str, Any]]:
     """The five Table 3 cells of ``sensor``, in TABLE3_COLUMNS order ({} when absent)."""
     transfer, finetune = _section(results, "transfer"), _section(results, "finetune")
-    return [_cell(transfer, sensor, sensor), _cell(transfer, "camera360", sensor),
-            _cell(transfer, "camera90", sensor), _cell(finetune, "camera360", sensor),
-            _cell(finetune, "camera90", sensor)]
+    return [
+        _cell(transfer, sensor, sensor),
+        _cell(transfer, "camera360", sensor),
+        _cell(transfer, "camera90", sensor),
+        _cell(finetune, "camera360", sensor),
+        _cell(finetune, "camera90", sensor),
+    ]
 
 
 def _ci(cell: Mapping[str, Any]) -> tuple[float, float] | None:
@@ -307,8 +321,7 @@ def table3_rows(results: Mapping[str, Any]) -> list[dict[str, Any]]:
         paper = PAPER_TABLE3.get(sensor, (None,) * len(TABLE3_COLUMNS))
         row: dict[str, Any] = {"sensor": sensor}
         row.update(zip(TABLE3_COLUMNS, map(_median, cells)))
-        row.update((f"paper_{c}", None if p is None else p / 100)
-                   for c, p in zip(TABLE3_COLUMNS, paper))
+        row.update((f"paper_{c}", None if p is None else p / 100) for c, p in zip(TABLE3_COLUMNS, paper))
         for c, cell in zip(TABLE3_COLUMNS, cells):
             base = _base(c)
             row[f"{base}_iqm"] = _iqm(cell)
@@ -356,15 +369,15 @@ def write_table3(results: Mapping[str, Any], out_dir: Path | str) -> list[Path]:
                 return None if ci is None else ci[i]
         return row[key]
 
-    csv_rows = [[row["sensor"], *("" if value(row, k) is None else f"{value(row, k):.4f}" for k in header[1:])]
-                for row in rows]
+    csv_rows = [
+        [row["sensor"], *("" if value(row, k) is None else f"{value(row, k):.4f}" for k in header[1:])] for row in rows
+    ]
     md_rows, iqm_rows, diff_rows = [], [], []
     for row in rows:
         cells, iqms, diffs = [], [], []
         for column in TABLE3_COLUMNS:
             ours, paper = row[column], row[f"paper_{column}"]
-            cells.append(_MISSING if ours is None and paper is None
-                         else f"{_percent(ours)} / {_percent(paper)}")
+            cells.append(_MISSING if ours is None and paper is None else f"{_percent(ours)} / {_percent(paper)}")
             iqm, ci = row[f"{_base(column)}_iqm"], row[f"{_base(column)}_ci"]
             iqms.append(_MISSING if iqm is None else f"{_percent(iqm)} {_interval(ci)}".strip())
             if iqm is None or paper is None:
@@ -375,29 +388,43 @@ def write_table3(results: Mapping[str, Any], out_dir: Path | str) -> list[Path]:
         md_rows.append([row["sensor"], *cells])
         iqm_rows.append([row["sensor"], *iqms])
         diff_rows.append([row["sensor"], *diffs])
-    n_seeds = max((len(row[f"{_base(c)}_seeds"]) for row in rows for c in TABLE3_COLUMNS
-                   if row[f"{_base(c)}_seeds"]), default=1)
-    lines = ["# Table 3: median success rate (%), ours / paper", "",
-             *_md_table(["sensor", *_TABLE3_HEADERS], md_rows), "",
-             "Cells: our median / the paper's median, in percent; – = not evaluated or not "
-             "reported. own policy: the policy trained on that sensor; 360° / 90° policy: the "
-             "camera360 / camera90 policy loaded on that sensor; 5 min: greedy evaluation; "
-             "60 min: with online fine-tuning. Ours: the paper's metric (the median over the "
-             f"repeats) per training seed, then the median over the {n_seeds} seed(s).", "",
-             "## Interquartile mean and its 95 % confidence interval (%)", "",
-             *_md_table(["sensor", *_TABLE3_HEADERS], iqm_rows), "",
-             "IQM: the mean of the middle half of all seed × repeat runs of the cell; [lo, hi]: "
-             "95 % percentile bootstrap interval, repeats resampled within each training seed "
-             "(docs/reproduce.md). It measures how precisely these policies' success is known "
-             "from this many repeats, not the spread between seeds (per-seed medians: "
-             "results.json, and the points of Figs. 10-11).", "",
-             "## Ours minus the paper (points)", "",
-             *_md_table(["sensor", *_TABLE3_HEADERS], diff_rows), "",
-             "Our IQM minus the paper's median, with our interval shifted by the paper's value "
-             "(the paper publishes one number per cell and no spread, so this is not a paired "
-             "comparison); * = the interval excludes 0.", ""]
-    return [_write_text(out_dir / "table3.csv", _csv_text(header, csv_rows)),
-            _write_text(out_dir / "table3.md", "\n".join(lines))]
+    n_seeds = max(
+        (len(row[f"{_base(c)}_seeds"]) for row in rows for c in TABLE3_COLUMNS if row[f"{_base(c)}_seeds"]), default=1
+    )
+    lines = [
+        "# Table 3: median success rate (%), ours / paper",
+        "",
+        *_md_table(["sensor", *_TABLE3_HEADERS], md_rows),
+        "",
+        "Cells: our median / the paper's median, in percent; – = not evaluated or not "
+        "reported. own policy: the policy trained on that sensor; 360° / 90° policy: the "
+        "camera360 / camera90 policy loaded on that sensor; 5 min: greedy evaluation; "
+        "60 min: with online fine-tuning. Ours: the paper's metric (the median over the "
+        f"repeats) per training seed, then the median over the {n_seeds} seed(s).",
+        "",
+        "## Interquartile mean and its 95 % confidence interval (%)",
+        "",
+        *_md_table(["sensor", *_TABLE3_HEADERS], iqm_rows),
+        "",
+        "IQM: the mean of the middle half of all seed × repeat runs of the cell; [lo, hi]: "
+        "95 % percentile bootstrap interval, repeats resampled within each training seed "
+        "(docs/reproduce.md). It measures how precisely these policies' success is known "
+        "from this many repeats, not the spread between seeds (per-seed medians: "
+        "results.json, and the points of Figs. 10-11).",
+        "",
+        "## Ours minus the paper (points)",
+        "",
+        *_md_table(["sensor", *_TABLE3_HEADERS], diff_rows),
+        "",
+        "Our IQM minus the paper's median, with our interval shifted by the paper's value "
+        "(the paper publishes one number per cell and no spread, so this is not a paired "
+        "comparison); * = the interval excludes 0.",
+        "",
+    ]
+    return [
+        _write_text(out_dir / "table3.csv", _csv_text(header, csv_rows)),
+        _write_text(out_dir / "table3.md", "\n".join(lines)),
+    ]
 
 
 def write_precision_table(results: Mapping[str, Any], out_dir: Path | str) -> list[Path]:
@@ -412,18 +439,30 @@ def write_precision_table(results: Mapping[str, Any], out_dir: Path | str) -> li
             if not pooled:
                 continue
             seeds = " ".join(_percent(v) for v in cell.get("success") or [])
-            rows.append([policy, sensor, str(pooled.get("goals")), str(pooled.get("collisions")),
-                         _percent(pooled.get("success")), _interval(_ci(pooled)), seeds])
+            rows.append(
+                [
+                    policy,
+                    sensor,
+                    str(pooled.get("goals")),
+                    str(pooled.get("collisions")),
+                    _percent(pooled.get("success")),
+                    _interval(_ci(pooled)),
+                    seeds,
+                ]
+            )
     if not rows:
         return []
     minutes = _section(results, "protocol").get("precision_minutes", 60)
-    lines = [f"# Precision evaluation: one {minutes:g}-minute greedy run per policy (training seed) "
-             "and sensor", "",
-             *_md_table(["policy", "sensor", "goals", "collisions", "success %",
-                         "95 % Wilson CI", "per seed %"], rows), "",
-             "Success = goals / (goals + collisions), pooled over the training seeds' runs; the "
-             "Wilson interval treats every goal attempt as a Bernoulli trial, so it measures "
-             "evaluation noise only: the per-seed values show the spread between trainings.", ""]
+    lines = [
+        f"# Precision evaluation: one {minutes:g}-minute greedy run per policy (training seed) and sensor",
+        "",
+        *_md_table(["policy", "sensor", "goals", "collisions", "success %", "95 % Wilson CI", "per seed %"], rows),
+        "",
+        "Success = goals / (goals + collisions), pooled over the training seeds' runs; the "
+        "Wilson interval treats every goal attempt as a Bernoulli trial, so it measures "
+        "evaluation noise only: the per-seed values show the spread between trainings.",
+        "",
+    ]
     return [_write_text(Path(out_dir) / "precision.md", "\n".join(lines))]
 
 
@@ -436,13 +475,25 @@ def write_versus(results: Mapping[str, Any], out_dir: Path | str) -> list[Path]:
     rows = []
     for c in v["cells"]:
         ci = c.get("ci")
-        rows.append([str(c["policy"]), str(c["sensor"]), "5 min" if c["test"] == "5min" else "60 min fine-tuned",
-                     f"{100 * c['diff']:+.1f}", _interval(tuple(ci) if ci else None, signed=True),
-                     "yes" if excludes_zero(ci) else "no"])
-    lines = [f"# This run minus [{v['other']}]({v['other']}/README.md) (points)", "",
-             f"The runs differ in: {differs or 'nothing recorded in the protocol'}. Paired on the "
-             "evaluation seeds: repeat r of training seed k of each run meets the same goal sequence.", "",
-             *_md_table(["policy", "sensor", "test", "IQM difference", "95 % CI", "CI excludes 0"], rows), ""]
+        rows.append(
+            [
+                str(c["policy"]),
+                str(c["sensor"]),
+                "5 min" if c["test"] == "5min" else "60 min fine-tuned",
+                f"{100 * c['diff']:+.1f}",
+                _interval(tuple(ci) if ci else None, signed=True),
+                "yes" if excludes_zero(ci) else "no",
+            ]
+        )
+    lines = [
+        f"# This run minus [{v['other']}]({v['other']}/README.md) (points)",
+        "",
+        f"The runs differ in: {differs or 'nothing recorded in the protocol'}. Paired on the "
+        "evaluation seeds: repeat r of training seed k of each run meets the same goal sequence.",
+        "",
+        *_md_table(["policy", "sensor", "test", "IQM difference", "95 % CI", "CI excludes 0"], rows),
+        "",
+    ]
     return [_write_text(Path(out_dir) / "versus.md", "\n".join(lines))]
 
 
@@ -461,18 +512,33 @@ def write_comparisons(results: Mapping[str, Any], out_dir: Path | str) -> list[P
     for c in comps:
         a, b = c.get("a") or {}, c.get("b") or {}
         ci = c.get("ci")
-        rows.append([str(a.get("sensor")), _describe(a), _describe(b),
-                     f"{100 * c['diff']:+.1f}", f"{100 * c['mean_diff']:+.1f}",
-                     _interval(tuple(ci) if ci else None, signed=True),
-                     "yes" if excludes_zero(ci) else "no", str(c.get("n"))])
-    lines = ["# Paired comparisons: A minus B on the same evaluation seeds (points)", "",
-             *_md_table(["sensor", "A", "B", "IQM(A) − IQM(B)", "mean of paired differences",
-                         "95 % CI", "CI excludes 0", "pairs"], rows), "",
-             "Each pair is one training seed's repeat r of A and of B: the same goal sequence "
-             "(evaluation seed, r), so the difficulty of the sequence cancels. The interval "
-             "resamples pairs within each training seed (docs/reproduce.md). A 60-minute "
-             "fine-tuned run is paired with the 5-minute greedy run that starts on the same "
-             "goal sequence.", ""]
+        rows.append(
+            [
+                str(a.get("sensor")),
+                _describe(a),
+                _describe(b),
+                f"{100 * c['diff']:+.1f}",
+                f"{100 * c['mean_diff']:+.1f}",
+                _interval(tuple(ci) if ci else None, signed=True),
+                "yes" if excludes_zero(ci) else "no",
+                str(c.get("n")),
+            ]
+        )
+    lines = [
+        "# Paired comparisons: A minus B on the same evaluation seeds (points)",
+        "",
+        *_md_table(
+            ["sensor", "A", "B", "IQM(A) − IQM(B)", "mean of paired differences", "95 % CI", "CI excludes 0", "pairs"],
+            rows,
+        ),
+        "",
+        "Each pair is one training seed's repeat r of A and of B: the same goal sequence "
+        "(evaluation seed, r), so the difficulty of the sequence cancels. The interval "
+        "resamples pairs within each training seed (docs/reproduce.md). A 60-minute "
+        "fine-tuned run is paired with the 5-minute greedy run that starts on the same "
+        "goal sequence.",
+        "",
+    ]
     return [_write_text(Path(out_dir) / "comparisons.md", "\n".join(lines))]
 
 
@@ -538,10 +604,8 @@ def fig9_goals(results: Mapping[str, Any], path: Path | str) -> list[Path]:
     with _figure(path, nrows, ncols, (4.6 * ncols, 3.4 * nrows)) as (fig, axes):
         for ax, (sensor, entry, success, collision) in zip(axes.flat, panels):
             x = np.arange(max(success.size, collision.size))
-            ax.bar(x[:success.size] - 0.2, success, width=0.4, color="tab:green",
-                   label="goal reached")
-            ax.bar(x[:collision.size] + 0.2, collision, width=0.4, color="tab:red",
-                   label="collision")
+            ax.bar(x[: success.size] - 0.2, success, width=0.4, color="tab:green", label="goal reached")
+            ax.bar(x[: collision.size] + 0.2, collision, width=0.4, color="tab:red", label="collision")
             title = sensor
             if entry.get("steps") is not None and entry.get("wall_s") is not None:
                 title += f" ({int(entry['steps']):,} steps, {float(entry['wall_s']) / 60:.0f} min)"
@@ -551,7 +615,7 @@ def fig9_goals(results: Mapping[str, Any], path: Path | str) -> list[Path]:
             ax.set_xlabel("goal index")
             ax.set_ylabel("episodes (count)")
             ax.grid(axis="y", alpha=0.3)
-        for ax in axes.flat[len(panels):]:
+        for ax in axes.flat[len(panels) :]:
             ax.set_visible(False)
         handles, labels = axes.flat[0].get_legend_handles_labels()
         fig.legend(handles, labels, loc="upper center", bbox_to_anchor=(0.5, 0.0), ncols=2)
@@ -575,8 +639,17 @@ def _seed_points(ax: Any, cells: Sequence[Mapping[str, Any]], labels: Sequence[s
         if centre is None:
             continue
         err = None if ci is None else [[100 * (centre - ci[0])], [100 * (ci[1] - centre)]]
-        ax.errorbar([xi + 0.28], [100 * centre], yerr=err, fmt="s", color="tab:orange", capsize=4,
-                    markersize=6, zorder=4, label=iqm_label)
+        ax.errorbar(
+            [xi + 0.28],
+            [100 * centre],
+            yerr=err,
+            fmt="s",
+            color="tab:orange",
+            capsize=4,
+            markersize=6,
+            zorder=4,
+            label=iqm_label,
+        )
         iqm_label = "_nolegend_"
     ax.set_xticks(x, labels)
     ax.set_xlim(0.4, len(cells) + 0.6)
@@ -589,8 +662,11 @@ def _seed_points(ax: Any, cells: Sequence[Mapping[str, Any]], labels: Sequence[s
 def _paper_markers(ax: Any, x: np.ndarray, sensors: Sequence[str], column: str) -> None:
     """The paper's Table 3 values of ``column`` as black crosses at the sensors' x."""
     index = TABLE3_COLUMNS.index(column)
-    points = [(xi, PAPER_TABLE3[s][index]) for xi, s in zip(x, sensors)
-              if s in PAPER_TABLE3 and PAPER_TABLE3[s][index] is not None]
+    points = [
+        (xi, PAPER_TABLE3[s][index])
+        for xi, s in zip(x, sensors)
+        if s in PAPER_TABLE3 and PAPER_TABLE3[s][index] is not None
+    ]
     if points:
         px, py = zip(*points)
         ax.scatter(px, py, marker="x", color="black", s=60, zorder=5, label="paper median")
@@ -600,8 +676,9 @@ def _legend(ax: Any) -> None:
     ax.legend(loc="lower left", fontsize=8)
 
 
-def _repeats_by_sensor(results: Mapping[str, Any], block: Mapping[str, Any],
-                       policy: str | None) -> tuple[list[str], list[np.ndarray]]:
+def _repeats_by_sensor(
+    results: Mapping[str, Any], block: Mapping[str, Any], policy: str | None
+) -> tuple[list[str], list[np.ndarray]]:
     """Sensors with repeats and their repeats: of ``policy`` on each sensor, or of each
     sensor's own policy when ``policy`` is None."""
     names = block if policy is None else block.get(policy)
@@ -647,8 +724,7 @@ def fig11(results: Mapping[str, Any], path: Path | str, policy: str, kind: str) 
     as a cross.
     """
     if (policy, kind) not in _FIG11_COLUMN:
-        raise ValueError(f"fig11: policy must be camera90/camera360 and kind 5min/60min, "
-                         f"got {policy!r}, {kind!r}")
+        raise ValueError(f"fig11: policy must be camera90/camera360 and kind 5min/60min, got {policy!r}, {kind!r}")
     block = _section(results, "transfer" if kind == "5min" else "finetune")
     sensors, _ = _repeats_by_sensor(results, block, policy)
     if not sensors:
@@ -664,8 +740,7 @@ def fig11(results: Mapping[str, Any], path: Path | str, policy: str, kind: str) 
             own_cell = _cell(transfer, sensor, sensor)
             own = _iqm(own_cell) if _iqm(own_cell) is not None else _median(own_cell)
             if own is not None:
-                ax.hlines(own * 100, xi - 0.35, xi + 0.35, colors="tab:gray", linewidth=3,
-                          zorder=4, label=label)
+                ax.hlines(own * 100, xi - 0.35, xi + 0.35, colors="tab:gray", linewidth=3, zorder=4, label=label)
                 label = "_nolegend_"
         _paper_markers(ax, x, sensors, _FIG11_COLUMN[(policy, kind)])
         _legend(ax)
@@ -694,8 +769,15 @@ def fig_transfer_heatmap(results: Mapping[str, Any], path: Path | str) -> list[P
         image = ax.imshow(np.ma.masked_invalid(matrix), cmap=cmap, vmin=0, vmax=100)
         for (i, j), value in np.ndenumerate(matrix):
             finite = math.isfinite(value)
-            ax.text(j, i, f"{value:.0f}" if finite else _MISSING, ha="center", va="center",
-                    fontsize=9, color="black" if finite and value > 60 else "white")
+            ax.text(
+                j,
+                i,
+                f"{value:.0f}" if finite else _MISSING,
+                ha="center",
+                va="center",
+                fontsize=9,
+                color="black" if finite and value > 60 else "white",
+            )
         ax.set_xticks(range(len(evals)), evals, rotation=30, ha="right")
         ax.set_yticks(range(len(policies)), policies)
         ax.set_xlabel("evaluated on")
@@ -705,12 +787,16 @@ def fig_transfer_heatmap(results: Mapping[str, Any], path: Path | str) -> list[P
     return [Path(path)]
 
 
-def fig_estimation(results: Mapping[str, Any], path: Path | str,
-                   title: str = "Range estimation error per source of the estimate") -> list[Path]:
+def fig_estimation(
+    results: Mapping[str, Any], path: Path | str, title: str = "Range estimation error per source of the estimate"
+) -> list[Path]:
     """Estimation error: one subplot per (layout, estimator) present, MAE (m) against the
     camera FOV, one line per source code, "all unknown" in bold; NaN points skipped."""
-    entries = [e for e in _estimation(results) if _fov(e) is not None
-               and e.get("mae") is not None and math.isfinite(float(e["mae"]))]
+    entries = [
+        e
+        for e in _estimation(results)
+        if _fov(e) is not None and e.get("mae") is not None and math.isfinite(float(e["mae"]))
+    ]
     combos = _combos(entries)
     if not combos:
         return []
@@ -719,22 +805,27 @@ def fig_estimation(results: Mapping[str, Any], path: Path | str,
     # One scale and one colour per source code in every panel (the recordings' colours).
     with _figure(path, nrows, ncols, (5.5 * ncols, 3.8 * nrows), sharey=True) as (fig, axes):
         for ax, (layout, estimator) in zip(axes.flat, combos):
-            group = [e for e in entries
-                     if (str(e.get("layout")), str(e.get("estimator"))) == (layout, estimator)]
+            group = [e for e in entries if (str(e.get("layout")), str(e.get("estimator"))) == (layout, estimator)]
             fovs = sorted({_fov(e) for e in group})
             for source in _source_order(str(e.get("source")) for e in group):
-                fx, my = zip(*sorted((_fov(e), float(e["mae"])) for e in group
-                                     if str(e.get("source")) == source))
+                fx, my = zip(*sorted((_fov(e), float(e["mae"])) for e in group if str(e.get("source")) == source))
                 bold = source == "all unknown"
-                ax.plot(fx, my, marker="o", label=source, linewidth=2.8 if bold else 1.4,
-                        color=SOURCE_COLORS.get(source), zorder=3 if bold else 2)
+                ax.plot(
+                    fx,
+                    my,
+                    marker="o",
+                    label=source,
+                    linewidth=2.8 if bold else 1.4,
+                    color=SOURCE_COLORS.get(source),
+                    zorder=3 if bold else 2,
+                )
             ax.set_xticks(fovs, [f"{f:g}" for f in fovs])
             ax.set_xlabel("camera FOV (°)")
             ax.set_ylabel("MAE (m)")
             ax.set_title(f"layout: {layout}, estimator: {estimator}", fontsize=10)
             ax.grid(alpha=0.3)
             ax.legend(fontsize=7, title="source", title_fontsize=8)
-        for ax in axes.flat[len(combos):]:
+        for ax in axes.flat[len(combos) :]:
             ax.set_visible(False)
         fig.suptitle(title)
     return [Path(path)]
@@ -743,8 +834,9 @@ def fig_estimation(results: Mapping[str, Any], path: Path | str,
 # --------------------------------------------------------------------------- estimation table
 
 
-def write_estimation_table(results: Mapping[str, Any], out_dir: Path | str, stem: str = "estimation",
-                           title: str = "Range estimation error") -> list[Path]:
+def write_estimation_table(
+    results: Mapping[str, Any], out_dir: Path | str, stem: str = "estimation", title: str = "Range estimation error"
+) -> list[Path]:
     """Write ``<stem>.csv`` (one line per entry; mae in metres, ``nan`` when undefined)
     and ``<stem>.md`` (per (layout, estimator): rows = source, columns = FOV, cells =
     "MAE (count)"); nothing when the results have no estimation entries."""
@@ -756,30 +848,41 @@ def write_estimation_table(results: Mapping[str, Any], out_dir: Path | str, stem
     csv_rows = []
     for e in entries:
         fov, mae = _fov(e), e.get("mae")
-        csv_rows.append([str(e.get("layout")), str(e.get("estimator")), str(e.get("sensor", "")),
-                         "" if fov is None else f"{fov:g}", str(e.get("source")),
-                         "nan" if mae is None else f"{float(mae):.6f}",
-                         "" if e.get("count") is None else str(int(e["count"]))])
+        csv_rows.append(
+            [
+                str(e.get("layout")),
+                str(e.get("estimator")),
+                str(e.get("sensor", "")),
+                "" if fov is None else f"{fov:g}",
+                str(e.get("source")),
+                "nan" if mae is None else f"{float(mae):.6f}",
+                "" if e.get("count") is None else str(int(e["count"])),
+            ]
+        )
     lines = [f"# {title} (MAE in m, count of beams in parentheses)", ""]
     for layout, estimator in _combos(entries):
-        group = [e for e in entries
-                 if (str(e.get("layout")), str(e.get("estimator"))) == (layout, estimator)]
+        group = [e for e in entries if (str(e.get("layout")), str(e.get("estimator"))) == (layout, estimator)]
         fovs = sorted({f for f in map(_fov, group) if f is not None})
         cells: dict[tuple[str, float], str] = {}
         for e in group:
             fov, mae = _fov(e), e.get("mae")
             if fov is None:
                 continue
-            value = (_MISSING if mae is None or not math.isfinite(float(mae))
-                     else f"{float(mae):.3f}")
+            value = _MISSING if mae is None or not math.isfinite(float(mae)) else f"{float(mae):.3f}"
             count = "" if e.get("count") is None else f" ({int(e['count'])})"
             cells[(str(e.get("source")), fov)] = value + count
         sources = _source_order(str(e.get("source")) for e in group)
         rows = [[source, *(cells.get((source, f), _MISSING) for f in fovs)] for source in sources]
-        lines += [f"## layout `{layout}`, estimator `{estimator}`", "",
-                  *_md_table(["source", *(f"{f:g}°" for f in fovs)], rows), ""]
-    return [_write_text(out_dir / f"{stem}.csv", _csv_text(header, csv_rows)),
-            _write_text(out_dir / f"{stem}.md", "\n".join(lines))]
+        lines += [
+            f"## layout `{layout}`, estimator `{estimator}`",
+            "",
+            *_md_table(["source", *(f"{f:g}°" for f in fovs)], rows),
+            "",
+        ]
+    return [
+        _write_text(out_dir / f"{stem}.csv", _csv_text(header, csv_rows)),
+        _write_text(out_dir / f"{stem}.md", "\n".join(lines)),
+    ]
 
 
 # --------------------------------------------------------------------------- all figures

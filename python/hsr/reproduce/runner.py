@@ -59,8 +59,10 @@ def run_jobs(
         done += 1
         reps = res.get("repeats") if isinstance(res.get("repeats"), list) else []
         extra = (": " + " ".join(f"{r['success']:.0%}" for r in reps)) if reps else ""
-        log(f"[{done}/{n_total}] {jobs[i].describe()}{extra} ({res['wall_s']:.0f} s; "
-            f"{time.perf_counter() - start:.0f} s elapsed)")
+        log(
+            f"[{done}/{n_total}] {jobs[i].describe()}{extra} ({res['wall_s']:.0f} s; "
+            f"{time.perf_counter() - start:.0f} s elapsed)"
+        )
 
     if backend == "ray":
         _run_ray(jobs, todo, cache, finished)
@@ -114,5 +116,5 @@ def _run_ray(jobs, todo, cache, finished) -> None:
             # A worker on another node wrote its own disk: keep the result here too.
             if cached_result(cache, jobs[i]) is None:
                 text = json.dumps(res, indent=1, sort_keys=True, allow_nan=True)
-                atomic_write(result_path(cache, jobs[i]), lambda tmp: Path(tmp).write_text(text))
+                atomic_write(result_path(cache, jobs[i]), lambda tmp, text=text: Path(tmp).write_text(text))
             finished(i, res)

@@ -36,8 +36,8 @@ from pathlib import Path
 import numpy as np
 
 from hsr._io import atomic_write
+from hsr.names import CAMERAS, DEFAULT_VARIANT, ESTIMATORS, LAYOUTS, SENSORS
 from hsr.reproduce.jobs import Job, _fov, cached_result
-from hsr.names import CAMERAS, DEFAULT_VARIANT, LAYOUTS, ESTIMATORS, SENSORS
 from hsr.reproduce.runner import run_jobs
 
 #: The training settings of the shipped laser policy (docs/rl.md), over DDQNConfig's defaults:
@@ -101,15 +101,22 @@ class Protocol:
             v = getattr(self, name)
             if not isinstance(v, int) or isinstance(v, bool) or v < 1:
                 raise ValueError(f"{name} must be an integer >= 1, got {v!r}")
-        if (not self.seeds or any(not isinstance(s, int) or isinstance(s, bool) or s < 0 for s in self.seeds)
-                or len(set(self.seeds)) != len(self.seeds)):
+        if (
+            not self.seeds
+            or any(not isinstance(s, int) or isinstance(s, bool) or s < 0 for s in self.seeds)
+            or len(set(self.seeds)) != len(self.seeds)
+        ):
             raise ValueError(f"seeds must be distinct integers >= 0, got {self.seeds!r}")
         for name in ("eval_minutes", "finetune_minutes", "precision_minutes"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and v > 0):
                 raise ValueError(f"{name} must be > 0, got {v!r}")
-        if self.aperture is not None and not (isinstance(self.aperture, (int, float)) and not isinstance(
-                self.aperture, bool) and math.isfinite(self.aperture) and self.aperture > 0):
+        if self.aperture is not None and not (
+            isinstance(self.aperture, (int, float))
+            and not isinstance(self.aperture, bool)
+            and math.isfinite(self.aperture)
+            and self.aperture > 0
+        ):
             raise ValueError(f"aperture must be None or > 0 radians, got {self.aperture!r}")
         if not isinstance(self.mark_unseen, bool):
             raise TypeError(f"mark_unseen must be a bool, got {type(self.mark_unseen).__name__}")
@@ -120,9 +127,18 @@ class Protocol:
     @classmethod
     def quick(cls, **overrides) -> Protocol:
         """The whole pipeline on a tiny budget (minutes on two cores): the plumbing, not results."""
-        base = dict(train_steps=1_500, checkpoint_every=500, seeds=(0, 1), repeats=2, eval_minutes=0.5,
-                    finetune_minutes=1.0, precision_minutes=1.0, estimation_steps=100, curve_bins=5,
-                    ddqn={"learning_starts": 200, "eps_decay_steps": 1_000, "buffer_size": 5_000})
+        base = dict(
+            train_steps=1_500,
+            checkpoint_every=500,
+            seeds=(0, 1),
+            repeats=2,
+            eval_minutes=0.5,
+            finetune_minutes=1.0,
+            precision_minutes=1.0,
+            estimation_steps=100,
+            curve_bins=5,
+            ddqn={"learning_starts": 200, "eps_decay_steps": 1_000, "buffer_size": 5_000},
+        )
         return cls(**{**base, **overrides})
 
     def config(self, seed: int) -> dict:
@@ -130,8 +146,9 @@ class Protocol:
         defaults, then the recipe, then ``ddqn``."""
         from hsr.rl import DDQNConfig
 
-        return DDQNConfig.from_dict({**DDQNConfig().to_dict(), **recipes()[self.recipe], **self.ddqn,
-                                     "seed": seed}).to_dict()
+        return DDQNConfig.from_dict(
+            {**DDQNConfig().to_dict(), **recipes()[self.recipe], **self.ddqn, "seed": seed}
+        ).to_dict()
 
     def to_dict(self) -> dict:
         d = asdict(self)
@@ -152,8 +169,13 @@ class Plan:
     estimation: dict  #: (layout, estimator, sensor) -> Job
 
     def all(self) -> list[Job]:
-        return [*self.train.values(), *self.estimation.values(), *self.finetune.values(),
-                *self.precision.values(), *self.transfer.values()]
+        return [
+            *self.train.values(),
+            *self.estimation.values(),
+            *self.finetune.values(),
+            *self.precision.values(),
+            *self.transfer.values(),
+        ]
 
 
 def env_params(protocol: Protocol, sensor: str, layout: str | None = None, estimator: str | None = None) -> dict:
@@ -176,8 +198,13 @@ def estimation_job(protocol: Protocol, layout: str, estimator: str, sensor: str,
     """The accuracy run of one camera, layout and estimator under ``protocol``'s homogenizer
     options (``median``: also the medians and the measured/estimated split, the ablation's)."""
     pr = protocol
-    params = {"sensor": sensor, **env_params(pr, sensor, layout, estimator),
-              "steps": pr.estimation_steps, "seed": pr.eval_seed, "references": ["laser", "slot"]}
+    params = {
+        "sensor": sensor,
+        **env_params(pr, sensor, layout, estimator),
+        "steps": pr.estimation_steps,
+        "seed": pr.eval_seed,
+        "references": ["laser", "slot"],
+    }
     if median:
         params["median"] = True
     return Job("estimation", params)
@@ -193,17 +220,35 @@ def plan(protocol: Protocol) -> Plan:
     train = {}
     for s in pr.sensors:
         for seed in pr.seeds:
-            train[s, seed] = Job("train", {"sensor": s, **env(s), "steps": pr.train_steps,
-                                           "config": pr.config(seed), "checkpoint_every": pr.checkpoint_every})
+            train[s, seed] = Job(
+                "train",
+                {
+                    "sensor": s,
+                    **env(s),
+                    "steps": pr.train_steps,
+                    "config": pr.config(seed),
+                    "checkpoint_every": pr.checkpoint_every,
+                },
+            )
 
     def evals(cells, minutes, finetune, repeats):
         out = {}
         for ps, s in cells:
             for seed in pr.seeds:
-                out[ps, seed, s] = Job("eval", {
-                    "policy_job": train[ps, seed].key, "policy_sensor": ps, "policy_seed": seed,
-                    "sensor": s, **env(s), "minutes": float(minutes), "finetune": finetune,
-                    "seed": pr.eval_seed, "repeats": repeats})
+                out[ps, seed, s] = Job(
+                    "eval",
+                    {
+                        "policy_job": train[ps, seed].key,
+                        "policy_sensor": ps,
+                        "policy_seed": seed,
+                        "sensor": s,
+                        **env(s),
+                        "minutes": float(minutes),
+                        "finetune": finetune,
+                        "seed": pr.eval_seed,
+                        "repeats": repeats,
+                    },
+                )
         return out
 
     loaded = [p for p in LOADED if p in pr.sensors]
@@ -225,10 +270,17 @@ def plan(protocol: Protocol) -> Plan:
 #: assumes where the cache has no finished job of that kind to measure. Measured on the
 #: project's 2-core VM with the per-repeat engine (docs/results/cache, December 2026).
 DEFAULT_RATES = {
-    ("train", "laser"): 320, ("train", "camera360"): 210, ("train", "camera"): 240,
-    ("eval", "laser"): 6700, ("eval", "camera360"): 710, ("eval", "camera"): 1600,
-    ("finetune", "laser"): 420, ("finetune", "camera360"): 260, ("finetune", "camera"): 335,
-    ("estimation", "camera360"): 310, ("estimation", "camera"): 650,
+    ("train", "laser"): 320,
+    ("train", "camera360"): 210,
+    ("train", "camera"): 240,
+    ("eval", "laser"): 6700,
+    ("eval", "camera360"): 710,
+    ("eval", "camera"): 1600,
+    ("finetune", "laser"): 420,
+    ("finetune", "camera360"): 260,
+    ("finetune", "camera"): 335,
+    ("estimation", "camera360"): 310,
+    ("estimation", "camera"): 650,
 }
 
 
@@ -274,8 +326,13 @@ def budget(p: Plan, cache: str | os.PathLike) -> dict:
         s = _job_steps(j) / rates.get(_rate_key(j), 300)
         k["cpu_s"] += s
         cpu += s
-    return {"jobs": len(jobs), "cached": sum(r is not None for r in done.values()),
-            "cpu_s": cpu, "kinds": kinds, "measured_rates": sorted(measured)}
+    return {
+        "jobs": len(jobs),
+        "cached": sum(r is not None for r in done.values()),
+        "cpu_s": cpu,
+        "kinds": kinds,
+        "measured_rates": sorted(measured),
+    }
 
 
 def reproduce(
@@ -306,15 +363,25 @@ def reproduce(
     to_run = sum(cached_result(cache, j) is None for j in p.all())
     # Stage 1: the trainings and the estimation runs; stage 2: the evaluations (they load the
     # policies stage 1 wrote).
-    for stage in ([*p.train.values(), *p.estimation.values()],
-                  [*p.finetune.values(), *p.precision.values(), *p.transfer.values()]):
+    for stage in (
+        [*p.train.values(), *p.estimation.values()],
+        [*p.finetune.values(), *p.precision.values(), *p.transfer.values()],
+    ):
         stage = sorted(stage, key=_cost, reverse=True)
         run_jobs(stage, cache, backend=backend, workers=workers, log=log)
     # A session that only rewrote the outputs from the cache is not compute: not logged.
-    session = None if not to_run else {
-        "started": time.strftime("%Y-%m-%dT%H:%M:%S", time.localtime(started)),
-        "wall_s": round(time.perf_counter() - t0, 1), "cpu_s": round(_cpu_s() - cpu0, 1), "backend": backend,
-        "workers": workers or os.cpu_count(), "jobs_run": to_run}
+    session = (
+        None
+        if not to_run
+        else {
+            "started": time.strftime("%Y-%m-%dT%H:%M:%S", time.localtime(started)),
+            "wall_s": round(time.perf_counter() - t0, 1),
+            "cpu_s": round(_cpu_s() - cpu0, 1),
+            "backend": backend,
+            "workers": workers or os.cpu_count(),
+            "jobs_run": to_run,
+        }
+    )
     results = collect(out, protocol, p, session, cache)
     if other is not None:
         results["versus"] = versus_comparisons(results, other, os.path.relpath(versus, out))
@@ -341,10 +408,15 @@ def versus_comparisons(results: dict, other: dict, label: str) -> dict:
 
     mine, theirs = results["protocol"], other["protocol"]
     if mine.get("eval_seed") != theirs.get("eval_seed"):
-        raise ValueError(f"versus: evaluation seeds differ ({mine.get('eval_seed')} against "
-                         f"{theirs.get('eval_seed')}): the runs cannot be paired")
-    diff = {k: (mine.get(k), theirs.get(k)) for k in ("layout", "estimator", "recipe", "train_steps")
-            if mine.get(k) != theirs.get(k)}
+        raise ValueError(
+            f"versus: evaluation seeds differ ({mine.get('eval_seed')} against "
+            f"{theirs.get('eval_seed')}): the runs cannot be paired"
+        )
+    diff = {
+        k: (mine.get(k), theirs.get(k))
+        for k in ("layout", "estimator", "recipe", "train_steps")
+        if mine.get(k) != theirs.get(k)
+    }
     rows = []
     for block, test in (("transfer", "5min"), ("finetune", "60min")):
         for ps, row in results.get(block, {}).items():
@@ -356,8 +428,9 @@ def versus_comparisons(results: dict, other: dict, label: str) -> dict:
                     continue
                 if o["runs"] == cell["runs"] and ps == s == "laser":
                     continue  # the same jobs: the laser's are shared by every camera variant
-                rows.append({"test": test, "policy": ps, "sensor": s,
-                             **stats.paired_difference(cell["runs"], o["runs"])})
+                rows.append(
+                    {"test": test, "policy": ps, "sensor": s, **stats.paired_difference(cell["runs"], o["runs"])}
+                )
     return {"other": label, "differs": {k: list(v) for k, v in diff.items()}, "cells": rows}
 
 
@@ -366,8 +439,10 @@ def _cpu_s() -> float:
     workers are not children, so a Ray session's CPU is its jobs' run time)."""
     import resource
 
-    return sum(resource.getrusage(who).ru_utime + resource.getrusage(who).ru_stime
-               for who in (resource.RUSAGE_SELF, resource.RUSAGE_CHILDREN))
+    return sum(
+        resource.getrusage(who).ru_utime + resource.getrusage(who).ru_stime
+        for who in (resource.RUSAGE_SELF, resource.RUSAGE_CHILDREN)
+    )
 
 
 def _cell(results: list[dict], seeds) -> dict:
@@ -377,9 +452,14 @@ def _cell(results: list[dict], seeds) -> dict:
 
     runs = [[r["success"] for r in res["repeats"]] for res in results]
     flat = [r for res in results for r in res["repeats"]]
-    return {"seeds": list(seeds), "runs": runs, "repeats": [r["success"] for r in flat],
-            "goals": [r["goals"] for r in flat], "collisions": [r["collisions"] for r in flat],
-            **stats.summary(runs)}
+    return {
+        "seeds": list(seeds),
+        "runs": runs,
+        "repeats": [r["success"] for r in flat],
+        "goals": [r["goals"] for r in flat],
+        "collisions": [r["collisions"] for r in flat],
+        **stats.summary(runs),
+    }
 
 
 def _precision_cell(results: list[dict], seeds) -> dict:
@@ -393,11 +473,20 @@ def _precision_cell(results: list[dict], seeds) -> dict:
     ci = [stats.wilson_ci(g, c) for g, c in zip(goals, colls)]
     g, c = sum(goals), sum(colls)
     pooled_ci = stats.wilson_ci(g, c)
-    return {"seeds": list(seeds), "goals": goals, "collisions": colls,
-            "success": [r["success"] for r in runs], "ci": [None if x is None else list(x) for x in ci],
-            "median": statistics.median(r["success"] for r in runs),
-            "pooled": {"goals": g, "collisions": c, "success": g / (g + c) if g + c else None,
-                       "ci": None if pooled_ci is None else list(pooled_ci)}}
+    return {
+        "seeds": list(seeds),
+        "goals": goals,
+        "collisions": colls,
+        "success": [r["success"] for r in runs],
+        "ci": [None if x is None else list(x) for x in ci],
+        "median": statistics.median(r["success"] for r in runs),
+        "pooled": {
+            "goals": g,
+            "collisions": c,
+            "success": g / (g + c) if g + c else None,
+            "ci": None if pooled_ci is None else list(pooled_ci),
+        },
+    }
 
 
 def _learning_curve(metrics: list[Path], steps: int, bins: int) -> dict:
@@ -424,8 +513,7 @@ def _learning_curve(metrics: list[Path], steps: int, bins: int) -> dict:
         mean.append(float(np.mean(vals)) if vals else None)
         band = stats.stratified_ci([vals], "mean") if len(vals) > 1 else None
         ci.append(None if band is None else list(band))
-    return {"steps": [float(x) for x in (edges[:-1] + edges[1:]) / 2], "per_seed": per_seed,
-            "mean": mean, "ci": ci}
+    return {"steps": [float(x) for x in (edges[:-1] + edges[1:]) / 2], "per_seed": per_seed, "mean": mean, "ci": ci}
 
 
 def comparisons(transfer: dict, finetune: dict, sensors) -> list[dict]:
@@ -442,13 +530,17 @@ def comparisons(transfer: dict, finetune: dict, sensors) -> list[dict]:
                 if s == ps or s not in block[ps] or s not in transfer.get(s, {}):
                     continue
                 d = stats.paired_difference(block[ps][s]["runs"], transfer[s][s]["runs"])
-                out.append({"a": {"policy": ps, "sensor": s, "test": kind},
-                            "b": {"policy": s, "sensor": s, "test": "5min"}, **d})
+                out.append(
+                    {
+                        "a": {"policy": ps, "sensor": s, "test": kind},
+                        "b": {"policy": s, "sensor": s, "test": "5min"},
+                        **d,
+                    }
+                )
     return out
 
 
-def collect(out: Path, protocol: Protocol, p: Plan, session: dict | None = None,
-            cache: Path | None = None) -> dict:
+def collect(out: Path, protocol: Protocol, p: Plan, session: dict | None = None, cache: Path | None = None) -> dict:
     """The results dict (the schema of :mod:`hsr.reproduce.report`) from the cached jobs."""
     from hsr._machine import cpu_model
 
@@ -475,7 +567,8 @@ def collect(out: Path, protocol: Protocol, p: Plan, session: dict | None = None,
         training[s] = {
             "goal_success": [sum(r["goal_success"][k] for r in runs) for k in range(n)],
             "goal_collision": [sum(r["goal_collision"][k] for r in runs) for k in range(n)],
-            "steps": sum(r["steps"] for r in runs), "wall_s": round(sum(r["train_wall_s"] for r in runs), 1),
+            "steps": sum(r["steps"] for r in runs),
+            "wall_s": round(sum(r["train_wall_s"] for r in runs), 1),
             "metrics": [os.path.join(rel, r["metrics"]) for r in runs],
             "policies": [os.path.join(rel, r["policy"]) for r in runs],
             "curve": _learning_curve([cache / r["metrics"] for r in runs], pr.train_steps, pr.curve_bins),
@@ -485,8 +578,18 @@ def collect(out: Path, protocol: Protocol, p: Plan, session: dict | None = None,
     for (layout, est, s), job in sorted(p.estimation.items()):
         for ref, rows in estimation.items():
             for source, row in got[job.key][ref].items():
-                rows.append({"layout": layout, "estimator": est, "sensor": s, "fov": _fov(s),
-                             "source": source, "mae": row["mae"], "bias": row["bias"], "count": row["count"]})
+                rows.append(
+                    {
+                        "layout": layout,
+                        "estimator": est,
+                        "sensor": s,
+                        "fov": _fov(s),
+                        "source": source,
+                        "mae": row["mae"],
+                        "bias": row["bias"],
+                        "count": row["count"],
+                    }
+                )
     by_kind: dict = {}
     for j in p.all():
         by_kind[j.kind] = by_kind.get(j.kind, 0.0) + got[j.key]["wall_s"]
@@ -539,12 +642,17 @@ def write_outputs(out: Path, results: dict) -> list[Path]:
     written += report.write_estimation_table(results, out)
     slot = {"estimation": results.get("estimation_slot_angles", [])}
     written += report.write_estimation_table(
-        slot, out, stem="estimation_slot_angles",
-        title="Range estimation error against the exact range at each slot's own angle")
+        slot,
+        out,
+        stem="estimation_slot_angles",
+        title="Range estimation error against the exact range at each slot's own angle",
+    )
     written += report.write_figures(results, out)
     written += report.fig_estimation(
-        slot, out / "estimation_mae_slot_angles.png",
-        title="Range estimation error against the exact range at each slot's angle")
+        slot,
+        out / "estimation_mae_slot_angles.png",
+        title="Range estimation error against the exact range at each slot's angle",
+    )
     readme = _readme(out, results)
     atomic_write(out / "README.md", lambda tmp: Path(tmp).write_text(readme))
     return written + [out / "README.md"]
@@ -576,8 +684,8 @@ def _readme(out: Path, results: dict) -> str:
         "# hsr reproduce: the paper's Tests 1–5, Table 3, Figs. 9–11, and more",
         "",
         "Generated by `hsr reproduce` (python/hsr/reproduce); every number below was measured by",
-        "the run that wrote this folder. " + ("**A `--quick` run: a tiny budget that checks the "
-                                               "pipeline; its numbers mean nothing.**" if quick else ""),
+        "the run that wrote this folder. "
+        + ("**A `--quick` run: a tiny budget that checks the pipeline; its numbers mean nothing.**" if quick else ""),
         "",
         "## Protocol",
         "",
@@ -586,7 +694,8 @@ def _readme(out: Path, results: dict) -> str:
         f"- Training: one Double DQN per sensor and training seed ({len(seeds)} seeds: {seeds}), "
         f"{pr['train_steps']:,} environment steps each ({pr['train_steps'] * 0.2 / 3600:.1f} simulated "
         f"hours), recipe `{pr.get('recipe', 'reproduce-v1')}`"
-        + (f" with {json.dumps(pr['ddqn'])}" if pr.get("ddqn") else "") + ". The policy evaluated is "
+        + (f" with {json.dumps(pr['ddqn'])}" if pr.get("ddqn") else "")
+        + ". The policy evaluated is "
         "the one at the end of training (no checkpoint selection).",
         f"- Tests 1, 2, 4 and the transfer matrix: {pr['repeats']} repeats × {pr['eval_minutes']:g} "
         "simulated minutes per policy, greedy; Tests 3 and 5: "
@@ -621,10 +730,13 @@ def _readme(out: Path, results: dict) -> str:
         f"- Sessions that ran jobs into this folder: {wall / 60:.1f} min wall"
         + (f", {cpu / 3600:.2f} h CPU (this process and its worker processes)" if cpu else "")
         + " (`sessions.json`; jobs another output folder ran into a shared cache are not counted here):",
-        *(f"  - {s['started']}: {s['wall_s'] / 60:.1f} min wall"
-          + (f", {s['cpu_s'] / 60:.1f} min CPU" if s.get("cpu_s") else "")
-          + f", {s['backend']} backend, {s['workers']} worker(s), {s.get('jobs_run', '?')} jobs run"
-          + (f" ({s['note']})" if s.get("note") else "") for s in sessions),
+        *(
+            f"  - {s['started']}: {s['wall_s'] / 60:.1f} min wall"
+            + (f", {s['cpu_s'] / 60:.1f} min CPU" if s.get("cpu_s") else "")
+            + f", {s['backend']} backend, {s['workers']} worker(s), {s.get('jobs_run', '?')} jobs run"
+            + (f" ({s['note']})" if s.get("note") else "")
+            for s in sessions
+        ),
         "",
         "## Table 3",
         "",
@@ -652,41 +764,62 @@ def _readme(out: Path, results: dict) -> str:
         curve = t.get("curve") or {}
         last = (curve.get("mean") or [None])[-1]
         band = (curve.get("ci") or [None])[-1]
-        lines.append(f"| {s} | {len(t.get('policies') or [])} | {t['steps']:,} | {t['wall_s'] / 60:.1f} min | "
-                     f"{g} | {c} | {_pct(g / (g + c) if g + c else None)} % | {_pct(last)} %"
-                     + (f" [{_pct(band[0])}, {_pct(band[1])}]" if band else "") + " |")
-    lines += ["", "## Transfer matrix (5-minute protocol; rows: policy, columns: sensor)", "",
-              "Median over seeds, then IQM [95 % CI], success %.", "",
-              "| policy \\ sensor | " + " | ".join(results["sensors"]) + " |",
-              "|---|" + "---:|" * len(results["sensors"])]
+        lines.append(
+            f"| {s} | {len(t.get('policies') or [])} | {t['steps']:,} | {t['wall_s'] / 60:.1f} min | "
+            f"{g} | {c} | {_pct(g / (g + c) if g + c else None)} % | {_pct(last)} %"
+            + (f" [{_pct(band[0])}, {_pct(band[1])}]" if band else "")
+            + " |"
+        )
+    lines += [
+        "",
+        "## Transfer matrix (5-minute protocol; rows: policy, columns: sensor)",
+        "",
+        "Median over seeds, then IQM [95 % CI], success %.",
+        "",
+        "| policy \\ sensor | " + " | ".join(results["sensors"]) + " |",
+        "|---|" + "---:|" * len(results["sensors"]),
+    ]
     for ps, row in results["transfer"].items():
         cells = []
         for s in results["sensors"]:
             c = row.get(s) or {}
             ci = c.get("ci")
-            cells.append(f"{_pct(c.get('median'))} · {_pct(c.get('iqm'))}"
-                         + (f" [{_pct(ci[0])}, {_pct(ci[1])}]" if ci else ""))
+            cells.append(
+                f"{_pct(c.get('median'))} · {_pct(c.get('iqm'))}" + (f" [{_pct(ci[0])}, {_pct(ci[1])}]" if ci else "")
+            )
         lines.append(f"| {ps} | " + " | ".join(cells) + " |")
-    lines += ["", "## Estimation accuracy", "",
-              _embed(out / "estimation.md"),
-              "", "Against each slot's own angle: [estimation_slot_angles.md](estimation_slot_angles.md).",
-              "", "## Figures", ""]
-    for name, what in (("fig9_training.png", "Fig. 9: learning curves, mean and 95 % CI band over seeds"),
-                       ("fig9_goals.png", "the paper's Fig. 9: goals and collisions per goal during training"),
-                       ("fig10_own.png", "Fig. 10: own-policy success per sensor, every seed and the CI"),
-                       ("fig11a_load90_5min.png", "Fig. 11a: the camera90 policy on every sensor, 5 min"),
-                       ("fig11b_load90_60min.png", "Fig. 11b: the same, fine-tuning"),
-                       ("fig11c_load360_5min.png", "Fig. 11c: the camera360 policy on every sensor, 5 min"),
-                       ("fig11d_load360_60min.png", "Fig. 11d: the same, fine-tuning"),
-                       ("transfer_heatmap.png", "the full transfer matrix"),
-                       ("estimation_mae.png", "estimation MAE per FOV and source code, against the laser"),
-                       ("estimation_mae_slot_angles.png", "the same, against each slot's own angle")):
+    lines += [
+        "",
+        "## Estimation accuracy",
+        "",
+        _embed(out / "estimation.md"),
+        "",
+        "Against each slot's own angle: [estimation_slot_angles.md](estimation_slot_angles.md).",
+        "",
+        "## Figures",
+        "",
+    ]
+    for name, what in (
+        ("fig9_training.png", "Fig. 9: learning curves, mean and 95 % CI band over seeds"),
+        ("fig9_goals.png", "the paper's Fig. 9: goals and collisions per goal during training"),
+        ("fig10_own.png", "Fig. 10: own-policy success per sensor, every seed and the CI"),
+        ("fig11a_load90_5min.png", "Fig. 11a: the camera90 policy on every sensor, 5 min"),
+        ("fig11b_load90_60min.png", "Fig. 11b: the same, fine-tuning"),
+        ("fig11c_load360_5min.png", "Fig. 11c: the camera360 policy on every sensor, 5 min"),
+        ("fig11d_load360_60min.png", "Fig. 11d: the same, fine-tuning"),
+        ("transfer_heatmap.png", "the full transfer matrix"),
+        ("estimation_mae.png", "estimation MAE per FOV and source code, against the laser"),
+        ("estimation_mae_slot_angles.png", "the same, against each slot's own angle"),
+    ):
         if (out / name).exists():
             lines.append(f"- [{what}]({name})")
     discussion = out / "discussion.md"
     if discussion.exists():
         lines += ["", discussion.read_text().strip()]
-    lines += ["", "Raw data: `results.json`; per-job results, policies and training metrics: "
-              f"`{results.get('cache', 'cache')}/` (one file per job, named by the hash of its config; "
-              "delete one to redo it)."]
+    lines += [
+        "",
+        "Raw data: `results.json`; per-job results, policies and training metrics: "
+        f"`{results.get('cache', 'cache')}/` (one file per job, named by the hash of its config; "
+        "delete one to redo it).",
+    ]
     return "\n".join(lines) + "\n"

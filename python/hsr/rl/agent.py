@@ -120,16 +120,18 @@ class DDQNAgent:
 
     # --- learning ------------------------------------------------------------------------
 
-    def learn(self, replay: ReplayBuffer, env_steps: int, rng: np.random.Generator,
-              steps_before: int | None = None) -> list[float]:
+    def learn(
+        self, replay: ReplayBuffer, env_steps: int, rng: np.random.Generator, steps_before: int | None = None
+    ) -> list[float]:
         """The schedule, after the environment steps ``steps_before`` (default
         ``env_steps - 1``) .. ``env_steps``: the gradient steps the replay ratio owes by
         ``env_steps`` (each on a fresh uniform batch), then a hard target copy if a multiple of
         ``target_every`` was passed. Returns the losses of the gradient steps taken."""
         cfg = self.config
         before = env_steps - 1 if steps_before is None else int(steps_before)
-        owed = updates_due(env_steps, self.learning_starts, cfg.replay_ratio) - \
-            updates_due(before, self.learning_starts, cfg.replay_ratio)
+        owed = updates_due(env_steps, self.learning_starts, cfg.replay_ratio) - updates_due(
+            before, self.learning_starts, cfg.replay_ratio
+        )
         losses = []
         if len(replay) > 0:
             for _ in range(owed):

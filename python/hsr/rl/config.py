@@ -71,7 +71,9 @@ class DDQNConfig:
         if not 1 <= self.n_envs <= 256:  # each one is a simulator instance
             raise ValueError(f"n_envs must be in [1, 256], got {self.n_envs!r}")
         if not (0.0 < self.replay_ratio <= 64.0):
-            raise ValueError(f"replay_ratio must be in (0, 64] gradient steps per environment step, got {self.replay_ratio!r}")
+            raise ValueError(
+                f"replay_ratio must be in (0, 64] gradient steps per environment step, got {self.replay_ratio!r}"
+            )
         if not isinstance(self.target_update, str) or self.target_update not in ("hard", "polyak"):
             raise ValueError(f"target_update must be 'hard' or 'polyak', got {self.target_update!r}")
         for name in ("batch_size", "buffer_size", "target_every", "torch_threads", "n_step", "n_envs"):
@@ -135,8 +137,15 @@ RECIPES: dict[str, dict] = {
     #: the vectorized engine: 8 environments, one gradient step of 256 per 4 environment steps
     #: (the same 64 replayed transitions per environment step, in 4x fewer, larger updates);
     #: ~2.8x the speed of reproduce-v1, but not yet shown as good (docs/rl.md: one seed, lower)
-    "fast": {"hidden": [256, 256], "lr": 1e-3, "target_every": 500, "n_step": 5,
-             "n_envs": 8, "replay_ratio": 0.25, "batch_size": 256},
+    "fast": {
+        "hidden": [256, 256],
+        "lr": 1e-3,
+        "target_every": 500,
+        "n_step": 5,
+        "n_envs": 8,
+        "replay_ratio": 0.25,
+        "batch_size": 256,
+    },
 }
 
 _INT_FIELDS = {f.name for f in fields(DDQNConfig) if f.type in (int, "int")}

@@ -30,8 +30,9 @@ def success_rate(goals: int, collisions: int) -> float:
     return goals / (goals + collisions) if goals + collisions else 0.0
 
 
-def _run_repeats(agent, envs: list, reps: list[int], steps: int, seed: int, finetune: bool,
-                 on_step: Callable[[dict], None] | None) -> list[dict]:
+def _run_repeats(
+    agent, envs: list, reps: list[int], steps: int, seed: int, finetune: bool, on_step: Callable[[dict], None] | None
+) -> list[dict]:
     """Repeats ``reps`` side by side, lane i in ``envs[i]``; each lane's episodes are reset
     with seeds of (seed, its repeat, its episode count) only."""
     cfg = agent.config
@@ -54,14 +55,32 @@ def _run_repeats(agent, envs: list, reps: list[int], steps: int, seed: int, fine
             goals[i] += bool(info.get("goal_reached"))
             collisions[i] += bool(info.get("collision"))
             if on_step is not None:
-                on_step({"repeat": rep, "step": t, "obs": st.next_obs[i], "action": int(st.actions[i]),
-                         "reward": float(st.rewards[i]), "info": info, "agent": agent,
-                         "goals": goals[i], "collisions": collisions[i]})
+                on_step(
+                    {
+                        "repeat": rep,
+                        "step": t,
+                        "obs": st.next_obs[i],
+                        "action": int(st.actions[i]),
+                        "reward": float(st.rewards[i]),
+                        "info": info,
+                        "agent": agent,
+                        "goals": goals[i],
+                        "collisions": collisions[i],
+                    }
+                )
             if st.ended[i]:
                 episodes[i] += 1
                 rollout.reset(i, episode_seed(seed * 7919 + rep, episodes[i]))
-    return [{"repeat": rep, "goals": goals[i], "collisions": collisions[i],
-             "success": success_rate(goals[i], collisions[i]), "steps": steps} for i, rep in enumerate(reps)]
+    return [
+        {
+            "repeat": rep,
+            "goals": goals[i],
+            "collisions": collisions[i],
+            "success": success_rate(goals[i], collisions[i]),
+            "steps": steps,
+        }
+        for i, rep in enumerate(reps)
+    ]
 
 
 def evaluate(

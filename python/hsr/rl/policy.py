@@ -32,8 +32,14 @@ POLICY_VERSION = 2
 #: older policy versions still read (no checksum to verify)
 LEGACY_POLICY_VERSIONS = (1,)
 #: what a policy file's contents must hold, and of which type
-POLICY_KEYS = {"config": dict, "obs_dim": int, "n_actions": int, "observation_layout": str,
-               "meta": dict, "weights": dict}
+POLICY_KEYS = {
+    "config": dict,
+    "obs_dim": int,
+    "n_actions": int,
+    "observation_layout": str,
+    "meta": dict,
+    "weights": dict,
+}
 SHIPPED_DIR = Path(__file__).resolve().parent.parent / "policies"
 
 
@@ -70,27 +76,34 @@ def _tensors(tree: object, prefix: str) -> Iterator[tuple[str, torch.Tensor]]:
 
 def nonfinite_tensors(tree: object) -> list[str]:
     """Names of the floating tensors in ``tree`` holding NaN or +-inf."""
-    return [name for name, t in _tensors(tree, "")
-            if t.is_floating_point() and not bool(torch.isfinite(t).all())]
+    return [name for name, t in _tensors(tree, "") if t.is_floating_point() and not bool(torch.isfinite(t).all())]
 
 
-def save_versioned(path: str | os.PathLike, fmt: str, version: int, contents: dict, what: str,
-                   finite: tuple[str, ...] = ()) -> Path:
+def save_versioned(
+    path: str | os.PathLike, fmt: str, version: int, contents: dict, what: str, finite: tuple[str, ...] = ()
+) -> Path:
     """Write ``contents`` atomically in the checksummed container (module docstring).
 
     ``finite``: keys of ``contents`` whose tensors must all be finite; a ValueError naming the
     file and the first bad tensors refuses the save (a diverged network is not a policy)."""
     bad = [b for key in finite for b in nonfinite_tensors({key: contents[key]})]
     if bad:
-        raise ValueError(f"refusing to save {what} {path}: non-finite values in {', '.join(bad[:3])}"
-                         + (f" and {len(bad) - 3} more" if len(bad) > 3 else "") + " (training diverged?)")
+        raise ValueError(
+            f"refusing to save {what} {path}: non-finite values in {', '.join(bad[:3])}"
+            + (f" and {len(bad) - 3} more" if len(bad) > 3 else "")
+            + " (training diverged?)"
+        )
     buf = io.BytesIO()
     torch.save(contents, buf)
     payload = buf.getvalue()
     # The payload as a uint8 tensor: stored raw in torch's zip (a bytes object would be
     # pickled as a latin-1 string, half again as large), and still weights_only-loadable.
-    blob = {"format": fmt, "version": version, "sha256": hashlib.sha256(payload).hexdigest(),
-            "payload": torch.frombuffer(bytearray(payload), dtype=torch.uint8)}
+    blob = {
+        "format": fmt,
+        "version": version,
+        "sha256": hashlib.sha256(payload).hexdigest(),
+        "payload": torch.frombuffer(bytearray(payload), dtype=torch.uint8),
+    }
     return atomic_write(path, lambda tmp: torch.save(blob, tmp))
 
 
@@ -102,9 +115,16 @@ def _torch_load(source, path, what: str, weights_only: bool = True) -> object:
         raise ValueError(f"{path} is not a readable hsr {what} file (corrupt or unreadable): {e}") from None
 
 
-def load_versioned(path: str | os.PathLike, fmt: str, version: int, what: str,
-                   required: Mapping[str, type] | None = None, finite: tuple[str, ...] = (),
-                   legacy: tuple[int, ...] = (), weights_only: bool = True) -> dict:
+def load_versioned(
+    path: str | os.PathLike,
+    fmt: str,
+    version: int,
+    what: str,
+    required: Mapping[str, type] | None = None,
+    finite: tuple[str, ...] = (),
+    legacy: tuple[int, ...] = (),
+    weights_only: bool = True,
+) -> dict:
     """The contents of a file written by :func:`save_versioned`, or of an older version in
     ``legacy`` (the contents at the top level, no checksum).
 
@@ -120,8 +140,9 @@ def load_versioned(path: str | os.PathLike, fmt: str, version: int, what: str,
         contents = blob
     elif got == version:
         payload, digest = blob.get("payload"), blob.get("sha256")
-        if not (torch.is_tensor(payload) and payload.dtype == torch.uint8 and payload.dim() == 1) \
-                or not isinstance(digest, str):
+        if not (torch.is_tensor(payload) and payload.dtype == torch.uint8 and payload.dim() == 1) or not isinstance(
+            digest, str
+        ):
             raise ValueError(f"{path}: {what} file without its payload or checksum")
         payload = payload.numpy().tobytes()
         if hashlib.sha256(payload).hexdigest() != digest:
@@ -158,8 +179,15 @@ def save_policy(path: str | os.PathLike, agent: DDQNAgent, observation_layout: s
 
 def load_policy_file(path: str | os.PathLike) -> dict:
     """The contents of a policy file, validated; ValueError naming the file if it is not one."""
-    return load_versioned(resolve_policy(path), POLICY_FORMAT, POLICY_VERSION, "policy",
-                          required=POLICY_KEYS, finite=("weights",), legacy=LEGACY_POLICY_VERSIONS)
+    return load_versioned(
+        resolve_policy(path),
+        POLICY_FORMAT,
+        POLICY_VERSION,
+        "policy",
+        required=POLICY_KEYS,
+        finite=("weights",),
+        legacy=LEGACY_POLICY_VERSIONS,
+    )
 
 
 def load_state_checked(module: torch.nn.Module, state: object, path, what: str) -> None:

@@ -27,8 +27,10 @@ class ReplayBuffer:
         self.pos = 0  # next slot to write
         self.size = 0
         # torch views of the same memory: a sample is six index_selects, no numpy round trip
-        self._columns = tuple(torch.from_numpy(a) for a in (
-            self.obs, self.actions, self.rewards, self.next_obs, self.terminated, self.discounts))
+        self._columns = tuple(
+            torch.from_numpy(a)
+            for a in (self.obs, self.actions, self.rewards, self.next_obs, self.terminated, self.discounts)
+        )
 
     def __len__(self) -> int:
         return self.size

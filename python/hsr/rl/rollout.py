@@ -60,7 +60,9 @@ class Rollout:
         self.seeds: list[int | None] = [None] * self.n  # reset seed of each lane's episode
         self.history: list[list[int]] = [[] for _ in range(self.n)]  # actions since that reset
         cfg = agent.config
-        self.writers = [NStepWriter(replay, cfg.n_step, cfg.gamma) for _ in range(self.n)] if replay is not None else None
+        self.writers = (
+            [NStepWriter(replay, cfg.n_step, cfg.gamma) for _ in range(self.n)] if replay is not None else None
+        )
         self.env_steps = 0
 
     def reset(self, lane: int, seed: int) -> dict:
@@ -70,8 +72,9 @@ class Rollout:
         self.seeds[lane], self.history[lane] = int(seed), []
         return info
 
-    def step(self, epsilon: float, rng: np.random.Generator | None, lanes: int | None = None,
-             cut: bool = False) -> Step:
+    def step(
+        self, epsilon: float, rng: np.random.Generator | None, lanes: int | None = None, cut: bool = False
+    ) -> Step:
         """Act, step and learn on the first ``lanes`` lanes (default all). ``cut``: the caller
         stops here (the end of a training run), so pending n-step returns are written
         bootstrapped from the last observation, as at a time limit."""
@@ -92,8 +95,14 @@ class Rollout:
         if self.replay is not None:
             scale = self.agent.config.reward_scale
             for i in range(k):
-                self.writers[i].add(obs[i], int(actions[i]), rewards[i] * scale, next_obs[i],
-                                    bool(terminated[i]), bool(truncated[i]) or cut)
+                self.writers[i].add(
+                    obs[i],
+                    int(actions[i]),
+                    rewards[i] * scale,
+                    next_obs[i],
+                    bool(terminated[i]),
+                    bool(truncated[i]) or cut,
+                )
             before = self.env_steps
             self.env_steps += k
             losses = self.agent.learn(self.replay, self.env_steps, rng, steps_before=before)
@@ -142,7 +151,8 @@ class Rollout:
                 raise ValueError(
                     f"resuming environment {lane}: replaying its {len(self.history[lane])} actions from "
                     f"seed {seed} does not reproduce the checkpoint's observation (another environment, "
-                    "or a non-deterministic one)")
+                    "or a non-deterministic one)"
+                )
         if self.writers is not None and d.get("pending") is not None:
             for w, p in zip(self.writers, d["pending"]):
                 w.load_state(p)

@@ -23,7 +23,8 @@ import random
 import time
 from collections import deque
 from collections.abc import Callable
-from dataclasses import dataclass, field, fields as dc_fields
+from dataclasses import dataclass, field
+from dataclasses import fields as dc_fields
 from pathlib import Path
 
 import numpy as np
@@ -89,8 +90,13 @@ class EpisodeStats:
 
     def row(self, step: int, wall_s: float) -> dict:
         row = {
-            "episode": self.episode, "step": step, "return": round(self.ret, 4), "length": self.length,
-            "goals": sum(self.succ), "collisions": sum(self.coll), "epsilon": round(self.epsilon, 4),
+            "episode": self.episode,
+            "step": step,
+            "return": round(self.ret, 4),
+            "length": self.length,
+            "goals": sum(self.succ),
+            "collisions": sum(self.coll),
+            "epsilon": round(self.epsilon, 4),
             "loss": round(self.loss_sum / self.loss_n, 6) if self.loss_n else "",
             "wall_s": round(wall_s, 2),
         }
@@ -121,8 +127,9 @@ def _set_rng_state(rng: np.random.Generator, state: dict) -> None:
     torch.set_rng_state(state["torch"])
 
 
-def save_checkpoint(path: Path, agent: DDQNAgent, replay: ReplayBuffer, rng, counters: dict, meta: dict,
-                    lanes: dict | None = None) -> None:
+def save_checkpoint(
+    path: Path, agent: DDQNAgent, replay: ReplayBuffer, rng, counters: dict, meta: dict, lanes: dict | None = None
+) -> None:
     """Checksummed, atomic; refused (ValueError) when the agent holds non-finite values."""
     rb = replay.state_dict()
     contents = {
@@ -146,12 +153,22 @@ def load_checkpoint(path: Path) -> dict:
     (unreadable, checksum, a missing part, non-finite weights)."""
     # weights_only=False for the payload (verified by its checksum first): a checkpoint also
     # holds RNG states and numpy lane states (the run's own files only).
-    blob = load_versioned(path, CHECKPOINT_FORMAT, CHECKPOINT_VERSION, "checkpoint", required=_CHECKPOINT_KEYS,
-                          finite=("agent",), legacy=(2,), weights_only=False)
-    for part, keys in (("counters", ("step", "episode", "wall_s")), ("rng", ("numpy", "python", "torch")),
-                       ("agent", ("online", "target", "optimizer", "updates")),
-                       ("replay", ("capacity", "obs_dim", "obs", "next_obs", "actions", "rewards",
-                                   "terminated", "discounts"))):
+    blob = load_versioned(
+        path,
+        CHECKPOINT_FORMAT,
+        CHECKPOINT_VERSION,
+        "checkpoint",
+        required=_CHECKPOINT_KEYS,
+        finite=("agent",),
+        legacy=(2,),
+        weights_only=False,
+    )
+    for part, keys in (
+        ("counters", ("step", "episode", "wall_s")),
+        ("rng", ("numpy", "python", "torch")),
+        ("agent", ("online", "target", "optimizer", "updates")),
+        ("replay", ("capacity", "obs_dim", "obs", "next_obs", "actions", "rewards", "terminated", "discounts")),
+    ):
         missing = [k for k in keys if k not in blob[part]]
         if missing:
             raise ValueError(f"{path}: checkpoint's {part!r} has no {', '.join(map(repr, missing))}")
@@ -187,19 +204,24 @@ def _check_resume(out: Path, blob: dict | None, config: DDQNConfig | None, meta:
     different config field or run description (named)."""
     if blob is None:
         if (out / METRICS_NAME).exists():
-            raise ValueError(f"--resume: {out} has {METRICS_NAME} but no {CHECKPOINT_NAME} to resume from "
-                             "(start a new run with --force to discard it)")
+            raise ValueError(
+                f"--resume: {out} has {METRICS_NAME} but no {CHECKPOINT_NAME} to resume from "
+                "(start a new run with --force to discard it)"
+            )
         return
     saved = DDQNConfig.from_dict(blob["config"]).to_dict()
     if config is not None:
         for name, value in config.to_dict().items():
             if saved.get(name) != value:
-                raise ValueError(f"--resume: the checkpoint in {out} was trained with a different config: "
-                                 f"{name}={saved.get(name)!r}, not {value!r}")
+                raise ValueError(
+                    f"--resume: the checkpoint in {out} was trained with a different config: "
+                    f"{name}={saved.get(name)!r}, not {value!r}"
+                )
     for name in RUN_FIELDS:
         if name in meta and name in blob["meta"] and blob["meta"][name] != meta[name]:
-            raise ValueError(f"--resume: the checkpoint in {out} was trained with {name} "
-                             f"{blob['meta'][name]!r}, not {meta[name]!r}")
+            raise ValueError(
+                f"--resume: the checkpoint in {out} was trained with {name} {blob['meta'][name]!r}, not {meta[name]!r}"
+            )
 
 
 def train(
@@ -236,8 +258,10 @@ def train(
     if not resume and not overwrite and out.is_dir():
         found = [n for n in RUN_FILES if (out / n).exists()]
         if found:
-            raise FileExistsError(f"--out {out} already holds a run ({', '.join(found)}): continue it with "
-                                  "--resume, or overwrite it with --force")
+            raise FileExistsError(
+                f"--out {out} already holds a run ({', '.join(found)}): continue it with "
+                "--resume, or overwrite it with --force"
+            )
     out.mkdir(parents=True, exist_ok=True)
     _remove_stale_temporaries(out)
 
@@ -268,7 +292,10 @@ def train(
     step = episode = rows = 0
     wall_before = 0.0
     if blob is not None:
-        if int(blob["meta"].get("obs_dim", obs_dim)) != obs_dim or blob["meta"].get("observation_layout", layout) != layout:
+        if (
+            int(blob["meta"].get("obs_dim", obs_dim)) != obs_dim
+            or blob["meta"].get("observation_layout", layout) != layout
+        ):
             raise ValueError(f"checkpoint {ckpt_path} was made for another observation layout")
         agent.load_state_dict(blob["agent"])
         replay.load_state_dict({k: (v.numpy() if torch.is_tensor(v) else v) for k, v in blob["replay"].items()})
@@ -336,9 +363,20 @@ def train(
                     s.coll[s.pursued] += 1
                 s.pursued = int(info.get("goal_index", s.pursued))
                 if on_step is not None:
-                    on_step({"step": step + i + 1, "episode": s.episode, "lane": i, "obs": st.next_obs[i],
-                             "action": int(st.actions[i]), "reward": float(st.rewards[i]), "epsilon": eps,
-                             "loss": loss, "info": info, "agent": agent})
+                    on_step(
+                        {
+                            "step": step + i + 1,
+                            "episode": s.episode,
+                            "lane": i,
+                            "obs": st.next_obs[i],
+                            "action": int(st.actions[i]),
+                            "reward": float(st.rewards[i]),
+                            "epsilon": eps,
+                            "loss": loss,
+                            "info": info,
+                            "agent": agent,
+                        }
+                    )
                 if st.ended[i] or last:
                     rollout.cut(i)
                     end_episode(i, step + i + 1)
@@ -352,8 +390,9 @@ def train(
             if bar is not None:
                 bar.update(k)
                 g, c = sum(r[0] for r in recent), sum(r[1] for r in recent)
-                bar.set_postfix(eps=f"{eps:.2f}", success=f"{g / max(1, g + c):.0%}", goals=g, collisions=c,
-                                refresh=False)
+                bar.set_postfix(
+                    eps=f"{eps:.2f}", success=f"{g / max(1, g + c):.0%}", goals=g, collisions=c, refresh=False
+                )
             if step - last_ckpt >= checkpoint_every or step >= total_steps:
                 mf.flush()
                 checkpoint()

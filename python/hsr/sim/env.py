@@ -19,21 +19,20 @@ from numbers import Integral, Real
 
 import gymnasium as gym
 import numpy as np
+import pybullet as p
+from gymnasium import spaces
 
 from hsr._checks import as_int as _as_int
 from hsr._checks import choice as _check_choice
 from hsr._checks import finite as _check_real
 from hsr._checks import optional_instance as _check_type
 from hsr._checks import positive as _check_positive
-import pybullet as p
-from gymnasium import spaces
-
 from hsr.layout import DEFAULT_PLANNER, make_layout
 from hsr.names import (
     DEFAULT_ESTIMATOR,
     DEFAULT_LAYOUT,
-    LAYOUTS,
     ESTIMATORS,
+    LAYOUTS,
     PRIOR,
     SENSORS,
 )
@@ -179,8 +178,13 @@ class NavEnvConfig:
         object.__setattr__(self, "max_steps", _as_int(self.max_steps, "max_steps", 1))
         for name in ("collision_distance", "goal_radius"):
             object.__setattr__(self, name, _check_positive(getattr(self, name), name))
-        for name, cls in (("reward", RewardConfig), ("robot", RobotConfig), ("laser", LaserConfig),
-                          ("camera", DepthCameraConfig), ("rig", Rig360Config)):
+        for name, cls in (
+            ("reward", RewardConfig),
+            ("robot", RobotConfig),
+            ("laser", LaserConfig),
+            ("camera", DepthCameraConfig),
+            ("rig", Rig360Config),
+        ):
             if getattr(self, name) is None:  # None: the default (as the keyword API always took)
                 object.__setattr__(self, name, cls())
             if not isinstance(getattr(self, name), cls):
@@ -192,9 +196,7 @@ class NavEnvConfig:
         if not self.min_height < self.max_height:
             raise ValueError(f"min_height ({self.min_height}) must be < max_height ({self.max_height})")
         if self.estimator_options is not None and not isinstance(self.estimator_options, dict):
-            raise TypeError(
-                f"estimator_options must be a dict or None, got {type(self.estimator_options).__name__}"
-            )
+            raise TypeError(f"estimator_options must be a dict or None, got {type(self.estimator_options).__name__}")
         if self.aperture is not None:
             object.__setattr__(self, "aperture", _check_positive(self.aperture, "aperture"))
         if not isinstance(self.mark_unseen, (bool, np.bool_)):
@@ -227,8 +229,14 @@ class NavEnv(gym.Env):
     #: The observation's meaning; policy files record it and refuse another one.
     observation_layout = "hsr-nav-v1: 24 ranges/range_max, heading/pi, distance/diagonal"
 
-    def __init__(self, sensor: str | NavEnvConfig = "laser", *, seed: int | None = None,
-                 render_mode: str | None = None, **options) -> None:
+    def __init__(
+        self,
+        sensor: str | NavEnvConfig = "laser",
+        *,
+        seed: int | None = None,
+        render_mode: str | None = None,
+        **options,
+    ) -> None:
         super().__init__()
         if isinstance(sensor, NavEnvConfig):
             cfg = dataclasses.replace(sensor, **options) if options else sensor
@@ -275,8 +283,9 @@ class NavEnv(gym.Env):
         # The planner reads the laser's rays at k * 15 degrees: only those are cast, unless the
         # full scan is wanted in info (then the 24 beams are taken from it, the same rays).
         self.full_laser_scan = cfg.full_laser_scan
-        self.laser = Laser(self._client, cfg.laser, n_beams=None if cfg.full_laser_scan else N_BEAMS,
-                           ray_threads=cfg.ray_threads)
+        self.laser = Laser(
+            self._client, cfg.laser, n_beams=None if cfg.full_laser_scan else N_BEAMS, ray_threads=cfg.ray_threads
+        )
         self._beam_step = cfg.laser.n_rays // N_BEAMS if cfg.full_laser_scan else 1
         self.range_min, self.range_max = cfg.laser.range_min, cfg.laser.range_max
         self.camera: DepthCamera | None = None
@@ -294,15 +303,24 @@ class NavEnv(gym.Env):
         rig_cfg = dataclasses.replace(cfg.rig, front=model.apply(cfg.rig.front), back=model.apply(cfg.rig.back))
         if not cfg.too_close:
             cam_cfg = dataclasses.replace(cam_cfg, too_close=False)
-            rig_cfg = dataclasses.replace(rig_cfg, front=dataclasses.replace(rig_cfg.front, too_close=False),
-                                          back=dataclasses.replace(rig_cfg.back, too_close=False))
+            rig_cfg = dataclasses.replace(
+                rig_cfg,
+                front=dataclasses.replace(rig_cfg.front, too_close=False),
+                back=dataclasses.replace(rig_cfg.back, too_close=False),
+            )
         # A too-close camera marks its pixels -inf; the homogenizer then reads a beam of only
         # too-close pixels as -inf and the estimator as range_min (hsr.estimator).
         min_depth = cam_cfg.depth_min if self.sensor != "camera360" else rig_cfg.front.depth_min
         too_close = (rig_cfg.front if self.sensor == "camera360" else cam_cfg).too_close
-        popts = dict(estimator=cfg.estimator, min_height=cfg.min_height, max_height=cfg.max_height,
-                     aperture=cfg.aperture, mark_unseen=cfg.mark_unseen,
-                     min_depth=min_depth if too_close else None, **(cfg.estimator_options or {}))
+        popts = dict(
+            estimator=cfg.estimator,
+            min_height=cfg.min_height,
+            max_height=cfg.max_height,
+            aperture=cfg.aperture,
+            mark_unseen=cfg.mark_unseen,
+            min_depth=min_depth if too_close else None,
+            **(cfg.estimator_options or {}),
+        )
         if self.sensor == "camera360":
             self.rig = CameraRig360(self._client, rig_cfg, cfg.render_backend, cfg.ray_threads, self.robot.dt)
             cams = self.rig.cameras
@@ -313,14 +331,18 @@ class NavEnv(gym.Env):
             self.sub_cameras = sum((c.sub_cameras for c in cams), ())
             self.sub_camera_owner = tuple(i for i, c in enumerate(cams) for _ in c.sub_cameras)
             self.pipeline = Pipeline(
-                make_layout(cfg.layout, 360.0, **band), sum((c.extrinsics for c in cams), ()),
-                queue_size=cfg.rig.queue_size, max_interval=cfg.rig.max_interval,
-                inter_message_lower_bound=[bounds[i] for i in self.sub_camera_owner], **popts,
+                make_layout(cfg.layout, 360.0, **band),
+                sum((c.extrinsics for c in cams), ()),
+                queue_size=cfg.rig.queue_size,
+                max_interval=cfg.rig.max_interval,
+                inter_message_lower_bound=[bounds[i] for i in self.sub_camera_owner],
+                **popts,
             )
         elif self.sensor != "laser":
-            fov = float(self.sensor[len("camera"):])
-            self.camera = DepthCamera(self._client, dataclasses.replace(cam_cfg, fov_deg=fov),
-                                      cfg.render_backend, cfg.ray_threads)
+            fov = float(self.sensor[len("camera") :])
+            self.camera = DepthCamera(
+                self._client, dataclasses.replace(cam_cfg, fov_deg=fov), cfg.render_backend, cfg.ray_threads
+            )
             self.sub_cameras = self.camera.sub_cameras
             self.sub_camera_owner = (0,) * len(self.sub_cameras)
             self.pipeline = Pipeline(make_layout(cfg.layout, fov, **band), self.camera.extrinsics, **popts)
@@ -378,9 +400,7 @@ class NavEnv(gym.Env):
             except (TypeError, ValueError):
                 raise TypeError("options['start_pose'] must be a sequence of three numbers") from None
             if len(start) != 3 or not all(math.isfinite(v) for v in start):
-                raise ValueError(
-                    f"options['start_pose'] must be a finite (x, y, yaw), got {options['start_pose']!r}"
-                )
+                raise ValueError(f"options['start_pose'] must be a finite (x, y, yaw), got {options['start_pose']!r}")
             h = self.world.half_size  # outside the walls the clearance is positive again
             if not (abs(start[0]) < h and abs(start[1]) < h):
                 raise ValueError(f"options['start_pose'] ({start[0]}, {start[1]}) is outside the arena")
@@ -504,15 +524,15 @@ class NavEnv(gym.Env):
                 # A dropped frame: the planner keeps the last scan, as for a rig without a
                 # new pair; the motion waits for the next estimator step.
                 self._pending_motion = compose_motion(self._pending_motion, odom)
-                return {**out, "ranges": self._last_ranges.copy(), "source": self._last_source.copy(),
-                        "synced": False}
+                return {**out, "ranges": self._last_ranges.copy(), "source": self._last_source.copy(), "synced": False}
             if self._pending_motion != (0.0, 0.0, 0.0):  # motion during dropped frames
                 odom = compose_motion(self._pending_motion, odom)
                 self._pending_motion = (0.0, 0.0, 0.0)
             if trace is not None:
                 trace.depths.extend(enumerate(depths))
             out["ranges"], out["source"] = self.pipeline.step_depth(
-                depths, self._intrinsics, *odom, footprint=_FOOTPRINT, trace=trace)
+                depths, self._intrinsics, *odom, footprint=_FOOTPRINT, trace=trace
+            )
             self._last_ranges, self._last_source = out["ranges"].copy(), out["source"].copy()
         else:
             out.update(self._sense_rig(prev, v, w, odom, trace))
@@ -542,8 +562,9 @@ class NavEnv(gym.Env):
             # holding the latest message does); the motion is kept for the next estimator step.
             return {"ranges": self._last_ranges.copy(), "source": self._last_source.copy(), "synced": False}
         _, depths = sets[-1]
-        ranges, source = self.pipeline.step_depth(depths, self._intrinsics, *self._pending_motion,
-                                                  footprint=_FOOTPRINT, trace=trace)
+        ranges, source = self.pipeline.step_depth(
+            depths, self._intrinsics, *self._pending_motion, footprint=_FOOTPRINT, trace=trace
+        )
         self._pending_motion = (0.0, 0.0, 0.0)
         self._last_ranges, self._last_source = ranges, source
         return {"ranges": ranges.copy(), "source": source.copy(), "synced": True}
@@ -610,8 +631,9 @@ class NavEnv(gym.Env):
         return self._pose
 
 
-def make_vec(num_envs: int, vectorization_mode: str = "sync", vector_kwargs: dict | None = None,
-             **env_kwargs) -> gym.vector.VectorEnv:
+def make_vec(
+    num_envs: int, vectorization_mode: str = "sync", vector_kwargs: dict | None = None, **env_kwargs
+) -> gym.vector.VectorEnv:
     """``num_envs`` NavEnvs in a ``gymnasium.vector.SyncVectorEnv`` (``"sync"``) or
     ``AsyncVectorEnv`` (``"async"``, one process each). ``env_kwargs`` go to every NavEnv; a
     ``seed`` becomes ``seed + i`` for env i (``reset(seed=s)`` on the vector env seeds env i

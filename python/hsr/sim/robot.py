@@ -15,7 +15,6 @@ from numbers import Real
 import numpy as np
 
 from hsr._checks import finite as _finite
-
 from hsr.estimator import motion_from_velocity
 
 __all__ = [
@@ -34,8 +33,6 @@ __all__ = [
 #: Index 0 turns left fastest, as in ROBOTIS turtlebot3_dqn
 #: (``((5 - 1)/2 - action) * 1.5 * 0.5``).
 ACTIONS = (1.5, 0.75, 0.0, -0.75, -1.5)
-
-
 
 
 @dataclass(frozen=True)
@@ -91,8 +88,7 @@ class OdometryNoise:
         if isinstance(value, (tuple, list, np.ndarray)) and len(value) == 3:
             return cls(*value)
         raise TypeError(
-            "odom_noise must be a number, a (dx, dy, dtheta) triple or an OdometryNoise, "
-            f"got {type(value).__name__}"
+            f"odom_noise must be a number, a (dx, dy, dtheta) triple or an OdometryNoise, got {type(value).__name__}"
         )
 
     @property

@@ -29,14 +29,13 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+import pybullet as p
 
 from hsr._checks import as_int as _int
 from hsr._checks import finite as _real
 from hsr._checks import nonnegative as _nonneg
 from hsr._checks import positive as _pos
 from hsr.layout import DEFAULT_PLANNER
-import pybullet as p
-
 
 __all__ = [
     "LaserConfig",
@@ -59,21 +58,16 @@ BACKENDS = ("raycast", "render")
 _OPTICAL_TO_BASE = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
 
 
-
-
-
-
-
-
-
-
 def _hit_fractions(client: int, ray_from: np.ndarray, ray_to: np.ndarray, threads: int) -> np.ndarray:
     """One ``rayTestBatch``; the hit fraction of each ray, 1.0 where it hit nothing."""
     n = len(ray_from)
     if n > _MAX_RAY_BATCH:  # pybullet refuses larger batches (a RealSense-sized image)
-        return np.concatenate([_hit_fractions(client, ray_from[i:i + _MAX_RAY_BATCH],
-                                              ray_to[i:i + _MAX_RAY_BATCH], threads)
-                               for i in range(0, n, _MAX_RAY_BATCH)])
+        return np.concatenate(
+            [
+                _hit_fractions(client, ray_from[i : i + _MAX_RAY_BATCH], ray_to[i : i + _MAX_RAY_BATCH], threads)
+                for i in range(0, n, _MAX_RAY_BATCH)
+            ]
+        )
     hits = p.rayTestBatch(ray_from, ray_to, numThreads=threads, physicsClientId=client)
     # Each hit is (objectUniqueId, linkIndex, hit_fraction, position, normal); no hit is
     # (-1, -1, 1.0, ...). fromiter over the tuples is the cheapest way to the fractions.
@@ -123,8 +117,9 @@ class Laser:
         ray_threads: ``numThreads`` of ``rayTestBatch`` (-1 single-threaded, 0 all cores).
     """
 
-    def __init__(self, client: int, config: LaserConfig | None = None, n_beams: int | None = None,
-                 ray_threads: int = -1) -> None:
+    def __init__(
+        self, client: int, config: LaserConfig | None = None, n_beams: int | None = None, ray_threads: int = -1
+    ) -> None:
         self.config = cfg = config or LaserConfig()
         if not isinstance(cfg, LaserConfig):
             raise TypeError(f"config must be a LaserConfig, got {type(cfg).__name__}")
@@ -282,9 +277,22 @@ class DepthCameraConfig:
 
 
 #: DepthCameraConfig fields that describe the sensor (not its mount or FOV): a CameraModel.
-_MODEL_FIELDS = ("columns_per_90deg", "rows", "vertical_fov_deg", "depth_min", "depth_max", "noise_sigma",
-                 "noise_k", "depth_resolution", "edge_hole_rate", "edge_jump", "far_hole_rate",
-                 "far_hole_depth", "frame_drop_rate", "too_close")
+_MODEL_FIELDS = (
+    "columns_per_90deg",
+    "rows",
+    "vertical_fov_deg",
+    "depth_min",
+    "depth_max",
+    "noise_sigma",
+    "noise_k",
+    "depth_resolution",
+    "edge_hole_rate",
+    "edge_jump",
+    "far_hole_rate",
+    "far_hole_depth",
+    "frame_drop_rate",
+    "too_close",
+)
 
 
 @dataclass(frozen=True)
@@ -319,12 +327,12 @@ class CameraModel:
         self.apply(DepthCameraConfig())  # validates the fields with DepthCameraConfig's checks
 
     @classmethod
-    def ideal(cls) -> "CameraModel":
+    def ideal(cls) -> CameraModel:
         """Today's simulated camera (the training camera of the paper's and the shipped policies)."""
         return cls("ideal")
 
     @classmethod
-    def realsense(cls) -> "CameraModel":
+    def realsense(cls) -> CameraModel:
         """An Intel RealSense D435 at its 848 x 480 depth mode (the paper's R200 has no public
         figures this complete; the D435 is its successor). Sources, Intel RealSense D400 Series
         Product Family Datasheet (rev. 13, 2023) and Intel's "Tuning depth cameras for best
@@ -348,13 +356,26 @@ class CameraModel:
           frame_drop_rate 0.02 (a USB camera at 15-30 Hz loses a frame now and then).
         - too_close True: nearer than Min-Z the camera reports nothing; hsr marks it -inf.
         """
-        return cls("realsense", columns_per_90deg=877, rows=16, vertical_fov_deg=None, depth_min=0.28,
-                   depth_max=DEFAULT_PLANNER.range_max, noise_sigma=0.0, noise_k=0.0036,
-                   depth_resolution=0.001, edge_hole_rate=0.5, edge_jump=0.1, far_hole_rate=0.2,
-                   far_hole_depth=2.5, frame_drop_rate=0.02, too_close=True)
+        return cls(
+            "realsense",
+            columns_per_90deg=877,
+            rows=16,
+            vertical_fov_deg=None,
+            depth_min=0.28,
+            depth_max=DEFAULT_PLANNER.range_max,
+            noise_sigma=0.0,
+            noise_k=0.0036,
+            depth_resolution=0.001,
+            edge_hole_rate=0.5,
+            edge_jump=0.1,
+            far_hole_rate=0.2,
+            far_hole_depth=2.5,
+            frame_drop_rate=0.02,
+            too_close=True,
+        )
 
     @classmethod
-    def named(cls, name: str) -> "CameraModel":
+    def named(cls, name: str) -> CameraModel:
         """:data:`CAMERA_MODELS`' model ``name``."""
         if name not in CAMERA_MODELS:
             raise ValueError(f"camera model must be one of {', '.join(CAMERA_MODELS)}, got {name!r}")
@@ -457,8 +478,9 @@ class DepthCamera:
         ray_threads: ``numThreads`` of ``rayTestBatch``.
     """
 
-    def __init__(self, client: int, config: DepthCameraConfig | None = None, backend: str = "raycast",
-                 ray_threads: int = -1) -> None:
+    def __init__(
+        self, client: int, config: DepthCameraConfig | None = None, backend: str = "raycast", ray_threads: int = -1
+    ) -> None:
         self.config = cfg = config or DepthCameraConfig()
         if not isinstance(cfg, DepthCameraConfig):
             raise TypeError(f"config must be a DepthCameraConfig, got {type(cfg).__name__}")
@@ -517,7 +539,7 @@ class DepthCamera:
         depth[f >= 1.0] = np.nan
         out, k = [], 0
         for sc, size in zip(self.sub_cameras, self._sizes):
-            out.append(depth[k:k + size].reshape(sc.height, sc.width))
+            out.append(depth[k : k + size].reshape(sc.height, sc.width))
             k += size
         return tuple(out)
 
@@ -532,10 +554,18 @@ class DepthCamera:
             fwd, up = e[:3, 2], -e[:3, 1]  # optical z, and up = -optical y, in the robot frame
             f_w = (c * fwd[0] - s * fwd[1], s * fwd[0] + c * fwd[1], fwd[2])
             u_w = (c * up[0] - s * up[1], s * up[0] + c * up[1], up[2])
-            view = p.computeViewMatrix(eye, (eye[0] + f_w[0], eye[1] + f_w[1], eye[2] + f_w[2]), u_w,
-                                       physicsClientId=self.client)
-            img = p.getCameraImage(sc.width + 2, sc.height + 2, view, proj, renderer=p.ER_TINY_RENDERER,
-                                   flags=p.ER_NO_SEGMENTATION_MASK, physicsClientId=self.client)
+            view = p.computeViewMatrix(
+                eye, (eye[0] + f_w[0], eye[1] + f_w[1], eye[2] + f_w[2]), u_w, physicsClientId=self.client
+            )
+            img = p.getCameraImage(
+                sc.width + 2,
+                sc.height + 2,
+                view,
+                proj,
+                renderer=p.ER_TINY_RENDERER,
+                flags=p.ER_NO_SEGMENTATION_MASK,
+                physicsClientId=self.client,
+            )
             zbuf = np.asarray(img[3], dtype=np.float64).reshape(sc.height + 2, sc.width + 2)[1:-1, 1:-1]
             with np.errstate(divide="ignore"):
                 depth = far * near / (far - (far - near) * zbuf)
@@ -568,11 +598,11 @@ class DepthCamera:
             d = img
             if noise is not None:
                 sigma = cfg.noise_sigma if cfg.noise_k == 0 else cfg.noise_sigma + cfg.noise_k * img * img
-                d = img + noise[k:k + size].reshape(img.shape) * sigma
+                d = img + noise[k : k + size].reshape(img.shape) * sigma
             if cfg.depth_resolution > 0:
                 d = np.round(d / cfg.depth_resolution) * cfg.depth_resolution
             if holes is not None:
-                d = np.where(_hole_mask(img, holes[k:k + size].reshape(img.shape), cfg), np.nan, d)
+                d = np.where(_hole_mask(img, holes[k : k + size].reshape(img.shape), cfg), np.nan, d)
             k += size
             with np.errstate(invalid="ignore"):
                 near = img < cfg.depth_min  # the true depth decides: noise does not move Min-Z
@@ -670,14 +700,22 @@ class CameraRig360:
             gives the synchronizer so it publishes a set as soon as both frames are in.
     """
 
-    def __init__(self, client: int, config: Rig360Config | None = None, backend: str = "raycast",
-                 ray_threads: int = -1, dt: float = 0.2) -> None:
+    def __init__(
+        self,
+        client: int,
+        config: Rig360Config | None = None,
+        backend: str = "raycast",
+        ray_threads: int = -1,
+        dt: float = 0.2,
+    ) -> None:
         self.config = cfg = config or Rig360Config()
         if not isinstance(cfg, Rig360Config):
             raise TypeError(f"config must be a Rig360Config, got {type(cfg).__name__}")
         self.dt = _pos(dt, "dt")
-        self.cameras = (DepthCamera(client, cfg.front, backend, ray_threads),
-                        DepthCamera(client, cfg.back, backend, ray_threads))
+        self.cameras = (
+            DepthCamera(client, cfg.front, backend, ray_threads),
+            DepthCamera(client, cfg.back, backend, ray_threads),
+        )
         self.timings = (cfg.front_timing, cfg.back_timing)
         self._last = [None, None]
 
@@ -693,8 +731,9 @@ class CameraRig360:
             out.append(max(0.0, gap - 6.0 * t.jitter_s))
         return out
 
-    def poll(self, t_now: float, pose_at, noise_rng: np.random.Generator | None,
-             stamp_rng: np.random.Generator | None) -> list[tuple[int, float, float, tuple]]:
+    def poll(
+        self, t_now: float, pose_at, noise_rng: np.random.Generator | None, stamp_rng: np.random.Generator | None
+    ) -> list[tuple[int, float, float, tuple]]:
         """The frames due by ``t_now``: ``(camera, stamp, capture_time, depth images)`` sorted by
         stamp. ``pose_at(t)`` gives the robot's world pose at time t <= t_now."""
         frames = []

@@ -29,10 +29,6 @@ from hsr.names import WORLDS
 __all__ = ["Cylinder", "Box", "Obstacle", "World"]
 
 
-
-
-
-
 @dataclass(frozen=True)
 class Cylinder:
     """A vertical cylinder standing on the floor. Metres."""
@@ -70,8 +66,12 @@ class Box:
         """(4, 2) corners in the world frame, counter-clockwise."""
         c, s = math.cos(self.yaw), math.sin(self.yaw)
         local = np.array(
-            [[-self.half_x, -self.half_y], [self.half_x, -self.half_y],
-             [self.half_x, self.half_y], [-self.half_x, self.half_y]]
+            [
+                [-self.half_x, -self.half_y],
+                [self.half_x, -self.half_y],
+                [self.half_x, self.half_y],
+                [-self.half_x, self.half_y],
+            ]
         )
         return local @ np.array([[c, s], [-s, c]]) + (self.x, self.y)
 
@@ -110,8 +110,14 @@ class World:
             if not isinstance(o, (Cylinder, Box)):
                 raise TypeError(f"obstacles[{i}] must be a Cylinder or a Box, got {type(o).__name__}")
         object.__setattr__(self, "obstacles", obstacles)
-        for name in ("half_size", "wall_thickness", "wall_height", "goal_clearance",
-                     "min_goal_spacing", "start_clearance"):
+        for name in (
+            "half_size",
+            "wall_thickness",
+            "wall_height",
+            "goal_clearance",
+            "min_goal_spacing",
+            "start_clearance",
+        ):
             object.__setattr__(self, name, _positive(getattr(self, name), name))
         try:
             goals = np.asarray(self.goals, dtype=np.float64)
@@ -119,9 +125,7 @@ class World:
         except (TypeError, ValueError) as e:
             raise TypeError(f"goals and start must be sequences of numbers: {e}") from None
         if goals.ndim != 2 or goals.shape[1] != 2 or len(goals) < 2:
-            raise ValueError(
-                f"goals must be a sequence of at least two (x, y) pairs, got shape {goals.shape}"
-            )
+            raise ValueError(f"goals must be a sequence of at least two (x, y) pairs, got shape {goals.shape}")
         if start.shape != (3,) or not np.all(np.isfinite(start)):
             raise ValueError(f"start must be a finite (x, y, yaw), got {self.start!r}")
         if not np.all(np.isfinite(goals)):
@@ -149,9 +153,7 @@ class World:
             raise ValueError(f"goals[{i}] is {from_start[i]:.3f} m from the start, below min_goal_spacing")
         c0 = float(self.clearance(start[0], start[1]))
         if c0 < self.start_clearance:
-            raise ValueError(
-                f"start has clearance {c0:.3f} m, below start_clearance = {self.start_clearance} m"
-            )
+            raise ValueError(f"start has clearance {c0:.3f} m, below start_clearance = {self.start_clearance} m")
 
     # ---------------------------------------------------------------- geometry
 
@@ -181,9 +183,7 @@ class World:
         cyl = [o for o in self.obstacles if isinstance(o, Cylinder)]
         boxes = [o for o in self.obstacles if isinstance(o, Box)] + list(self.walls)
         return {
-            "box_rows": tuple(
-                (b.x, b.y, math.cos(b.yaw), math.sin(b.yaw), b.half_x, b.half_y) for b in boxes
-            ),
+            "box_rows": tuple((b.x, b.y, math.cos(b.yaw), math.sin(b.yaw), b.half_x, b.half_y) for b in boxes),
             "cyl_rows": tuple((c.x, c.y, c.radius) for c in cyl),
             "cx": np.array([c.x for c in cyl]),
             "cy": np.array([c.y for c in cyl]),
@@ -378,8 +378,9 @@ class World:
                 try:
                     import yaml
                 except ImportError:
-                    raise ValueError("YAML world files need PyYAML (pip install pyyaml); "
-                                     "or write the world as JSON") from None
+                    raise ValueError(
+                        "YAML world files need PyYAML (pip install pyyaml); or write the world as JSON"
+                    ) from None
                 data = yaml.safe_load(text)
             elif path.suffix == ".json":
                 data = json.loads(text)
@@ -417,10 +418,14 @@ class World:
         """TurtleBot3-stage-like: four cylinders (stage 2) and four short wall pieces (stage 4)
         in the 5 x 5 m arena; 16 goals from 0.6 m to 3.0 m from the start."""
         obstacles = (
-            Cylinder(1.1, 1.1, 0.15), Cylinder(-1.1, 1.1, 0.15),
-            Cylinder(1.1, -1.1, 0.15), Cylinder(-1.1, -1.1, 0.15),
-            Box(0.0, 1.9, 0.6, 0.075), Box(1.9, 0.0, 0.075, 0.6),
-            Box(-1.6, -0.1, 0.4, 0.075, math.pi / 4), Box(0.2, -1.8, 0.1, 0.35),
+            Cylinder(1.1, 1.1, 0.15),
+            Cylinder(-1.1, 1.1, 0.15),
+            Cylinder(1.1, -1.1, 0.15),
+            Cylinder(-1.1, -1.1, 0.15),
+            Box(0.0, 1.9, 0.6, 0.075),
+            Box(1.9, 0.0, 0.075, 0.6),
+            Box(-1.6, -0.1, 0.4, 0.075, math.pi / 4),
+            Box(0.2, -1.8, 0.1, 0.35),
         )
         return cls("stage", obstacles, _STAGE_GOALS)
 
@@ -433,13 +438,22 @@ class World:
     def dense(cls) -> World:
         """A cluttered arena: 10 cylinders and 6 wall pieces; 16 goals from 0.6 m to 3.0 m."""
         obstacles = (
-            Cylinder(0.8, 0.6, 0.12), Cylinder(-0.7, 0.7, 0.15), Cylinder(0.6, -0.8, 0.15),
-            Cylinder(-0.8, -0.6, 0.12), Cylinder(1.6, 1.6, 0.2), Cylinder(-1.6, 1.7, 0.15),
-            Cylinder(1.7, -1.5, 0.15), Cylinder(-1.5, -1.6, 0.2), Cylinder(0.0, 1.3, 0.1),
+            Cylinder(0.8, 0.6, 0.12),
+            Cylinder(-0.7, 0.7, 0.15),
+            Cylinder(0.6, -0.8, 0.15),
+            Cylinder(-0.8, -0.6, 0.12),
+            Cylinder(1.6, 1.6, 0.2),
+            Cylinder(-1.6, 1.7, 0.15),
+            Cylinder(1.7, -1.5, 0.15),
+            Cylinder(-1.5, -1.6, 0.2),
+            Cylinder(0.0, 1.3, 0.1),
             Cylinder(0.05, -1.5, 0.1),
-            Box(1.5, 0.1, 0.075, 0.45), Box(-1.5, 0.0, 0.075, 0.45),
-            Box(0.9, 2.0, 0.4, 0.075), Box(-0.8, -2.0, 0.4, 0.075),
-            Box(2.0, -0.8, 0.3, 0.075, math.pi / 4), Box(-2.0, 0.9, 0.3, 0.075, -math.pi / 4),
+            Box(1.5, 0.1, 0.075, 0.45),
+            Box(-1.5, 0.0, 0.075, 0.45),
+            Box(0.9, 2.0, 0.4, 0.075),
+            Box(-0.8, -2.0, 0.4, 0.075),
+            Box(2.0, -0.8, 0.3, 0.075, math.pi / 4),
+            Box(-2.0, 0.9, 0.3, 0.075, -math.pi / 4),
         )
         return cls("dense", obstacles, _DENSE_GOALS)
 
@@ -568,13 +582,39 @@ def _prism(footprint: np.ndarray, height: float) -> tuple[np.ndarray, list[int]]
 
 
 _STAGE_GOALS = (
-    (0.6, 0.0), (0.0, -0.7), (-0.8, 0.3), (0.5, 0.9), (1.2, 0.3), (-0.4, -1.2),
-    (-0.9, -0.45), (0.9, -1.6), (-0.3, 1.5), (1.7, 1.0), (-1.9, 1.1), (-1.9, -1.7),
-    (2.0, -1.3), (1.0, 2.1), (-1.2, 2.1), (2.1, 2.1),
+    (0.6, 0.0),
+    (0.0, -0.7),
+    (-0.8, 0.3),
+    (0.5, 0.9),
+    (1.2, 0.3),
+    (-0.4, -1.2),
+    (-0.9, -0.45),
+    (0.9, -1.6),
+    (-0.3, 1.5),
+    (1.7, 1.0),
+    (-1.9, 1.1),
+    (-1.9, -1.7),
+    (2.0, -1.3),
+    (1.0, 2.1),
+    (-1.2, 2.1),
+    (2.1, 2.1),
 )
 
 _DENSE_GOALS = (
-    (0.6, 0.0), (0.0, -0.7), (-0.6, -0.1), (0.1, 0.75), (1.0, -0.3), (-1.0, 0.1),
-    (1.1, 1.1), (-1.1, -1.1), (-1.1, 1.2), (1.2, -1.2), (0.4, 1.6), (-0.5, 1.8),
-    (2.0, 0.6), (-2.0, -0.5), (0.6, -2.0), (2.1, 2.1),
+    (0.6, 0.0),
+    (0.0, -0.7),
+    (-0.6, -0.1),
+    (0.1, 0.75),
+    (1.0, -0.3),
+    (-1.0, 0.1),
+    (1.1, 1.1),
+    (-1.1, -1.1),
+    (-1.1, 1.2),
+    (1.2, -1.2),
+    (0.4, 1.6),
+    (-0.5, 1.8),
+    (2.0, 0.6),
+    (-2.0, -0.5),
+    (0.6, -2.0),
+    (2.1, 2.1),
 )

@@ -46,8 +46,9 @@ def tensor_array(values: np.ndarray) -> pa.Array:
     n, k = v.shape
     dt = _TENSOR_TYPE
     shape_t = dt.field("shape").type
-    shape = pa.ListArray.from_arrays(pa.array(np.arange(n + 1, dtype=np.int32)),
-                                     pa.array(np.full(n, k, np.uint64)), type=shape_t)
+    shape = pa.ListArray.from_arrays(
+        pa.array(np.arange(n + 1, dtype=np.int32)), pa.array(np.full(n, k, np.uint64)), type=shape_t
+    )
     names = pa.nulls(n, type=dt.field("names").type)
     union_t = dt.field("buffer").type
     code = _CODES[v.dtype]
@@ -60,7 +61,8 @@ def tensor_array(values: np.ndarray) -> pa.Array:
             children.append(pa.array([], type=f.type))
     type_id = union_t.type_codes[[f.name for f in union_t].index(code)]
     buffer = pa.Array.from_buffers(
-        union_t, n,
+        union_t,
+        n,
         [None, pa.py_buffer(np.full(n, type_id, np.int8)), pa.py_buffer(np.arange(n, dtype=np.int32))],
         children=children,
     )

@@ -13,10 +13,14 @@ from hsr.viz._sink import Times
 
 #: NavEnv ``info`` keys a recorded step keeps, as (column, info key); optional ones only when
 #: the first row of a batch has them.
-_INFO_COLUMNS = (("pose", "pose"), ("goal", "goal"), ("laser", "laser_scan"), ("ranges", "ranges"),
-                 ("source", "source"))
-_OPTIONAL_INFO_COLUMNS = (("exact", "laser_scan_exact"), ("laser360", "laser_scan_360"),
-                          ("synced", "synced"))
+_INFO_COLUMNS = (
+    ("pose", "pose"),
+    ("goal", "goal"),
+    ("laser", "laser_scan"),
+    ("ranges", "ranges"),
+    ("source", "source"),
+)
+_OPTIONAL_INFO_COLUMNS = (("exact", "laser_scan_exact"), ("laser360", "laser_scan_360"), ("synced", "synced"))
 
 
 @dataclass
@@ -48,8 +52,12 @@ class StepColumns:
 
     def _start(self, info: dict) -> None:
         cap = self.capacity
-        a = {"step": np.empty(cap, np.int64), "episode": np.empty(cap, np.int64),
-             "action": np.empty(cap, np.float64), "reward": np.empty(cap, np.float64)}
+        a = {
+            "step": np.empty(cap, np.int64),
+            "episode": np.empty(cap, np.int64),
+            "action": np.empty(cap, np.float64),
+            "reward": np.empty(cap, np.float64),
+        }
         keys = []
         if all(k in info for _, k in _INFO_COLUMNS):  # a NavEnv: the world, sensors, stages
             keys = list(_INFO_COLUMNS) + [c for c in _OPTIONAL_INFO_COLUMNS if c[1] in info]
@@ -77,14 +85,14 @@ class StepColumns:
     def shift(self, d_step: int, d_episode: int) -> None:
         """Move the buffered rows on the timelines (a trainer's resumed counters)."""
         if self.n:
-            self.arrays["step"][:self.n] += d_step
-            self.arrays["episode"][:self.n] += d_episode
+            self.arrays["step"][: self.n] += d_step
+            self.arrays["episode"][: self.n] += d_episode
 
     def take(self, sink) -> Batch | None:
         """The filled rows as a :class:`Batch` (None when empty), and a fresh, empty batch."""
         if not self.n:
             return None
-        n, a, traces = self.n, {k: v[:self.n] for k, v in self.arrays.items()}, self.traces
+        n, a, traces = self.n, {k: v[: self.n] for k, v in self.arrays.items()}, self.traces
         self.n, self.arrays, self.info_keys, self.traces = 0, {}, (), []
         return Batch(n, a, traces, sink.times(a["step"], a["episode"]), a["step"], a["episode"])
 

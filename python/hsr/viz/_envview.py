@@ -46,16 +46,24 @@ class EnvView:
         laser = u.laser.config
         slots = np.asarray(u.slot_angles, np.float64)
         on_rays = len(slots) == N_BEAMS and np.allclose(
-            np.mod(slots, 2 * math.pi), np.arange(N_BEAMS) * (2 * math.pi / N_BEAMS), rtol=0, atol=1e-9)
+            np.mod(slots, 2 * math.pi), np.arange(N_BEAMS) * (2 * math.pi / N_BEAMS), rtol=0, atol=1e-9
+        )
         layout = u.pipeline.layout if u.pipeline is not None else None
         return cls(
-            env=u, dt=float(u.robot.dt), range_max=float(u.range_max), max_steps=int(u.max_steps),
-            slot_angles=slots, laser_height=float(laser.height),
+            env=u,
+            dt=float(u.robot.dt),
+            range_max=float(u.range_max),
+            max_steps=int(u.max_steps),
+            slot_angles=slots,
+            laser_height=float(laser.height),
             laser_angles=np.arange(N_BEAMS) * (2 * math.pi / N_BEAMS),
             laser_angles_360=np.arange(laser.n_rays) * (2 * math.pi / laser.n_rays),
-            sub_cameras=tuple(u.sub_cameras), sub_camera_owner=tuple(u.sub_camera_owner),
-            is_rig=u.rig is not None, has_pipeline=layout is not None,
+            sub_cameras=tuple(u.sub_cameras),
+            sub_camera_owner=tuple(u.sub_camera_owner),
+            is_rig=u.rig is not None,
+            has_pipeline=layout is not None,
             beam_angles=None if layout is None else np.asarray(layout.scan_spec.angles()),
             slot_of_beam=None if layout is None else np.asarray(layout.slot_of_beam, np.int64),
-            true_ranges=u.true_ranges, truth_is_laser=bool(on_rays and laser.x == 0.0),
+            true_ranges=u.true_ranges,
+            truth_is_laser=bool(on_rays and laser.x == 0.0),
         )

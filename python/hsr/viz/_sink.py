@@ -33,11 +33,14 @@ class Sink:
 
     def times(self, steps: Sequence[int] | np.ndarray, episodes: Sequence[int] | np.ndarray) -> Times:
         s = np.asarray(steps, np.int64)
-        return Times(len(s), [
-            rr.TimeColumn("step", sequence=s),
-            rr.TimeColumn("sim_time", duration=s * self.dt),
-            rr.TimeColumn("episode", sequence=np.asarray(episodes, np.int64)),
-        ])
+        return Times(
+            len(s),
+            [
+                rr.TimeColumn("step", sequence=s),
+                rr.TimeColumn("sim_time", duration=s * self.dt),
+                rr.TimeColumn("episode", sequence=np.asarray(episodes, np.int64)),
+            ],
+        )
 
     def send(self, path: str, times: Times, columns) -> None:
         """Columns of ``times.n`` rows at ``path`` (its deferred static properties first)."""

@@ -93,10 +93,18 @@ class Recorder:
     Use as a context manager, or call :meth:`close` (it flushes and closes the file).
     """
 
-    def __init__(self, path: str | os.PathLike | None = None, *, every: int = 1,
-                 stages: Iterable[str] = STAGES, batch: int = 4096,
-                 stream: rr.RecordingStream | None = None, application_id: str = "hsr",
-                 recording_id: str | None = None, blueprint: object = True) -> None:
+    def __init__(
+        self,
+        path: str | os.PathLike | None = None,
+        *,
+        every: int = 1,
+        stages: Iterable[str] = STAGES,
+        batch: int = 4096,
+        stream: rr.RecordingStream | None = None,
+        application_id: str = "hsr",
+        recording_id: str | None = None,
+        blueprint: object = True,
+    ) -> None:
         self.every = as_int(every, "every", 1)
         self.batch = as_int(batch, "batch", 1)
         stages = (stages,) if isinstance(stages, str) else tuple(stages)
@@ -118,8 +126,16 @@ class Recorder:
         self._obs = self._obs_before = self._traj_last = None
         self._recorded_now = self._closed = self._synced_counters = False
         #: what the attached environments had, for the blueprint (views for what exists)
-        self.seen = {"envs": 0, "pipeline": False, "rig": False, "cameras": 0, "max_steps": 0,
-                     "range_max": 0.0, "arena_half_size": 0.0, "training": False}
+        self.seen = {
+            "envs": 0,
+            "pipeline": False,
+            "rig": False,
+            "cameras": 0,
+            "max_steps": 0,
+            "range_max": 0.0,
+            "arena_half_size": 0.0,
+            "training": False,
+        }
 
     @property
     def counts(self) -> dict[str, int]:
@@ -309,8 +325,13 @@ def _open_stream(path: Path | None, stream, application_id: str, recording_id) -
 
 def _seen_with(seen: dict, view: EnvView) -> dict:
     """What the recording holds once ``view``'s environment is attached (for the blueprint)."""
-    return dict(seen, envs=seen["envs"] + 1, pipeline=seen["pipeline"] or view.has_pipeline,
-                rig=seen["rig"] or view.is_rig, cameras=max(seen["cameras"], len(view.sub_cameras)),
-                max_steps=max(seen["max_steps"], view.max_steps),
-                range_max=max(seen["range_max"], view.range_max),
-                arena_half_size=max(seen["arena_half_size"], float(view.env.world.half_size)))
+    return dict(
+        seen,
+        envs=seen["envs"] + 1,
+        pipeline=seen["pipeline"] or view.has_pipeline,
+        rig=seen["rig"] or view.is_rig,
+        cameras=max(seen["cameras"], len(view.sub_cameras)),
+        max_steps=max(seen["max_steps"], view.max_steps),
+        range_max=max(seen["range_max"], view.range_max),
+        arena_half_size=max(seen["arena_half_size"], float(view.env.world.half_size)),
+    )

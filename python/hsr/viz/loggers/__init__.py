@@ -10,8 +10,13 @@ from hsr.viz.loggers.sync import SyncLogger
 from hsr.viz.loggers.world import WorldLogger
 
 #: Family name -> logger class, in the order of hsr.viz.STAGES.
-LOGGERS = {"world": WorldLogger, "sensors": SensorsLogger, "stages": StagesLogger,
-           "sync": SyncLogger, "rl": RLLogger, "eval": EvalLogger}
+LOGGERS = {
+    "world": WorldLogger,
+    "sensors": SensorsLogger,
+    "stages": StagesLogger,
+    "sync": SyncLogger,
+    "rl": RLLogger,
+    "eval": EvalLogger,
+}
 
-__all__ = ["LOGGERS", "WorldLogger", "SensorsLogger", "StagesLogger", "SyncLogger", "RLLogger",
-           "EvalLogger"]
+__all__ = ["LOGGERS", "WorldLogger", "SensorsLogger", "StagesLogger", "SyncLogger", "RLLogger", "EvalLogger"]

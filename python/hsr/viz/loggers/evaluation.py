@@ -33,8 +33,7 @@ class EvalLogger:
         pass
 
     def add(self, step: int, episode: int, d: dict) -> None:
-        self.rows.append((step, episode, int(d.get("repeat", 0)), int(d.get("goals", 0)),
-                          int(d.get("collisions", 0))))
+        self.rows.append((step, episode, int(d.get("repeat", 0)), int(d.get("goals", 0)), int(d.get("collisions", 0))))
 
     def flush_rows(self) -> None:
         rows, self.rows = self.rows, []
@@ -52,13 +51,20 @@ class EvalLogger:
         minutes = report.get("minutes", "?")
         minutes = f"{minutes:g}" if isinstance(minutes, (int, float)) else str(minutes)
         # ###: an H1 fills the small text view
-        lines = [f"### Evaluation: {report.get('policy', '?')}", "",
-                 f"{minutes} simulated minutes per repeat{', fine-tuning' if report.get('finetune') else ''}",
-                 "",
-                 "| repeat | goals | collisions | success |", "|---:|---:|---:|---:|"]
+        lines = [
+            f"### Evaluation: {report.get('policy', '?')}",
+            "",
+            f"{minutes} simulated minutes per repeat{', fine-tuning' if report.get('finetune') else ''}",
+            "",
+            "| repeat | goals | collisions | success |",
+            "|---:|---:|---:|---:|",
+        ]
         for r in report.get("repeats", []):
             lines.append(f"| {r['repeat']} | {r['goals']} | {r['collisions']} | {r['success']:.1%} |")
         if "median_success" in report:
             lines += ["", f"**median success: {report['median_success']:.1%}**"]
-        self.sink.send("eval/report", self.sink.times([step], [episode]),
-                       rr.TextDocument.columns(text=["\n".join(lines)], media_type=["text/markdown"]))
+        self.sink.send(
+            "eval/report",
+            self.sink.times([step], [episode]),
+            rr.TextDocument.columns(text=["\n".join(lines)], media_type=["text/markdown"]),
+        )

@@ -12,8 +12,12 @@ from hsr.viz._sink import Sink
 from hsr.viz.blueprint import ACTION_NAMES, SERIES_COLORS
 
 #: (name, colour) of the line series
-SERIES = (("action", SERIES_COLORS[0]), ("reward", SERIES_COLORS[2]), ("epsilon", SERIES_COLORS[4]),
-          ("loss", SERIES_COLORS[3]))
+SERIES = (
+    ("action", SERIES_COLORS[0]),
+    ("reward", SERIES_COLORS[2]),
+    ("epsilon", SERIES_COLORS[4]),
+    ("loss", SERIES_COLORS[3]),
+)
 
 
 class RLLogger:
@@ -26,8 +30,7 @@ class RLLogger:
         # One point per episode: a line of one or two points is invisible.
         sink.later("rl/return", rr.SeriesPoints(names="return", colors=SERIES_COLORS[1], marker_sizes=4.0))
         # Q - max Q: the greedy action at 0, named (a BarChart has no category labels).
-        sink.later("rl/q_rel", rr.SeriesLines(names=list(ACTION_NAMES), colors=list(SERIES_COLORS[:5]),
-                                              widths=1.5))
+        sink.later("rl/q_rel", rr.SeriesLines(names=list(ACTION_NAMES), colors=list(SERIES_COLORS[:5]), widths=1.5))
 
     @property
     def pending(self) -> int:
@@ -42,12 +45,15 @@ class RLLogger:
         self.sink.send("rl/reward", b.times, rr.Scalars.columns(scalars=b.columns["reward"]))
 
     def add_agent(self, step: int, episode: int, q, epsilon, loss) -> None:
-        self.agent_rows.append((
-            step, episode,
-            None if q is None else np.asarray(q, np.float32).reshape(-1),
-            None if epsilon is None else float(epsilon),
-            None if loss is None else float(loss),
-        ))
+        self.agent_rows.append(
+            (
+                step,
+                episode,
+                None if q is None else np.asarray(q, np.float32).reshape(-1),
+                None if epsilon is None else float(epsilon),
+                None if loss is None else float(loss),
+            )
+        )
 
     def shift(self, d_step: int, d_episode: int) -> None:
         self.returns = [(r[0] + d_step, r[1] + d_episode) + r[2:] for r in self.returns]
@@ -61,8 +67,7 @@ class RLLogger:
             for r in sel:
                 self.sink.send("rl/q", self.sink.times([r[0]], [r[1]]), [bar_chart_column(r[2][None, :])])
         rel = [r[2] - r[2].max() for r in sel]
-        self.sink.send("rl/q_rel", t, rr.Scalars.columns(scalars=np.concatenate(rel)).partition(
-            [len(v) for v in rel]))
+        self.sink.send("rl/q_rel", t, rr.Scalars.columns(scalars=np.concatenate(rel)).partition([len(v) for v in rel]))
 
     def flush_rows(self) -> None:
         """The agent's rows and the episode returns buffered since the last flush."""
@@ -78,5 +83,8 @@ class RLLogger:
                 self._q(sel, t)
         rets, self.returns = self.returns, []
         if rets:
-            self.sink.send("rl/return", self.sink.times([r[0] for r in rets], [r[1] for r in rets]),
-                           rr.Scalars.columns(scalars=np.array([r[2] for r in rets], np.float64)))
+            self.sink.send(
+                "rl/return",
+                self.sink.times([r[0] for r in rets], [r[1] for r in rets]),
+                rr.Scalars.columns(scalars=np.array([r[2] for r in rets], np.float64)),
+            )

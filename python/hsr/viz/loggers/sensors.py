@@ -33,12 +33,19 @@ class SensorsLogger:
         for k, sc in enumerate(view.sub_cameras):
             e = np.asarray(sc.extrinsic, np.float64)
             sink.log(_camera(k), rr.Transform3D(translation=e[:3, 3], mat3x3=e[:3, :3]))
-            sink.log(f"{_camera(k)}/image", rr.Pinhole(
-                image_from_camera=[[sc.fx, 0, sc.cx + 0.5], [0, sc.fy, sc.cy + 0.5], [0, 0, 1]],
-                resolution=[sc.width, sc.height], camera_xyz=rr.ViewCoordinates.RDF,
-                image_plane_distance=0.25))
-            sink.later(f"{_camera(k)}/image/depth", rr.DepthImage.from_fields(
-                meter=1.0, colormap="turbo", depth_range=(0.0, view.range_max)))
+            sink.log(
+                f"{_camera(k)}/image",
+                rr.Pinhole(
+                    image_from_camera=[[sc.fx, 0, sc.cx + 0.5], [0, sc.fy, sc.cy + 0.5], [0, 0, 1]],
+                    resolution=[sc.width, sc.height],
+                    camera_xyz=rr.ViewCoordinates.RDF,
+                    image_plane_distance=0.25,
+                ),
+            )
+            sink.later(
+                f"{_camera(k)}/image/depth",
+                rr.DepthImage.from_fields(meter=1.0, colormap="turbo", depth_range=(0.0, view.range_max)),
+            )
             sink.later(f"{_camera(k)}/cloud", rr.Points3D.from_fields(radii=0.008, colors=CLOUD_COLOR))
         # Sub-cameras of an earlier environment that this one lacks: cleared.
         for k in range(len(view.sub_cameras), seen["cameras"]):
@@ -55,8 +62,11 @@ class SensorsLogger:
         pts[..., 0] = r * np.cos(a)
         pts[..., 1] = r * np.sin(a)
         pts[..., 2] = view.laser_height
-        self.sink.send("world/robot/sensors/laser", b.times, rr.Points3D.columns(
-            positions=pts.reshape(-1, 3)).partition(np.full(b.n, k)))
+        self.sink.send(
+            "world/robot/sensors/laser",
+            b.times,
+            rr.Points3D.columns(positions=pts.reshape(-1, 3)).partition(np.full(b.n, k)),
+        )
         for k in range(len(view.sub_cameras)):
             self._depths(b, k)
             self._cloud(b, k)
@@ -65,7 +75,7 @@ class SensorsLogger:
         """Every image camera ``k`` captured in the batch (a rig's camera: not every step)."""
         steps, episodes, images = [], [], []
         for s, e, t in zip(b.steps.tolist(), b.episodes.tolist(), b.traces):
-            for cam, d in (t.depths if t is not None else ()):
+            for cam, d in t.depths if t is not None else ():
                 if cam == k:
                     steps.append(s), episodes.append(e), images.append(d)
         if not images:
@@ -76,8 +86,11 @@ class SensorsLogger:
         # The format travels with each image: cameras of different resolutions can follow one
         # another in a recording.
         fmt = rr.components.ImageFormat(width=w, height=h, color_model="L", channel_datatype="F32")
-        self.sink.send(f"{_camera(k)}/image/depth", self.sink.times(steps, episodes), rr.DepthImage.columns(
-            buffer=buf.view(np.uint8).reshape(len(images), -1), format=[fmt] * len(images)))
+        self.sink.send(
+            f"{_camera(k)}/image/depth",
+            self.sink.times(steps, episodes),
+            rr.DepthImage.columns(buffer=buf.view(np.uint8).reshape(len(images), -1), format=[fmt] * len(images)),
+        )
 
     def _cloud(self, b: Batch, k: int) -> None:
         """Camera ``k``'s cloud at every step the pipeline stepped on (its trace's clouds)."""

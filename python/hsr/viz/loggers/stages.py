@@ -38,8 +38,10 @@ class StagesLogger:
         # show_labels=False: the class (source) label stays on hover; 24 labels are a pile of text.
         sink.later("stages/ranges", rr.Arrows2D.from_fields(show_labels=False))
         sink.later("stages/estimates", rr.Points2D.from_fields(radii=0.09, draw_order=20.0, show_labels=False))
-        sink.later("stages/mae", rr.SeriesLines(names=["measured slots", "estimated slots"],
-                                                colors=[SOURCES[0].color, SOURCES[3].color]))
+        sink.later(
+            "stages/mae",
+            rr.SeriesLines(names=["measured slots", "estimated slots"], colors=[SOURCES[0].color, SOURCES[3].color]),
+        )
         if view.has_pipeline:
             self.beam_colors = palette(len(view.beam_angles))
             n_slots = len(view.slot_angles)
@@ -51,18 +53,31 @@ class StagesLogger:
         ranges = c["ranges"].astype(np.float64)
         source = c["source"].astype(np.uint16)
         k = ranges.shape[1]
-        send("stages/ranges", b.times, rr.Arrows2D.columns(
-            vectors=top_down(ranges, sa).reshape(-1, 2), class_ids=source.reshape(-1)).partition(np.full(n, k)))
+        send(
+            "stages/ranges",
+            b.times,
+            rr.Arrows2D.columns(vectors=top_down(ranges, sa).reshape(-1, 2), class_ids=source.reshape(-1)).partition(
+                np.full(n, k)
+            ),
+        )
         if view.has_pipeline:  # cameras (for the laser, stages/ranges is the laser)
             laser = c["laser"].astype(np.float64)
-            send("stages/laser", b.times, rr.Points2D.columns(
-                positions=top_down(laser, view.laser_angles).reshape(-1, 2)).partition(
-                    np.full(n, laser.shape[1])))
+            send(
+                "stages/laser",
+                b.times,
+                rr.Points2D.columns(positions=top_down(laser, view.laser_angles).reshape(-1, 2)).partition(
+                    np.full(n, laser.shape[1])
+                ),
+            )
             est = np.isin(source, _ESTIMATED)
-            send("stages/estimates", b.times, rr.Points2D.columns(
-                positions=top_down(ranges, sa)[est].reshape(-1, 2), class_ids=source[est]).partition(est.sum(axis=1)))
-        truth = (c["exact"].astype(np.float64) if view.truth_is_laser and "exact" in c
-                 else view.true_ranges(c["pose"]))
+            send(
+                "stages/estimates",
+                b.times,
+                rr.Points2D.columns(
+                    positions=top_down(ranges, sa)[est].reshape(-1, 2), class_ids=source[est]
+                ).partition(est.sum(axis=1)),
+            )
+        truth = c["exact"].astype(np.float64) if view.truth_is_laser and "exact" in c else view.true_ranges(c["pose"])
         err = ranges - truth
         send("stages/error", b.times, [bar_chart_column(err.astype(np.float32))])
         measured = source == _MEASURED
@@ -70,7 +85,9 @@ class StagesLogger:
             abs_err = np.abs(err)
             mae_m = np.where(measured.any(1), (abs_err * measured).sum(1) / measured.sum(1), np.nan)
             mae_e = np.where((~measured).any(1), (abs_err * ~measured).sum(1) / (~measured).sum(1), np.nan)
-        send("stages/mae", b.times, rr.Scalars.columns(scalars=np.c_[mae_m, mae_e].reshape(-1)).partition(np.full(n, 2)))
+        send(
+            "stages/mae", b.times, rr.Scalars.columns(scalars=np.c_[mae_m, mae_e].reshape(-1)).partition(np.full(n, 2))
+        )
         if view.has_pipeline:
             self._xy(b, view)
 
@@ -88,18 +105,27 @@ class StagesLogger:
         miss = ~np.isfinite(X)
         colors = np.broadcast_to(self.beam_colors, (m, nb, 4)).copy()
         colors[miss, 3] = NO_RETURN_ALPHA
-        self.sink.send("stages/X", tx, rr.Arrows2D.columns(
-            vectors=top_down(np.where(miss, rmax, X), view.beam_angles).reshape(-1, 2),
-            colors=colors.reshape(-1, 4)).partition(np.full(m, nb)))
+        self.sink.send(
+            "stages/X",
+            tx,
+            rr.Arrows2D.columns(
+                vectors=top_down(np.where(miss, rmax, X), view.beam_angles).reshape(-1, 2), colors=colors.reshape(-1, 4)
+            ).partition(np.full(m, nb)),
+        )
         unknown, no_ret = np.isnan(Y), np.isposinf(Y)
         ycol = np.empty((m, k, 4), np.uint8)
         known = self.beam_of_slot >= 0
         ycol[:, known] = self.beam_colors[self.beam_of_slot[known]]
         ycol[unknown] = UNKNOWN_COLOR
         ycol[no_ret, 3] = NO_RETURN_ALPHA
-        self.sink.send("stages/Y", tx, rr.Arrows2D.columns(
-            vectors=top_down(np.where(unknown | no_ret, rmax, Y), view.slot_angles).reshape(-1, 2),
-            colors=ycol.reshape(-1, 4)).partition(np.full(m, k)))
+        self.sink.send(
+            "stages/Y",
+            tx,
+            rr.Arrows2D.columns(
+                vectors=top_down(np.where(unknown | no_ret, rmax, Y), view.slot_angles).reshape(-1, 2),
+                colors=ycol.reshape(-1, 4),
+            ).partition(np.full(m, k)),
+        )
 
 
 def range_rings(range_max: float) -> tuple[rr.LineStrips2D, rr.Points2D]:
@@ -111,6 +137,12 @@ def range_rings(range_max: float) -> tuple[rr.LineStrips2D, rr.Points2D]:
     t = np.linspace(0.0, 2 * np.pi, 73)
     circle = np.c_[np.sin(t), np.cos(t)]
     lines = rr.LineStrips2D([r * circle for r in radii], colors=RING_COLOR, radii=0.006, draw_order=0.0)
-    marks = rr.Points2D(np.c_[radii, radii] * np.sqrt(0.5), radii=0.01, colors=RING_COLOR,
-                        labels=[f"{r:g} m" for r in radii], show_labels=True, draw_order=0.0)
+    marks = rr.Points2D(
+        np.c_[radii, radii] * np.sqrt(0.5),
+        radii=0.01,
+        colors=RING_COLOR,
+        labels=[f"{r:g} m" for r in radii],
+        show_labels=True,
+        draw_order=0.0,
+    )
     return lines, marks

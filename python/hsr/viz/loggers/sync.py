@@ -24,12 +24,18 @@ class SyncLogger:
                 self.sink.log("sync", rr.Clear(recursive=True))
             return
         n = len(view.sub_cameras)
-        self.sink.later("sync/offset", rr.SeriesLines(names="back - front stamp (s)", colors=SERIES_COLORS[4],
-                                                      widths=1.5))
+        self.sink.later(
+            "sync/offset", rr.SeriesLines(names="back - front stamp (s)", colors=SERIES_COLORS[4], widths=1.5)
+        )
         # One colour per camera (SERIES_COLORS has 8; more cameras cycle).
-        self.sink.later("sync/dropped", rr.SeriesLines(
-            names=[f"cam{k}" for k in range(n)],
-            colors=[SERIES_COLORS[k % len(SERIES_COLORS)] for k in range(n)], widths=1.5))
+        self.sink.later(
+            "sync/dropped",
+            rr.SeriesLines(
+                names=[f"cam{k}" for k in range(n)],
+                colors=[SERIES_COLORS[k % len(SERIES_COLORS)] for k in range(n)],
+                widths=1.5,
+            ),
+        )
         self.sink.later("sync/synced", rr.SeriesPoints(names="new pair", colors=SERIES_COLORS[2], marker_sizes=4.0))
 
     def flush(self, b: Batch, view: EnvView) -> None:
@@ -45,10 +51,12 @@ class SyncLogger:
                 rows.append(i)
                 offsets.append(float(stamps[back].mean() - stamps[~back].mean()))
         if rows:
-            self.sink.send("sync/offset", self.sink.times(b.steps[rows], b.episodes[rows]),
-                           rr.Scalars.columns(scalars=offsets))
+            self.sink.send(
+                "sync/offset", self.sink.times(b.steps[rows], b.episodes[rows]), rr.Scalars.columns(scalars=offsets)
+            )
         drops = [t.dropped for t in b.traces if t is not None and t.dropped is not None]
         if len(drops) == b.n:
             d = np.asarray(drops, np.float64)
-            self.sink.send("sync/dropped", b.times, rr.Scalars.columns(
-                scalars=d.reshape(-1)).partition(np.full(b.n, d.shape[1])))
+            self.sink.send(
+                "sync/dropped", b.times, rr.Scalars.columns(scalars=d.reshape(-1)).partition(np.full(b.n, d.shape[1]))
+            )

@@ -30,33 +30,58 @@ class WorldLogger:
         log, w, robot = self.sink.log, view.env.world, view.env.robot
         log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
         log("world/arena/walls", _boxes(w.walls, WALL_COLOR), static=True)
-        log("world/arena/boxes", _boxes([o for o in w.obstacles if isinstance(o, Box)], OBSTACLE_COLOR),
-            static=True)
+        log("world/arena/boxes", _boxes([o for o in w.obstacles if isinstance(o, Box)], OBSTACLE_COLOR), static=True)
         cyls = [o for o in w.obstacles if isinstance(o, Cylinder)]
-        log("world/arena/cylinders", rr.Cylinders3D(
-            centers=[(c.x, c.y, c.height / 2) for c in cyls] or np.zeros((0, 3)),
-            radii=[c.radius for c in cyls] or np.zeros(0),
-            lengths=[c.height for c in cyls] or np.zeros(0),
-            colors=OBSTACLE_COLOR, fill_mode="solid"), static=True)
+        log(
+            "world/arena/cylinders",
+            rr.Cylinders3D(
+                centers=[(c.x, c.y, c.height / 2) for c in cyls] or np.zeros((0, 3)),
+                radii=[c.radius for c in cyls] or np.zeros(0),
+                lengths=[c.height for c in cyls] or np.zeros(0),
+                colors=OBSTACLE_COLOR,
+                fill_mode="solid",
+            ),
+            static=True,
+        )
         g = np.asarray(w.goals, np.float64)
-        log("world/goals", rr.Points3D(
-            np.c_[g, np.full(len(g), 0.01)], radii=0.04, colors=(250, 200, 40, 110),
-            labels=[f"g{i}" for i in range(len(g))], show_labels=False), static=True)
+        log(
+            "world/goals",
+            rr.Points3D(
+                np.c_[g, np.full(len(g), 0.01)],
+                radii=0.04,
+                colors=(250, 200, 40, 110),
+                labels=[f"g{i}" for i in range(len(g))],
+                show_labels=False,
+            ),
+            static=True,
+        )
         self.sink.later("world/goal", rr.Points3D.from_fields(radii=0.2, colors=(250, 200, 40, 160)))
         self.sink.later("world/trajectory", rr.LineStrips3D.from_fields(radii=0.025, colors=TRAIL_COLOR))
         r, h = robot.radius, robot.height
-        log("world/robot/body", rr.Cylinders3D(
-            centers=[(0, 0, h / 2)], radii=r, lengths=h, colors=ROBOT_COLOR), static=True)
-        log("world/robot/heading", rr.Arrows3D(
-            origins=[(0, 0, h + 0.01)], vectors=[(r + 0.2, 0, 0)], colors=HEADING_COLOR, radii=0.05), static=True)
+        log(
+            "world/robot/body",
+            rr.Cylinders3D(centers=[(0, 0, h / 2)], radii=r, lengths=h, colors=ROBOT_COLOR),
+            static=True,
+        )
+        log(
+            "world/robot/heading",
+            rr.Arrows3D(origins=[(0, 0, h + 0.01)], vectors=[(r + 0.2, 0, 0)], colors=HEADING_COLOR, radii=0.05),
+            static=True,
+        )
 
     def flush(self, b: Batch, view: EnvView) -> None:
         c, n, send = b.columns, b.n, self.sink.send
         poses = c["pose"]
-        send("world/robot", b.times, rr.Transform3D.columns(
-            translation=np.c_[poses[:, :2], np.zeros(n)].astype(np.float32), quaternion=quat_z(poses[:, 2])))
-        send("world/goal", b.times, rr.Points3D.columns(
-            positions=np.c_[c["goal"], np.full(n, 0.01)].astype(np.float32)))
+        send(
+            "world/robot",
+            b.times,
+            rr.Transform3D.columns(
+                translation=np.c_[poses[:, :2], np.zeros(n)].astype(np.float32), quaternion=quat_z(poses[:, 2])
+            ),
+        )
+        send(
+            "world/goal", b.times, rr.Points3D.columns(positions=np.c_[c["goal"], np.full(n, 0.01)].astype(np.float32))
+        )
         send("world/trajectory", b.times, rr.LineStrips3D.columns(strips=self._strips(b)))
 
     def _strips(self, b: Batch) -> list:
@@ -66,7 +91,7 @@ class WorldLogger:
         starts = np.flatnonzero(np.r_[True, b.episodes[1:] != b.episodes[:-1]])
         for lo, hi in zip(starts, np.r_[starts[1:], b.n]):
             if b.episodes[lo] != self.trail_episode:  # a new episode: from its reset pose
-                self.trail_episode, self.trail = b.episodes[lo], prev[lo:lo + 1]
+                self.trail_episode, self.trail = b.episodes[lo], prev[lo : lo + 1]
             base = len(self.trail)
             self.trail = np.concatenate([self.trail, poses[lo:hi]])
             for m in range(base + 1, base + 1 + hi - lo):
@@ -89,4 +114,6 @@ def _boxes(boxes, color) -> rr.Boxes3D:
         centers=[(b.x, b.y, b.height / 2) for b in boxes] or np.zeros((0, 3)),
         half_sizes=[(b.half_x, b.half_y, b.height / 2) for b in boxes] or np.zeros((0, 3)),
         rotation_axis_angles=[rr.RotationAxisAngle(axis=(0, 0, 1), radians=b.yaw) for b in boxes] or None,
-        colors=color, fill_mode="solid")
+        colors=color,
+        fill_mode="solid",
+    )
