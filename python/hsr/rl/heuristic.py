@@ -12,12 +12,13 @@ from __future__ import annotations
 
 import numpy as np
 
+from hsr.layout import DEFAULT_PLANNER
 from hsr.sim.robot import ACTIONS
 
 W = np.asarray(ACTIONS)  #: the five actions' angular velocities, rad/s
 
 
-def reactive_action(obs: np.ndarray, range_max: float = 3.5, dt: float = 0.2) -> int:
+def reactive_action(obs: np.ndarray, range_max: float = DEFAULT_PLANNER.range_max, dt: float = 0.2) -> int:
     """The controller's action for one observation (see the module docstring)."""
     r = np.asarray(obs[:24], dtype=np.float64) * range_max
     heading = float(obs[24]) * np.pi

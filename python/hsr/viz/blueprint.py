@@ -20,6 +20,8 @@ from __future__ import annotations
 
 import rerun.blueprint as rrb
 
+from hsr.layout import DEFAULT_PLANNER
+
 __all__ = ["default_blueprint", "ROBOT_COLOR", "HEADING_COLOR", "TRAIL_COLOR", "SERIES_COLORS", "ACTION_NAMES"]
 
 ROBOT_COLOR = (235, 235, 240)  #: the body, light on the dark floor
@@ -68,7 +70,7 @@ def default_blueprint(
     has_pipeline = seen.get("pipeline", False) or not attached
     has_rig = seen.get("rig", False) or not attached
     n_cams = int(seen.get("cameras", 0))
-    range_max = float(seen.get("range_max", 0.0) or 3.5)
+    range_max = float(seen.get("range_max", 0.0) or DEFAULT_PLANNER.range_max)
     half = float(arena_half_size if arena_half_size is not None else seen.get("arena_half_size") or 2.5)
     if training is None:
         training = bool(seen.get("training", False))
