@@ -75,6 +75,28 @@ class RecordedEnv(gym.Wrapper):
         return super().close()
 
 
+#: ``Recorder.seen`` before any environment is attached
+_SEEN_NOTHING = {
+    "envs": 0,
+    "pipeline": False,
+    "rig": False,
+    "cameras": 0,
+    "max_steps": 0,
+    "range_max": 0.0,
+    "arena_half_size": 0.0,
+    "training": False,
+}
+
+
+def _check_stages(stages: Iterable[str] | str) -> frozenset[str]:
+    """The entity families to record, each one of :data:`STAGES` (ValueError naming the rest)."""
+    stages = (stages,) if isinstance(stages, str) else tuple(stages)
+    unknown = [s for s in stages if s not in STAGES]
+    if unknown:
+        raise ValueError(f"stages: unknown {unknown} (known: {', '.join(STAGES)})")
+    return frozenset(stages)
+
+
 class Recorder:
     """Streams hsr's stages to one Rerun recording.
 
@@ -107,11 +129,7 @@ class Recorder:
     ) -> None:
         self.every = as_int(every, "every", 1)
         self.batch = as_int(batch, "batch", 1)
-        stages = (stages,) if isinstance(stages, str) else tuple(stages)
-        unknown = [s for s in stages if s not in STAGES]
-        if unknown:
-            raise ValueError(f"stages: unknown {unknown} (known: {', '.join(STAGES)})")
-        self.stages = frozenset(stages)
+        self.stages = _check_stages(stages)
         self.path = None if path is None else Path(path)
         self._own_stream = stream is None  # created here: closed by close()
         self.stream = _open_stream(self.path, stream, application_id, recording_id)
@@ -126,16 +144,7 @@ class Recorder:
         self._obs = self._obs_before = self._traj_last = None
         self._recorded_now = self._closed = self._synced_counters = False
         #: what the attached environments had, for the blueprint (views for what exists)
-        self.seen = {
-            "envs": 0,
-            "pipeline": False,
-            "rig": False,
-            "cameras": 0,
-            "max_steps": 0,
-            "range_max": 0.0,
-            "arena_half_size": 0.0,
-            "training": False,
-        }
+        self.seen = dict(_SEEN_NOTHING)
 
     @property
     def counts(self) -> dict[str, int]:
