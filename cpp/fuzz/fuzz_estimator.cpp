@@ -1,4 +1,4 @@
-// libFuzzer target: Layout (paper, aligned) and Estimator (paper, reproject): random step /
+// libFuzzer target: Layout (paper, aligned) and every Estimator method: random step /
 // reset sequences with any ranges and motions, and any config.
 // Motions of any size reach the core (issue 16: the paper estimator used to segfault beyond
 // about 1e154, when d*d overflowed and NaN was cast to an index).
@@ -6,11 +6,15 @@
 #include <cmath>
 #include <cstdint>
 #include <limits>
+#include <memory>
 #include <stdexcept>
 #include <vector>
 
 #include "fuzz_input.hpp"
 #include "hsr/estimator.hpp"
+#include "hsr/estimator_memoryless.hpp"
+#include "hsr/estimator_paper.hpp"
+#include "hsr/estimator_reproject.hpp"
 
 namespace {
 
@@ -37,24 +41,46 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
     }
     const hsr::Layout layout =
         (in.byte() & 1) ? hsr::Layout::paper(fov, planner) : hsr::Layout::aligned(fov, planner);
-    hsr::EstimatorConfig c;
-    if (in.byte() & 1) {
-      c.back_init = in.real();
-      c.prior = in.real();
-      c.max_age = in.in_range(-2, 200);
-      c.max_points = in.in_range(-2, 5000);
-      c.robot_radius = in.real();
-      c.free_space_margin = in.real();
+    // Every method, each with any config of its own.
+    const bool custom = in.byte() & 1;
+    std::unique_ptr<hsr::Estimator> e;
+    switch (in.byte() % 4) {
+      case 0: {
+        hsr::PaperConfig c;
+        if (custom) {
+          c.back_init = in.real();
+          c.prior = in.real();
+        }
+        e = std::make_unique<hsr::PaperEstimator>(layout, c);
+        break;
+      }
+      case 1: {
+        hsr::ReprojectConfig c;
+        if (custom) {
+          c.max_age = in.in_range(-2, 200);
+          c.max_points = in.in_range(-2, 5000);
+          c.robot_radius = in.real();
+          c.free_space_margin = in.real();
+          c.prior = in.real();
+        }
+        e = std::make_unique<hsr::ReprojectEstimator>(layout, c);
+        break;
+      }
+      case 2:
+        e = std::make_unique<hsr::NoneEstimator>(layout);
+        break;
+      default: {
+        hsr::InterpolateConfig c;
+        if (custom) c.prior = in.real();
+        e = std::make_unique<hsr::InterpolateEstimator>(layout, c);
+      }
     }
-    hsr::Estimator e(
-        layout, (in.byte() & 1) ? hsr::Estimator::Method::Paper : hsr::Estimator::Method::Reproject,
-        c);
     const std::size_t n = static_cast<std::size_t>(layout.n_total());
     std::vector<float> y(n), out(n);
     std::vector<std::uint8_t> source(n);
     while (!in.empty()) {
       if (in.byte() % 8 == 0) {
-        e.reset();
+        e->reset();
         continue;
       }
       // Mostly what Layout::sort gives (NaN in the slots the camera cannot see), sometimes
@@ -68,7 +94,7 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
         }
       }
       const double dx = motion(in), dy = motion(in), dth = motion(in);
-      e.step(y.data(), dx, dy, dth, out.data(), source.data());
+      e->step(y.data(), dx, dy, dth, out.data(), source.data());
       for (std::size_t i = 0; i < n; ++i) {
         // every slot is filled: inside the band, with a known source code
         if (!(out[i] >= static_cast<float>(planner.range_min) &&
