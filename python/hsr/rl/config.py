@@ -19,8 +19,8 @@ MAX_HIDDEN = 2**16
 class DDQNConfig:
     """Hyper-parameters of :class:`~hsr.rl.agent.DDQNAgent` and the training loop.
 
-    The network follows the prior work the paper builds on (ROBOTIS turtlebot3_dqn): an MLP of
-    two hidden layers of 512 ReLU units. Steps are environment steps (0.2 s of robot time).
+    The default network is an MLP of two hidden layers of 512 ReLU units: our choice, the paper
+    gives no network size. Steps are environment steps (0.2 s of robot time).
     """
 
     hidden: tuple[int, ...] = (512, 512)  #: hidden layer widths (ReLU)
@@ -145,6 +145,19 @@ RECIPES: dict[str, dict] = {
         "n_envs": 8,
         "replay_ratio": 0.25,
         "batch_size": 256,
+    },
+    #: the vectorized engine with a quarter of the learning compute per environment step: a
+    #: 128x128 network (about 4x fewer multiply-adds per sample than 256x256) and one update
+    #: of 128 per 2 environment steps (the same 64 replayed transitions per environment step as
+    #: reproduce-v1, in 2x fewer updates); learning dominates the step time (docs/benchmarks.md)
+    "lean": {
+        "hidden": [128, 128],
+        "lr": 1e-3,
+        "target_every": 500,
+        "n_step": 5,
+        "n_envs": 8,
+        "replay_ratio": 0.5,
+        "batch_size": 128,
     },
 }
 
