@@ -2,14 +2,18 @@
 
     nice python tools/bench_camera_model.py [--steps 150] [--rounds 2]
 
-Per model and round: a fresh NavEnv("camera90", camera_model=...), ``--steps`` random steps
-(seeded; resets included), then 50 captures at the final pose. Prints ms per step, ms per
-capture, pixels, and the ratio to the ideal camera's step time in the same round.
+Per camera and round: a fresh NavEnv("camera90", ...), ``--steps`` random steps (seeded;
+resets included), then 50 captures at the final pose. Prints ms per step, ms per capture,
+pixels, and the ratio to the ideal camera's step time in the same round. The cameras:
+``ideal`` (the training camera), ``realsense-per-pixel`` (CameraModel.realsense() with one ray
+per pixel, ``column_rays=False``: the realsense camera before column rays) and ``realsense``
+(two rays a column, the default).
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import time
 
 import numpy as np
@@ -21,12 +25,18 @@ def main() -> None:
     ap.add_argument("--rounds", type=int, default=2)
     a = ap.parse_args()
     from hsr.sim import NavEnv
-    from hsr.sim.sensors import CAMERA_MODELS
+    from hsr.sim.sensors import CameraModel, DepthCameraConfig
 
+    per_pixel = dataclasses.replace(CameraModel.realsense().apply(DepthCameraConfig()), column_rays=False)
+    cameras = {
+        "ideal": dict(camera_model="ideal"),
+        "realsense-per-pixel": dict(camera_model="ideal", camera=per_pixel),  # "ideal" applies nothing
+        "realsense": dict(camera_model="realsense"),
+    }
     for rnd in range(a.rounds):
         base = None
-        for model in CAMERA_MODELS:
-            env = NavEnv("camera90", camera_model=model, max_steps=500)
+        for name, kwargs in cameras.items():
+            env = NavEnv("camera90", max_steps=500, **kwargs)
             try:
                 env.reset(seed=0)
                 rng = np.random.default_rng(0)
@@ -43,7 +53,7 @@ def main() -> None:
                 cap = (time.perf_counter() - t) / 50
                 base = base or step
                 print(
-                    f"round {rnd} {model:10s} step {step * 1e3:7.2f} ms  capture {cap * 1e3:7.2f} ms  "
+                    f"round {rnd} {name:19s} step {step * 1e3:7.2f} ms  capture {cap * 1e3:7.2f} ms  "
                     f"pixels {env.camera.n_pixels:6d}  step ratio to ideal {step / base:6.1f}"
                 )
             finally:

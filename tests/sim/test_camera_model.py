@@ -6,6 +6,7 @@ D435 figures the model's docstring derives (RMS = k z^2), binomial bounds on dra
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -13,7 +14,7 @@ import pytest
 from hsr.layout import DEFAULT_PLANNER
 from hsr.sim import NavEnv
 from hsr.sim.sensors import CAMERA_MODELS, CameraModel, DepthCamera, DepthCameraConfig
-from hsr.sim.world import World
+from hsr.sim.world import Box, Cylinder, World
 
 RANGE_MIN, RANGE_MAX = DEFAULT_PLANNER.range_min, DEFAULT_PLANNER.range_max
 
@@ -117,6 +118,68 @@ def test_holes_at_edges_and_far_surfaces_at_their_rates(client):
     assert holes[:, far & ~edge].mean() == pytest.approx(0.2, abs=4 * math.sqrt(0.16 / n_far))
     assert holes[:, edge & ~far].mean() == pytest.approx(0.5, abs=4 * math.sqrt(0.25 / n_edge))
     assert not holes[:, ~far & ~edge & np.isfinite(exact)].any()
+
+
+def _low_world() -> World:
+    """The stage world's walls plus obstacles lower and higher than the 0.15 m camera, so the
+    realsense strip sees obstacle tops, passes over low boxes and meets the floor."""
+    return World(
+        "low",
+        obstacles=(
+            Box(1.0, 0.0, 0.2, 0.4, 0.3, height=0.1),  # below the lens: its top cap is seen
+            Box(-1.0, 0.8, 0.3, 0.2, 0.0, height=0.152),  # the strip's edge at ~0.1 m off
+            Cylinder(0.0, 1.2, 0.2, height=0.16),
+            Cylinder(-1.2, -1.0, 0.25),
+            Box(1.2, -1.3, 0.3, 0.3, 0.7),
+        ),
+        goals=((1.8, 1.8), (-1.8, 1.8)),
+        half_size=2.5,
+    )
+
+
+@pytest.mark.parametrize("world", ["stage", "dense", "low"])
+@pytest.mark.parametrize("model", ["realsense", "ideal"])
+def test_column_rays_equal_the_per_pixel_ray_cast(client, monkeypatch, world, model):
+    import hsr.sim.sensors as sensors
+
+    w = _low_world() if world == "low" else World.named(world)
+    w.build(client)
+    # The ideal camera's 4 rows span 5.4 degrees: its bottom row meets the floor at 3.2 m.
+    cfg = CameraModel.named(model).apply(DepthCameraConfig(fov_deg=120.0))
+    exact = DepthCamera(client, dataclasses.replace(cfg, column_rays=False))
+    fast = DepthCamera(client, dataclasses.replace(cfg, column_rays=True))
+    cast = []
+    real = sensors._hit_fractions
+    monkeypatch.setattr(sensors, "_hit_fractions", lambda c, a, b, t: cast.append(len(a)) or real(c, a, b, t))
+    rng = np.random.default_rng(7)
+    poses = []
+    while len(poses) < 6:  # poses in free space, as the robot can be
+        x, y = rng.uniform(-2.3, 2.3, 2)
+        if w.clearance_at(x, y) > 0.2:
+            poses.append((x, y, rng.uniform(-math.pi, math.pi)))
+    n_fast = 0
+    for pose in poses:
+        ref = exact.true_depth(pose)
+        cast.clear()
+        got = fast.true_depth(pose)
+        n_fast += sum(cast)
+        for r, g in zip(ref, got):
+            np.testing.assert_array_equal(np.isnan(g), np.isnan(r))  # the same no-return mask
+            np.testing.assert_allclose(g[~np.isnan(r)], r[~np.isnan(r)], rtol=0, atol=2e-5)
+        # capture: the same frame (noise, holes, too-close) from the same draws
+        for r, g in zip(exact.capture(pose, np.random.default_rng(1)), fast.capture(pose, np.random.default_rng(1))):
+            np.testing.assert_array_equal(np.isnan(g), np.isnan(r))
+            np.testing.assert_array_equal(np.isneginf(g), np.isneginf(r))
+            ok = np.isfinite(r)
+            assert np.abs(g[ok] - r[ok]).max(initial=0) <= 1e-3 + 1e-6  # at most a rounding step
+    n_cols = sum(sc.width for sc in fast.sub_cameras)
+    assert 2 * n_cols * len(poses) <= n_fast  # the two end rays of every column were cast
+    if model == "realsense" and world != "low":
+        # the full walls settle every column: exactly two rays a column
+        assert n_fast == 2 * n_cols * len(poses)
+    else:
+        # low obstacles (or the floor) leave columns to cast ray by ray, fewer than all pixels
+        assert 2 * n_cols * len(poses) < n_fast < (2 * n_cols + exact.n_pixels) * len(poses)
 
 
 def test_seeded_noise_is_deterministic_per_env_seed():

@@ -77,6 +77,11 @@ def _hit_fractions(client: int, ray_from: np.ndarray, ray_to: np.ndarray, thread
 #: rays per rayTestBatch call: pybullet refuses more than 16384, and returns nothing at 16384
 _MAX_RAY_BATCH = 8192
 
+#: column_rays: a column's top and bottom depths closer than this (metres) settle its rows. The
+#: rows' true depths lie between the two, so this bounds the error; it is above Bullet's single
+#: precision error on one face (~1e-6 m at 3.5 m), and 100 x below the 1 mm depth resolution.
+_COLUMN_TOL = 1e-5
+
 
 # ====================================================================== laser
 
@@ -233,6 +238,11 @@ class DepthCameraConfig:
     #: nearer than depth_min: False (the ideal camera) no return (NaN); True the too-close
     #: state, -inf pixels, which hsr's homogenizer (min_depth) turns into a -inf beam
     too_close: bool = False
+    #: raycast backend: cast only each column's top and bottom pixel and give the rows between
+    #: the same depth where those two agree (exact in hsr's 2.5-D worlds, see
+    #: :meth:`DepthCamera.true_depth`); False: one ray per pixel (the ideal camera keeps it, so
+    #: its frames stay bit for bit what the shipped policies were trained on)
+    column_rays: bool = False
 
     def __post_init__(self) -> None:
         fov = _real(self.fov_deg, "fov_deg")
@@ -267,8 +277,9 @@ class DepthCameraConfig:
             object.__setattr__(self, name, r)
         if self.frame_drop_rate >= 1.0:
             raise ValueError("frame_drop_rate must be < 1 (a camera that delivers no frame)")
-        if not isinstance(self.too_close, bool):
-            raise TypeError(f"too_close must be a bool, got {type(self.too_close).__name__}")
+        for name in ("too_close", "column_rays"):
+            if not isinstance(getattr(self, name), bool):
+                raise TypeError(f"{name} must be a bool, got {type(getattr(self, name)).__name__}")
 
     @property
     def realistic(self) -> bool:
@@ -292,6 +303,7 @@ _MODEL_FIELDS = (
     "far_hole_depth",
     "frame_drop_rate",
     "too_close",
+    "column_rays",
 )
 
 
@@ -320,6 +332,7 @@ class CameraModel:
     far_hole_depth: float | None = None
     frame_drop_rate: float | None = None
     too_close: bool | None = None
+    column_rays: bool | None = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not self.name:
@@ -355,6 +368,8 @@ class CameraModel:
           edge), far_hole_rate 0.2 beyond 2.5 m (fill rate falls with range on low texture),
           frame_drop_rate 0.02 (a USB camera at 15-30 Hz loses a frame now and then).
         - too_close True: nearer than Min-Z the camera reports nothing; hsr marks it -inf.
+        - column_rays True: 2 rays a column instead of 16 (the same depths to 1e-5 m in hsr's
+          worlds, tested), so the 14 032-pixel image costs about what the ideal camera does.
         """
         return cls(
             "realsense",
@@ -372,6 +387,7 @@ class CameraModel:
             far_hole_depth=2.5,
             frame_drop_rate=0.02,
             too_close=True,
+            column_rays=True,
         )
 
     @classmethod
@@ -510,6 +526,16 @@ class DepthCamera:
         # clips): 1 cm, nearer than any robot's camera gets to a surface.
         self._near = min(cfg.depth_min, 0.01) if cfg.too_close else cfg.depth_min
         self._projections = [_tiny_projection(sc, self._near, cfg.depth_max) for sc in self.sub_cameras]
+        # column_rays: the flat pixel indices of each column (rows top to bottom), all
+        # sub-cameras' columns in a row; None casts every pixel.
+        self._columns = None
+        if cfg.column_rays and cfg.rows > 2:
+            cols, k = [], 0
+            for sc, size in zip(self.sub_cameras, self._sizes):
+                cols.append(k + np.arange(size).reshape(sc.height, sc.width).T)
+                k += size
+            self._columns = np.concatenate(cols)
+            self._ends = np.concatenate([self._columns[:, 0], self._columns[:, -1]])
 
     @property
     def extrinsics(self) -> tuple[np.ndarray, ...]:
@@ -522,7 +548,23 @@ class DepthCamera:
 
     def true_depth(self, pose) -> tuple[np.ndarray, ...]:
         """Noise-free z-depth images (H, W) float64 per sub-camera at world ``pose``; NaN where
-        nothing lies within depth_max."""
+        nothing lies within depth_max.
+
+        With ``column_rays`` (raycast backend) only each column's top and bottom pixel is cast.
+        Why the rows between need no ray: a column's rays lie in one vertical plane (the
+        sub-cameras only yaw), and all of them end at the same optical z, so z-depth is
+        horizontal distance / the same constant for every row. hsr's worlds are vertical
+        prisms on a floor (``World.build``): a prism blocks a ray wherever the ray passes over
+        its footprint at a height in [0, top]. A row between the two is never blocked before
+        the bottom ray's hit (if a prism blocked it there, the bottom ray, passing the same
+        point lower but still above the floor, would have been blocked too), and is blocked
+        no later than the top ray's hit (it passes that point lower, so within the prism's
+        [0, top], or it met the floor before). So its depth lies
+        between the two: where they agree to ``_COLUMN_TOL`` (a wall or obstacle face across
+        the whole strip) every row takes the bottom's depth; where neither hits anything within
+        depth_max no row does; the other columns (the floor, the top of a low obstacle, an
+        edge between the two rows, any geometry that is not 2.5-D) are cast ray by ray.
+        """
         if self.backend == "render":
             return self._render(pose)
         x, y, yaw = pose
@@ -534,7 +576,10 @@ class DepthCamera:
         self._from[:, 1] = fy
         self._to[:, 0] = fx + c * d[:, 0] - s * d[:, 1]
         self._to[:, 1] = fy + s * d[:, 0] + c * d[:, 1]
-        f = _hit_fractions(self.client, self._from, self._to, self.ray_threads)
+        if self._columns is None:
+            f = _hit_fractions(self.client, self._from, self._to, self.ray_threads)
+        else:
+            f = self._column_fractions()
         depth = f * self.config.depth_max
         depth[f >= 1.0] = np.nan
         out, k = [], 0
@@ -542,6 +587,22 @@ class DepthCamera:
             out.append(depth[k : k + size].reshape(sc.height, sc.width))
             k += size
         return tuple(out)
+
+    def _column_fractions(self) -> np.ndarray:
+        """Every pixel's hit fraction from each column's two end rays, cast ray by ray only in
+        the columns where those do not settle it (see :meth:`true_depth`)."""
+        cols, ends = self._columns, self._ends
+        fe = _hit_fractions(self.client, self._from[ends], self._to[ends], self.ray_threads)
+        top, bottom = fe[: len(cols)], fe[len(cols) :]
+        both_miss = (bottom >= 1.0) & (top >= 1.0)
+        agree = (bottom < 1.0) & (top < 1.0) & (np.abs(top - bottom) * self.config.depth_max <= _COLUMN_TOL)
+        settled = both_miss | agree
+        f = np.empty(len(self._from))
+        f[cols[settled]] = bottom[settled, None]
+        rest = cols[~settled].ravel()
+        if rest.size:
+            f[rest] = _hit_fractions(self.client, self._from[rest], self._to[rest], self.ray_threads)
+        return f
 
     def _render(self, pose) -> tuple[np.ndarray, ...]:
         x, y, yaw = pose
