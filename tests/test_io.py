@@ -544,3 +544,101 @@ def test_cli_camera_pose_and_report(tmp_path, capsys, one_camera):
         )
     assert e.value.code == 2
     assert "--camera-pose: 'three' is not a number" in capsys.readouterr().err
+
+
+# ------------------------------------------------------------------ hsr scan --rrd
+
+
+def _rrd(path: Path) -> dict:
+    """{entity: [(step, {component: value})]} of the temporal rows, and the static entities."""
+    from rerun.chunk import RrdReader
+
+    rows, static = {}, set()
+    for chunk in RrdReader(str(path)).store().stream():
+        if chunk.is_static:
+            static.add(chunk.entity_path)
+            continue
+        rb = chunk.to_record_batch()
+        cols = {n: rb.column(i).to_pylist() for i, n in enumerate(rb.schema.names)}
+        for i, step in enumerate(cols["step"]):
+            rows.setdefault(chunk.entity_path, []).append((step, {n: v[i] for n, v in cols.items()}))
+    return {e: sorted(r, key=lambda t: t[0]) for e, r in rows.items()}, static
+
+
+@pytest.mark.parametrize("kind,two", [("depth", False), ("depth", True), ("cloud", False)])
+def test_scan_rrd_records_every_scan(tmp_path, capsys, kind, two):
+    if two:  # the 360 rig, as in test_scan_two_depth_cameras_are_synchronized_into_the_360_rig
+        cams = [L.Camera("front", 120.0, 0.0, 0.05), L.Camera("back", 120.0, math.pi, -0.05, delay=0.03)]
+    else:
+        cams = [L.Camera("front", 90.0, 0.0, 0.05)]
+    sim = L.simulate(cams, n_frames=8)
+    src = L.write_log(tmp_path / "in.bag", "ros1", cams, sim, kind=kind)
+    topic = "--depth-topic" if kind == "depth" else "--cloud-topic"
+    argv = [src, "--out", tmp_path / "out.bag", "--laser-topic", "/scan", "--rrd", tmp_path / "run.rrd"]
+    for c in cams:
+        argv += [topic, f"/{c.name}/depth/image_raw" if kind == "depth" else f"/{c.name}/points"]
+    if kind == "cloud":
+        argv += ["--fov", "90"]
+    rc, err = _run(capsys, *argv)
+    assert rc == 0, err
+    rows, static = _rrd(tmp_path / "run.rrd")
+    _, _, ranges, sources, _ = _read_scans(tmp_path / "out.bag")
+    n = len(ranges)
+    assert n == 8
+    cam_entities = [
+        f"/world/robot/sensors/cam{k}/{'image/depth' if kind == 'depth' else 'cloud'}" for k in range(len(cams))
+    ]
+    assert set(rows) == {"/stages/ranges", "/stages/laser", *cam_entities}
+    assert {"/stages", "/stages/rings"} <= static
+    assert all(f"/world/robot/sensors/cam{k}" in static for k in range(len(cams)))
+    for e in rows:
+        assert [s for s, _ in rows[e]] == list(range(1, n + 1)), e  # one row per scan, steps 1..n
+    # The scan as written, drawn at the layout's slot angles (as a simulator recording draws
+    # it), top-down: (u, v) = (-y, -x).
+    a = make_layout("paper", 360.0 if two else 90.0).slot_angles
+    for k, (_, r) in enumerate(rows["/stages/ranges"]):
+        np.testing.assert_allclose(
+            np.array(r["Arrows2D:vectors"]), np.c_[-ranges[k] * np.sin(a), -ranges[k] * np.cos(a)], atol=1e-5
+        )
+        np.testing.assert_array_equal(r["Arrows2D:class_ids"], sources[k])
+    for k, (_, r) in enumerate(rows["/stages/laser"]):
+        assert len(r["Points2D:positions"]) == 360
+        lz = np.clip(np.nan_to_num(sim["lasers"][k], posinf=3.5), 0.12, 3.5)
+        np.testing.assert_allclose(np.hypot(*np.array(r["Points2D:positions"]).T), lz, atol=2e-3)
+    for c, e in zip(cams, cam_entities):
+        for k, (_, r) in enumerate(rows[e]):
+            depth = c.frames[k][1][0][0]
+            if kind == "depth":
+                # 16UC1 millimetres in the log, metres in the recording; no return = 0
+                img = np.frombuffer(
+                    bytes(np.array(r["DepthImage:buffer"]).ravel().astype(np.uint8)), np.float32
+                ).reshape(depth.shape)
+                np.testing.assert_allclose(img, np.nan_to_num(depth, nan=0.0), atol=6e-4)
+            else:
+                finite = sum(int(np.isfinite(d).sum()) for d, _ in c.frames[k][1])
+                assert len(r["Points3D:positions"]) == finite
+
+
+def test_scan_rrd_bad_paths_are_one_line_and_nothing_is_written(tmp_path, capsys, one_camera):
+    cams, sim = one_camera
+    src = L.write_log(tmp_path / "in.bag", "ros1", cams, sim)
+    (tmp_path / "adir").mkdir()
+    (tmp_path / "afile").write_text("x")
+    cases = [
+        (tmp_path / "adir", r"^hsr scan: --rrd .*adir: is a directory"),
+        (tmp_path / "afile" / "run.rrd", r"^hsr scan: --rrd .*afile/run.rrd: a parent folder is a file"),
+    ]
+    for rrd, pattern in cases:
+        rc, err = _run(capsys, src, "--out", tmp_path / "out.bag", "--depth-topic", DEPTH, "--rrd", rrd)
+        assert rc == 2 and len(err.splitlines()) == 1 and __import__("re").match(pattern, err), err
+    # A log that fails mid-way (an unknown encoding) leaves neither the scan nor the recording.
+    bad = L.write_log(
+        tmp_path / "bad.bag",
+        "ros1",
+        cams,
+        sim,
+        tweak=lambda t, i, m: _set(m, encoding="rgb8") if t == DEPTH and i == 3 else m,
+    )
+    rc, err = _run(capsys, bad, "--out", tmp_path / "out.bag", "--depth-topic", DEPTH, "--rrd", tmp_path / "run.rrd")
+    assert rc == 2 and "unknown depth encoding" in err
+    assert _leftovers(tmp_path, {"in.bag", "bad.bag", "adir", "afile"}) == []

@@ -340,7 +340,7 @@ def cmd_scan(args: argparse.Namespace) -> int:
             max_height=args.max_height,
             max_interval=args.max_interval,
         )
-        report = convert(args.input, args.out, config, progress=not args.quiet, overwrite=args.overwrite)
+        report = convert(args.input, args.out, config, progress=not args.quiet, overwrite=args.overwrite, rrd=args.rrd)
     except (BagError, TypeError, ValueError, FileExistsError, FileNotFoundError, ImportError) as e:
         print(f"hsr scan: {str(e).splitlines()[0] if str(e) else type(e).__name__}", file=sys.stderr)
         return 2
@@ -348,6 +348,8 @@ def cmd_scan(args: argparse.Namespace) -> int:
         f"{report.scans} scans from {report.frames} frames -> {report.output} ({report.format}; "
         f"/hsr/scan LaserScan, /hsr/scan_source UInt8MultiArray)"
     )
+    if args.rrd is not None:
+        print(f"recording: {args.rrd} (open it with: rerun {args.rrd})")
     if report.fidelity is not None:
         for group, f in report.fidelity.items():
             if f["n"]:
@@ -635,8 +637,15 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--overwrite", action="store_true", help="replace OUTPUT if it exists")
     s.add_argument("--json", type=Path, default=None, help="write the report (counts, fidelity) here")
     s.add_argument("--quiet", action="store_true", help="no progress bar")
+    s.add_argument(
+        "--rrd",
+        type=Path,
+        default=None,
+        metavar="PATH",
+        help="also record the run to this Rerun file: frames, scan, source codes, laser (docs/io.md)",
+    )
     # --out may be a ROS 2 bag folder: hsr.io.convert checks it (and --overwrite) itself.
-    s.set_defaults(func=cmd_scan, outputs={"json": ("--json", "file")})
+    s.set_defaults(func=cmd_scan, outputs={"json": ("--json", "file"), "rrd": ("--rrd", "file")})
     return parser
 
 

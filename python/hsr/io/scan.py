@@ -10,6 +10,7 @@ laser, reports the fidelity of the 24 outputs against it. See docs/io.md.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 from collections.abc import Sequence
@@ -199,11 +200,13 @@ def convert(
     config: ScanConfig,
     progress: bool = False,
     overwrite: bool = False,
+    rrd: str | os.PathLike | None = None,
 ) -> ScanReport:
     """Convert the log ``input`` into the planner's scans in ``output`` (see the module
-    docstring). Raises :class:`~hsr.io.bag.BagError` (a ValueError naming the topic or
-    field) for bad input, FileExistsError when ``output`` exists and not ``overwrite``;
-    ``output`` is then untouched."""
+    docstring); ``rrd``: also record the run to this Rerun file (:mod:`hsr.io.record`).
+    Raises :class:`~hsr.io.bag.BagError` (a ValueError naming the topic or field) for bad
+    input, FileExistsError when ``output`` exists and not ``overwrite``; ``output`` (and
+    ``rrd``) are then untouched."""
     if not isinstance(config, ScanConfig):
         raise TypeError(f"config must be a ScanConfig, got {type(config).__name__}")
     cfg = config
@@ -212,6 +215,10 @@ def convert(
         raise FileExistsError(f"{out_path} exists; choose another --out or pass --overwrite")
     if Path(input).resolve() == out_path.resolve():
         raise ValueError("the output must not be the input")
+    if rrd is not None and Path(rrd).resolve() in (out_path.resolve(), Path(input).resolve()):
+        raise ValueError(f"rrd {rrd}: the recording must not be the input or the output")
+    if rrd is not None and Path(rrd).is_dir():
+        raise ValueError(f"rrd {rrd}: is a directory, not a file")
     with Bag(input) as bag:
         odom = OdometryTrack.from_bag(bag, cfg.odom_topic) if cfg.odom_topic else None
         lasers = list(laser_scans(bag, cfg.laser_topic)) if cfg.laser_topic else []
@@ -254,7 +261,13 @@ def convert(
 
         from tqdm import tqdm
 
+        recording = contextlib.nullcontext()
+        if rrd is not None:
+            from hsr.io.record import ScanRecording
+
+            recording = ScanRecording(rrd, extrinsics, layout.slot_angles, cfg.range_min, cfg.range_max, first)
         with (
+            recording as rec,
             ScanWriter(
                 out_path,
                 fmt,
@@ -308,9 +321,11 @@ def convert(
                 ranges, source = pipe.estimator.step(layout.sort(x), *motion)
                 writer.write(stamp_ns, log_ns, ranges, source)
                 report.scans += 1
+                matched = None
                 if laser_t.size:
                     j = int(np.argmin(np.abs(laser_t - stamp)))
                     if abs(laser_t[j] - stamp) <= cfg.laser_max_gap:
+                        matched = lasers[j]
                         ref = slot_laser_ranges(
                             lasers[j].angles, lasers[j].ranges, layout.slot_angles, cfg.range_min, cfg.range_max
                         )
@@ -319,6 +334,8 @@ def convert(
                         errors["measured"] += e[meas].tolist()
                         errors["estimated"] += e[~meas].tolist()
                         report.compared += 1
+                if rec is not None:
+                    rec.add(stamp, frames, ranges, source, matched)
 
             for frame in _frames(bag, cfg):
                 report.frames += 1
