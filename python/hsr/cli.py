@@ -6,7 +6,8 @@
     hsr reproduce --out docs/results [--quick]   # the paper's Tests 1-5, Table 3, figures
     hsr scan run.bag --out scan.bag --depth-topic /camera/depth/image_raw --odom-topic /odom
 
-``--rrd PATH`` (train, eval, demo) records every stage to a Rerun file (docs/recording.md).
+``--rrd PATH`` (train, eval, demo) records every stage to a Rerun file (docs/recording.md); ``hsr scan
+--rrd PATH`` records a log's conversion (docs/io.md).
 
 Errors a user can cause (bad flags, unwritable output paths, bad files) print one line naming
 the argument and exit with status 2; output paths are checked before any work starts; Ctrl-C

@@ -4,8 +4,9 @@ and pointcloud_to_laserscan but with hsr's homogenization, slot layout and estim
 :func:`convert` reads depth images (with CameraInfo) or point clouds of one camera, or of
 two cameras paired by the ApproximateTime synchronizer into the 360 rig; turns odometry into
 the motion between used frames; runs :class:`hsr.Pipeline`; writes one LaserScan (and its
-source codes) per used frame with :class:`~hsr.io.write.ScanWriter`; and, when the log has a
-laser, reports the fidelity of the 24 outputs against it. See docs/io.md.
+source codes) per used frame with :class:`~hsr.io.write.ScanWriter`; when the log has a
+laser, reports the fidelity of the 24 outputs against it; and, asked to, records the run
+(:mod:`hsr.io.record`). See docs/io.md.
 """
 
 from __future__ import annotations
