@@ -34,7 +34,8 @@ def test_ideal_is_identity_and_realsense_has_the_datasheet_figures():
     rs = CameraModel.realsense().apply(cfg)
     assert (rs.fov_deg, rs.x) == (120.0, 0.1)  # the mount and FOV are kept
     assert rs.columns_per_90deg == round(848 * 90 / 87)  # 848 columns over 87 degrees
-    assert rs.depth_min == 0.28 and rs.too_close
+    assert rs.depth_min == 0.28 and rs.too_close and rs.column_rays
+    assert not DepthCameraConfig().column_rays  # the training camera: a ray per pixel
     # k = subpixel / (f * baseline), f = (848/2) / tan(87/2 deg), 0.08 subpixel, 50 mm baseline
     f = 424 / math.tan(math.radians(43.5))
     assert rs.noise_k == pytest.approx(0.08 / (f * 0.05), rel=0.02)
@@ -51,6 +52,7 @@ def test_ideal_is_identity_and_realsense_has_the_datasheet_figures():
         ("frame_drop_rate", 1.0, ValueError),
         ("noise_k", -1.0, ValueError),
         ("too_close", 1, TypeError),
+        ("column_rays", "yes", TypeError),
     ],
 )
 def test_bad_model_fields_are_named(field, value, exc):

@@ -59,6 +59,7 @@ class ScanRecording:
         self.slot_angles = np.asarray(slot_angles, np.float64)
         self.range_min, self.range_max = float(range_min), float(range_max)
         self.n_cameras = len(extrinsics)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
         fd, self._tmp = tempfile.mkstemp(prefix=f".{self.path.name}.", suffix=".tmp", dir=self.path.parent)
         os.close(fd)
         try:

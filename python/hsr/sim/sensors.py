@@ -369,7 +369,7 @@ class CameraModel:
           frame_drop_rate 0.02 (a USB camera at 15-30 Hz loses a frame now and then).
         - too_close True: nearer than Min-Z the camera reports nothing; hsr marks it -inf.
         - column_rays True: 2 rays a column instead of 16 (the same depths to 1e-5 m in hsr's
-          worlds, tested), so the 14 032-pixel image costs about what the ideal camera does.
+          2.5-D worlds, tested): a frame costs about a sixth of the per-pixel cast (docs/sim.md).
         """
         return cls(
             "realsense",
