@@ -1,6 +1,7 @@
 """Camera step and capture time per camera model, camera90, raycast backend, in one process.
 
     nice python tools/bench_camera_model.py [--steps 150] [--rounds 2]
+    nice python tools/bench_camera_model.py --profile realsense-per-pixel   # where the time goes
 
 Per camera and round: a fresh NavEnv("camera90", ...), ``--steps`` random steps (seeded;
 resets included), then 50 captures at the final pose. Prints ms per step, ms per capture,
@@ -23,6 +24,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--steps", type=int, default=150)
     ap.add_argument("--rounds", type=int, default=2)
+    ap.add_argument("--profile", metavar="CAMERA", default=None, help="cProfile --steps steps of one camera instead")
     a = ap.parse_args()
     from hsr.sim import NavEnv
     from hsr.sim.sensors import CameraModel, DepthCameraConfig
@@ -33,6 +35,27 @@ def main() -> None:
         "realsense-per-pixel": dict(camera_model="ideal", camera=per_pixel),  # "ideal" applies nothing
         "realsense": dict(camera_model="realsense"),
     }
+    if a.profile is not None:
+        if a.profile not in cameras:
+            ap.error(f"--profile must be one of {', '.join(cameras)}, got {a.profile!r}")
+        import cProfile
+        import pstats
+
+        env = NavEnv("camera90", max_steps=500, **cameras[a.profile])
+        env.reset(seed=0)
+        rng = np.random.default_rng(0)
+
+        def run():
+            for _ in range(a.steps):
+                _, _, term, trunc, _ = env.step(int(rng.integers(env.action_space.n)))
+                if term or trunc:
+                    env.reset()
+
+        prof = cProfile.Profile()
+        prof.runcall(run)
+        env.close()
+        pstats.Stats(prof).sort_stats("tottime").print_stats(8)
+        return
     for rnd in range(a.rounds):
         base = None
         for name, kwargs in cameras.items():
