@@ -559,11 +559,11 @@ class DepthCamera:
         the bottom ray's hit (if a prism blocked it there, the bottom ray, passing the same
         point lower but still above the floor, would have been blocked too), and is blocked
         no later than the top ray's hit (it passes that point lower, so within the prism's
-        [0, top], or it met the floor before). So its depth lies
-        between the two: where they agree to ``_COLUMN_TOL`` (a wall or obstacle face across
-        the whole strip) every row takes the bottom's depth; where neither hits anything within
-        depth_max no row does; the other columns (the floor, the top of a low obstacle, an
-        edge between the two rows, any geometry that is not 2.5-D) are cast ray by ray.
+        [0, top], or it met the floor before). So its depth lies between the two: where they
+        agree to ``_COLUMN_TOL`` (a wall or obstacle face across the whole strip) every row
+        takes the bottom's depth; where neither hits anything within depth_max no row does;
+        the other columns (the floor, the top of a low obstacle, an edge between the two rows,
+        any geometry that is not 2.5-D) are cast ray by ray.
         """
         if self.backend == "render":
             return self._render(pose)
