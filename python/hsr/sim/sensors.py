@@ -562,8 +562,9 @@ class DepthCamera:
         [0, top], or it met the floor before). So its depth lies between the two: where they
         agree to ``_COLUMN_TOL`` (a wall or obstacle face across the whole strip) every row
         takes the bottom's depth; where neither hits anything within depth_max no row does;
-        the other columns (the floor, the top of a low obstacle, an edge between the two rows,
-        any geometry that is not 2.5-D) are cast ray by ray.
+        the other columns (the floor, the top of a low obstacle, an edge between the two rows)
+        are cast ray by ray. Bodies that are not such prisms (an overhang between the two
+        rows) would be missed: simulate them with ``column_rays=False``.
         """
         if self.backend == "render":
             return self._render(pose)
