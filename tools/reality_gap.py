@@ -88,9 +88,7 @@ def main(argv=None) -> int:
             counts = dict.fromkeys(("steps", "too_close_steps", "collisions", "collisions_after_too_close"), 0)
             rep = evaluate(
                 policy,
-                lambda: _counting_env(
-                    counts, sensor=a.sensor, world=world, camera_model=model, too_close=too_close
-                ),
+                lambda: _counting_env(counts, sensor=a.sensor, world=world, camera_model=model, too_close=too_close),
                 minutes=a.minutes,
                 repeats=a.repeats,
                 seed=a.seed,
