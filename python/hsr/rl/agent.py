@@ -43,6 +43,28 @@ class QNetwork(nn.Module):
         return self.net(obs)
 
 
+#: torch's reduction enum for "mean" (huber_loss and its backward take the int)
+_MEAN = 1
+
+
+def _transposed(net: QNetwork) -> list[torch.Tensor]:
+    """[W1.t(), b1, W2.t(), b2, ...]: views of a QNetwork's parameters, as F.linear multiplies them."""
+    return [p.t() if p.dim() == 2 else p for p in net.parameters()]
+
+
+def _forward(wt: list[torch.Tensor], x: torch.Tensor, acts: list[torch.Tensor] | None = None) -> torch.Tensor:
+    """QNetwork.forward on transposed views (:func:`_transposed`), with the kernels F.linear
+    and ReLU call; appends each hidden activation to ``acts`` (the backward pass needs them)."""
+    last = len(wt) // 2 - 1
+    for i in range(last + 1):
+        x = torch.addmm(wt[2 * i + 1], x, wt[2 * i])
+        if i < last:
+            x = torch.relu(x)
+            if acts is not None:
+                acts.append(x)
+    return x
+
+
 def double_q_target(
     online: nn.Module,
     target: nn.Module,
@@ -81,7 +103,9 @@ class DDQNAgent:
         self.target.load_state_dict(self.online.state_dict())
         self.target.requires_grad_(False)
         # fused: one kernel per step over all parameters, not a dozen per tensor
+        # Adam(fused=True)'s semantics and state layout; update() runs its kernel itself
         self.optimizer = torch.optim.Adam(self.online.parameters(), lr=config.lr, fused=True)
+        self._bind()
         self.updates = 0  # gradient steps taken
         self.learning_starts = config.learning_starts  # env steps before the first update
 
@@ -149,21 +173,85 @@ class DDQNAgent:
 
     def update(self, batch: tuple[torch.Tensor, ...]) -> float:
         """One gradient step on a replay batch (tensors, as ReplayBuffer.sample gives);
-        returns the loss."""
+        returns the loss.
+
+        The mathematics of autograd + ``clip_grad_norm_`` + ``torch.optim.Adam(fused=True)``,
+        written out: for these small MLPs an update's time was fixed per-call overhead
+        (building and walking the autograd graph, the optimizer's Python), not arithmetic.
+        Each step calls the aten kernel autograd would call, in its order and on its
+        operands, so the result is bit for bit autograd's (tested against it)."""
         obs, actions, rewards, next_obs, terminated, discounts = batch
-        y = double_q_target(self.online, self.target, rewards, next_obs, terminated, discounts)
-        q = self.online(obs).gather(1, actions.reshape(-1, 1)).squeeze(1)
-        loss = nn.functional.huber_loss(q, y, delta=self.config.huber_delta)
-        self.optimizer.zero_grad(set_to_none=True)
-        loss.backward()
-        nn.utils.clip_grad_norm_(self.online.parameters(), self.config.grad_clip, foreach=True)
-        self.optimizer.step()
+        cfg = self.config
+        w = self._w
+        with torch.inference_mode():
+            # the double-Q target (double_q_target, inlined on the cached weight views)
+            best = _forward(self._wt_online, next_obs).argmax(dim=1, keepdim=True)
+            value = _forward(self._wt_target, next_obs).gather(1, best).squeeze(1)
+            y = rewards + discounts * (1.0 - terminated) * value
+            acts = [obs]  # every layer's input, for the backward pass
+            q_all = _forward(self._wt_online, obs, acts)
+            index = actions.reshape(-1, 1)
+            q = q_all.gather(1, index).squeeze(1)
+            loss = torch._C._nn.huber_loss(q, y, _MEAN, cfg.huber_delta)
+            # backward: d loss / d q, scattered back to the taken actions' columns
+            g_q = torch.ops.aten.huber_loss_backward(self._one, q, y, _MEAN, cfg.huber_delta)
+            g = torch.zeros_like(q_all).scatter_(1, index, g_q.unsqueeze(1))
+            grads = [None] * len(w)
+            for i in range(len(w) // 2 - 1, -1, -1):
+                grads[2 * i] = g.t().mm(acts[i])  # weight (out, in)
+                grads[2 * i + 1] = g.sum(0)  # bias
+                if i:  # through this layer's input and the ReLU that made it
+                    g = torch.ops.aten.threshold_backward(g.mm(w[2 * i]), acts[i], 0)
+            # clip_grad_norm_(foreach=True): the norm of the per-tensor norms
+            total = torch.linalg.vector_norm(torch.stack(torch._foreach_norm(grads, 2.0)), 2.0)
+            torch._foreach_mul_(grads, torch.clamp(cfg.grad_clip / (total + 1e-6), max=1.0))
+            # Adam(fused=True).step(): the same kernel on the optimizer's own state tensors
+            group = self.optimizer.param_groups[0]
+            beta1, beta2 = group["betas"]
+            torch._foreach_add_(self._adam_steps, 1)
+            torch._fused_adam_(
+                w,
+                grads,
+                self._adam_m,
+                self._adam_v,
+                [],
+                self._adam_steps,
+                amsgrad=False,
+                lr=group["lr"],
+                beta1=beta1,
+                beta2=beta2,
+                weight_decay=group["weight_decay"],
+                eps=group["eps"],
+                maximize=False,
+                grad_scale=None,
+                found_inf=None,
+            )
+            if cfg.target_update == "polyak":
+                targets = list(self.target.parameters())
+                torch._foreach_mul_(targets, 1.0 - cfg.tau)
+                torch._foreach_add_(targets, w, alpha=cfg.tau)
         self.updates += 1
-        if self.config.target_update == "polyak":
-            with torch.no_grad():
-                for t, o in zip(self.target.parameters(), self.online.parameters()):
-                    t.mul_(1.0 - self.config.tau).add_(o, alpha=self.config.tau)
         return loss.item()
+
+    def _bind(self) -> None:
+        """Cache what :meth:`update` works on: the online parameters, transposed weight views
+        of both networks, and Adam's per-parameter state in ``self.optimizer.state``, created
+        as ``torch.optim.Adam(fused=True)`` creates it on its first step (so state_dict() and
+        checkpoints keep its layout). Called again after load_state_dict, which replaces the
+        state tensors. (Weights are only ever copied into in place, so views stay valid.)"""
+        self._w = list(self.online.parameters())
+        self._wt_online = _transposed(self.online)
+        self._wt_target = _transposed(self.target)
+        state = self.optimizer.state
+        for p in self._w:
+            if not state[p]:
+                state[p]["step"] = torch.zeros((), dtype=torch.float32)
+                state[p]["exp_avg"] = torch.zeros_like(p, memory_format=torch.preserve_format)
+                state[p]["exp_avg_sq"] = torch.zeros_like(p, memory_format=torch.preserve_format)
+        self._adam_steps = [state[p]["step"] for p in self._w]
+        self._adam_m = [state[p]["exp_avg"] for p in self._w]
+        self._adam_v = [state[p]["exp_avg_sq"] for p in self._w]
+        self._one = torch.ones(())  # d loss / d loss
 
     def sync_target(self) -> None:
         """Hard target update: copy the online weights."""
@@ -182,3 +270,4 @@ class DDQNAgent:
         self.target.load_state_dict(d["target"])
         self.optimizer.load_state_dict(d["optimizer"])
         self.updates = int(d["updates"])
+        self._bind()
