@@ -17,8 +17,29 @@ OBS, ACTIONS = 26, 5
 BASE = DDQNConfig(hidden=(64, 32), lr=1e-3, batch_size=48, n_step=5)
 
 
+def autograd_update(online, target, optimizer, cfg: DDQNConfig, batch) -> tuple[float, float]:
+    """The reference gradient step: returns (loss, gradient norm before clipping).
+    (tools/bench_train.py times training with it too, as the baseline.)"""
+    obs, actions, rewards, next_obs, terminated, discounts = batch
+    with torch.no_grad():
+        best = online(next_obs).argmax(dim=1, keepdim=True)
+        value = target(next_obs).gather(1, best).squeeze(1)
+        y = rewards + discounts * (1.0 - terminated) * value
+    q = online(obs).gather(1, actions.reshape(-1, 1)).squeeze(1)
+    loss = nn.functional.huber_loss(q, y, delta=cfg.huber_delta)
+    optimizer.zero_grad(set_to_none=True)
+    loss.backward()
+    norm = nn.utils.clip_grad_norm_(online.parameters(), cfg.grad_clip, foreach=True)
+    optimizer.step()
+    if cfg.target_update == "polyak":
+        with torch.no_grad():
+            for t, o in zip(target.parameters(), online.parameters()):
+                t.mul_(1.0 - cfg.tau).add_(o, alpha=cfg.tau)
+    return loss.item(), float(norm)
+
+
 class Reference:
-    """The autograd update: same networks (deep copies of an agent's), same Adam settings."""
+    """The autograd update on its own copies of an agent's networks, with its own Adam."""
 
     def __init__(self, agent: DDQNAgent) -> None:
         self.cfg = agent.config
@@ -28,23 +49,9 @@ class Reference:
         self.pre_clip_norms = []
 
     def update(self, batch) -> float:
-        obs, actions, rewards, next_obs, terminated, discounts = batch
-        with torch.no_grad():
-            best = self.online(next_obs).argmax(dim=1, keepdim=True)
-            value = self.target(next_obs).gather(1, best).squeeze(1)
-            y = rewards + discounts * (1.0 - terminated) * value
-        q = self.online(obs).gather(1, actions.reshape(-1, 1)).squeeze(1)
-        loss = nn.functional.huber_loss(q, y, delta=self.cfg.huber_delta)
-        self.optimizer.zero_grad(set_to_none=True)
-        loss.backward()
-        norm = nn.utils.clip_grad_norm_(self.online.parameters(), self.cfg.grad_clip, foreach=True)
-        self.pre_clip_norms.append(float(norm))
-        self.optimizer.step()
-        if self.cfg.target_update == "polyak":
-            with torch.no_grad():
-                for t, o in zip(self.target.parameters(), self.online.parameters()):
-                    t.mul_(1.0 - self.cfg.tau).add_(o, alpha=self.cfg.tau)
-        return loss.item()
+        loss, norm = autograd_update(self.online, self.target, self.optimizer, self.cfg, batch)
+        self.pre_clip_norms.append(norm)
+        return loss
 
     def sync_target(self) -> None:
         self.target.load_state_dict(self.online.state_dict())
@@ -202,7 +209,14 @@ def test_learn_from_replay_equals_autograd():
     rb = ReplayBuffer(500, OBS)
     rng = np.random.default_rng(0)
     for s in range(300):
-        rb.add(rng.normal(size=OBS), int(rng.integers(ACTIONS)), float(rng.normal()), rng.normal(size=OBS), s % 17 == 0, 0.99)
+        rb.add(
+            rng.normal(size=OBS),
+            int(rng.integers(ACTIONS)),
+            float(rng.normal()),
+            rng.normal(size=OBS),
+            s % 17 == 0,
+            0.99,
+        )
     rng_a, rng_b = np.random.default_rng(1), np.random.default_rng(1)
     ref_agent = DDQNAgent(OBS, ACTIONS, cfg)
     ref_agent.update = ref.update

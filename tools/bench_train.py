@@ -3,13 +3,19 @@
     python tools/bench_train.py                          # laser and camera90, every figure
     python tools/bench_train.py --sensors laser --steps 5000 --no-sb3
     python tools/bench_train.py --recipes fast --set fast:replay_ratio=0.125
+    python tools/bench_train.py --updates       # only the gradient step, against autograd
 
 For each sensor, one after the other in this process, on one torch thread:
 
+- ``update``: CPU microseconds of one gradient step (``DDQNAgent.update``) for each recipe's
+  network and batch, beside the autograd reference it replaced (tests/test_agent_update.py),
+  alternating in this process (``--updates``: only these lines);
 - ``env``: the environment alone (``gymnasium.make("hsr/Nav-v0")``), random actions;
 - one line per recipe (``hsr.rl.config.RECIPES``): ``hsr.rl.train`` with learning, timed over
   ``--steps`` environment steps after ``learning_starts`` (set to 500 for all, so the timing
   covers learning, not warm-up);
+- ``--autograd``: below each recipe, the same training with the autograd gradient step
+  (tests/test_agent_update.py's reference: the update before it was written out);
 - ``sb3``: stable-baselines3's DQN (net [256, 256], train_freq 1, batch 64, one gradient step
   per environment step, target copies every 500 steps) on the same environment, timed the
   same way (``pip install 'hsr[bench]'``; skipped with a note when it is not installed);
@@ -29,12 +35,16 @@ import argparse
 import json
 import os
 import platform
+import sys
 import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 
 LEARNING_STARTS = 500
+#: observation size of the laser and camera sensors (24 beams, heading, distance)
+OBS_DIM = 26
 
 
 def env_only(make_env, steps: int) -> float:
@@ -64,21 +74,43 @@ def _rates(m: dict) -> tuple[float, float]:
     return n / (m["t1"] - m["t0"]), n / (m["c1"] - m["c0"])
 
 
-def hsr_train(make_env, steps: int, config) -> tuple[float, float]:
-    """hsr's environment steps per second during learning (after learning_starts)."""
-    from hsr.rl import train
+def _reference():
+    """tests/test_agent_update.py's autograd reference of DDQNAgent.update."""
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+    import test_agent_update
+
+    return test_agent_update
+
+
+def hsr_train(make_env, steps: int, config, autograd: bool = False) -> tuple[float, float]:
+    """hsr's environment steps per second during learning (after learning_starts); with
+    ``autograd``, each gradient step is the autograd reference's (the update before it was
+    written out: the baseline)."""
+    from hsr.rl import DDQNAgent, train
 
     marks = {}
-    with tempfile.TemporaryDirectory() as out:
-        train(
-            make_env,
-            config.learning_starts + steps,
-            out,
-            config,
-            checkpoint_every=10**9,
-            progress=False,
-            on_step=lambda s: _mark(marks, s["step"]),
-        )
+    original = DDQNAgent.update
+    if autograd:
+        step = _reference().autograd_update
+
+        def update(self, batch):
+            self.updates += 1
+            return step(self.online, self.target, self.optimizer, self.config, batch)[0]
+
+        DDQNAgent.update = update
+    try:
+        with tempfile.TemporaryDirectory() as out:
+            train(
+                make_env,
+                config.learning_starts + steps,
+                out,
+                config,
+                checkpoint_every=10**9,
+                progress=False,
+                on_step=lambda s: _mark(marks, s["step"]),
+            )
+    finally:
+        DDQNAgent.update = original
     return _rates(marks)
 
 
@@ -121,6 +153,38 @@ def sb3_train(make_env, steps: int) -> tuple[float, float] | None:
     return _rates(clock.marks)
 
 
+def update_cost(config, rounds: int = 7, calls: int = 100) -> tuple[float, float]:
+    """CPU microseconds per gradient step of (``DDQNAgent.update``, the autograd reference of
+    tests/test_agent_update.py) for the config's network and batch: both from the same
+    weights, on the same batch, alternating rounds of ``calls`` steps (so a change in load
+    hits both); the median round of each."""
+    import torch
+    from hsr.rl import DDQNAgent
+
+    torch.manual_seed(0)
+    agent = DDQNAgent(OBS_DIM, 5, config)
+    ref = _reference().Reference(agent)
+    g = torch.Generator().manual_seed(0)
+    n = config.batch_size
+    batch = (
+        torch.randn(n, OBS_DIM, generator=g),
+        torch.randint(0, 5, (n,), generator=g),
+        torch.randn(n, generator=g),
+        torch.randn(n, OBS_DIM, generator=g),
+        (torch.rand(n, generator=g) < 0.1).float(),
+        torch.full((n,), 0.99**5),
+    )
+    times = {"new": [], "ref": []}
+    for _ in range(rounds):
+        for name, step in (("new", agent.update), ("ref", ref.update)):
+            step(batch)  # warm
+            c = time.process_time()
+            for _ in range(calls):
+                step(batch)
+            times[name].append((time.process_time() - c) / calls * 1e6)
+    return float(np.median(times["new"])), float(np.median(times["ref"]))
+
+
 def evaluation_wall(make_env, batched: bool) -> float:
     """Wall seconds of one 5 x 5-minute greedy evaluation of the shipped laser policy
     (``on_step`` makes the repeats run one after the other: the unbatched baseline)."""
@@ -140,12 +204,20 @@ def main(argv=None) -> int:
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sensors", default="laser,camera90")
-    ap.add_argument("--recipes", default="reproduce-v1,fast", help="comma-separated RECIPES names")
+    ap.add_argument(
+        "--recipes",
+        default="reproduce-v1,fast",
+        help="comma-separated RECIPES names (a name not in RECIPES starts from the defaults: --set its fields)",
+    )
     ap.add_argument("--steps", type=int, default=3000, help="learning steps timed per line")
     ap.add_argument(
         "--set", action="append", default=[], metavar="RECIPE:KEY=VALUE", help="override a recipe's DDQNConfig field"
     )
     ap.add_argument("--no-sb3", action="store_true", help="skip the stable-baselines3 line")
+    ap.add_argument("--updates", action="store_true", help="only the gradient-step cost per recipe, against autograd")
+    ap.add_argument(
+        "--autograd", action="store_true", help="also train each recipe with the autograd update (the baseline)"
+    )
     ap.add_argument("--no-eval", action="store_true", help="skip the evaluation timing")
     ap.add_argument("--json", default=None)
     args = ap.parse_args(argv)
@@ -153,7 +225,11 @@ def main(argv=None) -> int:
     recipes = [r.strip() for r in args.recipes.split(",") if r.strip()]
     configs = {}
     for name in recipes:
-        over = dict(RECIPES[name])
+        if name not in RECIPES and not any(item.startswith(name + ":") for item in args.set):
+            ap.error(
+                f"unknown recipe {name!r} (RECIPES: {', '.join(RECIPES)}; or define it with --set {name}:KEY=VALUE)"
+            )
+        over = dict(RECIPES.get(name, {}))
         for item in args.set:
             target, _, kv = item.partition(":")
             k, _, v = kv.partition("=")
@@ -170,8 +246,17 @@ def main(argv=None) -> int:
             f"  {name}: n_envs {c.n_envs}, replay_ratio {c.replay_ratio}, batch {c.batch_size}, "
             f"hidden {list(c.hidden)}, n_step {c.n_step}"
         )
-    results = {"load_average": os.getloadavg()[0], "steps": args.steps, "sensors": {}}
-    for sensor in args.sensors.split(","):
+    results = {"load_average": os.getloadavg()[0], "steps": args.steps, "sensors": {}, "updates": {}}
+    print("\none gradient step, CPU us (DDQNAgent.update; the autograd reference, same process)")
+    for name, c in configs.items():
+        new, ref = update_cost(c)
+        results["updates"][name] = {"update_us": new, "autograd_us": ref}
+        print(
+            f"  {name + ' ' + str(list(c.hidden)) + ' b' + str(c.batch_size):<26}{new:>7.0f} {ref:>7.0f}   x{ref / new:.2f}"
+        )
+    if args.updates:
+        args.sensors = ""
+    for sensor in filter(None, args.sensors.split(",")):
 
         def make(sensor=sensor):
             return gym.make("hsr/Nav-v0", sensor=sensor)
@@ -179,6 +264,8 @@ def main(argv=None) -> int:
         r = {"env": env_only(make, args.steps)}
         for name, c in configs.items():
             r[name] = hsr_train(make, args.steps, c)
+            if args.autograd:
+                r[name + " autograd"] = hsr_train(make, args.steps, c, autograd=True)
         if not args.no_sb3:
             r["sb3"] = sb3_train(make, args.steps)
         print(f"\n{sensor}: environment steps per second (wall clock; per CPU second of this process)")
@@ -192,6 +279,11 @@ def main(argv=None) -> int:
             if name != first:
                 line += f"   x{w / r[first][0]:.2f} {first} (x{c / r[first][1]:.2f})"
             print(line)
+            if args.autograd:
+                (wa, ca) = r[name + " autograd"]
+                print(
+                    f"  {'  autograd':<16}{wa:>9.0f} ({ca:.0f})   the update {w / wa:.2f}x faster ({c / ca:.2f}x per CPU s)"
+                )
         if not args.no_sb3:
             print(
                 f"  {'sb3 DQN':<16}{r['sb3'][0]:>9.0f} ({r['sb3'][1]:.0f})"
