@@ -13,7 +13,9 @@ the replay ratio owes by then and the hard target copies due (no loop does eithe
 
 from __future__ import annotations
 
+import functools
 import math
+from collections.abc import Callable
 
 import numpy as np
 import torch
@@ -66,15 +68,16 @@ def _forward(wt: list[torch.Tensor], x: torch.Tensor, acts: list[torch.Tensor] |
 
 
 def double_q_target(
-    online: nn.Module,
-    target: nn.Module,
+    online: Callable[[torch.Tensor], torch.Tensor],
+    target: Callable[[torch.Tensor], torch.Tensor],
     rewards: torch.Tensor,
     next_obs: torch.Tensor,
     terminated: torch.Tensor,
     discount: float | torch.Tensor,
 ) -> torch.Tensor:
-    """The double-Q target: the online net's argmax, valued by the target net. ``discount`` is
-    gamma, or a per-sample gamma**k for k-step transitions."""
+    """The double-Q target: the online net's argmax, valued by the target net (each a QNetwork
+    or a function of the observations). ``discount`` is gamma, or a per-sample gamma**k for
+    k-step transitions."""
     with torch.no_grad():
         best = online(next_obs).argmax(dim=1, keepdim=True)
         value = target(next_obs).gather(1, best).squeeze(1)
@@ -102,8 +105,8 @@ class DDQNAgent:
         self.target = QNetwork(obs_dim, n_actions, config.hidden)
         self.target.load_state_dict(self.online.state_dict())
         self.target.requires_grad_(False)
-        # fused: one kernel per step over all parameters, not a dozen per tensor
-        # Adam(fused=True)'s semantics and state layout; update() runs its kernel itself
+        # fused: one kernel per step over all parameters, not a dozen per tensor. update()
+        # calls that kernel itself, on this optimizer's state (its layout is the checkpoints')
         self.optimizer = torch.optim.Adam(self.online.parameters(), lr=config.lr, fused=True)
         self._bind()
         self.updates = 0  # gradient steps taken
@@ -176,18 +179,15 @@ class DDQNAgent:
         returns the loss.
 
         The mathematics of autograd + ``clip_grad_norm_`` + ``torch.optim.Adam(fused=True)``,
-        written out: for these small MLPs an update's time was fixed per-call overhead
-        (building and walking the autograd graph, the optimizer's Python), not arithmetic.
-        Each step calls the aten kernel autograd would call, in its order and on its
-        operands, so the result is bit for bit autograd's (tested against it)."""
+        written out: for these small MLPs most of an autograd update was per-call overhead
+        (building and walking the graph, module calls, the optimizer's Python), not the
+        matrix products. Each step here calls the aten kernel autograd calls, in its order
+        and on its operands, so the result is bit for bit autograd's (tested against it)."""
         obs, actions, rewards, next_obs, terminated, discounts = batch
         cfg = self.config
         w = self._w
         with torch.inference_mode():
-            # the double-Q target (double_q_target, inlined on the cached weight views)
-            best = _forward(self._wt_online, next_obs).argmax(dim=1, keepdim=True)
-            value = _forward(self._wt_target, next_obs).gather(1, best).squeeze(1)
-            y = rewards + discounts * (1.0 - terminated) * value
+            y = double_q_target(self._q_online, self._q_target, rewards, next_obs, terminated, discounts)
             acts = [obs]  # every layer's input, for the backward pass
             q_all = _forward(self._wt_online, obs, acts)
             index = actions.reshape(-1, 1)
@@ -241,7 +241,8 @@ class DDQNAgent:
         state tensors. (Weights are only ever copied into in place, so views stay valid.)"""
         self._w = list(self.online.parameters())
         self._wt_online = _transposed(self.online)
-        self._wt_target = _transposed(self.target)
+        self._q_online = functools.partial(_forward, self._wt_online)  # = self.online, leaner
+        self._q_target = functools.partial(_forward, _transposed(self.target))
         state = self.optimizer.state
         for p in self._w:
             if not state[p]:
