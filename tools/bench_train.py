@@ -76,7 +76,9 @@ def _rates(m: dict) -> tuple[float, float]:
 
 def _reference():
     """tests/test_agent_update.py's autograd reference of DDQNAgent.update."""
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+    tests = str(Path(__file__).resolve().parents[1] / "tests")
+    if tests not in sys.path:
+        sys.path.insert(0, tests)
     import test_agent_update
 
     return test_agent_update
