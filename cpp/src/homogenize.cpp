@@ -370,12 +370,37 @@ struct DepthTablesT {
   }
 };
 
+// The column sweep (a level camera's depth image, see build_sweep): per image type T and depth
+// scale, over one DepthTablesT. A pixel's raw value x is in its row's height window iff
+// lo[v] <= x <= hi[v], and a fast column's pixel in that window is fast and in the range band
+// iff collo[u] <= key(x) <= colhi[u] (keys: raw_key below; colhi -1: none).
+template <typename T, typename C>
+struct SweepTablesT {
+  std::shared_ptr<const DepthTablesT<C>> base;
+  double scale = 0;
+  bool ok = false;               // false: this geometry takes the per-pixel fast pass
+  std::vector<T> lo, hi;         // per row
+  std::vector<std::int64_t> collo, colhi;  // per column
+  std::vector<Eigen::Index> exact_cols;    // complex columns and the non-monotone ones
+  std::vector<unsigned char> swept;        // per column: 1 if its minimum is used
+
+  bool matches(const std::shared_ptr<const DepthTablesT<C>>& b, double s) const {
+    return base == b && scale == s;
+  }
+};
+
 struct DepthCache {
   std::mutex mu;
   std::shared_ptr<const DepthTablesT<float>> f;
   std::shared_ptr<const DepthTablesT<double>> d;
+  std::shared_ptr<const SweepTablesT<std::uint16_t, float>> sweep_u16;
+  std::shared_ptr<const SweepTablesT<float, float>> sweep_f;
+  std::shared_ptr<const SweepTablesT<double, double>> sweep_d;
   std::shared_ptr<const DepthTablesT<float>>& slot(float*) { return f; }
   std::shared_ptr<const DepthTablesT<double>>& slot(double*) { return d; }
+  auto& sweep_slot(std::uint16_t*) { return sweep_u16; }
+  auto& sweep_slot(float*) { return sweep_f; }
+  auto& sweep_slot(double*) { return sweep_d; }
 };
 
 namespace {
@@ -617,6 +642,154 @@ bool fast_row(Eigen::Index W, const T* __restrict db, C scale, const C* __restri
   return any != 0;
 }
 
+// The non-negative values of an image type, in order, as integer keys: an integer type's values
+// themselves; a float's bit patterns from +0 to +inf, which order the non-negative floats as
+// their values are ordered. raw_top: the largest key (the sweep's "no pixel" value).
+template <typename T>
+constexpr std::int64_t raw_top() {
+  if constexpr (std::is_integral<T>::value) {
+    return std::numeric_limits<T>::max();
+  } else if constexpr (std::is_same<T, float>::value) {
+    return 0x7F800000;
+  } else {
+    return 0x7FF0000000000000;
+  }
+}
+
+template <typename T>
+T raw_val(std::int64_t k) {
+  if constexpr (std::is_integral<T>::value) {
+    return static_cast<T>(k);
+  } else {
+    using Bits = std::conditional_t<std::is_same<T, float>::value, std::uint32_t, std::uint64_t>;
+    const Bits b = static_cast<Bits>(k);
+    T x;
+    std::memcpy(&x, &b, sizeof x);
+    return x;
+  }
+}
+
+template <typename T>
+std::int64_t raw_key(T x) {  // x >= +0
+  if constexpr (std::is_integral<T>::value) {
+    return static_cast<std::int64_t>(x);
+  } else {
+    using Bits = std::conditional_t<std::is_same<T, float>::value, std::uint32_t, std::uint64_t>;
+    Bits b;
+    std::memcpy(&b, &x, sizeof x);
+    return static_cast<std::int64_t>(b);
+  }
+}
+
+// The first key in [0, raw_top] where the monotone (false..true) pred of the raw value holds;
+// raw_top + 1: none.
+template <typename T, typename Pred>
+std::int64_t first_key(const Pred& pred) {
+  std::int64_t l = 0, r = raw_top<T>() + 1;
+  while (l < r) {
+    const std::int64_t m = l + (r - l) / 2;
+    if (pred(raw_val<T>(m)))
+      r = m;
+    else
+      l = m + 1;
+  }
+  return l;
+}
+
+// The column sweep's tables. A level camera (no roll: DepthTablesT::windows; no tilt: every
+// column's horizontal ray part colx + rowx, coly + rowy the same in every row) sees each column
+// as one vertical ray fan: a pixel's x, y and so its range depend on the column and the depth
+// only. Where |X| and |Y| cannot decrease as the depth grows (the camera's offset does not
+// point against the column's ray: checked per column), rounding is monotone and the range is a
+// non-decreasing function of the raw value, so over the pixels of a column inside their rows'
+// height windows the one with the smallest raw value is the nearest. The per-pixel work is then
+// a window compare and a lane-wise minimum per column; afterwards a column whose minimum lies
+// below collo (nearer than range_min, dsafe or min_depth: the cases the fast pass would drop or
+// send to the exact kernel) takes the exact kernel, and one above colhi (beyond range_max)
+// holds nothing. Raw bounds come from bisection over the raw values through the same float
+// expressions the fast pass evaluates, so membership is the fast pass's, bit for bit.
+// Not ok (the per-pixel fast pass runs): a rolled camera, a float image with min_depth (its
+// -inf pixels are too close but in no window), or an integer image whose range band admits
+// its largest value (the "no pixel" marker).
+template <typename T, typename C>
+std::shared_ptr<const SweepTablesT<T, C>> build_sweep(const Homogenizer& h,
+                                                      std::shared_ptr<const DepthTablesT<C>> base,
+                                                      double scale_d) {
+  auto sw = std::make_shared<SweepTablesT<T, C>>();
+  SweepTablesT<T, C>& S = *sw;
+  S.base = base;
+  S.scale = scale_d;
+  const DepthTablesT<C>& B = *base;
+  const Eigen::Index W = B.W, H = B.H;
+  const bool too_close = h.options().min_depth.has_value();
+  if (!B.windows || W == 0 || H == 0 || (too_close && !std::is_integral<T>::value)) return sw;
+  const C scale = static_cast<C>(scale_d);
+  auto depth = [&](T x) { return static_cast<C>(x) * scale; };  // as DepthView defines it
+  const Eigen::Matrix4d& E = h.extrinsic();
+  const C tx = static_cast<C>(E(0, 3)), ty = static_cast<C>(E(1, 3));
+  const C r2lo = squared_threshold(static_cast<C>(h.spec().range_min()), true);
+  const C r2hi = squared_threshold(static_cast<C>(h.spec().range_max()), false);
+  const C md = too_close ? static_cast<C>(*h.options().min_depth) : C(0);
+  S.collo.assign(W, 0);
+  S.colhi.assign(W, -1);
+  S.swept.assign(W, 0);
+  std::int64_t hicap = -1;
+  for (Eigen::Index u = 0; u < W; ++u) {
+    const C ax = B.colx[u] + B.rowx[0], ay = B.coly[u] + B.rowy[0];
+    bool level = true;
+    for (Eigen::Index v = 1; level && v < H; ++v)
+      level = (B.colx[u] + B.rowx[v] == ax) && (B.coly[u] + B.rowy[v] == ay);
+    const bool mono = ((ax >= C(0) && tx >= C(0)) || (ax <= C(0) && tx <= C(0))) &&
+                      ((ay >= C(0) && ty >= C(0)) || (ay <= C(0) && ty <= C(0)));
+    if (B.beam[u] == kExact || !level || !mono) {
+      S.exact_cols.push_back(u);
+      continue;
+    }
+    auto r2 = [&](T x) {  // the fast pass's expressions (fast_row), in the same order
+      const C dv = depth(x);
+      const C Xv = dv * ax + tx, Yv = dv * ay + ty;
+      return Xv * Xv + Yv * Yv;
+    };
+    const C ds = B.dsafe[u];
+    std::int64_t lo = first_key<T>([&](T x) { return r2(x) >= r2lo; });
+    lo = std::max(lo, first_key<T>([&](T x) { return depth(x) >= ds; }));
+    if (too_close) lo = std::max(lo, first_key<T>([&](T x) { return depth(x) >= md; }));
+    S.collo[u] = lo;
+    S.colhi[u] = first_key<T>([&](T x) { return r2(x) > r2hi; }) - 1;
+    S.swept[u] = 1;
+    hicap = std::max(hicap, S.colhi[u]);
+  }
+  if (std::is_integral<T>::value && hicap >= raw_top<T>()) return sw;
+  // The row windows, clipped to the largest colhi: a pixel beyond it is beyond range_max in
+  // every swept column, and an integer image's top value stays free for "no pixel".
+  S.lo.resize(H);
+  S.hi.resize(H);
+  for (Eigen::Index v = 0; v < H; ++v) {
+    const C dlo = B.dlo[v], dhi = B.dhi[v];
+    const std::int64_t a = first_key<T>([&](T x) { return depth(x) >= dlo; });
+    const std::int64_t b =
+        std::min(first_key<T>([&](T x) { return depth(x) > dhi; }) - 1, std::max<std::int64_t>(hicap, 0));
+    const bool empty = !(dlo <= dhi) || a > b;
+    S.lo[v] = raw_val<T>(empty ? raw_top<T>() : a);
+    S.hi[v] = raw_val<T>(empty ? 0 : b);
+  }
+  S.ok = true;
+  return sw;
+}
+
+// The sweep's pass over one row: the lane-wise minimum, per column, of the raw values inside
+// the row's window [lo, hi] (others: raw_top). One loop, compares, a select and a min on T (16
+// uint16 lanes per AVX2 instruction): shaped for the auto-vectorizer.
+template <typename T>
+void sweep_row(Eigen::Index W, const T* __restrict x, T lo, T hi, T* __restrict acc) {
+  const T none = raw_val<T>(raw_top<T>());
+  for (Eigen::Index u = 0; u < W; ++u) {
+    const T v = x[u];
+    const T c = ((v >= lo) & (v <= hi)) ? v : none;
+    acc[u] = c < acc[u] ? c : acc[u];
+  }
+}
+
 }  // namespace
 
 void check_rigid(const Eigen::Matrix4d& m, const char* name) {
@@ -750,13 +923,18 @@ void Homogenizer::from_depth(const DepthView<T>& D, const PinholeIntrinsics& K, 
   const Binner<C> bin(*this);
   const Eigen::Index W = D.cols, H = D.rows;
   std::shared_ptr<const DepthTablesT<C>> tables;
+  std::shared_ptr<const SweepTablesT<T, C>> sweep;
   {
     std::lock_guard<std::mutex> lock(depth_cache_->mu);
     auto& slot = depth_cache_->slot(static_cast<C*>(nullptr));
     if (!slot || !slot->matches(W, H, K)) slot = build_tables<C>(*this, W, H, K);
     tables = slot;
+    auto& ss = depth_cache_->sweep_slot(static_cast<T*>(nullptr));
+    if (!ss || !ss->matches(tables, D.scale)) ss = build_sweep<T, C>(*this, tables, D.scale);
+    sweep = ss;
   }
   const DepthTablesT<C>& tab = *tables;
+  const SweepTablesT<T, C>& sw = *sweep;
   const Eigen::Vector3d t = extrinsic_.topRightCorner<3, 1>();
   // The footprint's half-length in the robot's xy plane per metre of depth; seen from the
   // origin at range r it spans at most asin(h/r) <= 1.05 h/r rad while h/r <= 1/2.
@@ -861,15 +1039,46 @@ void Homogenizer::from_depth(const DepthView<T>& D, const PinholeIntrinsics& K, 
             }
           };
 
+          // A strided row is gathered first (scale 1 then keeps the values bit for bit).
+          auto row_src = [&](Eigen::Index v) {
+            const T* row = D.data + v * D.row_stride;
+            if (D.col_stride == 1) return row;
+            for (Eigen::Index u = 0; u < W; ++u) rowbuf[u] = row[u * D.col_stride];
+            return static_cast<const T*>(rowbuf.data());
+          };
+          // The exact kernel on the pixels of rows [v0, v1) in `cols`.
+          auto exact_rows = [&]() {
+            for (Eigen::Index v = v0; v < v1 && !cols.empty(); ++v) {
+              const T* src = row_src(v);
+              exact(v, tab.rowx[v], tab.rowy[v], tab.rowz[v],
+                    [&](Eigen::Index u) { return static_cast<C>(src[u]) * scale; });
+            }
+          };
+
+          if (sw.ok) {  // the column sweep (build_sweep)
+            const T none = raw_val<T>(raw_top<T>());
+            std::vector<T> acc(W, none);
+            for (Eigen::Index v = v0; v < v1; ++v) sweep_row(W, row_src(v), sw.lo[v], sw.hi[v], acc.data());
+            cols.assign(sw.exact_cols.begin(), sw.exact_cols.end());
+            const C rx = tab.rowx[0], ry = tab.rowy[0];  // the same sums in every row (level)
+            for (Eigen::Index u = 0; u < W; ++u) {
+              if (!sw.swept[u]) continue;
+              const std::int64_t k = raw_key(acc[u]);
+              if (k < sw.collo[u]) {
+                cols.push_back(u);  // a pixel the fast pass drops or sends exact: all exact
+              } else if (k <= sw.colhi[u] && tab.beam[u] >= 0) {
+                const C dv = static_cast<C>(acc[u]) * scale;
+                const C Xv = dv * (cxp[u] + rx) + tx, Yv = dv * (cyp[u] + ry) + ty;
+                Binner<C>::keep_min(bins, tab.beam[u], std::sqrt(Xv * Xv + Yv * Yv));
+              }
+            }
+            exact_rows();
+            return;
+          }
+
           for (Eigen::Index v = v0; v < v1; ++v) {
             const C rx = tab.rowx[v], ry = tab.rowy[v], rz = tab.rowz[v];
-            const T* row = D.data + v * D.row_stride;
-            // A strided row is gathered first (scale 1 then keeps the values bit for bit).
-            const T* src = row;
-            if (D.col_stride != 1) {
-              for (Eigen::Index u = 0; u < W; ++u) rowbuf[u] = row[u * D.col_stride];
-              src = rowbuf.data();
-            }
+            const T* src = row_src(v);
             auto depth_at = [&](Eigen::Index u) { return static_cast<C>(src[u]) * scale; };
             // The fast pass over every column (complex columns' values are ignored): valid pixels
             // beyond dsafe fold into their column's minimum of x^2 + y^2; the others are flagged.
