@@ -1489,6 +1489,101 @@ def test_from_depth_equals_cloud_path_on_tilted_and_rolled_cameras(pose, spec_na
         assert (fp[fin] <= out[fin]).all()
 
 
+def ref_too_close(pts, ref, T, zmin, zmax, close, a=None):
+    """ref_homogenize (ref_aperture with a) plus REP-117's too-close state: a too-close pixel
+    (mask `close`) is no return, and a beam with no return but a too-close pixel whose point is
+    in the height band reads -inf; the range band does not apply to too-close pixels."""
+    p = np.asarray(pts, np.float64).reshape(-1, 3)
+    close = close.reshape(-1)
+    valid = np.where(close[:, None], np.nan, p)
+    out = ref_homogenize(valid, ref, T, zmin, zmax) if a is None else ref_aperture(valid, ref, a, T, zmin, zmax)
+    q = to_robot(p[close], T)
+    q = q[(q[:, 2] >= zmin) & (q[:, 2] <= zmax)]
+    phi = np.arctan2(q[:, 1], q[:, 0])
+    k = ref.beam(phi)
+    if a is not None:
+        dev = np.abs(np.remainder(phi - (ref.amin + k * ref.inc) + math.pi, TWO_PI) - math.pi)
+        k = k[dev <= a]
+    k = k[k >= 0]
+    out[np.intersect1d(k, np.flatnonzero(np.isposinf(out)))] = -np.inf
+    return out
+
+
+# Level cameras: every column is one vertical ray fan, the depth kernel's column sweep.
+LEVEL_POSES = {
+    "level": camera_pose(),
+    "level_yaw": camera_pose(yaw=0.4),
+    "level_right": camera_pose(yaw=-0.7, t=(0.05, -0.1, 0.3)),
+    # the offset points against the rays of some columns (their range is not monotone in
+    # the depth): the per-pixel pass
+    "level_side_offset": camera_pose(t=(0.05, 0.2, 0.2)),
+    "tilted": camera_pose(pitch=0.3),
+    "rolled": camera_pose(roll=0.2),
+}
+
+
+@pytest.mark.parametrize("kind", ["f32", "u16mm"])
+@pytest.mark.parametrize("opts", ["plain", "min_depth", "aperture"])
+@pytest.mark.parametrize("spec_name", ["fov90", "laser24", "fov180_r"])
+@pytest.mark.parametrize("pose", sorted(LEVEL_POSES))
+def test_from_depth_level_cameras_match_reference_and_cloud(pose, spec_name, opts, kind):
+    # A room with pixels nearer than range_min, too close (min_depth), beyond range_max and at
+    # the largest uint16 value, on level cameras (the column sweep) and, as controls, a tilted
+    # and a rolled one (the per-pixel pass): the numpy reference and the cloud path agree.
+    spec, ref = get_spec(spec_name)
+    rng = np.random.default_rng(seed_of(pose, spec_name, opts, kind))
+    H, W = 60, 160
+    fx, fy, cx, cy = intrinsics(H, W)
+    T = LEVEL_POSES[pose]
+    zmin, zmax = -0.1, 0.45
+    kw = {}
+    a = None
+    if opts == "min_depth":
+        kw["min_depth"] = 0.2475  # not a whole millimetre: no tie between float and double
+    elif opts == "aperture":
+        a = 0.3 * spec.angle_increment
+        kw["aperture"] = a
+    h = hsr.Homogenizer(spec, extrinsic=T, min_height=zmin, max_height=zmax, **kw)
+    for rep in range(2):
+        d = scene_depth(rng, H, W, fx, fy, cx, cy)
+        d[rng.random(d.shape) < 0.01] = rng.uniform(0.01, 0.1)  # nearer than range_min
+        d[rng.random(d.shape) < 0.01] = rng.uniform(0.12, 0.25)  # too close with min_depth
+        d[rng.random(d.shape) < 0.02] = rng.uniform(4.0, 70.0)  # beyond range_max
+        if rep == 1:
+            d[:, rng.integers(0, W, 8)] = 0.03  # whole columns nearer than range_min
+            d[:, W // 2 - 30 : W // 2 + 30] = 0.2  # too close with min_depth: a -inf beam
+        scale = 1.0
+        if kind == "u16mm":
+            with np.errstate(invalid="ignore"):
+                mm = np.where(np.isfinite(d) & (d > 0), np.round(d * 1000), 0)
+            d, scale = np.clip(mm, 0, 65535).astype(np.uint16), 0.001
+        else:
+            d = d.astype(np.float32)
+        d = sanitize_depth(d, ref, T, zmin, zmax, fx, fy, cx, cy, scale)
+        if a is not None:
+            pts = aperture_generic(ref_backproject(d, fx, fy, cx, cy, scale), ref, a, T)
+            d = np.where(np.isnan(pts[:, 2]).reshape(d.shape), 0, d).astype(d.dtype)
+        pts = ref_backproject(d, fx, fy, cx, cy, scale)
+        with np.errstate(invalid="ignore"):
+            close = (pts[..., 2] < 0.2475) if opts == "min_depth" else np.zeros(d.shape, bool)
+        expected = ref_too_close(pts, ref, T, zmin, zmax, close, a)
+        out = h.from_depth(d, fx, fy, cx, cy, depth_scale=scale, footprint=False)
+        cloud = h(pts.astype(np.float32) if kind == "f32" else pts)
+        for want in (expected, cloud):  # -inf (too close) and +inf where the reference has them
+            np.testing.assert_array_equal(out[np.isinf(want)], want[np.isinf(want)], err_msg=pose)
+            assert_scan(np.where(np.isneginf(out), np.inf, out), np.abs(want), ref, atol=5e-6, msg=pose)
+        if opts == "min_depth" and rep == 1 and pose.startswith("level"):
+            assert np.isneginf(expected).any()
+        assert np.isfinite(expected).sum() >= (2 if pose != "tilted" else 0)
+        # two threads: the same scan, bit for bit
+        h2 = hsr.Homogenizer(spec, extrinsic=T, min_height=zmin, max_height=zmax, n_threads=2, **kw)
+        big = np.tile(d, (8, 1))
+        Hb = big.shape[0]
+        one = h.from_depth(big, fx, fy, cx, Hb / 2 - 0.5, depth_scale=scale, footprint=False)
+        two = h2.from_depth(big, fx, fy, cx, Hb / 2 - 0.5, depth_scale=scale, footprint=False)
+        np.testing.assert_array_equal(one, two)
+
+
 def test_from_depth_tables_follow_size_and_intrinsics():
     # the cached tables are per (size, intrinsics): alternating frames give what a fresh
     # Homogenizer gives

@@ -373,15 +373,17 @@ struct DepthTablesT {
 // The column sweep (a level camera's depth image, see build_sweep): per image type T and depth
 // scale, over one DepthTablesT. A pixel's raw value x is in its row's height window iff
 // lo[v] <= x <= hi[v], and a fast column's pixel in that window is fast and in the range band
-// iff collo[u] <= key(x) <= colhi[u] (keys: raw_key below; colhi -1: none).
+// iff collo[u] <= key(x) <= colhi[u] (keys: raw_key below; colhi -1: none). collo is the
+// largest of rlo (range_min), dsk (dsafe) and tck (min_depth; 0 without), kept apart for the
+// columns that need the fast pass's per-pixel decision.
 template <typename T, typename C>
 struct SweepTablesT {
   std::shared_ptr<const DepthTablesT<C>> base;
   double scale = 0;
   bool ok = false;               // false: this geometry takes the per-pixel fast pass
   std::vector<T> lo, hi;         // per row
-  std::vector<std::int64_t> collo, colhi;  // per column
-  std::vector<Eigen::Index> exact_cols;    // complex columns and the non-monotone ones
+  std::vector<std::int64_t> collo, colhi, rlo, dsk, tck;  // per column
+  std::vector<Eigen::Index> exact_cols;    // the complex columns (DepthTablesT::beam kExact)
   std::vector<unsigned char> swept;        // per column: 1 if its minimum is used
 
   bool matches(const std::shared_ptr<const DepthTablesT<C>>& b, double s) const {
@@ -710,7 +712,8 @@ std::int64_t first_key(const Pred& pred) {
 // expressions the fast pass evaluates, so membership is the fast pass's, bit for bit.
 // Not ok (the per-pixel fast pass runs): a rolled camera, a float image with min_depth (its
 // -inf pixels are too close but in no window), or an integer image whose range band admits
-// its largest value (the "no pixel" marker).
+// its largest value (the "no pixel" marker), or a column not monotone (the camera's offset
+// points against its ray: a camera behind the robot's origin looking forward, or beside it).
 template <typename T, typename C>
 std::shared_ptr<const SweepTablesT<T, C>> build_sweep(const Homogenizer& h,
                                                       std::shared_ptr<const DepthTablesT<C>> base,
@@ -731,30 +734,36 @@ std::shared_ptr<const SweepTablesT<T, C>> build_sweep(const Homogenizer& h,
   const C r2hi = squared_threshold(static_cast<C>(h.spec().range_max()), false);
   const C md = too_close ? static_cast<C>(*h.options().min_depth) : C(0);
   S.collo.assign(W, 0);
+  S.rlo.assign(W, 0);
+  S.dsk.assign(W, 0);
+  S.tck.assign(W, 0);
   S.colhi.assign(W, -1);
   S.swept.assign(W, 0);
   std::int64_t hicap = -1;
   for (Eigen::Index u = 0; u < W; ++u) {
+    if (B.beam[u] == kExact) {
+      S.exact_cols.push_back(u);
+      continue;
+    }
     const C ax = B.colx[u] + B.rowx[0], ay = B.coly[u] + B.rowy[0];
     bool level = true;
     for (Eigen::Index v = 1; level && v < H; ++v)
       level = (B.colx[u] + B.rowx[v] == ax) && (B.coly[u] + B.rowy[v] == ay);
     const bool mono = ((ax >= C(0) && tx >= C(0)) || (ax <= C(0) && tx <= C(0))) &&
                       ((ay >= C(0) && ty >= C(0)) || (ay <= C(0) && ty <= C(0)));
-    if (B.beam[u] == kExact || !level || !mono) {
-      S.exact_cols.push_back(u);
-      continue;
-    }
+    // A column whose range is not monotone in the depth would need the exact kernel for all
+    // its pixels, slower than the per-pixel fast pass: then the fast pass takes the image.
+    if (!level || !mono) return sw;
     auto r2 = [&](T x) {  // the fast pass's expressions (fast_row), in the same order
       const C dv = depth(x);
       const C Xv = dv * ax + tx, Yv = dv * ay + ty;
       return Xv * Xv + Yv * Yv;
     };
     const C ds = B.dsafe[u];
-    std::int64_t lo = first_key<T>([&](T x) { return r2(x) >= r2lo; });
-    lo = std::max(lo, first_key<T>([&](T x) { return depth(x) >= ds; }));
-    if (too_close) lo = std::max(lo, first_key<T>([&](T x) { return depth(x) >= md; }));
-    S.collo[u] = lo;
+    S.rlo[u] = first_key<T>([&](T x) { return r2(x) >= r2lo; });
+    S.dsk[u] = first_key<T>([&](T x) { return depth(x) >= ds; });
+    if (too_close) S.tck[u] = first_key<T>([&](T x) { return depth(x) >= md; });
+    S.collo[u] = std::max({S.rlo[u], S.dsk[u], S.tck[u]});
     S.colhi[u] = first_key<T>([&](T x) { return r2(x) > r2hi; }) - 1;
     S.swept[u] = 1;
     hicap = std::max(hicap, S.colhi[u]);
@@ -1046,33 +1055,52 @@ void Homogenizer::from_depth(const DepthView<T>& D, const PinholeIntrinsics& K, 
             for (Eigen::Index u = 0; u < W; ++u) rowbuf[u] = row[u * D.col_stride];
             return static_cast<const T*>(rowbuf.data());
           };
-          // The exact kernel on the pixels of rows [v0, v1) in `cols`.
-          auto exact_rows = [&]() {
-            for (Eigen::Index v = v0; v < v1 && !cols.empty(); ++v) {
-              const T* src = row_src(v);
-              exact(v, tab.rowx[v], tab.rowy[v], tab.rowz[v],
-                    [&](Eigen::Index u) { return static_cast<C>(src[u]) * scale; });
-            }
-          };
 
           if (sw.ok) {  // the column sweep (build_sweep)
             const T none = raw_val<T>(raw_top<T>());
             std::vector<T> acc(W, none);
             for (Eigen::Index v = v0; v < v1; ++v) sweep_row(W, row_src(v), sw.lo[v], sw.hi[v], acc.data());
-            cols.assign(sw.exact_cols.begin(), sw.exact_cols.end());
             const C rx = tab.rowx[0], ry = tab.rowy[0];  // the same sums in every row (level)
+            auto take = [&](Eigen::Index u) {
+              const C dv = static_cast<C>(acc[u]) * scale;
+              const C Xv = dv * (cxp[u] + rx) + tx, Yv = dv * (cyp[u] + ry) + ty;
+              Binner<C>::keep_min(bins, tab.beam[u], std::sqrt(Xv * Xv + Yv * Yv));
+            };
+            std::vector<Eigen::Index> mixed;  // columns with a pixel below collo
             for (Eigen::Index u = 0; u < W; ++u) {
               if (!sw.swept[u]) continue;
               const std::int64_t k = raw_key(acc[u]);
               if (k < sw.collo[u]) {
-                cols.push_back(u);  // a pixel the fast pass drops or sends exact: all exact
+                mixed.push_back(u);
+                acc[u] = none;
               } else if (k <= sw.colhi[u] && tab.beam[u] >= 0) {
-                const C dv = static_cast<C>(acc[u]) * scale;
-                const C Xv = dv * (cxp[u] + rx) + tx, Yv = dv * (cyp[u] + ry) + ty;
-                Binner<C>::keep_min(bins, tab.beam[u], std::sqrt(Xv * Xv + Yv * Yv));
+                take(u);
               }
             }
-            exact_rows();
+            if (mixed.empty() && sw.exact_cols.empty()) return;
+            // The mixed columns pixel by pixel, deciding as the fast pass does (fast_row): too
+            // close, or in the range band but nearer than dsafe, is exact; the rest of the band
+            // folds into the column's minimum.
+            for (Eigen::Index v = v0; v < v1; ++v) {
+              const T* src = row_src(v);
+              const T lo = sw.lo[v], hi = sw.hi[v];
+              cols.assign(sw.exact_cols.begin(), sw.exact_cols.end());
+              for (Eigen::Index u : mixed) {
+                const T x = src[u];
+                if (!((x >= lo) & (x <= hi))) continue;
+                const std::int64_t k = raw_key(x);
+                const bool band = (k >= sw.rlo[u]) & (k <= sw.colhi[u]);
+                if ((k < sw.tck[u]) | (band & (k < sw.dsk[u])))
+                  cols.push_back(u);
+                else if (band)
+                  acc[u] = x < acc[u] ? x : acc[u];
+              }
+              if (!cols.empty())
+                exact(v, tab.rowx[v], tab.rowy[v], tab.rowz[v],
+                      [&](Eigen::Index u) { return static_cast<C>(src[u]) * scale; });
+            }
+            for (Eigen::Index u : mixed)
+              if (acc[u] != none && tab.beam[u] >= 0) take(u);
             return;
           }
 
