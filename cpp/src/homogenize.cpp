@@ -223,10 +223,59 @@ struct Binner {
 
   void scatter(int m, const std::int32_t* idx, const T* r, const T* X, const T* Y,
                float* bins) const {
-    scatter(m, idx, r, bins, [&](int j, float* out) {
+    auto special = [&](int j, float* out) {
       const int b = exact_beam(X[j], Y[j]);
       if (b >= 0) keep_min(out, b, r[j]);
-    });
+    };
+    if constexpr (std::is_same<T, float>::value) {
+      if (scatter_span(m, idx, r, bins, special)) return;
+    }
+    scatter(m, idx, r, bins, special);
+  }
+
+  // The scatter for a chunk whose beams span at most kSpan consecutive indices (a row of a
+  // camera's cloud over a coarse spec): per beam, a masked minimum over the whole chunk, in
+  // vector lanes. The ranges of kept points are non-negative floats (or kTooCloseValue),
+  // whose bit patterns order as their values do: an integer minimum, which vectorizes where
+  // a float one does not (without fast-math). Points near an edge go to special, one by one.
+  // False (nothing done): the span is wider.
+  template <typename Special>
+  bool scatter_span(int m, const std::int32_t* __restrict idx, const float* __restrict r,
+                    float* bins, const Special& special) const {
+    constexpr int kSpan = 8;
+    constexpr std::int32_t kNone = std::numeric_limits<std::int32_t>::max();
+    // Written as the vectorizer accepts them: the codes (negative) are huge as unsigned, so
+    // the unsigned minimum is the lowest beam; the select is a bit mask.
+    std::uint32_t ulo = std::numeric_limits<std::uint32_t>::max();
+    std::int32_t hi = kDrop, nspecial = 0;
+    for (int j = 0; j < m; ++j) {
+      const std::int32_t b = idx[j];
+      const std::uint32_t ub = static_cast<std::uint32_t>(b);
+      ulo = ub < ulo ? ub : ulo;
+      hi = b > hi ? b : hi;
+      nspecial += b < kDrop;
+    }
+    const std::int32_t lo = static_cast<std::int32_t>(std::min<std::uint32_t>(ulo, kNone));
+    if (hi >= 0 && hi - lo >= kSpan) return false;
+    if (hi >= 0) {
+      for (std::int32_t b = lo; b <= hi; ++b) {
+        std::int32_t best = kNone;
+        for (int j = 0; j < m; ++j) {
+          std::int32_t w;
+          std::memcpy(&w, r + j, sizeof w);
+          const std::int32_t mask = -static_cast<std::int32_t>(idx[j] == b);
+          best = std::min(best, (w & mask) | (kNone & ~mask));
+        }
+        if (best != kNone) {
+          float v;
+          std::memcpy(&v, &best, sizeof v);
+          keep_min(bins, b, v);
+        }
+      }
+    }
+    for (int j = 0; nspecial > 0 && j < m; ++j)
+      if (idx[j] < kDrop) special(j, bins), --nspecial;
+    return true;
   }
 };
 
@@ -236,6 +285,7 @@ struct Binner {
 // that they are compiled for it. Both builds compute the same values (no FMA contraction).
 #if (defined(__x86_64__) || defined(__i386__)) && defined(__GNUC__)
 #define HSR_DISPATCH_AVX2 1
+#include <immintrin.h>
 template <typename F>
 __attribute__((target("avx2"), flatten)) void run_avx2(const F& f) {
   f(std::true_type{});
@@ -244,6 +294,30 @@ __attribute__((target("avx2"), flatten)) void run_avx2(const F& f) {
 inline bool cpu_has_avx2() {
   static const bool has = __builtin_cpu_supports("avx2") && !std::getenv("HSR_NO_AVX2");
   return has;
+}
+#endif
+
+#ifdef HSR_DISPATCH_AVX2
+// x, y, z of m interleaved float points (x0 y0 z0 x1 ...): eight points from three pairs of
+// 128-bit loads and five shuffles, where the compiler moves the 24 values one by one.
+__attribute__((target("avx2"))) void deinterleave_avx2(const float* p, int m, float* x, float* y,
+                                                       float* z) {
+  int j = 0;
+  for (; j + 8 <= m; j += 8, p += 24) {
+    // m03 = x0 y0 z0 x1 | x4 y4 z4 x5, m14 = y1 z1 x2 y2 | y5 z5 x6 y6, m25 = z2 x3 y3 z3 | z6 ..
+    __m256 m03 = _mm256_castps128_ps256(_mm_loadu_ps(p));
+    __m256 m14 = _mm256_castps128_ps256(_mm_loadu_ps(p + 4));
+    __m256 m25 = _mm256_castps128_ps256(_mm_loadu_ps(p + 8));
+    m03 = _mm256_insertf128_ps(m03, _mm_loadu_ps(p + 12), 1);
+    m14 = _mm256_insertf128_ps(m14, _mm_loadu_ps(p + 16), 1);
+    m25 = _mm256_insertf128_ps(m25, _mm_loadu_ps(p + 20), 1);
+    const __m256 xy = _mm256_shuffle_ps(m14, m25, _MM_SHUFFLE(2, 1, 3, 2));  // x2 y2 x3 y3
+    const __m256 yz = _mm256_shuffle_ps(m03, m14, _MM_SHUFFLE(1, 0, 2, 1));  // y0 z0 y1 z1
+    _mm256_storeu_ps(x + j, _mm256_shuffle_ps(m03, xy, _MM_SHUFFLE(2, 0, 3, 0)));
+    _mm256_storeu_ps(y + j, _mm256_shuffle_ps(yz, xy, _MM_SHUFFLE(3, 1, 2, 0)));
+    _mm256_storeu_ps(z + j, _mm256_shuffle_ps(yz, m25, _MM_SHUFFLE(3, 0, 3, 1)));
+  }
+  for (; j < m; ++j, p += 3) x[j] = p[0], y[j] = p[1], z[j] = p[2];
 }
 #endif
 
@@ -888,7 +962,17 @@ void Homogenizer::homogenize(const PointsView<T>& P, float* out) const {
             const int m = static_cast<int>(
                 std::min<Eigen::Index>({Eigen::Index(kChunk), end - i, P.cols - col}));
             const T* p = P.data + row * P.row_stride + col * P.col_stride;
-            if (dense) {
+            bool done = false;  // de-interleaved with shuffles (float, AVX2)
+#ifdef HSR_DISPATCH_AVX2
+            if constexpr (kSimd && std::is_same<T, float>::value) {
+              if (dense) {
+                deinterleave_avx2(p, m, x, y, z);
+                done = true;
+              }
+            }
+#endif
+            if (done) {
+            } else if (dense) {
               for (int j = 0; j < m; ++j) {
                 x[j] = static_cast<C>(p[3 * j]);
                 y[j] = static_cast<C>(p[3 * j + 1]);
