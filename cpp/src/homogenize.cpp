@@ -454,11 +454,11 @@ template <typename T, typename C>
 struct SweepTablesT {
   std::shared_ptr<const DepthTablesT<C>> base;
   double scale = 0;
-  bool ok = false;               // false: this geometry takes the per-pixel fast pass
-  std::vector<T> lo, hi;         // per row
+  bool ok = false;        // false: this geometry takes the per-pixel fast pass
+  std::vector<T> lo, hi;  // per row
   std::vector<std::int64_t> collo, colhi, rlo, dsk, tck;  // per column
-  std::vector<Eigen::Index> exact_cols;    // the complex columns (DepthTablesT::beam kExact)
-  std::vector<unsigned char> swept;        // per column: 1 if its minimum is used
+  std::vector<Eigen::Index> exact_cols;  // the complex columns (DepthTablesT::beam kExact)
+  std::vector<unsigned char> swept;      // per column: 1 if its minimum is used
 
   bool matches(const std::shared_ptr<const DepthTablesT<C>>& b, double s) const {
     return base == b && scale == s;
@@ -850,8 +850,8 @@ std::shared_ptr<const SweepTablesT<T, C>> build_sweep(const Homogenizer& h,
   for (Eigen::Index v = 0; v < H; ++v) {
     const C dlo = B.dlo[v], dhi = B.dhi[v];
     const std::int64_t a = first_key<T>([&](T x) { return depth(x) >= dlo; });
-    const std::int64_t b =
-        std::min(first_key<T>([&](T x) { return depth(x) > dhi; }) - 1, std::max<std::int64_t>(hicap, 0));
+    const std::int64_t b = std::min(first_key<T>([&](T x) { return depth(x) > dhi; }) - 1,
+                                    std::max<std::int64_t>(hicap, 0));
     const bool empty = !(dlo <= dhi) || a > b;
     S.lo[v] = raw_val<T>(empty ? raw_top<T>() : a);
     S.hi[v] = raw_val<T>(empty ? 0 : b);
@@ -1143,7 +1143,8 @@ void Homogenizer::from_depth(const DepthView<T>& D, const PinholeIntrinsics& K, 
           if (sw.ok) {  // the column sweep (build_sweep)
             const T none = raw_val<T>(raw_top<T>());
             std::vector<T> acc(W, none);
-            for (Eigen::Index v = v0; v < v1; ++v) sweep_row(W, row_src(v), sw.lo[v], sw.hi[v], acc.data());
+            for (Eigen::Index v = v0; v < v1; ++v)
+              sweep_row(W, row_src(v), sw.lo[v], sw.hi[v], acc.data());
             const C rx = tab.rowx[0], ry = tab.rowy[0];  // the same sums in every row (level)
             auto take = [&](Eigen::Index u) {
               const C dv = static_cast<C>(acc[u]) * scale;
