@@ -1513,7 +1513,8 @@ def ref_too_close(pts, ref, T, zmin, zmax, close, a=None):
 LEVEL_POSES = {
     "level": camera_pose(),
     "level_yaw": camera_pose(yaw=0.4),
-    "level_right": camera_pose(yaw=-0.7, t=(0.05, -0.1, 0.3)),
+    # looking right from beside the origin: every column's ray has y < 0, like the offset
+    "level_right": camera_pose(yaw=-0.9, t=(0.0, -0.1, 0.3)),
     # the offset points against the rays of some columns (their range is not monotone in
     # the depth): the per-pixel pass
     "level_side_offset": camera_pose(t=(0.05, 0.2, 0.2)),
@@ -1572,7 +1573,14 @@ def test_from_depth_level_cameras_match_reference_and_cloud(pose, spec_name, opt
         for want in (expected, cloud):  # -inf (too close) and +inf where the reference has them
             np.testing.assert_array_equal(out[np.isinf(want)], want[np.isinf(want)], err_msg=pose)
             assert_scan(np.where(np.isneginf(out), np.inf, out), np.abs(want), ref, atol=5e-6, msg=pose)
-        if opts == "min_depth" and rep == 1 and pose.startswith("level"):
+        # the too-close block is the image's middle: inside the spec except for level_right
+        # on fov90, which sees only the spec's rightmost beams
+        if (
+            opts == "min_depth"
+            and rep == 1
+            and pose.startswith("level")
+            and (pose, spec_name) != ("level_right", "fov90")
+        ):
             assert np.isneginf(expected).any()
         assert np.isfinite(expected).sum() >= (2 if pose != "tilted" else 0)
         # two threads: the same scan, bit for bit
