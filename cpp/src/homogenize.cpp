@@ -768,7 +768,7 @@ void Homogenizer::from_depth(const DepthView<T>& D, const PinholeIntrinsics& K, 
   const C r2lo = squared_threshold(bin.rmin, true), r2hi = squared_threshold(bin.rmax, false);
   const C tx = static_cast<C>(t.x()), ty = static_cast<C>(t.y()), tz = static_cast<C>(t.z());
   const double inc = spec_.angle_increment();
-  const double first = spec_.angle_min() - 0.5 * inc;
+  const double turn = kTwoPi / inc;  // a full turn, in beams (inf for a subnormal inc)
   const double ap = aperture_in_beams(*this);
   const int n = spec_.n_beams();
 
@@ -835,10 +835,10 @@ void Homogenizer::from_depth(const DepthView<T>& D, const PinholeIntrinsics& K, 
                 const int bc = beam_index(phi_c);
                 if (bc >= 0) Binner<C>::keep_min(o, bc, r[j]);
                 if (tc[j] != C(0) && too_close) return;
-                const double fc = spec_.offset(phi_c) / inc;
+                const double fc = spec_.offset(phi_c) / inc;  // in [0, turn)
                 if (!std::isfinite(fc)) return;
-                const double kc = std::floor(fc);
                 const Eigen::Index u = cols[c0 + j];
+                const double a = std::min(ap, 0.5);
                 for (int side = 0; side < 2; ++side) {
                   const Eigen::Vector3d pe = double(d[j]) * (tab.edge.col(u + side) + rowd) + t;
                   const double re = std::max(std::hypot(pe.x(), pe.y()), spec_.range_min());
@@ -846,15 +846,22 @@ void Homogenizer::from_depth(const DepthView<T>& D, const PinholeIntrinsics& K, 
                   const double dphi = std::remainder(std::atan2(pe.y(), pe.x()) - phi_c, kTwoPi);
                   const double fe = fc + dphi / inc;
                   if (!std::isfinite(fe)) continue;
+                  // The segment [lo, hi] (positions in beams from the first edge, at most half
+                  // a turn long) and its copies a turn either way (it may wrap past the first
+                  // edge or, for a partial circle, through the gap): the beams b whose aperture
+                  // [b + 1/2 - a, b + 1/2 + a] meets one (for the whole bin, a = 1/2, the bin
+                  // is half-open as a point's is: b >= floor(lo)) are an integer range per copy,
+                  // clamped to the spec's beams. So a pixel costs O(n_beams) however large its
+                  // footprint; a loop stepping a double position from lo to hi never ended
+                  // once positions passed 2^53 (a tiny angle_increment: turn ~ 1e20 beams).
                   const double lo = std::min(fc, fe), hi = std::max(fc, fe);
-                  const double k_lo = std::max(std::floor(lo), kc - n),
-                               k_hi = std::min(std::floor(hi), kc + n);
-                  for (double k = k_lo; k <= k_hi; ++k) {
-                    if (k == kc && bc >= 0) continue;  // the centre's beam holds the centre
-                    const double a = std::min(ap, 0.5);
-                    if (k + 0.5 - a > hi || k + 0.5 + a < lo) continue;  // misses the aperture
-                    const int b = spec_.beam_index(first + (k + 0.5) * inc);
-                    if (b >= 0) Binner<C>::keep_min(o, b, re);
+                  for (double shift : {-turn, 0.0, turn}) {
+                    const double b_lo = std::max(
+                        {0.0, std::ceil(lo + shift - 0.5 - a), std::floor(lo + shift)});
+                    const double b_hi = std::min(n - 1.0, std::floor(hi + shift - 0.5 + a));
+                    if (!(b_lo <= b_hi)) continue;  // both in [0, n - 1] past this test
+                    for (int b = static_cast<int>(b_lo), e = static_cast<int>(b_hi); b <= e; ++b)
+                      if (b != bc) Binner<C>::keep_min(o, b, re);  // bc holds the centre
                   }
                 }
               });
