@@ -45,9 +45,14 @@ test-sanitize: install
 
 # libFuzzer (clang) over the homogenizer, the estimator and the synchronizer, with ASan + UBSan,
 # FUZZ_SECONDS each (another compiler: a standalone driver replaying random inputs). The corpus
-# grows in build/cpp-fuzz/corpus. See docs/robustness.md.
+# grows in build/cpp-fuzz/corpus; cpp/fuzz/regression/<target> holds the inputs that found
+# defects, replayed first (libFuzzer only reads it). -max_total_time cannot stop an input that
+# runs long, so each input gets FUZZ_TIMEOUT seconds (-timeout: libFuzzer reports it and saves
+# it as a failure) and each target FUZZ_SECONDS + 300 in all (`timeout`: also the standalone
+# driver, which has no per-input limit). See docs/robustness.md.
 FUZZ_BUILD := build/cpp-fuzz
 FUZZ_SECONDS ?= 20
+FUZZ_TIMEOUT ?= 10
 FUZZ_CXX ?= $(shell command -v clang++ 2>/dev/null || echo c++)
 FUZZ_TARGETS := fuzz_homogenize fuzz_estimator fuzz_sync
 
@@ -57,9 +62,11 @@ fuzz: install
 	cmake --build $(FUZZ_BUILD) -j 2 --target $(FUZZ_TARGETS)
 	set -e; for t in $(FUZZ_TARGETS); do \
 	  mkdir -p $(FUZZ_BUILD)/corpus/$$t; \
-	  echo "== $$t ($(FUZZ_SECONDS) s)"; \
-	  if ! $(FUZZ_BUILD)/cpp/fuzz/$$t -max_total_time=$(FUZZ_SECONDS) -rss_limit_mb=2048 -print_final_stats=1 \
-	      -artifact_prefix=$(FUZZ_BUILD)/$$t- $(FUZZ_BUILD)/corpus/$$t > $(FUZZ_BUILD)/$$t.log 2>&1; then \
+	  echo "== $$t ($(FUZZ_SECONDS) s, $(FUZZ_TIMEOUT) s an input)"; \
+	  if ! timeout -s KILL $$(( $(FUZZ_SECONDS) + 300 )) $(FUZZ_BUILD)/cpp/fuzz/$$t \
+	      -max_total_time=$(FUZZ_SECONDS) -timeout=$(FUZZ_TIMEOUT) -rss_limit_mb=2048 -print_final_stats=1 \
+	      -artifact_prefix=$(FUZZ_BUILD)/$$t- $(FUZZ_BUILD)/corpus/$$t cpp/fuzz/regression/$$t \
+	      > $(FUZZ_BUILD)/$$t.log 2>&1; then \
 	    tail -60 $(FUZZ_BUILD)/$$t.log; echo "$$t: FAILED (input saved as $(FUZZ_BUILD)/$$t-*)"; exit 1; fi; \
 	  grep -E "number_of_executed_units|standalone fuzz driver" $(FUZZ_BUILD)/$$t.log || true; \
 	done

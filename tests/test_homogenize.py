@@ -17,6 +17,7 @@ with closed-form answers.
 """
 
 import math
+import warnings
 import zlib
 from concurrent.futures import ThreadPoolExecutor
 
@@ -803,6 +804,9 @@ def _bad_extrinsics_value():
     m = np.zeros((4, 4))
     m[3, 3] = 1
     bad.append(("zero_R", m))
+    m = np.eye(4)
+    m[2, 3] = -1e300  # finite, but inf in the float32 kernels (issue 16)
+    bad.append(("huge_t", m))
     return bad
 
 
@@ -1313,6 +1317,88 @@ def test_footprint_threads_identical():
         assert np.array_equal(r[0], res[0][0]) and np.array_equal(r[1], res[0][1])
 
 
+def ref_footprint(depth, fx, fy, cx, cy, ref, T, zmin, zmax, aperture=None, margin=1e-7):
+    """The footprint rule (docs/method.md) in float64 numpy, from angles on the circle: a valid
+    pixel whose centre passes the height and range filters puts its range in the centre's beam
+    (if the centre is in that beam's aperture); per side, its edge u +- 1/2 at the same depth,
+    at range re = max(hypot, range_min) <= range_max, reaches every other beam whose aperture
+    arc meets the arc from the centre's azimuth to the edge's (the shorter way round), which
+    takes re. Two arcs meet when their midpoints are at most the sum of their half-lengths
+    apart. Returns (scan, generic): generic is False for the pixels within ``margin`` (rad,
+    relative for ranges) of a decision boundary, which the caller invalidates."""
+    d = np.asarray(depth, np.float64)
+    H, W = d.shape
+    v, u = np.mgrid[0:H, 0:W].astype(np.float64)
+    with np.errstate(invalid="ignore"):
+        valid = (np.isfinite(d) & (d > 0)).ravel()
+    dd, uu, vv = d.ravel(), u.ravel(), v.ravel()
+
+    def robot(du):
+        with np.errstate(invalid="ignore"):  # inf * 0 at invalid pixels: dropped by `valid`
+            return to_robot(np.stack([(uu + du - cx) / fx * dd, (vv - cy) / fy * dd, dd], -1), T)
+
+    q = robot(0.0)
+    rc = np.hypot(q[:, 0], q[:, 1])
+    keep = valid & (q[:, 2] >= zmin) & (q[:, 2] <= zmax) & (rc >= ref.rmin) & (rc <= ref.rmax)
+    phi = np.arctan2(q[:, 1], q[:, 0])
+    centres = ref.amin + ref.inc * np.arange(ref.n)
+    half_beam = ref.inc / 2 if aperture is None else min(aperture, ref.inc / 2)
+    to_centre = np.abs(np.remainder(phi[:, None] - centres[None, :] + math.pi, TWO_PI) - math.pi)
+    bc = np.where((to_centre <= half_beam).any(axis=1), to_centre.argmin(axis=1), -1)
+    generic = ~valid | (
+        (np.abs(to_centre - half_beam) > margin).all(axis=1)
+        & (np.abs(q[:, 2] - zmin) > margin)
+        & (np.abs(q[:, 2] - zmax) > margin)
+        & (np.abs(rc - ref.rmin) > margin * ref.rmin)
+        & (np.abs(rc - ref.rmax) > margin * ref.rmax)
+    )
+    out = np.full(ref.n, np.inf)
+    hit = keep & (bc >= 0)
+    np.minimum.at(out, bc[hit], rc[hit])
+    for du in (-0.5, 0.5):
+        pe = robot(du)
+        re = np.maximum(np.hypot(pe[:, 0], pe[:, 1]), ref.rmin)
+        dphi = np.remainder(np.arctan2(pe[:, 1], pe[:, 0]) - phi + math.pi, TWO_PI) - math.pi
+        mid = phi + dphi / 2
+        gap = np.abs(np.remainder(mid[:, None] - centres[None, :] + math.pi, TWO_PI) - math.pi)
+        reach = np.abs(dphi)[:, None] / 2 + half_beam
+        meets = (gap <= reach) & (np.arange(ref.n)[None, :] != bc[:, None])
+        side_ok = keep & (re <= ref.rmax)
+        out = np.minimum(out, np.where(meets & side_ok[:, None], re[:, None], np.inf).min(axis=0))
+        generic &= ~keep | ((np.abs(gap - reach) > margin).all(axis=1) & (np.abs(re - ref.rmax) > margin * ref.rmax))
+    return out.astype(np.float32), generic.reshape(H, W)
+
+
+@pytest.mark.parametrize("aperture", [None, 0.3], ids=["bin", "aperture"])
+@pytest.mark.parametrize("spec_name", ["fov90", "laser24", "fine", "wrap"])
+@pytest.mark.parametrize("res", [(3, 5), (8, 24)])
+def test_footprint_matches_numpy_reference(spec_name, res, aperture):
+    """footprint=True against the rule in numpy on random frames: coarse images (each pixel
+    spans several beams of the finer specs), random camera poses (footprints across the first
+    edge, a full circle's +-pi and a partial circle's gap), float64 depth (double compute)."""
+    rng = np.random.default_rng(seed_of("fp_ref", spec_name, res, aperture))
+    spec, ref = get_spec(spec_name)
+    ap = None if aperture is None else aperture * ref.inc
+    H, W = res
+    informative = 0
+    for _ in range(4):
+        fx, fy, cx, cy = intrinsics(H, W, hfov_deg=float(rng.uniform(60, 150)))
+        # facing the spec's middle, give or take 70 degrees, tilted and rolled a little
+        yaw = (ref.amin + ref.amax) / 2 + rng.uniform(-1.2, 1.2)
+        T = rigid(rot(yaw, rng.uniform(-0.2, 0.2), rng.uniform(-0.2, 0.2)) @ R_CAM, rng.uniform(-0.3, 0.3, 3))
+        h = hsr.Homogenizer(spec, extrinsic=T, min_height=-0.3, max_height=0.8, aperture=ap)
+        d = scene_depth(rng, H, W, fx, fy, cx, cy)
+        _, generic = ref_footprint(d, fx, fy, cx, cy, ref, T, -0.3, 0.8, ap)
+        d[~generic] = 0.0
+        expected, _ = ref_footprint(d, fx, fy, cx, cy, ref, T, -0.3, 0.8, ap)
+        out = h.from_depth(d, fx, fy, cx, cy, footprint=True)
+        np.testing.assert_array_equal(np.isinf(out), np.isinf(expected))
+        np.testing.assert_allclose(out, expected, rtol=1e-6)
+        plain = h.from_depth(d, fx, fy, cx, cy, footprint=False)
+        informative += int((out != plain).sum())  # beams the edges reached or brought nearer
+    assert informative > 0
+
+
 @pytest.mark.parametrize(
     "depth", [np.ones(5), np.ones((2, 2, 1)), np.ones((2, 2, 3)), np.float64(1.0)], ids=["1d", "3d1", "3d3", "0d"]
 )
@@ -1351,6 +1437,16 @@ BAD_INTRINSICS = [
     ("depth_scale", dict(depth_scale=-0.001)),
     ("depth_scale", dict(depth_scale=np.nan)),
     ("depth_scale", dict(depth_scale=np.inf)),
+    # beyond float32 (issue 16): inf or 0 in the float32 tables and kernels
+    ("fx", dict(fx=1e300)),
+    ("fx", dict(fx=1e-300)),
+    ("fx", dict(fx=5e-324)),
+    ("fy", dict(fy=3.5e38)),
+    ("fy", dict(fy=1e-39)),  # a float32 subnormal: 1/fy overflows
+    ("cx", dict(cx=1e300)),
+    ("cy", dict(cy=-1e300)),
+    ("depth_scale", dict(depth_scale=1e300)),
+    ("depth_scale", dict(depth_scale=1e-300)),
 ]
 
 
@@ -1362,6 +1458,12 @@ def test_from_depth_bad_intrinsics(name, kw):
     extra = {"depth_scale": kw["depth_scale"]} if "depth_scale" in kw else {}
     with pytest.raises(ValueError, match=name):
         h.from_depth(np.ones((4, 4)), args["fx"], args["fy"], args["cx"], args["cy"], **extra)
+    # depth_to_points computes in float32 with numpy: refused before any cast (fx = 1e300
+    # was inf there with only an overflow warning), warnings are errors here
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with pytest.raises(ValueError, match=name):
+            hsr.depth_to_points(np.ones((4, 4)), args["fx"], args["fy"], args["cx"], args["cy"], **extra)
 
 
 # ======================================================================================
@@ -1782,12 +1884,15 @@ def test_footprint_edge_beyond_range_max_is_no_phantom():
     assert (fp[fin] < 1.3).all()
 
 
+# At the ends of what check_intrinsics accepts (float32's normal range; beyond it:
+# BAD_INTRINSICS).
+F32_TINY, F32_MAX = float(np.finfo(np.float32).tiny), float(np.finfo(np.float32).max)
 EXTREME_K = [
-    dict(fx=1e-300, fy=1.0, cx=1.5, cy=1.0),
-    dict(fx=1e300, fy=1e300, cx=1.5, cy=1.0),
-    dict(fx=2.0, fy=1e-300, cx=1.5, cy=1.0),
-    dict(fx=2.0, fy=2.0, cx=1e300, cy=-1e300),
-    dict(fx=5e-324, fy=5e-324, cx=0.0, cy=0.0),
+    dict(fx=F32_TINY, fy=1.0, cx=1.5, cy=1.0),
+    dict(fx=F32_MAX, fy=F32_MAX, cx=1.5, cy=1.0),
+    dict(fx=2.0, fy=F32_TINY, cx=1.5, cy=1.0),
+    dict(fx=2.0, fy=2.0, cx=F32_MAX, cy=-F32_MAX),
+    dict(fx=F32_TINY, fy=F32_TINY, cx=0.0, cy=0.0),
 ]
 
 

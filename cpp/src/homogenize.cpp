@@ -630,6 +630,9 @@ void check_rigid(const Eigen::Matrix4d& m, const char* name) {
     if ((R.transpose() * R - Eigen::Matrix3d::Identity()).cwiseAbs().maxCoeff() > 1e-6 ||
         R.determinant() < 0.0) {
       os << name << " must be a rigid transform: its rotation must be orthonormal with det +1";
+    } else if (m.topRightCorner<3, 1>().cwiseAbs().maxCoeff() > std::numeric_limits<float>::max()) {
+      // the float32 kernels hold the translation as floats: beyond this it is inf there
+      os << name << " translation must be within float32 range (|t| <= 3.40282347e+38 m)";
     } else {
       return;
     }
@@ -637,14 +640,24 @@ void check_rigid(const Eigen::Matrix4d& m, const char* name) {
   throw std::invalid_argument(os.str());
 }
 
+// The per-column tables and the float32 kernels hold these (and 1/fx, 1/fy) as floats: each
+// must be a normal float32, else it turns into inf or 0 there (fx = 1e300 was inf; 1e-300, 0).
 void check_intrinsics(const PinholeIntrinsics& K, double depth_scale) {
+  constexpr double kLo = std::numeric_limits<float>::min(), kHi = std::numeric_limits<float>::max();
+  auto fail = [](const char* name, const char* rule, double v) {
+    std::ostringstream os;
+    os.precision(17);
+    os << name << " must be " << rule << ", got " << v;
+    throw std::invalid_argument(os.str());
+  };
   const std::pair<const char*, double> positive[] = {
       {"fx", K.fx}, {"fy", K.fy}, {"depth_scale", depth_scale}};
   for (const auto& [name, v] : positive)
-    if (!std::isfinite(v) || !(v > 0.0))
-      throw std::invalid_argument(std::string(name) + " must be finite and > 0");
-  if (!std::isfinite(K.cx)) throw std::invalid_argument("cx must be finite");
-  if (!std::isfinite(K.cy)) throw std::invalid_argument("cy must be finite");
+    if (!(v >= kLo && v <= kHi))  // also NaN
+      fail(name, "finite and in float32's normal range [1.17549435e-38, 3.40282347e+38]", v);
+  const std::pair<const char*, double> centre[] = {{"cx", K.cx}, {"cy", K.cy}};
+  for (const auto& [name, v] : centre)
+    if (!(std::abs(v) <= kHi)) fail(name, "finite and within float32 range (|v| <= 3.40282347e+38)", v);
 }
 
 Homogenizer::Homogenizer(const ScanSpec& spec, const Eigen::Matrix4d& extrinsic, double min_height,

@@ -3,6 +3,7 @@ estimator and the synchronizer. Every call ends in a valid result or a TypeError
 
 from __future__ import annotations
 
+import json
 import math
 import subprocess
 import sys
@@ -104,6 +105,60 @@ def test_footprint_edge_beyond_range_max_is_no_return():
     without = h.from_depth(img, 0.5, 0.5, 0.0, 0.0, footprint=False)
     assert np.isfinite(without).sum() == 1
     assert not np.any((with_fp == np.float32(3.5)) & np.isinf(without)), with_fp
+
+
+FOOTPRINT_REPRO = """
+import json, sys, numpy as np, hsr
+OPTICAL = np.array({optical})
+spec = hsr.ScanSpec(*{spec}) if {partial} else hsr.ScanSpec.laser(*{spec})
+h = hsr.Homogenizer(spec, OPTICAL)
+img = np.full((1, 1), 2.0, np.{dtype})
+out = [h.from_depth(img, {fx}, 1.0, {cx}, 0.0, footprint=fp).tolist() for fp in (True, False)]
+json.dump(out, sys.stdout)
+"""
+
+
+def _footprint_child(spec, partial, fx, cx, dtype):
+    """from_depth (footprint on, off) on one 2 m pixel, in a child process: a hang fails here
+    after the timeout instead of hanging the suite."""
+    code = FOOTPRINT_REPRO.format(optical=OPTICAL.tolist(), spec=spec, partial=partial, fx=fx, cx=cx, dtype=dtype)
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr[-500:]
+    fp, plain = json.loads(r.stdout)
+    return np.array(fp), np.array(plain)
+
+
+@pytest.mark.parametrize("dtype", ["float32", "float64"])
+@pytest.mark.parametrize("inc", [1e-3, 1e-20])
+def test_footprint_across_a_partial_circles_gap(inc, dtype):
+    """Issue 16, the slow input `make fuzz` found: a one-beam spec with a tiny increment (a
+    turn is 2*pi/inc beams: 6e20 for 1e-20). The footprint loop stepped a double position
+    from the centre's to the edge's, which never ended past 2**53; and it stopped n_beams
+    from the centre, so it never reached the beam across the gap. The pixel's centre ray
+    (cx = -1/4, fx = 1) is at -atan(1/4) = -14 degrees, outside the beam at 0; its left edge
+    (u - 1/2) is at +14 degrees, so the footprint crosses 0: the beam reads that edge's range,
+    2 * hypot(1, 1/4) m; without the footprint nothing reaches it."""
+    fp, plain = _footprint_child((0.0, 0.0, inc, 0.0, 10.0), True, 1.0, -0.25, dtype)
+    np.testing.assert_allclose(fp, [2.0 * math.hypot(1.0, 0.25)], rtol=1e-6)
+    assert np.isposinf(plain).all()
+
+
+def test_huge_footprint_covers_every_beam_it_spans_once():
+    """One 2 m pixel 100 focal lengths wide (fx = 0.01): its edges are at +-atan(50) = +-88.85
+    degrees, 2 * hypot(1, 50) m away. On a 3600-beam laser (0.1 degree bins from 0) every bin
+    that the arc from -88.85 to +88.85 degrees meets reads the edge range, across the first
+    bin edge at -0.05 degrees (the wrap), except the centre's beam (0), which reads the centre;
+    the rest read +inf."""
+    n = 3600
+    fp, plain = _footprint_child((n, 0.0, 200.0), False, 0.01, 0.0, "float64")
+    edge = math.atan(50.0)
+    centres = np.remainder(np.arange(n) * (2 * math.pi / n) + math.pi, 2 * math.pi) - math.pi
+    reached = np.abs(centres) - math.pi / n < edge  # the bin [c - inc/2, c + inc/2) meets the arc
+    expected = np.where(reached, 2.0 * math.hypot(1.0, 50.0), np.inf)
+    expected[0] = 2.0
+    np.testing.assert_allclose(fp, expected, rtol=1e-6)
+    assert 1700 < reached.sum() < 1800  # about half the circle
+    np.testing.assert_array_equal(plain, np.where(np.arange(n) == 0, 2.0, np.inf))
 
 
 # --- ScanSpec and layouts -----------------------------------------------------------------

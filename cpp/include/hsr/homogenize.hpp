@@ -127,11 +127,13 @@ Eigen::VectorXf homogenize(
     double min_height = -std::numeric_limits<double>::infinity(),
     double max_height = std::numeric_limits<double>::infinity());
 
-// Validates intrinsics (fx, fy > 0, all finite) and a depth scale (> 0, finite); throws
+// Validates intrinsics and a depth scale: fx, fy and depth_scale finite, > 0 and normal
+// float32 values (in [FLT_MIN, FLT_MAX]); cx, cy finite with |v| <= FLT_MAX. Throws
 // std::invalid_argument naming the offending argument.
 void check_intrinsics(const PinholeIntrinsics& K, double depth_scale);
 
-// Validates a 4x4 rigid transform; throws std::invalid_argument naming `name` otherwise.
+// Validates a 4x4 rigid transform (finite, last row 0 0 0 1, rotation orthonormal with det +1,
+// translation within float32 range); throws std::invalid_argument naming `name` otherwise.
 void check_rigid(const Eigen::Matrix4d& m, const char* name);
 
 extern template void Homogenizer::homogenize<float>(const PointsView<float>&, float*) const;
