@@ -657,7 +657,8 @@ void check_intrinsics(const PinholeIntrinsics& K, double depth_scale) {
       fail(name, "finite and in float32's normal range [1.17549435e-38, 3.40282347e+38]", v);
   const std::pair<const char*, double> centre[] = {{"cx", K.cx}, {"cy", K.cy}};
   for (const auto& [name, v] : centre)
-    if (!(std::abs(v) <= kHi)) fail(name, "finite and within float32 range (|v| <= 3.40282347e+38)", v);
+    if (!(std::abs(v) <= kHi))
+      fail(name, "finite and within float32 range (|v| <= 3.40282347e+38)", v);
 }
 
 Homogenizer::Homogenizer(const ScanSpec& spec, const Eigen::Matrix4d& extrinsic, double min_height,
@@ -869,8 +870,8 @@ void Homogenizer::from_depth(const DepthView<T>& D, const PinholeIntrinsics& K, 
                   // once positions passed 2^53 (a tiny angle_increment: turn ~ 1e20 beams).
                   const double lo = std::min(fc, fe), hi = std::max(fc, fe);
                   for (double shift : {-turn, 0.0, turn}) {
-                    const double b_lo = std::max(
-                        {0.0, std::ceil(lo + shift - 0.5 - a), std::floor(lo + shift)});
+                    const double b_lo =
+                        std::max({0.0, std::ceil(lo + shift - 0.5 - a), std::floor(lo + shift)});
                     const double b_hi = std::min(n - 1.0, std::floor(hi + shift - 0.5 + a));
                     if (!(b_lo <= b_hi)) continue;  // both in [0, n - 1] past this test
                     for (int b = static_cast<int>(b_lo), e = static_cast<int>(b_hi); b <= e; ++b)
