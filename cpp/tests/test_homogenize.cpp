@@ -379,9 +379,46 @@ TEST_CASE(aperture_closed_form) {
   CHECK_THROWS(Homogenizer(s, Eigen::Matrix4d::Identity(), 0.0, 1.0, Homogenizer::kMaxThreads + 1));
 }
 
+TEST_CASE(intrinsics_beyond_float32_are_refused) {
+  // The depth kernels hold fx, fy, cx, cy, the depth scale and 1/fx as float32: beyond its
+  // normal range they would be inf or 0 there (issue 16).
+  const Homogenizer h(ScanSpec::laser(24), camera_extrinsic(0.2));
+  std::vector<float> depth(4, 1.0f), out(24);
+  const hsr::PinholeIntrinsics bad[] = {{1e300, 1.0, 2.0, 1.0}, {1e-300, 1.0, 2.0, 1.0},
+                                        {2.0, 1e-39, 2.0, 1.0}, {2.0, 3.5e38, 2.0, 1.0},
+                                        {2.0, 2.0, 1e300, 1.0}, {2.0, 2.0, 0.0, -1e39},
+                                        {5e-324, 1.0, 0.0, 0.0}};
+  for (const auto& K : bad)
+    CHECK_THROWS(h.from_depth(dense_depth(depth, 2, 2), K, true, out.data()));
+  hsr::DepthView<float> dv = dense_depth(depth, 2, 2);
+  for (double scale : {1e300, 1e-300}) {
+    dv.scale = scale;
+    CHECK_THROWS(h.from_depth(dv, hsr::PinholeIntrinsics{2.0, 2.0, 1.0, 1.0}, true, out.data()));
+  }
+  Eigen::Matrix4d far = camera_extrinsic(0.2);
+  far(0, 3) = 1e39;
+  CHECK_THROWS(Homogenizer(ScanSpec::laser(24), far));
+}
+
+TEST_CASE(footprint_across_a_partial_circles_gap) {
+  // Issue 16's slow input: one beam at 0 with a tiny increment (a turn is 2*pi/inc beams). The
+  // footprint scatter stepped a double position, which never ended past 2^53, and stopped
+  // n_beams from the centre, short of the beam across the gap. The 2 m pixel's centre ray
+  // (cx = -1/4, fx = 1) is at -14 degrees, its left edge at +14: the beam at 0 reads that
+  // edge's range, 2 hypot(1, 1/4) m.
+  for (double inc : {1e-3, 1e-20, 1e-300}) {
+    const Homogenizer h(ScanSpec(0.0, 0.0, inc, 0.0, 10.0), camera_extrinsic(0.0));
+    std::vector<float> depth = {2.0f}, out(1);
+    h.from_depth(dense_depth(depth, 1, 1), hsr::PinholeIntrinsics{1.0, 1.0, -0.25, 0.0}, true,
+                 out.data());
+    CHECK_NEAR(out[0], 2.0 * std::hypot(1.0, 0.25), 1e-6);
+  }
+}
+
 TEST_CASE(extreme_intrinsics_and_depths_are_defined) {
-  // Every float -> index cast must stay defined (the sanitizer build checks): tiny and huge
-  // focal lengths and centres, huge and denormal depths, with every option on.
+  // Every float -> index cast must stay defined (the sanitizer build checks): focal lengths and
+  // centres at the ends of float32's range (beyond: refused, above), huge and denormal
+  // depths, with every option on.
   const int W = 5, H = 3;
   std::vector<float> depth = {1.0f, 3.4e38f, kInf, -kInf, 1e-38f, 1e-45f, std::nanf(""), 2.0f,
                               0.5f, 1e30f,   1.0f, 1.5f,  0.0f,   -1.0f,  3.0f};
@@ -391,11 +428,13 @@ TEST_CASE(extreme_intrinsics_and_depths_are_defined) {
   o.aperture = 0.01;
   o.min_depth = 0.3;
   o.mark_unseen = true;
-  const hsr::PinholeIntrinsics Ks[] = {{1e-300, 1.0, 2.0, 1.0},
-                                       {1e300, 1e300, 2.0, 1.0},
-                                       {2.0, 1e-300, 2.0, 1.0},
-                                       {2.0, 2.0, 1e300, -1e300},
-                                       {5e-324, 5e-324, 0.0, 0.0}};
+  constexpr double kTiny = std::numeric_limits<float>::min(),
+                   kHuge = std::numeric_limits<float>::max();
+  const hsr::PinholeIntrinsics Ks[] = {{kTiny, 1.0, 2.0, 1.0},
+                                       {kHuge, kHuge, 2.0, 1.0},
+                                       {2.0, kTiny, 2.0, 1.0},
+                                       {2.0, 2.0, kHuge, -kHuge},
+                                       {kTiny, kTiny, 0.0, 0.0}};
   for (const hsr::HomogenizerOptions& opt : {hsr::HomogenizerOptions{}, o}) {
     const Homogenizer h(s, camera_extrinsic(0.2), -1.0, 1.0, 2, opt);
     for (const auto& K : Ks)
