@@ -159,7 +159,9 @@ class Homogenizer:
         its depth, so beams narrower than the pixel spacing are not left empty (beams reached
         only by a pixel's edge take that edge's range; an edge beyond range_max reaches
         nothing); see docs/method.md. Per-column tables are computed on the first call for an
-        image size and intrinsics and reused while they stay the same.
+        image size and intrinsics and reused while they stay the same. ``fx``, ``fy`` and
+        ``depth_scale`` must be finite, > 0 and normal float32 values, ``cx`` and ``cy`` finite
+        within float32 range (the kernels hold them as float32); else a ValueError names them.
         """
         return self._impl.from_depth(
             depth,
@@ -196,7 +198,8 @@ def depth_to_points(
 ) -> np.ndarray:
     """Back-project a depth image to an organized (H, W, 3) float32 cloud in the optical frame.
 
-    Same camera model as :meth:`Homogenizer.from_depth`; invalid pixels are NaN.
+    Same camera model (and checks of the intrinsics) as :meth:`Homogenizer.from_depth`;
+    invalid pixels are NaN.
     """
     if not isinstance(depth, np.ndarray):
         raise TypeError(f"depth must be a numpy.ndarray, got {type(depth).__name__}")
