@@ -5,8 +5,8 @@
 
 1. act: one batched epsilon-greedy choice for the N current observations;
 2. step every lane's environment with its action;
-3. learn (when the rollout has a replay buffer): each lane's transition goes through its own
-   n-step writer into the one shared replay buffer, then the agent takes whatever its schedule
+3. learn (when the rollout has a replay buffer): the lanes' transitions go through one n-step
+   writer (a pending window per lane) into the one shared replay buffer, then the agent takes whatever its schedule
    owes after these N environment steps (:meth:`DDQNAgent.learn`: gradient steps at the
    replay ratio, hard target copies).
 
@@ -47,8 +47,8 @@ class Step:
 
 
 class Rollout:
-    """N environments, one agent, and (for learning) one replay buffer fed through per-lane
-    n-step writers. ``env_steps`` counts environment steps (all lanes) for the agent's
+    """N environments, one agent, and (for learning) one replay buffer fed through an n-step
+    writer with a pending window per lane. ``env_steps`` counts environment steps (all lanes) for the agent's
     schedule."""
 
     def __init__(self, agent: DDQNAgent, envs: list, replay: ReplayBuffer | None = None) -> None:
@@ -60,9 +60,7 @@ class Rollout:
         self.seeds: list[int | None] = [None] * self.n  # reset seed of each lane's episode
         self.history: list[list[int]] = [[] for _ in range(self.n)]  # actions since that reset
         cfg = agent.config
-        self.writers = (
-            [NStepWriter(replay, cfg.n_step, cfg.gamma) for _ in range(self.n)] if replay is not None else None
-        )
+        self.writer = NStepWriter(replay, cfg.n_step, cfg.gamma, self.n) if replay is not None else None
         self.env_steps = 0
 
     def reset(self, lane: int, seed: int) -> dict:
@@ -85,36 +83,34 @@ class Rollout:
         rewards = np.empty(k)
         terminated, truncated = np.zeros(k, bool), np.zeros(k, bool)
         infos = []
-        for i in range(k):
-            o, r, te, tr, info = self.envs[i].step(int(actions[i]))
+        envs, history = self.envs, self.history
+        for i, a in enumerate(actions.tolist()):  # tolist: Python ints, one conversion
+            o, r, te, tr, info = envs[i].step(a)
             next_obs[i], rewards[i], terminated[i], truncated[i] = o, r, te, tr
             infos.append(info)
-            self.history[i].append(int(actions[i]))
+            history[i].append(a)
         self.obs[:k] = next_obs
         losses: list[float] = []
+        before = self.env_steps
+        self.env_steps += k
         if self.replay is not None:
-            scale = self.agent.config.reward_scale
-            for i in range(k):
-                self.writers[i].add(
-                    obs[i],
-                    int(actions[i]),
-                    rewards[i] * scale,
-                    next_obs[i],
-                    bool(terminated[i]),
-                    bool(truncated[i]) or cut,
-                )
-            before = self.env_steps
-            self.env_steps += k
+            # all lanes' transitions in one call; cut: written bootstrapped, as at a time limit
+            self.writer.add(
+                obs,
+                actions,
+                rewards * self.agent.config.reward_scale,
+                next_obs,
+                terminated,
+                truncated | cut,
+            )
             losses = self.agent.learn(self.replay, self.env_steps, rng, steps_before=before)
-        else:
-            self.env_steps += k
         return Step(obs, actions, rewards, next_obs, terminated, truncated, infos, losses)
 
     def cut(self, lane: int) -> None:
         """End ``lane``'s episode where it stands (the run stops): its pending n-step returns
         are written bootstrapped from its current observation."""
-        if self.writers is not None:
-            self.writers[lane].flush(self.obs[lane], terminated=False)
+        if self.writer is not None:
+            self.writer.flush(lane, self.obs[lane], terminated=False)
         self.seeds[lane], self.history[lane] = None, []
 
     # --- checkpoints ---------------------------------------------------------------------
@@ -127,7 +123,7 @@ class Rollout:
             "seeds": list(self.seeds),
             "history": [list(h) for h in self.history],
             "obs": self.obs.copy(),
-            "pending": [w.state() for w in self.writers] if self.writers is not None else None,
+            "pending": self.writer.state() if self.writer is not None else None,
         }
 
     def load_state_dict(self, d: dict) -> None:
@@ -153,6 +149,5 @@ class Rollout:
                     f"seed {seed} does not reproduce the checkpoint's observation (another environment, "
                     "or a non-deterministic one)"
                 )
-        if self.writers is not None and d.get("pending") is not None:
-            for w, p in zip(self.writers, d["pending"]):
-                w.load_state(p)
+        if self.writer is not None and d.get("pending") is not None:
+            self.writer.load_state(d["pending"])

@@ -350,13 +350,15 @@ def train(
             last = step + k >= total_steps
             st = rollout.step(eps, rng, lanes=k, cut=last)
             loss = st.losses[-1] if st.losses else None
+            loss_sum, loss_n = sum(st.losses), len(st.losses)  # every lane shares this step's updates
+            rewards, ended = st.rewards.tolist(), (st.ended | last).tolist()
             for i in range(k):
                 s, info = stats[i], st.infos[i]
-                s.ret += float(st.rewards[i])
+                s.ret += rewards[i]
                 s.length += 1
                 s.epsilon = eps
-                s.loss_sum += sum(st.losses)
-                s.loss_n += len(st.losses)
+                s.loss_sum += loss_sum
+                s.loss_n += loss_n
                 if info.get("goal_reached"):
                     s.succ[s.pursued] += 1
                 if info.get("collision"):
@@ -377,7 +379,7 @@ def train(
                             "agent": agent,
                         }
                     )
-                if st.ended[i] or last:
+                if ended[i]:
                     rollout.cut(i)
                     end_episode(i, step + i + 1)
             step += k
