@@ -132,6 +132,13 @@ def test_batched_act_equals_one_at_a_time():
     with torch.no_grad():
         ref = agent.online(torch.from_numpy(obs)).numpy()
     np.testing.assert_allclose(single, ref, rtol=1e-5, atol=1e-6)
+    # bit for bit what the network module gives on the same padded block (acting bypasses
+    # nn.Module's call overhead with the same kernels: the results must not move)
+    for o in obs[:5]:
+        block = np.zeros((8, 26), np.float32)
+        block[0] = o
+        with torch.no_grad():
+            np.testing.assert_array_equal(agent.q_values(o), agent.online(torch.from_numpy(block))[0].numpy())
 
 
 # --- training on N environments ----------------------------------------------------------------

@@ -127,8 +127,13 @@ class DDQNAgent:
         padded = np.zeros((n + (-n % ACT_BLOCK), self.obs_dim), np.float32)
         padded[:n] = batch
         blocks = torch.from_numpy(padded)
+        # _q_online: the online network's kernels (addmm, relu) without nn.Module's call
+        # overhead, the same bits as self.online (tested); one block needs no cat
         with torch.inference_mode():
-            q = torch.cat([self.online(b) for b in blocks.split(ACT_BLOCK)])[:n].numpy()
+            if len(padded) == ACT_BLOCK:
+                q = self._q_online(blocks)[:n].numpy()
+            else:
+                q = torch.cat([self._q_online(b) for b in blocks.split(ACT_BLOCK)])[:n].numpy()
         return q[0] if x.ndim == 1 else q
 
     def act(self, obs: np.ndarray, epsilon: float, rng: np.random.Generator | None):

@@ -26,11 +26,7 @@ class ReplayBuffer:
         self.discounts = np.zeros(self.capacity, np.float32)
         self.pos = 0  # next slot to write
         self.size = 0
-        # torch views of the same memory: a sample is six index_selects, no numpy round trip
-        self._columns = tuple(
-            torch.from_numpy(a)
-            for a in (self.obs, self.actions, self.rewards, self.next_obs, self.terminated, self.discounts)
-        )
+        self._columns = (self.obs, self.actions, self.rewards, self.next_obs, self.terminated, self.discounts)
 
     def __len__(self) -> int:
         return self.size
@@ -68,8 +64,10 @@ class ReplayBuffer:
         next_obs, terminated, discounts)."""
         if self.size == 0:
             raise ValueError("cannot sample from an empty buffer")
-        idx = torch.from_numpy(rng.integers(0, self.size, size=batch_size))
-        return tuple(c.index_select(0, idx) for c in self._columns)
+        idx = rng.integers(0, self.size, size=batch_size)
+        # numpy's take then a zero-copy tensor: the same rows as torch's index_select, at
+        # a fraction of its per-call overhead for batches this small (tools/bench_train.py)
+        return tuple(torch.from_numpy(c.take(idx, axis=0)) for c in self._columns)
 
     def state_dict(self) -> dict:
         n = self.size
