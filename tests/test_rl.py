@@ -137,8 +137,8 @@ def test_nstep_returns_hand_computed():
     rb = ReplayBuffer(16, 1)
     w = NStepWriter(rb, 3, 0.5)
     # rewards 1, 2, 4, 8 then terminal at the 5th step (reward 16)
-    for t, r in enumerate([1.0, 2.0, 4.0, 8.0, 16.0]):  # one lane: arrays of one
-        w.add([[t]], [0], [r], [[t + 1]], [t == 4], [False])
+    for t, r in enumerate([1.0, 2.0, 4.0, 8.0, 16.0]):
+        w.add([t], 0, r, [t + 1], t == 4, False)
     got = sorted(
         zip(
             rb.obs[: len(rb), 0],
@@ -159,8 +159,8 @@ def test_nstep_returns_hand_computed():
     # A truncation flushes as non-terminal, bootstrapping with gamma**k.
     rb2 = ReplayBuffer(8, 1)
     w2 = NStepWriter(rb2, 3, 0.5)
-    w2.add([[0]], [0], [1.0], [[1]], [False], [False])
-    w2.add([[1]], [0], [2.0], [[2]], [False], [True])
+    w2.add([0], 0, 1.0, [1], False, False)
+    w2.add([1], 0, 2.0, [2], False, True)
     np.testing.assert_allclose(sorted(rb2.discounts[:2].tolist()), [0.25, 0.5])
     assert rb2.terminated[:2].tolist() == [0.0, 0.0]
 

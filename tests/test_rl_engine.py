@@ -9,7 +9,6 @@ import subprocess
 import sys
 import textwrap
 import time
-from collections import deque
 from dataclasses import replace
 from pathlib import Path
 
@@ -341,128 +340,17 @@ def test_cli_train_refuses_existing_out_and_mismatched_resume(tmp_path):
     assert r.returncode == 2 and "--recipe" in r.stderr and "reproduce-v1" in r.stderr
 
 
-# --- the n-step writer across lanes, against one writer per lane ------------------------------
 
-
-class LaneWriter:
-    """The reference: one lane's n-step writer written plainly (a deque of pending steps,
-    every write one ``ReplayBuffer.add``), as the engine had it before the lanes were
-    vectorized."""
-
-    def __init__(self, replay, n, gamma):
-        self.replay, self.n, self.gamma, self.pending = replay, n, gamma, deque()
-
-    def add(self, obs, action, reward, next_obs, terminated, truncated):
-        self.pending.append((np.array(obs, np.float32), int(action), float(reward)))
-        if len(self.pending) == self.n:
-            self.write_front(next_obs, terminated)
-        if terminated or truncated:
-            self.flush(next_obs, terminated)
-
-    def flush(self, next_obs, terminated):
-        while self.pending:
-            self.write_front(next_obs, terminated)
-
-    def write_front(self, next_obs, terminated):
-        ret, g = 0.0, 1.0
-        for _, _, r in self.pending:
-            ret += g * r
-            g *= self.gamma
-        obs, action, _ = self.pending.popleft()
-        self.replay.add(obs, action, ret, next_obs, terminated, g)
-
-
-class PerLaneWriters:
-    """NStepWriter's interface over one LaneWriter per lane (lanes in order)."""
-
-    def __init__(self, replay, n, gamma, lanes=1):
-        self.lanes = [LaneWriter(replay, n, gamma) for _ in range(lanes)]
-
-    def add(self, obs, actions, rewards, next_obs, terminated, truncated):
-        for i in range(len(actions)):
-            self.lanes[i].add(obs[i], actions[i], rewards[i], next_obs[i], bool(terminated[i]), bool(truncated[i]))
-
-    def flush(self, lane, next_obs, terminated):
-        self.lanes[lane].flush(next_obs, terminated)
-
-    def state(self):
-        return [[(o.copy(), a, r) for o, a, r in w.pending] for w in self.lanes]
-
-    def load_state(self, pending):
-        for w, p in zip(self.lanes, pending):
-            w.pending = deque((np.array(o, np.float32), int(a), float(r)) for o, a, r in p)
-
-
-def _columns(rb):
-    return (rb.pos, rb.size, rb.obs, rb.next_obs, rb.actions, rb.rewards, rb.terminated, rb.discounts)
-
-
-@pytest.mark.parametrize("n,lanes", [(1, 1), (3, 5), (5, 8)])
-def test_nstep_writer_equals_one_writer_per_lane(n, lanes):
-    """Random rewards, ends and truncations, some steps on fewer lanes (a run's last step),
-    a replay that wraps around and a checkpoint round trip mid-stream: the replay holds
-    exactly what one writer per lane writes, slot for slot, bit for bit."""
-    from hsr.rl.nstep import NStepWriter
-
-    rng = np.random.default_rng(n * 10 + lanes)
-    new_rb, ref_rb = ReplayBuffer(37, 4), ReplayBuffer(37, 4)
-    new, ref = NStepWriter(new_rb, n, 0.97, lanes), PerLaneWriters(ref_rb, n, 0.97, lanes)
-    for t in range(400):
-        k = lanes if rng.random() > 0.1 else int(rng.integers(1, lanes + 1))
-        obs, next_obs = rng.normal(size=(2, k, 4)).astype(np.float32)
-        actions, rewards = rng.integers(0, 5, k), rng.normal(size=k) * 10.0 ** rng.integers(-3, 3, k)
-        terminated, truncated = rng.random(k) < 0.05, rng.random(k) < 0.03
-        for w in (new, ref):
-            w.add(obs, actions, rewards, next_obs, terminated, truncated)
-        if t % 97 == 50:  # a checkpoint: a fresh writer restored from the state continues
-            state = new.state()
-            assert [[(a, r) for _, a, r in lane] for lane in state] == [
-                [(a, r) for _, a, r in lane] for lane in ref.state()
-            ]
-            new = NStepWriter(new_rb, n, 0.97, lanes)
-            new.load_state(state)
-        if t % 131 == 7:
-            lane = int(rng.integers(lanes))
-            for w in (new, ref):
-                w.flush(lane, next_obs[0], False)
-    for a, b in zip(_columns(new_rb), _columns(ref_rb)):
-        np.testing.assert_array_equal(a, b)
-    assert new_rb.size == 37  # wrapped around
-
-
-def test_replay_add_batch_equals_adds():
-    rng = np.random.default_rng(3)
-    one, batch = ReplayBuffer(10, 3), ReplayBuffer(10, 3)
-    for k in (4, 5, 7, 10, 1):  # wraps around the ring at 10
-        t = (
-            rng.normal(size=(k, 3)),
-            rng.integers(0, 5, k),
-            rng.normal(size=k),
-            rng.normal(size=(k, 3)),
-            rng.random(k) < 0.5,
-            rng.random(k),
-        )
-        for i in range(k):
-            one.add(*(c[i] for c in t))
-        batch.add_batch(*t)
-        for a, b in zip(_columns(one), _columns(batch)):
-            np.testing.assert_array_equal(a, b)
-    with pytest.raises(ValueError, match="capacity"):
-        batch.add_batch(*(np.zeros((11, 3)),) * 6)
-
-
-def test_training_equals_one_writer_per_lane(tmp_path, monkeypatch):
-    """End to end: training with the vectorized writer gives the weights and metrics of
-    training with one plain writer per lane (N = 3, a total that is not a multiple of N,
-    checkpoints saving the pending steps), and the same replay."""
-    import hsr.rl.rollout
-
-    new = tmp_path / "new"
-    train(Corridor, 1_301, new, VEC, checkpoint_every=400, progress=False)
-    monkeypatch.setattr(hsr.rl.rollout, "NStepWriter", PerLaneWriters)
-    ref = tmp_path / "ref"
-    train(Corridor, 1_301, ref, VEC, checkpoint_every=400, progress=False)
-    assert _rows(new / "metrics.csv") == _rows(ref / "metrics.csv")
-    assert _same_weights(_weights(new), _weights(ref))
-    a, b = (load_checkpoint(r / CHECKPOINT_NAME)["replay"] for r in (new, ref))
-    assert all(torch.equal(a[k], b[k]) if torch.is_tensor(a[k]) else a[k] == b[k] for k in a)
+def test_replay_sample_is_index_select_of_the_drawn_rows():
+    """The sample is the rows the RNG draws (one ``integers`` call), as torch's index_select
+    of the columns picks them: dtypes, contiguity and values."""
+    rng = np.random.default_rng(2)
+    rb = ReplayBuffer(50, 4)
+    for i in range(70):  # wrapped around
+        rb.add(rng.normal(size=4), i % 5, rng.normal(), rng.normal(size=4), i % 7 == 0, 0.99 ** (i % 3))
+    got = rb.sample(33, np.random.default_rng(9))
+    idx = torch.from_numpy(np.random.default_rng(9).integers(0, 50, size=33))
+    columns = (rb.obs, rb.actions, rb.rewards, rb.next_obs, rb.terminated, rb.discounts)
+    for g, c in zip(got, columns):
+        ref = torch.from_numpy(c).index_select(0, idx)
+        assert g.dtype == ref.dtype and g.is_contiguous() and torch.equal(g, ref)

@@ -42,23 +42,6 @@ class ReplayBuffer:
         self.pos = (i + 1) % self.capacity
         self.size = min(self.size + 1, self.capacity)
 
-    def add_batch(self, obs, actions, rewards, next_obs, terminated, discounts) -> None:
-        """``len(actions)`` transitions at once, in order: what as many :meth:`add` calls
-        would store (the same casts to the columns' dtypes), in at most two slice writes."""
-        n = len(actions)
-        if n > self.capacity:
-            raise ValueError(f"add_batch: {n} transitions do not fit a buffer of capacity {self.capacity}")
-        values = (obs, next_obs, actions, rewards, np.asarray(terminated, np.float32), discounts)
-        columns = (self.obs, self.next_obs, self.actions, self.rewards, self.terminated, self.discounts)
-        i = self.pos
-        first = min(n, self.capacity - i)  # up to the end of the ring, the rest from slot 0
-        for column, value in zip(columns, values):
-            column[i : i + first] = value[:first]
-            if first < n:
-                column[: n - first] = value[first:]
-        self.pos = (i + n) % self.capacity
-        self.size = min(self.size + n, self.capacity)
-
     def sample(self, batch_size: int, rng: np.random.Generator) -> tuple[torch.Tensor, ...]:
         """Uniform sample with replacement, as tensors (copies): (obs, actions, rewards,
         next_obs, terminated, discounts)."""

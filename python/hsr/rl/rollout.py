@@ -5,8 +5,8 @@
 
 1. act: one batched epsilon-greedy choice for the N current observations;
 2. step every lane's environment with its action;
-3. learn (when the rollout has a replay buffer): the lanes' transitions go through one n-step
-   writer (a pending window per lane) into the one shared replay buffer, then the agent takes whatever its schedule
+3. learn (when the rollout has a replay buffer): each lane's transition goes through its own
+   n-step writer into the one shared replay buffer, then the agent takes whatever its schedule
    owes after these N environment steps (:meth:`DDQNAgent.learn`: gradient steps at the
    replay ratio, hard target copies).
 
@@ -47,8 +47,8 @@ class Step:
 
 
 class Rollout:
-    """N environments, one agent, and (for learning) one replay buffer fed through an n-step
-    writer with a pending window per lane. ``env_steps`` counts environment steps (all lanes) for the agent's
+    """N environments, one agent, and (for learning) one replay buffer fed through per-lane
+    n-step writers. ``env_steps`` counts environment steps (all lanes) for the agent's
     schedule."""
 
     def __init__(self, agent: DDQNAgent, envs: list, replay: ReplayBuffer | None = None) -> None:
@@ -60,7 +60,9 @@ class Rollout:
         self.seeds: list[int | None] = [None] * self.n  # reset seed of each lane's episode
         self.history: list[list[int]] = [[] for _ in range(self.n)]  # actions since that reset
         cfg = agent.config
-        self.writer = NStepWriter(replay, cfg.n_step, cfg.gamma, self.n) if replay is not None else None
+        self.writers = (
+            [NStepWriter(replay, cfg.n_step, cfg.gamma) for _ in range(self.n)] if replay is not None else None
+        )
         self.env_steps = 0
 
     def reset(self, lane: int, seed: int) -> dict:
@@ -84,7 +86,8 @@ class Rollout:
         terminated, truncated = np.zeros(k, bool), np.zeros(k, bool)
         infos = []
         envs, history = self.envs, self.history
-        for i, a in enumerate(actions.tolist()):  # tolist: Python ints, one conversion
+        actions_list = actions.tolist()  # Python ints, one conversion
+        for i, a in enumerate(actions_list):
             o, r, te, tr, info = envs[i].step(a)
             next_obs[i], rewards[i], terminated[i], truncated[i] = o, r, te, tr
             infos.append(info)
@@ -94,23 +97,20 @@ class Rollout:
         before = self.env_steps
         self.env_steps += k
         if self.replay is not None:
-            # all lanes' transitions in one call; cut: written bootstrapped, as at a time limit
-            self.writer.add(
-                obs,
-                actions,
-                rewards * self.agent.config.reward_scale,
-                next_obs,
-                terminated,
-                truncated | cut,
-            )
+            # one n-step writer per lane, lanes in order (a numpy writer vectorized across the
+            # lanes was tried: with 8 lanes its per-call overhead made it 2x slower)
+            scaled = (rewards * self.agent.config.reward_scale).tolist()
+            terms, truncs = terminated.tolist(), (truncated | cut).tolist()
+            for i, w in enumerate(self.writers[:k]):
+                w.add(obs[i], actions_list[i], scaled[i], next_obs[i], terms[i], truncs[i])
             losses = self.agent.learn(self.replay, self.env_steps, rng, steps_before=before)
         return Step(obs, actions, rewards, next_obs, terminated, truncated, infos, losses)
 
     def cut(self, lane: int) -> None:
         """End ``lane``'s episode where it stands (the run stops): its pending n-step returns
         are written bootstrapped from its current observation."""
-        if self.writer is not None:
-            self.writer.flush(lane, self.obs[lane], terminated=False)
+        if self.writers is not None:
+            self.writers[lane].flush(self.obs[lane], terminated=False)
         self.seeds[lane], self.history[lane] = None, []
 
     # --- checkpoints ---------------------------------------------------------------------
@@ -123,7 +123,7 @@ class Rollout:
             "seeds": list(self.seeds),
             "history": [list(h) for h in self.history],
             "obs": self.obs.copy(),
-            "pending": self.writer.state() if self.writer is not None else None,
+            "pending": [w.state() for w in self.writers] if self.writers is not None else None,
         }
 
     def load_state_dict(self, d: dict) -> None:
@@ -149,5 +149,6 @@ class Rollout:
                     f"seed {seed} does not reproduce the checkpoint's observation (another environment, "
                     "or a non-deterministic one)"
                 )
-        if self.writer is not None and d.get("pending") is not None:
-            self.writer.load_state(d["pending"])
+        if self.writers is not None and d.get("pending") is not None:
+            for w, p in zip(self.writers, d["pending"]):
+                w.load_state(p)
