@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 import torch
 from hsr.rl import DDQNAgent, DDQNConfig, ReplayBuffer, evaluate, success_rate, train
+from hsr.rl.agent import ACT_BLOCK
 from hsr.rl.config import RECIPES
 from hsr.rl.train import CHECKPOINT_NAME, episode_seed, load_checkpoint
 
@@ -134,7 +135,7 @@ def test_batched_act_equals_one_at_a_time():
     # bit for bit what the network module gives on the same padded block (acting bypasses
     # nn.Module's call overhead with the same kernels: the results must not move)
     for o in obs[:5]:
-        block = np.zeros((8, 26), np.float32)
+        block = np.zeros((ACT_BLOCK, 26), np.float32)
         block[0] = o
         with torch.no_grad():
             np.testing.assert_array_equal(agent.q_values(o), agent.online(torch.from_numpy(block))[0].numpy())
@@ -338,7 +339,6 @@ def test_cli_train_refuses_existing_out_and_mismatched_resume(tmp_path):
     assert r.returncode == 2 and "--envs 1" in r.stderr and not (tmp_path / "x").exists()
     r = _hsr("train", "--steps", "10", "--out", str(tmp_path / "x"), "--recipe", "nope")
     assert r.returncode == 2 and "--recipe" in r.stderr and "reproduce-v1" in r.stderr
-
 
 
 def test_replay_sample_is_index_select_of_the_drawn_rows():
