@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 import torch
 from hsr.rl import DDQNAgent, DDQNConfig, ReplayBuffer, evaluate, success_rate, train
+from hsr.rl.agent import ACT_BLOCK
 from hsr.rl.config import RECIPES
 from hsr.rl.train import CHECKPOINT_NAME, episode_seed, load_checkpoint
 
@@ -131,6 +132,13 @@ def test_batched_act_equals_one_at_a_time():
     with torch.no_grad():
         ref = agent.online(torch.from_numpy(obs)).numpy()
     np.testing.assert_allclose(single, ref, rtol=1e-5, atol=1e-6)
+    # bit for bit what the network module gives on the same padded block (acting bypasses
+    # nn.Module's call overhead with the same kernels: the results must not move)
+    for o in obs[:5]:
+        block = np.zeros((ACT_BLOCK, 26), np.float32)
+        block[0] = o
+        with torch.no_grad():
+            np.testing.assert_array_equal(agent.q_values(o), agent.online(torch.from_numpy(block))[0].numpy())
 
 
 # --- training on N environments ----------------------------------------------------------------
@@ -331,3 +339,18 @@ def test_cli_train_refuses_existing_out_and_mismatched_resume(tmp_path):
     assert r.returncode == 2 and "--envs 1" in r.stderr and not (tmp_path / "x").exists()
     r = _hsr("train", "--steps", "10", "--out", str(tmp_path / "x"), "--recipe", "nope")
     assert r.returncode == 2 and "--recipe" in r.stderr and "reproduce-v1" in r.stderr
+
+
+def test_replay_sample_is_index_select_of_the_drawn_rows():
+    """The sample is the rows the RNG draws (one ``integers`` call), as torch's index_select
+    of the columns picks them: dtypes, contiguity and values."""
+    rng = np.random.default_rng(2)
+    rb = ReplayBuffer(50, 4)
+    for i in range(70):  # wrapped around
+        rb.add(rng.normal(size=4), i % 5, rng.normal(), rng.normal(size=4), i % 7 == 0, 0.99 ** (i % 3))
+    got = rb.sample(33, np.random.default_rng(9))
+    idx = torch.from_numpy(np.random.default_rng(9).integers(0, 50, size=33))
+    columns = (rb.obs, rb.actions, rb.rewards, rb.next_obs, rb.terminated, rb.discounts)
+    for g, c in zip(got, columns):
+        ref = torch.from_numpy(c).index_select(0, idx)
+        assert g.dtype == ref.dtype and g.is_contiguous() and torch.equal(g, ref)

@@ -85,29 +85,25 @@ class Rollout:
         rewards = np.empty(k)
         terminated, truncated = np.zeros(k, bool), np.zeros(k, bool)
         infos = []
-        for i in range(k):
-            o, r, te, tr, info = self.envs[i].step(int(actions[i]))
+        envs, history = self.envs, self.history
+        actions_list = actions.tolist()  # Python ints, one conversion
+        for i, a in enumerate(actions_list):
+            o, r, te, tr, info = envs[i].step(a)
             next_obs[i], rewards[i], terminated[i], truncated[i] = o, r, te, tr
             infos.append(info)
-            self.history[i].append(int(actions[i]))
+            history[i].append(a)
         self.obs[:k] = next_obs
         losses: list[float] = []
+        before = self.env_steps
+        self.env_steps += k
         if self.replay is not None:
-            scale = self.agent.config.reward_scale
-            for i in range(k):
-                self.writers[i].add(
-                    obs[i],
-                    int(actions[i]),
-                    rewards[i] * scale,
-                    next_obs[i],
-                    bool(terminated[i]),
-                    bool(truncated[i]) or cut,
-                )
-            before = self.env_steps
-            self.env_steps += k
+            # one n-step writer per lane, lanes in order (a numpy writer vectorized across the
+            # lanes was tried: with 8 lanes its per-call overhead made it 2x slower)
+            scaled = (rewards * self.agent.config.reward_scale).tolist()
+            terms, truncs = terminated.tolist(), (truncated | cut).tolist()
+            for i, w in enumerate(self.writers[:k]):
+                w.add(obs[i], actions_list[i], scaled[i], next_obs[i], terms[i], truncs[i])
             losses = self.agent.learn(self.replay, self.env_steps, rng, steps_before=before)
-        else:
-            self.env_steps += k
         return Step(obs, actions, rewards, next_obs, terminated, truncated, infos, losses)
 
     def cut(self, lane: int) -> None:
