@@ -10,6 +10,7 @@
 #include <sstream>
 #include <stdexcept>
 #include <thread>
+#include <tuple>
 #include <type_traits>
 #include <vector>
 
@@ -444,24 +445,37 @@ struct DepthTablesT {
   }
 };
 
-// The column sweep (a level camera's depth image, see build_sweep): per image type T and depth
-// scale, over one DepthTablesT. A pixel's raw value x is in its row's height window iff
-// lo[v] <= x <= hi[v], and a fast column's pixel in that window is fast and in the range band
-// iff collo[u] <= key(x) <= colhi[u] (keys: raw_key below; colhi -1: none). collo is the
-// largest of rlo (range_min), dsk (dsafe) and tck (min_depth; 0 without), kept apart for the
-// columns that need the fast pass's per-pixel decision.
+// The column sweep (a level camera's depth image, see build_sweep): per image type T, depth
+// scale and footprint flag, over one DepthTablesT. A pixel's raw value x is in its row's height
+// window iff lo[v] <= x <= hi[v]. Per column, the keys (raw_key below) of a pixel in that window
+// split into segments [seg_klo, seg_khi] within which every pixel is safely inside one
+// membership (seg_code: a beam or kDrop; see safe_depths), and the keys between segments, which
+// take the exact kernel. collo..colhi (colhi -1: none) is the part of the column's last segment
+// in the range band and at or beyond min_depth: its pixels fold into the column's minimum and go
+// to code[u]. rlo (range_min) and tck (min_depth; 0 without) are kept for the columns that have
+// a pixel below collo ("mixed": decided pixel by pixel from the segments).
 template <typename T, typename C>
 struct SweepTablesT {
   std::shared_ptr<const DepthTablesT<C>> base;
   double scale = 0;
+  bool footprint = false;
   bool ok = false;        // false: this geometry takes the per-pixel fast pass
   std::vector<T> lo, hi;  // per row
-  std::vector<std::int64_t> collo, colhi, rlo, dsk, tck;  // per column
-  std::vector<Eigen::Index> exact_cols;  // the complex columns (DepthTablesT::beam kExact)
-  std::vector<unsigned char> swept;      // per column: 1 if its minimum is used
+  std::vector<std::int64_t> collo, colhi, rlo, tck;  // per column
+  std::vector<std::int32_t> code;                    // per column
+  std::vector<T> cap;  // per column: colhi as a raw value (0 if none), the clip of the maxima
+  std::vector<std::size_t> seg_off;                  // column u's segments: [seg_off[u], seg_off[u + 1])
+  std::vector<std::int64_t> seg_klo, seg_khi;
+  std::vector<std::int32_t> seg_code;
 
-  bool matches(const std::shared_ptr<const DepthTablesT<C>>& b, double s) const {
-    return base == b && scale == s;
+  bool matches(const std::shared_ptr<const DepthTablesT<C>>& b, double s, bool fp) const {
+    return base == b && scale == s && footprint == fp;
+  }
+  // The segment of column u holding key k, or -1 (between segments: the exact kernel).
+  std::ptrdiff_t segment(Eigen::Index u, std::int64_t k) const {
+    for (std::size_t i = seg_off[u]; i < seg_off[u + 1]; ++i)
+      if (k >= seg_klo[i] && k <= seg_khi[i]) return static_cast<std::ptrdiff_t>(i);
+    return -1;
   }
 };
 
@@ -469,14 +483,15 @@ struct DepthCache {
   std::mutex mu;
   std::shared_ptr<const DepthTablesT<float>> f;
   std::shared_ptr<const DepthTablesT<double>> d;
-  std::shared_ptr<const SweepTablesT<std::uint16_t, float>> sweep_u16;
-  std::shared_ptr<const SweepTablesT<float, float>> sweep_f;
-  std::shared_ptr<const SweepTablesT<double, double>> sweep_d;
+  // [footprint]: the bench and the simulator alternate both on one Homogenizer
+  std::shared_ptr<const SweepTablesT<std::uint16_t, float>> sweep_u16[2];
+  std::shared_ptr<const SweepTablesT<float, float>> sweep_f[2];
+  std::shared_ptr<const SweepTablesT<double, double>> sweep_d[2];
   std::shared_ptr<const DepthTablesT<float>>& slot(float*) { return f; }
   std::shared_ptr<const DepthTablesT<double>>& slot(double*) { return d; }
-  auto& sweep_slot(std::uint16_t*) { return sweep_u16; }
-  auto& sweep_slot(float*) { return sweep_f; }
-  auto& sweep_slot(double*) { return sweep_d; }
+  auto& sweep_slot(std::uint16_t*, bool fp) { return sweep_u16[fp]; }
+  auto& sweep_slot(float*, bool fp) { return sweep_f[fp]; }
+  auto& sweep_slot(double*, bool fp) { return sweep_d[fp]; }
 };
 
 namespace {
@@ -772,30 +787,122 @@ std::int64_t first_key(const Pred& pred) {
   return l;
 }
 
+// The memberships around the circle as pieces [lo, hi] of positions in beams from the first bin
+// edge (as membership_interval gives them), each narrower than pi so that two half-planes
+// bound it (see safe_depths). Neighbours of one code (the gaps on both sides of a bin edge
+// under an aperture, the gap across the wrap) are one piece: a ray crossing between them needs
+// no exact test.
+std::vector<std::tuple<double, double, std::int32_t>> membership_pieces(const Homogenizer& h) {
+  const ScanSpec& s = h.spec();
+  const int n = s.n_beams();
+  const double turn = kTwoPi / s.angle_increment(), a = aperture_in_beams(h);
+  std::vector<std::tuple<double, double, std::int32_t>> p;
+  auto add = [&](double lo, double hi, std::int32_t code) {
+    if (!(hi > lo)) return;
+    if (!p.empty() && std::get<2>(p.back()) == code && std::get<1>(p.back()) == lo) {
+      std::get<1>(p.back()) = hi;
+      return;
+    }
+    p.emplace_back(lo, hi, code);
+  };
+  for (int k = 0; k < n; ++k) {
+    const double hk = (k == n - 1 && s.full_circle()) ? turn : k + 1.0;
+    if (a < 0.5) {
+      add(k, k + 0.5 - a, kDrop);
+      add(k + 0.5 - a, k + 0.5 + a, k);
+      add(k + 0.5 + a, hk, kDrop);
+    } else {
+      add(k, hk, k);
+    }
+  }
+  if (!s.full_circle()) add(n, turn, kDrop);
+  if (p.size() > 1 && std::get<2>(p.front()) == std::get<2>(p.back()) && std::get<0>(p.front()) == 0) {
+    std::get<1>(p.back()) = turn + std::get<1>(p.front());  // across the wrap
+    p.erase(p.begin());
+  }
+  std::vector<std::tuple<double, double, std::int32_t>> out;
+  const double wide = 0.5 * kPi / s.angle_increment();  // at most a quarter turn per piece
+  for (const auto& [lo, hi, code] : p) {
+    const int m = static_cast<int>(std::ceil((hi - lo) / wide));
+    for (int i = 0; i < m; ++i)
+      out.emplace_back(lo + (hi - lo) * i / m, i + 1 == m ? hi : lo + (hi - lo) * (i + 1) / m, code);
+  }
+  return out;
+}
+
+// The depths d at which a level camera's column u is safely inside one membership: per piece of
+// membership_pieces, the interval [dlo, dhi] of d > 0 where every point P = d a + t of the
+// column (a: the rays of rows 0 and H - 1 through the pixel's centre, or through its two
+// horizontal edges with the footprint) is at least delta inside both edges of the piece's
+// wedge. An edge with inward normal n gives n.P >= d m + n.t, m the smallest n.a over those
+// rays (a lower bound for every d >= 0): d m + n.t >= delta is d >= (delta - n.t) / m for
+// m > 0, d <= (n.t - delta) / -m for m < 0. delta is build_tables' margin, far beyond the
+// float rounding of P, so such a pixel's beam needs no angle. Sorted by depth; the pieces'
+// interiors are disjoint, so are the intervals.
+std::vector<std::tuple<double, double, std::int32_t>> safe_depths(
+    const Homogenizer& h, const PinholeIntrinsics& K, Eigen::Index u, Eigen::Index H, bool footprint,
+    const std::vector<std::tuple<double, double, std::int32_t>>& pieces) {
+  const Eigen::Matrix4d& E = h.extrinsic();
+  const Eigen::Matrix3d R = E.topLeftCorner<3, 3>();
+  const Eigen::Vector2d t = E.topRightCorner<2, 1>();
+  const ScanSpec& spec = h.spec();
+  const double inc = spec.angle_increment(), first = spec.angle_min() - 0.5 * inc;
+  const double delta = 1e-5 * (spec.range_max() + 2.0 * t.norm());  // as build_tables
+  std::vector<Eigen::Vector2d> rays;
+  for (double du : footprint ? std::vector<double>{-0.5, 0.5} : std::vector<double>{0.0})
+    for (double v : {0.0, double(H - 1)})
+      rays.push_back(
+          (R.col(0) * ((u + du - K.cx) / K.fx) + R.col(1) * ((v - K.cy) / K.fy) + R.col(2))
+              .head<2>());
+  std::vector<std::tuple<double, double, std::int32_t>> out;
+  for (const auto& [lo, hi, code] : pieces) {
+    const double th1 = first + lo * inc, th2 = first + hi * inc;
+    double dl = 0.0, dh = std::numeric_limits<double>::infinity();
+    for (const Eigen::Vector2d& nrm :
+         {Eigen::Vector2d(-std::sin(th1), std::cos(th1)), Eigen::Vector2d(std::sin(th2), -std::cos(th2))}) {
+      double m = std::numeric_limits<double>::infinity();
+      for (const Eigen::Vector2d& a : rays) m = std::min(m, nrm.dot(a));
+      const double c = nrm.dot(t);
+      if (m > 0)
+        dl = std::max(dl, (delta - c) / m);
+      else if (m < 0)
+        dh = std::min(dh, (c - delta) / -m);
+      else if (!(c >= delta))  // also NaN
+        dh = -1.0;
+    }
+    if (dl <= dh) out.emplace_back(dl, dh, code);
+  }
+  std::sort(out.begin(), out.end());
+  return out;
+}
+
 // The column sweep's tables. A level camera (no roll: DepthTablesT::windows; no tilt: every
 // column's horizontal ray part colx + rowx, coly + rowy the same in every row) sees each column
 // as one vertical ray fan: a pixel's x, y and so its range depend on the column and the depth
 // only. Where |X| and |Y| cannot decrease as the depth grows (the camera's offset does not
 // point against the column's ray: checked per column), rounding is monotone and the range is a
-// non-decreasing function of the raw value, so over the pixels of a column inside their rows'
-// height windows the one with the smallest raw value is the nearest. The per-pixel work is then
-// a window compare and a lane-wise minimum per column; afterwards a column whose minimum lies
-// below collo (nearer than range_min, dsafe or min_depth: the cases the fast pass would drop or
-// send to the exact kernel) takes the exact kernel, and one above colhi (beyond range_max)
-// holds nothing. Raw bounds come from bisection over the raw values through the same float
-// expressions the fast pass evaluates, so membership is the fast pass's, bit for bit.
+// non-decreasing function of the raw value, so over the pixels of one segment of a column
+// (safe_depths, as raw keys) inside their rows' height windows the one with the smallest raw
+// value is the nearest. The per-pixel work is then a window compare and a lane-wise minimum
+// per column; afterwards a column whose minimum lies below collo (nearer than range_min,
+// min_depth or the start of its last segment) is decided pixel by pixel from its segments,
+// and only the pixels between segments take the exact kernel. Raw bounds come from bisection
+// over the raw values through the same float expressions the fast pass evaluates, so
+// membership is the exact kernel's, bit for bit.
 // Not ok (the per-pixel fast pass runs): a rolled camera, a float image with min_depth (its
 // -inf pixels are too close but in no window), or an integer image whose range band admits
-// its largest value (the "no pixel" marker), or a column not monotone (the camera's offset
-// points against its ray: a camera behind the robot's origin looking forward, or beside it).
+// its largest value (the "no pixel" marker), or a column not level or not monotone (the
+// camera's offset points against its ray: a camera behind the robot's origin looking forward,
+// or beside it).
 template <typename T, typename C>
 std::shared_ptr<const SweepTablesT<T, C>> build_sweep(const Homogenizer& h,
                                                       std::shared_ptr<const DepthTablesT<C>> base,
-                                                      double scale_d) {
+                                                      double scale_d, bool footprint) {
   auto sw = std::make_shared<SweepTablesT<T, C>>();
   SweepTablesT<T, C>& S = *sw;
   S.base = base;
   S.scale = scale_d;
+  S.footprint = footprint;
   const DepthTablesT<C>& B = *base;
   const Eigen::Index W = B.W, H = B.H;
   const bool too_close = h.options().min_depth.has_value();
@@ -807,18 +914,15 @@ std::shared_ptr<const SweepTablesT<T, C>> build_sweep(const Homogenizer& h,
   const C r2lo = squared_threshold(static_cast<C>(h.spec().range_min()), true);
   const C r2hi = squared_threshold(static_cast<C>(h.spec().range_max()), false);
   const C md = too_close ? static_cast<C>(*h.options().min_depth) : C(0);
+  const auto pieces = membership_pieces(h);
   S.collo.assign(W, 0);
   S.rlo.assign(W, 0);
-  S.dsk.assign(W, 0);
   S.tck.assign(W, 0);
   S.colhi.assign(W, -1);
-  S.swept.assign(W, 0);
+  S.code.assign(W, kDrop);
+  S.seg_off.assign(1, 0);
   std::int64_t hicap = -1;
   for (Eigen::Index u = 0; u < W; ++u) {
-    if (B.beam[u] == kExact) {
-      S.exact_cols.push_back(u);
-      continue;
-    }
     const C ax = B.colx[u] + B.rowx[0], ay = B.coly[u] + B.rowy[0];
     bool level = true;
     for (Eigen::Index v = 1; level && v < H; ++v)
@@ -833,18 +937,29 @@ std::shared_ptr<const SweepTablesT<T, C>> build_sweep(const Homogenizer& h,
       const C Xv = dv * ax + tx, Yv = dv * ay + ty;
       return Xv * Xv + Yv * Yv;
     };
-    const C ds = B.dsafe[u];
     S.rlo[u] = first_key<T>([&](T x) { return r2(x) >= r2lo; });
-    S.dsk[u] = first_key<T>([&](T x) { return depth(x) >= ds; });
     if (too_close) S.tck[u] = first_key<T>([&](T x) { return depth(x) >= md; });
-    S.collo[u] = std::max({S.rlo[u], S.dsk[u], S.tck[u]});
     S.colhi[u] = first_key<T>([&](T x) { return r2(x) > r2hi; }) - 1;
-    S.swept[u] = 1;
     hicap = std::max(hicap, S.colhi[u]);
+    for (const auto& [dl, dh, code] : safe_depths(h, B.K, u, H, footprint, pieces)) {
+      const std::int64_t a = first_key<T>([&](T x) { return double(depth(x)) >= dl; });
+      const std::int64_t b = first_key<T>([&](T x) { return double(depth(x)) > dh; }) - 1;
+      if (a > b) continue;
+      S.seg_klo.push_back(a), S.seg_khi.push_back(b), S.seg_code.push_back(code);
+    }
+    S.seg_off.push_back(S.seg_klo.size());
+    S.collo[u] = S.colhi[u] + 1;  // no last segment: every pixel in the band is decided alone
+    const std::size_t last = S.seg_klo.size() - 1;
+    if (S.seg_off[u + 1] > S.seg_off[u] && S.seg_khi[last] >= S.colhi[u]) {
+      S.collo[u] = std::max({S.rlo[u], S.tck[u], S.seg_klo[last]});
+      S.code[u] = S.seg_code[last];
+    }
   }
   if (std::is_integral<T>::value && hicap >= raw_top<T>()) return sw;
+  S.cap.resize(W);
+  for (Eigen::Index u = 0; u < W; ++u) S.cap[u] = raw_val<T>(std::max<std::int64_t>(S.colhi[u], 0));
   // The row windows, clipped to the largest colhi: a pixel beyond it is beyond range_max in
-  // every swept column, and an integer image's top value stays free for "no pixel".
+  // every column, and an integer image's top value stays free for "no pixel".
   S.lo.resize(H);
   S.hi.resize(H);
   for (Eigen::Index v = 0; v < H; ++v) {
@@ -860,16 +975,30 @@ std::shared_ptr<const SweepTablesT<T, C>> build_sweep(const Homogenizer& h,
   return sw;
 }
 
-// The sweep's pass over one row: the lane-wise minimum, per column, of the raw values inside
-// the row's window [lo, hi] (others: raw_top). One loop, compares, a select and a min on T (16
-// uint16 lanes per AVX2 instruction): shaped for the auto-vectorizer.
+// The sweep's pass over one row: per column, the lane-wise minimum of the raw values inside
+// the row's window [lo, hi] (others: raw_top) into mn, and their maximum, each clipped to the
+// column's cap (SweepTablesT::cap), into mx (others: 0). One loop, compares, selects, a min and
+// a max on T (16 uint16 lanes per AVX2 instruction): shaped for the auto-vectorizer.
 template <typename T>
-void sweep_row(Eigen::Index W, const T* __restrict x, T lo, T hi, T* __restrict acc) {
+void sweep_row(Eigen::Index W, const T* __restrict x, T lo, T hi, const T* __restrict cap,
+               T* __restrict mn, T* __restrict mx) {
   const T none = raw_val<T>(raw_top<T>());
   for (Eigen::Index u = 0; u < W; ++u) {
     const T v = x[u];
-    const T c = ((v >= lo) & (v <= hi)) ? v : none;
-    acc[u] = c < acc[u] ? c : acc[u];
+    if constexpr (std::is_integral<T>::value) {
+      // bit masks: GCC does not vectorize these selects on uint16 (they widen to int);
+      // none is all ones (raw_top of an unsigned type)
+      static_assert(std::is_unsigned<T>::value, "none must be all ones");
+      const T m = static_cast<T>(-static_cast<T>((v >= lo) & (v <= hi)));
+      mn[u] = std::min(static_cast<T>(v | static_cast<T>(~m)), mn[u]);
+      mx[u] = std::max(static_cast<T>(std::min(v, cap[u]) & m), mx[u]);
+    } else {
+      const T c = ((v >= lo) & (v <= hi)) ? v : none;
+      mn[u] = c < mn[u] ? c : mn[u];
+      const T w = c < cap[u] ? c : cap[u];
+      const T e = ((v >= lo) & (v <= hi)) ? w : T(0);
+      mx[u] = e > mx[u] ? e : mx[u];
+    }
   }
 }
 
@@ -1022,8 +1151,9 @@ void Homogenizer::from_depth(const DepthView<T>& D, const PinholeIntrinsics& K, 
     auto& slot = depth_cache_->slot(static_cast<C*>(nullptr));
     if (!slot || !slot->matches(W, H, K)) slot = build_tables<C>(*this, W, H, K);
     tables = slot;
-    auto& ss = depth_cache_->sweep_slot(static_cast<T*>(nullptr));
-    if (!ss || !ss->matches(tables, D.scale)) ss = build_sweep<T, C>(*this, tables, D.scale);
+    auto& ss = depth_cache_->sweep_slot(static_cast<T*>(nullptr), footprint);
+    if (!ss || !ss->matches(tables, D.scale, footprint))
+      ss = build_sweep<T, C>(*this, tables, D.scale, footprint);
     sweep = ss;
   }
   const DepthTablesT<C>& tab = *tables;
@@ -1142,50 +1272,85 @@ void Homogenizer::from_depth(const DepthView<T>& D, const PinholeIntrinsics& K, 
 
           if (sw.ok) {  // the column sweep (build_sweep)
             const T none = raw_val<T>(raw_top<T>());
-            std::vector<T> acc(W, none);
+            std::vector<T> acc(W, none), accmax(W, T(0));
             for (Eigen::Index v = v0; v < v1; ++v)
-              sweep_row(W, row_src(v), sw.lo[v], sw.hi[v], acc.data());
+              sweep_row(W, row_src(v), sw.lo[v], sw.hi[v], sw.cap.data(), acc.data(),
+                        accmax.data());
             const C rx = tab.rowx[0], ry = tab.rowy[0];  // the same sums in every row (level)
-            auto take = [&](Eigen::Index u) {
-              const C dv = static_cast<C>(acc[u]) * scale;
+            auto take = [&](Eigen::Index u, T x, std::int32_t b) {
+              if (b < 0) return;
+              const C dv = static_cast<C>(x) * scale;
               const C Xv = dv * (cxp[u] + rx) + tx, Yv = dv * (cyp[u] + ry) + ty;
-              Binner<C>::keep_min(bins, tab.beam[u], std::sqrt(Xv * Xv + Yv * Yv));
+              Binner<C>::keep_min(bins, b, std::sqrt(Xv * Xv + Yv * Yv));
             };
-            std::vector<Eigen::Index> mixed;  // columns with a pixel below collo
+            std::vector<Eigen::Index> mixed;  // columns decided pixel by pixel
             for (Eigen::Index u = 0; u < W; ++u) {
-              if (!sw.swept[u]) continue;
               const std::int64_t k = raw_key(acc[u]);
-              if (k < sw.collo[u]) {
-                mixed.push_back(u);
-                acc[u] = none;
-              } else if (k <= sw.colhi[u] && tab.beam[u] >= 0) {
-                take(u);
+              if (k >= sw.collo[u]) {  // every pixel in the last segment, or beyond range_max
+                if (k <= sw.colhi[u]) take(u, acc[u], sw.code[u]);
+                continue;
               }
+              // The column's keys lie in [k, kx] (kx below the cap: not clipped). If that
+              // interval is on one side of min_depth and range_min and inside one segment, its
+              // pixels are decided together as the pixel-by-pixel pass below would.
+              const std::int64_t kx = raw_key(accmax[u]);
+              if (kx < sw.colhi[u]) {
+                const std::ptrdiff_t s = sw.segment(u, k);
+                const bool one = s >= 0 && kx <= sw.seg_khi[s];
+                if (one && kx < sw.tck[u]) {  // all too close
+                  if (sw.seg_code[s] >= 0)
+                    Binner<C>::keep_min(bins, sw.seg_code[s], kTooCloseValue);
+                  continue;
+                }
+                if (k >= sw.tck[u] && kx < sw.rlo[u]) continue;  // all nearer than range_min
+                if (one && k >= sw.tck[u] && k >= sw.rlo[u]) {
+                  take(u, acc[u], sw.seg_code[s]);
+                  continue;
+                }
+              }
+              mixed.push_back(u);
+              acc[u] = none;
             }
-            if (mixed.empty() && sw.exact_cols.empty()) return;
-            // The mixed columns pixel by pixel, deciding as the fast pass does (fast_row): too
-            // close, or in the range band but nearer than dsafe, is exact; the rest of the band
-            // folds into the column's minimum.
+            if (mixed.empty()) return;
+            // The mixed columns pixel by pixel: a pixel of the last segment folds into the
+            // column's minimum, one of another segment into that segment's (or, too close, marks
+            // it); the pixels between segments take the exact kernel.
+            std::vector<T> segmin(sw.seg_klo.size(), none);
+            std::vector<unsigned char> segclose(too_close ? sw.seg_klo.size() : 0, 0);
             for (Eigen::Index v = v0; v < v1; ++v) {
               const T* src = row_src(v);
               const T lo = sw.lo[v], hi = sw.hi[v];
-              cols.assign(sw.exact_cols.begin(), sw.exact_cols.end());
+              cols.clear();
               for (Eigen::Index u : mixed) {
                 const T x = src[u];
                 if (!((x >= lo) & (x <= hi))) continue;
                 const std::int64_t k = raw_key(x);
-                const bool band = (k >= sw.rlo[u]) & (k <= sw.colhi[u]);
-                if ((k < sw.tck[u]) | (band & (k < sw.dsk[u])))
+                if (k >= sw.collo[u]) {
+                  if (k <= sw.colhi[u]) acc[u] = x < acc[u] ? x : acc[u];
+                  continue;
+                }
+                const bool close = k < sw.tck[u];
+                if (!close && ((k < sw.rlo[u]) | (k > sw.colhi[u]))) continue;
+                const std::ptrdiff_t s = sw.segment(u, k);
+                if (s < 0)
                   cols.push_back(u);
-                else if (band)
-                  acc[u] = x < acc[u] ? x : acc[u];
+                else if (close)
+                  segclose[s] = 1;
+                else
+                  segmin[s] = x < segmin[s] ? x : segmin[s];
               }
               if (!cols.empty())
                 exact(v, tab.rowx[v], tab.rowy[v], tab.rowz[v],
                       [&](Eigen::Index u) { return static_cast<C>(src[u]) * scale; });
             }
-            for (Eigen::Index u : mixed)
-              if (acc[u] != none && tab.beam[u] >= 0) take(u);
+            for (Eigen::Index u : mixed) {
+              if (acc[u] != none) take(u, acc[u], sw.code[u]);
+              for (std::size_t s = sw.seg_off[u]; s < sw.seg_off[u + 1]; ++s) {
+                if (segmin[s] != none) take(u, segmin[s], sw.seg_code[s]);
+                if (too_close && segclose[s] && sw.seg_code[s] >= 0)
+                  Binner<C>::keep_min(bins, sw.seg_code[s], kTooCloseValue);
+              }
+            }
             return;
           }
 
