@@ -1515,6 +1515,9 @@ LEVEL_POSES = {
     "level_yaw": camera_pose(yaw=0.4),
     # looking right from beside the origin: every column's ray has y < 0, like the offset
     "level_right": camera_pose(yaw=-0.9, t=(0.0, -0.1, 0.3)),
+    # far ahead of the origin: near pixels of many columns fall in a neighbouring beam (the
+    # sweep's near segments) and some columns cross a bin edge at a depth in the image
+    "level_ahead": camera_pose(yaw=0.1, t=(0.3, 0.0, 0.25)),
     # the offset points against the rays of some columns (their range is not monotone in
     # the depth): the per-pixel pass
     "level_side_offset": camera_pose(t=(0.05, 0.2, 0.2)),
@@ -1590,6 +1593,40 @@ def test_from_depth_level_cameras_match_reference_and_cloud(pose, spec_name, opt
         one = h.from_depth(big, fx, fy, cx, Hb / 2 - 0.5, depth_scale=scale, footprint=False)
         two = h2.from_depth(big, fx, fy, cx, Hb / 2 - 0.5, depth_scale=scale, footprint=False)
         np.testing.assert_array_equal(one, two)
+
+
+@pytest.mark.parametrize("footprint", [False, True])
+@pytest.mark.parametrize("spec_name", ["fov90", "laser24", "laser360"])
+@pytest.mark.parametrize("pose", ["level", "level_yaw", "level_right", "level_ahead"])
+def test_from_depth_sweep_segments_equal_per_pixel_pass(pose, spec_name, footprint):
+    # The column sweep's depth segments (a beam edge crossed at a depth inside a column, near
+    # pixels in a neighbouring beam, footprint-wide segments) against the per-pixel pass with
+    # its exact kernel, bit for bit: a float32 image with min_depth=0 takes the per-pixel pass
+    # (the sweep leaves float images with min_depth to it) and, without -inf pixels, nothing is
+    # too close, so both compute the same function. Depths from 1 cm: nearer than range_min,
+    # close to the camera (where its offset moves the azimuth most) and far.
+    spec, ref = get_spec(spec_name)
+    rng = np.random.default_rng(seed_of(pose, spec_name, footprint))
+    H, W = 48, 200
+    fx, fy, cx, cy = intrinsics(H, W, hfov_deg=100.0)
+    T = LEVEL_POSES[pose]
+    apertures = [None] if (footprint and spec_name == "fov90") else [None, 0.3 * spec.angle_increment]
+    for a in apertures:
+        kw = {} if a is None else {"aperture": a}
+        sweep = hsr.Homogenizer(spec, extrinsic=T, min_height=-0.1, max_height=0.45, **kw)
+        per_pixel = hsr.Homogenizer(spec, extrinsic=T, min_height=-0.1, max_height=0.45, min_depth=0.0, **kw)
+        for _ in range(3):
+            d = np.exp(rng.uniform(np.log(0.01), np.log(6.0), (H, W))).astype(np.float32)
+            d[rng.random(d.shape) < 0.05] = 0
+            d[rng.random(d.shape) < 0.02] = np.nan
+            got = sweep.from_depth(d, fx, fy, cx, cy, footprint=footprint)
+            want = per_pixel.from_depth(d, fx, fy, cx, cy, footprint=footprint)
+            np.testing.assert_array_equal(got, want, err_msg=f"{pose} aperture={a}")
+            assert np.isfinite(want).sum() >= 2
+            if not footprint and a is None:  # and the reference definition
+                pts = ref_backproject(d, fx, fy, cx, cy, 1.0)
+                expected = ref_homogenize(pts, ref, T, -0.1, 0.45)
+                assert_scan(got, expected, ref, atol=5e-6, msg=pose)
 
 
 def test_from_depth_tables_follow_size_and_intrinsics():

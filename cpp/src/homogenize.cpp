@@ -464,7 +464,7 @@ struct SweepTablesT {
   std::vector<std::int64_t> collo, colhi, rlo, tck;  // per column
   std::vector<std::int32_t> code;                    // per column
   std::vector<T> cap;  // per column: colhi as a raw value (0 if none), the clip of the maxima
-  std::vector<std::size_t> seg_off;                  // column u's segments: [seg_off[u], seg_off[u + 1])
+  std::vector<std::size_t> seg_off;  // column u's segments: [seg_off[u], seg_off[u + 1])
   std::vector<std::int64_t> seg_klo, seg_khi;
   std::vector<std::int32_t> seg_code;
 
@@ -816,7 +816,8 @@ std::vector<std::tuple<double, double, std::int32_t>> membership_pieces(const Ho
     }
   }
   if (!s.full_circle()) add(n, turn, kDrop);
-  if (p.size() > 1 && std::get<2>(p.front()) == std::get<2>(p.back()) && std::get<0>(p.front()) == 0) {
+  if (p.size() > 1 && std::get<2>(p.front()) == std::get<2>(p.back()) &&
+      std::get<0>(p.front()) == 0) {
     std::get<1>(p.back()) = turn + std::get<1>(p.front());  // across the wrap
     p.erase(p.begin());
   }
@@ -825,7 +826,8 @@ std::vector<std::tuple<double, double, std::int32_t>> membership_pieces(const Ho
   for (const auto& [lo, hi, code] : p) {
     const int m = static_cast<int>(std::ceil((hi - lo) / wide));
     for (int i = 0; i < m; ++i)
-      out.emplace_back(lo + (hi - lo) * i / m, i + 1 == m ? hi : lo + (hi - lo) * (i + 1) / m, code);
+      out.emplace_back(lo + (hi - lo) * i / m, i + 1 == m ? hi : lo + (hi - lo) * (i + 1) / m,
+                       code);
   }
   return out;
 }
@@ -840,8 +842,8 @@ std::vector<std::tuple<double, double, std::int32_t>> membership_pieces(const Ho
 // float rounding of P, so such a pixel's beam needs no angle. Sorted by depth; the pieces'
 // interiors are disjoint, so are the intervals.
 std::vector<std::tuple<double, double, std::int32_t>> safe_depths(
-    const Homogenizer& h, const PinholeIntrinsics& K, Eigen::Index u, Eigen::Index H, bool footprint,
-    const std::vector<std::tuple<double, double, std::int32_t>>& pieces) {
+    const Homogenizer& h, const PinholeIntrinsics& K, Eigen::Index u, Eigen::Index H,
+    bool footprint, const std::vector<std::tuple<double, double, std::int32_t>>& pieces) {
   const Eigen::Matrix4d& E = h.extrinsic();
   const Eigen::Matrix3d R = E.topLeftCorner<3, 3>();
   const Eigen::Vector2d t = E.topRightCorner<2, 1>();
@@ -858,8 +860,8 @@ std::vector<std::tuple<double, double, std::int32_t>> safe_depths(
   for (const auto& [lo, hi, code] : pieces) {
     const double th1 = first + lo * inc, th2 = first + hi * inc;
     double dl = 0.0, dh = std::numeric_limits<double>::infinity();
-    for (const Eigen::Vector2d& nrm :
-         {Eigen::Vector2d(-std::sin(th1), std::cos(th1)), Eigen::Vector2d(std::sin(th2), -std::cos(th2))}) {
+    for (const Eigen::Vector2d& nrm : {Eigen::Vector2d(-std::sin(th1), std::cos(th1)),
+                                       Eigen::Vector2d(std::sin(th2), -std::cos(th2))}) {
       double m = std::numeric_limits<double>::infinity();
       for (const Eigen::Vector2d& a : rays) m = std::min(m, nrm.dot(a));
       const double c = nrm.dot(t);
