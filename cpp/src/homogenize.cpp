@@ -320,6 +320,18 @@ __attribute__((target("avx2"))) void deinterleave_avx2(const float* p, int m, fl
   }
   for (; j < m; ++j, p += 3) x[j] = p[0], y[j] = p[1], z[j] = p[2];
 }
+
+// The shuffle de-interleave for float points; other point types keep the scalar loop. An
+// overload rather than a call under `if constexpr`: clang checks a non-dependent call in a
+// discarded branch of a generic lambda (the double instantiation would not compile).
+template <class T, class C>
+inline bool deinterleave_fast(const T*, int, C*, C*, C*) {
+  return false;
+}
+inline bool deinterleave_fast(const float* p, int m, float* x, float* y, float* z) {
+  deinterleave_avx2(p, m, x, y, z);
+  return true;
+}
 #endif
 
 template <typename F>
@@ -823,8 +835,13 @@ std::vector<std::tuple<double, double, std::int32_t>> membership_pieces(const Ho
   }
   std::vector<std::tuple<double, double, std::int32_t>> out;
   const double wide = 0.5 * kPi / s.angle_increment();  // at most a quarter turn per piece
+  // An increment too small for a turn to be a finite number of beams leaves no pieces: every
+  // pixel then takes the exact kernel (fuzz_homogenize: a NaN piece count cast to int).
+  if (!std::isfinite(turn) || !std::isfinite(wide) || !(wide > 0)) return out;
   for (const auto& [lo, hi, code] : p) {
-    const int m = static_cast<int>(std::ceil((hi - lo) / wide));
+    const double q = std::ceil((hi - lo) / wide);  // a piece spans at most two turns: q <= 8
+    if (!(q >= 1 && q <= 8)) return {};
+    const int m = static_cast<int>(q);
     for (int i = 0; i < m; ++i)
       out.emplace_back(lo + (hi - lo) * i / m, i + 1 == m ? hi : lo + (hi - lo) * (i + 1) / m,
                        code);
@@ -943,7 +960,9 @@ std::shared_ptr<const SweepTablesT<T, C>> build_sweep(const Homogenizer& h,
     if (too_close) S.tck[u] = first_key<T>([&](T x) { return depth(x) >= md; });
     S.colhi[u] = first_key<T>([&](T x) { return r2(x) > r2hi; }) - 1;
     hicap = std::max(hicap, S.colhi[u]);
-    for (const auto& [dl, dh, code] : safe_depths(h, B.K, u, H, footprint, pieces)) {
+    for (const auto& [dl_, dh_, code] : safe_depths(h, B.K, u, H, footprint, pieces)) {
+      // Copies: C++17 lets no lambda capture a structured binding (gcc allows it, clang not).
+      const auto dl = dl_, dh = dh_;
       const std::int64_t a = first_key<T>([&](T x) { return double(depth(x)) >= dl; });
       const std::int64_t b = first_key<T>([&](T x) { return double(depth(x)) > dh; }) - 1;
       if (a > b) continue;
@@ -1109,11 +1128,8 @@ void Homogenizer::homogenize(const PointsView<T>& P, float* out) const {
             const T* p = P.data + row * P.row_stride + col * P.col_stride;
             bool done = false;  // de-interleaved with shuffles (float, AVX2)
 #ifdef HSR_DISPATCH_AVX2
-            if constexpr (kSimd && std::is_same<T, float>::value) {
-              if (dense) {
-                deinterleave_avx2(p, m, x, y, z);
-                done = true;
-              }
+            if constexpr (kSimd) {
+              if (dense) done = deinterleave_fast(p, m, x, y, z);
             }
 #endif
             if (done) {
