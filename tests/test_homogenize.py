@@ -1075,6 +1075,13 @@ def intrinsics(H, W, hfov_deg=90.0):
     return fx, fx, (W - 1) / 2, (H - 1) / 2
 
 
+def depth_mm_u16(d):
+    """A metric depth image as a 16UC1 one in millimetres (0: no return), as a driver writes it."""
+    with np.errstate(invalid="ignore"):
+        mm = np.where(np.isfinite(d) & (d > 0), np.round(d * 1000), 0)
+    return np.clip(mm, 0, 65535).astype(np.uint16)
+
+
 def sanitize_depth(depth, ref, T, zmin, zmax, fx, fy, cx, cy, scale=1.0):
     """Invalidate (0) the pixels whose point is not in generic position."""
     pts = ref_backproject(depth, fx, fy, cx, cy, scale).reshape(-1, 3)
@@ -1101,10 +1108,7 @@ def test_from_depth_no_footprint_matches_backprojection(spec_name, heights, kind
         d = scene_depth(rng, H, W, fx, fy, cx, cy)
         scale = 1.0
         if kind == "u16mm":
-            with np.errstate(invalid="ignore"):
-                mm = np.where(np.isfinite(d) & (d > 0), np.round(d * 1000), 0)
-            d = np.clip(mm, 0, 65535).astype(np.uint16)
-            scale = 0.001
+            d, scale = depth_mm_u16(d), 0.001
         elif kind == "f32":
             d = d.astype(np.float32)
         d = sanitize_depth(d, ref, T, zmin, zmax, fx, fy, cx, cy, scale)
@@ -1572,9 +1576,7 @@ def test_from_depth_equals_cloud_path_on_tilted_and_rolled_cameras(pose, spec_na
         d = scene_depth(rng, H, W, fx, fy, cx, cy)
         scale = 1.0
         if kind == "u16mm":
-            with np.errstate(invalid="ignore"):
-                mm = np.where(np.isfinite(d) & (d > 0), np.round(d * 1000), 0)
-            d, scale = np.clip(mm, 0, 65535).astype(np.uint16), 0.001
+            d, scale = depth_mm_u16(d), 0.001
         else:
             d = d.astype(np.float32)
         d = sanitize_depth(d, ref, T, zmin, zmax, fx, fy, cx, cy, scale)
@@ -1660,9 +1662,7 @@ def test_from_depth_level_cameras_match_reference_and_cloud(pose, spec_name, opt
             d[:, W // 2 - 30 : W // 2 + 30] = 0.2  # too close with min_depth: a -inf beam
         scale = 1.0
         if kind == "u16mm":
-            with np.errstate(invalid="ignore"):
-                mm = np.where(np.isfinite(d) & (d > 0), np.round(d * 1000), 0)
-            d, scale = np.clip(mm, 0, 65535).astype(np.uint16), 0.001
+            d, scale = depth_mm_u16(d), 0.001
         else:
             d = d.astype(np.float32)
         d = sanitize_depth(d, ref, T, zmin, zmax, fx, fy, cx, cy, scale)
