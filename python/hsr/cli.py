@@ -386,7 +386,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         kw["world"] = args.world
     if args.steps is not None:
         kw["train_steps"] = args.steps
-    for name in ("repeats", "finetune_minutes", "eval_minutes", "precision_minutes"):
+    for name in ("repeats", "finetune_minutes", "eval_minutes", "precision_minutes", "eval_seed"):
         if getattr(args, name) is not None:
             kw[name] = getattr(args, name)
     if args.ablation:  # the ablation varies the cameras' settings itself; --sensors is its own
@@ -552,6 +552,13 @@ def build_parser() -> argparse.ArgumentParser:
         type=positive_float,
         default=None,
         help="minutes of the one long greedy run per policy and cell (default 60)",
+    )
+    r.add_argument(
+        "--eval-seed",
+        type=seed_type,
+        default=None,
+        help="seeds the evaluation episodes (default 0, the reported one); choose a recipe or "
+        "setting on another seed, then report it on 0, so nothing is tuned on the evaluation",
     )
     r.add_argument(
         "--backend",

@@ -146,6 +146,28 @@ RECIPES: dict[str, dict] = {
         "replay_ratio": 0.25,
         "batch_size": 256,
     },
+    #: ``fast`` replaying half as much: 32 transitions per environment step (one update of 256
+    #: per 8 steps). Learning is ~90 % of a ``fast`` step (docs/benchmarks.md); this halves it
+    "fast32": {
+        "hidden": [256, 256],
+        "lr": 1e-3,
+        "target_every": 500,
+        "n_step": 5,
+        "n_envs": 8,
+        "replay_ratio": 0.125,
+        "batch_size": 256,
+    },
+    #: ``fast`` replaying a quarter as much: 16 transitions per environment step (one update of
+    #: 256 per 16 steps; stable-baselines3's DQN defaults replay 8: batch 32 every 4 steps)
+    "fast16": {
+        "hidden": [256, 256],
+        "lr": 1e-3,
+        "target_every": 500,
+        "n_step": 5,
+        "n_envs": 8,
+        "replay_ratio": 0.0625,
+        "batch_size": 256,
+    },
     #: the vectorized engine with a quarter of the learning compute per environment step: a
     #: 128x128 network (about 4x fewer multiply-adds per sample than 256x256) and one update
     #: of 128 per 2 environment steps (the same 64 replayed transitions per environment step as
