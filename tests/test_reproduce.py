@@ -442,6 +442,23 @@ def test_cli_plan_and_bad_arguments(tmp_path, capsys):
     assert f"{30 + 180 + 60 + 80 + 40} jobs" in printed and "estimated CPU time" in printed
     assert main(["reproduce", "--quick", "--sensors", "laser,sonar", "--out", str(tmp_path)]) == 2
     assert "sensors" in capsys.readouterr().err
+    # --set and --eval-seed reach the Protocol: other settings are other jobs (cache keys)
+    from hsr.reproduce import Protocol, plan
+
+    keys = lambda pr: {j.key for j in plan(pr).all()}  # noqa: E731
+    base = keys(Protocol(sensors=("laser",)))
+    assert not base & keys(Protocol(sensors=("laser",), ddqn={"target_every": 2000}))
+    evals = {j.key for j in plan(Protocol(sensors=("laser",))).all() if j.kind == "eval"}
+    other = keys(Protocol(sensors=("laser",), eval_seed=1))
+    assert base - evals <= other and not evals & other  # the trainings are shared, the evaluations not
+    capsys.readouterr()
+    assert main(["reproduce", "--plan", "--sensors", "laser", "--set", "target_every=2000", "--eval-seed", "1",
+                 "--out", str(tmp_path)]) == 0
+    assert f"{len(plan(Protocol(sensors=('laser',))).all())} jobs" in capsys.readouterr().out
+    assert main(["reproduce", "--plan", "--set", "lr=-1", "--out", str(tmp_path)]) == 2
+    assert "lr" in capsys.readouterr().err
+    assert main(["reproduce", "--plan", "--set", "nonsense=1", "--out", str(tmp_path)]) == 2
+    assert "nonsense" in capsys.readouterr().err
     # --steps 0 is refused by argparse now (the flag is typed, issue 16): exit 2 naming --steps
     with pytest.raises(SystemExit) as info:
         main(["reproduce", "--quick", "--steps", "0", "--out", str(tmp_path)])

@@ -386,6 +386,12 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         kw["world"] = args.world
     if args.steps is not None:
         kw["train_steps"] = args.steps
+    if args.set:
+        try:
+            kw["ddqn"] = parse_overrides(args.set)
+        except ValueError as e:
+            print(f"hsr reproduce: --set: {e}", file=sys.stderr)
+            return 2
     for name in ("repeats", "finetune_minutes", "eval_minutes", "precision_minutes", "eval_seed"):
         if getattr(args, name) is not None:
             kw[name] = getattr(args, name)
@@ -538,6 +544,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="how unseen slots are estimated (default: the paper's Algorithms 1-3)",
     )
     r.add_argument("--recipe", default=None, help="training recipe (default reproduce-v1)")
+    r.add_argument(
+        "--set",
+        action="append",
+        metavar="KEY=VALUE",
+        help="override a DDQNConfig field over the recipe (Protocol.ddqn; part of every job's cache key)",
+    )
     r.add_argument("--world", type=world_arg, default="stage", metavar="NAME|PATH", help=WORLD_HELP)
     r.add_argument("--sensors", default=None, metavar="LIST", help="comma-separated subset of the sensors")
     r.add_argument(

@@ -139,7 +139,8 @@ class Protocol:
             curve_bins=5,
             ddqn={"learning_starts": 200, "eps_decay_steps": 1_000, "buffer_size": 5_000},
         )
-        return cls(**{**base, **overrides})
+        ddqn = {**base.pop("ddqn"), **overrides.pop("ddqn", {})}  # --set adds to the tiny budget
+        return cls(**{**base, **overrides, "ddqn": ddqn})
 
     def config(self, seed: int) -> dict:
         """The full DDQNConfig (as a dict) of the policy trained with ``seed``: DDQNConfig's
