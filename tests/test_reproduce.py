@@ -122,6 +122,13 @@ def test_run_job_caches_and_redoes_a_damaged_result(tmp_path):
     assert cached_result(tmp_path, job) is None
 
 
+def test_a_job_listed_twice_runs_once(tmp_path):
+    a, b = _estimation_job(steps=10), _estimation_job(steps=11)
+    lines = []
+    res = run_jobs([a, b, a], tmp_path, workers=1, log=lines.append)
+    assert len(lines) == 2 and res[0] is res[2] and _same(res[0], run_job(a, str(tmp_path)))
+
+
 def test_local_pool_and_inline_runs_give_identical_results(tmp_path, tiny_policy):
     train_dir = tmp_path / "a" / "train-0123456789abcdef"
     train_dir.mkdir(parents=True)
@@ -248,6 +255,8 @@ def test_plan_has_every_test_of_the_paper():
     )
     assert ("camera120", 0, "laser") not in p.precision and ("camera120", 0, "camera120") in p.precision
     assert len(p.estimation) == 2 * 4 * 5  # 2 layouts x 4 estimator methods x 5 cameras
+    # ... of which camera360's are one per layout: no slot of it is unknown, its estimator idle
+    assert len({j.key for j in p.estimation.values()}) == 2 * 4 * 4 + 2
     # Eval jobs name the exact train job they load: its key changes with the training config.
     job = p.transfer["camera90", 1, "laser"]
     assert job.params["policy_job"] == p.train["camera90", 1].key
@@ -437,9 +446,10 @@ def test_cli_plan_and_bad_arguments(tmp_path, capsys):
 
     assert main(["reproduce", "--plan", "--out", str(tmp_path)]) == 0
     # 6 sensors x 5 seeds: 30 trainings, 180 transfer cells, 2 x 6 x 5 fine-tuning cells,
-    # (6 own + 2 x 5 loaded) x 5 precision runs, 2 layouts x 4 estimators x 5 cameras estimation runs.
+    # (6 own + 2 x 5 loaded) x 5 precision runs, 2 layouts x 4 estimators x 4 single cameras
+    # estimation runs, and camera360's, one per layout (its estimator is idle).
     printed = capsys.readouterr().out
-    assert f"{30 + 180 + 60 + 80 + 40} jobs" in printed and "estimated CPU time" in printed
+    assert f"{30 + 180 + 60 + 80 + 2 * 4 * 4 + 2} jobs" in printed and "estimated CPU time" in printed
     assert main(["reproduce", "--quick", "--sensors", "laser,sonar", "--out", str(tmp_path)]) == 2
     assert "sensors" in capsys.readouterr().err
     # --set and --eval-seed reach the Protocol: other settings are other jobs (cache keys)
@@ -452,8 +462,23 @@ def test_cli_plan_and_bad_arguments(tmp_path, capsys):
     other = keys(Protocol(sensors=("laser",), eval_seed=1))
     assert base - evals <= other and not evals & other  # the trainings are shared, the evaluations not
     capsys.readouterr()
-    assert main(["reproduce", "--plan", "--sensors", "laser", "--set", "target_every=2000", "--eval-seed", "1",
-                 "--out", str(tmp_path)]) == 0
+    assert (
+        main(
+            [
+                "reproduce",
+                "--plan",
+                "--sensors",
+                "laser",
+                "--set",
+                "target_every=2000",
+                "--eval-seed",
+                "1",
+                "--out",
+                str(tmp_path),
+            ]
+        )
+        == 0
+    )
     assert f"{len(plan(Protocol(sensors=('laser',))).all())} jobs" in capsys.readouterr().out
     assert main(["reproduce", "--plan", "--set", "lr=-1", "--out", str(tmp_path)]) == 2
     assert "lr" in capsys.readouterr().err

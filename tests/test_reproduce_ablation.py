@@ -8,6 +8,8 @@ import math
 
 import numpy as np
 import pytest
+from hsr.layout import make_layout
+from hsr.names import ESTIMATORS
 from hsr.reproduce import Protocol, plan
 from hsr.reproduce.ablation import Ablation, Cell, ablation_plan, learning_speed, reproduce_ablation, steps_to_reach
 from hsr.reproduce.jobs import cached_result, fidelity_split, run_job
@@ -24,14 +26,25 @@ def test_cells_are_the_four_estimators_then_the_best_one_varied():
     ]
     pr = ab.protocol(ab.cells[-2])
     assert pr.aperture == pytest.approx(math.radians(1.0)) and pr.seeds == (0, 1, 2, 3, 4)
+    # one stage at a time: stage 1 the four estimators, stage 2 the three variations of best
+    assert Ablation(best="interpolate", stages=(1,)).cells == ab.cells[:4]
+    assert Ablation(best="interpolate", stages=(2,)).cells == ab.cells[4:]
+    # stage 1 alone: a subset of the full study's jobs; trainings: the laser + 4 cells x 3
+    # cameras, x 5 seeds; evaluations: 3 policies on 2 cameras per cell and seed
+    full = {j.key for j in ablation_plan(Ablation()).all()}
+    one = {j.key for j in ablation_plan(Ablation(stages=(1,))).all(("learning",))}
+    assert one < full and len(one) == 5 + 4 * 2 * 5 + 5 + 4 * 2 * 5 * 3
 
 
 def test_plan_counts_and_keys_shared_with_the_papers_protocol():
     ab = Ablation()
     p = ablation_plan(ab)
     seeds, cams = 5, ("camera90", "camera180")
-    # 7 cells x 3 cameras (camera90, camera180, camera360) x 5 seeds, plus the laser's 5, shared.
-    assert len({j.key for j in p.train.values()}) == 7 * 3 * seeds + seeds
+    # 7 cells x 2 cameras (camera90, camera180) x 5 seeds, the laser's 5, shared, and camera360's:
+    # no slot of it is unknown, so the 4 estimators share one training; the aligned layout, the
+    # aperture and the unseen beams are 3 more.
+    assert len({j.key for j in p.train.values()}) == 7 * 2 * seeds + seeds + (1 + 3) * seeds
+    assert len({p.train[c, "camera360", 0].key for c in ab.cells[:4]}) == 1
     # Own, laser and camera360 policies on the two single cameras of every cell.
     assert len({j.key for j in p.transfer.values()}) == 7 * 3 * len(cams) * seeds
     # 2 layouts x 4 estimators x 3 apertures x 2 unseen options x 2 cameras.
@@ -68,6 +81,9 @@ def test_ablation_validation():
         Ablation(aperture_deg=0.0)
     with pytest.raises(ValueError, match="target"):
         Ablation(target=1.5)
+    for bad in ((), (3,), (1, 1)):
+        with pytest.raises(ValueError, match="stages"):
+            Ablation(stages=bad)
     with pytest.raises(TypeError, match="base"):
         Ablation(base={"seeds": (0,)})
     with pytest.raises(ValueError, match="aperture"):
@@ -124,6 +140,30 @@ def test_fidelity_split_against_numpy():
     assert none["measured"]["count"] == 0 and math.isnan(none["measured"]["mae"])
     with pytest.raises(ValueError, match="shape"):
         fidelity_split(err, src[:, :3])
+
+
+def test_camera360_estimator_is_idle_so_its_jobs_are_shared():
+    # Why camera360's jobs ignore the estimator: no slot is unknown at 360 degrees in either
+    # layout, and the observations of two estimators are equal step by step (random actions).
+    assert all(len(make_layout(k, 360).unknown_slots) == 0 for k in ("paper", "aligned"))
+    seqs = []
+    for est in ("none", "paper"):
+        env = NavEnv("camera360", estimator=est, seed=3)
+        rng = np.random.default_rng(0)
+        try:
+            seq = [env.reset(seed=3)[0]]
+            for t in range(200):
+                o, _, term, trunc, _ = env.step(int(rng.integers(env.action_space.n)))
+                seq.append(o if not (term or trunc) else env.reset(seed=t)[0])
+        finally:
+            env.close()
+        seqs.append(np.array(seq))
+    assert np.array_equal(seqs[0], seqs[1]) and np.ptp(seqs[0]) > 0
+    keys = {plan(Protocol(sensors=("camera360",), estimator=e)).train["camera360", 0].key for e in ESTIMATORS}
+    assert len(keys) == 1
+    # with beams outside a camera's view marked unknown the estimator does work: own jobs
+    unseen = [plan(Protocol(sensors=("camera360",), estimator=e, mark_unseen=True)) for e in ("none", "paper")]
+    assert len({u.train["camera360", 0].key for u in unseen}) == 2
 
 
 def test_env_passes_the_homogenizer_options_through():

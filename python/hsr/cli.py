@@ -434,6 +434,12 @@ def _reproduce_ablation(args: argparse.Namespace, protocol) -> int:
     kw = {"base": protocol}
     if args.best is not None:
         kw["best"] = args.best
+    if args.stages is not None:
+        try:
+            kw["stages"] = tuple(int(x) for x in args.stages.split(",") if x.strip())
+        except ValueError:
+            print(f"hsr reproduce: --stages: a comma-separated list of 1 and 2, got {args.stages!r}", file=sys.stderr)
+            return 2
     if args.sensors:
         kw["sensors"] = tuple(s.strip() for s in args.sensors.split(",") if s.strip())
     try:
@@ -606,6 +612,13 @@ def build_parser() -> argparse.ArgumentParser:
         choices=ESTIMATORS,
         default=None,
         help="with --ablation: the estimator of stage 2 (aligned layout, aperture, unseen; default paper)",
+    )
+    r.add_argument(
+        "--stages",
+        default=None,
+        metavar="LIST",
+        help="with --ablation: 1 (the estimators on the paper layout) and/or 2 (aligned layout, "
+        "aperture, unseen beams on --best); default 1,2",
     )
     r.set_defaults(func=cmd_reproduce, outputs={"out": ("--out", "dir"), "cache": ("--cache", "dir")})
 

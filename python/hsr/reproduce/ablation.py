@@ -71,6 +71,9 @@ class Ablation:
     sensors: tuple[str, ...] = ("laser", "camera90", "camera180", "camera360")
     estimators: tuple[str, ...] = ESTIMATORS  #: stage 1, on the paper layout
     best: str = "paper"  #: stage 2's estimator (pick it from stage 1's results)
+    #: which stages run: 1 = the estimators on the paper layout; 2 = on ``best``, the aligned
+    #: layout, the aperture and mark_unseen (stage 1 alone answers "does estimation help")
+    stages: tuple[int, ...] = (1, 2)
     aperture_deg: float = 1.0  #: stage 2's ray-like aperture, degrees (docs/method.md's pick for the sim camera)
     target: float = 0.8  #: learning speed: training steps until the success during training reaches this
     fidelity_sensors: tuple[str, ...] = ("camera90", "camera180")
@@ -82,6 +85,8 @@ class Ablation:
             raise TypeError(f"base must be a Protocol, got {type(self.base).__name__}")
         if "laser" not in self.sensors or not set(self.sensors) <= {"laser", *CAMERAS}:
             raise ValueError(f"sensors must hold the laser and cameras of {CAMERAS}, got {self.sensors}")
+        if not self.stages or not set(self.stages) <= {1, 2} or len(set(self.stages)) != len(self.stages):
+            raise ValueError(f"stages: a non-empty subset of (1, 2), got {self.stages!r}")
         if not self.estimators or not set(self.estimators) <= set(ESTIMATORS) or self.best not in ESTIMATORS:
             raise ValueError(f"estimators/best: choose from {ESTIMATORS}")
         if not set(self.fidelity_sensors) <= set(CAMERAS) or not self.fidelity_sensors:
@@ -108,13 +113,14 @@ class Ablation:
 
     @property
     def cells(self) -> list[Cell]:
-        """Stage 1 (every estimator, paper layout), then stage 2 on ``best``."""
-        out = [Cell("paper", e, None, False) for e in self.estimators]
-        for c in (
+        """Stage 1 (every estimator, paper layout), then stage 2 on ``best`` (those of ``stages``)."""
+        out = [Cell("paper", e, None, False) for e in self.estimators] if 1 in self.stages else []
+        stage2 = (
             Cell("aligned", self.best, None, False),
             Cell("paper", self.best, self.aperture_deg, False),
             Cell("paper", self.best, None, True),
-        ):
+        )
+        for c in stage2 if 2 in self.stages else ():
             if c not in out:
                 out.append(c)
         return out
@@ -146,6 +152,7 @@ class Ablation:
             "sensors": list(self.sensors),
             "estimators": list(self.estimators),
             "best": self.best,
+            "stages": list(self.stages),
             "aperture_deg": self.aperture_deg,
             "target": self.target,
             "fidelity_sensors": list(self.fidelity_sensors),

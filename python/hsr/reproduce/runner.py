@@ -47,7 +47,10 @@ def run_jobs(
     log = log or (lambda line: print(line, file=sys.stderr, flush=True))
     cache = str(cache)
     results: list[dict | None] = [cached_result(cache, j) for j in jobs]
-    todo = [i for i, r in enumerate(results) if r is None]
+    first: dict[str, int] = {}  # a job listed twice (two roles, one key) runs once
+    for i, j in enumerate(jobs):
+        first.setdefault(j.key, i)
+    todo = [i for i, r in enumerate(results) if r is None and first[jobs[i].key] == i]
     if not todo:
         return results  # type: ignore[return-value]
     n_total, done = len(todo), 0
@@ -71,6 +74,9 @@ def run_jobs(
             finished(i, run_job(jobs[i], cache))
     else:
         _run_local(jobs, todo, cache, workers or os.cpu_count() or 1, finished)
+    for i, j in enumerate(jobs):
+        if results[i] is None:
+            results[i] = results[first[j.key]]
     return results  # type: ignore[return-value]
 
 

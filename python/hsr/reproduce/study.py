@@ -170,13 +170,16 @@ class Plan:
     estimation: dict  #: (layout, estimator, sensor) -> Job
 
     def all(self) -> list[Job]:
-        return [
+        """Every job once: roles can share a job (camera360's estimation runs are one per
+        layout, whatever the estimator: see :func:`env_params`)."""
+        jobs = [
             *self.train.values(),
             *self.estimation.values(),
             *self.finetune.values(),
             *self.precision.values(),
             *self.transfer.values(),
         ]
+        return list({j.key: j for j in jobs}.values())
 
 
 def env_params(protocol: Protocol, sensor: str, layout: str | None = None, estimator: str | None = None) -> dict:
@@ -188,6 +191,11 @@ def env_params(protocol: Protocol, sensor: str, layout: str | None = None, estim
     if sensor == "laser":
         return {"layout": DEFAULT_VARIANT[0], "estimator": DEFAULT_VARIANT[1], "world": pr.world}
     out = {"layout": layout or pr.layout, "estimator": estimator or pr.estimator, "world": pr.world}
+    # Two 180-degree cameras leave no slot unknown in either layout (Layout.unknown_slots is
+    # empty at 360 degrees): the estimator never runs, so camera360's jobs are shared by every
+    # estimator, under the default's name, unless beams outside a camera's view are unknown.
+    if sensor == "camera360" and not pr.mark_unseen:
+        out["estimator"] = DEFAULT_VARIANT[1]
     if pr.aperture is not None:
         out["aperture"] = float(pr.aperture)
     if pr.mark_unseen:
