@@ -16,7 +16,9 @@ gets the paper's metric per seed, the median over seeds, the IQM and a stratifie
 CI; loaded policies are compared with the own policies by paired differences (:mod:`hsr.stats`).
 Outputs, in ``out``: ``results.json`` (everything, with the protocol and the compute used),
 ``table3.csv``/``table3.md``, ``precision.md``, ``comparisons.md``, ``estimation.csv``/``.md``,
-the PNG figures (:mod:`hsr.reproduce.report`) and ``README.md``. Job results are cached in
+the PNG figures (:mod:`hsr.reproduce.report`), each only when its data exist (a laser-only
+run has no estimation and no comparisons), and ``README.md``, which names and links only the
+files the run wrote. Job results are cached in
 ``out/cache`` (or a ``cache`` folder that several output folders share) by a hash of their
 config, so an interrupted run continues where it stopped and
 a finished one only rewrites the outputs.
@@ -662,10 +664,11 @@ def _pct(x) -> str:
     return "–" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{100 * x:.0f}"
 
 
-def _embed(path: Path) -> str:
-    """A generated markdown file inside the README: its title dropped, headings demoted."""
+def _embed(path: Path, absent: str) -> str:
+    """A generated markdown file inside the README: its title dropped, headings demoted;
+    ``absent`` (one line saying why there is nothing) when the run did not write it."""
     if not path.exists():
-        return "(not written)"
+        return absent
     lines = path.read_text().strip().splitlines()
     if lines and lines[0].startswith("# "):
         lines = lines[1:]
@@ -680,6 +683,38 @@ def _readme(out: Path, results: dict) -> str:
     sessions = comp["sessions"]
     wall = sum(s["wall_s"] for s in sessions)
     cpu = sum(s.get("cpu_s") or 0.0 for s in sessions)
+
+    # The README names only files this run wrote (a laser-only run has no estimation or
+    # paired comparisons): a name is shown, and linked, only when the file is in ``out``.
+    def named(name: str, text: str) -> str:
+        return text if (out / name).exists() else ""
+
+    cameras = [s for s in pr["sensors"] if s in CAMERAS]
+    estimated = [n for n in ("estimation.md", "estimation_slot_angles.md") if (out / n).exists()]
+    if estimated:
+        estimation_protocol = (
+            f"- Estimation accuracy: the reactive controller (hsr.rl.heuristic) drives "
+            f"{pr['estimation_steps']:,} steps on the true laser scan for each camera, layout and "
+            "estimator; mean absolute error of the 24 output ranges, per source code, against the "
+            "noise-free laser the planner was trained on (slot k = the laser ray at k·15°"
+            + named("estimation.md", "; `estimation.md`")
+            + "), and against the exact range at each slot's own angle (NavEnv.true_ranges"
+            + named("estimation_slot_angles.md", "; `estimation_slot_angles.md`")
+            + "). The two differ where the paper layout puts a slot off the 15° grid, and a "
+            "measured beam holds the nearest return of its whole angular bin, not one ray."
+        )
+    elif not cameras:
+        estimation_protocol = "- Estimation accuracy: not measured (no camera in this run)."
+    else:
+        estimation_protocol = "- Estimation accuracy: no estimation results in this run."
+    training_figures = [
+        text
+        for name, text in (
+            ("fig9_training.png", "Learning curves: `fig9_training.png`"),
+            ("fig9_goals.png", "goals and collisions per goal: `fig9_goals.png`"),
+        )
+        if (out / name).exists()
+    ]
     lines = [
         "# hsr reproduce: the paper's Tests 1–5, Table 3, Figs. 9–11, and more",
         "",
@@ -707,19 +742,15 @@ def _readme(out: Path, results: dict) -> str:
         "over all seed × repeat runs with its **95 % bootstrap CI**, repeats resampled within "
         "each seed (hsr.stats, docs/reproduce.md).",
         f"- Precision evaluation (not in the paper): one {pr.get('precision_minutes', 60):g}-minute "
-        "greedy run per policy and Table 3 cell, with a 95 % Wilson interval (`precision.md`).",
-        "- Paired comparisons (`comparisons.md`): policy A minus policy B on the same evaluation "
-        "seeds, with a 95 % CI; a difference whose CI includes 0 is not established.",
+        "greedy run per policy and Table 3 cell, with a 95 % Wilson interval"
+        + named("precision.md", " (`precision.md`)")
+        + ".",
+        "- Paired comparisons" + named("comparisons.md", " (`comparisons.md`)") + ": policy A minus "
+        "policy B on the same evaluation seeds, with a 95 % CI; a difference whose CI includes 0 "
+        "is not established.",
         f"- Evaluation episodes are seeded by (eval seed {pr['eval_seed']}, repeat, episode): every "
         "policy meets the same goal sequences.",
-        f"- Estimation accuracy: the reactive controller (hsr.rl.heuristic) drives "
-        f"{pr['estimation_steps']:,} steps on the true laser scan for each camera, layout and "
-        "estimator; mean absolute error of the 24 output ranges, per source code, against the "
-        "noise-free laser the planner was trained on (slot k = the laser ray at k·15°; "
-        "`estimation.md`), and against the exact range at each slot's own angle "
-        "(NavEnv.true_ranges; `estimation_slot_angles.md`). The two differ where the paper "
-        "layout puts a slot off the 15° grid, and a measured beam holds the nearest return of "
-        "its whole angular bin, not one ray.",
+        estimation_protocol,
         "",
         "## Compute",
         "",
@@ -729,7 +760,9 @@ def _readme(out: Path, results: dict) -> str:
         + f"; in all {sum(comp['job_cpu_s'].values()) / 3600:.2f} h.",
         f"- Sessions that ran jobs into this folder: {wall / 60:.1f} min wall"
         + (f", {cpu / 3600:.2f} h CPU (this process and its worker processes)" if cpu else "")
-        + " (`sessions.json`; jobs another output folder ran into a shared cache are not counted here):",
+        + " ("
+        + named("sessions.json", "`sessions.json`; ")
+        + "jobs another output folder ran into a shared cache are not counted here):",
         *(
             f"  - {s['started']}: {s['wall_s'] / 60:.1f} min wall"
             + (f", {s['cpu_s'] / 60:.1f} min CPU" if s.get("cpu_s") else "")
@@ -740,20 +773,30 @@ def _readme(out: Path, results: dict) -> str:
         "",
         "## Table 3",
         "",
-        _embed(out / "table3.md"),
+        _embed(out / "table3.md", "No Table 3 cell was evaluated in this run."),
         "",
         "## Precision evaluation",
         "",
-        _embed(out / "precision.md"),
+        _embed(out / "precision.md", "No precision run in this run."),
         "",
         "## Paired comparisons",
         "",
-        _embed(out / "comparisons.md"),
+        _embed(
+            out / "comparisons.md",
+            "None: a comparison pairs a policy loaded on a sensor with that sensor's own policy, "
+            "and this run has no such pair."
+            if len(pr["sensors"]) < 2
+            else "None in this run.",
+        ),
         "",
-        *((["## Against the other variant", "", _embed(out / "versus.md"), ""]) if results.get("versus") else []),
+        *(
+            (["## Against the other variant", "", _embed(out / "versus.md", "No cell shared with the other run."), ""])
+            if results.get("versus")
+            else []
+        ),
         "## Training (Fig. 9)",
         "",
-        "Learning curves: `fig9_training.png`; goals and collisions per goal: `fig9_goals.png`.",
+        "; ".join(training_figures) + "." if training_figures else "No training figure: the results hold no curve.",
         "",
         "| sensor | seeds | steps (all seeds) | training wall time (all seeds) | goals | collisions | "
         "success during training | last bin, mean over seeds |",
@@ -788,17 +831,16 @@ def _readme(out: Path, results: dict) -> str:
                 f"{_pct(c.get('median'))} · {_pct(c.get('iqm'))}" + (f" [{_pct(ci[0])}, {_pct(ci[1])}]" if ci else "")
             )
         lines.append(f"| {ps} | " + " | ".join(cells) + " |")
-    lines += [
-        "",
-        "## Estimation accuracy",
-        "",
-        _embed(out / "estimation.md"),
-        "",
-        "Against each slot's own angle: [estimation_slot_angles.md](estimation_slot_angles.md).",
-        "",
-        "## Figures",
-        "",
-    ]
+    if estimated:
+        lines += [
+            "",
+            "## Estimation accuracy",
+            "",
+            _embed(out / "estimation.md", "No estimation against the laser in this run."),
+        ]
+        if (out / "estimation_slot_angles.md").exists():
+            lines += ["", "Against each slot's own angle: [estimation_slot_angles.md](estimation_slot_angles.md)."]
+    lines += ["", "## Figures", ""]
     for name, what in (
         ("fig9_training.png", "Fig. 9: learning curves, mean and 95 % CI band over seeds"),
         ("fig9_goals.png", "the paper's Fig. 9: goals and collisions per goal during training"),
@@ -813,6 +855,8 @@ def _readme(out: Path, results: dict) -> str:
     ):
         if (out / name).exists():
             lines.append(f"- [{what}]({name})")
+    if lines[-1] == "":
+        lines.append("No figure: the results hold no data to draw.")
     discussion = out / "discussion.md"
     if discussion.exists():
         lines += ["", discussion.read_text().strip()]
