@@ -2,12 +2,25 @@
 // reset sequences with any ranges and motions, and any config.
 // Motions of any size reach the core (issue 16: the paper estimator used to segfault beyond
 // about 1e154, when d*d overflowed and NaN was cast to an index).
+//
+// Speed: building an estimator fills its SlotLookup (4096 angle bins, each against every
+// unknown slot), which under the sanitizers and libFuzzer's comparison tracing took most of
+// an input's time (~200 inputs/s). The estimator an input builds depends only on the
+// arguments its first bytes read, so each distinct set of arguments is built once and kept
+// never stepped; an input with known arguments steps a copy of it. A copy of a never-stepped
+// estimator is the state a fresh construction gives, so every input behaves as it would
+// alone (a saved crash replays the same), and the construction code still runs, under the
+// same checks, for every new set of arguments.
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <functional>
 #include <limits>
+#include <map>
 #include <memory>
+#include <optional>
 #include <stdexcept>
+#include <string>
 #include <vector>
 
 #include "fuzz_input.hpp"
@@ -27,54 +40,140 @@ double motion(hsr_fuzz::Input& in) {
   return d;
 }
 
+// The construction part of an input: the layout's and the estimator's arguments.
+struct Params {
+  double fov = 0;
+  hsr::PlannerSpec planner;
+  bool paper = false;
+  bool custom = false;
+  int method = 0;
+  hsr::PaperConfig paper_config;
+  hsr::ReprojectConfig reproject_config;
+  hsr::InterpolateConfig interpolate_config;
+};
+
+// Reads the construction part (in the order the corpus was written for).
+Params read_params(hsr_fuzz::Input& in) {
+  Params p;
+  p.fov = (in.byte() & 1) ? in.real() : 60.0 + 15.0 * (in.byte() % 9);
+  if (in.byte() & 1) {
+    p.planner.n_total = in.in_range(-1, 64);
+    p.planner.range_min = in.real();
+    p.planner.range_max = in.real();
+  }
+  p.paper = in.byte() & 1;
+  // Every method, each with any config of its own.
+  p.custom = in.byte() & 1;
+  p.method = in.byte() % 4;
+  if (p.custom) {
+    switch (p.method) {
+      case 0:
+        p.paper_config.back_init = in.real();
+        p.paper_config.prior = in.real();
+        break;
+      case 1:
+        p.reproject_config.max_age = in.in_range(-2, 200);
+        p.reproject_config.max_points = in.in_range(-2, 5000);
+        p.reproject_config.robot_radius = in.real();
+        p.reproject_config.free_space_margin = in.real();
+        p.reproject_config.prior = in.real();
+        break;
+      case 2:
+        break;
+      default:
+        p.interpolate_config.prior = in.real();
+    }
+  }
+  return p;
+}
+
+// The arguments as bytes, the cache key: equal keys build equal estimators. Made from the
+// values rather than the input's bytes, so the many byte strings that read as the same
+// arguments (only one bit of a flag byte counts, ...) share one build.
+std::string key_of(const Params& p) {
+  std::string key;
+  auto put = [&key](const auto& v) { key.append(reinterpret_cast<const char*>(&v), sizeof v); };
+  put(p.fov);
+  put(p.planner.n_total);
+  put(p.planner.range_min);
+  put(p.planner.range_max);
+  put(p.paper);
+  put(p.method);
+  if (p.custom) {  // else the method's default config, the same for every key
+    put(p.paper_config.back_init);
+    put(p.paper_config.prior);
+    put(p.reproject_config.max_age);
+    put(p.reproject_config.max_points);
+    put(p.reproject_config.robot_radius);
+    put(p.reproject_config.free_space_margin);
+    put(p.reproject_config.prior);
+    put(p.interpolate_config.prior);
+  }
+  put(p.custom);
+  return key;
+}
+
+// What a construction builds: nothing (the core refused its arguments), or the layout, its
+// band and a maker of copies of the never-stepped estimator.
+struct Built {
+  std::optional<hsr::Layout> layout;
+  hsr::PlannerSpec planner;
+  std::function<std::unique_ptr<hsr::Estimator>()> fresh;
+};
+
+template <typename E, typename... Args>
+std::function<std::unique_ptr<hsr::Estimator>()> maker(const Args&... args) {
+  auto prototype = std::make_shared<const E>(args...);
+  return [prototype] { return std::make_unique<E>(*prototype); };
+}
+
+Built build(const Params& p) {
+  Built b;
+  b.planner = p.planner;
+  try {
+    const hsr::Layout layout =
+        p.paper ? hsr::Layout::paper(p.fov, p.planner) : hsr::Layout::aligned(p.fov, p.planner);
+    switch (p.method) {
+      case 0:
+        b.fresh = maker<hsr::PaperEstimator>(layout, p.paper_config);
+        break;
+      case 1:
+        b.fresh = maker<hsr::ReprojectEstimator>(layout, p.reproject_config);
+        break;
+      case 2:
+        b.fresh = maker<hsr::NoneEstimator>(layout);
+        break;
+      default:
+        b.fresh = maker<hsr::InterpolateEstimator>(layout, p.interpolate_config);
+    }
+    b.layout = layout;
+  } catch (const std::invalid_argument&) {
+    b.fresh = nullptr;
+  }
+  return b;
+}
+
+// Built estimators by key_of(arguments), cleared when full (an entry is ~40 KB).
+constexpr std::size_t kCacheEntries = 1024;
+
 }  // namespace
 
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
+  static std::map<std::string, Built> cache;
   hsr_fuzz::Input in(data, size);
+  const Params params = read_params(in);
+  std::string key = key_of(params);
+  auto hit = cache.find(key);
+  if (hit == cache.end()) {
+    if (cache.size() >= kCacheEntries) cache.clear();
+    hit = cache.emplace(std::move(key), build(params)).first;
+  }
+  const Built& built = hit->second;
+  if (!built.fresh) return 0;
   try {
-    const double fov = (in.byte() & 1) ? in.real() : 60.0 + 15.0 * (in.byte() % 9);
-    hsr::PlannerSpec planner;
-    if (in.byte() & 1) {
-      planner.n_total = in.in_range(-1, 64);
-      planner.range_min = in.real();
-      planner.range_max = in.real();
-    }
-    const hsr::Layout layout =
-        (in.byte() & 1) ? hsr::Layout::paper(fov, planner) : hsr::Layout::aligned(fov, planner);
-    // Every method, each with any config of its own.
-    const bool custom = in.byte() & 1;
-    std::unique_ptr<hsr::Estimator> e;
-    switch (in.byte() % 4) {
-      case 0: {
-        hsr::PaperConfig c;
-        if (custom) {
-          c.back_init = in.real();
-          c.prior = in.real();
-        }
-        e = std::make_unique<hsr::PaperEstimator>(layout, c);
-        break;
-      }
-      case 1: {
-        hsr::ReprojectConfig c;
-        if (custom) {
-          c.max_age = in.in_range(-2, 200);
-          c.max_points = in.in_range(-2, 5000);
-          c.robot_radius = in.real();
-          c.free_space_margin = in.real();
-          c.prior = in.real();
-        }
-        e = std::make_unique<hsr::ReprojectEstimator>(layout, c);
-        break;
-      }
-      case 2:
-        e = std::make_unique<hsr::NoneEstimator>(layout);
-        break;
-      default: {
-        hsr::InterpolateConfig c;
-        if (custom) c.prior = in.real();
-        e = std::make_unique<hsr::InterpolateEstimator>(layout, c);
-      }
-    }
+    const hsr::Layout& layout = *built.layout;
+    const hsr::PlannerSpec& planner = built.planner;
+    std::unique_ptr<hsr::Estimator> e = built.fresh();
     const std::size_t n = static_cast<std::size_t>(layout.n_total());
     std::vector<float> y(n), out(n);
     std::vector<std::uint8_t> source(n);
