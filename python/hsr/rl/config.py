@@ -128,59 +128,37 @@ class DDQNConfig:
         return cls(**d)
 
 
+#: ``reproduce-v1`` on the vectorized engine: 8 environments, one gradient step of 256 per 4
+#: environment steps (the same 64 replayed transitions per environment step as reproduce-v1,
+#: in 4x fewer, larger updates); ~2x its speed, 1-5 points below it over 5 seeds (docs/rl.md)
+_FAST = {
+    "hidden": [256, 256],
+    "lr": 1e-3,
+    "target_every": 500,
+    "n_step": 5,
+    "n_envs": 8,
+    "replay_ratio": 0.25,
+    "batch_size": 256,
+}
+
 #: Named training recipes: DDQNConfig overrides over the defaults (``hsr train --recipe NAME``,
-#: ``hsr reproduce``'s Protocol). What they are: docs/rl.md; their speeds: docs/benchmarks.md.
+#: ``hsr reproduce``'s Protocol). What they are and how well they learn: docs/rl.md (success
+#: follows the number of gradient updates); their speeds: docs/benchmarks.md.
 RECIPES: dict[str, dict] = {
-    #: the recipe of the shipped laser policy and of ``hsr reproduce`` until the vectorized
-    #: engine: one environment, one gradient step of 64 per environment step, n-step returns
+    #: the recipe of the shipped laser policy and of ``hsr reproduce``: one environment, one
+    #: gradient step of 64 per environment step, n-step returns
     "reproduce-v1": {"hidden": [256, 256], "lr": 1e-3, "target_every": 500, "n_step": 5},
-    #: the vectorized engine: 8 environments, one gradient step of 256 per 4 environment steps
-    #: (the same 64 replayed transitions per environment step, in 4x fewer, larger updates);
-    #: ~2.8x the speed of reproduce-v1, but not yet shown as good (docs/rl.md: one seed, lower)
-    "fast": {
-        "hidden": [256, 256],
-        "lr": 1e-3,
-        "target_every": 500,
-        "n_step": 5,
-        "n_envs": 8,
-        "replay_ratio": 0.25,
-        "batch_size": 256,
-    },
-    #: ``fast`` replaying half as much: 32 transitions per environment step (one update of 256
-    #: per 8 steps). Learning is ~90 % of a ``fast`` step (docs/benchmarks.md); this halves it
-    "fast32": {
-        "hidden": [256, 256],
-        "lr": 1e-3,
-        "target_every": 500,
-        "n_step": 5,
-        "n_envs": 8,
-        "replay_ratio": 0.125,
-        "batch_size": 256,
-    },
-    #: ``fast`` replaying a quarter as much: 16 transitions per environment step (one update of
-    #: 256 per 16 steps; stable-baselines3's DQN defaults replay 8: batch 32 every 4 steps)
-    "fast16": {
-        "hidden": [256, 256],
-        "lr": 1e-3,
-        "target_every": 500,
-        "n_step": 5,
-        "n_envs": 8,
-        "replay_ratio": 0.0625,
-        "batch_size": 256,
-    },
-    #: the vectorized engine with a quarter of the learning compute per environment step: a
-    #: 128x128 network (about 4x fewer multiply-adds per sample than 256x256) and one update
-    #: of 128 per 2 environment steps (the same 64 replayed transitions per environment step as
-    #: reproduce-v1, in 2x fewer updates); learning dominates the step time (docs/benchmarks.md)
-    "lean": {
-        "hidden": [128, 128],
-        "lr": 1e-3,
-        "target_every": 500,
-        "n_step": 5,
-        "n_envs": 8,
-        "replay_ratio": 0.5,
-        "batch_size": 128,
-    },
+    "fast": _FAST,
+    #: ``fast`` replaying 32 transitions per environment step (one update of 256 per 8 steps):
+    #: 1.6x ``fast``'s speed, 12 points below reproduce-v1
+    "fast32": {**_FAST, "replay_ratio": 0.125},
+    #: ``fast`` replaying 16 per step (stable-baselines3's DQN defaults replay 8: batch 32 every
+    #: 4 steps): 2.3x ``fast``'s speed, 27 points below reproduce-v1
+    "fast16": {**_FAST, "replay_ratio": 0.0625},
+    #: ``fast`` with a 128x128 network (about 4x fewer multiply-adds per sample) and one update
+    #: of 128 per 2 environment steps (64 replayed transitions per step, in 2x fewer updates
+    #: than reproduce-v1): 9 points below it
+    "lean": {**_FAST, "hidden": [128, 128], "replay_ratio": 0.5, "batch_size": 128},
 }
 
 _INT_FIELDS = {f.name for f in fields(DDQNConfig) if f.type in (int, "int")}
