@@ -7,6 +7,10 @@ import csv
 import json
 import math
 import os
+import subprocess
+import sys
+import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -521,3 +525,48 @@ def test_cli_plan_and_bad_arguments(tmp_path, capsys):
         rows = {r["sensor"]: r for r in csv.DictReader(f)}
     assert set(rows) == {"laser", "camera90"} and rows["camera90"]["load360_5min_median"] == ""
     assert rows["laser"]["paper_own_5min_median"] == "0.9300"
+
+
+def _proc_state(pid: int) -> tuple[int, str] | None:
+    """(parent pid, state letter) of a live process, from /proc; None when it is gone."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except (OSError, IndexError):
+        return None
+    return int(fields[1]), fields[0]
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+def test_workers_stop_when_the_runner_is_killed(tmp_path):
+    # SIGKILL leaves the pool no time to shut down: the workers must not go on with jobs
+    # nobody waits for (each resumes from its checkpoint on the next run).
+    script = tmp_path / "runner.py"
+    script.write_text(
+        "import sys\n"
+        "from hsr.reproduce import Protocol, plan, run_jobs\n"
+        "if __name__ == '__main__':\n"
+        "    p = plan(Protocol.quick(sensors=('laser',), train_steps=10**7))\n"
+        "    run_jobs(list(p.train.values()), sys.argv[1], workers=2, log=lambda _: None)\n"
+    )
+    proc = subprocess.Popen([sys.executable, str(script), str(tmp_path / "cache")])
+
+    def workers() -> list[int]:
+        pids = [int(d.name) for d in Path("/proc").iterdir() if d.name.isdigit()]
+        return [p for p in pids if (st := _proc_state(p)) is not None and st[0] == proc.pid]
+
+    try:
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and len(workers()) < 2:
+            time.sleep(0.2)
+        time.sleep(3.0)  # inside their jobs
+        started = workers()
+        assert len(started) >= 2, f"the pool did not start: {started}"
+    finally:
+        proc.kill()
+        proc.wait()
+    deadline = time.monotonic() + 15
+    alive = started
+    while alive and time.monotonic() < deadline:
+        time.sleep(0.2)
+        alive = [p for p in alive if (st := _proc_state(p)) is not None and st[1] != "Z"]
+    assert not alive, f"workers {alive} outlived their runner"

@@ -85,7 +85,10 @@ def _run_local(jobs, todo, cache, workers, finished) -> None:
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
     ctx = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=min(workers, len(todo)), mp_context=ctx) as pool:
+    pool = ProcessPoolExecutor(
+        max_workers=min(workers, len(todo)), mp_context=ctx, initializer=_die_with_parent, initargs=(os.getpid(),)
+    )
+    with pool:
         pending = {pool.submit(run_job, jobs[i], cache): i for i in todo}
         error = None
         while pending:
@@ -103,6 +106,33 @@ def _run_local(jobs, todo, cache, workers, finished) -> None:
             pending = {f: i for f, i in pending.items() if not f.cancelled()}
         if error is not None:
             raise error
+
+
+def _die_with_parent(parent: int) -> None:
+    """Worker initializer: a worker whose runner is killed (SIGKILL or SIGTERM leave no time to
+    shut the pool down) stops too, instead of finishing a job of hours nobody waits for; its
+    job resumes from its last checkpoint on the next run. Linux: the kernel signals it
+    (PR_SET_PDEATHSIG); elsewhere a thread polls the parent's pid."""
+    import signal
+    import threading
+
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        if libc.prctl(1, int(signal.SIGKILL), 0, 0, 0) == 0:  # 1 = PR_SET_PDEATHSIG
+            if os.getppid() != parent:  # the parent died before prctl took effect
+                os._exit(1)
+            return
+    except (OSError, AttributeError):
+        pass
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(1.0)
+        os._exit(1)
+
+    threading.Thread(target=watch, daemon=True).start()
 
 
 def _run_ray(jobs, todo, cache, finished) -> None:
