@@ -196,6 +196,7 @@ def assert_valid_values(out, ref):
 
 _I90 = (math.pi / 2) / 7
 _I180 = math.pi / 13
+_I241 = math.radians(241) / 17
 SPECS = {
     "fov90": (lambda: hsr.ScanSpec.from_fov(90), Ref(math.pi / 4 + 0.1 - 7 * _I90, math.pi / 4 + 0.1, _I90)),
     "fov180_r": (
@@ -212,6 +213,11 @@ SPECS = {
         Ref(1.0, 1.0 + 6 * TWO_PI / 7, TWO_PI / 7),
     ),
     "fine": (lambda: hsr.ScanSpec(-0.3, 0.3, 0.01), Ref(-0.3, 0.3, 0.01)),
+    # 18 beams, a turn of 25.39 beams: the spec of the defect reported in docs/benchmarks.md
+    "fov241": (
+        lambda: hsr.ScanSpec.from_fov(241),
+        Ref(math.radians(120.5) + 0.1 - 17 * _I241, math.radians(120.5) + 0.1, _I241),
+    ),
 }
 
 
@@ -236,6 +242,7 @@ def test_reference_layouts_are_what_the_library_builds():
         "wrap_neg": 5,
         "odd_full": 7,
         "fine": 61,
+        "fov241": 18,
     }
     expect_full = {"laser24", "laser360", "pm_pi", "odd_full"}
     for name, (make, ref) in SPECS.items():
@@ -1401,6 +1408,118 @@ def test_footprint_matches_numpy_reference(spec_name, res, aperture):
         plain = h.from_depth(d, fx, fy, cx, cy, footprint=False)
         informative += int((out != plain).sum())  # beams the edges reached or brought nearer
     assert informative > 0
+
+
+def one_pixel_footprint(spec, centre, half, depth=2.0, aperture=None, per_pixel=False):
+    """A 1x1 float64 image of a level camera at the robot's origin whose one pixel is centred at
+    azimuth ``centre`` and spans [centre - half, centre + half] (rad): the footprint placed
+    exactly, its centre at range ``depth``, its edges at depth / cos(half). per_pixel: a
+    min_depth of 0 (no pixel is too close: depth > 0) sends the image through the per-pixel
+    pass instead of the column sweep."""
+    T = rigid(rot(centre) @ R_CAM, [0.0, 0.0, 0.0])
+    h = hsr.Homogenizer(spec, extrinsic=T, aperture=aperture, min_depth=0.0 if per_pixel else None)
+    fx = 0.5 / math.tan(half)
+    d = np.full((1, 1), depth)
+    return h.from_depth(d, fx, fx, 0.0, 0.0, footprint=True), (d, fx, T)
+
+
+# Where a footprint sits against the first bin edge (position 0 = a turn) and the last one
+# (position n), in beams: its lower and upper end. "below"/"above" a few 1e-6 beams off (still
+# generic for the reference: > 1e-7 rad), about a quarter of a beam off, and across.
+EDGE_SPECS = ["fov90", "wrap", "fov241", "laser24", "odd_full"]
+
+
+def _edge_cases(n, width):
+    cases = []
+    for edge, name in ((0.0, "first"), (float(n), "last")):
+        for gap in (3e-6, 1e-3, 0.27):
+            cases.append((f"{name} below {gap:g}", edge - gap - width, edge - gap))
+            cases.append((f"{name} above {gap:g}", edge + gap, edge + gap + width))
+        for frac in (0.1, 0.35, 0.9):  # the centre off the edge
+            cases.append((f"{name} across {frac}", edge - frac * width, edge + (1 - frac) * width))
+    return cases
+
+
+@pytest.mark.parametrize("per_pixel", [False, True], ids=["sweep", "per_pixel"])
+@pytest.mark.parametrize("aperture", [None, 0.12, 0.3], ids=["bin", "ap012", "ap03"])
+@pytest.mark.parametrize("spec_name", EDGE_SPECS)
+def test_footprint_at_the_first_and_last_bin_edges(spec_name, aperture, per_pixel):
+    """One pixel's footprint placed just below, just above and across the first and the last
+    bin edge (partial circles: into the gap; full circles and `wrap`: across the wrap), narrow
+    (0.05 beams), a beam and a half wide and 2.3 beams wide, against the numpy reference of the
+    rule (ref_footprint). Issue 17: a footprint in the gap just below the first edge of a
+    partial circle with an aperture was said to reach beam 0."""
+    spec, ref = get_spec(spec_name)
+    ap = None if aperture is None else aperture * ref.inc
+    seen = set()
+    for width in (0.05, 1.5, 2.3):
+        for label, lo, hi in _edge_cases(ref.n, width):
+            centre = ref.start + 0.5 * (lo + hi) * ref.inc
+            half = 0.5 * (hi - lo) * ref.inc
+            out, (d, fx, T) = one_pixel_footprint(spec, centre, half, aperture=ap, per_pixel=per_pixel)
+            expected, generic = ref_footprint(d, fx, fx, 0.0, 0.0, ref, T, -INF, INF, ap)
+            assert generic.all(), (label, width)  # the case is decidable by the reference
+            np.testing.assert_array_equal(np.isinf(out), np.isinf(expected), err_msg=f"{label} width {width}")
+            np.testing.assert_allclose(out, expected, rtol=1e-6, err_msg=f"{label} width {width}")
+            seen.add(tuple(np.isfinite(out)))
+    assert len(seen) > 3  # the cases reach different sets of beams
+
+
+# Specs with a bin edge at azimuth 0 exactly (start = angle_min - inc / 2 and the last edge are
+# exact in floats): P0 a partial circle whose first edge is there, F0 a full circle likewise,
+# L0 a partial circle whose last edge is there (start -1, inc 1/4: position 4 = n).
+_EXACT_SPECS = {
+    "P0": lambda: hsr.ScanSpec(0.1, 0.9, 0.2),
+    "F0": lambda: hsr.ScanSpec(math.pi / 24, math.pi / 24 + 23 * (math.pi / 12), math.pi / 12),
+    "L0": lambda: hsr.ScanSpec(-0.875, -0.125, 0.25),
+}
+
+
+@pytest.mark.parametrize("per_pixel", [False, True], ids=["sweep", "per_pixel"])
+@pytest.mark.parametrize("aperture", [None, 0.1], ids=["bin", "ap01"])
+@pytest.mark.parametrize("spec_name", list(_EXACT_SPECS))
+@pytest.mark.parametrize("side", ["below", "above"])
+def test_footprint_ending_exactly_on_the_first_or_last_edge(spec_name, aperture, per_pixel, side):
+    """A footprint whose one end lies exactly on the edge at azimuth 0 (the pixel's edge ray on
+    the optical axis of a camera looking along +x: y = 0 exactly), the rest of it below (the
+    gap, or the last beam) or above. The rule at the boundary is a point's: the end reaches the
+    beam Homogenizer.beam_index gives its azimuth (half-open bins, closed apertures), so an end
+    exactly on the first edge reaches beam 0 and one exactly on a partial circle's last edge
+    reaches nothing. Closed forms: the pixel covers [-t1, 0] (below) or [0, t1] (above), t1 =
+    0.45 beams, centre at about +-0.23 beams."""
+    spec = _EXACT_SPECS[spec_name]()
+    inc, n = spec.angle_increment, spec.n_beams
+    t1 = 0.45 * inc
+    fx = 1.0 / math.tan(t1)  # the far edge at s = +-1/fx, the centre at +-1/(2 fx)
+    d = 2.0
+    rc = d * math.hypot(1.0, 0.5 / fx)  # the centre's range
+    re1 = d * math.hypot(1.0, 1.0 / fx)  # the far edge's; the near edge's is d itself
+    ap = None if aperture is None else aperture * inc
+    h = hsr.Homogenizer(
+        spec, extrinsic=rigid(R_CAM, [0.0, 0.0, 0.0]), aperture=ap, min_depth=0.0 if per_pixel else None
+    )
+    # cx = -1/2: the left edge (u - 1/2) on the axis, the pixel at negative azimuths
+    out = h.from_depth(np.full((1, 1), d), fx, fx, -0.5 if side == "below" else 0.5, 0.0, footprint=True)
+    last = n - 1
+    want = {  # (spec, side, aperture): {beam: range}
+        ("P0", "below", None): {0: d},  # centre in the gap; the end on the first edge: beam 0
+        ("P0", "above", None): {0: rc},
+        ("P0", "below", 0.1): {},
+        ("P0", "above", 0.1): {0: re1},  # only the far edge is in beam 0's aperture [0.4, 0.6]
+        ("F0", "below", None): {last: rc, 0: d},
+        ("F0", "above", None): {0: rc},  # the end at 0 is beam 0's, not the last beam's
+        ("F0", "below", 0.1): {last: re1},
+        ("F0", "above", 0.1): {0: re1},
+        ("L0", "below", None): {last: rc},  # the end at n is in no beam
+        ("L0", "above", None): {},
+        ("L0", "below", 0.1): {last: re1},
+        ("L0", "above", 0.1): {},
+    }[(spec_name, side, aperture)]
+    expected = np.full(n, np.inf, np.float32)
+    for b, r in want.items():
+        expected[b] = r
+    np.testing.assert_array_equal(np.isinf(out), np.isinf(expected))
+    np.testing.assert_allclose(out, expected, rtol=1e-6)
 
 
 @pytest.mark.parametrize(

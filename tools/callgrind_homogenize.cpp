@@ -1,27 +1,34 @@
 // Instruction counts of the homogenizer under valgrind's callgrind (immune to machine load):
-// the bench's 640x480 room scene (tools/bench_homogenize.py), from_fov(90), height [0.02, 0.5],
-// one thread; `cloud` runs Homogenizer::homogenize<float> on the (P, 3) cloud, `depth` runs
-// from_depth<uint16_t> (footprint off) on the millimetre image. Per call = (Ir of N calls -
-// Ir of 1 call) / (N - 1), which leaves out the first call's tables. Not part of the build.
-//   .venv/bin/python tools/callgrind_homogenize.py   # writes /tmp/hsr_prof/{room_cloud.f32,room_u16.bin}
+// the bench's 640x480 scenes (tools/bench_homogenize.py: room, or random), from_fov(90),
+// height [0.02, 0.5], one thread; `cloud` runs Homogenizer::homogenize<float> on the (P, 3)
+// cloud, `depth` runs from_depth<uint16_t> (footprint off) on the millimetre image. Per call =
+// (Ir of N calls - Ir of 1 call) / (N - 1), which leaves out the first call's tables. Not part
+// of the build. Arguments: cloud|depth [calls] [room|random].
+//   .venv/bin/python tools/callgrind_homogenize.py   # writes /tmp/hsr_prof/{room,random}_{cloud.f32,u16.bin}
 //   g++ -O3 -DNDEBUG -fno-math-errno -fno-trapping-math -std=c++17 -Icpp/include \
 //     -I.venv/lib/python3.11/site-packages/cmeel.prefix/include/eigen3 tools/callgrind_homogenize.cpp \
 //     cpp/src/homogenize.cpp cpp/src/scan_spec.cpp cpp/src/thread_pool.cpp -lpthread -o /tmp/hsr_prof/prof
 //   valgrind --tool=callgrind /tmp/hsr_prof/prof depth 21   # and: prof depth 1 (cloud likewise)
+//   valgrind --tool=callgrind /tmp/hsr_prof/prof depth 21 random   # the random scene
+// Per source line (add -g to the g++ line): callgrind_annotate --auto=yes callgrind.out.<pid>
 #include <cmath>
 #include <cstdio>
 #include <cstdint>
 #include <cstdlib>
 #include <cstring>
+#include <string>
 #include <vector>
 #include "hsr/homogenize.hpp"
 int main(int argc, char** argv) {
   const char* what = argc > 1 ? argv[1] : "cloud";
   int reps = argc > 2 ? atoi(argv[2]) : 10;
-  FILE* f = fopen("/tmp/hsr_prof/room_cloud.f32", "rb");
+  const std::string scene = argc > 3 ? argv[3] : "room";
+  FILE* f = fopen(("/tmp/hsr_prof/" + scene + "_cloud.f32").c_str(), "rb");
+  if (!f) return fprintf(stderr, "no scene %s: run tools/callgrind_homogenize.py\n", scene.c_str()), 1;
   std::vector<float> cloud(640 * 480 * 3);
   fread(cloud.data(), 4, cloud.size(), f); fclose(f);
-  f = fopen("/tmp/hsr_prof/room_u16.bin", "rb");
+  f = fopen(("/tmp/hsr_prof/" + scene + "_u16.bin").c_str(), "rb");
+  if (!f) return fprintf(stderr, "no scene %s: run tools/callgrind_homogenize.py\n", scene.c_str()), 1;
   std::vector<std::uint16_t> mm(640 * 480);
   fread(mm.data(), 2, mm.size(), f); fclose(f);
   Eigen::Matrix4d T = Eigen::Matrix4d::Identity();
