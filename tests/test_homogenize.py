@@ -1850,6 +1850,45 @@ def test_from_depth_sweep_segments_equal_per_pixel_pass(pose, spec_name, footpri
                 assert_scan(got, expected, ref, atol=5e-6, msg=pose)
 
 
+@pytest.mark.parametrize("footprint", [False, True])
+@pytest.mark.parametrize("opts", ["plain", "min_depth", "aperture"])
+@pytest.mark.parametrize("spec_name", ["fov90", "laser24"])
+@pytest.mark.parametrize("pose", ["level", "level_yaw", "level_right", "level_ahead"])
+def test_from_depth_sweep_on_unrelated_depths_equals_per_pixel_pass(pose, spec_name, opts, footprint):
+    # Independent depths per pixel (tools/bench_homogenize.py's random scene, in millimetres):
+    # every column holds near pixels, so the columns that cross a bin edge at some depth are
+    # decided segment by segment ("mixed" columns, their vectorized slots and the flagged pixels
+    # between segments or too close). uint16 through the column sweep against the same values
+    # as float32 through the per-pixel pass (min_depth set: the sweep leaves float images with
+    # min_depth to it; 0 makes nothing too close), bit for bit: both compute a pixel's depth as
+    # float(value) * float(depth_scale).
+    spec, ref = get_spec(spec_name)
+    rng = np.random.default_rng(seed_of("unrelated", pose, spec_name, opts, footprint))
+    H, W = 96, 320
+    fx, fy, cx, cy = intrinsics(H, W)
+    T = LEVEL_POSES[pose]
+    kw = {}
+    if opts == "aperture":
+        kw["aperture"] = 0.3 * spec.angle_increment
+    md = 0.2475 if opts == "min_depth" else None
+    sweep = hsr.Homogenizer(spec, extrinsic=T, min_height=0.02, max_height=0.5, min_depth=md, **kw)
+    per_pixel = hsr.Homogenizer(
+        spec, extrinsic=T, min_height=0.02, max_height=0.5, min_depth=0.0 if md is None else md, **kw
+    )
+    informative = 0
+    for _ in range(2):
+        mm = rng.integers(10, 4000, (H, W)).astype(np.uint16)
+        mm[rng.random(mm.shape) < 0.05] = 0
+        mm[rng.random(mm.shape) < 0.01] = 65535
+        got = sweep.from_depth(mm, fx, fy, cx, cy, depth_scale=0.001, footprint=footprint)
+        want = per_pixel.from_depth(mm.astype(np.float32), fx, fy, cx, cy, depth_scale=0.001, footprint=footprint)
+        np.testing.assert_array_equal(got, want, err_msg=f"{pose} {opts}")
+        informative += int(np.isfinite(want).sum())
+        if md is not None:
+            informative += int(np.isneginf(want).sum())
+    assert informative >= 4
+
+
 def test_from_depth_tables_follow_size_and_intrinsics():
     # the cached tables are per (size, intrinsics): alternating frames give what a fresh
     # Homogenizer gives

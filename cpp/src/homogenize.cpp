@@ -1023,6 +1023,59 @@ void sweep_row(Eigen::Index W, const T* __restrict x, T lo, T hi, const T* __res
   }
 }
 
+// One slot of the mixed columns' pass over one row (see from_depth): per column, the minimum of
+// the raw values inside both the row's window [lo, hi] and the column's slot [slo, shi] (others:
+// raw_top) into mn, and hit set (all ones, or 1) where the value was in the slot. The flags
+// pass then sets fl (all ones, or 1) where a value inside the window is in no slot but in the
+// range band [blo, bhi] or too close (<= chi), and returns whether any is. Shaped like
+// sweep_row for the auto-vectorizer; an empty slot or band is [raw_top, 0].
+template <typename T>
+void slot_row(Eigen::Index W, const T* __restrict x, T lo, T hi, const T* __restrict slo,
+              const T* __restrict shi, T* __restrict mn, T* __restrict hit) {
+  const T none = raw_val<T>(raw_top<T>());
+  for (Eigen::Index u = 0; u < W; ++u) {
+    const T v = x[u];
+    if constexpr (std::is_integral<T>::value) {
+      const T m =
+          static_cast<T>(-static_cast<T>((v >= lo) & (v <= hi) & (v >= slo[u]) & (v <= shi[u])));
+      mn[u] = std::min(static_cast<T>(v | static_cast<T>(~m)), mn[u]);
+      hit[u] = static_cast<T>(hit[u] | m);
+    } else {
+      const bool m = (v >= lo) & (v <= hi) & (v >= slo[u]) & (v <= shi[u]);
+      const T c = m ? v : none;
+      mn[u] = c < mn[u] ? c : mn[u];
+      hit[u] = m ? T(1) : hit[u];
+    }
+  }
+}
+
+template <typename T>
+bool flag_row(Eigen::Index W, const T* __restrict x, T lo, T hi, const T* __restrict blo,
+              const T* __restrict bhi, const T* __restrict chi, const T* __restrict hit,
+              T* __restrict fl) {
+  if constexpr (std::is_integral<T>::value) {
+    T any = 0;  // an OR of masks: vectorizes as the selects above
+    for (Eigen::Index u = 0; u < W; ++u) {
+      const T v = x[u];
+      const T m = static_cast<T>(-static_cast<T>(
+          (v >= lo) & (v <= hi) & (((v >= blo[u]) & (v <= bhi[u])) | (v <= chi[u]))));
+      fl[u] = static_cast<T>(m & static_cast<T>(~hit[u]));
+      any = static_cast<T>(any | fl[u]);
+    }
+    return any != 0;
+  } else {
+    int any = 0;  // an int OR: a float max reduction does not vectorize without fast-math
+    for (Eigen::Index u = 0; u < W; ++u) {
+      const T v = x[u];
+      const bool m = (v >= lo) & (v <= hi) & (((v >= blo[u]) & (v <= bhi[u])) | (v <= chi[u]));
+      const T f = (m & (hit[u] == T(0))) ? T(1) : T(0);
+      fl[u] = f;
+      any |= static_cast<int>(f);
+    }
+    return any != 0;
+  }
+}
+
 }  // namespace
 
 void check_rigid(const Eigen::Matrix4d& m, const char* name) {
@@ -1351,18 +1404,76 @@ void Homogenizer::from_depth(const DepthView<T>& D, const PinholeIntrinsics& K, 
               acc[u] = none;
             }
             if (mixed.empty()) return;
-            // The mixed columns pixel by pixel: a pixel of the last segment folds into the
-            // column's minimum, one of another segment into that segment's (or, too close, marks
-            // it); the pixels between segments take the exact kernel.
+            // The mixed columns, row by row over their span [ua, ub): per segment of a column,
+            // its "slot", the keys of the segment inside the range band and at or beyond
+            // min_depth; the minimum of a row's in-window values in each slot, in vector lanes
+            // (slot_row), without a branch per pixel (on unrelated neighbouring depths, the
+            // bench's random scene, a scalar pass here mispredicted about every third pixel:
+            // docs/benchmarks.md). The in-window pixels in no slot but in the band or too close
+            // (between segments: the exact kernel; too close: mark the segment) are flagged
+            // (flag_row) and decided one by one below. Columns of the span that are not mixed
+            // have empty slots and bands.
+            const Eigen::Index ua = mixed.front(), span = W - ua;
+            std::size_t J = 0;
+            for (Eigen::Index u : mixed) J = std::max(J, sw.seg_off[u + 1] - sw.seg_off[u]);
+            std::vector<T> slo(J * span, none), shi(J * span, T(0)), smin(J * span, none);
+            std::vector<T> blo(span, none), bhi(span, T(0)), chi(span, T(0));
+            std::vector<T> hit(span), fl(span, T(0));
+            for (Eigen::Index u : mixed) {
+              const Eigen::Index c = u - ua;
+              const std::int64_t bl = std::max(sw.rlo[u], sw.tck[u]), bh = sw.colhi[u];
+              for (std::size_t i = sw.seg_off[u], j = 0; i < sw.seg_off[u + 1]; ++i, ++j) {
+                const std::int64_t a = std::max(sw.seg_klo[i], bl), b = std::min(sw.seg_khi[i], bh);
+                if (a > b) continue;
+                slo[j * span + c] = raw_val<T>(a), shi[j * span + c] = raw_val<T>(b);
+              }
+              if (sw.rlo[u] <= bh) blo[c] = raw_val<T>(sw.rlo[u]), bhi[c] = raw_val<T>(bh);
+              if (sw.tck[u] > 0) chi[c] = raw_val<T>(sw.tck[u] - 1);
+            }
+            // The passes run over runs of mixed columns (gaps of up to kGap columns joined),
+            // each with as many slots as its columns have segments at most, and each a multiple
+            // of kGap columns long where the row allows (no scalar remainder loop: sixteen
+            // uint16 lanes per AVX2 instruction).
+            constexpr Eigen::Index kGap = 16;
+            struct Run {
+              Eigen::Index a, b;  // [a, b) relative to ua
+              std::size_t slots;
+            };
+            std::vector<Run> runs;
+            for (Eigen::Index u : mixed) {
+              const Eigen::Index c = u - ua;
+              const std::size_t m = sw.seg_off[u + 1] - sw.seg_off[u];
+              if (!runs.empty() && c - runs.back().b < kGap) {
+                runs.back().b = c + 1, runs.back().slots = std::max(runs.back().slots, m);
+              } else {
+                runs.push_back({c, c + 1, m});
+              }
+            }
+            for (Run& r : runs)  // the padding columns have empty slots and bands
+              r.b = std::min(r.a + (r.b - r.a + kGap - 1) / kGap * kGap, span);
             std::vector<T> segmin(sw.seg_klo.size(), none);
             std::vector<unsigned char> segclose(too_close ? sw.seg_klo.size() : 0, 0);
             for (Eigen::Index v = v0; v < v1; ++v) {
               const T* src = row_src(v);
               const T lo = sw.lo[v], hi = sw.hi[v];
+              bool any = false;
+              for (const Run& r : runs) {
+                const Eigen::Index n = r.b - r.a;
+                const T* x = src + ua + r.a;
+                std::fill(hit.begin() + r.a, hit.begin() + r.b, T(0));
+                for (std::size_t j = 0; j < r.slots; ++j) {
+                  const std::size_t o = j * span + r.a;
+                  slot_row(n, x, lo, hi, slo.data() + o, shi.data() + o, smin.data() + o,
+                           hit.data() + r.a);
+                }
+                any |= flag_row(n, x, lo, hi, blo.data() + r.a, bhi.data() + r.a, chi.data() + r.a,
+                                hit.data() + r.a, fl.data() + r.a);
+              }
+              if (!any) continue;
               cols.clear();
               for (Eigen::Index u : mixed) {
+                if (fl[u - ua] == T(0)) continue;
                 const T x = src[u];
-                if (!((x >= lo) & (x <= hi))) continue;
                 const std::int64_t k = raw_key(x);
                 if (k >= sw.collo[u]) {
                   if (k <= sw.colhi[u]) acc[u] = x < acc[u] ? x : acc[u];
@@ -1384,7 +1495,9 @@ void Homogenizer::from_depth(const DepthView<T>& D, const PinholeIntrinsics& K, 
             }
             for (Eigen::Index u : mixed) {
               if (acc[u] != none) take(u, acc[u], sw.code[u]);
-              for (std::size_t s = sw.seg_off[u]; s < sw.seg_off[u + 1]; ++s) {
+              for (std::size_t s = sw.seg_off[u], j = 0; s < sw.seg_off[u + 1]; ++s, ++j) {
+                const T m = smin[j * span + (u - ua)];
+                if (m != none) take(u, m, sw.seg_code[s]);
                 if (segmin[s] != none) take(u, segmin[s], sw.seg_code[s]);
                 if (too_close && segclose[s] && sw.seg_code[s] >= 0)
                   Binner<C>::keep_min(bins, sw.seg_code[s], kTooCloseValue);
