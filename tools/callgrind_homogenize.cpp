@@ -3,7 +3,8 @@
 // height [0.02, 0.5], one thread; `cloud` runs Homogenizer::homogenize<float> on the (P, 3)
 // cloud, `depth` runs from_depth<uint16_t> (footprint off) on the millimetre image. Per call =
 // (Ir of N calls - Ir of 1 call) / (N - 1), which leaves out the first call's tables. Not part
-// of the build. Arguments: cloud|depth [calls] [room|random].
+// of the build. Arguments: cloud|depth|depth32 [calls] [room|random] (depth32: from_depth<float>
+// on the image in metres, as the bench's float32 case).
 //   .venv/bin/python tools/callgrind_homogenize.py   # writes /tmp/hsr_prof/{room,random}_{cloud.f32,u16.bin}
 //   g++ -O3 -DNDEBUG -fno-math-errno -fno-trapping-math -std=c++17 -Icpp/include \
 //     -I.venv/lib/python3.11/site-packages/cmeel.prefix/include/eigen3 tools/callgrind_homogenize.cpp \
@@ -42,6 +43,15 @@ int main(int argc, char** argv) {
     if (!strcmp(what, "cloud")) {
       hsr::PointsView<float> v; v.data = cloud.data(); v.rows = 1; v.cols = 640 * 480;
       h.homogenize(v, out);
+    } else if (!strcmp(what, "depth32")) {  // the float32 metre image of the bench (0: NaN)
+      static std::vector<float> metres;
+      if (metres.empty())
+        for (std::uint16_t v : mm) metres.push_back(v ? float(v) / 1000.0f : NAN);
+      hsr::DepthView<float> d; d.data = metres.data(); d.rows = 480; d.cols = 640;
+      d.row_stride = 640; d.scale = 1.0;
+      const double fx = 320.0 / std::tan(M_PI / 4);
+      hsr::PinholeIntrinsics K{fx, fx, 319.5, 239.5};
+      h.from_depth(d, K, false, out);
     } else {
       hsr::DepthView<std::uint16_t> d; d.data = mm.data(); d.rows = 480; d.cols = 640;
       d.row_stride = 640; d.scale = 0.001;

@@ -1404,32 +1404,18 @@ void Homogenizer::from_depth(const DepthView<T>& D, const PinholeIntrinsics& K, 
               acc[u] = none;
             }
             if (mixed.empty()) return;
-            // The mixed columns, row by row over their span [ua, ub): per segment of a column,
-            // its "slot", the keys of the segment inside the range band and at or beyond
-            // min_depth; the minimum of a row's in-window values in each slot, in vector lanes
-            // (slot_row), without a branch per pixel (on unrelated neighbouring depths, the
-            // bench's random scene, a scalar pass here mispredicted about every third pixel:
-            // docs/benchmarks.md). The in-window pixels in no slot but in the band or too close
-            // (between segments: the exact kernel; too close: mark the segment) are flagged
-            // (flag_row) and decided one by one below. Columns of the span that are not mixed
-            // have empty slots and bands.
-            const Eigen::Index ua = mixed.front(), span = W - ua;
-            std::size_t J = 0;
-            for (Eigen::Index u : mixed) J = std::max(J, sw.seg_off[u + 1] - sw.seg_off[u]);
-            std::vector<T> slo(J * span, none), shi(J * span, T(0)), smin(J * span, none);
-            std::vector<T> blo(span, none), bhi(span, T(0)), chi(span, T(0));
-            std::vector<T> hit(span), fl(span, T(0));
-            for (Eigen::Index u : mixed) {
-              const Eigen::Index c = u - ua;
-              const std::int64_t bl = std::max(sw.rlo[u], sw.tck[u]), bh = sw.colhi[u];
-              for (std::size_t i = sw.seg_off[u], j = 0; i < sw.seg_off[u + 1]; ++i, ++j) {
-                const std::int64_t a = std::max(sw.seg_klo[i], bl), b = std::min(sw.seg_khi[i], bh);
-                if (a > b) continue;
-                slo[j * span + c] = raw_val<T>(a), shi[j * span + c] = raw_val<T>(b);
-              }
-              if (sw.rlo[u] <= bh) blo[c] = raw_val<T>(sw.rlo[u]), bhi[c] = raw_val<T>(bh);
-              if (sw.tck[u] > 0) chi[c] = raw_val<T>(sw.tck[u] - 1);
-            }
+            // The mixed columns, row by row over the span [ua, W): per segment of a column, its
+            // "slot", the keys of the segment inside the range band and at or beyond min_depth;
+            // the minimum of a row's in-window values in each slot, in vector lanes (slot_row),
+            // without a branch per pixel (on unrelated neighbouring depths, the bench's random
+            // scene, the scalar pass mispredicted about every third pixel: docs/benchmarks.md).
+            // The in-window pixels in no slot but in the band or too close (between segments:
+            // the exact kernel; too close: mark the segment) are flagged (flag_row) and go one
+            // by one through the scalar pass below. Columns of the span that are not mixed have
+            // empty slots and bands. Float images keep the scalar pass for every in-window
+            // pixel: with 8 lanes and float compares the slots were no faster there (measured,
+            // docs/benchmarks.md).
+            constexpr bool kSlots = std::is_integral<T>::value;
             // The passes run over runs of mixed columns (gaps of up to kGap columns joined),
             // each with as many slots as its columns have segments at most, and each a multiple
             // of kGap columns long where the row allows (no scalar remainder loop: sixteen
@@ -1439,24 +1425,42 @@ void Homogenizer::from_depth(const DepthView<T>& D, const PinholeIntrinsics& K, 
               Eigen::Index a, b;  // [a, b) relative to ua
               std::size_t slots;
             };
+            const Eigen::Index ua = mixed.front(), span = W - ua;
             std::vector<Run> runs;
-            for (Eigen::Index u : mixed) {
-              const Eigen::Index c = u - ua;
-              const std::size_t m = sw.seg_off[u + 1] - sw.seg_off[u];
-              if (!runs.empty() && c - runs.back().b < kGap) {
-                runs.back().b = c + 1, runs.back().slots = std::max(runs.back().slots, m);
-              } else {
-                runs.push_back({c, c + 1, m});
+            std::vector<T> slo, shi, smin, blo, bhi, chi, hit, fl;
+            if constexpr (kSlots) {
+              std::size_t J = 0;
+              for (Eigen::Index u : mixed) J = std::max(J, sw.seg_off[u + 1] - sw.seg_off[u]);
+              slo.assign(J * span, none), shi.assign(J * span, T(0)), smin.assign(J * span, none);
+              blo.assign(span, none), bhi.assign(span, T(0)), chi.assign(span, T(0));
+              hit.assign(span, T(0)), fl.assign(span, T(0));
+              for (Eigen::Index u : mixed) {
+                const Eigen::Index c = u - ua;
+                const std::int64_t bl = std::max(sw.rlo[u], sw.tck[u]), bh = sw.colhi[u];
+                for (std::size_t i = sw.seg_off[u], j = 0; i < sw.seg_off[u + 1]; ++i, ++j) {
+                  const std::int64_t a = std::max(sw.seg_klo[i], bl);
+                  const std::int64_t b = std::min(sw.seg_khi[i], bh);
+                  if (a > b) continue;
+                  slo[j * span + c] = raw_val<T>(a), shi[j * span + c] = raw_val<T>(b);
+                }
+                if (sw.rlo[u] <= bh) blo[c] = raw_val<T>(sw.rlo[u]), bhi[c] = raw_val<T>(bh);
+                if (sw.tck[u] > 0) chi[c] = raw_val<T>(sw.tck[u] - 1);
+                const std::size_t m = sw.seg_off[u + 1] - sw.seg_off[u];
+                if (!runs.empty() && c - runs.back().b < kGap) {
+                  runs.back().b = c + 1, runs.back().slots = std::max(runs.back().slots, m);
+                } else {
+                  runs.push_back({c, c + 1, m});
+                }
               }
+              for (Run& r : runs)  // the padding columns have empty slots and bands
+                r.b = std::min(r.a + (r.b - r.a + kGap - 1) / kGap * kGap, span);
             }
-            for (Run& r : runs)  // the padding columns have empty slots and bands
-              r.b = std::min(r.a + (r.b - r.a + kGap - 1) / kGap * kGap, span);
             std::vector<T> segmin(sw.seg_klo.size(), none);
             std::vector<unsigned char> segclose(too_close ? sw.seg_klo.size() : 0, 0);
             for (Eigen::Index v = v0; v < v1; ++v) {
               const T* src = row_src(v);
               const T lo = sw.lo[v], hi = sw.hi[v];
-              bool any = false;
+              bool any = !kSlots;
               for (const Run& r : runs) {
                 const Eigen::Index n = r.b - r.a;
                 const T* x = src + ua + r.a;
@@ -1472,8 +1476,8 @@ void Homogenizer::from_depth(const DepthView<T>& D, const PinholeIntrinsics& K, 
               if (!any) continue;
               cols.clear();
               for (Eigen::Index u : mixed) {
-                if (fl[u - ua] == T(0)) continue;
                 const T x = src[u];
+                if (kSlots ? fl[u - ua] == T(0) : !((x >= lo) & (x <= hi))) continue;
                 const std::int64_t k = raw_key(x);
                 if (k >= sw.collo[u]) {
                   if (k <= sw.colhi[u]) acc[u] = x < acc[u] ? x : acc[u];
@@ -1496,8 +1500,8 @@ void Homogenizer::from_depth(const DepthView<T>& D, const PinholeIntrinsics& K, 
             for (Eigen::Index u : mixed) {
               if (acc[u] != none) take(u, acc[u], sw.code[u]);
               for (std::size_t s = sw.seg_off[u], j = 0; s < sw.seg_off[u + 1]; ++s, ++j) {
-                const T m = smin[j * span + (u - ua)];
-                if (m != none) take(u, m, sw.seg_code[s]);
+                if (kSlots && smin[j * span + (u - ua)] != none)
+                  take(u, smin[j * span + (u - ua)], sw.seg_code[s]);
                 if (segmin[s] != none) take(u, segmin[s], sw.seg_code[s]);
                 if (too_close && segclose[s] && sw.seg_code[s] >= 0)
                   Binner<C>::keep_min(bins, sw.seg_code[s], kTooCloseValue);
