@@ -1023,29 +1023,23 @@ void sweep_row(Eigen::Index W, const T* __restrict x, T lo, T hi, const T* __res
   }
 }
 
-// One slot of the mixed columns' pass over one row (see from_depth): per column, the minimum of
-// the raw values inside both the row's window [lo, hi] and the column's slot [slo, shi] (others:
-// raw_top) into mn, and hit set (all ones, or 1) where the value was in the slot. The flags
-// pass then sets fl (all ones, or 1) where a value inside the window is in no slot but in the
-// range band [blo, bhi] or too close (<= chi), and returns whether any is. Shaped like
-// sweep_row for the auto-vectorizer; an empty slot or band is [raw_top, 0].
+// One slot of the mixed columns' pass over one row of an integer image (see from_depth): per
+// column, the minimum of the values inside both the row's window [lo, hi] and the column's slot
+// [slo, shi] (others: raw_top) into mn, and hit set to all ones where the value was in the
+// slot. flag_row then sets fl to all ones where a value inside the window is in no slot but in
+// the range band [blo, bhi] or too close (<= chi), and says whether any is. Shaped like
+// sweep_row for the auto-vectorizer (bit masks, 16 uint16 lanes per AVX2 instruction); an
+// empty slot or band is [raw_top, 0].
 template <typename T>
 void slot_row(Eigen::Index W, const T* __restrict x, T lo, T hi, const T* __restrict slo,
               const T* __restrict shi, T* __restrict mn, T* __restrict hit) {
-  const T none = raw_val<T>(raw_top<T>());
+  static_assert(std::is_unsigned<T>::value, "none must be all ones");
   for (Eigen::Index u = 0; u < W; ++u) {
     const T v = x[u];
-    if constexpr (std::is_integral<T>::value) {
-      const T m =
-          static_cast<T>(-static_cast<T>((v >= lo) & (v <= hi) & (v >= slo[u]) & (v <= shi[u])));
-      mn[u] = std::min(static_cast<T>(v | static_cast<T>(~m)), mn[u]);
-      hit[u] = static_cast<T>(hit[u] | m);
-    } else {
-      const bool m = (v >= lo) & (v <= hi) & (v >= slo[u]) & (v <= shi[u]);
-      const T c = m ? v : none;
-      mn[u] = c < mn[u] ? c : mn[u];
-      hit[u] = m ? T(1) : hit[u];
-    }
+    const T m =
+        static_cast<T>(-static_cast<T>((v >= lo) & (v <= hi) & (v >= slo[u]) & (v <= shi[u])));
+    mn[u] = std::min(static_cast<T>(v | static_cast<T>(~m)), mn[u]);
+    hit[u] = static_cast<T>(hit[u] | m);
   }
 }
 
@@ -1053,27 +1047,16 @@ template <typename T>
 bool flag_row(Eigen::Index W, const T* __restrict x, T lo, T hi, const T* __restrict blo,
               const T* __restrict bhi, const T* __restrict chi, const T* __restrict hit,
               T* __restrict fl) {
-  if constexpr (std::is_integral<T>::value) {
-    T any = 0;  // an OR of masks: vectorizes as the selects above
-    for (Eigen::Index u = 0; u < W; ++u) {
-      const T v = x[u];
-      const T m = static_cast<T>(-static_cast<T>(
-          (v >= lo) & (v <= hi) & (((v >= blo[u]) & (v <= bhi[u])) | (v <= chi[u]))));
-      fl[u] = static_cast<T>(m & static_cast<T>(~hit[u]));
-      any = static_cast<T>(any | fl[u]);
-    }
-    return any != 0;
-  } else {
-    int any = 0;  // an int OR: a float max reduction does not vectorize without fast-math
-    for (Eigen::Index u = 0; u < W; ++u) {
-      const T v = x[u];
-      const bool m = (v >= lo) & (v <= hi) & (((v >= blo[u]) & (v <= bhi[u])) | (v <= chi[u]));
-      const T f = (m & (hit[u] == T(0))) ? T(1) : T(0);
-      fl[u] = f;
-      any |= static_cast<int>(f);
-    }
-    return any != 0;
+  static_assert(std::is_unsigned<T>::value, "masks of an unsigned type");
+  T any = 0;  // an OR of masks: vectorizes as the selects do
+  for (Eigen::Index u = 0; u < W; ++u) {
+    const T v = x[u];
+    const T m = static_cast<T>(
+        -static_cast<T>((v >= lo) & (v <= hi) & (((v >= blo[u]) & (v <= bhi[u])) | (v <= chi[u]))));
+    fl[u] = static_cast<T>(m & static_cast<T>(~hit[u]));
+    any = static_cast<T>(any | fl[u]);
   }
+  return any != 0;
 }
 
 }  // namespace
@@ -1460,18 +1443,20 @@ void Homogenizer::from_depth(const DepthView<T>& D, const PinholeIntrinsics& K, 
             for (Eigen::Index v = v0; v < v1; ++v) {
               const T* src = row_src(v);
               const T lo = sw.lo[v], hi = sw.hi[v];
-              bool any = !kSlots;
-              for (const Run& r : runs) {
-                const Eigen::Index n = r.b - r.a;
-                const T* x = src + ua + r.a;
-                std::fill(hit.begin() + r.a, hit.begin() + r.b, T(0));
-                for (std::size_t j = 0; j < r.slots; ++j) {
-                  const std::size_t o = j * span + r.a;
-                  slot_row(n, x, lo, hi, slo.data() + o, shi.data() + o, smin.data() + o,
-                           hit.data() + r.a);
+              bool any = !kSlots;  // float images: every row goes through the scalar pass
+              if constexpr (kSlots) {
+                for (const Run& r : runs) {
+                  const Eigen::Index n = r.b - r.a;
+                  const T* x = src + ua + r.a;
+                  std::fill(hit.begin() + r.a, hit.begin() + r.b, T(0));
+                  for (std::size_t j = 0; j < r.slots; ++j) {
+                    const std::size_t o = j * span + r.a;
+                    slot_row(n, x, lo, hi, slo.data() + o, shi.data() + o, smin.data() + o,
+                             hit.data() + r.a);
+                  }
+                  any |= flag_row(n, x, lo, hi, blo.data() + r.a, bhi.data() + r.a,
+                                  chi.data() + r.a, hit.data() + r.a, fl.data() + r.a);
                 }
-                any |= flag_row(n, x, lo, hi, blo.data() + r.a, bhi.data() + r.a, chi.data() + r.a,
-                                hit.data() + r.a, fl.data() + r.a);
               }
               if (!any) continue;
               cols.clear();
