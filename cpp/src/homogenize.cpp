@@ -1030,6 +1030,14 @@ void sweep_row(Eigen::Index W, const T* __restrict x, T lo, T hi, const T* __res
 // the range band [blo, bhi] or too close (<= chi), and says whether any is. Shaped like
 // sweep_row for the auto-vectorizer (bit masks, 16 uint16 lanes per AVX2 instruction); an
 // empty slot or band is [raw_top, 0].
+// A run of mixed columns for slot_row and flag_row: columns [a, b) of the span, and the most
+// segments a column of it has. At namespace scope: a class local to from_depth's generic lambda
+// crashed GCC 12's debug-info output (the Debug build of make test-sanitize).
+struct SlotRun {
+  Eigen::Index a, b;
+  std::size_t slots;
+};
+
 template <typename T>
 void slot_row(Eigen::Index W, const T* __restrict x, T lo, T hi, const T* __restrict slo,
               const T* __restrict shi, T* __restrict mn, T* __restrict hit) {
@@ -1404,12 +1412,8 @@ void Homogenizer::from_depth(const DepthView<T>& D, const PinholeIntrinsics& K, 
             // of kGap columns long where the row allows (no scalar remainder loop: sixteen
             // uint16 lanes per AVX2 instruction).
             constexpr Eigen::Index kGap = 16;
-            struct Run {
-              Eigen::Index a, b;  // [a, b) relative to ua
-              std::size_t slots;
-            };
             const Eigen::Index ua = mixed.front(), span = W - ua;
-            std::vector<Run> runs;
+            std::vector<SlotRun> runs;
             std::vector<T> slo, shi, smin, blo, bhi, chi, hit, fl;
             if constexpr (kSlots) {
               std::size_t J = 0;
@@ -1435,7 +1439,7 @@ void Homogenizer::from_depth(const DepthView<T>& D, const PinholeIntrinsics& K, 
                   runs.push_back({c, c + 1, m});
                 }
               }
-              for (Run& r : runs)  // the padding columns have empty slots and bands
+              for (SlotRun& r : runs)  // the padding columns have empty slots and bands
                 r.b = std::min(r.a + (r.b - r.a + kGap - 1) / kGap * kGap, span);
             }
             std::vector<T> segmin(sw.seg_klo.size(), none);
@@ -1445,7 +1449,7 @@ void Homogenizer::from_depth(const DepthView<T>& D, const PinholeIntrinsics& K, 
               const T lo = sw.lo[v], hi = sw.hi[v];
               bool any = !kSlots;  // float images: every row goes through the scalar pass
               if constexpr (kSlots) {
-                for (const Run& r : runs) {
+                for (const SlotRun& r : runs) {
                   const Eigen::Index n = r.b - r.a;
                   const T* x = src + ua + r.a;
                   std::fill(hit.begin() + r.a, hit.begin() + r.b, T(0));
