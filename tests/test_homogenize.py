@@ -1482,44 +1482,51 @@ _EXACT_SPECS = {
 def test_footprint_ending_exactly_on_the_first_or_last_edge(spec_name, aperture, per_pixel, side):
     """A footprint whose one end lies exactly on the edge at azimuth 0 (the pixel's edge ray on
     the optical axis of a camera looking along +x: y = 0 exactly), the rest of it below (the
-    gap, or the last beam) or above. The rule at the boundary is a point's: the end reaches the
-    beam Homogenizer.beam_index gives its azimuth (half-open bins, closed apertures), so an end
-    exactly on the first edge reaches beam 0 and one exactly on a partial circle's last edge
-    reaches nothing. Closed forms: the pixel covers [-t1, 0] (below) or [0, t1] (above), t1 =
-    0.45 beams, centre at about +-0.23 beams."""
+    gap, or the last beam) or above, 60 widths up to 0.95 beams. The rule at the boundary is a
+    point's: the end reaches the beam Homogenizer.beam_index gives its azimuth (half-open bins,
+    closed apertures), so an end exactly on the first edge reaches beam 0 and one exactly on a
+    partial circle's last edge reaches nothing (the splat once took the end's position from
+    fc + dphi / inc: for 76 of 200 widths the first case missed beam 0, for 41 the second
+    reached the last beam). Closed forms: the pixel covers [-t1, 0] (below) or [0, t1] (above)."""
     spec = _EXACT_SPECS[spec_name]()
     inc, n = spec.angle_increment, spec.n_beams
-    t1 = 0.45 * inc
-    fx = 1.0 / math.tan(t1)  # the far edge at s = +-1/fx, the centre at +-1/(2 fx)
-    d = 2.0
-    rc = d * math.hypot(1.0, 0.5 / fx)  # the centre's range
-    re1 = d * math.hypot(1.0, 1.0 / fx)  # the far edge's; the near edge's is d itself
     ap = None if aperture is None else aperture * inc
     h = hsr.Homogenizer(
         spec, extrinsic=rigid(R_CAM, [0.0, 0.0, 0.0]), aperture=ap, min_depth=0.0 if per_pixel else None
     )
-    # cx = -1/2: the left edge (u - 1/2) on the axis, the pixel at negative azimuths
-    out = h.from_depth(np.full((1, 1), d), fx, fx, -0.5 if side == "below" else 0.5, 0.0, footprint=True)
-    last = n - 1
-    want = {  # (spec, side, aperture): {beam: range}
-        ("P0", "below", None): {0: d},  # centre in the gap; the end on the first edge: beam 0
-        ("P0", "above", None): {0: rc},
-        ("P0", "below", 0.1): {},
-        ("P0", "above", 0.1): {0: re1},  # only the far edge is in beam 0's aperture [0.4, 0.6]
-        ("F0", "below", None): {last: rc, 0: d},
-        ("F0", "above", None): {0: rc},  # the end at 0 is beam 0's, not the last beam's
-        ("F0", "below", 0.1): {last: re1},
-        ("F0", "above", 0.1): {0: re1},
-        ("L0", "below", None): {last: rc},  # the end at n is in no beam
-        ("L0", "above", None): {},
-        ("L0", "below", 0.1): {last: re1},
-        ("L0", "above", 0.1): {},
-    }[(spec_name, side, aperture)]
-    expected = np.full(n, np.inf, np.float32)
-    for b, r in want.items():
-        expected[b] = r
-    np.testing.assert_array_equal(np.isinf(out), np.isinf(expected))
-    np.testing.assert_allclose(out, expected, rtol=1e-6)
+    # The beam on the pixel's side of the edge, and the one across it that the end on the edge
+    # belongs to as a point (None: the gap, or a partial circle's outside).
+    inside, across = {
+        ("P0", "below"): (None, 0),
+        ("P0", "above"): (0, None),
+        ("F0", "below"): (n - 1, 0),
+        ("F0", "above"): (0, None),  # the end at 0 is beam 0's, not the last beam's
+        ("L0", "below"): (n - 1, None),  # the end at n is in no beam
+        ("L0", "above"): (None, None),
+    }[(spec_name, side)]
+    d = 2.0
+    for w in np.linspace(0.013, 0.95, 60):
+        t1 = w * inc
+        fx = 1.0 / math.tan(t1)  # the far edge at s = +-1/fx, the centre at +-1/(2 fx)
+        c = math.atan(0.5 / fx) / inc  # the centre's distance from the edge, in beams
+        rc = d * math.hypot(1.0, 0.5 / fx)  # the centre's range
+        re1 = d * math.hypot(1.0, 1.0 / fx)  # the far edge's; the near edge's is d itself
+        expected = np.full(n, np.inf)
+        if inside is not None:
+            if aperture is None or abs(c - 0.5) <= aperture:  # the centre in the beam's aperture
+                expected[inside] = rc
+            else:  # [0.5 - a, 0.5 + a] from the edge: the near side reaches it if the centre is
+                # beyond it, the far side if the far edge reaches it
+                if c > 0.5 + aperture:
+                    expected[inside] = d
+                elif w >= 0.5 - aperture:
+                    expected[inside] = re1
+        if across is not None and aperture is None:  # an aperture is not at the bin's edge
+            expected[across] = d
+        # cx = -1/2: the left edge (u - 1/2) on the axis, the pixel at negative azimuths
+        out = h.from_depth(np.full((1, 1), d), fx, fx, -0.5 if side == "below" else 0.5, 0.0, footprint=True)
+        np.testing.assert_array_equal(np.isinf(out), np.isinf(expected), err_msg=f"width {w} beams")
+        np.testing.assert_allclose(out, expected.astype(np.float32), rtol=1e-6, err_msg=f"width {w} beams")
 
 
 @pytest.mark.parametrize(

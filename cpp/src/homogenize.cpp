@@ -1320,22 +1320,31 @@ void Homogenizer::from_depth(const DepthView<T>& D, const PinholeIntrinsics& K, 
                   const Eigen::Vector3d pe = double(d[j]) * (tab.edge.col(u + side) + rowd) + t;
                   const double re = std::max(std::hypot(pe.x(), pe.y()), spec_.range_min());
                   if (!(re <= spec_.range_max())) continue;  // also NaN
-                  const double dphi = std::remainder(std::atan2(pe.y(), pe.x()) - phi_c, kTwoPi);
-                  const double fe = fc + dphi / inc;
+                  // The edge's position is its point's (beam_index floors the same offset / inc):
+                  // an edge exactly on a bin edge reaches the beam its azimuth is in, not one that
+                  // a rounding of fc + dphi / inc happens to give (issue 17).
+                  const double fe = spec_.offset(std::atan2(pe.y(), pe.x())) / inc;  // [0, turn)
                   if (!std::isfinite(fe)) continue;
-                  // The segment [lo, hi] (positions in beams from the first edge, at most half
-                  // a turn long) and its copies a turn either way (it may wrap past the first
-                  // edge or, for a partial circle, through the gap): the beams b whose aperture
-                  // [b + 1/2 - a, b + 1/2 + a] meets one (for the whole bin, a = 1/2, the bin
-                  // is half-open as a point's is: b >= floor(lo)) are an integer range per copy,
-                  // clamped to the spec's beams. So a pixel costs O(n_beams) however large its
-                  // footprint; a loop stepping a double position from lo to hi never ended
-                  // once positions passed 2^53 (a tiny angle_increment: turn ~ 1e20 beams).
+                  // The segment from fc to fe the shorter way round (positions in beams from the
+                  // first edge): [lo, hi], or, when that is more than half a turn, the rest of
+                  // the circle, [hi, turn] and [0, lo], through the first edge and, for a partial
+                  // circle, the gap (which way a half-turn segment goes is a tie). Decided on the
+                  // positions, so a rounding of an angle never turns a tiny footprint into most
+                  // of the circle. The beams b whose aperture [b + 1/2 - a, b + 1/2 + a] meets a
+                  // piece (for the whole bin, a = 1/2, the bin is half-open as a point's is:
+                  // b >= floor(lo)) are an integer range per piece, clamped to the spec's beams.
+                  // So a pixel costs O(n_beams) however large its footprint; a loop stepping a
+                  // double position from lo to hi never ended once positions passed 2^53 (a tiny
+                  // angle_increment: turn ~ 1e20 beams).
                   const double lo = std::min(fc, fe), hi = std::max(fc, fe);
-                  for (double shift : {-turn, 0.0, turn}) {
+                  double pieces[2][2] = {{lo, hi}, {1.0, 0.0}};  // the second: empty
+                  if (hi - lo > 0.5 * turn)
+                    pieces[0][0] = 0.0, pieces[0][1] = lo, pieces[1][0] = hi, pieces[1][1] = turn;
+                  for (const auto& pc : pieces) {
+                    if (!(pc[0] <= pc[1])) continue;  // an empty piece
                     const double b_lo =
-                        std::max({0.0, std::ceil(lo + shift - 0.5 - a), std::floor(lo + shift)});
-                    const double b_hi = std::min(n - 1.0, std::floor(hi + shift - 0.5 + a));
+                        std::max({0.0, std::ceil(pc[0] - 0.5 - a), std::floor(pc[0])});
+                    const double b_hi = std::min(n - 1.0, std::floor(pc[1] - 0.5 + a));
                     if (!(b_lo <= b_hi)) continue;  // both in [0, n - 1] past this test
                     for (int b = static_cast<int>(b_lo), e = static_cast<int>(b_hi); b <= e; ++b)
                       if (b != bc) Binner<C>::keep_min(o, b, re);  // bc holds the centre
