@@ -196,6 +196,7 @@ def assert_valid_values(out, ref):
 
 _I90 = (math.pi / 2) / 7
 _I180 = math.pi / 13
+_I241 = math.radians(241) / 17
 SPECS = {
     "fov90": (lambda: hsr.ScanSpec.from_fov(90), Ref(math.pi / 4 + 0.1 - 7 * _I90, math.pi / 4 + 0.1, _I90)),
     "fov180_r": (
@@ -212,6 +213,11 @@ SPECS = {
         Ref(1.0, 1.0 + 6 * TWO_PI / 7, TWO_PI / 7),
     ),
     "fine": (lambda: hsr.ScanSpec(-0.3, 0.3, 0.01), Ref(-0.3, 0.3, 0.01)),
+    # 18 beams, a turn of 25.39 beams: the spec of the defect reported in docs/benchmarks.md
+    "fov241": (
+        lambda: hsr.ScanSpec.from_fov(241),
+        Ref(math.radians(120.5) + 0.1 - 17 * _I241, math.radians(120.5) + 0.1, _I241),
+    ),
 }
 
 
@@ -236,6 +242,7 @@ def test_reference_layouts_are_what_the_library_builds():
         "wrap_neg": 5,
         "odd_full": 7,
         "fine": 61,
+        "fov241": 18,
     }
     expect_full = {"laser24", "laser360", "pm_pi", "odd_full"}
     for name, (make, ref) in SPECS.items():
@@ -1403,6 +1410,125 @@ def test_footprint_matches_numpy_reference(spec_name, res, aperture):
     assert informative > 0
 
 
+def one_pixel_footprint(spec, centre, half, depth=2.0, aperture=None, per_pixel=False):
+    """A 1x1 float64 image of a level camera at the robot's origin whose one pixel is centred at
+    azimuth ``centre`` and spans [centre - half, centre + half] (rad): the footprint placed
+    exactly, its centre at range ``depth``, its edges at depth / cos(half). per_pixel: a
+    min_depth of 0 (no pixel is too close: depth > 0) sends the image through the per-pixel
+    pass instead of the column sweep."""
+    T = rigid(rot(centre) @ R_CAM, [0.0, 0.0, 0.0])
+    h = hsr.Homogenizer(spec, extrinsic=T, aperture=aperture, min_depth=0.0 if per_pixel else None)
+    fx = 0.5 / math.tan(half)
+    d = np.full((1, 1), depth)
+    return h.from_depth(d, fx, fx, 0.0, 0.0, footprint=True), (d, fx, T)
+
+
+# Where a footprint sits against the first bin edge (position 0 = a turn) and the last one
+# (position n), in beams: its lower and upper end. "below"/"above" a few 1e-6 beams off (still
+# generic for the reference: > 1e-7 rad), about a quarter of a beam off, and across.
+EDGE_SPECS = ["fov90", "wrap", "fov241", "laser24", "odd_full"]
+
+
+def _edge_cases(n, width):
+    cases = []
+    for edge, name in ((0.0, "first"), (float(n), "last")):
+        for gap in (3e-6, 1e-3, 0.27):
+            cases.append((f"{name} below {gap:g}", edge - gap - width, edge - gap))
+            cases.append((f"{name} above {gap:g}", edge + gap, edge + gap + width))
+        for frac in (0.1, 0.35, 0.9):  # the centre off the edge
+            cases.append((f"{name} across {frac}", edge - frac * width, edge + (1 - frac) * width))
+    return cases
+
+
+@pytest.mark.parametrize("per_pixel", [False, True], ids=["sweep", "per_pixel"])
+@pytest.mark.parametrize("aperture", [None, 0.12, 0.3], ids=["bin", "ap012", "ap03"])
+@pytest.mark.parametrize("spec_name", EDGE_SPECS)
+def test_footprint_at_the_first_and_last_bin_edges(spec_name, aperture, per_pixel):
+    """One pixel's footprint placed just below, just above and across the first and the last
+    bin edge (partial circles: into the gap; full circles and `wrap`: across the wrap), narrow
+    (0.05 beams), a beam and a half wide and 2.3 beams wide, against the numpy reference of the
+    rule (ref_footprint). Issue 17: a footprint in the gap just below the first edge of a
+    partial circle with an aperture was said to reach beam 0."""
+    spec, ref = get_spec(spec_name)
+    ap = None if aperture is None else aperture * ref.inc
+    seen = set()
+    for width in (0.05, 1.5, 2.3):
+        for label, lo, hi in _edge_cases(ref.n, width):
+            centre = ref.start + 0.5 * (lo + hi) * ref.inc
+            half = 0.5 * (hi - lo) * ref.inc
+            out, (d, fx, T) = one_pixel_footprint(spec, centre, half, aperture=ap, per_pixel=per_pixel)
+            expected, generic = ref_footprint(d, fx, fx, 0.0, 0.0, ref, T, -INF, INF, ap)
+            assert generic.all(), (label, width)  # the case is decidable by the reference
+            np.testing.assert_array_equal(np.isinf(out), np.isinf(expected), err_msg=f"{label} width {width}")
+            np.testing.assert_allclose(out, expected, rtol=1e-6, err_msg=f"{label} width {width}")
+            seen.add(tuple(np.isfinite(out)))
+    assert len(seen) > 3  # the cases reach different sets of beams
+
+
+# Specs with a bin edge at azimuth 0 exactly (start = angle_min - inc / 2 and the last edge are
+# exact in floats): P0 a partial circle whose first edge is there, F0 a full circle likewise,
+# L0 a partial circle whose last edge is there (start -1, inc 1/4: position 4 = n).
+_EXACT_SPECS = {
+    "P0": lambda: hsr.ScanSpec(0.1, 0.9, 0.2),
+    "F0": lambda: hsr.ScanSpec(math.pi / 24, math.pi / 24 + 23 * (math.pi / 12), math.pi / 12),
+    "L0": lambda: hsr.ScanSpec(-0.875, -0.125, 0.25),
+}
+
+
+@pytest.mark.parametrize("per_pixel", [False, True], ids=["sweep", "per_pixel"])
+@pytest.mark.parametrize("aperture", [None, 0.1], ids=["bin", "ap01"])
+@pytest.mark.parametrize("spec_name", list(_EXACT_SPECS))
+@pytest.mark.parametrize("side", ["below", "above"])
+def test_footprint_ending_exactly_on_the_first_or_last_edge(spec_name, aperture, per_pixel, side):
+    """A footprint whose one end lies exactly on the edge at azimuth 0 (the pixel's edge ray on
+    the optical axis of a camera looking along +x: y = 0 exactly), the rest of it below (the
+    gap, or the last beam) or above, 60 widths up to 0.95 beams. The rule at the boundary is a
+    point's: the end reaches the beam Homogenizer.beam_index gives its azimuth (half-open bins,
+    closed apertures), so an end exactly on the first edge reaches beam 0 and one exactly on a
+    partial circle's last edge reaches nothing (the splat once took the end's position from
+    fc + dphi / inc: for 76 of 200 widths the first case missed beam 0, for 41 the second
+    reached the last beam). Closed forms: the pixel covers [-t1, 0] (below) or [0, t1] (above)."""
+    spec = _EXACT_SPECS[spec_name]()
+    inc, n = spec.angle_increment, spec.n_beams
+    ap = None if aperture is None else aperture * inc
+    h = hsr.Homogenizer(
+        spec, extrinsic=rigid(R_CAM, [0.0, 0.0, 0.0]), aperture=ap, min_depth=0.0 if per_pixel else None
+    )
+    # The beam on the pixel's side of the edge, and the one across it that the end on the edge
+    # belongs to as a point (None: the gap, or a partial circle's outside).
+    inside, across = {
+        ("P0", "below"): (None, 0),
+        ("P0", "above"): (0, None),
+        ("F0", "below"): (n - 1, 0),
+        ("F0", "above"): (0, None),  # the end at 0 is beam 0's, not the last beam's
+        ("L0", "below"): (n - 1, None),  # the end at n is in no beam
+        ("L0", "above"): (None, None),
+    }[(spec_name, side)]
+    d = 2.0
+    for w in np.linspace(0.013, 0.95, 60):
+        t1 = w * inc
+        fx = 1.0 / math.tan(t1)  # the far edge at s = +-1/fx, the centre at +-1/(2 fx)
+        c = math.atan(0.5 / fx) / inc  # the centre's distance from the edge, in beams
+        rc = d * math.hypot(1.0, 0.5 / fx)  # the centre's range
+        re1 = d * math.hypot(1.0, 1.0 / fx)  # the far edge's; the near edge's is d itself
+        expected = np.full(n, np.inf)
+        if inside is not None:
+            if aperture is None or abs(c - 0.5) <= aperture:  # the centre in the beam's aperture
+                expected[inside] = rc
+            else:  # [0.5 - a, 0.5 + a] from the edge: the near side reaches it if the centre is
+                # beyond it, the far side if the far edge reaches it
+                if c > 0.5 + aperture:
+                    expected[inside] = d
+                elif w >= 0.5 - aperture:
+                    expected[inside] = re1
+        if across is not None and aperture is None:  # an aperture is not at the bin's edge
+            expected[across] = d
+        # cx = -1/2: the left edge (u - 1/2) on the axis, the pixel at negative azimuths
+        out = h.from_depth(np.full((1, 1), d), fx, fx, -0.5 if side == "below" else 0.5, 0.0, footprint=True)
+        np.testing.assert_array_equal(np.isinf(out), np.isinf(expected), err_msg=f"width {w} beams")
+        np.testing.assert_allclose(out, expected.astype(np.float32), rtol=1e-6, err_msg=f"width {w} beams")
+
+
 @pytest.mark.parametrize(
     "depth", [np.ones(5), np.ones((2, 2, 1)), np.ones((2, 2, 3)), np.float64(1.0)], ids=["1d", "3d1", "3d3", "0d"]
 )
@@ -1729,6 +1855,45 @@ def test_from_depth_sweep_segments_equal_per_pixel_pass(pose, spec_name, footpri
                 pts = ref_backproject(d, fx, fy, cx, cy, 1.0)
                 expected = ref_homogenize(pts, ref, T, -0.1, 0.45)
                 assert_scan(got, expected, ref, atol=5e-6, msg=pose)
+
+
+@pytest.mark.parametrize("footprint", [False, True])
+@pytest.mark.parametrize("opts", ["plain", "min_depth", "aperture"])
+@pytest.mark.parametrize("spec_name", ["fov90", "laser24"])
+@pytest.mark.parametrize("pose", ["level", "level_yaw", "level_right", "level_ahead"])
+def test_from_depth_sweep_on_unrelated_depths_equals_per_pixel_pass(pose, spec_name, opts, footprint):
+    # Independent depths per pixel (tools/bench_homogenize.py's random scene, in millimetres):
+    # every column holds near pixels, so the columns that cross a bin edge at some depth are
+    # decided segment by segment ("mixed" columns, their vectorized slots and the flagged pixels
+    # between segments or too close). uint16 through the column sweep against the same values
+    # as float32 through the per-pixel pass (min_depth set: the sweep leaves float images with
+    # min_depth to it; 0 makes nothing too close), bit for bit: both compute a pixel's depth as
+    # float(value) * float(depth_scale).
+    spec, ref = get_spec(spec_name)
+    rng = np.random.default_rng(seed_of("unrelated", pose, spec_name, opts, footprint))
+    H, W = 96, 320
+    fx, fy, cx, cy = intrinsics(H, W)
+    T = LEVEL_POSES[pose]
+    kw = {}
+    if opts == "aperture":
+        kw["aperture"] = 0.3 * spec.angle_increment
+    md = 0.2475 if opts == "min_depth" else None
+    sweep = hsr.Homogenizer(spec, extrinsic=T, min_height=0.02, max_height=0.5, min_depth=md, **kw)
+    per_pixel = hsr.Homogenizer(
+        spec, extrinsic=T, min_height=0.02, max_height=0.5, min_depth=0.0 if md is None else md, **kw
+    )
+    informative = 0
+    for _ in range(2):
+        mm = rng.integers(10, 4000, (H, W)).astype(np.uint16)
+        mm[rng.random(mm.shape) < 0.05] = 0
+        mm[rng.random(mm.shape) < 0.01] = 65535
+        got = sweep.from_depth(mm, fx, fy, cx, cy, depth_scale=0.001, footprint=footprint)
+        want = per_pixel.from_depth(mm.astype(np.float32), fx, fy, cx, cy, depth_scale=0.001, footprint=footprint)
+        np.testing.assert_array_equal(got, want, err_msg=f"{pose} {opts}")
+        informative += int(np.isfinite(want).sum())
+        if md is not None:
+            informative += int(np.isneginf(want).sum())
+    assert informative >= 4
 
 
 def test_from_depth_tables_follow_size_and_intrinsics():

@@ -1023,6 +1023,50 @@ void sweep_row(Eigen::Index W, const T* __restrict x, T lo, T hi, const T* __res
   }
 }
 
+// One slot of the mixed columns' pass over one row of an integer image (see from_depth): per
+// column, the minimum of the values inside both the row's window [lo, hi] and the column's slot
+// [slo, shi] (others: raw_top) into mn, and hit set to all ones where the value was in the
+// slot. flag_row then sets fl to all ones where a value inside the window is in no slot but in
+// the range band [blo, bhi] or too close (<= chi), and says whether any is. Shaped like
+// sweep_row for the auto-vectorizer (bit masks, 16 uint16 lanes per AVX2 instruction); an
+// empty slot or band is [raw_top, 0].
+// A run of mixed columns for slot_row and flag_row: columns [a, b) of the span, and the most
+// segments a column of it has. At namespace scope: a class local to from_depth's generic lambda
+// crashed GCC 12's debug-info output (the Debug build of make test-sanitize).
+struct SlotRun {
+  Eigen::Index a, b;
+  std::size_t slots;
+};
+
+template <typename T>
+void slot_row(Eigen::Index W, const T* __restrict x, T lo, T hi, const T* __restrict slo,
+              const T* __restrict shi, T* __restrict mn, T* __restrict hit) {
+  static_assert(std::is_unsigned<T>::value, "none must be all ones");
+  for (Eigen::Index u = 0; u < W; ++u) {
+    const T v = x[u];
+    const T m =
+        static_cast<T>(-static_cast<T>((v >= lo) & (v <= hi) & (v >= slo[u]) & (v <= shi[u])));
+    mn[u] = std::min(static_cast<T>(v | static_cast<T>(~m)), mn[u]);
+    hit[u] = static_cast<T>(hit[u] | m);
+  }
+}
+
+template <typename T>
+bool flag_row(Eigen::Index W, const T* __restrict x, T lo, T hi, const T* __restrict blo,
+              const T* __restrict bhi, const T* __restrict chi, const T* __restrict hit,
+              T* __restrict fl) {
+  static_assert(std::is_unsigned<T>::value, "masks of an unsigned type");
+  T any = 0;  // an OR of masks: vectorizes as the selects do
+  for (Eigen::Index u = 0; u < W; ++u) {
+    const T v = x[u];
+    const T m = static_cast<T>(
+        -static_cast<T>((v >= lo) & (v <= hi) & (((v >= blo[u]) & (v <= bhi[u])) | (v <= chi[u]))));
+    fl[u] = static_cast<T>(m & static_cast<T>(~hit[u]));
+    any = static_cast<T>(any | fl[u]);
+  }
+  return any != 0;
+}
+
 }  // namespace
 
 void check_rigid(const Eigen::Matrix4d& m, const char* name) {
@@ -1276,22 +1320,31 @@ void Homogenizer::from_depth(const DepthView<T>& D, const PinholeIntrinsics& K, 
                   const Eigen::Vector3d pe = double(d[j]) * (tab.edge.col(u + side) + rowd) + t;
                   const double re = std::max(std::hypot(pe.x(), pe.y()), spec_.range_min());
                   if (!(re <= spec_.range_max())) continue;  // also NaN
-                  const double dphi = std::remainder(std::atan2(pe.y(), pe.x()) - phi_c, kTwoPi);
-                  const double fe = fc + dphi / inc;
+                  // The edge's position is its point's (beam_index floors the same offset / inc):
+                  // an edge exactly on a bin edge reaches the beam its azimuth is in, not one that
+                  // a rounding of fc + dphi / inc happens to give (issue 17).
+                  const double fe = spec_.offset(std::atan2(pe.y(), pe.x())) / inc;  // [0, turn)
                   if (!std::isfinite(fe)) continue;
-                  // The segment [lo, hi] (positions in beams from the first edge, at most half
-                  // a turn long) and its copies a turn either way (it may wrap past the first
-                  // edge or, for a partial circle, through the gap): the beams b whose aperture
-                  // [b + 1/2 - a, b + 1/2 + a] meets one (for the whole bin, a = 1/2, the bin
-                  // is half-open as a point's is: b >= floor(lo)) are an integer range per copy,
-                  // clamped to the spec's beams. So a pixel costs O(n_beams) however large its
-                  // footprint; a loop stepping a double position from lo to hi never ended
-                  // once positions passed 2^53 (a tiny angle_increment: turn ~ 1e20 beams).
+                  // The segment from fc to fe the shorter way round (positions in beams from the
+                  // first edge): [lo, hi], or, when that is more than half a turn, the rest of
+                  // the circle, [hi, turn] and [0, lo], through the first edge and, for a partial
+                  // circle, the gap (which way a half-turn segment goes is a tie). Decided on the
+                  // positions, so a rounding of an angle never turns a tiny footprint into most
+                  // of the circle. The beams b whose aperture [b + 1/2 - a, b + 1/2 + a] meets a
+                  // piece (for the whole bin, a = 1/2, the bin is half-open as a point's is:
+                  // b >= floor(lo)) are an integer range per piece, clamped to the spec's beams.
+                  // So a pixel costs O(n_beams) however large its footprint; a loop stepping a
+                  // double position from lo to hi never ended once positions passed 2^53 (a tiny
+                  // angle_increment: turn ~ 1e20 beams).
                   const double lo = std::min(fc, fe), hi = std::max(fc, fe);
-                  for (double shift : {-turn, 0.0, turn}) {
+                  double pieces[2][2] = {{lo, hi}, {1.0, 0.0}};  // the second: empty
+                  if (hi - lo > 0.5 * turn)
+                    pieces[0][0] = 0.0, pieces[0][1] = lo, pieces[1][0] = hi, pieces[1][1] = turn;
+                  for (const auto& pc : pieces) {
+                    if (!(pc[0] <= pc[1])) continue;  // an empty piece
                     const double b_lo =
-                        std::max({0.0, std::ceil(lo + shift - 0.5 - a), std::floor(lo + shift)});
-                    const double b_hi = std::min(n - 1.0, std::floor(hi + shift - 0.5 + a));
+                        std::max({0.0, std::ceil(pc[0] - 0.5 - a), std::floor(pc[0])});
+                    const double b_hi = std::min(n - 1.0, std::floor(pc[1] - 0.5 + a));
                     if (!(b_lo <= b_hi)) continue;  // both in [0, n - 1] past this test
                     for (int b = static_cast<int>(b_lo), e = static_cast<int>(b_hi); b <= e; ++b)
                       if (b != bc) Binner<C>::keep_min(o, b, re);  // bc holds the centre
@@ -1351,18 +1404,78 @@ void Homogenizer::from_depth(const DepthView<T>& D, const PinholeIntrinsics& K, 
               acc[u] = none;
             }
             if (mixed.empty()) return;
-            // The mixed columns pixel by pixel: a pixel of the last segment folds into the
-            // column's minimum, one of another segment into that segment's (or, too close, marks
-            // it); the pixels between segments take the exact kernel.
+            // The mixed columns, row by row over the span [ua, W): per segment of a column, its
+            // "slot", the keys of the segment inside the range band and at or beyond min_depth;
+            // the minimum of a row's in-window values in each slot, in vector lanes (slot_row),
+            // without a branch per pixel (on unrelated neighbouring depths, the bench's random
+            // scene, the scalar pass mispredicted about every third pixel: docs/benchmarks.md).
+            // The in-window pixels in no slot but in the band or too close (between segments:
+            // the exact kernel; too close: mark the segment) are flagged (flag_row) and go one
+            // by one through the scalar pass below. Columns of the span that are not mixed have
+            // empty slots and bands. Float images keep the scalar pass for every in-window
+            // pixel: with 8 lanes and float compares the slots were no faster there (measured,
+            // docs/benchmarks.md).
+            constexpr bool kSlots = std::is_integral<T>::value;
+            // The passes run over runs of mixed columns (gaps of up to kGap columns joined),
+            // each with as many slots as its columns have segments at most, and each a multiple
+            // of kGap columns long where the row allows (no scalar remainder loop: sixteen
+            // uint16 lanes per AVX2 instruction).
+            constexpr Eigen::Index kGap = 16;
+            const Eigen::Index ua = mixed.front(), span = W - ua;
+            std::vector<SlotRun> runs;
+            std::vector<T> slo, shi, smin, blo, bhi, chi, hit, fl;
+            if constexpr (kSlots) {
+              std::size_t J = 0;
+              for (Eigen::Index u : mixed) J = std::max(J, sw.seg_off[u + 1] - sw.seg_off[u]);
+              slo.assign(J * span, none), shi.assign(J * span, T(0)), smin.assign(J * span, none);
+              blo.assign(span, none), bhi.assign(span, T(0)), chi.assign(span, T(0));
+              hit.assign(span, T(0)), fl.assign(span, T(0));
+              for (Eigen::Index u : mixed) {
+                const Eigen::Index c = u - ua;
+                const std::int64_t bl = std::max(sw.rlo[u], sw.tck[u]), bh = sw.colhi[u];
+                for (std::size_t i = sw.seg_off[u], j = 0; i < sw.seg_off[u + 1]; ++i, ++j) {
+                  const std::int64_t a = std::max(sw.seg_klo[i], bl);
+                  const std::int64_t b = std::min(sw.seg_khi[i], bh);
+                  if (a > b) continue;
+                  slo[j * span + c] = raw_val<T>(a), shi[j * span + c] = raw_val<T>(b);
+                }
+                if (sw.rlo[u] <= bh) blo[c] = raw_val<T>(sw.rlo[u]), bhi[c] = raw_val<T>(bh);
+                if (sw.tck[u] > 0) chi[c] = raw_val<T>(sw.tck[u] - 1);
+                const std::size_t m = sw.seg_off[u + 1] - sw.seg_off[u];
+                if (!runs.empty() && c - runs.back().b < kGap) {
+                  runs.back().b = c + 1, runs.back().slots = std::max(runs.back().slots, m);
+                } else {
+                  runs.push_back({c, c + 1, m});
+                }
+              }
+              for (SlotRun& r : runs)  // the padding columns have empty slots and bands
+                r.b = std::min(r.a + (r.b - r.a + kGap - 1) / kGap * kGap, span);
+            }
             std::vector<T> segmin(sw.seg_klo.size(), none);
             std::vector<unsigned char> segclose(too_close ? sw.seg_klo.size() : 0, 0);
             for (Eigen::Index v = v0; v < v1; ++v) {
               const T* src = row_src(v);
               const T lo = sw.lo[v], hi = sw.hi[v];
+              bool any = !kSlots;  // float images: every row goes through the scalar pass
+              if constexpr (kSlots) {
+                for (const SlotRun& r : runs) {
+                  const Eigen::Index n = r.b - r.a;
+                  const T* x = src + ua + r.a;
+                  std::fill(hit.begin() + r.a, hit.begin() + r.b, T(0));
+                  for (std::size_t j = 0; j < r.slots; ++j) {
+                    const std::size_t o = j * span + r.a;
+                    slot_row(n, x, lo, hi, slo.data() + o, shi.data() + o, smin.data() + o,
+                             hit.data() + r.a);
+                  }
+                  any |= flag_row(n, x, lo, hi, blo.data() + r.a, bhi.data() + r.a,
+                                  chi.data() + r.a, hit.data() + r.a, fl.data() + r.a);
+                }
+              }
+              if (!any) continue;
               cols.clear();
               for (Eigen::Index u : mixed) {
                 const T x = src[u];
-                if (!((x >= lo) & (x <= hi))) continue;
+                if (kSlots ? fl[u - ua] == T(0) : !((x >= lo) & (x <= hi))) continue;
                 const std::int64_t k = raw_key(x);
                 if (k >= sw.collo[u]) {
                   if (k <= sw.colhi[u]) acc[u] = x < acc[u] ? x : acc[u];
@@ -1384,7 +1497,9 @@ void Homogenizer::from_depth(const DepthView<T>& D, const PinholeIntrinsics& K, 
             }
             for (Eigen::Index u : mixed) {
               if (acc[u] != none) take(u, acc[u], sw.code[u]);
-              for (std::size_t s = sw.seg_off[u]; s < sw.seg_off[u + 1]; ++s) {
+              for (std::size_t s = sw.seg_off[u], j = 0; s < sw.seg_off[u + 1]; ++s, ++j) {
+                if (kSlots && smin[j * span + (u - ua)] != none)
+                  take(u, smin[j * span + (u - ua)], sw.seg_code[s]);
                 if (segmin[s] != none) take(u, segmin[s], sw.seg_code[s]);
                 if (too_close && segclose[s] && sw.seg_code[s] >= 0)
                   Binner<C>::keep_min(bins, sw.seg_code[s], kTooCloseValue);
