@@ -242,6 +242,19 @@ def test_tiny_ablation_end_to_end(tmp_path):
 
     own, laser = np.concatenate(runs("camera90")), np.concatenate(runs("laser"))
     assert e["reuse"]["laser"]["mean_diff"] == pytest.approx(np.mean(laser - own))
+    # Against no estimation: each other cell's own runs minus the none cell's, pair by pair.
+    other = np.concatenate(
+        [
+            [r["success"] for r in cached_result(cache, p.transfer[ab.cells[1], "camera90", s, "camera90"])["repeats"]]
+            for s in base.seeds
+        ]
+    )
+    v = next(
+        r for r in res["versus_none"] if (r["cell"], r["sensor"], r["policy"]) == (ab.cells[1].name, "camera90", "own")
+    )
+    assert v["mean_diff"] == pytest.approx(np.mean(other - own))
+    assert {r["cell"] for r in res["versus_none"]} == {c.name for c in ab.cells[1:]}
+    assert "Against no estimation" in (out / "README.md").read_text()
     assert len(e["speed"]["per_seed"]) == 2
     # The fidelity rows: every configuration x camera x split.
     assert len(res["fidelity"]) == len(ab.fidelity_cells) * 3

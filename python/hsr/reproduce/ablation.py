@@ -273,9 +273,33 @@ def collect_ablation(ab: Ablation, p: AblationPlan, cache: Path, parts=PARTS) ->
                                 "ci": other["ci"],
                                 **stats.paired_difference(other["runs"], own["runs"]),
                             }
+                            entry.setdefault("reuse_runs", {})[ps] = other["runs"]
                 learning.append(entry)
         results["learning"] = learning
+        results["versus_none"] = versus_baseline(learning, Cell("paper", "none", None, False).name)
     return results
+
+
+def versus_baseline(learning: list[dict], baseline: str) -> list[dict]:
+    """Each cell minus ``baseline`` (the paper layout without estimation), per single camera
+    and policy (its own, the laser's, camera360's), paired training seed by training seed and
+    repeat by repeat (the same evaluation episodes): does estimation help, and how much."""
+    from hsr import stats
+
+    by = {(e["cell"], e["sensor"]): e for e in learning if "own" in e}
+    out = []
+    for (cell, s), e in by.items():
+        base = by.get((baseline, s))
+        if cell == baseline or base is None:
+            continue
+        pairs = [("own", e["own"]["runs"], base["own"]["runs"])]
+        for ps in REUSED:
+            a, b = (e.get("reuse_runs") or {}).get(ps), (base.get("reuse_runs") or {}).get(ps)
+            if a is not None and b is not None:
+                pairs.append((ps, a, b))
+        for policy, a, b in pairs:
+            out.append({"cell": cell, "sensor": s, "policy": policy, **stats.paired_difference(a, b)})
+    return out
 
 
 def _num(x, scale=1.0, fmt="{:.3f}") -> str:
@@ -311,6 +335,8 @@ def write_ablation(out: Path, results: dict) -> list[Path]:
         written += fig_fidelity(rows, out / "fidelity.png")
     if "learning" in results:
         write("learning.md", _learning_md(results["learning"], results["ablation"]["target"]))
+        if results.get("versus_none"):
+            write("versus_none.md", _versus_md(results["versus_none"]))
         written += fig_learning(results["learning"], out / "learning_curves.png")
     write("README.md", _readme(out, results))
     return written
@@ -346,6 +372,37 @@ def _fidelity_md(rows: list[dict]) -> str:
             cells.append("–" if not a or not a["count"] else f"{100 * m['count'] / a['count']:.0f} %")
         ap = "bin" if k[2] is None else f"{k[2]:g}°"
         lines.append(f"| {k[0]} | {k[1]} | {ap} | {'yes' if k[3] else 'no'} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def _versus_md(rows: list[dict]) -> str:
+    lines = [
+        "# Against no estimation",
+        "",
+        (
+            "Each configuration minus `paper/none/bin` (the paper layout, unknown slots read range_max), "
+            "on the same camera and the same evaluation episodes, paired training seed by training seed "
+            "and repeat by repeat: IQM difference [95 % CI], points; * = the CI excludes 0. own: the "
+            "camera's own policy (Test 1); laser / camera360: that policy loaded on the camera, each trained "
+            "with the configuration's own camera settings where it has cameras."
+        ),
+        "",
+        "| cell | sensor | own policy | laser policy | camera360 policy |",
+        "|---|---|---:|---:|---:|",
+    ]
+    by: dict = {}
+    for r in rows:
+        by.setdefault((r["cell"], r["sensor"]), {})[r["policy"]] = r
+    for (cell, s), d in by.items():
+        cells = []
+        for policy in ("own", *REUSED):
+            r = d.get(policy)
+            if r is None:
+                cells.append("–")
+                continue
+            star = " *" if r["ci"] and (r["ci"][0] > 0 or r["ci"][1] < 0) else ""
+            cells.append(f"{_num(r['diff'], 100, '{:+.1f}')}{_ci(r['ci'])}{star}")
+        lines.append(f"| {cell} | {s} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 
 
@@ -468,7 +525,11 @@ def _readme(out: Path, results: dict) -> str:
         + ".",
         "",
     ]
-    for name, title in (("fidelity.md", "Fidelity"), ("learning.md", "Learning")):
+    for name, title in (
+        ("fidelity.md", "Fidelity"),
+        ("learning.md", "Learning"),
+        ("versus_none.md", "Against no estimation"),
+    ):
         if (out / name).exists():
             body = (out / name).read_text().strip().splitlines()[1:]
             lines += [f"## {title}", "", *body, ""]
