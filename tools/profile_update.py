@@ -10,11 +10,10 @@ import argparse
 
 import numpy as np
 import torch
-from torch.profiler import ProfilerActivity, profile
-
 from hsr.rl import DDQNConfig
 from hsr.rl.agent import DDQNAgent
 from hsr.rl.replay import ReplayBuffer
+from torch.profiler import ProfilerActivity, profile
 
 
 def main() -> int:
