@@ -21,14 +21,23 @@ def test_cells_are_the_four_estimators_then_the_best_one_varied():
     ab = Ablation(best="interpolate")
     assert ab.cells == [Cell("paper", e, None, False) for e in ("paper", "reproject", "none", "interpolate")] + [
         Cell("aligned", "interpolate", None, False),
-        Cell("paper", "interpolate", 1.0, False),
-        Cell("paper", "interpolate", None, True),
+        Cell("aligned", "interpolate", 1.0, True),
     ]
-    pr = ab.protocol(ab.cells[-2])
+    pr = ab.protocol(ab.cells[-1])
     assert pr.aperture == pytest.approx(math.radians(1.0)) and pr.seeds == (0, 1, 2, 3, 4)
-    # one stage at a time: stage 1 the four estimators, stage 2 the three variations of best
+    assert pr.layout == "aligned" and pr.mark_unseen is True and pr.estimator == "interpolate"
+    # one stage at a time: stage 1 the four estimators, stage 2 the variants of best
     assert Ablation(best="interpolate", stages=(1,)).cells == ab.cells[:4]
     assert Ablation(best="interpolate", stages=(2,)).cells == ab.cells[4:]
+    # each factor of a variant maps to its own setting; a variant equal to a stage-1 cell is not repeated
+    three = Ablation(best="none", aperture_deg=2.0, stage2=("aperture", "unseen", "aperture+unseen", "aligned+unseen"))
+    assert three.cells[4:] == [
+        Cell("paper", "none", 2.0, False),
+        Cell("paper", "none", None, True),
+        Cell("paper", "none", 2.0, True),
+        Cell("aligned", "none", None, True),
+    ]
+    assert Ablation(best="none", stage2=("aligned",)).cells[-1] == Cell("aligned", "none", None, False)
     # stage 1 alone: a subset of the full study's jobs; trainings: the laser + 4 cells x 3
     # cameras, x 5 seeds; evaluations: 3 policies on 2 cameras per cell and seed
     full = {j.key for j in ablation_plan(Ablation()).all()}
@@ -40,13 +49,13 @@ def test_plan_counts_and_keys_shared_with_the_papers_protocol():
     ab = Ablation()
     p = ablation_plan(ab)
     seeds, cams = 5, ("camera90", "camera180")
-    # 7 cells x 2 cameras (camera90, camera180) x 5 seeds, the laser's 5, shared, and camera360's:
-    # no slot of it is unknown, so the 4 estimators share one training; the aligned layout, the
-    # aperture and the unseen beams are 3 more.
-    assert len({j.key for j in p.train.values()}) == 7 * 2 * seeds + seeds + (1 + 3) * seeds
+    # 6 cells x 2 cameras (camera90, camera180) x 5 seeds, the laser's 5, shared, and camera360's:
+    # no slot of it is unknown, so the 4 estimators share one training; the aligned layout and
+    # aligned + aperture + unseen are 2 more.
+    assert len({j.key for j in p.train.values()}) == 6 * 2 * seeds + seeds + (1 + 2) * seeds
     assert len({p.train[c, "camera360", 0].key for c in ab.cells[:4]}) == 1
     # Own, laser and camera360 policies on the two single cameras of every cell.
-    assert len({j.key for j in p.transfer.values()}) == 7 * 3 * len(cams) * seeds
+    assert len({j.key for j in p.transfer.values()}) == 6 * 3 * len(cams) * seeds
     # 2 layouts x 4 estimators x 3 apertures x 2 unseen options x 2 cameras.
     assert len({j.key for j in p.fidelity.values()}) == 2 * 4 * 3 * 2 * 2
     assert len(p.all()) == len({j.key for j in p.all()})
@@ -61,9 +70,9 @@ def test_plan_counts_and_keys_shared_with_the_papers_protocol():
     assert len({p.train[c, "laser", 0].key for c in ab.cells}) == 1
     keys = {p.train[c, "camera90", 0].key for c in ab.cells}
     assert len(keys) == len(ab.cells)
-    ap = p.train[Cell("paper", "paper", 1.0, False), "camera90", 0].params
-    assert ap["aperture"] == pytest.approx(math.radians(1.0)) and "mark_unseen" not in ap
-    assert p.train[Cell("paper", "paper", None, True), "camera90", 0].params["mark_unseen"] is True
+    ap = p.train[Cell("aligned", "paper", 1.0, True), "camera90", 0].params
+    assert ap["aperture"] == pytest.approx(math.radians(1.0)) and ap["mark_unseen"] is True
+    assert "aperture" not in p.train[Cell("aligned", "paper", None, False), "camera90", 0].params
     # Fidelity jobs ask for the medians; without options they are the paper's accuracy job + median.
     f = p.fidelity[Cell("aligned", "none", None, False), "camera180"].params
     assert f["median"] is True and f["layout"] == "aligned" and f["steps"] == ab.fidelity_steps
@@ -84,6 +93,9 @@ def test_ablation_validation():
     for bad in ((), (3,), (1, 1)):
         with pytest.raises(ValueError, match="stages"):
             Ablation(stages=bad)
+    for bad in ((), ("aligned", "aligned"), ("tilted",), ("aperture+aperture",), ("",), [("aligned")], (1,)):
+        with pytest.raises(ValueError, match="stage2"):
+            Ablation(stage2=bad)
     with pytest.raises(TypeError, match="base"):
         Ablation(base={"seeds": (0,)})
     with pytest.raises(ValueError, match="aperture"):

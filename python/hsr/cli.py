@@ -440,6 +440,8 @@ def _reproduce_ablation(args: argparse.Namespace, protocol) -> int:
         except ValueError:
             print(f"hsr reproduce: --stages: a comma-separated list of 1 and 2, got {args.stages!r}", file=sys.stderr)
             return 2
+    if args.stage2 is not None:
+        kw["stage2"] = tuple(x.strip() for x in args.stage2.split(",") if x.strip())
     if args.sensors:
         kw["sensors"] = tuple(s.strip() for s in args.sensors.split(",") if s.strip())
     try:
@@ -614,11 +616,18 @@ def build_parser() -> argparse.ArgumentParser:
         help="with --ablation: the estimator of stage 2 (aligned layout, aperture, unseen; default paper)",
     )
     r.add_argument(
+        "--stage2",
+        default=None,
+        metavar="LIST",
+        help="with --ablation: stage 2's variants of --best, comma-separated, each a '+'-joined set of "
+        "aligned, aperture, unseen (default aligned,aligned+aperture+unseen)",
+    )
+    r.add_argument(
         "--stages",
         default=None,
         metavar="LIST",
-        help="with --ablation: 1 (the estimators on the paper layout) and/or 2 (aligned layout, "
-        "aperture, unseen beams on --best); default 1,2",
+        help="with --ablation: 1 (the estimators on the paper layout) and/or 2 (the --stage2 "
+        "variants of --best); default 1,2",
     )
     r.set_defaults(func=cmd_reproduce, outputs={"out": ("--out", "dir"), "cache": ("--cache", "dir")})
 

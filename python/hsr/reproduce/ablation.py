@@ -6,8 +6,9 @@ A named study beside the paper's protocol (:mod:`hsr.reproduce.study`): its cell
 equal to one of the paper's protocol, e.g. the laser's trainings, is the same cached job), and
 its statistics are :mod:`hsr.stats` through the protocol's cell and curve functions.
 
-- **Learning** (:attr:`Ablation.cells`): the four estimators on the paper layout, then on the
-  ``best`` one the aligned layout, a ray-like ``aperture`` and ``mark_unseen``. Per cell and
+- **Learning** (:attr:`Ablation.cells`): the four estimators on the paper layout (stage 1),
+  then on the ``best`` one the variants of ``stage2`` (each a set of the factors aligned layout,
+  ray-like aperture, ``mark_unseen``). Per cell and
   camera, 5 seeds: the learning curve, the steps to reach ``target`` success (seeds that never
   reach it are reported as such), Test 1 (own policy, 5-minute protocol) and the laser and
   camera360 policies on the camera (Tests 2 and 4 of the issue) as paired differences to the
@@ -43,6 +44,8 @@ from hsr.reproduce.study import (
 
 #: The parts of the study: the cheap fidelity runs, and the trainings with their evaluations.
 PARTS = ("fidelity", "learning")
+#: Stage 2's factors, varied on the best estimator (:attr:`Ablation.stage2`).
+FACTORS = ("aligned", "aperture", "unseen")
 #: The policies loaded on each camera (the issue's Tests 2 and 4): the laser's and camera360's.
 REUSED = ("laser", "camera360")
 
@@ -71,9 +74,16 @@ class Ablation:
     sensors: tuple[str, ...] = ("laser", "camera90", "camera180", "camera360")
     estimators: tuple[str, ...] = ESTIMATORS  #: stage 1, on the paper layout
     best: str = "paper"  #: stage 2's estimator (pick it from stage 1's results)
-    #: which stages run: 1 = the estimators on the paper layout; 2 = on ``best``, the aligned
-    #: layout, the aperture and mark_unseen (stage 1 alone answers "does estimation help")
+    #: which stages run: 1 = the estimators on the paper layout; 2 = the ``stage2`` variants of
+    #: ``best`` (stage 1 alone answers "does estimation help")
     stages: tuple[int, ...] = (1, 2)
+    #: stage 2's cells, each a "+"-joined set of :data:`FACTORS` applied to the paper layout's
+    #: ``best`` cell: "aligned" (the aligned layout), "aperture" (``aperture_deg`` beams),
+    #: "unseen" (``mark_unseen``). The default follows the fidelity part (no training): on the
+    #: paper layout a thin aperture reads rays at Eq. 2's angles, not the laser's, and without
+    #: ``mark_unseen`` it makes the edge beams spurious range_max readings; so stage 2 trains
+    #: the layout alone and the one configuration meeting the 0.10 m goal.
+    stage2: tuple[str, ...] = ("aligned", "aligned+aperture+unseen")
     aperture_deg: float = 1.0  #: stage 2's ray-like aperture, degrees (docs/method.md's pick for the sim camera)
     target: float = 0.8  #: learning speed: training steps until the success during training reaches this
     fidelity_sensors: tuple[str, ...] = ("camera90", "camera180")
@@ -87,6 +97,12 @@ class Ablation:
             raise ValueError(f"sensors must hold the laser and cameras of {CAMERAS}, got {self.sensors}")
         if not self.stages or not set(self.stages) <= {1, 2} or len(set(self.stages)) != len(self.stages):
             raise ValueError(f"stages: a non-empty subset of (1, 2), got {self.stages!r}")
+        if not isinstance(self.stage2, tuple) or not self.stage2 or len(set(self.stage2)) != len(self.stage2):
+            raise ValueError(f"stage2: a non-empty tuple of distinct variants, got {self.stage2!r}")
+        for v in self.stage2:
+            f = v.split("+") if isinstance(v, str) else None
+            if not f or not set(f) <= set(FACTORS) or len(set(f)) != len(f):
+                raise ValueError(f"stage2: each variant is a '+'-joined set of {FACTORS}, got {v!r}")
         if not self.estimators or not set(self.estimators) <= set(ESTIMATORS) or self.best not in ESTIMATORS:
             raise ValueError(f"estimators/best: choose from {ESTIMATORS}")
         if not set(self.fidelity_sensors) <= set(CAMERAS) or not self.fidelity_sensors:
@@ -115,15 +131,20 @@ class Ablation:
     def cells(self) -> list[Cell]:
         """Stage 1 (every estimator, paper layout), then stage 2 on ``best`` (those of ``stages``)."""
         out = [Cell("paper", e, None, False) for e in self.estimators] if 1 in self.stages else []
-        stage2 = (
-            Cell("aligned", self.best, None, False),
-            Cell("paper", self.best, self.aperture_deg, False),
-            Cell("paper", self.best, None, True),
-        )
-        for c in stage2 if 2 in self.stages else ():
+        for c in map(self.variant, self.stage2 if 2 in self.stages else ()):
             if c not in out:
                 out.append(c)
         return out
+
+    def variant(self, factors: str) -> Cell:
+        """The cell of one stage-2 variant (see ``stage2``)."""
+        f = set(factors.split("+"))
+        return Cell(
+            "aligned" if "aligned" in f else "paper",
+            self.best,
+            self.aperture_deg if "aperture" in f else None,
+            "unseen" in f,
+        )
 
     def protocol(self, cell: Cell) -> Protocol:
         """The Protocol of one cell (its jobs are that protocol's)."""
@@ -153,6 +174,7 @@ class Ablation:
             "estimators": list(self.estimators),
             "best": self.best,
             "stages": list(self.stages),
+            "stage2": list(self.stage2),
             "aperture_deg": self.aperture_deg,
             "target": self.target,
             "fidelity_sensors": list(self.fidelity_sensors),
