@@ -11,7 +11,16 @@ import pytest
 from hsr.layout import make_layout
 from hsr.names import ESTIMATORS
 from hsr.reproduce import Protocol, plan
-from hsr.reproduce.ablation import Ablation, Cell, ablation_plan, learning_speed, reproduce_ablation, steps_to_reach
+from hsr.reproduce.ablation import (
+    BASELINES,
+    Ablation,
+    Cell,
+    ablation_plan,
+    learning_speed,
+    reproduce_ablation,
+    steps_to_reach,
+    versus_baseline,
+)
 from hsr.reproduce.jobs import cached_result, fidelity_split, run_job
 from hsr.reproduce.study import _learning_curve, estimation_job
 from hsr.sim import NavEnv
@@ -102,6 +111,30 @@ def test_ablation_validation():
         Protocol(aperture=-1.0)
     with pytest.raises(TypeError, match="mark_unseen"):
         Protocol(mark_unseen=1)
+
+
+def test_versus_baseline_pairs_each_cell_with_the_baseline_run_by_run():
+    rng = np.random.default_rng(3)
+    base_cell, other = BASELINES["default"][0].name, "aligned/reproject/1deg/unseen"
+    assert base_cell == "paper/reproject/bin"
+    runs = {c: {p: rng.uniform(0.5, 1.0, size=(5, 5)).tolist() for p in ("own", "laser")} for c in (base_cell, other)}
+
+    def entry(c):
+        return {
+            "cell": c,
+            "sensor": "camera90",
+            "own": {"runs": runs[c]["own"]},
+            "reuse_runs": {"laser": runs[c]["laser"]},
+        }
+
+    learning = [entry(base_cell), entry(other), {"cell": other, "sensor": "laser"}]  # the laser has no "own"
+    rows = versus_baseline(learning, base_cell)
+    assert [(r["cell"], r["policy"]) for r in rows] == [(other, "own"), (other, "laser")]
+    for r in rows:
+        d = np.subtract(runs[other][r["policy"]], runs[base_cell][r["policy"]])
+        assert r["mean_diff"] == pytest.approx(d.mean())
+        assert r["ci"][0] <= r["diff"] <= r["ci"][1]
+    assert versus_baseline(learning, "paper/none/bin") == []  # no baseline run: no rows
 
 
 def _metrics(path, rows):
@@ -267,6 +300,8 @@ def test_tiny_ablation_end_to_end(tmp_path):
     assert v["mean_diff"] == pytest.approx(np.mean(other - own))
     assert {r["cell"] for r in res["versus_none"]} == {c.name for c in ab.cells[1:]}
     assert "Against no estimation" in (out / "README.md").read_text()
+    # The default cell (paper/reproject/bin) was not run: nothing to compare with, no table.
+    assert res["versus_default"] == [] and not (out / "versus_default.md").exists()
     assert len(e["speed"]["per_seed"]) == 2
     # The fidelity rows: every configuration x camera x split.
     assert len(res["fidelity"]) == len(ab.fidelity_cells) * 3

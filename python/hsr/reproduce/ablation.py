@@ -30,7 +30,7 @@ from typing import NamedTuple
 import numpy as np
 
 from hsr._io import atomic_write
-from hsr.names import CAMERAS, ESTIMATORS, LAYOUTS
+from hsr.names import CAMERAS, DEFAULT_ESTIMATOR, DEFAULT_LAYOUT, ESTIMATORS, LAYOUTS
 from hsr.reproduce.jobs import Job, cached_result
 from hsr.reproduce.runner import run_jobs
 from hsr.reproduce.study import (
@@ -62,6 +62,23 @@ class Cell(NamedTuple):
     def name(self) -> str:
         ap = "bin" if self.aperture_deg is None else f"{self.aperture_deg:g}deg"
         return f"{self.layout}/{self.estimator}/{ap}" + ("/unseen" if self.mark_unseen else "")
+
+
+#: The cells every other is compared with, paired (``versus_<key>.md``): no estimation (does
+#: estimation help?) and the library's default configuration (does a cell beat it?).
+#: key -> (cell, title, what it is)
+BASELINES = {
+    "none": (
+        Cell("paper", "none", None, False),
+        "Against no estimation",
+        "the paper layout, unknown slots read range_max",
+    ),
+    "default": (
+        Cell(DEFAULT_LAYOUT, DEFAULT_ESTIMATOR, None, False),
+        "Against the default",
+        "the library's default configuration, hsr.names.DEFAULT_VARIANT",
+    ),
+}
 
 
 @dataclass(frozen=True)
@@ -298,7 +315,8 @@ def collect_ablation(ab: Ablation, p: AblationPlan, cache: Path, parts=PARTS) ->
                             entry.setdefault("reuse_runs", {})[ps] = other["runs"]
                 learning.append(entry)
         results["learning"] = learning
-        results["versus_none"] = versus_baseline(learning, Cell("paper", "none", None, False).name)
+        for key, (cell, _, _) in BASELINES.items():
+            results[f"versus_{key}"] = versus_baseline(learning, cell.name)
     return results
 
 
@@ -357,8 +375,9 @@ def write_ablation(out: Path, results: dict) -> list[Path]:
         written += fig_fidelity(rows, out / "fidelity.png")
     if "learning" in results:
         write("learning.md", _learning_md(results["learning"], results["ablation"]["target"]))
-        if results.get("versus_none"):
-            write("versus_none.md", _versus_md(results["versus_none"]))
+        for key in BASELINES:
+            if results.get(f"versus_{key}"):
+                write(f"versus_{key}.md", _versus_md(results[f"versus_{key}"], key))
         written += fig_learning(results["learning"], out / "learning_curves.png")
     write("README.md", _readme(out, results))
     return written
@@ -397,12 +416,13 @@ def _fidelity_md(rows: list[dict]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _versus_md(rows: list[dict]) -> str:
+def _versus_md(rows: list[dict], key: str) -> str:
+    baseline, title, what = BASELINES[key]
     lines = [
-        "# Against no estimation",
+        f"# {title}",
         "",
         (
-            "Each configuration minus `paper/none/bin` (the paper layout, unknown slots read range_max), "
+            f"Each configuration minus `{baseline.name}` ({what}), "
             "on the same camera and the same evaluation episodes, paired training seed by training seed "
             "and repeat by repeat: IQM difference [95 % CI], points; * = the CI excludes 0. own: the "
             "camera's own policy (Test 1); laser / camera360: that policy loaded on the camera, each trained "
@@ -550,7 +570,7 @@ def _readme(out: Path, results: dict) -> str:
     for name, title in (
         ("fidelity.md", "Fidelity"),
         ("learning.md", "Learning"),
-        ("versus_none.md", "Against no estimation"),
+        *((f"versus_{k}.md", title) for k, (_, title, _) in BASELINES.items()),
     ):
         if (out / name).exists():
             body = (out / name).read_text().strip().splitlines()[1:]
