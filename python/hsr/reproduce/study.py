@@ -193,16 +193,22 @@ def env_params(protocol: Protocol, sensor: str, layout: str | None = None, estim
     if sensor == "laser":
         return {"layout": DEFAULT_VARIANT[0], "estimator": DEFAULT_VARIANT[1], "world": pr.world}
     out = {"layout": layout or pr.layout, "estimator": estimator or pr.estimator, "world": pr.world}
-    # Two 180-degree cameras leave no slot unknown in either layout (Layout.unknown_slots is
-    # empty at 360 degrees): the estimator never runs, so camera360's jobs are shared by every
-    # estimator, under the default's name, unless beams outside a camera's view are unknown.
-    if sensor == "camera360" and not pr.mark_unseen:
+    # A layout with no unknown slot (two 180-degree cameras, in either layout) never runs the
+    # estimator, so its jobs are shared by every estimator, under the default's name, unless
+    # beams outside a camera's view are made unknown (mark_unseen).
+    if not pr.mark_unseen and not _has_unknown_slots(out["layout"], sensor):
         out["estimator"] = DEFAULT_VARIANT[1]
     if pr.aperture is not None:
         out["aperture"] = float(pr.aperture)
     if pr.mark_unseen:
         out["mark_unseen"] = True
     return out
+
+
+def _has_unknown_slots(layout: str, sensor: str) -> bool:
+    from hsr.layout import make_layout
+
+    return make_layout(layout, _fov(sensor)).unknown_slots.size > 0
 
 
 def estimation_job(protocol: Protocol, layout: str, estimator: str, sensor: str, median: bool = False) -> Job:
