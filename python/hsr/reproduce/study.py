@@ -38,7 +38,7 @@ from pathlib import Path
 import numpy as np
 
 from hsr._io import atomic_write
-from hsr.names import CAMERAS, DEFAULT_VARIANT, ESTIMATORS, LAYOUTS, SENSORS
+from hsr.names import CAMERAS, ESTIMATORS, LAYOUTS, SENSORS
 from hsr.reproduce.jobs import Job, _fov, cached_result
 from hsr.reproduce.runner import run_jobs
 
@@ -184,6 +184,12 @@ class Plan:
         return list({j.key: j for j in jobs}.values())
 
 
+#: The (layout, estimator) a job names where neither matters (the laser; a layout without
+#: unknown slots): a fixed cache-key name, not the library's default, so that changing the
+#: default keeps every cached job.
+IDLE_VARIANT = ("paper", "reproject")
+
+
 def env_params(protocol: Protocol, sensor: str, layout: str | None = None, estimator: str | None = None) -> dict:
     """The environment part of a job's parameters: ``protocol``'s camera settings (or
     ``layout``/``estimator``). The homogenizer options appear only when set, so the paper's
@@ -191,13 +197,13 @@ def env_params(protocol: Protocol, sensor: str, layout: str | None = None, estim
     pr = protocol
     # The laser has no layout or estimator: its jobs are shared by every protocol variant.
     if sensor == "laser":
-        return {"layout": DEFAULT_VARIANT[0], "estimator": DEFAULT_VARIANT[1], "world": pr.world}
+        return {"layout": IDLE_VARIANT[0], "estimator": IDLE_VARIANT[1], "world": pr.world}
     out = {"layout": layout or pr.layout, "estimator": estimator or pr.estimator, "world": pr.world}
     # A layout with no unknown slot (two 180-degree cameras, in either layout) never runs the
-    # estimator, so its jobs are shared by every estimator, under the default's name, unless
+    # estimator, so its jobs are shared by every estimator, under IDLE_VARIANT's name, unless
     # beams outside a camera's view are made unknown (mark_unseen).
     if not pr.mark_unseen and not _has_unknown_slots(out["layout"], sensor):
-        out["estimator"] = DEFAULT_VARIANT[1]
+        out["estimator"] = IDLE_VARIANT[1]
     if pr.aperture is not None:
         out["aperture"] = float(pr.aperture)
     if pr.mark_unseen:
