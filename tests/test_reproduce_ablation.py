@@ -252,7 +252,11 @@ def test_tiny_ablation_end_to_end(tmp_path):
         ddqn={"learning_starts": 100, "eps_decay_steps": 200, "buffer_size": 1_000},
     )
     ab = Ablation.quick(
-        base=base, sensors=("laser", "camera90", "camera360"), estimators=("none",), best="none", fidelity_steps=20
+        base=base,
+        sensors=("laser", "camera90", "camera360"),
+        estimators=("none", "paper"),
+        best="none",
+        fidelity_steps=20,
     )
     out = tmp_path / "ablation"
     (out).mkdir()
@@ -275,7 +279,12 @@ def test_tiny_ablation_end_to_end(tmp_path):
     # paired IQM differences of the cached runs.
     p = ablation_plan(ab)
     entries = {(e["cell"], e["sensor"]) for e in res["learning"]}
-    assert len(entries) == len(ab.cells) * 2 + 1
+    # camera360 has no unknown slot: the paper layout's two estimators train it once, one entry
+    assert len(entries) == len(ab.cells) * 2 + 1 - 1
+    c360 = next(e for e in res["learning"] if e["sensor"] == "camera360" and e["cell"] == "paper/none/bin")
+    assert c360["shared_with"] == ["paper/paper/bin"]
+    assert next(e for e in res["learning"] if e["sensor"] == "laser")["shared_with"] == [c.name for c in ab.cells[1:]]
+    assert "paper/none/bin (one training for 2 cells) | camera360" in (out / "learning.md").read_text()
     e = next(e for e in res["learning"] if e["sensor"] == "camera90" and e["cell"] == ab.cells[0].name)
     cache = out / "cache"
 

@@ -294,12 +294,20 @@ def collect_ablation(ab: Ablation, p: AblationPlan, cache: Path, parts=PARTS) ->
                 )
         results["fidelity"] = rows
     if "learning" in parts:
-        learning = []
+        learning, trained = [], {}
         for cell in ab.cells:
-            for s in [x for x in ab.sensors if x != "laser" or cell == ab.cells[0]]:
-                runs = [got[p.train[cell, s, seed].key] for seed in seeds]
+            for s in ab.sensors:
+                # Cells that train the same jobs (the laser everywhere, camera360 whatever the
+                # estimator) have one learning entry, listing the cells it stands for.
+                keys = tuple(p.train[cell, s, seed].key for seed in seeds)
+                if keys in trained:
+                    trained[keys]["shared_with"].append(cell.name)
+                    continue
+                runs = [got[k] for k in keys]
                 curve = _learning_curve([cache / r["metrics"] for r in runs], ab.base.train_steps, ab.base.curve_bins)
                 entry = {"cell": cell.name, "sensor": s, "curve": curve, "speed": learning_speed(curve, ab.target)}
+                entry["shared_with"] = []
+                trained[keys] = entry
                 if s not in ("laser", "camera360"):
                     own = _cell([got[p.transfer[cell, s, seed, s].key] for seed in seeds], seeds)
                     entry["own"] = {k: own[k] for k in ("runs", "median", "iqm", "ci")}
@@ -478,10 +486,10 @@ def _learning_md(learning: list[dict], target: float) -> str:
         for ps in REUSED:
             d = (e.get("reuse") or {}).get(ps)
             reuse.append("–" if not d else f"{_num(d['diff'], 100, '{:+.0f}')}{_ci(d['ci'])}")
+        shared = e.get("shared_with") or []
+        cell = e["cell"] + (f" (one training for {1 + len(shared)} cells)" if shared else "")
         lines.append(
-            f"| {e['cell']} | {e['sensor']} | {steps} | {sp['reached']}/{sp['seeds']} | {ownt} | "
-            + " | ".join(reuse)
-            + " |"
+            f"| {cell} | {e['sensor']} | {steps} | {sp['reached']}/{sp['seeds']} | {ownt} | " + " | ".join(reuse) + " |"
         )
     return "\n".join(lines) + "\n"
 
@@ -532,7 +540,8 @@ def _learning_panel(ax, learning: list[dict], s: str) -> None:
         c = e["curve"]
         x = np.asarray(c["steps"])
         m = np.array([np.nan if v is None else v for v in c["mean"]])
-        (line,) = ax.plot(x, 100 * m, label=e["cell"])
+        shared = e.get("shared_with") or []
+        (line,) = ax.plot(x, 100 * m, label=e["cell"] + (f" (+{len(shared)} cells, one training)" if shared else ""))
         lo = np.array([np.nan if b is None else b[0] for b in c["ci"]])
         hi = np.array([np.nan if b is None else b[1] for b in c["ci"]])
         ax.fill_between(x, 100 * lo, 100 * hi, color=line.get_color(), alpha=0.15)
