@@ -101,13 +101,52 @@ def test_eval_numeric_flags_are_named(tmp_path, flag, value):
 
 @pytest.mark.parametrize(
     "flag,value",
-    [("--seed", "-1"), ("--seed", "1e20"), ("--steps", "0"), ("--checkpoint-every", "-5"), ("--rrd-every", "0")],
+    [
+        ("--seed", "-1"),
+        ("--seed", "1e20"),
+        ("--steps", "0"),
+        ("--checkpoint-every", "-5"),
+        ("--rrd-every", "0"),
+        ("--aperture", "0"),
+        ("--aperture", "-1"),
+        ("--aperture", "nan"),
+        ("--aperture", "inf"),
+        ("--aperture", "200"),
+        ("--aperture", "wide"),
+    ],
 )
 def test_train_numeric_flags_are_named(tmp_path, flag, value):
     r = hsr(
         *[a for a in TRAIN if a != "50" and a != "--steps"], "--steps", "10", "--out", tmp_path / "run", flag, value
     )
     refused(r, flag)
+
+
+def test_beam_flags_reach_the_cameras_of_every_command(tmp_path):
+    # --aperture is degrees on the command line, radians in the library; --mark-unseen a switch.
+    import math
+
+    from hsr.cli import _beam_kwargs, _env_factory, build_parser
+
+    parser = build_parser()
+    beams = ["--aperture", "1", "--mark-unseen"]
+    args = parser.parse_args(
+        ["train", "--steps", "1", "--sensor", "camera90", "--layout", "aligned", *beams, "--out", str(tmp_path)]
+    )
+    env = _env_factory(args)()
+    try:
+        for h in env.pipeline.homogenizers:
+            assert h.aperture == pytest.approx(math.radians(1.0)) and h.mark_unseen is True
+    finally:
+        env.close()
+    plain = _env_factory(parser.parse_args(["eval", "--sensor", "camera90", "--policy", "laser"]))()
+    try:
+        assert all(h.aperture is None and h.mark_unseen is False for h in plain.pipeline.homogenizers)
+    finally:
+        plain.close()
+    for argv in (["eval", "--policy", "laser"], ["reproduce", "--plan"], ["scan", "in.bag", "--out", "out.bag"]):
+        kw = _beam_kwargs(parser.parse_args([*argv, *beams]))
+        assert kw == {"aperture": pytest.approx(math.radians(1.0)), "mark_unseen": True}, argv
 
 
 # --- output paths, checked before the work ------------------------------------------------------

@@ -246,12 +246,13 @@ def _read_scans(path: Path):
     return np.array(stamps), np.array(logs), np.array(ranges), np.array(sources), np.array(inten)
 
 
-def _reference_depth(cams, layout="paper", encoding="16UC1", two=False):
-    """The planner's scans from the simulator's arrays through hsr.Pipeline, true motion."""
+def _reference_depth(cams, layout="paper", encoding="16UC1", two=False, **beams):
+    """The planner's scans from the simulator's arrays through hsr.Pipeline, true motion
+    (``beams``: the homogenizer's aperture / mark_unseen)."""
     from hsr.sim.robot import relative_motion
 
     subs = [c.sim.sub_cameras[0] for c in cams]
-    kw = dict(min_height=0.05, max_height=0.25)
+    kw = dict(min_height=0.05, max_height=0.25, **beams)
     if two:
         pipe = Pipeline(make_layout(layout, 360.0), [s.extrinsic for s in subs], **kw)
     else:
@@ -359,6 +360,33 @@ def test_scan_depth_32fc1_aligned_layout(tmp_path, one_camera):
     _, ref = _reference_depth(cams, layout="aligned", encoding="32FC1")
     np.testing.assert_allclose(ranges, [r for r, _ in ref], atol=1e-5)
     np.testing.assert_array_equal(sources, [s for _, s in ref])
+
+
+def test_scan_ray_like_beams_reach_the_pipeline_and_read_closer_to_the_laser(tmp_path, one_camera):
+    # docs/results/ablation's recommendation: aligned layout, 1 degree aperture, unseen beams
+    # estimated. The scans equal hsr.Pipeline's with the same options, and the measured slots
+    # are closer to the true laser rays (recomputed in numpy) than whole-bin beams.
+    cams, sim = one_camera
+    src = L.write_log(tmp_path / "in.mcap", "mcap", cams, sim)
+    beams = dict(aperture=math.radians(1.0), mark_unseen=True)
+    reports = {}
+    for name, kw in (("bin", {}), ("ray", beams)):
+        out = tmp_path / f"{name}.mcap"
+        cfg = ScanConfig(depth_topics=(DEPTH,), odom_topic="/odom", laser_topic="/scan", layout="aligned", **kw)
+        reports[name] = convert(src, out, cfg)
+        _, _, ranges, sources, _ = _read_scans(out)
+        layout, ref = _reference_depth(cams, layout="aligned", **kw)
+        np.testing.assert_allclose(ranges, [r for r, _ in ref], atol=1e-5)
+        np.testing.assert_array_equal(sources, [s for _, s in ref])
+        _check_fidelity(reports[name], sim, layout, ranges, sources)
+    bin_, ray = (reports[k].fidelity["measured"] for k in ("bin", "ray"))
+    assert ray["n"] < bin_["n"]  # the edge beams went to the estimator
+    assert ray["mae"] < bin_["mae"], (ray, bin_)
+    for bad in (0.0, -1.0, math.nan):
+        with pytest.raises(ValueError, match="aperture"):
+            ScanConfig(depth_topics=(DEPTH,), aperture=bad)
+    with pytest.raises(TypeError, match="mark_unseen"):
+        ScanConfig(depth_topics=(DEPTH,), mark_unseen=1)
 
 
 def test_scan_camera_pose_flag_instead_of_tf_static(tmp_path, one_camera):

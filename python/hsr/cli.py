@@ -101,6 +101,7 @@ def _env_factory(args: argparse.Namespace):
             world=World.load(args.world),
             camera_model=getattr(args, "camera_model", "ideal"),
             too_close=not getattr(args, "no_too_close", False),
+            **_beam_kwargs(args),
         )
 
     return make
@@ -151,10 +152,47 @@ def _recorder(args: argparse.Namespace, command: str):
     return Recorder(args.rrd, every=args.rrd_every, stages=stages, application_id=f"hsr {command}")
 
 
+def _aperture_deg(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"a number of degrees, got {text!r}") from None
+    if not (math.isfinite(v) and 0 < v <= 180):
+        raise argparse.ArgumentTypeError(f"degrees in (0, 180], got {text!r}")
+    return v
+
+
+def _add_beam_args(p: argparse.ArgumentParser) -> None:
+    """The homogenizer's options beside the paper's reading (hsr.Homogenizer; docs/method.md)."""
+    p.add_argument(
+        "--aperture",
+        type=_aperture_deg,
+        default=None,
+        metavar="DEG",
+        help="cameras: ray-like beams, the nearest return within +-DEG of each beam's centre "
+        "(default: the whole bin, the paper's); 1 is docs/results/ablation's recommendation",
+    )
+    p.add_argument(
+        "--mark-unseen",
+        action="store_true",
+        help="cameras: a beam mostly outside the camera's view is unknown (estimated), not a measured range_max",
+    )
+
+
+def _beam_kwargs(args: argparse.Namespace) -> dict:
+    """--aperture (degrees) and --mark-unseen as the keyword arguments of NavEnv/Pipeline/ScanConfig."""
+    a = getattr(args, "aperture", None)
+    return {
+        "aperture": None if a is None else math.radians(a),
+        "mark_unseen": bool(getattr(args, "mark_unseen", False)),
+    }
+
+
 def _add_env_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--sensor", choices=SENSORS, default="laser", help="sensor the robot carries")
     p.add_argument("--layout", choices=LAYOUTS, default=DEFAULT_LAYOUT, help="slot layout")
     p.add_argument("--estimator", choices=ESTIMATORS, default=DEFAULT_ESTIMATOR, help="how unseen slots are estimated")
+    _add_beam_args(p)
     p.add_argument("--world", type=world_arg, default="stage", metavar="NAME|PATH", help=WORLD_HELP)
     from hsr.sim.sensors import CAMERA_MODELS
 
@@ -201,6 +239,7 @@ def cmd_train(args: argparse.Namespace) -> int:
 
     config = args.config
     meta = {"sensor": args.sensor, "layout": args.layout, "estimator": args.estimator, "world": args.world}
+    meta.update(_beam_kwargs(args))
     try:
         rec = _recorder(args, "train")
     except (TypeError, ValueError) as e:
@@ -274,6 +313,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
         world=args.world,
         camera_model=args.camera_model,
         too_close=not args.no_too_close,
+        **_beam_kwargs(args),
     )
     for r in report["repeats"]:
         print(
@@ -337,6 +377,7 @@ def cmd_scan(args: argparse.Namespace) -> int:
             fov_deg=args.fov,
             layout=args.layout,
             estimator=args.estimator,
+            **_beam_kwargs(args),
             min_height=args.min_height,
             max_height=args.max_height,
             max_interval=args.max_interval,
@@ -371,7 +412,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     from hsr.reproduce import Protocol, plan, reproduce
     from hsr.reproduce.study import budget
 
-    kw = {"layout": args.layout, "estimator": args.estimator}
+    kw = {"layout": args.layout, "estimator": args.estimator, **_beam_kwargs(args)}
     if args.recipe is not None:
         kw["recipe"] = args.recipe
     if args.sensors:
@@ -551,6 +592,7 @@ def build_parser() -> argparse.ArgumentParser:
         default=PAPER_VARIANT[1],
         help="how unseen slots are estimated (default: the paper's Algorithms 1-3)",
     )
+    _add_beam_args(r)
     r.add_argument("--recipe", default=None, help="training recipe (default reproduce-v1)")
     r.add_argument(
         "--set",
@@ -668,6 +710,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--fov", type=float, default=None, help="camera FOV, degrees (default: from CameraInfo)")
     s.add_argument("--layout", choices=LAYOUTS, default=DEFAULT_LAYOUT, help="slot layout")
     s.add_argument("--estimator", choices=ESTIMATORS, default=DEFAULT_ESTIMATOR, help="how unseen slots are estimated")
+    _add_beam_args(s)
     s.add_argument("--min-height", type=float, default=0.05, help="lowest base-frame z kept, m (default 0.05)")
     s.add_argument("--max-height", type=float, default=0.25, help="highest base-frame z kept, m (default 0.25)")
     s.add_argument(

@@ -61,6 +61,10 @@ class ScanConfig:
     fov_deg: float | None = None  #: one camera: None = from CameraInfo (required for clouds)
     layout: str = DEFAULT_LAYOUT  #: one of hsr.names.LAYOUTS
     estimator: str = DEFAULT_ESTIMATOR  #: one of hsr.names.ESTIMATORS
+    #: ray-like beams, radians: the nearest return within +-aperture of each beam's centre
+    #: (hsr.Homogenizer); None = the whole bin (the paper's)
+    aperture: float | None = None
+    mark_unseen: bool = False  #: a beam mostly outside the camera's view is unknown, not measured
     min_height: float = 0.05  #: the band of base-frame z kept (the simulator's defaults)
     max_height: float = 0.25
     range_min: float = DEFAULT_PLANNER.range_min  #: the planner's range band (0.12, 3.5 m)
@@ -96,6 +100,10 @@ class ScanConfig:
             object.__setattr__(self, "camera_poses", poses)
         choice(self.layout, "layout", LAYOUTS)
         choice(self.estimator, "estimator", ESTIMATORS)
+        if self.aperture is not None:
+            positive(self.aperture, "aperture")
+        if not isinstance(self.mark_unseen, bool):
+            raise TypeError(f"mark_unseen must be a bool, got {type(self.mark_unseen).__name__}")
         if self.fov_deg is not None:
             fov = positive(self.fov_deg, "fov_deg")
             if n == 2 and fov != 360:
@@ -235,7 +243,14 @@ def convert(
         first = [first[c] for c in range(cfg.n_cameras)]
         extrinsics = _extrinsics(bag, cfg, [f.frame_id for f in first])
         band = dict(range_min=cfg.range_min, range_max=cfg.range_max)
-        popts = dict(estimator=cfg.estimator, min_height=cfg.min_height, max_height=cfg.max_height, **band)
+        popts = dict(
+            estimator=cfg.estimator,
+            min_height=cfg.min_height,
+            max_height=cfg.max_height,
+            aperture=cfg.aperture,
+            mark_unseen=cfg.mark_unseen,
+            **band,
+        )
         if cfg.n_cameras == 2:
             fov = 360.0
             pipe = Pipeline(

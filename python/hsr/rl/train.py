@@ -46,7 +46,7 @@ POLICY_NAME = "policy.pt"
 METRICS_NAME = "metrics.csv"
 RUN_FILES = (CHECKPOINT_NAME, POLICY_NAME, METRICS_NAME)
 #: the run's description (``meta``) a resumed run must match
-RUN_FIELDS = ("sensor", "layout", "estimator", "world")
+RUN_FIELDS = ("sensor", "layout", "estimator", "world", "aperture", "mark_unseen")
 
 
 def observation_layout(env) -> str:
