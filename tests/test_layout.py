@@ -385,6 +385,17 @@ def test_range_max_5_keeps_a_hit_at_4m(layout, estimator):
     np.testing.assert_array_equal(out[known], np.float32(4.0))
 
 
+def test_a_band_beyond_float32_is_refused():
+    # the outputs are float32: a band near float's limit overflowed to inf, and the
+    # interpolating estimators turned inf - inf into NaN slots (found by fuzz_estimator)
+    for cls in (hsr.PaperLayout, hsr.AlignedLayout):
+        with pytest.raises(ValueError, match="range_max must be <= 1e6"):
+            cls(90, range_min=3.36e94, range_max=1.19e103)
+        with pytest.raises(ValueError, match="range_max"):
+            cls(90, range_max=2e6)
+        assert cls(90, range_max=1e6).range_max == 1e6
+
+
 def test_estimator_band_comes_from_the_layout():
     L = hsr.PaperLayout(90, range_min=0.3, range_max=5.0)
     e = hsr.Estimator(L)

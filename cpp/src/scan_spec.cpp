@@ -33,6 +33,7 @@ void PlannerSpec::validate() const {
   require_finite(range_max, "range_max");
   if (range_min < 0.0) fail("range_min must be >= 0");
   if (!(range_min < range_max)) fail("range_min must be < range_max");
+  if (range_max > kMaxRange) fail("range_max must be <= 1e6 m (the planner's ranges are float32)");
 }
 
 ScanSpec::ScanSpec(double angle_min, double angle_max, double angle_increment, double range_min,

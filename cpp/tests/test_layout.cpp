@@ -130,6 +130,10 @@ TEST_CASE(planner_band_flows_into_the_scan_spec) {
   CHECK_THROWS((Layout::paper(90, hsr::PlannerSpec{24, -0.1, 3.5})));
   CHECK_THROWS((Layout::aligned(90, hsr::PlannerSpec{24, 0.1, std::nan("")})));
   CHECK_THROWS((Layout::aligned(90, hsr::PlannerSpec{24, 0.1, HUGE_VAL})));
+  // a band beyond float32 (fuzz_estimator: its inf outputs interpolated to NaN)
+  CHECK_THROWS((Layout::paper(1, hsr::PlannerSpec{6, 3.36e94, 1.19e103})));
+  CHECK_THROWS((Layout::aligned(90, hsr::PlannerSpec{24, 0.1, 2e6})));
+  CHECK(Layout::aligned(90, hsr::PlannerSpec{24, 0.1, 1e6}).planner().range_max == 1e6);
   CHECK_THROWS((Layout::aligned(90, hsr::PlannerSpec{2000, 0.1, 3.5})));
 }
 

@@ -15,8 +15,11 @@ struct PlannerSpec {
   int n_total = 24;         // slots round the circle
   double range_min = 0.12;  // m; nearer readings read range_min
   double range_max = 3.5;   // m; no return reads range_max
-  // Throws std::invalid_argument unless 2 <= n_total <= 1024 and 0 <= range_min < range_max,
-  // both finite.
+  // The widest band accepted, m: the outputs are float32, and a band near float's limit
+  // overflows to inf (interpolating inf with inf gave NaN slots; found by fuzz_estimator).
+  static constexpr double kMaxRange = 1e6;
+  // Throws std::invalid_argument unless 2 <= n_total <= 1024 and
+  // 0 <= range_min < range_max <= kMaxRange.
   void validate() const;
   bool operator==(const PlannerSpec& o) const {
     return n_total == o.n_total && range_min == o.range_min && range_max == o.range_max;
