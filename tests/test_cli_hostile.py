@@ -122,31 +122,70 @@ def test_train_numeric_flags_are_named(tmp_path, flag, value):
     refused(r, flag)
 
 
-def test_beam_flags_reach_the_cameras_of_every_command(tmp_path):
-    # --aperture is degrees on the command line, radians in the library; --mark-unseen a switch.
+def _parse(*argv):
+    from hsr.cli import build_parser, resolve_setup
+
+    args = build_parser().parse_args([str(a) for a in argv])
+    resolve_setup(args)
+    return args
+
+
+def test_setup_flags_reach_the_cameras(tmp_path):
+    # --aperture is degrees on the command line, radians in the library; a flag wins over the preset.
     import math
 
-    from hsr.cli import _beam_kwargs, _env_factory, build_parser
+    from hsr.cli import _env_factory
 
-    parser = build_parser()
-    beams = ["--aperture", "1", "--mark-unseen"]
-    args = parser.parse_args(
-        ["train", "--steps", "1", "--sensor", "camera90", "--layout", "aligned", *beams, "--out", str(tmp_path)]
+    def homogenizers(*flags):
+        env = _env_factory(_parse("train", "--steps", "1", "--sensor", "camera90", "--out", tmp_path, *flags))()
+        try:
+            cfg = env.config
+            return (cfg.layout, cfg.estimator), [(h.aperture, h.mark_unseen) for h in env.pipeline.homogenizers]
+        finally:
+            env.close()
+
+    one = pytest.approx(math.radians(1.0))
+    # The default: the ablation's recommendation (aligned, reproject, +-1 degree, unseen estimated).
+    assert homogenizers() == (("aligned", "reproject"), [(one, True)])
+    # One flag away: the paper's reading (Table 1, Algorithms 1-3, whole-bin beams, nothing marked).
+    assert homogenizers("--preset", "paper") == (("paper", "paper"), [(None, False)])
+    assert homogenizers("--preset", "v1") == (("paper", "reproject"), [(None, False)])
+    # Flags over a preset; "bin" and --no-mark-unseen undo the default's options.
+    assert homogenizers("--preset", "paper", "--aperture", "2", "--mark-unseen") == (
+        ("paper", "paper"),
+        [(pytest.approx(math.radians(2.0)), True)],
     )
-    env = _env_factory(args)()
-    try:
-        for h in env.pipeline.homogenizers:
-            assert h.aperture == pytest.approx(math.radians(1.0)) and h.mark_unseen is True
-    finally:
-        env.close()
-    plain = _env_factory(parser.parse_args(["eval", "--sensor", "camera90", "--policy", "laser"]))()
-    try:
-        assert all(h.aperture is None and h.mark_unseen is False for h in plain.pipeline.homogenizers)
-    finally:
-        plain.close()
-    for argv in (["eval", "--policy", "laser"], ["reproduce", "--plan"], ["scan", "in.bag", "--out", "out.bag"]):
-        kw = _beam_kwargs(parser.parse_args([*argv, *beams]))
-        assert kw == {"aperture": pytest.approx(math.radians(1.0)), "mark_unseen": True}, argv
+    assert homogenizers("--aperture", "bin", "--no-mark-unseen", "--estimator", "paper") == (
+        ("aligned", "paper"),
+        [(None, False)],
+    )
+
+
+def test_each_command_has_its_default_setup():
+    from hsr import names
+
+    assert _parse("eval", "--policy", "laser").setup == names.DEFAULT
+    assert _parse("scan", "in.bag", "--out", "out.bag").setup == names.DEFAULT
+    assert _parse("demo").setup == names.DEFAULT
+    # hsr reproduce reproduces the paper: Table 3 is the paper's reading unless told otherwise.
+    assert _parse("reproduce", "--plan").setup == names.SETUPS["paper"]
+    assert _parse("reproduce", "--plan", "--preset", "recommended").setup == names.DEFAULT
+    refused(hsr("eval", "--policy", "laser", "--preset", "best"), "--preset")
+
+
+def test_eval_notes_a_policy_run_with_another_setup(tmp_path):
+    # The shipped camera90 policy was trained with the default setup: no note with the default,
+    # a note naming the preset that matches when run with the paper's.
+    quiet = hsr("eval", "--policy", "camera90", "--sensor", "camera90", "--minutes", "0.05", "--repeats", "1")
+    assert quiet.returncode == 0 and "note:" not in quiet.stderr
+    r = hsr(
+        *("eval", "--policy", "camera90", "--sensor", "camera90", "--minutes", "0.05", "--repeats", "1"),
+        *("--preset", "paper"),
+    )
+    assert r.returncode == 0 and "note:" in r.stderr and "--preset recommended" in r.stderr
+    # The laser policy has no camera setup: no note on a camera.
+    r = hsr("eval", "--policy", "laser", "--sensor", "camera90", "--minutes", "0.05", "--repeats", "1")
+    assert r.returncode == 0 and "note:" not in r.stderr
 
 
 # --- output paths, checked before the work ------------------------------------------------------

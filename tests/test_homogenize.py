@@ -2061,6 +2061,28 @@ def test_mark_unseen_depth_from_intrinsics(fov):
         assert expected.tolist() == [False] * 7 + [True]
 
 
+@pytest.mark.parametrize("fov", [60, 90, 120])
+def test_mark_unseen_a_beam_half_in_view_is_unseen(fov):
+    # The laser's beams (k * 15 degrees) with +-1 degree apertures, and a camera yawed by each
+    # multiple of 15 degrees: both edges of its view fall exactly on beam centres. Half of such
+    # a beam is in view, which is not "mostly inside": it is unseen, whatever the rounding of
+    # the edges' azimuths (rounding used to decide it, differently at the two edges).
+    spec = hsr.ScanSpec.laser(24)
+    H, W = 4, 64
+    fx, fy, cx, cy = intrinsics(H, W, fov)
+    d = np.full((H, W), 2.0, np.float32)
+    centres = np.degrees(spec.angle_min + spec.angle_increment * np.arange(spec.n_beams))
+    for k in range(24):
+        yaw = k * 15.0
+        E = rigid(rot(math.radians(yaw)) @ R_CAM, [0.0, 0.0, 0.0])
+        h = hsr.Homogenizer(spec, extrinsic=E, aperture=math.radians(1.0), mark_unseen=True)
+        out = h.from_depth(d, fx, fy, cx, cy)
+        off = (centres - yaw + 180.0) % 360.0 - 180.0  # each centre from the optical axis
+        seen = np.abs(off) < fov / 2 - 1e-6  # the view is +-fov/2 exactly; its edges are not
+        np.testing.assert_array_equal(~np.isnan(out), seen, err_msg=f"yaw {yaw}")
+        assert seen.sum() == fov // 15 - 1
+
+
 def test_mark_unseen_cloud_from_its_extent():
     spec = hsr.ScanSpec.from_fov(90)
     phi = np.linspace(-math.pi / 4, math.pi / 4, 500)

@@ -37,6 +37,10 @@ from hsr.io import (  # noqa: E402
 )
 from hsr.io.scan import camera_fov_deg, slot_laser_ranges  # noqa: E402
 from hsr.layout import make_layout  # noqa: E402
+from hsr.names import DEFAULT_LAYOUT, SETUPS  # noqa: E402
+
+#: whole-bin beams, nothing marked (the paper's), for the references that bin whole beams
+BINS = dict(aperture=None, mark_unseen=False)
 from rosbags.highlevel import AnyReader  # noqa: E402
 
 DEPTH = "/camera/depth/image_raw"
@@ -246,7 +250,7 @@ def _read_scans(path: Path):
     return np.array(stamps), np.array(logs), np.array(ranges), np.array(sources), np.array(inten)
 
 
-def _reference_depth(cams, layout="paper", encoding="16UC1", two=False, **beams):
+def _reference_depth(cams, layout=DEFAULT_LAYOUT, encoding="16UC1", two=False, **beams):
     """The planner's scans from the simulator's arrays through hsr.Pipeline, true motion
     (``beams``: the homogenizer's aperture / mark_unseen)."""
     from hsr.sim.robot import relative_motion
@@ -319,7 +323,8 @@ def test_measured_slots_lie_within_the_true_geometry_of_their_beams(tmp_path, on
     up to 45 deg) plus a millimetre (16UC1). World.ray_distances is the truth."""
     cams, sim = one_camera
     src = L.write_log(tmp_path / "in.bag", "ros1", cams, sim)
-    convert(src, tmp_path / "out.bag", ScanConfig(depth_topics=(DEPTH,), odom_topic="/odom"))
+    # whole-bin beams on the paper layout (v1): each measured slot is its bin's nearest surface
+    convert(src, tmp_path / "out.bag", ScanConfig(depth_topics=(DEPTH,), odom_topic="/odom", **SETUPS["v1"]._asdict()))
     _, _, ranges, sources, _ = _read_scans(tmp_path / "out.bag")
     sub = cams[0].sim.sub_cameras[0]
     layout = make_layout("paper", 90.0)
@@ -370,7 +375,7 @@ def test_scan_ray_like_beams_reach_the_pipeline_and_read_closer_to_the_laser(tmp
     src = L.write_log(tmp_path / "in.mcap", "mcap", cams, sim)
     beams = dict(aperture=math.radians(1.0), mark_unseen=True)
     reports = {}
-    for name, kw in (("bin", {}), ("ray", beams)):
+    for name, kw in (("bin", BINS), ("ray", beams)):
         out = tmp_path / f"{name}.mcap"
         cfg = ScanConfig(depth_topics=(DEPTH,), odom_topic="/odom", laser_topic="/scan", layout="aligned", **kw)
         reports[name] = convert(src, out, cfg)
@@ -407,24 +412,27 @@ def test_scan_two_depth_cameras_are_synchronized_into_the_360_rig(tmp_path):
     cams = [L.Camera("front", 120.0, 0.0, 0.05), L.Camera("back", 120.0, math.pi, -0.05, delay=0.03)]
     sim = L.simulate(cams)
     src = L.write_log(tmp_path / "in", "ros2-mcap", cams, sim)
-    cfg = ScanConfig(depth_topics=("/front/depth/image_raw", "/back/depth/image_raw"), odom_topic="/odom")
+    # v1 (whole bins, paper layout): the rig's unseen beams read range_max, so every slot is the
+    # pair's measurement and the scans test the pairing alone
+    v1 = SETUPS["v1"]._asdict()
+    cfg = ScanConfig(depth_topics=("/front/depth/image_raw", "/back/depth/image_raw"), odom_topic="/odom", **v1)
     report = convert(src, tmp_path / "out", cfg)
     assert report.frames == 24 and report.scans == 12 and report.fov_deg == 360
     stamps, _, ranges, sources, _ = _read_scans(tmp_path / "out")
     # Each pair is stamped with its mean stamp.
     np.testing.assert_allclose(stamps, [round((t + 0.015) * 1e9) for t, _ in cams[0].frames], atol=1)
-    _, ref = _reference_depth(cams, two=True)
+    _, ref = _reference_depth(cams, two=True, **v1)
     np.testing.assert_allclose(ranges, [r for r, _ in ref], atol=1e-5)
     np.testing.assert_array_equal(sources, [s for _, s in ref])
 
 
-def _reference_cloud(cams, two: bool):
+def _reference_cloud(cams, two: bool, layout: str, **beams):
     """Clouds built from the simulator's depth in the base frame, homogenized with identity."""
-    kw = dict(min_height=0.05, max_height=0.25)
+    kw = dict(min_height=0.05, max_height=0.25, **beams)
     if two:
-        pipe = Pipeline(make_layout("paper", 360.0), [None, None], **kw)
+        pipe = Pipeline(make_layout(layout, 360.0), [None, None], **kw)
     else:
-        pipe = Pipeline.camera(cams[0].fov_deg, None, **kw)
+        pipe = Pipeline.camera(cams[0].fov_deg, None, layout=layout, **kw)
     out = []
     for k in range(len(cams[0].frames)):
         clouds = []
@@ -449,12 +457,15 @@ def test_scan_point_clouds(tmp_path, fmt, two):
     sim = L.simulate(cams, n_frames=6)
     src = L.write_log(tmp_path / f"in{SUFFIX[fmt]}", fmt, cams, sim, kind="cloud")
     topics = tuple(f"/{c.name}/points" for c in cams)
-    cfg = ScanConfig(cloud_topics=topics, odom_topic="/odom", fov_deg=None if two else 180.0, laser_topic="/scan")
+    # v1 (whole bins, paper layout, nothing marked): every slot of the rig is measured
+    v1 = SETUPS["v1"]._asdict()
+    cfg = ScanConfig(cloud_topics=topics, odom_topic="/odom", fov_deg=None if two else 180.0, laser_topic="/scan", **v1)
     report = convert(src, tmp_path / f"out{SUFFIX[fmt]}", cfg)
     assert report.scans == 6
     _, _, ranges, sources, _ = _read_scans(tmp_path / f"out{SUFFIX[fmt]}")
     layout = make_layout("paper", 360.0 if two else 180.0)
-    for k, x in enumerate(_reference_cloud(cams, two)):
+    beams = {k: v1[k] for k in ("aperture", "mark_unseen")}
+    for k, x in enumerate(_reference_cloud(cams, two, "paper", **beams)):
         y = layout.sort(x)
         meas = sources[k] == 0
         # Measured slots: the homogenized beams of the same points (float rounding only).
@@ -623,7 +634,7 @@ def test_scan_rrd_records_every_scan(tmp_path, capsys, kind, two):
         assert [s for s, _ in rows[e]] == list(range(1, n + 1)), e  # one row per scan, steps 1..n
     # The scan as written, drawn at the layout's slot angles (as a simulator recording draws
     # it), top-down: (u, v) = (-y, -x).
-    a = make_layout("paper", 360.0 if two else 90.0).slot_angles
+    a = make_layout(DEFAULT_LAYOUT, 360.0 if two else 90.0).slot_angles
     for k, (_, r) in enumerate(rows["/stages/ranges"]):
         np.testing.assert_allclose(
             np.array(r["Arrows2D:vectors"]), np.c_[-ranges[k] * np.sin(a), -ranges[k] * np.cos(a)], atol=1e-5

@@ -363,8 +363,11 @@ def test_range_max_5_keeps_a_hit_at_4m(layout, estimator):
     """The bug of issue 13: the layout built its ScanSpec with the default band (3.5 m) while
     the estimator got range_max 5; the homogenizer dropped a hit at 4 m (+inf) and the
     estimator read it as 5 m. Through Pipeline the hit now reads 4 m, a hit at 6 m (beyond the
-    band: no return) reads 5 m, and with the default band the 4 m hit reads 3.5 m."""
-    p = hsr.Pipeline.camera(90, layout=layout, estimator=estimator, range_max=5.0)
+    band: no return) reads 5 m, and with the default band the 4 m hit reads 3.5 m. Whole-bin
+    beams, nothing marked: every known slot is then measured (the paper layout's last beam is
+    mostly outside a 90-degree view, which mark_unseen would hand to the estimator)."""
+    bins = dict(aperture=None, mark_unseen=False)
+    p = hsr.Pipeline.camera(90, layout=layout, estimator=estimator, range_max=5.0, **bins)
     assert p.layout.range_max == 5.0 and p.layout.scan_spec.range_max == 5.0
     assert p.estimator.range_max == 5.0
     known = p.layout.known_slots
@@ -375,12 +378,12 @@ def test_range_max_5_keeps_a_hit_at_4m(layout, estimator):
     out, src = p(_hits(p.layout, 6.0), 0.0, 0.0, 0.0)
     np.testing.assert_array_equal(out[known], np.float32(5.0))
     assert np.all(src[known] == hsr.Source.MEASURED)
-    d = hsr.Pipeline.camera(90, layout=layout, estimator=estimator)
+    d = hsr.Pipeline.camera(90, layout=layout, estimator=estimator, **bins)
     out, _ = d(_hits(d.layout, 4.0), 0.0, 0.0, 0.0)
     np.testing.assert_array_equal(out[d.layout.known_slots], np.float32(3.5))
     # the same through a layout built with the band and Pipeline's own constructor
     L = make_layout(layout, 90, range_max=5.0)
-    q = hsr.Pipeline(L, estimator=estimator)
+    q = hsr.Pipeline(L, estimator=estimator, **bins)
     out, _ = q(_hits(L, 4.0), 0.0, 0.0, 0.0)
     np.testing.assert_array_equal(out[known], np.float32(4.0))
 

@@ -51,12 +51,13 @@ def test_everything_reads_the_one_list():
 
     assert tuple(_STRATEGIES) == names.ESTIMATORS  # every named method has a C++ strategy
     args = hsr.cli.build_parser().parse_args(["eval", "--policy", "laser"])
-    assert (args.layout, args.estimator) == names.DEFAULT_VARIANT
+    hsr.cli.resolve_setup(args)
+    assert args.setup == names.DEFAULT and names.DEFAULT[:2] == names.DEFAULT_VARIANT
     from hsr.layout import DEFAULT_PLANNER, LAYOUTS
 
     assert LAYOUTS is names.LAYOUTS
     cfg = hsr.sim.NavEnvConfig()
-    assert (cfg.layout, cfg.estimator) == names.DEFAULT_VARIANT
+    assert (cfg.layout, cfg.estimator, cfg.aperture, cfg.mark_unseen) == names.DEFAULT
     # The planner's band: the layout's PlannerSpec, also the simulated laser's default.
     assert (cfg.laser.range_min, cfg.laser.range_max) == (DEFAULT_PLANNER.range_min, DEFAULT_PLANNER.range_max)
     assert hsr.sim.N_BEAMS == DEFAULT_PLANNER.n_total == hsr.PaperLayout(90).n_total

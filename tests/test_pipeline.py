@@ -21,6 +21,10 @@ TWO_PI = 2.0 * math.pi
 F32 = np.float32
 RMIN, RMAX = 0.12, 3.5
 MIN_H, MAX_H = 0.02, 0.6
+# The references below bin whole beams, every beam in range measured: the paper's beams. The
+# default setup's ray-like beams are checked against a Homogenizer with the same options in
+# test_default_pipeline_is_the_default_setup (and against numpy in test_homogenize).
+BINS = dict(aperture=None, mark_unseen=False)
 
 # optical -> robot for a camera looking along +x: columns are the images of x_opt (right ->
 # -y), y_opt (down -> -z) and z_opt (forward -> +x)
@@ -115,7 +119,7 @@ POSE = (1.15, 0.85, 0.6)
 def test_camera_beam_centres_give_true_ranges(kind, fov):
     room = rm.Room.convex()
     T = extrinsic(0.0, 0.0, 0.2, 0.0)
-    pipe = hsr.Pipeline.camera(fov, T, layout=kind, min_height=MIN_H, max_height=MAX_H)
+    pipe = hsr.Pipeline.camera(fov, T, layout=kind, min_height=MIN_H, max_height=MAX_H, **BINS)
     L = pipe.layout
     rng = np.random.default_rng(fov)
     cloud = beam_centre_cloud(room, POSE, L.scan_spec.angles(), T, rng)
@@ -137,7 +141,7 @@ def test_camera_pinhole_cloud(kind, dtype):
     room = rm.Room.default()
     T = extrinsic(0.08, 0.0, 0.2, 0.0)
     rng = np.random.default_rng(3)
-    pipe = hsr.Pipeline.camera(90, T, layout=kind, min_height=MIN_H, max_height=MAX_H)
+    pipe = hsr.Pipeline.camera(90, T, layout=kind, min_height=MIN_H, max_height=MAX_H, **BINS)
     L = pipe.layout
     est = hsr.Estimator(L)
     traj = rm.drive(room, (0.75, 0.62, 0.37), 6, np.random.default_rng(1))
@@ -204,7 +208,7 @@ def rig_clouds(room, pose, spec, rng):
 @pytest.mark.parametrize("kind", ["paper", "aligned"])
 def test_rig360_full_circle(kind):
     room = rm.Room.convex()
-    pipe = hsr.Pipeline.rig360(FRONT, BACK, layout=kind, min_height=MIN_H, max_height=MAX_H)
+    pipe = hsr.Pipeline.rig360(FRONT, BACK, layout=kind, min_height=MIN_H, max_height=MAX_H, **BINS)
     L = pipe.layout
     assert pipe.n_cameras == 2
     assert L.known_slots.tolist() == list(range(24)) and L.unknown_slots.size == 0
@@ -228,7 +232,7 @@ def test_rig360_full_circle(kind):
 
 def test_rig_scan_is_min_of_cameras():
     rng = np.random.default_rng(11)
-    pipe = hsr.Pipeline.rig360(FRONT, BACK, min_height=MIN_H, max_height=MAX_H)
+    pipe = hsr.Pipeline.rig360(FRONT, BACK, min_height=MIN_H, max_height=MAX_H, **BINS)
     spec = pipe.layout.scan_spec
     for _ in range(5):
         c = [rng.uniform([-4, -1, -4], [4, 1, 4], (3000, 3)) for _ in range(2)]
@@ -253,7 +257,7 @@ def _need_sync():
 def test_push_pairs_frames():
     _need_sync()
     room = rm.Room.convex()
-    pipe = hsr.Pipeline.rig360(FRONT, BACK, min_height=MIN_H, max_height=MAX_H)
+    pipe = hsr.Pipeline.rig360(FRONT, BACK, min_height=MIN_H, max_height=MAX_H, **BINS)
     rng = np.random.default_rng(2)
     cf, cb = rig_clouds(room, POSE, pipe.layout.scan_spec, rng)
     frames = {}
@@ -284,7 +288,7 @@ def _tagged(camera: int, k: int) -> np.ndarray:
 
 def test_push_out_of_order_arrival_and_reset():
     _need_sync()
-    pipe = hsr.Pipeline.rig360(FRONT, BACK)
+    pipe = hsr.Pipeline.rig360(FRONT, BACK, **BINS)
     got = []
     # camera 1 runs ahead by two frames
     for k in range(6):
@@ -311,7 +315,7 @@ def test_push_out_of_order_arrival_and_reset():
 def test_push_checks_its_payload_when_pushed():
     """A bad cloud or depth image is refused by push, naming it, before it is queued."""
     _need_sync()
-    pipe = hsr.Pipeline.rig360(FRONT, BACK)
+    pipe = hsr.Pipeline.rig360(FRONT, BACK, **BINS)
     for bad, err in (
         (("x", 1), TypeError),
         (np.zeros((4, 2)), ValueError),
@@ -331,7 +335,7 @@ def test_push_depth_pairs_depth_images_and_traces_the_sets():
     centres), and the trace holds each set's stamps, X, Y = layout.sort(X) and the clouds."""
     _need_sync()
     # The stamps' minimum spacing lets the set be published as soon as both images are in.
-    pipe = hsr.Pipeline.rig360(FRONT, BACK, inter_message_lower_bound=0.05)
+    pipe = hsr.Pipeline.rig360(FRONT, BACK, inter_message_lower_bound=0.05, **BINS)
     k = (40.0, 40.0, 31.5, 1.5)
     rng = np.random.default_rng(0)
     d0, d1 = (rng.uniform(0.5, 3.0, (4, 64)).astype(np.float32) for _ in range(2))
@@ -342,7 +346,7 @@ def test_push_depth_pairs_depth_images_and_traces_the_sets():
     assert stamp == pytest.approx(1.01) and depths[0] is d0 and depths[1] is d1
     out = pipe.step_depth(depths, k, 0.0, 0.0, 0.0, footprint=False, trace=trace)
     clouds = [hsr.depth_to_points(d, *k) for d in (d0, d1)]
-    ref = hsr.Pipeline.rig360(FRONT, BACK)
+    ref = hsr.Pipeline.rig360(FRONT, BACK, **BINS)
     np.testing.assert_allclose(trace.x, ref.scan(clouds), rtol=1e-6)
     np.testing.assert_array_equal(trace.y, pipe.layout.sort(trace.x))
     for got, want in zip(trace.clouds, clouds):
@@ -371,7 +375,7 @@ def test_pipeline_errors():
         hsr.Pipeline.camera(90, layout="circular")
     with pytest.raises(ValueError):
         hsr.Pipeline.camera(90, estimator="kalman")
-    pipe = hsr.Pipeline.rig360(FRONT, BACK)
+    pipe = hsr.Pipeline.rig360(FRONT, BACK, **BINS)
     with pytest.raises(ValueError):
         pipe.scan(np.zeros((4, 3)))  # a rig needs one cloud per camera
     with pytest.raises(ValueError):
@@ -383,16 +387,37 @@ def test_pipeline_errors():
 def test_pipeline_reset_and_options():
     room = rm.Room.default()
     T = extrinsic(0.0, 0.0, 0.2, 0.0)
-    a = hsr.Pipeline.camera(120, T, min_height=MIN_H, max_height=MAX_H, max_age=3)
+    a = hsr.Pipeline.camera(120, T, min_height=MIN_H, max_height=MAX_H, max_age=3, **BINS)
     assert a.estimator.config.max_age == 3
     traj = rm.drive(room, (0.75, 0.62, 0.37), 8, np.random.default_rng(4))
     clouds = [beam_centre_cloud(room, p, a.layout.scan_spec.angles(), T, np.random.default_rng(0)) for _, p, _ in traj]
     for (_, p0, p1), c in zip(traj, clouds):
         a.step(c, *rm.relative_motion(p0, p1))
     a.reset()
-    b = hsr.Pipeline.camera(120, T, min_height=MIN_H, max_height=MAX_H, max_age=3)
+    b = hsr.Pipeline.camera(120, T, min_height=MIN_H, max_height=MAX_H, max_age=3, **BINS)
     for (_, p0, p1), c in zip(traj, clouds):
         ra, sa = a.step(c, *rm.relative_motion(p0, p1))
         rb, sb = b.step(c, *rm.relative_motion(p0, p1))
         np.testing.assert_array_equal(ra, rb)
         np.testing.assert_array_equal(sa, sb)
+
+
+def test_default_pipeline_is_the_default_setup():
+    # Pipeline.camera with no setup argument: hsr.names.DEFAULT (aligned slots, reproject,
+    # +-1 degree beams, unseen beams NaN), the same beams as a Homogenizer given those options.
+    from hsr import names
+
+    room = rm.Room.default()
+    T = extrinsic(0.08, 0.0, 0.2, 0.0)
+    pipe = hsr.Pipeline.camera(90, T, min_height=MIN_H, max_height=MAX_H)
+    assert isinstance(pipe.layout, hsr.AlignedLayout) and pipe.estimator.method == names.DEFAULT.estimator
+    (h,) = pipe.homogenizers
+    assert (h.aperture, h.mark_unseen) == (pytest.approx(math.radians(1.0)), True)
+    ref = hsr.Homogenizer(pipe.layout.scan_spec, T, MIN_H, MAX_H, aperture=math.radians(1.0), mark_unseen=True)
+    rng = np.random.default_rng(3)
+    for _, p, _ in rm.drive(room, (0.75, 0.62, 0.37), 4, np.random.default_rng(1)):
+        cloud = pinhole_cloud(room, p, T, rng=rng)
+        np.testing.assert_array_equal(pipe.scan(cloud), ref(cloud))
+    paper = hsr.Pipeline.camera(90, T, **names.SETUPS["paper"]._asdict())
+    assert isinstance(paper.layout, hsr.PaperLayout) and paper.estimator.method == "paper"
+    assert paper.homogenizers[0].aperture is None and paper.homogenizers[0].mark_unseen is False

@@ -8,6 +8,7 @@ import math
 
 import numpy as np
 import pytest
+from hsr import names
 from hsr.layout import make_layout
 from hsr.names import ESTIMATORS
 from hsr.reproduce import Protocol, plan
@@ -115,8 +116,9 @@ def test_ablation_validation():
 
 def test_versus_baseline_pairs_each_cell_with_the_baseline_run_by_run():
     rng = np.random.default_rng(3)
-    base_cell, other = BASELINES["default"][0].name, "aligned/reproject/1deg/unseen"
+    base_cell, other = BASELINES["v1"][0].name, "aligned/reproject/1deg/unseen"
     assert base_cell == "paper/reproject/bin"
+    assert Cell.of(names.DEFAULT).name == other  # the default is the cell that beat v1
     runs = {c: {p: rng.uniform(0.5, 1.0, size=(5, 5)).tolist() for p in ("own", "laser")} for c in (base_cell, other)}
 
     def entry(c):
@@ -189,11 +191,12 @@ def test_fidelity_split_against_numpy():
 
 def test_camera360_estimator_is_idle_so_its_jobs_are_shared():
     # Why camera360's jobs ignore the estimator: no slot is unknown at 360 degrees in either
-    # layout, and the observations of two estimators are equal step by step (random actions).
+    # layout, and the observations of two estimators are equal step by step (random actions)
+    # when nothing is marked unseen (the jobs' setting where mark_unseen is off).
     assert all(len(make_layout(k, 360).unknown_slots) == 0 for k in ("paper", "aligned"))
     seqs = []
     for est in ("none", "paper"):
-        env = NavEnv("camera360", estimator=est, seed=3)
+        env = NavEnv("camera360", estimator=est, seed=3, mark_unseen=False)
         rng = np.random.default_rng(0)
         try:
             seq = [env.reset(seed=3)[0]]
@@ -309,8 +312,8 @@ def test_tiny_ablation_end_to_end(tmp_path):
     assert v["mean_diff"] == pytest.approx(np.mean(other - own))
     assert {r["cell"] for r in res["versus_none"]} == {c.name for c in ab.cells[1:]}
     assert "Against no estimation" in (out / "README.md").read_text()
-    # The default cell (paper/reproject/bin) was not run: nothing to compare with, no table.
-    assert res["versus_default"] == [] and not (out / "versus_default.md").exists()
+    # The v1 cell (paper/reproject/bin) was not run: nothing to compare with, no table.
+    assert res["versus_v1"] == [] and not (out / "versus_v1.md").exists()
     assert len(e["speed"]["per_seed"]) == 2
     # The fidelity rows: every configuration x camera x split.
     assert len(res["fidelity"]) == len(ab.fidelity_cells) * 3
@@ -321,15 +324,26 @@ def test_tiny_ablation_end_to_end(tmp_path):
 
 
 def test_unseen_beams_of_one_sub_camera_do_not_blank_the_merged_scan():
-    # camera180 is several pinholes merged; a beam outside one pinhole's view (NaN) but inside
-    # another's must keep that one's reading, as without mark_unseen.
-    seen = {}
-    for mu in (False, True):
-        env = NavEnv("camera180", mark_unseen=mu)
+    # camera150/180 are two pinholes merged, camera360 four: a beam outside one pinhole's view
+    # (NaN) but inside another's keeps that one's reading. The measured slots are exactly those
+    # with more than half of their aperture inside some pinhole's view, computed here in closed
+    # form from each pinhole's intrinsics and yaw (a beam on a seam is half in each: estimated).
+    a = math.radians(1.0)
+    for sensor in ("camera90", "camera150", "camera180", "camera360"):
+        env = NavEnv(sensor, layout="aligned", aperture=a, mark_unseen=True)
         try:
             env.reset(seed=4)
             src = np.asarray(env.step(0)[4]["source"])
-            seen[mu] = int((src == 0).sum())
+            ang = np.asarray(env.slot_angles)
+            seen = np.zeros(len(ang), bool)
+            for sc in env.sub_cameras:
+                axis = sc.extrinsic[:3, :3] @ [0.0, 0.0, 1.0]
+                az = math.atan2(axis[1], axis[0])
+                left, right = math.atan((sc.cx + 0.5) / sc.fx), math.atan((sc.width - 0.5 - sc.cx) / sc.fx)
+                off = (ang - az + math.pi) % (2 * math.pi) - math.pi
+                inside = np.clip(np.minimum(left, off + a) - np.maximum(-right, off - a), 0, None)
+                seen |= inside > a + 1e-9
         finally:
             env.close()
-    assert seen[False] > 0 and seen[True] >= seen[False] - 2
+        assert seen.any() and not seen.all()
+        np.testing.assert_array_equal(src == 0, seen, err_msg=sensor)

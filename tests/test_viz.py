@@ -12,6 +12,8 @@ import pytest
 
 rr = pytest.importorskip("rerun")
 import hsr  # noqa: E402
+from hsr.layout import make_layout  # noqa: E402
+from hsr.names import DEFAULT_LAYOUT  # noqa: E402
 from hsr.sim import NavEnv  # noqa: E402
 from hsr.sim.sensors import FrameTiming, Rig360Config  # noqa: E402
 from hsr.viz import STAGES, TIMELINES, Recorder  # noqa: E402
@@ -123,7 +125,9 @@ def camera90(tmp_path_factory):
     path = tmp_path_factory.mktemp("viz") / "camera90.rrd"
     infos = []
     with Recorder(path, batch=7) as rec:  # several batches, one partial
-        env = rec.wrap(NavEnv("camera90", seed=0, max_steps=12))
+        # whole-bin beams: every beam is a return or +inf, so X read back from the recording
+        # is the trace's X (unseen beams, NaN, are drawn like +inf: test_unseen_beams_drawn_grey)
+        env = rec.wrap(NavEnv("camera90", seed=0, max_steps=12, aperture=None, mark_unseen=False))
         episodes = drive(env, N, infos=infos)
         env.close()
     return path, rec, infos, episodes
@@ -193,7 +197,7 @@ def test_timeline_values_and_recorded_values(camera90):
         if j not in starts:  # within an episode each strip extends the previous one
             np.testing.assert_array_equal(np.array(strips[j][0])[:-1], np.array(strips[j - 1][0]))
     # The final beams: Arrows2D top-down (u, v) = (-y, -x) of range at the slot angle.
-    env_angles = hsr.PaperLayout(90).slot_angles
+    env_angles = make_layout(DEFAULT_LAYOUT, 90).slot_angles  # the env's: the default setup's
     vec = column(store, "/stages/ranges", "Arrows2D:vectors")
     for v, info in zip(vec, infos):
         v = np.array(v)
@@ -260,7 +264,7 @@ def test_sorted_slots_match_layout_sort(camera90):
     """stages/Y: known slots at layout.sort(X) (vectorized in the recorder), unknown in grey."""
     path, rec, _, _ = camera90
     _, _, store = read(path)
-    layout = hsr.PaperLayout(90)
+    layout = make_layout(DEFAULT_LAYOUT, 90)  # the recorded env's: the default setup's
     xs = column(store, "/stages/X", "Arrows2D:vectors")
     ys = column(store, "/stages/Y", "Arrows2D:vectors")
     colors = column(store, "/stages/Y", "Arrows2D:colors")
@@ -274,6 +278,30 @@ def test_sorted_slots_match_layout_sort(camera90):
         grey = np.array(c)[~known]
         assert len(set(grey.tolist())) == 1  # Fig. 2: the unknown slots share one colour
         assert len(set(np.array(c)[known].tolist())) == known.sum()  # known: one per beam
+
+
+def test_unseen_beams_drawn_grey(tmp_path):
+    """The default setup marks beams outside the view NaN: X draws them faded at range_max,
+    like no return, and their slots in Y are unknown (grey), as the trace's Y says."""
+    from hsr.viz.loggers.stages import NO_RETURN_ALPHA, UNKNOWN_COLOR
+
+    path = tmp_path / "unseen.rrd"
+    traces = []
+    with Recorder(path) as rec:
+        env = rec.wrap(NavEnv("camera90", seed=0, trace=True))
+        env.reset(seed=0)
+        for a in (2, 2, 1, 3, 2):
+            traces.append(env.step(a)[-1]["trace"])
+        env.close()
+    _, _, store = read(path)
+    xcol = column(store, "/stages/X", "Arrows2D:colors")[-len(traces) :]
+    ycol = column(store, "/stages/Y", "Arrows2D:colors")[-len(traces) :]
+    grey = (UNKNOWN_COLOR[0] << 24) | (UNKNOWN_COLOR[1] << 16) | (UNKNOWN_COLOR[2] << 8) | UNKNOWN_COLOR[3]
+    for t, xc, yc in zip(traces, xcol, ycol):
+        nan_x, nan_y = np.isnan(t.x), np.isnan(t.y)
+        assert nan_x.any() and nan_y.sum() > 24 - 7  # the view's edge beams and the unseen slots
+        np.testing.assert_array_equal(np.array(xc)[nan_x] & 0xFF, NO_RETURN_ALPHA)
+        np.testing.assert_array_equal(np.array(yc)[nan_y], grey)
 
 
 def test_every_k_and_stage_switches(tmp_path):

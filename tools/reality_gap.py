@@ -72,7 +72,16 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--sensor", default="camera90")
     ap.add_argument("--world", default="stage", help="a built-in world (stage, dense, empty) or a world file")
+    from hsr.names import DEFAULT_SETUP, SETUPS
+
+    ap.add_argument(
+        "--preset",
+        choices=SETUPS,
+        default=DEFAULT_SETUP,
+        help="the camera setup (hsr.names.SETUPS); the committed results of 2026-12-17 ran v1",
+    )
     a = ap.parse_args(argv)
+    setup = SETUPS[a.preset]._asdict()
 
     from hsr import stats
     from hsr._io import atomic_write
@@ -88,7 +97,9 @@ def main(argv=None) -> int:
             counts = dict.fromkeys(("steps", "too_close_steps", "collisions", "collisions_after_too_close"), 0)
             rep = evaluate(
                 policy,
-                lambda: _counting_env(counts, sensor=a.sensor, world=world, camera_model=model, too_close=too_close),
+                lambda: _counting_env(
+                    counts, sensor=a.sensor, world=world, camera_model=model, too_close=too_close, **setup
+                ),
                 minutes=a.minutes,
                 repeats=a.repeats,
                 seed=a.seed,
@@ -106,6 +117,7 @@ def main(argv=None) -> int:
         "world": world.name,
         "near_steps": NEAR_STEPS,
         "sensor": a.sensor,
+        "setup": {"preset": a.preset, **setup},
         "minutes": a.minutes,
         "repeats": a.repeats,
         "seed": a.seed,

@@ -1,6 +1,6 @@
 """``hsr scan`` on a simulated log: fidelity of the planner's scan against the true laser.
 
-    .venv/bin/python tools/scan_example.py [--frames 12] [--layout paper] [--estimator reproject]
+    .venv/bin/python tools/scan_example.py [--frames 12] [--preset v1] [--layout L] [--estimator E]
 
 Writes, with tests/io_logs.py (rosbags, straight from the simulator), a ROS 2 log of the stage
 world: one noise-free 90-degree depth camera (64 x 4, 16UC1), CameraInfo, /tf_static, odometry
@@ -20,14 +20,17 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
 import io_logs as L  # noqa: E402
 from hsr.io import ScanConfig, convert  # noqa: E402
+from hsr.names import DEFAULT_SETUP, ESTIMATORS, LAYOUTS, SETUPS  # noqa: E402
 
 
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--frames", type=int, default=12)
-    ap.add_argument("--layout", default="paper")
-    ap.add_argument("--estimator", default="reproject")
+    ap.add_argument("--preset", choices=SETUPS, default=DEFAULT_SETUP, help="the camera setup (hsr.names.SETUPS)")
+    ap.add_argument("--layout", choices=LAYOUTS, default=None, help="over the preset's")
+    ap.add_argument("--estimator", choices=ESTIMATORS, default=None, help="over the preset's")
     a = ap.parse_args()
+    setup = SETUPS[a.preset]._replace(**{k: v for k, v in (("layout", a.layout), ("estimator", a.estimator)) if v})
     runs = {
         "one 90-degree camera": ([L.Camera("camera", 90.0)], ("/camera/depth/image_raw",)),
         "two 120-degree cameras": (
@@ -42,11 +45,9 @@ def main() -> None:
             r = convert(
                 src,
                 Path(d) / f"out{i}",
-                ScanConfig(
-                    depth_topics=topics, odom_topic="/odom", laser_topic="/scan", layout=a.layout, estimator=a.estimator
-                ),
+                ScanConfig(depth_topics=topics, odom_topic="/odom", laser_topic="/scan", **setup._asdict()),
             )
-            print(f"{what} ({a.layout}, {a.estimator}): {r.scans} scans")
+            print(f"{what} ({a.preset}: {setup}): {r.scans} scans")
             for g, f in r.fidelity.items():
                 if f["n"]:
                     print(f"  {g:9s} n={f['n']:4d}  MAE {f['mae']:.3f} m  median {f['median']:.3f} m")

@@ -370,9 +370,15 @@ void parallel_bins(Eigen::Index n, Eigen::Index min_per_thread, int n_threads, i
 template <typename T>
 using Compute = std::conditional_t<std::is_same<T, double>::value, double, float>;
 
-// Beams mostly outside the view [lo, hi] (in beams from the first bin edge, lo <= hi):
-// a beam is unseen where less than half of its aperture (its bin for the whole-bin default)
-// overlaps the view, trying the view shifted by a turn either way for views that wrap.
+// Beams not mostly inside the view [lo, hi] (in beams from the first bin edge, lo <= hi):
+// a beam is seen only where more than half of its aperture (its bin for the whole-bin
+// default) overlaps the view, trying the view shifted by a turn either way for views that
+// wrap. Exactly half is unseen: a beam centred on the view's edge (the aligned layout's beams
+// at +-45 degrees on a 90-degree camera), whose measured half-aperture made policies learn
+// slower (docs/results/ablation/half_seen/). kHalfTie absorbs the rounding of atan2/remainder
+// in the edges, which decided such ties either way before (camera150's two edges differed).
+constexpr double kHalfTie = 1e-9;  // beams
+
 std::vector<unsigned char> unseen_beams(const Homogenizer& h, double lo, double hi) {
   const int n = h.spec().n_beams();
   const double a = std::min(0.5, aperture_in_beams(h));
@@ -385,7 +391,7 @@ std::vector<unsigned char> unseen_beams(const Homogenizer& h, double lo, double 
       const double c = i + 0.5;
       seen += std::max(0.0, std::min(hi + shift, c + a) - std::max(lo + shift, c - a));
     }
-    unseen[i] = seen < a;  // a is half the aperture's width
+    unseen[i] = seen < a + kHalfTie;  // a is half the aperture's width
   }
   return unseen;
 }

@@ -453,6 +453,31 @@ TEST_CASE(extreme_intrinsics_and_depths_are_defined) {
   }
 }
 
+// A 90-degree camera yawed by each multiple of 15 degrees over the laser's 24 beams: both
+// edges of its view fall exactly on beam centres, so those beams are half in view, which is
+// not mostly inside: 5 beams measured, the rest NaN, whatever the rounding of the edges.
+TEST_CASE(unseen_beam_half_in_view_is_unseen) {
+  const int W = 64, H = 4;
+  const hsr::PinholeIntrinsics K{W / 2.0, W / 2.0, (W - 1) / 2.0, (H - 1) / 2.0};  // 90 degrees
+  const std::vector<float> depth(W * H, 2.0f);
+  const ScanSpec s = ScanSpec::laser(24);
+  hsr::HomogenizerOptions o;
+  o.aperture = kPi / 180.0;
+  o.mark_unseen = true;
+  for (int k = 0; k < 24; ++k) {
+    Eigen::Matrix4d E = camera_extrinsic(0.0);
+    const double yaw = k * kPi / 12.0;
+    E.topLeftCorner<3, 3>() = Eigen::AngleAxisd(yaw, Eigen::Vector3d::UnitZ()).toRotationMatrix() *
+                              E.topLeftCorner<3, 3>();
+    std::vector<float> out(s.n_beams());
+    Homogenizer(s, E, -1.0, 1.0, 1, o).from_depth(dense_depth(depth, H, W), K, false, out.data());
+    for (int i = 0; i < 24; ++i) {
+      const int off = ((i - k) % 24 + 24 + 12) % 24 - 12;  // beams from the optical axis
+      CHECK(std::isnan(out[i]) == (std::abs(off) >= 3));
+    }
+  }
+}
+
 TEST_CASE(pool_runs_every_task_once_from_concurrent_callers) {
   std::vector<std::thread> callers;
   std::atomic<int> bad{0};

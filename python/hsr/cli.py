@@ -24,7 +24,7 @@ import sys
 from pathlib import Path
 
 from hsr._io import atomic_write, check_output_dir, check_output_file
-from hsr.names import DEFAULT_ESTIMATOR, DEFAULT_LAYOUT, ESTIMATORS, LAYOUTS, PAPER_VARIANT, SENSORS, WORLDS
+from hsr.names import DEFAULT_SETUP, ESTIMATORS, LAYOUTS, SENSORS, SETUPS, WORLDS
 
 #: the largest seed (numpy, python and torch.manual_seed all take it); = DDQNConfig's MAX_SEED
 MAX_SEED = 2**63 - 1
@@ -96,12 +96,10 @@ def _env_factory(args: argparse.Namespace):
     def make():
         return NavEnv(
             sensor=args.sensor,
-            layout=args.layout,
-            estimator=args.estimator,
             world=World.load(args.world),
             camera_model=getattr(args, "camera_model", "ideal"),
             too_close=not getattr(args, "no_too_close", False),
-            **_beam_kwargs(args),
+            **args.setup._asdict(),
         )
 
     return make
@@ -152,47 +150,72 @@ def _recorder(args: argparse.Namespace, command: str):
     return Recorder(args.rrd, every=args.rrd_every, stages=stages, application_id=f"hsr {command}")
 
 
-def _aperture_deg(text: str) -> float:
+#: "bin" for --aperture: the nearest return of the whole bin (the paper's beams)
+WHOLE_BIN = "bin"
+
+
+def _aperture_deg(text: str) -> float | str:
+    if text.strip().lower() == WHOLE_BIN:
+        return WHOLE_BIN
     try:
         v = float(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"a number of degrees, got {text!r}") from None
+        raise argparse.ArgumentTypeError(f"a number of degrees or {WHOLE_BIN!r}, got {text!r}") from None
     if not (math.isfinite(v) and 0 < v <= 180):
         raise argparse.ArgumentTypeError(f"degrees in (0, 180], got {text!r}")
     return v
 
 
-def _add_beam_args(p: argparse.ArgumentParser) -> None:
-    """The homogenizer's options beside the paper's reading (hsr.Homogenizer; docs/method.md)."""
+def add_setup_args(p: argparse.ArgumentParser, preset: str = DEFAULT_SETUP) -> None:
+    """The camera setup (hsr.names.Setup): ``--preset NAME`` and the four choices it names,
+    each of which overrides the preset. ``preset``: this command's default preset. The
+    parsed arguments become ``args.setup`` (:func:`resolve_setup`, run by :class:`Parser`)."""
+    p.set_defaults(default_preset=preset)
+    p.add_argument(
+        "--preset",
+        choices=SETUPS,
+        default=None,
+        help=f"cameras: a named setup (hsr.names.SETUPS; default {preset}): paper = the paper's "
+        "reading (Table 1, whole-bin beams, Algorithms 1-3); v1 = hsr's default before the ablation; "
+        "recommended = docs/results/ablation's pick (aligned, reproject, 1 deg, --mark-unseen)",
+    )
+    p.add_argument("--layout", choices=LAYOUTS, default=None, help="cameras: slot layout (default: the preset's)")
+    p.add_argument(
+        "--estimator",
+        choices=ESTIMATORS,
+        default=None,
+        help="cameras: how unseen slots are estimated (default: the preset's)",
+    )
     p.add_argument(
         "--aperture",
         type=_aperture_deg,
         default=None,
-        metavar="DEG",
-        help="cameras: ray-like beams, the nearest return within +-DEG of each beam's centre "
-        "(default: the whole bin, the paper's); 1 is docs/results/ablation's recommendation",
+        metavar="DEG|bin",
+        help="cameras: ray-like beams, the nearest return within +-DEG of each beam's centre; "
+        f"{WHOLE_BIN} = the nearest of the whole bin (the paper's) (default: the preset's)",
     )
     p.add_argument(
         "--mark-unseen",
-        action="store_true",
-        help="cameras: a beam mostly outside the camera's view is unknown (estimated), not a measured range_max",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="cameras: a beam mostly outside the camera's view is unknown (estimated), not a "
+        "measured range_max (default: the preset's)",
     )
 
 
-def _beam_kwargs(args: argparse.Namespace) -> dict:
-    """--aperture (degrees) and --mark-unseen as the keyword arguments of NavEnv/Pipeline/ScanConfig."""
-    a = getattr(args, "aperture", None)
-    return {
-        "aperture": None if a is None else math.radians(a),
-        "mark_unseen": bool(getattr(args, "mark_unseen", False)),
-    }
+def resolve_setup(args: argparse.Namespace) -> None:
+    """``args.setup``: the preset's Setup with every flag the user gave put over it
+    (--aperture in degrees becomes radians; ``bin`` becomes None, the whole bin)."""
+    given = {"layout": args.layout, "estimator": args.estimator, "mark_unseen": args.mark_unseen}
+    if args.aperture is not None:
+        given["aperture"] = None if args.aperture == WHOLE_BIN else math.radians(args.aperture)
+    base = SETUPS[args.preset or args.default_preset]
+    args.setup = base._replace(**{k: v for k, v in given.items() if v is not None or k == "aperture"})
 
 
 def _add_env_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--sensor", choices=SENSORS, default="laser", help="sensor the robot carries")
-    p.add_argument("--layout", choices=LAYOUTS, default=DEFAULT_LAYOUT, help="slot layout")
-    p.add_argument("--estimator", choices=ESTIMATORS, default=DEFAULT_ESTIMATOR, help="how unseen slots are estimated")
-    _add_beam_args(p)
+    add_setup_args(p)
     p.add_argument("--world", type=world_arg, default="stage", metavar="NAME|PATH", help=WORLD_HELP)
     from hsr.sim.sensors import CAMERA_MODELS
 
@@ -238,8 +261,7 @@ def cmd_train(args: argparse.Namespace) -> int:
     from hsr.rl import train
 
     config = args.config
-    meta = {"sensor": args.sensor, "layout": args.layout, "estimator": args.estimator, "world": args.world}
-    meta.update(_beam_kwargs(args))
+    meta = {"sensor": args.sensor, **args.setup._asdict(), "world": args.world}
     try:
         rec = _recorder(args, "train")
     except (TypeError, ValueError) as e:
@@ -274,6 +296,32 @@ def cmd_train(args: argparse.Namespace) -> int:
     return 0
 
 
+def setup_note(policy: str, sensor: str, setup) -> str | None:
+    """A note when a camera policy is run with another camera setup than it was trained
+    with (a policy reads its slots as trained: another layout or beam is another input).
+    None when they agree, or when the policy or the sensor is the laser."""
+    from hsr.names import CAMERAS
+    from hsr.rl.policy import load_policy_file, policy_setup
+
+    try:
+        trained = policy_setup(load_policy_file(policy)["meta"])
+    except (ValueError, FileNotFoundError):
+        return None  # the evaluation reports the bad file itself
+    if trained is None or sensor not in CAMERAS or trained == setup:
+        return None
+    named = next((k for k, v in SETUPS.items() if v == trained), None)
+    return (
+        f"policy {policy} was trained with {_describe(trained)}, this run uses {_describe(setup)}; "
+        + (f"--preset {named}" if named else "the flags --layout/--estimator/--aperture/--mark-unseen")
+        + " matches its training"
+    )
+
+
+def _describe(s) -> str:
+    ap = "whole-bin beams" if s.aperture is None else f"+-{math.degrees(s.aperture):g} deg beams"
+    return f"layout {s.layout}, estimator {s.estimator}, {ap}" + (", unseen beams estimated" if s.mark_unseen else "")
+
+
 def cmd_eval(args: argparse.Namespace) -> int:
     from hsr.rl import evaluate
 
@@ -282,6 +330,9 @@ def cmd_eval(args: argparse.Namespace) -> int:
     except (TypeError, ValueError) as e:
         print(f"hsr eval: bad --rrd option: {e}", file=sys.stderr)
         return 2
+    note = setup_note(args.policy, args.sensor, args.setup)
+    if note:
+        print(f"hsr eval: note: {note}", file=sys.stderr)
     make_env = _env_factory(args)
     try:
         report = evaluate(
@@ -308,12 +359,10 @@ def cmd_eval(args: argparse.Namespace) -> int:
             rec.close()
     report.update(
         sensor=args.sensor,
-        layout=args.layout,
-        estimator=args.estimator,
+        **args.setup._asdict(),
         world=args.world,
         camera_model=args.camera_model,
         too_close=not args.no_too_close,
-        **_beam_kwargs(args),
     )
     for r in report["repeats"]:
         print(
@@ -375,9 +424,7 @@ def cmd_scan(args: argparse.Namespace) -> int:
             camera_poses=tuple(args.camera_pose) if args.camera_pose else None,
             base_frame=args.base_frame,
             fov_deg=args.fov,
-            layout=args.layout,
-            estimator=args.estimator,
-            **_beam_kwargs(args),
+            **args.setup._asdict(),
             min_height=args.min_height,
             max_height=args.max_height,
             max_interval=args.max_interval,
@@ -412,7 +459,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     from hsr.reproduce import Protocol, plan, reproduce
     from hsr.reproduce.study import budget
 
-    kw = {"layout": args.layout, "estimator": args.estimator, **_beam_kwargs(args)}
+    kw = args.setup._asdict()
     if args.recipe is not None:
         kw["recipe"] = args.recipe
     if args.sensors:
@@ -531,8 +578,19 @@ def _table3_lines(results: dict) -> list[str]:
     return out
 
 
+class Parser(argparse.ArgumentParser):
+    """An ArgumentParser whose parsed arguments carry ``args.setup`` wherever the command took
+    the camera-setup flags (:func:`add_setup_args`): every caller of ``parse_args`` gets it."""
+
+    def parse_known_args(self, args=None, namespace=None):
+        ns, extra = super().parse_known_args(args, namespace)
+        if hasattr(ns, "default_preset"):
+            resolve_setup(ns)
+        return ns, extra
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="hsr", description="heterogeneous sensors, one laser scan")
+    parser = Parser(prog="hsr", description="heterogeneous sensors, one laser scan")
     sub = parser.add_subparsers(dest="command", required=True)
 
     t = sub.add_parser("train", help="train a Double DQN policy")
@@ -585,14 +643,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="output folder (default docs/results; with --ablation docs/results/ablation)",
     )
     r.add_argument("--quick", action="store_true", help="the whole pipeline on a tiny budget (minutes)")
-    r.add_argument("--layout", choices=LAYOUTS, default=DEFAULT_LAYOUT, help="camera slot layout")
-    r.add_argument(
-        "--estimator",
-        choices=ESTIMATORS,
-        default=PAPER_VARIANT[1],
-        help="how unseen slots are estimated (default: the paper's Algorithms 1-3)",
-    )
-    _add_beam_args(r)
+    add_setup_args(r, "paper")  # Table 3 is the paper's reading
     r.add_argument("--recipe", default=None, help="training recipe (default reproduce-v1)")
     r.add_argument(
         "--set",
@@ -708,9 +759,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     s.add_argument("--base-frame", default="base_link", help="the robot base frame (default base_link)")
     s.add_argument("--fov", type=float, default=None, help="camera FOV, degrees (default: from CameraInfo)")
-    s.add_argument("--layout", choices=LAYOUTS, default=DEFAULT_LAYOUT, help="slot layout")
-    s.add_argument("--estimator", choices=ESTIMATORS, default=DEFAULT_ESTIMATOR, help="how unseen slots are estimated")
-    _add_beam_args(s)
+    add_setup_args(s)
     s.add_argument("--min-height", type=float, default=0.05, help="lowest base-frame z kept, m (default 0.05)")
     s.add_argument("--max-height", type=float, default=0.25, help="highest base-frame z kept, m (default 0.25)")
     s.add_argument(

@@ -20,7 +20,7 @@ import sys
 import time
 from pathlib import Path
 
-from hsr.names import DEFAULT_ESTIMATOR, DEFAULT_LAYOUT, ESTIMATORS, LAYOUTS, SENSORS
+from hsr.names import SENSORS
 
 DEFAULT_SENSORS = ("laser", "camera90")
 
@@ -48,9 +48,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--policy", default=None, help="drive every sensor with this policy (a file or a shipped name) instead"
     )
-    p.add_argument("--layout", choices=LAYOUTS, default=DEFAULT_LAYOUT)
-    p.add_argument("--estimator", choices=ESTIMATORS, default=DEFAULT_ESTIMATOR)
-    from hsr.cli import WORLD_HELP, world_arg
+    from hsr.cli import WORLD_HELP, add_setup_args, world_arg
+
+    add_setup_args(p)
 
     p.add_argument("--world", type=world_arg, default="stage", metavar="NAME|PATH", help=WORLD_HELP)
     p.add_argument("--seed", type=seed_type, default=0)
@@ -106,6 +106,7 @@ def run(args: argparse.Namespace) -> int:
     if args.steps < 1:
         print("hsr demo: --steps must be >= 1", file=sys.stderr)
         return 2
+    from hsr.cli import setup_note
     from hsr.rl import evaluate, shipped_policies
     from hsr.rl.policy import resolve_policy
     from hsr.sim import NavEnv, World
@@ -135,11 +136,12 @@ def run(args: argparse.Namespace) -> int:
         for i, sensor in enumerate(args.sensor):
             policy, why = choose_policy(sensor, args.policy, shipped)
             print(f"  {sensor}: {why}", flush=True)
+            note = None if policy is None else setup_note(policy, sensor, args.setup)
+            if note:
+                print(f"  note: {note}", flush=True)
 
             def make_env(sensor=sensor):
-                return rec.wrap(
-                    NavEnv(sensor=sensor, layout=args.layout, estimator=args.estimator, world=World.load(args.world))
-                )
+                return rec.wrap(NavEnv(sensor=sensor, world=World.load(args.world), **args.setup._asdict()))
 
             first = rec.step + 1
             t0 = time.perf_counter()
@@ -187,7 +189,9 @@ def run(args: argparse.Namespace) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="hsr demo", description=__doc__.splitlines()[0])
+    from hsr.cli import Parser
+
+    parser = Parser(prog="hsr demo", description=__doc__.splitlines()[0])
     add_arguments(parser)
     return run(parser.parse_args(argv))
 

@@ -1,6 +1,7 @@
-"""hsr's vocabulary, defined once: sensors, worlds, layouts, estimators and the estimator's
-source codes (names and colours). The planner's slot count and range band are the layout's
-``PlannerSpec`` (defaults in the C++ core: ``hsr.layout.DEFAULT_PLANNER``).
+"""hsr's vocabulary, defined once: sensors, worlds, layouts, estimators, the camera setups
+(and the default one) and the estimator's source codes (names and colours). The planner's
+slot count and range band are the layout's ``PlannerSpec`` (defaults in the C++ core:
+``hsr.layout.DEFAULT_PLANNER``).
 
 No heavy imports: the CLI's argument parser reads these before anything loads pybullet or the
 C++ core. Everything else that lists one of these reads it from here.
@@ -8,6 +9,7 @@ C++ core. Everything else that lists one of these reads it from here.
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 #: The sensors hsr simulates: the laser, one depth camera of 90-180 degrees, two 180 degree
@@ -22,14 +24,46 @@ WORLDS = ("stage", "empty", "dense")
 #: Slot layouts of the cameras: the paper's (Table 1, ``hsr.PaperLayout``) first, then slots at
 #: the laser's angles (``hsr.AlignedLayout``, ours).
 LAYOUTS = ("paper", "aligned")
-DEFAULT_LAYOUT = "paper"
 #: Estimator methods: the paper's Algorithms 1-3 first, then ours (docs/method.md): exact SE(2)
 #: reprojection, and two baselines of the ablation (issue 12): ``none`` (unknown slots read
 #: range_max) and ``interpolate`` (memoryless circular interpolation of the measured slots).
 ESTIMATORS = ("paper", "reproject", "none", "interpolate")
-DEFAULT_ESTIMATOR = "reproject"
+
+
+class Setup(NamedTuple):
+    """How a camera's cloud becomes the planner's 24 slots: the four choices of hsr's camera
+    chain that change what a policy reads (docs/method.md). ``NavEnv(sensor, **s._asdict())``,
+    ``Pipeline.camera(fov, **s._asdict())`` and ``ScanConfig(..., **s._asdict())`` take them
+    as keywords; the CLI as ``--preset NAME`` and ``--layout/--estimator/--aperture/--mark-unseen``."""
+
+    layout: str  #: one of :data:`LAYOUTS`
+    estimator: str  #: one of :data:`ESTIMATORS`
+    #: ray-like beams: the nearest return within +-aperture (radians) of each beam's centre;
+    #: None = the nearest return of the whole bin (Eq. 2, the paper's)
+    aperture: float | None
+    #: a beam mostly outside the camera's view is unknown (handed to the estimator), not a
+    #: measured range_max (False: the paper's)
+    mark_unseen: bool
+
+
+#: The named setups (``--preset``):
+#: - ``paper``: the paper's reading: Table 1's slots, Eq. 2's whole-bin beams, Algorithms 1-3;
+#: - ``v1``: hsr's default until the ablation (the paper's layout and beams, our reprojection);
+#:   policies trained before 2026-12-18 were trained on it;
+#: - ``recommended``: the ablation's pick (docs/results/ablation/discussion.md): slots at the
+#:   laser's angles, reprojection, +-1 degree beams, beams outside the view estimated.
+SETUPS = {
+    "paper": Setup("paper", "paper", None, False),
+    "v1": Setup("paper", "reproject", None, False),
+    "recommended": Setup("aligned", "reproject", math.radians(1.0), True),
+}
+#: The library's default setup: it beat ``v1`` with 95 % CIs excluding 0 on 5 of 6 paired
+#: comparisons and on none was it significantly worse (docs/results/ablation/versus_v1.md).
+DEFAULT_SETUP = "recommended"
+DEFAULT = SETUPS[DEFAULT_SETUP]
+DEFAULT_LAYOUT, DEFAULT_ESTIMATOR, DEFAULT_APERTURE, DEFAULT_MARK_UNSEEN = DEFAULT
 #: A (layout, estimator) pair is a variant: the paper's reading, and the default.
-PAPER_VARIANT = ("paper", "paper")
+PAPER_VARIANT = (SETUPS["paper"].layout, SETUPS["paper"].estimator)
 DEFAULT_VARIANT = (DEFAULT_LAYOUT, DEFAULT_ESTIMATOR)
 
 

@@ -17,7 +17,7 @@ import numpy as np
 from hsr.estimator import Estimator
 from hsr.homogenize import Homogenizer, depth_to_points
 from hsr.layout import Layout, make_layout
-from hsr.names import DEFAULT_ESTIMATOR, DEFAULT_LAYOUT
+from hsr.names import DEFAULT_APERTURE, DEFAULT_ESTIMATOR, DEFAULT_LAYOUT, DEFAULT_MARK_UNSEEN
 from hsr.trace import StepTrace
 
 __all__ = ["Pipeline"]
@@ -41,7 +41,7 @@ class Pipeline:
     Args:
         layout: where the beams go (``PaperLayout`` / ``AlignedLayout``).
         extrinsics: one 4x4 camera pose in the robot base frame per camera (None = identity).
-        estimator: ``"reproject"`` or ``"paper"``.
+        estimator: one of :data:`hsr.names.ESTIMATORS` (``"paper"``: Algorithms 1-3).
         min_height, max_height: the band of robot-frame z kept by homogenization, metres.
         range_min, range_max: the planner's range band, metres; None (default): the
             layout's (``layout.range_min``, ``layout.range_max``), which must agree if given.
@@ -50,7 +50,8 @@ class Pipeline:
         n_threads: homogenization threads per camera.
         aperture, mark_unseen: every camera's :class:`~hsr.homogenize.Homogenizer` options
             (ray-like beams, radians; beams mostly outside the view read NaN = unknown, handed
-            to the estimator). Defaults: the paper's reading (whole bin, nothing marked).
+            to the estimator). Defaults: ``hsr.names.DEFAULT``'s (1 degree, marked); None and
+            False are the paper's reading (whole bin, nothing marked).
         min_depth: the homogenizers' too-close state (see :class:`~hsr.homogenize.Homogenizer`);
             None (default): off.
         estimator_options: passed to :class:`~hsr.estimator.Estimator` (e.g. ``max_age``).
@@ -69,8 +70,8 @@ class Pipeline:
         max_interval: float = math.inf,
         inter_message_lower_bound: float | Sequence[float] | None = None,
         n_threads: int = 1,
-        aperture: float | None = None,
-        mark_unseen: bool = False,
+        aperture: float | None = DEFAULT_APERTURE,
+        mark_unseen: bool = DEFAULT_MARK_UNSEEN,
         min_depth: float | None = None,
         **estimator_options: float,
     ) -> None:
@@ -112,7 +113,9 @@ class Pipeline:
         cls, fov_deg: float, extrinsic: np.ndarray | None = None, layout: str = DEFAULT_LAYOUT, **kw
     ) -> Pipeline:
         """One camera of ``fov_deg`` degrees; ``layout`` is ``"paper"`` or ``"aligned"``; the
-        layout is built with ``range_min``/``range_max`` when given."""
+        layout is built with ``range_min``/``range_max`` when given. The defaults are
+        ``hsr.names.DEFAULT``; ``Pipeline.camera(90, **hsr.names.SETUPS["paper"]._asdict())``
+        is the paper's reading."""
         return cls(make_layout(layout, fov_deg, **_band(kw)), (extrinsic,), **kw)
 
     @classmethod

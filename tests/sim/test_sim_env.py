@@ -240,7 +240,10 @@ def test_registered_id_and_module_prefix():
 
 
 def test_rig360_syncs_every_step_by_default_and_holds_when_a_camera_lags(make):
-    env = make("camera360")
+    # whole-bin beams: every slot of the rig is then measured (with mark_unseen, the default,
+    # its four seam beams are estimated: test_reproduce_ablation)
+    bins = dict(aperture=None, mark_unseen=False)
+    env = make("camera360", **bins)
     _, info = env.reset(seed=0)
     assert info["synced"] and np.all(info["source"] == 0)
     for _ in range(10):
@@ -249,7 +252,7 @@ def test_rig360_syncs_every_step_by_default_and_holds_when_a_camera_lags(make):
     assert env.pipeline.sync.dropped == (0, 0, 0, 0)
     # A 2.5 Hz back camera: every other step has no new pair; the scan is held.
     slow = Rig360Config(back_timing=FrameTiming(rate_hz=2.5, phase_s=0.0, jitter_s=0.001))
-    env = make("camera360", rig=slow)
+    env = make("camera360", rig=slow, **bins)
     _, info = env.reset(seed=0)
     synced = [info["synced"]]
     prev = info["ranges"]

@@ -35,6 +35,9 @@ from hsr.sim.world import World
 
 CAMERAS = ("camera90", "camera120", "camera150", "camera180", "camera360")
 NOISE_FREE = dict(noise_sigma=0.0, depth_resolution=0.0)
+# The references here bin whole beams and every beam in range is measured: the paper's beams,
+# not the default's ray-like ones (those are tested against numpy in test_homogenize/test_io).
+WHOLE_BIN = dict(aperture=None, mark_unseen=False)
 
 
 def _noise_free_rig() -> Rig360Config:
@@ -100,6 +103,7 @@ def test_camera_chain_is_exact(sensor, layout):
     env = NavEnv(
         sensor,
         layout=layout,
+        **WHOLE_BIN,
         world=World.stage(),
         render_backend=backend,
         camera=DepthCameraConfig(**NOISE_FREE),
@@ -135,6 +139,7 @@ def test_camera_scan_matches_the_true_laser_within_noise(sensor, layout):
     env = NavEnv(
         sensor,
         layout=layout,
+        **WHOLE_BIN,
         world=World.empty(),
         camera=cam_cfg,
         full_laser_scan=True,

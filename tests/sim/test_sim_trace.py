@@ -50,7 +50,11 @@ def test_camera_trace_against_the_stages_run_alone():
     try:
         env.reset(seed=0)
         (sc,) = env.sub_cameras
-        h = hsr.Homogenizer(env.pipeline.layout.scan_spec, sc.extrinsic, 0.05, 0.25)
+        cfg = env.config  # the default camera setup: its beam options, its layout
+        h = hsr.Homogenizer(
+            env.pipeline.layout.scan_spec, sc.extrinsic, 0.05, 0.25, aperture=cfg.aperture, mark_unseen=cfg.mark_unseen
+        )
+        layout = {"paper": hsr.PaperLayout, "aligned": hsr.AlignedLayout}[cfg.layout](90)
         for a in (0, 1, 2, 3, 4, 2, 2):
             t = env.step(a)[-1]["trace"]
             ((k, depth),) = t.depths
@@ -58,7 +62,7 @@ def test_camera_trace_against_the_stages_run_alone():
             np.testing.assert_array_equal(t.clouds[0], hsr.depth_to_points(depth, *sc.intrinsics))
             # One pinhole looking ahead: the depth path equals the cloud path bit for bit.
             np.testing.assert_array_equal(t.x, h(t.clouds[0]))
-            np.testing.assert_array_equal(t.y, hsr.PaperLayout(90).sort(t.x))
+            np.testing.assert_array_equal(t.y, layout.sort(t.x))
             assert t.stepped and t.sets == [] and t.dropped is None
     finally:
         env.close()

@@ -34,7 +34,7 @@ from hsr.io.frames import (
 )
 from hsr.io.write import ScanWriter, output_format
 from hsr.layout import DEFAULT_PLANNER, make_layout
-from hsr.names import DEFAULT_ESTIMATOR, DEFAULT_LAYOUT, ESTIMATORS, LAYOUTS
+from hsr.names import DEFAULT_APERTURE, DEFAULT_ESTIMATOR, DEFAULT_LAYOUT, DEFAULT_MARK_UNSEEN, ESTIMATORS, LAYOUTS
 from hsr.pipeline import Pipeline
 
 __all__ = ["ScanConfig", "ScanReport", "convert", "camera_fov_deg", "slot_laser_ranges", "fidelity"]
@@ -59,12 +59,15 @@ class ScanConfig:
     base_frame: str = "base_link"  #: the robot base (x forward, y left, z up); the scan's frame
     tf_topic: str = "/tf_static"
     fov_deg: float | None = None  #: one camera: None = from CameraInfo (required for clouds)
+    #: layout, estimator, aperture, mark_unseen: the camera setup (hsr.names.Setup), by default
+    #: hsr.names.DEFAULT; ``**hsr.names.SETUPS["paper"]._asdict()`` is the paper's reading
     layout: str = DEFAULT_LAYOUT  #: one of hsr.names.LAYOUTS
     estimator: str = DEFAULT_ESTIMATOR  #: one of hsr.names.ESTIMATORS
     #: ray-like beams, radians: the nearest return within +-aperture of each beam's centre
-    #: (hsr.Homogenizer); None = the whole bin (the paper's)
-    aperture: float | None = None
-    mark_unseen: bool = False  #: a beam mostly outside the camera's view is unknown, not measured
+    #: (hsr.Homogenizer); None = the whole bin (the paper's). Default 1 degree.
+    aperture: float | None = DEFAULT_APERTURE
+    #: a beam mostly outside the camera's view is unknown, not measured (False: the paper's)
+    mark_unseen: bool = DEFAULT_MARK_UNSEEN
     min_height: float = 0.05  #: the band of base-frame z kept (the simulator's defaults)
     max_height: float = 0.25
     range_min: float = DEFAULT_PLANNER.range_min  #: the planner's range band (0.12, 3.5 m)

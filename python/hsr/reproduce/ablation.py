@@ -30,7 +30,7 @@ from typing import NamedTuple
 import numpy as np
 
 from hsr._io import atomic_write
-from hsr.names import CAMERAS, DEFAULT_ESTIMATOR, DEFAULT_LAYOUT, ESTIMATORS, LAYOUTS
+from hsr.names import CAMERAS, ESTIMATORS, LAYOUTS, SETUPS, Setup
 from hsr.reproduce.jobs import Job, cached_result
 from hsr.reproduce.runner import run_jobs
 from hsr.reproduce.study import (
@@ -63,9 +63,16 @@ class Cell(NamedTuple):
         ap = "bin" if self.aperture_deg is None else f"{self.aperture_deg:g}deg"
         return f"{self.layout}/{self.estimator}/{ap}" + ("/unseen" if self.mark_unseen else "")
 
+    @classmethod
+    def of(cls, setup: Setup) -> Cell:
+        """The cell of a camera setup (``hsr.names.SETUPS``; its aperture is in radians)."""
+        ap = None if setup.aperture is None else round(math.degrees(setup.aperture), 9)
+        return cls(setup.layout, setup.estimator, ap, setup.mark_unseen)
+
 
 #: The cells every other is compared with, paired (``versus_<key>.md``): no estimation (does
-#: estimation help?) and the library's default configuration (does a cell beat it?).
+#: estimation help?) and ``v1``, the library's default before this ablation (does a cell beat
+#: it? the one that did is now ``hsr.names.DEFAULT``).
 #: key -> (cell, title, what it is)
 BASELINES = {
     "none": (
@@ -73,10 +80,10 @@ BASELINES = {
         "Against no estimation",
         "the paper layout, unknown slots read range_max",
     ),
-    "default": (
-        Cell(DEFAULT_LAYOUT, DEFAULT_ESTIMATOR, None, False),
-        "Against the default",
-        "the library's default configuration, hsr.names.DEFAULT_VARIANT",
+    "v1": (
+        Cell.of(SETUPS["v1"]),
+        "Against v1, the default before the ablation",
+        "hsr's default configuration before this ablation, hsr.names.SETUPS['v1']",
     ),
 }
 

@@ -124,21 +124,24 @@ def _world_name(p: dict) -> str:
     return w["name"] if isinstance(w, dict) else w
 
 
+def _setup(p: dict) -> dict:
+    """A job's camera setup (hsr.names.Setup's fields). The homogenizer options are in a
+    job's parameters only when set (the ablation's cells), so the paper's jobs keep their
+    keys; absent, they are the paper's (whole bin, nothing marked), not the library default."""
+    return {
+        "layout": p["layout"],
+        "estimator": p["estimator"],
+        "aperture": p.get("aperture"),
+        "mark_unseen": bool(p.get("mark_unseen", False)),
+    }
+
+
 def _make_env(p: dict):
     from hsr.sim import NavEnv, World
 
     w = p.get("world", "stage")  # a built-in name, or a world file's World.to_dict()
     world = World.from_dict(w) if isinstance(w, dict) else World.named(w)
-    # The homogenizer options are in a job's parameters only when set (the ablation's cells):
-    # the paper's jobs keep their keys.
-    return NavEnv(
-        sensor=p["sensor"],
-        layout=p["layout"],
-        estimator=p["estimator"],
-        world=world,
-        aperture=p.get("aperture"),
-        mark_unseen=bool(p.get("mark_unseen", False)),
-    )
+    return NavEnv(sensor=p["sensor"], world=world, **_setup(p))
 
 
 # --------------------------------------------------------------------------- the RL engine
@@ -187,7 +190,7 @@ def _train(job: Job, cache: Path) -> dict:
 
     p = job.params
     out = cache / job.key
-    meta = {"sensor": p["sensor"], "layout": p["layout"], "estimator": p["estimator"], "world": _world_name(p)}
+    meta = {"sensor": p["sensor"], **_setup(p), "world": _world_name(p)}
     res = run_training(lambda: _make_env(p), p["steps"], out, p["config"], p.get("checkpoint_every", 10_000), meta)
     # Per-goal successes and collisions over the whole run (the paper's Fig. 9).
     succ, coll = None, None

@@ -24,6 +24,7 @@ from pathlib import Path
 import torch
 
 from hsr._io import atomic_write
+from hsr.names import CAMERAS, Setup
 from hsr.rl.agent import DDQNAgent
 from hsr.rl.config import DDQNConfig
 
@@ -206,6 +207,15 @@ def load_state_checked(module: torch.nn.Module, state: object, path, what: str) 
             shape = tuple(v.shape) if torch.is_tensor(v) else type(v).__name__
             raise ValueError(f"{path}: {what} {k!r} has shape {shape}, the network needs {tuple(t.shape)}")
     module.load_state_dict(state)
+
+
+def policy_setup(meta: Mapping) -> Setup | None:
+    """The camera setup a policy was trained with, from its meta; None for a policy trained
+    on the laser (no setup) or whose meta does not say. Policies from before the homogenizer
+    options were recorded were trained with the paper's beams (whole bin, nothing marked)."""
+    if meta.get("sensor") not in CAMERAS or "layout" not in meta or "estimator" not in meta:
+        return None
+    return Setup(meta["layout"], meta["estimator"], meta.get("aperture"), bool(meta.get("mark_unseen", False)))
 
 
 def load_policy(

@@ -29,8 +29,10 @@ from hsr._checks import optional_instance as _check_type
 from hsr._checks import positive as _check_positive
 from hsr.layout import DEFAULT_PLANNER, make_layout
 from hsr.names import (
+    DEFAULT_APERTURE,
     DEFAULT_ESTIMATOR,
     DEFAULT_LAYOUT,
+    DEFAULT_MARK_UNSEEN,
     ESTIMATORS,
     LAYOUTS,
     PRIOR,
@@ -115,9 +117,12 @@ class NavEnvConfig:
     #: ``"laser"``, ``"camera90"`` ... ``"camera180"`` or ``"camera360"`` (two 180-degree
     #: cameras, front and back): :data:`hsr.names.SENSORS`
     sensor: str = "laser"
-    #: cameras: ``"paper"`` (Table 1) or ``"aligned"`` (slots at the laser's angles)
+    #: cameras: ``"paper"`` (Table 1) or ``"aligned"`` (slots at the laser's angles). This and
+    #: the next three fields are a camera setup (:class:`hsr.names.Setup`); their defaults are
+    #: ``hsr.names.DEFAULT`` (the ablation's recommendation), and
+    #: ``NavEnv(sensor, **hsr.names.SETUPS["paper"]._asdict())`` is the paper's reading.
     layout: str = DEFAULT_LAYOUT
-    #: cameras: ``"paper"`` (Algorithms 1-3) or ``"reproject"``
+    #: cameras: :data:`hsr.names.ESTIMATORS` (``"paper"``: Algorithms 1-3)
     estimator: str = DEFAULT_ESTIMATOR
     #: the arena; None = ``World.stage()``
     world: World | None = None
@@ -154,11 +159,11 @@ class NavEnvConfig:
     #: passed to ``hsr.Estimator`` (e.g. ``{"max_age": 50}``)
     estimator_options: dict | None = None
     #: cameras: ray-like beams, radians: a beam keeps the returns within +-aperture of its
-    #: centre angle (``hsr.Homogenizer``); None = the whole bin (the paper's)
-    aperture: float | None = None
+    #: centre angle (``hsr.Homogenizer``); None = the whole bin (the paper's). Default 1 degree.
+    aperture: float | None = DEFAULT_APERTURE
     #: cameras: beams mostly outside the view are unknown (NaN, handed to the estimator)
     #: instead of a "measured" range_max; False = the paper's
-    mark_unseen: bool = False
+    mark_unseen: bool = DEFAULT_MARK_UNSEEN
     #: ``numThreads`` of ``p.rayTestBatch`` (-1: single-threaded)
     ray_threads: int = -1
     #: also put the 360-ray laser scan in ``info["laser_scan_360"]`` (the 24 beams are then its
