@@ -347,3 +347,25 @@ def test_unseen_beams_of_one_sub_camera_do_not_blank_the_merged_scan():
             env.close()
         assert seen.any() and not seen.all()
         np.testing.assert_array_equal(src == 0, seen, err_msg=sensor)
+
+
+def test_fidelity_table_rows_have_a_total_order():
+    # whole bin, then apertures wide to thin, whatever order the rows come in (the key once tied
+    # the whole bin with 1 degree, so the table's order followed a set's)
+    from hsr.reproduce.ablation import _fidelity_md
+
+    def rows(ap, unseen):
+        base = {"layout": "aligned", "estimator": "reproject", "aperture_deg": ap, "mark_unseen": unseen}
+        return [
+            {**base, "sensor": "camera90", "slots": split, "count": 1, "mae": 0.1, "median": 0.1}
+            for split in ("measured", "estimated", "all")
+        ]
+
+    cells = [(ap, u) for ap in (None, 2.0, 1.0) for u in (False, True)]
+    want = ["bin | no", "bin | yes", "2° | no", "2° | yes", "1° | no", "1° | yes"]
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        order = rng.permutation(len(cells))
+        lines = _fidelity_md([r for i in order for r in rows(*cells[i])]).splitlines()
+        got = [ln.split(" | ", 3)[2] + " | " + ln.split(" | ")[3] for ln in lines if ln.startswith("| aligned")]
+        assert got == want

@@ -417,7 +417,8 @@ def _fidelity_md(rows: list[dict]) -> str:
     ]
     keys = sorted(
         {k[:4] for k in idx},
-        key=lambda k: (LAYOUTS.index(k[0]), ESTIMATORS.index(k[1]), -1 if k[2] is None else -k[2], k[3]),
+        # whole bin first, then the apertures from wide to thin (a total order: set order varies)
+        key=lambda k: (LAYOUTS.index(k[0]), ESTIMATORS.index(k[1]), (0, 0.0) if k[2] is None else (1, -k[2]), k[3]),
     )
     for k in keys:
         cells = []
