@@ -206,11 +206,10 @@ def add_setup_args(p: argparse.ArgumentParser, preset: str = DEFAULT_SETUP) -> N
 def resolve_setup(args: argparse.Namespace) -> None:
     """``args.setup``: the preset's Setup with every flag the user gave put over it
     (--aperture in degrees becomes radians; ``bin`` becomes None, the whole bin)."""
-    given = {"layout": args.layout, "estimator": args.estimator, "mark_unseen": args.mark_unseen}
+    given = {k: getattr(args, k) for k in ("layout", "estimator", "mark_unseen") if getattr(args, k) is not None}
     if args.aperture is not None:
         given["aperture"] = None if args.aperture == WHOLE_BIN else math.radians(args.aperture)
-    base = SETUPS[args.preset or args.default_preset]
-    args.setup = base._replace(**{k: v for k, v in given.items() if v is not None or k == "aperture"})
+    args.setup = SETUPS[args.preset or args.default_preset]._replace(**given)
 
 
 def _add_env_args(p: argparse.ArgumentParser) -> None:

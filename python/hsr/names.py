@@ -45,6 +45,12 @@ class Setup(NamedTuple):
     #: measured range_max (False: the paper's)
     mark_unseen: bool
 
+    @classmethod
+    def from_mapping(cls, d) -> Setup:
+        """From a job's parameters or a policy's meta. Absent homogenizer options are the
+        paper's (whole bin, nothing marked): what ran before they were recorded."""
+        return cls(d["layout"], d["estimator"], d.get("aperture"), bool(d.get("mark_unseen", False)))
+
 
 #: The named setups (``--preset``):
 #: - ``paper``: the paper's reading: Table 1's slots, Eq. 2's whole-bin beams, Algorithms 1-3;

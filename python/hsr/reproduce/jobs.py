@@ -41,7 +41,7 @@ from pathlib import Path
 import numpy as np
 
 from hsr._io import atomic_write
-from hsr.names import SOURCE_NAMES  # hsr.Source codes, by value
+from hsr.names import SOURCE_NAMES, Setup  # SOURCE_NAMES: hsr.Source codes, by value
 
 #: Bumped when a job's computation changes in a way its parameters do not show.
 JOB_VERSION = 1
@@ -128,12 +128,7 @@ def _setup(p: dict) -> dict:
     """A job's camera setup (hsr.names.Setup's fields). The homogenizer options are in a
     job's parameters only when set (the ablation's cells), so the paper's jobs keep their
     keys; absent, they are the paper's (whole bin, nothing marked), not the library default."""
-    return {
-        "layout": p["layout"],
-        "estimator": p["estimator"],
-        "aperture": p.get("aperture"),
-        "mark_unseen": bool(p.get("mark_unseen", False)),
-    }
+    return Setup.from_mapping(p)._asdict()
 
 
 def _make_env(p: dict):

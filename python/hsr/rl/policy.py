@@ -215,7 +215,7 @@ def policy_setup(meta: Mapping) -> Setup | None:
     options were recorded were trained with the paper's beams (whole bin, nothing marked)."""
     if meta.get("sensor") not in CAMERAS or "layout" not in meta or "estimator" not in meta:
         return None
-    return Setup(meta["layout"], meta["estimator"], meta.get("aperture"), bool(meta.get("mark_unseen", False)))
+    return Setup.from_mapping(meta)
 
 
 def load_policy(
