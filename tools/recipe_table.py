@@ -20,6 +20,7 @@ ROOT = Path(__file__).resolve().parent.parent / "docs" / "results" / "recipes"
 #: the folders, in the table's order (TAG of ROOT/TAG and ROOT/validation/TAG)
 TAGS = (
     "reproduce-v1-laser",
+    "reproduce-v1-144k-laser",
     "fast-laser",
     "fast-t2000-laser",
     "lean-laser",
