@@ -1,4 +1,4 @@
-"""The recipe comparison table of docs/rl.md and docs/results/recipes/README.md, from the
+"""The recipe comparison table of docs/results/recipes/README.md (docs/rl.md links it), from the
 committed `hsr reproduce` outputs: docs/results/recipes/TAG (evaluation seed 0, the reported
 one) and docs/results/recipes/validation/TAG (evaluation seed 1, on which the recipe was
 chosen). The recipe's settings come from each folder's results.json (its protocol), the
