@@ -60,6 +60,34 @@ def test_train_set_errors_are_named(tmp_path, item, words):
     assert not (tmp_path / "run" / "policy.pt").exists()
 
 
+@pytest.mark.parametrize(
+    "item,words",
+    [
+        ("distance_base=0", ["--reward", "distance_base", "> 0"]),
+        ("distance_base=inf", ["--reward", "distance_base", "finite"]),
+        ("goal_bonus=abc", ["--reward", "goal_bonus=abc"]),
+        ("bogus=1", ["--reward", "bogus", "unknown"]),
+        ("goal_bonus", ["--reward", "KEY=VALUE"]),
+    ],
+)
+@pytest.mark.parametrize("command", ["train", "eval"])
+def test_reward_errors_are_named(tmp_path, item, words, command):
+    args = (*TRAIN, "--out", tmp_path / "run") if command == "train" else ("eval", "--policy", "laser")
+    refused(hsr(*args, "--reward", item), *words)
+    assert not (tmp_path / "run").exists()
+
+
+def test_resume_with_another_reward_is_refused(finished_run, tmp_path):
+    import shutil
+
+    out = tmp_path / "copy"
+    shutil.copytree(finished_run, out)
+    rows = _rows(out / "metrics.csv")
+    args = ("train", "--steps", "300", "--quiet", "--out", out, "--world", "empty", "--set", "hidden=[8]", "--resume")
+    refused(hsr(*args, "--reward", "distance_base=1", timeout=300), "reward", "distance_base")
+    assert _rows(out / "metrics.csv") == rows
+
+
 def test_set_takes_a_bare_word_for_a_string_field(tmp_path):
     """target_update=polyak (no JSON quotes) is accepted; the run itself is checked by
     test_rl, so a 1-step budget shows the flag got through."""

@@ -274,6 +274,44 @@ def test_plan_has_every_test_of_the_paper():
     assert aligned.transfer["laser", 0, "laser"].key == p.transfer["laser", 0, "laser"].key
 
 
+def test_reward_overrides_are_other_jobs_and_reach_the_environment(tmp_path, capsys):
+    """Protocol.reward (--reward): a changed reward is in every job's parameters (other cache
+    keys); ROBOTIS's reward, left alone, adds nothing, so the committed jobs keep their keys."""
+    from hsr.cli import main
+    from hsr.reproduce.jobs import _make_env
+    from hsr.sim import RewardConfig
+
+    base = plan(Protocol(sensors=("laser", "camera90"), seeds=(0,)))
+    assert all("reward" not in j.params for j in base.all())
+    flat = plan(Protocol(sensors=("laser", "camera90"), seeds=(0,), reward={"distance_base": 1}))
+    trainings_and_evals = [j for j in flat.all() if j.kind != "estimation"]
+    assert all(j.params["reward"] == {"distance_base": 1.0} for j in trainings_and_evals)
+    assert not {j.key for j in trainings_and_evals} & {j.key for j in base.all()}
+    assert "reward distance_base=1" in flat.train["laser", 0].describe()
+    env = _make_env(flat.train["camera90", 0].params)
+    try:
+        assert env.reward_config == RewardConfig(distance_base=1.0)
+    finally:
+        env.close()
+    for bad in ({"nonsense": 1}, {"distance_base": 0}, [("distance_base", 1)]):
+        with pytest.raises(ValueError):
+            Protocol(reward=bad)
+    # through the CLI: checked when parsed (exit 2 naming the flag and the field)
+    assert (
+        main(["reproduce", "--plan", "--sensors", "laser", "--reward", "distance_base=1", "--out", str(tmp_path)]) == 0
+    )
+    assert f"{len(plan(Protocol(sensors=('laser',))).all())} jobs" in capsys.readouterr().out
+    for bad, word in (
+        ("distance_base=-1", "distance_base"),
+        ("nonsense=1", "nonsense"),
+        ("distance_base", "KEY=VALUE"),
+    ):
+        with pytest.raises(SystemExit) as info:
+            main(["reproduce", "--plan", "--reward", bad, "--out", str(tmp_path)])
+        err = capsys.readouterr().err
+        assert info.value.code == 2 and "--reward" in err and word in err
+
+
 def test_budget_counts_cached_jobs_and_uses_measured_rates(tmp_path):
     from hsr.reproduce.jobs import result_path
     from hsr.reproduce.study import DEFAULT_RATES, budget

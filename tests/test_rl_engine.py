@@ -240,6 +240,21 @@ def test_resume_refusals(tmp_path):
     train(Corridor, 200, run, SMALL, checkpoint_every=100, progress=False, meta={"sensor": "laser", "layout": "paper"})
     with pytest.raises(ValueError, match="sensor 'laser', not 'camera90'"):
         train(Corridor, 400, run, SMALL, resume=True, progress=False, meta={"sensor": "camera90", "layout": "paper"})
+    # a changed reward is another run; absent means ROBOTIS's (a run made before the field)
+    with pytest.raises(ValueError, match="reward .*distance_base"):
+        train(
+            Corridor,
+            400,
+            run,
+            SMALL,
+            resume=True,
+            progress=False,
+            meta={"sensor": "laser", "reward": {"distance_base": 1.0}},
+        )
+    flat = tmp_path / "flat"
+    train(Corridor, 200, flat, SMALL, checkpoint_every=100, progress=False, meta={"reward": {"distance_base": 1.0}})
+    with pytest.raises(ValueError, match="reward"):
+        train(Corridor, 400, flat, SMALL, resume=True, progress=False, meta={})
     with pytest.raises(ValueError, match="layout"):
         train(Corridor, 400, run, SMALL, resume=True, progress=False, meta={"sensor": "laser", "layout": "aligned"})
     with pytest.raises(ValueError, match="lr=0.001, not 0.002"):

@@ -90,8 +90,47 @@ def parse_overrides(items: list[str]) -> dict:
     return out
 
 
+def reward_item(text: str) -> tuple[str, float]:
+    """``--reward KEY=VALUE``: one RewardConfig field (docs/sim.md), checked when parsed."""
+    from dataclasses import fields
+
+    from hsr.sim import RewardConfig
+
+    names = [f.name for f in fields(RewardConfig)]
+    key, eq, value = text.partition("=")
+    key = key.strip()
+    if not eq or not key:
+        raise argparse.ArgumentTypeError(f"expected KEY=VALUE, got {text!r}")
+    if key not in names:
+        raise argparse.ArgumentTypeError(f"unknown field {key!r} (RewardConfig fields: {', '.join(names)})")
+    try:
+        v = float(value)
+        RewardConfig(**{key: v})  # its own checks (finite; distance_base > 0)
+    except (TypeError, ValueError) as e:
+        raise argparse.ArgumentTypeError(f"{text!r}: {e}") from None
+    return key, v
+
+
+def reward_overrides(args: argparse.Namespace) -> dict:
+    """The --reward items as a dict of RewardConfig fields (the last of a repeated key wins)."""
+    return dict(getattr(args, "reward", None) or [])
+
+
+def _add_reward_arg(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--reward",
+        type=reward_item,
+        action="append",
+        metavar="KEY=VALUE",
+        help="override a field of the ROBOTIS reward (hsr.sim.RewardConfig, docs/sim.md), e.g. "
+        "distance_base=1 (no distance factor)",
+    )
+
+
 def _env_factory(args: argparse.Namespace):
-    from hsr.sim import NavEnv, World
+    from hsr.sim import NavEnv, RewardConfig, World
+
+    reward = RewardConfig(**reward_overrides(args))
 
     def make():
         return NavEnv(
@@ -99,6 +138,7 @@ def _env_factory(args: argparse.Namespace):
             world=World.load(args.world),
             camera_model=getattr(args, "camera_model", "ideal"),
             too_close=not getattr(args, "no_too_close", False),
+            reward=reward,
             **args.setup._asdict(),
         )
 
@@ -229,6 +269,7 @@ def _add_env_args(p: argparse.ArgumentParser) -> None:
         action="store_true",
         help="cameras: read pixels nearer than Min-Z as no return (range_max), not range_min",
     )
+    _add_reward_arg(p)
 
 
 def _train_config(args: argparse.Namespace) -> None:
@@ -261,6 +302,8 @@ def cmd_train(args: argparse.Namespace) -> int:
 
     config = args.config
     meta = {"sensor": args.sensor, **args.setup._asdict(), "world": args.world}
+    if reward_overrides(args):
+        meta["reward"] = reward_overrides(args)
     try:
         rec = _recorder(args, "train")
     except (TypeError, ValueError) as e:
@@ -479,6 +522,8 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         except ValueError as e:
             print(f"hsr reproduce: --set: {e}", file=sys.stderr)
             return 2
+    if args.reward:
+        kw["reward"] = reward_overrides(args)
     for name in ("repeats", "finetune_minutes", "eval_minutes", "precision_minutes", "eval_seed"):
         if getattr(args, name) is not None:
             kw[name] = getattr(args, name)
@@ -650,6 +695,7 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="KEY=VALUE",
         help="override a DDQNConfig field over the recipe (Protocol.ddqn; part of every job's cache key)",
     )
+    _add_reward_arg(r)
     r.add_argument("--world", type=world_arg, default="stage", metavar="NAME|PATH", help=WORLD_HELP)
     r.add_argument("--sensors", default=None, metavar="LIST", help="comma-separated subset of the sensors")
     r.add_argument(

@@ -100,6 +100,25 @@ def test_goal_reached_reward_and_new_goal(make):
     assert obs[25] == pytest.approx(info["goal_distance"] / env.world.diagonal)
 
 
+@pytest.mark.parametrize("base", [1.0, 0.5, 3.0])
+def test_distance_base_scales_the_heading_reward(make, base):
+    """The same straight run to goal 0 as above with RewardConfig(distance_base=base): each
+    step earns 5 * base ** (d / 0.6) (closed form; base 1 is no distance factor)."""
+    env = make("laser", world=World.empty(), reward=RewardConfig(distance_base=base))
+    env.reset(seed=0, options={"goal_index": 0})
+    for k in range(1, 14):
+        _, r, _, _, info = env.step(STRAIGHT)
+        d = 0.6 - 0.03 * k
+        assert info["goal_distance"] == pytest.approx(d)
+        assert r == pytest.approx(5.0 * base ** (d / 0.6))
+
+
+@pytest.mark.parametrize("bad", [0.0, -2.0, float("nan"), float("inf")])
+def test_distance_base_must_be_positive_and_finite(bad):
+    with pytest.raises(ValueError, match="distance_base"):
+        RewardConfig(distance_base=bad)
+
+
 def test_collision_terminates_with_the_penalty(make):
     """From (2.0, 0) facing the east wall (inner face x = 2.5): clearance 0.5 - 0.03 k falls
     below 0.15 at k = 12 (0.14 m; 0.17 m at k = 11)."""

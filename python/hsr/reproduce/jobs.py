@@ -75,6 +75,8 @@ class Job:
         opts = (f", aperture {math.degrees(p['aperture']):g} deg" if "aperture" in p else "") + (
             ", unseen marked" if p.get("mark_unseen") else ""
         )
+        if p.get("reward"):
+            opts += ", reward " + ", ".join(f"{k}={v:g}" for k, v in p["reward"].items())
         if self.kind == "train":
             return f"train {p['sensor']} seed {p['config'].get('seed', 0)}{opts}"
         if self.kind == "eval":
@@ -132,11 +134,12 @@ def _setup(p: dict) -> dict:
 
 
 def _make_env(p: dict):
-    from hsr.sim import NavEnv, World
+    from hsr.sim import NavEnv, RewardConfig, World
 
     w = p.get("world", "stage")  # a built-in name, or a world file's World.to_dict()
     world = World.from_dict(w) if isinstance(w, dict) else World.named(w)
-    return NavEnv(sensor=p["sensor"], world=world, **_setup(p))
+    # "reward" (RewardConfig overrides) is in a job's parameters only when changed
+    return NavEnv(sensor=p["sensor"], world=world, reward=RewardConfig(**p.get("reward", {})), **_setup(p))
 
 
 # --------------------------------------------------------------------------- the RL engine
@@ -185,7 +188,12 @@ def _train(job: Job, cache: Path) -> dict:
 
     p = job.params
     out = cache / job.key
-    meta = {"sensor": p["sensor"], **_setup(p), "world": _world_name(p)}
+    meta = {
+        "sensor": p["sensor"],
+        **_setup(p),
+        "world": _world_name(p),
+        **({"reward": p["reward"]} if "reward" in p else {}),
+    }
     res = run_training(lambda: _make_env(p), p["steps"], out, p["config"], p.get("checkpoint_every", 10_000), meta)
     # Per-goal successes and collisions over the whole run (the paper's Fig. 9).
     succ, coll = None, None

@@ -76,6 +76,8 @@ class Protocol:
     seeds: tuple[int, ...] = (0, 1, 2, 3, 4)  #: training seeds: one policy per sensor and seed
     recipe: str = "reproduce-v1"  #: training recipe (:func:`recipes`), DDQNConfig overrides
     ddqn: dict = field(default_factory=dict)  #: further DDQNConfig overrides, over the recipe
+    #: RewardConfig overrides (training and fine-tuning learn from it); empty = ROBOTIS's reward
+    reward: dict = field(default_factory=dict)
     checkpoint_every: int = 10_000  #: training steps between checkpoints (resume granularity)
     repeats: int = 5  #: repeats per evaluation (the paper: 5)
     eval_minutes: float = 5.0  #: Tests 1, 2, 4 and the transfer matrix (the paper: 5)
@@ -125,6 +127,7 @@ class Protocol:
         if not isinstance(self.ddqn, dict):
             raise ValueError(f"ddqn must be a dict of DDQNConfig overrides, got {self.ddqn!r}")
         self.config(0)  # ValueError names the field
+        self.reward_config()  # likewise
 
     @classmethod
     def quick(cls, **overrides) -> Protocol:
@@ -152,6 +155,19 @@ class Protocol:
         return DDQNConfig.from_dict(
             {**DDQNConfig().to_dict(), **recipes()[self.recipe], **self.ddqn, "seed": seed}
         ).to_dict()
+
+    def reward_config(self):
+        """The environment's RewardConfig: ROBOTIS's, with ``reward`` over it."""
+        from dataclasses import fields as dc_fields
+
+        from hsr.sim import RewardConfig
+
+        if not isinstance(self.reward, dict):
+            raise ValueError(f"reward must be a dict of RewardConfig overrides, got {self.reward!r}")
+        unknown = set(self.reward) - {f.name for f in dc_fields(RewardConfig)}
+        if unknown:
+            raise ValueError(f"reward: unknown RewardConfig fields {sorted(unknown)}")
+        return RewardConfig(**self.reward)
 
     def to_dict(self) -> dict:
         d = asdict(self)
@@ -197,7 +213,7 @@ def env_params(protocol: Protocol, sensor: str, layout: str | None = None, estim
     pr = protocol
     # The laser has no layout or estimator: its jobs are shared by every protocol variant.
     if sensor == "laser":
-        return {"layout": IDLE_VARIANT[0], "estimator": IDLE_VARIANT[1], "world": pr.world}
+        return _with_reward(pr, {"layout": IDLE_VARIANT[0], "estimator": IDLE_VARIANT[1], "world": pr.world})
     out = {"layout": layout or pr.layout, "estimator": estimator or pr.estimator, "world": pr.world}
     # A layout with no unknown slot (two 180-degree cameras, in either layout) never runs the
     # estimator, so its jobs are shared by every estimator, under IDLE_VARIANT's name, unless
@@ -208,6 +224,13 @@ def env_params(protocol: Protocol, sensor: str, layout: str | None = None, estim
         out["aperture"] = float(pr.aperture)
     if pr.mark_unseen:
         out["mark_unseen"] = True
+    return _with_reward(pr, out)
+
+
+def _with_reward(pr: Protocol, out: dict) -> dict:
+    # Only a changed reward enters a job's parameters, so ROBOTIS's jobs keep their keys.
+    if pr.reward:
+        out["reward"] = {k: float(pr.reward[k]) for k in sorted(pr.reward)}
     return out
 
 
@@ -751,6 +774,7 @@ def _readme(out: Path, results: dict) -> str:
         f"{pr['train_steps']:,} environment steps each ({pr['train_steps'] * 0.2 / 3600:.1f} simulated "
         f"hours), recipe `{pr.get('recipe', 'reproduce-v1')}`"
         + (f" with {json.dumps(pr['ddqn'])}" if pr.get("ddqn") else "")
+        + (f", reward {json.dumps(pr['reward'])} over ROBOTIS's (docs/sim.md)" if pr.get("reward") else "")
         + ". The policy evaluated is "
         "the one at the end of training (no checkpoint selection).",
         f"- Tests 1, 2, 4 and the transfer matrix: {pr['repeats']} repeats × {pr['eval_minutes']:g} "

@@ -46,7 +46,9 @@ POLICY_NAME = "policy.pt"
 METRICS_NAME = "metrics.csv"
 RUN_FILES = (CHECKPOINT_NAME, POLICY_NAME, METRICS_NAME)
 #: the run's description (``meta``) a resumed run must match
-RUN_FIELDS = ("sensor", "layout", "estimator", "world", "aperture", "mark_unseen")
+RUN_FIELDS = ("sensor", "layout", "estimator", "world", "aperture", "mark_unseen", "reward")
+#: what a field absent from ``meta`` means (a run made before the field, or left at its default)
+RUN_DEFAULTS = {"reward": {}}
 
 
 def observation_layout(env) -> str:
@@ -218,10 +220,14 @@ def _check_resume(out: Path, blob: dict | None, config: DDQNConfig | None, meta:
                     f"{name}={saved.get(name)!r}, not {value!r}"
                 )
     for name in RUN_FIELDS:
-        if name in meta and name in blob["meta"] and blob["meta"][name] != meta[name]:
-            raise ValueError(
-                f"--resume: the checkpoint in {out} was trained with {name} {blob['meta'][name]!r}, not {meta[name]!r}"
-            )
+        if name in RUN_DEFAULTS:
+            mine, theirs = meta.get(name, RUN_DEFAULTS[name]), blob["meta"].get(name, RUN_DEFAULTS[name])
+        elif name in meta and name in blob["meta"]:
+            mine, theirs = meta[name], blob["meta"][name]
+        else:
+            continue
+        if mine != theirs:
+            raise ValueError(f"--resume: the checkpoint in {out} was trained with {name} {theirs!r}, not {mine!r}")
 
 
 def train(

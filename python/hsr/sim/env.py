@@ -69,12 +69,14 @@ class RewardConfig:
     """The ROBOTIS turtlebot3_dqn stage reward (see docs/sim.md), the same for every sensor.
 
     Each step that neither collides nor reaches the goal earns
-    ``heading_scale * yaw_reward * 2 ** (distance / goal_start_distance)``, where
+    ``heading_scale * yaw_reward * distance_base ** (distance / goal_start_distance)``, where
     ``yaw_reward = 1 - 2 |wrap(heading - w * heading_per_angular_velocity)| / pi`` is in
     [-1, 1]: each action "aims" at a heading proportional to its angular velocity w (ROBOTIS:
     22.5 degrees per 0.75 rad/s, i.e. pi/6 s), and is rewarded by how close the goal's heading
     (after the step) is to that aim. ``goal_start_distance`` is the distance to the goal when it
-    was set, so the factor runs from 2 (at the start) to 1 (at the goal), as in ROBOTIS.
+    was set, so with ROBOTIS's ``distance_base`` of 2 the factor runs from 2 (at the start) to
+    1 (at the goal): the heading is worth more far from the goal. ``distance_base`` 1 drops the
+    factor; below 1 it grows towards the goal instead (not in ROBOTIS; a training knob).
     A reached goal gives ``+goal_bonus`` and a collision ``-collision_penalty`` instead.
     """
 
@@ -82,6 +84,8 @@ class RewardConfig:
     goal_bonus: float = 200.0  #: ROBOTIS: +200 on the step that reaches the goal
     collision_penalty: float = 200.0  #: ROBOTIS: -200 on the step that collides
     heading_per_angular_velocity: float = math.pi / 6  #: seconds: action w "aims" at w * this
+    #: ROBOTIS: 2 ** (distance / goal_start_distance); the factor at the start of a goal (> 0)
+    distance_base: float = 2.0
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
@@ -91,6 +95,8 @@ class RewardConfig:
             if not math.isfinite(float(v)):
                 raise ValueError(f"reward.{f.name} must be finite, got {v}")
             object.__setattr__(self, f.name, float(v))
+        if self.distance_base <= 0:
+            raise ValueError(f"reward.distance_base must be > 0, got {self.distance_base}")
 
     def yaw_reward(self, heading: float, angular_velocity: float) -> float:
         """1 when the action turns exactly towards the goal, -1 when exactly away."""
@@ -480,7 +486,8 @@ class NavEnv(gym.Env):
             self._set_goal(self._next_goal())
             distance, heading = self._goal_geometry()
         else:
-            progress = 2.0 ** (distance / self._goal_start_distance)  # 2 at the start, 1 at the goal
+            # ROBOTIS's 2 at the start of a goal, 1 at the goal (distance_base 2)
+            progress = rc.distance_base ** (distance / self._goal_start_distance)
             reward = rc.heading_scale * rc.yaw_reward(heading, w) * progress
         terminated = bool(collision)
         truncated = (not terminated) and self._steps >= self.max_steps
