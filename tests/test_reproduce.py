@@ -312,6 +312,27 @@ def test_reward_overrides_are_other_jobs_and_reach_the_environment(tmp_path, cap
         assert info.value.code == 2 and "--reward" in err and word in err
 
 
+def test_versus_names_every_protocol_difference(tmp_path):
+    """versus.md says what differs: a --set or --reward override too, and a field an older
+    results.json lacks counts as the Protocol's default, not as a difference."""
+    from hsr.reproduce import report
+    from hsr.reproduce.study import versus_comparisons
+
+    base = Protocol(sensors=("laser",)).to_dict()
+    older = {k: v for k, v in base.items() if k != "reward"}  # written before Protocol.reward
+    mine = {**base, "ddqn": {"reward_scale": 0.01}, "reward": {"distance_base": 1.0}}
+    v = versus_comparisons({"protocol": mine, "transfer": {}}, {"protocol": older, "transfer": {}}, "../other")
+    assert v["differs"] == {"ddqn": [{"reward_scale": 0.01}, {}], "reward": [{"distance_base": 1.0}, {}]}
+    assert (
+        versus_comparisons({"protocol": base, "transfer": {}}, {"protocol": older, "transfer": {}}, "x")["differs"]
+        == {}
+    )
+    v["cells"] = [{"test": "5min", "policy": "laser", "sensor": "laser", "diff": 0.01, "ci": [-0.02, 0.04]}]
+    (path,) = report.write_versus({"versus": v}, tmp_path)
+    text = path.read_text()
+    assert 'ddqn `{"reward_scale": 0.01}` against `{}`' in text and 'reward `{"distance_base": 1.0}`' in text
+
+
 def test_budget_counts_cached_jobs_and_uses_measured_rates(tmp_path):
     from hsr.reproduce.jobs import result_path
     from hsr.reproduce.study import DEFAULT_RATES, budget

@@ -21,6 +21,9 @@ ROOT = Path(__file__).resolve().parent.parent / "docs" / "results" / "recipes"
 TAGS = (
     "reproduce-v1-laser",
     "reproduce-v1-144k-laser",
+    "reproduce-v1-rs001-laser",
+    "reproduce-v1-lr5-laser",
+    "reproduce-v1-db1-laser",
     "fast-laser",
     "fast-t2000-laser",
     "lean-laser",
@@ -62,6 +65,7 @@ def describe(protocol: dict) -> tuple[str, int, int]:
     cfg = pr.config(0)
     name = f"`{protocol['recipe']}`"
     extra = [f"{k} {v}" for k, v in (protocol.get("ddqn") or {}).items()]
+    extra += [f"reward {k} {v:g}" for k, v in (protocol.get("reward") or {}).items()]
     if protocol["train_steps"] != 100_000:
         extra.append(f"{protocol['train_steps']:,} steps")
     if extra:

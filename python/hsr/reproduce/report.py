@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import csv
 import io
+import json
 import math
 import os
 import re
@@ -471,7 +472,11 @@ def write_versus(results: Mapping[str, Any], out_dir: Path | str) -> list[Path]:
     v = results.get("versus")
     if not isinstance(v, Mapping) or not v.get("cells"):
         return []
-    differs = ", ".join(f"{k} `{a}` against `{b}`" for k, (a, b) in (v.get("differs") or {}).items())
+
+    def show(x: Any) -> str:
+        return x if isinstance(x, str) else json.dumps(x)
+
+    differs = ", ".join(f"{k} `{show(a)}` against `{show(b)}`" for k, (a, b) in (v.get("differs") or {}).items())
     rows = []
     for c in v["cells"]:
         ci = c.get("ci")

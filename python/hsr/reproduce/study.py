@@ -446,6 +446,23 @@ def _load_versus(folder: str | os.PathLike) -> dict:
     return other
 
 
+#: The Protocol fields versus.md names when two runs differ in them.
+VERSUS_FIELDS = (
+    "layout",
+    "estimator",
+    "aperture",
+    "mark_unseen",
+    "world",
+    "recipe",
+    "ddqn",
+    "reward",
+    "train_steps",
+    "repeats",
+    "eval_minutes",
+    "finetune_minutes",
+)
+
+
 def versus_comparisons(results: dict, other: dict, label: str) -> dict:
     """This run minus ``other`` on every (test, policy sensor, sensor) cell both evaluated with
     the same seeds and repeats: :func:`hsr.stats.paired_difference` (repeat r of training seed
@@ -458,10 +475,13 @@ def versus_comparisons(results: dict, other: dict, label: str) -> dict:
             f"versus: evaluation seeds differ ({mine.get('eval_seed')} against "
             f"{theirs.get('eval_seed')}): the runs cannot be paired"
         )
+    # What makes the policies or their evaluations differ; a field an older results.json lacks
+    # is the Protocol's default (Protocol.reward came later: absent is ROBOTIS's reward).
+    default = Protocol().to_dict()
     diff = {
-        k: (mine.get(k), theirs.get(k))
-        for k in ("layout", "estimator", "recipe", "train_steps")
-        if mine.get(k) != theirs.get(k)
+        k: (mine.get(k, default[k]), theirs.get(k, default[k]))
+        for k in VERSUS_FIELDS
+        if mine.get(k, default[k]) != theirs.get(k, default[k])
     }
     rows = []
     for block, test in (("transfer", "5min"), ("finetune", "60min")):
