@@ -23,6 +23,7 @@ TAGS = (
     "reproduce-v1-144k-laser",
     "reproduce-v1-rs001-laser",
     "reproduce-v1-lr5-laser",
+    "reproduce-v1-lr2-laser",
     "reproduce-v1-db1-laser",
     "fast-laser",
     "fast-t2000-laser",
