@@ -69,10 +69,11 @@ def tables(base: dict, other: dict) -> list[str]:
             policy, test = _COLUMN_CELL[stem]
             c = paired.get((policy or sensor, sensor, test))
             b = base_rows.get(sensor, {})
-            if c is None or c.get("ci") is None:
-                d_cells.append("–")
-            elif b.get(f"{stem}_seeds") == row[f"{stem}_seeds"] and c["diff"] == 0:
+            same = b.get(f"{stem}_seeds") == row[f"{stem}_seeds"]
+            if same and (c is None or c["diff"] == 0):  # versus.md leaves the laser's own cell out
                 d_cells.append("shared")
+            elif c is None or c.get("ci") is None:
+                d_cells.append("–")
             else:
                 lo, hi = c["ci"]
                 mark = " *" if excludes_zero((lo, hi)) else ""
