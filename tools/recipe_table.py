@@ -24,6 +24,7 @@ TAGS = (
     "reproduce-v1-rs001-laser",
     "reproduce-v1-lr5-laser",
     "reproduce-v1-lr2-laser",
+    "reproduce-v1-h512-laser",
     "reproduce-v1-db1-laser",
     "fast-laser",
     "fast-t2000-laser",
