@@ -18,26 +18,11 @@ import argparse
 import json
 from pathlib import Path
 
-from hsr.reproduce.report import _TABLE3_HEADERS, TABLE3_COLUMNS, _base, excludes_zero, table3_rows
+from hsr.reproduce import report
 
 ROOT = Path(__file__).resolve().parent.parent / "docs" / "results"
-
-#: Table 3 column stem -> (policy, test) of its cells; None = the sensor's own policy
-_COLUMN_CELL = {
-    "own_5min": (None, "5min"),
-    "load360_5min": ("camera360", "5min"),
-    "load90_5min": ("camera90", "5min"),
-    "load360_60min": ("camera360", "60min"),
-    "load90_60min": ("camera90", "60min"),
-}
-
-
-def _pct(x: float) -> str:
-    return f"{100 * x:.0f}"
-
-
-def _signed(x: float) -> str:
-    return f"{100 * x:+.1f}".replace("-", "−")
+#: a results block -> the test name of versus cells
+_TEST = {"transfer": "5min", "finetune": "60min"}
 
 
 def load(folder: Path) -> dict:
@@ -47,41 +32,37 @@ def load(folder: Path) -> dict:
     return json.loads(path.read_text())
 
 
-def tables(base: dict, other: dict) -> list[str]:
+def tables(base: dict, other: dict) -> tuple[list[str], list[str]]:
+    """(--other's Table 3, its paired difference to --base), as markdown lines."""
     versus = other.get("versus") or {}
     if not versus.get("cells"):
         raise SystemExit("--other has no paired differences: write it with --versus pointing at --base")
     paired = {(c["policy"], c["sensor"], c["test"]): c for c in versus["cells"]}
-    header = "| sensor | " + " | ".join(_TABLE3_HEADERS) + " |"
-    rule = "|---" * (len(_TABLE3_HEADERS) + 1) + "|"
-    stats, diffs = [header, rule], [header, rule]
-    base_rows = {r["sensor"]: r for r in table3_rows(base)}
-    for row in table3_rows(other):
+    base_rows = {r["sensor"]: r for r in report.table3_rows(base)}
+    stats, diffs = [], []
+    for row in report.table3_rows(other):
         sensor, s_cells, d_cells = row["sensor"], [], []
-        for column in TABLE3_COLUMNS:
-            stem = _base(column)
+        for column, (policy, block) in zip(report.TABLE3_COLUMNS, report.TABLE3_CELLS):
+            stem = report._base(column)
             median, iqm, ci = row[column], row[f"{stem}_iqm"], row[f"{stem}_ci"]
             if median is None or iqm is None:
                 s_cells.append("–")
                 d_cells.append("–")
                 continue
-            s_cells.append(f"{_pct(median)} / {_pct(iqm)} [{_pct(ci[0])}, {_pct(ci[1])}]")
-            policy, test = _COLUMN_CELL[stem]
-            c = paired.get((policy or sensor, sensor, test))
-            b = base_rows.get(sensor, {})
-            same = b.get(f"{stem}_seeds") == row[f"{stem}_seeds"]
+            s_cells.append(f"{report._percent(median)} / {report._percent(iqm)} {report._interval(ci)}")
+            c = paired.get((policy or sensor, sensor, _TEST[block]))
+            same = base_rows.get(sensor, {}).get(f"{stem}_seeds") == row[f"{stem}_seeds"]
             if same and (c is None or c["diff"] == 0):  # versus.md leaves the laser's own cell out
                 d_cells.append("shared")
             elif c is None or c.get("ci") is None:
                 d_cells.append("–")
             else:
-                lo, hi = c["ci"]
-                mark = " *" if excludes_zero((lo, hi)) else ""
-                whole = [f"{100 * v:+.0f}".replace("-", "−") for v in (lo, hi)]  # as versus.md
-                d_cells.append(f"{_signed(c['diff'])} [{whole[0]}, {whole[1]}]{mark}")
-        stats.append(f"| {sensor} | " + " | ".join(s_cells) + " |")
-        diffs.append(f"| {sensor} | " + " | ".join(d_cells) + " |")
-    return stats, diffs
+                mark = " *" if report.excludes_zero(c["ci"]) else ""
+                d_cells.append(f"{100 * c['diff']:+.1f} {report._interval(tuple(c['ci']), signed=True)}{mark}")
+        stats.append([sensor, *s_cells])
+        diffs.append([sensor, *d_cells])
+    header = ["sensor", *report._TABLE3_HEADERS]
+    return report._md_table(header, stats), report._md_table(header, diffs)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -89,11 +70,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--base", type=Path, default=ROOT, help="the headline's output folder")
     ap.add_argument("--other", type=Path, default=ROOT / "reproject", help="the other estimator's folder")
     args = ap.parse_args(argv)
-    stats, diffs = tables(load(args.base), load(args.other))
-    est = load(args.other)["protocol"]["estimator"]
+    base, other = load(args.base), load(args.other)
+    stats, diffs = tables(base, other)
+    est = other["protocol"]["estimator"]
     print(f"Estimator `{est}`: median over seeds / IQM [95 % CI] (%)\n")
     print("\n".join(stats))
-    print(f"\n`{est}` minus `{load(args.base)['protocol']['estimator']}`, paired IQM difference [95 % CI] (points)\n")
+    print(f"\n`{est}` minus `{base['protocol']['estimator']}`, paired IQM difference [95 % CI] (points)\n")
     print("\n".join(diffs))
     return 0
 

@@ -92,20 +92,15 @@ def parse_overrides(items: list[str]) -> dict:
 
 def reward_item(text: str) -> tuple[str, float]:
     """``--reward KEY=VALUE``: one RewardConfig field (docs/sim.md), checked when parsed."""
-    from dataclasses import fields
-
     from hsr.sim import RewardConfig
 
-    names = [f.name for f in fields(RewardConfig)]
     key, eq, value = text.partition("=")
     key = key.strip()
     if not eq or not key:
         raise argparse.ArgumentTypeError(f"expected KEY=VALUE, got {text!r}")
-    if key not in names:
-        raise argparse.ArgumentTypeError(f"unknown field {key!r} (RewardConfig fields: {', '.join(names)})")
     try:
         v = float(value)
-        RewardConfig(**{key: v})  # its own checks (finite; distance_base > 0)
+        RewardConfig.from_dict({key: v})  # the field exists; its own checks (finite, distance_base > 0)
     except (TypeError, ValueError) as e:
         raise argparse.ArgumentTypeError(f"{text!r}: {e}") from None
     return key, v
@@ -130,7 +125,7 @@ def _add_reward_arg(p: argparse.ArgumentParser) -> None:
 def _env_factory(args: argparse.Namespace):
     from hsr.sim import NavEnv, RewardConfig, World
 
-    reward = RewardConfig(**reward_overrides(args))
+    reward = RewardConfig.from_dict(reward_overrides(args))
 
     def make():
         return NavEnv(

@@ -139,7 +139,7 @@ def _make_env(p: dict):
     w = p.get("world", "stage")  # a built-in name, or a world file's World.to_dict()
     world = World.from_dict(w) if isinstance(w, dict) else World.named(w)
     # "reward" (RewardConfig overrides) is in a job's parameters only when changed
-    return NavEnv(sensor=p["sensor"], world=world, reward=RewardConfig(**p.get("reward", {})), **_setup(p))
+    return NavEnv(sensor=p["sensor"], world=world, reward=RewardConfig.from_dict(p.get("reward", {})), **_setup(p))
 
 
 # --------------------------------------------------------------------------- the RL engine

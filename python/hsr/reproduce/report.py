@@ -81,6 +81,15 @@ TABLE3_COLUMNS = (
     "load360_60min_median",
     "load90_60min_median",
 )
+#: What each Table 3 column holds, in TABLE3_COLUMNS order: (policy, results block); policy
+#: None = the sensor's own; "transfer" = 5 min greedy, "finetune" = 60 min fine-tuned.
+TABLE3_CELLS = (
+    (None, "transfer"),
+    ("camera360", "transfer"),
+    ("camera90", "transfer"),
+    ("camera360", "finetune"),
+    ("camera90", "finetune"),
+)
 
 #: Column headers of the markdown Table 3, in TABLE3_COLUMNS order.
 _TABLE3_HEADERS = (
@@ -277,14 +286,7 @@ def _md_table(header: Sequence[str], rows: Iterable[Sequence[str]]) -> list[str]
 
 def _cells(results: Mapping[str, Any], sensor: str) -> list[Mapping[str, Any]]:
     """The five Table 3 cells of ``sensor``, in TABLE3_COLUMNS order ({} when absent)."""
-    transfer, finetune = _section(results, "transfer"), _section(results, "finetune")
-    return [
-        _cell(transfer, sensor, sensor),
-        _cell(transfer, "camera360", sensor),
-        _cell(transfer, "camera90", sensor),
-        _cell(finetune, "camera360", sensor),
-        _cell(finetune, "camera90", sensor),
-    ]
+    return [_cell(_section(results, block), policy or sensor, sensor) for policy, block in TABLE3_CELLS]
 
 
 def _ci(cell: Mapping[str, Any]) -> tuple[float, float] | None:

@@ -158,16 +158,11 @@ class Protocol:
 
     def reward_config(self):
         """The environment's RewardConfig: ROBOTIS's, with ``reward`` over it."""
-        from dataclasses import fields as dc_fields
-
         from hsr.sim import RewardConfig
 
         if not isinstance(self.reward, dict):
             raise ValueError(f"reward must be a dict of RewardConfig overrides, got {self.reward!r}")
-        unknown = set(self.reward) - {f.name for f in dc_fields(RewardConfig)}
-        if unknown:
-            raise ValueError(f"reward: unknown RewardConfig fields {sorted(unknown)}")
-        return RewardConfig(**self.reward)
+        return RewardConfig.from_dict(self.reward)
 
     def to_dict(self) -> dict:
         d = asdict(self)

@@ -98,6 +98,15 @@ class RewardConfig:
         if self.distance_base <= 0:
             raise ValueError(f"reward.distance_base must be > 0, got {self.distance_base}")
 
+    @classmethod
+    def from_dict(cls, d: dict) -> RewardConfig:
+        """ROBOTIS's reward with the fields of ``d`` over it; ValueError naming unknown fields."""
+        names = [f.name for f in dataclasses.fields(cls)]
+        unknown = set(d) - set(names)
+        if unknown:
+            raise ValueError(f"unknown RewardConfig fields {sorted(unknown)} (RewardConfig fields: {', '.join(names)})")
+        return cls(**d)
+
     def yaw_reward(self, heading: float, angular_velocity: float) -> float:
         """1 when the action turns exactly towards the goal, -1 when exactly away."""
         err = wrap_angle(heading - angular_velocity * self.heading_per_angular_velocity)
