@@ -293,7 +293,7 @@ def _train_config(args: argparse.Namespace) -> None:
 
 
 def cmd_train(args: argparse.Namespace) -> int:
-    from hsr.rl import train
+    from hsr.rl import SelectConfig, train
 
     config = args.config
     meta = {"sensor": args.sensor, **args.setup._asdict(), "world": args.world}
@@ -317,6 +317,7 @@ def cmd_train(args: argparse.Namespace) -> int:
             meta=meta,
             on_step=rec.on_train_step if rec else None,
             overwrite=args.force,
+            select=SelectConfig(every=args.select_every) if args.select_every else None,
         )
     except (ValueError, FileExistsError) as e:
         print(f"hsr train: {e}", file=sys.stderr)
@@ -328,6 +329,12 @@ def cmd_train(args: argparse.Namespace) -> int:
         f"trained {result.steps} steps, {result.episodes} episodes in {result.wall_s:.0f} s -> "
         f"{result.out_dir / 'policy.pt'} (metrics: {result.out_dir / 'metrics.csv'})"
     )
+    if result.selection:
+        best = next(r for r in result.selection if r["step"] == result.policy_step)
+        print(
+            f"selected the policy of step {result.policy_step} ({best['success']:.1%} greedy on the "
+            f"selection seed; every evaluation: {result.out_dir / 'selection.csv'})"
+        )
     if rec:
         print(f"recording: {args.rrd} (open it with: rerun {args.rrd})")
     return 0
@@ -519,7 +526,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
             return 2
     if args.reward:
         kw["reward"] = reward_overrides(args)
-    for name in ("repeats", "finetune_minutes", "eval_minutes", "precision_minutes", "eval_seed"):
+    for name in ("repeats", "finetune_minutes", "eval_minutes", "precision_minutes", "eval_seed", "select_every"):
         if getattr(args, name) is not None:
             kw[name] = getattr(args, name)
     if args.ablation:  # the ablation varies the cameras' settings itself; --sensors is its own
@@ -655,6 +662,14 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--checkpoint-every", type=int_at_least(1), default=10_000, help="steps between checkpoints")
     t.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a DDQNConfig field")
     t.add_argument("--quiet", action="store_true", help="no progress bar")
+    t.add_argument(
+        "--select-every",
+        type=int_at_least(1),
+        default=None,
+        metavar="STEPS",
+        help="keep the best greedy policy, evaluated every STEPS steps and at the end "
+        "(hsr.rl.SelectConfig; default: the last policy, as the paper)",
+    )
     _add_rrd_args(t)
     t.set_defaults(func=cmd_train, prepare=_train_config, outputs={"out": ("--out", "dir"), "rrd": ("--rrd", "file")})
 
@@ -697,6 +712,14 @@ def build_parser() -> argparse.ArgumentParser:
         "--seeds", type=int_at_least(1), default=None, metavar="N", help="training seeds per sensor (default 5)"
     )
     r.add_argument("--steps", type=int_at_least(1), default=None, help="training steps per policy")
+    r.add_argument(
+        "--select-every",
+        type=int_at_least(1),
+        default=None,
+        metavar="STEPS",
+        help="training keeps its best greedy policy, evaluated every STEPS steps on the "
+        "selection seed (Protocol.select_every; default: the last policy, as the paper)",
+    )
     r.add_argument("--repeats", type=int_at_least(1), default=None, help="repeats per evaluation (default 5)")
     r.add_argument("--eval-minutes", type=positive_float, default=None, help="minutes per 5-minute-test repeat")
     r.add_argument("--finetune-minutes", type=positive_float, default=None, help="minutes per fine-tuning repeat")

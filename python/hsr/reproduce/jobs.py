@@ -78,7 +78,8 @@ class Job:
         if p.get("reward"):
             opts += ", reward " + ", ".join(f"{k}={v:g}" for k, v in p["reward"].items())
         if self.kind == "train":
-            return f"train {p['sensor']} seed {p['config'].get('seed', 0)}{opts}"
+            sel = f", best of every {p['select']['every']} steps" if p.get("select") else ""
+            return f"train {p['sensor']} seed {p['config'].get('seed', 0)}{opts}{sel}"
         if self.kind == "eval":
             ft = f" {p['minutes']:g} min fine-tuned" if p["finetune"] else f" {p['minutes']:g} min"
             return (
@@ -145,12 +146,15 @@ def _make_env(p: dict):
 # --------------------------------------------------------------------------- the RL engine
 
 
-def run_training(make_env, steps: int, out: Path, config: dict, checkpoint_every: int, meta: dict) -> dict:
+def run_training(
+    make_env, steps: int, out: Path, config: dict, checkpoint_every: int, meta: dict, select: dict | None = None
+) -> dict:
     """Train (resuming from ``out``) a policy into ``out`` (policy.pt, metrics.csv): steps,
-    episodes and the training's own wall time, summed over resumed sessions."""
+    episodes and the training's own wall time, summed over resumed sessions; with ``select``
+    (a SelectConfig as a dict), also the selection's evaluations and the step policy.pt is from."""
     import torch
 
-    from hsr.rl import DDQNConfig, train
+    from hsr.rl import DDQNConfig, SelectConfig, train
 
     torch.set_num_threads(1)
     res = train(
@@ -162,8 +166,12 @@ def run_training(make_env, steps: int, out: Path, config: dict, checkpoint_every
         resume=True,
         progress=False,
         meta=meta,
+        select=SelectConfig.from_dict(select) if select else None,
     )
-    return {"steps": res.steps, "episodes": res.episodes, "train_wall_s": round(res.wall_s, 3)}
+    out = {"steps": res.steps, "episodes": res.episodes, "train_wall_s": round(res.wall_s, 3)}
+    if select:
+        out.update(selection=res.selection, policy_step=res.policy_step)
+    return out
 
 
 def run_evaluation(policy: Path, make_env, minutes: float, repeats: int, finetune: bool, seed: int) -> list[dict]:
@@ -194,7 +202,9 @@ def _train(job: Job, cache: Path) -> dict:
         "world": _world_name(p),
         **({"reward": p["reward"]} if "reward" in p else {}),
     }
-    res = run_training(lambda: _make_env(p), p["steps"], out, p["config"], p.get("checkpoint_every", 10_000), meta)
+    res = run_training(
+        lambda: _make_env(p), p["steps"], out, p["config"], p.get("checkpoint_every", 10_000), meta, p.get("select")
+    )
     # Per-goal successes and collisions over the whole run (the paper's Fig. 9).
     succ, coll = None, None
     with open(out / "metrics.csv", newline="") as f:

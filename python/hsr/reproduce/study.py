@@ -79,6 +79,9 @@ class Protocol:
     #: RewardConfig overrides (training and fine-tuning learn from it); empty = ROBOTIS's reward
     reward: dict = field(default_factory=dict)
     checkpoint_every: int = 10_000  #: training steps between checkpoints (resume granularity)
+    #: keep the best greedy policy of training, evaluated every this many steps on the
+    #: selection seed (hsr.rl.SelectConfig's other defaults); 0 = the last policy (the paper's)
+    select_every: int = 0
     repeats: int = 5  #: repeats per evaluation (the paper: 5)
     eval_minutes: float = 5.0  #: Tests 1, 2, 4 and the transfer matrix (the paper: 5)
     finetune_minutes: float = 60.0  #: Tests 3 and 5, fine-tuning online (the paper: 60)
@@ -105,6 +108,8 @@ class Protocol:
             v = getattr(self, name)
             if not isinstance(v, int) or isinstance(v, bool) or v < 1:
                 raise ValueError(f"{name} must be an integer >= 1, got {v!r}")
+        if self.select_config() is not None and self.select_config().seed == self.eval_seed:
+            raise ValueError(f"eval_seed {self.eval_seed} is the selection's seed: the policies were chosen on it")
         if (
             not self.seeds
             or any(not isinstance(s, int) or isinstance(s, bool) or s < 0 for s in self.seeds)
@@ -155,6 +160,14 @@ class Protocol:
         return DDQNConfig.from_dict(
             {**DDQNConfig().to_dict(), **recipes()[self.recipe], **self.ddqn, "seed": seed}
         ).to_dict()
+
+    def select_config(self):
+        """The training's SelectConfig, or None when training keeps the last policy."""
+        from hsr.rl.config import SelectConfig
+
+        if isinstance(self.select_every, bool) or not isinstance(self.select_every, int) or self.select_every < 0:
+            raise ValueError(f"select_every must be an integer >= 0, got {self.select_every!r}")
+        return SelectConfig(every=self.select_every) if self.select_every else None
 
     def reward_config(self):
         """The environment's RewardConfig: ROBOTIS's, with ``reward`` over it."""
@@ -258,6 +271,8 @@ def plan(protocol: Protocol) -> Plan:
     def env(sensor: str) -> dict:
         return env_params(pr, sensor)
 
+    # Only a selecting training has "select" in its parameters: the others keep their keys.
+    select = pr.select_config()
     train = {}
     for s in pr.sensors:
         for seed in pr.seeds:
@@ -269,6 +284,7 @@ def plan(protocol: Protocol) -> Plan:
                     "steps": pr.train_steps,
                     "config": pr.config(seed),
                     "checkpoint_every": pr.checkpoint_every,
+                    **({"select": select.to_dict()} if select is not None else {}),
                 },
             )
 
@@ -451,6 +467,7 @@ VERSUS_FIELDS = (
     "recipe",
     "ddqn",
     "reward",
+    "select_every",
     "train_steps",
     "repeats",
     "eval_minutes",
@@ -634,6 +651,9 @@ def collect(out: Path, protocol: Protocol, p: Plan, session: dict | None = None,
             "policies": [os.path.join(rel, r["policy"]) for r in runs],
             "curve": _learning_curve([cache / r["metrics"] for r in runs], pr.train_steps, pr.curve_bins),
         }
+        if pr.select_config() is not None:  # the step each seed's policy is from, and why
+            training[s]["policy_steps"] = [r["policy_step"] for r in runs]
+            training[s]["selection"] = [r["selection"] for r in runs]
     transfer, finetune = table(p.transfer), table(p.finetune)
     estimation: dict = {"laser": [], "slot": []}
     for (layout, est, s), job in sorted(p.estimation.items()):

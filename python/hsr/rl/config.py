@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import InitVar, asdict, dataclass, fields
 
-from hsr._checks import as_int, finite
+from hsr._checks import as_int, finite, positive
 
 #: torch_threads above this are refused: torch's thread pool crashes the process on absurd
 #: counts (100000 segfaults), and no CPU this runs on has more cores than this.
@@ -125,6 +125,53 @@ class DDQNConfig:
         d = dict(d)
         if isinstance(d.get("hidden"), list):
             d["hidden"] = tuple(d["hidden"])
+        return cls(**d)
+
+
+#: The selection evaluation's seed (:class:`SelectConfig`): its goal sequences are not those of
+#: any evaluation seed ``hsr reproduce`` reports or validates on (0, 1, 2).
+SELECT_SEED = 1_000
+
+
+@dataclass(frozen=True)
+class SelectConfig:
+    """Keep the best policy seen during training instead of the last (``hsr train
+    --select-every``). Off by default: the paper keeps the policy training ends with.
+
+    Every ``every`` environment steps, and at the end, the greedy policy runs ``repeats``
+    repeats of ``minutes`` simulated minutes side by side on the training environment, on the
+    goal sequences of ``seed`` (an evaluation seed of its own, see :data:`SELECT_SEED`);
+    ``policy.pt`` holds the weights with the highest success, goals / (goals + collisions)
+    pooled over the repeats (a tie keeps the earlier). Training itself is unchanged: the
+    weights it learns with, its random streams and the checkpoints' agent are those of the
+    same run without selection."""
+
+    every: int = 0  #: environment steps between selection evaluations; 0 = off
+    repeats: int = 4  #: repeats per selection evaluation, run side by side
+    minutes: float = 5.0  #: simulated minutes per repeat (1,500 steps of 0.2 s)
+    seed: int = SELECT_SEED  #: seeds the selection's episodes, as ``hsr eval --seed``
+
+    def __post_init__(self) -> None:
+        # named as the Protocol fields and CLI flags that set them (select_every, --select-every)
+        object.__setattr__(self, "every", as_int(self.every, "select_every", minimum=0))
+        object.__setattr__(self, "repeats", as_int(self.repeats, "select_repeats", minimum=1, maximum=256))
+        object.__setattr__(self, "minutes", positive(self.minutes, "select_minutes"))
+        object.__setattr__(self, "seed", as_int(self.seed, "select_seed", minimum=0, maximum=MAX_SEED))
+
+    @property
+    def enabled(self) -> bool:
+        return self.every > 0
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> SelectConfig:
+        if not isinstance(d, dict):
+            raise TypeError(f"a SelectConfig must be read from a dict, got {type(d).__name__}")
+        unknown = set(d) - {f.name for f in fields(cls)}
+        if unknown:
+            raise ValueError(f"unknown SelectConfig fields: {sorted(unknown)}")
         return cls(**d)
 
 

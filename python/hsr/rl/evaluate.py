@@ -30,11 +30,21 @@ def success_rate(goals: int, collisions: int) -> float:
     return goals / (goals + collisions) if goals + collisions else 0.0
 
 
-def _run_repeats(
+def minutes_to_steps(env, minutes: float) -> int:
+    """Control steps in ``minutes`` of simulated time on ``env`` (its robot's dt, 0.2 s)."""
+    dt = float(getattr(getattr(env.unwrapped, "robot", None), "dt", 0.2))
+    steps = int(round(minutes * 60.0 / dt))
+    if steps < 1:
+        raise ValueError(f"minutes={minutes!r} is shorter than one {dt:g} s step: nothing to evaluate")
+    return steps
+
+
+def run_repeats(
     agent, envs: list, reps: list[int], steps: int, seed: int, finetune: bool, on_step: Callable[[dict], None] | None
 ) -> list[dict]:
     """Repeats ``reps`` side by side, lane i in ``envs[i]``; each lane's episodes are reset
-    with seeds of (seed, its repeat, its episode count) only."""
+    with seeds of (seed, its repeat, its episode count) only. Greedy repeats leave ``agent``
+    as it was (training's selection evaluates its agent mid-run this way)."""
     cfg = agent.config
     replay = None
     rng = None
@@ -116,26 +126,23 @@ def evaluate(
     env = make_env()
     envs = [env]
     try:
-        dt = float(getattr(getattr(env.unwrapped, "robot", None), "dt", 0.2))
-        steps = int(round(minutes * 60.0 / dt))
-        if steps < 1:
-            raise ValueError(f"minutes={minutes!r} is shorter than one {dt:g} s step: nothing to evaluate")
+        steps = minutes_to_steps(env, minutes)
         obs_dim, n_actions = int(env.observation_space.shape[0]), int(env.action_space.n)
         layout = observation_layout(env)
         results = []
         if finetune or on_step is not None:
             for rep in reps:
                 agent, _ = load_policy(policy, obs_dim, n_actions, layout)
-                results += _run_repeats(agent, [env], [rep], steps, seed, finetune, on_step)
+                results += run_repeats(agent, [env], [rep], steps, seed, finetune, on_step)
         else:
             agent, _ = load_policy(policy, obs_dim, n_actions, layout)
             envs += [make_env() for _ in reps[1:]]
             if len({id(e) for e in envs}) < len(envs):  # make_env hands out one environment
                 envs = [env]
                 for rep in reps:
-                    results += _run_repeats(agent, envs, [rep], steps, seed, False, None)
+                    results += run_repeats(agent, envs, [rep], steps, seed, False, None)
             else:
-                results = _run_repeats(agent, envs, reps, steps, seed, False, None)
+                results = run_repeats(agent, envs, reps, steps, seed, False, None)
     finally:
         for e in envs:
             close = getattr(e, "close", None)

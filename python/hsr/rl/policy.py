@@ -166,14 +166,18 @@ def load_versioned(
     return contents
 
 
-def save_policy(path: str | os.PathLike, agent: DDQNAgent, observation_layout: str, meta: dict) -> Path:
+def save_policy(
+    path: str | os.PathLike, agent: DDQNAgent, observation_layout: str, meta: dict, weights: dict | None = None
+) -> Path:
+    """The agent's greedy policy, checksummed and atomic: its online network's weights, or
+    ``weights`` (a state dict of that network, e.g. the best seen by a selection)."""
     contents = {
         "config": agent.config.to_dict(),
         "obs_dim": agent.obs_dim,
         "n_actions": agent.n_actions,
         "observation_layout": observation_layout,
         "meta": dict(meta),
-        "weights": agent.online.state_dict(),
+        "weights": agent.online.state_dict() if weights is None else weights,
     }
     return save_versioned(path, POLICY_FORMAT, POLICY_VERSION, contents, "policy", finite=("weights",))
 

@@ -13,6 +13,13 @@ and each lane's episode so far (its seed and actions: a resumed run rebuilds it 
 them). A run resumed after a crash, even a SIGKILL, repeats exactly what the uninterrupted
 run would have done; at most the steps since the last checkpoint are redone. (Extending a
 finished run with a larger ``total_steps`` starts new episodes where it had cut its last.)
+
+With a :class:`~hsr.rl.config.SelectConfig` (``hsr train --select-every``), the greedy policy
+is also evaluated every ``select.every`` steps and at the end, on environments of its own, and
+``policy.pt`` holds the best weights so far; ``selection.csv`` lists every evaluation. The
+evaluations read the agent and touch nothing training uses, so the learning itself is that of
+the run without selection, bit for bit; their history and the best weights are in the
+checkpoints, so a resumed run selects as the uninterrupted one.
 """
 
 from __future__ import annotations
@@ -32,7 +39,7 @@ import torch
 
 from hsr._io import atomic_write
 from hsr.rl.agent import DDQNAgent
-from hsr.rl.config import DDQNConfig
+from hsr.rl.config import DDQNConfig, SelectConfig
 from hsr.rl.policy import load_versioned, save_policy, save_versioned
 from hsr.rl.replay import ReplayBuffer
 from hsr.rl.rollout import Rollout
@@ -44,11 +51,13 @@ CHECKPOINT_VERSION = 3
 CHECKPOINT_NAME = "checkpoint.pt"
 POLICY_NAME = "policy.pt"
 METRICS_NAME = "metrics.csv"
-RUN_FILES = (CHECKPOINT_NAME, POLICY_NAME, METRICS_NAME)
+SELECTION_NAME = "selection.csv"
+RUN_FILES = (CHECKPOINT_NAME, POLICY_NAME, METRICS_NAME, SELECTION_NAME)
+SELECTION_FIELDS = ("step", "goals", "collisions", "success", "best")
 #: the run's description (``meta``) a resumed run must match
-RUN_FIELDS = ("sensor", "layout", "estimator", "world", "aperture", "mark_unseen", "reward")
+RUN_FIELDS = ("sensor", "layout", "estimator", "world", "aperture", "mark_unseen", "reward", "select")
 #: what a field absent from ``meta`` means (a run made before the field, or left at its default)
-RUN_DEFAULTS = {"reward": {}}
+RUN_DEFAULTS = {"reward": {}, "select": {}}
 
 
 def observation_layout(env) -> str:
@@ -69,6 +78,52 @@ class TrainResult:
     episodes: int
     wall_s: float
     out_dir: Path
+    #: the selection evaluations (rows of selection.csv as dicts); empty without selection
+    selection: list = field(default_factory=list)
+    #: the training step whose weights policy.pt holds (``steps`` without selection)
+    policy_step: int = 0
+
+
+class _Selection:
+    """The best greedy policy so far (:class:`~hsr.rl.config.SelectConfig`): evaluates the
+    agent on environments of its own and keeps the best online weights."""
+
+    def __init__(self, config: SelectConfig, envs: list) -> None:
+        from hsr.rl.evaluate import minutes_to_steps  # (evaluate imports this module)
+
+        self.config, self.envs = config, envs
+        self.steps = minutes_to_steps(envs[0], config.minutes)
+        self.history: list[dict] = []
+        self.best: dict | None = None  # the best row's online weights (copies)
+        self.best_step = 0
+
+    def due(self, before: int, after: int, last: bool) -> bool:
+        """An evaluation is due after the steps ``before`` .. ``after``: a multiple of
+        ``every`` was passed, or the run ends here."""
+        return after // self.config.every > before // self.config.every or last
+
+    def evaluate(self, agent: DDQNAgent, step: int) -> dict:
+        from hsr.rl.evaluate import run_repeats, success_rate
+
+        reps = run_repeats(
+            agent, self.envs, list(range(self.config.repeats)), self.steps, self.config.seed, False, None
+        )
+        goals, collisions = sum(r["goals"] for r in reps), sum(r["collisions"] for r in reps)
+        success = success_rate(goals, collisions)
+        best = not self.history or success > max(r["success"] for r in self.history)
+        if best:
+            self.best = {k: v.detach().clone() for k, v in agent.online.state_dict().items()}
+            self.best_step = step
+        row = {"step": step, "goals": goals, "collisions": collisions, "success": success, "best": int(best)}
+        self.history.append(row)
+        return row
+
+    def state(self) -> dict:
+        return {"history": [dict(r) for r in self.history], "best": self.best, "best_step": self.best_step}
+
+    def load_state(self, d: dict) -> None:
+        self.history = [dict(r) for r in d["history"]]
+        self.best, self.best_step = d["best"], int(d["best_step"])
 
 
 @dataclass
@@ -130,7 +185,14 @@ def _set_rng_state(rng: np.random.Generator, state: dict) -> None:
 
 
 def save_checkpoint(
-    path: Path, agent: DDQNAgent, replay: ReplayBuffer, rng, counters: dict, meta: dict, lanes: dict | None = None
+    path: Path,
+    agent: DDQNAgent,
+    replay: ReplayBuffer,
+    rng,
+    counters: dict,
+    meta: dict,
+    lanes: dict | None = None,
+    selection: dict | None = None,
 ) -> None:
     """Checksummed, atomic; refused (ValueError) when the agent holds non-finite values."""
     rb = replay.state_dict()
@@ -142,6 +204,7 @@ def save_checkpoint(
         "replay": {k: (torch.from_numpy(v) if isinstance(v, np.ndarray) else v) for k, v in rb.items()},
         "rng": _rng_state(rng),
         "lanes": lanes,
+        "selection": selection,
     }
     save_versioned(path, CHECKPOINT_FORMAT, CHECKPOINT_VERSION, contents, "checkpoint", finite=("agent",))
 
@@ -177,6 +240,16 @@ def load_checkpoint(path: Path) -> dict:
     return blob
 
 
+def _write_csv(path: Path, fields, rows: list[dict]) -> None:
+    def write(tmp: str) -> None:
+        with open(tmp, "w", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=list(fields))
+            w.writeheader()
+            w.writerows(rows)
+
+    atomic_write(path, write)
+
+
 def _truncate_metrics(path: Path, fields: list[str], rows_kept: int) -> None:
     """Keep the header and the first ``rows_kept`` rows (work after the last checkpoint is
     redone and must not be counted twice)."""
@@ -184,14 +257,7 @@ def _truncate_metrics(path: Path, fields: list[str], rows_kept: int) -> None:
     if path.exists():
         with open(path, newline="") as f:
             rows = list(csv.DictReader(f))[:rows_kept]
-
-    def write(tmp: str) -> None:
-        with open(tmp, "w", newline="") as f:
-            w = csv.DictWriter(f, fieldnames=fields)
-            w.writeheader()
-            w.writerows(rows)
-
-    atomic_write(path, write)
+    _write_csv(path, fields, rows)
 
 
 def _remove_stale_temporaries(out: Path) -> None:
@@ -241,6 +307,7 @@ def train(
     meta: dict | None = None,
     on_step: Callable[[dict], None] | None = None,
     overwrite: bool = False,
+    select: SelectConfig | None = None,
 ) -> TrainResult:
     """Train a DDQN on ``config.n_envs`` environments from ``make_env()`` for ``total_steps``
     environment steps (all environments together) into ``out_dir``.
@@ -249,7 +316,9 @@ def train(
     ``resume``, continues from ``checkpoint.pt`` (its config and run description win; a
     different one given here is an error naming the field). A folder that already holds a run
     is refused unless ``resume`` or ``overwrite``. ``on_step`` receives a dict per
-    environment step (``lane`` says which environment; for recordings).
+    environment step (``lane`` says which environment; for recordings). ``select``: keep the
+    best greedy policy (:class:`~hsr.rl.config.SelectConfig`; part of the run's description,
+    so a resumed run must be given the same).
     """
     if int(total_steps) != total_steps or total_steps < 1:
         raise ValueError(f"total_steps must be an integer >= 1, got {total_steps!r}")
@@ -261,6 +330,10 @@ def train(
         raise ValueError(f"--out {out} is a file, not a run directory")
     ckpt_path, metrics_path = out / CHECKPOINT_NAME, out / METRICS_NAME
     meta = dict(meta or {})
+    if select is not None and not isinstance(select, SelectConfig):
+        raise TypeError(f"select must be a SelectConfig, got {type(select).__name__}")
+    if select is not None and select.enabled:
+        meta["select"] = select.to_dict()
     if not resume and not overwrite and out.is_dir():
         found = [n for n in RUN_FILES if (out / n).exists()]
         if found:
@@ -281,6 +354,12 @@ def train(
     config = config or DDQNConfig()
 
     envs = [make_env() for _ in range(config.n_envs)]
+    # the selection's own environments, made before anything is seeded (as the training's)
+    selection = None
+    if meta.get("select"):
+        selection = _Selection(
+            SelectConfig.from_dict(meta["select"]), [make_env() for _ in range(meta["select"]["repeats"])]
+        )
     env0 = envs[0]
     obs_dim, n_actions = int(env0.observation_space.shape[0]), int(env0.action_space.n)
     layout = observation_layout(env0)
@@ -310,7 +389,11 @@ def train(
         step, episode, rows, wall_before = int(c["step"]), int(c["episode"]), int(c["rows"]), float(c["wall_s"])
         rollout.load_state_dict(blob["lanes"]["rollout"])
         stats = [None if s is None else EpisodeStats(**s) for s in blob["lanes"]["stats"]]
+        if selection is not None and blob.get("selection"):
+            selection.load_state(blob["selection"])
     _truncate_metrics(metrics_path, fields, rows)
+    if selection is not None:
+        _write_csv(out / SELECTION_NAME, SELECTION_FIELDS, selection.history)
     meta.update(obs_dim=obs_dim, observation_layout=layout)
 
     bar = None
@@ -327,8 +410,12 @@ def train(
     def checkpoint() -> None:
         counters = {"step": step, "episode": episode, "rows": rows, "wall_s": wall()}
         lanes = {"rollout": rollout.state_dict(), "stats": [None if s is None else s.state() for s in stats]}
-        save_checkpoint(ckpt_path, agent, replay, rng, counters, meta, lanes)
-        save_policy(out / POLICY_NAME, agent, layout, {**meta, "steps": step})
+        sel = selection.state() if selection is not None else None
+        save_checkpoint(ckpt_path, agent, replay, rng, counters, meta, lanes, sel)
+        if selection is not None and selection.best is not None:
+            save_policy(out / POLICY_NAME, agent, layout, {**meta, "steps": selection.best_step}, selection.best)
+        else:
+            save_policy(out / POLICY_NAME, agent, layout, {**meta, "steps": step})
 
     if blob is None:
         checkpoint()  # a run on disk always has a checkpoint to resume from
@@ -388,6 +475,9 @@ def train(
                 if ended[i]:
                     rollout.cut(i)
                     end_episode(i, step + i + 1)
+            if selection is not None and selection.due(step, step + k, last):
+                selection.evaluate(agent, step + k)
+                _write_csv(out / SELECTION_NAME, SELECTION_FIELDS, selection.history)
             step += k
             if last:  # the lanes that sat out the final step end too
                 for i in range(k, rollout.n):
@@ -407,8 +497,10 @@ def train(
                 last_ckpt = step
     if bar is not None:
         bar.close()
-    for env in envs:
+    for env in envs + (selection.envs if selection is not None else []):
         close = getattr(env, "close", None)
         if close:
             close()
-    return TrainResult(step, episode, wall(), out)
+    if selection is None:
+        return TrainResult(step, episode, wall(), out, [], step)
+    return TrainResult(step, episode, wall(), out, list(selection.history), selection.best_step)

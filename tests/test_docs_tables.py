@@ -1,0 +1,46 @@
+"""The tables the docs quote are the ones the tools print from the committed results ("every
+number has its source"): tools/recipe_table.py's in docs/results/recipes/README.md,
+tools/estimator_table.py's in docs/results/discussion.md. A result folder changed without
+regenerating the docs (or the other way round) fails here."""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import runpy
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def printed_tables(tool: str) -> list[str]:
+    """The markdown tables (runs of lines starting with "|") that ``tools/TOOL`` prints."""
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        module = runpy.run_path(str(ROOT / "tools" / tool))
+        assert module["main"]([]) == 0
+    tables, block = [], []
+    for line in out.getvalue().splitlines() + [""]:
+        if line.startswith("|"):
+            block.append(line)
+        elif block:
+            tables.append("\n".join(block))
+            block = []
+    return tables
+
+
+@pytest.mark.parametrize(
+    "tool,doc,count",
+    [
+        ("recipe_table.py", "docs/results/recipes/README.md", 1),
+        ("estimator_table.py", "docs/results/discussion.md", 2),
+    ],
+)
+def test_docs_quote_the_tables_the_tools_print(tool, doc, count):
+    tables = printed_tables(tool)
+    assert len(tables) == count and all(t.count("\n") >= 3 for t in tables)
+    text = (ROOT / doc).read_text()
+    for t in tables:
+        assert t in text, f"{doc} does not hold this table of tools/{tool} (regenerate it):\n{t}"
