@@ -37,6 +37,7 @@ TAGS = (
     "reproduce-v1-eps01-laser",
     "reproduce-v1-n3-laser",
     "reproduce-v1-polyak-laser",
+    "reproduce-v1-sel10k-laser",
     "fast-laser",
     "fast-t2000-laser",
     "lean-laser",
@@ -80,6 +81,8 @@ def describe(protocol: dict) -> tuple[str, int, int]:
     name = f"`{protocol['recipe']}`"
     extra = [f"{k} {v}" for k, v in (protocol.get("ddqn") or {}).items()]
     extra += [f"reward {k} {v:g}" for k, v in (protocol.get("reward") or {}).items()]
+    if protocol.get("select_every"):
+        extra.append(f"best greedy policy of every {protocol['select_every']:,} steps")
     if protocol["train_steps"] != 100_000:
         extra.append(f"{protocol['train_steps']:,} steps")
     if extra:
