@@ -81,3 +81,15 @@ def test_readme_with_cameras_links_the_estimation_it_wrote(tmp_path):
     for target in links | names:
         assert (tmp_path / target).is_file(), f"README.md names {target}, which the run did not write"
     assert "## Estimation accuracy" in readme and "(not written)" not in readme
+
+
+def test_readme_says_which_policy_of_training_was_evaluated(tmp_path):
+    """The last one, or (--select-every) the best greedy one of every N steps."""
+    last = results_for(["laser"])
+    write_outputs(tmp_path / "last", last)
+    assert "the one at the end of training (no checkpoint selection)" in (tmp_path / "last" / "README.md").read_text()
+    best = copy.deepcopy(last)
+    best["protocol"]["select_every"] = 10_000
+    write_outputs(tmp_path / "best", best)
+    text = (tmp_path / "best" / "README.md").read_text()
+    assert "best greedy policy of every 10,000 steps" in text and "no checkpoint selection" not in text

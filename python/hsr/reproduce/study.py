@@ -811,7 +811,13 @@ def _readme(out: Path, results: dict) -> str:
         + (f" with {json.dumps(pr['ddqn'])}" if pr.get("ddqn") else "")
         + (f", reward {json.dumps(pr['reward'])} over ROBOTIS's (docs/sim.md)" if pr.get("reward") else "")
         + ". The policy evaluated is "
-        "the one at the end of training (no checkpoint selection).",
+        + (
+            f"each training's best greedy policy of every {pr['select_every']:,} steps and its last, on the "
+            "selection seed's goal sequences (`--select-every`, hsr.rl.SelectConfig; each seed's "
+            "selections and chosen step: results.json's `training`)."
+            if pr.get("select_every")
+            else "the one at the end of training (no checkpoint selection)."
+        ),
         f"- Tests 1, 2, 4 and the transfer matrix: {pr['repeats']} repeats × {pr['eval_minutes']:g} "
         "simulated minutes per policy, greedy; Tests 3 and 5: "
         f"{pr['repeats']} × {pr['finetune_minutes']:g} min, learning online (ε = eps_end). "
