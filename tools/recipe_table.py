@@ -40,6 +40,7 @@ TAGS = (
     "reproduce-v1-sel10k-laser",
     "fast-laser",
     "fast-t2000-laser",
+    "fast-sel10k-laser",
     "lean-laser",
     "fast32-laser",
     "fast16-200k-laser",
