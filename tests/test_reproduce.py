@@ -333,6 +333,30 @@ def test_versus_names_every_protocol_difference(tmp_path):
     assert 'ddqn `{"reward_scale": 0.01}` against `{}`' in text and 'reward `{"distance_base": 1.0}`' in text
 
 
+def test_versus_pairs_only_runs_of_the_same_length():
+    """A fine-tuning of 1 minute is not paired with one of 60 (nor 5-minute tests with 2-minute
+    ones); the cells of the same length still are."""
+    from hsr.reproduce.study import versus_comparisons
+
+    cell = {"seeds": [0, 1], "runs": [[0.9, 0.8], [1.0, 0.7]]}
+    other = {"seeds": [0, 1], "runs": [[0.8, 0.8], [0.9, 0.6]]}
+
+    def results(**protocol):
+        runs = {"camera360": {"camera360": cell}}
+        return {"protocol": Protocol(sensors=("camera360",), **protocol).to_dict(), "transfer": runs, "finetune": runs}
+
+    base = {
+        **results(),
+        "transfer": {"camera360": {"camera360": other}},
+        "finetune": {"camera360": {"camera360": other}},
+    }
+    same = versus_comparisons(results(), base, "x")["cells"]
+    assert [c["test"] for c in same] == ["5min", "60min"]
+    short = versus_comparisons(results(finetune_minutes=1.0), base, "x")
+    assert [c["test"] for c in short["cells"]] == ["5min"] and short["differs"]["finetune_minutes"] == [1.0, 60.0]
+    assert versus_comparisons(results(eval_minutes=2.0), base, "x")["cells"][0]["test"] == "60min"
+
+
 def test_budget_counts_cached_jobs_and_uses_measured_rates(tmp_path):
     from hsr.reproduce.jobs import result_path
     from hsr.reproduce.study import DEFAULT_RATES, budget

@@ -496,7 +496,9 @@ def versus_comparisons(results: dict, other: dict, label: str) -> dict:
         if mine.get(k, default[k]) != theirs.get(k, default[k])
     }
     rows = []
-    for block, test in (("transfer", "5min"), ("finetune", "60min")):
+    for block, test, minutes in (("transfer", "5min", "eval_minutes"), ("finetune", "60min", "finetune_minutes")):
+        if mine.get(minutes, default[minutes]) != theirs.get(minutes, default[minutes]):
+            continue  # runs of different lengths are not paired
         for ps, row in results.get(block, {}).items():
             for s, cell in row.items():
                 o = other.get(block, {}).get(ps, {}).get(s)
