@@ -122,6 +122,17 @@ def _add_reward_arg(p: argparse.ArgumentParser) -> None:
     )
 
 
+def _add_select_arg(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--select-every",
+        type=int_at_least(1),
+        default=None,
+        metavar="STEPS",
+        help="keep each training's best greedy policy, evaluated every STEPS steps and at the end on "
+        "the selection seed (hsr.rl.SelectConfig; default: the last policy, as the paper)",
+    )
+
+
 def _env_factory(args: argparse.Namespace):
     from hsr.sim import NavEnv, RewardConfig, World
 
@@ -662,14 +673,7 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--checkpoint-every", type=int_at_least(1), default=10_000, help="steps between checkpoints")
     t.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a DDQNConfig field")
     t.add_argument("--quiet", action="store_true", help="no progress bar")
-    t.add_argument(
-        "--select-every",
-        type=int_at_least(1),
-        default=None,
-        metavar="STEPS",
-        help="keep the best greedy policy, evaluated every STEPS steps and at the end "
-        "(hsr.rl.SelectConfig; default: the last policy, as the paper)",
-    )
+    _add_select_arg(t)
     _add_rrd_args(t)
     t.set_defaults(func=cmd_train, prepare=_train_config, outputs={"out": ("--out", "dir"), "rrd": ("--rrd", "file")})
 
@@ -712,14 +716,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--seeds", type=int_at_least(1), default=None, metavar="N", help="training seeds per sensor (default 5)"
     )
     r.add_argument("--steps", type=int_at_least(1), default=None, help="training steps per policy")
-    r.add_argument(
-        "--select-every",
-        type=int_at_least(1),
-        default=None,
-        metavar="STEPS",
-        help="training keeps its best greedy policy, evaluated every STEPS steps on the "
-        "selection seed (Protocol.select_every; default: the last policy, as the paper)",
-    )
+    _add_select_arg(r)
     r.add_argument("--repeats", type=int_at_least(1), default=None, help="repeats per evaluation (default 5)")
     r.add_argument("--eval-minutes", type=positive_float, default=None, help="minutes per 5-minute-test repeat")
     r.add_argument("--finetune-minutes", type=positive_float, default=None, help="minutes per fine-tuning repeat")

@@ -108,7 +108,8 @@ class Protocol:
             v = getattr(self, name)
             if not isinstance(v, int) or isinstance(v, bool) or v < 1:
                 raise ValueError(f"{name} must be an integer >= 1, got {v!r}")
-        if self.select_config() is not None and self.select_config().seed == self.eval_seed:
+        select = self.select_config()
+        if select is not None and select.seed == self.eval_seed:
             raise ValueError(f"eval_seed {self.eval_seed} is the selection's seed: the policies were chosen on it")
         if (
             not self.seeds
