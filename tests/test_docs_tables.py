@@ -34,7 +34,7 @@ def printed_tables(tool: str) -> list[str]:
 @pytest.mark.parametrize(
     "tool,doc,count",
     [
-        ("recipe_table.py", "docs/results/recipes/README.md", 1),
+        ("recipe_table.py", "docs/results/recipes/README.md", 2),
         ("estimator_table.py", "docs/results/discussion.md", 2),
     ],
 )

@@ -7,6 +7,10 @@ form one stratum of 10 runs. The recipe's settings come from each folder's resul
 protocol); every IQM, interval and paired difference is computed here from the runs in the
 results.json files, with hsr.stats (the functions versus.md uses).
 
+A second table puts the chosen setting on every sensor: docs/results/recipes/SENSOR_TAG-SENSOR
+(evaluation seed 0) against the same sensor's own-policy cell of docs/results (Table 3, trained
+without it) and the paper's Table 3.
+
     python tools/recipe_table.py
 """
 
@@ -17,10 +21,13 @@ import json
 from pathlib import Path
 
 from hsr import stats
+from hsr.names import SENSORS
 from hsr.reproduce import Protocol
+from hsr.reproduce.report import PAPER_TABLE3
 from hsr.rl.agent import updates_due
 
-ROOT = Path(__file__).resolve().parent.parent / "docs" / "results" / "recipes"
+RESULTS = Path(__file__).resolve().parent.parent / "docs" / "results"
+ROOT = RESULTS / "recipes"
 #: the validation folders, by evaluation seed (the reported seed 0's folders are ROOT/TAG)
 VALIDATION = {1: ROOT / "validation", 2: ROOT / "validation2"}
 #: the recipe every row is paired against
@@ -46,25 +53,37 @@ TAGS = (
     "fast16-200k-laser",
     "fast16-laser",
 )
+#: the setting the second table puts on every sensor: folders ROOT/f"{SENSOR_TAG}-{sensor}"
+SENSOR_TAG = "reproduce-v1-sel10k"
 
 
 def _pct(x: float) -> str:
     return f"{100 * x:.1f}"
 
 
-def _signed(d: dict) -> str:
+def _signed(d: dict, digits: int = 0) -> str:
+    """A paired difference in points: ``diff [lo, hi]``, the bounds to ``digits`` decimals."""
     lo, hi = d["ci"]
-    return f"{100 * d['diff']:+.1f} [{100 * lo:+.0f}, {100 * hi:+.0f}]".replace("-", "−")
+    return f"{100 * d['diff']:+.1f} [{100 * lo:+.{digits}f}, {100 * hi:+.{digits}f}]".replace("-", "−")
 
 
-def laser_cell(folder: Path) -> dict | None:
-    """The laser's own-policy cell of one output folder with its protocol, or None where it
-    was not run."""
+def own_cell(folder: Path, sensor: str) -> dict | None:
+    """``sensor``'s own-policy cell of one output folder, with its protocol and its 60-minute
+    precision cell (None where there is none), or None where it was not run."""
     path = folder / "results.json"
     if not path.exists():
         return None
     res = json.loads(path.read_text())
-    return {"protocol": res["protocol"], **res["transfer"]["laser"]["laser"]}
+    cell = res["transfer"].get(sensor, {}).get(sensor)
+    if cell is None:
+        return None
+    precision = res.get("precision", {}).get(sensor, {}).get(sensor)
+    return {"protocol": res["protocol"], "precision": precision, **cell}
+
+
+def laser_cell(folder: Path) -> dict | None:
+    """The laser's own-policy cell of one output folder, or None where it was not run."""
+    return own_cell(folder, "laser")
 
 
 def pooled(cells: list[dict]) -> list[list[float]]:
@@ -121,8 +140,42 @@ def validation(tag: str, base: dict[int, dict]) -> list[str]:
     return [medians, iqm, versus]
 
 
+def _iqm_ci(c: dict) -> str:
+    return f"{_pct(c['iqm'])} [{_pct(c['ci'][0])}, {_pct(c['ci'][1])}]"
+
+
+def _precision(c: dict) -> str:
+    p = c["precision"]
+    if p is None:
+        return "–"
+    lo, hi = p["pooled"]["ci"]
+    return f"{_pct(p['pooled']['success'])} [{_pct(lo)}, {_pct(hi)}]"
+
+
+def sensors_table() -> None:
+    """SENSOR_TAG on every sensor against Table 3 (docs/results, the same recipe without it) and
+    the paper; the rows whose folder is missing say so."""
+    print(
+        "| sensor | paper | without: median | IQM [95 % CI] | 60-min precision [95 % CI] "
+        "| with: per-seed medians (%) | median | IQM [95 % CI] | 60-min precision [95 % CI] "
+        "| with minus without, paired |"
+    )
+    print("|---|---:|---:|---|---|---|---:|---|---|---|")
+    for sensor in SENSORS:
+        base, c = own_cell(RESULTS, sensor), own_cell(ROOT / f"{SENSOR_TAG}-{sensor}", sensor)
+        paper = PAPER_TABLE3.get(sensor, (None,))[0]
+        cols = [sensor, "–" if paper is None else str(paper)]
+        cols += [_pct(base["median"]), _iqm_ci(base), _precision(base)] if base else ["not run", "–", "–"]
+        if c is None:
+            cols += ["not run", "–", "–", "–", "–"]
+        else:
+            versus = "–" if base is None else _signed(stats.paired_difference(c["runs"], base["runs"]), 1)
+            cols += [" / ".join(_pct(x) for x in c["per_seed"]), _pct(c["median"]), _iqm_ci(c), _precision(c), versus]
+        print("| " + " | ".join(cols) + " |")
+
+
 def main(argv: list[str] | None = None) -> int:
-    argparse.ArgumentParser(description="the recipe table of docs/results/recipes/README.md").parse_args(argv)
+    argparse.ArgumentParser(description="the recipe tables of docs/results/recipes/README.md").parse_args(argv)
     base0 = laser_cell(ROOT / BASELINE)
     base = {s: c for s, folder in VALIDATION.items() if (c := laser_cell(folder / BASELINE)) is not None}
     seeds = " / ".join(map(str, VALIDATION))
@@ -139,6 +192,8 @@ def main(argv: list[str] | None = None) -> int:
         name, replayed, updates = describe(found[0]["protocol"])
         cols = reported(tag, base0) + validation(tag, base)
         print(f"| {name} | {replayed} | {updates:,} | " + " | ".join(cols) + " |")
+    print()
+    sensors_table()
     return 0
 
 
