@@ -21,7 +21,7 @@ For each sensor, one after the other in this process, on one torch thread:
   same way (``pip install 'hsr[bench]'``; skipped with a note when it is not installed);
 - for the first sensor, the paper's evaluation: 5 repeats x 5 simulated minutes of the
   shipped laser policy, greedy: wall time batched (the repeats side by side) and one repeat
-  after the other.
+  after the other, the best of two alternated runs of each.
 
 Prints steps/s by the wall clock and per CPU second of this process (in parentheses: less
 sensitive to other jobs on a shared machine), and ratios: each recipe against SB3 and against
@@ -187,14 +187,21 @@ def update_cost(config, rounds: int = 7, calls: int = 100) -> tuple[float, float
     return float(np.median(times["new"])), float(np.median(times["ref"]))
 
 
-def evaluation_wall(make_env, batched: bool) -> float:
-    """Wall seconds of one 5 x 5-minute greedy evaluation of the shipped laser policy
-    (``on_step`` makes the repeats run one after the other: the unbatched baseline)."""
+def evaluation_wall(make_env, rounds: int = 2) -> tuple[float, float]:
+    """Wall seconds (batched, one repeat at a time) of one 5 x 5-minute greedy evaluation of
+    the shipped laser policy, the best of ``rounds`` alternated runs of each: the first call in
+    a process pays for loading the policy and warming torch (measured 2.8 s against 1.4 s), so
+    one run each would charge it to whichever goes first. ``on_step`` makes the repeats run
+    one after the other: the unbatched baseline."""
     from hsr.rl import evaluate
 
-    t = time.perf_counter()
-    evaluate("laser", make_env, minutes=5.0, repeats=5, seed=0, on_step=None if batched else (lambda d: None))
-    return time.perf_counter() - t
+    best = {True: float("inf"), False: float("inf")}
+    for _ in range(rounds):
+        for batched in (True, False):
+            t = time.perf_counter()
+            evaluate("laser", make_env, minutes=5.0, repeats=5, seed=0, on_step=None if batched else (lambda d: None))
+            best[batched] = min(best[batched], time.perf_counter() - t)
+    return best[True], best[False]
 
 
 def main(argv=None) -> int:
@@ -293,8 +300,7 @@ def main(argv=None) -> int:
                 else "  sb3 DQN         not installed (pip install 'hsr[bench]')"
             )
         if not args.no_eval and sensor == args.sensors.split(",")[0]:
-            r["eval_batched_s"] = evaluation_wall(make, batched=True)
-            r["eval_sequential_s"] = evaluation_wall(make, batched=False)
+            r["eval_batched_s"], r["eval_sequential_s"] = evaluation_wall(make)
             print(
                 f"  evaluation 5 x 5 min, shipped laser policy: {r['eval_batched_s']:.1f} s batched, "
                 f"{r['eval_sequential_s']:.1f} s one repeat at a time "

@@ -40,6 +40,7 @@ TAGS = (
     "reproduce-v1-lr5-laser",
     "reproduce-v1-lr2-laser",
     "reproduce-v1-h512-laser",
+    "reproduce-v1-h128-sel10k-laser",
     "reproduce-v1-db1-laser",
     "reproduce-v1-eps01-laser",
     "reproduce-v1-n3-laser",
@@ -111,17 +112,17 @@ def describe(protocol: dict) -> tuple[str, int, int]:
     return name, round(cfg["replay_ratio"] * cfg["batch_size"]), updates
 
 
-def reported(tag: str, base: dict | None) -> list[str]:
+def reported(tag: str, base: dict | None, baseline: str = BASELINE) -> list[str]:
     """The evaluation seed 0 columns: per-seed medians, median, IQM [CI], paired difference."""
     c = laser_cell(ROOT / tag)
     if c is None:
         return ["not run", "–", "–", "–"]
-    versus = "–" if tag == BASELINE or base is None else _signed(stats.paired_difference(c["runs"], base["runs"]))
+    versus = "–" if tag == baseline or base is None else _signed(stats.paired_difference(c["runs"], base["runs"]))
     iqm = f"{_pct(c['iqm'])} [{_pct(c['ci'][0])}, {_pct(c['ci'][1])}]"
     return [" / ".join(_pct(x) for x in c["per_seed"]), _pct(c["median"]), iqm, versus]
 
 
-def validation(tag: str, base: dict[int, dict]) -> list[str]:
+def validation(tag: str, base: dict[int, dict], baseline: str = BASELINE) -> list[str]:
     """The validation columns: the median on each validation seed, and over the seeds that
     were run (all of them for the choice), the pooled IQM [CI] and paired difference."""
     cells = {s: laser_cell(folder / tag) for s, folder in VALIDATION.items()}
@@ -135,7 +136,7 @@ def validation(tag: str, base: dict[int, dict]) -> list[str]:
     if len(run) < len(VALIDATION):
         iqm += f" (seed {', '.join(map(str, run))} only)"
     versus = "–"
-    if tag != BASELINE and all(s in base for s in run):
+    if tag != baseline and all(s in base for s in run):
         versus = _signed(stats.paired_difference(runs, pooled([base[s] for s in run])))
     return [medians, iqm, versus]
 
@@ -175,14 +176,22 @@ def sensors_table() -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    argparse.ArgumentParser(description="the recipe tables of docs/results/recipes/README.md").parse_args(argv)
-    base0 = laser_cell(ROOT / BASELINE)
-    base = {s: c for s, folder in VALIDATION.items() if (c := laser_cell(folder / BASELINE)) is not None}
+    parser = argparse.ArgumentParser(description="the recipe tables of docs/results/recipes/README.md")
+    parser.add_argument(
+        "--baseline",
+        default=BASELINE,
+        choices=TAGS,
+        help=f"the folder every row of the first table is paired against (default {BASELINE})",
+    )
+    baseline = parser.parse_args(argv).baseline
+    base0 = laser_cell(ROOT / baseline)
+    base = {s: c for s, folder in VALIDATION.items() if (c := laser_cell(folder / baseline)) is not None}
     seeds = " / ".join(map(str, VALIDATION))
+    versus = "`reproduce-v1`" if baseline == BASELINE else baseline
     print(
         "| recipe | replayed per env step | gradient updates | eval seed 0: per-seed medians (%) "
-        "| median | IQM [95 % CI] | minus `reproduce-v1`, paired "
-        f"| validation, eval seeds {seeds}: median | pooled IQM [95 % CI] | pooled minus `reproduce-v1`, paired |"
+        f"| median | IQM [95 % CI] | minus {versus}, paired "
+        f"| validation, eval seeds {seeds}: median | pooled IQM [95 % CI] | pooled minus {versus}, paired |"
     )
     print("|---|---:|---:|---|---:|---|---|---|---|---|")
     for tag in TAGS:
@@ -190,7 +199,7 @@ def main(argv: list[str] | None = None) -> int:
         if not found:
             continue
         name, replayed, updates = describe(found[0]["protocol"])
-        cols = reported(tag, base0) + validation(tag, base)
+        cols = reported(tag, base0, baseline) + validation(tag, base, baseline)
         print(f"| {name} | {replayed} | {updates:,} | " + " | ".join(cols) + " |")
     print()
     sensors_table()
