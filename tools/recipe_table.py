@@ -62,6 +62,11 @@ def _pct(x: float) -> str:
     return f"{100 * x:.1f}"
 
 
+def _iqm_ci(c: dict) -> str:
+    """An IQM and its 95 % CI, in percent."""
+    return f"{_pct(c['iqm'])} [{_pct(c['ci'][0])}, {_pct(c['ci'][1])}]"
+
+
 def _signed(d: dict, digits: int = 0) -> str:
     """A paired difference in points: ``diff [lo, hi]``, the bounds to ``digits`` decimals."""
     lo, hi = d["ci"]
@@ -118,8 +123,7 @@ def reported(tag: str, base: dict | None, baseline: str = BASELINE) -> list[str]
     if c is None:
         return ["not run", "–", "–", "–"]
     versus = "–" if tag == baseline or base is None else _signed(stats.paired_difference(c["runs"], base["runs"]))
-    iqm = f"{_pct(c['iqm'])} [{_pct(c['ci'][0])}, {_pct(c['ci'][1])}]"
-    return [" / ".join(_pct(x) for x in c["per_seed"]), _pct(c["median"]), iqm, versus]
+    return [" / ".join(_pct(x) for x in c["per_seed"]), _pct(c["median"]), _iqm_ci(c), versus]
 
 
 def validation(tag: str, base: dict[int, dict], baseline: str = BASELINE) -> list[str]:
@@ -132,17 +136,13 @@ def validation(tag: str, base: dict[int, dict], baseline: str = BASELINE) -> lis
     medians = " / ".join(_pct(cells[s]["median"]) if cells[s] else "–" for s in VALIDATION)
     runs = pooled([cells[s] for s in run])
     summary = stats.summary(runs)
-    iqm = f"{_pct(summary['iqm'])} [{_pct(summary['ci'][0])}, {_pct(summary['ci'][1])}]"
+    iqm = _iqm_ci(summary)
     if len(run) < len(VALIDATION):
         iqm += f" (seed {', '.join(map(str, run))} only)"
     versus = "–"
     if tag != baseline and all(s in base for s in run):
         versus = _signed(stats.paired_difference(runs, pooled([base[s] for s in run])))
     return [medians, iqm, versus]
-
-
-def _iqm_ci(c: dict) -> str:
-    return f"{_pct(c['iqm'])} [{_pct(c['ci'][0])}, {_pct(c['ci'][1])}]"
 
 
 def _precision(c: dict) -> str:
