@@ -190,8 +190,8 @@ def update_cost(config, rounds: int = 7, calls: int = 100) -> tuple[float, float
 def evaluation_wall(make_env, rounds: int = 2) -> tuple[float, float]:
     """Wall seconds (batched, one repeat at a time) of one 5 x 5-minute greedy evaluation of
     the shipped laser policy, the best of ``rounds`` alternated runs of each: the first call in
-    a process pays for loading the policy and warming torch (measured 2.8 s against 1.4 s), so
-    one run each would charge it to whichever goes first. ``on_step`` makes the repeats run
+    a process pays for loading the policy and warming torch, so one run each would charge it
+    to whichever goes first. ``on_step`` makes the repeats run
     one after the other: the unbatched baseline."""
     from hsr.rl import evaluate
 

@@ -62,9 +62,17 @@ def _pct(x: float) -> str:
     return f"{100 * x:.1f}"
 
 
+def _with_ci(x: float, ci) -> str:
+    """A rate and its 95 % CI, in percent."""
+    return f"{_pct(x)} [{_pct(ci[0])}, {_pct(ci[1])}]"
+
+
 def _iqm_ci(c: dict) -> str:
-    """An IQM and its 95 % CI, in percent."""
-    return f"{_pct(c['iqm'])} [{_pct(c['ci'][0])}, {_pct(c['ci'][1])}]"
+    return _with_ci(c["iqm"], c["ci"])
+
+
+def _per_seed(c: dict) -> str:
+    return " / ".join(_pct(x) for x in c["per_seed"])
 
 
 def _signed(d: dict, digits: int = 0) -> str:
@@ -117,16 +125,16 @@ def describe(protocol: dict) -> tuple[str, int, int]:
     return name, round(cfg["replay_ratio"] * cfg["batch_size"]), updates
 
 
-def reported(tag: str, base: dict | None, baseline: str = BASELINE) -> list[str]:
+def reported(tag: str, base: dict | None, baseline: str) -> list[str]:
     """The evaluation seed 0 columns: per-seed medians, median, IQM [CI], paired difference."""
     c = laser_cell(ROOT / tag)
     if c is None:
         return ["not run", "–", "–", "–"]
     versus = "–" if tag == baseline or base is None else _signed(stats.paired_difference(c["runs"], base["runs"]))
-    return [" / ".join(_pct(x) for x in c["per_seed"]), _pct(c["median"]), _iqm_ci(c), versus]
+    return [_per_seed(c), _pct(c["median"]), _iqm_ci(c), versus]
 
 
-def validation(tag: str, base: dict[int, dict], baseline: str = BASELINE) -> list[str]:
+def validation(tag: str, base: dict[int, dict], baseline: str) -> list[str]:
     """The validation columns: the median on each validation seed, and over the seeds that
     were run (all of them for the choice), the pooled IQM [CI] and paired difference."""
     cells = {s: laser_cell(folder / tag) for s, folder in VALIDATION.items()}
@@ -147,10 +155,7 @@ def validation(tag: str, base: dict[int, dict], baseline: str = BASELINE) -> lis
 
 def _precision(c: dict) -> str:
     p = c["precision"]
-    if p is None:
-        return "–"
-    lo, hi = p["pooled"]["ci"]
-    return f"{_pct(p['pooled']['success'])} [{_pct(lo)}, {_pct(hi)}]"
+    return "–" if p is None else _with_ci(p["pooled"]["success"], p["pooled"]["ci"])
 
 
 def sensors_table() -> None:
@@ -171,7 +176,7 @@ def sensors_table() -> None:
             cols += ["not run", "–", "–", "–", "–"]
         else:
             versus = "–" if base is None else _signed(stats.paired_difference(c["runs"], base["runs"]), 1)
-            cols += [" / ".join(_pct(x) for x in c["per_seed"]), _pct(c["median"]), _iqm_ci(c), _precision(c), versus]
+            cols += [_per_seed(c), _pct(c["median"]), _iqm_ci(c), _precision(c), versus]
         print("| " + " | ".join(cols) + " |")
 
 
