@@ -227,3 +227,27 @@ def test_learn_from_replay_equals_autograd():
         assert la == lb
     assert agent.updates == 55
     assert _identical(agent, ref)
+
+
+@pytest.mark.parametrize("hidden", [(256, 256), (64, 32, 16)])
+def test_profile_tools_floor_makes_the_updates_matrix_products(hidden):
+    """tools/profile_update.py's floor (docs/benchmarks.md) times the update's matrix products
+    alone: its multiply-add count, and the products it makes, equal torch's FLOP counter on the
+    autograd reference update (2 FLOPs per multiply-add)."""
+    import runpy
+    from pathlib import Path
+
+    from torch.utils.flop_counter import FlopCounterMode
+
+    tool = runpy.run_path(str(Path(__file__).resolve().parents[1] / "tools" / "profile_update.py"))
+    cfg = replace(BASE, hidden=hidden, batch_size=64)
+    agent, ref = _pair(cfg)
+    batch = next(_batches(1, cfg.batch_size))
+    with FlopCounterMode(display=False) as counter:
+        ref.update(batch)
+    reference = counter.get_total_flops()
+    products, macs = tool["matrix_products"](agent, batch)
+    with FlopCounterMode(display=False) as counter:
+        products()
+    assert 2 * macs == reference
+    assert counter.get_total_flops() == reference
