@@ -230,8 +230,8 @@ def test_learn_from_replay_equals_autograd():
 
 
 @pytest.mark.parametrize("hidden", [(256, 256), (64, 32, 16)])
-def test_profile_tools_floor_makes_the_updates_matrix_products(hidden):
-    """tools/profile_update.py's floor (docs/benchmarks.md) times the update's matrix products
+def test_bench_floor_makes_the_updates_matrix_products(hidden):
+    """tools/bench_train.py's floor (docs/benchmarks.md) times the update's matrix products
     alone: its multiply-add count, and the products it makes, equal torch's FLOP counter on the
     autograd reference update (2 FLOPs per multiply-add)."""
     import runpy
@@ -239,7 +239,7 @@ def test_profile_tools_floor_makes_the_updates_matrix_products(hidden):
 
     from torch.utils.flop_counter import FlopCounterMode
 
-    tool = runpy.run_path(str(Path(__file__).resolve().parents[1] / "tools" / "profile_update.py"))
+    tool = runpy.run_path(str(Path(__file__).resolve().parents[1] / "tools" / "bench_train.py"))
     cfg = replace(BASE, hidden=hidden, batch_size=64)
     agent, ref = _pair(cfg)
     batch = next(_batches(1, cfg.batch_size))

@@ -44,3 +44,11 @@ def test_docs_quote_the_tables_the_tools_print(tool, doc, count):
     text = (ROOT / doc).read_text()
     for t in tables:
         assert t in text, f"{doc} does not hold this table of tools/{tool} (regenerate it):\n{t}"
+
+
+@pytest.mark.parametrize("folder", ["docs/results", "docs/results/aligned", "docs/results/ablation"])
+def test_result_readmes_hold_their_discussion(folder):
+    """hsr reproduce appends a folder's hand-written discussion.md to the README it writes: an
+    edit of discussion.md without regenerating the README leaves the README stale."""
+    discussion = (ROOT / folder / "discussion.md").read_text().strip()
+    assert discussion in (ROOT / folder / "README.md").read_text(), f"regenerate {folder}/README.md"

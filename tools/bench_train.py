@@ -8,8 +8,9 @@
 For each sensor, one after the other in this process, on one torch thread:
 
 - ``update``: CPU microseconds of one gradient step (``DDQNAgent.update``) for each recipe's
-  network and batch, beside the autograd reference it replaced (tests/test_agent_update.py),
-  alternating in this process (``--updates``: only these lines);
+  network and batch, beside the autograd reference it replaced (tests/test_agent_update.py)
+  and beside the step's matrix products alone (:func:`matrix_products`), alternating in this
+  process (``--updates``: only these lines);
 - ``env``: the environment alone (``gymnasium.make("hsr/Nav-v0")``), random actions;
 - one line per recipe (``hsr.rl.config.RECIPES``): ``hsr.rl.train`` with learning, timed over
   ``--steps`` environment steps after ``learning_starts`` (set to 500 for all, so the timing
@@ -22,6 +23,11 @@ For each sensor, one after the other in this process, on one torch thread:
 - for the first sensor, the paper's evaluation: 5 repeats x 5 simulated minutes of the
   shipped laser policy, greedy: wall time batched (the repeats side by side) and one repeat
   after the other, the best of two alternated runs of each.
+
+Below each sensor's recipes, the floor each one's arithmetic sets on this CPU with one
+thread: an environment step (the ``env`` line) plus ``replay_ratio`` times the matrix products
+of one gradient step, per environment step. No implementation of the same update (the same
+kernels, any overhead removed) trains faster.
 
 Prints steps/s by the wall clock and per CPU second of this process (in parentheses: less
 sensitive to other jobs on a shared machine), and ratios: each recipe against SB3 and against
@@ -155,11 +161,46 @@ def sb3_train(make_env, steps: int) -> tuple[float, float] | None:
     return _rates(clock.marks)
 
 
-def update_cost(config, rounds: int = 7, calls: int = 100) -> tuple[float, float]:
+def matrix_products(agent, batch):
+    """A function making the matrix products of ``agent.update(batch)`` and nothing else: the
+    addmm of every layer of the three forward passes (the target and online networks on s',
+    the online network on s), then per layer, last first, the weight gradient and, but for the
+    first layer, the product back through the weights; on operands of update's shapes and
+    strides (the activations of a real forward pass, gradients of each layer's output shape).
+    Also returns the multiply-adds it makes (tested against torch's FLOP counter)."""
+    import torch
+    from hsr.rl.agent import _forward, _transposed
+
+    obs, _, _, next_obs, _, _ = batch
+    w = list(agent.online.parameters())
+    wt_online, wt_target = _transposed(agent.online), _transposed(agent.target)
+    layers = len(w) // 2
+    with torch.inference_mode():
+        acts = [obs]
+        _forward(wt_online, obs, acts)
+        # the gradient entering layer i has its output's shape, as in update's backward pass
+        grads = [torch.ones(len(obs), w[2 * i].shape[0]) for i in range(layers)]
+    macs = sum(len(x) * w[2 * i].numel() for x in (next_obs, next_obs, obs) for i in range(layers))
+    macs += sum(len(obs) * w[2 * i].numel() * (2 if i else 1) for i in range(layers))
+
+    def run() -> None:
+        with torch.inference_mode():
+            _forward(wt_target, next_obs)
+            _forward(wt_online, next_obs)
+            _forward(wt_online, obs)
+            for i in range(layers - 1, -1, -1):
+                grads[i].t().mm(acts[i])
+                if i:
+                    grads[i].mm(w[2 * i])
+
+    return run, macs
+
+
+def update_cost(config, rounds: int = 7, calls: int = 100) -> tuple[float, float, float]:
     """CPU microseconds per gradient step of (``DDQNAgent.update``, the autograd reference of
-    tests/test_agent_update.py) for the config's network and batch: both from the same
-    weights, on the same batch, alternating rounds of ``calls`` steps (so a change in load
-    hits both); the median round of each."""
+    tests/test_agent_update.py, the update's matrix products alone) for the config's network
+    and batch: from the same weights, on the same batch, alternating rounds of ``calls`` steps
+    (so a change in load hits all three); the median round of each."""
     import torch
     from hsr.rl import DDQNAgent
 
@@ -176,15 +217,17 @@ def update_cost(config, rounds: int = 7, calls: int = 100) -> tuple[float, float
         (torch.rand(n, generator=g) < 0.1).float(),
         torch.full((n,), 0.99**5),
     )
-    times = {"new": [], "ref": []}
+    products, _ = matrix_products(agent, batch)
+    steps = {"new": agent.update, "ref": ref.update, "mm": lambda b: products()}
+    times = {name: [] for name in steps}
     for _ in range(rounds):
-        for name, step in (("new", agent.update), ("ref", ref.update)):
+        for name, step in steps.items():
             step(batch)  # warm
             c = time.process_time()
             for _ in range(calls):
                 step(batch)
             times[name].append((time.process_time() - c) / calls * 1e6)
-    return float(np.median(times["new"])), float(np.median(times["ref"]))
+    return tuple(float(np.median(times[name])) for name in steps)
 
 
 def evaluation_wall(make_env, rounds: int = 2) -> tuple[float, float]:
@@ -256,12 +299,16 @@ def main(argv=None) -> int:
             f"hidden {list(c.hidden)}, n_step {c.n_step}"
         )
     results = {"load_average": os.getloadavg()[0], "steps": args.steps, "sensors": {}, "updates": {}}
-    print("\none gradient step, CPU us (DDQNAgent.update; the autograd reference, same process)")
+    print(
+        "\none gradient step, CPU us (DDQNAgent.update; the autograd reference, same process; "
+        "its matrix products alone)"
+    )
     for name, c in configs.items():
-        new, ref = update_cost(c)
-        results["updates"][name] = {"update_us": new, "autograd_us": ref}
+        new, ref, mm = update_cost(c)
+        results["updates"][name] = {"update_us": new, "autograd_us": ref, "matrix_products_us": mm}
         print(
-            f"  {name + ' ' + str(list(c.hidden)) + ' b' + str(c.batch_size):<26}{new:>7.0f} {ref:>7.0f}   x{ref / new:.2f}"
+            f"  {name + ' ' + str(list(c.hidden)) + ' b' + str(c.batch_size):<26}{new:>7.0f} {ref:>7.0f}   "
+            f"x{ref / new:.2f}   {mm:>7.0f} ({mm / new:.0%} of the update)"
         )
     if args.updates:
         args.sensors = ""
@@ -293,6 +340,13 @@ def main(argv=None) -> int:
                 print(
                     f"  {'  autograd':<16}{wa:>9.0f} ({ca:.0f})   the update {w / wa:.2f}x faster ({c / ca:.2f}x per CPU s)"
                 )
+        for name in recipes:
+            # one environment step plus replay_ratio updates' matrix products, per step
+            per_step = (
+                1.0 / r["env"] + configs[name].replay_ratio * results["updates"][name]["matrix_products_us"] * 1e-6
+            )
+            r[name + " floor"] = 1.0 / per_step
+            print(f"  {'floor ' + name:<16}{r[name + ' floor']:>9.0f}   (the environment + the matrix products)")
         if not args.no_sb3:
             print(
                 f"  {'sb3 DQN':<16}{r['sb3'][0]:>9.0f} ({r['sb3'][1]:.0f})"

@@ -2,7 +2,9 @@
 
     python tools/results_stats.py docs/results/results.json [docs/results/aligned/results.json]
 
-Prints, per sensor, the own policy's median, IQM and 95 % CI beside the paper's Table 3; the
+Prints how many of Table 3's cells with a paper value are at or above it (our median over
+seeds against the paper's, both in whole percent as Table 3 prints them), and which are below;
+per sensor, the own policy's median, IQM and 95 % CI beside the paper's Table 3; the
 paired difference (IQM(A) - IQM(B), its CI) of every loaded policy against each sensor's own
 policy, greedy and fine-tuned; and with a second file, that run minus the first on the same
 policy and sensor (e.g. the aligned layout against the paper layout). A results file written
@@ -15,7 +17,7 @@ import argparse
 import json
 
 from hsr import stats
-from hsr.reproduce.report import PAPER_TABLE3
+from hsr.reproduce.report import PAPER_TABLE3, TABLE3_COLUMNS, table3_rows
 
 
 def _runs(cell: dict) -> list[list[float]]:
@@ -33,6 +35,22 @@ def _pair(a: dict, b: dict, label: str) -> None:
     print(f"  {label:32s} {100 * d['diff']:+6.1f} {_ci(d['ci'])}  mean of pairs {100 * d['mean_diff']:+.1f}{flag}")
 
 
+def paper_cells(results: dict) -> tuple[int, list[str]]:
+    """(how many Table 3 cells with a paper value our median meets or passes, the cells below
+    it as "sensor column"), comparing whole percents as Table 3 prints them."""
+    met, below = 0, []
+    for row in table3_rows(results):
+        for c in TABLE3_COLUMNS:
+            ours, paper = row[c], row["paper_" + c]
+            if paper is None or ours is None:
+                continue
+            if round(100 * ours) >= round(100 * paper):
+                met += 1
+            else:
+                below.append(f"{row['sensor']} {c.removesuffix('_median')}")
+    return met, below
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("results")
@@ -41,6 +59,8 @@ def main(argv=None) -> int:
     with open(args.results) as f:
         r = json.load(f)
     t, ft = r["transfer"], r.get("finetune", {})
+    met, below = paper_cells(r)
+    print(f"Table 3 cells at or above the paper: {met} of {met + len(below)}; below: {', '.join(below) or 'none'}")
     print("own policy, 5 min: median, IQM [95 % CI], paper; IQM minus paper [CI shifted]")
     for s in r["sensors"]:
         su = stats.summary(_runs(t[s][s]))
