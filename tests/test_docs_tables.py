@@ -52,3 +52,37 @@ def test_result_readmes_hold_their_discussion(folder):
     edit of discussion.md without regenerating the README leaves the README stale."""
     discussion = (ROOT / folder / "discussion.md").read_text().strip()
     assert discussion in (ROOT / folder / "README.md").read_text(), f"regenerate {folder}/README.md"
+
+
+@pytest.mark.parametrize("folder", ["docs/results", "docs/results/selection", "docs/results/reproject"])
+def test_results_stats_counts_the_cells_at_the_paper_as_table3_csv_holds_them(folder):
+    """tools/results_stats.py's count of Table 3 cells at or above the paper (quoted in
+    docs/results/discussion.md) against the same count made here from the folder's table3.csv,
+    in the whole percents Table 3 prints."""
+    import csv
+    import json
+
+    tool = runpy.run_path(str(ROOT / "tools" / "results_stats.py"))
+    met, below = tool["paper_cells"](json.loads((ROOT / folder / "results.json").read_text()))
+    at = n = 0
+    with open(ROOT / folder / "table3.csv", newline="") as f:
+        for row in csv.DictReader(f):
+            for key, paper in row.items():
+                if key.startswith("paper_") and paper:
+                    n += 1
+                    at += round(100 * float(row[key.removeprefix("paper_")])) >= round(100 * float(paper))
+    assert (met, met + len(below)) == (at, n)
+
+
+def test_discussion_quotes_the_counts_results_stats_prints():
+    """docs/results/discussion.md quotes tools/results_stats.py's counts of cells at the paper."""
+    import json
+
+    tool = runpy.run_path(str(ROOT / "tools" / "results_stats.py"))
+    counts = {}
+    for folder in ("docs/results", "docs/results/selection"):
+        met, below = tool["paper_cells"](json.loads((ROOT / folder / "results.json").read_text()))
+        counts[folder] = f"{met} of {met + len(below)}"
+    text = " ".join((ROOT / "docs/results/discussion.md").read_text().split())
+    quoted = f"**{counts['docs/results/selection']}** with selection, {counts['docs/results']} here"
+    assert quoted in text, f"docs/results/discussion.md should say: {quoted}"
