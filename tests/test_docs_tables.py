@@ -54,16 +54,23 @@ def test_result_readmes_hold_their_discussion(folder):
     assert discussion in (ROOT / folder / "README.md").read_text(), f"regenerate {folder}/README.md"
 
 
+def paper_cells(folder: str) -> tuple[int, int]:
+    """tools/results_stats.py's (cells at or above the paper, cells with a paper value) for a
+    result folder's results.json."""
+    import json
+
+    tool = runpy.run_path(str(ROOT / "tools" / "results_stats.py"))
+    met, below = tool["paper_cells"](json.loads((ROOT / folder / "results.json").read_text()))
+    return met, met + len(below)
+
+
 @pytest.mark.parametrize("folder", ["docs/results", "docs/results/selection", "docs/results/reproject"])
 def test_results_stats_counts_the_cells_at_the_paper_as_table3_csv_holds_them(folder):
     """tools/results_stats.py's count of Table 3 cells at or above the paper (quoted in
     docs/results/discussion.md) against the same count made here from the folder's table3.csv,
     in the whole percents Table 3 prints."""
     import csv
-    import json
 
-    tool = runpy.run_path(str(ROOT / "tools" / "results_stats.py"))
-    met, below = tool["paper_cells"](json.loads((ROOT / folder / "results.json").read_text()))
     at = n = 0
     with open(ROOT / folder / "table3.csv", newline="") as f:
         for row in csv.DictReader(f):
@@ -71,18 +78,12 @@ def test_results_stats_counts_the_cells_at_the_paper_as_table3_csv_holds_them(fo
                 if key.startswith("paper_") and paper:
                     n += 1
                     at += round(100 * float(row[key.removeprefix("paper_")])) >= round(100 * float(paper))
-    assert (met, met + len(below)) == (at, n)
+    assert paper_cells(folder) == (at, n)
 
 
 def test_discussion_quotes_the_counts_results_stats_prints():
     """docs/results/discussion.md quotes tools/results_stats.py's counts of cells at the paper."""
-    import json
-
-    tool = runpy.run_path(str(ROOT / "tools" / "results_stats.py"))
-    counts = {}
-    for folder in ("docs/results", "docs/results/selection"):
-        met, below = tool["paper_cells"](json.loads((ROOT / folder / "results.json").read_text()))
-        counts[folder] = f"{met} of {met + len(below)}"
+    counts = {folder: "{} of {}".format(*paper_cells(folder)) for folder in ("docs/results", "docs/results/selection")}
     text = " ".join((ROOT / "docs/results/discussion.md").read_text().split())
     quoted = f"**{counts['docs/results/selection']}** with selection, {counts['docs/results']} here"
     assert quoted in text, f"docs/results/discussion.md should say: {quoted}"
