@@ -8,6 +8,7 @@ pybind11_add_module(_core MODULE
   bindings/layout.cpp
   bindings/sync.cpp
   bindings/estimator.cpp
+  bindings/bench.cpp
 )
 target_link_libraries(_core PRIVATE hsr::core)
 install(TARGETS _core LIBRARY DESTINATION hsr)

@@ -251,3 +251,21 @@ def test_bench_floor_makes_the_updates_matrix_products(hidden):
         products()
     assert 2 * macs == reference
     assert counter.get_total_flops() == reference
+
+
+def test_bench_peak_makes_the_multiply_adds_it_counts():
+    """tools/bench_train.py's bound at the core's peak divides the products' multiply-adds by
+    hsr._core._bench.multiply_add_peak's rate: each of its 12 x 8 lanes must count up by one
+    per round (x <- x * 1 + 1 from x = its chain's index), so the checksum is closed-form."""
+    from hsr._core import _bench
+
+    for iterations in (1, 1000, 2**24 - 12):
+        try:
+            rate, checksum = _bench.multiply_add_peak(iterations)
+        except RuntimeError as e:  # not an x86-64 CPU with AVX2 and FMA
+            pytest.skip(str(e))
+        assert checksum == 8 * sum(i + iterations for i in range(12))
+        assert np.isfinite(rate) and rate > 0
+    for bad in (0, -5, 2**24 - 11, 2**40):
+        with pytest.raises(ValueError, match="iterations must be in"):
+            _bench.multiply_add_peak(bad)

@@ -27,7 +27,10 @@ For each sensor, one after the other in this process, on one torch thread:
 Below each sensor's recipes, the floor each one's arithmetic sets on this CPU with one
 thread: an environment step (the ``env`` line) plus ``replay_ratio`` times the matrix products
 of one gradient step, per environment step. No implementation of the same update (the same
-kernels, any overhead removed) trains faster.
+kernels, any overhead removed) trains faster. And the bound at the core's peak: the same with
+the products' multiply-adds at the CPU's peak rate (``peak``: fused multiply-adds in
+independent AVX2 chains, ``hsr._core._bench.multiply_add_peak``, the best of 7 runs), which no
+matrix product reaches: no implementation of the same arithmetic, with any kernel, passes it.
 
 Prints steps/s by the wall clock and per CPU second of this process (in parentheses: less
 sensitive to other jobs on a shared machine), and ratios: each recipe against SB3 and against
@@ -196,11 +199,21 @@ def matrix_products(agent, batch):
     return run, macs
 
 
-def update_cost(config, rounds: int = 7, calls: int = 100) -> tuple[float, float, float]:
+def multiply_add_peak(runs: int = 7) -> float:
+    """The core's peak rate, float multiply-adds per second on one thread: the best of
+    ``runs`` runs of 2**24 - 12 rounds of 96 fused multiply-adds (tests/test_agent_update.py
+    checks the count through its checksum)."""
+    from hsr._core import _bench
+
+    return max(_bench.multiply_add_peak(2**24 - 12)[0] for _ in range(runs))
+
+
+def update_cost(config, rounds: int = 7, calls: int = 100) -> tuple[float, float, float, int]:
     """CPU microseconds per gradient step of (``DDQNAgent.update``, the autograd reference of
     tests/test_agent_update.py, the update's matrix products alone) for the config's network
     and batch: from the same weights, on the same batch, alternating rounds of ``calls`` steps
-    (so a change in load hits all three); the median round of each."""
+    (so a change in load hits all three); the median round of each. Last, the multiply-adds
+    of those products."""
     import torch
     from hsr.rl import DDQNAgent
 
@@ -217,7 +230,7 @@ def update_cost(config, rounds: int = 7, calls: int = 100) -> tuple[float, float
         (torch.rand(n, generator=g) < 0.1).float(),
         torch.full((n,), 0.99**5),
     )
-    products, _ = matrix_products(agent, batch)
+    products, macs = matrix_products(agent, batch)
     steps = {"new": agent.update, "ref": ref.update, "mm": lambda b: products()}
     times = {name: [] for name in steps}
     for _ in range(rounds):
@@ -227,7 +240,7 @@ def update_cost(config, rounds: int = 7, calls: int = 100) -> tuple[float, float
             for _ in range(calls):
                 step(batch)
             times[name].append((time.process_time() - c) / calls * 1e6)
-    return tuple(float(np.median(times[name])) for name in steps)
+    return (*(float(np.median(times[name])) for name in steps), macs)
 
 
 def evaluation_wall(make_env, rounds: int = 2) -> tuple[float, float]:
@@ -303,13 +316,21 @@ def main(argv=None) -> int:
         "\none gradient step, CPU us (DDQNAgent.update; the autograd reference, same process; "
         "its matrix products alone)"
     )
+    peak = results["multiply_add_peak"] = multiply_add_peak()
     for name, c in configs.items():
-        new, ref, mm = update_cost(c)
-        results["updates"][name] = {"update_us": new, "autograd_us": ref, "matrix_products_us": mm}
+        new, ref, mm, macs = update_cost(c)
+        results["updates"][name] = {
+            "update_us": new,
+            "autograd_us": ref,
+            "matrix_products_us": mm,
+            "multiply_adds": macs,
+        }
         print(
             f"  {name + ' ' + str(list(c.hidden)) + ' b' + str(c.batch_size):<26}{new:>7.0f} {ref:>7.0f}   "
-            f"x{ref / new:.2f}   {mm:>7.0f} ({mm / new:.0%} of the update)"
+            f"x{ref / new:.2f}   {mm:>7.0f} ({mm / new:.0%} of the update; {macs / 1e6:.1f} M multiply-adds "
+            f"at {macs / mm / 1e3:.1f} G/s, {macs / mm * 1e6 / peak:.0%} of the peak)"
         )
+    print(f"  peak: {peak / 1e9:.1f} G multiply-adds/s (AVX2 FMA chains, one thread, best of 7)")
     if args.updates:
         args.sensors = ""
     for sensor in filter(None, args.sensors.split(",")):
@@ -341,12 +362,15 @@ def main(argv=None) -> int:
                     f"  {'  autograd':<16}{wa:>9.0f} ({ca:.0f})   the update {w / wa:.2f}x faster ({c / ca:.2f}x per CPU s)"
                 )
         for name in recipes:
-            # one environment step plus replay_ratio updates' matrix products, per step
-            per_step = (
-                1.0 / r["env"] + configs[name].replay_ratio * results["updates"][name]["matrix_products_us"] * 1e-6
+            # one environment step plus replay_ratio updates' matrix products, per step: as
+            # timed, and as their multiply-adds would take at the core's peak rate
+            u, ratio = results["updates"][name], configs[name].replay_ratio
+            r[name + " floor"] = 1.0 / (1.0 / r["env"] + ratio * u["matrix_products_us"] * 1e-6)
+            r[name + " peak floor"] = 1.0 / (1.0 / r["env"] + ratio * u["multiply_adds"] / peak)
+            print(
+                f"  {'floor ' + name:<16}{r[name + ' floor']:>9.0f}   (the environment + the matrix products); "
+                f"at the peak {r[name + ' peak floor']:.0f}"
             )
-            r[name + " floor"] = 1.0 / per_step
-            print(f"  {'floor ' + name:<16}{r[name + ' floor']:>9.0f}   (the environment + the matrix products)")
         if not args.no_sb3:
             print(
                 f"  {'sb3 DQN':<16}{r['sb3'][0]:>9.0f} ({r['sb3'][1]:.0f})"

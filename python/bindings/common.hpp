@@ -12,10 +12,11 @@ namespace hsr::py_bind {
 namespace py = pybind11;
 
 void init_scan_spec(py::module_& m);
-void init_homogenize(py::module_& m);
+void init_homogenize(py::module_& m, py::module_& bench);
 void init_layout(py::module_& m);
 void init_sync(py::module_& m);
 void init_estimator(py::module_& m);
+void init_bench(py::module_& bench);
 
 // The argument as an ndarray, or TypeError naming it.
 inline py::array require_array(const py::handle& obj, const char* name) {

@@ -162,7 +162,7 @@ std::pair<double, double> pool_overhead(int n, int calls) {
 
 }  // namespace
 
-void init_homogenize(py::module_& m) {
+void init_homogenize(py::module_& m, py::module_& bench) {
   m.def(
       "check_intrinsics",
       [](double fx, double fy, double cx, double cy, double depth_scale) {
@@ -196,7 +196,6 @@ void init_homogenize(py::module_& m) {
       .def("homogenize", &homogenize_points, py::arg("points"))
       .def("from_depth", &homogenize_depth, py::arg("depth"), py::arg("fx"), py::arg("fy"),
            py::arg("cx"), py::arg("cy"), py::arg("depth_scale"), py::arg("footprint"));
-  py::module_ bench = m.def_submodule("_bench", "Benchmark baselines (not public API).");
   bench.def("classic_loop", &classic_loop, py::arg("homogenizer"), py::arg("points"));
   bench.def("pool_overhead", &pool_overhead, py::arg("n"), py::arg("calls"));
 }
