@@ -87,3 +87,39 @@ def test_discussion_quotes_the_counts_results_stats_prints():
     text = " ".join((ROOT / "docs/results/discussion.md").read_text().split())
     quoted = f"**{counts['docs/results/selection']}** with selection, {counts['docs/results']} here"
     assert quoted in text, f"docs/results/discussion.md should say: {quoted}"
+
+
+def test_results_stats_pair_prints_a_minus_b_of_the_named_cells(tmp_path, capsys):
+    """``tools/results_stats.py --pair A B`` (the discussions' † figures): IQM(A) - IQM(B) of
+    the cells it names, against the interquartile mean written out (20 runs: the mean of the
+    middle 10 sorted), and a clear error for a cell the file does not hold."""
+    import json
+
+    import numpy as np
+
+    rng = np.random.default_rng(3)
+    runs = {name: rng.uniform(0.4, 1.0, (5, 4)).round(4).tolist() for name in ("own", "loaded", "tuned")}
+    results = {
+        "transfer": {"camera90": {"camera90": {"runs": runs["own"]}}, "laser": {"camera90": {"runs": runs["loaded"]}}},
+        "finetune": {"laser": {"camera90": {"runs": runs["tuned"]}}},
+    }
+    path = tmp_path / "results.json"
+    path.write_text(json.dumps(results))
+    tool = runpy.run_path(str(ROOT / "tools" / "results_stats.py"))
+
+    def middle_mean(x):
+        return float(np.mean(np.sort(np.ravel(x))[5:15]))
+
+    for a, b in (("finetune:laser", "transfer:camera90"), ("transfer:camera90", "transfer:laser")):
+        assert tool["main"](["--pair", f"{path}:{a}:camera90", f"{path}:{b}:camera90"]) == 0
+        line = capsys.readouterr().out
+        diff = float(line.split("minus")[1].split()[1])
+        lo, hi = (float(v) for v in line.split("[")[1].split("]")[0].split(","))
+        key = {"finetune:laser": "tuned", "transfer:camera90": "own", "transfer:laser": "loaded"}
+        expected = 100 * (middle_mean(runs[key[a]]) - middle_mean(runs[key[b]]))
+        assert diff == pytest.approx(expected, abs=0.051)  # printed to 0.1 point
+        assert lo <= diff <= hi
+    with pytest.raises(SystemExit) as e:
+        tool["main"](["--pair", f"{path}:transfer:camera90:camera180", f"{path}:transfer:camera90:camera90"])
+    assert e.value.code == 2
+    assert "no transfer cell for the camera90 policy on camera180" in capsys.readouterr().err

@@ -1,16 +1,19 @@
 """A hand-written reactive controller under the paper's protocol: a yardstick for the DDQN.
 
-    python tools/heuristic_baseline.py [--sensor laser] [--repeats 5] [--minutes 5]
+    python tools/heuristic_baseline.py [--sensor laser] [--preset recommended] [--repeats 5] [--minutes 5]
 
 The controller is hsr.rl.heuristic.reactive_action: turn toward the goal, turn hard away
 from anything closer than 0.45 m in front. It uses only the policy's observation. Prints
 goals, collisions and the success rate goals / (goals + collisions) over all repeats.
+``--preset``: the cameras' setup (hsr.names.SETUPS, as ``hsr eval --preset``; the laser
+ignores it).
 """
 
 from __future__ import annotations
 
 import argparse
 
+from hsr.names import DEFAULT_SETUP, SETUPS
 from hsr.rl.heuristic import reactive_action as act
 from hsr.sim import NavEnv
 
@@ -18,10 +21,11 @@ from hsr.sim import NavEnv
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sensor", default="laser")
+    ap.add_argument("--preset", choices=SETUPS, default=DEFAULT_SETUP, help="the cameras' setup (hsr.names.SETUPS)")
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--minutes", type=float, default=5.0)
     args = ap.parse_args(argv)
-    env = NavEnv(sensor=args.sensor)
+    env = NavEnv(sensor=args.sensor, **SETUPS[args.preset]._asdict())
     steps = int(round(args.minutes * 60 / 0.2))
     goals = collisions = 0
     for rep in range(args.repeats):
@@ -33,7 +37,7 @@ def main(argv=None) -> int:
             if terminated or truncated:
                 obs, info = env.reset()
     n = goals + collisions
-    print(f"{args.sensor}: goals {goals}, collisions {collisions}, success {goals / n if n else 0:.1%}")
+    print(f"{args.sensor} ({args.preset}): goals {goals}, collisions {collisions}, success {goals / n if n else 0:.1%}")
     return 0
 
 

@@ -1,6 +1,7 @@
 """The statistics of hsr.stats on a results.json of ``hsr reproduce``, old or new schema.
 
     python tools/results_stats.py docs/results/results.json [docs/results/aligned/results.json]
+    python tools/results_stats.py --pair FILE:BLOCK:POLICY:SENSOR FILE:BLOCK:POLICY:SENSOR
 
 Prints how many of Table 3's cells with a paper value are at or above it (our median over
 seeds against the paper's, both in whole percent as Table 3 prints them), and which are below;
@@ -9,6 +10,13 @@ paired difference (IQM(A) - IQM(B), its CI) of every loaded policy against each 
 policy, greedy and fine-tuned; and with a second file, that run minus the first on the same
 policy and sensor (e.g. the aligned layout against the paper layout). A results file written
 before the 5-seed protocol has one seed: its cells hold only ``repeats``.
+
+``--pair A B``: the paired difference of any two cells, A minus B, each named
+``FILE:BLOCK:POLICY:SENSOR`` (BLOCK ``transfer``: the 5-minute greedy runs, ``finetune``: the
+60-minute ones; an own policy is ``transfer:S:S``), e.g. camera120's own policy minus
+camera90's: ``--pair docs/results/results.json:transfer:camera120:camera120
+docs/results/results.json:transfer:camera90:camera90``. The two cells must pair up (the same
+seeds and repeats: the same evaluation seed and protocol).
 """
 
 from __future__ import annotations
@@ -35,6 +43,21 @@ def _pair(a: dict, b: dict, label: str) -> None:
     print(f"  {label:32s} {100 * d['diff']:+6.1f} {_ci(d['ci'])}  mean of pairs {100 * d['mean_diff']:+.1f}{flag}")
 
 
+def cell(spec: str) -> dict:
+    """The cell ``FILE:BLOCK:POLICY:SENSOR`` names (ValueError naming what is missing)."""
+    parts = spec.rsplit(":", 3)
+    if len(parts) != 4 or not all(parts):
+        raise ValueError(f"a cell is FILE:BLOCK:POLICY:SENSOR, got {spec!r}")
+    path, block, policy, sensor = parts
+    with open(path) as f:
+        r = json.load(f)
+    if block not in ("transfer", "finetune") or block not in r:
+        raise ValueError(f"{spec!r}: BLOCK must be transfer or finetune, and in {path}")
+    if policy not in r[block] or sensor not in r[block][policy]:
+        raise ValueError(f"{spec!r}: {path} has no {block} cell for the {policy} policy on {sensor}")
+    return r[block][policy][sensor]
+
+
 def paper_cells(results: dict) -> tuple[int, list[str]]:
     """(how many Table 3 cells with a paper value our median meets or passes, the cells below
     it as "sensor column"), comparing whole percents as Table 3 prints them."""
@@ -53,9 +76,21 @@ def paper_cells(results: dict) -> tuple[int, list[str]]:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("results")
+    ap.add_argument("results", nargs="?")
     ap.add_argument("other", nargs="?", help="a second results.json: its cells minus the first's")
+    ap.add_argument("--pair", nargs=2, metavar="FILE:BLOCK:POLICY:SENSOR", help="only A minus B, paired")
     args = ap.parse_args(argv)
+    if args.pair:
+        if args.results:
+            ap.error("--pair takes its cells' files in its own arguments, not a results file")
+        try:
+            a, b = (cell(spec) for spec in args.pair)
+            _pair(a, b, f"{args.pair[0]} minus {args.pair[1]}")
+        except (OSError, ValueError) as e:
+            ap.error(f"--pair: {e}")
+        return 0
+    if not args.results:
+        ap.error("a results.json, or --pair")
     with open(args.results) as f:
         r = json.load(f)
     t, ft = r["transfer"], r.get("finetune", {})
