@@ -352,7 +352,7 @@ class CameraModel:
         performance" (Grunnet-Jepsen et al.):
 
         - 848 columns over the D435's 87-degree horizontal depth FOV: 877 per 90 degrees
-          (datasheet, depth FOV and resolution). 16 rows of square pixels (a 1.6-degree strip
+          (datasheet, depth FOV and resolution). 16 rows of square pixels (a 2.1-degree strip
           around the horizon) instead of 480: the planner keeps only a 0.05-0.25 m height
           band, and rendering all 480 rows would cost 30 x more for rows the homogenizer drops.
         - depth_min 0.28 m: the D435's Min-Z at 848 x 480 (datasheet, "Minimum Z").
