@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import dataclasses
 import signal
 import subprocess
 import sys
@@ -131,6 +132,30 @@ def test_replay_ring_buffer():
         ReplayBuffer(2, 1).sample(1, np.random.default_rng(0))
 
 
+def test_replay_samples_only_the_filled_part():
+    """3 of 10 slots written: sample() draws uniformly with replacement over the filled part
+    only, i.e. the indices numpy's ``integers(0, 3)`` gives for the same generator, so the
+    zeroed slots 3..9 are never returned."""
+    rb = ReplayBuffer(10, 2)
+    written = {i: ([10.0 + i, -i], i, 100.0 + i, [20.0 + i, 1.0], i == 1, 0.5 + i) for i in range(3)}
+    for i in range(3):
+        rb.add(*written[i])
+    assert len(rb) == 3
+    rng, ref = np.random.default_rng(42), np.random.default_rng(42)
+    seen = set()
+    for _ in range(50):
+        obs, a, r, nxt, term, disc = (t.numpy() for t in rb.sample(64, rng))
+        idx = ref.integers(0, 3, size=64)  # the documented contract, independently drawn
+        np.testing.assert_array_equal(obs, np.array([written[i][0] for i in idx], np.float32))
+        np.testing.assert_array_equal(a, idx)
+        np.testing.assert_array_equal(r, (100.0 + idx).astype(np.float32))
+        np.testing.assert_array_equal(nxt, np.array([written[i][3] for i in idx], np.float32))
+        np.testing.assert_array_equal(term, (idx == 1).astype(np.float32))
+        np.testing.assert_array_equal(disc, (0.5 + idx).astype(np.float32))
+        seen |= set(r.tolist())
+    assert seen == {100.0, 101.0, 102.0}  # every written row, and only those (no zeroed slot)
+
+
 def test_nstep_returns_hand_computed():
     from hsr.rl.nstep import NStepWriter
 
@@ -254,19 +279,28 @@ def test_sigkill_then_resume(tmp_path):
     train(Corridor, 1_800, full, SMALL, checkpoint_every=300, progress=False)
     code = SCRIPT.format(tests=str(Path(__file__).parent), steps=1_800, out=str(killed), delay=0.002)
     proc = subprocess.Popen([sys.executable, "-c", code])
-    deadline = time.monotonic() + 60
-    while not (killed / CHECKPOINT_NAME).exists() and time.monotonic() < deadline:
+    # train() writes a checkpoint at step 0 at once: wait for a real one (step > 0), so the
+    # kill interrupts a run with counters, replay and weights to resume, not a fresh start.
+    deadline = time.monotonic() + 300  # a loaded machine starts python slowly
+    while time.monotonic() < deadline and proc.poll() is None:
+        ckpt = killed / CHECKPOINT_NAME
+        if ckpt.exists() and int(load_checkpoint(ckpt)["counters"]["step"]) > 0:
+            break
         time.sleep(0.05)
-    time.sleep(0.3)
     proc.send_signal(signal.SIGKILL)
     proc.wait()
-    assert (killed / CHECKPOINT_NAME).exists()
-    load_checkpoint(killed / CHECKPOINT_NAME)  # readable: atomic writes
-    step_at_kill = int(load_checkpoint(killed / CHECKPOINT_NAME)["counters"]["step"])
-    assert step_at_kill < 1_800
+    blob = load_checkpoint(killed / CHECKPOINT_NAME)  # readable: atomic writes
+    step_at_kill = int(blob["counters"]["step"])
+    assert 0 < step_at_kill < 1_800
+    assert len(blob["replay"]["actions"]) == step_at_kill  # the replay it resumes from
     code = SCRIPT.format(tests=str(Path(__file__).parent), steps=1_800, out=str(killed), delay=0.0)
     subprocess.run([sys.executable, "-c", code], check=True)
     assert _rows(full / "metrics.csv") == _rows(killed / "metrics.csv")
+    a = load_checkpoint(full / CHECKPOINT_NAME)["agent"]
+    b = load_checkpoint(killed / CHECKPOINT_NAME)["agent"]
+    assert a["updates"] == b["updates"]
+    for k in a["online"]:
+        assert torch.equal(a["online"][k], b["online"][k])
 
 
 # --- policy files and evaluation ---------------------------------------------------------------
@@ -329,13 +363,33 @@ def test_evaluation_protocol_counts(tmp_path):
 
 
 def test_finetune_changes_weights_only_in_the_run(tmp_path):
-    path = save_policy(tmp_path / "p.pt", DDQNAgent(3, 3, SMALL), "corridor-v1", {})
+    """Fine-tuning learns online on the schedule of start_finetuning (first gradient step
+    once one batch is in, then replay_ratio per step): the agent that drove ends with those
+    updates and weights other than the file's, and the file itself is untouched."""
+    from hsr.rl.agent import updates_due
     from hsr.rl.policy import load_policy_file
 
+    cfg = dataclasses.replace(SMALL, replay_ratio=0.5)
+    path = save_policy(tmp_path / "p.pt", DDQNAgent(3, 3, cfg), "corridor-v1", {})
     before = load_policy_file(path)["weights"]
-    report = evaluate(path, Corridor, minutes=0.5, repeats=1, finetune=True)
+    seen = []
+
+    def on_step(s):
+        seen.append((s["step"], s["agent"]))
+
+    report = evaluate(path, Corridor, minutes=0.5, repeats=1, finetune=True, on_step=on_step)
     after = load_policy_file(path)["weights"]
     assert report["finetune"] is True
+    steps = 150  # 0.5 simulated minutes of 0.2 s steps
+    assert [t for t, _ in seen] == list(range(steps))
+    agent = seen[-1][1]
+    assert all(a is agent for _, a in seen)  # one agent drove the whole repeat
+    # by hand: learning_starts = batch_size = 16; at step n (1-based) floor((n - 16 + 1) / 2)
+    # updates are owed, 0 before step 16: after 150 steps floor(135 / 2) = 67
+    assert updates_due(steps, cfg.batch_size, cfg.replay_ratio) == 67
+    assert agent.updates == 67
+    tuned = agent.online.state_dict()
+    assert any(not torch.equal(before[k], tuned[k]) for k in before)  # it learned
     for k in before:  # the file itself is untouched
         assert torch.equal(before[k], after[k])
 
@@ -381,4 +435,56 @@ def test_shipped_policies_load_and_drive():
         for sensor in (name, "camera120"):
             report = evaluate(name, lambda sensor=sensor: NavEnv(sensor=sensor), minutes=0.5, repeats=1)
             r = report["repeats"][0]
-            assert r["steps"] == 150 and 0.0 <= report["median_success"] <= 1.0
+            assert r["steps"] == 150
+
+
+def _random_protocol(make_env, steps, repeats, seed=0):
+    """evaluate()'s protocol (each repeat's episodes reset with the same seeds) driven by
+    uniformly random actions: (goals, collisions) per repeat."""
+    from hsr.rl.train import episode_seed
+
+    out = []
+    rng = np.random.default_rng(seed)
+    for rep in range(repeats):
+        env = make_env()
+        env.reset(seed=episode_seed(seed * 7919 + rep, 0))
+        goals = crashes = episodes = 0
+        for _ in range(steps):
+            _, _, term, trunc, info = env.step(int(rng.integers(env.action_space.n)))
+            goals += bool(info.get("goal_reached"))
+            crashes += bool(info.get("collision"))
+            if term or trunc:
+                episodes += 1
+                env.reset(seed=episode_seed(seed * 7919 + rep, episodes))
+        env.close()
+        out.append((goals, crashes))
+    return out
+
+
+@pytest.mark.parametrize("name", ["laser", "camera90"])
+def test_shipped_policies_beat_random_and_untrained(tmp_path, name):
+    """Each shipped policy, on its own sensor, is a trained one: over 3 repeats of one
+    simulated minute it reaches goals far more reliably than random actions on the same
+    seeds and than an untrained network of the same shape loaded the same way."""
+    from hsr.rl.policy import load_policy_file
+    from hsr.sim import NavEnv
+
+    def make():
+        return NavEnv(sensor=name)
+
+    blob = load_policy_file(name)
+    trained = evaluate(name, make, minutes=1.0, repeats=3)
+    assert all(r["steps"] == 300 for r in trained["repeats"])
+    torch.manual_seed(0)
+    fresh = DDQNAgent(blob["obs_dim"], blob["n_actions"], DDQNConfig.from_dict(blob["config"]))
+    untrained_path = save_policy(tmp_path / "untrained.pt", fresh, blob["observation_layout"], blob["meta"])
+    untrained = evaluate(untrained_path, make, minutes=1.0, repeats=3)
+    rand = _random_protocol(make, 300, 3)
+    rand_success = float(np.median([success_rate(g, c) for g, c in rand]))
+    trained_goals = sum(r["goals"] for r in trained["repeats"])
+    assert trained["median_success"] >= 0.75
+    assert trained["median_success"] >= rand_success + 0.5
+    assert trained["median_success"] >= untrained["median_success"] + 0.5
+    assert trained_goals >= 6  # at least 2 goals a minute: it drives, not just survives
+    assert trained_goals >= 3 * sum(g for g, _ in rand) + 3
+    assert trained_goals >= 3 * sum(r["goals"] for r in untrained["repeats"]) + 3

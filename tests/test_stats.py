@@ -71,6 +71,16 @@ def test_ci_is_deterministic_and_none_without_repeats():
     s = [[0.5, 0.7, 0.9], [0.6, 0.8]]
     assert stats.stratified_ci(s) == stats.stratified_ci(s)
     assert stats.stratified_ci([[0.5], [0.7]]) is None
+    # The seed drives the resampler: the default is BOOTSTRAP_SEED, another seed gives other
+    # bounds (continuous data, 24 runs: the Monte-Carlo percentiles of two generators cannot
+    # coincide), and each is the same interval as the independent resampler's.
+    rng = np.random.default_rng(21)
+    strata = [rng.uniform(0.3, 1.0, 8) for _ in range(3)]
+    ci0, ci1 = stats.stratified_ci(strata, seed=stats.BOOTSTRAP_SEED), stats.stratified_ci(strata, seed=1)
+    assert stats.stratified_ci(strata) == ci0 == stats.stratified_ci(strata, seed=stats.BOOTSTRAP_SEED)
+    assert ci0[0] != ci1[0] and ci0[1] != ci1[1]
+    ref = _numpy_stratified_ci(strata, _iqm_by_hand)
+    assert ci0 == pytest.approx(tuple(ref), abs=0.01) and ci1 == pytest.approx(tuple(ref), abs=0.01)
 
 
 def test_summary_keeps_the_paper_metric_per_seed():
@@ -106,6 +116,13 @@ def test_paired_difference_cancels_the_shared_goal_sequences():
         draws.append(_iqm_by_hand(res[:, 0]) - _iqm_by_hand(res[:, 1]))
     ref = np.percentile(draws, [2.5, 97.5])
     assert d2["ci"] == pytest.approx(list(ref), abs=0.01)
+    # diff is IQM(A) - IQM(B) over all 24 runs (by hand), not the mean of the paired
+    # differences, which is mean_diff (numpy); on these runs the two are far apart.
+    fa, fb = np.concatenate(a), np.concatenate(b2)
+    assert d2["diff"] == pytest.approx(_iqm_by_hand(fa) - _iqm_by_hand(fb), abs=1e-12)
+    assert d2["mean_diff"] == pytest.approx(np.mean(fa - fb), abs=1e-12)
+    assert abs((_iqm_by_hand(fa) - _iqm_by_hand(fb)) - np.mean(fa - fb)) > 1e-3
+    assert d2["n"] == 24
     with pytest.raises(ValueError, match="pair"):
         stats.paired_difference([[0.1, 0.2]], [[0.1]])
 
