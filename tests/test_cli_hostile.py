@@ -245,13 +245,42 @@ def test_an_existing_file_as_the_run_directory(tmp_path):
     refused(hsr("reproduce", "--quick", "--out", tmp_path / "res", "--cache", f), "--cache")
 
 
-@pytest.mark.skipif(os.geteuid() == 0, reason="root writes into read-only folders")
+# Root writes into read-only folders; for it, the child plays the kernel's part: creating an
+# entry (file or folder) below the folder in argv[1] fails with EACCES, as it does for any
+# other user without write permission there. Then it runs the CLI on the rest of argv.
+_DENY_BELOW = """
+import errno, os, runpy, sys
+below = os.path.abspath(sys.argv.pop(1)) + os.sep
+real_open, real_mkdir = os.open, os.mkdir
+def denied(p):
+    return isinstance(p, (str, bytes, os.PathLike)) and os.path.abspath(os.fsdecode(p)).startswith(below)
+def fake_open(p, flags, *a, **k):
+    if flags & (os.O_CREAT | os.O_WRONLY | os.O_RDWR) and denied(p):
+        raise PermissionError(errno.EACCES, os.strerror(errno.EACCES), os.fsdecode(p))
+    return real_open(p, flags, *a, **k)
+def fake_mkdir(p, *a, **k):
+    if denied(p):
+        raise PermissionError(errno.EACCES, os.strerror(errno.EACCES), os.fsdecode(p))
+    return real_mkdir(p, *a, **k)
+os.open, os.mkdir = fake_open, fake_mkdir
+runpy.run_module("hsr.cli", run_name="__main__", alter_sys=True)
+"""
+
+
 def test_read_only_out(tmp_path):
     ro = tmp_path / "ro"
     ro.mkdir()
     ro.chmod(0o500)
+    # A run far too long for the timeout: refused before the work, or the test times out.
+    args = ("train", "--steps", "100000000", "--quiet", "--out", str(ro / "run"))
     try:
-        refused(hsr(*TRAIN, "--out", ro / "run"), "--out")
+        if os.geteuid() == 0:
+            cmd = [sys.executable, "-c", _DENY_BELOW, str(ro), *args]
+            r = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+        else:
+            r = hsr(*args)
+        refused(r, "--out", str(ro / "run"), "Permission denied")
+        assert list(ro.iterdir()) == []
     finally:
         ro.chmod(0o700)
 

@@ -13,6 +13,7 @@ import sys
 import hsr
 import numpy as np
 import pytest
+from hsr.sync import ApproximateTimeSync
 
 sys.path.insert(0, os.path.dirname(__file__))
 import room as rm  # noqa: E402
@@ -247,17 +248,10 @@ def test_rig_scan_is_min_of_cameras():
 # ======================================================================================
 
 
-def _need_sync():
-    import hsr.sync
-
-    if not hasattr(hsr.sync, "ApproximateTimeSync"):
-        pytest.skip("hsr.sync.ApproximateTimeSync not available yet")
-
-
 def test_push_pairs_frames():
-    _need_sync()
     room = rm.Room.convex()
     pipe = hsr.Pipeline.rig360(FRONT, BACK, min_height=MIN_H, max_height=MAX_H, **BINS)
+    assert isinstance(pipe.sync, ApproximateTimeSync) and pipe.sync.n_sources == 2
     rng = np.random.default_rng(2)
     cf, cb = rig_clouds(room, POSE, pipe.layout.scan_spec, rng)
     frames = {}
@@ -287,7 +281,6 @@ def _tagged(camera: int, k: int) -> np.ndarray:
 
 
 def test_push_out_of_order_arrival_and_reset():
-    _need_sync()
     pipe = hsr.Pipeline.rig360(FRONT, BACK, **BINS)
     got = []
     # camera 1 runs ahead by two frames
@@ -314,7 +307,6 @@ def test_push_out_of_order_arrival_and_reset():
 
 def test_push_checks_its_payload_when_pushed():
     """A bad cloud or depth image is refused by push, naming it, before it is queued."""
-    _need_sync()
     pipe = hsr.Pipeline.rig360(FRONT, BACK, **BINS)
     for bad, err in (
         (("x", 1), TypeError),
@@ -333,7 +325,6 @@ def test_push_checks_its_payload_when_pushed():
 def test_push_depth_pairs_depth_images_and_traces_the_sets():
     """push_depth + step_depth on a rig equals the cloud path on the same images (pixel
     centres), and the trace holds each set's stamps, X, Y = layout.sort(X) and the clouds."""
-    _need_sync()
     # The stamps' minimum spacing lets the set be published as soon as both images are in.
     pipe = hsr.Pipeline.rig360(FRONT, BACK, inter_message_lower_bound=0.05, **BINS)
     k = (40.0, 40.0, 31.5, 1.5)

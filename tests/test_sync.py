@@ -23,7 +23,7 @@ from collections import deque
 import numpy as np
 import pytest
 from hsr.sync import ApproximateTimeSync
-from hypothesis import given, settings
+from hypothesis import given, settings, target
 from hypothesis import strategies as st
 
 INF = math.inf
@@ -629,27 +629,37 @@ def test_random_streams_match_the_ros_model(stream, cfg, data):
 )
 def test_output_depends_on_stamps_not_on_arrival_order(stream, age_penalty, max_interval, rnd):
     """ROS wiki property: with queues large enough, any interleaving of the same per-source
-    streams publishes the same sets (one list is a prefix of the other: the tail only differs
-    in what could already be proven)."""
+    streams publishes the same sets. A flush, one message per source far beyond every stamp
+    pushed after the streams (the same suffix for both orders), makes every set of the streams
+    provable, so the two outputs must be equal, not merely agree on a common prefix."""
     k, events = stream
     per_source = [[t for t, s in events if s == i] for i in range(k)]
+    flush = max((t for t, _ in events), default=0.0) + 1e6
 
     def publish(order):
-        sync = ApproximateTimeSync(k, queue_size=len(events) + 1, max_interval=max_interval,
+        sync = ApproximateTimeSync(k, queue_size=len(events) + 2, max_interval=max_interval,
                                    age_penalty=age_penalty)  # fmt: skip
         pos = [0] * k
         out = []
         for s in order:
             out += [tuple(t for t, _ in x) for x in sync.push(s, per_source[s][pos[s]], None)]
             pos[s] += 1
+        for s in range(k):
+            out += [tuple(t for t, _ in x) for x in sync.push(s, flush, None)]
         return out
 
     order = [s for _, s in events]
     shuffled = order[:]
     rnd.shuffle(shuffled)
     a, b = publish(order), publish(shuffled)
-    n = min(len(a), len(b))
-    assert a[:n] == b[:n]
+    assert a == b
+    # Not vacuous: the flush publishes itself, and with no span limit every stream's messages
+    # form sets (the first message of each source at the least).
+    assert a and a[-1] == (flush,) * k
+    real = [x for x in a if flush not in x]
+    if max_interval == INF and all(per_source):
+        assert real
+    target(float(len(real)), label="sets of the streams")
 
 
 @settings(max_examples=100, deadline=None)

@@ -1,4 +1,5 @@
 #include <Eigen/Geometry>
+#include <algorithm>
 #include <atomic>
 #include <cmath>
 #include <limits>
@@ -34,19 +35,57 @@ std::vector<double> polar(double angle, double r, double z = 0.0) {
   return {r * std::cos(angle), r * std::sin(angle), z};
 }
 
-// Reference for an identity extrinsic: per point, the double-precision definition.
-std::vector<float> reference(const ScanSpec& s, const std::vector<double>& xyz, double zmin,
-                             double zmax) {
+// The beam of direction phi from the spec's angle_min, angle_increment and n_beams alone
+// (scan_spec.hpp): beam i covers [angle_min + (i - 1/2) inc, angle_min + (i + 1/2) inc),
+// directions taken modulo 2 pi; a direction past the last beam's upper edge is in beam n - 1
+// when the beams tile the circle (n inc = 2 pi up to rounding), else in no beam (-1). Closed
+// form, independent of ScanSpec::beam_index. *near_edge is set when phi lies within kEdgeTol
+// rad of an edge or of the wrap: there the rounding of this arithmetic and the library's may
+// differ, so callers keep their points farther away (or check that none is that close).
+constexpr double kEdgeTol = 1e-12;
+int closed_form_beam(const ScanSpec& s, double phi, bool* near_edge = nullptr) {
+  const double two_pi = 2.0 * kPi, inc = s.angle_increment();
+  const int n = s.n_beams();
+  const double lower = s.angle_min() - inc / 2;  // the first beam's lower edge
+  // Shift by whole turns, only when phi lies below the lower edge (k = 0 keeps the difference
+  // exact), so that fmod's argument is >= 0: t in [0, 2 pi).
+  const double k = std::max(0.0, std::ceil((lower - phi) / two_pi));
+  double t = std::fmod(phi - lower + two_pi * k, two_pi);
+  if (t < 0.0) t += two_pi;  // phi a rounding below a whole turn under the edge
+  const double j = std::round(t / inc);
+  const double d_edge = std::abs(t - j * inc), d_wrap = std::min(t, two_pi - t);
+  if (near_edge != nullptr) *near_edge = std::min(d_edge, d_wrap) < kEdgeTol;
+  const double b = std::floor(t / inc);
+  if (b < n) return static_cast<int>(b);
+  const bool full = n * inc >= two_pi * (1.0 - 1e-9);
+  return full ? n - 1 : -1;
+}
+
+// Reference for an identity extrinsic, per point, in the input's precision T as documented
+// (homogenize.hpp): a point with a non-finite coordinate is dropped (the transform mixes all
+// three); min_height <= z <= max_height and range_min <= r <= range_max with r = sqrt(x^2 +
+// y^2) computed in T against the bounds cast to T; the beam of atan2(y, x) in double, closed
+// form. Counts into *near_edge the kept points within kEdgeTol of an edge.
+template <typename T>
+std::vector<float> reference(const ScanSpec& s, const std::vector<T>& xyz, double zmin, double zmax,
+                             int* near_edge = nullptr) {
   std::vector<float> out(s.n_beams(), kInf);
+  const T zlo = static_cast<T>(zmin), zhi = static_cast<T>(zmax);
+  const T rlo = static_cast<T>(s.range_min()), rhi = static_cast<T>(s.range_max());
+  int near = 0;
   for (size_t i = 0; i + 2 < xyz.size(); i += 3) {
-    const double x = xyz[i], y = xyz[i + 1], z = xyz[i + 2];
+    const T x = xyz[i], y = xyz[i + 1], z = xyz[i + 2];
     if (!std::isfinite(x) || !std::isfinite(y) || !std::isfinite(z)) continue;
-    if (z < zmin || z > zmax) continue;
-    const double r = std::sqrt(x * x + y * y);
-    if (r < s.range_min() || r > s.range_max()) continue;
-    const int b = s.beam_index(std::atan2(y, x));
+    if (z < zlo || z > zhi) continue;
+    const T r = std::sqrt(x * x + y * y);
+    if (r < rlo || r > rhi) continue;
+    bool edge = false;
+    const int b =
+        closed_form_beam(s, std::atan2(static_cast<double>(y), static_cast<double>(x)), &edge);
+    near += edge;
     if (b >= 0) out[b] = std::min(out[b], static_cast<float>(r));
   }
+  if (near_edge != nullptr) *near_edge += near;
   return out;
 }
 }  // namespace
@@ -125,7 +164,9 @@ TEST_CASE(bin_edges_exact) {
     }
   }
   const auto got = run(h, pts);
-  const auto want = reference(s, pts, -1e9, 1e9);
+  int near = 0;
+  const auto want = reference(s, pts, -1e9, 1e9, &near);
+  CHECK(near == 0);  // 1e-9 rad from an edge is far from the reference's own rounding
   for (int i = 0; i < s.n_beams(); ++i) CHECK(got[i] == want[i]);
   // Below the first edge and above the last one nothing lands.
   const auto out_lo = run(h, polar(s.angle_min() - inc / 2 - 1e-9, 1.0));
@@ -133,6 +174,64 @@ TEST_CASE(bin_edges_exact) {
   for (int i = 0; i < s.n_beams(); ++i) CHECK(out_lo[i] == kInf && out_hi[i] == kInf);
   const auto in_hi = run(h, polar(s.angle_max() + inc / 2 - 1e-9, 1.0));
   CHECK_NEAR(in_hi[s.n_beams() - 1], 1.0, 1e-7);
+}
+
+// Every bin edge, the wrap of a full circle and the ends of a partial one, against the
+// spec's layout alone: a direction 1e-9 or 1e-6 rad above edge e (at angle_min + (e - 1/2)
+// inc) is in beam e, below it in beam e - 1; above the last edge and below the first one a
+// full circle wraps (beam 0, beam n - 1), a partial one drops. Double and float points.
+TEST_CASE(edges_and_wrap_match_the_layout) {
+  const double two_pi = 2 * kPi;
+  for (const ScanSpec& s :
+       {ScanSpec::laser(8), ScanSpec::laser(7), ScanSpec::laser(360), ScanSpec::from_fov(360),
+        ScanSpec::from_fov(90), ScanSpec(3.0, 4.0, 0.2, 0.0, 10.0),
+        ScanSpec(-kPi, kPi - two_pi / 10, two_pi / 10)}) {
+    const Homogenizer h(s);
+    const int n = s.n_beams();
+    const bool full = n * s.angle_increment() >= two_pi * (1.0 - 1e-9);
+    CHECK(full == s.full_circle());
+    for (int e = 0; e <= n; ++e) {
+      const double edge = s.angle_min() + (e - 0.5) * s.angle_increment();
+      for (double d : {-1e-6, -1e-9, 1e-9, 1e-6}) {
+        const int want =
+            d > 0 ? (e < n ? e : (full ? 0 : -1)) : (e > 0 ? e - 1 : (full ? n - 1 : -1));
+        const std::vector<double> p = polar(edge + d, 1.0);
+        const std::vector<float> pf(p.begin(), p.end());
+        bool near = false;
+        CHECK(closed_form_beam(s, std::atan2(p[1], p[0]), &near) == want && !near);
+        // A float point's direction is the double one to 6e-8 rad: 1e-6 from the edge it
+        // keeps its side; 1e-9 from it, its own direction decides.
+        bool near_f = false;
+        const int want_f =
+            std::abs(d) >= 1e-6
+                ? want
+                : closed_form_beam(s, std::atan2(double(pf[1]), double(pf[0])), &near_f);
+        CHECK(!near_f);
+        for (const auto& [out, w] : {std::pair{run(h, p), want}, std::pair{run(h, pf), want_f}}) {
+          int got = -1, finite = 0;
+          for (int i = 0; i < n; ++i)
+            if (std::isfinite(out[i])) got = i, ++finite;
+          CHECK(got == w && finite == (w >= 0));
+        }
+      }
+    }
+  }
+  // Directions exactly on an edge (atan2 returns the edge itself; the edges are dyadic, so the
+  // arithmetic is exact): the beams are half-open, [lower, upper), so the upper beam has them.
+  const ScanSpec s(0.5, 1.25, 0.25, 0.0, 10.0);
+  CHECK(s.n_beams() == 4);
+  const Homogenizer h(s);
+  for (int e = 0; e <= 4; ++e) {
+    const double edge = 0.375 + 0.25 * e;
+    double x = std::cos(edge), y = std::sin(edge);
+    for (int i = 0; i < 64 && std::atan2(y, x) != edge; ++i)
+      y = std::nextafter(y, std::atan2(y, x) < edge ? 2.0 : -2.0);
+    CHECK(std::atan2(y, x) == edge);
+    const int want = e < 4 ? e : -1;
+    CHECK(closed_form_beam(s, std::atan2(y, x)) == want);
+    const auto out = run(h, std::vector<double>{x, y, 0.0});
+    for (int i = 0; i < 4; ++i) CHECK(std::isfinite(out[i]) == (i == want));
+  }
 }
 
 TEST_CASE(first_edge_at_any_start_angle) {
@@ -151,20 +250,15 @@ TEST_CASE(first_edge_at_any_start_angle) {
         in_f[k] = static_cast<float>(polar(edge + d, 2.0)[k]);
         out_f[k] = static_cast<float>(polar(edge - d, 2.0)[k]);
       }
-      const auto want_in = reference(s, polar(edge + d, 2.0), -1e9, 1e9);
-      const auto want_out = reference(s, polar(edge - d, 2.0), -1e9, 1e9);
+      int near = 0;
+      const auto want_in = reference(s, polar(edge + d, 2.0), -1e9, 1e9, &near);
+      const auto want_out = reference(s, polar(edge - d, 2.0), -1e9, 1e9, &near);
       CHECK(in_d == want_in);
       CHECK(out_d == want_out);
-      // float input: the reference of the float point, in double.
-      const std::vector<double> in_fd(in_f.begin(), in_f.end()), out_fd(out_f.begin(), out_f.end());
-      // Same beams; ranges agree to float rounding (float sqrt vs double sqrt).
-      const auto got_in = run(h, in_f), ref_in = reference(s, in_fd, -1e9, 1e9);
-      const auto got_out = run(h, out_f), ref_out = reference(s, out_fd, -1e9, 1e9);
-      for (int k = 0; k < s.n_beams(); ++k) {
-        CHECK(std::isinf(got_in[k]) == std::isinf(ref_in[k]));
-        CHECK(std::isinf(got_out[k]) == std::isinf(ref_out[k]));
-        if (std::isfinite(ref_in[k])) CHECK_NEAR(got_in[k], ref_in[k], 1e-6);
-      }
+      // float input: the float reference (range in float, beam of the float point in double).
+      CHECK(run(h, in_f) == reference(s, in_f, -1e9, 1e9, &near));
+      CHECK(run(h, out_f) == reference(s, out_f, -1e9, 1e9, &near));
+      CHECK(near == 0);
       if (d >= 1e-7) CHECK(in_d[0] == 2.0f);
     }
   }
@@ -180,9 +274,63 @@ TEST_CASE(random_clouds_match_reference) {
     for (size_t i = 0; i < pts.size(); i += 97) pts[i] = kNan;
     const Homogenizer h(s, Eigen::Matrix4d::Identity(), -1.0, 2.0);
     const auto got = run(h, pts);
-    const auto want = reference(s, pts, -1.0, 2.0);
+    int near = 0;
+    const auto want = reference(s, pts, -1.0, 2.0, &near);
+    CHECK(near == 0);
     for (int i = 0; i < s.n_beams(); ++i) CHECK(got[i] == want[i]);
   }
+}
+
+// float32 clouds through the vector loops (chunks of 256 points, in the AVX2 build and, as
+// test_homogenize_baseline, in the baseline one): sizes that leave remainders of a chunk and
+// of 8 lanes, points scattered round the circle and points sorted by azimuth over a narrow
+// sector, inside the height and range bands (long runs in one beam: the eight-wide min tree
+// and the span scatter), NaNs, and scattered points beyond both range bounds and both
+// heights; equal to the float reference exactly.
+TEST_CASE(random_float_clouds_match_reference) {
+  std::mt19937 rng(17);
+  std::uniform_real_distribution<float> U(-4.0f, 4.0f), Z(-1.5f, 2.5f), Zin(-0.9f, 1.9f);
+  std::uniform_real_distribution<double> A(-kPi, kPi), W(0.2, 0.8), R(0.15, 3.4);
+  int compared = 0;
+  for (const ScanSpec& s : {ScanSpec::laser(24), ScanSpec::laser(360), ScanSpec::from_fov(90),
+                            ScanSpec::from_fov(360), ScanSpec(3.0, 3.0 + 5 * 0.2, 0.2)}) {
+    const Homogenizer h(s, Eigen::Matrix4d::Identity(), -1.0, 2.0);
+    for (int n : {9, 203, 613, 5003}) {
+      for (bool sorted : {false, true}) {
+        const double a0 = A(rng), w = W(rng);
+        std::vector<double> az(n);
+        for (double& a : az) a = a0 + w * (A(rng) + kPi) / (2 * kPi);
+        std::sort(az.begin(), az.end());
+        std::vector<float> pts(3 * n);
+        for (int i = 0; i < n; ++i) {
+          float* p = &pts[3 * i];
+          bool near = true;
+          while (near) {   // keep every point clear of the edges (see closed_form_beam)
+            if (sorted) {  // inside both bands: runs of kept points in one beam
+              const double r = R(rng);
+              p[0] = static_cast<float>(r * std::cos(az[i]));
+              p[1] = static_cast<float>(r * std::sin(az[i]));
+              p[2] = Zin(rng);
+            } else {
+              p[0] = U(rng), p[1] = U(rng), p[2] = Z(rng);
+            }
+            closed_form_beam(s, std::atan2(double(p[1]), double(p[0])), &near);
+            if (sorted) az[i] = std::nextafter(az[i], 10.0);
+          }
+        }
+        for (int i = 5; i < 3 * n; i += sorted ? 1001 : 101) pts[i] = std::nanf("");
+        const auto got = run(h, pts);
+        int near = 0;
+        const auto want = reference(s, pts, -1.0, 2.0, &near);
+        CHECK(near == 0);
+        for (int i = 0; i < s.n_beams(); ++i) {
+          CHECK(got[i] == want[i]);
+          compared += std::isfinite(want[i]);
+        }
+      }
+    }
+  }
+  CHECK(compared > 800);  // 960 beams hold a return: the scans compared are not empty
 }
 
 TEST_CASE(extrinsic_transform) {
@@ -195,7 +343,7 @@ TEST_CASE(extrinsic_transform) {
   const Homogenizer h(s, T.matrix(), 0.15, 0.25);
   const auto out = run(h, std::vector<double>{1.0, 0.0, 0.0, 2.0, 0.0, 0.5});
   const double ang = std::atan2(1.0, 0.1);
-  CHECK_NEAR(out[s.beam_index(ang)], std::hypot(0.1, 1.0), 1e-6);
+  CHECK_NEAR(out[closed_form_beam(s, ang)], std::hypot(0.1, 1.0), 1e-6);
   int finite = 0;
   for (float v : out) finite += std::isfinite(v);
   CHECK(finite == 1);  // the second point is at z = 0.7: filtered
@@ -340,7 +488,7 @@ TEST_CASE(depth_too_close_wall_reads_minus_inf) {
   depth[2 * W + 16] = 1.0f;
   std::vector<float> out(s.n_beams());
   h.from_depth(dense_depth(depth, H, W), K, false, out.data());
-  const int b = s.beam_index(-std::atan((16 - K.cx) / K.fx));
+  const int b = closed_form_beam(s, -std::atan((16 - K.cx) / K.fx));
   CHECK_NEAR(out[b], std::hypot(1.0, (16 - K.cx) / K.fx), 1e-6);
 }
 

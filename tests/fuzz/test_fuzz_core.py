@@ -13,7 +13,7 @@ import hsr
 import numpy as np
 import pytest
 from _strategies import HOSTILE_FLOAT, HOSTILE_INT, NOT_A_NUMBER, arrays, shapes
-from hypothesis import given
+from hypothesis import example, given
 from hypothesis import strategies as st
 
 DOCUMENTED = (TypeError, ValueError)
@@ -40,9 +40,32 @@ def _raises_named(f, name: str) -> None:
 SPECS = [hsr.ScanSpec.laser(24), hsr.ScanSpec.from_fov(90.0), hsr.ScanSpec.laser(360)]
 
 
-@given(st.sampled_from(SPECS), shapes(3).flatmap(arrays))
-def test_homogenize_any_cloud(spec, points):
-    out = _call(hsr.homogenize, points, spec)
+@st.composite
+def valid_clouds(draw):
+    """An (N, 3) float32 or float64 cloud, any values (NaN and inf points are dropped), in any
+    memory layout the API documents: every one must be accepted."""
+    n = draw(st.integers(0, 40))
+    a = np.array(draw(st.lists(HOSTILE_FLOAT, min_size=3 * n, max_size=3 * n)), np.float64).reshape(n, 3)
+    with np.errstate(all="ignore"):
+        a = a.astype(draw(st.sampled_from([np.float32, np.float64])))
+    layout = draw(st.sampled_from(["c", "f", "strided"]))
+    if layout == "f":
+        a = np.asfortranarray(a)
+    elif layout == "strided":
+        a = np.repeat(a, 2, axis=0)[::2]
+    return a
+
+
+#: (valid, value): the hostile mix, and inputs the API must accept (a blanket TypeError or
+#: ValueError fails there instead of passing as "documented").
+CLOUDS = st.one_of(st.tuples(st.just(False), shapes(3).flatmap(arrays)), st.tuples(st.just(True), valid_clouds()))
+
+
+@given(st.sampled_from(SPECS), CLOUDS)
+@example(SPECS[0], (True, np.array([[1.0, 0.0, 0.0], [0.0, 2.0, 0.0]], np.float32)))
+def test_homogenize_any_cloud(spec, case):
+    valid, points = case
+    out = hsr.homogenize(points, spec) if valid else _call(hsr.homogenize, points, spec)
     if out is None:
         return
     assert out.shape == (spec.n_beams,) and out.dtype == np.float32
@@ -50,6 +73,8 @@ def test_homogenize_any_cloud(spec, points):
     # the range band, with float32 rounding of the band's ends
     assert np.all(finite >= np.float32(spec.range_min)) and np.all(finite <= np.float32(spec.range_max))
     assert not np.any(np.isnan(out))
+    if valid and spec == SPECS[0] and points.shape[0] == 2 and points[0, 0] == 1.0:  # the example
+        assert out[0] == 1.0 and out[6] == 2.0 and np.isinf(np.delete(out, [0, 6])).all()
 
 
 @given(st.sampled_from(SPECS), arrays((12, 3)), arrays((12, 3)))
@@ -61,16 +86,41 @@ def test_homogenize_more_points_never_lengthen_a_beam(spec, a, b):
     assert np.all(both <= one)
 
 
-@given(
-    st.one_of(HOSTILE_FLOAT, NOT_A_NUMBER),
-    st.one_of(HOSTILE_FLOAT, NOT_A_NUMBER),
-    st.one_of(st.none(), arrays((4, 4)), arrays((3, 3))),
+def _rigid(yaw: float, t: tuple[float, float, float]) -> np.ndarray:
+    c, s = math.cos(yaw), math.sin(yaw)
+    return np.array([[c, -s, 0, t[0]], [s, c, 0, t[1]], [0, 0, 1, t[2]], [0, 0, 0, 1]], float)
+
+
+#: (valid, lo, hi, extrinsic): hostile numbers and matrices, and configurations the API must
+#: accept: finite lo <= hi and None or a rigid transform.
+_BAND = st.floats(-1e6, 1e6)
+HOMOGENIZERS = st.one_of(
+    st.tuples(
+        st.just(False),
+        st.one_of(HOSTILE_FLOAT, NOT_A_NUMBER),
+        st.one_of(HOSTILE_FLOAT, NOT_A_NUMBER),
+        st.one_of(st.none(), arrays((4, 4)), arrays((3, 3))),
+    ),
+    st.tuples(
+        st.just(True),
+        _BAND,
+        _BAND,
+        st.one_of(st.none(), st.builds(_rigid, st.floats(-10, 10), st.tuples(_BAND, _BAND, _BAND))),
+    ).map(lambda c: (c[0], min(c[1], c[2]), max(c[1], c[2]), c[3])),
 )
-def test_homogenizer_construction(lo, hi, extrinsic):
-    h = _call(hsr.Homogenizer, SPECS[0], extrinsic, lo, hi)
+
+
+@given(HOMOGENIZERS)
+@example((True, -1.0, 1.0, None))
+def test_homogenizer_construction(case):
+    valid, lo, hi, extrinsic = case
+    h = hsr.Homogenizer(SPECS[0], extrinsic, lo, hi) if valid else _call(hsr.Homogenizer, SPECS[0], extrinsic, lo, hi)
     if h is not None:
         out = h(np.zeros((1, 3)))
         assert out.shape == (24,)
+    if valid and extrinsic is None and lo <= 0.0 <= hi:  # a point 1 m ahead, inside the band
+        out = h(np.array([[1.0, 0.0, 0.0]]))
+        assert out[0] == 1.0 and np.isinf(out[1:]).all()
 
 
 @given(
@@ -302,16 +352,37 @@ def test_sync_random_sequences(n, q, max_interval, pushes):
         assert all(0 <= p <= q for p in s.pending)
 
 
-@given(
-    st.one_of(HOSTILE_INT, NOT_A_NUMBER),
-    st.one_of(HOSTILE_INT, NOT_A_NUMBER),
-    st.one_of(HOSTILE_FLOAT, NOT_A_NUMBER),
-    st.one_of(HOSTILE_FLOAT, NOT_A_NUMBER),
+#: (valid, n, q, max_interval, age_penalty): hostile values, and configurations the API must
+#: accept (2 <= n, 1 <= q, max_interval >= 0 or inf, finite age_penalty >= 0).
+SYNCS = st.one_of(
+    st.tuples(
+        st.just(False),
+        st.one_of(HOSTILE_INT, NOT_A_NUMBER),
+        st.one_of(HOSTILE_INT, NOT_A_NUMBER),
+        st.one_of(HOSTILE_FLOAT, NOT_A_NUMBER),
+        st.one_of(HOSTILE_FLOAT, NOT_A_NUMBER),
+    ),
+    st.tuples(
+        st.just(True),
+        st.integers(2, 16),
+        st.integers(1, 1000),
+        st.one_of(st.floats(0, 1e300), st.just(math.inf)),
+        st.floats(0, 1e300),
+    ),
 )
-def test_sync_construction(n, q, mi, ap):
-    s = _call(hsr.ApproximateTimeSync, n, q, mi, ap)
+
+
+@given(SYNCS)
+@example((True, 2, 10, math.inf, 0.1))
+def test_sync_construction(case):
+    valid, n, q, mi, ap = case
+    s = hsr.ApproximateTimeSync(n, q, mi, ap) if valid else _call(hsr.ApproximateTimeSync, n, q, mi, ap)
     if s is not None:
         assert s.n_sources == n and s.queue_size == q
+    if valid:  # one message per source, all at one stamp: one set, exact, at the last push
+        for i in range(n - 1):
+            assert s.push(i, 5.0, i) == []
+        assert s.push(n - 1, 5.0, n - 1) == [tuple((5.0, i) for i in range(n))]
 
 
 def test_pipeline_push_checks_the_cloud_when_pushed():
