@@ -96,6 +96,14 @@ def test_camera_intrinsics_reads_k_and_refuses_zero_focal_length():
 def test_camera_fov_from_pixel_edges():
     # A pinhole whose outer pixel edges are at +-45 deg: fx = W / (2 tan 45), cx = (W - 1)/2.
     assert camera_fov_deg((32.0, 32.0, 31.5, 0.0), 64) == pytest.approx(90.0)
+    # Off centre: pixel column u spans u -+ 1/2, so the left edge (column -1/2) is cx + 1/2
+    # pixels left of the axis and the right edge (column W - 1/2) W - 1/2 - cx pixels right.
+    for fx, cx, w in ((32.0, 20.0, 64), (50.0, 45.5, 64), (100.0, 0.0, 80), (40.0, 70.0, 64)):
+        want = math.degrees(math.atan((cx + 0.5) / fx) + math.atan((w - 0.5 - cx) / fx))
+        assert camera_fov_deg((fx, fx, cx, 0.0), w) == pytest.approx(want, rel=1e-12)
+    # By hand: edges at 0.5 / 1 px and 1.5 / 1 px -> atan(0.5) + atan(1.5), for any fy and cy.
+    assert camera_fov_deg((1.0, 7.0, 0.0, 3.0), 2) == pytest.approx(math.degrees(math.atan(0.5) + math.atan(1.5)))
+    assert camera_fov_deg((32.0, 32.0, 20.0, 0.0), 64) < 90.0  # off centre, the same fx sees less
 
 
 def _cloud(
@@ -215,9 +223,13 @@ def test_odometry_motion_is_the_relative_pose_and_refuses_time_going_back():
 def test_slot_laser_ranges_takes_the_nearest_beam_as_the_planner_reads_it():
     angles = np.deg2rad(np.arange(360))
     ranges = np.arange(360) * 0.01
-    ranges[10] = np.inf
-    out = slot_laser_ranges(angles, ranges, np.deg2rad([0.4, 10.2, 100.0, 359.7, -20.0]), 0.12, 3.5)
-    np.testing.assert_allclose(out, [0.12, 3.5, 1.0, 0.12, 3.4])
+    ranges[10] = np.inf  # no return: range_max
+    ranges[50] = np.nan  # invalid: range_max
+    ranges[60] = -np.inf  # too close (REP-117): range_min
+    ranges[70] = 0.05  # below the band: range_min
+    slots = np.deg2rad([0.4, 10.2, 100.0, 359.7, -20.0, 49.8, 60.3, 70.0, 51.0, 59.4])
+    out = slot_laser_ranges(angles, ranges, slots, 0.12, 3.5)
+    np.testing.assert_allclose(out, [0.12, 3.5, 1.0, 0.12, 3.4, 3.5, 0.12, 0.12, 0.51, 0.59])
 
 
 # ------------------------------------------------------------------ whole logs
@@ -642,8 +654,12 @@ def test_scan_rrd_records_every_scan(tmp_path, capsys, kind, two):
         np.testing.assert_array_equal(r["Arrows2D:class_ids"], sources[k])
     for k, (_, r) in enumerate(rows["/stages/laser"]):
         assert len(r["Points2D:positions"]) == 360
+        # The matched laser, read as the planner reads it, top-down at its beam angles (the
+        # log's LaserScan: angle_min 0, one beam a degree): (u, v) = (-r sin a, -r cos a).
         lz = np.clip(np.nan_to_num(sim["lasers"][k], posinf=3.5), 0.12, 3.5)
-        np.testing.assert_allclose(np.hypot(*np.array(r["Points2D:positions"]).T), lz, atol=2e-3)
+        la = np.deg2rad(np.arange(360))
+        pts = np.array(r["Points2D:positions"])
+        np.testing.assert_allclose(pts, np.c_[-lz * np.sin(la), -lz * np.cos(la)], rtol=0, atol=1e-5)
     for c, e in zip(cams, cam_entities):
         for k, (_, r) in enumerate(rows[e]):
             depth = c.frames[k][1][0][0]

@@ -45,8 +45,8 @@ def test_everything_reads_the_one_list():
     from hsr.reproduce.study import Protocol
 
     assert hsr.sim.SENSORS is names.SENSORS
-    assert Protocol().estimation_layouts == names.LAYOUTS
-    assert Protocol().estimation_estimators == names.ESTIMATORS
+    assert Protocol().estimation_layouts is names.LAYOUTS  # the defaults are the same tuples
+    assert Protocol().estimation_estimators is names.ESTIMATORS
     from hsr.estimator import _STRATEGIES
 
     assert tuple(_STRATEGIES) == names.ESTIMATORS  # every named method has a C++ strategy
@@ -64,10 +64,29 @@ def test_everything_reads_the_one_list():
     assert math.isclose(hsr.ScanSpec.laser(24).range_max, DEFAULT_PLANNER.range_max)
 
 
+HEAVY = ("pybullet", "torch", "rerun", "rosbags", "scipy", "matplotlib", "yaml", "hsr.sim", "hsr.rl", "hsr.viz")
+
+
 def test_names_imports_nothing_heavy():
+    # ``import hsr.names`` runs hsr/__init__ first (numpy, the C++ core, and gymnasium to
+    # register hsr/Nav-v0, by design): none of the heavy packages may come with it.
+    code = f"import sys; import hsr.names; print(sorted(m for m in {HEAVY!r} if m in sys.modules))"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "[]", out.stdout
+    # names.py itself, loaded alone in a fresh interpreter (hsr/__init__ not run): it brings
+    # the standard library only (whatever it imports on top of what the interpreter had).
     code = (
-        "import sys; import hsr.names; print(sorted(m for m in ('numpy', 'pybullet', 'hsr._core') if m in sys.modules))"
+        "import importlib.util, os, sys; "
+        "path = os.path.join(os.path.dirname(importlib.util.find_spec('hsr').origin), 'names.py'); "
+        "before = set(sys.modules); "
+        "spec = importlib.util.spec_from_file_location('names_alone', path); "
+        "m = importlib.util.module_from_spec(spec); spec.loader.exec_module(m); "
+        "new = {k.split('.')[0] for k in set(sys.modules) - before}; "
+        "print(' '.join(sorted(new))); print(' '.join(sorted(new - sys.stdlib_module_names)))"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert out.returncode == 0, out.stderr
-    assert "pybullet" not in out.stdout
+    loaded, outside = (out.stdout + "\n").split("\n")[:2]
+    assert "math" in loaded.split(), out.stdout  # it did load names.py (its one real import)
+    assert outside == "", out.stdout  # nothing outside the standard library

@@ -174,6 +174,18 @@ def test_timeline_values_and_recorded_values(camera90):
         episodes.append(e)
         if i["collision"] or i["steps"] == 12:
             e += 1
+    # The episode timeline of every per-step entity: the resets before that step (0 first).
+    for p in WORLD_STEP + SENSORS_STEP + STAGES_STEP + RL_ENV_STEP:
+        rows = []
+        for chunk in store.stream():
+            if chunk.entity_path == p and not chunk.is_static:
+                rb = chunk.to_record_batch()
+                names = rb.schema.names
+                rows += zip(rb.column(names.index("step")).to_pylist(), rb.column(names.index("episode")).to_pylist())
+        rows.sort()
+        assert [s for s, _ in rows] == list(range(1, N + 1)), p
+        np.testing.assert_array_equal([e for _, e in rows], episodes, err_msg=p)
+    assert len(set(episodes)) > 1  # the run spans several episodes
     got = column(store, "/world/robot", "Transform3D:translation")
     assert len(got) == N
     np.testing.assert_allclose([g[0][:2] for g in got], [i["pose"][:2] for i in infos], atol=1e-6)
@@ -206,9 +218,43 @@ def test_timeline_values_and_recorded_values(camera90):
         np.testing.assert_allclose(np.arctan2(-v[:, 0], -v[:, 1]), env_angles, atol=1e-5)
     cls = column(store, "/stages/ranges", "Arrows2D:class_ids")
     np.testing.assert_array_equal(np.array(cls), np.stack([i["source"] for i in infos]))
-    # The per-slot error bar chart, read back.
+    # The per-slot error bar chart: the planner's ranges minus the truth at the true pose.
+    # The aligned layout's slots sit on the laser's rays from the robot's centre, so the truth
+    # is the noise-free laser (info["laser_scan_exact"]), itself the closed 2-D geometry
+    # (NavEnv.true_ranges: a ray cast at the slot angles, clamped into the band) to within
+    # pybullet's ray test (< 1 mm).
     err = column(store, "/stages/error", "BarChart:values")
     assert len(err) == N and len(err[0][0]["buffer"]) == 24 and err[0][0]["shape"] == [24]
+    ref_env = NavEnv("camera90", seed=0, aperture=None, mark_unseen=False)  # the same world and slots
+    try:
+        geometry = ref_env.true_ranges(np.array([i["pose"] for i in infos]))
+    finally:
+        ref_env.close()
+    truth = np.stack([i["laser_scan_exact"] for i in infos]).astype(np.float64)
+    np.testing.assert_allclose(truth, geometry, rtol=0, atol=1e-3)
+    ranges = np.stack([i["ranges"] for i in infos]).astype(np.float64)
+    want = ranges - truth
+    assert np.abs(want).max() > 0.01  # the estimates are not exact: the check has teeth
+    np.testing.assert_allclose(np.array([e[0]["buffer"] for e in err]), want, rtol=0, atol=1e-6)
+    # The mean |error| series: [measured slots, estimated slots] (source 0 vs the rest), NaN
+    # where a step has no slot of that kind.
+    measured = np.stack([i["source"] for i in infos]) == 0
+    assert measured.any() and (~measured).any()
+    mae_ref = []
+    for a, m in zip(np.abs(want), measured):
+        mae_ref.append([a[m].mean() if m.any() else np.nan, a[~m].mean() if (~m).any() else np.nan])
+    mae_ref = np.array(mae_ref)
+    assert np.isfinite(mae_ref).all(axis=1).any()  # steps with both kinds tell the slots apart
+    np.testing.assert_allclose(np.array(column(store, "/stages/mae", "Scalars:scalars")), mae_ref, atol=1e-5)
+    assert static(store, "/stages/mae", "SeriesLines:names") == ["measured slots", "estimated slots"]
+    # The laser: every one of its 24 beams top-down at the laser's angles, 15 degrees apart
+    # from straight ahead: (u, v) = (-r sin a, -r cos a).
+    a = np.deg2rad(np.arange(24) * 15.0)
+    laser = column(store, "/stages/laser", "Points2D:positions")
+    assert len(laser) == N
+    for pts, info in zip(laser, infos):
+        r = info["laser_scan"].astype(np.float64)
+        np.testing.assert_allclose(np.array(pts), np.c_[-r * np.sin(a), -r * np.cos(a)], atol=1e-5)
 
 
 def test_range_rings_and_static_styles(camera90):

@@ -202,15 +202,22 @@ def test_seeded_noise_is_deterministic_per_env_seed():
 def test_frame_drops_keep_the_last_scan_at_the_rate():
     env = NavEnv("camera90", camera=DepthCameraConfig(frame_drop_rate=0.3), max_steps=500)
     try:
-        env.reset(seed=0)
+        _, prev = env.reset(seed=0)
         synced = []
         for _ in range(200):
             _, _, term, trunc, info = env.step(1)  # turning in place: no collision
             synced.append(info["synced"])
+            if not info["synced"]:  # a dropped frame: the planner keeps the last scan
+                np.testing.assert_array_equal(info["ranges"], prev["ranges"])
+                np.testing.assert_array_equal(info["source"], prev["source"])
+            else:  # a new frame, turning: a new scan
+                assert not np.array_equal(info["ranges"], prev["ranges"])
+            prev = info
             if term or trunc:
-                env.reset()
+                _, prev = env.reset()
     finally:
         env.close()
+    assert not all(synced[i] or synced[i - 1] for i in range(1, 200))  # drops in a row, held too
     rate = 1.0 - np.mean(synced)
     assert rate == pytest.approx(0.3, abs=4 * math.sqrt(0.21 / 200))
 

@@ -159,10 +159,18 @@ def test_goals_never_repeat_and_a_greedy_policy_reaches_them(make):
             break
     assert len(visited) >= 10
     assert all(a != b for a, b in zip(visited, visited[1:]))
-    # The replacement draw itself: uniform over the other goals, never the current one.
+    # The replacement draw itself: uniform over the other goals, never the current one. The
+    # env is seeded (reset(seed=3) above): the counts, and the chi-square p-value, are fixed.
+    from scipy.stats import chisquare
+
     env._goal_index = 5
     draws = [env._next_goal() for _ in range(3000)]
     assert 5 not in draws and set(draws) == set(range(16)) - {5}
+    counts = np.delete(np.bincount(draws, minlength=16), 5)
+    assert counts.sum() == 3000
+    # H0: 200 each of the 15 others; a skewed draw (the min of two uniform draws: p ~ 1e-200
+    # at 3000 draws) fails by far, a uniform one fails one seed in a thousand.
+    assert chisquare(counts).pvalue > 1e-3, counts
 
 
 def test_reward_is_the_same_for_every_sensor():

@@ -36,22 +36,42 @@ def test_example_file_builds_the_geometry_it_describes():
     data = json.loads(EXAMPLE.read_text())
     assert w.name == "corridor" and w.half_size == pytest.approx(data["arena"]["size"] / 2)
     assert len(w.goals) == len(data["goals"]) and w.start == tuple(data["start"])
-    walls = [o for o in w.obstacles if isinstance(o, Box)][:2]
+    boxes = [o for o in w.obstacles if isinstance(o, Box)]
+    assert len(boxes) == len(data["walls"]) + len(data["boxes"])
+    walls = boxes[: len(data["walls"])]
     for wall, spec in zip(walls, data["walls"]):
-        # A wall of thickness t is the set of points within t/2 of its segment (a capsule),
-        # squared off at the ends: sample points along the normal at its midpoint.
+        # A wall of thickness t from a to b: the rectangle of points within t/2 of its segment
+        # along the normal, squared off at the ends (a box centred on the midpoint, along ab).
         a, b = np.array(spec["from"]), np.array(spec["to"])
-        n = np.array([-(b - a)[1], (b - a)[0]]) / np.hypot(*(b - a))
-        for off in (0.3, 0.6):
+        length, t = float(np.hypot(*(b - a))), spec["thickness"]
+        u = (b - a) / length
+        n = np.array([-u[1], u[0]])
+        assert (wall.x, wall.y) == pytest.approx(tuple((a + b) / 2), abs=1e-12)
+        assert (wall.half_x, wall.half_y, wall.height) == pytest.approx((length / 2, t / 2, 0.5), abs=1e-12)
+        assert wall.yaw == pytest.approx(math.atan2(u[1], u[0]), abs=1e-12)
+        # The wall alone in the arena: its clearance, or the arena's walls when nearer.
+        one = World("one", (wall,), ((2.0, 2.0), (-2.0, 2.0)), start=(2.0, -2.0, 0.0))
+        samples = []
+        for off in (0.3, 0.6):  # along the normal at its midpoint: the segment's distance - t/2
             q = (a + b) / 2 + off * n
-            expect = _segment_distance(q, a, b) - spec["thickness"] / 2
-            # The wall alone in the arena: its clearance, or the arena's walls when nearer.
-            one = World("one", (wall,), ((2.0, 2.0), (-2.0, 2.0)), start=(2.0, -2.0, 0.0))
-            assert one.clearance(*q) == pytest.approx(min(expect, 2.5 - abs(q[0]), 2.5 - abs(q[1])), abs=1e-12)
+            samples.append((q, _segment_distance(q, a, b) - t / 2))
+        for end, out in ((a, -u), (b, u)):  # beyond each end (inside the arena): the square end
+            for d, side in ((0.1, 0.0), (0.3, 0.0), (0.2, 0.02), (0.2, 0.25), (0.4, -0.35)):
+                q = end + d * out + side * n
+                if max(abs(q[0]), abs(q[1])) < 2.4:
+                    samples.append((q, math.hypot(d, max(abs(side) - t / 2, 0.0))))
+        assert len(samples) >= 2 + 5  # the ends inside the arena were sampled
+        for q, expect in samples:
+            want = min(expect, 2.5 - abs(q[0]), 2.5 - abs(q[1]))
+            assert one.clearance(*q) == pytest.approx(want, abs=1e-12), (spec, q)
     cyl = [o for o in w.obstacles if isinstance(o, Cylinder)]
     assert [(c.x, c.y, c.radius, c.height) for c in cyl] == [(-1.0, 0.0, 0.15, 0.5), (1.4, 0.3, 0.12, 0.4)]
-    box = [o for o in w.obstacles if isinstance(o, Box)][2]
-    assert (box.half_x, box.half_y, box.height, box.yaw) == (0.2, 0.2, 0.5, 0.785)
+    # Every box as the file gives it: centre, size = full extents (x, y, height), yaw (default 0).
+    for box, spec in zip(boxes[len(data["walls"]) :], data["boxes"]):
+        sx, sy, sz = spec["size"]
+        want = (*spec["center"], sx / 2, sy / 2, spec.get("yaw", 0.0), sz)
+        assert (box.x, box.y, box.half_x, box.half_y, box.yaw, box.height) == pytest.approx(want, abs=1e-12)
+    assert boxes[-1].half_x != boxes[-1].half_y and boxes[-1].x != boxes[-1].y  # a swap would show
 
 
 def test_yaml_and_json_give_the_same_world(tmp_path):
