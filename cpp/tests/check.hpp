@@ -3,6 +3,7 @@
 #include <cmath>
 #include <functional>
 #include <iostream>
+#include <stdexcept>
 #include <string>
 #include <vector>
 
@@ -82,6 +83,27 @@ inline int run_all() {
       std::cerr << __FILE__ << ":" << __LINE__ << ": " #expr " did not throw\n"; \
       ++check::failures();                                                       \
     }                                                                            \
+  } while (0)
+
+// Like CHECK_THROWS, and the message (what()) must contain the substring msg.
+#define CHECK_THROWS_MSG(expr, msg)                                               \
+  do {                                                                            \
+    bool threw_ = false;                                                          \
+    std::string what_;                                                            \
+    try {                                                                         \
+      (void)(expr);                                                               \
+    } catch (const std::invalid_argument& e_) {                                   \
+      threw_ = true;                                                              \
+      what_ = e_.what();                                                          \
+    }                                                                             \
+    if (!threw_) {                                                                \
+      std::cerr << __FILE__ << ":" << __LINE__ << ": " #expr " did not throw\n";  \
+      ++check::failures();                                                        \
+    } else if (what_.find(msg) == std::string::npos) {                            \
+      std::cerr << __FILE__ << ":" << __LINE__ << ": " #expr " threw \"" << what_ \
+                << "\", which does not contain \"" << (msg) << "\"\n";            \
+      ++check::failures();                                                        \
+    }                                                                             \
   } while (0)
 
 #define TEST_MAIN \

@@ -3,6 +3,7 @@
 #include <limits>
 #include <random>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "check.hpp"
@@ -42,6 +43,64 @@ std::vector<float> known(const Layout& L, F f) {
 double ccw(double from, double to) {
   double d = std::fmod(to - from, 2 * kPi);
   return d < 0 ? d + 2 * kPi : d;
+}
+
+// The unknown slot whose angle is nearest to a bearing; checks the answer is not a near tie
+// (the reference would be ambiguous).
+int nearest_unknown(const Layout& L, double bearing) {
+  int best = -1;
+  double bd = 1e9, second = 1e9;
+  for (int u : L.unknown_slots()) {
+    const double dd = std::abs(hsr::wrap_angle(L.slot_angles()[u] - bearing));
+    if (dd < bd) {
+      second = bd;
+      bd = dd;
+      best = u;
+    } else if (dd < second) {
+      second = dd;
+    }
+  }
+  CHECK(second - bd > 1e-3);
+  return best;
+}
+
+// The reference of Alg. 1-2 where they are exact: every slot s of Y' (prev) is the point
+// prev[s] * (cos a_s, sin a_s); move(x, y) gives it in the new frame. A point now in view is
+// skipped (every known slot is measured in these tests: the measurement stands); one out of
+// view goes to the nearest unknown slot, the nearest point winning. +inf: no point lands.
+template <typename Move>
+std::vector<double> moved_reference(const Layout& L, const std::vector<float>& prev, Move move) {
+  std::vector<double> want(L.n_total(), std::numeric_limits<double>::infinity());
+  const auto& a = L.slot_angles();
+  for (int s = 0; s < L.n_total(); ++s) {
+    const auto [px, py] = move(prev[s] * std::cos(a[s]), prev[s] * std::sin(a[s]));
+    const double bearing = std::atan2(py, px);
+    if (L.scan_spec().beam_index(bearing) >= 0) continue;
+    const int best = nearest_unknown(L, bearing);
+    want[best] = std::min(want[best], std::hypot(px, py));
+  }
+  return want;
+}
+
+// Every unknown slot but the back ones: geometric with the reference's value where a point
+// lands, interpolated where none does. Returns how many slots were geometric as they must be.
+int check_against_reference(const Layout& L, const std::vector<int>& back, const Out& o,
+                            const std::vector<double>& want) {
+  int expected = 0, checked = 0;
+  for (int s : L.unknown_slots()) {
+    if (std::find(back.begin(), back.end(), s) != back.end()) continue;
+    if (std::isfinite(want[s])) {
+      ++expected;
+      CHECK(o.src[s] == hsr::kGeometric);
+      CHECK_NEAR(o.r[s], std::min(want[s], 3.5), 1e-5);
+      if (o.src[s] == hsr::kGeometric && std::abs(o.r[s] - std::min(want[s], 3.5)) <= 1e-5)
+        ++checked;
+    } else {
+      CHECK(o.src[s] == hsr::kInterpolated);
+    }
+  }
+  CHECK(checked == expected);
+  return expected;
 }
 }  // namespace
 
@@ -128,17 +187,26 @@ TEST_CASE(reproject_rotation_and_translation_exact) {
 }
 
 TEST_CASE(reproject_forgets_points_seen_through) {
-  // A point 1 m ahead (slot 0). The camera then measures 2 m there: free space where the point
-  // was, so it is forgotten. Measured at 0.5 m instead (something in front of it): kept.
+  // A point 1 m ahead (slot 0). The camera then measures `now` there. free_space_margin =
+  // 0.05 m (ReprojectConfig): more than 1.05 m is free space where the point was, so it is
+  // forgotten and the new point alone is remembered; less than 0.95 m is something in front
+  // of it: both kept; within [0.95, 1.05] the old point stands for the new one (no
+  // duplicate).
   const Layout L = Layout::aligned(90);
-  for (float now : {2.0f, 0.5f, 1.02f}) {
+  struct Case {
+    float now;
+    size_t size;
+    double first_norm;  // memory()[0]: the old point (1 m) or the new one
+  };
+  for (const Case c : {Case{2.0f, 1, 2.0}, Case{0.5f, 2, 1.0}, Case{1.02f, 1, 1.0},
+                       Case{0.97f, 1, 1.0}, Case{1.06f, 1, 1.06}, Case{0.94f, 2, 1.0}}) {
     hsr::ReprojectEstimator e(L);
     step(e, known(L, [](int s) { return s == 0 ? 1.0f : kInf; }), 0, 0, 0);
-    step(e, known(L, [&](int s) { return s == 0 ? now : kInf; }), 0, 0, 0);
-    // Seen through (2 m): only the new point. Occluded (0.5 m): both. Re-measured (1.02 m):
-    // the old point stands for the new one, no duplicate.
-    const size_t want = now > 1.0f + 0.05f ? 1 : (now < 1.0f - 0.05f ? 2 : 1);
-    CHECK(e.memory().size() == want);
+    step(e, known(L, [&](int s) { return s == 0 ? c.now : kInf; }), 0, 0, 0);
+    CHECK(e.memory().size() == c.size);
+    if (!e.memory().empty()) CHECK_NEAR(e.memory()[0].norm(), c.first_norm, 1e-6);
+    if (c.size == 2) CHECK_NEAR(e.memory()[1].norm(), c.now, 1e-6);
+    if (e.memory().size() != c.size) std::cerr << "  now = " << c.now << "\n";
   }
 }
 
@@ -158,42 +226,78 @@ TEST_CASE(reproject_drops_points_inside_the_robot) {
 
 TEST_CASE(paper_algorithm1_matches_closed_form) {
   // Straight motion: Alg. 1's law of cosines is exact, so every estimated slot must equal
-  // the nearest of the previous vector's points, moved by (d, 0) in closed form.
+  // the nearest of the previous vector's points, moved by -(dx, dy) in closed form. Along the
+  // heading (the paper's case) and sideways: docs/method.md measures phi from the
+  // displacement's direction mu = atan2(dy, dx) and adds mu back to eta (eq. 16), which
+  // makes Alg. 1 the exact translation for any straight displacement.
   const Layout L = Layout::aligned(90);
-  hsr::PaperEstimator e(L);
-  const auto y = known(L, [](int s) { return 1.0f + 0.2f * (s % 5); });
-  const Out first = step(e, y, 0, 0, 0);
-  const double d = 0.03;
-  const Out o = step(e, y, d, 0, 0);
-  std::vector<double> want(24, std::numeric_limits<double>::infinity());
   const auto& a = L.slot_angles();
-  for (int s = 0; s < 24; ++s) {
-    const double px = first.r[s] * std::cos(a[s]) - d, py = first.r[s] * std::sin(a[s]);
-    const double bearing = std::atan2(py, px);
-    if (L.scan_spec().beam_index(bearing) >= 0) continue;
-    int best = -1;
-    double bd = 1e9;
-    for (int u : L.unknown_slots()) {
-      const double dd = std::abs(hsr::wrap_angle(a[u] - bearing));
-      if (dd < bd) {
-        bd = dd;
-        best = u;
-      }
+  for (const auto& motion :
+       {std::pair{0.03, 0.0}, std::pair{0.02, 0.03}, std::pair{-0.01, -0.04}}) {
+    const double dx = motion.first, dy = motion.second;
+    hsr::PaperEstimator e(L);
+    const auto y = known(L, [](int s) { return 1.0f + 0.2f * (s % 5); });
+    const Out first = step(e, y, 0, 0, 0);
+    const Out o = step(e, y, dx, dy, 0);
+    const auto want = moved_reference(
+        L, first.r, [&](double x, double yy) { return std::pair{x - dx, yy - dy}; });
+    CHECK(check_against_reference(L, e.back_slots(), o, want) >= 8);
+    // Alg. 3 (eqs. 29-31): back slots move by dx / cos(mu), mu = pi - |phi|.
+    for (int b : e.back_slots()) {
+      CHECK(o.src[b] == hsr::kBackValue);
+      const double mu = kPi - std::abs(a[b]);
+      CHECK_NEAR(o.r[b], first.r[b] + dx / std::cos(mu), 1e-5);
     }
-    want[best] = std::min(want[best], std::hypot(px, py));
   }
-  int checked = 0;
-  for (int s = 0; s < 24; ++s) {
-    if (o.src[s] != hsr::kGeometric) continue;
-    CHECK_NEAR(o.r[s], std::min(want[s], 3.5), 1e-5);
-    ++checked;
+}
+
+TEST_CASE(paper_rotation_in_place) {
+  // d = 0: every point of Y' keeps its range and its bearing turns by -dtheta
+  // (docs/method.md, singular cases); the back values do not move (dx = 0).
+  const Layout L = Layout::aligned(90);
+  for (double dth : {0.62, -0.62, 1.9}) {
+    hsr::PaperEstimator e(L);
+    std::vector<float> y(24, kNaN);
+    const auto& ks = L.known_slots();
+    for (size_t i = 0; i < ks.size(); ++i) y[ks[i]] = 0.6f + 1.2f * i / (ks.size() - 1);
+    const Out first = step(e, y, 0, 0, 0);
+    const Out o = step(e, y, 0, 0, dth);
+    const double c = std::cos(dth), s = std::sin(dth);
+    const auto want = moved_reference(L, first.r, [&](double x, double yy) {
+      return std::pair{c * x + s * yy, -s * x + c * yy};
+    });
+    CHECK(check_against_reference(L, e.back_slots(), o, want) >= 6);
+    for (int b : e.back_slots()) CHECK(o.r[b] == first.r[b] && o.src[b] == hsr::kBackValue);
   }
-  CHECK(checked >= 8);
-  // Alg. 3 (eqs. 29-31): back slots move by d / cos(mu).
-  for (int b : e.back_slots()) {
-    CHECK(o.src[b] == hsr::kBackValue);
-    const double mu = kPi - std::abs(a[b]);
-    CHECK_NEAR(o.r[b], first.r[b] + d / std::cos(mu), 1e-5);
+}
+
+TEST_CASE(paper_alg2_exact_on_the_side_opposite_the_turn) {
+  // Eqs. (20)-(28) as printed are exact for a point on the side opposite to the turn with
+  // |phi| + dtheta/2 <= pi (docs/method.md): the point then is where SE(2) puts it,
+  // R(-dtheta) (q - t). Y': 3 m everywhere but one near point at the edge of the view on that
+  // side (0.4 m at -45 deg for a left turn, +45 deg for a right one). The turn carries it out
+  // of view into an unknown slot; no other point comes near it there, so that slot reads its
+  // exact range.
+  const Layout L = Layout::aligned(90);
+  const auto& a = L.slot_angles();
+  for (double w : {1.5, 0.75, -0.75, -1.5}) {
+    const auto m = hsr::motion_from_velocity(0.15, w, 0.2);
+    const int near = w > 0 ? 21 : 3;
+    CHECK(a[near] * w < 0 && std::abs(a[near]) + std::abs(m.z()) / 2 <= kPi);
+    hsr::PaperEstimator e(L);
+    const auto y = known(L, [&](int s) { return s == near ? 0.4f : 3.0f; });
+    const Out first = step(e, y, 0, 0, 0);
+    CHECK(first.r[near] == 0.4f);
+    const Out o = step(e, y, m.x(), m.y(), m.z());
+    const double qx = 0.4 * std::cos(a[near]) - m.x(), qy = 0.4 * std::sin(a[near]) - m.y();
+    const double c = std::cos(m.z()), s = std::sin(m.z());
+    const double px = c * qx + s * qy, py = -s * qx + c * qy;
+    const double bearing = std::atan2(py, px);
+    CHECK(L.scan_spec().beam_index(bearing) < 0);  // out of view now
+    const int k = nearest_unknown(L, bearing);
+    CHECK(k == (w > 0 ? 20 : 4));
+    CHECK(o.src[k] == hsr::kGeometric);
+    CHECK_NEAR(o.r[k], std::hypot(px, py), 1e-6);
   }
 }
 
@@ -361,20 +465,95 @@ TEST_CASE(huge_motion_never_crashes) {
   }
 }
 
+TEST_CASE(reproject_memory_max_age) {
+  // Eight points measured once, then nothing is measured. The first step turns by pi: every
+  // point is mirrored through the robot, p' = -p. A point is kept while its age (steps since
+  // it was measured) is <= max_age, and forgotten on the step it exceeds it.
+  const Layout L = Layout::paper(90);
+  const auto& a = L.slot_angles();
+  for (int max_age : {0, 1, 3, 7}) {
+    hsr::ReprojectConfig cfg;
+    cfg.max_age = max_age;
+    hsr::ReprojectEstimator e(L, cfg);
+    std::vector<float> y(24, kNaN);
+    const auto& ks = L.known_slots();
+    for (size_t i = 0; i < ks.size(); ++i) y[ks[i]] = 0.5f + 2.0f * i / (ks.size() - 1);
+    step(e, y, 0, 0, 0);
+    CHECK(e.memory().size() == 8);
+    const std::vector<float> none(24, kNaN);
+    for (int k = 1; k < 10; ++k) {
+      const Out o = step(e, none, 0, 0, k == 1 ? kPi : 0.0);
+      const int geometric = static_cast<int>(std::count(o.src.begin(), o.src.end(), 1));
+      if (k <= max_age) {
+        CHECK(e.memory().size() == 8);  // the estimates made from them are never remembered
+        for (size_t i = 0; i < ks.size() && e.memory().size() == 8; ++i) {
+          CHECK_NEAR(e.memory()[i].x(), -y[ks[i]] * std::cos(a[ks[i]]), 1e-6);
+          CHECK_NEAR(e.memory()[i].y(), -y[ks[i]] * std::sin(a[ks[i]]), 1e-6);
+        }
+        CHECK(geometric > 0);
+      } else {
+        CHECK(e.memory().empty());
+        CHECK(std::count(o.src.begin(), o.src.end(), hsr::kPrior) == 24);
+      }
+    }
+  }
+}
+
+TEST_CASE(reproject_memory_max_points_keeps_the_newest) {
+  // Twelve steps turning 0.9 rad each; step i measures every known slot at 0.3 + 0.2 i m, so
+  // an old point back in view is always measured beyond its margin (seen through: forgotten)
+  // and every step adds its 8 points. At most max_points are kept, the newest: this step's
+  // points, then (room left) older ones.
+  const Layout L = Layout::paper(90);
+  const auto& a = L.slot_angles();
+  const auto& ks = L.known_slots();
+  for (int max_points : {0, 5, 13}) {
+    hsr::ReprojectConfig cfg;
+    cfg.max_points = max_points;
+    hsr::ReprojectEstimator e(L, cfg);
+    for (int i = 0; i < 12; ++i) {
+      const float r = 0.3f + 0.2f * i;
+      step(e, known(L, [&](int) { return r; }), 0, 0, 0.9);
+      const auto& mem = e.memory();
+      CHECK(mem.size() <= static_cast<size_t>(max_points));
+      CHECK(mem.size() >= std::min<size_t>(max_points, 8));  // at least this step's
+      // How many of this step's points are in memory: all 8, or max_points if fewer.
+      int newest = 0;
+      for (int s : ks)
+        for (const auto& p : mem)
+          if (std::hypot(p.x() - r * std::cos(a[s]), p.y() - r * std::sin(a[s])) < 1e-6) {
+            ++newest;
+            break;
+          }
+      CHECK(newest == static_cast<int>(std::min<size_t>(max_points, 8)));
+    }
+    if (max_points == 0) {
+      const Out o = step(e, std::vector<float>(24, kNaN), 0, 0, 0.5);
+      CHECK(std::count(o.src.begin(), o.src.end(), 1) == 0);
+    }
+  }
+}
+
 TEST_CASE(estimator_errors) {
   const Layout L = Layout::paper(90);
   hsr::PaperConfig c;
   c.back_init = 9.0;
-  CHECK_THROWS(hsr::PaperEstimator(L, c));
+  CHECK_THROWS_MSG(hsr::PaperEstimator(L, c), "back_init");
   c = {};
   c.prior = 0.0;  // outside the band
-  CHECK_THROWS(hsr::PaperEstimator(L, c));
+  CHECK_THROWS_MSG(hsr::PaperEstimator(L, c), "prior");
   hsr::ReprojectConfig r;
   r.max_age = -1;
-  CHECK_THROWS(hsr::ReprojectEstimator(L, r));
+  CHECK_THROWS_MSG(hsr::ReprojectEstimator(L, r), "max_age");
+  r = {};
+  r.max_points = -1;
+  CHECK_THROWS_MSG(hsr::ReprojectEstimator(L, r), "max_points");
+  r = {};
+  r.robot_radius = -0.1;
+  CHECK_THROWS_MSG(hsr::ReprojectEstimator(L, r), "robot_radius");
   r = {};
   r.free_space_margin = std::nan("");
-  CHECK_THROWS(hsr::ReprojectEstimator(L, r));
+  CHECK_THROWS_MSG(hsr::ReprojectEstimator(L, r), "free_space_margin");
   hsr::InterpolateConfig ic;
   ic.prior = 4.0;
   CHECK_THROWS(hsr::InterpolateEstimator(L, ic));
@@ -389,10 +568,10 @@ TEST_CASE(estimator_errors) {
       CHECK_THROWS(e->step(y.data(), 0, bad, 0, out.data(), src.data()));
       CHECK_THROWS(e->step(y.data(), 0, 0, bad, out.data(), src.data()));
     }
-    try {
-      e->step(y.data(), 0, 0, std::nan(""), out.data(), src.data());
-    } catch (const std::invalid_argument& err) {
-      CHECK(std::string(err.what()).find("dtheta") != std::string::npos);
+    for (double bad : {std::nan(""), HUGE_VAL, -HUGE_VAL}) {
+      CHECK_THROWS_MSG(e->step(y.data(), bad, 0, 0, out.data(), src.data()), "dx must");
+      CHECK_THROWS_MSG(e->step(y.data(), 0, bad, 0, out.data(), src.data()), "dy must");
+      CHECK_THROWS_MSG(e->step(y.data(), 0, 0, bad, out.data(), src.data()), "dtheta must");
     }
   }
 }

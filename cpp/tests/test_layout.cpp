@@ -74,6 +74,39 @@ TEST_CASE(paper_sort_and_angles) {
                1e-12);
 }
 
+TEST_CASE(paper_odd_beam_count_gives_the_extra_beam_to_the_left) {
+  // 100 degrees: eq. (4) N = floor(100/15 + 0.5) + 2 = 9 beams, eq. (3) inc = 100/8 = 12.5
+  // degrees, eq. (2) theta_max = 50 deg + 0.1 rad, theta_min = theta_max - 100 deg. An odd N
+  // gives the extra beam to the left half (docs/method.md): X[4..8] fill slots 0..4 (X[4] is at
+  // +0.1 rad, left of the front), X[0..3] slots 20..23; the 15 unknown slots 5..19 share
+  // Gamma = 360 - 100 degrees in 16 gaps from X[8].
+  const Layout L = Layout::paper(100);
+  const double deg = kPi / 180, inc = 12.5 * deg, amax = 50 * deg + 0.1, amin = amax - 100 * deg;
+  CHECK(L.scan_spec().n_beams() == 9);
+  CHECK(L.known_slots() == cat(range(0, 4), range(20, 23)));
+  CHECK(L.unknown_slots() == range(5, 19));
+  std::vector<float> x(9), y(24);
+  for (int i = 0; i < 9; ++i) x[i] = 1.0f + i;
+  L.sort(x.data(), y.data());
+  for (int k = 0; k < 5; ++k) {
+    CHECK(L.slot_of_beam()[4 + k] == k);
+    CHECK(y[k] == x[4 + k]);
+    CHECK_NEAR(L.slot_angles()[k], amin + (4 + k) * inc, 1e-12);
+  }
+  CHECK_NEAR(L.slot_angles()[0], 0.1, 1e-12);
+  for (int k = 0; k < 4; ++k) {
+    CHECK(L.slot_of_beam()[k] == 20 + k);
+    CHECK(y[20 + k] == x[k]);
+    CHECK_NEAR(L.slot_angles()[20 + k], amin + k * inc, 1e-12);
+  }
+  for (int s = 5; s < 20; ++s) CHECK(std::isnan(y[s]));
+  CHECK_NEAR(L.gamma(), 2 * kPi - 100 * deg, 1e-12);
+  CHECK_NEAR(L.xi(), (2 * kPi - 100 * deg) / 16, 1e-12);
+  for (int j = 0; j < 15; ++j)
+    CHECK_NEAR(std::remainder(L.slot_angles()[5 + j] - (amax + (j + 1) * L.xi()), 2 * kPi), 0,
+               1e-12);
+}
+
 TEST_CASE(paper_360) {
   const Layout L = Layout::paper(360);
   CHECK(L.scan_spec().n_beams() == 24);

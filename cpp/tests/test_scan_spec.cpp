@@ -1,4 +1,5 @@
 #include <cmath>
+#include <iostream>
 #include <limits>
 
 #include "check.hpp"
@@ -104,12 +105,35 @@ TEST_CASE(beam_index_edges_and_wrap) {
   CHECK(l.beam_index(-kPi) == 12);
   CHECK(l.beam_index(2 * kPi + 0.01) == 0);
   CHECK(l.beam_index(std::nan("")) == -1);
-  // Every direction of a full circle lands in a beam, including just below 2*pi.
+  // Every direction of a full circle lands in a beam: the one whose centre k * inc is nearest
+  // (beam k covers [k - 1/2, k + 1/2) * inc), skipping directions within 1e-12 rad of an edge.
+  int compared = 0;
   for (int i = 0; i < 100000; ++i) {
     const double a = -4 * kPi + 8 * kPi * i / 100000.0;
     const int b = l.beam_index(a);
     CHECK(b >= 0 && b < 24);
+    const double u = a / inc;
+    if (std::abs(u - std::floor(u) - 0.5) * inc < 1e-12) continue;
+    const long k = std::lround(u);
+    const int want = static_cast<int>(((k % 24) + 24) % 24);
+    if (b != want) {
+      CHECK(b == want);
+      std::cerr << "  angle " << a << "\n";
+      break;
+    }
+    ++compared;
   }
+  CHECK(compared > 99000);
+  // A full circle whose 24 beams fall short of 2*pi by 2*pi * 1e-10 (within the count slack):
+  // the sliver between the upper edge of the last beam (23.5 inc) and the lower edge of the
+  // first (2*pi - inc/2) belongs to the last beam.
+  const double short_inc = 2 * kPi / 24 * (1 - 1e-10);
+  const ScanSpec s(0, 23 * short_inc, short_inc);
+  CHECK(s.n_beams() == 24 && s.full_circle());
+  CHECK(s.beam_index(2 * kPi - short_inc / 2 - 3e-10) == 23);  // in the sliver
+  CHECK(s.beam_index(-short_inc / 2 - 3e-10) == 23);           // the same direction
+  CHECK(s.beam_index(23.5 * short_inc - 1e-9) == 23);          // just inside the last beam
+  CHECK(s.beam_index(2 * kPi - short_inc / 2 + 1e-9) == 0);    // just inside the first
   // A spec straddling +-pi.
   const ScanSpec w(3.0, 3.0 + 5 * 0.2, 0.2);
   CHECK(w.n_beams() == 6);

@@ -1,8 +1,9 @@
 // Tests of hsr::ApproximateTimeSync. The timeline scenarios and their expected outputs are those
 // of ROS1 message_filters' test/test_approximate_time_policy.cpp (the independent reference),
 // run with the same queue sizes, the default age penalty 0.1 and the same rate bounds. The
-// max_interval scenarios are not in the ROS suite; their expected outputs were traced by hand
-// through ROS's approximate_time.h (the trace is in the comments).
+// max_interval, per-source rate bound and age_penalty scenarios are not in the ROS suite; their
+// expected outputs were traced by hand through ROS's approximate_time.h (the traces are in the
+// comments).
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
@@ -153,6 +154,68 @@ TEST_CASE(RateBoundAll) {
   CHECK(same(run_ros(2, 10, in, {2, 2}), {{0, 1}, {3, 4}, {6, 7}}));
 }
 
+// ---------------------------------------------------------------- per-source rate bound
+// (hand-traced)
+
+TEST_CASE(RateBoundIsPerSource) {
+  // RateBound mirrored: A (source 0) at 1 4 7, B (source 1) at 0 3 6; arrival B0 A1 B3 A4 B6 A7.
+  // Queue 10, age penalty 0.1 (scale 1.1), so the bound of B, not A, is what can prove a set.
+  const Input in = {{0, 1}, {1, 0}, {3, 1}, {4, 0}, {6, 1}, {7, 0}};
+  // Bound {0, 2}. A1: fronts A1 B0 -> end A (pivot 0, pivot time 1), start B; candidate
+  // (A1,B0), start 0, end 1; B0 to past, B empty. start != pivot; (1-1)*1.1 >= 1-0 no; virtual
+  // search: virtual B = max(past B0 + 2, pivot 1) = 2, A = 1 -> end B 2, start A 1;
+  // (2-1)*1.1 = 1.1 >= 1-0: proven -> publish (A1,B0) at once. A4 and A7 likewise: (4,3),
+  // (7,6), each proven by virtual B = 3+2 (6+2) against pivot 4 (7).
+  CHECK(same(run_ros(2, 10, in, {0, 2}), {{1, 0}, {4, 3}, {7, 6}}));
+  // Bound {2, 0} (the bound on the wrong source). A1: same candidate, but virtual B = max(0+0,
+  // 1) = 1 -> end B 1 (ties to the last), start A 1; 0 >= 1 no, 0 < 1-0: no proof. B3: fronts A1
+  // B3 -> end B; (3-1)*1.1 >= 1-0: not better, A1 to past; start A == pivot -> publish (A1,B0),
+  // B3 stays. A4: candidate (A4,B3), pivot A at 4; virtual B = max(3, 4) = 4: 0 >= 1 no, 0 < 1:
+  // no proof. B6: (6-4)*1.1 >= 1, A4 to past, start == pivot -> publish (A4,B3). A7: candidate
+  // (A7,B6), virtual B = 7: no proof, and nothing else arrives.
+  CHECK(same(run_ros(2, 10, in, {2, 0}), {{1, 0}, {4, 3}}));
+  CHECK(same(run_ros(2, 10, in), {{1, 0}, {4, 3}}));
+}
+
+// ---------------------------------------------------------------- age_penalty (hand-traced)
+
+TEST_CASE(AgePenaltyChangesTheChoice) {
+  // A = source 0, B = source 1, queue 10, no max_interval, no rate bound. Arrival order:
+  // B0.5 B1.55 A1.05 B2.05 B4.15 A1.55 B6.25; s = 1 + age_penalty.
+  // B0.5, B1.55: A empty, nothing happens. A1.05: both non-empty -> process:
+  //  1. fronts A1.05 B0.5: end A (1.05), start B (0.5); no pivot, span 0.55 -> candidate
+  //     (A1.05,B0.5), start 0.5, end 1.05, pivot A at 1.05; B0.5 to past (B front B1.55).
+  //     start B != pivot A; (1.05-1.05)*s >= 1.05-0.5 no; both deques non-empty: go on.
+  //  2. fronts A1.05 B1.55: end B (1.55), start A (1.05). Better candidate iff
+  //     (1.55-1.05)*s < 1.05-0.5, i.e. 0.5 s < 0.55, i.e. age_penalty < 0.1.
+  //     a) age_penalty < 0.1: new candidate (A1.05,B1.55), start 1.05, end 1.55 (B0.5 in past
+  //        is dropped); A1.05 to past; start A == pivot A -> publish (A1.05,B1.55). Both
+  //        deques empty. B2.05, B4.15 wait. A1.55: fronts A1.55 B2.05: end B, start A ->
+  //        candidate (A1.55,B2.05), pivot B at 2.05; A1.55 to past, A empty; 0*s >= 0.5 no;
+  //        virtual A = max(1.55 + 0, 2.05) = 2.05, B = 2.05 -> end B, start A: 0 >= 0.5 no,
+  //        0 < 2.05-1.55: no proof. B6.25 just queues. One set: (1.05,1.55).
+  //     b) age_penalty >= 0.1: not better; A1.05 to past; start A == pivot -> publish
+  //        (A1.05,B0.5); B1.55 back at B's front. B2.05, B4.15 queue. A1.55: fronts A1.55
+  //        B1.55 -> end B (ties to the last), start A, span 0: candidate (A1.55,B1.55), pivot
+  //        B at 1.55; A1.55 to past; (1.55-1.55)*s >= 1.55-1.55 -> publish. B6.25 queues.
+  //        Two sets: (1.05,0.5) (1.55,1.55).
+  // At exactly 0.1 the test is a tie, 0.5 * 1.1 >= 0.55, which holds in doubles too: 1.55 and
+  // 1.05 are the same distance (4.44e-17) above their decimals, so 1.55 - 1.05 is 0.5 exactly,
+  // and 0.5 * 1.1 and 1.05 - 0.5 are both the double nearest 0.55. 0.05 and 0.2 are clear.
+  const Input in = {{0.5, 1}, {1.55, 1}, {1.05, 0}, {2.05, 1}, {4.15, 1}, {1.55, 0}, {6.25, 1}};
+  const double inf = std::numeric_limits<double>::infinity();
+  for (double age : {0.0, 0.05}) {
+    ApproximateTimeSync sync(2, 10, inf, age);
+    CHECK(same(run(sync, in), {{1.05, 1.55}}));
+    CHECK(sync.pending(0) == 1 && sync.pending(1) == 3);  // A1.55 (in past); B2.05 B4.15 B6.25
+  }
+  for (double age : {0.1, 0.2}) {
+    ApproximateTimeSync sync(2, 10, inf, age);
+    CHECK(same(run(sync, in), {{1.05, 0.5}, {1.55, 1.55}}));
+    CHECK(sync.pending(0) == 0 && sync.pending(1) == 3);  // B2.05 B4.15 B6.25
+  }
+}
+
 // ---------------------------------------------------------------- max_interval (hand-traced)
 
 TEST_CASE(MaxIntervalRejectsWideSets) {
@@ -294,17 +357,23 @@ TEST_CASE(BadArgumentsThrow) {
   CHECK_THROWS(sync.pending(3));
   // A rejected push changes nothing.
   CHECK(sync.pending(0) == 0 && sync.dropped()[0] == 0);
-  // Messages in the error text name the argument.
-  try {
-    ApproximateTimeSync(2, 0);
-  } catch (const std::invalid_argument& e) {
-    CHECK(std::string(e.what()).find("queue_size") != std::string::npos);
-  }
-  try {
-    sync.push(7, 0.0, 0);
-  } catch (const std::invalid_argument& e) {
-    CHECK(std::string(e.what()).find("source") != std::string::npos);
-  }
+  // The error text names the offending argument, each one.
+  CHECK_THROWS_MSG(ApproximateTimeSync(1), "n_sources");
+  CHECK_THROWS_MSG(ApproximateTimeSync(2, 0), "queue_size");
+  CHECK_THROWS_MSG(ApproximateTimeSync(2, 10, -1.0), "max_interval");
+  CHECK_THROWS_MSG(ApproximateTimeSync(2, 10, nan), "max_interval");
+  CHECK_THROWS_MSG(ApproximateTimeSync(2, 10, inf, -0.5), "age_penalty");
+  CHECK_THROWS_MSG(ApproximateTimeSync(2, 10, inf, inf), "age_penalty");
+  CHECK_THROWS_MSG(ApproximateTimeSync(2, 10, inf, 0.1, {1.0}), "inter_message_lower_bound");
+  CHECK_THROWS_MSG(ApproximateTimeSync(2, 10, inf, 0.1, {1.0, -1.0}),
+                   "inter_message_lower_bound[1]");
+  CHECK_THROWS_MSG(ApproximateTimeSync(3, 10, inf, 0.1, {nan, 0.0, 0.0}),
+                   "inter_message_lower_bound[0]");
+  CHECK_THROWS_MSG(sync.push(7, 0.0, 0), "source");
+  CHECK_THROWS_MSG(sync.push(-1, 0.0, 0), "source");
+  CHECK_THROWS_MSG(sync.push(0, nan, 0), "stamp");
+  CHECK_THROWS_MSG(sync.push(0, -inf, 0), "stamp");
+  CHECK_THROWS_MSG(sync.pending(-1), "source");
 }
 
 // ---------------------------------------------------------------- randomized properties
