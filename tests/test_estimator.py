@@ -406,9 +406,17 @@ def test_motion_from_velocity_hypothesis(v, w, dt):
     assert abs(float(wrap(got[2] - expect[2]))) < 1e-12
 
 
-@pytest.mark.parametrize("args", [(math.nan, 0, 1), (0, math.inf, 1), (0, 0, -math.inf), (0.1, 0.1, -0.1)])
-def test_motion_from_velocity_errors(args):
-    with pytest.raises(ValueError):
+@pytest.mark.parametrize(
+    "args,match",
+    [
+        ((math.nan, 0, 1), r"^v must be finite"),
+        ((0, math.inf, 1), r"^w must be finite"),
+        ((0, 0, -math.inf), r"^dt must be finite"),
+        ((0.1, 0.1, -0.1), r"^dt must be >= 0"),
+    ],
+)
+def test_motion_from_velocity_errors(args, match):
+    with pytest.raises(ValueError, match=match):
         hsr.motion_from_velocity(*args)
 
 
@@ -712,6 +720,34 @@ def test_paper_alg1_single_slot_law_of_cosines():
         xa, ea = alg1_law_of_cosines(p, ph, dx, dy)
         xb, eb = exact_move(p, ph, dx, dy, 0.0)
         assert xa == pytest.approx(xb, abs=1e-12) and abs(float(wrap(ea - eb))) < 1e-7
+    # (the library itself is stepped sideways in test_paper_alg1_sideways_translation)
+
+
+@pytest.mark.parametrize("kind,fov", PAPER_LAYOUTS)
+@pytest.mark.parametrize(
+    "dx,dy",
+    [(0.02, 0.03), (0.0, 0.12), (0.0, -0.1), (-0.05, 0.08), (0.1, -0.04), (-0.07, -0.07)],
+)
+def test_paper_alg1_sideways_translation(kind, fov, dx, dy):
+    """Alg. 1 along a displacement that is not the heading (mu = atan2(dy, dx) != 0, no turn):
+    the library's full output vector is the reference's (exact translation, which eqs. (16)-(19)
+    equal -- checked above), on a varied previous vector."""
+    L = make_layout(kind, fov)
+    g = Geo(L)
+    est = hsr.Estimator(L, "paper")
+    rng = np.random.default_rng([fov, round(1000 * dx) % 997, round(1000 * dy) % 997])
+    y = np.full(24, np.nan, F32)
+    y[g.known] = rng.uniform(0.4, 3.0, len(g.known)).astype(F32)
+    prev, _ = est.step(y, 0.0, 0.0, 0.0)
+    out, src = est.step(y, dx, dy, 0.0)
+    exp, exp_src, ref_est, margin = paper_ref(g, est.back_slots.tolist(), prev, y, (dx, dy, 0.0), False)
+    assert margin > TIE, "scenario too close to a tie; pick another"
+    assert (exp_src == 1).sum() >= 5  # the geometric estimates are what is checked
+    np.testing.assert_array_equal(src, exp_src)
+    np.testing.assert_allclose(out, exp, atol=1e-5, rtol=1e-6)
+    for k, (x, _) in ref_est.items():
+        if exp_src[k] == 1:
+            assert out[k] == pytest.approx(min(max(x, RMIN), RMAX), abs=1e-5)
 
 
 def test_paper_rotation_in_place():
@@ -1104,22 +1140,22 @@ def test_bad_step_input(method):
     L = hsr.PaperLayout(90)
     est = hsr.Estimator(L, method)
     ok = np.full(24, 1.0, F32)
-    with pytest.raises(ValueError, match="y"):
+    with pytest.raises(ValueError, match=r"^y must have shape \(24,\), got \(23,\)"):
         est.step(np.ones(23, F32), 0, 0, 0)
-    with pytest.raises(ValueError, match="y"):
+    with pytest.raises(ValueError, match=r"^y must have shape \(24,\), got \(24, 1\)"):
         est.step(np.ones((24, 1), F32), 0, 0, 0)
-    with pytest.raises(ValueError, match="y"):
+    with pytest.raises(ValueError, match=r"^y must have shape \(24,\), got \(8,\)"):
         est.step(np.ones(8, F32), 0, 0, 0)  # the camera's beams, not sorted
-    with pytest.raises(TypeError, match="y"):
+    with pytest.raises(TypeError, match=r"^y must be a float array, got int64"):
         est.step(np.ones(24, np.int64), 0, 0, 0)
-    with pytest.raises(TypeError, match="y"):
+    with pytest.raises(TypeError, match=r"^y must be a numpy\.ndarray, got list"):
         est.step([1.0] * 24, 0, 0, 0)
-    for m in [(math.nan, 0, 0), (0, math.inf, 0), (0, 0, -math.inf)]:
-        with pytest.raises(ValueError):
+    for m, name in [((math.nan, 0, 0), "dx"), ((0, math.inf, 0), "dy"), ((0, 0, -math.inf), "dtheta")]:
+        with pytest.raises(ValueError, match=rf"^{name} must be finite"):
             est.step(ok, *m)
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match=r"^w must be finite"):
         est.step_velocity(ok, 0.1, math.nan, 0.2)
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match=r"^dt must be >= 0"):
         est.step_velocity(ok, 0.1, 0.1, -0.2)
     # strided and float64 y are fine and equal to the contiguous float32 one
     big = np.repeat(np.linspace(0.5, 2, 24).astype(np.float64), 2)
@@ -1130,30 +1166,48 @@ def test_bad_step_input(method):
 
 
 @pytest.mark.parametrize(
-    "kw",
+    "kw,match",
     [
-        dict(range_min=-0.1),
-        dict(range_min=3.5),
-        dict(range_min=4.0),
-        dict(range_max=math.inf),
-        dict(range_min=math.nan),
-        dict(back_init=5.0),
-        dict(back_init=0.05),
-        dict(back_init=math.nan),
-        dict(prior=4.0),
-        dict(prior=0.0),
-        dict(max_age=-1),
-        dict(max_points=-1),
-        dict(robot_radius=-0.1),
-        dict(robot_radius=math.nan),
-        dict(method="kalman"),
+        # a band option of the estimator must be the layout's (the band is the layout's)
+        (dict(range_min=-0.1), r"^range_min=-0\.1 disagrees with the layout's range_min=0\.12"),
+        (dict(range_min=3.5), r"^range_min=3\.5 disagrees with the layout's range_min=0\.12"),
+        (dict(range_max=math.inf), r"^range_max=inf disagrees with the layout's range_max=3\.5"),
+        (dict(range_min=math.nan), r"^range_min=nan disagrees with the layout's range_min=0\.12"),
+        (dict(back_init=5.0), r"^back_init must lie in \[range_min, range_max\]"),
+        (dict(back_init=0.05), r"^back_init must lie in \[range_min, range_max\]"),
+        (dict(back_init=math.nan), r"^back_init must lie in \[range_min, range_max\]"),
+        (dict(prior=4.0), r"^prior must be NaN or lie in \[range_min, range_max\]"),
+        (dict(prior=0.0), r"^prior must be NaN or lie in \[range_min, range_max\]"),
+        (dict(max_age=-1), r"^max_age must be in \[0, 2147483647\], got -1"),
+        (dict(max_points=-1), r"^max_points must be in \[0, 2147483647\], got -1"),
+        (dict(robot_radius=-0.1), r"^robot_radius must be finite and >= 0"),
+        (dict(robot_radius=math.nan), r"^robot_radius must be finite and >= 0"),
+        (dict(method="kalman"), r"^method must be one of 'paper', 'reproject', 'none', 'interpolate', got 'kalman'"),
     ],
 )
-def test_bad_options_value_error(kw):
+def test_bad_options_value_error(kw, match):
     kw = dict(kw)
     method = kw.pop("method", "reproject")
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match=match):
         hsr.Estimator(hsr.PaperLayout(90), method, **kw)
+
+
+@pytest.mark.parametrize("layout", [hsr.PaperLayout, hsr.AlignedLayout])
+@pytest.mark.parametrize(
+    "band,match",
+    [
+        ((-0.1, 3.5), r"^range_min must be >= 0"),
+        ((3.5, 3.5), r"^range_min must be < range_max"),
+        ((4.0, 3.5), r"^range_min must be < range_max"),
+        ((0.12, math.inf), r"^range_max must be finite, got inf"),
+        ((math.nan, 3.5), r"^range_min must be finite, got nan"),
+        ((0.12, math.nan), r"^range_max must be finite, got nan"),
+    ],
+)
+def test_bad_band_through_the_layout(layout, band, match):
+    """An invalid range band is rejected where the band is set -- the layout -- naming it."""
+    with pytest.raises(ValueError, match=match):
+        layout(90, 24, *band)
 
 
 @pytest.mark.parametrize("kw", [dict(max_age=1.5), dict(max_points="many"), dict(robot_radius=None)])

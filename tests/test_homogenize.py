@@ -17,6 +17,9 @@ with closed-form answers.
 """
 
 import math
+import os
+import subprocess
+import sys
 import warnings
 import zlib
 from concurrent.futures import ThreadPoolExecutor
@@ -353,6 +356,7 @@ def test_random_clouds_match_reference(spec_name, dtype, ext, heights):
     rng = np.random.default_rng(seed_of(spec_name, np.dtype(dtype).name, ext, heights))
     spec, ref = get_spec(spec_name)
     zmin, zmax = heights
+    n_finite = 0  # beams the reference fills, over the case: the comparison is not vacuous
     for layout in ("flat", "organized"):
         for view in VIEWS:
             T = extrinsic_for(ext, rng)
@@ -373,6 +377,8 @@ def test_random_clouds_match_reference(spec_name, dtype, ext, heights):
             out = hsr.homogenize(v, spec, **kwargs)
             assert_scan(out, expected, ref, atol=atol_for(v, T), msg=f"{spec_name} {layout} {view} ext={ext}")
             np.testing.assert_array_equal(np.array(v), before)  # input not modified
+            n_finite += int(np.isfinite(expected).sum())
+    assert n_finite > 0, "no random cloud of this case hit a beam: the comparison is vacuous"
 
 
 def test_random_clouds_are_informative():
@@ -843,19 +849,32 @@ def test_nearly_rigid_extrinsic_accepted():
     hsr.Homogenizer(spec, extrinsic=T)
 
 
-@pytest.mark.parametrize("lo, hi", [(0.5, 0.1), (NAN, 1.0), (0.0, NAN), (NAN, NAN), (INF, -INF)])
-def test_bad_heights(lo, hi):
+_HEIGHT_ORDER = r"^min_height must be <= max_height"
+_HEIGHT_NAN = r"^min_height and max_height must not be NaN"
+
+
+@pytest.mark.parametrize(
+    "lo, hi, match",
+    [
+        (0.5, 0.1, _HEIGHT_ORDER),
+        (NAN, 1.0, _HEIGHT_NAN),
+        (0.0, NAN, _HEIGHT_NAN),
+        (NAN, NAN, _HEIGHT_NAN),
+        (INF, -INF, _HEIGHT_ORDER),
+    ],
+)
+def test_bad_heights(lo, hi, match):
     spec = hsr.ScanSpec.laser(24)
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match=match):
         hsr.homogenize(np.ones((3, 3)), spec, min_height=lo, max_height=hi)
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match=match):
         hsr.Homogenizer(spec, min_height=lo, max_height=hi)
 
 
 def test_bad_spec_type():
-    with pytest.raises(TypeError):
+    with pytest.raises(TypeError, match=r"^spec must be a hsr\.ScanSpec, got tuple"):
         hsr.homogenize(np.ones((3, 3)), (0.0, 1.0, 0.1))
-    with pytest.raises(TypeError):
+    with pytest.raises(TypeError, match=r"^spec must be a hsr\.ScanSpec, got str"):
         hsr.Homogenizer("spec")
 
 
@@ -1000,7 +1019,7 @@ def test_homogenizer_validates_points_like_homogenize():
 
 @pytest.mark.parametrize("n", [-1, -8])
 def test_homogenizer_negative_threads(n):
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match=rf"^n_threads must be >= 0, got {n}$"):
         hsr.Homogenizer(hsr.ScanSpec.laser(24), n_threads=n)
 
 
@@ -2278,3 +2297,89 @@ def test_out_of_range_threads_name_the_argument(n):
 def test_bad_options_name_the_argument(kw, exc):
     with pytest.raises(exc, match=next(iter(kw))):
         hsr.Homogenizer(hsr.ScanSpec.laser(24), **kw)
+
+
+# ======================================================================================
+# the baseline (non-AVX2) kernels: HSR_NO_AVX2 is read once per process, so a subprocess
+# ======================================================================================
+
+# The numpy-reference tests above (random clouds, from_depth, footprint, aperture).
+_REFERENCE_SUBSET = " or ".join(
+    [
+        "test_random_clouds_match_reference",
+        "test_from_depth_no_footprint_matches_backprojection",
+        "test_from_depth_level_cameras_match_reference",
+        "test_footprint_matches_numpy_reference",
+        "test_aperture_matches_numpy_reference",
+        "test_aperture_from_depth_matches_reference",
+    ]
+)
+
+# Deterministic inputs for both kernels; prints nothing, saves every output to argv[1].
+_KERNEL_OUTPUTS = r"""
+import math, sys
+import numpy as np
+import hsr
+rng = np.random.default_rng(20240611)
+out = {}
+specs = [hsr.ScanSpec.from_fov(90), hsr.ScanSpec.laser(360, 0.05, 6.0), hsr.ScanSpec(3.0, 4.0, 0.2, 0.2, 3.0)]
+R = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
+T = np.eye(4); T[:3, :3] = R; T[:3, 3] = [0.05, 0.0, 0.2]
+for i, spec in enumerate(specs):
+    for dt in (np.float32, np.float64):
+        p = rng.uniform(-4, 4, (5003, 3)).astype(dt)
+        p[rng.random(5003) < 0.05] = np.nan
+        out[f"cloud{i}{dt.__name__}"] = hsr.homogenize(p, spec)
+        out[f"cloud_h{i}{dt.__name__}"] = hsr.homogenize(p, spec, min_height=-0.5, max_height=1.0)
+        out[f"cloud_t{i}{dt.__name__}"] = hsr.homogenize(p @ R, spec, extrinsic=T, min_height=-1, max_height=1)
+    depth = rng.uniform(0.2, 5.0, (48, 64)).astype(np.float32)
+    depth[rng.random(depth.shape) < 0.05] = 0.0
+    for fp in (False, True):
+        for ap in (None, 0.02):
+            h = hsr.Homogenizer(spec, extrinsic=T, min_height=-1.0, max_height=1.0, aperture=ap)
+            out[f"depth{i}{fp}{ap}"] = h.from_depth(depth, 40.0, 40.0, 31.5, 23.5, footprint=fp)
+            u16 = (depth * 1000).astype(np.uint16)
+            out[f"u16{i}{fp}{ap}"] = h.from_depth(u16, 40.0, 40.0, 31.5, 23.5, 0.001, footprint=fp)
+np.savez(sys.argv[1], **out)
+"""
+
+
+@pytest.mark.skipif(os.environ.get("HSR_NO_AVX2") is not None, reason="already the baseline run")
+def test_baseline_kernel_passes_the_reference_tests():
+    """The numpy-reference subset of this file, rerun with HSR_NO_AVX2=1 (the baseline kernels)."""
+    r = subprocess.run(
+        [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", __file__, "-k", _REFERENCE_SUBSET],
+        env={**os.environ, "HSR_NO_AVX2": "1"},
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert r.returncode == 0, r.stdout[-4000:] + r.stderr[-2000:]
+    tail = r.stdout.strip().splitlines()[-1]
+    assert " passed" in tail and "failed" not in tail and "error" not in tail, tail
+    assert int(tail.split(" passed")[0].split()[-1]) >= 300, tail  # the subset ran, not nothing
+
+
+@pytest.mark.skipif(os.environ.get("HSR_NO_AVX2") is not None, reason="already the baseline run")
+def test_baseline_and_avx2_kernels_are_bit_identical(tmp_path):
+    """Both builds compute the same values (no FMA contraction): identical float32 bits."""
+    paths = {}
+    for name, extra in (("default", {}), ("baseline", {"HSR_NO_AVX2": "1"})):
+        paths[name] = tmp_path / f"{name}.npz"
+        env = {k: v for k, v in os.environ.items() if k != "HSR_NO_AVX2"}
+        r = subprocess.run(
+            [sys.executable, "-c", _KERNEL_OUTPUTS, str(paths[name])],
+            env={**env, **extra},
+            capture_output=True,
+            text=True,
+            timeout=300,
+        )
+        assert r.returncode == 0, r.stderr[-4000:]
+    a, b = np.load(paths["default"]), np.load(paths["baseline"])
+    assert sorted(a.files) == sorted(b.files) and len(a.files) == 42
+    n_finite = 0
+    for k in a.files:
+        assert a[k].dtype == np.float32 and a[k].shape == b[k].shape, k
+        np.testing.assert_array_equal(a[k].view(np.uint32), b[k].view(np.uint32), err_msg=k)
+        n_finite += int(np.isfinite(a[k]).sum())
+    assert n_finite > 1000

@@ -178,34 +178,37 @@ def test_angles_values():
 NAN, INF = float("nan"), float("inf")
 
 
+_SPAN = r"^angle_max - angle_min must be <= 2\*pi"
+
+
 @pytest.mark.parametrize(
-    "args",
+    "args,match",
     [
-        (NAN, 0.5, 0.1),
-        (-0.5, NAN, 0.1),
-        (-0.5, 0.5, NAN),
-        (-INF, 0.5, 0.1),
-        (-0.5, INF, 0.1),
-        (-0.5, 0.5, INF),
-        (-0.5, 0.5, 0.1, NAN, 3.5),
-        (-0.5, 0.5, 0.1, 0.12, NAN),
-        (-0.5, 0.5, 0.1, 0.12, INF),
-        (-0.5, 0.5, 0.1, -INF, 3.5),
-        (-0.5, 0.5, 0.0),  # inc <= 0
-        (-0.5, 0.5, -0.1),
-        (-0.5, 0.5, -0.0),
-        (0.5, -0.5, 0.1),  # angle_max < angle_min
-        (0.0, -1e-6, 0.1),
-        (-math.pi, math.pi + 1e-6, 0.1),  # span > 2*pi
-        (0.0, 7.0, 0.1),
-        (0.0, 100.0, 1.0),
-        (-0.5, 0.5, 0.1, -0.01, 3.5),  # range_min < 0
-        (-0.5, 0.5, 0.1, 1.0, 1.0),  # range_min >= range_max
-        (-0.5, 0.5, 0.1, 2.0, 1.0),
+        ((NAN, 0.5, 0.1), r"^angle_min must be finite, got nan"),
+        ((-0.5, NAN, 0.1), r"^angle_max must be finite, got nan"),
+        ((-0.5, 0.5, NAN), r"^angle_increment must be finite, got nan"),
+        ((-INF, 0.5, 0.1), r"^angle_min must be finite, got -inf"),
+        ((-0.5, INF, 0.1), r"^angle_max must be finite, got inf"),
+        ((-0.5, 0.5, INF), r"^angle_increment must be finite, got inf"),
+        ((-0.5, 0.5, 0.1, NAN, 3.5), r"^range_min must be finite, got nan"),
+        ((-0.5, 0.5, 0.1, 0.12, NAN), r"^range_max must be finite, got nan"),
+        ((-0.5, 0.5, 0.1, 0.12, INF), r"^range_max must be finite, got inf"),
+        ((-0.5, 0.5, 0.1, -INF, 3.5), r"^range_min must be finite, got -inf"),
+        ((-0.5, 0.5, 0.0), r"^angle_increment must be > 0"),  # inc <= 0
+        ((-0.5, 0.5, -0.1), r"^angle_increment must be > 0"),
+        ((-0.5, 0.5, -0.0), r"^angle_increment must be > 0"),
+        ((0.5, -0.5, 0.1), r"^angle_max must be >= angle_min"),  # angle_max < angle_min
+        ((0.0, -1e-6, 0.1), r"^angle_max must be >= angle_min"),
+        ((-math.pi, math.pi + 1e-6, 0.1), _SPAN),  # span > 2*pi
+        ((0.0, 7.0, 0.1), _SPAN),
+        ((0.0, 100.0, 1.0), _SPAN),
+        ((-0.5, 0.5, 0.1, -0.01, 3.5), r"^range_min must be >= 0"),  # range_min < 0
+        ((-0.5, 0.5, 0.1, 1.0, 1.0), r"^range_min must be < range_max"),  # range_min >= range_max
+        ((-0.5, 0.5, 0.1, 2.0, 1.0), r"^range_min must be < range_max"),
     ],
 )
-def test_invalid_spec_raises(args):
-    with pytest.raises(ValueError):
+def test_invalid_spec_raises(args, match):
+    with pytest.raises(ValueError, match=match):
         hsr.ScanSpec(*args)
 
 
@@ -274,11 +277,31 @@ def test_pickle_and_copy_round_trip(make):
         assert t.full_circle == s.full_circle
 
 
-def test_repr():
-    s = hsr.ScanSpec(-0.5, 0.5, 0.1)
-    r = repr(s)
-    assert "ScanSpec" in r
-    assert "11" in r or "0.1" in r  # says something about the layout
+@pytest.mark.parametrize(
+    "make",
+    [
+        lambda: hsr.ScanSpec(-0.5, 0.5, 0.1),
+        lambda: hsr.ScanSpec(-0.5, 0.5, 0.1, 0.2, 4.0),
+        lambda: hsr.ScanSpec.from_fov(90),
+        lambda: hsr.ScanSpec.laser(24),
+    ],
+)
+def test_repr(make):
+    """repr names every field with 17 significant digits (printf %.17g), so it evaluates back
+    to an equal spec."""
+    s = make()
+    names = ("angle_min", "angle_max", "angle_increment", "range_min", "range_max")
+    expected = "ScanSpec(" + ", ".join(f"{n}={getattr(s, n):.17g}" for n in names) + ")"
+    assert repr(s) == expected
+    back = eval(repr(s), {"ScanSpec": hsr.ScanSpec})
+    assert back == s and fields(back) == fields(s)
+
+
+def test_repr_literal():
+    # the format itself, spelled out once (0.1 is not exactly representable: 17 digits show it)
+    assert repr(hsr.ScanSpec(-0.5, 0.5, 0.1)) == (
+        "ScanSpec(angle_min=-0.5, angle_max=0.5, angle_increment=0.10000000000000001, range_min=0.12, range_max=3.5)"
+    )
 
 
 # --------------------------------------------------------------------------------------
@@ -405,14 +428,14 @@ def test_from_fov_ranges_pass_through():
 
 @pytest.mark.parametrize("fov", [0.0, -1.0, -90.0, 360.0001, 361.0, 720.0, NAN, INF, -INF])
 def test_from_fov_invalid(fov):
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match=r"^fov_deg must be finite and in \(0, 360\], got "):
         hsr.ScanSpec.from_fov(fov)
 
 
 def test_from_fov_invalid_ranges():
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match=r"^range_min must be < range_max"):
         hsr.ScanSpec.from_fov(90, range_min=2.0, range_max=1.0)
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match=r"^range_min must be >= 0"):
         hsr.ScanSpec.from_fov(90, range_min=-1.0)
 
 
@@ -446,8 +469,12 @@ def test_laser_defaults():
 
 
 def test_laser_invalid_ranges():
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match=r"^range_min must be < range_max"):
         hsr.ScanSpec.laser(24, range_min=3.0, range_max=1.0)
+    with pytest.raises(ValueError, match=r"^range_min must be >= 0"):
+        hsr.ScanSpec.laser(24, range_min=-0.5)
+    with pytest.raises(ValueError, match=r"^range_max must be finite, got inf"):
+        hsr.ScanSpec.laser(24, range_max=INF)
 
 
 # ----------------------------------------------------------------------------------------

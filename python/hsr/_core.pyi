@@ -5,6 +5,8 @@ class member and parameter (with its default) here is the module's, and vice ver
 defaults 24, 0.12 and 3.5 are hsr::PlannerSpec's (cpp/include/hsr/scan_spec.hpp).
 """
 
+from collections.abc import Sequence
+
 import numpy as np
 import numpy.typing as npt
 
@@ -226,7 +228,7 @@ class ApproximateTimeSync:
         queue_size: int,
         max_interval: float,
         age_penalty: float,
-        inter_message_lower_bound: list[float],
+        inter_message_lower_bound: Sequence[float],
     ) -> None: ...
     def push(self, source: int, stamp: float, id: int) -> tuple[list[tuple[tuple[float, int], ...]], list[int]]: ...
     def reset(self) -> None: ...
@@ -239,7 +241,7 @@ class ApproximateTimeSync:
     @property
     def age_penalty(self) -> float: ...
     @property
-    def inter_message_lower_bound(self) -> list[float]: ...
+    def inter_message_lower_bound(self) -> tuple[float, ...]: ...
     @property
     def dropped(self) -> tuple[int, ...]: ...
     @property

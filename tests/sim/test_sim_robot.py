@@ -80,9 +80,17 @@ def test_odometry_noise_is_seeded_and_has_the_stated_sigma():
     a = np.array([odo.measure(motion, np.random.default_rng(5)) for _ in range(3)])
     assert np.all(a == a[0]), "same rng state -> same reading"
     rng = np.random.default_rng(0)
-    r = np.array([odo.measure(motion, rng) for _ in range(20000)]) - motion
-    np.testing.assert_allclose(r.mean(axis=0), 0.0, atol=1e-3)
-    np.testing.assert_allclose(r.std(axis=0), (0.01, 0.002, 0.02), rtol=0.05)
+    n = 20000
+    sigma = np.array([0.01, 0.002, 0.02])
+    r = np.array([odo.measure(motion, rng) for _ in range(n)]) - motion
+    # Unbiased, to 5 standard errors per component (sigma / sqrt(n): 1.4e-5 for dy) -- a bias
+    # of a tenth of a sigma is 7 standard errors.
+    assert np.all(np.abs(r.mean(axis=0)) <= 5 * sigma / math.sqrt(n)), (r.mean(axis=0), 5 * sigma / math.sqrt(n))
+    # The stated sigma, to 5 standard errors of a normal sample's std (sigma / sqrt(2 n)).
+    np.testing.assert_allclose(r.std(axis=0), sigma, rtol=5 / math.sqrt(2 * n))
+    # Independent components (|correlation| within 5 / sqrt(n)).
+    c = np.corrcoef(r.T)
+    assert np.all(np.abs(c[np.triu_indices(3, 1)]) <= 5 / math.sqrt(n)), c
     assert Odometry(0.0).measure(motion, None) == motion
 
 

@@ -51,6 +51,28 @@ def _cameras(env):
     return env.rig.cameras if env.rig is not None else (env.camera,)
 
 
+EDGE_MARGIN = 1e-12  # rad: a hit point this close to a beam edge has no certain beam
+
+
+def _beam_of(spec, a) -> tuple[np.ndarray, np.ndarray]:
+    """(beam, margin) of directions ``a`` by the written contract (scan_spec.hpp), not the
+    library's beam_index: beam i covers [a_i - inc/2, a_i + inc/2) with a_i = angle_min + i inc;
+    k = floor(mod(a - (angle_min - inc/2), 2 pi) / inc); k >= n_beams is beam n_beams - 1 on a
+    full circle (the beams tile it: the last one takes the rounding remainder) and no beam (-1)
+    otherwise. margin: the distance of each direction to the nearest beam edge (0 and 2 pi
+    included)."""
+    inc, n = spec.angle_increment, spec.n_beams
+    full = n * inc >= 2 * math.pi * (1 - 1e-9)
+    assert full == spec.full_circle
+    t = np.mod(np.asarray(a, dtype=np.float64) - (spec.angle_min - inc / 2), 2 * math.pi)
+    t = np.where(t >= 2 * math.pi, t - 2 * math.pi, t)
+    k = np.floor(t / inc).astype(np.int64)
+    k = np.where(k < n, k, n - 1 if full else -1)
+    edges = np.append(np.arange(n + 1) * inc, 2 * math.pi)
+    margin = np.abs(t[:, None] - edges[None, :]).min(axis=1) if t.size else t
+    return k, np.minimum(margin, 2 * math.pi - t)
+
+
 def _analytic_beams(env, pose) -> np.ndarray:
     """Homogenize, by the reference definition, the exact hit points of every pixel ray."""
     world, spec = env.world, env.pipeline.layout.scan_spec
@@ -79,10 +101,9 @@ def _analytic_beams(env, pose) -> np.ndarray:
             r = np.hypot(pts[band, 0], pts[band, 1])
             a = np.arctan2(pts[band, 1], pts[band, 0])
             keep = (r >= spec.range_min) & (r <= spec.range_max)
-            for ri, ai in zip(r[keep], a[keep]):
-                i = spec.beam_index(float(ai))
-                if i >= 0:
-                    beams[i] = min(beams[i], ri)
+            k, margin = _beam_of(spec, a[keep])
+            assert np.all(margin > EDGE_MARGIN), "a hit point on a beam edge: pick another pose"
+            np.minimum.at(beams, k[k >= 0], r[keep][k >= 0])
     return beams
 
 
