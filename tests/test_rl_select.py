@@ -35,6 +35,22 @@ def _capture(store: dict):
     return on_step
 
 
+def _sabotage(at: int, store: dict):
+    """on_step: at step ``at`` (a selection step, the end of its batch) the greedy policy is
+    broken: +1000 on the output bias of action 0 (left, into the Corridor's wall), so that the
+    selection there scores 0; undone at the next step. Then the online weights are captured
+    into ``store`` (see _capture). Both runs get it, so their training stays identical."""
+    capture = _capture(store)
+
+    def on_step(s):
+        if s["step"] in (at, at + 1):
+            with torch.no_grad():
+                list(s["agent"].online.parameters())[-1][0] += 1000.0 if s["step"] == at else -1000.0
+        capture(s)
+
+    return on_step
+
+
 def _selection_rows(run: Path) -> list[dict]:
     with open(run / "selection.csv", newline="") as f:
         return [{k: float(v) for k, v in r.items()} for r in csv.DictReader(f)]
@@ -45,11 +61,14 @@ def test_selection_keeps_the_best_greedy_weights(tmp_path, config, steps):
     """The selected run: every select.every steps (a batched step passing a multiple) and at the
     end, the greedy policy's goals and collisions equal the protocol written out on those
     weights (the reference run's, captured); policy.pt holds the weights of the highest pooled
-    success (the first of a tie); and the training is the run without selection, bit for bit."""
+    success (the first of a tie); and the training is the run without selection, bit for bit.
+    The first selection's policy is sabotaged (_sabotage), so the best is not the first."""
     ref, sel = tmp_path / "ref", tmp_path / "sel"
     weights: dict = {}
-    train(Corridor, steps, ref, config, checkpoint_every=400, progress=False, on_step=_capture(weights))
-    res = train(Corridor, steps, sel, config, checkpoint_every=400, progress=False, select=SEL)
+    train(Corridor, steps, ref, config, checkpoint_every=400, progress=False, on_step=_sabotage(SEL.every, weights))
+    res = train(
+        Corridor, steps, sel, config, checkpoint_every=400, progress=False, select=SEL, on_step=_sabotage(SEL.every, {})
+    )
     assert _rows(ref / "metrics.csv") == _rows(sel / "metrics.csv")
     assert _same_weights(
         load_checkpoint(ref / CHECKPOINT_NAME)["agent"]["online"],
@@ -69,7 +88,10 @@ def test_selection_keeps_the_best_greedy_weights(tmp_path, config, steps):
         goals, collisions = sum(g for g, _ in counts), sum(c for _, c in counts)
         assert (r["goals"], r["collisions"]) == (goals, collisions)
         successes.append(goals / (goals + collisions) if goals + collisions else 0.0)
+    # the sabotaged first selection scores 0, later ones more: "the best" is a real choice
+    assert successes[0] == 0.0 and max(successes) > 0.0, successes
     best = int(np.argmax(successes))  # argmax: the first of the highest
+    assert best > 0
     assert res.policy_step == due[best]
     assert [int(r["best"]) for r in rows] == [int(s > max(successes[:i], default=-1)) for i, s in enumerate(successes)]
     saved = load_policy_file(sel / "policy.pt")
