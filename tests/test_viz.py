@@ -367,6 +367,32 @@ def test_every_k_and_stage_switches(tmp_path):
 
 
 @pytest.mark.parametrize("sensor", ["camera90", "camera360"])
+def test_every_k_traces_only_the_steps_it_records(tmp_path, sensor):
+    """every=k: the env's trace is on for steps k, 2k, ... only (the steps between cost no
+    trace), and every value recorded at those steps equals the full recording's there."""
+    k, full, sparse, infos = 4, tmp_path / "full.rrd", tmp_path / "k.rrd", []
+    with Recorder(full) as rec:
+        drive(rec.wrap(NavEnv(sensor, seed=1)), N)
+    with Recorder(sparse, every=k) as rec:
+        drive(rec.wrap(NavEnv(sensor, seed=1)), N, infos=infos)
+    assert [i + 1 for i, info in enumerate(infos) if "trace" in info] == list(range(k, N + 1, k))
+    want, got = read(full)[2], read(sparse)[2]
+    compared = 0
+    for entity in SENSORS_STEP + STAGES_STEP:
+        for chunk in got.stream():
+            if chunk.entity_path != entity or chunk.is_static:
+                continue
+            for name in chunk.to_record_batch().schema.names:
+                if ":" not in name:
+                    continue  # the index columns
+                a, b = column(want, entity, name), column(got, entity, name)
+                assert b == a[k - 1 :: k] and b, (entity, name)
+                compared += 1
+            break
+    assert compared >= 10
+
+
+@pytest.mark.parametrize("sensor", ["camera90", "camera360"])
 def test_recording_leaves_the_run_unchanged(tmp_path, sensor):
     a, b = [], []
     env = NavEnv(sensor, seed=3, odom_noise=0.01)

@@ -4,8 +4,8 @@ The recorder owns an explicit ``rerun.RecordingStream`` (no global Rerun state) 
 sink. What it records comes to it explicitly:
 
 - the environment, by wrapping it: ``env = recorder.wrap(NavEnv(...))`` (a
-  :class:`RecordedEnv`, a ``gymnasium.Wrapper``) switches the NavEnv's step trace on
-  (``NavEnv.trace``, :class:`hsr.trace.StepTrace` in ``info["trace"]``: the depth images, the
+  :class:`RecordedEnv`, a ``gymnasium.Wrapper``) switches the NavEnv's step trace on for the
+  steps it records (``NavEnv.trace``, :class:`hsr.trace.StepTrace` in ``info["trace"]``: the depth images, the
   clouds, X, Y, the synchronized sets and drops) and hands each step's info to the recorder;
 - the agent, through the ``on_step`` callbacks of :func:`hsr.rl.train` and
   :func:`hsr.rl.evaluate` (:meth:`Recorder.on_train_step`, :meth:`Recorder.on_eval_step`) or
@@ -47,7 +47,8 @@ SOURCE_CLASSES = tuple((s.code, s.name, s.color) for s in SOURCES)
 
 class RecordedEnv(gym.Wrapper):
     """A NavEnv whose steps stream to a :class:`Recorder` (see :meth:`Recorder.wrap`): it
-    switches the NavEnv's step trace on while wrapped and passes every reset and step on."""
+    switches the NavEnv's step trace on for the steps the recorder keeps (every one, or one
+    in ``every``: the others cost nothing) and passes every reset and step on."""
 
     def __init__(self, env: gym.Env, recorder: Recorder) -> None:
         super().__init__(env)
@@ -64,6 +65,9 @@ class RecordedEnv(gym.Wrapper):
         return obs, info
 
     def step(self, action):
+        if self.view is not None:  # trace the steps the recorder keeps (switchable per step)
+            rec = self.recorder
+            self.view.env.trace = not rec._closed and (rec.step + 1) % rec.every == 0
         obs, reward, terminated, truncated, info = self.env.step(action)
         self.recorder._on_step(action, obs, reward, terminated, truncated, info)
         return obs, reward, terminated, truncated, info
