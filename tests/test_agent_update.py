@@ -203,7 +203,10 @@ def test_checkpoint_before_the_first_update_resumes():
 
 
 def test_learn_from_replay_equals_autograd():
-    """Through the schedule (learn -> replay.sample -> update) as training calls it."""
+    """Through the schedule (learn -> replay.sample -> update) as training calls it, and the
+    schedule against its rule (docs/rl.md) written out: replay_ratio 0.5 gradient steps per
+    environment step from learning_starts (10) on, so one every second step from step 11;
+    a hard target copy at every multiple of target_every (7)."""
     cfg = replace(BASE, learning_starts=10, target_every=7, replay_ratio=0.5)
     agent, ref = _pair(cfg)
     rb = ReplayBuffer(500, OBS)
@@ -220,12 +223,20 @@ def test_learn_from_replay_equals_autograd():
     rng_a, rng_b = np.random.default_rng(1), np.random.default_rng(1)
     ref_agent = DDQNAgent(OBS, ACTIONS, cfg)
     ref_agent.update = ref.update
-    ref_agent.sync_target = ref.sync_target
+    synced = []
+
+    def sync_target():
+        synced.append(steps)
+        ref.sync_target()
+
+    ref_agent.sync_target = sync_target
     for steps in range(1, 120):
         la = agent.learn(rb, steps, rng_a)
         lb = ref_agent.learn(rb, steps, rng_b)
         assert la == lb
-    assert agent.updates == 55
+        assert len(la) == (1 if steps >= 10 and (steps - 10) % 2 == 1 else 0), steps
+    assert agent.updates == 55 == len(range(11, 120, 2))
+    assert synced == list(range(7, 120, 7))
     assert _identical(agent, ref)
 
 

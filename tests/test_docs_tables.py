@@ -78,6 +78,7 @@ def test_results_stats_counts_the_cells_at_the_paper_as_table3_csv_holds_them(fo
                 if key.startswith("paper_") and paper:
                     n += 1
                     at += round(100 * float(row[key.removeprefix("paper_")])) >= round(100 * float(paper))
+    assert n > 0, f"{folder}/table3.csv has no cell with a paper value"  # (0, 0) would agree vacuously
     assert paper_cells(folder) == (at, n)
 
 

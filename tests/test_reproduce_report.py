@@ -1,6 +1,8 @@
 """The reproduction report (hsr.reproduce.report): Table 3 picks the right cells next to the
 paper's published values, the CSV/markdown files read back to the same numbers, every figure
-is a real PNG and is written only when its data exist, partial runs work, and no temporary
+decodes to a non-blank image, draws the input's numbers (its artists' data against the
+results and the published Table 3; the heatmap's PNG pixels against viridis of the medians,
+cell by cell) and is written only when its data exist, partial runs work, and no temporary
 file is left behind. Synthetic results with known medians; the whole file runs in seconds."""
 
 from __future__ import annotations
@@ -9,6 +11,9 @@ import copy
 import csv
 import importlib.util
 import math
+import re
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -24,6 +29,10 @@ except ImportError:  # package not (re)installed yet: load the pure-Python modul
     _spec.loader.exec_module(report)
 
 plt = pytest.importorskip("matplotlib.pyplot")
+import matplotlib  # noqa: E402
+import matplotlib.figure  # noqa: E402
+from matplotlib.collections import LineCollection, PathCollection  # noqa: E402
+from PIL import Image  # noqa: E402  (matplotlib depends on Pillow)
 
 ALL = ["laser", "camera90", "camera120", "camera150", "camera180", "camera360"]
 # Table 3 of the paper, percent, as published (independent of report.PAPER_TABLE3).
@@ -127,10 +136,59 @@ def full() -> dict:
     return make_results(ALL)
 
 
-def assert_png(path: Path) -> None:
+def png_pixels(path: Path) -> np.ndarray:
+    """The PNG decoded to (height, width, RGB) uint8 by Pillow (not by the writer)."""
     data = path.read_bytes()
     assert data.startswith(b"\x89PNG\r\n\x1a\n"), path
-    assert len(data) > 5_000, path
+    with Image.open(path) as image:
+        assert image.format == "PNG", path
+        return np.asarray(image.convert("RGB"))
+
+
+def assert_png(path: Path) -> np.ndarray:
+    """A decodable PNG of a drawn figure, not a blank canvas: hundreds of pixels wide and
+    high, many colours, and most of it the white background with something drawn on it."""
+    rgb = png_pixels(path)
+    h, w, _ = rgb.shape
+    assert h >= 200 and w >= 200, (path, rgb.shape)
+    packed = rgb.reshape(-1, 3).astype(np.uint32) @ np.array([1 << 16, 1 << 8, 1], np.uint32)
+    colours = np.unique(packed)
+    assert len(colours) >= 50, (path, len(colours))  # text, lines and markers anti-aliased
+    drawn = np.mean(np.any(rgb < 250, axis=-1))
+    assert 0.01 < drawn < 0.95, (path, drawn)
+    assert rgb.std() > 10, path
+    return rgb
+
+
+@contextmanager
+def spying() -> Iterator[dict]:
+    """The matplotlib Figures the report saves, by the file name they are saved under (the
+    report writes ``.<stem>.<pid>.tmp.png`` and renames it): their artists hold what was
+    plotted. The figures stay inspectable after the report closes them."""
+    figures = {}
+    save = matplotlib.figure.Figure.savefig
+
+    def spy(self, fname, *args, **kwargs):
+        figures[re.sub(r"^\.(.+)\.\d+\.tmp(\.png)$", r"\1\2", Path(fname).name)] = self
+        return save(self, fname, *args, **kwargs)
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(matplotlib.figure.Figure, "savefig", spy)
+        yield figures
+
+
+@pytest.fixture(scope="module")
+def rendered(full, tmp_path_factory) -> tuple[Path, list[Path], dict]:
+    """Every figure of the full results, drawn once: (folder, paths written, Figures)."""
+    out = tmp_path_factory.mktemp("figures")
+    with spying() as figures:
+        written = report.write_figures(full, out)
+    return out, written, figures
+
+
+@pytest.fixture(scope="module")
+def drawn(rendered) -> dict:
+    return rendered[2]
 
 
 def no_temp_files(folder: Path) -> bool:
@@ -217,13 +275,121 @@ def test_table3_csv_and_markdown(full, tmp_path):
     assert no_temp_files(tmp_path)
 
 
-def test_all_figures_are_pngs(full, tmp_path):
-    written = report.write_figures(full, tmp_path)
+def test_all_figures_are_pngs(rendered):
+    folder, written, drawn = rendered
     assert {p.name for p in written} == FIGURES
-    assert {p.name for p in tmp_path.iterdir()} == FIGURES
+    assert {p.name for p in folder.iterdir()} == FIGURES
+    assert set(drawn) == FIGURES  # every file is the figure saved under its name
     for path in written:
         assert_png(path)
     assert plt.get_fignums() == []
+
+
+def seed_panel(ax, cells: dict, column: int) -> None:
+    """A Fig. 10/11 panel draws, at x = 1..n for ``cells`` (sensor -> cell, in order): each
+    seed's median as dots within 0.15 of x, the IQM at x + 0.28 with the CI as its error
+    bar, all in percent, and the published Table 3 ``column`` as crosses at the sensors' x."""
+    sensors = list(cells)
+    assert [t.get_text() for t in ax.get_xticklabels()] == sensors
+    points = [c for c in ax.collections if isinstance(c, PathCollection)]
+    dots = [c for c in points if c.get_label() != "paper median"]
+    assert len(dots) == len(sensors)
+    for x, (dot, cell) in enumerate(zip(dots, cells.values()), start=1):
+        xy = np.asarray(dot.get_offsets())
+        np.testing.assert_allclose(xy[:, 1], 100 * np.asarray(cell["per_seed"]))
+        assert np.all(np.abs(xy[:, 0] - x) <= 0.15 + 1e-12), xy
+    bars = ax.containers
+    assert len(bars) == len(sensors)
+    for x, (bar, cell) in enumerate(zip(bars, cells.values()), start=1):
+        np.testing.assert_allclose(bar.lines[0].get_xydata(), [[x + 0.28, 100 * cell["iqm"]]])
+        caps = sorted(float(line.get_ydata()[0]) for line in bar.lines[1])
+        np.testing.assert_allclose(caps, 100 * np.asarray(cell["ci"]))
+    (crosses,) = [c for c in points if c.get_label() == "paper median"]
+    want = [(x, PUBLISHED[s][column]) for x, s in enumerate(sensors, start=1) if PUBLISHED[s][column] is not None]
+    np.testing.assert_allclose(np.asarray(crosses.get_offsets()), want)
+
+
+def test_fig10_and_fig11_draw_the_cells_and_the_published_values(full, drawn):
+    t, f = full["transfer"], full["finetune"]
+    (ax,) = drawn["fig10_own.png"].axes
+    seed_panel(ax, {s: t[s][s] for s in ALL}, 0)
+    (laser,) = [line for line in ax.lines if line.get_label() == "laser reference"]
+    np.testing.assert_allclose(laser.get_ydata(), 100 * t["laser"]["laser"]["iqm"])
+    panels = {
+        "fig11a_load90_5min.png": (t["camera90"], 2),
+        "fig11b_load90_60min.png": (f["camera90"], 4),
+        "fig11c_load360_5min.png": (t["camera360"], 1),
+        "fig11d_load360_60min.png": (f["camera360"], 3),
+    }
+    for name, (row, column) in panels.items():
+        (ax,) = drawn[name].axes
+        seed_panel(ax, {s: row[s] for s in ALL}, column)
+        # A gray segment per sensor, x +- 0.35, at the IQM of the sensor's own policy.
+        own = [c for c in ax.collections if isinstance(c, LineCollection) and c.get_linewidth()[0] == 3]
+        segments = np.array([seg for c in own for seg in c.get_segments()])
+        want = [[[x - 0.35, 100 * t[s][s]["iqm"]], [x + 0.35, 100 * t[s][s]["iqm"]]] for x, s in enumerate(ALL, 1)]
+        np.testing.assert_allclose(segments, want, err_msg=name)
+
+
+def test_fig9_draws_the_training_counts_and_curves(full, drawn):
+    goals = drawn["fig9_goals.png"].axes
+    assert [ax.get_title().split(" ")[0] for ax in goals] == ALL
+    for ax, s in zip(goals, ALL):
+        bars = [(p.get_x() + p.get_width() / 2, p.get_height()) for p in ax.patches]
+        want = [(k - 0.2, n) for k, n in enumerate(full["training"][s]["goal_success"])]
+        want += [(k + 0.2, n) for k, n in enumerate(full["training"][s]["goal_collision"])]
+        np.testing.assert_allclose(bars, want, err_msg=s)
+    (ax,) = drawn["fig9_training.png"].axes
+    curve = full["training"]["laser"]["curve"]
+    means = {line.get_label(): line for line in ax.lines if not line.get_label().startswith("_")}
+    assert set(means) == {f"{s} (2 seeds)" for s in ALL}
+    mean = means["laser (2 seeds)"]
+    np.testing.assert_allclose(mean.get_xdata(), curve["steps"])
+    np.testing.assert_allclose(mean.get_ydata(), 100 * np.asarray(curve["mean"]))
+    # each seed's thin line, None as a gap (NaN)
+    seeds = [line for line in ax.lines if line.get_label().startswith("_")][:2]
+    want = [[np.nan if v is None else 100 * v for v in run] for run in curve["per_seed"]]
+    np.testing.assert_allclose([line.get_ydata() for line in seeds], want)
+
+
+def test_estimation_figure_draws_the_mae_per_source(full, drawn):
+    axes = drawn["estimation_mae.png"].axes
+    combos = [(layout, est) for layout in ("paper", "aligned") for est in ("paper", "reproject")]
+    assert [ax.get_title() for ax in axes] == [f"layout: {a}, estimator: {b}" for a, b in combos]
+    sources = ["measured", "geometric", "back value", "interpolated", "prior", "all unknown"]
+    for ax, (layout, est) in zip(axes, combos):
+        lines = {line.get_label(): line.get_xydata() for line in ax.lines}
+        assert list(lines) == sources
+        for source in sources:
+            want = [
+                (e["fov"], e["mae"])
+                for e in full["estimation"]
+                if (e["layout"], e["estimator"], e["source"]) == (layout, est, source) and not math.isnan(e["mae"])
+            ]
+            np.testing.assert_allclose(lines[source], sorted(want), err_msg=(layout, est, source))
+    assert len(next(iter({line.get_label(): line for line in axes[0].lines}.values())).get_xdata()) == 3  # NaN out
+
+
+def test_heatmap_png_shows_each_median_in_its_cell(full, tmp_path):
+    """The transfer heatmap as drawn (policy rows, evaluation columns, 0-100 % viridis) and as
+    saved: in the decoded PNG each cell's exact viridis colour fills a block, and the blocks
+    lie on a grid in the matrix's order."""
+    with spying() as drawn:
+        (path,) = report.fig_transfer_heatmap(full, tmp_path / "h.png")
+    medians = 100 * (0.503 + 0.01 * (6 * np.arange(6)[:, None] + np.arange(6)[None, :]))
+    ax = drawn["h.png"].axes[0]
+    np.testing.assert_allclose(ax.images[0].get_array(), medians)
+    assert [t.get_text() for t in ax.texts] == [f"{v:.0f}" for v in medians.ravel()]
+    assert [t.get_text() for t in ax.get_yticklabels()] == ALL
+    rgb = assert_png(path)
+    viridis = matplotlib.colormaps["viridis"]
+    centres = np.zeros((6, 6, 2))
+    for (i, j), value in np.ndenumerate(medians):
+        ys, xs = np.nonzero(np.all(rgb == np.asarray(viridis(value / 100, bytes=True)[:3]), axis=-1))
+        assert xs.size > 2_000, (i, j, xs.size)  # a filled cell, not a sliver of the colour bar
+        centres[i, j] = np.median(xs), np.median(ys)
+    assert np.all(np.diff(centres[..., 0], axis=1) > 50) and np.all(np.diff(centres[..., 1], axis=0) > 50)
+    assert np.ptp(centres[..., 0], axis=0).max() < 10 and np.ptp(centres[..., 1], axis=1).max() < 10
 
 
 def test_without_finetune_no_60min_panels(full, tmp_path):
@@ -303,8 +469,13 @@ def test_estimation_figure_partial_and_nan(tmp_path):
         }
         for fov, mae in ((90, 0.2), (120, float("nan")), (150, 0.1))
     ]
-    assert len(report.fig_estimation({"estimation": entries}, tmp_path / "e.png")) == 1
+    with spying() as drawn:
+        assert len(report.fig_estimation({"estimation": entries}, tmp_path / "e.png")) == 1
     assert_png(tmp_path / "e.png")
+    (ax,) = [ax for ax in drawn["e.png"].axes if ax.get_visible()]
+    (line,) = ax.lines
+    assert line.get_label() == "all unknown"
+    np.testing.assert_allclose(line.get_xydata(), [(90, 0.2), (150, 0.1)])  # the NaN at 120° left out
     nan_only = [dict(e, mae=float("nan")) for e in entries]
     assert report.fig_estimation({"estimation": nan_only}, tmp_path / "n.png") == []
     assert not (tmp_path / "n.png").exists()

@@ -21,6 +21,7 @@ rr = pytest.importorskip("rerun")
 import rerun.blueprint as rrb  # noqa: E402
 from hsr.sim import NavEnv  # noqa: E402
 from hsr.viz import Recorder, default_blueprint  # noqa: E402
+from PIL import Image  # noqa: E402
 from rerun.chunk import RrdReader  # noqa: E402
 
 TOOL = Path(__file__).resolve().parents[1] / "tools" / "viewer_screenshots.py"
@@ -176,6 +177,17 @@ def png_size(path: Path) -> tuple[int, int]:
     return struct.unpack(">II", head[16:24])
 
 
+def pixels(path: Path) -> np.ndarray:
+    """The PNG decoded by Pillow to (height, width, RGB) int."""
+    with Image.open(path) as image:
+        return np.asarray(image.convert("RGB")).astype(int)
+
+
+def saturated(rgb: np.ndarray) -> float:
+    """The fraction of strongly coloured pixels (the viewer's chrome is gray on black)."""
+    return float(np.mean(rgb.max(axis=-1) - rgb.min(axis=-1) > 80))
+
+
 def test_screenshots_of_a_demo_recording_have_no_view_errors(viewer, tmp_path):
     rrd = tmp_path / "demo.rrd"
     record(rrd, ("laser", "camera90"), steps=12)
@@ -183,11 +195,20 @@ def test_screenshots_of_a_demo_recording_have_no_view_errors(viewer, tmp_path):
     # step 20: the camera run.
     p = run_tool(rrd, "--steps", "5,20", "--size", "1000x700", "--out", tmp_path / "shots")
     assert p.returncode == 0, p.stdout + p.stderr
+    shots = {}
     for step in (5, 20):
         png = tmp_path / "shots" / f"demo_step{step}.png"
         w, h = png_size(png)
         # The viewer renders at the window size in logical points times its pixels per point.
         assert w / h == pytest.approx(1000 / 700, rel=0.02) and w >= 1000, (w, h)
+        shots[step] = pixels(png)
+        assert shots[step].shape == (h, w, 3)
+        # A drawn viewer (plots, text, the 3D world), not a blank or one-colour frame.
+        assert len(np.unique(shots[step].reshape(-1, 3) @ np.array([1 << 16, 1 << 8, 1]))) > 500, step
+    # Each PNG is its own step: at step 5 only the laser run exists, so the camera's views
+    # (depth image, X and Y beams) are empty; at step 20 they hold coloured data.
+    assert np.any(shots[5] != shots[20], axis=-1).mean() > 0.01
+    assert saturated(shots[20]) > saturated(shots[5]) + 0.003, (saturated(shots[5]), saturated(shots[20]))
     assert "0 view errors" in p.stderr
     # Nothing is overwritten unasked.
     again = run_tool(rrd, "--steps", "5", "--size", "1000x700", "--out", tmp_path / "shots")

@@ -84,8 +84,10 @@ def test_wide_camera_depth_path_matches_the_cloud_path():
 
 
 def test_rig_trace_holds_the_sets_and_drops():
-    """A 4 Hz back camera: steps without a new pair trace images but no step; the stamps of
-    each set lie within max_interval; drops are the synchronizer's counters."""
+    """A 4 Hz back camera: steps without a new pair trace images (the front's) but no step;
+    a step happens exactly when the back camera delivers, 4 Hz x 20 steps of 0.2 s = 16 times
+    (+-1 for the stamps' jitter at the steps' edges); the stamps of each set lie within
+    max_interval; drops are the synchronizer's counters."""
     rig = Rig360Config(back_timing=FrameTiming(4.0, 0.05, 0.002))
     env = NavEnv("camera360", rig=rig, trace=True, seed=0)
     try:
@@ -98,13 +100,16 @@ def test_rig_trace_holds_the_sets_and_drops():
             assert t.dropped == env.pipeline.sync.dropped and len(t.dropped) == 4
             for stamps in t.sets:
                 assert len(stamps) == 4 and max(stamps) - min(stamps) <= rig.max_interval
+            cams = sorted(k for k, _ in t.depths)
             if t.stepped:
                 stepped += 1
                 assert t.sets and len(t.clouds) == 4
                 np.testing.assert_array_equal(t.y, env.pipeline.layout.sort(t.x))
-            cams = {k for k, _ in t.depths}
-            assert cams <= {0, 1, 2, 3} and (cams & {2, 3} in (set(), {2, 3}))
-        assert 0 < stepped < 20
+                assert cams == [0, 1, 2, 3], i  # the new back pair and the front's images
+            else:
+                assert cams == [0, 1], i  # the front's images, traced though unused
+                assert t.sets == [] and t.clouds is None and t.y is None
+        assert 15 <= stepped <= 17, stepped
     finally:
         env.close()
 
