@@ -245,26 +245,13 @@ def test_an_existing_file_as_the_run_directory(tmp_path):
     refused(hsr("reproduce", "--quick", "--out", tmp_path / "res", "--cache", f), "--cache")
 
 
-# Root writes into read-only folders; for it, the child plays the kernel's part: creating an
-# entry (file or folder) below the folder in argv[1] fails with EACCES, as it does for any
-# other user without write permission there. Then it runs the CLI on the rest of argv.
-_DENY_BELOW = """
-import errno, os, runpy, sys
-below = os.path.abspath(sys.argv.pop(1)) + os.sep
-real_open, real_mkdir = os.open, os.mkdir
-def denied(p):
-    return isinstance(p, (str, bytes, os.PathLike)) and os.path.abspath(os.fsdecode(p)).startswith(below)
-def fake_open(p, flags, *a, **k):
-    if flags & (os.O_CREAT | os.O_WRONLY | os.O_RDWR) and denied(p):
-        raise PermissionError(errno.EACCES, os.strerror(errno.EACCES), os.fsdecode(p))
-    return real_open(p, flags, *a, **k)
-def fake_mkdir(p, *a, **k):
-    if denied(p):
-        raise PermissionError(errno.EACCES, os.strerror(errno.EACCES), os.fsdecode(p))
-    return real_mkdir(p, *a, **k)
-os.open, os.mkdir = fake_open, fake_mkdir
-runpy.run_module("hsr.cli", run_name="__main__", alter_sys=True)
-"""
+# Root writes into read-only folders; for it, the child plays the kernel's part below the
+# folder in argv[1] (tests/deny_below.py), then runs the CLI on the rest of argv.
+_DENY_BELOW = (
+    f"import runpy, sys; sys.path.insert(0, {str(Path(__file__).resolve().parent)!r}); "
+    "from deny_below import deny_creating_below; deny_creating_below(sys.argv.pop(1)); "
+    "runpy.run_module('hsr.cli', run_name='__main__', alter_sys=True)"
+)
 
 
 def test_read_only_out(tmp_path):

@@ -3,7 +3,6 @@ validation, and the NavEnv memory leak (docs/robustness.md)."""
 
 from __future__ import annotations
 
-import errno
 import hashlib
 import io
 import math
@@ -18,6 +17,9 @@ import numpy as np
 import pytest
 import torch
 from hsr._io import atomic_write, check_output_dir, check_output_file
+
+sys.path.insert(0, os.path.dirname(__file__))
+from deny_below import deny_creating_below  # noqa: E402
 from hsr.rl import DDQNAgent, DDQNConfig, ReplayBuffer
 from hsr.rl.config import MAX_TORCH_THREADS
 from hsr.rl.policy import POLICY_FORMAT, POLICY_VERSION, load_policy, load_policy_file, save_policy, save_versioned
@@ -55,38 +57,12 @@ def test_output_checks_name_the_argument(tmp_path):
     assert (tmp_path / "new").is_dir() and list((tmp_path / "new").iterdir()) == []
 
 
-def _deny_creating_below(monkeypatch, folder: Path) -> None:
-    """Plays the kernel's part for root, whom mode bits do not stop: creating an entry (a
-    file, a folder) anywhere below ``folder`` fails with EACCES, as it does for any other user
-    in a folder without write permission. Reading and the rest of the file system are left
-    alone."""
-    below = os.path.abspath(folder) + os.sep
-
-    def denied(path) -> bool:
-        return isinstance(path, (str, bytes, os.PathLike)) and os.path.abspath(os.fsdecode(path)).startswith(below)
-
-    real_open, real_mkdir = os.open, os.mkdir
-
-    def fake_open(path, flags, *args, **kwargs):
-        if flags & (os.O_CREAT | os.O_WRONLY | os.O_RDWR) and denied(path):
-            raise PermissionError(errno.EACCES, os.strerror(errno.EACCES), os.fsdecode(path))
-        return real_open(path, flags, *args, **kwargs)
-
-    def fake_mkdir(path, *args, **kwargs):
-        if denied(path):
-            raise PermissionError(errno.EACCES, os.strerror(errno.EACCES), os.fsdecode(path))
-        return real_mkdir(path, *args, **kwargs)
-
-    monkeypatch.setattr(os, "open", fake_open)
-    monkeypatch.setattr(os, "mkdir", fake_mkdir)
-
-
 def test_output_checks_catch_a_read_only_folder(tmp_path, monkeypatch):
     ro = tmp_path / "ro"
     ro.mkdir()
     ro.chmod(0o500)
     if os.geteuid() == 0:  # root writes into read-only folders: deny it as the kernel would others
-        _deny_creating_below(monkeypatch, ro)
+        deny_creating_below(ro, monkeypatch.setattr)
     try:
         for check, target in ((check_output_dir, ro / "run"), (check_output_file, ro / "run" / "x.json")):
             with pytest.raises(ValueError, match=r"^--out .*/ro/run.*: Permission denied$"):
