@@ -8,11 +8,14 @@ from __future__ import annotations
 import contextlib
 import io
 import runpy
+import sys
 from pathlib import Path
 
 import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT / "tests"))
+from references import iqm_by_hand  # noqa: E402
 
 
 def printed_tables(tool: str) -> list[str]:
@@ -108,16 +111,13 @@ def test_results_stats_pair_prints_a_minus_b_of_the_named_cells(tmp_path, capsys
     path.write_text(json.dumps(results))
     tool = runpy.run_path(str(ROOT / "tools" / "results_stats.py"))
 
-    def middle_mean(x):
-        return float(np.mean(np.sort(np.ravel(x))[5:15]))
-
     for a, b in (("finetune:laser", "transfer:camera90"), ("transfer:camera90", "transfer:laser")):
         assert tool["main"](["--pair", f"{path}:{a}:camera90", f"{path}:{b}:camera90"]) == 0
         line = capsys.readouterr().out
         diff = float(line.split("minus")[1].split()[1])
         lo, hi = (float(v) for v in line.split("[")[1].split("]")[0].split(","))
         key = {"finetune:laser": "tuned", "transfer:camera90": "own", "transfer:laser": "loaded"}
-        expected = 100 * (middle_mean(runs[key[a]]) - middle_mean(runs[key[b]]))
+        expected = 100 * (iqm_by_hand(runs[key[a]]) - iqm_by_hand(runs[key[b]]))
         assert diff == pytest.approx(expected, abs=0.051)  # printed to 0.1 point
         assert lo <= diff <= hi
     with pytest.raises(SystemExit) as e:

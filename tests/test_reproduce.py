@@ -4,7 +4,6 @@ job, and the whole --quick pipeline end to end (and resumed)."""
 from __future__ import annotations
 
 import csv
-import itertools
 import json
 import math
 import os
@@ -20,6 +19,9 @@ from hsr.reproduce import Job, Protocol, plan, reproduce, run_job, run_jobs
 from hsr.reproduce.jobs import cached_result, result_path
 from hsr.rl import DDQNConfig, evaluate, train
 from hsr.sim import NavEnv
+
+sys.path.insert(0, os.path.dirname(__file__))
+from references import exact_bootstrap_ci, iqm_by_hand, wilson  # noqa: E402
 
 TINY = dict(hidden=(16, 16), learning_starts=20, batch_size=8, buffer_size=500, eps_decay_steps=100, n_step=3)
 
@@ -390,36 +392,6 @@ def test_budget_counts_cached_jobs_and_uses_measured_rates(tmp_path):
     assert b2["kinds"]["train"]["cpu_s"] == pytest.approx(b["kinds"]["train"]["cpu_s"])
 
 
-def _wilson(k, n, z=1.959963984540054):
-    """The 95 % Wilson score interval of k successes in n trials, in closed form."""
-    p = k / n
-    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
-    half = z / (1 + z * z / n) * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n))
-    return [centre - half, centre + half]
-
-
-def _exact_stratified_iqm_ci(strata, level=0.95):
-    """The 95 % percentile CI of the IQM under the stratified bootstrap, by enumeration: each
-    stratum resampled with replacement on its own, every combination equally likely; the IQM
-    by hand (sort, drop floor(n / 4) at each end, average). Each bound's atom must extend at
-    least 0.8 % of probability past its percentile (5 standard errors of a 10,000-draw
-    Monte-Carlo percentile), so a sampling bootstrap lands on the same value."""
-    strata = [np.asarray(s, float) for s in strata]
-    stats_ = []
-    for idx in itertools.product(*[itertools.product(range(len(s)), repeat=len(s)) for s in strata]):
-        x = np.sort(np.concatenate([s[list(i)] for s, i in zip(strata, idx)]))
-        k = len(x) // 4
-        stats_.append(x[k : len(x) - k].mean())
-    stats_ = np.sort(stats_)
-    out = []
-    for q in ((1 - level) / 2, (1 + level) / 2):
-        x = stats_[math.ceil(q * len(stats_)) - 1]
-        below, upto = np.mean(stats_ < x), np.mean(stats_ <= x)
-        assert below <= q - 0.008 and upto >= q + 0.008, (q, below, upto)
-        out.append(float(x))
-    return out
-
-
 def test_quick_pipeline_end_to_end_and_resumed(tmp_path):
     pr = Protocol.quick(
         sensors=("laser", "camera90", "camera360"),
@@ -472,13 +444,13 @@ def test_quick_pipeline_end_to_end_and_resumed(tmp_path):
         cell = res["transfer"][s][s]
         flat = np.sort(np.concatenate(own))
         assert len(flat) == 4 and cell["iqm"] == pytest.approx(flat[1:3].mean())
-        assert cell["ci"] == pytest.approx(_exact_stratified_iqm_ci(own), abs=1e-9), s
+        assert cell["ci"] == pytest.approx(exact_bootstrap_ci(own, iqm_by_hand), abs=1e-9), s
         assert cell["ci"][0] <= cell["iqm"] <= cell["ci"][1]
         ft = runs(p.finetune, "camera90", s)
         assert res["finetune"]["camera90"][s]["median"] == pytest.approx(np.median([np.median(r) for r in ft]))
         assert res["finetune"]["camera90"][s]["per_seed"] == pytest.approx([np.median(r) for r in ft])
         ft_ci = res["finetune"]["camera90"][s]["ci"]
-        assert ft_ci == pytest.approx(_exact_stratified_iqm_ci(ft), abs=1e-9), s
+        assert ft_ci == pytest.approx(exact_bootstrap_ci(ft, iqm_by_hand), abs=1e-9), s
         widths.append(ft_ci[1] - ft_ci[0])
     assert max(widths) > 0  # at least one interval that is not a point
     # Precision: one long greedy run per seed; pooled goals and collisions with a Wilson CI.
@@ -491,12 +463,12 @@ def test_quick_pipeline_end_to_end_and_resumed(tmp_path):
     assert g + c > 0, (prec["goals"], prec["collisions"])
     assert (prec["pooled"]["goals"], prec["pooled"]["collisions"]) == (g, c)
     assert prec["pooled"]["success"] == pytest.approx(g / (g + c))
-    assert prec["pooled"]["ci"] == pytest.approx(_wilson(g, g + c), abs=1e-9)
+    assert prec["pooled"]["ci"] == pytest.approx(wilson(g, g + c), abs=1e-9)
     for gs, cs, ci in zip(prec["goals"], prec["collisions"], prec["ci"]):
         if gs + cs == 0:
             assert ci is None
         else:
-            assert ci == pytest.approx(_wilson(gs, gs + cs), abs=1e-9)
+            assert ci == pytest.approx(wilson(gs, gs + cs), abs=1e-9)
     assert ("camera360", "laser") in {(k, s) for k, v in res["precision"].items() for s in v}
     # Paired comparisons: every loaded policy against the own policy of each other sensor.
     pairs = {(c["a"]["policy"], c["a"]["sensor"], c["a"]["test"]) for c in res["comparisons"]}

@@ -3,9 +3,10 @@ speed, the fidelity split, the homogenizer options reaching the environment, a t
 
 from __future__ import annotations
 
-import itertools
 import json
 import math
+import os
+import sys
 
 import numpy as np
 import pytest
@@ -26,6 +27,9 @@ from hsr.reproduce.ablation import (
 from hsr.reproduce.jobs import cached_result, fidelity_split, run_job
 from hsr.reproduce.study import _learning_curve, estimation_job
 from hsr.sim import NavEnv
+
+sys.path.insert(0, os.path.dirname(__file__))
+from references import exact_bootstrap_ci, iqm_by_hand  # noqa: E402
 
 
 def test_cells_are_the_four_estimators_then_the_best_one_varied():
@@ -115,14 +119,6 @@ def test_ablation_validation():
         Protocol(mark_unseen=1)
 
 
-def _iqm_by_hand(x) -> float:
-    """Interquartile mean with scipy.stats.trim_mean's rule, written out: sort, drop
-    floor(n / 4) values at each end, average the rest."""
-    x = np.sort(np.asarray(x, float).ravel())
-    k = len(x) // 4
-    return float(x[k : len(x) - k].mean())
-
-
 def test_versus_baseline_pairs_each_cell_with_the_baseline_run_by_run():
     rng = np.random.default_rng(3)
     base_cell, other = BASELINES["v1"][0].name, "aligned/reproject/1deg/unseen"
@@ -146,7 +142,7 @@ def test_versus_baseline_pairs_each_cell_with_the_baseline_run_by_run():
         assert r["mean_diff"] == pytest.approx(d.mean())
         # diff: IQM of the cell's 25 runs minus IQM of the baseline's (6 trimmed at each end),
         # which is not the mean of the paired differences on these runs.
-        iqm_diff = _iqm_by_hand(runs[other][r["policy"]]) - _iqm_by_hand(runs[base_cell][r["policy"]])
+        iqm_diff = iqm_by_hand(runs[other][r["policy"]]) - iqm_by_hand(runs[base_cell][r["policy"]])
         assert r["diff"] == pytest.approx(iqm_diff, abs=1e-12) and abs(iqm_diff - d.mean()) > 1e-3
         assert r["n"] == 25 and r["ci"][0] <= r["diff"] <= r["ci"][1]
     assert versus_baseline(learning, "paper/none/bin") == []  # no baseline run: no rows
@@ -157,24 +153,6 @@ def _metrics(path, rows):
         "episode,step,goals,collisions\n" + "".join(f"{i},{s},{g},{c}\n" for i, (s, g, c) in enumerate(rows))
     )
     return path
-
-
-def _exact_bootstrap_ci(values, level=0.95) -> list[float]:
-    """The percentile bootstrap CI of the mean by enumeration: every one of the n**n
-    resamples, equally likely; the bound is the smallest mean whose cumulative probability
-    reaches the percentile. Each bound's atom must extend at least 0.8 % of probability past
-    the percentile on both sides (5 standard errors of a 10,000-draw Monte-Carlo percentile),
-    so a bootstrap that samples instead of enumerating lands on the same value."""
-    v = np.asarray(values, float)
-    n = len(v)
-    means = np.sort(v[np.array(list(itertools.product(range(n), repeat=n)))].mean(axis=1))
-    out = []
-    for q in ((1 - level) / 2, (1 + level) / 2):
-        x = means[math.ceil(q * len(means)) - 1]
-        below, upto = np.mean(means < x), np.mean(means <= x)
-        assert below <= q - 0.008 and upto >= q + 0.008, (q, values, below, upto)
-        out.append(float(x))
-    return out
 
 
 def test_steps_to_80_percent_against_a_hand_computation(tmp_path):
@@ -193,13 +171,13 @@ def test_steps_to_80_percent_against_a_hand_computation(tmp_path):
     # The CI is a 95 % percentile bootstrap of the mean over the seeds that reached the target.
     # Three values: each extreme resample (all 25, all 75) has probability 1/27 > 2.5 %, so the
     # exact percentiles are the extremes themselves.
-    assert sp["ci"] == pytest.approx(_exact_bootstrap_ci([50.0, 75.0, 25.0]), abs=1e-9)
+    assert sp["ci"] == pytest.approx(exact_bootstrap_ci([[50.0, 75.0, 25.0]], np.mean), abs=1e-9)
     assert sp["ci"] == pytest.approx([25.0, 75.0], abs=1e-9)
     # Five values: the exact percentiles of all 5**5 equally likely resamples lie strictly
     # inside the range of the values (an interval of the values' range, or a shifted one, fails).
     five = learning_speed(_learning_curve([a, b, c, d, d, c], 100, 4), 0.8)
     assert five["per_seed"] == [50.0, None, 75.0, 25.0, 25.0, 75.0] and five["reached"] == 5
-    exact = _exact_bootstrap_ci([50.0, 75.0, 25.0, 25.0, 75.0])
+    exact = exact_bootstrap_ci([[50.0, 75.0, 25.0, 25.0, 75.0]], np.mean)
     assert exact == pytest.approx([30.0, 70.0])
     assert five["ci"] == pytest.approx(exact, abs=1e-9)
     one = learning_speed(_learning_curve([a, b], 100, 4), 0.8)

@@ -4,7 +4,8 @@ closed form, and bad input named."""
 
 from __future__ import annotations
 
-import math
+import os
+import sys
 
 import numpy as np
 import pytest
@@ -13,13 +14,8 @@ pytest.importorskip("scipy")
 
 from hsr import stats  # noqa: E402
 
-
-def _iqm_by_hand(x) -> float:
-    """Mean of the middle half (len divisible by 4: no fractional weights)."""
-    x = np.sort(np.asarray(x, float))
-    n = len(x)
-    assert n % 4 == 0
-    return float(x[n // 4 : n - n // 4].mean())
+sys.path.insert(0, os.path.dirname(__file__))
+from references import iqm_by_hand, wilson  # noqa: E402
 
 
 def test_iqm_is_the_mean_of_the_middle_half():
@@ -28,7 +24,7 @@ def test_iqm_is_the_mean_of_the_middle_half():
     rng = np.random.default_rng(3)
     for n in (4, 12, 40):
         y = rng.random(n)
-        assert stats.iqm(y) == pytest.approx(_iqm_by_hand(y))
+        assert stats.iqm(y) == pytest.approx(iqm_by_hand(y))
     # Robust to one wild repeat, unlike the mean.
     z = [0.8] * 7 + [0.0]
     assert stats.iqm(z) == pytest.approx(0.8) and np.mean(z) < 0.71
@@ -47,11 +43,11 @@ def test_stratified_ci_matches_an_independent_resampler():
     rng = np.random.default_rng(7)
     strata = [np.round(rng.uniform(lo, lo + 0.3, 8), 3) for lo in (0.5, 0.6, 0.7)]
     ours = stats.stratified_ci(strata, "iqm")
-    ref = _numpy_stratified_ci(strata, _iqm_by_hand)
+    ref = _numpy_stratified_ci(strata, iqm_by_hand)
     # Two Monte-Carlo estimates of the same percentiles: within a point of each other.
     assert ours[0] == pytest.approx(ref[0], abs=0.01) and ours[1] == pytest.approx(ref[1], abs=0.01)
     allv = np.concatenate(strata)
-    assert ours[0] < _iqm_by_hand(allv) < ours[1]
+    assert ours[0] < iqm_by_hand(allv) < ours[1]
     mean_ci = stats.stratified_ci(strata, "mean")
     ref = _numpy_stratified_ci(strata, np.mean)
     assert mean_ci == pytest.approx(tuple(ref), abs=0.01)
@@ -79,7 +75,7 @@ def test_ci_is_deterministic_and_none_without_repeats():
     ci0, ci1 = stats.stratified_ci(strata, seed=stats.BOOTSTRAP_SEED), stats.stratified_ci(strata, seed=1)
     assert stats.stratified_ci(strata) == ci0 == stats.stratified_ci(strata, seed=stats.BOOTSTRAP_SEED)
     assert ci0[0] != ci1[0] and ci0[1] != ci1[1]
-    ref = _numpy_stratified_ci(strata, _iqm_by_hand)
+    ref = _numpy_stratified_ci(strata, iqm_by_hand)
     assert ci0 == pytest.approx(tuple(ref), abs=0.01) and ci1 == pytest.approx(tuple(ref), abs=0.01)
 
 
@@ -113,31 +109,24 @@ def test_paired_difference_cancels_the_shared_goal_sequences():
     draws = []
     for _ in range(20_000):
         res = np.concatenate([p[rng2.integers(0, len(p), len(p))] for p in pairs])
-        draws.append(_iqm_by_hand(res[:, 0]) - _iqm_by_hand(res[:, 1]))
+        draws.append(iqm_by_hand(res[:, 0]) - iqm_by_hand(res[:, 1]))
     ref = np.percentile(draws, [2.5, 97.5])
     assert d2["ci"] == pytest.approx(list(ref), abs=0.01)
     # diff is IQM(A) - IQM(B) over all 24 runs (by hand), not the mean of the paired
     # differences, which is mean_diff (numpy); on these runs the two are far apart.
     fa, fb = np.concatenate(a), np.concatenate(b2)
-    assert d2["diff"] == pytest.approx(_iqm_by_hand(fa) - _iqm_by_hand(fb), abs=1e-12)
+    assert d2["diff"] == pytest.approx(iqm_by_hand(fa) - iqm_by_hand(fb), abs=1e-12)
     assert d2["mean_diff"] == pytest.approx(np.mean(fa - fb), abs=1e-12)
-    assert abs((_iqm_by_hand(fa) - _iqm_by_hand(fb)) - np.mean(fa - fb)) > 1e-3
+    assert abs((iqm_by_hand(fa) - iqm_by_hand(fb)) - np.mean(fa - fb)) > 1e-3
     assert d2["n"] == 24
     with pytest.raises(ValueError, match="pair"):
         stats.paired_difference([[0.1, 0.2]], [[0.1]])
 
 
-def _wilson(k, n, z=1.959963984540054):
-    p = k / n
-    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
-    half = z / (1 + z * z / n) * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n))
-    return centre - half, centre + half
-
-
 @pytest.mark.parametrize("goals,collisions", [(83, 11), (200, 0), (0, 5), (1, 1)])
 def test_wilson_matches_the_closed_form(goals, collisions):
     lo, hi = stats.wilson_ci(goals, collisions)
-    ref = _wilson(goals, goals + collisions)
+    ref = wilson(goals, goals + collisions)
     assert lo == pytest.approx(max(0.0, ref[0]), abs=1e-9) and hi == pytest.approx(min(1.0, ref[1]), abs=1e-9)
     assert stats.wilson_ci(0, 0) is None
 
