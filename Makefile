@@ -7,7 +7,7 @@ CPP_BUILD := build/cpp
 SAN_BUILD := build/cpp-sanitize
 CMAKE_ARGS = -DHSR_BUILD_PYTHON=OFF -DHSR_BUILD_TESTS=ON -DCMAKE_PREFIX_PATH=$(SITE) -DPython_EXECUTABLE=$(abspath $(PY))
 
-.PHONY: venv install demo test test-cpp test-py test-sanitize fuzz lint format bench bench-env reproduce reproduce-quick screenshots clean
+.PHONY: venv install docs demo test test-cpp test-py test-sanitize fuzz lint format bench bench-env reproduce reproduce-quick screenshots clean
 
 $(PY):
 	$(PYTHON) -m venv $(VENV)
@@ -20,7 +20,7 @@ STAMP := $(VENV)/.hsr-installed
 SOURCES := $(shell find cpp python cmake -type f -not -name '*.pyc' -not -path 'cpp/fuzz/*' 2>/dev/null) CMakeLists.txt pyproject.toml
 
 $(STAMP): $(PY) $(SOURCES)
-	$(PY) -m pip install ".[test]"
+	$(PY) -m pip install ".[test,docs]"
 	touch $@
 
 install: $(STAMP)
@@ -84,6 +84,11 @@ format: install
 	$(VENV)/bin/ruff format .
 	$(VENV)/bin/clang-format -i $(CXX_FILES)
 
+# The documentation site (mkdocs-material + mkdocstrings, the `docs` extra) into site/, with
+# --strict: a broken link, a missing page or an API name that does not resolve fails it.
+docs: install
+	$(VENV)/bin/mkdocs build --strict --quiet
+
 bench: install
 	$(PY) tools/bench_homogenize.py
 	$(PY) tools/bench_estimation.py
@@ -111,4 +116,4 @@ screenshots: install
 	$(PY) tools/viewer_screenshots.py $(SHOTS)/c360.rrd --steps 300 --size 1600x1000 --max-size 1280 --out docs/img --name camera360 --force
 
 clean:
-	rm -rf build dist
+	rm -rf build dist site

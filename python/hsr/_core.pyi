@@ -11,6 +11,9 @@ import numpy as np
 import numpy.typing as npt
 
 class PlannerSpec:
+    """The planner's input: ``n_total`` slots over the full circle and its range band
+    ``[range_min, range_max]`` in metres (hsr::PlannerSpec)."""
+
     def __init__(self, n_total: int = 24, range_min: float = 0.12, range_max: float = 3.5) -> None: ...
     @property
     def n_total(self) -> int: ...
@@ -23,6 +26,10 @@ class PlannerSpec:
     def __hash__(self) -> int: ...
 
 class ScanSpec:
+    """The angular and range layout of a LaserScan-like array (ROS sensor_msgs/LaserScan):
+    beams from ``angle_min`` to ``angle_max`` every ``angle_increment`` (radians), ranges in
+    ``[range_min, range_max]`` (metres). ``from_fov`` builds the paper's eqs. (2)-(7)."""
+
     def __init__(
         self,
         angle_min: float,

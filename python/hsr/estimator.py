@@ -43,6 +43,8 @@ __all__ = ["Estimator", "EstimatorConfig", "Source", "METHODS", "motion_from_vel
 #: Where each output range came from; the codes are the C++ core's (hsr::Source).
 Source = enum.IntEnum("Source", {name: int(v) for name, v in _core.Source.__members__.items()})
 Source.__doc__ = "Where each output range came from (the C++ core's codes)."
+"""Where each output range came from: ``measured``, ``geometric``, ``back_value``,
+``interpolated``, ``prior``, ... (the C++ core's codes, hsr::Source; docs/method.md)."""
 Source.__module__ = __name__
 
 #: The estimation methods by name: the C++ strategy class and its config class.

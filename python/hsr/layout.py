@@ -28,6 +28,8 @@ from hsr.scan_spec import ScanSpec
 __all__ = ["Layout", "PaperLayout", "AlignedLayout", "PlannerSpec", "make_layout", "LAYOUTS"]
 
 PlannerSpec = _core.PlannerSpec
+"""The planner's input: ``n_total`` slots over the full circle and its range band
+``[range_min, range_max]`` in metres (the C++ core's hsr::PlannerSpec)."""
 #: The defaults of the planner (the C++ core's): n_total, range_min, range_max.
 DEFAULT_PLANNER = PlannerSpec()
 
