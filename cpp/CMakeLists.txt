@@ -28,7 +28,7 @@ endif()
 
 if(HSR_SANITIZE)
   # GCC's -fsanitize=undefined leaves out float -> integer casts; a NaN or an out-of-range value
-  # cast to an index (issue 16's segfault) must fail the sanitizer build.
+  # cast to an index (a segfault in release) must fail the sanitizer build.
   target_compile_options(hsr_core PUBLIC -fsanitize=float-cast-overflow)
   target_link_options(hsr_core PUBLIC -fsanitize=float-cast-overflow)
 endif()

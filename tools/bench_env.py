@@ -10,7 +10,7 @@
 Each row: a fresh NavEnv (stage world, default configs, seed 0), one warm-up episode step,
 then ``--steps`` steps with uniformly random actions (seeded), resetting whenever an
 episode ends (resets are included in the time: they are part of training). The ratio is
-against the laser's steps/s in the same run. Targets (issue 4, on the project's 2-core VM,
+against the laser's steps/s in the same run. Targets (on the project's 2-core VM,
 default backend "raycast"): laser >= 1500, camera90 >= 300, camera360 >= 150 steps/s.
 Run it after ``make install`` (``make bench-env`` does both): it benchmarks the installed hsr.
 
@@ -19,7 +19,7 @@ Run it after ``make install`` (``make bench-env`` does both): it benchmarks the 
 ``--repeats`` times, medians reported. The recorded time includes ``Recorder.close()`` (the
 last batch and the file's footer). ``wall`` is the slowdown in steps/s; ``cpu`` counts the
 process's CPU time, Rerun's encoder and file-writer threads included (on a machine with
-idle cores those run beside the loop). Target (issue 6): <= 25 % slowdown at full logging.
+idle cores those run beside the loop). Target: <= 25 % slowdown at full logging.
 
 ``--depth-path``: for each camera sensor, the pipeline's work per control step on the same
 depth images (captured once along a random drive), both ways in one process, alternated

@@ -1,5 +1,5 @@
 """Memory per NavEnv create/close, against a bare pybullet connect/disconnect (the baseline)
-and World.build on its own, in one process. Issue 16: each cycle used to leak ~138 KB.
+and World.build on its own, in one process. A leak shows as RSS growing with the cycles.
 
     .venv/bin/python tools/leak_navenv.py [--cycles 200] [--sensors laser camera90 camera360]
 

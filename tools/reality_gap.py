@@ -78,7 +78,7 @@ def main(argv=None) -> int:
         "--preset",
         choices=SETUPS,
         default=DEFAULT_SETUP,
-        help="the camera setup (hsr.names.SETUPS); the committed results of 2026-12-17 ran v1",
+        help="the camera setup (hsr.names.SETUPS); docs/results/reality_gap says which its results ran",
     )
     a = ap.parse_args(argv)
     setup = SETUPS[a.preset]._asdict()

@@ -435,7 +435,7 @@ TEST_CASE(nan_in_a_known_slot_is_estimated_from_memory) {
 }
 
 TEST_CASE(huge_motion_never_crashes) {
-  // Issue 16: d * d overflowed, eta became NaN and NaN was cast to an index (exit 139).
+  // Huge motions: d * d must not overflow into a NaN eta that is cast to an index.
   const Layout L = Layout::paper(90);
   std::vector<float> x(8, 2.0f), y(24);
   L.sort(x.data(), y.data());

@@ -25,7 +25,7 @@ WORLDS = ("stage", "empty", "dense")
 #: the laser's angles (``hsr.AlignedLayout``, ours).
 LAYOUTS = ("paper", "aligned")
 #: Estimator methods: the paper's Algorithms 1-3 first, then ours (docs/method.md): exact SE(2)
-#: reprojection, and two baselines of the ablation (issue 12): ``none`` (unknown slots read
+#: reprojection, and two baselines of the ablation (docs/results/ablation): ``none`` (unknown slots read
 #: range_max) and ``interpolate`` (memoryless circular interpolation of the measured slots).
 ESTIMATORS = ("paper", "reproject", "none", "interpolate")
 
@@ -55,7 +55,7 @@ class Setup(NamedTuple):
 #: The named setups (``--preset``):
 #: - ``paper``: the paper's reading: Table 1's slots, Eq. 2's whole-bin beams, Algorithms 1-3;
 #: - ``v1``: hsr's default until the ablation (the paper's layout and beams, our reprojection);
-#:   policies trained before 2026-12-18 were trained on it;
+#:   policies trained before the ablation were trained on it;
 #: - ``recommended``: the ablation's pick (docs/results/ablation/discussion.md): slots at the
 #:   laser's angles, reprojection, +-1 degree beams, beams outside the view estimated.
 SETUPS = {

@@ -1,5 +1,5 @@
 #pragma once
-// The memoryless baselines of the ablation (issue 12): what the planner sees without the
+// The memoryless baselines of the ablation (docs/results/ablation): what the planner sees without the
 // paper's estimation.
 //   none        every slot not measured now reads range_max ("nothing there"), source kPrior
 //   interpolate every slot not measured now is interpolated circularly between the measured
