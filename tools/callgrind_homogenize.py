@@ -1,35 +1,74 @@
-"""Helpers for tools/callgrind_homogenize.cpp (see there).
+"""The Python side of tools/callgrind_homogenize.cpp (see there): its input scenes, and the
+per-call cost of source lines in its callgrind annotation.
 
 python tools/callgrind_homogenize.py [room|random ...]
-    writes the bench's scenes (seed 0; default both) as /tmp/hsr_prof/<scene>_cloud.f32 and
-    /tmp/hsr_prof/<scene>_u16.bin
+    writes the bench's scenes (tools/bench_homogenize.py, 640x480, seed 0; default both) as
+    /tmp/hsr_prof/<scene>_cloud.f32 and /tmp/hsr_prof/<scene>_u16.bin
 python tools/callgrind_homogenize.py --lines ANNOTATED CALLS FIRST-LAST:name ...
     sums the Ir and Bcm (--branch-sim=yes) columns of cpp/src/homogenize.cpp's source lines
     FIRST..LAST in ANNOTATED (the output of `callgrind_annotate --auto=yes --show=Ir,Bcm
     --threshold=100`, with -g in the driver's build) and divides by CALLS; line numbers are
-    those of the source the driver was built from
+    those of the source the driver was built from. Prints one line per span.
 """
 
+import argparse
 import os
 import re
 import sys
 
+OUT = "/tmp/hsr_prof"
+SCENES = ("room", "random")
 
-def write_scenes(names):
+
+def parse_args(argv=None) -> argparse.Namespace:
+    ap = argparse.ArgumentParser(
+        description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    ap.add_argument("scenes", nargs="*", metavar="SCENE", help=f"scenes to write ({', '.join(SCENES)}; default both)")
+    ap.add_argument(
+        "--lines",
+        nargs="+",
+        metavar="ARG",
+        help="ANNOTATED CALLS FIRST-LAST:name ...: the per-call cost of those source lines, instead",
+    )
+    a = ap.parse_args(argv)
+    if a.lines is not None:
+        if a.scenes:
+            ap.error("--lines takes no scenes")
+        if len(a.lines) < 2:
+            ap.error("--lines: ANNOTATED CALLS FIRST-LAST:name ...")
+        try:
+            a.calls = int(a.lines[1])
+        except ValueError:
+            ap.error(f"--lines: CALLS must be a whole number, got {a.lines[1]!r}")
+        a.spans = [parse_span(ap, s) for s in a.lines[2:]]
+    for name in a.scenes:
+        if name not in SCENES:
+            ap.error(f"unknown scene {name!r} (scenes: {', '.join(SCENES)})")
+    return a
+
+
+def parse_span(ap: argparse.ArgumentParser, spec: str) -> tuple[int, int, str]:
+    """FIRST-LAST:name as (first, last, name)."""
+    span, _, name = spec.partition(":")
+    try:
+        first, last = map(int, span.split("-"))
+    except ValueError:
+        ap.error(f"--lines: {spec!r} is not FIRST-LAST:name")
+    return first, last, name
+
+
+def write_scenes(names) -> None:
+    """The bench's scenes as the driver reads them: the (P, 3) float32 cloud and the uint16
+    image, raw."""
     sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
     import bench_homogenize as b
-    import numpy as np
 
-    os.makedirs("/tmp/hsr_prof", exist_ok=True)
-    for name in names or ["room", "random"]:
-        make = {"room": b.scene, "random": b.random_scene}[name]
-        depth, (fx, fy, cx, cy) = make(640, 480, np.random.default_rng(0))
-        mm = b.to_mm(depth)
-        metres = mm.astype(np.float32) / np.float32(1000.0)
-        metres[mm == 0] = np.nan
-        cloud = b.backproject(metres, fx, fy, cx, cy)
-        np.ascontiguousarray(cloud.reshape(-1, 3)).tofile(f"/tmp/hsr_prof/{name}_cloud.f32")
-        mm.tofile(f"/tmp/hsr_prof/{name}_u16.bin")
+    os.makedirs(OUT, exist_ok=True)
+    for name in names or SCENES:
+        x = b.scene_inputs(name, 640, 480)
+        x.flat.tofile(f"{OUT}/{name}_cloud.f32")
+        x.mm.tofile(f"{OUT}/{name}_u16.bin")
 
 
 def line_costs(path):
@@ -56,20 +95,22 @@ def line_costs(path):
     return costs
 
 
-def main(argv):
-    if argv[:1] != ["--lines"]:
-        write_scenes(argv)
-        return 0
-    path, calls = argv[1], int(argv[2])
+def print_spans(path: str, calls: int, spans) -> None:
     costs = line_costs(path)
-    for spec in argv[3:]:
-        span, name = spec.split(":", 1)
-        a, b = map(int, span.split("-"))
+    for a, b, name in spans:
         ir = sum(v[0] for k, v in costs.items() if a <= k <= b)
         bcm = sum(v[1] for k, v in costs.items() if a <= k <= b)
         print(f"{name:<44} lines {a}-{b}: {ir / calls / 1e3:8.1f} k Ir/call {bcm / calls / 1e3:7.2f} k Bcm/call")
+
+
+def main(argv=None) -> int:
+    a = parse_args(argv)
+    if a.lines is None:
+        write_scenes(a.scenes)
+    else:
+        print_spans(a.lines[0], a.calls, a.spans)
     return 0
 
 
 if __name__ == "__main__":
-    sys.exit(main(sys.argv[1:]))
+    sys.exit(main())
