@@ -8,15 +8,15 @@
 For each sensor, one after the other in this process, on one torch thread:
 
 - ``update``: CPU microseconds of one gradient step (``DDQNAgent.update``) for each recipe's
-  network and batch, beside the autograd reference it replaced (tests/test_agent_update.py)
-  and beside the step's matrix products alone (:func:`matrix_products`), alternating in this
+  network and batch, beside its autograd reference (tests/test_agent_update.py) and beside
+  the step's matrix products alone (:func:`matrix_products`), alternating in this
   process (``--updates``: only these lines);
 - ``env``: the environment alone (``gymnasium.make("hsr/Nav-v0")``), random actions;
 - one line per recipe (``hsr.rl.config.RECIPES``): ``hsr.rl.train`` with learning, timed over
   ``--steps`` environment steps after ``learning_starts`` (set to 500 for all, so the timing
   covers learning, not warm-up);
 - ``--autograd``: below each recipe, the same training with the autograd gradient step
-  (tests/test_agent_update.py's reference: the update before it was written out);
+  (tests/test_agent_update.py's reference: the baseline);
 - ``sb3``: stable-baselines3's DQN (net [256, 256], train_freq 1, batch 64, one gradient step
   per environment step, target copies every 500 steps) on the same environment, timed the
   same way (``pip install 'hsr[bench]'``; skipped with a note when it is not installed);
@@ -35,7 +35,7 @@ matrix product reaches: no implementation of the same arithmetic, with any kerne
 Prints steps/s by the wall clock and per CPU second of this process (in parentheses: less
 sensitive to other jobs on a shared machine), and ratios: each recipe against SB3 and against
 the first recipe. A loaded machine slows every line; compare ratios, not absolute figures,
-across runs.
+across runs. ``--json PATH`` also writes every figure there (atomically).
 """
 
 from __future__ import annotations
@@ -51,20 +51,21 @@ from pathlib import Path
 
 import numpy as np
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # tools/_bench.py, under runpy too
+import _bench  # noqa: E402
+
 LEARNING_STARTS = 500
 #: observation size of the laser and camera sensors (24 beams, heading, distance)
 OBS_DIM = 26
 
 
 def env_only(make_env, steps: int) -> float:
+    """The environment's steps per second alone, random actions (seeded)."""
     env = make_env()
     env.reset(seed=0)
     rng = np.random.default_rng(0)
     t = time.perf_counter()
-    for _ in range(steps):
-        _, _, term, trunc, _ = env.step(int(rng.integers(env.action_space.n)))
-        if term or trunc:
-            env.reset()
+    _bench.drive(env, (rng.integers(env.action_space.n) for _ in range(steps)))
     dt = time.perf_counter() - t
     env.close()
     return steps / dt
@@ -95,8 +96,7 @@ def _reference():
 
 def hsr_train(make_env, steps: int, config, autograd: bool = False) -> tuple[float, float]:
     """hsr's environment steps per second during learning (after learning_starts); with
-    ``autograd``, each gradient step is the autograd reference's (the update before it was
-    written out: the baseline)."""
+    ``autograd``, each gradient step is the autograd reference's (the baseline)."""
     from hsr.rl import DDQNAgent, train
 
     marks = {}
@@ -212,8 +212,8 @@ def update_cost(config, rounds: int = 7, calls: int = 100) -> tuple[float, float
     """CPU microseconds per gradient step of (``DDQNAgent.update``, the autograd reference of
     tests/test_agent_update.py, the update's matrix products alone) for the config's network
     and batch: from the same weights, on the same batch, alternating rounds of ``calls`` steps
-    (so a change in load hits all three); the median round of each. Last, the multiply-adds
-    of those products."""
+    (so a change in load hits all three), each round after one untimed step; the median round
+    of each. Last, the multiply-adds of those products."""
     import torch
     from hsr.rl import DDQNAgent
 
@@ -231,16 +231,9 @@ def update_cost(config, rounds: int = 7, calls: int = 100) -> tuple[float, float
         torch.full((n,), 0.99**5),
     )
     products, macs = matrix_products(agent, batch)
-    steps = {"new": agent.update, "ref": ref.update, "mm": lambda b: products()}
-    times = {name: [] for name in steps}
-    for _ in range(rounds):
-        for name, step in steps.items():
-            step(batch)  # warm
-            c = time.process_time()
-            for _ in range(calls):
-                step(batch)
-            times[name].append((time.process_time() - c) / calls * 1e6)
-    return (*(float(np.median(times[name])) for name in steps), macs)
+    steps = {"new": lambda: agent.update(batch), "ref": lambda: ref.update(batch), "mm": products}
+    times = _bench.alternated(steps, rounds, calls=calls, clock=time.process_time, setup=lambda name: steps[name]())
+    return (*(float(np.median(times[name])) * 1e6 for name in steps), macs)
 
 
 def evaluation_wall(make_env, rounds: int = 2) -> tuple[float, float]:
@@ -251,22 +244,16 @@ def evaluation_wall(make_env, rounds: int = 2) -> tuple[float, float]:
     one after the other: the unbatched baseline."""
     from hsr.rl import evaluate
 
-    best = {True: float("inf"), False: float("inf")}
-    for _ in range(rounds):
-        for batched in (True, False):
-            t = time.perf_counter()
-            evaluate("laser", make_env, minutes=5.0, repeats=5, seed=0, on_step=None if batched else (lambda d: None))
-            best[batched] = min(best[batched], time.perf_counter() - t)
-    return best[True], best[False]
+    def run(batched: bool) -> None:
+        evaluate("laser", make_env, minutes=5.0, repeats=5, seed=0, on_step=None if batched else (lambda d: None))
+
+    times = _bench.alternated({True: lambda: run(True), False: lambda: run(False)}, rounds)
+    return min(times[True]), min(times[False])
 
 
-def main(argv=None) -> int:
-    import gymnasium as gym
-    import hsr.sim  # noqa: F401  (registers hsr/Nav-v0)
-    import torch
-    from hsr.rl import DDQNConfig
-    from hsr.rl.config import RECIPES
-
+def parse_args(argv=None) -> argparse.Namespace:
+    """The command line; ``configs`` is added: {recipe name: its DDQNConfig}, learning from
+    LEARNING_STARTS on."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sensors", default="laser,camera90")
     ap.add_argument(
@@ -284,12 +271,14 @@ def main(argv=None) -> int:
         "--autograd", action="store_true", help="also train each recipe with the autograd update (the baseline)"
     )
     ap.add_argument("--no-eval", action="store_true", help="skip the evaluation timing")
-    ap.add_argument("--json", default=None)
+    ap.add_argument("--json", default=None, help="write every figure to this path")
     args = ap.parse_args(argv)
-    torch.set_num_threads(1)
-    recipes = [r.strip() for r in args.recipes.split(",") if r.strip()]
-    configs = {}
-    for name in recipes:
+    from hsr.rl import DDQNConfig
+    from hsr.rl.config import RECIPES
+
+    args.recipes = [r.strip() for r in args.recipes.split(",") if r.strip()]
+    args.configs = {}
+    for name in args.recipes:
         if name not in RECIPES and not any(item.startswith(name + ":") for item in args.set):
             ap.error(
                 f"unknown recipe {name!r} (RECIPES: {', '.join(RECIPES)}; or define it with --set {name}:KEY=VALUE)"
@@ -300,18 +289,32 @@ def main(argv=None) -> int:
             k, _, v = kv.partition("=")
             if target == name:
                 over[k] = json.loads(v)
-        configs[name] = DDQNConfig.from_dict({**DDQNConfig().to_dict(), **over, "learning_starts": LEARNING_STARTS})
+        args.configs[name] = DDQNConfig.from_dict(
+            {**DDQNConfig().to_dict(), **over, "learning_starts": LEARNING_STARTS}
+        )
+    if args.updates:
+        args.sensors = ""
+    return args
+
+
+def print_setup(args) -> None:
+    import torch
+
     print(
         f"{os.cpu_count()} CPUs, {platform.processor() or platform.machine()}, torch "
         f"{torch.__version__}, 1 torch thread, load average {os.getloadavg()[0]:.1f}, "
         f"{args.steps} learning steps per line"
     )
-    for name, c in configs.items():
+    for name, c in args.configs.items():
         print(
             f"  {name}: n_envs {c.n_envs}, replay_ratio {c.replay_ratio}, batch {c.batch_size}, "
             f"hidden {list(c.hidden)}, n_step {c.n_step}"
         )
-    results = {"load_average": os.getloadavg()[0], "steps": args.steps, "sensors": {}, "updates": {}}
+
+
+def bench_updates(configs: dict, results: dict) -> float:
+    """The gradient step's lines: each recipe's update against autograd and its matrix
+    products, and the core's peak, printed and put in ``results``; returns the peak."""
     print(
         "\none gradient step, CPU us (DDQNAgent.update; the autograd reference, same process; "
         "its matrix products alone)"
@@ -331,64 +334,103 @@ def main(argv=None) -> int:
             f"at {macs / mm / 1e3:.1f} G/s, {macs / mm * 1e6 / peak:.0%} of the peak)"
         )
     print(f"  peak: {peak / 1e9:.1f} G multiply-adds/s (AVX2 FMA chains, one thread, best of 7)")
-    if args.updates:
-        args.sensors = ""
+    return peak
+
+
+def measure_training(make, args) -> dict:
+    """Steps per second of the environment alone and of each training line (hsr's recipes,
+    with --autograd their autograd twins, SB3 unless --no-sb3)."""
+    r = {"env": env_only(make, args.steps)}
+    for name, c in args.configs.items():
+        r[name] = hsr_train(make, args.steps, c)
+        if args.autograd:
+            r[name + " autograd"] = hsr_train(make, args.steps, c, autograd=True)
+    if not args.no_sb3:
+        r["sb3"] = sb3_train(make, args.steps)
+    return r
+
+
+def print_training(sensor: str, r: dict, args) -> None:
+    """Each recipe's rates, against SB3 and against the first recipe."""
+    print(f"\n{sensor}: environment steps per second (wall clock; per CPU second of this process)")
+    print(f"  {'env alone':<16}{r['env']:>9.0f}")
+    first = args.recipes[0] if args.recipes else None
+    for name in args.recipes:
+        (w, c) = r[name]
+        line = f"  {'hsr ' + name:<16}{w:>9.0f} ({c:.0f})"
+        if r.get("sb3"):
+            line += f"   x{w / r['sb3'][0]:.2f} SB3 (x{c / r['sb3'][1]:.2f})"
+        if name != first:
+            line += f"   x{w / r[first][0]:.2f} {first} (x{c / r[first][1]:.2f})"
+        print(line)
+        if args.autograd:
+            (wa, ca) = r[name + " autograd"]
+            print(
+                f"  {'  autograd':<16}{wa:>9.0f} ({ca:.0f})   the update {w / wa:.2f}x faster ({c / ca:.2f}x per CPU s)"
+            )
+
+
+def floors(r: dict, args, updates: dict, peak: float) -> None:
+    """Each recipe's floor, put in ``r`` and printed: one environment step plus replay_ratio
+    updates' matrix products per step, as timed and as their multiply-adds would take at the
+    core's peak rate."""
+    for name in args.recipes:
+        u, ratio = updates[name], args.configs[name].replay_ratio
+        r[name + " floor"] = 1.0 / (1.0 / r["env"] + ratio * u["matrix_products_us"] * 1e-6)
+        r[name + " peak floor"] = 1.0 / (1.0 / r["env"] + ratio * u["multiply_adds"] / peak)
+        print(
+            f"  {'floor ' + name:<16}{r[name + ' floor']:>9.0f}   (the environment + the matrix products); "
+            f"at the peak {r[name + ' peak floor']:.0f}"
+        )
+
+
+def print_sb3(r: dict) -> None:
+    print(
+        f"  {'sb3 DQN':<16}{r['sb3'][0]:>9.0f} ({r['sb3'][1]:.0f})"
+        if r["sb3"]
+        else "  sb3 DQN         not installed (pip install 'hsr[bench]')"
+    )
+
+
+def bench_evaluation(make, r: dict) -> None:
+    r["eval_batched_s"], r["eval_sequential_s"] = evaluation_wall(make)
+    print(
+        f"  evaluation 5 x 5 min, shipped laser policy: {r['eval_batched_s']:.1f} s batched, "
+        f"{r['eval_sequential_s']:.1f} s one repeat at a time "
+        f"(x{r['eval_sequential_s'] / r['eval_batched_s']:.2f})"
+    )
+
+
+def bench_sensor(sensor: str, args, results: dict, peak: float) -> dict:
+    """One sensor's lines, printed; returns its entry of the JSON result."""
+    import gymnasium as gym
+
+    def make(sensor=sensor):
+        return gym.make("hsr/Nav-v0", sensor=sensor)
+
+    r = measure_training(make, args)
+    print_training(sensor, r, args)
+    floors(r, args, results["updates"], peak)
+    if not args.no_sb3:
+        print_sb3(r)
+    if not args.no_eval and sensor == args.sensors.split(",")[0]:
+        bench_evaluation(make, r)
+    return r
+
+
+def main(argv=None) -> int:
+    args = parse_args(argv)
+    import hsr.sim  # noqa: F401  (registers hsr/Nav-v0; pybullet's banner comes before the figures)
+    import torch
+
+    torch.set_num_threads(1)
+    print_setup(args)
+    results = {"load_average": os.getloadavg()[0], "steps": args.steps, "sensors": {}, "updates": {}}
+    peak = bench_updates(args.configs, results)
     for sensor in filter(None, args.sensors.split(",")):
-
-        def make(sensor=sensor):
-            return gym.make("hsr/Nav-v0", sensor=sensor)
-
-        r = {"env": env_only(make, args.steps)}
-        for name, c in configs.items():
-            r[name] = hsr_train(make, args.steps, c)
-            if args.autograd:
-                r[name + " autograd"] = hsr_train(make, args.steps, c, autograd=True)
-        if not args.no_sb3:
-            r["sb3"] = sb3_train(make, args.steps)
-        print(f"\n{sensor}: environment steps per second (wall clock; per CPU second of this process)")
-        print(f"  {'env alone':<16}{r['env']:>9.0f}")
-        first = recipes[0] if recipes else None
-        for name in recipes:
-            (w, c) = r[name]
-            line = f"  {'hsr ' + name:<16}{w:>9.0f} ({c:.0f})"
-            if r.get("sb3"):
-                line += f"   x{w / r['sb3'][0]:.2f} SB3 (x{c / r['sb3'][1]:.2f})"
-            if name != first:
-                line += f"   x{w / r[first][0]:.2f} {first} (x{c / r[first][1]:.2f})"
-            print(line)
-            if args.autograd:
-                (wa, ca) = r[name + " autograd"]
-                print(
-                    f"  {'  autograd':<16}{wa:>9.0f} ({ca:.0f})   the update {w / wa:.2f}x faster ({c / ca:.2f}x per CPU s)"
-                )
-        for name in recipes:
-            # one environment step plus replay_ratio updates' matrix products, per step: as
-            # timed, and as their multiply-adds would take at the core's peak rate
-            u, ratio = results["updates"][name], configs[name].replay_ratio
-            r[name + " floor"] = 1.0 / (1.0 / r["env"] + ratio * u["matrix_products_us"] * 1e-6)
-            r[name + " peak floor"] = 1.0 / (1.0 / r["env"] + ratio * u["multiply_adds"] / peak)
-            print(
-                f"  {'floor ' + name:<16}{r[name + ' floor']:>9.0f}   (the environment + the matrix products); "
-                f"at the peak {r[name + ' peak floor']:.0f}"
-            )
-        if not args.no_sb3:
-            print(
-                f"  {'sb3 DQN':<16}{r['sb3'][0]:>9.0f} ({r['sb3'][1]:.0f})"
-                if r["sb3"]
-                else "  sb3 DQN         not installed (pip install 'hsr[bench]')"
-            )
-        if not args.no_eval and sensor == args.sensors.split(",")[0]:
-            r["eval_batched_s"], r["eval_sequential_s"] = evaluation_wall(make)
-            print(
-                f"  evaluation 5 x 5 min, shipped laser policy: {r['eval_batched_s']:.1f} s batched, "
-                f"{r['eval_sequential_s']:.1f} s one repeat at a time "
-                f"(x{r['eval_sequential_s'] / r['eval_batched_s']:.2f})"
-            )
-        results["sensors"][sensor] = r
+        results["sensors"][sensor] = bench_sensor(sensor, args, results, peak)
     if args.json:
-        from hsr._io import atomic_write
-
-        atomic_write(args.json, lambda tmp: open(tmp, "w").write(json.dumps(results, indent=2)))
+        _bench.write_json(args.json, results)
     return 0
 
 
