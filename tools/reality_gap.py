@@ -22,10 +22,12 @@ those counts are 0 there by construction; the paired collision difference is the
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # tools/_bench.py, under runpy too
+import _bench  # noqa: E402
 
 CELLS = (("ideal", True), ("realsense", True), ("realsense", False))
 POLICIES = ("laser", "camera90")
@@ -64,31 +66,30 @@ def _cell_name(model: str, too_close: bool) -> str:
     return model if too_close or model == "ideal" else f"{model}-no-too-close"
 
 
-def main(argv=None) -> int:
+def parse_args(argv=None) -> argparse.Namespace:
+    from hsr.names import DEFAULT_SETUP, SETUPS
+
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--out", type=Path, required=True)
+    ap.add_argument("--out", type=Path, required=True, help="the folder reality_gap.json and .md are written to")
     ap.add_argument("--minutes", type=float, default=5.0)
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--sensor", default="camera90")
     ap.add_argument("--world", default="stage", help="a built-in world (stage, dense, empty) or a world file")
-    from hsr.names import DEFAULT_SETUP, SETUPS
-
     ap.add_argument(
         "--preset",
         choices=SETUPS,
         default=DEFAULT_SETUP,
         help="the camera setup (hsr.names.SETUPS); docs/results/reality_gap says which its results ran",
     )
-    a = ap.parse_args(argv)
-    setup = SETUPS[a.preset]._asdict()
+    return ap.parse_args(argv)
 
-    from hsr import stats
-    from hsr._io import atomic_write
+
+def run_cells(a, setup: dict, world) -> tuple[dict, dict]:
+    """Every (policy, cell)'s evaluation: ({key: its repeats}, {key: its too-close counts}),
+    a line per cell on stderr."""
     from hsr.rl import evaluate
-    from hsr.sim import World
 
-    world = World.load(a.world)
     runs: dict = {}
     near: dict = {}
     for policy in POLICIES:
@@ -112,6 +113,32 @@ def main(argv=None) -> int:
                 f"collisions {[r['collisions'] for r in rep['repeats']]} {counts} ({time.perf_counter() - t0:.0f} s)",
                 file=sys.stderr,
             )
+    return runs, near
+
+
+def _success(reps) -> list[list[float]]:
+    """One stratum: the repeats' success rates."""
+    return [[r["success"] for r in reps]]
+
+
+def _collisions(reps) -> list[list[float]]:
+    """One stratum: the repeats' collisions."""
+    return [[float(r["collisions"]) for r in reps]]
+
+
+def _gap(a, b) -> dict:
+    """Repeats ``a`` minus repeats ``b``, paired: success and collisions."""
+    from hsr import stats
+
+    return {
+        "success": stats.paired_difference(_success(a), _success(b)),
+        "collisions": stats.paired_difference(_collisions(a), _collisions(b)),
+    }
+
+
+def summarize(a, setup: dict, world, runs: dict, near: dict, command: str) -> dict:
+    """The JSON result: the run's parameters, every cell's statistics, the paired gaps."""
+    from hsr import stats
 
     result = {
         "world": world.name,
@@ -121,16 +148,14 @@ def main(argv=None) -> int:
         "minutes": a.minutes,
         "repeats": a.repeats,
         "seed": a.seed,
-        "command": "python tools/reality_gap.py " + " ".join(argv if argv is not None else sys.argv[1:]),
+        "command": command,
         "cells": {},
         "gaps": {},
     }
     for (policy, cell), reps in runs.items():
-        succ = [r["success"] for r in reps]
-        coll = [float(r["collisions"]) for r in reps]
         result["cells"][f"{policy}/{cell}"] = {
-            "success": stats.summary([succ]),
-            "collisions": stats.summary([coll]),
+            "success": stats.summary(_success(reps)),
+            "collisions": stats.summary(_collisions(reps)),
             "goals": [r["goals"] for r in reps],
             "collisions_per_repeat": [r["collisions"] for r in reps],
             "too_close": near[(policy, cell)],
@@ -138,37 +163,34 @@ def main(argv=None) -> int:
     for policy in POLICIES:
         base = runs[(policy, "ideal")]
         for other in ("realsense", "realsense-no-too-close"):
-            o = runs[(policy, other)]
-            result["gaps"][f"{policy}/{other}-minus-ideal"] = {
-                "success": stats.paired_difference([[r["success"] for r in o]], [[r["success"] for r in base]]),
-                "collisions": stats.paired_difference(
-                    [[float(r["collisions"]) for r in o]], [[float(r["collisions"]) for r in base]]
-                ),
-            }
-        tc, ntc = runs[(policy, "realsense")], runs[(policy, "realsense-no-too-close")]
-        result["gaps"][f"{policy}/too-close-minus-without"] = {
-            "success": stats.paired_difference([[r["success"] for r in tc]], [[r["success"] for r in ntc]]),
-            "collisions": stats.paired_difference(
-                [[float(r["collisions"]) for r in tc]], [[float(r["collisions"]) for r in ntc]]
-            ),
-        }
+            result["gaps"][f"{policy}/{other}-minus-ideal"] = _gap(runs[(policy, other)], base)
+        result["gaps"][f"{policy}/too-close-minus-without"] = _gap(
+            runs[(policy, "realsense")], runs[(policy, "realsense-no-too-close")]
+        )
+    return result
 
-    def ci(c):
-        return "n/a" if c is None else f"[{c[0]:.3f}, {c[1]:.3f}]"
 
+def _ci(c) -> str:
+    return "n/a" if c is None else f"[{c[0]:.3f}, {c[1]:.3f}]"
+
+
+def markdown(result: dict) -> list[str]:
+    """reality_gap.md's lines: the cells, the paired differences, the too-close counts."""
+    r = result
     lines = [
-        f"# Reality gap on {a.sensor}, {world.name} world ({a.repeats} x {a.minutes:g} min, evaluation seed {a.seed})",
+        f"# Reality gap on {r['sensor']}, {r['world']} world ({r['repeats']} x {r['minutes']:g} min, "
+        f"evaluation seed {r['seed']})",
         "",
-        f"Generated by `{result['command']}`.",
+        f"Generated by `{r['command']}`.",
         "",
         "| policy | camera | success IQM | 95 % CI | collisions IQM | 95 % CI |",
         "|---|---|---|---|---|---|",
     ]
-    for key, c in result["cells"].items():
+    for key, c in r["cells"].items():
         policy, cell = key.split("/")
         lines.append(
-            f"| {policy} | {cell} | {c['success']['iqm']:.3f} | {ci(c['success']['ci'])} | "
-            f"{c['collisions']['iqm']:.1f} | {ci(c['collisions']['ci'])} |"
+            f"| {policy} | {cell} | {c['success']['iqm']:.3f} | {_ci(c['success']['ci'])} | "
+            f"{c['collisions']['iqm']:.1f} | {_ci(c['collisions']['ci'])} |"
         )
     lines += [
         "",
@@ -177,13 +199,17 @@ def main(argv=None) -> int:
         "| policy | A minus B | success diff | 95 % CI | collisions diff | 95 % CI |",
         "|---|---|---|---|---|---|",
     ]
-    for key, g in result["gaps"].items():
+    for key, g in r["gaps"].items():
         policy, what = key.split("/")
         lines.append(
-            f"| {policy} | {what} | {g['success']['diff']:+.3f} | {ci(g['success']['ci'])} | "
-            f"{g['collisions']['diff']:+.1f} | {ci(g['collisions']['ci'])} |"
+            f"| {policy} | {what} | {g['success']['diff']:+.3f} | {_ci(g['success']['ci'])} | "
+            f"{g['collisions']['diff']:+.1f} | {_ci(g['collisions']['ci'])} |"
         )
-    lines += [
+    return lines + too_close_table(r)
+
+
+def too_close_table(result: dict) -> list[str]:
+    lines = [
         "",
         f"The too-close state (all repeats of a cell together; a collision counts as seen coming when a "
         f"slot was too close at most {NEAR_STEPS} steps before it):",
@@ -198,8 +224,23 @@ def main(argv=None) -> int:
             f"| {policy} | {cell} | {t['steps']} | {t['too_close_steps']} ({t['too_close_steps'] / max(t['steps'], 1):.1%}) "
             f"| {t['collisions']} | {t['collisions_after_too_close']} |"
         )
+    return lines
+
+
+def main(argv=None) -> int:
+    a = parse_args(argv)
+    from hsr._io import atomic_write
+    from hsr.names import SETUPS
+    from hsr.sim import World
+
+    setup = SETUPS[a.preset]._asdict()
+    world = World.load(a.world)
+    runs, near = run_cells(a, setup, world)
+    command = "python tools/reality_gap.py " + " ".join(argv if argv is not None else sys.argv[1:])
+    result = summarize(a, setup, world, runs, near, command)
+    lines = markdown(result)
     a.out.mkdir(parents=True, exist_ok=True)
-    atomic_write(a.out / "reality_gap.json", lambda t: Path(t).write_text(json.dumps(result, indent=2)))
+    _bench.write_json(a.out / "reality_gap.json", result)
     atomic_write(a.out / "reality_gap.md", lambda t: Path(t).write_text("\n".join(lines) + "\n"))
     print("\n".join(lines))
     return 0
