@@ -14,21 +14,24 @@ Each beam of ``ScanSpec.from_fov(90)`` is homogenized with ``from_depth`` (heigh
 each aperture, with and without the footprint; a beam's reading is clamped into [range_min,
 range_max] with +inf (no return in the aperture) reading range_max, as the planner reads it.
 Printed per resolution, aperture and footprint: MAE, median and 90th percentile of
-|reading - truth| over the seen beams, and the share of seen beams with no return in the aperture (+inf; the truth may be
-range_max too).
+|reading - truth| over the seen beams, and the share of seen beams with no return in the
+aperture (+inf; the truth may be range_max too). ``--json PATH`` also writes every row there
+(atomically).
 
 Usage: python tools/aperture_fidelity.py [--rooms 200] [--seed 0] [--noise 0.0]
                                          [--resolutions 64x4,640x480] [--json out.json]
 """
 
 import argparse
-import json
 import math
 import sys
+from pathlib import Path
 
 import hsr
 import numpy as np
-from hsr._io import atomic_write
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # tools/_bench.py, under runpy too
+import _bench  # noqa: E402
 
 R_CAM = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
 CAM_T = np.array([0.05, 0.0, 0.15])
@@ -73,6 +76,7 @@ def cast(origin, dirs, segs):
 
 
 def depth_image(segs, width, height, rng, noise):
+    """The level camera's depth image of a room (metres, 0 for no return) and its intrinsics."""
     fx = (width / 2) / math.tan(math.radians(45.0))
     cx, cy = (width - 1) / 2, (height - 1) / 2
     v, u = np.mgrid[0:height, 0:width].astype(np.float64)
@@ -88,13 +92,14 @@ def depth_image(segs, width, height, rng, noise):
     return d.astype(np.float32), (fx, fx, cx, cy)
 
 
-def main(argv=None):
+def parse_args(argv=None) -> argparse.Namespace:
+    """The command line, checked; ``resolutions`` becomes [(W, H), ...]."""
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--rooms", type=int, default=200)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--noise", type=float, default=0.0, help="depth noise std, metres")
     ap.add_argument("--resolutions", default="64x4,640x480", help="WxH, comma-separated")
-    ap.add_argument("--json", default=None)
+    ap.add_argument("--json", default=None, help="write the results to this path")
     args = ap.parse_args(argv)
     if args.rooms < 1:
         ap.error("--rooms must be >= 1")
@@ -106,14 +111,16 @@ def main(argv=None):
         ap.error("--resolutions: WxH, comma-separated, e.g. 64x4,640x480")
     if any(len(r) != 2 or min(r) < 1 for r in res):
         ap.error("--resolutions: WxH with W, H >= 1")
+    args.resolutions = res
+    return args
 
-    spec = hsr.ScanSpec.from_fov(90)
+
+def homogenizers(spec) -> dict:
+    """{(aperture in degrees, None for the whole bin; footprint): its Homogenizer}, in print
+    order."""
     T = np.eye(4)
     T[:3, :3], T[:3, 3] = R_CAM, CAM_T
-    centres = spec.angle_min + spec.angle_increment * np.arange(spec.n_beams)
-    laser_dirs = np.stack([np.cos(centres), np.sin(centres)], axis=1)
-    configs = [(a, fp) for a in APERTURES_DEG for fp in (True, False)]
-    hs = {
+    return {
         (a, fp): hsr.Homogenizer(
             spec,
             extrinsic=T,
@@ -122,8 +129,61 @@ def main(argv=None):
             aperture=None if a is None else math.radians(a),
             mark_unseen=True,
         )
-        for a, fp in configs
+        for a in APERTURES_DEG
+        for fp in (True, False)
     }
+
+
+def errors(spec, hs: dict, rooms, truths, width: int, height: int, rng, noise: float) -> tuple[dict, dict]:
+    """Per configuration: the |reading - truth| arrays of the seen beams, room by room, and
+    the count of seen beams with no return in the aperture."""
+    errs = {c: [] for c in hs}
+    empty = {c: 0 for c in hs}
+    for segs, truth in zip(rooms, truths):
+        depth, K = depth_image(segs, width, height, rng, noise)
+        for c, h in hs.items():
+            y = h.from_depth(depth, *K, footprint=c[1])
+            seen = ~np.isnan(y)
+            empty[c] += int(np.isposinf(y[seen]).sum())
+            r = np.clip(np.where(np.isposinf(y), spec.range_max, y), spec.range_min, spec.range_max)
+            errs[c].append(np.abs(r[seen] - truth[seen]))
+    return errs, empty
+
+
+def print_resolution(width: int, height: int, errs: dict, empty: dict) -> list[dict]:
+    """One resolution's table, printed; returns its rows of the JSON result."""
+    print()
+    print(f"{width}x{height} ({width} columns per 90 degrees)")
+    hdr = f"{'aperture':>12}{'footprint':>11}{'MAE m':>9}{'median m':>10}{'p90 m':>8}{'no ret':>8}"
+    print(hdr)
+    print("-" * len(hdr))
+    rows = []
+    for c in errs:
+        e = np.concatenate(errs[c])
+        name = "whole bin" if c[0] is None else f"{c[0]:g} deg"
+        row = dict(
+            aperture_deg=c[0],
+            footprint=c[1],
+            mae=float(e.mean()),
+            median=float(np.median(e)),
+            p90=float(np.percentile(e, 90)),
+            empty_share=empty[c] / max(1, e.size),
+            beams=int(e.size),
+        )
+        rows.append(row)
+        print(
+            f"{name:>12}{str(c[1]):>11}{row['mae']:>9.3f}{row['median']:>10.3f}"
+            f"{row['p90']:>8.3f}{row['empty_share']:>8.1%}"
+        )
+    return rows
+
+
+def main(argv=None):
+    args = parse_args(argv)
+    spec = hsr.ScanSpec.from_fov(90)
+    centres = spec.angle_min + spec.angle_increment * np.arange(spec.n_beams)
+    laser_dirs = np.stack([np.cos(centres), np.sin(centres)], axis=1)
+    hs = homogenizers(spec)
     rng = np.random.default_rng(args.seed)
     rooms = [random_room(rng) for _ in range(args.rooms)]
     truths = [np.minimum(cast(np.zeros(2), laser_dirs, s), spec.range_max) for s in rooms]
@@ -132,48 +192,11 @@ def main(argv=None):
         f"spec from_fov(90): {spec.n_beams} beams, camera at {CAM_T.tolist()} m"
     )
     out = {}
-    for w, hgt in res:
-        errs = {c: [] for c in configs}
-        empty = {c: 0 for c in configs}
-        for segs, truth in zip(rooms, truths):
-            depth, K = depth_image(segs, w, hgt, rng, args.noise)
-            for c in configs:
-                y = hs[c].from_depth(depth, *K, footprint=c[1])
-                seen = ~np.isnan(y)
-                empty[c] += int(np.isposinf(y[seen]).sum())
-                r = np.clip(np.where(np.isposinf(y), spec.range_max, y), spec.range_min, spec.range_max)
-                errs[c].append(np.abs(r[seen] - truth[seen]))
-        print()
-        print(f"{w}x{hgt} ({w} columns per 90 degrees)")
-        hdr = f"{'aperture':>12}{'footprint':>11}{'MAE m':>9}{'median m':>10}{'p90 m':>8}{'no ret':>8}"
-        print(hdr)
-        print("-" * len(hdr))
-        rows = []
-        for c in configs:
-            e = np.concatenate(errs[c])
-            name = "whole bin" if c[0] is None else f"{c[0]:g} deg"
-            row = dict(
-                aperture_deg=c[0],
-                footprint=c[1],
-                mae=float(e.mean()),
-                median=float(np.median(e)),
-                p90=float(np.percentile(e, 90)),
-                empty_share=empty[c] / max(1, e.size),
-                beams=int(e.size),
-            )
-            rows.append(row)
-            print(
-                f"{name:>12}{str(c[1]):>11}{row['mae']:>9.3f}{row['median']:>10.3f}"
-                f"{row['p90']:>8.3f}{row['empty_share']:>8.1%}"
-            )
-        out[f"{w}x{hgt}"] = rows
+    for w, hgt in args.resolutions:
+        errs, empty = errors(spec, hs, rooms, truths, w, hgt, rng, args.noise)
+        out[f"{w}x{hgt}"] = print_resolution(w, hgt, errs, empty)
     if args.json:
-
-        def write(tmp):
-            with open(tmp, "w") as f:
-                json.dump({"rooms": args.rooms, "seed": args.seed, "noise": args.noise, "results": out}, f, indent=2)
-
-        atomic_write(args.json, write)
+        _bench.write_json(args.json, {"rooms": args.rooms, "seed": args.seed, "noise": args.noise, "results": out})
         print(f"wrote {args.json}")
     return 0
 
