@@ -280,6 +280,32 @@ def _shown_views(client, views) -> set[str]:
     return shown
 
 
+def _slug(name: str, view_id: str) -> str:
+    """A view's name as a file name part."""
+    return re.sub(r"[^A-Za-z0-9]+", "-", name).strip("-").lower() or view_id[:8]
+
+
+def _check_hidden_tabs(client, sid, base_bp: dict, tabs, step: int, checked: set[str]) -> list[Report]:
+    """The reports of the views behind inactive tabs: each tab brought to the front in turn
+    (through the blueprint, restored afterwards); adds the views it checked to ``checked``."""
+    reports: list[Report] = []
+    for path, children in tabs:
+        active = base_bp[path]["ContainerBlueprint"].get("active_tab") or children[0]
+        for child in children:
+            if child == active:
+                continue
+            bp = {k: dict(v) for k, v in base_bp.items()}
+            bp[path] = {"ContainerBlueprint": dict(base_bp[path]["ContainerBlueprint"], active_tab=child)}
+            client.set_blueprint(bp, store_id=sid)
+            _settled_screenshot(client)
+            state = client.get_state()
+            now = _shown_views(client, state.views) - checked
+            reports += _reports(state, step, now)
+            checked |= now
+    client.set_blueprint(base_bp, store_id=sid)
+    return reports
+
+
 def capture(
     client,
     rrd: Path,
@@ -328,32 +354,21 @@ def capture(
         if views:
             for v in state.views:
                 if v.view_id in shown:
-                    slug = re.sub(r"[^A-Za-z0-9]+", "-", v.name).strip("-").lower() or v.view_id[:8]
-                    write(out / f"{name}_step{step}_{slug}.png", _settled_screenshot(client, v.view_id))
+                    write(
+                        out / f"{name}_step{step}_{_slug(v.name, v.view_id)}.png",
+                        _settled_screenshot(client, v.view_id),
+                    )
         reports += _reports(client.get_state(), step, shown)
         checked = set(shown)
         if tabs:
-            for path, children in tabs:
-                active = base_bp[path]["ContainerBlueprint"].get("active_tab") or children[0]
-                for child in children:
-                    if child == active:
-                        continue
-                    bp = {k: dict(v) for k, v in base_bp.items()}
-                    bp[path] = {"ContainerBlueprint": dict(base_bp[path]["ContainerBlueprint"], active_tab=child)}
-                    client.set_blueprint(bp, store_id=sid)
-                    _settled_screenshot(client)
-                    state = client.get_state()
-                    now = _shown_views(client, state.views) - checked
-                    reports += _reports(state, step, now)
-                    checked |= now
-            client.set_blueprint(base_bp, store_id=sid)
+            reports += _check_hidden_tabs(client, sid, base_bp, tabs, step, checked)
         unchecked = [v.name for v in client.get_state().views if v.view_id not in checked]
         if unchecked:
             print(f"step {step}: views never drawn, not checked: {unchecked}", file=sys.stderr)
     return files, reports
 
 
-def main(argv: list[str] | None = None) -> int:
+def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p = argparse.ArgumentParser(
         description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter
     )
@@ -375,18 +390,44 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--rerun", default=None, help="the rerun binary (default: beside this Python, or PATH)")
     p.add_argument("--log", default=None, help="write the viewer's own log here")
     p.add_argument("--check", action="store_true", help="only start the viewer: exit 0 if it runs here, else 3")
-    a = p.parse_args(argv)
+    return p.parse_args(argv)
+
+
+def check_args(a: argparse.Namespace) -> tuple[tuple[int, int], list[int], Path | None]:
+    """(window size, steps, the recording or None with --check); ValueError naming the
+    argument when one is off."""
+    size = parse_size(a.size)
+    steps = parse_steps(a.steps)
+    if a.max_size is not None and not 64 <= a.max_size <= 8192:
+        raise ValueError(f"--max-size must be in 64..8192 pixels, got {a.max_size}")
+    if a.check:
+        return size, steps, None
+    if not a.rrd:
+        raise ValueError("rrd: a recording is required (or --check)")
+    rrd = Path(a.rrd)
+    if not rrd.is_file():
+        raise ValueError(f"rrd: no such file: {rrd}")
+    return size, steps, rrd
+
+
+def print_outcome(files: list[Path], reports: list[Report], seconds: float) -> int:
+    """The files on stdout, every report and a summary on stderr; the exit status."""
+    for f in files:
+        print(f)
+    for r in reports:
+        print(("ERROR " if r.severity == "error" else "warning ") + str(r), file=sys.stderr)
+    errors = [r for r in reports if r.severity == "error"]
+    print(
+        f"{len(files)} screenshots, {len(errors)} view errors, {len(reports) - len(errors)} warnings, {seconds:.1f} s",
+        file=sys.stderr,
+    )
+    return EXIT_VIEW_ERRORS if errors else EXIT_OK
+
+
+def main(argv: list[str] | None = None) -> int:
+    a = parse_args(argv)
     try:
-        size = parse_size(a.size)
-        steps = parse_steps(a.steps)
-        if a.max_size is not None and not 64 <= a.max_size <= 8192:
-            raise ValueError(f"--max-size must be in 64..8192 pixels, got {a.max_size}")
-        if not a.check:
-            if not a.rrd:
-                raise ValueError("rrd: a recording is required (or --check)")
-            rrd = Path(a.rrd)
-            if not rrd.is_file():
-                raise ValueError(f"rrd: no such file: {rrd}")
+        size, steps, rrd = check_args(a)
     except ValueError as e:
         print(f"error: {e}", file=sys.stderr)
         return EXIT_USAGE
@@ -421,17 +462,7 @@ def main(argv: list[str] | None = None) -> int:
         # Not a view error: keep exit status 1 for those.
         print(f"the viewer failed during the run: {type(e).__name__}: {e}", file=sys.stderr)
         return EXIT_VIEWER_FAILED
-    for f in files:
-        print(f)
-    for r in reports:
-        print(("ERROR " if r.severity == "error" else "warning ") + str(r), file=sys.stderr)
-    errors = [r for r in reports if r.severity == "error"]
-    print(
-        f"{len(files)} screenshots, {len(errors)} view errors, "
-        f"{len(reports) - len(errors)} warnings, {time.monotonic() - t0:.1f} s",
-        file=sys.stderr,
-    )
-    return EXIT_VIEW_ERRORS if errors else EXIT_OK
+    return print_outcome(files, reports, time.monotonic() - t0)
 
 
 if __name__ == "__main__":
