@@ -9,7 +9,8 @@ holds the paired differences, repeat r of training seed k of each run on the sam
 sequence). Prints two markdown tables in Table 3's shape: --other's median over seeds /
 IQM [95 % CI], and the paired IQM difference --other minus --base with its 95 % CI
 (* = the interval excludes 0). Cells whose jobs both runs share (the laser's own policy; the
-rig's, whose estimator never runs) are marked "shared".
+rig's, whose estimator never runs) are marked "shared". Writes nothing (docs/results/
+discussion.md holds the tables as printed, tests/test_docs_tables.py checks it).
 """
 
 from __future__ import annotations

@@ -11,7 +11,10 @@ A second table puts the chosen setting on every sensor: docs/results/recipes/SEN
 (evaluation seed 0) against the same sensor's own-policy cell of docs/results (Table 3, trained
 without it) and the paper's Table 3.
 
-    python tools/recipe_table.py
+    python tools/recipe_table.py [--baseline TAG]
+
+Prints the two markdown tables (docs/results/recipes/README.md holds them as printed,
+tests/test_docs_tables.py checks it); writes nothing.
 """
 
 from __future__ import annotations
@@ -24,7 +27,6 @@ from hsr import stats
 from hsr.names import SENSORS
 from hsr.reproduce import Protocol
 from hsr.reproduce.report import PAPER_TABLE3
-from hsr.rl.agent import updates_due
 
 RESULTS = Path(__file__).resolve().parent.parent / "docs" / "results"
 ROOT = RESULTS / "recipes"
@@ -110,6 +112,8 @@ def pooled(cells: list[dict]) -> list[list[float]]:
 
 def describe(protocol: dict) -> tuple[str, int, int]:
     """(name, replayed transitions per environment step, gradient updates in training)."""
+    from hsr.rl.agent import updates_due
+
     pr = Protocol(recipe=protocol["recipe"], ddqn=protocol.get("ddqn") or {}, train_steps=protocol["train_steps"])
     cfg = pr.config(0)
     name = f"`{protocol['recipe']}`"
@@ -180,15 +184,9 @@ def sensors_table() -> None:
         print("| " + " | ".join(cols) + " |")
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description="the recipe tables of docs/results/recipes/README.md")
-    parser.add_argument(
-        "--baseline",
-        default=BASELINE,
-        choices=TAGS,
-        help=f"the folder every row of the first table is paired against (default {BASELINE})",
-    )
-    baseline = parser.parse_args(argv).baseline
+def recipes_table(baseline: str) -> None:
+    """Every recipe folder that was run: its settings, evaluation seed 0's columns and the
+    validation seeds' columns, each paired against ``baseline``."""
     base0 = laser_cell(ROOT / baseline)
     base = {s: c for s, folder in VALIDATION.items() if (c := laser_cell(folder / baseline)) is not None}
     seeds = " / ".join(map(str, VALIDATION))
@@ -206,6 +204,21 @@ def main(argv: list[str] | None = None) -> int:
         name, replayed, updates = describe(found[0]["protocol"])
         cols = reported(tag, base0, baseline) + validation(tag, base, baseline)
         print(f"| {name} | {replayed} | {updates:,} | " + " | ".join(cols) + " |")
+
+
+def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(description="the recipe tables of docs/results/recipes/README.md")
+    parser.add_argument(
+        "--baseline",
+        default=BASELINE,
+        choices=TAGS,
+        help=f"the folder every row of the first table is paired against (default {BASELINE})",
+    )
+    return parser.parse_args(argv)
+
+
+def main(argv: list[str] | None = None) -> int:
+    recipes_table(parse_args(argv).baseline)
     print()
     sensors_table()
     return 0

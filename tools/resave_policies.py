@@ -4,18 +4,20 @@
 
 Each file is read with every check (an older version too), written back atomically, read
 again, and its weights compared bit for bit with the original; a file already in the current
-format is left alone. Prints one line per file.
+format is left alone. Prints one line per file; stops with a message naming the file when
+one does not read back the same.
 """
 
 from __future__ import annotations
 
-import sys
-
-import torch
-from hsr.rl.policy import POLICY_FORMAT, POLICY_VERSION, load_policy_file, save_versioned
+import argparse
 
 
 def resave(path: str) -> str:
+    """Re-saves one policy file in the current format; returns the line to print."""
+    import torch
+    from hsr.rl.policy import POLICY_FORMAT, POLICY_VERSION, load_policy_file, save_versioned
+
     head = torch.load(path, map_location="cpu", weights_only=True)
     if isinstance(head, dict) and head.get("version") == POLICY_VERSION:
         load_policy_file(path)  # verifies the checksum
@@ -33,8 +35,13 @@ def resave(path: str) -> str:
     return f"{path}: version {head.get('version')} -> {POLICY_VERSION}, weights bit-identical"
 
 
-if __name__ == "__main__":
-    if len(sys.argv) < 2:
-        raise SystemExit(__doc__)
-    for p in sys.argv[1:]:
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("paths", nargs="+", metavar="POLICY", help="policy files (.pt), re-saved in place")
+    for p in ap.parse_args(argv).paths:
         print(resave(p))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

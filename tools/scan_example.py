@@ -5,7 +5,9 @@
 Writes, with tests/io_logs.py (rosbags, straight from the simulator), a ROS 2 log of the stage
 world: one noise-free 90-degree depth camera (64 x 4, 16UC1), CameraInfo, /tf_static, odometry
 and the exact 360-ray laser; converts it with hsr.io.convert and prints the report (the
-figures docs/io.md quotes). The two-camera line uses two 120-degree cameras, front and back.
+figures docs/io.md quotes): per run, its scans and the MAE and median of each group of
+slots. The two-camera run uses two 120-degree cameras, front and back. Writes only into a
+temporary folder.
 """
 
 from __future__ import annotations
@@ -16,20 +18,24 @@ import sys
 import tempfile
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
-
-import io_logs as L  # noqa: E402
-from hsr.io import ScanConfig, convert  # noqa: E402
-from hsr.names import DEFAULT_SETUP, ESTIMATORS, LAYOUTS, SETUPS  # noqa: E402
+from hsr.names import DEFAULT_SETUP, ESTIMATORS, LAYOUTS, SETUPS
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser()
+def parse_args(argv=None) -> argparse.Namespace:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--frames", type=int, default=12)
     ap.add_argument("--preset", choices=SETUPS, default=DEFAULT_SETUP, help="the camera setup (hsr.names.SETUPS)")
     ap.add_argument("--layout", choices=LAYOUTS, default=None, help="over the preset's")
     ap.add_argument("--estimator", choices=ESTIMATORS, default=None, help="over the preset's")
-    a = ap.parse_args()
+    return ap.parse_args(argv)
+
+
+def main(argv=None) -> None:
+    a = parse_args(argv)
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+    import io_logs as L
+    from hsr.io import ScanConfig, convert
+
     setup = SETUPS[a.preset]._replace(**{k: v for k, v in (("layout", a.layout), ("estimator", a.estimator)) if v})
     runs = {
         "one 90-degree camera": ([L.Camera("camera", 90.0)], ("/camera/depth/image_raw",)),

@@ -4,7 +4,8 @@
 
 Reads ``metrics.csv`` written by ``hsr train``; prints, for each block of environment
 steps, the goals, the collisions, the success rate goals/(goals+collisions) and the epsilon
-at the block's end, plus per-goal totals (the paper's Fig. 9) with ``--per-goal``.
+at the block's end (``--markdown``: as a markdown table), plus per-goal totals (the paper's
+Fig. 9) with ``--per-goal``. Writes nothing.
 """
 
 from __future__ import annotations
@@ -14,6 +15,8 @@ import csv
 
 
 def blocks(rows: list[dict], block: int) -> list[dict]:
+    """The metrics rows (one per episode) summed per ``block`` environment steps, each with its
+    success rate."""
     out, cur, start = [], None, 0
     for r in rows:
         step = int(r["step"])
