@@ -1347,20 +1347,29 @@ def test_footprint_threads_identical():
         assert np.array_equal(r[0], res[0][0]) and np.array_equal(r[1], res[0][1])
 
 
-def ref_footprint(depth, fx, fy, cx, cy, ref, T, zmin, zmax, aperture=None, margin=1e-7):
+def ref_footprint(depth, fx, fy, cx, cy, ref, T, zmin, zmax, aperture=None, margin=1e-7, min_depth=None):
     """The footprint rule (docs/method.md) in float64 numpy, from angles on the circle: a valid
     pixel whose centre passes the height and range filters puts its range in the centre's beam
     (if the centre is in that beam's aperture); per side, its edge u +- 1/2 at the same depth,
     at range re = max(hypot, range_min) <= range_max, reaches every other beam whose aperture
     arc meets the arc from the centre's azimuth to the edge's (the shorter way round), which
     takes re. Two arcs meet when their midpoints are at most the sum of their half-lengths
-    apart. Returns (scan, generic): generic is False for the pixels within ``margin`` (rad,
-    relative for ranges) of a decision boundary, which the caller invalidates."""
+    apart. With ``min_depth``, a too-close pixel (depth in (0, min_depth), or -inf placed at
+    min_depth on its ray) whose centre passes the height filter (the range band does not apply)
+    marks the centre's beam and every beam its edges reach the same way; a marked beam with no
+    valid return reads -inf. Returns (scan, generic): generic is False for the pixels within
+    ``margin`` (rad, relative for ranges) of a decision boundary, which the caller invalidates."""
     d = np.asarray(depth, np.float64)
     H, W = d.shape
     v, u = np.mgrid[0:H, 0:W].astype(np.float64)
     with np.errstate(invalid="ignore"):
-        valid = (np.isfinite(d) & (d > 0)).ravel()
+        if min_depth is None:
+            close = np.zeros(d.shape, bool)
+        else:
+            close = ((d > 0) & (d < min_depth)) | (d == -np.inf)
+            d = np.where(d == -np.inf, min_depth, d)
+        valid = (np.isfinite(d) & (d > 0) & ~close).ravel()
+    close = close.ravel()
     dd, uu, vv = d.ravel(), u.ravel(), v.ravel()
 
     def robot(du):
@@ -1369,22 +1378,25 @@ def ref_footprint(depth, fx, fy, cx, cy, ref, T, zmin, zmax, aperture=None, marg
 
     q = robot(0.0)
     rc = np.hypot(q[:, 0], q[:, 1])
-    keep = valid & (q[:, 2] >= zmin) & (q[:, 2] <= zmax) & (rc >= ref.rmin) & (rc <= ref.rmax)
+    band = (q[:, 2] >= zmin) & (q[:, 2] <= zmax)
+    keep = valid & band & (rc >= ref.rmin) & (rc <= ref.rmax)
+    mark = close & band
     phi = np.arctan2(q[:, 1], q[:, 0])
     centres = ref.amin + ref.inc * np.arange(ref.n)
     half_beam = ref.inc / 2 if aperture is None else min(aperture, ref.inc / 2)
     to_centre = np.abs(np.remainder(phi[:, None] - centres[None, :] + math.pi, TWO_PI) - math.pi)
     bc = np.where((to_centre <= half_beam).any(axis=1), to_centre.argmin(axis=1), -1)
-    generic = ~valid | (
+    generic = ~(valid | close) | (
         (np.abs(to_centre - half_beam) > margin).all(axis=1)
         & (np.abs(q[:, 2] - zmin) > margin)
         & (np.abs(q[:, 2] - zmax) > margin)
-        & (np.abs(rc - ref.rmin) > margin * ref.rmin)
-        & (np.abs(rc - ref.rmax) > margin * ref.rmax)
+        & (close | ((np.abs(rc - ref.rmin) > margin * ref.rmin) & (np.abs(rc - ref.rmax) > margin * ref.rmax)))
     )
     out = np.full(ref.n, np.inf)
     hit = keep & (bc >= 0)
     np.minimum.at(out, bc[hit], rc[hit])
+    marked = np.zeros(ref.n, bool)
+    marked[bc[mark & (bc >= 0)]] = True
     for du in (-0.5, 0.5):
         pe = robot(du)
         re = np.maximum(np.hypot(pe[:, 0], pe[:, 1]), ref.rmin)
@@ -1395,7 +1407,11 @@ def ref_footprint(depth, fx, fy, cx, cy, ref, T, zmin, zmax, aperture=None, marg
         meets = (gap <= reach) & (np.arange(ref.n)[None, :] != bc[:, None])
         side_ok = keep & (re <= ref.rmax)
         out = np.minimum(out, np.where(meets & side_ok[:, None], re[:, None], np.inf).min(axis=0))
-        generic &= ~keep | ((np.abs(gap - reach) > margin).all(axis=1) & (np.abs(re - ref.rmax) > margin * ref.rmax))
+        marked |= (meets & mark[:, None]).any(axis=0)
+        generic &= ~(keep | mark) | (
+            (np.abs(gap - reach) > margin).all(axis=1) & (~keep | (np.abs(re - ref.rmax) > margin * ref.rmax))
+        )
+    out[marked & np.isposinf(out)] = -np.inf
     return out.astype(np.float32), generic.reshape(H, W)
 
 
@@ -1427,6 +1443,104 @@ def test_footprint_matches_numpy_reference(spec_name, res, aperture):
         plain = h.from_depth(d, fx, fy, cx, cy, footprint=False)
         informative += int((out != plain).sum())  # beams the edges reached or brought nearer
     assert informative > 0
+
+
+@pytest.mark.parametrize("aperture", [None, 0.3], ids=["bin", "aperture"])
+@pytest.mark.parametrize("spec_name", ["fov90", "laser24", "fine", "wrap"])
+@pytest.mark.parametrize("res", [(3, 5), (8, 24)])
+def test_footprint_too_close_matches_numpy_reference(spec_name, res, aperture):
+    """footprint=True with min_depth against the rule in numpy (ref_footprint): too-close
+    pixels, nearer than min_depth and REP-117's -inf, scattered and in whole columns, mark every
+    beam their extent reaches, as a valid pixel's extent gives those beams its range; valid
+    returns still win. Coarse images and random poses as in the test above."""
+    rng = np.random.default_rng(seed_of("fp_close", spec_name, res, aperture))
+    spec, ref = get_spec(spec_name)
+    ap = None if aperture is None else aperture * ref.inc
+    H, W = res
+    md = 0.4
+    reached = marked = 0
+    for rep in range(4):
+        fx, fy, cx, cy = intrinsics(H, W, hfov_deg=float(rng.uniform(60, 150)))
+        yaw = (ref.amin + ref.amax) / 2 + rng.uniform(-1.2, 1.2)
+        T = rigid(rot(yaw, rng.uniform(-0.2, 0.2), rng.uniform(-0.2, 0.2)) @ R_CAM, rng.uniform(-0.3, 0.3, 3))
+        h = hsr.Homogenizer(spec, extrinsic=T, min_height=-0.3, max_height=0.8, aperture=ap, min_depth=md)
+        d = scene_depth(rng, H, W, fx, fy, cx, cy)
+        d[rng.random(d.shape) < 0.3] = -np.inf
+        near = rng.random(d.shape) < 0.2
+        d[near] = rng.uniform(0.05, md, near.sum())
+        if rep % 2:
+            d[:, rng.integers(0, W, max(1, W // 3))] = -np.inf
+        _, generic = ref_footprint(d, fx, fy, cx, cy, ref, T, -0.3, 0.8, ap, min_depth=md)
+        d[~generic] = 0.0
+        expected, _ = ref_footprint(d, fx, fy, cx, cy, ref, T, -0.3, 0.8, ap, min_depth=md)
+        out = h.from_depth(d, fx, fy, cx, cy, footprint=True)
+        np.testing.assert_array_equal(np.isneginf(out), np.isneginf(expected))
+        np.testing.assert_array_equal(np.isposinf(out), np.isposinf(expected))
+        np.testing.assert_allclose(out, expected, rtol=1e-6)
+        plain = h.from_depth(d, fx, fy, cx, cy, footprint=False)
+        reached += int((np.isneginf(out) & np.isposinf(plain)).sum())  # marked by an edge only
+        marked += int(np.isneginf(out).sum())
+    assert marked > 0
+    if res == (3, 5):  # pixels wider than the beams: some beams hold no pixel centre
+        assert reached > 0
+
+
+def dtl_camera():
+    """depthimage_to_laserscan's test camera (test/DepthImageToLaserScanTest.cpp: 640 x 480,
+    fx = fy = 570.3422241210938, cx = 314.5, cy = 235.5, range 0.45-10 m) and its scan layout:
+    one beam per column, from column W - 1's azimuth to column 0's, evenly spaced."""
+    W, H = 640, 480
+    fx, cx, cy = 570.3422241210938, 314.5, 235.5
+    amax, amin = math.atan2(cx, fx), -math.atan2(W - 1 - cx, fx)
+    return (H, W, fx, fx, cx, cy), Ref(amin, amax, (amax - amin) / (W - 1), 0.45, 10.0)
+
+
+def coarse_camera():
+    """8 columns over 90 degrees against 1-degree beams over +-60 degrees: each column spans
+    about 11 beams, and the beams beyond +-45 degrees are outside the view."""
+    W, H = 8, 4
+    fx, fy, cx, cy = intrinsics(H, W)
+    return (H, W, fx, fy, cx, cy), Ref(-math.radians(60), math.radians(60), math.radians(1), 0.12, 3.5)
+
+
+@pytest.mark.parametrize("camera", [dtl_camera, coarse_camera], ids=["dtl", "coarse"])
+@pytest.mark.parametrize("image", ["f32_minus_inf", "f64_minus_inf", "f32_near", "u16_near"])
+def test_footprint_too_close_image_marks_every_beam_its_columns_cover(camera, image):
+    """depthimage_to_laserscan's -inf test (testNegativeInf: every pixel -inf, no positive range
+    allowed) with min_depth, and the same image too close in metres: every beam whose bin the
+    columns' horizontal extent overlaps reads -inf (too close, REP-117), never +inf (free
+    space); the beams beyond it stay +inf. A level camera at the robot's origin: column u's
+    edges u +- 1/2 are at azimuth -atan((u +- 1/2 - cx) / fx), so the extent is closed form.
+    Beams holding no pixel centre (narrower than a column) are what the footprint must cover."""
+    (H, W, fx, fy, cx, cy), ref = camera()
+    spec = hsr.ScanSpec(ref.amin, ref.amax, ref.inc, ref.rmin, ref.rmax)
+    assert spec.n_beams == ref.n
+    md = 0.45
+    scale = 1.0
+    if image == "f32_minus_inf":
+        d = np.full((H, W), -np.inf, np.float32)
+    elif image == "f64_minus_inf":
+        d = np.full((H, W), -np.inf)
+    elif image == "f32_near":
+        d = np.full((H, W), 0.2, np.float32)
+    else:
+        d, scale = np.full((H, W), 200, np.uint16), 0.001
+    h = hsr.Homogenizer(spec, extrinsic=rigid(R_CAM, [0.0, 0.0, 0.0]), min_depth=md)
+    lo, hi = -math.atan((W - 0.5 - cx) / fx), math.atan((cx + 0.5) / fx)
+    centres = ref.amin + ref.inc * np.arange(ref.n)
+    overlap = np.minimum(hi, centres + ref.inc / 2) - np.maximum(lo, centres - ref.inc / 2)
+    covered, outside = overlap > 1e-6, overlap < -1e-6
+    has_centre = np.zeros(ref.n, bool)
+    has_centre[ref.beam(-np.arctan((np.arange(W) - cx) / fx))] = True
+    assert (covered & ~has_centre).sum() >= (22 if camera is dtl_camera else 50)
+    out = h.from_depth(d, fx, fy, cx, cy, depth_scale=scale)
+    np.testing.assert_array_equal(np.flatnonzero(np.isposinf(out[covered])), [])
+    assert np.isneginf(out[covered]).all()
+    assert np.isposinf(out[outside]).all()
+    # without the footprint, the beams without a pixel centre are free space, as in
+    # depthimage_to_laserscan's own one-column-per-beam reading
+    plain = h.from_depth(d, fx, fy, cx, cy, depth_scale=scale, footprint=False)
+    np.testing.assert_array_equal(np.isneginf(plain), has_centre)
 
 
 def one_pixel_footprint(spec, centre, half, depth=2.0, aperture=None, per_pixel=False):
@@ -2149,9 +2263,12 @@ def test_too_close_wall_reads_minus_inf():
     wall = np.full((H, W), 0.1)
     for fp in (False, True):
         out = h.from_depth(wall, fx, fy, cx, cy, footprint=fp)
-        seen = out[:7]  # beam 7 (50.7 degrees) is outside the 45-degree half-view
+        seen = out[:7]
         assert np.isneginf(seen).all(), out
-        assert np.isposinf(out[7])
+        # beam 7 (50.7 degrees, its bin from 44.3) holds no pixel centre (the view ends at 45):
+        # +inf without the footprint; with it, column 0's left edge at 45 degrees reaches the
+        # bin and marks it too close (as a valid wall's pixel gives it its edge's range)
+        assert np.isneginf(out[7]) if fp else np.isposinf(out[7])
     # the paper's reading (no min_depth): the wall's middle, nearer than range_min (0.12 m),
     # reads +inf, "nothing there" (what the too-close state fixes)
     plain = hsr.Homogenizer(spec, extrinsic=R_only).from_depth(wall, fx, fy, cx, cy)

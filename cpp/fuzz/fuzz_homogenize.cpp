@@ -1,7 +1,9 @@
 // libFuzzer target: ScanSpec, Homogenizer (points of both precisions, any strides inside the
-// buffer) and from_depth (every depth type, footprint on and off). Bad arguments must end in
-// std::invalid_argument; anything else (a crash, a sanitizer report) is a finding.
+// buffer) and from_depth (every depth type, footprint on and off), with and without the options
+// (aperture, min_depth, mark_unseen). Bad arguments must end in std::invalid_argument; anything
+// else (a crash, a sanitizer report) is a finding.
 #include <cstdint>
+#include <optional>
 #include <stdexcept>
 #include <vector>
 
@@ -56,6 +58,20 @@ void depth(hsr_fuzz::Input& in, const hsr::Homogenizer& h) {
   h.from_depth(d, K, in.byte() & 1, out.data());
 }
 
+// An operation byte of kWithOptions or more runs its call on a Homogenizer with options drawn
+// from the bytes after it; below, on the plain one (no regression input holds such a byte, so
+// they replay as they were found).
+constexpr std::uint8_t kWithOptions = 240;
+
+hsr::HomogenizerOptions options(hsr_fuzz::Input& in) {
+  hsr::HomogenizerOptions o;
+  const std::uint8_t f = in.byte();
+  if (f & 1) o.aperture = in.real();
+  if (f & 2) o.min_depth = in.real();
+  o.mark_unseen = (f & 4) != 0;
+  return o;
+}
+
 }  // namespace
 
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
@@ -67,9 +83,14 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
     if (in.byte() & 1) {
       for (int i = 0; i < 3; ++i) T(i, 3) = in.real();
     }
-    const hsr::Homogenizer h(spec, T, in.real(), in.real(), 1);
+    const double zmin = in.real(), zmax = in.real();
+    const hsr::Homogenizer plain(spec, T, zmin, zmax, 1);
     while (!in.empty()) {
-      switch (in.byte() % 5) {
+      const std::uint8_t op = in.byte();
+      std::optional<hsr::Homogenizer> with;
+      if (op >= kWithOptions) with.emplace(spec, T, zmin, zmax, 1, options(in));
+      const hsr::Homogenizer& h = with ? *with : plain;
+      switch (op % 5) {
         case 0:
           points<float>(in, h);
           break;

@@ -1309,23 +1309,26 @@ void Homogenizer::from_depth(const DepthView<T>& D, const PinholeIntrinsics& K, 
               else
                 bin.template classify<true, kSimd, false>(m, X, Y, Z, hw, nullptr, idx, r);
               bin.scatter(m, idx, r, bins, [&](int j, float* o) {
-                // The centre, exactly; a too-close pixel stops there. Then, per side, every beam
-                // whose aperture the segment from the centre to that edge of the pixel reaches
-                // takes the edge's range (the nearer side wins), except the centre's own beam
-                // when the centre is in its aperture; an edge beyond range_max reaches nothing
-                // (footprint=False has no point there either).
+                // The centre, exactly. Then, per side, every beam whose aperture the segment
+                // from the centre to that edge of the pixel reaches takes the edge's range (the
+                // nearer side wins), except the centre's own beam when the centre is in its
+                // aperture; an edge beyond range_max reaches nothing (footprint=False has no
+                // point there either). A too-close pixel's edges mark the beams they reach too
+                // close instead: the range band does not apply to it, and any valid return in
+                // those beams still wins.
                 const double phi_c = std::atan2(double(Y[j]), double(X[j]));
                 const int bc = beam_index(phi_c);
                 if (bc >= 0) Binner<C>::keep_min(o, bc, r[j]);
-                if (tc[j] != C(0) && too_close) return;
+                const bool close = too_close && tc[j] != C(0);
                 const double fc = spec_.offset(phi_c) / inc;  // in [0, turn)
                 if (!std::isfinite(fc)) return;
                 const Eigen::Index u = cols[c0 + j];
                 const double a = std::min(ap, 0.5);
                 for (int side = 0; side < 2; ++side) {
                   const Eigen::Vector3d pe = double(d[j]) * (tab.edge.col(u + side) + rowd) + t;
-                  const double re = std::max(std::hypot(pe.x(), pe.y()), spec_.range_min());
-                  if (!(re <= spec_.range_max())) continue;  // also NaN
+                  const double re = close ? double(kTooCloseValue)
+                                          : std::max(std::hypot(pe.x(), pe.y()), spec_.range_min());
+                  if (!close && !(re <= spec_.range_max())) continue;  // also NaN
                   // The edge's position is its point's (beam_index floors the same offset / inc):
                   // an edge exactly on a bin edge reaches the beam its azimuth is in, not one that
                   // a rounding of fc + dphi / inc happens to give (issue 17).

@@ -481,7 +481,10 @@ TEST_CASE(depth_too_close_wall_reads_minus_inf) {
     h.from_depth(dv, K, fp, out.data());
     plain.from_depth(dv, K, fp, ref.data());
     for (int i = 0; i < 7; ++i) CHECK(std::isinf(out[i]) && out[i] < 0);
-    CHECK(std::isinf(out[7]) && out[7] > 0);  // 50.7 degrees: outside the 45-degree half-view
+    // Beam 7 (50.7 degrees, its bin from 44.3) holds no pixel centre (the view ends at 45):
+    // +inf without the footprint; with it, column 0's left edge at 45 degrees reaches the bin
+    // and marks it too close, as it gives a valid wall's pixel's edge range there.
+    CHECK(std::isinf(out[7]) && (fp ? out[7] < 0 : out[7] > 0));
     for (int i = 1; i < 6; ++i) CHECK(ref[i] == kInf);
   }
   // One valid return wins over the too-close pixels of its beam.
@@ -490,6 +493,40 @@ TEST_CASE(depth_too_close_wall_reads_minus_inf) {
   h.from_depth(dense_depth(depth, H, W), K, false, out.data());
   const int b = closed_form_beam(s, -std::atan((16 - K.cx) / K.fx));
   CHECK_NEAR(out[b], std::hypot(1.0, (16 - K.cx) / K.fx), 1e-6);
+}
+
+TEST_CASE(depth_footprint_marks_too_close_narrow_beams) {
+  // The 8-beam, 4-column view of depth_footprint_fills_narrow_beams, too close: a wall 0.1 m
+  // ahead (float and 100 mm in uint16, the column sweep) and REP-117's -inf, min_depth 0.2.
+  // The columns' extents cover all 8 beams, so with the footprint every beam reads -inf;
+  // without it, the 4 beams holding no pixel centre read +inf.
+  const int W = 4, H = 3;
+  const double fx = (W / 2.0) / std::tan(kPi / 4);
+  const hsr::PinholeIntrinsics K{fx, fx, (W - 1) / 2.0, (H - 1) / 2.0};
+  const ScanSpec s(-kPi / 4 + kPi / 32, kPi / 4 - kPi / 32, kPi / 16, 0.1, 5.0);
+  hsr::HomogenizerOptions o;
+  o.min_depth = 0.2;
+  const Homogenizer h(s, camera_extrinsic(0.0), -1.0, 1.0, 1, o);
+  const std::vector<float> near(W * H, 0.1f), marks(W * H, -kInf);
+  const std::vector<std::uint16_t> mm(W * H, 100);
+  hsr::DepthView<std::uint16_t> dmm;
+  dmm.data = mm.data();
+  dmm.rows = H;
+  dmm.cols = W;
+  dmm.row_stride = W;
+  dmm.scale = 0.001;
+  for (bool fp : {false, true}) {
+    std::vector<std::vector<float>> outs(3, std::vector<float>(s.n_beams()));
+    h.from_depth(dense_depth(near, H, W), K, fp, outs[0].data());
+    h.from_depth(dense_depth(marks, H, W), K, fp, outs[1].data());
+    h.from_depth(dmm, K, fp, outs[2].data());
+    for (const auto& out : outs) {
+      int minus = 0, plus = 0;
+      for (float x : out) minus += x == -kInf, plus += x == kInf;
+      CHECK(minus == (fp ? 8 : 4));
+      CHECK(plus == (fp ? 0 : 4));
+    }
+  }
 }
 
 TEST_CASE(aperture_closed_form) {

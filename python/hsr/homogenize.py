@@ -158,7 +158,8 @@ class Homogenizer:
         extrinsic. With ``footprint`` each pixel also covers its horizontal extent u +- 1/2 at
         its depth, so beams narrower than the pixel spacing are not left empty (beams reached
         only by a pixel's edge take that edge's range; an edge beyond range_max reaches
-        nothing); see docs/method.md. Per-column tables are computed on the first call for an
+        nothing; a too-close pixel's edges mark the beams they reach too close, -inf); see
+        docs/method.md. Per-column tables are computed on the first call for an
         image size and intrinsics and reused while they stay the same. ``fx``, ``fy`` and
         ``depth_scale`` must be finite, > 0 and normal float32 values, ``cx`` and ``cy`` finite
         within float32 range (the kernels hold them as float32); else a ValueError names them.
