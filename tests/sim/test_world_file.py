@@ -104,13 +104,74 @@ def test_yaml_and_json_give_the_same_world(tmp_path):
         ({"goals": [[1, 0], [1, 2, 3]]}, "goals[1]: must be 2 finite numbers"),
         ({"start": [0, 0]}, "start: must be 3 finite numbers"),
         ({"obstacles": []}, "obstacles: unknown field"),
-        ({"cylinders": [{"center": [1.0, 0.1], "radius": 0.2}]}, "goals[0] = (1.0, 0.0) has clearance"),
+        # inside the cylinder: 0.1 m from its centre, radius 0.2
+        ({"cylinders": [{"center": [1.0, 0.1], "radius": 0.2}]}, "goals[0] has clearance -0.100 m at (1, 0)"),
     ],
 )
 def test_bad_fields_are_named(tmp_path, patch, message):
     p = _write(tmp_path, {**BASE, **patch})
     with pytest.raises((ValueError, TypeError), match="^" + re.escape(f"world file {p}: ") + ".*" + re.escape(message)):
         World.from_file(p)
+
+
+@pytest.mark.parametrize(
+    "patch,message",
+    [
+        # far outside: the clearance to the walls' outer faces is positive again (10.6 m)
+        ({"goals": [[10, 10], [-1.5, -1.5]]}, "goals[0] is outside the arena at (10, 10)"),
+        ({"goals": [[1, 0], [-1.5, 2.6]]}, "goals[1] is outside the arena at (-1.5, 2.6)"),
+        ({"goals": [[1, 0], [2.55, 0]]}, "goals[1] is outside the arena at (2.55, 0)"),  # in the wall
+        ({"goals": [[1, 0], [-1, 0]], "start": [-10, 0, 0]}, "start is outside the arena at (-10, 0)"),
+        ({"arena": {"size": 3}, "goals": [[1, 0], [-1, 1.6]]}, "goals[1] is outside the arena at (-1, 1.6)"),
+        # inside an obstacle: minus the depth to the nearest face
+        (
+            {"boxes": [{"center": [-1.0, 0.5], "size": [0.4, 1.4, 0.5]}]},
+            "goals[1] has clearance -0.200 m at (-1, 0), below goal_clearance = 0.3 m",
+        ),
+        (
+            {"cylinders": [{"center": [0.1, 0.0], "radius": 0.25}]},
+            "start has clearance -0.150 m at (0, 0), below start_clearance = 0.5 m",
+        ),
+    ],
+)
+def test_goal_or_start_outside_the_arena_or_in_an_obstacle_is_refused(tmp_path, patch, message):
+    """The arena's interior is [-size/2, size/2]^2 (2.5 m by default): a goal or the start at
+    or beyond it, or inside an obstacle, is refused naming the file, the field and the index."""
+    p = _write(tmp_path, {**BASE, **patch})
+    with pytest.raises(ValueError, match="^" + re.escape(f"world file {p}: {message}")):
+        World.from_file(p)
+
+
+def test_goals_inside_a_larger_arena_load(tmp_path):
+    # the positions refused above are inside an arena 22 m wide
+    p = _write(tmp_path, {"arena": {"size": 22}, "goals": [[10, 10], [-1.5, 2.6]], "start": [-10, 0, 0]})
+    w = World.from_file(p)
+    assert w.half_size == 11 and w.goals == ((10.0, 10.0), (-1.5, 2.6)) and w.start == (-10.0, 0.0, 0.0)
+
+
+def test_world_file_and_reset_refuse_the_same_start(tmp_path):
+    """One check serves the world file's start and reset's start_pose: the positions a world file
+    refuses as its start are refused by reset(options={"start_pose": ...}), with the same rule
+    (only the clearance threshold differs: start_clearance, collision_distance)."""
+    from hsr.sim import NavEnv
+
+    env = NavEnv("laser", world=World.empty())
+    try:
+        for x, y in [(10.0, 10.0), (-2.5, 0.0), (0.0, 2.6)]:
+            with pytest.raises(ValueError, match=re.escape(f"start is outside the arena at ({x:g}, {y:g})")):
+                World.from_file(_write(tmp_path, {**BASE, "start": [x, y, 0.0]}))
+            with pytest.raises(
+                ValueError, match=re.escape(f"options['start_pose'] is outside the arena at ({x:g}, {y:g})")
+            ):
+                env.reset(options={"start_pose": (x, y, 0.0)})
+        # 0.1 m from the wall: below both thresholds (0.5 m for a world's start, 0.15 m for reset)
+        with pytest.raises(ValueError, match=re.escape("start has clearance 0.100 m at (2.4, 0)")):
+            World.from_file(_write(tmp_path, {**BASE, "start": [2.4, 0.0, 0.0]}))
+        with pytest.raises(ValueError, match=re.escape("options['start_pose'] has clearance 0.100 m at (2.4, 0)")):
+            env.reset(options={"start_pose": (2.4, 0.0, 0.0)})
+        env.reset(options={"start_pose": (2.3, 0.0, 0.0)})  # 0.2 m: enough for reset
+    finally:
+        env.close()
 
 
 def test_bad_files(tmp_path):

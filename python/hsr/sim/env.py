@@ -421,12 +421,9 @@ class NavEnv(gym.Env):
                 raise TypeError("options['start_pose'] must be a sequence of three numbers") from None
             if len(start) != 3 or not all(math.isfinite(v) for v in start):
                 raise ValueError(f"options['start_pose'] must be a finite (x, y, yaw), got {options['start_pose']!r}")
-            h = self.world.half_size  # outside the walls the clearance is positive again
-            if not (abs(start[0]) < h and abs(start[1]) < h):
-                raise ValueError(f"options['start_pose'] ({start[0]}, {start[1]}) is outside the arena")
-            c = self.world.clearance_at(start[0], start[1])
-            if c < self.collision_distance:
-                raise ValueError(f"options['start_pose'] has clearance {c:.3f} m, below collision_distance")
+            self.world.check_position(
+                start[0], start[1], "options['start_pose']", self.collision_distance, "collision_distance"
+            )
             start = (start[0], start[1], wrap_angle(start[2]))
         else:
             start = self.world.start

@@ -83,11 +83,12 @@ Obstacle = Cylinder | Box
 class World:
     """A walled square arena with static obstacles and fixed goals.
 
-    Validation (``ValueError`` naming the field): every goal lies inside the arena with a
-    clearance of at least ``goal_clearance`` to every obstacle and wall surface; goals are at
+    Validation (``ValueError`` naming the field): every goal lies inside the arena's interior
+    with a clearance of at least ``goal_clearance`` to every obstacle and wall surface, the start
+    inside it with at least ``start_clearance`` (:meth:`check_position`); goals are at
     least ``min_goal_spacing`` apart (so reaching one never reaches another) and at least
-    ``min_goal_spacing`` from the start; the start has a clearance of at least
-    ``start_clearance``; at least two goals (a reached goal is replaced by a different one).
+    ``min_goal_spacing`` from the start; at least two goals (a reached goal is replaced by a
+    different one).
     """
 
     name: str
@@ -134,12 +135,8 @@ class World:
         object.__setattr__(self, "start", tuple(float(v) for v in start))
         object.__setattr__(self, "_geometry", self._make_geometry())
 
-        clear = self.clearance(goals[:, 0], goals[:, 1])
-        for i in np.flatnonzero(clear < self.goal_clearance):
-            raise ValueError(
-                f"goals[{i}] = {self.goals[i]} has clearance {clear[i]:.3f} m, "
-                f"below goal_clearance = {self.goal_clearance} m"
-            )
+        for i, (x, y) in enumerate(self.goals):
+            self.check_position(x, y, f"goals[{i}]", self.goal_clearance, "goal_clearance")
         gap = np.hypot(*(goals[:, None, :] - goals[None, :, :]).transpose(2, 0, 1))
         np.fill_diagonal(gap, np.inf)
         i, j = np.unravel_index(np.argmin(gap), gap.shape)
@@ -151,9 +148,7 @@ class World:
         from_start = np.hypot(goals[:, 0] - start[0], goals[:, 1] - start[1])
         for i in np.flatnonzero(from_start < self.min_goal_spacing):
             raise ValueError(f"goals[{i}] is {from_start[i]:.3f} m from the start, below min_goal_spacing")
-        c0 = float(self.clearance(start[0], start[1]))
-        if c0 < self.start_clearance:
-            raise ValueError(f"start has clearance {c0:.3f} m, below start_clearance = {self.start_clearance} m")
+        self.check_position(self.start[0], self.start[1], "start", self.start_clearance, "start_clearance")
 
     # ---------------------------------------------------------------- geometry
 
@@ -242,6 +237,22 @@ class World:
             if d < best:
                 best = d
         return best
+
+    def check_position(self, x: float, y: float, name: str, min_clearance: float, rule: str) -> float:
+        """The clearance (:meth:`clearance_at`, metres) of a position the robot or a goal is
+        placed at, or a ValueError naming ``name``: outside the arena's interior (``|x|`` or
+        ``|y|`` not below ``half_size``: beyond the walls the clearance is positive again, so
+        the clearance alone would accept it), or a clearance below ``min_clearance`` (inside an
+        obstacle it is negative); ``rule`` names the setting ``min_clearance`` comes from."""
+        h = self.half_size
+        if not (abs(x) < h and abs(y) < h):  # also NaN
+            raise ValueError(
+                f"{name} is outside the arena at ({x:g}, {y:g}): |x| and |y| must be below half_size = {h:g} m"
+            )
+        c = self.clearance_at(x, y)
+        if c < min_clearance:
+            raise ValueError(f"{name} has clearance {c:.3f} m at ({x:g}, {y:g}), below {rule} = {min_clearance:g} m")
+        return c
 
     def ray_distances(self, x: float, y: float, angles, max_range: float = math.inf) -> np.ndarray:
         """Exact 2-D ray casting from (x, y): distance to the first surface along each world
