@@ -16,7 +16,7 @@ from hsr.layout import make_layout  # noqa: E402
 from hsr.names import DEFAULT_LAYOUT  # noqa: E402
 from hsr.sim import NavEnv  # noqa: E402
 from hsr.sim.sensors import FrameTiming, Rig360Config  # noqa: E402
-from hsr.viz import STAGES, TIMELINES, Recorder  # noqa: E402
+from hsr.viz import STAGES, TIMELINES, Recorder, parse_stages  # noqa: E402
 from hsr.viz._arrow import tensor_array  # noqa: E402
 from hsr.viz.blueprint import ACTION_NAMES, HEADING_COLOR, ROBOT_COLOR, SERIES_COLORS, TRAIL_COLOR  # noqa: E402
 from rerun.chunk import RrdReader  # noqa: E402
@@ -616,6 +616,41 @@ def test_bad_arguments(tmp_path):
     with pytest.raises(RuntimeError, match="closed"):
         rec.wrap(NavEnv("laser"))
     assert set(STAGES) == {"world", "sensors", "stages", "sync", "rl", "eval"}
+
+
+@pytest.mark.parametrize("stages", [(), [], "", iter(())], ids=["tuple", "list", "str", "iterator"])
+def test_no_stage_is_refused_before_the_file_is_written(tmp_path, stages):
+    """A recorder of no stage recorded nothing useful and crashed at its first step (TypeError in
+    the flush test); refused in the constructor, naming stages and every known one, before the
+    .rrd exists. An empty string is one stage named "" (unknown)."""
+    path = tmp_path / "a.rrd"
+    with pytest.raises(ValueError, match="^stages: ") as e:
+        Recorder(path, stages=stages)
+    assert "world, sensors, stages, sync, rl, eval" in str(e.value)
+    assert not path.exists() and not list(tmp_path.iterdir())
+
+
+def test_stages_of_a_bad_type_are_refused(tmp_path):
+    with pytest.raises(TypeError, match="^stages: must be a stage name or an iterable"):
+        Recorder(tmp_path / "a.rrd", stages=None)
+    assert not list(tmp_path.iterdir())
+
+
+@pytest.mark.parametrize("text", ["", ",", " , ", ",,,"])
+def test_parse_stages_refuses_a_list_of_none(text):
+    with pytest.raises(ValueError, match="^--rrd-stages: names no stage") as e:
+        parse_stages(text)
+    assert "world, sensors, stages, sync, rl, eval" in str(e.value)
+
+
+def test_parse_stages():
+    assert parse_stages(None) == STAGES  # the flag not given: every stage
+    assert parse_stages("rl") == ("rl",)
+    assert parse_stages(" world , rl,") == ("world", "rl")  # blanks and a trailing comma skipped
+    with pytest.raises(ValueError, match=r"^--rrd-stages: unknown \['nope'\] \(known: world, sensors"):
+        parse_stages("world,nope")
+    with pytest.raises(ValueError, match="^--stages: names no stage"):
+        parse_stages(",", "--stages")
 
 
 def test_cli_demo_and_eval_write_recordings(tmp_path, capsys, monkeypatch):

@@ -190,9 +190,9 @@ def _recorder(args: argparse.Namespace, command: str):
     """The Recorder of --rrd, or None; ValueError (bad --rrd-* value) is reported by the caller."""
     if args.rrd is None:
         return None
-    from hsr.viz import STAGES, Recorder
+    from hsr.viz import Recorder, parse_stages
 
-    stages = STAGES if args.rrd_stages is None else [s.strip() for s in args.rrd_stages.split(",") if s.strip()]
+    stages = parse_stages(args.rrd_stages)
     return Recorder(args.rrd, every=args.rrd_every, stages=stages, application_id=f"hsr {command}")
 
 

@@ -110,7 +110,7 @@ def run(args: argparse.Namespace) -> int:
     from hsr.rl import evaluate, shipped_policies
     from hsr.rl.policy import resolve_policy
     from hsr.sim import NavEnv, World
-    from hsr.viz import STAGES, Recorder
+    from hsr.viz import Recorder, parse_stages
 
     shipped = shipped_policies()
     if args.policy is not None:
@@ -119,9 +119,8 @@ def run(args: argparse.Namespace) -> int:
         except FileNotFoundError as e:
             print(f"hsr demo: {e}", file=sys.stderr)
             return 2
-    stages = STAGES if args.rrd_stages is None else [s.strip() for s in args.rrd_stages.split(",") if s.strip()]
     try:
-        rec = Recorder(args.rrd, every=args.rrd_every, stages=stages, application_id="hsr demo")
+        rec = Recorder(args.rrd, every=args.rrd_every, stages=parse_stages(args.rrd_stages), application_id="hsr demo")
     except (TypeError, ValueError) as e:
         print(f"hsr demo: bad recording option: {e}", file=sys.stderr)
         return 2

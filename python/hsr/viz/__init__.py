@@ -14,6 +14,6 @@ and ``hsr.rl.evaluate(policy, lambda: rec.wrap(make_env()), ..., on_step=rec.on_
 """
 
 from hsr.viz.blueprint import default_blueprint
-from hsr.viz.recording import SOURCE_CLASSES, STAGES, TIMELINES, RecordedEnv, Recorder
+from hsr.viz.recording import SOURCE_CLASSES, STAGES, TIMELINES, RecordedEnv, Recorder, parse_stages
 
-__all__ = ["Recorder", "RecordedEnv", "default_blueprint", "STAGES", "TIMELINES", "SOURCE_CLASSES"]
+__all__ = ["Recorder", "RecordedEnv", "default_blueprint", "parse_stages", "STAGES", "TIMELINES", "SOURCE_CLASSES"]

@@ -37,7 +37,7 @@ from hsr.viz._envview import EnvView
 from hsr.viz._sink import TIMELINES, Sink
 from hsr.viz.loggers import LOGGERS
 
-__all__ = ["Recorder", "RecordedEnv", "STAGES", "TIMELINES", "SOURCE_CLASSES"]
+__all__ = ["Recorder", "RecordedEnv", "STAGES", "TIMELINES", "SOURCE_CLASSES", "parse_stages"]
 
 #: The entity families; ``Recorder(stages=...)`` records a subset.
 STAGES = tuple(LOGGERS)
@@ -92,13 +92,33 @@ _SEEN_NOTHING = {
 }
 
 
-def _check_stages(stages: Iterable[str] | str) -> frozenset[str]:
-    """The entity families to record, each one of :data:`STAGES` (ValueError naming the rest)."""
-    stages = (stages,) if isinstance(stages, str) else tuple(stages)
+def _check_stages(stages: Iterable[str] | str, name: str = "stages") -> frozenset[str]:
+    """The entity families to record: at least one, each one of :data:`STAGES` (a ValueError
+    naming ``name`` and the known stages otherwise)."""
+    if isinstance(stages, str):
+        stages = (stages,)
+    try:
+        stages = tuple(stages)
+    except TypeError:
+        raise TypeError(f"{name}: must be a stage name or an iterable of them, got {type(stages).__name__}") from None
     unknown = [s for s in stages if s not in STAGES]
     if unknown:
-        raise ValueError(f"stages: unknown {unknown} (known: {', '.join(STAGES)})")
+        raise ValueError(f"{name}: unknown {unknown} (known: {', '.join(STAGES)})")
+    if not stages:
+        raise ValueError(f"{name}: names no stage; record at least one of: {', '.join(STAGES)}")
     return frozenset(stages)
+
+
+def parse_stages(text: str | None, name: str = "--rrd-stages") -> tuple[str, ...]:
+    """The stages of a comma-separated list (the commands' ``--rrd-stages``), checked as
+    :class:`Recorder` checks them, errors naming ``name``: None is every stage
+    (:data:`STAGES`); blank items are skipped; a list of none (``""``, ``","``) or an unknown
+    stage is a ValueError."""
+    if text is None:
+        return STAGES
+    stages = tuple(s.strip() for s in text.split(",") if s.strip())
+    _check_stages(stages, name)
+    return stages
 
 
 class Recorder:
@@ -108,7 +128,7 @@ class Recorder:
         path: the ``.rrd`` file to write (its folder is created). Or None with ``stream``.
         every: record one step in ``every`` (steps ``every, 2*every, ...``); episode returns,
             the evaluation report and static data are always recorded.
-        stages: the entity families to record, a subset of :data:`STAGES`
+        stages: the entity families to record, a non-empty subset of :data:`STAGES`
             (``world``, ``sensors``, ``stages``, ``sync``, ``rl``, ``eval``).
         batch: recorded steps buffered before they are sent as columns.
         stream: an existing ``rr.RecordingStream`` to log to instead (its sinks are yours).
