@@ -38,6 +38,7 @@ from hsr.names import (
     PRIOR,
     SENSORS,
 )
+from hsr.observation import OBSERVATION_LAYOUT, build_observation, goal_geometry
 from hsr.pipeline import Pipeline
 from hsr.sim.robot import Odometry, RobotConfig, compose_motion, integrate, wrap_angle
 from hsr.sim.sensors import (
@@ -247,7 +248,7 @@ class NavEnv(gym.Env):
 
     metadata = {"render_modes": [], "render_fps": 5}
     #: The observation's meaning; policy files record it and refuse another one.
-    observation_layout = "hsr-nav-v1: 24 ranges/range_max, heading/pi, distance/diagonal"
+    observation_layout = OBSERVATION_LAYOUT
 
     def __init__(
         self,
@@ -522,11 +523,7 @@ class NavEnv(gym.Env):
         return k + (k >= self._goal_index)
 
     def _goal_geometry(self) -> tuple[float, float]:
-        x, y, yaw = self._pose
-        gx, gy = self.world.goals[self._goal_index]
-        distance = math.hypot(gx - x, gy - y)
-        heading = wrap_angle(math.atan2(gy - y, gx - x) - yaw)
-        return distance, heading
+        return goal_geometry(self._pose, self.world.goals[self._goal_index])
 
     def _sense(self, prev, pose, v, w, odom) -> dict:
         """All sensor readings at ``pose``, reached from ``prev`` by holding (v, w) for dt."""
@@ -591,12 +588,13 @@ class NavEnv(gym.Env):
         return {"ranges": ranges.copy(), "source": source.copy(), "synced": True}
 
     def _observation(self, ranges, heading: float, distance: float) -> np.ndarray:
-        obs = np.empty(N_BEAMS + 2, dtype=np.float32)
-        r = np.asarray(ranges, dtype=np.float32) / np.float32(self.range_max)
-        obs[:N_BEAMS] = np.minimum(np.maximum(r, 0.0), 1.0)
-        obs[N_BEAMS] = min(max(heading / math.pi, -1.0), 1.0)
-        obs[N_BEAMS + 1] = min(distance / self.world.diagonal, 1.0)
-        return obs
+        return build_observation(ranges, heading, distance, self.range_max, self.goal_distance_scale)
+
+    @property
+    def goal_distance_scale(self) -> float:
+        """The observation's goal-distance scale, metres: the arena's diagonal (the largest
+        goal distance). A policy trained here reads distances in it (hsr.Planner)."""
+        return self.world.diagonal
 
     def _info(self, sense, heading, distance, goal_reached, collision, clearance, odom) -> dict:
         info = {
