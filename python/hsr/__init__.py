@@ -3,7 +3,8 @@
 Stages, each callable alone: ``homogenize`` a point cloud into the beams of a ``ScanSpec``;
 ``PaperLayout`` / ``AlignedLayout`` ``.sort`` them into the planner's slots; an ``Estimator``
 fills the slots the camera cannot see; a ``Pipeline`` chains them for one sensor; a
-``StepTrace`` passed to it collects what a step produced. ``import hsr`` also registers the
+``StepTrace`` passed to it collects what a step produced; a ``Planner`` turns the scan and a
+goal into a trained policy's velocity command (docs/planner.md). ``import hsr`` also registers the
 Gymnasium environment ``"hsr/Nav-v0"`` (loaded on ``gymnasium.make``). See docs/method.md and
 docs/design.md.
 """
@@ -12,6 +13,7 @@ from hsr.estimator import Estimator, EstimatorConfig, Source, motion_from_veloci
 from hsr.homogenize import Homogenizer, depth_to_points, homogenize
 from hsr.layout import AlignedLayout, Layout, PaperLayout, PlannerSpec
 from hsr.pipeline import Pipeline
+from hsr.planner import Command, Planner, PolicyContract
 from hsr.scan_spec import ScanSpec
 from hsr.sync import ApproximateTimeSync
 from hsr.trace import StepTrace
@@ -30,6 +32,9 @@ __all__ = [
     "Source",
     "motion_from_velocity",
     "Pipeline",
+    "Planner",
+    "PolicyContract",
+    "Command",
     "ApproximateTimeSync",
     "StepTrace",
 ]

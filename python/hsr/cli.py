@@ -840,6 +840,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     # --out may be a ROS 2 bag folder: hsr.io.convert checks it (and --overwrite) itself.
     s.set_defaults(func=cmd_scan, outputs={"json": ("--json", "file"), "rrd": ("--rrd", "file")})
+    from hsr.export import add_parser as add_export_parser
+
+    add_export_parser(sub)  # hsr export (hsr/export.py): a policy's network as ONNX / TorchScript
     return parser
 
 

@@ -5,7 +5,8 @@ what :class:`hsr.Planner` builds for it on a robot (docs/planner.md).
 1); the heading to the goal over pi, clipped to [-1, 1] (positive: the goal is to the left);
 the distance to the goal over the policy's goal-distance scale, clipped to [0, 1].
 
-Light on purpose (numpy only): a robot's planner imports it without the simulator or torch.
+Light on purpose (numpy and the C++ core): a robot's planner imports it without the simulator
+or torch.
 """
 
 from __future__ import annotations
@@ -13,6 +14,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
+
+from hsr import _core
 
 __all__ = ["OBSERVATION_LAYOUT", "TRAINED_GOAL_DISTANCE_SCALE", "build_observation", "goal_geometry"]
 
@@ -45,9 +48,9 @@ def build_observation(ranges, heading, distance, range_max: float, goal_distance
 
 def goal_geometry(pose, goal) -> tuple[float, float]:
     """(distance, heading) to ``goal`` (x, y) from ``pose`` (x, y, yaw), in one frame:
-    metres, and radians in (-pi, pi] from the robot's heading, positive to the left."""
-    from hsr.sim.robot import wrap_angle  # here: hsr.sim imports this module
-
+    metres, and radians in (-pi, pi] from the robot's heading, positive to the left. (The
+    core's ``wrap_angle``: bit for bit ``hsr.sim.robot.wrap_angle``, tested, without importing
+    the simulator.)"""
     x, y, yaw = pose
     gx, gy = goal
-    return math.hypot(gx - x, gy - y), wrap_angle(math.atan2(gy - y, gx - x) - yaw)
+    return math.hypot(gx - x, gy - y), _core.wrap_angle(math.atan2(gy - y, gx - x) - yaw)
