@@ -176,7 +176,7 @@ def main(argv: list[str] | None = None) -> int:
         last = drive(planner, robot, pipeline, args.steps)
     finally:
         robot.close()
-    print(f"{robot.now / robot.control_period:.0f} control periods: {robot.goals} goals, {robot.collisions} collisions")
+    print(f"{robot.now / robot.control_period:.0f} control periods: goals {robot.goals}, collisions {robot.collisions}")
     if last is not None and last.stop:
         print(f"stopped: {last.stop} ({last.detail})")
     return 0

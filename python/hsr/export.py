@@ -150,6 +150,8 @@ def _check_args(args: argparse.Namespace) -> None:
     if len(given) == 2 and Path(given[0][1]).resolve() == Path(given[1][1]).resolve():
         raise ValueError(f"--onnx and --torchscript name the same file {given[0][1]}")
     for flag, p in given:
+        if Path(p).is_dir():
+            raise ValueError(f"{flag} {p} is a directory, not a file")
         if Path(p).exists() and not args.overwrite:
             raise ValueError(f"{flag} {p} exists (--overwrite replaces it)")
 
