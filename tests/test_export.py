@@ -15,14 +15,12 @@ import textwrap
 
 import numpy as np
 import pytest
-
 from hsr.cli import main as hsr_main
+from hsr.export import export_onnx, export_torchscript
 from hsr.planner import ONNX_FORMAT, Planner
 
 sys.path.insert(0, os.path.dirname(__file__))
 from nav_record import record  # noqa: E402
-
-from hsr.export import export_onnx, export_torchscript  # noqa: E402
 
 if os.environ.get("HSR_REQUIRE_ONNX"):  # CI installs the extra: its tests must run
     import onnx
@@ -148,6 +146,7 @@ def test_planner_on_onnx_in_process_matches_the_torch_planner(laser_onnx):
     rec = record("laser", "laser", N_OBS)
     onnx_planner, torch_planner = Planner.load(laser_onnx), Planner.load("laser")
     assert onnx_planner.contract == torch_planner.contract
+    assert onnx_planner.meta == {**torch_planner.meta, "exported_from": torch_planner.source}
     a = onnx_planner.act_batch(rec.ranges, rec.distance, rec.heading)
     clear = _clear(rec.q)
     assert np.array_equal(a.index[clear], rec.greedy[clear])
@@ -190,7 +189,9 @@ def test_corrupt_or_foreign_onnx_files_are_refused(laser_onnx, tmp_path):
             c["n_slots"], c["slot_angles"] = 23, c["slot_angles"][:23]
             p.value = json.dumps(c)
     onnx.save(model, str(tmp_path / "misfit.onnx"))
-    with pytest.raises(ValueError, match=r"misfit.onnx: the network maps 26 inputs to 5 outputs; its contract says 25 -> 5"):
+    with pytest.raises(
+        ValueError, match=r"misfit.onnx: the network maps 26 inputs to 5 outputs; its contract says 25 -> 5"
+    ):
         Planner.load(tmp_path / "misfit.onnx")
 
 

@@ -126,7 +126,9 @@ def test_goal_distance_scale_is_the_training_arenas_diagonal():
     for name in ("laser", "camera90"):
         meta = load_policy_file(name)["meta"]
         assert "goal_distance_scale" not in meta  # the default is what is tested here
-        assert Planner.load(name).contract.goal_distance_scale == TRAINED_GOAL_DISTANCE_SCALE
+        planner = Planner.load(name)
+        assert planner.contract.goal_distance_scale == TRAINED_GOAL_DISTANCE_SCALE
+        assert planner.meta == meta
 
 
 def test_contract_defaults_are_the_training_environments():

@@ -280,6 +280,7 @@ class Planner:
         q_values: observations (N, obs_dim) float32 -> Q-values (N, n_actions).
         contract: the policy's :class:`PolicyContract`.
         source: where the policy came from (for messages).
+        meta: the policy file's meta (sensor, camera setup, training), kept as ``meta``.
         goal_radius: metres; ``step`` stops closer than this (None: the contract's, the
             training's goal radius: 0.2 m for the shipped policies).
         max_scan_age: seconds; ``step`` stops on an older scan (default
@@ -293,6 +294,7 @@ class Planner:
         source: str = "",
         goal_radius: float | None = None,
         max_scan_age: float = DEFAULT_MAX_SCAN_AGE,
+        meta: Mapping | None = None,
     ) -> None:
         if not isinstance(contract, PolicyContract):
             raise TypeError(f"contract must be a PolicyContract, got {type(contract).__name__}")
@@ -304,6 +306,7 @@ class Planner:
         self._q = q_values
         self.contract = contract
         self.source = str(source)
+        self.meta = dict(meta or {})
         self.goal_radius = contract.goal_radius if goal_radius is None else positive(goal_radius, "goal_radius")
         self.max_scan_age = positive(max_scan_age, "max_scan_age")
 
@@ -333,10 +336,11 @@ class Planner:
                 raise ValueError(
                     "goal_distance_scale: an exported file's scale is in its metadata; pass it to hsr export"
                 )
-            q, contract = _onnx_backend(path)
+            q, contract, meta = _onnx_backend(path)
         else:
-            q, contract, path = _torch_backend(policy, goal_distance_scale)
-        return cls(q, contract, str(path), goal_radius=goal_radius, max_scan_age=max_scan_age)
+            agent, contract, path, meta = load_policy_contract(policy, goal_distance_scale)
+            q = agent.q_values  # the evaluation's own path: its actions bit for bit
+        return cls(q, contract, str(path), goal_radius=goal_radius, max_scan_age=max_scan_age, meta=meta)
 
     # --- the policy ----------------------------------------------------------------------
 
@@ -484,12 +488,6 @@ def load_policy_contract(policy, goal_distance_scale: float | None = None):
     return agent, contract, path, meta
 
 
-def _torch_backend(policy, goal_distance_scale):
-    """Q-values of a policy file by the evaluation's own path (``DDQNAgent.q_values``)."""
-    agent, contract, path, _ = load_policy_contract(policy, goal_distance_scale)
-    return agent.q_values, contract, path
-
-
 def onnx_weights_digest(initializers: Sequence[tuple[str, np.ndarray]]) -> str:
     """SHA-256 of an ONNX graph's weights: each initializer's name and float32 bytes, by name."""
     import hashlib
@@ -517,7 +515,7 @@ def read_onnx_contract(path: Path, metadata: Mapping[str, str]) -> tuple[PolicyC
 
 
 def _onnx_backend(path: Path):
-    """Q-values of an exported file by onnxruntime, its contract from its metadata, its
+    """Q-values of an exported file by onnxruntime, its contract and meta from its metadata, its
     weights checked against their recorded SHA-256 (with the ``onnx`` package)."""
     try:
         import onnxruntime as ort
@@ -529,7 +527,7 @@ def _onnx_backend(path: Path):
         session = ort.InferenceSession(str(path), sess_options=opts, providers=["CPUExecutionProvider"])
     except Exception as e:  # noqa: BLE001 - onnxruntime raises its own classes for a bad file
         raise ValueError(f"{path} is not a readable ONNX file: {e}") from None
-    contract, _ = read_onnx_contract(path, session.get_modelmeta().custom_metadata_map)
+    contract, meta = read_onnx_contract(path, session.get_modelmeta().custom_metadata_map)
     try:
         import onnx
         from onnx import numpy_helper
@@ -552,4 +550,4 @@ def _onnx_backend(path: Path):
     def q_values(obs: np.ndarray) -> np.ndarray:
         return session.run(None, {name: obs})[0]
 
-    return q_values, contract
+    return q_values, contract, meta
