@@ -52,6 +52,7 @@ nav:
       - Simulator: sim.md
       - Learning: rl.md
       - Robot logs: io.md
+      - Planner: planner.md
       - Synchronization: sync.md
       - Recording: recording.md
       - Robustness: robustness.md
