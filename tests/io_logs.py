@@ -128,10 +128,11 @@ class _Log:
         return self.T["std_msgs/msg/Header"](stamp=stamp, frame_id=frame)
 
     def write(self, topic: str, msgtype: str, t: float, msg) -> None:
-        if topic not in self.conns:
-            self.conns[topic] = self.w.add_connection(topic, msgtype, typestore=self.ts)
+        """One message; a topic gets one connection per message type (a log may hold more)."""
+        if (topic, msgtype) not in self.conns:
+            self.conns[topic, msgtype] = self.w.add_connection(topic, msgtype, typestore=self.ts)
         ser = self.ts.serialize_ros1 if self.ros1 else self.ts.serialize_cdr
-        self.w.write(self.conns[topic], int(round(t * 1e9)), ser(msg, msgtype))
+        self.w.write(self.conns[topic, msgtype], int(round(t * 1e9)), ser(msg, msgtype))
 
     def close(self) -> Path:
         self.w.close()
@@ -148,7 +149,7 @@ class _Log:
         if encoding == "16UC1":
             d = np.where(np.isfinite(depth_m), np.round(depth_m * 1000.0), 0).astype("<u2")
         else:
-            d = np.where(np.isfinite(depth_m), depth_m, np.nan).astype("<f4")
+            d = np.asarray(depth_m).astype("<f4")  # NaN, +-inf as given
         return self.T["sensor_msgs/msg/Image"](
             header=self.header(t, frame),
             height=h,
@@ -210,7 +211,7 @@ class _Log:
             is_dense=False,
         )
 
-    def odom(self, t, pose):
+    def odom(self, t, pose, child: str = "base_link"):
         T = self.T
         x, y, th = pose
         P = T["geometry_msgs/msg/Pose"](
@@ -223,17 +224,17 @@ class _Log:
         )
         return T["nav_msgs/msg/Odometry"](
             header=self.header(t, "odom"),
-            child_frame_id="base_link",
+            child_frame_id=child,
             pose=T["geometry_msgs/msg/PoseWithCovariance"](pose=P, covariance=np.zeros(36)),
             twist=T["geometry_msgs/msg/TwistWithCovariance"](twist=Tw, covariance=np.zeros(36)),
         )
 
-    def laser(self, t, ranges):
+    def laser(self, t, ranges, angle_min=0.0, angle_increment=2 * math.pi / 360):
         return self.T["sensor_msgs/msg/LaserScan"](
             header=self.header(t, "base_link"),
-            angle_min=0.0,
-            angle_max=2 * math.pi * 359 / 360,
-            angle_increment=2 * math.pi / 360,
+            angle_min=angle_min,
+            angle_max=angle_min + angle_increment * (len(ranges) - 1),
+            angle_increment=angle_increment,
             time_increment=0.0,
             scan_time=DT,
             range_min=0.12,
@@ -352,4 +353,86 @@ def write_log(
                 t,
                 log.cloud(t, f"{cam.name}_link", np.concatenate(pts)),
             )
+    return log.close()
+
+
+# ------------------------------------------------------------------ small synthetic logs
+
+DEPTH_TOPIC = "/camera/depth/image_raw"
+INFO_TOPIC = "/camera/depth/camera_info"
+
+
+@dataclass(frozen=True)
+class Pinhole:
+    """A depth camera of ``width`` x ``height`` square pixels over ``fov_deg`` (pixel
+    edges), principal point at the image centre unless ``cx`` is given."""
+
+    width: int = 64
+    height: int = 4
+    fov_deg: float = 90.0
+    cx_override: float | None = None
+
+    @property
+    def fx(self) -> float:
+        return self.width / 2 / math.tan(math.radians(self.fov_deg) / 2)
+
+    @property
+    def fy(self) -> float:
+        return self.fx
+
+    @property
+    def cx(self) -> float:
+        return (self.width - 1) / 2 if self.cx_override is None else self.cx_override
+
+    @property
+    def cy(self) -> float:
+        return (self.height - 1) / 2
+
+
+def mount(x: float, y: float, z: float, yaw: float) -> np.ndarray:
+    """4x4 pose of a level camera body (x forward) at (x, y, z) turned by ``yaw``."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    m = np.eye(4)
+    m[:3, :3] = [[c, -s, 0], [s, c, 0], [0, 0, 1]]
+    m[:3, 3] = (x, y, z)
+    return m
+
+
+def optical() -> np.ndarray:
+    """4x4 pose of an optical frame (z forward, x right, y down) in its body frame."""
+    m = np.eye(4)
+    m[:3, :3] = OPTICAL
+    return m
+
+
+def write_frames(
+    path,
+    fmt: str,
+    frames,
+    cam: Pinhole = Pinhole(),
+    tf=(),
+    encoding: str = "16UC1",
+    odom_child: str | None = None,
+    extra=None,
+) -> Path:
+    """A log of depth frames: ``frames`` is [(t, frame_id, depth (H, W) metres, NaN = no
+    return)], each with its CameraInfo (``cam``); ``tf`` [(parent, child, 4x4)] in one
+    /tf_static message (a list of such lists: one message each); ``odom_child``: odometry
+    of a robot standing still at the origin, at 20 Hz over the frames, naming this child
+    frame; ``extra(log)`` writes more messages (``log.write(topic, msgtype, t, msg)``)."""
+    log = _Log(Path(path), fmt)
+    t0 = frames[0][0] if frames else T0
+    groups = [tf] if tf and not isinstance(tf[0], list) else list(tf)
+    for pairs in groups:
+        log.write("/tf_static", "tf2_msgs/msg/TFMessage", t0 - 1.0, log.tf(t0 - 1.0, pairs))
+    if odom_child is not None and frames:
+        n = int(round((frames[-1][0] - t0) / 0.05)) + 2
+        for i in range(n + 1):
+            t = t0 - 0.05 + 0.05 * i
+            log.write("/odom", "nav_msgs/msg/Odometry", t, log.odom(t, (0.0, 0.0, 0.0), child=odom_child))
+    if extra is not None:
+        extra(log)
+    for t, frame, depth in frames:
+        log.write(INFO_TOPIC, "sensor_msgs/msg/CameraInfo", t, log.info(t, frame, cam))
+        log.write(DEPTH_TOPIC, "sensor_msgs/msg/Image", t, log.image(t, frame, np.asarray(depth, float), encoding))
     return log.close()

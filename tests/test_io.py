@@ -639,11 +639,20 @@ def test_scan_rrd_records_every_scan(tmp_path, capsys, kind, two):
     cam_entities = [
         f"/world/robot/sensors/cam{k}/{'image/depth' if kind == 'depth' else 'cloud'}" for k in range(len(cams))
     ]
-    assert set(rows) == {"/stages/ranges", "/stages/laser", *cam_entities}
+    cam_frames = [f"/world/robot/sensors/cam{k}" for k in range(len(cams))]
+    assert set(rows) == {"/stages/ranges", "/stages/laser", *cam_entities, *cam_frames}
     assert {"/stages", "/stages/rings"} <= static
-    assert all(f"/world/robot/sensors/cam{k}" in static for k in range(len(cams)))
-    for e in rows:
+    for e in set(rows) - set(cam_frames):
         assert [s for s, _ in rows[e]] == list(range(1, n + 1)), e  # one row per scan, steps 1..n
+    # Each camera's message frame in the base frame, once (it never changes in this log): the
+    # simulator's optical frame (depth) or the camera body (the cloud's frame).
+    for c, e in zip(cams, cam_frames):
+        assert [s for s, _ in rows[e]] == [1], e
+        want = c.sim.sub_cameras[0].extrinsic if kind == "depth" else c.body
+        got = rows[e][0][1]
+        np.testing.assert_allclose(np.ravel(got["Transform3D:translation"]), want[:3, 3], atol=1e-6)
+        # Rerun stores the matrix column-major
+        np.testing.assert_allclose(np.reshape(got["Transform3D:mat3x3"], (3, 3)).T, want[:3, :3], atol=1e-6)
     # The scan as written, drawn at the layout's slot angles (as a simulator recording draws
     # it), top-down: (u, v) = (-y, -x).
     a = make_layout(DEFAULT_LAYOUT, 360.0 if two else 90.0).slot_angles
@@ -697,3 +706,340 @@ def test_scan_rrd_bad_paths_are_one_line_and_nothing_is_written(tmp_path, capsys
     rc, err = _run(capsys, bad, "--out", tmp_path / "out.bag", "--depth-topic", DEPTH, "--rrd", tmp_path / "run.rrd")
     assert rc == 2 and "unknown depth encoding" in err
     assert _leftovers(tmp_path, {"in.bag", "bad.bag", "adir", "afile"}) == []
+
+
+# ------------------------------------------------------------------ hostile logs
+#
+# Small synthetic logs (tests/io_logs.py write_frames): a pinhole in front of a flat wall
+# perpendicular to its axis, so every pixel has the same depth d, and the wall's range along
+# a base-frame ray of angle phi is closed-form: (d + a . t) / cos(phi - yaw) for a level camera
+# at t turned by yaw (a = its axis).
+
+# 64 x 4 pixels over 90 degrees: a pixel's centre within 1 degree (the default aperture) of every beam
+CAM = L.Pinhole()
+OPT = L.optical()
+
+
+def _wall(d: float, cam: L.Pinhole = CAM) -> np.ndarray:
+    return np.full((cam.height, cam.width), d)
+
+
+def _tf(*mounts):
+    """/tf_static pairs: base_link -> <name>_link (the mount) -> <name>_opt, per (name, 4x4)."""
+    out = []
+    for name, m in mounts:
+        out += [("base_link", f"{name}_link", m), (f"{name}_link", f"{name}_opt", OPT)]
+    return out
+
+
+def _wall_bracket(theta: float, d: float, body: np.ndarray, delta: float, fov_deg: float = 90.0):
+    """Where a ray-like beam at ``theta`` can read a wall at depth ``d`` before a level camera
+    whose body is ``body``: between the wall's range at the angle nearest the camera axis
+    within ``delta`` (the beam's aperture plus a pixel's footprint) of theta, and its range at
+    theta. None when the wall's point at theta lies outside the camera's view (less a pixel's
+    footprint): the beam may see no wall there."""
+    yaw = math.atan2(body[1, 0], body[0, 0])
+    k = d + body[0, 0] * body[0, 3] + body[1, 0] * body[1, 3]  # d + a . t
+    off = abs(math.remainder(theta - yaw, 2 * math.pi))
+    hi = k / math.cos(off)
+    p = hi * np.array([math.cos(theta), math.sin(theta)]) - body[:2, 3]  # from the camera
+    seen = abs(math.remainder(math.atan2(p[1], p[0]) - yaw, 2 * math.pi))
+    if seen > math.radians(fov_deg / 2) - delta:
+        return None
+    return k / math.cos(max(off - delta, 0.0)), hi
+
+
+def test_frame_pose_refuses_a_cycle_naming_its_frames():
+    a = pose_matrix(0.05, 0, 0, 0, 0, 0)
+    # The hostile pass's tree: camera_link -> base_link (x = 0.05), cam_opt -> camera_link,
+    # base_link -> cam_opt (parent -> child): it used to give the identity.
+    tree = {"base_link": ("camera_link", a), "camera_link": ("cam_opt", OPT), "cam_opt": ("base_link", np.eye(4))}
+    for frame, base in (("cam_opt", "base_link"), ("base_link", "cam_opt"), ("camera_link", "map")):
+        with pytest.raises(BagError, match=r"cycle: (\w+) -> (\w+) -> (\w+) -> \1") as e:
+            frame_pose(tree, frame, base)
+        assert {"base_link", "camera_link", "cam_opt"} <= set(str(e.value).replace(",", " ").split())
+    with pytest.raises(BagError, match=r"cycle: x -> x"):
+        frame_pose({"x": ("x", a)}, "x", "base_link")
+    # A cycle above the base, away from the camera's chain, is met on the base's way up.
+    tree = {"cam": ("base_link", a), "base_link": ("odom", a), "odom": ("base_link", a)}
+    with pytest.raises(BagError, match=r"cycle: (base_link|odom) -> (odom|base_link) -> \1"):
+        frame_pose(tree, "cam", "base_link")
+
+
+def test_frame_pose_resolves_a_branching_tree_against_hand_composed_transforms():
+    # base_footprint -> base_link -> mast -> cam_link -> cam_opt, and base_link -> laser
+    f = pose_matrix(0, 0, 0.01, 0, 0, 0)
+    b = pose_matrix(0.1, -0.02, 0.3, 0, 0.1, 0.4)
+    m = pose_matrix(0.0, 0.05, 0.2, 0.2, 0, -0.3)
+    c = pose_matrix(0.03, 0, 0, 0, 0, 0)
+    las = pose_matrix(-0.05, 0, 0.12, 0, 0, math.pi)
+    tree = {
+        "base_link": ("base_footprint", f),
+        "mast": ("base_link", b),
+        "cam_link": ("mast", m),
+        "cam_opt": ("cam_link", c),
+        "laser": ("base_link", las),
+    }
+    chain = b @ m @ c  # cam_opt in base_link
+    np.testing.assert_allclose(frame_pose(tree, "cam_opt", "base_link"), chain, atol=1e-12)
+    np.testing.assert_allclose(frame_pose(tree, "cam_opt", "base_footprint"), f @ chain, atol=1e-12)
+    np.testing.assert_allclose(frame_pose(tree, "cam_opt", "laser"), np.linalg.inv(las) @ chain, atol=1e-12)
+    np.testing.assert_allclose(frame_pose(tree, "mast", "cam_opt"), np.linalg.inv(m @ c), atol=1e-12)
+
+
+@pytest.mark.parametrize("fmt", ["ros1", "ros2-sqlite3"])
+def test_static_transforms_refuse_an_ambiguous_tree(tmp_path, fmt):
+    from hsr.io import static_transforms
+
+    cam = L.mount(0.05, 0, 0.15, 0.0)
+    frames = [(100.0, "cam_opt", _wall(1.0))]
+    # republished as is: one edge
+    src = L.write_frames(tmp_path / f"same{SUFFIX[fmt]}", fmt, frames, tf=[_tf(("cam", cam)), _tf(("cam", cam))])
+    with Bag(src) as bag:
+        tree = static_transforms(bag)
+    np.testing.assert_allclose(frame_pose(tree, "cam_opt", "base_link"), cam @ OPT, atol=1e-6)
+    cases = {
+        "parents": (
+            [_tf(("cam", cam)), [("odom", "cam_link", cam)]],
+            r"^/tf_static: frame 'cam_link' has two parents, 'base_link' and 'odom'",
+        ),
+        "transforms": (
+            [_tf(("cam", cam)), [("base_link", "cam_link", L.mount(0.05, 0, 0.25, 0.0))]],
+            r"^/tf_static: frame 'cam_link' is given two different transforms from 'base_link'",
+        ),
+    }
+    for name, (tf, pattern) in cases.items():
+        src = L.write_frames(tmp_path / f"{name}{SUFFIX[fmt]}", fmt, frames, tf=tf)
+        with Bag(src) as bag, pytest.raises(BagError, match=pattern):
+            static_transforms(bag)
+
+
+def test_scan_refuses_a_tf_cycle_naming_the_frames(tmp_path, capsys):
+    tf = [
+        ("camera_link", "base_link", pose_matrix(0.05, 0, 0, 0, 0, 0)),
+        ("cam_opt", "camera_link", OPT),
+        ("base_link", "cam_opt", np.eye(4)),
+    ]
+    src = L.write_frames(tmp_path / "in.bag", "ros1", [(100.0, "cam_opt", _wall(1.0))], tf=tf)
+    rc, err = _run(capsys, src, "--out", tmp_path / "out.bag", "--depth-topic", L.DEPTH_TOPIC)
+    assert rc == 2 and len(err.splitlines()) == 1, err
+    assert __import__("re").match(r"^hsr scan: /tf_static: the static transforms form a cycle: \S+ -> ", err), err
+    assert all(f in err for f in ("base_link", "camera_link", "cam_opt"))
+    assert _leftovers(tmp_path, {"in.bag"}) == []
+
+
+def _scans(path) -> tuple[np.ndarray, np.ndarray, list[str]]:
+    """ranges, sources and frame ids of /hsr/scan."""
+    ranges, sources, frames = [], [], []
+    with AnyReader([Path(path)]) as r:
+        for c, _, raw in r.messages([c for c in r.connections if c.topic == "/hsr/scan"]):
+            m = r.deserialize(raw, c.msgtype)
+            ranges.append(np.array(m.ranges, np.float64))
+            sources.append(np.array(m.intensities).astype(int))
+            frames.append(m.header.frame_id)
+    return np.array(ranges), np.array(sources), frames
+
+
+def test_scan_looks_each_frame_id_up(tmp_path):
+    """The log's second half names another camera frame, mounted elsewhere and turned: each
+    half's measured slots must lie where the wall is seen from its own camera."""
+    a, b = L.mount(0.05, 0.0, 0.15, 0.0), L.mount(0.25, 0.1, 0.15, 0.2)
+    d = 0.8
+    frames = [(100 + 0.1 * k, "a_opt" if k < 6 else "b_opt", _wall(d)) for k in range(12)]
+    src = L.write_frames(tmp_path / "in.bag", "ros1", frames, tf=_tf(("a", a), ("b", b)))
+    report = convert(src, tmp_path / "out.bag", ScanConfig(depth_topics=(L.DEPTH_TOPIC,)))
+    assert report.scans == 12
+    assert any("frame changes mid-log ('a_opt', 'b_opt')" in n for n in report.notes), report.notes
+    ranges, sources, _ = _scans(tmp_path / "out.bag")
+    angles = make_layout(DEFAULT_LAYOUT, 90.0).slot_angles
+    delta = math.radians(1.0) + math.radians(90.0 / CAM.width)  # aperture + one pixel's footprint
+    for k in range(12):
+        body = a if k < 6 else b
+        brackets = {j: _wall_bracket(angles[j], d, body, delta) for j in np.flatnonzero(sources[k] == 0)}
+        assert sum(b is not None for b in brackets.values()) >= 3, sources[k]
+        for j, bracket in brackets.items():
+            if bracket is not None:
+                assert bracket[0] - 1e-4 <= ranges[k, j] <= bracket[1] + 1e-4, (k, j, ranges[k, j], bracket)
+    # straight ahead: 0.85 m from camera a; from b the wall's nearest point within the beam
+    assert ranges[0, 0] == pytest.approx(0.85, abs=2e-3)
+    assert 1.07 < ranges[11, 0] < 1.087
+
+
+def test_scan_refuses_a_frame_change_under_one_camera_pose(tmp_path, capsys):
+    frames = [(100 + 0.1 * k, "a_opt" if k < 2 else "b_opt", _wall(0.8)) for k in range(4)]
+    src = L.write_frames(tmp_path / "in.bag", "ros1", frames)
+    rc, err = _run(
+        capsys,
+        src,
+        "--out",
+        tmp_path / "out.bag",
+        "--depth-topic",
+        L.DEPTH_TOPIC,
+        "--camera-pose",
+        "0.05 0 0.15 -pi/2 0 -pi/2",
+    )
+    assert rc == 2 and len(err.splitlines()) == 1, err
+    assert "message frame changes from 'a_opt' to 'b_opt'" in err and "--camera-pose" in err
+    assert _leftovers(tmp_path, {"in.bag"}) == []
+
+
+def test_too_close_depth_is_the_deepest_return_nearer_than_range_min():
+    from hsr.io.scan import too_close_depth
+
+    # a level forward camera 5 cm ahead: the base's 0.12 m circle ends 0.07 m before it
+    e = L.mount(0.05, 0, 0.15, 0.0) @ OPT
+    assert too_close_depth(e, 0.12, 0.05, 0.25) == pytest.approx(0.07, abs=1e-12)
+    assert too_close_depth(L.mount(0.3, 0, 0.15, 0.0) @ OPT, 0.12, 0.05, 0.25) == 0.0  # nothing can be so near
+    # a camera pitched 30 degrees down, turned and offset: brute force over the cylinder
+    rng = np.random.default_rng(3)
+    for pitch, yaw, t in ((0.52, 0.3, (0.05, 0.02, 0.3)), (-0.2, 2.0, (-0.04, 0.06, 0.1))):
+        e = pose_matrix(*t, 0, pitch, yaw) @ OPT
+        r = 0.12 * np.sqrt(rng.random(200_000))
+        phi = rng.random(200_000) * 2 * math.pi
+        p = np.c_[r * np.cos(phi), r * np.sin(phi), rng.uniform(0.05, 0.25, 200_000)]
+        depth = (p - e[:3, 3]) @ e[:3, 2]
+        want = too_close_depth(e, 0.12, 0.05, 0.25)
+        assert depth.max() <= want + 1e-12 and depth.max() > want - 2e-3
+
+
+@pytest.mark.parametrize("encoding", ["16UC1", "32FC1"])
+def test_a_wall_nearer_than_range_min_reads_too_close_not_free_space(tmp_path, capsys, encoding):
+    """A camera 5 cm ahead of the base, a wall 0.068 m before it: 0.118 m from the base, under
+    range_min. It used to read 3.5 m, measured, in slot 0."""
+    body = L.mount(0.05, 0, 0.15, 0.0)
+    frames = [(100 + 0.1 * k, "cam_opt", _wall(0.068)) for k in range(3)]
+    src = L.write_frames(tmp_path / "in.bag", "ros1", frames, tf=_tf(("cam", body)), encoding=encoding)
+    out = tmp_path / "out.bag"
+    rc, err = _run(capsys, src, "--out", out, "--depth-topic", L.DEPTH_TOPIC)
+    assert rc == 0, err
+    ranges, sources, _ = _scans(out)
+    # the estimator's too-close rule: range_min, measured; every slot in view is too close
+    assert np.all(ranges[:, 0] == np.float32(0.12)) and np.all(sources[:, 0] == 0), (ranges[:, 0], sources[:, 0])
+    assert np.all(ranges[sources == 0] == np.float32(0.12))
+    # the ablation (NavEnv's too_close=False): no return, the planner's range_max
+    rc, err = _run(capsys, src, "--out", tmp_path / "off.bag", "--depth-topic", L.DEPTH_TOPIC, "--no-too-close")
+    assert rc == 0, err
+    assert np.all(_scans(tmp_path / "off.bag")[0][:, 0] == np.float32(3.5))
+    # a wall beyond range_min is a return as before: 0.2 + 0.05 m straight ahead
+    far = L.write_frames(tmp_path / "far.bag", "ros1", [(100.0, "cam_opt", _wall(0.2))], tf=_tf(("cam", body)))
+    convert(far, tmp_path / "far_out.bag", ScanConfig(depth_topics=(L.DEPTH_TOPIC,)))
+    assert _scans(tmp_path / "far_out.bag")[0][0, 0] == pytest.approx(0.25, abs=1e-3)
+
+
+def test_rep117_minus_inf_pixels_read_too_close(tmp_path):
+    body = L.mount(0.05, 0, 0.15, 0.0)
+    src = L.write_frames(
+        tmp_path / "in.bag", "ros1", [(100.0, "cam_opt", _wall(-np.inf))], tf=_tf(("cam", body)), encoding="32FC1"
+    )
+    convert(src, tmp_path / "on.bag", ScanConfig(depth_topics=(L.DEPTH_TOPIC,)))
+    convert(src, tmp_path / "off.bag", ScanConfig(depth_topics=(L.DEPTH_TOPIC,), too_close=False))
+    assert _scans(tmp_path / "on.bag")[0][0, 0] == np.float32(0.12)
+    assert _scans(tmp_path / "off.bag")[0][0, 0] == np.float32(3.5)
+
+
+@pytest.mark.parametrize("fmt", ["ros1", "ros2-mcap"])
+def test_a_topic_of_two_message_types_is_refused_naming_it(tmp_path, capsys, fmt):
+    body = L.mount(0.05, 0, 0.15, 0.0)
+    frames = [(100.0, "cam_opt", _wall(1.0))]
+
+    def info_on_depth(log):  # a CameraInfo published on the depth topic as well
+        log.write(L.DEPTH_TOPIC, "sensor_msgs/msg/CameraInfo", 100.0, log.info(100.0, "cam_opt", CAM))
+
+    def laser_on_odom(log):
+        log.write("/odom", "sensor_msgs/msg/LaserScan", 100.0, log.laser(100.0, np.ones(360)))
+
+    for name, extra, topic, flags in (
+        ("depth", info_on_depth, L.DEPTH_TOPIC, []),
+        ("odom", laser_on_odom, "/odom", ["--odom-topic", "/odom"]),
+    ):
+        src = L.write_frames(
+            tmp_path / f"{name}{SUFFIX[fmt]}", fmt, frames, tf=_tf(("cam", body)), odom_child="base_link", extra=extra
+        )
+        rc, err = _run(capsys, src, "--out", tmp_path / "out.bag", "--depth-topic", L.DEPTH_TOPIC, *flags)
+        assert rc == 2 and len(err.splitlines()) == 1, err
+        assert f"topic {topic}: carries 2 message types" in err, err
+        other = "sensor_msgs/msg/CameraInfo" if name == "depth" else "sensor_msgs/msg/LaserScan"
+        assert other in err and ("sensor_msgs/msg/Image" if name == "depth" else "nav_msgs/msg/Odometry") in err
+        assert not (tmp_path / "out.bag").exists()
+
+
+def test_base_frame_defaults_to_the_odometry_child_frame(tmp_path, capsys):
+    """A TurtleBot: the odometry is of base_footprint, /tf_static hangs base_link under it."""
+    foot = pose_matrix(0.0, 0.0, 0.01, 0, 0, 0)
+    body = L.mount(0.05, 0, 0.15, 0.0)
+    tf = [("base_footprint", "base_link", foot), *_tf(("cam", body))]
+    frames = [(100 + 0.1 * k, "cam_opt", _wall(1.0)) for k in range(3)]
+    src = L.write_frames(tmp_path / "in.bag", "ros1", frames, tf=tf, odom_child="base_footprint")
+    report = convert(src, tmp_path / "out.bag", ScanConfig(depth_topics=(L.DEPTH_TOPIC,), odom_topic="/odom"))
+    assert report.base_frame == "base_footprint"
+    np.testing.assert_allclose(report.extrinsics[0], foot @ body @ OPT, atol=1e-6)
+    assert set(_scans(tmp_path / "out.bag")[2]) == {"base_footprint"}
+    # an explicit --base-frame still wins
+    report = convert(
+        src,
+        tmp_path / "out2.bag",
+        ScanConfig(depth_topics=(L.DEPTH_TOPIC,), odom_topic="/odom", base_frame="base_link"),
+    )
+    np.testing.assert_allclose(report.extrinsics[0], body @ OPT, atol=1e-6)
+    # /tf_static without the base frame: the error names the frames it holds, suggests --base-frame
+    src = L.write_frames(tmp_path / "chassis.bag", "ros1", frames, tf=[("chassis", "cam_opt", body @ OPT)])
+    rc, err = _run(capsys, src, "--out", tmp_path / "o.bag", "--depth-topic", L.DEPTH_TOPIC)
+    assert rc == 2 and len(err.splitlines()) == 1, err
+    assert "does not link it to the base frame 'base_link' (it holds cam_opt, chassis)" in err
+    assert "--base-frame" in err
+
+
+def test_same_depth_topic_twice_is_named(tmp_path, capsys):
+    src = L.write_frames(tmp_path / "in.bag", "ros1", [(100.0, "cam_opt", _wall(1.0))])
+    rc, err = _run(
+        capsys, src, "--out", tmp_path / "o.bag", "--depth-topic", L.DEPTH_TOPIC, "--depth-topic", L.DEPTH_TOPIC
+    )
+    assert (
+        rc == 2 and err == f"hsr scan: depth topic {L.DEPTH_TOPIC} given twice: the 360 rig needs two different cameras"
+    )
+
+
+def test_default_info_topic_of_a_name_without_namespace():
+    from hsr.io import default_info_topic
+
+    assert default_info_topic("image_raw") == "camera_info"
+    assert default_info_topic("/image_raw") == "/camera_info"
+    assert default_info_topic("cam/image_raw") == "cam/camera_info"
+    assert default_info_topic("/camera/depth/image_raw") == "/camera/depth/camera_info"
+
+
+@pytest.mark.parametrize(
+    "field,value", [("angle_min", math.nan), ("angle_min", math.inf), ("angle_increment", math.nan)]
+)
+def test_a_laser_scan_with_non_finite_angles_is_refused(tmp_path, capsys, field, value):
+    body = L.mount(0.05, 0, 0.15, 0.0)
+    kw = {field: value}
+
+    def laser(log):
+        log.write("/scan", "sensor_msgs/msg/LaserScan", 100.0, log.laser(100.0, np.ones(360), **kw))
+
+    src = L.write_frames(
+        tmp_path / "in.bag", "ros1", [(100.0, "cam_opt", _wall(1.0))], tf=_tf(("cam", body)), extra=laser
+    )
+    rc, err = _run(capsys, src, "--out", tmp_path / "o.bag", "--depth-topic", L.DEPTH_TOPIC, "--laser-topic", "/scan")
+    assert rc == 2 and len(err.splitlines()) == 1, err
+    assert err.startswith("hsr scan: /scan: LaserScan") and field in err, err
+    assert not (tmp_path / "o.bag").exists()
+
+
+def test_a_principal_point_outside_the_image_is_named(tmp_path, capsys):
+    body = L.mount(0.05, 0, 0.15, 0.0)
+    cam = L.Pinhole(cx_override=1e6)
+    src = L.write_frames(
+        tmp_path / "in.bag", "ros1", [(100.0, "cam_opt", _wall(1.0, cam))], cam=cam, tf=_tf(("cam", body))
+    )
+    rc, err = _run(capsys, src, "--out", tmp_path / "o.bag", "--depth-topic", L.DEPTH_TOPIC)
+    assert rc == 2 and len(err.splitlines()) == 1, err
+    assert err.startswith(f"hsr scan: {L.INFO_TOPIC}: the principal point cx=1e+06 lies outside the image"), err
+    # with --fov the conversion runs, but nothing is measured: a note says so
+    rc = main(
+        ["scan", str(src), "--out", str(tmp_path / "o.bag"), "--depth-topic", L.DEPTH_TOPIC, "--fov", "90", "--quiet"]
+    )
+    out = capsys.readouterr().out
+    assert rc == 0 and "note: no slot of any scan was measured" in out, out
+    assert not np.any(_scans(tmp_path / "o.bag")[1] == 0)

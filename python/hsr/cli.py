@@ -483,6 +483,8 @@ def cmd_scan(args: argparse.Namespace) -> int:
             min_height=args.min_height,
             max_height=args.max_height,
             max_interval=args.max_interval,
+            too_close=not args.no_too_close,
+            min_depth=args.min_depth,
         )
         report = convert(args.input, args.out, config, progress=not args.quiet, overwrite=args.overwrite, rrd=args.rrd)
     except (BagError, TypeError, ValueError, FileExistsError, FileNotFoundError, ImportError) as e:
@@ -817,11 +819,29 @@ def build_parser() -> argparse.ArgumentParser:
         help="pose of the camera message's frame in the base frame, m and rad, once per "
         "camera (default: from /tf_static)",
     )
-    s.add_argument("--base-frame", default="base_link", help="the robot base frame (default base_link)")
+    s.add_argument(
+        "--base-frame",
+        default=None,
+        help="the robot base frame (default: the odometry's child frame, else base_link)",
+    )
     s.add_argument("--fov", type=float, default=None, help="camera FOV, degrees (default: from CameraInfo)")
     add_setup_args(s)
     s.add_argument("--min-height", type=float, default=0.05, help="lowest base-frame z kept, m (default 0.05)")
     s.add_argument("--max-height", type=float, default=0.25, help="highest base-frame z kept, m (default 0.25)")
+    s.add_argument(
+        "--no-too-close",
+        action="store_true",
+        help="depth: read -inf pixels and returns nearer than the too-close depth as no return (range_max), "
+        "not range_min",
+    )
+    s.add_argument(
+        "--min-depth",
+        type=float,
+        default=None,
+        metavar="M",
+        help="depth: the camera's minimum depth (Min-Z), m: nearer returns are too close (default: the depth at "
+        "which a return can lie nearer than range_min)",
+    )
     s.add_argument(
         "--max-interval",
         type=float,

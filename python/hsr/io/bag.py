@@ -80,8 +80,12 @@ class Bag:
         except Exception as e:  # rosbags raises its own error types
             raise BagError(f"{self.path}: cannot open the log: {e}") from None
         self.topics: dict[str, str] = {}
+        #: every message type each topic's connections carry (a well-formed log: one each)
+        self.topic_types: dict[str, tuple[str, ...]] = {}
         for c in self._reader.connections:
             self.topics.setdefault(c.topic, c.msgtype)
+            if c.msgtype not in self.topic_types.get(c.topic, ()):
+                self.topic_types[c.topic] = (*self.topic_types.get(c.topic, ()), c.msgtype)
         if not self.topics or self._reader.message_count == 0:
             self.close()
             raise BagError(f"{self.path}: the log is empty (no messages)")
@@ -105,11 +109,17 @@ class Bag:
         return sum(c.msgcount for c in self._reader.connections if c.topic == topic)
 
     def check_topic(self, topic: str, msgtypes: Sequence[str], what: str) -> str:
-        """The type of ``topic``, which must exist and be one of ``msgtypes`` (ROS 2 names,
+        """The type of ``topic``, which must exist, carry one message type (a log may hold
+        several connections of a topic) and be one of ``msgtypes`` (ROS 2 names,
         ``pkg/msg/Name``); ``what`` names the flag or role in the error."""
         if topic not in self.topics:
             have = ", ".join(f"{t} ({m})" for t, m in sorted(self.topics.items()))
             raise BagError(f"{what} {topic}: no such topic in {self.path} (topics: {have})")
+        types = self.topic_types[topic]
+        if len(types) > 1:
+            raise BagError(
+                f"{what} {topic}: carries {len(types)} message types ({', '.join(types)}); a topic must carry one type"
+            )
         t = self.topics[topic]
         if t not in msgtypes:
             raise BagError(f"{what} {topic}: has type {t}, expected {' or '.join(msgtypes)}")

@@ -153,10 +153,13 @@ def laser_ranges(msg, topic: str) -> tuple[np.ndarray, np.ndarray]:
     angle_min by angle_increment; ranges as published (readings outside [range_min,
     range_max] included)."""
     r = np.asarray(msg.ranges, dtype=np.float64)
-    inc = float(msg.angle_increment)
+    inc, a0 = float(msg.angle_increment), float(msg.angle_min)
     if r.size == 0 or not math.isfinite(inc) or inc == 0:
-        raise BagError(f"{topic}: LaserScan needs ranges and a non-zero angle_increment")
-    return float(msg.angle_min) + inc * np.arange(r.size), r
+        raise BagError(f"{topic}: LaserScan needs ranges and a finite, non-zero angle_increment (got {inc})")
+    angles = a0 + inc * np.arange(r.size)
+    if not np.all(np.isfinite(angles)):
+        raise BagError(f"{topic}: LaserScan beam angles are not finite (angle_min={a0}, angle_increment={inc})")
+    return angles, r
 
 
 def transform_matrix(t, what: str) -> np.ndarray:

@@ -81,7 +81,10 @@ class LaserFrame:
 
 def default_info_topic(depth_topic: str) -> str:
     """The CameraInfo topic next to an image topic (ROS convention: same namespace):
-    ``/camera/depth/image_raw`` -> ``/camera/depth/camera_info``."""
+    ``/camera/depth/image_raw`` -> ``/camera/depth/camera_info``, ``image_raw`` ->
+    ``camera_info``."""
+    if "/" not in depth_topic:  # a relative name in the root namespace
+        return "camera_info"
     ns = depth_topic.rsplit("/", 1)[0]
     return f"{ns}/camera_info"
 
@@ -165,7 +168,9 @@ class OdometryTrack:
     the same stamp the first is kept.
     """
 
-    def __init__(self, stamps, x, y, yaw, topic: str = "odometry") -> None:
+    def __init__(self, stamps, x, y, yaw, topic: str = "odometry", child_frame: str | None = None) -> None:
+        #: the frame the poses are of (the messages' ``child_frame_id``), None when unnamed
+        self.child_frame = child_frame
         self.t = np.asarray(stamps, dtype=np.float64)
         self.x = np.asarray(x, dtype=np.float64)
         self.y = np.asarray(y, dtype=np.float64)
@@ -187,15 +192,19 @@ class OdometryTrack:
 
     @classmethod
     def from_bag(cls, bag: Bag, topic: str) -> OdometryTrack:
+        """The track of ``topic``; its ``child_frame`` is the first message's (leading "/"
+        dropped)."""
         bag.check_topic(topic, (ODOM,), "odometry topic")
-        t, x, y, yaw = [], [], [], []
+        t, x, y, yaw, child = [], [], [], [], None
         for m in bag.messages((topic,)):
             px, py, pyaw = odometry_pose(m.msg, m.topic)
             t.append(stamp_seconds(m.msg.header))
             x.append(px)
             y.append(py)
             yaw.append(pyaw)
-        return cls(t, x, y, yaw, topic)
+            if child is None:
+                child = str(getattr(m.msg, "child_frame_id", "")).lstrip("/")
+        return cls(t, x, y, yaw, topic, child or None)
 
     def pose_at(self, t: float) -> tuple[float, float, float]:
         """``(x, y, yaw)`` at time ``t`` (seconds)."""
@@ -217,7 +226,10 @@ class OdometryTrack:
 
 def static_transforms(bag: Bag, topic: str = "/tf_static") -> dict[str, tuple[str, np.ndarray]]:
     """``child frame -> (parent frame, 4x4 pose of the child in the parent)`` from ``topic``;
-    empty when the log has no such topic."""
+    empty when the log has no such topic. A child published again with the same parent and
+    the same transform (a republished /tf_static) is one edge; a child given two parents, or
+    two different transforms, is an ambiguous tree and refused (:class:`BagError` naming
+    the frames)."""
     if topic not in bag.topics:
         return {}
     bag.check_topic(topic, (TF,), "tf topic")
@@ -225,13 +237,30 @@ def static_transforms(bag: Bag, topic: str = "/tf_static") -> dict[str, tuple[st
     for m in bag.messages((topic,)):
         for tr in m.msg.transforms:
             child = str(tr.child_frame_id).lstrip("/")
-            out[child] = (str(tr.header.frame_id).lstrip("/"), transform_matrix(tr.transform, f"{topic} {child}"))
+            parent = str(tr.header.frame_id).lstrip("/")
+            pose = transform_matrix(tr.transform, f"{topic} {child}")
+            if child in out:
+                seen_parent, seen = out[child]
+                if seen_parent != parent:
+                    raise BagError(
+                        f"{topic}: frame {child!r} has two parents, {seen_parent!r} and {parent!r}: "
+                        "the transforms do not form a tree"
+                    )
+                if not np.allclose(seen, pose, rtol=0, atol=1e-9):
+                    raise BagError(
+                        f"{topic}: frame {child!r} is given two different transforms from {parent!r}: "
+                        "its pose is ambiguous"
+                    )
+                continue
+            out[child] = (parent, pose)
     return out
 
 
 def frame_pose(tree: dict[str, tuple[str, np.ndarray]], frame: str, base: str) -> np.ndarray | None:
     """The 4x4 pose of ``frame`` in ``base`` through the transforms of ``tree`` (from
-    :func:`static_transforms`); None when they do not connect the two."""
+    :func:`static_transforms`); None when they do not connect the two. A cycle on the way
+    up from either frame (the transforms are no tree) is a :class:`BagError` naming its
+    frames."""
     frame, base = frame.lstrip("/"), base.lstrip("/")
 
     def up(f: str) -> dict[str, np.ndarray]:
@@ -239,8 +268,13 @@ def frame_pose(tree: dict[str, tuple[str, np.ndarray]], frame: str, base: str) -
         poses, pose = {f: np.eye(4)}, np.eye(4)
         while f in tree:
             parent, m = tree[f]
-            if parent in poses:  # a loop in the tree
-                break
+            if parent in poses:
+                path = list(poses)
+                loop = path[path.index(parent) :] + [parent]
+                raise BagError(
+                    f"the static transforms form a cycle: {' -> '.join(reversed(loop))} "
+                    "(parent -> child; a tree has one root)"
+                )
             pose = m @ pose
             poses[parent] = pose
             f = parent

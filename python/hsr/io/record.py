@@ -6,8 +6,8 @@ matched to it (when there is one), and streams them with hsr.viz's :class:`~hsr.
 (its stream, file sink and timelines) under the entity paths of a simulator recording
 (docs/recording.md), so the same views read both:
 
-- ``world/robot/sensors/cam{k}`` Transform3D: camera k's message frame in the base frame
-  (static); ``.../image`` Pinhole (depth input: the first frame's K and size, static);
+- ``world/robot/sensors/cam{k}`` Transform3D: camera k's message frame in the base frame, at
+  the first scan and at each scan whose frame's pose differs from the last; ``.../image`` Pinhole (depth input: the first frame's K and size, static);
   ``.../image/depth`` DepthImage, metres, 0 = no return (depth input) or ``.../cloud``
   Points3D in the message frame, no-return points dropped (cloud input): one row per scan.
 - ``stages/ranges`` Arrows2D: the 24 ranges at the slot angles, class = source code
@@ -46,7 +46,7 @@ class ScanRecording:
 
     Args:
         path: the ``.rrd`` file.
-        extrinsics: per camera, the 4x4 pose of its message frame in the base frame.
+        extrinsics: per camera, the 4x4 pose of its first message's frame in the base frame.
         slot_angles: the layout's 24 slot angles, radians.
         range_min, range_max: the planner's range band, metres.
         first_frames: per camera, its first frame (a depth frame gives the Pinhole).
@@ -71,6 +71,8 @@ class ScanRecording:
         self.scans = 0
         self._t0 = None
         self._rows: list = []
+        self._first_extrinsics = [np.asarray(e, np.float64) for e in extrinsics]
+        self._sent_extrinsics: list = [None] * self.n_cameras  #: per camera, the last pose sent
 
     def _static(self, extrinsics, first_frames) -> None:
         from hsr.viz.loggers.sensors import CLOUD_COLOR
@@ -82,9 +84,7 @@ class ScanRecording:
             sink.log("stages/rings", ring, static=True)
         sink.later("stages/ranges", rr.Arrows2D.from_fields(show_labels=False))
         sink.later("stages/laser", rr.Points2D.from_fields(radii=0.05, colors=LASER_COLOR, draw_order=30.0))
-        for k, (e, f) in enumerate(zip(extrinsics, first_frames)):
-            e = np.asarray(e, np.float64)
-            sink.log(_camera(k), rr.Transform3D(translation=e[:3, 3], mat3x3=e[:3, :3]), static=True)
+        for k, f in enumerate(first_frames):
             if hasattr(f, "intrinsics"):  # a depth frame
                 fx, fy, cx, cy = f.intrinsics
                 h, w = f.depth.shape
@@ -110,15 +110,17 @@ class ScanRecording:
         """Rows sent per entity path."""
         return self.recorder.counts
 
-    def add(self, stamp: float, frames, ranges, source, laser=None) -> None:
+    def add(self, stamp: float, frames, ranges, source, laser=None, extrinsics=None) -> None:
         """One scan: its frames (one per camera, in camera order), ranges and source codes
-        (24 each), and the matched :class:`~hsr.io.frames.LaserFrame` or None."""
+        (24 each), the matched :class:`~hsr.io.frames.LaserFrame` or None, and per camera
+        the 4x4 pose of its frame's message frame (None: the first frames')."""
         frames = sorted(frames, key=lambda f: f.camera)
         if self._t0 is None:
             self._t0 = stamp
         self.scans += 1
+        extr = self._first_extrinsics if extrinsics is None else [np.asarray(e, np.float64) for e in extrinsics]
         self._rows.append(
-            (self.scans, stamp - self._t0, frames, np.asarray(ranges, np.float64), np.asarray(source), laser)
+            (self.scans, stamp - self._t0, frames, np.asarray(ranges, np.float64), np.asarray(source), laser, extr)
         )
         if len(self._rows) >= BATCH:
             self._flush()
@@ -164,10 +166,27 @@ class ScanRecording:
                 rr.Points2D.columns(positions=np.concatenate(pts)).partition([len(p) for p in pts]),
             )
         for k in range(self.n_cameras):
+            self._transforms(rows, k)
             if hasattr(rows[0][2][k], "depth"):
                 self._depths(rows, k)
             else:
                 self._clouds(rows, k)
+
+    def _transforms(self, rows, k: int) -> None:
+        """Camera k's pose at the rows where it differs from the last one sent."""
+        changed = []
+        for r in rows:
+            e = r[6][k]
+            if self._sent_extrinsics[k] is None or not np.array_equal(e, self._sent_extrinsics[k]):
+                changed.append(r)
+                self._sent_extrinsics[k] = e
+        if changed:
+            e = np.stack([r[6][k] for r in changed])
+            self.recorder.sink.send(
+                _camera(k),
+                self._times(changed),
+                rr.Transform3D.columns(translation=e[:, :3, 3], mat3x3=e[:, :3, :3]),
+            )
 
     def _depths(self, rows, k: int) -> None:
         # Runs of one image size (a CameraInfo may change the size mid-log): one call each.

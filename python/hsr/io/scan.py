@@ -20,13 +20,14 @@ from pathlib import Path
 
 import numpy as np
 
-from hsr._checks import as_float, choice, positive
+from hsr._checks import as_float, choice, nonnegative, positive
 from hsr.estimator import Source
 from hsr.io.bag import Bag, BagError
 from hsr.io.decode import pose_matrix
 from hsr.io.frames import (
     OdometryTrack,
     cloud_frames,
+    default_info_topic,
     depth_frames,
     frame_pose,
     laser_scans,
@@ -37,7 +38,15 @@ from hsr.layout import DEFAULT_PLANNER, make_layout
 from hsr.names import DEFAULT_APERTURE, DEFAULT_ESTIMATOR, DEFAULT_LAYOUT, DEFAULT_MARK_UNSEEN, ESTIMATORS, LAYOUTS
 from hsr.pipeline import Pipeline
 
-__all__ = ["ScanConfig", "ScanReport", "convert", "camera_fov_deg", "slot_laser_ranges", "fidelity"]
+__all__ = [
+    "ScanConfig",
+    "ScanReport",
+    "convert",
+    "camera_fov_deg",
+    "slot_laser_ranges",
+    "fidelity",
+    "too_close_depth",
+]
 
 
 @dataclass(frozen=True)
@@ -56,7 +65,9 @@ class ScanConfig:
     #: per camera: (x, y, z, roll, pitch, yaw) of the message's frame in the base frame;
     #: None: looked up in ``tf_topic``
     camera_poses: tuple[tuple[float, ...], ...] | None = None
-    base_frame: str = "base_link"  #: the robot base (x forward, y left, z up); the scan's frame
+    #: the robot base (x forward, y left, z up), the scan's frame; None: the odometry's
+    #: child frame (its messages' child_frame_id), else "base_link"
+    base_frame: str | None = None
     tf_topic: str = "/tf_static"
     fov_deg: float | None = None  #: one camera: None = from CameraInfo (required for clouds)
     #: layout, estimator, aperture, mark_unseen: the camera setup (hsr.names.Setup), by default
@@ -68,6 +79,15 @@ class ScanConfig:
     aperture: float | None = DEFAULT_APERTURE
     #: a beam mostly outside the camera's view is unknown, not measured (False: the paper's)
     mark_unseen: bool = DEFAULT_MARK_UNSEEN
+    #: depth input: the too-close state, on as in the simulator (NavEnvConfig.too_close): a
+    #: -inf pixel (REP-117) and a return nearer than the too-close depth are too close, and a
+    #: beam of only too-close returns reads range_min, measured. False: both are no return.
+    too_close: bool = True
+    #: the camera's minimum depth (Min-Z), metres: returns nearer are too close. The
+    #: too-close depth is never below the depth at which a return can lie nearer than
+    #: range_min to the base (:func:`too_close_depth`, per camera), so such a return never
+    #: reads free space. None: that depth.
+    min_depth: float | None = None
     min_height: float = 0.05  #: the band of base-frame z kept (the simulator's defaults)
     max_height: float = 0.25
     range_min: float = DEFAULT_PLANNER.range_min  #: the planner's range band (0.12, 3.5 m)
@@ -90,6 +110,11 @@ class ScanConfig:
         n = self.n_cameras
         if n not in (1, 2):
             raise ValueError(f"one camera or two (the 360 rig), got {n} topics")
+        if n == 2 and self.topics[0] == self.topics[1]:
+            kind = "depth" if self.depth_topics else "cloud"
+            raise ValueError(f"{kind} topic {self.topics[0]} given twice: the 360 rig needs two different cameras")
+        if self.base_frame is not None and (not isinstance(self.base_frame, str) or not self.base_frame.strip("/")):
+            raise ValueError(f"base_frame must be a frame name, got {self.base_frame!r}")
         if self.info_topics is not None and len(self.info_topics) != len(self.depth_topics):
             raise ValueError(
                 f"give one info topic per depth topic ({len(self.depth_topics)}), got {len(self.info_topics)}"
@@ -105,8 +130,11 @@ class ScanConfig:
         choice(self.estimator, "estimator", ESTIMATORS)
         if self.aperture is not None:
             positive(self.aperture, "aperture")
-        if not isinstance(self.mark_unseen, bool):
-            raise TypeError(f"mark_unseen must be a bool, got {type(self.mark_unseen).__name__}")
+        for name in ("mark_unseen", "too_close"):
+            if not isinstance(getattr(self, name), bool):
+                raise TypeError(f"{name} must be a bool, got {type(getattr(self, name)).__name__}")
+        if self.min_depth is not None:
+            nonnegative(self.min_depth, "min_depth")
         if self.fov_deg is not None:
             fov = positive(self.fov_deg, "fov_deg")
             if n == 2 and fov != 360:
@@ -140,7 +168,10 @@ class ScanReport:
     frames: int  #: camera frames read
     scans: int  #: scans written (one per used frame, or per synchronized pair)
     fov_deg: float
-    extrinsics: list  #: per camera, the 4x4 pose used
+    extrinsics: list  #: per camera, the 4x4 pose of its first message's frame
+    base_frame: str = "base_link"  #: the scan's frame (ScanConfig.base_frame, resolved)
+    #: the too-close depth of the first frames' homogenization, metres; None: the state is off
+    min_depth: float | None = None
     #: per group ("measured", "estimated"): n, mae, median of |output - laser| in metres;
     #: None without a laser topic
     fidelity: dict | None = None
@@ -181,23 +212,71 @@ def fidelity(errors: dict[str, list]) -> dict:
     return out
 
 
-def _extrinsics(bag: Bag, cfg: ScanConfig, first_frames: list[str]) -> list[np.ndarray]:
-    if cfg.camera_poses is not None:
-        return [pose_matrix(*p) for p in cfg.camera_poses]
-    tree = static_transforms(bag, cfg.tf_topic)
-    out = []
-    for topic, frame in zip(cfg.topics, first_frames):
-        m = frame_pose(tree, frame, cfg.base_frame) if tree else None
-        if m is None:
+def too_close_depth(extrinsic: np.ndarray, range_min: float, min_height: float, max_height: float) -> float:
+    """The greatest depth (sensor-frame z, metres) at which a return of the height band can
+    lie nearer than ``range_min`` (planar range) to the base origin, for a camera whose
+    optical frame has the 4x4 pose ``extrinsic`` in the base frame; 0 when none can.
+
+    A point p of the base frame has depth a . (p - t) (a: the optical axis, t: the camera's
+    position, both in the base frame). Over |p_xy| <= range_min and min_height <= p_z <=
+    max_height that is greatest at range_min |a_xy| + max(a_z min_height, a_z max_height) -
+    a . t: a forward camera 5 cm ahead of the base gives 0.12 - 0.05 = 0.07 m."""
+    e = np.asarray(extrinsic, np.float64)
+    a, t = e[:3, 2], e[:3, 3]
+    d = range_min * math.hypot(a[0], a[1]) + max(a[2] * min_height, a[2] * max_height) - float(a @ t)
+    return max(d, 0.0)
+
+
+class _CameraPoses:
+    """Each camera message frame's pose in the base frame, looked up once per (camera,
+    frame id): from ``camera_poses`` (one pose per camera, so one frame id) or the static
+    transforms (a frame id that changes mid-log gets its own frame's pose)."""
+
+    def __init__(self, bag: Bag, cfg: ScanConfig, base: str) -> None:
+        self.cfg, self.base = cfg, base
+        self.tree = static_transforms(bag, cfg.tf_topic) if cfg.camera_poses is None else None
+        self.poses: dict[tuple[int, str], np.ndarray] = {}
+
+    def __call__(self, frame) -> np.ndarray:
+        key = (frame.camera, frame.frame_id.lstrip("/"))
+        if key not in self.poses:
+            self.poses[key] = self._lookup(frame, key[1])
+        return self.poses[key]
+
+    def frame_ids(self, camera: int) -> list[str]:
+        """The frame ids camera ``camera``'s messages named so far, in order of appearance."""
+        return [f for c, f in self.poses if c == camera]
+
+    def _lookup(self, frame, fid: str) -> np.ndarray:
+        cfg, topic = self.cfg, self.cfg.topics[frame.camera]
+        if cfg.camera_poses is not None:
+            seen = self.frame_ids(frame.camera)
+            if seen:
+                raise BagError(
+                    f"{topic}: the message frame changes from {seen[0]!r} to {fid!r} at stamp {frame.stamp:.9f} s, "
+                    f"but --camera-pose gives one pose per camera (give each frame's pose in {cfg.tf_topic} instead)"
+                )
+            return pose_matrix(*cfg.camera_poses[frame.camera])
+        tree = self.tree
+        try:
+            m = frame_pose(tree, fid, self.base) if tree else None
+        except BagError as e:
+            raise BagError(f"{cfg.tf_topic}: {e}") from None
+        if m is not None:
+            return m
+        if tree:
+            held = sorted({f for child, (parent, _) in tree.items() for f in (child, parent)})
+            listed = ", ".join(held[:12]) + (f", ... ({len(held)} frames)" if len(held) > 12 else "")
             where = (
-                f"{cfg.tf_topic} does not link it to {cfg.base_frame!r}" if tree else f"the log has no {cfg.tf_topic}"
+                f"{cfg.tf_topic} does not link it to the base frame {self.base!r} (it holds {listed}); "
+                "pass --base-frame FRAME (the robot base among them), or"
             )
-            raise BagError(
-                f"{topic}: camera frame {frame!r}: {where}; pass --camera-pose "
-                '"x y z roll pitch yaw" (the frame\'s pose in the base frame)'
-            )
-        out.append(m)
-    return out
+        else:
+            where = f"the log has no {cfg.tf_topic}; pass"
+        raise BagError(
+            f"{topic}: camera frame {fid!r}: {where} --camera-pose "
+            '"x y z roll pitch yaw" (the frame\'s pose in the base frame)'
+        )
 
 
 def _frames(bag: Bag, cfg: ScanConfig):
@@ -244,7 +323,9 @@ def convert(
         if missing:
             raise BagError(f"{missing[0]}: no messages")
         first = [first[c] for c in range(cfg.n_cameras)]
-        extrinsics = _extrinsics(bag, cfg, [f.frame_id for f in first])
+        base = (cfg.base_frame or (odom.child_frame if odom is not None else None) or "base_link").lstrip("/")
+        poses = _CameraPoses(bag, cfg, base)
+        extrinsics = [poses(f) for f in first]
         band = dict(range_min=cfg.range_min, range_max=cfg.range_max)
         popts = dict(
             estimator=cfg.estimator,
@@ -254,26 +335,60 @@ def convert(
             mark_unseen=cfg.mark_unseen,
             **band,
         )
+
+        def min_depth(extr) -> float | None:
+            """The homogenizers' too-close depth: the larger of the cameras' (a rig's
+            homogenizers share one)."""
+            if not (cfg.too_close and cfg.depth_topics):
+                return None
+            geometric = max(too_close_depth(e, cfg.range_min, cfg.min_height, cfg.max_height) for e in extr)
+            return max(cfg.min_depth or 0.0, geometric)
+
         if cfg.n_cameras == 2:
             fov = 360.0
+            layout = make_layout(cfg.layout, fov, **band)
             pipe = Pipeline(
-                make_layout(cfg.layout, fov, **band),
+                layout,
                 extrinsics,
                 queue_size=cfg.queue_size,
                 max_interval=cfg.max_interval,
+                min_depth=min_depth(extrinsics),
                 **popts,
             )
         else:
+            if cfg.fov_deg is None:
+                _, _, cx, _ = first[0].intrinsics
+                w = first[0].depth.shape[1]
+                if not -0.5 <= cx <= w - 0.5:
+                    info = (cfg.info_topics or tuple(map(default_info_topic, cfg.depth_topics)))[0]
+                    raise BagError(
+                        f"{info}: the principal point cx={cx:g} lies outside the image (columns 0..{w - 1}): "
+                        "the image's view is not centred on the camera axis; give --fov"
+                    )
             fov = cfg.fov_deg or camera_fov_deg(first[0].intrinsics, first[0].depth.shape[1])
             if not 0 < fov <= 180:
                 raise BagError(
                     f"{cfg.topics[0]}: CameraInfo gives a FOV of {fov:.1f} degrees, outside (0, 180]; give --fov"
                 )
-            pipe = Pipeline(make_layout(cfg.layout, fov, **band), extrinsics, **popts)
-        layout = pipe.layout
+            layout = make_layout(cfg.layout, fov, **band)
+            pipe = Pipeline(layout, extrinsics, min_depth=min_depth(extrinsics), **popts)
+        # The homogenization of each set of message frames (one per camera): a frame id
+        # that changes mid-log gets its own pose; the estimator (and synchronizer) stay pipe's.
+        homogenizers = {tuple(f.frame_id.lstrip("/") for f in first): pipe}
+
+        def homogenizer(frames) -> Pipeline:
+            key = tuple(f.frame_id.lstrip("/") for f in frames)
+            if key not in homogenizers:
+                extr = [poses(f) for f in frames]
+                homogenizers[key] = Pipeline(layout, extr, min_depth=min_depth(extr), **popts)
+            return homogenizers[key]
+
         fmt = output_format(out_path, bag.format)
         total = sum(bag.count(t) for t in cfg.topics)
-        report = ScanReport(str(out_path), fmt, 0, 0, fov, [e.tolist() for e in extrinsics])
+        report = ScanReport(
+            str(out_path), fmt, 0, 0, fov, [e.tolist() for e in extrinsics], base, min_depth(extrinsics)
+        )
+        measured = 0  # measured slots over all scans
         errors = {"measured": [], "estimated": []}
         laser_t = np.array([s.stamp for s in lasers])
         prev_stamp = None
@@ -290,7 +405,7 @@ def convert(
             ScanWriter(
                 out_path,
                 fmt,
-                cfg.base_frame,
+                base,
                 cfg.range_min,
                 cfg.range_max,
                 cfg.scan_topic,
@@ -319,7 +434,9 @@ def convert(
                 return [s for s in out if all(f is not None for f in s)]
 
             def step(frames):
-                nonlocal prev_stamp
+                nonlocal prev_stamp, measured
+                frames = tuple(sorted(frames, key=lambda f: f.camera))
+                hom = homogenizer(frames)
                 stamp_ns = int(round(np.mean([f.stamp_ns for f in frames])))
                 stamp = stamp_ns * 1e-9
                 log_ns = max(f.log_time_ns for f in frames)
@@ -330,9 +447,9 @@ def convert(
                     else:  # cameras of different encodings: both in metres
                         depths = [f.depth.astype(np.float32) * np.float32(f.depth_scale) for f in frames]
                         scale = 1.0
-                    x = pipe.scan_depth(depths, [f.intrinsics for f in frames], depth_scale=scale)
+                    x = hom.scan_depth(depths, [f.intrinsics for f in frames], depth_scale=scale)
                 else:
-                    x = pipe.scan([f.points for f in frames])
+                    x = hom.scan([f.points for f in frames])
                 motion = (0.0, 0.0, 0.0)
                 if odom is not None and prev_stamp is not None:
                     motion = odom.motion(prev_stamp, stamp)
@@ -340,6 +457,7 @@ def convert(
                 ranges, source = pipe.estimator.step(layout.sort(x), *motion)
                 writer.write(stamp_ns, log_ns, ranges, source)
                 report.scans += 1
+                measured += int(np.count_nonzero(np.asarray(source) == Source.MEASURED))
                 matched = None
                 if laser_t.size:
                     j = int(np.argmin(np.abs(laser_t - stamp)))
@@ -354,7 +472,7 @@ def convert(
                         errors["estimated"] += e[~meas].tolist()
                         report.compared += 1
                 if rec is not None:
-                    rec.add(stamp, frames, ranges, source, matched)
+                    rec.add(stamp, frames, ranges, source, matched, [poses(f) for f in frames])
 
             for frame in _frames(bag, cfg):
                 report.frames += 1
@@ -371,6 +489,19 @@ def convert(
             writer.commit()
         if odom is None:
             report.notes.append("no odometry topic: the robot was taken as still between frames")
+        for c, topic in enumerate(cfg.topics):
+            ids = poses.frame_ids(c)
+            if len(ids) > 1:
+                report.notes.append(
+                    f"{topic}: the message frame changes mid-log ({', '.join(map(repr, ids))}): "
+                    f"each frame's pose from {cfg.tf_topic}"
+                )
+        if measured == 0:
+            report.notes.append(
+                f"no slot of any scan was measured (all estimated or prior): the camera's view misses the "
+                f"scan's beams or the {cfg.min_height:g}-{cfg.max_height:g} m height band (check the CameraInfo, "
+                "the camera pose, --min-height/--max-height)"
+            )
         if cfg.laser_topic:
             report.fidelity = fidelity(errors)
             if report.compared == 0:
