@@ -436,3 +436,32 @@ def write_frames(
         log.write(INFO_TOPIC, "sensor_msgs/msg/CameraInfo", t, log.info(t, frame, cam))
         log.write(DEPTH_TOPIC, "sensor_msgs/msg/Image", t, log.image(t, frame, np.asarray(depth, float), encoding))
     return log.close()
+
+
+def camera_tf(*mounts):
+    """/tf_static pairs: base_link -> <name>_link (the mount) -> <name>_opt, per (name, 4x4)."""
+    out = []
+    for name, m in mounts:
+        out += [("base_link", f"{name}_link", m), (f"{name}_link", f"{name}_opt", optical())]
+    return out
+
+
+def wall_bracket(theta: float, d: float, body: np.ndarray, delta: float, fov_deg: float = 90.0):
+    """Where a ray-like beam at ``theta`` (base frame) can read a flat wall perpendicular to
+    the axis of a level camera, at depth ``d`` before it, the camera's body at ``body`` (4x4 in
+    the base frame): the wall's range along a base ray of angle phi is (d + a . t) / cos(phi -
+    yaw) (a: the axis, t: the camera's position), so between its range at the angle nearest the
+    axis within ``delta`` (the beam's aperture plus a pixel's footprint) of theta, and its range
+    at theta. None when the wall's point at theta lies outside the camera's view (less
+    ``delta``): the beam may see no wall there."""
+    yaw = math.atan2(body[1, 0], body[0, 0])
+    k = d + body[0, 0] * body[0, 3] + body[1, 0] * body[1, 3]  # d + a . t
+    off = abs(math.remainder(theta - yaw, 2 * math.pi))
+    if off >= math.pi / 2:
+        return None
+    hi = k / math.cos(off)
+    p = hi * np.array([math.cos(theta), math.sin(theta)]) - body[:2, 3]  # from the camera
+    seen = abs(math.remainder(math.atan2(p[1], p[0]) - yaw, 2 * math.pi))
+    if k <= 0 or seen > math.radians(fov_deg / 2) - delta:
+        return None
+    return k / math.cos(max(off - delta, 0.0)), hi

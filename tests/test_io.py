@@ -724,31 +724,6 @@ def _wall(d: float, cam: L.Pinhole = CAM) -> np.ndarray:
     return np.full((cam.height, cam.width), d)
 
 
-def _tf(*mounts):
-    """/tf_static pairs: base_link -> <name>_link (the mount) -> <name>_opt, per (name, 4x4)."""
-    out = []
-    for name, m in mounts:
-        out += [("base_link", f"{name}_link", m), (f"{name}_link", f"{name}_opt", OPT)]
-    return out
-
-
-def _wall_bracket(theta: float, d: float, body: np.ndarray, delta: float, fov_deg: float = 90.0):
-    """Where a ray-like beam at ``theta`` can read a wall at depth ``d`` before a level camera
-    whose body is ``body``: between the wall's range at the angle nearest the camera axis
-    within ``delta`` (the beam's aperture plus a pixel's footprint) of theta, and its range at
-    theta. None when the wall's point at theta lies outside the camera's view (less a pixel's
-    footprint): the beam may see no wall there."""
-    yaw = math.atan2(body[1, 0], body[0, 0])
-    k = d + body[0, 0] * body[0, 3] + body[1, 0] * body[1, 3]  # d + a . t
-    off = abs(math.remainder(theta - yaw, 2 * math.pi))
-    hi = k / math.cos(off)
-    p = hi * np.array([math.cos(theta), math.sin(theta)]) - body[:2, 3]  # from the camera
-    seen = abs(math.remainder(math.atan2(p[1], p[0]) - yaw, 2 * math.pi))
-    if seen > math.radians(fov_deg / 2) - delta:
-        return None
-    return k / math.cos(max(off - delta, 0.0)), hi
-
-
 def test_frame_pose_refuses_a_cycle_naming_its_frames():
     a = pose_matrix(0.05, 0, 0, 0, 0, 0)
     # The hostile pass's tree: camera_link -> base_link (x = 0.05), cam_opt -> camera_link,
@@ -794,17 +769,19 @@ def test_static_transforms_refuse_an_ambiguous_tree(tmp_path, fmt):
     cam = L.mount(0.05, 0, 0.15, 0.0)
     frames = [(100.0, "cam_opt", _wall(1.0))]
     # republished as is: one edge
-    src = L.write_frames(tmp_path / f"same{SUFFIX[fmt]}", fmt, frames, tf=[_tf(("cam", cam)), _tf(("cam", cam))])
+    src = L.write_frames(
+        tmp_path / f"same{SUFFIX[fmt]}", fmt, frames, tf=[L.camera_tf(("cam", cam)), L.camera_tf(("cam", cam))]
+    )
     with Bag(src) as bag:
         tree = static_transforms(bag)
     np.testing.assert_allclose(frame_pose(tree, "cam_opt", "base_link"), cam @ OPT, atol=1e-6)
     cases = {
         "parents": (
-            [_tf(("cam", cam)), [("odom", "cam_link", cam)]],
+            [L.camera_tf(("cam", cam)), [("odom", "cam_link", cam)]],
             r"^/tf_static: frame 'cam_link' has two parents, 'base_link' and 'odom'",
         ),
         "transforms": (
-            [_tf(("cam", cam)), [("base_link", "cam_link", L.mount(0.05, 0, 0.25, 0.0))]],
+            [L.camera_tf(("cam", cam)), [("base_link", "cam_link", L.mount(0.05, 0, 0.25, 0.0))]],
             r"^/tf_static: frame 'cam_link' is given two different transforms from 'base_link'",
         ),
     }
@@ -846,7 +823,7 @@ def test_scan_looks_each_frame_id_up(tmp_path):
     a, b = L.mount(0.05, 0.0, 0.15, 0.0), L.mount(0.25, 0.1, 0.15, 0.2)
     d = 0.8
     frames = [(100 + 0.1 * k, "a_opt" if k < 6 else "b_opt", _wall(d)) for k in range(12)]
-    src = L.write_frames(tmp_path / "in.bag", "ros1", frames, tf=_tf(("a", a), ("b", b)))
+    src = L.write_frames(tmp_path / "in.bag", "ros1", frames, tf=L.camera_tf(("a", a), ("b", b)))
     report = convert(src, tmp_path / "out.bag", ScanConfig(depth_topics=(L.DEPTH_TOPIC,)))
     assert report.scans == 12
     assert any("frame changes mid-log ('a_opt', 'b_opt')" in n for n in report.notes), report.notes
@@ -855,7 +832,7 @@ def test_scan_looks_each_frame_id_up(tmp_path):
     delta = math.radians(1.0) + math.radians(90.0 / CAM.width)  # aperture + one pixel's footprint
     for k in range(12):
         body = a if k < 6 else b
-        brackets = {j: _wall_bracket(angles[j], d, body, delta) for j in np.flatnonzero(sources[k] == 0)}
+        brackets = {j: L.wall_bracket(angles[j], d, body, delta) for j in np.flatnonzero(sources[k] == 0)}
         assert sum(b is not None for b in brackets.values()) >= 3, sources[k]
         for j, bracket in brackets.items():
             if bracket is not None:
@@ -908,7 +885,7 @@ def test_a_wall_nearer_than_range_min_reads_too_close_not_free_space(tmp_path, c
     range_min. It used to read 3.5 m, measured, in slot 0."""
     body = L.mount(0.05, 0, 0.15, 0.0)
     frames = [(100 + 0.1 * k, "cam_opt", _wall(0.068)) for k in range(3)]
-    src = L.write_frames(tmp_path / "in.bag", "ros1", frames, tf=_tf(("cam", body)), encoding=encoding)
+    src = L.write_frames(tmp_path / "in.bag", "ros1", frames, tf=L.camera_tf(("cam", body)), encoding=encoding)
     out = tmp_path / "out.bag"
     rc, err = _run(capsys, src, "--out", out, "--depth-topic", L.DEPTH_TOPIC)
     assert rc == 0, err
@@ -921,15 +898,36 @@ def test_a_wall_nearer_than_range_min_reads_too_close_not_free_space(tmp_path, c
     assert rc == 0, err
     assert np.all(_scans(tmp_path / "off.bag")[0][:, 0] == np.float32(3.5))
     # a wall beyond range_min is a return as before: 0.2 + 0.05 m straight ahead
-    far = L.write_frames(tmp_path / "far.bag", "ros1", [(100.0, "cam_opt", _wall(0.2))], tf=_tf(("cam", body)))
+    far = L.write_frames(tmp_path / "far.bag", "ros1", [(100.0, "cam_opt", _wall(0.2))], tf=L.camera_tf(("cam", body)))
     convert(far, tmp_path / "far_out.bag", ScanConfig(depth_topics=(L.DEPTH_TOPIC,)))
     assert _scans(tmp_path / "far_out.bag")[0][0, 0] == pytest.approx(0.25, abs=1e-3)
+
+
+def test_the_camera_min_depth_defaults_to_the_simulator_camera(tmp_path, capsys):
+    """A camera 0.3 m ahead of the base: no return can lie inside range_min, so the too-close
+    depth is the camera's Min-Z, by default the simulator camera's (0.05 m)."""
+    from hsr.sim.sensors import DepthCameraConfig
+
+    body = L.mount(0.3, 0, 0.15, 0.0)
+    src = L.write_frames(tmp_path / "in.bag", "ros1", [(100.0, "cam_opt", _wall(0.04))], tf=L.camera_tf(("cam", body)))
+    report = convert(src, tmp_path / "a.bag", ScanConfig(depth_topics=(L.DEPTH_TOPIC,)))
+    assert report.min_depth == DepthCameraConfig().depth_min == 0.05
+    assert _scans(tmp_path / "a.bag")[0][0, 0] == np.float32(0.12)  # 4 cm before the lens: too close
+    rc, err = _run(capsys, src, "--out", tmp_path / "b.bag", "--depth-topic", L.DEPTH_TOPIC, "--min-depth", "0.01")
+    assert rc == 0, err
+    assert _scans(tmp_path / "b.bag")[0][0, 0] == pytest.approx(0.34, abs=1e-3)  # a return: 0.3 + 0.04 m
+    rc, err = _run(capsys, src, "--out", tmp_path / "c.bag", "--depth-topic", L.DEPTH_TOPIC, "--min-depth", "-1")
+    assert rc == 2 and err == "hsr scan: min_depth must be >= 0, got -1.0", err
 
 
 def test_rep117_minus_inf_pixels_read_too_close(tmp_path):
     body = L.mount(0.05, 0, 0.15, 0.0)
     src = L.write_frames(
-        tmp_path / "in.bag", "ros1", [(100.0, "cam_opt", _wall(-np.inf))], tf=_tf(("cam", body)), encoding="32FC1"
+        tmp_path / "in.bag",
+        "ros1",
+        [(100.0, "cam_opt", _wall(-np.inf))],
+        tf=L.camera_tf(("cam", body)),
+        encoding="32FC1",
     )
     convert(src, tmp_path / "on.bag", ScanConfig(depth_topics=(L.DEPTH_TOPIC,)))
     convert(src, tmp_path / "off.bag", ScanConfig(depth_topics=(L.DEPTH_TOPIC,), too_close=False))
@@ -953,7 +951,12 @@ def test_a_topic_of_two_message_types_is_refused_naming_it(tmp_path, capsys, fmt
         ("odom", laser_on_odom, "/odom", ["--odom-topic", "/odom"]),
     ):
         src = L.write_frames(
-            tmp_path / f"{name}{SUFFIX[fmt]}", fmt, frames, tf=_tf(("cam", body)), odom_child="base_link", extra=extra
+            tmp_path / f"{name}{SUFFIX[fmt]}",
+            fmt,
+            frames,
+            tf=L.camera_tf(("cam", body)),
+            odom_child="base_link",
+            extra=extra,
         )
         rc, err = _run(capsys, src, "--out", tmp_path / "out.bag", "--depth-topic", L.DEPTH_TOPIC, *flags)
         assert rc == 2 and len(err.splitlines()) == 1, err
@@ -967,7 +970,7 @@ def test_base_frame_defaults_to_the_odometry_child_frame(tmp_path, capsys):
     """A TurtleBot: the odometry is of base_footprint, /tf_static hangs base_link under it."""
     foot = pose_matrix(0.0, 0.0, 0.01, 0, 0, 0)
     body = L.mount(0.05, 0, 0.15, 0.0)
-    tf = [("base_footprint", "base_link", foot), *_tf(("cam", body))]
+    tf = [("base_footprint", "base_link", foot), *L.camera_tf(("cam", body))]
     frames = [(100 + 0.1 * k, "cam_opt", _wall(1.0)) for k in range(3)]
     src = L.write_frames(tmp_path / "in.bag", "ros1", frames, tf=tf, odom_child="base_footprint")
     report = convert(src, tmp_path / "out.bag", ScanConfig(depth_topics=(L.DEPTH_TOPIC,), odom_topic="/odom"))
@@ -1019,7 +1022,7 @@ def test_a_laser_scan_with_non_finite_angles_is_refused(tmp_path, capsys, field,
         log.write("/scan", "sensor_msgs/msg/LaserScan", 100.0, log.laser(100.0, np.ones(360), **kw))
 
     src = L.write_frames(
-        tmp_path / "in.bag", "ros1", [(100.0, "cam_opt", _wall(1.0))], tf=_tf(("cam", body)), extra=laser
+        tmp_path / "in.bag", "ros1", [(100.0, "cam_opt", _wall(1.0))], tf=L.camera_tf(("cam", body)), extra=laser
     )
     rc, err = _run(capsys, src, "--out", tmp_path / "o.bag", "--depth-topic", L.DEPTH_TOPIC, "--laser-topic", "/scan")
     assert rc == 2 and len(err.splitlines()) == 1, err
@@ -1031,7 +1034,7 @@ def test_a_principal_point_outside_the_image_is_named(tmp_path, capsys):
     body = L.mount(0.05, 0, 0.15, 0.0)
     cam = L.Pinhole(cx_override=1e6)
     src = L.write_frames(
-        tmp_path / "in.bag", "ros1", [(100.0, "cam_opt", _wall(1.0, cam))], cam=cam, tf=_tf(("cam", body))
+        tmp_path / "in.bag", "ros1", [(100.0, "cam_opt", _wall(1.0, cam))], cam=cam, tf=L.camera_tf(("cam", body))
     )
     rc, err = _run(capsys, src, "--out", tmp_path / "o.bag", "--depth-topic", L.DEPTH_TOPIC)
     assert rc == 2 and len(err.splitlines()) == 1, err

@@ -839,8 +839,8 @@ def build_parser() -> argparse.ArgumentParser:
         type=float,
         default=None,
         metavar="M",
-        help="depth: the camera's minimum depth (Min-Z), m: nearer returns are too close (default: the depth at "
-        "which a return can lie nearer than range_min)",
+        help="depth: the camera's minimum depth (Min-Z), m: nearer returns are too close (default 0.05, the "
+        "simulator camera's; never below the depth at which a return can lie nearer than range_min)",
     )
     s.add_argument(
         "--max-interval",

@@ -132,7 +132,16 @@ class Bag:
         conns = [c for c in self._reader.connections if c.topic in set(topics)]
         if not conns:  # rosbags reads every topic when given none
             return
-        for conn, t, raw in self._reader.messages(connections=conns):
+        it = self._reader.messages(connections=conns)
+        while True:
+            # A damaged file fails while it is read (sqlite3, struct, rosbags' own errors):
+            # only the reader's own errors are caught here, never the caller's.
+            try:
+                conn, t, raw = next(it)
+            except StopIteration:
+                return
+            except Exception as e:
+                raise BagError(f"{self.path}: cannot read the log (damaged?): {type(e).__name__}: {e}") from None
             try:
                 msg = self._reader.deserialize(raw, conn.msgtype)
             except Exception as e:

@@ -83,10 +83,11 @@ class ScanConfig:
     #: -inf pixel (REP-117) and a return nearer than the too-close depth are too close, and a
     #: beam of only too-close returns reads range_min, measured. False: both are no return.
     too_close: bool = True
-    #: the camera's minimum depth (Min-Z), metres: returns nearer are too close. The
-    #: too-close depth is never below the depth at which a return can lie nearer than
-    #: range_min to the base (:func:`too_close_depth`, per camera), so such a return never
-    #: reads free space. None: that depth.
+    #: the camera's minimum depth (Min-Z), metres: returns nearer are too close and a -inf
+    #: pixel is placed this deep on its ray. None: the simulator camera's
+    #: (hsr.sim.DepthCameraConfig.depth_min, 0.05 m). The too-close depth used is the larger
+    #: of this and :func:`too_close_depth` (per camera): a return nearer than range_min to
+    #: the base never reads free space.
     min_depth: float | None = None
     min_height: float = 0.05  #: the band of base-frame z kept (the simulator's defaults)
     max_height: float = 0.25
@@ -336,13 +337,19 @@ def convert(
             **band,
         )
 
+        camera_min_depth = cfg.min_depth
+        if camera_min_depth is None and cfg.too_close:
+            from hsr.sim.sensors import DepthCameraConfig
+
+            camera_min_depth = DepthCameraConfig().depth_min
+
         def min_depth(extr) -> float | None:
             """The homogenizers' too-close depth: the larger of the cameras' (a rig's
             homogenizers share one)."""
             if not (cfg.too_close and cfg.depth_topics):
                 return None
             geometric = max(too_close_depth(e, cfg.range_min, cfg.min_height, cfg.max_height) for e in extr)
-            return max(cfg.min_depth or 0.0, geometric)
+            return float(max(camera_min_depth, geometric))
 
         if cfg.n_cameras == 2:
             fov = 360.0
