@@ -51,3 +51,90 @@ def shapes(last=None, max_rows=40):
     good = st.tuples(st.integers(0, max_rows), st.just(last)) if last else st.tuples(st.integers(0, max_rows))
     bad = st.sampled_from([(), (3,), (0,), (4, 2), (2, 4), (2, 3, 1), (1, 1, 3), (0, 0)])
     return st.one_of(good, good, bad)
+
+
+# ------------------------------------------------------------------ robot logs (hsr scan)
+
+LOG_FORMATS = ("ros1", "ros2-sqlite3", "ros2-mcap", "mcap")
+#: what a hostile /tf_static does to the camera's chain (tests/fuzz/test_fuzz_files.py models each)
+TF_DAMAGE = (
+    "none",
+    "republished",
+    "dropped edge",
+    "cycle through the base",
+    "self loop",
+    "two parents",
+    "two transforms",
+)
+#: the topic that also carries a connection of another message type ("/other": a topic hsr scan does not read)
+MIXED_TOPICS = ("depth", "info", "odom", "tf", "laser", "/other")
+
+
+def _float32(v: float) -> float:
+    """``v`` as a float32 field holds it (LaserScan's angles): beyond float32's range, +-inf."""
+    with np.errstate(over="ignore"):
+        return float(np.float32(v))
+
+
+@st.composite
+def level_mounts(draw):
+    """(x, y, yaw) of a level camera on the base: metres, radians."""
+    return (
+        draw(st.floats(-0.1, 0.3)),
+        draw(st.floats(-0.1, 0.1)),
+        draw(st.floats(-0.6, 0.6)),
+    )
+
+
+@st.composite
+def log_recipes(draw):
+    """A small depth-camera log with hostile parts: a wall before the camera (any depth,
+    nearer than range_min included; none; or REP-117 -inf), a message frame that may change
+    mid-log, a damaged /tf_static, an odometry child frame, a topic of two message types, a
+    laser with hostile angles, a hostile principal point. Mostly one hostile part at a time, so
+    that each is seen alone."""
+    encoding = draw(st.sampled_from(["16UC1", "32FC1"]))
+    wall = draw(
+        st.one_of(
+            st.integers(10, 1500).map(lambda mm: mm / 1000),  # whole millimetres: exact in 16UC1
+            st.integers(10, 150).map(lambda mm: mm / 1000),  # near: around range_min
+            st.sampled_from([math.nan, -math.inf] if encoding == "32FC1" else [math.nan]),
+        )
+    )
+    n = draw(st.integers(1, 4))
+    hostile = draw(
+        st.lists(st.sampled_from(["tf", "mixed", "laser", "cx", "change"]), min_size=1, max_size=2, unique=True)
+    )
+    return {
+        "fmt": draw(st.sampled_from(LOG_FORMATS)),
+        "encoding": encoding,
+        "wall": wall,
+        "n": n,
+        "change_at": draw(st.integers(1, n - 1)) if "change" in hostile and n > 1 else None,
+        "mounts": {"a": draw(level_mounts()), "b": draw(level_mounts())},
+        "tf": draw(st.sampled_from(TF_DAMAGE[1:])) if "tf" in hostile else "none",
+        "dropped": draw(st.integers(0, 4)),
+        "footprint": draw(st.booleans()),
+        "odom_child": draw(st.sampled_from([None, "base_link", "base_footprint"])),
+        "mixed": draw(st.sampled_from(MIXED_TOPICS)) if "mixed" in hostile else None,
+        "laser": (
+            (draw(st.sampled_from(["angle_min", "angle_increment"])), _float32(draw(HOSTILE_FLOAT)))
+            if "laser" in hostile
+            else draw(st.sampled_from([None, ("angle_min", 0.0)]))
+        ),
+        "cx": draw(st.one_of(HOSTILE_FLOAT, st.sampled_from([-0.5, 63.5, -0.6, 63.6, 1e6])))
+        if "cx" in hostile
+        else None,
+    }
+
+
+#: how a log file is damaged: cut at a fraction of its length, bytes flipped, emptied, removed
+LOG_DAMAGE = st.one_of(
+    st.tuples(st.just("truncate"), st.floats(0, 1, exclude_max=True)),
+    st.tuples(
+        st.just("flip"),
+        st.lists(st.tuples(st.floats(0, 1, exclude_max=True), st.integers(1, 255)), min_size=1, max_size=8),
+    ),
+    st.tuples(st.just("empty"), st.none()),
+    st.tuples(st.just("remove"), st.none()),
+)
