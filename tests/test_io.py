@@ -903,6 +903,30 @@ def test_a_wall_nearer_than_range_min_reads_too_close_not_free_space(tmp_path, c
     assert _scans(tmp_path / "far_out.bag")[0][0, 0] == pytest.approx(0.25, abs=1e-3)
 
 
+def test_a_cloud_return_nearer_than_range_min_reads_too_close(tmp_path):
+    """A cloud has no too-close marker: a wall 0.1 m before the base (its points in the height
+    band, under range_min) used to read free space."""
+    body = L.mount(0.05, 0, 0.15, 0.0)
+    y = np.linspace(-0.05, 0.05, 101)
+    pts = np.c_[np.full(101, 0.05), y, np.zeros(101)].astype(np.float32)  # in cam_link: base x = 0.1
+
+    def clouds(log):
+        for k in range(2):
+            log.write(
+                "/camera/points",
+                "sensor_msgs/msg/PointCloud2",
+                100 + 0.1 * k,
+                log.cloud(100 + 0.1 * k, "cam_link", pts),
+            )
+
+    src = L.write_frames(tmp_path / "in.bag", "ros1", [], tf=[("base_link", "cam_link", body)], extra=clouds)
+    for too_close, want in ((True, 0.12), (False, 3.5)):
+        out = tmp_path / f"out-{too_close}.bag"
+        convert(src, out, ScanConfig(cloud_topics=("/camera/points",), fov_deg=90.0, too_close=too_close))
+        ranges, sources, _ = _scans(out)
+        assert np.all(ranges[:, 0] == np.float32(want)) and np.all(sources[:, 0] == 0), (ranges, sources)
+
+
 def test_the_camera_min_depth_defaults_to_the_simulator_camera(tmp_path, capsys):
     """A camera 0.3 m ahead of the base: no return can lie inside range_min, so the too-close
     depth is the camera's Min-Z, by default the simulator camera's (0.05 m)."""

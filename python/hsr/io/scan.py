@@ -22,6 +22,7 @@ import numpy as np
 
 from hsr._checks import as_float, choice, nonnegative, positive
 from hsr.estimator import Source
+from hsr.homogenize import Homogenizer
 from hsr.io.bag import Bag, BagError
 from hsr.io.decode import pose_matrix
 from hsr.io.frames import (
@@ -37,6 +38,7 @@ from hsr.io.write import ScanWriter, output_format
 from hsr.layout import DEFAULT_PLANNER, make_layout
 from hsr.names import DEFAULT_APERTURE, DEFAULT_ESTIMATOR, DEFAULT_LAYOUT, DEFAULT_MARK_UNSEEN, ESTIMATORS, LAYOUTS
 from hsr.pipeline import Pipeline
+from hsr.scan_spec import ScanSpec
 
 __all__ = [
     "ScanConfig",
@@ -79,9 +81,10 @@ class ScanConfig:
     aperture: float | None = DEFAULT_APERTURE
     #: a beam mostly outside the camera's view is unknown, not measured (False: the paper's)
     mark_unseen: bool = DEFAULT_MARK_UNSEEN
-    #: depth input: the too-close state, on as in the simulator (NavEnvConfig.too_close): a
-    #: -inf pixel (REP-117) and a return nearer than the too-close depth are too close, and a
-    #: beam of only too-close returns reads range_min, measured. False: both are no return.
+    #: the too-close state, on as in the simulator (NavEnvConfig.too_close): a beam whose only
+    #: returns are too close reads range_min, measured. Depth: a -inf pixel (REP-117) and a
+    #: return nearer than the too-close depth (below) are too close; clouds: a return nearer
+    #: than range_min to the base, in the height band. False: they are no return (free space).
     too_close: bool = True
     #: the camera's minimum depth (Min-Z), metres: returns nearer are too close and a -inf
     #: pixel is placed this deep on its ray. None: the simulator camera's
@@ -211,6 +214,10 @@ def fidelity(errors: dict[str, list]) -> dict:
             "median": float(np.median(a)) if a.size else None,
         }
     return out
+
+
+#: the near homogenizer's lower range bound (metres): a return at the base's origin is no return
+_NEAREST = 1e-6
 
 
 def too_close_depth(extrinsic: np.ndarray, range_min: float, min_height: float, max_height: float) -> float:
@@ -379,15 +386,25 @@ def convert(
                 )
             layout = make_layout(cfg.layout, fov, **band)
             pipe = Pipeline(layout, extrinsics, min_depth=min_depth(extrinsics), **popts)
+
         # The homogenization of each set of message frames (one per camera): a frame id
         # that changes mid-log gets its own pose; the estimator (and synchronizer) stay pipe's.
-        homogenizers = {tuple(f.frame_id.lstrip("/") for f in first): pipe}
+        def near(extr) -> tuple[Homogenizer, ...] | None:
+            """Clouds: per camera, a homogenizer of the returns the scan drops as nearer than
+            range_min (the height band kept), for the too-close state."""
+            if not (cfg.too_close and cfg.cloud_topics):
+                return None
+            s = layout.scan_spec
+            spec = ScanSpec(s.angle_min, s.angle_max, s.angle_increment, _NEAREST, s.range_min)
+            return tuple(Homogenizer(spec, e, cfg.min_height, cfg.max_height, aperture=cfg.aperture) for e in extr)
 
-        def homogenizer(frames) -> Pipeline:
+        homogenizers = {tuple(f.frame_id.lstrip("/") for f in first): (pipe, near(extrinsics))}
+
+        def homogenizer(frames) -> tuple[Pipeline, tuple[Homogenizer, ...] | None]:
             key = tuple(f.frame_id.lstrip("/") for f in frames)
             if key not in homogenizers:
                 extr = [poses(f) for f in frames]
-                homogenizers[key] = Pipeline(layout, extr, min_depth=min_depth(extr), **popts)
+                homogenizers[key] = (Pipeline(layout, extr, min_depth=min_depth(extr), **popts), near(extr))
             return homogenizers[key]
 
         fmt = output_format(out_path, bag.format)
@@ -443,7 +460,7 @@ def convert(
             def step(frames):
                 nonlocal prev_stamp, measured
                 frames = tuple(sorted(frames, key=lambda f: f.camera))
-                hom = homogenizer(frames)
+                hom, near_hom = homogenizer(frames)
                 stamp_ns = int(round(np.mean([f.stamp_ns for f in frames])))
                 stamp = stamp_ns * 1e-9
                 log_ns = max(f.log_time_ns for f in frames)
@@ -456,7 +473,12 @@ def convert(
                         scale = 1.0
                     x = hom.scan_depth(depths, [f.intrinsics for f in frames], depth_scale=scale)
                 else:
-                    x = hom.scan([f.points for f in frames])
+                    clouds = [f.points for f in frames]
+                    x = hom.scan(clouds)
+                    if near_hom is not None:
+                        # a beam of no return but one nearer than range_min is too close
+                        near_x = np.fmin.reduce([h(c) for h, c in zip(near_hom, clouds)])
+                        x = np.where(np.isposinf(x) & np.isfinite(near_x), np.float32(-np.inf), x)
                 motion = (0.0, 0.0, 0.0)
                 if odom is not None and prev_stamp is not None:
                     motion = odom.motion(prev_stamp, stamp)
