@@ -831,8 +831,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument(
         "--no-too-close",
         action="store_true",
-        help="depth: read -inf pixels and returns nearer than the too-close depth as no return (range_max), "
-        "not range_min",
+        help="read too-close returns (-inf pixels, returns nearer than the too-close depth or than range_min) "
+        "as no return (range_max), not range_min",
     )
     s.add_argument(
         "--min-depth",
