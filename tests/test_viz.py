@@ -618,14 +618,27 @@ def test_bad_arguments(tmp_path):
     assert set(STAGES) == {"world", "sensors", "stages", "sync", "rl", "eval"}
 
 
-@pytest.mark.parametrize("stages", [(), [], "", iter(())], ids=["tuple", "list", "str", "iterator"])
-def test_no_stage_is_refused_before_the_file_is_written(tmp_path, stages):
-    """A recorder of no stage recorded nothing useful and crashed at its first step (TypeError in
-    the flush test); refused in the constructor, naming stages and every known one, before the
-    .rrd exists. An empty string is one stage named "" (unknown)."""
+@pytest.mark.parametrize("stages", [(), [], iter(())], ids=["tuple", "list", "iterator"])
+def test_a_recorder_of_no_stage_cannot_wrap_an_environment(tmp_path, stages):
+    """A recorder of no stage records only its caller's own entities (hsr scan's); wrapping an
+    environment with it would record nothing and crashed at its first step (TypeError in the
+    flush): refused by wrap, naming every known stage, before any step."""
+    rec = Recorder(tmp_path / "a.rrd", stages=stages, blueprint=False)
+    try:
+        assert rec.stages == frozenset()
+        with pytest.raises(ValueError, match="^wrap: this recorder records no stage") as e:
+            rec.wrap(NavEnv("laser"))
+        assert "world, sensors, stages, sync, rl, eval" in str(e.value)
+    finally:
+        rec.close()
+
+
+def test_an_unknown_stage_is_refused_before_the_file_is_written(tmp_path):
+    """An empty string is one stage named "" (unknown): refused in the constructor, naming
+    stages and every known one, before the .rrd exists."""
     path = tmp_path / "a.rrd"
-    with pytest.raises(ValueError, match="^stages: ") as e:
-        Recorder(path, stages=stages)
+    with pytest.raises(ValueError, match="^stages: unknown") as e:
+        Recorder(path, stages="")
     assert "world, sensors, stages, sync, rl, eval" in str(e.value)
     assert not path.exists() and not list(tmp_path.iterdir())
 

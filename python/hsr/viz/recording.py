@@ -92,9 +92,9 @@ _SEEN_NOTHING = {
 }
 
 
-def _check_stages(stages: Iterable[str] | str, name: str = "stages") -> frozenset[str]:
-    """The entity families to record: at least one, each one of :data:`STAGES` (a ValueError
-    naming ``name`` and the known stages otherwise)."""
+def _check_stages(stages: Iterable[str] | str, name: str = "stages", empty: bool = True) -> frozenset[str]:
+    """The entity families to record, each one of :data:`STAGES` (a ValueError naming ``name``
+    and the known stages otherwise); with ``empty=False`` at least one."""
     if isinstance(stages, str):
         stages = (stages,)
     try:
@@ -104,7 +104,7 @@ def _check_stages(stages: Iterable[str] | str, name: str = "stages") -> frozense
     unknown = [s for s in stages if s not in STAGES]
     if unknown:
         raise ValueError(f"{name}: unknown {unknown} (known: {', '.join(STAGES)})")
-    if not stages:
+    if not stages and not empty:
         raise ValueError(f"{name}: names no stage; record at least one of: {', '.join(STAGES)}")
     return frozenset(stages)
 
@@ -117,7 +117,7 @@ def parse_stages(text: str | None, name: str = "--rrd-stages") -> tuple[str, ...
     if text is None:
         return STAGES
     stages = tuple(s.strip() for s in text.split(",") if s.strip())
-    _check_stages(stages, name)
+    _check_stages(stages, name, empty=False)
     return stages
 
 
@@ -128,8 +128,9 @@ class Recorder:
         path: the ``.rrd`` file to write (its folder is created). Or None with ``stream``.
         every: record one step in ``every`` (steps ``every, 2*every, ...``); episode returns,
             the evaluation report and static data are always recorded.
-        stages: the entity families to record, a non-empty subset of :data:`STAGES`
-            (``world``, ``sensors``, ``stages``, ``sync``, ``rl``, ``eval``).
+        stages: the entity families to record, a subset of :data:`STAGES` (``world``,
+            ``sensors``, ``stages``, ``sync``, ``rl``, ``eval``). Empty: a recording of the
+            caller's own entities (``hsr scan``'s), which cannot :meth:`wrap` an environment.
         batch: recorded steps buffered before they are sent as columns.
         stream: an existing ``rr.RecordingStream`` to log to instead (its sinks are yours).
         application_id, recording_id: of the new stream.
@@ -180,6 +181,8 @@ class Recorder:
     def wrap(self, env: gym.Env) -> RecordedEnv:
         """Record ``env`` (a NavEnv, or a wrapper of one): returns the recording wrapper."""
         self._check_open()
+        if not self.stages:
+            raise ValueError(f"wrap: this recorder records no stage; give it at least one of: {', '.join(STAGES)}")
         return RecordedEnv(env, self)
 
     def on_train_step(self, d: dict) -> None:
