@@ -26,7 +26,7 @@ $(STAMP): $(PY) $(SOURCES)
 install: $(STAMP)
 
 demo: install
-	$(VENV)/bin/hsr demo --out demo.rrd
+	$(VENV)/bin/hsr demo --out demo.rrd --overwrite
 
 test-cpp: install
 	cmake -S . -B $(CPP_BUILD) $(CMAKE_ARGS) -DCMAKE_BUILD_TYPE=Release
@@ -105,7 +105,7 @@ reproduce-quick: install
 SHOTS := build/screenshots
 screenshots: install
 	mkdir -p $(SHOTS)
-	$(VENV)/bin/hsr demo --out $(SHOTS)/demo.rrd
+	$(VENV)/bin/hsr demo --out $(SHOTS)/demo.rrd --overwrite
 	$(VENV)/bin/hsr eval --policy laser --sensor camera360 --minutes 1 --repeats 1 --rrd $(SHOTS)/c360.rrd
 	$(PY) tools/viewer_screenshots.py $(SHOTS)/demo.rrd --steps 420 --size 1600x1000 --max-size 1280 --out docs/img --name demo --force
 	$(PY) tools/viewer_screenshots.py $(SHOTS)/c360.rrd --steps 300 --size 1600x1000 --max-size 1280 --out docs/img --name camera360 --force

@@ -16,7 +16,19 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-from hsr._io import atomic_write, check_output_dir, check_output_file
+from hsr._io import (
+    OutputInUse,
+    atomic_write,
+    check_apart,
+    check_output_dir,
+    check_output_file,
+    hidden_prefix,
+    lock_path,
+    output_lock,
+    remove_stale_temporaries,
+    rename_noreplace,
+    temporary,
+)
 
 sys.path.insert(0, os.path.dirname(__file__))
 from deny_below import deny_creating_below  # noqa: E402
@@ -53,8 +65,9 @@ def test_output_checks_name_the_argument(tmp_path):
         check_output_file(tmp_path, "--json")
     with pytest.raises(ValueError, match=r"--json .*file"):
         check_output_file(f / "x.json", "--json")
-    check_output_file(tmp_path / "new" / "x.json", "--json")  # creates the folder, leaves no probe
-    assert (tmp_path / "new").is_dir() and list((tmp_path / "new").iterdir()) == []
+    check_output_file(tmp_path / "new" / "deeper" / "x.json", "--json")  # creates nothing, leaves no probe
+    check_output_dir(tmp_path / "new" / "run", "--out")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["file"]
 
 
 def test_output_checks_catch_a_read_only_folder(tmp_path, monkeypatch):
@@ -71,6 +84,195 @@ def test_output_checks_catch_a_read_only_folder(tmp_path, monkeypatch):
         check_output_dir(tmp_path / "rw", "--out")  # a writable sibling passes
     finally:
         ro.chmod(0o700)
+
+
+# --- inputs and outputs apart ---------------------------------------------------------------------
+
+
+def test_check_apart_refuses_what_would_destroy_an_input(tmp_path):
+    src = tmp_path / "in.bag"
+    src.write_bytes(b"log")
+    (tmp_path / "sym.bag").symlink_to(src)
+    os.link(src, tmp_path / "hard.bag")
+    bag = tmp_path / "bag"
+    bag.mkdir()
+    (bag / "bag.db3").write_bytes(b"db")
+    inputs = {"the input": src}
+    for same in (src, tmp_path / "sym.bag", tmp_path / "hard.bag", tmp_path / "." / "in.bag"):
+        with pytest.raises(ValueError, match=r"^--json .*: is the same file as the input; choose another --json$"):
+            check_apart(inputs, {"--json": same})
+    with pytest.raises(ValueError, match=r"^--out .*: holds the input .*in.bag"):
+        check_apart(inputs, {"--out": tmp_path})  # a folder replaced whole, the input inside
+    with pytest.raises(ValueError, match=r"^--out .*bag.db3: lies inside the input"):
+        check_apart({"the input": bag}, {"--out": bag / "bag.db3"})
+    with pytest.raises(ValueError, match=r"^--json .*o.bag: is the same path as --out"):
+        check_apart(inputs, {"--out": tmp_path / "o.bag", "--json": tmp_path / "o.bag"})
+    with pytest.raises(ValueError, match=r"^--rrd .*: lies inside --out .*, which is replaced whole"):
+        check_apart(inputs, {"--out": tmp_path / "o", "--rrd": tmp_path / "o" / "r.rrd"})
+    # a folder written into may hold the input and other outputs; two such folders may coincide
+    check_apart(inputs, {"--out": tmp_path, "--rrd": tmp_path / "r.rrd"}, folders=("--out",))
+    check_apart({}, {"--out": tmp_path / "r", "--cache": tmp_path / "r"}, folders=("--out", "--cache"))
+    check_apart(inputs, {"--out": tmp_path / "o.bag", "--json": tmp_path / "o.json"})  # siblings
+
+
+# --- one writer per output --------------------------------------------------------------------------
+
+
+def _racer(kind, path, barrier, results, hold):
+    """One of several processes: all leave ``barrier`` together, then try ``kind`` on
+    ``path``; each reports (its pid, what happened)."""
+    try:
+        if kind == "lock":
+            barrier.wait()
+            try:
+                with output_lock(path, "--out"):
+                    results.put((os.getpid(), "won"))
+                    hold.wait()  # held until every racer has tried
+            except OutputInUse as e:
+                results.put((os.getpid(), ("busy", e.pid, str(e))))
+        else:  # "rename": each renames its own finished temporary onto path
+            tmp = temporary(path, folder=kind == "rename-dir")
+            if kind == "rename-dir":
+                (tmp / "who").write_text(str(os.getpid()))
+            else:
+                tmp.write_text(str(os.getpid()))
+            barrier.wait()
+            try:
+                rename_noreplace(tmp, path)
+                results.put((os.getpid(), "won"))
+            except FileExistsError:
+                results.put((os.getpid(), ("exists", tmp.exists())))
+    except BaseException as e:  # noqa: BLE001 - reported to the test, not lost in the child
+        results.put((os.getpid(), ("error", repr(e))))
+
+
+def _race(kind, path, n=4):
+    import multiprocessing
+
+    ctx = multiprocessing.get_context("fork")  # the racers use only hsr._io
+    barrier, results, hold = ctx.Barrier(n), ctx.Queue(), ctx.Event()
+    procs = [ctx.Process(target=_racer, args=(kind, path, barrier, results, hold)) for _ in range(n)]
+    for p in procs:
+        p.start()
+    got = [results.get(timeout=60) for _ in range(n)]
+    hold.set()
+    for p in procs:
+        p.join(60)
+    assert all(p.exitcode == 0 for p in procs)
+    return got
+
+
+def test_racing_lockers_exactly_one_wins_and_the_others_name_it(tmp_path):
+    out = tmp_path / "o.bag"
+    got = _race("lock", out)
+    won = [pid for pid, what in got if what == "won"]
+    assert len(won) == 1, got
+    for pid, what in got:
+        if pid != won[0]:
+            assert what[0] == "busy" and what[1] == won[0], what
+            assert what[2] == f"--out {out}: in use by process {won[0]} (another hsr writing it); " + (
+                "wait for it or choose another --out"
+            )
+    assert list(tmp_path.iterdir()) == []  # the lock file went with its holder
+
+
+@pytest.mark.parametrize("kind", ["rename", "rename-dir"])
+def test_racing_commits_exactly_one_wins_and_nothing_is_replaced(tmp_path, kind):
+    out = tmp_path / "o"
+    got = _race(kind, out)
+    won = [pid for pid, what in got if what == "won"]
+    assert len(won) == 1, got
+    assert all(what == ("exists", True) for pid, what in got if pid != won[0]), got  # each loser keeps its own
+    assert (out / "who" if kind == "rename-dir" else out).read_text() == str(won[0])
+
+
+@pytest.mark.parametrize("kind", ["file", "folder"])
+def test_rename_noreplace_without_renameat2(tmp_path, monkeypatch, kind):
+    """The fallbacks (a hard link for a file, an exclusive mkdir for a folder) refuse the
+    same way where renameat2 is missing."""
+    import hsr._io
+
+    monkeypatch.setattr(hsr._io, "_renameat2", lambda *a: False)
+    src, dst = tmp_path / "src", tmp_path / "dst"
+    (src.mkdir() if kind == "folder" else src.write_text("new"))
+    (dst.mkdir() if kind == "folder" else dst.write_text("old"))
+    if kind == "folder":
+        (dst / "keep").write_text("old")
+    with pytest.raises(FileExistsError):
+        rename_noreplace(src, dst)
+    assert src.exists() and (dst / "keep" if kind == "folder" else dst).read_text() == "old"
+    other = tmp_path / "other"
+    rename_noreplace(src, other)
+    assert not src.exists() and (other.is_dir() if kind == "folder" else other.read_text() == "new")
+
+
+def test_a_lock_whose_process_is_gone_is_taken_over(tmp_path):
+    out = tmp_path / "run"
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    lock_path(out).write_text(f"{dead.pid}\n")  # what a killed holder leaves
+    with output_lock(out, "--out") as lock:
+        assert lock == lock_path(out) and lock.read_text() == f"{os.getpid()}\n"
+        with output_lock(out, "--out"):  # re-entrant within the process
+            pass
+        assert lock.exists()
+    assert list(tmp_path.iterdir()) == []
+    # a holder killed while holding it (SIGKILL: nothing of it runs)
+    holder = subprocess.Popen(
+        [
+            sys.executable,
+            "-c",
+            "import sys, time; from hsr._io import output_lock\n"
+            "with output_lock(sys.argv[1], '--out'):\n    print('HELD', flush=True); time.sleep(600)",
+            str(out),
+        ],
+        stdout=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        assert holder.stdout.readline().strip() == "HELD"
+        with pytest.raises(OutputInUse) as e:
+            with output_lock(out, "--out"):
+                pass
+        assert e.value.pid == holder.pid
+    finally:
+        holder.kill()
+        holder.wait()
+    assert lock_path(out).read_text() == f"{holder.pid}\n"  # left behind, stale
+    with output_lock(out, "--out"):
+        pass
+
+
+def test_the_lock_removes_the_folders_it_made_and_stale_temporaries(tmp_path):
+    out = tmp_path / "a" / "b" / "o.bag"
+    with output_lock(out, "--out"):
+        assert out.parent.is_dir()
+    assert not (tmp_path / "a").exists()  # nothing was written: the folders go too
+    out.parent.mkdir(parents=True)
+    stale = [temporary(out), temporary(out, folder=True)]
+    (stale[1] / "out.bag").write_bytes(b"half")
+    other = temporary(out.with_name("o.bag.json"))  # another output's, whose name starts the same
+    assert sorted(remove_stale_temporaries(out)) == sorted(stale)
+    assert [p.name for p in out.parent.iterdir()] == [other.name]
+
+
+def test_hidden_names_fit_any_valid_name(tmp_path):
+    """A temporary of a 244-character name was 258 characters long: NAME_MAX is 255 bytes."""
+    names = ["n" * (n - 4) + ".bag" for n in (5, 200, 215, 216, 244, 255)] + ["é" * 110, "é" * 127]  # bytes: 2 each
+    for name in names:
+        size = len(os.fsencode(name))
+        prefix = hidden_prefix(name)
+        if size <= 215:
+            assert prefix == f".{name}."  # readable: the output's own name
+        else:
+            assert prefix.startswith(f".{name[:32]}~") and len(os.fsencode(prefix)) <= 32 * 2 + 19
+        tmp = temporary(tmp_path / name)
+        assert tmp.name.startswith(prefix) and len(os.fsencode(tmp.name)) <= 255
+        assert len(os.fsencode(lock_path(tmp_path / name).name)) <= 255
+        atomic_write(tmp_path / name, lambda t: Path(t).write_text("x"))
+        assert (tmp_path / name).read_text() == "x"
+        tmp.unlink()
+    assert len({hidden_prefix("n" * 250 + str(i)) for i in range(3)}) == 3  # one head, three digests
 
 
 # --- policy files -------------------------------------------------------------------------------

@@ -634,12 +634,12 @@ def test_cli_demo_and_eval_write_recordings(tmp_path, capsys, monkeypatch):
     monkeypatch.setattr(
         hsr.rl, "shipped_policies", lambda: {k: v for k, v in hsr.rl.policy.shipped_policies().items() if k == "laser"}
     )
-    assert cli.main(["demo", "--out", str(out), "--steps", "5", "--sensor", "camera120"]) == 0
+    assert cli.main(["demo", "--out", str(out), "--overwrite", "--steps", "5", "--sensor", "camera120"]) == 0
     assert "no shipped 'camera120' policy" in capsys.readouterr().out
     monkeypatch.setattr(hsr.rl, "shipped_policies", lambda: {})
-    assert cli.main(["demo", "--out", str(out), "--steps", "5", "--sensor", "laser"]) == 0
+    assert cli.main(["demo", "--out", str(out), "--overwrite", "--steps", "5", "--sensor", "laser"]) == 0
     assert "random actions" in capsys.readouterr().out
-    assert cli.main(["demo", "--out", str(out), "--steps", "5", "--rrd-stages", "world,bogus"]) == 2
+    assert cli.main(["demo", "--out", str(out), "--overwrite", "--steps", "5", "--rrd-stages", "world,bogus"]) == 2
 
     rrd = tmp_path / "eval.rrd"
     assert (

@@ -9,25 +9,73 @@
 ``--rrd PATH`` (train, eval, demo) records every stage to a Rerun file (docs/recording.md); ``hsr scan
 --rrd PATH`` records a log's conversion (docs/io.md).
 
-Errors a user can cause (bad flags, unwritable output paths, bad files) print one line naming
-the argument and exit with status 2; output paths are checked before any work starts; Ctrl-C
-prints one line and exits with 130 (docs/robustness.md).
+Errors a user can cause (bad flags, unwritable output paths, bad files, an output another
+process is writing) print one line naming the argument and exit with status 2; output paths
+are checked before any work starts, and each is locked while the command runs; Ctrl-C,
+SIGTERM and SIGHUP print one line and exit with 128 + the signal's number, after removing
+what the command had half written (the exit codes: :data:`EXIT_CODES`, docs/robustness.md).
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
 import os
+import signal
 import sys
 from pathlib import Path
+from typing import NamedTuple
 
-from hsr._io import atomic_write, check_output_dir, check_output_file
+from hsr._io import (
+    OutputInUse,
+    atomic_write,
+    check_apart,
+    check_output_dir,
+    check_output_file,
+    check_output_path,
+    is_temporary_of,
+    output_lock,
+)
 from hsr.names import DEFAULT_SETUP, ESTIMATORS, LAYOUTS, SENSORS, SETUPS, WORLDS
 
 #: the largest seed (numpy, python and torch.manual_seed all take it); = DDQNConfig's MAX_SEED
 MAX_SEED = 2**63 - 1
+
+#: the exit statuses of ``hsr`` (docs/robustness.md has the table)
+EXIT_OK = 0
+#: an error hsr did not foresee: a traceback, a defect to report (Python's own status)
+EXIT_BUG = 1
+#: an error the user can cause: a bad flag or file, an output that cannot be written or is in
+#: use by another process, a file-system error during the work (argparse's status too)
+EXIT_USAGE = 2
+#: stopped by a signal: 128 + its number (SIGHUP 129, SIGINT 130, SIGTERM 143)
+EXIT_SIGNAL_BASE = 128
+#: the signals that stop a command cleanly (half-written outputs removed, locks released)
+STOP_SIGNALS = tuple(getattr(signal, n) for n in ("SIGINT", "SIGTERM", "SIGHUP") if hasattr(signal, n))
+EXIT_CODES = {
+    EXIT_OK: "success",
+    EXIT_BUG: "an unforeseen error (a traceback): a defect of hsr",
+    EXIT_USAGE: "bad input or output: one line on stderr names the argument",
+    **{EXIT_SIGNAL_BASE + s: f"stopped by {signal.Signals(s).name}" for s in STOP_SIGNALS},
+}
+
+
+class Output(NamedTuple):
+    """An output path of a command (``set_defaults(outputs={dest: Output(...)})``).
+
+    ``kind``: "file" (a file written whole), "dir" (a folder files are written into) or
+    "log" (``hsr scan --out``: a log file or a ROS 2 bag folder, replaced whole).
+    ``overwrite``: the dest of the flag that allows replacing an existing output (None: an
+    existing file is replaced). ``lock``: held while the command runs (a job cache that
+    variants share is not).
+    """
+
+    flag: str
+    kind: str = "file"
+    overwrite: str | None = None
+    lock: bool = True
 
 
 def int_at_least(minimum: int, maximum: int | None = None):
@@ -314,7 +362,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         rec = _recorder(args, "train")
     except (TypeError, ValueError) as e:
         print(f"hsr train: bad --rrd option: {e}", file=sys.stderr)
-        return 2
+        return EXIT_USAGE
     make_env = _env_factory(args)
     try:
         result = train(
@@ -332,7 +380,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         )
     except (ValueError, FileExistsError) as e:
         print(f"hsr train: {e}", file=sys.stderr)
-        return 2
+        return EXIT_USAGE
     finally:
         if rec:
             rec.close()
@@ -384,7 +432,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
         rec = _recorder(args, "eval")
     except (TypeError, ValueError) as e:
         print(f"hsr eval: bad --rrd option: {e}", file=sys.stderr)
-        return 2
+        return EXIT_USAGE
     note = setup_note(args.policy, args.sensor, args.setup)
     if note:
         print(f"hsr eval: note: {note}", file=sys.stderr)
@@ -408,7 +456,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
             if msg.startswith(f"{name}="):
                 msg = f"--{msg}"
         print(f"hsr eval: {msg}", file=sys.stderr)
-        return 2
+        return EXIT_USAGE
     finally:
         if rec:
             rec.close()
@@ -468,7 +516,7 @@ def cmd_scan(args: argparse.Namespace) -> int:
         from hsr.io import BagError, ScanConfig, convert
     except ImportError as e:
         print(f"hsr scan: {e}", file=sys.stderr)
-        return 2
+        return EXIT_USAGE
     try:
         config = ScanConfig(
             depth_topics=tuple(args.depth_topic or ()),
@@ -487,7 +535,7 @@ def cmd_scan(args: argparse.Namespace) -> int:
         report = convert(args.input, args.out, config, progress=not args.quiet, overwrite=args.overwrite, rrd=args.rrd)
     except (BagError, TypeError, ValueError, FileExistsError, FileNotFoundError, ImportError) as e:
         print(f"hsr scan: {str(e).splitlines()[0] if str(e) else type(e).__name__}", file=sys.stderr)
-        return 2
+        return EXIT_USAGE
     print(
         f"{report.scans} scans from {report.frames} frames -> {report.output} ({report.format}; "
         f"/hsr/scan LaserScan, /hsr/scan_source UInt8MultiArray)"
@@ -534,7 +582,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
             kw["ddqn"] = parse_overrides(args.set)
         except ValueError as e:
             print(f"hsr reproduce: --set: {e}", file=sys.stderr)
-            return 2
+            return EXIT_USAGE
     if args.reward:
         kw["reward"] = reward_overrides(args)
     for name in ("repeats", "finetune_minutes", "eval_minutes", "precision_minutes", "eval_seed", "select_every"):
@@ -549,7 +597,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         protocol = Protocol.quick(**kw) if args.quick else Protocol(**kw)
     except (TypeError, ValueError) as e:
         print(f"hsr reproduce: {e}", file=sys.stderr)
-        return 2
+        return EXIT_USAGE
     if args.ablation:
         return _reproduce_ablation(args, protocol)
     if args.plan:
@@ -561,7 +609,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         )
     except (RuntimeError, ValueError, FileNotFoundError) as e:
         print(f"hsr reproduce: {e}", file=sys.stderr)
-        return 2
+        return EXIT_USAGE
     print(f"results: {args.out / 'README.md'} (table3.md, figures, results.json)")
     for row in _table3_lines(results):
         print(row)
@@ -584,7 +632,7 @@ def _reproduce_ablation(args: argparse.Namespace, protocol) -> int:
             kw["stages"] = tuple(int(x) for x in args.stages.split(",") if x.strip())
         except ValueError:
             print(f"hsr reproduce: --stages: a comma-separated list of 1 and 2, got {args.stages!r}", file=sys.stderr)
-            return 2
+            return EXIT_USAGE
     if args.stage2 is not None:
         kw["stage2"] = tuple(x.strip() for x in args.stage2.split(",") if x.strip())
     if args.sensors:
@@ -595,7 +643,7 @@ def _reproduce_ablation(args: argparse.Namespace, protocol) -> int:
         ab = Ablation.quick(**kw) if args.quick else Ablation(**kw)
     except (TypeError, ValueError) as e:
         print(f"hsr reproduce: {e}", file=sys.stderr)
-        return 2
+        return EXIT_USAGE
     if args.plan:
         p = ablation_plan(ab)
         _print_budget(budget(types.SimpleNamespace(all=lambda: p.all(parts)), args.cache or args.out / "cache"), args)
@@ -604,7 +652,7 @@ def _reproduce_ablation(args: argparse.Namespace, protocol) -> int:
         reproduce_ablation(args.out, ab, parts, backend=args.backend, workers=args.workers, cache=args.cache)
     except (RuntimeError, ValueError, FileNotFoundError) as e:
         print(f"hsr reproduce: {e}", file=sys.stderr)
-        return 2
+        return EXIT_USAGE
     print(f"results: {args.out / 'README.md'} (fidelity.md, learning.md, figures, results.json)")
     return 0
 
@@ -675,7 +723,12 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--quiet", action="store_true", help="no progress bar")
     _add_select_arg(t)
     _add_rrd_args(t)
-    t.set_defaults(func=cmd_train, prepare=_train_config, outputs={"out": ("--out", "dir"), "rrd": ("--rrd", "file")})
+    t.set_defaults(
+        func=cmd_train,
+        prepare=_train_config,
+        outputs={"out": Output("--out", "dir"), "rrd": Output("--rrd")},
+        inputs=_world_input,
+    )
 
     e = sub.add_parser("eval", help="the paper's evaluation protocol")
     _add_env_args(e)
@@ -686,13 +739,17 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--seed", type=seed_type, default=0)
     e.add_argument("--json", type=Path, default=None, help="write the report here")
     _add_rrd_args(e)
-    e.set_defaults(func=cmd_eval, outputs={"json": ("--json", "file"), "rrd": ("--rrd", "file")})
+    e.set_defaults(
+        func=cmd_eval, outputs={"json": Output("--json"), "rrd": Output("--rrd")}, inputs=_policy_and_world_inputs
+    )
 
     from hsr.demo import add_arguments
 
     d = sub.add_parser("demo", help="the shipped policies on the laser and a camera, every stage recorded")
     add_arguments(d)
-    d.set_defaults(func=cmd_demo, outputs={"rrd": ("--out", "file")})
+    d.set_defaults(
+        func=cmd_demo, outputs={"rrd": Output("--out", overwrite="overwrite")}, inputs=_policy_and_world_inputs
+    )
     r = sub.add_parser("reproduce", help="the paper's Tests 1-5, Table 3 and figures, and more")
     r.add_argument(
         "--out",
@@ -782,7 +839,11 @@ def build_parser() -> argparse.ArgumentParser:
         help="with --ablation: 1 (the estimators on the paper layout) and/or 2 (the --stage2 "
         "variants of --best); default 1,2",
     )
-    r.set_defaults(func=cmd_reproduce, outputs={"out": ("--out", "dir"), "cache": ("--cache", "dir")})
+    r.set_defaults(
+        func=cmd_reproduce,
+        outputs={"out": Output("--out", "dir"), "cache": Output("--cache", "dir", lock=False)},
+        inputs=_world_input,
+    )
 
     s = sub.add_parser("scan", help="a robot log (ROS 1 bag, ROS 2 bag, MCAP) -> the planner's scan (docs/io.md)")
     s.add_argument("input", type=Path, help="a .bag file, a ROS 2 bag folder or a .mcap file")
@@ -828,7 +889,9 @@ def build_parser() -> argparse.ArgumentParser:
         default=0.1,
         help="two cameras: widest pair the synchronizer forms, s (default 0.1)",
     )
-    s.add_argument("--overwrite", action="store_true", help="replace OUTPUT if it exists")
+    s.add_argument(
+        "--overwrite", action="store_true", help="replace OUTPUT if it exists (a log: never a folder of other files)"
+    )
     s.add_argument("--json", type=Path, default=None, help="write the report (counts, fidelity) here")
     s.add_argument("--quiet", action="store_true", help="no progress bar")
     s.add_argument(
@@ -838,34 +901,124 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="PATH",
         help="also record the run to this Rerun file: frames, scan, source codes, laser (docs/io.md)",
     )
-    # --out may be a ROS 2 bag folder: hsr.io.convert checks it (and --overwrite) itself.
-    s.set_defaults(func=cmd_scan, outputs={"json": ("--json", "file"), "rrd": ("--rrd", "file")})
+    s.set_defaults(
+        func=cmd_scan,
+        outputs={
+            "out": Output("--out", "log", overwrite="overwrite"),
+            "json": Output("--json"),
+            "rrd": Output("--rrd"),
+        },
+        inputs=lambda args: {"the input": args.input},
+    )
     return parser
+
+
+def _world_input(args: argparse.Namespace) -> dict:
+    """A --world file (a built-in world's name is no file) as an input of the command."""
+    return {} if args.world in WORLDS else {"--world": args.world}
+
+
+def _policy_and_world_inputs(args: argparse.Namespace) -> dict:
+    """--policy's file (a shipped policy's too) and a --world file, as inputs."""
+    from hsr.rl.policy import resolve_policy
+
+    inputs = _world_input(args)
+    if args.policy is not None:
+        try:
+            inputs["--policy"] = resolve_policy(args.policy)
+        except FileNotFoundError:
+            pass  # the command reports it
+    return inputs
+
+
+def _outputs(args: argparse.Namespace) -> dict[str, tuple[Output, Path]]:
+    """The command's output paths that were given: {dest: (spec, path)}; none for
+    ``hsr reproduce --plan``, which writes nothing."""
+    if getattr(args, "plan", False):
+        return {}
+    out = {}
+    for dest, spec in getattr(args, "outputs", {}).items():
+        path = getattr(args, dest, None)
+        if path is not None:
+            out[dest] = (spec, Path(path))
+    return out
 
 
 def check_outputs(args: argparse.Namespace) -> None:
     """Every output path of the command, checked before the work starts (ValueError naming
-    the flag); ``hsr reproduce --plan`` writes nothing and is not checked."""
-    if getattr(args, "plan", False):
-        return
-    for dest, (flag, kind) in getattr(args, "outputs", {}).items():
-        path = getattr(args, dest, None)
-        if path is not None:
-            (check_output_dir if kind == "dir" else check_output_file)(path, flag)
+    the flag; FileExistsError for an existing output its --overwrite was not given for): each
+    can be written, and none is an input, holds one or lies inside one, nor is another output
+    (:func:`hsr._io.check_apart`). Creates nothing."""
+    outputs = _outputs(args)
+    inputs = getattr(args, "inputs", None)
+    check_apart(
+        inputs(args) if inputs is not None else {},
+        {spec.flag: path for spec, path in outputs.values()},
+        folders=tuple(spec.flag for spec, _ in outputs.values() if spec.kind == "dir"),
+    )
+    for spec, path in outputs.values():
+        if spec.overwrite is not None and os.path.lexists(path) and not getattr(args, spec.overwrite):
+            raise FileExistsError(f"{path} exists; choose another {spec.flag} or pass --overwrite")
+        if spec.kind == "dir":
+            check_output_dir(path, spec.flag)
+        elif spec.kind == "log":
+            from hsr.io.write import check_replaceable
+
+            check_replaceable(path, True, what=spec.flag)  # not a folder of the user's
+            check_output_path(path, spec.flag)
+        else:
+            check_output_file(path, spec.flag)
 
 
-def _flag_of(args: argparse.Namespace, filename: object) -> str | None:
-    """The output flag whose path is ``filename`` or a folder above it."""
+def _flag_of(args: argparse.Namespace, filename: object) -> tuple[str, str] | None:
+    """(flag, path) of the output whose path is ``filename``, a folder above it, or one of its
+    hidden temporaries (the message names the output, not the temporary)."""
     if not filename:
         return None
     target = os.path.abspath(os.fsdecode(filename))
-    for dest, (flag, _) in getattr(args, "outputs", {}).items():
-        path = getattr(args, dest, None)
-        if path is not None:
-            p = os.path.abspath(path)
-            if target == p or target.startswith(p.rstrip(os.sep) + os.sep):
-                return flag
+    for spec, path in _outputs(args).values():
+        p = os.path.abspath(path)
+        if target == p or target.startswith(p.rstrip(os.sep) + os.sep):
+            return spec.flag, os.fsdecode(filename)
+        # a temporary beside the output, or a file inside such a temporary folder
+        rest = os.path.relpath(target, os.path.dirname(p))
+        if not rest.startswith(os.pardir) and is_temporary_of(rest.split(os.sep)[0], os.path.basename(p)):
+            return spec.flag, str(path)
     return None
+
+
+class Stopped(BaseException):
+    """SIGTERM or SIGHUP arrived: raised in the main thread, as SIGINT raises
+    KeyboardInterrupt, so every ``with``/``finally`` removes what it had half written."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signum)
+        self.signum = signum
+
+
+@contextlib.contextmanager
+def _stop_on_signals():
+    """SIGTERM and SIGHUP raise :class:`Stopped` in the ``with`` block (the main thread only:
+    elsewhere Python cannot set handlers); once one has, further ones are ignored so the
+    clean-up finishes (SIGKILL still ends the process). The old handlers are put back."""
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    names = [s for s in STOP_SIGNALS if s != signal.SIGINT]
+
+    def stop(signum, frame):
+        for s in names:
+            signal.signal(s, signal.SIG_IGN)
+        raise Stopped(signum)
+
+    old = {s: signal.signal(s, stop) for s in names}
+    try:
+        yield
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -878,24 +1031,37 @@ def main(argv: list[str] | None = None) -> int:
         if prepare is not None:
             prepare(args)
         check_outputs(args)
-    except ValueError as e:
+    except (ValueError, FileExistsError) as e:
         print(f"{prog}: {e}", file=sys.stderr)
-        return 2
-    try:
-        return args.func(args)
-    except OSError as e:  # what the checks could not foresee (a full disk, a file removed)
-        flag = _flag_of(args, e.filename)
-        where = f"{flag} {e.filename}" if flag else (e.filename or "")
-        print(f"{prog}: {where + ': ' if where else ''}{e.strerror or e}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print(f"{prog}: interrupted", file=sys.stderr)
-        return 130
-    except ValueError as e:
-        # A ValueError escaping a command is a bad input the command did not catch itself
-        # (each catches its own and names the flag): one line, not a traceback.
-        print(f"{prog}: {e}", file=sys.stderr)
-        return 2
+        return EXIT_USAGE
+    with contextlib.ExitStack() as held:
+        try:
+            with _stop_on_signals():
+                # Each output locked from the start (a second writer fails now, not at its
+                # end); released, with folders made only for the lock, when the command ends.
+                for spec, path in _outputs(args).values():
+                    if spec.lock:
+                        held.enter_context(output_lock(path, spec.flag, folder=spec.kind == "dir"))
+                return args.func(args)
+        except OutputInUse as e:
+            print(f"{prog}: {e}", file=sys.stderr)
+            return EXIT_USAGE
+        except OSError as e:  # what the checks could not foresee (a full disk, a file removed)
+            found = _flag_of(args, e.filename)
+            where = f"{found[0]} {found[1]}" if found else (e.filename or "")
+            print(f"{prog}: {where + ': ' if where else ''}{e.strerror or e}", file=sys.stderr)
+            return EXIT_USAGE
+        except KeyboardInterrupt:
+            print(f"{prog}: interrupted", file=sys.stderr)
+            return EXIT_SIGNAL_BASE + signal.SIGINT
+        except Stopped as e:
+            print(f"{prog}: stopped by {signal.Signals(e.signum).name}", file=sys.stderr)
+            return EXIT_SIGNAL_BASE + e.signum
+        except ValueError as e:
+            # A ValueError escaping a command is a bad input the command did not catch itself
+            # (each catches its own and names the flag): one line, not a traceback.
+            print(f"{prog}: {e}", file=sys.stderr)
+            return EXIT_USAGE
 
 
 if __name__ == "__main__":

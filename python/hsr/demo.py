@@ -3,6 +3,7 @@ stage is recorded to one Rerun file.
 
     hsr demo                                   # laser, then camera90; writes demo.rrd
     hsr demo --out run.rrd --sensor camera180 camera360 --steps 500
+    hsr demo --overwrite                       # again: replaces demo.rrd
     rerun demo.rrd                             # open the recording
 
 Each sensor runs the paper's evaluation protocol (:func:`hsr.rl.evaluate`) for ``--steps``
@@ -33,8 +34,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         type=Path,
         default=Path("demo.rrd"),
         metavar="PATH",
-        help="the Rerun recording to write (default demo.rrd)",
+        help="the Rerun recording to write (default demo.rrd); an existing one only with --overwrite",
     )
+    p.add_argument("--overwrite", action="store_true", help="replace the recording if it exists")
     p.add_argument(
         "--sensor",
         nargs="+",
@@ -189,11 +191,10 @@ def run(args: argparse.Namespace) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from hsr.cli import Parser
+    """``python -m hsr.demo ARGS`` is ``hsr demo ARGS`` (its output checks and lock included)."""
+    from hsr.cli import main as hsr_main
 
-    parser = Parser(prog="hsr demo", description=__doc__.splitlines()[0])
-    add_arguments(parser)
-    return run(parser.parse_args(argv))
+    return hsr_main(["demo", *(sys.argv[1:] if argv is None else argv)])
 
 
 if __name__ == "__main__":

@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 import rerun as rr
 
-from hsr._io import _umask
+from hsr._io import _umask, hidden_prefix
 from hsr.names import SOURCES
 
 #: scans buffered before they are sent as columns (depth images are most of the memory)
@@ -60,7 +60,7 @@ class ScanRecording:
         self.range_min, self.range_max = float(range_min), float(range_max)
         self.n_cameras = len(extrinsics)
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        fd, self._tmp = tempfile.mkstemp(prefix=f".{self.path.name}.", suffix=".tmp", dir=self.path.parent)
+        fd, self._tmp = tempfile.mkstemp(prefix=hidden_prefix(self.path.name), suffix=".tmp", dir=self.path.parent)
         os.close(fd)
         try:
             self.recorder = Recorder(self._tmp, stages=(), blueprint=False, application_id="hsr scan")

@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from hsr._checks import as_float, choice, positive
+from hsr._io import check_apart
 from hsr.estimator import Source
 from hsr.io.bag import Bag, BagError
 from hsr.io.decode import pose_matrix
@@ -225,10 +226,7 @@ def convert(
     out_path = Path(output)
     if out_path.exists() and not overwrite:
         raise FileExistsError(f"{out_path} exists; choose another --out or pass --overwrite")
-    if Path(input).resolve() == out_path.resolve():
-        raise ValueError("the output must not be the input")
-    if rrd is not None and Path(rrd).resolve() in (out_path.resolve(), Path(input).resolve()):
-        raise ValueError(f"rrd {rrd}: the recording must not be the input or the output")
+    check_apart({"the input": input}, {"--out": out_path, **({} if rrd is None else {"--rrd": rrd})})
     if rrd is not None and Path(rrd).is_dir():
         raise ValueError(f"rrd {rrd}: is a directory, not a file")
     with Bag(input) as bag:

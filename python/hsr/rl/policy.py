@@ -109,11 +109,26 @@ def save_versioned(
 
 
 def _torch_load(source, path, what: str, weights_only: bool = True) -> object:
+    """torch.load, with every failure one line naming the file and saying what it is not.
+    torch's own text is not passed on: for a pickle of other objects it suggests
+    ``weights_only=False``, i.e. running the file's code, which hsr never does for a file
+    the user names."""
+    import warnings
+
     try:
-        # weights_only: plain containers and tensors only, no arbitrary objects from a file.
-        return torch.load(source, map_location="cpu", weights_only=weights_only)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # torch's notes on pickle protocols
+            # weights_only: plain containers and tensors only, no arbitrary objects from a file.
+            return torch.load(source, map_location="cpu", weights_only=weights_only)
     except Exception as e:  # noqa: BLE001 - any unpickling failure means a bad file
-        raise ValueError(f"{path} is not a readable hsr {what} file (corrupt or unreadable): {e}") from None
+        if weights_only and "weights only load failed" in str(e).lower():
+            raise ValueError(
+                f"{path} is not an hsr {what} file: it holds Python objects other than tensors and "
+                "plain containers, which hsr does not load"
+            ) from None
+        raise ValueError(
+            f"{path} is not a readable hsr {what} file (corrupt, truncated or another kind of file)"
+        ) from None
 
 
 def load_versioned(
