@@ -724,30 +724,39 @@ def test_a_killed_scans_temporaries_are_removed_by_the_next_run(tmp_path, logs):
 
 # --- a full disk ------------------------------------------------------------------------------------
 
-#: a child whose ROS 2 sqlite3 storage fails its fourth message as a full disk does
-_FULL_SQLITE = (
-    "import sys, sqlite3; import rosbags.rosbag2.storage_sqlite3 as s; _write = s.Sqlite3Writer.write; n = [0]\n"
+#: a child whose storage of the format in argv[1] fails its fourth message as a full disk
+#: does (sqlite3's own error; the file writes' ENOSPC for a ROS 1 bag and MCAP), then runs
+#: the CLI on the rest of argv
+_FULL = (
+    "import errno, os, sys, sqlite3\n"
+    "import rosbags.rosbag1.writer as r1, rosbags.rosbag2.storage_mcap as m, rosbags.rosbag2.storage_sqlite3 as s\n"
+    "cls = {'ros2-sqlite3': s.Sqlite3Writer, 'ros1': r1.Writer, 'mcap': m.McapWriter}[sys.argv.pop(1)]\n"
+    "_write, n = cls.write, [0]\n"
     "def write(self, *a):\n"
     "    n[0] += 1\n"
-    "    if n[0] > 3: raise sqlite3.OperationalError('database or disk is full')\n"
+    "    if n[0] > 3:\n"
+    "        if cls is s.Sqlite3Writer: raise sqlite3.OperationalError('database or disk is full')\n"
+    "        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))\n"
     "    return _write(self, *a)\n"
-    "s.Sqlite3Writer.write = write\n"
+    "cls.write = write\n"
     "import hsr.cli; sys.exit(hsr.cli.main(sys.argv[1:]))"
 )
 
 
-def test_a_full_disk_on_a_sqlite3_output_names_out(tmp_path, logs):
-    """It was a sqlite3.OperationalError traceback (a suffixless output of a ROS 1 bag is a
-    ROS 2 bag folder of sqlite3 storage)."""
-    out = tmp_path / "o"
+@pytest.mark.parametrize("name,fmt", [("o", "ros2-sqlite3"), ("o.bag", "ros1"), ("o.mcap", "mcap")])
+def test_a_full_disk_names_out(tmp_path, logs, name, fmt):
+    """ROS 2 sqlite3 storage gave a sqlite3.OperationalError traceback; a ROS 1 bag and MCAP
+    a line without --out (a suffixless output of a ROS 1 bag is a ROS 2 sqlite3 folder)."""
+    out = tmp_path / name
     r = subprocess.run(
-        [sys.executable, "-c", _FULL_SQLITE, *SCAN, logs["ros1"], "--out", out, "--json", tmp_path / "r.json"],
+        [sys.executable, "-c", _FULL, fmt, *SCAN, logs["ros1"], "--out", out, "--json", tmp_path / "r.json"],
         capture_output=True,
         text=True,
         timeout=120,
     )
-    line = refused(r, "--out", str(out), "No space left on device", "database or disk is full")
+    line = refused(r, "--out", str(out), "No space left on device")
     assert line.startswith("hsr scan: --out ")
+    assert fmt != "ros2-sqlite3" or line.endswith("(database or disk is full)")
     assert list(tmp_path.iterdir()) == []  # no output, no temporary, no report
 
 

@@ -121,7 +121,7 @@ def _torch_load(source, path, what: str, weights_only: bool = True) -> object:
             # weights_only: plain containers and tensors only, no arbitrary objects from a file.
             return torch.load(source, map_location="cpu", weights_only=weights_only)
     except Exception as e:  # noqa: BLE001 - any unpickling failure means a bad file
-        if weights_only and "weights only load failed" in str(e).lower():
+        if weights_only and "unsupported global" in str(e).lower():  # a pickle of other objects
             raise ValueError(
                 f"{path} is not an hsr {what} file: it holds Python objects other than tensors and "
                 "plain containers, which hsr does not load"
