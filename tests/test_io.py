@@ -20,6 +20,7 @@ import pytest
 
 pytest.importorskip("rosbags")
 
+import hsr.io as hsr_io  # noqa: E402
 import io_logs as L  # noqa: E402
 from hsr import Pipeline  # noqa: E402
 from hsr.cli import main  # noqa: E402
@@ -1070,3 +1071,15 @@ def test_a_principal_point_outside_the_image_is_named(tmp_path, capsys):
     out = capsys.readouterr().out
     assert rc == 0 and "note: no slot of any scan was measured" in out, out
     assert not np.any(_scans(tmp_path / "o.bag")[1] == 0)
+
+
+@pytest.mark.parametrize("fmt, name, lower", [("ros1", "in.BAG", "in.bag"), ("mcap", "in.Mcap", "in.mcap")])
+def test_an_input_suffix_in_capitals_is_named(tmp_path, one_camera, fmt, name, lower):
+    """The reader tells a file's format by its lower-case suffix: a log named in capitals gets
+    one error naming the file and the name to give it, not "not a log hsr reads"."""
+    cams, sim = one_camera
+    src = L.write_log(tmp_path / f"in{SUFFIX[fmt]}", fmt, cams, sim).rename(tmp_path / name)
+    with pytest.raises(hsr_io.BagError, match=f"{name}: rename it to {lower} "):
+        hsr_io.bag_format(src)
+    with pytest.raises(hsr_io.BagError, match=f"rename it to {lower} "):
+        convert(src, tmp_path / f"out{SUFFIX[fmt]}", ScanConfig(depth_topics=(DEPTH,), odom_topic="/odom"))

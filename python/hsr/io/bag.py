@@ -46,10 +46,11 @@ def bag_format(path: str | os.PathLike) -> str:
         return "ros2-mcap" if "storage_identifier: mcap" in storage else "ros2-sqlite3"
     if not p.exists():
         raise BagError(f"{p}: no such file or folder")
-    if p.suffix == ".bag":
-        return "ros1"
-    if p.suffix == ".mcap":
-        return "mcap"
+    if p.suffix in (".bag", ".mcap"):
+        return "ros1" if p.suffix == ".bag" else "mcap"
+    if p.suffix.lower() in (".bag", ".mcap"):
+        # rosbags tells a file's format by its lower-case suffix alone
+        raise BagError(f"{p}: rename it to {p.stem}{p.suffix.lower()} (a log's suffix is read in lower case)")
     raise BagError(f"{p}: not a log hsr reads (a .bag file, a .mcap file or a ROS 2 bag folder)")
 
 

@@ -51,6 +51,8 @@ class RecordedEnv(gym.Wrapper):
     in ``every``: the others cost nothing) and passes every reset and step on."""
 
     def __init__(self, env: gym.Env, recorder: Recorder) -> None:
+        if not recorder.stages:
+            raise ValueError(f"wrap: this recorder records no stage; give it at least one of: {', '.join(STAGES)}")
         super().__init__(env)
         self.recorder = recorder
         self.view = EnvView.of(env)
@@ -128,9 +130,8 @@ class Recorder:
         path: the ``.rrd`` file to write (its folder is created). Or None with ``stream``.
         every: record one step in ``every`` (steps ``every, 2*every, ...``); episode returns,
             the evaluation report and static data are always recorded.
-        stages: the entity families to record, a subset of :data:`STAGES` (``world``,
-            ``sensors``, ``stages``, ``sync``, ``rl``, ``eval``). Empty: a recording of the
-            caller's own entities (``hsr scan``'s), which cannot :meth:`wrap` an environment.
+        stages: the entity families to record, a subset of :data:`STAGES` (``world``, ``sensors``,
+            ``stages``, ``sync``, ``rl``, ``eval``); none: the caller's own entities only, no :meth:`wrap`.
         batch: recorded steps buffered before they are sent as columns.
         stream: an existing ``rr.RecordingStream`` to log to instead (its sinks are yours).
         application_id, recording_id: of the new stream.
@@ -181,8 +182,6 @@ class Recorder:
     def wrap(self, env: gym.Env) -> RecordedEnv:
         """Record ``env`` (a NavEnv, or a wrapper of one): returns the recording wrapper."""
         self._check_open()
-        if not self.stages:
-            raise ValueError(f"wrap: this recorder records no stage; give it at least one of: {', '.join(STAGES)}")
         return RecordedEnv(env, self)
 
     def on_train_step(self, d: dict) -> None:
