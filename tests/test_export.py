@@ -18,6 +18,7 @@ import pytest
 from hsr.cli import main as hsr_main
 from hsr.export import export_onnx, export_torchscript
 from hsr.planner import ONNX_FORMAT, Planner
+from hsr.rl.policy import resolve_policy
 
 sys.path.insert(0, os.path.dirname(__file__))
 from nav_record import record  # noqa: E402
@@ -257,3 +258,15 @@ def test_cli_export_refusals(tmp_path, capsys, args, words):
     for w in words:
         assert w in err[0], (w, err[0])
     assert not (tmp_path / "a.onnx").exists() and not (tmp_path / "a").exists()
+
+
+def test_cli_export_never_replaces_its_policy(tmp_path, capsys):
+    """The policy file is the command's input: an export onto it is refused even with
+    --overwrite, and the policy is left as it was."""
+    policy = tmp_path / "p.pt"
+    policy.write_bytes(resolve_policy("laser").read_bytes())
+    before = policy.read_bytes()
+    assert hsr_main(["export", "--policy", str(policy), "--torchscript", str(policy), "--overwrite"]) == 2
+    err = [ln for ln in capsys.readouterr().err.splitlines() if ln.strip()]
+    assert len(err) == 1 and "--torchscript" in err[0] and "--policy" in err[0], err
+    assert policy.read_bytes() == before

@@ -133,12 +133,26 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     x.add_argument("--onnx", type=Path, default=None, metavar="PATH", help="write an ONNX file (pip install hsr[onnx])")
     x.add_argument("--torchscript", type=Path, default=None, metavar="PATH", help="write a TorchScript file")
     x.add_argument("--overwrite", action="store_true", help="replace output files that exist")
+    from hsr.cli import Output
+
+    # The CLI checks, locks and keeps apart the outputs (hsr.cli.check_outputs) after _check_args.
     x.set_defaults(
         func=cmd_export,
         prepare=_check_args,
-        outputs={"onnx": ("--onnx", "file"), "torchscript": ("--torchscript", "file")},
+        outputs={dest: Output(f"--{dest}", overwrite="overwrite") for dest in ("onnx", "torchscript")},
+        inputs=_policy_input,
     )
     return x
+
+
+def _policy_input(args: argparse.Namespace) -> dict:
+    """--policy's file (a shipped policy's too) as the input no output may replace."""
+    from hsr.rl.policy import resolve_policy
+
+    try:
+        return {"--policy": resolve_policy(args.policy)}
+    except FileNotFoundError:
+        return {}  # cmd_export reports it
 
 
 def _check_args(args: argparse.Namespace) -> None:
