@@ -8,6 +8,7 @@ set(HSR_CORE_SOURCES
   ${CMAKE_CURRENT_SOURCE_DIR}/src/estimator_paper.cpp
   ${CMAKE_CURRENT_SOURCE_DIR}/src/estimator_reproject.cpp
   ${CMAKE_CURRENT_SOURCE_DIR}/src/estimator_memoryless.cpp
+  ${CMAKE_CURRENT_SOURCE_DIR}/src/estimator_map.cpp
 )
 add_library(hsr_core STATIC ${HSR_CORE_SOURCES})
 add_library(hsr::core ALIAS hsr_core)

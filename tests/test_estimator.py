@@ -1182,7 +1182,7 @@ def test_bad_step_input(method):
         (dict(max_points=-1), r"^max_points must be in \[0, 2147483647\], got -1"),
         (dict(robot_radius=-0.1), r"^robot_radius must be finite and >= 0"),
         (dict(robot_radius=math.nan), r"^robot_radius must be finite and >= 0"),
-        (dict(method="kalman"), r"^method must be one of 'paper', 'reproject', 'none', 'interpolate', got 'kalman'"),
+        (dict(method="kalman"), r"^method must be one of 'paper', 'reproject', 'none', 'interpolate', 'map', got 'kalman'"),
     ],
 )
 def test_bad_options_value_error(kw, match):
@@ -1331,7 +1331,7 @@ def test_nan_in_a_known_slot_is_filled_from_memory(method):
 
 def test_source_comes_from_the_core():
     assert {m.name: int(m) for m in hsr.Source} == {k: int(v) for k, v in _core.Source.__members__.items()}
-    assert [m.name for m in hsr.Source] == ["MEASURED", "GEOMETRIC", "BACK_VALUE", "INTERPOLATED", "PRIOR"]
+    assert [m.name for m in hsr.Source] == ["MEASURED", "GEOMETRIC", "BACK_VALUE", "INTERPOLATED", "PRIOR", "MAPPED"]
 
 
 def test_strategies_are_separate_core_classes():
@@ -1342,11 +1342,16 @@ def test_strategies_are_separate_core_classes():
         "reproject": _core.ReprojectEstimator,
         "none": _core.NoneEstimator,
         "interpolate": _core.InterpolateEstimator,
+        "map": _core.MapEstimator,
     }
     assert all(issubclass(k, _core.Estimator) for k in kinds.values())
     assert not hasattr(_core.NoneConfig(), "back_init")
     assert hsr.Estimator(L, "paper", back_init=2.0)._impl.config.back_init == 2.0
     assert hsr.Estimator(L, "reproject", max_age=7)._impl.config.max_age == 7
+    # map_X sets the map's X; reproject's max_age is not the map's
+    both = dict(max_age=7, map_max_age=11)
+    assert hsr.Estimator(L, "map", **both)._impl.config.max_age == 11
+    assert hsr.Estimator(L, "reproject", **both)._impl.config.max_age == 7
 
 
 @pytest.mark.parametrize("method", hsr.estimator.METHODS)

@@ -17,7 +17,8 @@ def test_source_codes_are_the_cores():
     assert [(s.name, s.value) for s in hsr.Source] == [
         (n.name.upper().replace(" ", "_"), n.code) for n in names.SOURCES
     ]
-    assert names.SOURCE_NAMES == ("measured", "geometric", "back value", "interpolated", "prior")
+    assert names.SOURCE_NAMES == ("measured", "geometric", "back value", "interpolated", "prior", "mapped")
+    assert names.PRIOR == 4
     # What the estimator emits: a fresh estimator knows nothing of an unseen slot (prior), and
     # a slot the camera measured is measured.
     layout = hsr.PaperLayout(90)

@@ -13,18 +13,23 @@ both layouts (paper, aligned) and:
 
   reproject   hsr.Estimator(method="reproject")
   paper       hsr.Estimator(method="paper")  (Alg. 1-3 + interpolation)
+  map         hsr.Estimator(method="map"), fed the sorted slots only
+  map+beams   hsr.Estimator(method="map"), also handed a dense scan of the same camera
+              (Estimator.observe: one beam per degree over the FOV, same noise) each step
   interp      memoryless baseline: circular interpolation of the known slots only
               (hsr._core.interpolate_circular)
 
 MAE, median and p90 of |error| over all unknown slots of all steps, then MAE and share per
-source code (1 geometric, 2 back value, 3 interpolated, 4 prior).
+source code (1 geometric, 2 back value, 3 interpolated, 4 prior, 5 mapped); then, per FOV
+and layout, how many times smaller each method's MAE is than interp's.
 
 Cost. Median wall time per call from Python (time.perf_counter_ns around each call, calls
 interleaved round-robin, >= --timing-steps calls each after a warm-up) of Estimator.step
-(both methods; 90-degree paper layout, inputs replayed from the trajectory so the reproject
-memory is at its steady size) and Pipeline.step on a (160*120, 3) float32 cloud of the same
-room (a 160x120 pinhole depth camera, 90 degrees), with layout.sort alone as the trivial
-baseline call into the core.
+(reproject, paper, map; 90-degree paper layout, inputs replayed from the trajectory so the
+memories are at their steady size), Estimator.observe of the 91-beam dense scan followed by
+Estimator.step (map), and Pipeline.step on a (160*120, 3) float32 cloud of the same room (a
+160x120 pinhole depth camera, 90 degrees), with layout.sort alone as the trivial baseline
+call into the core.
 
 Usage: python tools/bench_estimation.py [--steps 600] [--timing-steps 2000] [--noise 0.01]
                                        [--seed 0] [--json out.json]
@@ -55,24 +60,36 @@ F32 = np.float32
 RMIN, RMAX = 0.12, 3.5
 FOVS = (90, 120, 150, 180)
 START = (0.75, 0.62, 0.37)
-SOURCES = {1: "geom", 2: "back", 3: "interp", 4: "prior"}
+SOURCES = {1: "geom", 2: "back", 3: "interp", 4: "prior", 5: "mapped"}
+METHODS = ("reproject", "paper", "map", "map+beams", "interp")
 
 
 def make_layout(kind: str, fov: float) -> hsr.Layout:
     return (hsr.PaperLayout if kind == "paper" else hsr.AlignedLayout)(fov)
 
 
-def measurements(room, layout, poses, noise, rng):
-    """Per step: y (sorted noisy beams, +inf beyond range_max) and the true ranges at the slots."""
-    ys, truths = [], []
+def dense_angles(fov: float) -> np.ndarray:
+    """One beam per degree over a camera's field of view (robot frame, radians)."""
+    return np.radians(np.arange(-fov / 2, fov / 2 + 1e-9, 1.0))
+
+
+def noisy_ranges(room, pose, angles, noise, rng):
+    """The true ranges plus Gaussian noise; beyond range_max: +inf (no return)."""
+    r = room.ranges(pose, angles) + rng.normal(0.0, noise, len(angles))
+    return np.where(r > RMAX, np.inf, r).astype(F32)
+
+
+def measurements(room, layout, poses, noise, rng, dense_rng):
+    """Per step: y (sorted noisy beams), the dense scan (dense_angles, its noise drawn from
+    dense_rng) and the true ranges at the slots."""
+    ys, denses, truths = [], [], []
     angles = layout.scan_spec.angles()
+    dense = dense_angles(layout.fov_deg)
     for pose in poses:
-        r = room.ranges(pose, angles)
-        r = r + rng.normal(0.0, noise, r.shape)
-        r = np.where(r > RMAX, np.inf, r).astype(F32)
-        ys.append(layout.sort(r))
+        ys.append(layout.sort(noisy_ranges(room, pose, angles, noise, rng)))
+        denses.append(noisy_ranges(room, pose, dense, noise, dense_rng))
         truths.append(np.minimum(room.ranges(pose, layout.slot_angles), RMAX))
-    return ys, truths
+    return ys, denses, truths
 
 
 def baseline(layout, y):
@@ -93,12 +110,17 @@ def accuracy(room, traj, noise, seed):
     for fov in FOVS:
         for kind in ("paper", "aligned"):
             L = make_layout(kind, fov)
-            ys, truths = measurements(room, L, poses, noise, np.random.default_rng(seed + fov))
+            ys, denses, truths = measurements(
+                room, L, poses, noise, np.random.default_rng(seed + fov), np.random.default_rng(seed + fov + 1000)
+            )
+            angles = dense_angles(L.fov_deg)
             unknown = L.unknown_slots
-            for method in ("reproject", "paper", "interp"):
-                est = None if method == "interp" else hsr.Estimator(L, method)
+            for method in METHODS:
+                est = None if method == "interp" else hsr.Estimator(L, method.split("+")[0])
                 errs, srcs = [], []
-                for y, truth, m in zip(ys, truths, motions):
+                for y, dense, truth, m in zip(ys, denses, truths, motions):
+                    if method == "map+beams":
+                        est.observe(angles, dense)
                     out, src = baseline(L, y) if est is None else est.step(y, *m)
                     errs.append(np.abs(out[unknown].astype(np.float64) - truth[unknown]))
                     srcs.append(src[unknown])
@@ -145,6 +167,26 @@ def print_accuracy(rows, n_steps):
         )
 
 
+def ratios(rows):
+    """Per (fov, layout): interp's MAE over each method's (how many times smaller it is)."""
+    base = {(r["fov"], r["layout"]): r["mae"] for r in rows if r["method"] == "interp"}
+    out = {}
+    for r in rows:
+        if r["method"] != "interp":
+            out.setdefault((r["fov"], r["layout"]), {})[r["method"]] = base[r["fov"], r["layout"]] / r["mae"]
+    return out
+
+
+def print_ratios(q, goal=3.0):
+    methods = [m for m in METHODS if m != "interp"]
+    print(f"\nMAE of interp / MAE of the method at the unknown slots (goal for map: >= {goal:g})\n")
+    print(f"{'fov':>4} {'layout':<8} " + " ".join(f"{m:>10}" for m in methods))
+    for (fov, kind), r in q.items():
+        print(f"{fov:>4} {kind:<8} " + " ".join(f"{r[m]:10.2f}" for m in methods))
+    worst = min(r["map"] for r in q.values())
+    print(f"\nmap: worst case {worst:.2f}x ({'meets' if worst >= goal else 'misses'} the goal of {goal:g}x)")
+
+
 # ----------------------------------------------------------------------------------------
 # timing
 # ----------------------------------------------------------------------------------------
@@ -188,15 +230,25 @@ def timing(room, traj, n_calls, seed):
         r = room.ranges(pose, L.scan_spec.angles()) + rng.normal(0.0, 0.01, L.scan_spec.n_beams)
         beams.append(np.where(r > RMAX, np.inf, r).astype(F32))
     ys = [L.sort(b) for b in beams]
+    dense = dense_angles(L.fov_deg)
+    dense_rng = np.random.default_rng(seed + 1000)
+    denses = [noisy_ranges(room, pose, dense, 0.01, dense_rng) for pose in poses]
     T = camera_extrinsic()
     clouds = [pinhole_cloud(room, poses[i], T, rng=rng) for i in range(0, len(poses), max(1, len(poses) // 16))]
     pipe = hsr.Pipeline.camera(90, T, min_height=0.02, max_height=0.5)
-    est = {m: hsr.Estimator(L, m) for m in ("reproject", "paper")}
+    est = {m: hsr.Estimator(L, m.split("+")[0]) for m in ("reproject", "paper", "map", "map+beams")}
     n = len(ys)
+
+    def observe_step(i):
+        est["map+beams"].observe(dense, denses[i % n])
+        return est["map+beams"].step(ys[i % n], *motions[i % n])
+
     calls = {
         "layout.sort (baseline)": lambda i: L.sort(beams[i % n]),
         "Estimator.step reproject": lambda i: est["reproject"].step(ys[i % n], *motions[i % n]),
         "Estimator.step paper": lambda i: est["paper"].step(ys[i % n], *motions[i % n]),
+        "Estimator.step map": lambda i: est["map"].step(ys[i % n], *motions[i % n]),
+        f"observe({len(dense)})+step map": observe_step,
         "Pipeline.scan (160x120 cloud)": lambda i: pipe.scan(clouds[i % len(clouds)]),
         "Pipeline.step (160x120 cloud)": lambda i: pipe.step(clouds[i % len(clouds)], *motions[i % n]),
     }
@@ -267,6 +319,8 @@ def main(argv=None) -> int:
     )
     rows = accuracy(room, traj, a.noise, a.seed)
     print_accuracy(rows, a.steps)
+    q = ratios(rows)
+    print_ratios(q)
     t = timing(room, traj, n_timing, a.seed)
     print_timing(t)
     if a.json:
@@ -278,6 +332,7 @@ def main(argv=None) -> int:
                     "noise": a.noise,
                     "cpu": cpu_model(),
                     "accuracy": rows,
+                    "ratio_to_interp": [{"fov": f, "layout": k, **r} for (f, k), r in q.items()],
                     "timing": t,
                 },
                 f,

@@ -1,5 +1,6 @@
 // libFuzzer target: Layout (paper, aligned) and every Estimator method: random step /
-// reset sequences with any ranges and motions, and any config.
+// reset sequences with any ranges and motions, and any config; for method "map" also
+// observe() with any beams between the steps.
 // Motions of any size reach the core (issue 16: the paper estimator used to segfault beyond
 // about 1e154, when d*d overflowed and NaN was cast to an index).
 //
@@ -25,6 +26,7 @@
 
 #include "fuzz_input.hpp"
 #include "hsr/estimator.hpp"
+#include "hsr/estimator_map.hpp"
 #include "hsr/estimator_memoryless.hpp"
 #include "hsr/estimator_paper.hpp"
 #include "hsr/estimator_reproject.hpp"
@@ -50,6 +52,7 @@ struct Params {
   hsr::PaperConfig paper_config;
   hsr::ReprojectConfig reproject_config;
   hsr::InterpolateConfig interpolate_config;
+  hsr::MapConfig map_config;
 };
 
 // Reads the construction part (in the order the corpus was written for).
@@ -65,6 +68,9 @@ Params read_params(hsr_fuzz::Input& in) {
   // Every method, each with any config of its own.
   p.custom = in.byte() & 1;
   p.method = in.byte() % 4;
+  // Method 4 (map) shares method 3's byte values and takes one more byte, so that inputs
+  // written before it existed read as they did.
+  if (p.method == 3 && (in.byte() & 1)) p.method = 4;
   if (p.custom) {
     switch (p.method) {
       case 0:
@@ -80,8 +86,26 @@ Params read_params(hsr_fuzz::Input& in) {
         break;
       case 2:
         break;
-      default:
+      case 3:
         p.interpolate_config.prior = in.real();
+        break;
+      default: {
+        hsr::MapConfig& c = p.map_config;
+        c.cell_size = in.real();
+        c.window = in.real();
+        c.max_age = in.in_range(-2, 400);
+        c.hit = in.real();
+        c.miss = in.real();
+        c.clamp = in.real();
+        c.occupied = in.real();
+        c.free = in.real();
+        c.max_unknown = in.real();
+        c.jump_distance = in.real();
+        c.jump_angle = in.real();
+        c.robot_radius = in.real();
+        c.free_space_margin = in.real();
+        c.prior = in.real();
+      }
     }
   }
   return p;
@@ -108,6 +132,12 @@ std::string key_of(const Params& p) {
     put(p.reproject_config.free_space_margin);
     put(p.reproject_config.prior);
     put(p.interpolate_config.prior);
+    const hsr::MapConfig& c = p.map_config;
+    for (double v :
+         {c.cell_size, c.window, c.hit, c.miss, c.clamp, c.occupied, c.free, c.max_unknown,
+          c.jump_distance, c.jump_angle, c.robot_radius, c.free_space_margin, c.prior})
+      put(v);
+    put(c.max_age);
   }
   put(p.custom);
   return key;
@@ -143,8 +173,11 @@ Built build(const Params& p) {
       case 2:
         b.fresh = maker<hsr::NoneEstimator>(layout);
         break;
-      default:
+      case 3:
         b.fresh = maker<hsr::InterpolateEstimator>(layout, p.interpolate_config);
+        break;
+      default:
+        b.fresh = maker<hsr::MapEstimator>(layout, p.map_config);
     }
     b.layout = layout;
   } catch (const std::invalid_argument&) {
@@ -177,9 +210,28 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
     const std::size_t n = static_cast<std::size_t>(layout.n_total());
     std::vector<float> y(n), out(n);
     std::vector<std::uint8_t> source(n);
+    auto* map = dynamic_cast<hsr::MapEstimator*>(e.get());
+    std::vector<double> angles;
+    std::vector<float> ranges;
     while (!in.empty()) {
-      if (in.byte() % 8 == 0) {
+      const std::uint8_t op = in.byte();
+      if (op % 8 == 0) {
         e->reset();
+        continue;
+      }
+      if (map != nullptr && op % 8 == 1) {
+        // Beams of any angle and range; a non-finite angle is refused and nothing is kept.
+        const int nb = in.byte() % 64;
+        angles.resize(nb);
+        ranges.resize(nb);
+        for (int i = 0; i < nb; ++i) {
+          angles[i] = (in.byte() & 1) ? in.real() : (static_cast<double>(in.byte()) - 128) / 40.0;
+          ranges[i] = (in.byte() & 1) ? in.real32() : static_cast<float>(in.byte()) / 50.0f;
+        }
+        try {
+          map->observe(angles.data(), ranges.data(), nb);
+        } catch (const std::invalid_argument&) {
+        }
         continue;
       }
       // Mostly what Layout::sort gives (NaN in the slots the camera cannot see), sometimes
@@ -198,7 +250,7 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
         // every slot is filled: inside the band, with a known source code
         if (!(out[i] >= static_cast<float>(planner.range_min) &&
               out[i] <= static_cast<float>(planner.range_max)) ||
-            source[i] > hsr::kPrior) {
+            source[i] >= hsr::kSourceCount) {
           __builtin_trap();
         }
       }

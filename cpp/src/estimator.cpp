@@ -7,6 +7,7 @@
 #include <stdexcept>
 #include <string>
 
+#include "hsr/estimator_map.hpp"
 #include "hsr/estimator_memoryless.hpp"
 #include "hsr/estimator_paper.hpp"
 #include "hsr/estimator_reproject.hpp"
@@ -190,6 +191,8 @@ std::unique_ptr<Estimator> make_estimator(const Layout& layout, Estimator::Metho
       return std::make_unique<NoneEstimator>(layout);
     case Estimator::Method::Interpolate:
       return std::make_unique<InterpolateEstimator>(layout);
+    case Estimator::Method::Map:
+      return std::make_unique<MapEstimator>(layout);
   }
   throw std::invalid_argument("unknown estimator method");
 }

@@ -1,4 +1,4 @@
-foreach(name test_scan_spec test_homogenize test_layout test_sync test_estimator)
+foreach(name test_scan_spec test_homogenize test_layout test_sync test_estimator test_estimator_map)
   add_executable(${name} ${name}.cpp)
   target_link_libraries(${name} PRIVATE hsr::core)
   target_compile_options(${name} PRIVATE -Wall -Wextra)

@@ -8,6 +8,7 @@
 
 #include "check.hpp"
 #include "hsr/estimator.hpp"
+#include "hsr/estimator_map.hpp"
 #include "hsr/estimator_memoryless.hpp"
 #include "hsr/estimator_paper.hpp"
 #include "hsr/estimator_reproject.hpp"
@@ -20,7 +21,8 @@ namespace {
 const float kNaN = std::numeric_limits<float>::quiet_NaN();
 const float kInf = std::numeric_limits<float>::infinity();
 const Estimator::Method kMethods[] = {Estimator::Method::Paper, Estimator::Method::Reproject,
-                                      Estimator::Method::None, Estimator::Method::Interpolate};
+                                      Estimator::Method::None, Estimator::Method::Interpolate,
+                                      Estimator::Method::Map};
 
 struct Out {
   std::vector<float> r;
@@ -330,7 +332,7 @@ TEST_CASE(outputs_always_finite_and_in_range) {
           const Out o = step(e, y, 0.2 * U(rng), 0.2 * U(rng), 2.0 * U(rng));
           for (int s = 0; s < L.n_total(); ++s) {
             CHECK(std::isfinite(o.r[s]) && o.r[s] >= 0.12f && o.r[s] <= 3.5f);
-            CHECK(o.src[s] <= hsr::kPrior);
+            CHECK(o.src[s] < hsr::kSourceCount);
           }
           if (i % 50 == 0) e.reset();
         }
@@ -420,16 +422,17 @@ TEST_CASE(method_interpolate_is_memoryless_circular_interpolation) {
 }
 
 TEST_CASE(nan_in_a_known_slot_is_estimated_from_memory) {
-  // Slot 0 measured at 1 m, then NaN (the beam left the camera's real view): both memories
-  // put the point back where it was.
+  // Slot 0 measured at 1 m, then NaN (the beam left the camera's real view): every memory
+  // puts the point back where it was.
   const Layout L = Layout::aligned(90);
-  for (auto method : {Estimator::Method::Paper, Estimator::Method::Reproject}) {
+  for (auto method :
+       {Estimator::Method::Paper, Estimator::Method::Reproject, Estimator::Method::Map}) {
     auto e = hsr::make_estimator(L, method);
     auto y = known(L, [](int s) { return s == 0 ? 1.0f : 2.0f; });
     step(*e, y, 0, 0, 0);
     y[0] = kNaN;
     const Out o = step(*e, y, 0, 0, 0);
-    CHECK(o.src[0] == hsr::kGeometric);
+    CHECK(o.src[0] == (method == Estimator::Method::Map ? hsr::kMapped : hsr::kGeometric));
     CHECK_NEAR(o.r[0], 1.0, 1e-6);
   }
 }

@@ -6,6 +6,7 @@
 #include <pybind11/stl.h>
 
 #include "common.hpp"
+#include "hsr/estimator_map.hpp"
 #include "hsr/estimator_memoryless.hpp"
 #include "hsr/estimator_paper.hpp"
 #include "hsr/estimator_reproject.hpp"
@@ -39,7 +40,8 @@ void init_estimator(py::module_& m) {
       .value("GEOMETRIC", kGeometric)
       .value("BACK_VALUE", kBackValue)
       .value("INTERPOLATED", kInterpolated)
-      .value("PRIOR", kPrior);
+      .value("PRIOR", kPrior)
+      .value("MAPPED", kMapped);
 
   py::class_<PaperConfig> paper_cfg(m, "PaperConfig", "Method 'paper': Algorithms 1-3.");
   paper_cfg.def(py::init<>()).def("validate", &PaperConfig::validate, py::arg("planner"));
@@ -63,13 +65,32 @@ void init_estimator(py::module_& m) {
   int_cfg.def(py::init<>()).def("validate", &InterpolateConfig::validate, py::arg("planner"));
   real_field(int_cfg, "prior", &InterpolateConfig::prior);
 
+  py::class_<MapConfig> map_cfg(m, "MapConfig",
+                                "Method 'map': ray casts in a rolling occupancy grid.");
+  map_cfg.def(py::init<>()).def("validate", &MapConfig::validate, py::arg("planner"));
+  real_field(map_cfg, "cell_size", &MapConfig::cell_size);
+  real_field(map_cfg, "window", &MapConfig::window);
+  int_field(map_cfg, "max_age", &MapConfig::max_age);
+  real_field(map_cfg, "hit", &MapConfig::hit);
+  real_field(map_cfg, "miss", &MapConfig::miss);
+  real_field(map_cfg, "clamp", &MapConfig::clamp);
+  real_field(map_cfg, "occupied", &MapConfig::occupied);
+  real_field(map_cfg, "free", &MapConfig::free);
+  real_field(map_cfg, "max_unknown", &MapConfig::max_unknown);
+  real_field(map_cfg, "jump_distance", &MapConfig::jump_distance);
+  real_field(map_cfg, "jump_angle", &MapConfig::jump_angle);
+  real_field(map_cfg, "robot_radius", &MapConfig::robot_radius);
+  real_field(map_cfg, "free_space_margin", &MapConfig::free_space_margin);
+  real_field(map_cfg, "prior", &MapConfig::prior);
+
   py::class_<Estimator> base(m, "Estimator", "The shared intake, step and finish.");
   // "None" is a Python keyword: the value is None_.
   py::enum_<Estimator::Method>(base, "Method")
       .value("Paper", Estimator::Method::Paper)
       .value("Reproject", Estimator::Method::Reproject)
       .value("None_", Estimator::Method::None)
-      .value("Interpolate", Estimator::Method::Interpolate);
+      .value("Interpolate", Estimator::Method::Interpolate)
+      .value("Map", Estimator::Method::Map);
   base.def(
           "step",
           [](Estimator& e, const py::handle& y, const py::handle& dx, const py::handle& dy,
@@ -111,6 +132,47 @@ void init_estimator(py::module_& m) {
       .def(py::init<const Layout&, const InterpolateConfig&>(), py::arg("layout"),
            py::arg("config") = InterpolateConfig{})
       .def_property_readonly("config", &InterpolateEstimator::config);
+
+  py::class_<MapEstimator, Estimator>(m, "MapEstimator")
+      .def(py::init<const Layout&, const MapConfig&>(), py::arg("layout"),
+           py::arg("config") = MapConfig{})
+      .def_property_readonly("config", &MapEstimator::config)
+      .def(
+          "observe",
+          [](MapEstimator& e, const py::handle& angles, const py::handle& ranges) {
+            const py::array a = require_array(angles, "angles");
+            const char kind = a.dtype().kind();
+            if (kind != 'f' && kind != 'i' && kind != 'u')
+              throw py::type_error("angles must be a real array, got " + dtype_str(a));
+            if (a.ndim() != 1)
+              throw py::value_error("angles must be 1-D, got shape " + shape_str(a));
+            if (a.shape(0) > INT_MAX)
+              throw py::value_error("angles: at most " + std::to_string(INT_MAX) + " beams");
+            const auto ad =
+                py::array_t<double, py::array::c_style | py::array::forcecast>::ensure(a);
+            const py::array_t<float> r = require_ranges(ranges, "ranges", a.shape(0));
+            e.observe(ad.data(), r.data(), static_cast<int>(a.shape(0)));
+          },
+          py::arg("angles"), py::arg("ranges"),
+          "Beams of the current frame (robot frame): they update the map at the next step.")
+      .def_property_readonly("confidence",
+                             [](const MapEstimator& e) {
+                               const auto& c = e.confidence();
+                               py::array_t<float> out(static_cast<py::ssize_t>(c.size()));
+                               std::copy(c.begin(), c.end(), out.mutable_data());
+                               return out;
+                             })
+      .def_property_readonly("pose",
+                             [](const MapEstimator& e) {
+                               return py::make_tuple(e.pose_x(), e.pose_y(), e.pose_theta());
+                             })
+      .def_property_readonly("known_cells", [](const MapEstimator& e) {
+        const auto cells = e.known_cells();
+        Eigen::MatrixX3d out(cells.size(), 3);
+        for (size_t i = 0; i < cells.size(); ++i)
+          out.row(i) << cells[i].x, cells[i].y, cells[i].probability;
+        return out;
+      });
 
   m.def("back_slots", &back_slots, py::arg("layout"),
         "The slots Alg. 3 estimates: the (up to) four unknown slots nearest the back.");

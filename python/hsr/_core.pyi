@@ -149,6 +149,7 @@ class Source:
     BACK_VALUE: Source
     INTERPOLATED: Source
     PRIOR: Source
+    MAPPED: Source
     def __init__(self, value: int) -> None: ...
     def __int__(self) -> int: ...
     @property
@@ -180,12 +181,31 @@ class InterpolateConfig:
     def __init__(self) -> None: ...
     def validate(self, planner: PlannerSpec) -> None: ...
 
+class MapConfig:
+    cell_size: float
+    window: float
+    max_age: int
+    hit: float
+    miss: float
+    clamp: float
+    occupied: float
+    free: float
+    max_unknown: float
+    jump_distance: float
+    jump_angle: float
+    robot_radius: float
+    free_space_margin: float
+    prior: float
+    def __init__(self) -> None: ...
+    def validate(self, planner: PlannerSpec) -> None: ...
+
 class Estimator:
     class Method:
         Paper: Estimator.Method
         Reproject: Estimator.Method
         None_: Estimator.Method
         Interpolate: Estimator.Method
+        Map: Estimator.Method
 
     def step(
         self, y: npt.NDArray[np.floating], dx: float, dy: float, dtheta: float
@@ -221,6 +241,18 @@ class InterpolateEstimator(Estimator):
     def __init__(self, layout: Layout, config: InterpolateConfig = ...) -> None: ...
     @property
     def config(self) -> InterpolateConfig: ...
+
+class MapEstimator(Estimator):
+    def __init__(self, layout: Layout, config: MapConfig = ...) -> None: ...
+    @property
+    def config(self) -> MapConfig: ...
+    def observe(self, angles: npt.NDArray[np.floating], ranges: npt.NDArray[np.floating]) -> None: ...
+    @property
+    def confidence(self) -> npt.NDArray[np.float32]: ...
+    @property
+    def pose(self) -> tuple[float, float, float]: ...
+    @property
+    def known_cells(self) -> npt.NDArray[np.float64]: ...
 
 def back_slots(layout: Layout) -> list[int]: ...
 def motion_from_velocity(v: float, w: float, dt: float) -> npt.NDArray[np.float64]: ...

@@ -25,9 +25,10 @@ WORLDS = ("stage", "empty", "dense")
 #: the laser's angles (``hsr.AlignedLayout``, ours).
 LAYOUTS = ("paper", "aligned")
 #: Estimator methods: the paper's Algorithms 1-3 first, then ours (docs/method.md): exact SE(2)
-#: reprojection, and two baselines of the ablation (docs/results/ablation): ``none`` (unknown slots read
-#: range_max) and ``interpolate`` (memoryless circular interpolation of the measured slots).
-ESTIMATORS = ("paper", "reproject", "none", "interpolate")
+#: reprojection, two baselines of the ablation (docs/results/ablation): ``none`` (unknown slots read
+#: range_max) and ``interpolate`` (memoryless circular interpolation of the measured slots), and
+#: ``map`` (ray casts in a rolling occupancy grid of every measured beam).
+ESTIMATORS = ("paper", "reproject", "none", "interpolate", "map")
 
 
 class Setup(NamedTuple):
@@ -92,7 +93,8 @@ SOURCES = (
     SourceCode(2, "back value", (148, 103, 189)),
     SourceCode(3, "interpolated", (255, 127, 14)),
     SourceCode(4, "prior", (214, 39, 40)),
+    SourceCode(5, "mapped", (23, 190, 207)),
 )
 SOURCE_NAMES = tuple(s.name for s in SOURCES)
 #: The code of a slot nothing is known about (before the first measurement).
-PRIOR = SOURCES[-1].code
+PRIOR = SOURCE_NAMES.index("prior")

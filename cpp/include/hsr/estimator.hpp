@@ -6,6 +6,7 @@
 //   reproject   exact SE(2) reprojection of remembered measured points (estimator_reproject.hpp)
 //   none        no estimate: unknown slots read range_max (estimator_memoryless.hpp)
 //   interpolate memoryless circular interpolation between the measured slots (same header)
+//   map         ray casts in a rolling occupancy grid of every measured beam (estimator_map.hpp)
 #include <Eigen/Core>
 #include <cstdint>
 #include <limits>
@@ -24,7 +25,10 @@ enum Source : std::uint8_t {
   kBackValue = 2,     // Alg. 3 back-value estimate
   kInterpolated = 3,  // linear interpolation over angle between filled slots
   kPrior = 4,         // nothing known: the prior (method "none": range_max, "nothing there")
+  kMapped = 5,        // ray-cast in the occupancy grid of method "map"
 };
+// The number of Source codes (every code is below it).
+inline constexpr int kSourceCount = 6;
 
 // A config's prior: NaN (range_max) or a value in the band; std::invalid_argument otherwise.
 void check_prior(double prior, const PlannerSpec& band);
@@ -36,7 +40,7 @@ struct Motion {
 
 class Estimator {
  public:
-  enum class Method { Paper, Reproject, None, Interpolate };
+  enum class Method { Paper, Reproject, None, Interpolate, Map };
   virtual ~Estimator() = default;
 
   // y: n_total sorted ranges (layout.sort). The intake contract, per slot the layout calls
