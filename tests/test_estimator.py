@@ -1182,7 +1182,10 @@ def test_bad_step_input(method):
         (dict(max_points=-1), r"^max_points must be in \[0, 2147483647\], got -1"),
         (dict(robot_radius=-0.1), r"^robot_radius must be finite and >= 0"),
         (dict(robot_radius=math.nan), r"^robot_radius must be finite and >= 0"),
-        (dict(method="kalman"), r"^method must be one of 'paper', 'reproject', 'none', 'interpolate', 'map', got 'kalman'"),
+        (
+            dict(method="kalman"),
+            r"^method must be one of 'paper', 'reproject', 'none', 'interpolate', 'map', got 'kalman'",
+        ),
     ],
 )
 def test_bad_options_value_error(kw, match):

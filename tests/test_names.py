@@ -47,7 +47,8 @@ def test_everything_reads_the_one_list():
 
     assert hsr.sim.SENSORS is names.SENSORS
     assert Protocol().estimation_layouts is names.LAYOUTS  # the defaults are the same tuples
-    assert Protocol().estimation_estimators is names.ESTIMATORS
+    assert Protocol().estimation_estimators is names.STUDY_ESTIMATORS
+    assert set(names.STUDY_ESTIMATORS) <= set(names.ESTIMATORS)
     from hsr.estimator import _STRATEGIES
 
     assert tuple(_STRATEGIES) == names.ESTIMATORS  # every named method has a C++ strategy

@@ -6,7 +6,8 @@ planner's five actions: v = 0.15 m/s, w in {0, +-0.75, +-1.5} rad/s, dt = 0.2 s,
 from walls) in the room of the tests (tests/room.py: 3.2 m x 2.6 m, a notch, two boxes). At
 each step the camera's beams read the true ranges plus laser-like Gaussian noise (sigma
 --noise, 0.01 m as the paper's LDS-01; beyond range_max: +inf, REP-117); they are sorted
-into the 24 slots and fed to the estimator with the exact odometry. The estimator's output at
+into the 24 slots and fed to the estimator with the exact odometry (--odometry-noise s: each
+of dx, dy, dtheta times 1 + N(0, s) instead, so that drift accumulates). The estimator's output at
 the UNKNOWN slots is compared with the true range at each slot's angle, clamped to range_max
 (what the planner's laser would report). Reported for each camera FOV (90, 120, 150, 180),
 both layouts (paper, aligned) and:
@@ -32,6 +33,7 @@ Estimator.step (map), and Pipeline.step on a (160*120, 3) float32 cloud of the s
 call into the core.
 
 Usage: python tools/bench_estimation.py [--steps 600] [--timing-steps 2000] [--noise 0.01]
+                                       [--odometry-noise 0]
                                        [--seed 0] [--json out.json]
 """
 
@@ -103,9 +105,17 @@ def baseline(layout, y):
     return np.clip(out, RMIN, RMAX), src
 
 
-def accuracy(room, traj, noise, seed):
+def odometry(motions, noise, rng):
+    """The motions as odometry reports them: each component times (1 + N(0, noise))."""
+    if noise == 0:
+        return motions
+    return [tuple(c * (1.0 + rng.normal(0.0, noise)) for c in m) for m in motions]
+
+
+def accuracy(room, traj, noise, seed, odometry_noise=0.0):
     poses = [p0 for _, p0, _ in traj]
     motions = [(0.0, 0.0, 0.0)] + [rm.relative_motion(a, b) for a, b in zip(poses[:-1], poses[1:])]
+    motions = odometry(motions, odometry_noise, np.random.default_rng(seed + 2000))
     rows = []
     for fov in FOVS:
         for kind in ("paper", "aligned"):
@@ -300,6 +310,12 @@ def main(argv=None) -> int:
     ap.add_argument("--steps", type=int, default=600, help="trajectory length (default 600)")
     ap.add_argument("--timing-steps", type=int, default=2000, help="timed calls per function (>= 1000)")
     ap.add_argument("--noise", type=float, default=0.01, help="sigma of the beams' noise, m")
+    ap.add_argument(
+        "--odometry-noise",
+        type=float,
+        default=0.0,
+        help="relative sigma of the odometry the estimators get: each of dx, dy, dtheta times (1 + N(0, s))",
+    )
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--json", help="write the results to this file")
     a = ap.parse_args(argv)
@@ -313,11 +329,12 @@ def main(argv=None) -> int:
     print(f"hsr {hsr.__version__}  python {platform.python_version()}  numpy {np.__version__}")
     print(f"cpu: {cpu_model()}")
     print(
-        f"trajectory: {a.steps} steps, seed {a.seed}, noise sigma {a.noise} m; actions "
+        f"trajectory: {a.steps} steps, seed {a.seed}, noise sigma {a.noise} m, odometry noise "
+        f"{a.odometry_noise:g} (relative); actions "
         + ", ".join(f"w={w:+g}: {ws.count(w)}" for w in rm.OMEGAS)
         + f"; min clearance {min(room.clearance(p[0], p[1]) for _, _, p in traj):.3f} m"
     )
-    rows = accuracy(room, traj, a.noise, a.seed)
+    rows = accuracy(room, traj, a.noise, a.seed, a.odometry_noise)
     print_accuracy(rows, a.steps)
     q = ratios(rows)
     print_ratios(q)
@@ -330,6 +347,7 @@ def main(argv=None) -> int:
                     "steps": a.steps,
                     "seed": a.seed,
                     "noise": a.noise,
+                    "odometry_noise": a.odometry_noise,
                     "cpu": cpu_model(),
                     "accuracy": rows,
                     "ratio_to_interp": [{"fov": f, "layout": k, **r} for (f, k), r in q.items()],

@@ -120,11 +120,16 @@ class EstimatorConfig:
             try:
                 self._to_core(m).validate(planner)
             except ValueError as e:
-                renamed = {target: name for name, target in _core_fields(m) if name != target}
-                if not renamed:
-                    raise
-                words = re.compile(r"\b(" + "|".join(map(re.escape, renamed)) + r")\b")
-                raise ValueError(words.sub(lambda w: renamed[w.group(1)], str(e))) from None
+                raise ValueError(_spelled_here(str(e), m)) from None
+
+
+def _spelled_here(message: str, method: str) -> str:
+    """A C++ config's message with its field names as EstimatorConfig spells them."""
+    renamed = {target: name for name, target in _core_fields(method) if name != target}
+    if not renamed:
+        return message
+    words = re.compile(r"\b(" + "|".join(map(re.escape, renamed)) + r")\b")
+    return words.sub(lambda w: renamed[w.group(1)], message)
 
 
 def _core_fields(method: str) -> list[tuple[str, str]]:

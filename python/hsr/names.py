@@ -29,6 +29,11 @@ LAYOUTS = ("paper", "aligned")
 #: range_max) and ``interpolate`` (memoryless circular interpolation of the measured slots), and
 #: ``map`` (ray casts in a rolling occupancy grid of every measured beam).
 ESTIMATORS = ("paper", "reproject", "none", "interpolate", "map")
+#: The estimators the reproduction measures by default (``hsr.reproduce``: the ablation's stage
+#: 1 and fidelity cells, the study's estimation runs): those its committed results in
+#: docs/results cover. ``map`` is measured by tools/bench_estimation.py; a study or an ablation
+#: takes it when it is named (``estimators=...``, ``estimation_estimators=...``).
+STUDY_ESTIMATORS = ESTIMATORS[:4]
 
 
 class Setup(NamedTuple):

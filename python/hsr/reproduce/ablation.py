@@ -30,7 +30,7 @@ from typing import NamedTuple
 import numpy as np
 
 from hsr._io import atomic_write
-from hsr.names import CAMERAS, ESTIMATORS, LAYOUTS, SETUPS, Setup
+from hsr.names import CAMERAS, ESTIMATORS, LAYOUTS, SETUPS, STUDY_ESTIMATORS, Setup
 from hsr.reproduce.jobs import Job, cached_result
 from hsr.reproduce.runner import run_jobs
 from hsr.reproduce.study import (
@@ -96,7 +96,7 @@ class Ablation:
     base: Protocol = field(default_factory=Protocol)
     #: the cameras trained and evaluated; the laser is the reference and camera360 a reused policy
     sensors: tuple[str, ...] = ("laser", "camera90", "camera180", "camera360")
-    estimators: tuple[str, ...] = ESTIMATORS  #: stage 1, on the paper layout
+    estimators: tuple[str, ...] = STUDY_ESTIMATORS  #: stage 1, on the paper layout
     best: str = "paper"  #: stage 2's estimator (pick it from stage 1's results)
     #: which stages run: 1 = the estimators on the paper layout; 2 = the ``stage2`` variants of
     #: ``best`` (stage 1 alone answers "does estimation help")
@@ -186,7 +186,7 @@ class Ablation:
         return [
             Cell(lay, est, a, mu)
             for lay in LAYOUTS
-            for est in ESTIMATORS
+            for est in STUDY_ESTIMATORS
             for a in self.fidelity_apertures_deg
             for mu in (False, True)
         ]

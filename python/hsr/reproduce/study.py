@@ -38,7 +38,7 @@ from pathlib import Path
 import numpy as np
 
 from hsr._io import atomic_write
-from hsr.names import CAMERAS, ESTIMATORS, LAYOUTS, SENSORS
+from hsr.names import CAMERAS, ESTIMATORS, LAYOUTS, SENSORS, STUDY_ESTIMATORS
 from hsr.reproduce.jobs import Job, _fov, cached_result
 from hsr.reproduce.runner import run_jobs
 
@@ -89,7 +89,7 @@ class Protocol:
     eval_seed: int = 0  #: seeds the evaluation episodes (the same for every policy)
     estimation_steps: int = 3_000  #: steps per (sensor, layout, estimator) accuracy run
     estimation_layouts: tuple[str, ...] = LAYOUTS
-    estimation_estimators: tuple[str, ...] = ESTIMATORS
+    estimation_estimators: tuple[str, ...] = STUDY_ESTIMATORS
     curve_bins: int = 20  #: training-step bins of the learning curves (Fig. 9)
 
     def __post_init__(self) -> None:
