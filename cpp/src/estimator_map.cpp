@@ -13,7 +13,8 @@ namespace {
 constexpr double kInfD = std::numeric_limits<double>::infinity();
 constexpr float kInf = std::numeric_limits<float>::infinity();
 constexpr double kNaND = std::numeric_limits<double>::quiet_NaN();
-// A cell's hit point is the mean of its last (at most) this many hits.
+// A cell's hit point is the mean of its first this many hits, then a running mean in which
+// each new hit weighs 1 / this.
 constexpr std::int32_t kHitMemory = 16;
 // Beyond this distance from where the map began (m), the map restarts at the origin: the
 // cell indices stay far from overflow whatever the motions.
