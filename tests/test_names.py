@@ -17,7 +17,8 @@ def test_source_codes_are_the_cores():
     assert [(s.name, s.value) for s in hsr.Source] == [
         (n.name.upper().replace(" ", "_"), n.code) for n in names.SOURCES
     ]
-    assert names.SOURCE_NAMES == ("measured", "geometric", "back value", "interpolated", "prior")
+    assert names.SOURCE_NAMES == ("measured", "geometric", "back value", "interpolated", "prior", "mapped")
+    assert names.PRIOR == 4
     # What the estimator emits: a fresh estimator knows nothing of an unseen slot (prior), and
     # a slot the camera measured is measured.
     layout = hsr.PaperLayout(90)
@@ -46,7 +47,8 @@ def test_everything_reads_the_one_list():
 
     assert hsr.sim.SENSORS is names.SENSORS
     assert Protocol().estimation_layouts is names.LAYOUTS  # the defaults are the same tuples
-    assert Protocol().estimation_estimators is names.ESTIMATORS
+    assert Protocol().estimation_estimators is names.STUDY_ESTIMATORS
+    assert set(names.STUDY_ESTIMATORS) <= set(names.ESTIMATORS)
     from hsr.estimator import _STRATEGIES
 
     assert tuple(_STRATEGIES) == names.ESTIMATORS  # every named method has a C++ strategy
