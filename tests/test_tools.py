@@ -7,7 +7,6 @@ not scripts."""
 
 from __future__ import annotations
 
-import os
 import subprocess
 import sys
 from pathlib import Path
@@ -39,14 +38,12 @@ sys.exit(code)
 @pytest.fixture(scope="module")
 def helps() -> dict[str, subprocess.CompletedProcess]:
     """Every script's ``--help``, the processes started together (2 cores: they overlap)."""
-    env = dict(os.environ, PYTHONPATH=str(ROOT / "python"))
     procs = {
         name: subprocess.Popen(
             [sys.executable, "-c", _RUN, str(TOOLS / name)],
             stdout=subprocess.PIPE,
             stderr=subprocess.PIPE,
             text=True,
-            env=env,
             cwd=ROOT,
         )
         for name in SCRIPTS
