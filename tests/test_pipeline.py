@@ -412,3 +412,218 @@ def test_default_pipeline_is_the_default_setup():
     paper = hsr.Pipeline.camera(90, T, **names.SETUPS["paper"]._asdict())
     assert isinstance(paper.layout, hsr.PaperLayout) and paper.estimator.method == "paper"
     assert paper.homogenizers[0].aperture is None and paper.homogenizers[0].mark_unseen is False
+
+
+# ======================================================================================
+# the map estimator's dense scan (map_beam_spacing) and the step trace's map fields
+# ======================================================================================
+
+MAPPED = int(hsr.Source.MAPPED)
+CELL_TOL = hsr.EstimatorConfig().map_cell_size * math.sqrt(2)  # a hit is off by at most a cell's diagonal
+
+
+def turn_in_place(pipe, room, T, pose, dtheta, depth=False):
+    """One full turn in place in steps of ``dtheta`` (a pinhole camera at T, cloud or depth
+    path): the final (ranges, source) and the pose of the last step."""
+    n = math.ceil(TWO_PI / dtheta)
+    w, h, hfov = 160, 120, 90.0
+    fx = (w / 2) / math.tan(math.radians(hfov / 2))
+    k = (fx, fx, (w - 1) / 2, (h - 1) / 2)
+    for i in range(n + 1):
+        if i:
+            pose = (pose[0], pose[1], pose[2] + dtheta)
+        cloud = pinhole_cloud(room, pose, T, w, h, hfov)
+        motion = (0.0, 0.0, 0.0 if i == 0 else dtheta)
+        if depth:  # the optical frame's z is the depth; no return (floor beyond, sky) = 0
+            d = np.where(np.isfinite(cloud[..., 2]), cloud[..., 2], 0.0).astype(F32)
+            out = pipe.step_depth(d, k, *motion)
+        else:
+            out = pipe.step(cloud.astype(F32), *motion)
+    return out, pose
+
+
+@pytest.mark.parametrize("kind", ["paper", "aligned"])
+@pytest.mark.parametrize("depth", [False, True], ids=["cloud", "depth"])
+def test_map_turning_in_place_recovers_the_room_behind_from_the_dense_scan(kind, depth):
+    """A 90 degree camera turns once round in place at the planner's hard turn (0.3 rad a
+    step) in a rectangular room: with the dense scan every slot behind reads the analytic
+    distance to the walls within a cell's diagonal, at least as well as from the measured
+    slots alone, which leave some of them to interpolation."""
+    room = rm.Room.convex()
+    T = extrinsic(0.0, 0.0, 0.2, 0.0)
+    errs = {}
+    for spacing in (None, math.radians(1.0)):
+        pipe = hsr.Pipeline.camera(
+            90, T, layout=kind, estimator="map", min_height=MIN_H, max_height=MAX_H, map_beam_spacing=spacing
+        )
+        (out, src), pose = turn_in_place(pipe, room, T, (1.4, 1.1, 0.3), 0.3, depth)
+        u = pipe.layout.unknown_slots
+        want = np.minimum(room.ranges(pose, pipe.layout.slot_angles), RMAX)
+        errs[spacing] = np.abs(out[u] - want[u])
+        if spacing is None:
+            assert np.any(src[u] != MAPPED)  # the slots alone leave gaps in the walls
+        else:
+            assert np.all(src[u] == MAPPED)
+            np.testing.assert_allclose(out[u], want[u], atol=CELL_TOL)
+    assert errs[math.radians(1.0)].mean() <= errs[None].mean()
+
+
+def test_map_dense_scan_of_a_rig_merges_both_cameras():
+    """A rig of two 150 degree pinholes, one step from depth images: the map's occupied cells
+    lie on the room's walls, and they cover the front camera's and the back camera's views
+    at a few degrees' spacing (the 24 slots alone leave 15 degree gaps)."""
+    room = rm.Room.convex()
+    pose = (1.4, 1.1, 0.3)
+    w, h, hfov = 200, 60, 150.0
+    fx = (w / 2) / math.tan(math.radians(hfov / 2))
+    k = (fx, fx, (w - 1) / 2, (h - 1) / 2)
+    depths = []
+    for E in (FRONT, BACK):
+        z = pinhole_cloud(room, pose, E, w, h, hfov)[..., 2]
+        depths.append(np.where(np.isfinite(z), z, 0.0).astype(F32))
+    sectors = {}
+    for spacing in (None, math.radians(1.0)):
+        pipe = hsr.Pipeline.rig360(
+            FRONT, BACK, estimator="map", min_height=MIN_H, max_height=MAX_H, map_beam_spacing=spacing
+        )
+        trace = hsr.StepTrace()
+        pipe.step_depth(depths, k, 0.0, 0.0, 0.0, trace=trace)
+        cells = trace.map_occupied
+        world = rm.to_world(pose, cells[:, :2])
+        assert np.all(room.clearance(world[:, 0], world[:, 1]) <= CELL_TOL)
+        bearing = np.degrees(np.arctan2(cells[:, 1], cells[:, 0]))
+        seen = np.zeros(72, bool)  # 5 degree sectors from -180
+        seen[np.floor((bearing + 180) / 5).astype(int) % 72] = True
+        sectors[spacing] = seen
+    lo = np.arange(72) * 5 - 180  # each sector's lower edge
+    in_view = (np.abs(lo + 2.5) < 70) | (np.abs(lo + 2.5) > 110)  # front: |a| < 75, back: |a| > 105
+    assert sectors[math.radians(1.0)][in_view].all()
+    assert not sectors[None][in_view].all()
+
+
+@pytest.mark.parametrize("method", ["paper", "reproject", "none", "interpolate"])
+def test_map_beam_spacing_has_no_effect_on_the_other_estimators(method):
+    """Another estimator: no dense scan is made; its outputs are those of its Estimator
+    stepped on layout.sort(X) and the motion alone; the trace has no confidence, no map."""
+    room = rm.Room.default()
+    T = extrinsic(0.08, 0.0, 0.2, 0.0)
+    pipe = hsr.Pipeline.camera(90, T, estimator=method, min_height=MIN_H, max_height=MAX_H)
+    assert pipe.map_homogenizers is None and pipe.map_beam_angles is None
+    ref = hsr.Estimator(pipe.layout, method)
+    rng = np.random.default_rng(2)
+    for _, p0, p1 in rm.drive(room, (0.75, 0.62, 0.37), 10, np.random.default_rng(5)):
+        cloud = pinhole_cloud(room, p1, T, rng=rng)
+        m = rm.relative_motion(p0, p1)
+        trace = hsr.StepTrace()
+        r, s = pipe.step(cloud, *m, trace=trace)
+        rr_, sr = ref.step(pipe.layout.sort(pipe.scan(cloud)), *m)
+        np.testing.assert_array_equal(r, rr_)
+        np.testing.assert_array_equal(s, sr)
+        assert trace.confidence is None and trace.map_occupied is None
+
+
+def test_map_observes_the_dense_scan_before_each_step():
+    """map: the step's output is the Estimator's after observe(dense angles, the dense
+    homogenizer's scan), on the cloud and the depth path; without it, the output differs
+    (the check has teeth)."""
+    room = rm.Room.default()
+    T = extrinsic(0.08, 0.0, 0.2, 0.0)
+    pipe = hsr.Pipeline.camera(90, T, estimator="map", min_height=MIN_H, max_height=MAX_H)
+    n = 360
+    angles = np.asarray(pipe.map_beam_angles)
+    np.testing.assert_allclose(angles, -math.pi + np.arange(n) * TWO_PI / n, atol=1e-12)
+    (h,) = pipe.map_homogenizers
+    assert h.aperture is None and h.mark_unseen and h.spec.n_beams == n
+    ref, plain = hsr.Estimator(pipe.layout, "map"), hsr.Estimator(pipe.layout, "map")
+    dense = hsr.Homogenizer(hsr.ScanSpec(-math.pi, math.pi - TWO_PI / n, TWO_PI / n), T, MIN_H, MAX_H, mark_unseen=True)
+    differs = False
+    for _, p0, p1 in rm.drive(room, (0.75, 0.62, 0.37), 12, np.random.default_rng(6)):
+        cloud = pinhole_cloud(room, p1, T).astype(F32)
+        m = rm.relative_motion(p0, p1)
+        r, s = pipe.step(cloud, *m)
+        y = pipe.layout.sort(pipe.scan(cloud))
+        ref.observe(angles, dense(cloud))
+        rr_, sr = ref.step(y, *m)
+        rp, _ = plain.step(y, *m)
+        np.testing.assert_array_equal(r, rr_)
+        np.testing.assert_array_equal(s, sr)
+        differs |= not np.array_equal(r, rp)
+    assert differs
+
+
+def test_map_trace_confidence_and_occupied_cells():
+    """The trace of a map step: the estimator's per-slot confidence (1 measured, 0
+    interpolated or prior, in (0, 1] mapped) and its occupied cells, each on a wall of the
+    room seen from the true pose (exact odometry)."""
+    room = rm.Room.default()
+    T = extrinsic(0.08, 0.0, 0.2, 0.0)
+    pipe = hsr.Pipeline.camera(90, T, estimator="map", min_height=MIN_H, max_height=MAX_H)
+    sources = set()
+    for _, p0, p1 in rm.drive(room, (0.75, 0.62, 0.37), 25, np.random.default_rng(7)):
+        trace = hsr.StepTrace()
+        _, src = pipe.step(pinhole_cloud(room, p1, T).astype(F32), *rm.relative_motion(p0, p1), trace=trace)
+        c = trace.confidence
+        assert c.dtype == np.float32 and c.shape == (24,)
+        np.testing.assert_array_equal(c[src == 0], 1.0)
+        assert np.all(c[(src == 3) | (src == 4)] == 0.0)
+        assert np.all((c[src == MAPPED] > 0) & (c[src == MAPPED] <= 1))
+        sources |= set(src.tolist())
+        cells = trace.map_occupied
+        assert cells.shape[1] == 3 and len(cells) > 0
+        assert np.all(cells[:, 2] > 0.5)
+        world = rm.to_world(p1, cells[:, :2])
+        assert np.all(room.clearance(world[:, 0], world[:, 1]) <= CELL_TOL)
+    assert {0, MAPPED} <= sources
+
+
+def test_map_a_refused_motion_leaves_no_beams_for_the_next_step():
+    """A step refused for its motion (after its frame was homogenized) observes nothing: the
+    next step equals that of a pipeline that never saw the refused one. The refused frames
+    are 120 degree views of walls 0.6 m round the robot, where the room has none: the next
+    step's slots beside its 90 degree view, which it does not measure, would be cast into
+    them."""
+    room = rm.Room.default()
+    pose = (1.6, 1.3, 0.37)
+    near = rm.Room(rm.box(pose[0] - 0.6, pose[1] - 0.6, pose[0] + 0.6, pose[1] + 0.6))
+    T = extrinsic(0.08, 0.0, 0.2, 0.0)
+    a, b = (hsr.Pipeline.camera(90, T, estimator="map", min_height=MIN_H, max_height=MAX_H) for _ in range(2))
+    c0 = pinhole_cloud(room, pose, T).astype(F32)
+    refused = pinhole_cloud(near, pose, T, hfov_deg=120.0).astype(F32)
+    depth = np.where(np.isfinite(refused[..., 2]), refused[..., 2], 0.0).astype(F32)
+    for p in (a, b):
+        p.step(c0, 0.0, 0.0, 0.0)
+    for bad, exc in ((math.nan, ValueError), (math.inf, ValueError), ("x", TypeError)):
+        with pytest.raises(exc, match="dtheta"):
+            a.step(refused, 0.0, 0.0, bad)
+        with pytest.raises(exc, match="dx"):
+            a.step_depth(depth, (80.0, 80.0, 79.5, 59.5), bad, 0.0, 0.0)
+    turned = pinhole_cloud(room, (pose[0], pose[1], pose[2] + 0.6), T).astype(F32)
+    (ra, sa), (rb, sb) = (p.step(turned, 0.0, 0.0, 0.6) for p in (a, b))
+    assert np.any(sb == MAPPED)  # slots cast into the walls seen before the turn
+    np.testing.assert_array_equal(ra, rb)
+    np.testing.assert_array_equal(sa, sb)
+
+
+@pytest.mark.parametrize(
+    "value, exc",
+    [
+        (0.0, ValueError),
+        (-0.1, ValueError),
+        (math.nan, ValueError),
+        (math.inf, ValueError),
+        (1e-4, ValueError),
+        ("1", TypeError),
+        (True, TypeError),
+    ],
+)
+def test_map_beam_spacing_bad_values_name_it(value, exc):
+    for method in ("map", "reproject"):  # checked whatever the estimator
+        with pytest.raises(exc, match="map_beam_spacing"):
+            hsr.Pipeline.camera(90, estimator=method, map_beam_spacing=value)
+
+
+def test_map_beam_spacing_divides_the_circle():
+    pipe = hsr.Pipeline.camera(90, estimator="map", map_beam_spacing=math.radians(0.7))
+    n = math.ceil(360 / 0.7)  # 515 beams of 0.699 degrees
+    assert len(pipe.map_beam_angles) == n
+    np.testing.assert_allclose(np.diff(pipe.map_beam_angles), TWO_PI / n, rtol=1e-9)

@@ -1,7 +1,9 @@
 """Pipeline: one sensor's whole chain, cloud(s) + motion -> the planner's ranges.
 
 homogenize (one Homogenizer per camera, each with its own extrinsic) -> merge (the smallest
-range per beam, for a rig of several cameras) -> ``layout.sort`` -> ``estimator.step``.
+range per beam, for a rig of several cameras) -> ``layout.sort`` -> ``estimator.step``. With
+the ``map`` estimator each frame is also homogenized into a dense scan for the map
+(``map_beam_spacing``), handed to ``estimator.observe`` before the step.
 A rig's cameras are paired first by :class:`~hsr.sync.ApproximateTimeSync` (``push`` /
 ``push_depth``). Every step method takes an optional :class:`~hsr.trace.StepTrace` that it
 fills with what the step produced (X, Y, the clouds, the synchronized sets); see docs/design.md.
@@ -14,13 +16,20 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from hsr._checks import finite, positive
 from hsr.estimator import Estimator
 from hsr.homogenize import Homogenizer, depth_to_points
 from hsr.layout import Layout, make_layout
 from hsr.names import DEFAULT_APERTURE, DEFAULT_ESTIMATOR, DEFAULT_LAYOUT, DEFAULT_MARK_UNSEEN
+from hsr.scan_spec import ScanSpec
 from hsr.trace import StepTrace
 
-__all__ = ["Pipeline"]
+__all__ = ["Pipeline", "MAP_BEAM_SPACING"]
+
+#: The default beam spacing of the map's dense scan: one beam per degree, radians.
+MAP_BEAM_SPACING = math.radians(1.0)
+#: The finest spacing accepted (3600 beams round the circle), radians.
+_MIN_MAP_BEAM_SPACING = math.radians(0.1)
 
 
 def _band(kw: dict) -> dict:
@@ -54,6 +63,16 @@ class Pipeline:
             False are the paper's reading (whole bin, nothing marked).
         min_depth: the homogenizers' too-close state (see :class:`~hsr.homogenize.Homogenizer`);
             None (default): off.
+        map_beam_spacing: ``estimator="map"`` only (ignored by the others, which then compute
+            exactly what they compute without it): each frame is also homogenized into a scan
+            of the full circle with one beam per ``map_beam_spacing`` radians (1 degree by
+            default; rounded down to divide the circle), beams outside the cameras' view
+            unknown, which the map learns from (``Estimator.observe``) instead of the step's
+            few measured slots. (The layout's beams X would teach it nothing more: they are
+            the measured slots, one beam per slot at its angle.) None: the map learns from the
+            measured slots alone. The cloud path has no pixel footprint: give clouds at least
+            one point per beam across the view, or an empty beam in it reads "free to
+            range_max" (the depth path's footprint fills beams between pixel columns).
         estimator_options: passed to :class:`~hsr.estimator.Estimator` (e.g. ``max_age``).
     """
 
@@ -73,6 +92,7 @@ class Pipeline:
         aperture: float | None = DEFAULT_APERTURE,
         mark_unseen: bool = DEFAULT_MARK_UNSEEN,
         min_depth: float | None = None,
+        map_beam_spacing: float | None = MAP_BEAM_SPACING,
         **estimator_options: float,
     ) -> None:
         if not isinstance(layout, Layout):
@@ -97,6 +117,27 @@ class Pipeline:
             for e in extrinsics
         )
         self.estimator = Estimator(layout, estimator, range_min, range_max, **estimator_options)
+        #: map: the dense scan's homogenizers (one per camera) and its beam angles; None: none
+        self.map_homogenizers: tuple[Homogenizer, ...] | None = None
+        self.map_beam_angles: np.ndarray | None = None
+        if map_beam_spacing is not None:
+            spacing = positive(map_beam_spacing, "map_beam_spacing")
+            if spacing < _MIN_MAP_BEAM_SPACING:
+                raise ValueError(
+                    f"map_beam_spacing must be >= {_MIN_MAP_BEAM_SPACING:.6g} rad (0.1 degree), got {spacing}"
+                )
+            if self.estimator.method == "map":
+                n = math.ceil(2 * math.pi / spacing - 1e-9)
+                inc = 2 * math.pi / n
+                s = layout.scan_spec
+                spec = ScanSpec(-math.pi, math.pi - inc, inc, s.range_min, s.range_max)
+                # Whole bins, and beams outside the view unknown: a beam the camera cannot
+                # see must not read "free to range_max" in the map.
+                self.map_homogenizers = tuple(
+                    Homogenizer(spec, e, min_height, max_height, n_threads, min_depth=min_depth, mark_unseen=True)
+                    for e in extrinsics
+                )
+                self.map_beam_angles = np.asarray(spec.angles())
         self.sync = None
         if len(extrinsics) > 1:
             from hsr.sync import ApproximateTimeSync
@@ -165,9 +206,14 @@ class Pipeline:
         """``step`` from depth images (see :meth:`Homogenizer.from_depth`). With ``trace``, it
         also gets the clouds of the images (built only then: the planner does not need them)."""
         x = self.scan_depth(depths, intrinsics, depth_scale, footprint)
-        if trace is not None:
+        if trace is not None or self.map_homogenizers is not None:
             depths, intrinsics = self._depth_inputs(depths, intrinsics)
+        if trace is not None:
             trace.clouds = tuple(depth_to_points(d, *k, depth_scale=depth_scale) for d, k in zip(depths, intrinsics))
+        if self.map_homogenizers is not None:
+            hdk = zip(self.map_homogenizers, depths, intrinsics)
+            scans = [h.from_depth(d, *k, depth_scale=depth_scale, footprint=footprint) for h, d, k in hdk]
+            self._observe(dx, dy, dtheta, scans)
         return self._estimate(x, dx, dy, dtheta, trace)
 
     def __call__(
@@ -180,18 +226,34 @@ class Pipeline:
     ) -> tuple[np.ndarray, np.ndarray]:
         """Cloud(s) in the camera frame(s) + motion since the last step -> (ranges, source)."""
         x = self.scan(clouds)
+        clouds = (clouds,) if isinstance(clouds, np.ndarray) else tuple(clouds)
         if trace is not None:
-            trace.clouds = (clouds,) if isinstance(clouds, np.ndarray) else tuple(clouds)
+            trace.clouds = clouds
+        if self.map_homogenizers is not None:
+            self._observe(dx, dy, dtheta, [h(c) for h, c in zip(self.map_homogenizers, clouds)])
         return self._estimate(x, dx, dy, dtheta, trace)
 
     step = __call__
+
+    def _observe(self, dx, dy, dtheta, scans: list[np.ndarray]) -> None:
+        """map: the cameras' dense scans, merged, to the map for the coming step. The motion is
+        checked first (as the step checks it): a step refused after its beams were observed
+        would leave them to the next frame's step."""
+        for v, name in ((dx, "dx"), (dy, "dy"), (dtheta, "dtheta")):
+            finite(v, name)
+        self.estimator.observe(self.map_beam_angles, _merge(scans))
 
     def _estimate(self, x, dx, dy, dtheta, trace: StepTrace | None):
         """sort -> estimate: the part of a step both input kinds share."""
         y = self.layout.sort(x)
         if trace is not None:
             trace.x, trace.y, trace.stepped = x, y, True
-        return self.estimator.step(y, dx, dy, dtheta)
+        out = self.estimator.step(y, dx, dy, dtheta)
+        if trace is not None:
+            trace.confidence = self.estimator.confidence
+            if self.estimator.method == "map":
+                trace.map_occupied = _occupied_cells(self.estimator)
+        return out
 
     def _depth_inputs(self, depths, intrinsics) -> tuple[tuple, tuple]:
         if isinstance(depths, np.ndarray):
@@ -240,6 +302,15 @@ class Pipeline:
         self.estimator.reset()
         if self.sync is not None:
             self.sync.reset()
+
+
+def _occupied_cells(estimator: Estimator) -> np.ndarray:
+    """map: the known cells a cast ray stops at (log-odds >= ``map_occupied``: occupancy
+    probability at least that of the threshold, as the core computes it, in float32)."""
+    cells = estimator.known_cells
+    occ = np.float32(estimator.config.map_occupied)
+    p_occ = np.float32(1) / (np.float32(1) + np.exp(-occ))
+    return cells[cells[:, 2].astype(np.float32) >= p_occ]
 
 
 #: What the homogenizer bins (Homogenizer.__call__, from_depth).

@@ -35,6 +35,14 @@ class StepTrace:
     x: np.ndarray | None = None
     #: X sorted into the planner's slots Y (``layout.sort``): NaN in the unknown slots
     y: np.ndarray | None = None
+    #: the estimator's per-slot confidence after the step (``Estimator.confidence``): (n_total,)
+    #: float32 in [0, 1]; None for the estimators without one (all but ``map``)
+    confidence: np.ndarray | None = None
+    #: ``map``: the grid's occupied cells after the step, those a cast ray stops at (the rows
+    #: of ``Estimator.known_cells`` with log-odds >= ``map_occupied``): (M, 3), the cell centre
+    #: (x, y) in the robot frame, metres, and its occupancy probability. The free cells are
+    #: left out (thousands a step). None for the other estimators.
+    map_occupied: np.ndarray | None = None
     #: the stamps of every synchronized set completed this step, one tuple per set (source order)
     sets: list[tuple[float, ...]] = field(default_factory=list)
     #: the synchronizer's per-source drop counters after this step (None: no synchronizer)
