@@ -4,6 +4,7 @@ Gymnasium registration and the start-pose checks."""
 
 from __future__ import annotations
 
+import math
 import subprocess
 import sys
 
@@ -184,3 +185,77 @@ def test_the_lasers_band_reaches_the_layout():
         np.testing.assert_allclose(obs[ahead], info["ranges"][ahead] / 5.0, rtol=1e-6)
     finally:
         env.close()
+
+
+@pytest.mark.parametrize("estimator", ["paper", "reproject"])
+def test_other_estimators_step_on_y_and_the_motion_alone(estimator):
+    """paper / reproject in NavEnv: each step's ranges are those of a fresh Estimator of the
+    method stepped on the trace's Y and the step's odometry, nothing else (no map scan, no
+    observe); the trace has no confidence and no map; the map's option changes nothing."""
+    kw = dict(estimator=estimator, seed=5, odom_noise=0.01, max_steps=15)
+    env = NavEnv("camera90", trace=True, **kw)
+    try:
+        assert env.pipeline.map_homogenizers is None
+        ref = hsr.Estimator(env.pipeline.layout, estimator)
+        info = env.reset(seed=5)[1]  # a reset steps the pipeline too (the first observation)
+        rng = np.random.default_rng(5)
+        for _ in range(30):
+            t = info["trace"]
+            assert info["synced"] and t.stepped
+            r, s = ref.step(t.y, *info["odometry"])
+            np.testing.assert_array_equal(info["ranges"], r)
+            np.testing.assert_array_equal(info["source"], s)
+            assert t.confidence is None and t.map_occupied is None
+            _, _, term, trunc, info = env.step(int(rng.integers(5)))
+            if term or trunc:
+                info = env.reset()[1]
+                ref.reset()
+    finally:
+        env.close()
+    plain = _run(NavEnv("camera90", **kw), 20, 5)
+    off = _run(NavEnv("camera90", estimator_options={"map_beam_spacing": None}, **kw), 20, 5)
+    for a, b in zip(plain, off):
+        np.testing.assert_array_equal(a[0], b[0])
+        for k in a[-1]:
+            np.testing.assert_array_equal(a[-1][k], b[-1][k], err_msg=k)
+
+
+@pytest.mark.parametrize("sensor", ["camera90", "camera360"])
+def test_map_end_to_end(sensor):
+    """estimator="map" in NavEnv: a traced run is bit-identical to an untraced one; each
+    traced step has the estimator's confidence (1 measured, 0 interpolated or prior, in (0, 1]
+    mapped) and the map's occupied cells; some slots are mapped. camera90: the cells lie on
+    the world's obstacles and walls seen from the true pose (exact odometry, noise-free
+    camera; the rig's frames are captured before the step, at other poses)."""
+    from hsr.sim.sensors import DepthCameraConfig
+
+    kw = dict(estimator="map", seed=2, max_steps=40, camera=DepthCameraConfig(noise_sigma=0.0))
+    plain = _run(NavEnv(sensor, **kw), 40, 2)
+    env = NavEnv(sensor, trace=True, **kw)
+    traced = _run(env, 40, 2)
+    assert len(plain) == len(traced)
+    for a, b in zip(plain, traced):
+        np.testing.assert_array_equal(a[0], b[0])
+        for k in a[-1]:
+            np.testing.assert_array_equal(a[-1][k], b[-1][k], err_msg=k)
+    tol = hsr.EstimatorConfig().map_cell_size * math.sqrt(2)  # a cell's diagonal
+    sources, cells_seen = set(), 0
+    for *_, info in traced[1:]:
+        if "trace" not in info or not info["trace"].stepped:
+            continue
+        t, src = info["trace"], info["source"]
+        c = t.confidence
+        assert c.dtype == np.float32 and c.shape == (24,)
+        np.testing.assert_array_equal(c[src == 0], 1.0)
+        assert np.all(c[(src == 3) | (src == 4)] == 0.0)
+        assert np.all((c[src == 5] > 0) & (c[src == 5] <= 1))
+        sources |= set(src.tolist())
+        x, y, yaw = info["pose"]
+        cells = t.map_occupied
+        cells_seen += len(cells)
+        if sensor != "camera90":
+            continue
+        wx = x + np.cos(yaw) * cells[:, 0] - np.sin(yaw) * cells[:, 1]
+        wy = y + np.sin(yaw) * cells[:, 0] + np.cos(yaw) * cells[:, 1]
+        assert np.all(np.abs(env.world.clearance(wx, wy)) <= tol)
+    assert 5 in sources and cells_seen > 0
