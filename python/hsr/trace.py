@@ -4,8 +4,8 @@ A :class:`StepTrace` is handed to the stages that fill it (``Pipeline.step(..., 
 ``Pipeline.push(..., trace=t)``); :class:`hsr.sim.NavEnv` with ``trace=True`` puts one in
 ``info["trace"]`` each step. Nothing is traced unless a trace is passed: the stages then do
 exactly the work they do without it (the only extra work is building the clouds of a depth
-step, which the planner itself never needs). A traced run is bit-identical to an untraced one
-(tested). Recordings (:mod:`hsr.viz`) are made from it; see docs/design.md.
+step, which the planner itself never needs, and for ``map`` reading its occupied cells). A
+traced run is bit-identical to an untraced one (tested). Recordings (:mod:`hsr.viz`) are made from it; see docs/design.md.
 """
 
 from __future__ import annotations
