@@ -149,8 +149,8 @@ def test_every_documented_entity_on_the_right_timelines(camera90):
     # rl/return: one row per finished episode (max_steps=12 truncates), no agent entities.
     finished = sum(bool(i["collision"]) or i["steps"] == 12 for i in infos)
     assert ents["/rl/return"]["rows"] == finished == episodes - 1
-    for p in ("/rl/q", "/rl/epsilon", "/rl/loss", "/eval/goals", "/sync/offset"):
-        assert p not in ents, p
+    for p in ("/rl/q", "/rl/epsilon", "/rl/loss", "/eval/goals", "/sync/offset", "/stages/map"):
+        assert p not in ents, p  # no agent, no evaluation, no rig, no map estimator
     assert types == {"step": "int64", "sim_time": "duration[ns]", "episode": "int64"}
     assert TIMELINES == {"step": "sequence", "sim_time": "duration", "episode": "sequence"}
     assert rec.counts["stages/X"] == N
@@ -459,6 +459,83 @@ def test_camera360_sync_rows_follow_the_pairs(tmp_path):
     assert np.all(np.abs(off) < 0.1)  # within the synchronizer's max_interval
     drops = column(store, "/sync/dropped", "Scalars:scalars")
     assert len(drops[0]) == 4
+
+
+def test_map_estimator_records_its_occupied_cells(tmp_path):
+    """estimator="map": stages/map holds, at every step, the grid's cells a cast ray stops at
+    (Estimator.known_cells with log-odds >= map_occupied, read from the env's estimator after
+    the step), top-down (u, v) = (-y, -x), coloured from dim to the "mapped" colour with the
+    occupancy probability, squares of a cell's width; stages/estimates rings the mapped slots,
+    and the estimated-slots MAE counts them (every slot not measured)."""
+    from hsr.names import SOURCES
+    from hsr.viz.loggers.stages import MAP_DIM_COLOR
+
+    path = tmp_path / "map.rrd"
+    cells, infos = [], []
+    cfg = hsr.EstimatorConfig()
+    p_occ = 1.0 / (1.0 + math.exp(-cfg.map_occupied))
+    with Recorder(path, batch=4) as rec:
+        env = rec.wrap(NavEnv("camera90", seed=0, estimator="map", max_steps=12))
+        env.reset(seed=0)
+        rng = np.random.default_rng(0)
+        for _ in range(N):
+            *_, term, trunc, info = env.step(int(rng.integers(5)))
+            known = env.unwrapped.pipeline.estimator.known_cells
+            cells.append(known[known[:, 2] >= p_occ])
+            infos.append(info)
+            if term or trunc:
+                env.reset()
+        env.close()
+    ents, _, store = read(path)
+    assert ents["/stages/map"]["rows"] == N and ents["/stages/map"]["timelines"] == {frozenset(TIMES)}
+    pos = column(store, "/stages/map", "Points2D:positions")
+    col = column(store, "/stages/map", "Points2D:colors")
+    assert sum(len(c) for c in cells) > 0
+    mapped = SOURCES[5]
+    assert mapped.name == "mapped"
+    for got, rgba_, want in zip(pos, col, cells):
+        got = np.array(got).reshape(-1, 2)
+        np.testing.assert_allclose(got, np.c_[-want[:, 1], -want[:, 0]], atol=1e-6)
+        t = np.clip((want[:, 2] - 0.5) / 0.5, 0, 1)[:, None]
+        rgb = np.round(np.array(MAP_DIM_COLOR) * (1 - t) + np.array(mapped.color) * t).astype(int)
+        np.testing.assert_array_equal(rgba_, [rgba(c) for c in rgb])
+    assert static(store, "/stages/map", "Points2D:radii") == [pytest.approx(cfg.map_cell_size / 2)]
+    source = np.stack([i["source"] for i in infos])
+    assert (source == 5).any()
+    est = column(store, "/stages/estimates", "Points2D:class_ids")
+    for e, s_ in zip(est, source):
+        assert sorted(e) == sorted(int(v) for v in s_ if v in (1, 2, 5))
+    err = np.abs(
+        np.stack([i["ranges"] for i in infos]).astype(np.float64) - np.stack([i["laser_scan_exact"] for i in infos])
+    )
+    unmeasured = source != 0
+    want = [a[m].mean() if m.any() else np.nan for a, m in zip(err, unmeasured)]
+    got = np.array(column(store, "/stages/mae", "Scalars:scalars"))[:, 1]
+    np.testing.assert_allclose(got, want, atol=1e-5)
+
+
+def test_map_cells_are_cleared_when_another_estimator_follows(tmp_path):
+    """A map env, then a reproject env on the same timelines: stages/map is cleared at the
+    second one's first step, and gets no rows from it."""
+    path = tmp_path / "two.rrd"
+    with Recorder(path) as rec:
+        for est in ("map", "reproject"):
+            env = rec.wrap(NavEnv("camera90", seed=0, estimator=est))
+            drive(env, 3)
+            env.close()
+        assert rec.seen["map"]
+    _, _, store = read(path)
+    rows, cleared = [], []
+    for chunk in store.stream():
+        if chunk.entity_path != "/stages/map" or chunk.is_static:
+            continue
+        rb = chunk.to_record_batch()
+        steps = rb.column(rb.schema.names.index("step")).to_pylist()
+        if any("Clear" in n for n in rb.schema.names):
+            cleared += steps
+        else:
+            rows += steps
+    assert sorted(rows) == [1, 2, 3] and cleared == [4]
 
 
 def test_laser_has_no_pipeline_stages_and_truth_is_the_laser(tmp_path):

@@ -115,6 +115,13 @@ def top_down(r: np.ndarray, angles: np.ndarray) -> np.ndarray:
     return out
 
 
+def top_down_xy(xy: np.ndarray) -> np.ndarray:
+    """Robot-frame points (..., 2) (x forward, y left) -> the same view coordinates as
+    :func:`top_down`: (u, v) = (-y, -x). Shape (..., 2) float32."""
+    xy = np.asarray(xy)
+    return np.stack([-xy[..., 1], -xy[..., 0]], axis=-1).astype(np.float32)
+
+
 def stack(arrays: list) -> np.ndarray:
     """``np.stack`` of same-shape arrays; for 1-D ones one concatenate (3x faster for many
     small arrays, the common case here)."""

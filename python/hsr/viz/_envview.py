@@ -37,6 +37,8 @@ class EnvView:
     #: the slots sit on the laser's rays at the robot's centre: the env's noise-free laser
     #: reading is the exact truth (no ray casting needed)
     truth_is_laser: bool
+    #: the ``map`` estimator's cell size, m (its occupied cells are recorded); None: no map
+    map_cell_size: float | None
 
     @classmethod
     def of(cls, env) -> EnvView | None:
@@ -66,4 +68,11 @@ class EnvView:
             slot_of_beam=None if layout is None else np.asarray(layout.slot_of_beam, np.int64),
             true_ranges=u.true_ranges,
             truth_is_laser=bool(on_rays and laser.x == 0.0),
+            map_cell_size=_map_cell_size(u.pipeline),
         )
+
+
+def _map_cell_size(pipeline) -> float | None:
+    if pipeline is None or pipeline.estimator.method != "map":
+        return None
+    return float(pipeline.estimator.config.map_cell_size)

@@ -3,8 +3,8 @@
 Top row: the 3D **world** seen from above and behind the start (the arena, the goals, the
 robot as a light cylinder with an orange heading arrow, its cyan trail, the sensors and the
 camera frusta with their clouds), the **scan** (the final 24 ranges coloured by source, the
-true laser as grey dots, the estimates ringed), the homogenized beams **X** over the sorted
-slots **Y** (Fig. 2 colours), and a grid of the cameras' **depth images**. Bottom: a grid of
+true laser as grey dots, the estimates ringed, the ``map`` estimator's occupied cells beneath),
+the homogenized beams **X** over the sorted slots **Y** (Fig. 2 colours), and a grid of the cameras' **depth images**. Bottom: a grid of
 small plots, one per quantity scale (action, reward, episode return, estimation error, goals,
 collisions, success, the rig's new pairs, stamp offset and dropped messages, epsilon and loss
 in training), the **Q-values** and **per-slot error** bar charts and the **evaluation report**.
@@ -102,7 +102,7 @@ def default_blueprint(
             rrb.Spatial2DView(
                 name="scan (m), forward up; grey: laser",
                 origin="stages",
-                contents=["$origin/rings", "$origin/ranges", "$origin/laser", "$origin/estimates"],
+                contents=["$origin/rings", "$origin/map", "$origin/ranges", "$origin/laser", "$origin/estimates"],
                 visual_bounds=bounds,
             )
         )

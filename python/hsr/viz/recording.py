@@ -85,6 +85,7 @@ class RecordedEnv(gym.Wrapper):
 _SEEN_NOTHING = {
     "envs": 0,
     "pipeline": False,
+    "map": False,
     "rig": False,
     "cameras": 0,
     "max_steps": 0,
@@ -364,6 +365,7 @@ def _seen_with(seen: dict, view: EnvView) -> dict:
         seen,
         envs=seen["envs"] + 1,
         pipeline=seen["pipeline"] or view.has_pipeline,
+        map=seen["map"] or view.map_cell_size is not None,
         rig=seen["rig"] or view.is_rig,
         cameras=max(seen["cameras"], len(view.sub_cameras)),
         max_steps=max(seen["max_steps"], view.max_steps),

@@ -1,14 +1,15 @@
 """``stages/*``: the planner's ranges by source, the laser, the estimates, the per-slot error
-against the truth, and the pipeline's X and Y (from the step traces)."""
+against the truth, the pipeline's X and Y and the ``map`` estimator's occupied cells (from the
+step traces)."""
 
 from __future__ import annotations
 
 import numpy as np
 import rerun as rr
 
-from hsr.names import SOURCES
+from hsr.names import SOURCE_NAMES, SOURCES
 from hsr.viz._arrow import bar_chart_column
-from hsr.viz._columns import Batch, palette, stack, top_down
+from hsr.viz._columns import Batch, palette, stack, top_down, top_down_xy
 from hsr.viz._envview import EnvView
 from hsr.viz._sink import Sink
 
@@ -17,7 +18,13 @@ LASER_COLOR = (230, 230, 230, 255)
 NO_RETURN_ALPHA = 70  #: beams with no return (+inf) are drawn to range_max, faded
 RING_COLOR = (80, 80, 80, 255)
 RING_RADII = (1.0, 2.0, 3.0)  #: m, range rings of the 2-D views, and one at range_max
-_MEASURED, _ESTIMATED = SOURCES[0].code, (SOURCES[1].code, SOURCES[2].code)
+_MEASURED = SOURCE_NAMES.index("measured")
+#: the slots stages/estimates rings: filled from memory (reprojection, Algorithm 3, the map)
+_ESTIMATED = tuple(SOURCE_NAMES.index(n) for n in ("geometric", "back value", "mapped"))
+#: stages/map: an occupied cell's colour, from occupancy probability 0.5 (dim) to 1 (the
+#: "mapped" source colour)
+MAP_DIM_COLOR = (60, 70, 80)
+MAP_COLOR = SOURCES[SOURCE_NAMES.index("mapped")].color
 
 
 class StagesLogger:
@@ -42,6 +49,10 @@ class StagesLogger:
             "stages/mae",
             rr.SeriesLines(names=["measured slots", "estimated slots"], colors=[SOURCES[0].color, SOURCES[3].color]),
         )
+        if view.map_cell_size is not None:  # squares of a cell's width, beneath the ranges
+            sink.later("stages/map", rr.Points2D.from_fields(radii=view.map_cell_size / 2, draw_order=5.0))
+        elif seen.get("map"):  # a map estimator came before this one
+            sink.log("stages/map", rr.Clear(recursive=False))
         if view.has_pipeline:
             self.beam_colors = palette(len(view.beam_angles))
             n_slots = len(view.slot_angles)
@@ -90,6 +101,25 @@ class StagesLogger:
         )
         if view.has_pipeline:
             self._xy(b, view)
+        if view.map_cell_size is not None:
+            self._map(b)
+
+    def _map(self, b: Batch) -> None:
+        """The map's occupied cells (the trace's ``map_occupied``), top-down in the robot frame,
+        coloured by occupancy probability, at the steps that stepped."""
+        rows = [i for i, t in enumerate(b.traces) if t is not None and t.map_occupied is not None]
+        if not rows:
+            return
+        cells = [b.traces[i].map_occupied for i in rows]
+        xyp = np.concatenate(cells)
+        t = np.clip((xyp[:, 2] - 0.5) / 0.5, 0.0, 1.0)[:, None]
+        rgb = np.asarray(MAP_DIM_COLOR) * (1 - t) + np.asarray(MAP_COLOR) * t
+        colors = np.c_[np.round(rgb), np.full(len(xyp), 255)].astype(np.uint8)
+        self.sink.send(
+            "stages/map",
+            self.sink.times(b.steps[rows], b.episodes[rows]),
+            rr.Points2D.columns(positions=top_down_xy(xyp[:, :2]), colors=colors).partition([len(c) for c in cells]),
+        )
 
     def _xy(self, b: Batch, view: EnvView) -> None:
         """X (homogenized beams, one colour each) and Y (the pipeline's layout.sort of X: the
