@@ -791,6 +791,20 @@ def test_cli_demo_and_eval_write_recordings(tmp_path, capsys, monkeypatch):
     assert ents["/world/robot"]["rows"] == 5 and ents["/eval/report"]["rows"] == 1
 
 
+def test_cli_eval_with_the_map_estimator_records_the_map(tmp_path):
+    """hsr eval --sensor camera90 --estimator map: runs (exit 0) and its recording holds the
+    map's cells at every recorded step, which a reproject run's does not have."""
+    from hsr import cli
+
+    for est in ("map", "reproject"):
+        rrd = tmp_path / f"{est}.rrd"
+        args = ["eval", "--policy", "laser", "--sensor", "camera90", "--estimator", est, "--repeats", "1"]
+        assert cli.main(args + ["--minutes", str(10 * 0.2 / 60), "--rrd", str(rrd)]) == 0
+        ents, _, _ = read(rrd)
+        assert ents["/stages/ranges"]["rows"] == 10
+        assert (ents["/stages/map"]["rows"] == 10) if est == "map" else ("/stages/map" not in ents)
+
+
 def test_the_recorder_stays_small():
     """Issue 13: the recorder is a wrapper plus one small logger per family; no class over
     ~200 lines, no function over ~60, nothing replaces another object's attributes."""
