@@ -422,6 +422,39 @@ MAPPED = int(hsr.Source.MAPPED)
 CELL_TOL = hsr.EstimatorConfig().map_cell_size * math.sqrt(2)  # a hit is off by at most a cell's diagonal
 
 
+def trim_ref(x):
+    """The map's reading of one camera's dense scan, by walking the circle: a no-return beam
+    (+inf) is unknown (NaN) unless a return lies on both sides of it before the view's edge
+    (a NaN beam)."""
+    x = np.array(x, dtype=F32)
+    n, out = len(x), x.copy()
+    if np.isnan(x).all() or not np.isnan(x).any():
+        return out
+    for i in np.flatnonzero(np.isposinf(x)):
+        for step in (-1, 1):
+            j = (i + step) % n
+            while np.isposinf(x[j]):
+                j = (j + step) % n
+            if np.isnan(x[j]):
+                out[i] = np.nan
+    return out
+
+
+def test_trim_ref_hand_worked():
+    from hsr.pipeline import _trim_view_edges
+
+    n, i = np.nan, np.inf
+    cases = [
+        ([n, i, i, 1, i, 2, i, n], [n, n, n, 1, i, 2, n, n]),  # edges trimmed, the inside kept
+        ([i, 1, i, n, i, i, 2, i], [i, 1, n, n, n, n, 2, i]),  # a view across the circle's start
+        ([n, i, i, n, -i, n], [n, n, n, n, -i, n]),  # no return in a view; too close is a return
+        ([1, i, 2, 3], [1, i, 2, 3]),  # no edge
+    ]
+    for x, want in cases:
+        np.testing.assert_array_equal(trim_ref(x), np.array(want, F32))
+        np.testing.assert_array_equal(_trim_view_edges(np.array(x, F32)), np.array(want, F32))
+
+
 def turn_in_place(pipe, room, T, pose, dtheta, depth=False):
     """One full turn in place in steps of ``dtheta`` (a pinhole camera at T, cloud or depth
     path): the final (ranges, source) and the pose of the last step."""
@@ -542,13 +575,50 @@ def test_map_observes_the_dense_scan_before_each_step():
         m = rm.relative_motion(p0, p1)
         r, s = pipe.step(cloud, *m)
         y = pipe.layout.sort(pipe.scan(cloud))
-        ref.observe(angles, dense(cloud))
+        ref.observe(angles, trim_ref(dense(cloud)))
         rr_, sr = ref.step(y, *m)
         rp, _ = plain.step(y, *m)
         np.testing.assert_array_equal(r, rr_)
         np.testing.assert_array_equal(s, sr)
         differs |= not np.array_equal(r, rp)
     assert differs
+
+
+@pytest.mark.parametrize("width, coarse", [(160, False), (64, True)])
+def test_map_depth_scan_uses_the_footprint_only_for_coarse_columns(width, coarse):
+    """The depth path's dense scan: a 90 degree camera of 160 columns (0.72 degrees apart, finer
+    than the 1 degree beams) is homogenized without the pixel footprint, one of 64 columns
+    (1.79 degrees) with it; either way every beam inside the view has its pixels, and the
+    beams at the view's edges that get none (the camera sits ahead of the robot's centre) are
+    unknown, so the map knows no cell beyond the room's walls (a beam left empty would read
+    "free to range_max" through the wall)."""
+    room = rm.Room.convex()  # from its centre every wall is within range_max
+    T = extrinsic(0.08, 0.0, 0.2, 0.0)
+    pipe = hsr.Pipeline.camera(90, T, estimator="map", min_height=MIN_H, max_height=MAX_H)
+    fx = (width / 2) / math.tan(math.radians(45))
+    k = (fx, fx, (width - 1) / 2, 3.5)
+    dense = hsr.Homogenizer(
+        hsr.ScanSpec(-math.pi, math.pi - TWO_PI / 360, TWO_PI / 360), T, MIN_H, MAX_H, mark_unseen=True
+    )
+    ref = hsr.Estimator(pipe.layout, "map")
+    pose = (1.5, 1.2, 0.0)
+    for i in range(4):
+        pose = (pose[0], pose[1], 0.4 * i)
+        z = pinhole_cloud(room, pose, T, width, 8)[..., 2]
+        d = np.where(np.isfinite(z), z, 0.0).astype(F32)
+        m = (0.0, 0.0, 0.0 if i == 0 else 0.4)
+        r, s_ = pipe.step_depth(d, k, *m)
+        ref.observe(pipe.map_beam_angles, trim_ref(dense.from_depth(d, *k, footprint=coarse)))
+        rr_, sr = ref.step(pipe.layout.sort(pipe.scan_depth(d, k)), *m)
+        np.testing.assert_array_equal(r, rr_)
+        np.testing.assert_array_equal(s_, sr)
+        cells = pipe.estimator.known_cells
+        world = rm.to_world(pose, cells[:, :2])
+        outside = ~room.inside(world[:, 0], world[:, 1]) & (room.clearance(world[:, 0], world[:, 1]) > CELL_TOL)
+        assert not outside.any(), world[outside]
+    if coarse:  # without the footprint some beams would get no pixel
+        x = dense.from_depth(d, *k, footprint=False)
+        assert np.isposinf(x).any()
 
 
 def test_map_trace_confidence_and_occupied_cells():

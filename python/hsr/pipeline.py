@@ -66,13 +66,15 @@ class Pipeline:
         map_beam_spacing: ``estimator="map"`` only (ignored by the others, which then compute
             exactly what they compute without it): each frame is also homogenized into a scan
             of the full circle with one beam per ``map_beam_spacing`` radians (1 degree by
-            default; rounded down to divide the circle), beams outside the cameras' view
-            unknown, which the map learns from (``Estimator.observe``) instead of the step's
+            default; rounded down to divide the circle; whole bins; beams outside a camera's
+            view unknown, and so are the no-return beams between a view's edge and its first
+            return), which the map learns from (``Estimator.observe``) instead of the step's
             few measured slots. (The layout's beams X would teach it nothing more: they are
             the measured slots, one beam per slot at its angle.) None: the map learns from the
-            measured slots alone. The cloud path has no pixel footprint: give clouds at least
-            one point per beam across the view, or an empty beam in it reads "free to
-            range_max" (the depth path's footprint fills beams between pixel columns).
+            measured slots alone. Depth images use the pixel footprint there only when the
+            camera's columns are farther apart than the beams (it is costly at fine beams);
+            the cloud path has none: give clouds at least one point per beam across the view,
+            or an empty beam in it reads "free to range_max".
         estimator_options: passed to :class:`~hsr.estimator.Estimator` (e.g. ``max_age``).
     """
 
@@ -138,6 +140,8 @@ class Pipeline:
                     for e in extrinsics
                 )
                 self.map_beam_angles = np.asarray(spec.angles())
+                self._map_spacing = inc
+                self._map_coarse = [(None, True)] * len(extrinsics)
         self.sync = None
         if len(extrinsics) > 1:
             from hsr.sync import ApproximateTimeSync
@@ -211,10 +215,22 @@ class Pipeline:
         if trace is not None:
             trace.clouds = tuple(depth_to_points(d, *k, depth_scale=depth_scale) for d, k in zip(depths, intrinsics))
         if self.map_homogenizers is not None:
-            hdk = zip(self.map_homogenizers, depths, intrinsics)
-            scans = [h.from_depth(d, *k, depth_scale=depth_scale, footprint=footprint) for h, d, k in hdk]
-            self._observe(dx, dy, dtheta, scans)
+            self._observe(dx, dy, dtheta, self._map_depth_scans(depths, intrinsics, depth_scale, footprint))
         return self._estimate(x, dx, dy, dtheta, trace)
+
+    def _map_depth_scans(self, depths, intrinsics, depth_scale, footprint) -> list[np.ndarray]:
+        """map: each image's dense scan. The pixel footprint costs much at fine beams (most
+        pixels lie near a beam's edge), so it is used only for a camera whose pixel columns are
+        farther apart than the beams (where some beams would get no pixel centre)."""
+        scans = []
+        for i, (h, d, k) in enumerate(zip(self.map_homogenizers, depths, intrinsics)):
+            key = (np.shape(d), tuple(map(float, k)))
+            if self._map_coarse[i][0] != key:  # one image size and intrinsics per camera kept
+                coarse = _widest_column_gap(h.extrinsic, key[0], key[1]) >= _COARSE * self._map_spacing
+                self._map_coarse[i] = (key, coarse)
+            fp = footprint and self._map_coarse[i][1]
+            scans.append(h.from_depth(d, *k, depth_scale=depth_scale, footprint=fp))
+        return scans
 
     def __call__(
         self,
@@ -236,12 +252,12 @@ class Pipeline:
     step = __call__
 
     def _observe(self, dx, dy, dtheta, scans: list[np.ndarray]) -> None:
-        """map: the cameras' dense scans, merged, to the map for the coming step. The motion is
-        checked first (as the step checks it): a step refused after its beams were observed
-        would leave them to the next frame's step."""
+        """map: the cameras' dense scans, their views' edges trimmed, merged, to the map for the
+        coming step. The motion is checked first (as the step checks it): a step refused after
+        its beams were observed would leave them to the next frame's step."""
         for v, name in ((dx, "dx"), (dy, "dy"), (dtheta, "dtheta")):
             finite(v, name)
-        self.estimator.observe(self.map_beam_angles, _merge(scans))
+        self.estimator.observe(self.map_beam_angles, _merge([_trim_view_edges(x) for x in scans]))
 
     def _estimate(self, x, dx, dy, dtheta, trace: StepTrace | None):
         """sort -> estimate: the part of a step both input kinds share."""
@@ -302,6 +318,51 @@ class Pipeline:
         self.estimator.reset()
         if self.sync is not None:
             self.sync.reset()
+
+
+def _trim_view_edges(x: np.ndarray) -> np.ndarray:
+    """One camera's dense scan with the no-return beams (+inf) between each edge of its view
+    (a NaN beam) and the view's first return made unknown (NaN). Binned from the robot's
+    centre, the returns near a view's edge land inward of the camera's own directions (the
+    camera sits off the centre), so the outermost beams can get no pixel though something is
+    there; read as "free to range_max", they would erase the walls they cross."""
+    known = ~np.isnan(x)
+    if known.all() or not known.any():
+        return x
+    n = len(x)
+    shift = int(np.flatnonzero(~known)[0])  # start the circle at an unknown beam
+    r, kn = np.roll(x, -shift), np.roll(known, -shift)
+    ret = kn & ~np.isposinf(r)
+    i = np.arange(n)
+    start = np.maximum.accumulate(np.where(kn & ~np.roll(kn, 1), i, -1))  # this run's first beam
+    end = np.minimum.accumulate(np.where(kn & ~np.roll(kn, -1), i, n)[::-1])[::-1]  # and its last
+    before = np.maximum.accumulate(np.where(ret, i, -1)) >= start  # a return at or before, in the run
+    after = np.minimum.accumulate(np.where(ret, i, n)[::-1])[::-1] <= end  # a return at or after
+    r = np.where(np.isposinf(r) & ~(before & after), np.float32(np.nan), r).astype(x.dtype)
+    return np.roll(r, shift)
+
+
+#: A camera's columns count as coarser than the map's beams from this fraction of the beam
+#: spacing on (a margin for the azimuths' rounding and the view's edges).
+_COARSE = 0.9
+
+
+def _widest_column_gap(extrinsic: np.ndarray, shape: tuple, k: tuple) -> float:
+    """The largest robot-frame azimuth, radians, between the centre rays of neighbouring pixel
+    columns of a pinhole (fx, fy, cx, cy) at ``extrinsic``, over its top, middle and bottom
+    rows (a ray along the robot's z axis has no azimuth: it counts as a gap of pi)."""
+    height, width = shape
+    fx, fy, cx, cy = k
+    u = (np.arange(width) - cx) / fx
+    gap = 0.0
+    for v in {0, (height - 1) // 2, height - 1}:
+        d = np.stack([u, np.full(width, (v - cy) / fy), np.ones(width)], -1) @ extrinsic[:3, :3].T
+        if np.any(np.hypot(d[:, 0], d[:, 1]) < 1e-12 * np.linalg.norm(d, axis=1)):
+            return math.pi
+        az = np.arctan2(d[:, 1], d[:, 0])
+        if width > 1:
+            gap = max(gap, float(np.abs(np.remainder(np.diff(az) + math.pi, 2 * math.pi) - math.pi).max()))
+    return gap
 
 
 def _occupied_cells(estimator: Estimator) -> np.ndarray:
