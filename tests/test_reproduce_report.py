@@ -67,7 +67,8 @@ OFFSETS = np.array([-0.05, -0.02, 0.0, 0.01, 0.04])  # median 0 -> np.median(rep
 
 def evaluation(median: float) -> dict:
     """One evaluation cell whose repeats have exactly ``median`` as their median; two seeds
-    of these repeats, IQM = the median + 0.002 and a CI 0.05 either side (as collected)."""
+    of these repeats, IQM = the median + 0.002, a repeat-level CI 0.05 either side and a
+    seed-level one 0.1 either side (the t interval), as collected."""
     runs = [(median + OFFSETS).tolist(), (median + OFFSETS[::-1]).tolist()]
     return {
         "repeats": runs[0] + runs[1],
@@ -76,6 +77,7 @@ def evaluation(median: float) -> dict:
         "median": median,
         "iqm": median + 0.002,
         "ci": [median - 0.048, median + 0.052],
+        "seed_level": {"ci": [median - 0.098, median + 0.102], "method": "t"},
     }
 
 
@@ -228,7 +230,11 @@ def test_table3_csv_and_markdown(full, tmp_path):
     assert {p.name for p in written} == {"table3.csv", "table3.md"}
     with open(tmp_path / "table3.csv", newline="") as fh:
         reader = csv.DictReader(fh)
-        stats = [f"{c.removesuffix('_median')}_{k}" for c in COLUMNS for k in ("iqm", "ci_low", "ci_high")]
+        stats = [
+            f"{c.removesuffix('_median')}_{k}"
+            for c in COLUMNS
+            for k in ("iqm", "ci_low", "ci_high", "seed_ci_low", "seed_ci_high")
+        ]
         assert reader.fieldnames == ["sensor", *COLUMNS, *(f"paper_{c}" for c in COLUMNS), *stats]
         rows = list(reader)
     # The IQM and CI columns are the cells' own, e.g. camera90's policy on camera150.
@@ -237,6 +243,8 @@ def test_table3_csv_and_markdown(full, tmp_path):
     assert float(got150["load90_5min_iqm"]) == pytest.approx(cell["iqm"], abs=5e-5)
     assert float(got150["load90_5min_ci_low"]) == pytest.approx(cell["ci"][0], abs=5e-5)
     assert float(got150["load90_5min_ci_high"]) == pytest.approx(cell["ci"][1], abs=5e-5)
+    assert float(got150["load90_5min_seed_ci_low"]) == pytest.approx(cell["seed_level"]["ci"][0], abs=5e-5)
+    assert float(got150["load90_5min_seed_ci_high"]) == pytest.approx(cell["seed_level"]["ci"][1], abs=5e-5)
     expected = report.table3_rows(full)
     assert [r["sensor"] for r in rows] == ALL
     for got, want in zip(rows, expected):
@@ -260,19 +268,47 @@ def test_table3_csv_and_markdown(full, tmp_path):
     on_laser = round(full["transfer"]["camera360"]["laser"]["median"] * 100)
     assert laser[1] == f"{own} / 93" and laser[2] == f"{on_laser} / –"
     assert "own" in md.split("## Interquartile")[0].split("| laser ")[-1]  # the legend under the table
-    # The IQM table: camera90's policy on camera150, its IQM and CI in whole percent.
-    iqm_part = md.split("## Interquartile mean")[1].split("## Ours minus")[0]
+    # The IQM tables: camera90's policy on camera150, its IQM and both CIs in whole percent,
+    # the seed-level one marked as the t interval.
+    seed_part = md.split("## Interquartile mean and its seed-level")[1].split("## Interquartile mean and its repeat")[0]
+    row150 = next(x for x in seed_part.splitlines() if x.startswith("| camera150 "))
+    sl = cell["seed_level"]["ci"]
+    want = f"{cell['iqm'] * 100:.0f} [{sl[0] * 100:.0f}, {sl[1] * 100:.0f}]ᵗ"
+    assert [c.strip() for c in row150.strip("|").split("|")][3] == want == "60 [50, 70]ᵗ"
+    iqm_part = md.split("## Interquartile mean and its repeat-level")[1].split("## Ours minus")[0]
     row150 = next(x for x in iqm_part.splitlines() if x.startswith("| camera150 "))
     want = f"{cell['iqm'] * 100:.0f} [{cell['ci'][0] * 100:.0f}, {cell['ci'][1] * 100:.0f}]"
     assert [c.strip() for c in row150.strip("|").split("|")][3] == want
-    # Ours minus the paper: IQM - 78 % and the CI shifted, * when it excludes 0.
+    # Ours minus the paper: IQM - 78 % and the seed-level CI shifted; no family in these
+    # results, so nothing is marked established.
     diff_part = md.split("## Ours minus")[1]
     row150 = next(x for x in diff_part.splitlines() if x.startswith("| camera150 "))
-    lo, hi = (cell["ci"][0] - 0.78) * 100, (cell["ci"][1] - 0.78) * 100
-    assert hi < 0  # 64.5 - 78
-    want = f"{(cell['iqm'] - 0.78) * 100:+.0f} [{lo:+.0f}, {hi:+.0f}] *"
-    assert [c.strip() for c in row150.strip("|").split("|")][3] == want
+    lo, hi = (sl[0] - 0.78) * 100, (sl[1] - 0.78) * 100
+    want = f"{(cell['iqm'] - 0.78) * 100:+.0f} [{lo:+.0f}, {hi:+.0f}]ᵗ"
+    assert [c.strip() for c in row150.strip("|").split("|")][3] == want == "-19 [-29, -9]ᵗ"
+    assert "✓" not in diff_part.split("\n\n")[1]
     assert no_temp_files(tmp_path)
+    # A family that establishes camera90's policy on camera150 marks that cell, and only it.
+    marked = copy.deepcopy(full)
+    marked["families"] = [
+        {
+            "key": "paper",
+            "name": "ours vs the paper",
+            "size": 24,
+            "alpha": 0.05,
+            "established": 1,
+            "above": 0,
+            "below": 1,
+            "members": [{"cell": ["transfer", "camera90", "camera150"], "established": True}],
+        }
+    ]
+    report.write_table3(marked, tmp_path)
+    diff_part = (tmp_path / "table3.md").read_text().split("## Ours minus")[1]
+    table = diff_part.split("\n\n")[1]
+    assert table.count("✓") == 1
+    row150 = next(x for x in table.splitlines() if x.startswith("| camera150 "))
+    assert [c.strip() for c in row150.strip("|").split("|")][3] == "-19 [-29, -9]ᵗ ✓"
+    assert "24 comparisons" in diff_part and "1 established (0 above 0, 1 below)" in diff_part
 
 
 def test_all_figures_are_pngs(rendered):
@@ -287,8 +323,8 @@ def test_all_figures_are_pngs(rendered):
 
 def seed_panel(ax, cells: dict, column: int) -> None:
     """A Fig. 10/11 panel draws, at x = 1..n for ``cells`` (sensor -> cell, in order): each
-    seed's median as dots within 0.15 of x, the IQM at x + 0.28 with the CI as its error
-    bar, all in percent, and the published Table 3 ``column`` as crosses at the sensors' x."""
+    seed's median as dots within 0.15 of x, the IQM at x + 0.28 with the seed-level CI as its
+    error bar, all in percent, and the published Table 3 ``column`` as crosses at the sensors' x."""
     sensors = list(cells)
     assert [t.get_text() for t in ax.get_xticklabels()] == sensors
     points = [c for c in ax.collections if isinstance(c, PathCollection)]
@@ -303,7 +339,8 @@ def seed_panel(ax, cells: dict, column: int) -> None:
     for x, (bar, cell) in enumerate(zip(bars, cells.values()), start=1):
         np.testing.assert_allclose(bar.lines[0].get_xydata(), [[x + 0.28, 100 * cell["iqm"]]])
         caps = sorted(float(line.get_ydata()[0]) for line in bar.lines[1])
-        np.testing.assert_allclose(caps, 100 * np.asarray(cell["ci"]))
+        np.testing.assert_allclose(caps, 100 * np.asarray(cell["seed_level"]["ci"]))
+    assert any("seed-level 95 % CI" in t.get_text() for t in ax.get_legend().get_texts())
     (crosses,) = [c for c in points if c.get_label() == "paper median"]
     want = [(x, PUBLISHED[s][column]) for x, s in enumerate(sensors, start=1) if PUBLISHED[s][column] is not None]
     np.testing.assert_allclose(np.asarray(crosses.get_offsets()), want)
@@ -502,6 +539,7 @@ def test_precision_and_comparison_tables(tmp_path):
                     "ci": [[0.67, 0.89], [0.93, 1.0]],
                     "median": 0.9,
                     "pooled": {"goals": 90, "collisions": 10, "success": 0.9, "ci": [0.8256, 0.9448]},
+                    "seed_level": {"estimate": 0.9, "ci": [0.12, 1.68], "method": "t"},
                 }
             }
         },
@@ -513,6 +551,8 @@ def test_precision_and_comparison_tables(tmp_path):
                 "mean_diff": -0.1,
                 "ci": [-0.2, -0.03],
                 "n": 10,
+                "seed_level": {"ci": [-0.31, 0.04], "method": "bootstrap"},
+                "holm": {"p": 0.0004, "p_holm": 0.0012, "established": True},
             },
             {
                 "a": {"policy": "laser", "sensor": "camera90", "test": "60min"},
@@ -521,6 +561,7 @@ def test_precision_and_comparison_tables(tmp_path):
                 "mean_diff": 0.01,
                 "ci": [-0.05, 0.08],
                 "n": 10,
+                "paired": False,
             },
         ],
     }
@@ -534,6 +575,7 @@ def test_precision_and_comparison_tables(tmp_path):
         "90",
         "[83, 94]",
         "80 100",
+        "90 [12, 168]ᵗ",
     ]
     (c,) = report.write_comparisons(results, tmp_path)
     lines = [x for x in c.read_text().splitlines() if x.startswith("| laser ") or x.startswith("| camera90 ")]
@@ -545,10 +587,14 @@ def test_precision_and_comparison_tables(tmp_path):
         "-12.3",
         "-10.0",
         "[-20, -3]",
+        "[-31, +4]",
+        "<0.001",
+        "0.001",
         "yes",
-        "10",
+        "yes",
     ]
-    assert [x.strip() for x in lines[1].strip("|").split("|")][6] == "no"
+    # Without a seed-level interval or a family: marked missing, not "no"; unpaired said so.
+    assert [x.strip() for x in lines[1].strip("|").split("|")][6:] == ["–", "–", "–", "–", "no"]
     assert report.write_precision_table({}, tmp_path / "none") == []
     assert report.write_comparisons({}, tmp_path / "none") == []
     assert no_temp_files(tmp_path)

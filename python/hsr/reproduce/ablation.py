@@ -275,8 +275,6 @@ def learning_speed(curve: dict, target: float) -> dict:
 
 def collect_ablation(ab: Ablation, p: AblationPlan, cache: Path, parts=PARTS) -> dict:
     """The results dict from the cached jobs (every job of ``parts`` must have run)."""
-    from hsr import stats
-
     got = {j.key: cached_result(cache, j) for j in p.all(parts)}
     missing = [j.describe() for j in p.all(parts) if got[j.key] is None]
     if missing:
@@ -316,22 +314,77 @@ def collect_ablation(ab: Ablation, p: AblationPlan, cache: Path, parts=PARTS) ->
                 entry["shared_with"] = []
                 trained[keys] = entry
                 if s not in ("laser", "camera360"):
-                    own = _cell([got[p.transfer[cell, s, seed, s].key] for seed in seeds], seeds)
-                    entry["own"] = {k: own[k] for k in ("runs", "median", "iqm", "ci")}
-                    entry["reuse"] = {}
+                    entry["own"] = {"runs": _cell([got[p.transfer[cell, s, seed, s].key] for seed in seeds], seeds)["runs"]}
                     for ps in REUSED:
                         if (cell, ps, seeds[0], s) in p.transfer:
                             other = _cell([got[p.transfer[cell, ps, seed, s].key] for seed in seeds], seeds)
-                            entry["reuse"][ps] = {
-                                "iqm": other["iqm"],
-                                "ci": other["ci"],
-                                **stats.paired_difference(other["runs"], own["runs"]),
-                            }
                             entry.setdefault("reuse_runs", {})[ps] = other["runs"]
                 learning.append(entry)
         results["learning"] = learning
-        for key, (cell, _, _) in BASELINES.items():
-            results[f"versus_{key}"] = versus_baseline(learning, cell.name)
+    return learning_statistics(results)
+
+
+def learning_statistics(results: dict) -> dict:
+    """``results`` with the statistics of its learning entries computed from their runs: the
+    own policy's median, IQM and both intervals (:func:`hsr.stats.summary`), each reused
+    policy's IQM and its repeat-level and seed-level difference to the own policy, the
+    ``versus_<baseline>`` rows and their Holm-corrected ``families``; the schema version."""
+    from hsr import stats
+    from hsr.reproduce.study import RESULTS_SCHEMA, family
+
+    results = dict(results)
+    for e in results.get("learning") or []:
+        if "own" not in e:
+            continue
+        own = e["own"]["runs"]
+        su = stats.summary(own)
+        e["own"] = {"runs": own, **{k: su[k] for k in ("median", "iqm", "ci", "seed_level")}}
+        e["reuse"] = {}
+        for ps, runs in (e.get("reuse_runs") or {}).items():
+            other = stats.summary(runs)
+            e["reuse"][ps] = {
+                "iqm": other["iqm"],
+                "ci": other["ci"],
+                **stats.paired_difference(runs, own),
+                "seed_level": stats.paired_seed_level(runs, own),
+            }
+    fams = []
+    if "learning" in results:
+        for key, (cell, title, _) in BASELINES.items():
+            rows = versus_baseline(results["learning"], cell.name)
+            results[f"versus_{key}"] = rows
+            if rows:
+                members = [
+                    {
+                        "label": f"{r['cell']} minus {cell.name}, {r['sensor']}, {r['policy']} policy",
+                        "estimate": r["diff"],
+                        "ci": r["ci"],
+                        "seed_level": r["seed_level"],
+                    }
+                    for r in rows
+                ]
+                f = family(f"versus_{key}", members, f"ablation: {title.lower()} (`{cell.name}`)")
+                f["what"] = f"each cell minus `{cell.name}`, per camera and policy (versus_{key}.md)"
+                for r, m in zip(rows, f["members"]):
+                    r["holm"] = {"family": f["key"], "p": m["p"], "p_holm": m["p_holm"], "established": m["established"]}
+                fams.append(f)
+    results["families"] = fams
+    results["schema"] = RESULTS_SCHEMA
+    return results
+
+
+def rerender_ablation(out: str | os.PathLike) -> dict:
+    """Rewrite every output of a finished ablation in ``out`` from its results.json alone, with
+    the statistics of the current schema (:func:`learning_statistics`): no job runs and no cache
+    is read."""
+    from hsr.reproduce.study import read_results
+
+    out = Path(out)
+    results = read_results(out / "results.json", study="ablation")
+    ab = results["ablation"]
+    results["ablation"] = {**ab, "base": {"streams": 1, **ab["base"]}}  # a base without it ran on 1
+    results = learning_statistics(results)
+    write_ablation(out, results)
     return results
 
 
@@ -353,7 +406,15 @@ def versus_baseline(learning: list[dict], baseline: str) -> list[dict]:
             if a is not None and b is not None:
                 pairs.append((ps, a, b))
         for policy, a, b in pairs:
-            out.append({"cell": cell, "sensor": s, "policy": policy, **stats.paired_difference(a, b)})
+            out.append(
+                {
+                    "cell": cell,
+                    "sensor": s,
+                    "policy": policy,
+                    **stats.paired_difference(a, b),
+                    "seed_level": stats.paired_seed_level(a, b),
+                }
+            )
     return out
 
 
@@ -363,6 +424,20 @@ def _num(x, scale=1.0, fmt="{:.3f}") -> str:
 
 def _ci(ci, scale=100.0) -> str:
     return "" if not ci else f" [{ci[0] * scale:.0f}, {ci[1] * scale:.0f}]"
+
+
+def _diff_ci(ci) -> str:
+    """A repeat-level interval of a difference, signed whole points."""
+    from hsr.reproduce import report
+
+    return report._interval(tuple(ci) if ci else None, signed=True)
+
+
+def _seed_ci(entry: dict | None, signed: bool = False) -> str:
+    """An entry's seed-level interval (points), marked as hsr.reproduce.report marks it."""
+    from hsr.reproduce import report
+
+    return report._seed_interval(entry or {}, signed=signed)
 
 
 def write_ablation(out: Path, results: dict) -> list[Path]:
@@ -375,6 +450,10 @@ def write_ablation(out: Path, results: dict) -> list[Path]:
         written.append(out / name)
 
     write("results.json", json.dumps(results, indent=1, allow_nan=True))
+    from hsr.reproduce import report
+
+    written += report.write_families(results, out)
+    written += report.write_rliable(results, out)
     if "fidelity" in results:
         rows = results["fidelity"]
         write(
@@ -440,7 +519,9 @@ def _versus_md(rows: list[dict], key: str) -> str:
         (
             f"Each configuration minus `{baseline.name}` ({what}), "
             "on the same camera and the same evaluation episodes, paired training seed by training seed "
-            "and repeat by repeat: IQM difference [95 % CI], points; * = the CI excludes 0. own: the "
+            "and repeat by repeat: IQM difference [repeat-level 95 % CI] [seed-level 95 % CI], points "
+            "(ᵗ = the t interval over the seeds, wider than the two-stage bootstrap); ✓ = established "
+            "after Holm's correction over this file's comparisons (`families.md`). own: the "
             "camera's own policy (Test 1); laser / camera360: that policy loaded on the camera, each trained "
             "with the configuration's own camera settings where it has cameras."
         ),
@@ -458,8 +539,8 @@ def _versus_md(rows: list[dict], key: str) -> str:
             if r is None:
                 cells.append("–")
                 continue
-            star = " *" if r["ci"] and (r["ci"][0] > 0 or r["ci"][1] < 0) else ""
-            cells.append(f"{_num(r['diff'], 100, '{:+.1f}')}{_ci(r['ci'])}{star}")
+            mark = " ✓" if (r.get("holm") or {}).get("established") else ""
+            cells.append(f"{_num(r['diff'], 100, '{:+.1f}')} {_diff_ci(r['ci'])} {_seed_ci(r, signed=True)}{mark}")
         lines.append(f"| {cell} | {s} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 
@@ -471,8 +552,9 @@ def _learning_md(learning: list[dict], target: float) -> str:
         (
             f"Steps to {100 * target:.0f} % success during training: the mean over the seeds that reached it "
             "[95 % CI over seeds], and how many did. Test 1: the camera's own policy, IQM over seed × repeat "
-            "runs [95 % CI]. Reuse: the laser / camera360 policy on the camera minus the own policy, "
-            "paired on the evaluation seeds, IQM difference [95 % CI], points."
+            "runs [repeat-level 95 % CI] [seed-level 95 % CI]. Reuse: the laser / camera360 policy on the "
+            "camera minus the own policy, paired on the evaluation seeds, IQM difference [repeat-level] "
+            "[seed-level 95 % CI], points (ᵗ = the t interval over the seeds; docs/reproduce.md)."
         ),
         "",
         (
@@ -489,11 +571,13 @@ def _learning_md(learning: list[dict], target: float) -> str:
             else f"{sp['mean']:,.0f}" + (f" [{sp['ci'][0]:,.0f}, {sp['ci'][1]:,.0f}]" if sp["ci"] else "")
         )
         own = e.get("own")
-        ownt = "–" if not own else f"{_num(own['iqm'], 100, '{:.0f}')}{_ci(own['ci'])}"
+        ownt = "–" if not own else f"{_num(own['iqm'], 100, '{:.0f}')}{_ci(own['ci'])} {_seed_ci(own)}"
         reuse = []
         for ps in REUSED:
             d = (e.get("reuse") or {}).get(ps)
-            reuse.append("–" if not d else f"{_num(d['diff'], 100, '{:+.0f}')}{_ci(d['ci'])}")
+            reuse.append(
+                "–" if not d else f"{_num(d['diff'], 100, '{:+.0f}')} {_diff_ci(d['ci'])} {_seed_ci(d, signed=True)}"
+            )
         shared = e.get("shared_with") or []
         cell = e["cell"] + (f" (one training for {1 + len(shared)} cells)" if shared else "")
         lines.append(
@@ -583,11 +667,24 @@ def _readme(out: Path, results: dict) -> str:
         + ", ".join("bin" if a is None else f"{a:g}°" for a in ab["fidelity_apertures_deg"])
         + ".",
         "",
+        *(
+            [
+                "**Evaluated on the legacy seed streams (version 1; docs/reproduce.md, \"Seeds\").** "
+                "Every evaluation here reset its episodes with seeds that training also used (evaluation "
+                "seed 0's repeat k met training seed k's episodes); the statistics are recomputed from the "
+                "stored runs (seed-level intervals, Holm's corrections), the evaluations are to be rerun on "
+                "the separated streams (version 2).",
+                "",
+            ]
+            if "learning" in results["parts"] and ab["base"].get("streams", 1) == 1
+            else []
+        ),
     ]
     for name, title in (
         ("fidelity.md", "Fidelity"),
         ("learning.md", "Learning"),
         *((f"versus_{k}.md", title) for k, (_, title, _) in BASELINES.items()),
+        ("families.md", "Families of comparisons (Holm)"),
     ):
         if (out / name).exists():
             body = (out / name).read_text().strip().splitlines()[1:]

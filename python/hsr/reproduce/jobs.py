@@ -13,7 +13,9 @@ process, the machine or the order it ran in.
   buffer) is deleted once the job is done.
 - ``eval``: ``repeats`` repeats of the paper's protocol (:func:`hsr.rl.evaluate`) of a trained
   policy (named by its train job's key) on a sensor: the 5-minute tests, the 60-minute
-  fine-tuning and the 60-minute precision run (``repeats=1``).
+  fine-tuning and the 60-minute precision run (``repeats=1``), each on the seed stream of its
+  purpose (``streams`` and ``purpose`` in the parameters; a job without them is on the legacy
+  stream version 1, :mod:`hsr.seeds`).
 - ``estimation``: the estimator's accuracy on one sensor, layout and estimator method: the
   reactive controller (:mod:`hsr.rl.heuristic`) drives on the true laser scan, and each
   output range's error is summed per source code against each of :data:`REFERENCES`: the
@@ -82,9 +84,10 @@ class Job:
             return f"train {p['sensor']} seed {p['config'].get('seed', 0)}{opts}{sel}"
         if self.kind == "eval":
             ft = f" {p['minutes']:g} min fine-tuned" if p["finetune"] else f" {p['minutes']:g} min"
+            stream = "" if "streams" in p else ", legacy seed stream"
             return (
                 f"eval {p['policy_sensor']} policy seed {p['policy_seed']} on {p['sensor']}{ft}, "
-                f"{p['repeats']} repeat(s){opts}"
+                f"{p['repeats']} repeat(s){opts}{stream}"
             )
         return f"estimation {p['sensor']} {p['layout']} layout, {p['estimator']} estimator{opts}"
 
@@ -174,16 +177,26 @@ def run_training(
     return out
 
 
-def run_evaluation(policy: Path, make_env, minutes: float, repeats: int, finetune: bool, seed: int) -> list[dict]:
+def run_evaluation(
+    policy: Path, make_env, minutes: float, repeats: int, finetune: bool, seed: int, purpose: str, streams: int
+) -> list[dict]:
     """Repeats 0 .. ``repeats`` - 1 of ``policy`` on ``make_env()``: goals, collisions,
-    success and steps of each (repeat r seeded by (``seed``, r), as :func:`hsr.rl.evaluate`)."""
+    success and steps of each (repeat r seeded by (``purpose``, ``seed``, r) on stream version
+    ``streams``, as :func:`hsr.rl.evaluate`)."""
     import torch
 
     from hsr.rl import evaluate
 
     torch.set_num_threads(1)
     rep = evaluate(
-        str(policy), make_env, minutes=float(minutes), repeats=int(repeats), finetune=bool(finetune), seed=int(seed)
+        str(policy),
+        make_env,
+        minutes=float(minutes),
+        repeats=int(repeats),
+        finetune=bool(finetune),
+        seed=int(seed),
+        purpose=purpose,
+        streams=int(streams),
     )
     return [{k: r[k] for k in ("goals", "collisions", "success", "steps")} for r in rep["repeats"]]
 
@@ -229,7 +242,12 @@ def _eval(job: Job, cache: Path) -> dict:
     policy = cache / p["policy_job"] / "policy.pt"
     if not policy.exists():
         raise FileNotFoundError(f"{job.describe()}: the policy {policy} is missing (its train job has not run)")
-    repeats = run_evaluation(policy, lambda: _make_env(p), p["minutes"], p["repeats"], p["finetune"], p["seed"])
+    # A job without "streams" was made on the legacy stream (version 1), where every purpose
+    # shares one derivation (hsr.seeds); "purpose" names the stream of version 2's.
+    purpose = p.get("purpose", "finetune" if p["finetune"] else "eval")
+    repeats = run_evaluation(
+        policy, lambda: _make_env(p), p["minutes"], p["repeats"], p["finetune"], p["seed"], purpose, p.get("streams", 1)
+    )
     return {"repeats": repeats}
 
 

@@ -7,14 +7,17 @@ Input is the results dict a reproduction run writes::
      "finetune": {"camera90" | "camera360": {eval_sensor: cell}},   # 60 min, online
      "precision": {policy: {eval_sensor: {"seeds", "goals", "collisions", "success", "ci",
                                           "median", "pooled": {...}}}},  # one 60 min greedy run
-     "comparisons": [{"a": {policy, sensor, test}, "b": {...}, "diff", "mean_diff", "ci", "n"}],
+     "comparisons": [{"a": {policy, sensor, test}, "b": {...}, "diff", "mean_diff", "ci", "n",
+                      "seed_level": {...}, "holm": {...}}],
+     "families": [{"key", "name", "what", "size", "established", "above", "below", "members"}],
      "training": {sensor: {"goal_success": [16 ints], "goal_collision": [16 ints],
                            "steps": int, "wall_s": float,
                            "curve": {"steps", "per_seed", "mean", "ci"}}},
      "estimation": [{"layout", "estimator", "sensor", "fov", "source", "mae", "count"}, ...]}
 
     cell = {"repeats": [all runs], "median": the median over seeds of the per-seed medians,
-            "runs": [[repeats of seed k]], "per_seed": [medians], "iqm": float, "ci": [lo, hi]}
+            "runs": [[repeats of seed k]], "per_seed": [medians], "iqm": float,
+            "ci": [lo, hi] (repeat level), "seed_level": {"ci", "method", ...} (hsr.stats)}
 
 Success values are fractions in [0, 1]. Any part may be missing or partial (``--quick`` runs):
 every function skips what is absent, a figure without data is not written, and each writer
@@ -54,6 +57,8 @@ __all__ = [
     "write_precision_table",
     "write_comparisons",
     "write_versus",
+    "write_families",
+    "write_rliable",
     "fig10_own",
     "fig11",
     "fig_transfer_heatmap",
@@ -296,6 +301,48 @@ def _ci(cell: Mapping[str, Any]) -> tuple[float, float] | None:
     return None
 
 
+def _seed_level(entry: Mapping[str, Any]) -> Mapping[str, Any]:
+    """An entry's seed-level interval (:func:`hsr.stats.seed_level_ci`), or {}."""
+    sl = entry.get("seed_level")
+    return sl if isinstance(sl, Mapping) and _ci(sl) is not None else {}
+
+
+def _seed_ci(entry: Mapping[str, Any]) -> tuple[float, float] | None:
+    return _ci(_seed_level(entry))
+
+
+#: The mark of a seed-level interval that is the t interval (wider than the two-stage bootstrap).
+T_MARK = "ᵗ"
+#: The mark of a comparison established after Holm's correction in its family.
+HOLM_MARK = "✓"
+
+
+def _seed_interval(entry: Mapping[str, Any], shift: float = 0.0, signed: bool = False) -> str:
+    """An entry's seed-level interval in whole percent, marked ᵗ when it is the t interval."""
+    sl = _seed_level(entry)
+    if not sl:
+        return _MISSING
+    return _interval(_ci(sl), shift, signed) + (T_MARK if sl.get("method") == "t" else "")
+
+
+def _p(value: Any) -> str:
+    if not isinstance(value, (int, float)):
+        return _MISSING
+    return "<0.001" if value < 0.001 else f"{value:.3f}"
+
+
+def _holm(entry: Mapping[str, Any]) -> Mapping[str, Any]:
+    h = entry.get("holm")
+    return h if isinstance(h, Mapping) else {}
+
+
+def _established(entry: Mapping[str, Any]) -> str:
+    h = _holm(entry)
+    if "established" not in h:
+        return _MISSING
+    return "yes" if h["established"] else "no"
+
+
 def _iqm(cell: Mapping[str, Any]) -> float | None:
     v = cell.get("iqm")
     return float(v) if isinstance(v, (int, float)) and math.isfinite(float(v)) else None
@@ -310,8 +357,9 @@ def table3_rows(results: Mapping[str, Any]) -> list[dict[str, Any]]:
     """One row of Table 3 per sensor of the run: our medians (fractions, None when not
     evaluated) next to the paper's (``paper_<column>``, fractions, None when not reported),
     and per column, e.g. ``own_5min_iqm`` / ``own_5min_ci`` (the IQM over all seed x repeat
-    runs and its 95 % stratified bootstrap CI, None when absent) and ``own_5min_seeds``
-    (the per-seed medians).
+    runs and its 95 % repeat-level CI, None when absent), ``own_5min_seed_ci`` /
+    ``own_5min_seed_method`` (its seed-level CI and which interval that is) and
+    ``own_5min_seeds`` (the per-seed medians).
 
     own = the sensor's own policy; load360/load90 = the camera360/camera90 policy evaluated on
     the sensor, 5 min greedy (``transfer``) or 60 min with online fine-tuning (``finetune``).
@@ -329,6 +377,8 @@ def table3_rows(results: Mapping[str, Any]) -> list[dict[str, Any]]:
             base = _base(c)
             row[f"{base}_iqm"] = _iqm(cell)
             row[f"{base}_ci"] = _ci(cell)
+            row[f"{base}_seed_ci"] = _seed_ci(cell)
+            row[f"{base}_seed_method"] = _seed_level(cell).get("method")
             seeds = cell.get("per_seed")
             row[f"{base}_seeds"] = [float(v) for v in seeds] if isinstance(seeds, Sequence) else None
         rows.append(row)
@@ -353,16 +403,44 @@ def excludes_zero(ci: tuple[float, float] | Sequence[float] | None) -> bool:
     return ci is not None and (ci[0] > 0 or ci[1] < 0)
 
 
+def _family(results: Mapping[str, Any], key: str) -> Mapping[str, Any]:
+    """The family ``key`` of ``results["families"]`` (hsr.reproduce.study.families), or {}."""
+    for f in results.get("families") or []:
+        if isinstance(f, Mapping) and f.get("key") == key:
+            return f
+    return {}
+
+
+def _paper_member(results: Mapping[str, Any], block: str, policy: str, sensor: str) -> Mapping[str, Any]:
+    for m in _family(results, "paper").get("members") or []:
+        if list(m.get("cell") or []) == [block, policy, sensor]:
+            return m
+    return {}
+
+
+def _family_line(f: Mapping[str, Any]) -> str:
+    """One sentence naming a family, its size and how many Holm establishes."""
+    if not f:
+        return ""
+    return (
+        f"Family *{f['name']}*: {f['size']} comparisons; after Holm's correction at "
+        f"{100 * f['alpha']:.0f} %, {f['established']} established ({f['above']} above 0, {f['below']} below)."
+    )
+
+
 def write_table3(results: Mapping[str, Any], out_dir: Path | str) -> list[Path]:
     """Write ``table3.csv`` (fractions, 4 decimals, empty = missing: medians, the paper's,
-    then per column IQM and CI bounds) and ``table3.md`` (the paper's Table 3 with "ours /
-    paper" median cells; the IQM with its 95 % CI; ours minus the paper); nothing when the
-    run has no sensors."""
+    then per column the IQM, its repeat-level and its seed-level CI bounds) and ``table3.md``
+    (the paper's Table 3 with "ours / paper" median cells; the IQM with its seed-level and its
+    repeat-level 95 % CI; ours minus the paper at the seed level, with Holm's decisions over
+    the family of distinct cells); nothing when the run has no sensors."""
     rows = table3_rows(results)
     if not rows:
         return []
     out_dir = Path(out_dir)
-    stat_cols = [f"{_base(c)}_{k}" for c in TABLE3_COLUMNS for k in ("iqm", "ci_low", "ci_high")]
+    stat_cols = [
+        f"{_base(c)}_{k}" for c in TABLE3_COLUMNS for k in ("iqm", "ci_low", "ci_high", "seed_ci_low", "seed_ci_high")
+    ]
     header = ["sensor", *TABLE3_COLUMNS, *(f"paper_{c}" for c in TABLE3_COLUMNS), *stat_cols]
 
     def value(row, key):
@@ -375,25 +453,32 @@ def write_table3(results: Mapping[str, Any], out_dir: Path | str) -> list[Path]:
     csv_rows = [
         [row["sensor"], *("" if value(row, k) is None else f"{value(row, k):.4f}" for k in header[1:])] for row in rows
     ]
-    md_rows, iqm_rows, diff_rows = [], [], []
+    md_rows, seed_rows, iqm_rows, diff_rows = [], [], [], []
     for row in rows:
-        cells, iqms, diffs = [], [], []
-        for column in TABLE3_COLUMNS:
+        cells, seeds, iqms, diffs = [], [], [], []
+        for column, (policy, block) in zip(TABLE3_COLUMNS, TABLE3_CELLS):
             ours, paper = row[column], row[f"paper_{column}"]
             cells.append(_MISSING if ours is None and paper is None else f"{_percent(ours)} / {_percent(paper)}")
-            iqm, ci = row[f"{_base(column)}_iqm"], row[f"{_base(column)}_ci"]
+            base = _base(column)
+            iqm, ci = row[f"{base}_iqm"], row[f"{base}_ci"]
             iqms.append(_MISSING if iqm is None else f"{_percent(iqm)} {_interval(ci)}".strip())
+            sl = {"ci": row[f"{base}_seed_ci"], "method": row[f"{base}_seed_method"]}
+            seeds.append(_MISSING if iqm is None else f"{_percent(iqm)} {_seed_interval({'seed_level': sl})}")
             if iqm is None or paper is None:
                 diffs.append(_MISSING)
-            else:
-                mark = " *" if ci is not None and excludes_zero((ci[0] - paper, ci[1] - paper)) else ""
-                diffs.append(f"{100 * (iqm - paper):+.0f} {_interval(ci, paper, signed=True)}{mark}")
+                continue
+            m = _paper_member(results, block, policy or row["sensor"], row["sensor"])
+            mark = f" {HOLM_MARK}" if m.get("established") else ""
+            text = f"{100 * (iqm - paper):+.0f} {_seed_interval({'seed_level': sl}, paper, signed=True)}{mark}"
+            diffs.append(text)
         md_rows.append([row["sensor"], *cells])
+        seed_rows.append([row["sensor"], *seeds])
         iqm_rows.append([row["sensor"], *iqms])
         diff_rows.append([row["sensor"], *diffs])
     n_seeds = max(
         (len(row[f"{_base(c)}_seeds"]) for row in rows for c in TABLE3_COLUMNS if row[f"{_base(c)}_seeds"]), default=1
     )
+    paper_family = _family(results, "paper")
     lines = [
         "# Table 3: median success rate (%), ours / paper",
         "",
@@ -405,23 +490,35 @@ def write_table3(results: Mapping[str, Any], out_dir: Path | str) -> list[Path]:
         "60 min: with online fine-tuning. Ours: the paper's metric (the median over the "
         f"repeats) per training seed, then the median over the {n_seeds} seed(s).",
         "",
-        "## Interquartile mean and its 95 % confidence interval (%)",
+        "## Interquartile mean and its seed-level 95 % confidence interval (%)",
+        "",
+        *_md_table(["sensor", *_TABLE3_HEADERS], seed_rows),
+        "",
+        "IQM: the mean of the middle half of all seed × repeat runs of the cell; [lo, hi]: the "
+        "seed-level 95 % interval, what another set of trainings would give: the wider of a "
+        "two-stage bootstrap (training seeds resampled, then repeats within each) and a t "
+        f"interval over the per-seed IQMs ({T_MARK} = the t interval; docs/reproduce.md). Every "
+        "claim about a policy rests on it; – = one seed (no seed-level interval).",
+        "",
+        "## Interquartile mean and its repeat-level 95 % confidence interval (%)",
         "",
         *_md_table(["sensor", *_TABLE3_HEADERS], iqm_rows),
         "",
-        "IQM: the mean of the middle half of all seed × repeat runs of the cell; [lo, hi]: "
-        "95 % percentile bootstrap interval, repeats resampled within each training seed "
-        "(docs/reproduce.md). It measures how precisely these policies' success is known "
-        "from this many repeats, not the spread between seeds (per-seed medians: "
-        "results.json, and the points of Figs. 10-11).",
+        "[lo, hi]: the repeat-level 95 % percentile bootstrap interval, repeats resampled "
+        "within each training seed (docs/reproduce.md). It measures how precisely *these* "
+        "trainings' success is known from this many repeats, not the spread between seeds "
+        "(per-seed medians: results.json, and the points of Figs. 10-11).",
         "",
         "## Ours minus the paper (points)",
         "",
         *_md_table(["sensor", *_TABLE3_HEADERS], diff_rows),
         "",
-        "Our IQM minus the paper's median, with our interval shifted by the paper's value "
-        "(the paper publishes one number per cell and no spread, so this is not a paired "
-        "comparison); * = the interval excludes 0.",
+        "Our IQM minus the paper's median, with our seed-level interval shifted by the paper's "
+        "value (the paper publishes one number per cell and no spread, so this is not a paired "
+        f"comparison); {HOLM_MARK} = established after Holm's correction over the family of "
+        "distinct cells (a cell two columns show, a sensor's own policy and its 90° or 360° "
+        "policy, counts once; p-values: `families.md`)."
+        + (" " + _family_line(paper_family) if paper_family else ""),
         "",
     ]
     return [
@@ -432,7 +529,8 @@ def write_table3(results: Mapping[str, Any], out_dir: Path | str) -> list[Path]:
 
 def write_precision_table(results: Mapping[str, Any], out_dir: Path | str) -> list[Path]:
     """``precision.md``: the 60-minute greedy runs, per (policy, sensor): goals and collisions
-    pooled over seeds, success with its 95 % Wilson interval, and each seed's success."""
+    pooled over seeds, success with its 95 % Wilson interval, each seed's success and the
+    seed-level interval of their mean."""
     block = _section(results, "precision")
     rows = []
     for policy in _ordered(results, block):
@@ -442,6 +540,7 @@ def write_precision_table(results: Mapping[str, Any], out_dir: Path | str) -> li
             if not pooled:
                 continue
             seeds = " ".join(_percent(v) for v in cell.get("success") or [])
+            sl = _seed_level(cell)
             rows.append(
                 [
                     policy,
@@ -451,26 +550,40 @@ def write_precision_table(results: Mapping[str, Any], out_dir: Path | str) -> li
                     _percent(pooled.get("success")),
                     _interval(_ci(pooled)),
                     seeds,
+                    _MISSING if not sl else f"{_percent(sl.get('estimate'))} {_seed_interval(cell)}",
                 ]
             )
     if not rows:
         return []
     minutes = _section(results, "protocol").get("precision_minutes", 60)
+    header = [
+        "policy",
+        "sensor",
+        "goals",
+        "collisions",
+        "success %",
+        "95 % Wilson CI",
+        "per seed %",
+        "mean over seeds, seed-level 95 % CI",
+    ]
     lines = [
         f"# Precision evaluation: one {minutes:g}-minute greedy run per policy (training seed) and sensor",
         "",
-        *_md_table(["policy", "sensor", "goals", "collisions", "success %", "95 % Wilson CI", "per seed %"], rows),
+        *_md_table(header, rows),
         "",
         "Success = goals / (goals + collisions), pooled over the training seeds' runs; the "
         "Wilson interval treats every goal attempt as a Bernoulli trial, so it measures "
-        "evaluation noise only: the per-seed values show the spread between trainings.",
+        "evaluation noise only: the per-seed values show the spread between trainings, and the "
+        f"last column is the mean of the per-seed successes with its seed-level interval ({T_MARK} = "
+        "the t interval over the seeds; docs/reproduce.md).",
         "",
     ]
     return [_write_text(Path(out_dir) / "precision.md", "\n".join(lines))]
 
 
 def write_versus(results: Mapping[str, Any], out_dir: Path | str) -> list[Path]:
-    """``versus.md``: this run minus another variant's (``results["versus"]``), per cell."""
+    """``versus.md``: this run minus another variant's (``results["versus"]``), per cell, with
+    the repeat-level and seed-level intervals and Holm's decisions over the family."""
     v = results.get("versus")
     if not isinstance(v, Mapping) or not v.get("cells"):
         return []
@@ -489,19 +602,47 @@ def write_versus(results: Mapping[str, Any], out_dir: Path | str) -> list[Path]:
                 "5 min" if c["test"] == "5min" else "60 min fine-tuned",
                 f"{100 * c['diff']:+.1f}",
                 _interval(tuple(ci) if ci else None, signed=True),
-                "yes" if excludes_zero(ci) else "no",
+                _seed_interval(c, signed=True),
+                _p(_holm(c).get("p")),
+                _p(_holm(c).get("p_holm")),
+                _established(c),
             ]
         )
+    header = [
+        "policy",
+        "sensor",
+        "test",
+        "IQM difference",
+        "repeat-level 95 % CI",
+        "seed-level 95 % CI",
+        "p",
+        "Holm p",
+        "established",
+    ]
     lines = [
         f"# This run minus [{v['other']}]({v['other']}/README.md) (points)",
         "",
         f"The runs differ in: {differs or 'nothing recorded in the protocol'}. Paired on the "
         "evaluation seeds: repeat r of training seed k of each run meets the same goal sequence.",
         "",
-        *_md_table(["policy", "sensor", "test", "IQM difference", "95 % CI", "CI excludes 0"], rows),
+        *_md_table(header, rows),
+        "",
+        _CLAIMS_NOTE,
+        _family_line(_family(results, "versus")),
         "",
     ]
     return [_write_text(Path(out_dir) / "versus.md", "\n".join(lines))]
+
+
+#: What the columns of a table of comparisons mean (comparisons.md, versus.md).
+_CLAIMS_NOTE = (
+    "repeat-level CI: how precisely these trainings are measured (repeats resampled within each "
+    "training seed); seed-level CI: what other trainings would give (training seed k of A with "
+    f"seed k of B; {T_MARK} = the t interval over the per-seed differences, wider than the "
+    "two-stage bootstrap); p: its two-sided p-value (the larger of the bootstrap's and the t "
+    f"test's); Holm p and established: Holm's correction over the family at 5 %. A difference is "
+    "claimed only when established."
+)
 
 
 def _describe(side: Mapping[str, Any]) -> str:
@@ -510,8 +651,9 @@ def _describe(side: Mapping[str, Any]) -> str:
 
 
 def write_comparisons(results: Mapping[str, Any], out_dir: Path | str) -> list[Path]:
-    """``comparisons.md``: every paired comparison (A minus B on the same evaluation seeds):
-    the IQM difference, the mean paired difference and the 95 % CI of the former."""
+    """``comparisons.md``: every comparison (A minus B, paired on the same evaluation seeds
+    where both are on one stream): the IQM difference, the mean difference, the repeat-level
+    and seed-level 95 % CIs and Holm's decisions over the family."""
     comps = [c for c in results.get("comparisons") or [] if isinstance(c, Mapping)]
     if not comps:
         return []
@@ -527,26 +669,177 @@ def write_comparisons(results: Mapping[str, Any], out_dir: Path | str) -> list[P
                 f"{100 * c['diff']:+.1f}",
                 f"{100 * c['mean_diff']:+.1f}",
                 _interval(tuple(ci) if ci else None, signed=True),
-                "yes" if excludes_zero(ci) else "no",
-                str(c.get("n")),
+                _seed_interval(c, signed=True),
+                _p(_holm(c).get("p")),
+                _p(_holm(c).get("p_holm")),
+                _established(c),
+                "yes" if c.get("paired", True) else "no",
             ]
         )
+    header = [
+        "sensor",
+        "A",
+        "B",
+        "IQM(A) − IQM(B)",
+        "mean difference",
+        "repeat-level 95 % CI",
+        "seed-level 95 % CI",
+        "p",
+        "Holm p",
+        "established",
+        "paired repeats",
+    ]
     lines = [
-        "# Paired comparisons: A minus B on the same evaluation seeds (points)",
+        "# Comparisons: A minus B (points)",
         "",
-        *_md_table(
-            ["sensor", "A", "B", "IQM(A) − IQM(B)", "mean of paired differences", "95 % CI", "CI excludes 0", "pairs"],
-            rows,
-        ),
+        *_md_table(header, rows),
         "",
-        "Each pair is one training seed's repeat r of A and of B: the same goal sequence "
-        "(evaluation seed, r), so the difficulty of the sequence cancels. The interval "
-        "resamples pairs within each training seed (docs/reproduce.md). A 60-minute "
-        "fine-tuned run is paired with the 5-minute greedy run that starts on the same "
-        "goal sequence.",
+        "Paired repeats: repeat r of A and of B met the same goal sequence (evaluation stream, "
+        "seed, r), so the difficulty of the sequence cancels, and the repeat-level interval "
+        "resamples the pairs within each training seed; a fine-tuning on a stream of its own is "
+        "compared unpaired with the 5-minute runs (each side's repeats resampled on their own). "
+        "Mean difference: the mean of the paired differences, or the difference of the means. "
+        + _CLAIMS_NOTE,
+        _family_line(_family(results, "transfer")),
         "",
     ]
     return [_write_text(Path(out_dir) / "comparisons.md", "\n".join(lines))]
+
+
+def write_families(results: Mapping[str, Any], out_dir: Path | str) -> list[Path]:
+    """``families.md``: every family of comparisons (hsr.reproduce.study.families), its size and
+    Holm's decisions, and each member's estimate, intervals and p-values."""
+    fams = [f for f in results.get("families") or [] if isinstance(f, Mapping) and f.get("members")]
+    if not fams:
+        return []
+    lines = [
+        "# Families of comparisons, corrected by Holm's method",
+        "",
+        "Each family is one question asked of many cells; at 95 % per comparison, chance alone "
+        "makes about 1 in 20 intervals exclude 0. Holm's step-down method keeps the probability "
+        "of any false claim in a family at 5 %: the p-values (seed level: the larger of the "
+        "two-stage bootstrap's and the t test's over the training seeds) are sorted, the i-th "
+        "smallest of m is established while it is at most 0.05 / (m − i + 1). Estimates and "
+        "intervals in points.",
+        "",
+        *_md_table(
+            ["family", "what", "size", "established", "above 0", "below 0"],
+            [
+                [f["name"], f.get("what", ""), str(f["size"]), str(f["established"]), str(f["above"]), str(f["below"])]
+                for f in fams
+            ],
+        ),
+        "",
+    ]
+    for f in fams:
+        rows = []
+        for m in f["members"]:
+            ci = m.get("ci")
+            sl = m.get("seed_level") or {}
+            rows.append(
+                [
+                    str(m["label"]),
+                    f"{100 * m['estimate']:+.1f}",
+                    _interval(tuple(ci) if ci else None, signed=True),
+                    _seed_interval(m, signed=True),
+                    _p(sl.get("p_bootstrap")),
+                    _p(sl.get("p_t")),
+                    _p(m.get("p_holm")),
+                    "yes" if m.get("established") else "no",
+                ]
+            )
+        lines += [
+            f"## {f['name']} ({f['size']})",
+            "",
+            *_md_table(
+                [
+                    "comparison",
+                    "estimate",
+                    "repeat-level 95 % CI",
+                    "seed-level 95 % CI",
+                    "p (bootstrap)",
+                    "p (t)",
+                    "Holm p",
+                    "established",
+                ],
+                rows,
+            ),
+            "",
+            _family_line(f),
+            "",
+        ]
+    return [_write_text(Path(out_dir) / "families.md", "\n".join(lines))]
+
+
+#: The name of the file of score matrices in rliable's layout (beside results.json).
+RLIABLE_NAME = "rliable_scores.json"
+
+
+def _matrix(cells: Mapping[str, Mapping[str, Any]]) -> tuple[list[str], list[list[float]]] | None:
+    """(tasks, runs x tasks) of cells (task -> cell) whose runs have one shape, else None."""
+    cols = {t: [v for r in c.get("runs") or [] for v in r] for t, c in cells.items() if c.get("runs")}
+    shapes = {tuple(len(r) for r in c["runs"]) for t, c in cells.items() if c.get("runs")}
+    if not cols or len(shapes) != 1:
+        return None
+    tasks = list(cols)
+    return tasks, [list(row) for row in zip(*(cols[t] for t in tasks))]
+
+
+def score_matrices(results: Mapping[str, Any]) -> dict[str, dict]:
+    """Every score matrix of a results dict in rliable's layout: name -> {"tasks": sensors,
+    "runs": [[training seed, repeat], ...], "scores": runs x tasks}. ``transfer/P`` and
+    ``finetune/P``: policy P on every sensor (5 minutes greedy, 60 minutes fine-tuned);
+    ``own/5min``: each sensor's own policy; ``precision/P`` and ``precision/own``: the one
+    60-minute greedy run per seed. An ablation's results: ``CELL/own`` and ``CELL/P``."""
+    out: dict[str, dict] = {}
+
+    def add(name: str, cells: Mapping[str, Mapping[str, Any]]) -> None:
+        m = _matrix(cells)
+        if m is None:
+            return
+        first = next(c for c in cells.values() if c.get("runs"))
+        seeds = first.get("seeds") or list(range(len(first["runs"])))
+        runs = [[int(seed), r] for seed, reps in zip(seeds, first["runs"]) for r in range(len(reps))]
+        out[name] = {"tasks": m[0], "runs": runs, "scores": m[1]}
+
+    for block in ("transfer", "finetune"):
+        for policy, row in _section(results, block).items():
+            if isinstance(row, Mapping):
+                add(f"{block}/{policy}", {s: row[s] for s in _ordered(results, row)})
+    transfer = _section(results, "transfer")
+    add("own/5min", {s: _cell(transfer, s, s) for s in _sensor_order(results) if _cell(transfer, s, s)})
+
+    def precision(cells: Mapping[str, Mapping[str, Any]]) -> dict:
+        return {s: {"seeds": c.get("seeds"), "runs": [[v] for v in c.get("success") or []]} for s, c in cells.items()}
+
+    prec = _section(results, "precision")
+    for policy, row in prec.items():
+        if isinstance(row, Mapping) and len(row) > 1:
+            add(f"precision/{policy}", precision({s: row[s] for s in _ordered(results, row)}))
+    add("precision/own", precision({s: _cell(prec, s, s) for s in _sensor_order(results) if _cell(prec, s, s)}))
+    by_cell: dict[str, dict[str, dict]] = {}
+    for e in results.get("learning") or []:
+        if isinstance(e, Mapping) and e.get("own"):
+            by_cell.setdefault(f"{e['cell']}/own", {})[e["sensor"]] = {"runs": e["own"]["runs"]}
+            for policy, runs in (e.get("reuse_runs") or {}).items():
+                by_cell.setdefault(f"{e['cell']}/{policy}", {})[e["sensor"]] = {"runs": runs}
+    for name, cells in by_cell.items():
+        add(name, cells)
+    return out
+
+
+def write_rliable(results: Mapping[str, Any], out_dir: Path | str) -> list[Path]:
+    """``rliable_scores.json``: :func:`score_matrices`, loadable into rliable
+    (docs/reproduce.md, "rliable"); nothing when the results hold no runs."""
+    matrices = score_matrices(results)
+    if not matrices:
+        return []
+    doc = {
+        "format": "rliable score matrices: name -> scores[run][task] (success fractions)",
+        "load": "{k: numpy.array(m['scores']) for k, m in json.load(f)['matrices'].items()}",
+        "matrices": matrices,
+    }
+    return [_write_text(Path(out_dir) / RLIABLE_NAME, json.dumps(doc, indent=1) + "\n")]
 
 
 # --------------------------------------------------------------------------- figures
@@ -632,16 +925,19 @@ def fig9_goals(results: Mapping[str, Any], path: Path | str) -> list[Path]:
 
 def _seed_points(ax: Any, cells: Sequence[Mapping[str, Any]], labels: Sequence[str]) -> np.ndarray:
     """Per cell at x = 1..n: every training seed's median (the paper's metric) as a dot, the
-    IQM over all runs as a bar with its 95 % CI as the error bar; percent. Returns x."""
+    IQM over all runs as a bar with its 95 % CI as the error bar (the seed-level interval when
+    the runs have more than one seed, else the repeat-level one); percent. Returns x."""
     x = np.arange(1, len(cells) + 1)
-    dots, iqm_label = "each seed (median of repeats)", "ours: IQM, 95 % CI"
+    seed_level = any(_seed_ci(c) is not None for c in cells)
+    dots = "each seed (median of repeats)"
+    iqm_label = f"ours: IQM, {'seed' if seed_level else 'repeat'}-level 95 % CI"
     for xi, cell in zip(x, cells):
         seeds = cell.get("per_seed")
         values = np.asarray(seeds if isinstance(seeds, Sequence) and seeds else _repeats(cell), float)
         offsets = np.linspace(-0.15, 0.15, values.size) if values.size > 1 else np.zeros(values.size)
         ax.scatter(xi + offsets, values * 100, s=22, color="tab:blue", alpha=0.75, zorder=3, label=dots)
         dots = "_nolegend_"
-        iqm, ci = _iqm(cell), _ci(cell)
+        iqm, ci = _iqm(cell), (_seed_ci(cell) if seed_level else _ci(cell))
         centre = iqm if iqm is not None else _median(cell)
         if centre is None:
             continue

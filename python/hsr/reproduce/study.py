@@ -41,6 +41,7 @@ from hsr._io import atomic_write
 from hsr.names import CAMERAS, ESTIMATORS, LAYOUTS, SENSORS
 from hsr.reproduce.jobs import Job, _fov, cached_result
 from hsr.reproduce.runner import run_jobs
+from hsr.seeds import STREAMS, check_streams
 
 #: The training settings of the shipped laser policy (docs/rl.md), over DDQNConfig's defaults:
 #: n-step returns are what reach the paper's success rates in a few minutes of training.
@@ -87,6 +88,11 @@ class Protocol:
     finetune_minutes: float = 60.0  #: Tests 3 and 5, fine-tuning online (the paper: 60)
     precision_minutes: float = 60.0  #: one long greedy run per policy and Table 3 cell (not in the paper)
     eval_seed: int = 0  #: seeds the evaluation episodes (the same for every policy)
+    #: the seed-stream version of the evaluations, fine-tunings, precision runs and selection
+    #: (hsr.seeds): 2 = each on a stream of its own, apart from training's; 1 = the legacy
+    #: derivation (evaluation seed 0's repeat k replays training seed k's episodes), kept to
+    #: read and re-render results made with it: its jobs have the keys they had
+    streams: int = STREAMS
     estimation_steps: int = 3_000  #: steps per (sensor, layout, estimator) accuracy run
     estimation_layouts: tuple[str, ...] = LAYOUTS
     estimation_estimators: tuple[str, ...] = ESTIMATORS
@@ -108,8 +114,10 @@ class Protocol:
             v = getattr(self, name)
             if not isinstance(v, int) or isinstance(v, bool) or v < 1:
                 raise ValueError(f"{name} must be an integer >= 1, got {v!r}")
+        check_streams(self.streams, "streams")
         select = self.select_config()
-        if select is not None and select.seed == self.eval_seed:
+        if select is not None and self.streams == 1 and select.seed == self.eval_seed:
+            # on the legacy stream the selection's goal sequences are this evaluation seed's
             raise ValueError(f"eval_seed {self.eval_seed} is the selection's seed: the policies were chosen on it")
         if (
             not self.seeds
@@ -168,7 +176,7 @@ class Protocol:
 
         if isinstance(self.select_every, bool) or not isinstance(self.select_every, int) or self.select_every < 0:
             raise ValueError(f"select_every must be an integer >= 0, got {self.select_every!r}")
-        return SelectConfig(every=self.select_every) if self.select_every else None
+        return SelectConfig(every=self.select_every, streams=self.streams) if self.select_every else None
 
     def reward_config(self):
         """The environment's RewardConfig: ROBOTIS's, with ``reward`` over it."""
@@ -249,6 +257,15 @@ def _has_unknown_slots(layout: str, sensor: str) -> bool:
     return make_layout(layout, _fov(sensor)).unknown_slots.size > 0
 
 
+def stream_params(protocol: Protocol, purpose: str) -> dict:
+    """The seed-stream part of an evaluation job's parameters (:mod:`hsr.seeds`): the
+    stream version and the run's purpose; nothing on the legacy version 1, so the jobs made
+    with it keep their keys (and their cached results stay readable)."""
+    if protocol.streams == 1:
+        return {}
+    return {"streams": protocol.streams, "purpose": purpose}
+
+
 def estimation_job(protocol: Protocol, layout: str, estimator: str, sensor: str, median: bool = False) -> Job:
     """The accuracy run of one camera, layout and estimator under ``protocol``'s homogenizer
     options (``median``: also the medians and the measured/estimated split, the ablation's)."""
@@ -289,7 +306,7 @@ def plan(protocol: Protocol) -> Plan:
                 },
             )
 
-    def evals(cells, minutes, finetune, repeats):
+    def evals(cells, minutes, finetune, repeats, purpose):
         out = {}
         for ps, s in cells:
             for seed in pr.seeds:
@@ -305,16 +322,17 @@ def plan(protocol: Protocol) -> Plan:
                         "finetune": finetune,
                         "seed": pr.eval_seed,
                         "repeats": repeats,
+                        **stream_params(pr, purpose),
                     },
                 )
         return out
 
     loaded = [p for p in LOADED if p in pr.sensors]
-    transfer = evals([(ps, s) for ps in pr.sensors for s in pr.sensors], pr.eval_minutes, False, pr.repeats)
-    finetune = evals([(ps, s) for ps in loaded for s in pr.sensors], pr.finetune_minutes, True, pr.repeats)
+    transfer = evals([(ps, s) for ps in pr.sensors for s in pr.sensors], pr.eval_minutes, False, pr.repeats, "eval")
+    finetune = evals([(ps, s) for ps in loaded for s in pr.sensors], pr.finetune_minutes, True, pr.repeats, "finetune")
     # The precision run: Table 3's greedy cells (own policy; the loaded policies on every sensor).
     cells = [(s, s) for s in pr.sensors] + [(ps, s) for ps in loaded for s in pr.sensors if s != ps]
-    precision = evals(cells, pr.precision_minutes, False, 1)
+    precision = evals(cells, pr.precision_minutes, False, 1, "precision")
     estimation = {}
     for layout in pr.estimation_layouts:
         for est in pr.estimation_estimators:
@@ -443,6 +461,7 @@ def reproduce(
     results = collect(out, protocol, p, session, cache)
     if other is not None:
         results["versus"] = versus_comparisons(results, other, os.path.relpath(versus, out))
+    results["families"] = families(results)
     write_outputs(out, results)
     return results
 
@@ -450,12 +469,12 @@ def reproduce(
 def _load_versus(folder: str | os.PathLike) -> dict:
     path = Path(folder) / "results.json"
     try:
-        other = json.loads(path.read_text())
-    except (OSError, ValueError) as e:
-        raise ValueError(f"versus: cannot read {path}: {e}") from e
-    if not isinstance(other, dict) or not isinstance(other.get("transfer"), dict) or "protocol" not in other:
+        other = read_results(path)
+    except ValueError as e:
+        raise ValueError(f"versus: {e}") from e
+    if not isinstance(other.get("transfer"), dict):
         raise ValueError(f"versus: {path} is not the results.json of hsr reproduce")
-    return other
+    return upgrade(other)
 
 
 #: The Protocol fields versus.md names when two runs differ in them.
@@ -488,6 +507,11 @@ def versus_comparisons(results: dict, other: dict, label: str) -> dict:
             f"versus: evaluation seeds differ ({mine.get('eval_seed')} against "
             f"{theirs.get('eval_seed')}): the runs cannot be paired"
         )
+    if mine.get("streams", 1) != theirs.get("streams", 1):  # a protocol without it ran on 1
+        raise ValueError(
+            f"versus: seed-stream versions differ ({mine.get('streams', 1)} against "
+            f"{theirs.get('streams', 1)}): the runs met other goal sequences and cannot be paired"
+        )
     # What makes the policies or their evaluations differ; a field an older results.json lacks
     # is the Protocol's default (Protocol.reward came later: absent is ROBOTIS's reward).
     default = Protocol().to_dict()
@@ -510,7 +534,13 @@ def versus_comparisons(results: dict, other: dict, label: str) -> dict:
                 if o["runs"] == cell["runs"] and ps == s == "laser":
                     continue  # the same jobs: the laser's are shared by every camera variant
                 rows.append(
-                    {"test": test, "policy": ps, "sensor": s, **stats.paired_difference(cell["runs"], o["runs"])}
+                    {
+                        "test": test,
+                        "policy": ps,
+                        "sensor": s,
+                        **stats.paired_difference(cell["runs"], o["runs"]),
+                        "seed_level": stats.paired_seed_level(cell["runs"], o["runs"]),
+                    }
                 )
     return {"other": label, "differs": {k: list(v) for k, v in diff.items()}, "cells": rows}
 
@@ -543,31 +573,31 @@ def _cell(results: list[dict], seeds) -> dict:
     }
 
 
+def _precision_stats(goals: list[int], collisions: list[int]) -> dict:
+    """A precision cell's statistics from each seed's goals and collisions: success and Wilson
+    interval per seed, their median, the runs pooled (evaluation noise only) and the
+    seed-level interval of the mean success over the seeds (one run per seed: the two-stage
+    bootstrap's second stage has nothing to resample, and the t interval is over the seeds)."""
+    from hsr import stats
+
+    success = [stats.success_rate(g, c) for g, c in zip(goals, collisions)]
+    g, c = sum(goals), sum(collisions)
+    return {
+        "success": success,
+        "ci": [list(stats.wilson_ci(a, b)) for a, b in zip(goals, collisions)],
+        "median": statistics.median(success),
+        "pooled": {"goals": g, "collisions": c, "success": stats.success_rate(g, c), "ci": list(stats.wilson_ci(g, c))},
+        "seed_level": stats.seed_level_ci([[x] for x in success], "mean"),
+    }
+
+
 def _precision_cell(results: list[dict], seeds) -> dict:
     """A precision cell: one long greedy run per training seed, each with its Wilson interval,
     and the runs pooled (evaluation noise of these policies only; the spread over seeds is
-    the per-seed values)."""
-    from hsr import stats
-
+    the per-seed values and the seed-level interval)."""
     runs = [res["repeats"][0] for res in results]
     goals, colls = [r["goals"] for r in runs], [r["collisions"] for r in runs]
-    ci = [stats.wilson_ci(g, c) for g, c in zip(goals, colls)]
-    g, c = sum(goals), sum(colls)
-    pooled_ci = stats.wilson_ci(g, c)
-    return {
-        "seeds": list(seeds),
-        "goals": goals,
-        "collisions": colls,
-        "success": [r["success"] for r in runs],
-        "ci": [None if x is None else list(x) for x in ci],
-        "median": statistics.median(r["success"] for r in runs),
-        "pooled": {
-            "goals": g,
-            "collisions": c,
-            "success": g / (g + c) if g + c else None,
-            "ci": None if pooled_ci is None else list(pooled_ci),
-        },
-    }
+    return {"seeds": list(seeds), "goals": goals, "collisions": colls, **_precision_stats(goals, colls)}
 
 
 def _learning_curve(metrics: list[Path], steps: int, bins: int) -> dict:
@@ -597,27 +627,227 @@ def _learning_curve(metrics: list[Path], steps: int, bins: int) -> dict:
     return {"steps": [float(x) for x in (edges[:-1] + edges[1:]) / 2], "per_seed": per_seed, "mean": mean, "ci": ci}
 
 
-def comparisons(transfer: dict, finetune: dict, sensors) -> list[dict]:
-    """The paired comparisons the discussion makes, on the same evaluation seeds: every loaded
-    policy (camera90, camera360, laser) against the sensor's own policy, greedy 5 minutes
-    (Tests 2 and 4), and fine-tuned for 60 minutes (Tests 3 and 5; the runs are paired by
-    training seed and repeat, which start from the same goal sequence)."""
+def comparisons(transfer: dict, finetune: dict, sensors, streams: int = STREAMS) -> list[dict]:
+    """The comparisons the discussion makes: every loaded policy (camera90, camera360, laser)
+    against the sensor's own policy, greedy 5 minutes (Tests 2 and 4; paired on the same
+    evaluation seeds), and fine-tuned for 60 minutes (Tests 3 and 5). A fine-tuning is on a
+    stream of its own (``streams`` 2), so it is compared unpaired with the 5-minute runs; on
+    the legacy stream 1 its repeat r started on the goal sequence of the 5-minute repeat r, and
+    the pairs are kept. Each has the repeat-level difference (:func:`hsr.stats.paired_difference`)
+    and ``seed_level`` (:func:`hsr.stats.paired_seed_level`, training seed k with seed k)."""
     from hsr import stats
 
     out = []
     for block, kind in ((transfer, "5min"), (finetune, "60min")):
+        paired = kind == "5min" or streams == 1
         for ps in [p for p in (*LOADED, "laser") if p in block]:
             for s in sensors:
                 if s == ps or s not in block[ps] or s not in transfer.get(s, {}):
                     continue
-                d = stats.paired_difference(block[ps][s]["runs"], transfer[s][s]["runs"])
+                a, b = block[ps][s]["runs"], transfer[s][s]["runs"]
+                d = stats.paired_difference(a, b, paired=paired)
                 out.append(
                     {
                         "a": {"policy": ps, "sensor": s, "test": kind},
                         "b": {"policy": s, "sensor": s, "test": "5min"},
                         **d,
+                        "seed_level": stats.paired_seed_level(a, b, paired_repeats=paired),
                     }
                 )
+    return out
+
+
+#: The version of results.json's layout (its ``schema`` field; a file without one is 1).
+#: 2: ``seed_level`` intervals in every cell and comparison, ``families`` (Holm), the
+#: protocol's seed-stream version ``streams``; the repeat-level ``ci`` fields are unchanged.
+RESULTS_SCHEMA = 2
+
+
+def check_schema(results: dict, source: str) -> int:
+    """The schema version of ``results`` (1 when absent); ValueError naming ``source`` for
+    anything else than a version this code reads."""
+    v = results.get("schema", 1) if isinstance(results, dict) else None
+    if isinstance(v, bool) or not isinstance(v, int) or not 1 <= v <= RESULTS_SCHEMA:
+        raise ValueError(
+            f"{source}: results schema {v!r} is not one this hsr reads (1 to {RESULTS_SCHEMA}; a newer hsr wrote it?)"
+        )
+    return v
+
+
+def read_results(path: str | os.PathLike, study: str = "reproduce") -> dict:
+    """A results.json of ``hsr reproduce`` (``study="reproduce"``) or of its ablation
+    (``"ablation"``), its schema checked (ValueError naming the file)."""
+    path = Path(path)
+    try:
+        results = json.loads(path.read_text())
+    except (OSError, ValueError) as e:
+        raise ValueError(f"cannot read {path}: {e}") from e
+    ok = isinstance(results, dict) and (
+        results.get("study") == "ablation" if study == "ablation" else "protocol" in results
+    )
+    if not ok:
+        raise ValueError(f"{path} is not the results.json of hsr reproduce{' --ablation' if study == 'ablation' else ''}")
+    check_schema(results, str(path))
+    return results
+
+
+def upgrade(results: dict) -> dict:
+    """``results`` (any schema this code reads) with every statistic of the current one
+    recomputed from the runs it holds: each cell's :func:`hsr.stats.summary` (its seed-level
+    interval), the precision cells, the comparisons; a protocol without ``streams`` was run
+    on the legacy stream 1. Nothing is run and no cache is read. ``versus`` and ``families``
+    need the other run and the whole results: :func:`rerender` adds them."""
+    import copy
+
+    from hsr import stats
+
+    out = copy.deepcopy(results)
+    pr = out["protocol"] = {"streams": 1, **results["protocol"]}
+    for block in ("transfer", "finetune"):
+        for row in (out.get(block) or {}).values():
+            for cell in row.values():
+                if cell.get("runs"):
+                    cell.update(stats.summary(cell["runs"]))
+    for row in (out.get("precision") or {}).values():
+        for cell in row.values():
+            cell.update(_precision_stats(cell["goals"], cell["collisions"]))
+    if out.get("transfer"):
+        out["comparisons"] = comparisons(out["transfer"], out.get("finetune") or {}, out["sensors"], pr["streams"])
+    out["schema"] = RESULTS_SCHEMA
+    return out
+
+
+def rerender(out: str | os.PathLike) -> dict:
+    """Rewrite every output of a finished run in ``out`` from its results.json alone, with the
+    statistics of the current schema (:func:`upgrade`; the run it was compared with, read from
+    its own folder, for ``versus``; :func:`families`): no job runs and no cache is read, so a
+    run evaluated on the legacy seed stream stays on it, and its pages say so."""
+    out = Path(out)
+    results = upgrade(read_results(out / "results.json"))
+    if results.get("versus"):
+        label = results["versus"]["other"]
+        other = upgrade(_load_versus(out / label))
+        results["versus"] = versus_comparisons(results, other, label)
+    results["families"] = families(results)
+    write_outputs(out, results)
+    return results
+
+
+#: The families of comparisons a results file holds, by key: (title, what each member tests).
+FAMILIES = {
+    "paper": (
+        "ours vs the paper",
+        "our IQM minus the paper's median, every distinct Table 3 cell with a paper value",
+    ),
+    "transfer": (
+        "loaded policy vs own",
+        "a loaded policy minus the sensor's own policy (comparisons.md)",
+    ),
+    "versus": (
+        "this run vs the other variant",
+        "this run minus the other on the same cell (versus.md)",
+    ),
+}
+
+
+def paper_members(results: dict) -> list[dict]:
+    """Every distinct Table 3 cell with a paper value (a cell two columns show, camera90's own
+    policy and its 90-degree policy, counts once): our IQM minus the paper's median with the
+    repeat-level interval shifted by the paper's value and the seed-level test against it."""
+    from hsr import stats
+    from hsr.reproduce.report import PAPER_TABLE3, TABLE3_CELLS, TABLE3_COLUMNS
+
+    members: dict = {}
+    for s in results.get("sensors") or []:
+        for col, (policy, block), paper in zip(TABLE3_COLUMNS, TABLE3_CELLS, PAPER_TABLE3.get(s, ())):
+            cell = ((results.get(block) or {}).get(policy or s) or {}).get(s)
+            if paper is None or not cell or not cell.get("runs"):
+                continue
+            key = (block, policy or s, s)
+            if key in members:
+                members[key]["columns"].append(col.removesuffix("_median"))
+                continue
+            null = paper / 100
+            ci = cell.get("ci")
+            members[key] = {
+                "label": f"{policy or s} policy on {s}, {'5 min' if block == 'transfer' else '60 min fine-tuned'}",
+                "cell": list(key),
+                "columns": [col.removesuffix("_median")],
+                "paper": null,
+                "estimate": cell["iqm"] - null,
+                "ci": None if ci is None else [ci[0] - null, ci[1] - null],
+                # the IQM moves with a shift of every run: the seed level of IQM - paper, against 0
+                "seed_level": stats.seed_level_ci([np.asarray(r) - null for r in cell["runs"]], null=0.0),
+            }
+    return list(members.values())
+
+
+def _member(label: str, d: dict) -> dict:
+    return {"label": label, "estimate": d["diff"], "ci": d.get("ci"), "seed_level": d.get("seed_level")}
+
+
+def _mark(sources: list[dict], fam: dict) -> None:
+    """Each source entry (a comparison, a versus cell) gains ``holm``: its family's decision."""
+    for src, m in zip(sources, fam["members"]):
+        src["holm"] = {"family": fam["key"], "p": m["p"], "p_holm": m["p_holm"], "established": m["established"]}
+
+
+def family(key: str, members: list[dict], name: str | None = None) -> dict:
+    """A family of comparisons with Holm's correction over its members' seed-level p-values:
+    each member gains ``p`` (its seed-level p-value, None without one), ``p_holm`` and
+    ``established`` (Holm's decision at :data:`hsr.stats.ALPHA`); the family counts its
+    ``size``, and how many are established, above and below 0."""
+    from hsr import stats
+
+    title, what = FAMILIES.get(key, (key, ""))
+    ps = [(m.get("seed_level") or {}).get("p") for m in members]
+    h = stats.holm(ps)
+    for m, p, adj, rej in zip(members, ps, h["adjusted"], h["reject"]):
+        m.update(p=p, p_holm=adj, established=rej)
+    up = [m for m in members if m["established"] and m["estimate"] > 0]
+    down = [m for m in members if m["established"] and m["estimate"] < 0]
+    return {
+        "key": key,
+        "name": name or title,
+        "what": what,
+        "size": len(members),
+        "alpha": h["alpha"],
+        "established": len(up) + len(down),
+        "above": len(up),
+        "below": len(down),
+        "members": members,
+    }
+
+
+def families(results: dict) -> list[dict]:
+    """The families of comparisons of a results dict (:data:`FAMILIES`), each corrected on
+    its own by Holm's method; a family without members is left out. The comparisons and the
+    versus cells of ``results`` gain ``holm`` (their family's decision) in place."""
+    out = []
+    paper = paper_members(results)
+    if paper:
+        out.append(family("paper", paper))
+    comps = results.get("comparisons") or []
+    trans = [
+        _member(
+            f"{c['a']['policy']} policy on {c['a']['sensor']}, "
+            f"{'5 min' if c['a']['test'] == '5min' else '60 min fine-tuned'}, minus its own 5 min",
+            c,
+        )
+        for c in comps
+    ]
+    if trans:
+        out.append(family("transfer", trans))
+        _mark(comps, out[-1])
+    v = results.get("versus") or {}
+    if v.get("cells"):
+        differs = "; ".join(f"{k} {json.dumps(a)} vs {json.dumps(b)}" for k, (a, b) in (v.get("differs") or {}).items())
+        members = [
+            _member(f"{c['policy']} policy on {c['sensor']}, {'5 min' if c['test'] == '5min' else '60 min'}", c)
+            for c in v["cells"]
+        ]
+        out.append(family("versus", members, f"this run vs {v['other']}" + (f" ({differs})" if differs else "")))
+        _mark(v["cells"], out[-1])
     return out
 
 
@@ -679,12 +909,13 @@ def collect(out: Path, protocol: Protocol, p: Plan, session: dict | None = None,
         by_kind[j.kind] = by_kind.get(j.kind, 0.0) + got[j.key]["wall_s"]
     sessions = _sessions(out, session)
     return {
+        "schema": RESULTS_SCHEMA,
         "protocol": pr.to_dict(),
         "sensors": list(pr.sensors),
         "transfer": transfer,
         "finetune": finetune,
         "precision": table(p.precision, _precision_cell),
-        "comparisons": comparisons(transfer, finetune, pr.sensors),
+        "comparisons": comparisons(transfer, finetune, pr.sensors, pr.streams),
         "training": training,
         "estimation": estimation["laser"],
         "estimation_slot_angles": estimation["slot"],
@@ -723,6 +954,8 @@ def write_outputs(out: Path, results: dict) -> list[Path]:
     written += report.write_precision_table(results, out)
     written += report.write_comparisons(results, out)
     written += report.write_versus(results, out)
+    written += report.write_families(results, out)
+    written += report.write_rliable(results, out)
     written += report.write_estimation_table(results, out)
     slot = {"estimation": results.get("estimation_slot_angles", [])}
     written += report.write_estimation_table(
@@ -755,6 +988,57 @@ def _embed(path: Path, absent: str) -> str:
     if lines and lines[0].startswith("# "):
         lines = lines[1:]
     return "\n".join("#" + ln if ln.startswith("#") else ln for ln in lines).strip()
+
+
+#: What a README of a run on the legacy seed streams says first.
+LEGACY_STREAMS_NOTE = (
+    "**Evaluated on the legacy seed streams (version 1; docs/reproduce.md, \"Seeds\").** Every "
+    "evaluation, fine-tuning and precision run here reset its episodes with seeds that training "
+    "also used: evaluation seed 0's repeat k met training seed k's episodes (each policy's own "
+    "training seed among them), the precision runs training seed 0's, and a fine-tuning repeat "
+    "0 drew from training seed 0's generator. The statistics are recomputed from the stored "
+    "runs (seed-level intervals, Holm's corrections); the evaluations themselves are to be "
+    "rerun on the separated streams (version 2)."
+)
+
+
+def _streams_line(pr: dict) -> str:
+    v = pr.get("streams", 1)
+    if v == 1:
+        return (
+            f"- Evaluation episodes are seeded by (eval seed {pr['eval_seed']}, repeat, episode) on the "
+            "**legacy stream (version 1)**, which replays training's episodes (see the note above): every "
+            "policy meets the same goal sequences."
+        )
+    return (
+        f"- Evaluation episodes are seeded by (purpose, eval seed {pr['eval_seed']}, repeat, episode) on "
+        f"seed-stream version {v} (hsr.seeds): the 5-minute evaluations, the fine-tunings, the "
+        "precision runs and the selection each on a stream of its own, none equal to a training "
+        "episode's; every policy meets the same goal sequences of each."
+    )
+
+
+def _families_section(out: Path, results: dict) -> list[str]:
+    """The README's summary of the families of comparisons (families.md has every member)."""
+    fams = [f for f in results.get("families") or [] if f.get("members")]
+    if not fams:
+        return []
+    rows = [
+        f"| {f['name']} | {f['size']} | {f['established']} | {f['above']} | {f['below']} |"
+        for f in fams
+    ]
+    return [
+        "## Families of comparisons (Holm)",
+        "",
+        "Each family is corrected on its own by Holm's method at 5 % over the seed-level "
+        "p-values; every member, with both intervals and its p-values: "
+        + ("[families.md](families.md)." if (out / "families.md").exists() else "results.json's `families`."),
+        "",
+        "| family | size | established | above 0 | below 0 |",
+        "|---|---:|---:|---:|---:|",
+        *rows,
+        "",
+    ]
 
 
 def _readme(out: Path, results: dict) -> str:
@@ -804,6 +1088,7 @@ def _readme(out: Path, results: dict) -> str:
         "the run that wrote this folder. "
         + ("**A `--quick` run: a tiny budget that checks the pipeline; its numbers mean nothing.**" if quick else ""),
         "",
+        *([LEGACY_STREAMS_NOTE, ""] if pr.get("streams", 1) == 1 else []),
         "## Protocol",
         "",
         f"- Sensors: {', '.join(pr['sensors'])}; camera layout `{pr['layout']}`, estimator "
@@ -828,17 +1113,21 @@ def _readme(out: Path, results: dict) -> str:
         "rate, which the paper does not define.",
         "- Per cell: the paper's metric (the median over the repeats) for each training seed; "
         "the **median** over seeds (Table 3's first table); the **IQM** (interquartile mean) "
-        "over all seed × repeat runs with its **95 % bootstrap CI**, repeats resampled within "
-        "each seed (hsr.stats, docs/reproduce.md).",
+        "over all seed × repeat runs with two 95 % intervals (hsr.stats, docs/reproduce.md): the "
+        "**seed-level** one (what other trainings would give: the wider of a two-stage bootstrap, "
+        "training seeds then repeats, and a t interval over the per-seed IQMs), which every claim "
+        "rests on, and the **repeat-level** one (repeats resampled within each seed: how "
+        "precisely these trainings are measured).",
         f"- Precision evaluation (not in the paper): one {pr.get('precision_minutes', 60):g}-minute "
         "greedy run per policy and Table 3 cell, with a 95 % Wilson interval"
         + named("precision.md", " (`precision.md`)")
         + ".",
-        "- Paired comparisons" + named("comparisons.md", " (`comparisons.md`)") + ": policy A minus "
-        "policy B on the same evaluation seeds, with a 95 % CI; a difference whose CI includes 0 "
-        "is not established.",
-        f"- Evaluation episodes are seeded by (eval seed {pr['eval_seed']}, repeat, episode): every "
-        "policy meets the same goal sequences.",
+        "- Comparisons" + named("comparisons.md", " (`comparisons.md`)") + ": policy A minus "
+        "policy B, paired on the same evaluation seeds where both ran on one stream, with both "
+        "intervals; each family of comparisons"
+        + named("families.md", " (`families.md`)")
+        + " is corrected by Holm's method, and a difference is claimed only when established.",
+        _streams_line(pr),
         estimation_protocol,
         "",
         "## Compute",
@@ -883,6 +1172,7 @@ def _readme(out: Path, results: dict) -> str:
             if results.get("versus")
             else []
         ),
+        *_families_section(out, results),
         "## Training (Fig. 9)",
         "",
         "; ".join(training_figures) + "." if training_figures else "No training figure: the results hold no curve.",
@@ -906,7 +1196,7 @@ def _readme(out: Path, results: dict) -> str:
         "",
         "## Transfer matrix (5-minute protocol; rows: policy, columns: sensor)",
         "",
-        "Median over seeds, then IQM [95 % CI], success %.",
+        "Median over seeds, then IQM [seed-level 95 % CI] (ᵗ = the t interval), success %.",
         "",
         "| policy \\ sensor | " + " | ".join(results["sensors"]) + " |",
         "|---|" + "---:|" * len(results["sensors"]),
@@ -915,9 +1205,11 @@ def _readme(out: Path, results: dict) -> str:
         cells = []
         for s in results["sensors"]:
             c = row.get(s) or {}
-            ci = c.get("ci")
+            sl = c.get("seed_level") or {}
+            ci = sl.get("ci")
             cells.append(
-                f"{_pct(c.get('median'))} · {_pct(c.get('iqm'))}" + (f" [{_pct(ci[0])}, {_pct(ci[1])}]" if ci else "")
+                f"{_pct(c.get('median'))} · {_pct(c.get('iqm'))}"
+                + (f" [{_pct(ci[0])}, {_pct(ci[1])}]" + ("ᵗ" if sl.get("method") == "t" else "") if ci else "")
             )
         lines.append(f"| {ps} | " + " | ".join(cells) + " |")
     if estimated:

@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import InitVar, asdict, dataclass, fields
 
 from hsr._checks import as_int, finite, positive
+from hsr.seeds import STREAMS, check_streams
 
 #: torch_threads above this are refused: torch's thread pool crashes the process on absurd
 #: counts (100000 segfaults), and no CPU this runs on has more cores than this.
@@ -128,8 +129,10 @@ class DDQNConfig:
         return cls(**d)
 
 
-#: The selection evaluation's seed (:class:`SelectConfig`): its goal sequences are not those of
-#: any evaluation seed ``hsr reproduce`` reports or validates on (0, 1, 2).
+#: The selection evaluation's seed (:class:`SelectConfig`). On its own stream (purpose
+#: ``select``, :mod:`hsr.seeds`) its goal sequences are no evaluation's; on the legacy
+#: stream they are evaluation seed 1000's, which ``hsr reproduce`` neither reports nor
+#: validates on (0, 1, 2).
 SELECT_SEED = 1_000
 
 
@@ -149,7 +152,11 @@ class SelectConfig:
     every: int = 0  #: environment steps between selection evaluations; 0 = off
     repeats: int = 4  #: repeats per selection evaluation, run side by side
     minutes: float = 5.0  #: simulated minutes per repeat (1,500 steps of 0.2 s)
-    seed: int = SELECT_SEED  #: seeds the selection's episodes, as ``hsr eval --seed``
+    seed: int = SELECT_SEED  #: seeds the selection's episodes (purpose ``select``, hsr.seeds)
+    #: the seed-stream version of the selection's episodes (:mod:`hsr.seeds`): 2 = its own
+    #: stream; 1 = the legacy one (evaluation seed ``seed``'s), which a dict without the field
+    #: means (runs made before the field)
+    streams: int = STREAMS
 
     def __post_init__(self) -> None:
         # named as the Protocol fields and CLI flags that set them (select_every, --select-every)
@@ -157,22 +164,29 @@ class SelectConfig:
         object.__setattr__(self, "repeats", as_int(self.repeats, "select_repeats", minimum=1, maximum=256))
         object.__setattr__(self, "minutes", positive(self.minutes, "select_minutes"))
         object.__setattr__(self, "seed", as_int(self.seed, "select_seed", minimum=0, maximum=MAX_SEED))
+        object.__setattr__(self, "streams", check_streams(self.streams, "select_streams"))
 
     @property
     def enabled(self) -> bool:
         return self.every > 0
 
     def to_dict(self) -> dict:
-        return asdict(self)
+        """The fields as a dict; ``streams`` only when not the legacy 1 (a run's description
+        and a training job's key: the runs made before the field keep theirs)."""
+        d = asdict(self)
+        if d["streams"] == 1:
+            del d["streams"]
+        return d
 
     @classmethod
     def from_dict(cls, d: dict) -> SelectConfig:
+        """The inverse of :meth:`to_dict`: a dict without ``streams`` is stream version 1."""
         if not isinstance(d, dict):
             raise TypeError(f"a SelectConfig must be read from a dict, got {type(d).__name__}")
         unknown = set(d) - {f.name for f in fields(cls)}
         if unknown:
             raise ValueError(f"unknown SelectConfig fields: {sorted(unknown)}")
-        return cls(**d)
+        return cls(**{"streams": 1, **d})
 
 
 #: ``reproduce-v1`` on the vectorized engine: 8 environments, one gradient step of 256 per 4

@@ -3,8 +3,9 @@
 The loop is :class:`~hsr.rl.rollout.Rollout` (act on all N lanes in one forward pass, step
 them, feed the one replay buffer, let the agent learn on its schedule) plus the bookkeeping:
 episode numbering, metrics rows, checkpoints. Episodes are numbered in the order they start
-(lanes in order within a step) and each is reset with a seed derived from (config.seed,
-episode number), so a run is fixed by its config (seed and ``n_envs`` included).
+(lanes in order within a step) and each is reset with the seed
+:func:`hsr.seeds.train_episode_seed` derives from (config.seed, episode number), so a run
+is fixed by its config (seed and ``n_envs`` included).
 
 Checkpoints are taken after the first batched step past every ``checkpoint_every`` steps
 (and at the start and the end), written atomically, and hold everything the rest of the run
@@ -15,7 +16,8 @@ run would have done; at most the steps since the last checkpoint are redone. (Ex
 finished run with a larger ``total_steps`` starts new episodes where it had cut its last.)
 
 With a :class:`~hsr.rl.config.SelectConfig` (``hsr train --select-every``), the greedy policy
-is also evaluated every ``select.every`` steps and at the end, on environments of its own, and
+is also evaluated every ``select.every`` steps and at the end, on environments of its own (and
+on the selection's own seed stream, :mod:`hsr.seeds`), and
 ``policy.pt`` holds the best weights so far; ``selection.csv`` lists every evaluation. The
 evaluations read the agent and touch nothing training uses, so the learning itself is that of
 the run without selection, bit for bit; their history and the best weights are in the
@@ -43,6 +45,7 @@ from hsr.rl.config import DDQNConfig, SelectConfig
 from hsr.rl.policy import load_versioned, save_policy, save_versioned
 from hsr.rl.replay import ReplayBuffer
 from hsr.rl.rollout import Rollout
+from hsr.seeds import train_episode_seed
 
 CHECKPOINT_FORMAT = "hsr-checkpoint"
 #: 2: N environments, mid-episode lane states, metrics row count; 3: the checksummed container
@@ -65,11 +68,6 @@ def observation_layout(env) -> str:
     u = getattr(env, "unwrapped", env)
     layout = getattr(u, "observation_layout", None)
     return str(layout) if layout else f"box{env.observation_space.shape[0]}"
-
-
-def episode_seed(seed: int, episode: int) -> int:
-    """The environment seed of an episode: fixed by the run's seed and the episode index."""
-    return (int(seed) * 1_000_003 + int(episode)) % (2**31)
 
 
 @dataclass
@@ -105,8 +103,9 @@ class _Selection:
     def evaluate(self, agent: DDQNAgent, step: int) -> dict:
         from hsr.rl.evaluate import run_repeats, success_rate
 
+        cfg = self.config
         reps = run_repeats(
-            agent, self.envs, list(range(self.config.repeats)), self.steps, self.config.seed, False, None
+            agent, self.envs, list(range(cfg.repeats)), self.steps, cfg.seed, False, None, "select", cfg.streams
         )
         goals, collisions = sum(r["goals"] for r in reps), sum(r["collisions"] for r in reps)
         success = success_rate(goals, collisions)
@@ -435,7 +434,7 @@ def train(
         while step < total_steps:
             for lane in range(rollout.n):  # lanes without an episode start one, in lane order
                 if stats[lane] is None:
-                    info = rollout.reset(lane, episode_seed(config.seed, episode))
+                    info = rollout.reset(lane, train_episode_seed(config.seed, episode))
                     stats[lane] = EpisodeStats(episode, int(info.get("goal_index", 0)), n_goals)
                     episode += 1
             k = min(rollout.n, total_steps - step)
