@@ -225,6 +225,7 @@ def test_protocol_validation():
         ({"recipe": "nope"}, "recipe"),
         ({"ddqn": {"lr": -1}}, "lr"),
         ({"sensors": ("laser", "laser")}, "twice"),
+        ({"streams": 3}, "streams"),
     ):
         with pytest.raises(ValueError, match=match):
             Protocol(**kw)
@@ -334,6 +335,53 @@ def test_versus_names_every_protocol_difference(tmp_path):
     (path,) = report.write_versus({"versus": v}, tmp_path)
     text = path.read_text()
     assert 'ddqn `{"reward_scale": 0.01}` against `{}`' in text and 'reward `{"distance_base": 1.0}`' in text
+
+
+def test_versus_refuses_runs_on_other_seed_streams():
+    """Runs on other seed streams met other goal sequences: they cannot be paired. A protocol
+    without ``streams`` (a results.json made before it) ran on the legacy stream 1."""
+    from hsr.reproduce.study import versus_comparisons
+
+    new = {"protocol": Protocol(sensors=("laser",)).to_dict(), "transfer": {}}
+    old = {"protocol": {k: v for k, v in new["protocol"].items() if k != "streams"}, "transfer": {}}
+    with pytest.raises(ValueError, match="seed-stream versions differ .2 against 1."):
+        versus_comparisons(new, old, "x")
+    legacy = {"protocol": Protocol(sensors=("laser",), streams=1).to_dict(), "transfer": {}}
+    assert versus_comparisons(legacy, old, "x")["differs"] == {}
+
+
+def test_results_schema_is_checked_and_old_files_upgrade(tmp_path):
+    """results.json carries its schema; a reader refuses a version it does not know (naming the
+    file), reads a file without one as 1 and recomputes its statistics (the seed-level ones
+    included) from the runs it holds, on the legacy stream."""
+    from hsr import stats
+    from hsr.reproduce.study import RESULTS_SCHEMA, read_results, upgrade
+
+    runs = [[0.9, 0.8, 0.85], [0.6, 0.7, 0.65], [0.75, 0.8, 0.7]]
+    old = {
+        "protocol": {k: v for k, v in Protocol(sensors=("laser",)).to_dict().items() if k != "streams"},
+        "sensors": ["laser"],
+        "transfer": {"laser": {"laser": {"seeds": [0, 1, 2], "runs": runs, "iqm": 0.0, "ci": None}}},
+        "precision": {"laser": {"laser": {"seeds": [0, 1], "goals": [9, 0], "collisions": [1, 0]}}},
+    }
+    path = tmp_path / "results.json"
+    for bad in (RESULTS_SCHEMA + 1, "2", 0):
+        path.write_text(json.dumps({**old, "schema": bad}))
+        with pytest.raises(ValueError, match=f"{path}: results schema"):
+            read_results(path)
+    path.write_text(json.dumps({"transfer": {}}))
+    with pytest.raises(ValueError, match="not the results.json"):
+        read_results(path)
+    path.write_text(json.dumps(old))
+    got = upgrade(read_results(path))
+    assert got["schema"] == RESULTS_SCHEMA and got["protocol"]["streams"] == 1
+    cell = got["transfer"]["laser"]["laser"]
+    assert cell["iqm"] == pytest.approx(iqm_by_hand(runs)) and cell["ci"] == list(stats.stratified_ci(runs))
+    assert cell["seed_level"] == stats.seed_level_ci(runs)
+    prec = got["precision"]["laser"]["laser"]
+    assert prec["success"] == [0.9, 0.0] and prec["ci"][1] == [0.0, 1.0]
+    assert prec["pooled"]["success"] == pytest.approx(0.9)
+    assert "seed_level" not in old["transfer"]["laser"]["laser"]  # the input is left as it was
 
 
 def test_versus_pairs_only_runs_of_the_same_length():
@@ -466,7 +514,7 @@ def test_quick_pipeline_end_to_end_and_resumed(tmp_path):
     assert prec["pooled"]["ci"] == pytest.approx(wilson(g, g + c), abs=1e-9)
     for gs, cs, ci in zip(prec["goals"], prec["collisions"], prec["ci"]):
         if gs + cs == 0:
-            assert ci is None
+            assert ci == [0.0, 1.0]  # no attempt: nothing known (hsr.stats.success_rate's rule)
         else:
             assert ci == pytest.approx(wilson(gs, gs + cs), abs=1e-9)
     assert ("camera360", "laser") in {(k, s) for k, v in res["precision"].items() for s in v}
@@ -491,8 +539,33 @@ def test_quick_pipeline_end_to_end_and_resumed(tmp_path):
         inside = [(g, c) for st, g, c in episodes if k * width < st <= (k + 1) * width]
         g, c = sum(x[0] for x in inside), sum(x[1] for x in inside)
         assert curve["per_seed"][0][k] == (pytest.approx(g / (g + c)) if g + c else None), k
-    for name in ("precision.md", "comparisons.md", "fig9_goals.png"):
+    for name in ("precision.md", "comparisons.md", "fig9_goals.png", "families.md", "rliable_scores.json"):
         assert (out / name).stat().st_size > 100, name
+    # Schema 2: every cell has its seed-level interval (2 seeds), the families their Holm
+    # decisions; the paper family counts each distinct cell once (laser 1, camera90 5 columns
+    # of which its own and its 90-degree policy are one cell, camera360 likewise: 1 + 4 + 4).
+    assert res["schema"] == 2 and res["protocol"]["streams"] == 2
+    assert all(c["seed_level"]["seeds"] == 2 for row in res["transfer"].values() for c in row.values())
+    fams = {f["key"]: f for f in res["families"]}
+    assert fams["paper"]["size"] == 9 and fams["transfer"]["size"] == len(res["comparisons"])
+    assert all("holm" in c for c in res["comparisons"])
+    # the fine-tunings are on their own stream: compared unpaired with the 5-minute runs
+    assert {c["paired"] for c in res["comparisons"] if c["a"]["test"] == "60min"} == {False}
+    assert {c["paired"] for c in res["comparisons"] if c["a"]["test"] == "5min"} == {True}
+    # rliable's layout: runs (seed, repeat) x tasks (sensors), the cells' runs as columns.
+    scores = json.loads((out / "rliable_scores.json").read_text())["matrices"]
+    m = scores["transfer/camera90"]
+    assert m["tasks"] == list(pr.sensors) and m["runs"] == [[0, 0], [0, 1], [1, 0], [1, 1]]
+    for j, s in enumerate(pr.sensors):
+        assert [row[j] for row in m["scores"]] == np.concatenate(runs(p.transfer, "camera90", s)).tolist()
+    assert np.asarray(scores["own/5min"]["scores"]).shape == (4, 3)
+    # Rendering again from results.json alone (no cache, no job) gives the same pages.
+    pages = ("table3.md", "comparisons.md", "families.md", "precision.md", "README.md", "rliable_scores.json")
+    before = {n: (out / n).read_text() for n in pages}
+    from hsr.reproduce.study import rerender
+
+    rerender(out)
+    assert {n: (out / n).read_text() for n in pages} == before
     assert not list((out / "cache").glob("*/checkpoint.pt"))  # replay buffers are not kept
     readme = (out / "README.md").read_text()
     assert "--quick" in readme and "Table 3" in readme

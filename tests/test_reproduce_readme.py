@@ -93,3 +93,25 @@ def test_readme_says_which_policy_of_training_was_evaluated(tmp_path):
     write_outputs(tmp_path / "best", best)
     text = (tmp_path / "best" / "README.md").read_text()
     assert "best greedy policy of every 10,000 steps" in text and "no checkpoint selection" not in text
+
+
+def test_readme_says_which_seed_stream_the_evaluations_used(tmp_path):
+    """A run on the legacy seed stream (protocol ``streams`` 1, or absent: made before it) says
+    first that its evaluations replayed training's episodes; one on version 2 says they are
+    apart. The families of comparisons are summed up with their sizes."""
+    from hsr.reproduce.study import LEGACY_STREAMS_NOTE, families
+
+    new = results_for(["laser", "camera90"])
+    new["families"] = families(new)
+    write_outputs(tmp_path / "new", new)
+    text = (tmp_path / "new" / "README.md").read_text()
+    assert LEGACY_STREAMS_NOTE not in text and "seed-stream version 2" in text
+    section = text.split("## Families of comparisons (Holm)")[1].split("\n## ")[0]
+    assert "| loaded policy vs own | 1 |" in section and "[families.md](families.md)" in section
+    assert (tmp_path / "new" / "families.md").is_file()
+    for legacy in ({**new["protocol"], "streams": 1}, {k: v for k, v in new["protocol"].items() if k != "streams"}):
+        old = {**copy.deepcopy(new), "protocol": legacy}
+        write_outputs(tmp_path / "old", old)
+        text = (tmp_path / "old" / "README.md").read_text()
+        assert text.index(LEGACY_STREAMS_NOTE) < text.index("## Protocol")
+        assert "**legacy stream (version 1)**" in text

@@ -441,13 +441,13 @@ def test_shipped_policies_load_and_drive():
 def _random_protocol(make_env, steps, repeats, seed=0):
     """evaluate()'s protocol (each repeat's episodes reset with the same seeds) driven by
     uniformly random actions: (goals, collisions) per repeat."""
-    from hsr.rl.train import episode_seed
+    from references import stream_eval_seed
 
     out = []
     rng = np.random.default_rng(seed)
     for rep in range(repeats):
         env = make_env()
-        env.reset(seed=episode_seed(seed * 7919 + rep, 0))
+        env.reset(seed=stream_eval_seed("eval", seed, rep, 0))
         goals = crashes = episodes = 0
         for _ in range(steps):
             _, _, term, trunc, info = env.step(int(rng.integers(env.action_space.n)))
@@ -455,7 +455,7 @@ def _random_protocol(make_env, steps, repeats, seed=0):
             crashes += bool(info.get("collision"))
             if term or trunc:
                 episodes += 1
-                env.reset(seed=episode_seed(seed * 7919 + rep, episodes))
+                env.reset(seed=stream_eval_seed("eval", seed, rep, episodes))
         env.close()
         out.append((goals, crashes))
     return out

@@ -18,9 +18,10 @@ import torch
 from hsr.rl import DDQNAgent, DDQNConfig, ReplayBuffer, evaluate, success_rate, train
 from hsr.rl.agent import ACT_BLOCK
 from hsr.rl.config import RECIPES
-from hsr.rl.train import CHECKPOINT_NAME, episode_seed, load_checkpoint
+from hsr.rl.train import CHECKPOINT_NAME, load_checkpoint
 
 sys.path.insert(0, str(Path(__file__).parent))
+from references import stream_eval_seed  # noqa: E402
 from test_rl import SMALL, Corridor  # noqa: E402
 
 VEC = replace(SMALL, n_envs=3, replay_ratio=0.5, batch_size=32)
@@ -280,18 +281,19 @@ def test_stale_temporary_checkpoint_is_removed(tmp_path):
 # --- batched evaluation --------------------------------------------------------------------------
 
 
-def _plain_repeat(agent, make_env, steps, seed, rep):
-    """The protocol written out for one repeat: the reference for the batched evaluation."""
+def _plain_repeat(agent, make_env, steps, seed, rep, purpose="eval"):
+    """The protocol written out for one repeat, its episodes reset with ``purpose``'s seeds:
+    the reference for the batched evaluation."""
     env = make_env()
     episodes = goals = collisions = 0
-    obs, _ = env.reset(seed=episode_seed(seed * 7919 + rep, 0))
+    obs, _ = env.reset(seed=stream_eval_seed(purpose, seed, rep, 0))
     for _ in range(steps):
         obs, _, term, trunc, info = env.step(int(np.argmax(agent.q_values(obs))))
         goals += bool(info["goal_reached"])
         collisions += bool(info["collision"])
         if term or trunc:
             episodes += 1
-            obs, _ = env.reset(seed=episode_seed(seed * 7919 + rep, episodes))
+            obs, _ = env.reset(seed=stream_eval_seed(purpose, seed, rep, episodes))
     env.close()
     return goals, collisions
 
@@ -316,6 +318,49 @@ def test_batched_evaluation_equals_single_repeats():
     assert (together["repeats"][1]["goals"], together["repeats"][1]["collisions"]) == (g, c)
     assert together["repeats"][1]["success"] == success_rate(g, c)
     assert together["median_success"] == float(np.median([r["success"] for r in together["repeats"]]))
+
+
+class _Live:
+    """A factory of laser NavEnvs that counts the environments made and alive (not closed)."""
+
+    def __init__(self):
+        self.made = self.alive = self.most = 0
+
+    def __call__(self):
+        from hsr.sim import NavEnv
+
+        env = NavEnv(sensor="laser")
+        close = env.close
+
+        def counted_close():
+            self.alive -= 1
+            close()
+
+        env.close = counted_close
+        self.made, self.alive = self.made + 1, self.alive + 1
+        self.most = max(self.most, self.alive)
+        return env
+
+
+def test_greedy_repeats_run_in_bounded_batches_with_the_same_results():
+    """``hsr eval --repeats N`` keeps at most ``batch`` environments (each a simulator of about
+    29 MB) alive whatever N: the repeats step ``batch`` at a time in reused environments, with
+    bit for bit the results of stepping all N side by side (and of each repeat alone)."""
+    from hsr.rl.evaluate import EVAL_BATCH
+
+    results = {}
+    for batch in (5, 2, 1):
+        live = _Live()
+        results[batch] = evaluate("laser", live, minutes=0.5, repeats=5, seed=1, batch=batch)["repeats"]
+        assert live.most == live.made == batch and live.alive == 0
+    assert results[2] == results[1] == results[5]
+    assert len({(r["goals"], r["collisions"]) for r in results[5]}) > 1  # the repeats differ
+    assert evaluate("laser", _Live(), minutes=0.5, repeats=1, seed=1, first_repeat=3)["repeats"] == [results[5][3]]
+    live = _Live()
+    evaluate("laser", live, minutes=0.01, repeats=EVAL_BATCH + 3)
+    assert live.most == live.made == EVAL_BATCH <= 32 and live.alive == 0
+    with pytest.raises(ValueError, match="batch"):
+        evaluate("laser", _Live(), batch=0)
 
 
 def test_evaluation_rejects_minutes_below_one_step():

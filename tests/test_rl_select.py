@@ -84,7 +84,7 @@ def test_selection_keeps_the_best_greedy_weights(tmp_path, config, steps):
     for r in rows:
         agent = DDQNAgent(3, 3, config)
         agent.online.load_state_dict(weights[int(r["step"])])
-        counts = [_plain_repeat(agent, Corridor, 300, SELECT_SEED, rep) for rep in range(SEL.repeats)]
+        counts = [_plain_repeat(agent, Corridor, 300, SELECT_SEED, rep, "select") for rep in range(SEL.repeats)]
         goals, collisions = sum(g for g, _ in counts), sum(c for _, c in counts)
         assert (r["goals"], r["collisions"]) == (goals, collisions)
         successes.append(goals / (goals + collisions) if goals + collisions else 0.0)
@@ -192,8 +192,11 @@ def test_protocol_selection_jobs_and_refusals(tmp_path, capsys):
     for bad in (-1, 1.5, True):
         with pytest.raises(ValueError, match="select_every"):
             Protocol(select_every=bad)
+    # On the legacy stream the selection's goal sequences are evaluation seed 1000's: refused;
+    # on stream 2 the selection has a stream of its own, and the same seed is another sequence.
     with pytest.raises(ValueError, match="selection's seed"):
-        Protocol(select_every=100, eval_seed=SELECT_SEED)
+        Protocol(select_every=100, eval_seed=SELECT_SEED, streams=1)
+    assert Protocol(select_every=100, eval_seed=SELECT_SEED).eval_seed == SELECT_SEED
     assert main(["reproduce", "--plan", "--sensors", "laser", "--select-every", "10000", "--out", str(tmp_path)]) == 0
     assert "0 cached" in capsys.readouterr().out
     with pytest.raises(SystemExit) as info:

@@ -517,8 +517,8 @@ def write_table3(results: Mapping[str, Any], out_dir: Path | str) -> list[Path]:
         "value (the paper publishes one number per cell and no spread, so this is not a paired "
         f"comparison); {HOLM_MARK} = established after Holm's correction over the family of "
         "distinct cells (a cell two columns show, a sensor's own policy and its 90° or 360° "
-        "policy, counts once; p-values: `families.md`)."
-        + (" " + _family_line(paper_family) if paper_family else ""),
+        "policy, counts once)."
+        + (" " + _family_line(paper_family) + " p-values: `families.md`." if paper_family else ""),
         "",
     ]
     return [
