@@ -69,19 +69,25 @@ def paper_cells(folder: str) -> tuple[int, int]:
 
 @pytest.mark.parametrize("folder", ["docs/results", "docs/results/selection", "docs/results/reproject"])
 def test_results_stats_counts_the_cells_at_the_paper_as_table3_csv_holds_them(folder):
-    """tools/results_stats.py's count of Table 3 cells at or above the paper (quoted in
+    """tools/results_stats.py's count of distinct Table 3 cells at or above the paper (quoted in
     docs/results/discussion.md) against the same count made here from the folder's table3.csv,
-    in the whole percents Table 3 prints."""
+    in the whole percents Table 3 prints. Two columns show the same cell: a sensor's own policy
+    is its 90-degree policy on camera90 and its 360-degree policy on camera360 (5 minutes)."""
     import csv
 
     at = n = 0
     with open(ROOT / folder / "table3.csv", newline="") as f:
         for row in csv.DictReader(f):
             for key, paper in row.items():
-                if key.startswith("paper_") and paper:
-                    n += 1
-                    at += round(100 * float(row[key.removeprefix("paper_")])) >= round(100 * float(paper))
-    assert n > 0, f"{folder}/table3.csv has no cell with a paper value"  # (0, 0) would agree vacuously
+                if not key.startswith("paper_") or not paper:
+                    continue
+                column = key.removeprefix("paper_")
+                duplicate = {"camera90": "load90_5min_median", "camera360": "load360_5min_median"}
+                if duplicate.get(row["sensor"]) == column:
+                    continue  # the own policy's cell, counted under own_5min_median
+                n += 1
+                at += round(100 * float(row[column])) >= round(100 * float(paper))
+    assert n == 24, f"{folder}/table3.csv: {n} distinct cells with a paper value, not 24"
     assert paper_cells(folder) == (at, n)
 
 
@@ -104,6 +110,7 @@ def test_results_stats_pair_prints_a_minus_b_of_the_named_cells(tmp_path, capsys
     rng = np.random.default_rng(3)
     runs = {name: rng.uniform(0.4, 1.0, (5, 4)).round(4).tolist() for name in ("own", "loaded", "tuned")}
     results = {
+        "protocol": {},
         "transfer": {"camera90": {"camera90": {"runs": runs["own"]}}, "laser": {"camera90": {"runs": runs["loaded"]}}},
         "finetune": {"laser": {"camera90": {"runs": runs["tuned"]}}},
     }

@@ -566,6 +566,19 @@ def test_quick_pipeline_end_to_end_and_resumed(tmp_path):
 
     rerender(out)
     assert {n: (out / n).read_text() for n in pages} == before
+    # A stage alone (the greedy evaluations of another evaluation seed): those jobs run, the
+    # fine-tunings wait; nothing is written.
+    from dataclasses import replace
+
+    from hsr.reproduce.study import run_roles
+
+    later = replace(pr, eval_seed=1)
+    assert run_roles(later, cache, ("transfer",), workers=1, log=lambda line: None) == len(plan(later).transfer)
+    assert all(cached_result(cache, j) for j in plan(later).transfer.values())
+    assert not any(cached_result(cache, j) for j in plan(later).finetune.values())
+    assert run_roles(later, cache, ("transfer",), workers=1) == 0
+    with pytest.raises(ValueError, match="roles"):
+        run_roles(later, cache, ("greedy",))
     assert not list((out / "cache").glob("*/checkpoint.pt"))  # replay buffers are not kept
     readme = (out / "README.md").read_text()
     assert "--quick" in readme and "Table 3" in readme

@@ -107,7 +107,7 @@ def test_readme_says_which_seed_stream_the_evaluations_used(tmp_path):
     text = (tmp_path / "new" / "README.md").read_text()
     assert LEGACY_STREAMS_NOTE not in text and "seed-stream version 2" in text
     section = text.split("## Families of comparisons (Holm)")[1].split("\n## ")[0]
-    assert "| loaded policy vs own | 1 |" in section and "[families.md](families.md)" in section
+    assert "| loaded policy vs own | 1 | " in section and "[families.md](families.md)" in section
     assert (tmp_path / "new" / "families.md").is_file()
     for legacy in ({**new["protocol"], "streams": 1}, {k: v for k, v in new["protocol"].items() if k != "streams"}):
         old = {**copy.deepcopy(new), "protocol": legacy}

@@ -172,7 +172,9 @@ def test_evaluate_resets_on_its_purpose_stream(resets, corridor_policy, purpose,
         corridor_policy, Corridor, minutes=0.5, repeats=3, finetune=finetune, seed=2, purpose=purpose, streams=streams
     )
     assert rep["purpose"] == purpose and rep["streams"] == streams
-    ref = (lambda r, e: stream_eval_seed(purpose, 2, r, e)) if streams == 2 else (lambda r, e: legacy_eval_seed(2, r, e))
+    ref = (
+        (lambda r, e: stream_eval_seed(purpose, 2, r, e)) if streams == 2 else (lambda r, e: legacy_eval_seed(2, r, e))
+    )
     firsts = {ref(r, 0) for r in range(3)}
     assert firsts <= set(resets)
     for r in range(3):

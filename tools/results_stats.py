@@ -105,7 +105,9 @@ def _families(r: dict) -> None:
         )
         for m in f["members"]:
             if m["established"]:
-                print(f"  {m['label']:60s} {100 * m['estimate']:+6.1f} {_seed(m['seed_level'])}  Holm p {m['p_holm']:.4f}")
+                print(
+                    f"  {m['label']:60s} {100 * m['estimate']:+6.1f} {_seed(m['seed_level'])}  Holm p {m['p_holm']:.4f}"
+                )
 
 
 def main(argv=None) -> int:

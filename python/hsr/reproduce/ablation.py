@@ -314,7 +314,9 @@ def collect_ablation(ab: Ablation, p: AblationPlan, cache: Path, parts=PARTS) ->
                 entry["shared_with"] = []
                 trained[keys] = entry
                 if s not in ("laser", "camera360"):
-                    entry["own"] = {"runs": _cell([got[p.transfer[cell, s, seed, s].key] for seed in seeds], seeds)["runs"]}
+                    entry["own"] = {
+                        "runs": _cell([got[p.transfer[cell, s, seed, s].key] for seed in seeds], seeds)["runs"]
+                    }
                     for ps in REUSED:
                         if (cell, ps, seeds[0], s) in p.transfer:
                             other = _cell([got[p.transfer[cell, ps, seed, s].key] for seed in seeds], seeds)
@@ -366,7 +368,12 @@ def learning_statistics(results: dict) -> dict:
                 f = family(f"versus_{key}", members, f"ablation: {title.lower()} (`{cell.name}`)")
                 f["what"] = f"each cell minus `{cell.name}`, per camera and policy (versus_{key}.md)"
                 for r, m in zip(rows, f["members"]):
-                    r["holm"] = {"family": f["key"], "p": m["p"], "p_holm": m["p_holm"], "established": m["established"]}
+                    r["holm"] = {
+                        "family": f["key"],
+                        "p": m["p"],
+                        "p_holm": m["p_holm"],
+                        "established": m["established"],
+                    }
                 fams.append(f)
     results["families"] = fams
     results["schema"] = RESULTS_SCHEMA
@@ -669,7 +676,7 @@ def _readme(out: Path, results: dict) -> str:
         "",
         *(
             [
-                "**Evaluated on the legacy seed streams (version 1; docs/reproduce.md, \"Seeds\").** "
+                '**Evaluated on the legacy seed streams (version 1; docs/reproduce.md, "Seeds").** '
                 "Every evaluation here reset its episodes with seeds that training also used (evaluation "
                 "seed 0's repeat k met training seed k's episodes); the statistics are recomputed from the "
                 "stored runs (seed-level intervals, Holm's corrections), the evaluations are to be rerun on "

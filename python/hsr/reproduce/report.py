@@ -325,6 +325,13 @@ def _seed_interval(entry: Mapping[str, Any], shift: float = 0.0, signed: bool = 
     return _interval(_ci(sl), shift, signed) + (T_MARK if sl.get("method") == "t" else "")
 
 
+def _with_seed_interval(text: str, sl: Mapping[str, Any], shift: float = 0.0, signed: bool = False) -> str:
+    """``text`` and the seed-level interval ``sl`` after it, or ``text`` alone (one seed)."""
+    if _ci(sl) is None:
+        return text
+    return f"{text} {_seed_interval({'seed_level': sl}, shift, signed)}"
+
+
 def _p(value: Any) -> str:
     if not isinstance(value, (int, float)):
         return _MISSING
@@ -422,6 +429,8 @@ def _family_line(f: Mapping[str, Any]) -> str:
     """One sentence naming a family, its size and how many Holm establishes."""
     if not f:
         return ""
+    if not any(isinstance(m.get("p"), (int, float)) for m in f.get("members") or []):
+        return f"Family *{f['name']}*: {f['size']} comparisons, none with a seed-level test (one training seed)."
     return (
         f"Family *{f['name']}*: {f['size']} comparisons; after Holm's correction at "
         f"{100 * f['alpha']:.0f} %, {f['established']} established ({f['above']} above 0, {f['below']} below)."
@@ -463,13 +472,13 @@ def write_table3(results: Mapping[str, Any], out_dir: Path | str) -> list[Path]:
             iqm, ci = row[f"{base}_iqm"], row[f"{base}_ci"]
             iqms.append(_MISSING if iqm is None else f"{_percent(iqm)} {_interval(ci)}".strip())
             sl = {"ci": row[f"{base}_seed_ci"], "method": row[f"{base}_seed_method"]}
-            seeds.append(_MISSING if iqm is None else f"{_percent(iqm)} {_seed_interval({'seed_level': sl})}")
+            seeds.append(_MISSING if iqm is None else _with_seed_interval(_percent(iqm), sl))
             if iqm is None or paper is None:
                 diffs.append(_MISSING)
                 continue
             m = _paper_member(results, block, policy or row["sensor"], row["sensor"])
             mark = f" {HOLM_MARK}" if m.get("established") else ""
-            text = f"{100 * (iqm - paper):+.0f} {_seed_interval({'seed_level': sl}, paper, signed=True)}{mark}"
+            text = _with_seed_interval(f"{100 * (iqm - paper):+.0f}", sl, paper, signed=True) + mark
             diffs.append(text)
         md_rows.append([row["sensor"], *cells])
         seed_rows.append([row["sensor"], *seeds])
@@ -498,7 +507,7 @@ def write_table3(results: Mapping[str, Any], out_dir: Path | str) -> list[Path]:
         "seed-level 95 % interval, what another set of trainings would give: the wider of a "
         "two-stage bootstrap (training seeds resampled, then repeats within each) and a t "
         f"interval over the per-seed IQMs ({T_MARK} = the t interval; docs/reproduce.md). Every "
-        "claim about a policy rests on it; – = one seed (no seed-level interval).",
+        "claim about a policy rests on it; with one seed there is none (the IQM alone).",
         "",
         "## Interquartile mean and its repeat-level 95 % confidence interval (%)",
         "",
@@ -698,8 +707,7 @@ def write_comparisons(results: Mapping[str, Any], out_dir: Path | str) -> list[P
         "seed, r), so the difficulty of the sequence cancels, and the repeat-level interval "
         "resamples the pairs within each training seed; a fine-tuning on a stream of its own is "
         "compared unpaired with the 5-minute runs (each side's repeats resampled on their own). "
-        "Mean difference: the mean of the paired differences, or the difference of the means. "
-        + _CLAIMS_NOTE,
+        "Mean difference: the mean of the paired differences, or the difference of the means. " + _CLAIMS_NOTE,
         _family_line(_family(results, "transfer")),
         "",
     ]
@@ -723,9 +731,25 @@ def write_families(results: Mapping[str, Any], out_dir: Path | str) -> list[Path
         "intervals in points.",
         "",
         *_md_table(
-            ["family", "what", "size", "established", "above 0", "below 0"],
             [
-                [f["name"], f.get("what", ""), str(f["size"]), str(f["established"]), str(f["above"]), str(f["below"])]
+                "family",
+                "what",
+                "size",
+                "seed-level CI excludes 0 (uncorrected)",
+                "established (Holm)",
+                "above 0",
+                "below 0",
+            ],
+            [
+                [
+                    f["name"],
+                    f.get("what", ""),
+                    str(f["size"]),
+                    str(f.get("uncorrected", _MISSING)),
+                    str(f["established"]),
+                    str(f["above"]),
+                    str(f["below"]),
+                ]
                 for f in fams
             ],
         ),

@@ -466,6 +466,36 @@ def reproduce(
     return results
 
 
+#: The roles of a Plan, in the order :func:`run_roles` runs them (the trainings and estimation
+#: runs first: the evaluations load the policies).
+ROLES = ("train", "estimation", "transfer", "precision", "finetune")
+
+
+def run_roles(
+    protocol: Protocol,
+    cache: str | os.PathLike,
+    roles: tuple[str, ...],
+    backend: str = "local",
+    workers: int | None = None,
+    log=None,
+) -> int:
+    """Run only the jobs of ``roles`` (of :data:`ROLES`) of ``protocol`` into ``cache``, the
+    cached ones skipped, and write no output (:func:`reproduce` writes them once every job is
+    cached): a study regenerated in stages, cheapest first (e.g. ``("transfer", "precision")``,
+    the greedy evaluations, before ``("finetune",)``). Returns the number of jobs run."""
+    unknown = [r for r in roles if r not in ROLES]
+    if unknown or not roles:
+        raise ValueError(f"roles: choose from {ROLES}, got {list(roles)}")
+    p = plan(protocol)
+    ran = 0
+    for role in ROLES:
+        if role in roles:
+            jobs = sorted(getattr(p, role).values(), key=_cost, reverse=True)
+            ran += sum(cached_result(cache, j) is None for j in {j.key: j for j in jobs}.values())
+            run_jobs(jobs, cache, backend=backend, workers=workers, log=log)
+    return ran
+
+
 def _load_versus(folder: str | os.PathLike) -> dict:
     path = Path(folder) / "results.json"
     try:
@@ -531,8 +561,8 @@ def versus_comparisons(results: dict, other: dict, label: str) -> dict:
                     continue
                 if [len(r) for r in o["runs"]] != [len(r) for r in cell["runs"]]:
                     continue
-                if o["runs"] == cell["runs"] and ps == s == "laser":
-                    continue  # the same jobs: the laser's are shared by every camera variant
+                if o["runs"] == cell["runs"]:
+                    continue  # the same jobs (the laser's, an idle estimator's): shared, no comparison
                 rows.append(
                     {
                         "test": test,
@@ -686,7 +716,9 @@ def read_results(path: str | os.PathLike, study: str = "reproduce") -> dict:
         results.get("study") == "ablation" if study == "ablation" else "protocol" in results
     )
     if not ok:
-        raise ValueError(f"{path} is not the results.json of hsr reproduce{' --ablation' if study == 'ablation' else ''}")
+        raise ValueError(
+            f"{path} is not the results.json of hsr reproduce{' --ablation' if study == 'ablation' else ''}"
+        )
     check_schema(results, str(path))
     return results
 
@@ -694,8 +726,9 @@ def read_results(path: str | os.PathLike, study: str = "reproduce") -> dict:
 def upgrade(results: dict) -> dict:
     """``results`` (any schema this code reads) with every statistic of the current one
     recomputed from the runs it holds: each cell's :func:`hsr.stats.summary` (its seed-level
-    interval), the precision cells, the comparisons; a protocol without ``streams`` was run
-    on the legacy stream 1. Nothing is run and no cache is read. ``versus`` and ``families``
+    interval; a one-seed file's cells hold only ``repeats``: they are its one seed's runs), the
+    precision cells, the comparisons; a protocol without ``streams`` was run on the legacy
+    stream 1. Nothing is run and no cache is read. ``versus`` and ``families``
     need the other run and the whole results: :func:`rerender` adds them."""
     import copy
 
@@ -706,6 +739,8 @@ def upgrade(results: dict) -> dict:
     for block in ("transfer", "finetune"):
         for row in (out.get(block) or {}).values():
             for cell in row.values():
+                if not cell.get("runs") and cell.get("repeats"):  # a one-seed file: its repeats
+                    cell["runs"], cell["seeds"] = [list(cell["repeats"])], list(pr.get("seeds") or [0])[:1]
                 if cell.get("runs"):
                     cell.update(stats.summary(cell["runs"]))
     for row in (out.get("precision") or {}).values():
@@ -806,6 +841,7 @@ def family(key: str, members: list[dict], name: str | None = None) -> dict:
         m.update(p=p, p_holm=adj, established=rej)
     up = [m for m in members if m["established"] and m["estimate"] > 0]
     down = [m for m in members if m["established"] and m["estimate"] < 0]
+    raw = [m for m in members if (m.get("seed_level") or {}).get("ci") and not _covers_zero(m["seed_level"]["ci"])]
     return {
         "key": key,
         "name": name or title,
@@ -815,8 +851,13 @@ def family(key: str, members: list[dict], name: str | None = None) -> dict:
         "established": len(up) + len(down),
         "above": len(up),
         "below": len(down),
+        "uncorrected": len(raw),
         "members": members,
     }
+
+
+def _covers_zero(ci) -> bool:
+    return ci[0] <= 0 <= ci[1]
 
 
 def families(results: dict) -> list[dict]:
@@ -846,7 +887,7 @@ def families(results: dict) -> list[dict]:
             _member(f"{c['policy']} policy on {c['sensor']}, {'5 min' if c['test'] == '5min' else '60 min'}", c)
             for c in v["cells"]
         ]
-        out.append(family("versus", members, f"this run vs {v['other']}" + (f" ({differs})" if differs else "")))
+        out.append(family("versus", members, differs or f"this run vs {v['other']}"))
         _mark(v["cells"], out[-1])
     return out
 
@@ -992,7 +1033,7 @@ def _embed(path: Path, absent: str) -> str:
 
 #: What a README of a run on the legacy seed streams says first.
 LEGACY_STREAMS_NOTE = (
-    "**Evaluated on the legacy seed streams (version 1; docs/reproduce.md, \"Seeds\").** Every "
+    '**Evaluated on the legacy seed streams (version 1; docs/reproduce.md, "Seeds").** Every '
     "evaluation, fine-tuning and precision run here reset its episodes with seeds that training "
     "also used: evaluation seed 0's repeat k met training seed k's episodes (each policy's own "
     "training seed among them), the precision runs training seed 0's, and a fine-tuning repeat "
@@ -1024,7 +1065,7 @@ def _families_section(out: Path, results: dict) -> list[str]:
     if not fams:
         return []
     rows = [
-        f"| {f['name']} | {f['size']} | {f['established']} | {f['above']} | {f['below']} |"
+        f"| {f['name']} | {f['size']} | {f.get('uncorrected', '–')} | {f['established']} | {f['above']} | {f['below']} |"
         for f in fams
     ]
     return [
@@ -1034,8 +1075,8 @@ def _families_section(out: Path, results: dict) -> list[str]:
         "p-values; every member, with both intervals and its p-values: "
         + ("[families.md](families.md)." if (out / "families.md").exists() else "results.json's `families`."),
         "",
-        "| family | size | established | above 0 | below 0 |",
-        "|---|---:|---:|---:|---:|",
+        "| family | size | seed-level CI excludes 0 (uncorrected) | established (Holm) | above 0 | below 0 |",
+        "|---|---:|---:|---:|---:|---:|",
         *rows,
         "",
     ]
@@ -1093,7 +1134,7 @@ def _readme(out: Path, results: dict) -> str:
         "",
         f"- Sensors: {', '.join(pr['sensors'])}; camera layout `{pr['layout']}`, estimator "
         f"`{pr['estimator']}`, world `{pr['world']['name'] if isinstance(pr['world'], dict) else pr['world']}`.",
-        f"- Training: one Double DQN per sensor and training seed ({len(seeds)} seeds: {seeds}), "
+        f"- Training: one Double DQN per sensor and training seed ({len(seeds)} seed{'s' if len(seeds) != 1 else ''}: {seeds}), "
         f"{pr['train_steps']:,} environment steps each ({pr['train_steps'] * 0.2 / 3600:.1f} simulated "
         f"hours), recipe `{pr.get('recipe', 'reproduce-v1')}`"
         + (f" with {json.dumps(pr['ddqn'])}" if pr.get("ddqn") else "")
@@ -1118,10 +1159,14 @@ def _readme(out: Path, results: dict) -> str:
         "training seeds then repeats, and a t interval over the per-seed IQMs), which every claim "
         "rests on, and the **repeat-level** one (repeats resampled within each seed: how "
         "precisely these trainings are measured).",
-        f"- Precision evaluation (not in the paper): one {pr.get('precision_minutes', 60):g}-minute "
-        "greedy run per policy and Table 3 cell, with a 95 % Wilson interval"
-        + named("precision.md", " (`precision.md`)")
-        + ".",
+        (
+            f"- Precision evaluation (not in the paper): one {pr.get('precision_minutes', 60):g}-minute "
+            "greedy run per policy and Table 3 cell, with a 95 % Wilson interval"
+            + named("precision.md", " (`precision.md`)")
+            + "."
+            if results.get("precision")
+            else "- Precision evaluation: not run in this study."
+        ),
         "- Comparisons" + named("comparisons.md", " (`comparisons.md`)") + ": policy A minus "
         "policy B, paired on the same evaluation seeds where both ran on one stream, with both "
         "intervals; each family of comparisons"

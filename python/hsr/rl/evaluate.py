@@ -29,8 +29,8 @@ from hsr._checks import as_int
 from hsr.rl.policy import load_policy
 from hsr.rl.replay import ReplayBuffer
 from hsr.rl.rollout import Rollout
-from hsr.seeds import STREAMS, check_streams, episode_seed, generator
 from hsr.rl.train import observation_layout
+from hsr.seeds import STREAMS, check_streams, episode_seed, generator
 from hsr.stats import success_rate
 
 #: Greedy repeats stepped at once (and environments alive at once) by :func:`evaluate`.
