@@ -299,7 +299,7 @@ def test_table3_csv_and_markdown(full, tmp_path):
             "established": 1,
             "above": 0,
             "below": 1,
-            "members": [{"cell": ["transfer", "camera90", "camera150"], "established": True}],
+            "members": [{"cell": ["transfer", "camera90", "camera150"], "established": True, "p": 0.001}],
         }
     ]
     report.write_table3(marked, tmp_path)
