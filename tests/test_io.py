@@ -1023,7 +1023,7 @@ def test_same_depth_topic_twice_is_named(tmp_path, capsys):
         capsys, src, "--out", tmp_path / "o.bag", "--depth-topic", L.DEPTH_TOPIC, "--depth-topic", L.DEPTH_TOPIC
     )
     assert (
-        rc == 2 and err == f"hsr scan: depth topic {L.DEPTH_TOPIC} given twice: the 360 rig needs two different cameras"
+        rc == 2 and err == f"hsr scan: depth topic {L.DEPTH_TOPIC} given twice: each camera needs its own topic"
     )
 
 

@@ -511,6 +511,17 @@ def _camera_pose(text: str) -> tuple[float, ...]:
     return tuple(out)
 
 
+def _goal_xy(text: str) -> tuple[float, float]:
+    """--goal X,Y: two finite numbers, metres in the odometry frame."""
+    try:
+        xy = tuple(float(v) for v in text.replace(",", " ").split())
+    except ValueError:
+        xy = ()
+    if len(xy) != 2 or not all(math.isfinite(v) for v in xy):
+        raise argparse.ArgumentTypeError(f"must be two finite numbers X,Y (metres, odometry frame), got {text!r}")
+    return xy
+
+
 def cmd_scan(args: argparse.Namespace) -> int:
     try:
         from hsr.io import BagError, ScanConfig, convert
@@ -533,6 +544,11 @@ def cmd_scan(args: argparse.Namespace) -> int:
             max_interval=args.max_interval,
             too_close=not args.no_too_close,
             min_depth=args.min_depth,
+            footprint=not args.no_footprint,
+            policy=args.policy,
+            goal=args.goal,
+            goal_topic=args.goal_topic,
+            check_slots=not args.no_slot_check,
         )
         report = convert(args.input, args.out, config, progress=not args.quiet, overwrite=args.overwrite, rrd=args.rrd)
     except (BagError, TypeError, ValueError, FileExistsError, FileNotFoundError, ImportError) as e:
@@ -553,6 +569,22 @@ def cmd_scan(args: argparse.Namespace) -> int:
                 )
             else:
                 print(f"fidelity vs {args.laser_topic}, {group} slots: none compared")
+    a = report.agreement
+    if a is not None:
+        stops = ", ".join(f"{n} {k}" for k, n in a["stops"].items())
+        print(
+            f"planner ({args.policy}): {a['actions']} scans acted on -> {config.cmd_topic}"
+            + (f" ({stops} stops)" if stops else "")
+            + (f", {a['no_goal']} before the first goal" if a["no_goal"] else "")
+        )
+        if a["compared"]:
+            print(
+                f"action agreement vs {args.laser_topic}: {100 * a['agreement']:.1f} %, within one action "
+                f"{100 * a['within_one']:.1f} % ({a['compared']} scans; {len(a['disagreements'])} disagree "
+                f"-> {config.disagreement_topic})"
+            )
+        elif args.laser_topic:
+            print(f"action agreement vs {args.laser_topic}: no scan compared")
     for note in report.notes:
         print(f"note: {note}")
     if args.json:
@@ -856,7 +888,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--depth-topic",
         action="append",
         metavar="TOPIC",
-        help="sensor_msgs/Image (16UC1 mm or 32FC1 m); twice: front and back of the 360 rig",
+        help="sensor_msgs/Image (16UC1 mm or 32FC1 m); several: cameras put together by the synchronizer "
+        "(the 360 rig, front first; or side by side with --fov)",
     )
     s.add_argument(
         "--info-topic",
@@ -868,7 +901,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--cloud-topic",
         action="append",
         metavar="TOPIC",
-        help="sensor_msgs/PointCloud2 instead of depth; twice: the 360 rig",
+        help="sensor_msgs/PointCloud2 instead of depth; several: as for --depth-topic",
     )
     s.add_argument("--odom-topic", metavar="TOPIC", help="nav_msgs/Odometry: the motion between frames")
     s.add_argument("--laser-topic", metavar="TOPIC", help="sensor_msgs/LaserScan: report the fidelity against it")
@@ -885,7 +918,12 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help="the robot base frame (default: the odometry's child frame, else base_link)",
     )
-    s.add_argument("--fov", type=float, default=None, help="camera FOV, degrees (default: from CameraInfo)")
+    s.add_argument(
+        "--fov",
+        type=float,
+        default=None,
+        help="camera FOV, degrees (default: from CameraInfo); several cameras: their joint view (default 360)",
+    )
     add_setup_args(s)
     s.add_argument("--min-height", type=float, default=0.05, help="lowest base-frame z kept, m (default 0.05)")
     s.add_argument("--max-height", type=float, default=0.25, help="highest base-frame z kept, m (default 0.25)")
@@ -904,10 +942,34 @@ def build_parser() -> argparse.ArgumentParser:
         "simulator camera's; never below the depth at which a return can lie nearer than range_min)",
     )
     s.add_argument(
+        "--no-footprint",
+        action="store_true",
+        help="depth: homogenize each pixel at its centre, as the simulator does (default: its footprint u +- 1/2)",
+    )
+    s.add_argument(
         "--max-interval",
         type=float,
         default=0.1,
-        help="two cameras: widest pair the synchronizer forms, s (default 0.1)",
+        help="several cameras: widest set the synchronizer forms, s (default 0.1)",
+    )
+    s.add_argument(
+        "--policy",
+        default=None,
+        help="the planner's action per scan: a shipped policy (laser, camera90), a policy file or an .onnx; "
+        "needs --goal or --goal-topic and --odom-topic; with --laser-topic, the action agreement",
+    )
+    s.add_argument("--goal", type=_goal_xy, default=None, metavar="X,Y", help="the goal in the odometry frame, m")
+    s.add_argument(
+        "--goal-topic",
+        default=None,
+        metavar="TOPIC",
+        help="geometry_msgs/PoseStamped goals in the odometry frame (each scan: the newest at or before it)",
+    )
+    s.add_argument(
+        "--no-slot-check",
+        action="store_true",
+        help="run --policy on a scan whose slots lie elsewhere than the policy reads them (the paper's "
+        "reading of a laser policy through a camera); noted",
     )
     s.add_argument(
         "--overwrite", action="store_true", help="replace OUTPUT if it exists (a log: never a folder of other files)"
@@ -928,11 +990,14 @@ def build_parser() -> argparse.ArgumentParser:
             "json": Output("--json"),
             "rrd": Output("--rrd"),
         },
-        inputs=lambda args: {"the input": args.input},
+        inputs=_scan_inputs,
     )
     from hsr.export import add_parser as add_export_parser
 
     add_export_parser(sub)  # hsr export (hsr/export.py): a policy's network as ONNX / TorchScript
+    from hsr.io.simbag import add_parser as add_sim_bag_parser
+
+    add_sim_bag_parser(sub)  # hsr sim-bag (hsr/io/simbag.py): a simulated run written as a robot log
     return parser
 
 
@@ -950,6 +1015,21 @@ def _policy_and_world_inputs(args: argparse.Namespace) -> dict:
         try:
             inputs["--policy"] = resolve_policy(args.policy)
         except FileNotFoundError:
+            pass  # the command reports it
+    return inputs
+
+
+def _scan_inputs(args: argparse.Namespace) -> dict:
+    """hsr scan's input log and its --policy file (a shipped policy's too), as inputs."""
+    inputs = {"the input": args.input}
+    if args.policy is not None and Path(args.policy).is_file():
+        inputs["--policy"] = Path(args.policy)
+    elif args.policy is not None:
+        try:
+            from hsr.rl.policy import resolve_policy
+
+            inputs["--policy"] = resolve_policy(args.policy)
+        except (FileNotFoundError, ImportError):
             pass  # the command reports it
     return inputs
 

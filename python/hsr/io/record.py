@@ -14,6 +14,9 @@ matched to it (when there is one), and streams them with hsr.viz's :class:`~hsr.
   (``stages`` holds the AnnotationContext, ``stages/rings`` the range rings: static);
   ``stages/laser`` Points2D: the matched laser scan, every beam, read as the planner reads a
   laser (no return at range_max, too close at range_min): rows only for matched scans.
+- With a policy (``hsr scan --policy``): ``rl/action`` Scalars, the planner's action on the
+  scan (rows where it acted); ``rl/action_laser`` Scalars, its action on the matched laser
+  scan; ``rl/disagreement`` TextLog at each scan whose two actions differ.
 
 Timelines: ``step`` = the scan's index (the first is 1), ``sim_time`` = its stamp minus the
 first scan's, ``episode`` = 0. The file appears complete or not at all: it is written beside
@@ -110,17 +113,27 @@ class ScanRecording:
         """Rows sent per entity path."""
         return self.recorder.counts
 
-    def add(self, stamp: float, frames, ranges, source, laser=None, extrinsics=None) -> None:
+    def add(self, stamp: float, frames, ranges, source, laser=None, extrinsics=None, actions=None) -> None:
         """One scan: its frames (one per camera, in camera order), ranges and source codes
-        (24 each), the matched :class:`~hsr.io.frames.LaserFrame` or None, and per camera
-        the 4x4 pose of its frame's message frame (None: the first frames')."""
+        (24 each), the matched :class:`~hsr.io.frames.LaserFrame` or None, per camera
+        the 4x4 pose of its frame's message frame (None: the first frames'), and the
+        planner's (camera action, laser action or None) or None (no action)."""
         frames = sorted(frames, key=lambda f: f.camera)
         if self._t0 is None:
             self._t0 = stamp
         self.scans += 1
         extr = self._first_extrinsics if extrinsics is None else [np.asarray(e, np.float64) for e in extrinsics]
         self._rows.append(
-            (self.scans, stamp - self._t0, frames, np.asarray(ranges, np.float64), np.asarray(source), laser, extr)
+            (
+                self.scans,
+                stamp - self._t0,
+                frames,
+                np.asarray(ranges, np.float64),
+                np.asarray(source),
+                laser,
+                extr,
+                actions,
+            )
         )
         if len(self._rows) >= BATCH:
             self._flush()
@@ -165,12 +178,33 @@ class ScanRecording:
                 self._times(with_laser),
                 rr.Points2D.columns(positions=np.concatenate(pts)).partition([len(p) for p in pts]),
             )
+        self._actions(rows)
         for k in range(self.n_cameras):
             self._transforms(rows, k)
             if hasattr(rows[0][2][k], "depth"):
                 self._depths(rows, k)
             else:
                 self._clouds(rows, k)
+
+    def _actions(self, rows) -> None:
+        """The planner's actions: on the scan, on the laser, and where the two differ."""
+        send = self.recorder.sink.send
+        acted = [r for r in rows if r[7] is not None]
+        if acted:
+            send("rl/action", self._times(acted), rr.Scalars.columns(scalars=[float(r[7][0]) for r in acted]))
+        laser = [r for r in acted if r[7][1] is not None]
+        if laser:
+            send("rl/action_laser", self._times(laser), rr.Scalars.columns(scalars=[float(r[7][1]) for r in laser]))
+        differ = [r for r in laser if r[7][0] != r[7][1]]
+        if differ:
+            send(
+                "rl/disagreement",
+                self._times(differ),
+                rr.TextLog.columns(
+                    text=[f"camera: action {r[7][0]}, laser: action {r[7][1]}" for r in differ],
+                    level=["WARN"] * len(differ),
+                ),
+            )
 
     def _transforms(self, rows, k: int) -> None:
         """Camera k's pose at the rows where it differs from the last one sent."""

@@ -25,7 +25,7 @@ from hsr._io import check_apart
 from hsr.estimator import Source
 from hsr.homogenize import Homogenizer
 from hsr.io.bag import Bag, BagError
-from hsr.io.decode import pose_matrix
+from hsr.io.decode import pose_matrix, stamp_seconds
 from hsr.io.frames import (
     OdometryTrack,
     cloud_frames,
@@ -35,7 +35,7 @@ from hsr.io.frames import (
     laser_scans,
     static_transforms,
 )
-from hsr.io.write import ScanWriter, output_format
+from hsr.io.write import SOURCE_TYPE, ScanWriter, output_format
 from hsr.layout import DEFAULT_PLANNER, make_layout
 from hsr.names import DEFAULT_APERTURE, DEFAULT_ESTIMATOR, DEFAULT_LAYOUT, DEFAULT_MARK_UNSEEN, ESTIMATORS, LAYOUTS
 from hsr.pipeline import Pipeline
@@ -49,6 +49,8 @@ __all__ = [
     "slot_laser_ranges",
     "fidelity",
     "too_close_depth",
+    "GoalTrack",
+    "Agreement",
 ]
 
 
@@ -56,8 +58,16 @@ __all__ = [
 class ScanConfig:
     """What :func:`convert` reads and how. Metres, radians, seconds; FOV in degrees.
 
-    Give ``depth_topics`` or ``cloud_topics``: one topic for one camera, two for the 360 rig
-    (front first; the cameras must jointly cover the full circle).
+    Give ``depth_topics`` or ``cloud_topics``: one topic for one camera; several for the
+    cameras of one sensor, whose frames the ApproximateTime synchronizer puts together: by
+    default the 360 rig (two cameras, front first, jointly covering the full circle), or the
+    pinholes of a wider camera side by side (``fov_deg`` their joint view, e.g. 180 for two
+    90-degree depth cameras, the simulator's camera180).
+
+    With ``policy`` and a goal (``goal`` or ``goal_topic``, in the odometry frame, so
+    ``odom_topic`` is needed), each scan also gets the planner's command
+    (:meth:`hsr.Planner.step`), and with ``laser_topic`` the policy's action on the laser's
+    own scan at the same stamp: the action agreement (docs/io.md).
     """
 
     depth_topics: tuple[str, ...] = ()  #: sensor_msgs/Image, 16UC1 (mm) or 32FC1 (m)
@@ -72,7 +82,9 @@ class ScanConfig:
     #: child frame (its messages' child_frame_id), else "base_link"
     base_frame: str | None = None
     tf_topic: str = "/tf_static"
-    fov_deg: float | None = None  #: one camera: None = from CameraInfo (required for clouds)
+    #: one camera: None = from CameraInfo (required for clouds); several: their joint view,
+    #: None = 360 (the rig)
+    fov_deg: float | None = None
     #: layout, estimator, aperture, mark_unseen: the camera setup (hsr.names.Setup), by default
     #: hsr.names.DEFAULT; ``**hsr.names.SETUPS["paper"]._asdict()`` is the paper's reading
     layout: str = DEFAULT_LAYOUT  #: one of hsr.names.LAYOUTS
@@ -97,11 +109,29 @@ class ScanConfig:
     max_height: float = 0.25
     range_min: float = DEFAULT_PLANNER.range_min  #: the planner's range band (0.12, 3.5 m)
     range_max: float = DEFAULT_PLANNER.range_max
-    max_interval: float = 0.1  #: rig: widest pair of frames the synchronizer forms, seconds
-    queue_size: int = 10  #: rig: the synchronizer's per-camera queue
+    #: depth: each pixel also covers its horizontal extent u +- 1/2 (hsr.Homogenizer.from_depth);
+    #: False: each pixel at its centre, as the simulator's cameras are homogenized
+    footprint: bool = True
+    max_interval: float = 0.1  #: several cameras: widest set of frames the synchronizer forms, seconds
+    queue_size: int = 10  #: several cameras: the synchronizer's per-camera queue
     laser_max_gap: float = 0.05  #: fidelity: a scan is compared with a laser scan this close in time
     scan_topic: str = "/hsr/scan"
     source_topic: str = "/hsr/scan_source"
+    #: the planner: a shipped policy's name, a policy file or an exported .onnx (hsr.Planner.load);
+    #: None: no actions
+    policy: str | os.PathLike | None = None
+    #: the goal (x, y) in the odometry frame, metres; or ``goal_topic``
+    goal: tuple[float, float] | None = None
+    #: geometry_msgs/PoseStamped in the odometry frame: each scan takes the newest goal
+    #: stamped at or before it
+    goal_topic: str | None = None
+    #: refuse a policy that reads its slots at other angles than the scan's layout puts them
+    #: (``Planner.check_slots``); False runs it anyway (the paper's reading of a laser policy
+    #: through a camera, Table 1) and notes it
+    check_slots: bool = True
+    cmd_topic: str = "/hsr/cmd_vel"  #: the planner's command per scan (geometry_msgs/TwistStamped)
+    #: [camera action, laser action] at each scan whose two actions differ (std_msgs/UInt8MultiArray)
+    disagreement_topic: str = "/hsr/disagreement"
 
     def __post_init__(self) -> None:
         for name in ("depth_topics", "cloud_topics"):
@@ -113,11 +143,10 @@ class ScanConfig:
         if bool(self.depth_topics) == bool(self.cloud_topics):
             raise ValueError("give depth topics or cloud topics (one of the two)")
         n = self.n_cameras
-        if n not in (1, 2):
-            raise ValueError(f"one camera or two (the 360 rig), got {n} topics")
-        if n == 2 and self.topics[0] == self.topics[1]:
+        twice = next((t for i, t in enumerate(self.topics) if t in self.topics[:i]), None)
+        if twice is not None:
             kind = "depth" if self.depth_topics else "cloud"
-            raise ValueError(f"{kind} topic {self.topics[0]} given twice: the 360 rig needs two different cameras")
+            raise ValueError(f"{kind} topic {twice} given twice: each camera needs its own topic")
         if self.base_frame is not None and (not isinstance(self.base_frame, str) or not self.base_frame.strip("/")):
             raise ValueError(f"base_frame must be a frame name, got {self.base_frame!r}")
         if self.info_topics is not None and len(self.info_topics) != len(self.depth_topics):
@@ -135,15 +164,15 @@ class ScanConfig:
         choice(self.estimator, "estimator", ESTIMATORS)
         if self.aperture is not None:
             positive(self.aperture, "aperture")
-        for name in ("mark_unseen", "too_close"):
+        for name in ("mark_unseen", "too_close", "footprint", "check_slots"):
             if not isinstance(getattr(self, name), bool):
                 raise TypeError(f"{name} must be a bool, got {type(getattr(self, name)).__name__}")
         if self.min_depth is not None:
             nonnegative(self.min_depth, "min_depth")
         if self.fov_deg is not None:
             fov = positive(self.fov_deg, "fov_deg")
-            if n == 2 and fov != 360:
-                raise ValueError(f"fov_deg: two cameras form the 360 rig, got {fov}")
+            if n > 1 and not fov <= 360:
+                raise ValueError(f"fov_deg: the cameras' joint view is at most 360 degrees, got {fov}")
             if n == 1 and not fov <= 180:
                 raise ValueError(f"fov_deg: one camera sees at most 180 degrees, got {fov}")
         for name in ("min_height", "max_height"):
@@ -154,6 +183,23 @@ class ScanConfig:
             positive(getattr(self, name), name)
         if self.n_cameras == 1 and self.cloud_topics and self.fov_deg is None:
             raise ValueError("fov_deg: a point cloud has no CameraInfo; give the camera's FOV")
+        if self.goal is not None:
+            try:
+                goal = tuple(as_float(v, "goal") for v in self.goal)
+            except TypeError:
+                raise TypeError(f"goal must be two numbers (x, y), got {self.goal!r}") from None
+            if len(goal) != 2 or not all(map(math.isfinite, goal)):
+                raise ValueError(f"goal must be two finite numbers (x, y) in the odometry frame, got {self.goal!r}")
+            object.__setattr__(self, "goal", goal)
+            if self.goal_topic is not None:
+                raise ValueError("give goal or goal_topic, not both")
+        has_goal = self.goal is not None or self.goal_topic is not None
+        if self.policy is not None and not has_goal:
+            raise ValueError("policy: the planner needs a goal (goal or goal_topic, in the odometry frame)")
+        if has_goal and self.policy is None:
+            raise ValueError("goal: a goal is for the planner; give the policy too")
+        if has_goal and self.odom_topic is None:
+            raise ValueError("goal: the goal is in the odometry frame, so the planner needs odometry (give odom_topic)")
 
     @property
     def n_cameras(self) -> int:
@@ -182,6 +228,8 @@ class ScanReport:
     fidelity: dict | None = None
     compared: int = 0  #: scans that had a laser scan within laser_max_gap
     notes: list = field(default_factory=list)
+    #: the planner's actions (with ``policy``; :class:`Agreement`'s ``to_dict``): None without a policy
+    agreement: dict | None = None
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -234,6 +282,136 @@ def too_close_depth(extrinsic: np.ndarray, range_min: float, min_height: float, 
     a, t = e[:3, 2], e[:3, 3]
     d = range_min * math.hypot(a[0], a[1]) + max(a[2] * min_height, a[2] * max_height) - float(a @ t)
     return max(d, 0.0)
+
+
+POSE_STAMPED = "geometry_msgs/msg/PoseStamped"
+TWIST_STAMPED = "geometry_msgs/msg/TwistStamped"
+
+
+class GoalTrack:
+    """The goals of a geometry_msgs/PoseStamped topic: :meth:`at` a time, the newest goal
+    stamped at or before it (None before the first)."""
+
+    def __init__(self, stamps, xy, frames=()) -> None:
+        self.t = np.asarray(stamps, np.float64)
+        self.xy = np.asarray(xy, np.float64).reshape(-1, 2)
+        self.frames = tuple(frames)  #: the messages' frame ids, in stamp order
+        order = np.argsort(self.t, kind="stable")
+        self.t, self.xy = self.t[order], self.xy[order]
+
+    @classmethod
+    def from_bag(cls, bag: Bag, topic: str) -> GoalTrack:
+        bag.check_topic(topic, (POSE_STAMPED,), "goal topic")
+        t, xy, frames = [], [], []
+        for m in bag.messages((topic,)):
+            p = m.msg.pose.position
+            x, y = float(p.x), float(p.y)
+            if not (math.isfinite(x) and math.isfinite(y)):
+                raise BagError(f"goal topic {topic}: a goal position is not finite ({x}, {y})")
+            t.append(stamp_seconds(m.msg.header))
+            xy.append((x, y))
+            frames.append(str(m.msg.header.frame_id).lstrip("/"))
+        return cls(t, xy, frames)
+
+    def at(self, t: float) -> tuple[float, float] | None:
+        i = int(np.searchsorted(self.t, t, side="right")) - 1
+        return None if i < 0 else (float(self.xy[i, 0]), float(self.xy[i, 1]))
+
+
+class Agreement:
+    """The planner's action on each scan (:meth:`hsr.Planner.step`, the goal from the
+    config or a :class:`GoalTrack`, the pose from the odometry at the scan's stamp) and on the
+    matched laser scan, read at the policy's slot angles (:func:`slot_laser_ranges`); the
+    agreement of the two. A scan at the goal (the planner's stop, for both) is not compared.
+
+    The policy is checked against the scan on construction: its slot count, and unless
+    ``config.check_slots`` is False its slot angles (ValueError naming ``policy``)."""
+
+    def __init__(self, planner, slot_angles, config: ScanConfig, odom: OdometryTrack, goals: GoalTrack | None) -> None:
+        self.planner, self.cfg, self.odom, self.goals = planner, config, odom, goals
+        self.notes: list[str] = []
+        slot_angles = np.asarray(slot_angles, np.float64)
+        if planner.n_slots != len(slot_angles):
+            raise ValueError(f"policy {planner.source} reads {planner.n_slots} slots, the scan has {len(slot_angles)}")
+        try:
+            planner.check_slots(slot_angles)
+        except ValueError as e:
+            if config.check_slots:
+                raise ValueError(f"policy: {e} (the slot check is off with --no-slot-check)") from None
+            self.notes.append(f"policy: {str(e).removeprefix('slots: ')}; its actions read them as trained")
+        want = planner.contract.slot_angles
+        #: where the laser is read for the policy: where it reads its slots (trained on them)
+        self.laser_angles = slot_angles if want is None else np.asarray(want, np.float64)
+        n = planner.contract.n_actions
+        self.confusion = np.zeros((n, n), np.int64)  #: [camera action, laser action] counts
+        self.actions = 0  #: scans the planner acted on
+        self.stops: dict[str, int] = {}
+        self.no_goal = 0  #: scans before the first goal message
+        self.disagreements: list[dict] = []
+        #: per scan acted on: its stamp (s), the action on it, the laser's (None: no laser scan)
+        self.per_scan: dict[str, list] = {"stamp": [], "camera": [], "laser": []}
+
+    def add(self, writer, stamp_ns: int, log_ns: int, frame_id: str, ranges, laser) -> tuple[int, int | None] | None:
+        """The scan's command (written on ``cmd_topic``) and, with a matched ``laser``
+        (:class:`~hsr.io.frames.LaserFrame` or None), the laser's action (a disagreement
+        written on ``disagreement_topic``). Returns (camera action, laser action or None), or
+        None when the planner does not act (no goal yet, or a stop)."""
+        stamp = stamp_ns * 1e-9
+        goal = self.cfg.goal if self.goals is None else self.goals.at(stamp)
+        if goal is None:
+            self.no_goal += 1
+            return None
+        pose = self.odom.pose_at(stamp)
+        cmd = self.planner.step(ranges, pose, goal)
+        T = writer.types
+        twist = T["geometry_msgs/msg/Twist"](
+            linear=T["geometry_msgs/msg/Vector3"](x=cmd.linear, y=0.0, z=0.0),
+            angular=T["geometry_msgs/msg/Vector3"](x=0.0, y=0.0, z=cmd.angular),
+        )
+        header = writer.header(stamp_ns, frame_id, self.cfg.cmd_topic)
+        writer.write_message(self.cfg.cmd_topic, TWIST_STAMPED, log_ns, T[TWIST_STAMPED](header=header, twist=twist))
+        if cmd.stop is not None:
+            self.stops[cmd.stop] = self.stops.get(cmd.stop, 0) + 1
+            return None
+        self.actions += 1
+        self.per_scan["stamp"].append(stamp)
+        self.per_scan["camera"].append(cmd.index)
+        self.per_scan["laser"].append(None)
+        if laser is None:
+            return cmd.index, None
+        c = self.cfg
+        ref = slot_laser_ranges(laser.angles, laser.ranges, self.laser_angles, c.range_min, c.range_max)
+        other = self.planner.step(ref, pose, goal).index
+        self.per_scan["laser"][-1] = other
+        self.confusion[cmd.index, other] += 1
+        if other != cmd.index:
+            self.disagreements.append({"stamp": stamp, "camera": cmd.index, "laser": other})
+            writer.write_message(
+                c.disagreement_topic, SOURCE_TYPE, log_ns, writer.uint8_array([cmd.index, other], "camera,laser")
+            )
+        return cmd.index, other
+
+    def to_dict(self) -> dict:
+        """``policy``, ``actions`` (scans acted on), ``stops`` (by reason), ``no_goal``,
+        ``compared`` (of those, with a laser scan), ``agreement`` and ``within_one`` (fractions
+        of the compared; None when none was), ``confusion`` (rows: the camera's action, columns:
+        the laser's), ``disagreements`` (stamp, camera, laser), ``per_scan`` (lists ``stamp``,
+        ``camera``, ``laser``: every scan acted on)."""
+        m = self.confusion
+        n = int(m.sum())
+        i, j = np.indices(m.shape)
+        return {
+            "policy": self.planner.source,
+            "actions": self.actions,
+            "stops": dict(self.stops),
+            "no_goal": self.no_goal,
+            "compared": n,
+            "agreement": float(np.trace(m) / n) if n else None,
+            "within_one": float(m[np.abs(i - j) <= 1].sum() / n) if n else None,
+            "confusion": m.tolist(),
+            "disagreements": list(self.disagreements),
+            "per_scan": {k: list(v) for k, v in self.per_scan.items()},
+        }
 
 
 class _CameraPoses:
@@ -316,9 +494,15 @@ def convert(
     check_apart({"the input": input}, {"--out": out_path, **({} if rrd is None else {"--rrd": rrd})})
     if rrd is not None and Path(rrd).is_dir():
         raise ValueError(f"rrd {rrd}: is a directory, not a file")
+    planner = None
+    if cfg.policy is not None:
+        from hsr.planner import Planner
+
+        planner = Planner.load(cfg.policy)
     with Bag(input) as bag:
         odom = OdometryTrack.from_bag(bag, cfg.odom_topic) if cfg.odom_topic else None
         lasers = list(laser_scans(bag, cfg.laser_topic)) if cfg.laser_topic else []
+        goals = GoalTrack.from_bag(bag, cfg.goal_topic) if cfg.goal_topic else None
         # The first frame of each camera gives its frame id and (depth) its size and K.
         first = {}
         for f in _frames(bag, cfg):
@@ -356,8 +540,8 @@ def convert(
             geometric = max(too_close_depth(e, cfg.range_min, cfg.min_height, cfg.max_height) for e in extr)
             return float(max(camera_min_depth, geometric))
 
-        if cfg.n_cameras == 2:
-            fov = 360.0
+        if cfg.n_cameras > 1:
+            fov = cfg.fov_deg or 360.0
             layout = make_layout(cfg.layout, fov, **band)
             pipe = Pipeline(
                 layout,
@@ -405,11 +589,16 @@ def convert(
                 homogenizers[key] = (Pipeline(layout, extr, min_depth=min_depth(extr), **popts), near(extr))
             return homogenizers[key]
 
+        agreement = None
+        if planner is not None:
+            agreement = Agreement(planner, layout.slot_angles, cfg, odom, goals)
         fmt = output_format(out_path, bag.format)
         total = sum(bag.count(t) for t in cfg.topics)
         report = ScanReport(
             str(out_path), fmt, 0, 0, fov, [e.tolist() for e in extrinsics], base, min_depth(extrinsics)
         )
+        if agreement is not None:
+            report.notes += agreement.notes
         measured = 0  # measured slots over all scans
         errors = {"measured": [], "estimated": []}
         laser_t = np.array([s.stamp for s in lasers])
@@ -469,7 +658,9 @@ def convert(
                     else:  # cameras of different encodings: both in metres
                         depths = [f.depth.astype(np.float32) * np.float32(f.depth_scale) for f in frames]
                         scale = 1.0
-                    x = hom.scan_depth(depths, [f.intrinsics for f in frames], depth_scale=scale)
+                    x = hom.scan_depth(
+                        depths, [f.intrinsics for f in frames], depth_scale=scale, footprint=cfg.footprint
+                    )
                 else:
                     clouds = [f.points for f in frames]
                     x = hom.scan(clouds)
@@ -498,8 +689,11 @@ def convert(
                         errors["measured"] += e[meas].tolist()
                         errors["estimated"] += e[~meas].tolist()
                         report.compared += 1
+                actions = None
+                if agreement is not None:
+                    actions = agreement.add(writer, stamp_ns, log_ns, base, ranges, matched)
                 if rec is not None:
-                    rec.add(stamp, frames, ranges, source, matched, [poses(f) for f in frames])
+                    rec.add(stamp, frames, ranges, source, matched, [poses(f) for f in frames], actions)
 
             for frame in _frames(bag, cfg):
                 report.frames += 1
@@ -511,7 +705,7 @@ def convert(
                 step(frames)
             if report.scans == 0:
                 raise BagError(
-                    f"{', '.join(cfg.topics)}: no frame could be used (two cameras: no pair within --max-interval)"
+                    f"{', '.join(cfg.topics)}: no frame could be used (several cameras: no set within --max-interval)"
                 )
             writer.commit()
         if odom is None:
@@ -529,6 +723,8 @@ def convert(
                 f"scan's beams or the {cfg.min_height:g}-{cfg.max_height:g} m height band (check the CameraInfo, "
                 "the camera pose, --min-height/--max-height)"
             )
+        if agreement is not None:
+            report.agreement = agreement.to_dict()
         if cfg.laser_topic:
             report.fidelity = fidelity(errors)
             if report.compared == 0:

@@ -28,10 +28,11 @@ from hsr._io import exchange, output_lock, rename_noreplace, temporary
 from hsr.io.bag import FORMATS, require_rosbags
 from hsr.layout import DEFAULT_PLANNER
 
-__all__ = ["ScanWriter", "check_replaceable", "output_format"]
+__all__ = ["LogWriter", "ScanWriter", "check_replaceable", "output_format"]
 
 #: The planner's scan is a 24-slot laser: slot k read as the beam at k * 360/24 degrees.
 SCAN_TYPE, SOURCE_TYPE = "sensor_msgs/msg/LaserScan", "std_msgs/msg/UInt8MultiArray"
+TF_TYPE = "tf2_msgs/msg/TFMessage"
 
 
 def output_format(output: str | os.PathLike, input_format: str) -> str:
@@ -83,49 +84,41 @@ def _storage_error(path: Path, e: BaseException) -> OSError:
     return OSError(code, reason if text.lower() == reason.lower() else f"{reason} ({text})", str(path))
 
 
-class ScanWriter:
-    """Writes the planner's scans to ``path`` in ``fmt`` (see the module docstring).
+class LogWriter:
+    """Writes messages to the log ``path`` in ``fmt``, complete or not at all (see the module
+    docstring): one connection per (topic, type), made at its first message.
 
     Args:
         path: the output; must not exist unless ``overwrite``.
         fmt: one of :data:`~hsr.io.bag.FORMATS`.
-        frame_id: the scan's frame (the robot base).
-        range_min, range_max: written into each LaserScan, metres.
-        scan_topic, source_topic: the two output topics.
+        overwrite: replace an existing log (never a folder that is not one).
+        what: the output's flag in messages (``--out``).
     """
 
-    def __init__(
-        self,
-        path: str | os.PathLike,
-        fmt: str,
-        frame_id: str = "base_link",
-        range_min: float = DEFAULT_PLANNER.range_min,
-        range_max: float = DEFAULT_PLANNER.range_max,
-        scan_topic: str = "/hsr/scan",
-        source_topic: str = "/hsr/scan_source",
-        overwrite: bool = False,
-    ) -> None:
+    def __init__(self, path: str | os.PathLike, fmt: str, overwrite: bool = False, what: str = "--out") -> None:
         require_rosbags()
-        from rosbags.typesys import Stores, get_typestore
+        from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
         if fmt not in FORMATS:
             raise ValueError(f"fmt must be one of {FORMATS}, got {fmt!r}")
         self.path = Path(path)
-        check_replaceable(self.path, overwrite, fmt)
+        self.what = what
+        check_replaceable(self.path, overwrite, fmt, what)
         self.fmt = fmt
         self.overwrite = overwrite
-        self.frame_id = frame_id
-        self.range_min, self.range_max = float(range_min), float(range_max)
-        self.count = 0
         self._ros1 = fmt == "ros1"
         self._ts = get_typestore(Stores.ROS1_NOETIC if self._ros1 else Stores.LATEST)
+        if self._ros1 and TF_TYPE not in self._ts.types:  # ROS 1's store lacks tf2_msgs
+            self._ts.register(get_types_from_msg("geometry_msgs/TransformStamped[] transforms", TF_TYPE))
+        self._conns: dict[tuple[str, str], object] = {}
+        self._seq: dict[str, int] = {}
         self._lock = contextlib.ExitStack()
         self._tmpdir = self._writer = None
         self._open = False
         try:
             # The lock (which creates the missing folders above the output) first: a stale
             # temporary beside the output can then only be a killed run's, and is removed.
-            self._lock.enter_context(output_lock(self.path, "--out"))
+            self._lock.enter_context(output_lock(self.path, what))
             self._tmpdir = temporary(self.path, folder=True)
             with self._storage():
                 if self._ros1:
@@ -141,11 +134,48 @@ class ScanWriter:
                     self._writer = Writer(self._target, version=9, storage_plugin=storage)
                 self._writer.open()
                 self._open = True
-                self._scan_conn = self._writer.add_connection(scan_topic, SCAN_TYPE, typestore=self._ts)
-                self._source_conn = self._writer.add_connection(source_topic, SOURCE_TYPE, typestore=self._ts)
         except BaseException:
             self.abort()
             raise
+
+    @property
+    def types(self) -> dict:
+        """The message classes of this log's type store, by ROS 2 name (``pkg/msg/Name``)."""
+        return self._ts.types
+
+    @property
+    def ros1(self) -> bool:
+        """Whether the log is ROS 1 (field names such as CameraInfo's ``K`` differ)."""
+        return self._ros1
+
+    def header(self, stamp_ns: int, frame_id: str, topic: str | None = None):
+        """A std_msgs/Header stamped ``stamp_ns`` (integer nanoseconds) in ``frame_id``; ROS 1's
+        ``seq`` counts the messages of ``topic``."""
+        T = self._ts.types
+        stamp = T["builtin_interfaces/msg/Time"](
+            sec=int(stamp_ns // 1_000_000_000), nanosec=int(stamp_ns % 1_000_000_000)
+        )
+        if not self._ros1:
+            return T["std_msgs/msg/Header"](stamp=stamp, frame_id=frame_id)
+        seq = self._seq.get(topic, 0)
+        self._seq[topic] = seq + 1
+        return T["std_msgs/msg/Header"](seq=seq, stamp=stamp, frame_id=frame_id)
+
+    def write_message(self, topic: str, msgtype: str, log_time_ns: int, msg) -> None:
+        """One message of ``msgtype`` (ROS 2 name) on ``topic`` at ``log_time_ns``."""
+        with self._storage():
+            conn = self._conns.get((topic, msgtype))
+            if conn is None:
+                conn = self._conns[topic, msgtype] = self._writer.add_connection(topic, msgtype, typestore=self._ts)
+            ser = self._ts.serialize_ros1 if self._ros1 else self._ts.serialize_cdr
+            self._writer.write(conn, int(log_time_ns), ser(msg, msgtype))
+
+    def uint8_array(self, values, label: str):
+        """A std_msgs/UInt8MultiArray of ``values``, one dimension labelled ``label``."""
+        T = self._ts.types
+        codes = np.asarray(values, dtype=np.uint8)
+        dim = T["std_msgs/msg/MultiArrayDimension"](label=label, size=codes.size, stride=codes.size)
+        return T[SOURCE_TYPE](layout=T["std_msgs/msg/MultiArrayLayout"](dim=[dim], data_offset=0), data=codes)
 
     @contextlib.contextmanager
     def _storage(self):
@@ -167,48 +197,13 @@ class ScanWriter:
                 raise _storage_error(self.path, e) from e
             raise
 
-    def __enter__(self) -> ScanWriter:
+    def __enter__(self):
         return self
 
     def __exit__(self, exc_type, exc, tb) -> None:
         # Leaving without commit() (or by an exception) leaves nothing behind; after commit()
         # this has nothing left to do.
         self.abort()
-
-    def write(self, stamp_ns: int, log_time_ns: int, ranges: np.ndarray, source: np.ndarray) -> None:
-        """One scan: ``ranges`` (n_total,) float32 in slot order, ``source`` uint8 codes;
-        header stamp ``stamp_ns``, log time ``log_time_ns`` (nanoseconds)."""
-        T = self._ts.types
-        stamp = T["builtin_interfaces/msg/Time"](
-            sec=int(stamp_ns // 1_000_000_000), nanosec=int(stamp_ns % 1_000_000_000)
-        )
-        header = (
-            T["std_msgs/msg/Header"](seq=self.count, stamp=stamp, frame_id=self.frame_id)
-            if self._ros1
-            else T["std_msgs/msg/Header"](stamp=stamp, frame_id=self.frame_id)
-        )
-        r = np.asarray(ranges, dtype=np.float32)
-        codes = np.asarray(source, dtype=np.uint8)
-        inc = 2.0 * math.pi / r.size
-        scan = T[SCAN_TYPE](
-            header=header,
-            angle_min=0.0,
-            angle_max=inc * (r.size - 1),
-            angle_increment=inc,
-            time_increment=0.0,
-            scan_time=0.0,
-            range_min=self.range_min,
-            range_max=self.range_max,
-            ranges=r,
-            intensities=codes.astype(np.float32),
-        )
-        dim = T["std_msgs/msg/MultiArrayDimension"](label="slot", size=codes.size, stride=codes.size)
-        src = T[SOURCE_TYPE](layout=T["std_msgs/msg/MultiArrayLayout"](dim=[dim], data_offset=0), data=codes)
-        ser = self._ts.serialize_ros1 if self._ros1 else self._ts.serialize_cdr
-        with self._storage():
-            self._writer.write(self._scan_conn, int(log_time_ns), ser(scan, SCAN_TYPE))
-            self._writer.write(self._source_conn, int(log_time_ns), ser(src, SOURCE_TYPE))
-        self.count += 1
 
     def commit(self) -> Path:
         """Close the log and move it onto the output path: FileExistsError when something
@@ -229,8 +224,8 @@ class ScanWriter:
                     except FileExistsError:
                         if not self.overwrite:
                             raise FileExistsError(
-                                f"{self.path} appeared while this scan was written; it is kept: choose "
-                                "another --out or pass --overwrite"
+                                f"{self.path} appeared while this log was written; it is kept: choose "
+                                f"another {self.what} or pass --overwrite"
                             ) from None
                         self._replace(src)
         finally:
@@ -239,7 +234,7 @@ class ScanWriter:
 
     def _replace(self, src: Path) -> None:
         """Put ``src`` in place of the existing output (a log: :func:`check_replaceable`)."""
-        check_replaceable(self.path, self.overwrite, self.fmt)
+        check_replaceable(self.path, self.overwrite, self.fmt, self.what)
         old_is_dir = self.path.is_dir() and not self.path.is_symlink()
         if not old_is_dir and not src.is_dir():
             os.replace(src, self.path)
@@ -258,3 +253,56 @@ class ScanWriter:
             shutil.rmtree(self._tmpdir, ignore_errors=True)
             self._tmpdir = None
         self._lock.close()
+
+
+class ScanWriter(LogWriter):
+    """Writes the planner's scans to ``path`` in ``fmt`` (see the module docstring).
+
+    Args:
+        path: the output; must not exist unless ``overwrite``.
+        fmt: one of :data:`~hsr.io.bag.FORMATS`.
+        frame_id: the scan's frame (the robot base).
+        range_min, range_max: written into each LaserScan, metres.
+        scan_topic, source_topic: the two output topics.
+    """
+
+    def __init__(
+        self,
+        path: str | os.PathLike,
+        fmt: str,
+        frame_id: str = "base_link",
+        range_min: float = DEFAULT_PLANNER.range_min,
+        range_max: float = DEFAULT_PLANNER.range_max,
+        scan_topic: str = "/hsr/scan",
+        source_topic: str = "/hsr/scan_source",
+        overwrite: bool = False,
+    ) -> None:
+        super().__init__(path, fmt, overwrite)
+        self.frame_id = frame_id
+        self.range_min, self.range_max = float(range_min), float(range_max)
+        self.scan_topic, self.source_topic = scan_topic, source_topic
+        self.count = 0
+
+    def write(self, stamp_ns: int, log_time_ns: int, ranges: np.ndarray, source: np.ndarray) -> None:
+        """One scan: ``ranges`` (n_total,) float32 in slot order, ``source`` uint8 codes;
+        header stamp ``stamp_ns``, log time ``log_time_ns`` (nanoseconds)."""
+        T = self._ts.types
+        header = self.header(stamp_ns, self.frame_id, self.scan_topic)
+        r = np.asarray(ranges, dtype=np.float32)
+        codes = np.asarray(source, dtype=np.uint8)
+        inc = 2.0 * math.pi / r.size
+        scan = T[SCAN_TYPE](
+            header=header,
+            angle_min=0.0,
+            angle_max=inc * (r.size - 1),
+            angle_increment=inc,
+            time_increment=0.0,
+            scan_time=0.0,
+            range_min=self.range_min,
+            range_max=self.range_max,
+            ranges=r,
+            intensities=codes.astype(np.float32),
+        )
+        self.write_message(self.scan_topic, SCAN_TYPE, log_time_ns, scan)
+        self.write_message(self.source_topic, SOURCE_TYPE, log_time_ns, self.uint8_array(codes, "slot"))
+        self.count += 1
