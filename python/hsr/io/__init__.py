@@ -15,7 +15,8 @@ files with ``rosbags``, giving numpy; writes the planner's scan back as LaserSca
             ranges, source = pipe.step_depth(f.depth, f.intrinsics, *motion, depth_scale=f.depth_scale)
             prev = f.stamp
 
-``hsr scan`` (:func:`hsr.io.scan.convert`) does all of it from the command line. See docs/io.md.
+``hsr scan`` (:func:`hsr.io.scan.convert`) does all of it from the command line; ``hsr sim-bag``
+(:func:`hsr.io.simbag.write_sim_bag`) writes a simulated run as such a log. See docs/io.md.
 """
 
 from hsr.io.bag import FORMATS, Bag, BagError, Message, bag_format
@@ -40,8 +41,9 @@ from hsr.io.frames import (
     laser_scans,
     static_transforms,
 )
-from hsr.io.scan import ScanConfig, ScanReport, convert
-from hsr.io.write import ScanWriter, output_format
+from hsr.io.scan import Agreement, GoalTrack, ScanConfig, ScanReport, convert
+from hsr.io.simbag import SimBag, write_sim_bag
+from hsr.io.write import LogWriter, ScanWriter, output_format
 
 __all__ = [
     "FORMATS",
@@ -69,6 +71,11 @@ __all__ = [
     "ScanConfig",
     "ScanReport",
     "convert",
+    "Agreement",
+    "GoalTrack",
+    "SimBag",
+    "write_sim_bag",
+    "LogWriter",
     "ScanWriter",
     "output_format",
 ]
