@@ -1022,9 +1022,7 @@ def test_same_depth_topic_twice_is_named(tmp_path, capsys):
     rc, err = _run(
         capsys, src, "--out", tmp_path / "o.bag", "--depth-topic", L.DEPTH_TOPIC, "--depth-topic", L.DEPTH_TOPIC
     )
-    assert (
-        rc == 2 and err == f"hsr scan: depth topic {L.DEPTH_TOPIC} given twice: each camera needs its own topic"
-    )
+    assert rc == 2 and err == f"hsr scan: depth topic {L.DEPTH_TOPIC} given twice: each camera needs its own topic"
 
 
 def test_default_info_topic_of_a_name_without_namespace():
@@ -1083,3 +1081,183 @@ def test_an_input_suffix_in_capitals_is_named(tmp_path, one_camera, fmt, name, l
         hsr_io.bag_format(src)
     with pytest.raises(hsr_io.BagError, match=f"rename it to {lower} "):
         convert(src, tmp_path / f"out{SUFFIX[fmt]}", ScanConfig(depth_topics=(DEPTH,), odom_topic="/odom"))
+
+
+# ------------------------------------------------------------------ hsr scan --policy: actions and agreement
+
+GOAL = (1.5, 1.0)  #: in the odometry frame, which is the world frame in io_logs' logs
+
+
+def _reference_actions(sim, ranges):
+    """The laser policy's action per frame, worked out without hsr.io: on the reference scan
+    (hsr.Pipeline on the simulator's arrays), and on the true laser at its beams k * 15 degrees
+    (every 15th of the 360, read as the planner reads a laser: no return 3.5 m, clamped into
+    [0.12, 3.5]), the goal's distance and heading from the true pose."""
+    from hsr import Planner
+    from hsr.observation import goal_geometry
+
+    planner = Planner.load("laser")
+    cam, las = [], []
+    for t, r, lz in zip(sim["times"], ranges, sim["lasers"]):
+        d, h = goal_geometry(L.pose_at(t), GOAL)
+        cam.append(planner.act(r, d, h).index)
+        laser24 = np.clip(np.where(np.isfinite(lz[::15]), lz[::15], 3.5), 0.12, 3.5)
+        las.append(planner.act(laser24, d, h).index)
+    return np.array(cam), np.array(las)
+
+
+def test_scan_policy_acts_on_each_scan_and_on_the_laser(tmp_path, capsys, one_camera):
+    from hsr.sim.robot import ACTIONS
+
+    cams, sim = one_camera
+    src = L.write_log(tmp_path / "in.bag", "ros1", cams, sim)
+    out, js = tmp_path / "out.bag", tmp_path / "r.json"
+    argv = ["--depth-topic", DEPTH, "--odom-topic", "/odom", "--laser-topic", "/scan", "--policy", "laser"]
+    rc = main(["scan", str(src), "--out", str(out), *argv, "--goal", "1.5,1", "--json", str(js), "--quiet"])
+    text = capsys.readouterr().out
+    assert rc == 0, text
+    _, ref = _reference_depth(cams)
+    cam, las = _reference_actions(sim, [r for r, _ in ref])
+    assert len(set(zip(cam, las))) > 1 and (cam != las).any() and (cam == las).any()  # both cases occur
+    import json
+
+    a = json.loads(js.read_text())["agreement"]
+    assert a["per_scan"]["camera"] == cam.tolist() and a["per_scan"]["laser"] == las.tolist()
+    assert a["compared"] == a["actions"] == 12 and a["stops"] == {} and a["no_goal"] == 0
+    assert a["agreement"] == pytest.approx(np.mean(cam == las))
+    assert a["within_one"] == pytest.approx(np.mean(np.abs(cam - las) <= 1))
+    want = np.zeros((5, 5), int)
+    np.add.at(want, (cam, las), 1)
+    assert a["confusion"] == want.tolist()
+    assert [(d["camera"], d["laser"]) for d in a["disagreements"]] == [(c, b) for c, b in zip(cam, las) if c != b]
+    assert f"action agreement vs /scan: {100 * np.mean(cam == las):.1f} %" in text
+    # the log: a command per scan, the two actions of each disagreeing scan at its log time
+    scan_log = dict(zip(_read_scans(out)[1].tolist(), range(12)))
+    with Bag(out) as bag:
+        cmds = [m for m in bag.messages(["/hsr/cmd_vel"])]
+        dis = [m for m in bag.messages(["/hsr/disagreement"])]
+    assert [m.msg.twist.angular.z for m in cmds] == pytest.approx([ACTIONS[c] for c in cam])
+    assert all(m.msg.twist.linear.x == pytest.approx(0.15) for m in cmds)
+    assert [(scan_log[m.log_time_ns], *m.msg.data.tolist()) for m in dis] == [
+        (k, c, b) for k, (c, b) in enumerate(zip(cam, las)) if c != b
+    ]
+
+
+def test_scan_policy_goal_topic_takes_the_newest_goal_at_or_before_each_scan(tmp_path, one_camera):
+    """Goals on a PoseStamped topic: none before the first frame's stamp + 0.5 s (those scans
+    get no action), then two goals; each scan acts toward the newest stamped at or before it."""
+    from hsr import Planner
+    from hsr.observation import goal_geometry
+
+    cams, sim = one_camera
+    goals = [(L.T0 + 0.5, (1.5, 1.0)), (L.T0 + 1.2, (-1.0, 2.0))]
+
+    def extra(log):
+        T = log.T
+        for t, (x, y) in goals:
+            pose = T["geometry_msgs/msg/Pose"](
+                position=T["geometry_msgs/msg/Point"](x=x, y=y, z=0.0),
+                orientation=T["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0),
+            )
+            msg = T["geometry_msgs/msg/PoseStamped"](header=log.header(t, "odom"), pose=pose)
+            log.write("/goal", "geometry_msgs/msg/PoseStamped", t, msg)
+
+    log = L._Log(tmp_path / "goals", "ros2-sqlite3")
+    extra(log)
+    log.close()
+    # the camera's log and the goals' in one: io_logs writes one log per call
+    src = L.write_log(tmp_path / "cam", "ros2-sqlite3", cams, sim)
+    merged = _merge_logs([tmp_path / "goals", src], tmp_path / "both")
+    report = convert(
+        merged,
+        tmp_path / "out",
+        ScanConfig(depth_topics=(DEPTH,), odom_topic="/odom", policy="laser", goal_topic="/goal"),
+    )
+    a = report.agreement
+    _, ref = _reference_depth(cams)
+    planner = Planner.load("laser")
+    want = []
+    for t, (r, _) in zip(sim["times"], ref):
+        g = [xy for s, xy in goals if s <= t + 1e-9]
+        if g:
+            want.append((t, planner.act(r, *goal_geometry(L.pose_at(t), g[-1])).index))
+    assert a["no_goal"] == 12 - len(want) == 3
+    assert a["per_scan"]["stamp"] == pytest.approx([t for t, _ in want])
+    assert a["per_scan"]["camera"] == [c for _, c in want]
+    assert a["compared"] == 0 and a["agreement"] is None  # no laser topic given
+
+
+def _merge_logs(sources, out):
+    """One ROS 2 log of every message of the ROS 2 logs ``sources`` (rosbags' own reader and
+    writer)."""
+    from rosbags.highlevel import AnyReader
+    from rosbags.rosbag2 import Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    ts = get_typestore(Stores.LATEST)
+    with AnyReader([Path(s) for s in sources], default_typestore=ts) as r, Writer(out, version=9) as w:
+        conns = {}
+        for c, t, raw in r.messages():
+            key = (c.topic, c.msgtype)
+            if key not in conns:
+                conns[key] = w.add_connection(c.topic, c.msgtype, typestore=ts)
+            w.write(conns[key], t, ts.serialize_cdr(r.deserialize(raw, c.msgtype), c.msgtype))
+    return out
+
+
+def test_scan_policy_bad_input_is_one_line(tmp_path, capsys, one_camera):
+    from hsr.observation import OBSERVATION_LAYOUT
+    from hsr.rl import DDQNAgent, DDQNConfig, save_policy
+
+    cams, sim = one_camera
+    src = L.write_log(tmp_path / "in.bag", "ros1", cams, sim)
+    no_odom = L.write_log(tmp_path / "still.bag", "ros1", cams, sim, odom=False)
+    wide = save_policy(tmp_path / "wide.pt", DDQNAgent(30, 5, DDQNConfig(hidden=(8,))), OBSERVATION_LAYOUT, {})
+    base = ["--out", tmp_path / "o.bag", "--depth-topic", DEPTH]
+    odom = ["--odom-topic", "/odom"]
+    cases = [
+        ([src, *base, *odom, "--policy", "lidar", "--goal", "1,1"], "policy 'lidar' is neither a file nor a shipped"),
+        ([src, *base, *odom, "--policy", wide, "--goal", "1,1"], "takes observations of size 30"),
+        (
+            [src, *base, *odom, "--policy", "laser", "--goal", "1,1", "--layout", "paper"],
+            "policy: slots: the scan's slot",
+        ),
+        ([src, *base, "--policy", "laser", "--goal", "1,1"], "goal: the goal is in the odometry frame"),
+        ([no_odom, *base, *odom, "--policy", "laser", "--goal", "1,1"], "odometry topic /odom: no such topic"),
+        ([src, *base, *odom, "--policy", "laser"], "policy: the planner needs a goal"),
+        ([src, *base, *odom, "--goal", "1,1"], "goal: a goal is for the planner"),
+        ([src, *base, *odom, "--policy", "laser", "--goal-topic", "/odom"], "goal topic /odom: has type"),
+    ]
+    for argv, text in cases:
+        rc, err = _run(capsys, *argv)
+        assert rc == 2 and len(err.splitlines()) == 1 and text in err, (argv, err)
+    assert _leftovers(tmp_path, {"in.bag", "still.bag", "wide.pt"}) == []
+    for goal in ("nan,1", "1", "1,inf"):  # argparse refuses it: exit 2 naming --goal
+        with pytest.raises(SystemExit) as e:
+            main(["scan", str(src), *map(str, base), *odom, "--policy", "laser", "--goal", goal])
+        assert e.value.code == 2 and "--goal" in capsys.readouterr().err
+    with pytest.raises(ValueError, match="goal must be two finite numbers"):
+        ScanConfig(depth_topics=(DEPTH,), odom_topic="/odom", policy="laser", goal=(math.nan, 1.0))
+    # the paper's reading on purpose: --no-slot-check runs it, and says so
+    rc = main(
+        ["scan", str(src), *map(str, base), *odom, "--policy", "laser", "--goal", "1,1"]
+        + ["--layout", "paper", "--no-slot-check", "--quiet"]
+    )
+    out = capsys.readouterr().out
+    assert rc == 0 and "note: policy: the scan's slot" in out, out
+
+
+def test_scan_policy_is_recorded(tmp_path, capsys, one_camera):
+    cams, sim = one_camera
+    src = L.write_log(tmp_path / "in.bag", "ros1", cams, sim)
+    argv = [src, "--out", tmp_path / "o.bag", "--depth-topic", DEPTH, "--odom-topic", "/odom"]
+    argv += ["--laser-topic", "/scan", "--policy", "laser", "--goal", "1.5,1", "--rrd", tmp_path / "run.rrd"]
+    rc, err = _run(capsys, *argv)
+    assert rc == 0, err
+    rows, _ = _rrd(tmp_path / "run.rrd")
+    _, ref = _reference_depth(cams)
+    cam, las = _reference_actions(sim, [r for r, _ in ref])
+    assert [r["Scalars:scalars"][0] for _, r in rows["/rl/action"]] == cam.tolist()
+    assert [r["Scalars:scalars"][0] for _, r in rows["/rl/action_laser"]] == las.tolist()
+    differ = [k + 1 for k in range(12) if cam[k] != las[k]]
+    assert [s for s, _ in rows["/rl/disagreement"]] == differ
