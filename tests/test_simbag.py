@@ -11,6 +11,7 @@ goal's distance and heading from the odometry pose against the environment's.
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -309,3 +310,31 @@ def test_a_log_of_a_collision_ends_there(tmp_path):
     assert b.ended == "collision" and b.steps < 300
     with Bag(b.path) as bag:
         assert bag.count("/odom") == b.steps + 1
+
+
+ROOT = Path(__file__).resolve().parents[1]
+RESULTS = ROOT / "docs" / "results" / "action_agreement"
+
+
+@pytest.mark.parametrize("folder", [RESULTS, RESULTS / "ideal"])
+def test_the_committed_agreement_tables_are_the_tools_and_add_up(folder):
+    """docs/io.md and the result folder show the table tools/action_agreement.py renders from
+    the committed JSON; each pooled figure is the per-log figures weighted by their counts."""
+    import json
+    import runpy
+
+    results = json.loads((folder / "action_agreement.json").read_text())
+    tool = runpy.run_path(str(ROOT / "tools" / "action_agreement.py"))
+    table = tool["table"](results)
+    assert table in (folder / "action_agreement.md").read_text()
+    assert table in (ROOT / "docs" / "io.md").read_text()
+    for sensor in results["sensors"]:
+        runs = [r for r in results["runs"] if r["sensor"] == sensor]
+        for setup in ("paper", "recommended"):
+            n = sum(r[setup]["compared"] for r in runs)
+            agree = sum(r[setup]["agreement"] * r[setup]["compared"] for r in runs) / n
+            p = results["pooled"][sensor][setup]
+            assert p["compared"] == n and p["agreement"] == pytest.approx(agree)
+            full = [r for r in runs if r["steps"] == results["steps"]]
+            assert full and all(r["frames"] >= 300 for r in full)  # logs of 300 frames and more
+            assert results["pooled_full"][sensor][setup]["compared"] == sum(r[setup]["compared"] for r in full)

@@ -199,7 +199,9 @@ class ScanConfig:
         if has_goal and self.policy is None:
             raise ValueError("goal: a goal is for the planner; give the policy too")
         if has_goal and self.odom_topic is None:
-            raise ValueError("goal: the goal is in the odometry frame, so the planner needs odometry (give odom_topic)")
+            raise ValueError(
+                "goal: the goal is in the odometry frame, so the planner needs odometry (odom_topic, --odom-topic)"
+            )
 
     @property
     def n_cameras(self) -> int:

@@ -379,8 +379,9 @@ def write_sim_bag(
             msg = _Messages(writer)
             writer.write_message("/tf_static", TF, T0_NS, msg.tf(T0_NS, _static_transforms(env)))
             # Messages wait here until no later one can be stamped before them (a rig frame's
-            # stamp is known once the synchronizer's set names it); each item is (stamp in ns,
-            # a callable, order of arrival, topic, type, builder of the message).
+            # stamp is known once the synchronizer's set names it), then go out in stamp order;
+            # each item: (its stamp in ns, as a callable), order of arrival, topic, type, and
+            # the builder of the message from its stamp.
             pending: list = []
             known: dict[tuple[int, int], float] = {}  # rig: (camera, frame index) -> stamp, s
             run = {"order": 0, "images": 0, "sets_skipped": 0}
