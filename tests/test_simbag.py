@@ -251,6 +251,7 @@ def test_cli_writes_the_log_and_the_scan_command_it_prints_runs(tmp_path, capsys
     rc, text, err = _cli(capsys, "--out", out, "--steps", 6, "--sensor", "camera180", "--json", tmp_path / "r.json")
     assert rc == 0, err
     line = next(x for x in text.splitlines() if x.startswith("the simulator's chain in hsr scan: "))
+    assert "note: 16UC1 has no too-close value" in text  # the default encoding of the realistic camera
     import json
     import shlex
 
@@ -338,3 +339,26 @@ def test_the_committed_agreement_tables_are_the_tools_and_add_up(folder):
             full = [r for r in runs if r["steps"] == results["steps"]]
             assert full and all(r["frames"] >= 300 for r in full)  # logs of 300 frames and more
             assert results["pooled_full"][sensor][setup]["compared"] == sum(r[setup]["compared"] for r in full)
+
+
+def test_a_held_output_fails_at_once_naming_the_holder(tmp_path):
+    """--out is locked like every output of the CLI: a second writer (here another process,
+    while this one holds the lock) fails at the start with one line, and writes nothing."""
+    import os
+    import subprocess
+    import sys
+
+    from hsr._io import output_lock
+
+    out = tmp_path / "run.bag"
+    with output_lock(out, "--out"):
+        r = subprocess.run(
+            [sys.executable, "-m", "hsr.cli", "sim-bag", "--out", str(out), "--steps", "100000", "--quiet"],
+            capture_output=True,
+            text=True,
+            timeout=120,
+            env={**os.environ, "PYTHONPATH": str(ROOT / "python")},
+        )
+    err = [x for x in r.stderr.splitlines() if x.startswith("hsr sim-bag:")]
+    assert r.returncode == 2 and len(err) == 1 and f"in use by process {os.getpid()}" in err[0], r.stderr
+    assert not out.exists() and not list(tmp_path.glob(".run.bag*"))

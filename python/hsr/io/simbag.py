@@ -620,6 +620,11 @@ def cmd_sim_bag(args: argparse.Namespace) -> int:
         f"topic(s) -> {bag.path} ({bag.format})"
     )
     print(f"the simulator's chain in hsr scan: {bag.scan_command()}")
+    if bag.encoding == "16UC1" and bag.too_close:
+        print(
+            "note: 16UC1 has no too-close value: too-close pixels are written 0 (no return), so hsr scan reads "
+            "no return where the simulator reads too close (--encoding 32FC1 keeps it)"
+        )
     if args.json:
         atomic_write(args.json, lambda tmp: Path(tmp).write_text(json.dumps(bag.to_dict(), indent=2)))
     return 0
