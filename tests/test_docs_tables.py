@@ -131,3 +131,34 @@ def test_results_stats_pair_prints_a_minus_b_of_the_named_cells(tmp_path, capsys
         tool["main"](["--pair", f"{path}:transfer:camera90:camera180", f"{path}:transfer:camera90:camera90"])
     assert e.value.code == 2
     assert "no transfer cell for the camera90 policy on camera180" in capsys.readouterr().err
+
+
+def readme_results_rows() -> list[str]:
+    """README.md's results table, row by row, from docs/results/table3.csv (the source it quotes):
+    the own policy's median (ours / the paper's), its IQM with the seed-level 95 % interval, and
+    the camera90 policy loaded (ours / the paper's), in percent."""
+    import csv
+
+    def pct(x: str) -> str:
+        return f"{100 * float(x):.0f}" if x else "–"
+
+    rows = []
+    for r in csv.DictReader((ROOT / "docs/results/table3.csv").open()):
+        iqm = f"{100 * float(r['own_5min_iqm']):.1f} [{100 * float(r['own_5min_seed_ci_low']):.1f}, {100 * float(r['own_5min_seed_ci_high']):.1f}]"
+        own = f"{pct(r['own_5min_median'])} / {pct(r['paper_own_5min_median'])}"
+        load = (
+            "(own)"
+            if r["sensor"] == "camera90"
+            else f"{pct(r['load90_5min_median'])} / {pct(r['paper_load90_5min_median'])}"
+        )
+        rows.append(f"| {r['sensor']} | {own} | {iqm} | {load} |")
+    return rows
+
+
+def test_readme_quotes_table3_and_stays_short():
+    text = (ROOT / "README.md").read_text()
+    rows = readme_results_rows()
+    assert len(rows) == 6
+    for row in rows:
+        assert row in text, f"README.md's results table is stale against docs/results/table3.csv: {row}"
+    assert len(text.splitlines()) <= 150, "README.md is for a newcomer: at most 150 lines"

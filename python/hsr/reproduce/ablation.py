@@ -526,7 +526,7 @@ def _versus_md(rows: list[dict], key: str) -> str:
         (
             f"Each configuration minus `{baseline.name}` ({what}), "
             "on the same camera and the same evaluation episodes, paired training seed by training seed "
-            "and repeat by repeat: IQM difference [repeat-level 95 % CI] [seed-level 95 % CI], points "
+            "and repeat by repeat: IQM difference [repeat-level 95 % CI] · [seed-level 95 % CI], points "
             "(ᵗ = the t interval over the seeds, wider than the two-stage bootstrap); ✓ = established "
             "after Holm's correction over this file's comparisons (`families.md`). own: the "
             "camera's own policy (Test 1); laser / camera360: that policy loaded on the camera, each trained "
@@ -547,7 +547,7 @@ def _versus_md(rows: list[dict], key: str) -> str:
                 cells.append("–")
                 continue
             mark = " ✓" if (r.get("holm") or {}).get("established") else ""
-            cells.append(f"{_num(r['diff'], 100, '{:+.1f}')} {_diff_ci(r['ci'])} {_seed_ci(r, signed=True)}{mark}")
+            cells.append(f"{_num(r['diff'], 100, '{:+.1f}')} {_diff_ci(r['ci'])} · {_seed_ci(r, signed=True)}{mark}")
         lines.append(f"| {cell} | {s} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 
@@ -559,9 +559,9 @@ def _learning_md(learning: list[dict], target: float) -> str:
         (
             f"Steps to {100 * target:.0f} % success during training: the mean over the seeds that reached it "
             "[95 % CI over seeds], and how many did. Test 1: the camera's own policy, IQM over seed × repeat "
-            "runs [repeat-level 95 % CI] [seed-level 95 % CI]. Reuse: the laser / camera360 policy on the "
+            "runs [repeat-level 95 % CI] · [seed-level 95 % CI]. Reuse: the laser / camera360 policy on the "
             "camera minus the own policy, paired on the evaluation seeds, IQM difference [repeat-level] "
-            "[seed-level 95 % CI], points (ᵗ = the t interval over the seeds; docs/reproduce.md)."
+            "· [seed-level 95 % CI], points (ᵗ = the t interval over the seeds; docs/reproduce.md)."
         ),
         "",
         (
@@ -578,12 +578,12 @@ def _learning_md(learning: list[dict], target: float) -> str:
             else f"{sp['mean']:,.0f}" + (f" [{sp['ci'][0]:,.0f}, {sp['ci'][1]:,.0f}]" if sp["ci"] else "")
         )
         own = e.get("own")
-        ownt = "–" if not own else f"{_num(own['iqm'], 100, '{:.0f}')}{_ci(own['ci'])} {_seed_ci(own)}"
+        ownt = "–" if not own else f"{_num(own['iqm'], 100, '{:.0f}')}{_ci(own['ci'])} · {_seed_ci(own)}"
         reuse = []
         for ps in REUSED:
             d = (e.get("reuse") or {}).get(ps)
             reuse.append(
-                "–" if not d else f"{_num(d['diff'], 100, '{:+.0f}')} {_diff_ci(d['ci'])} {_seed_ci(d, signed=True)}"
+                "–" if not d else f"{_num(d['diff'], 100, '{:+.0f}')} {_diff_ci(d['ci'])} · {_seed_ci(d, signed=True)}"
             )
         shared = e.get("shared_with") or []
         cell = e["cell"] + (f" (one training for {1 + len(shared)} cells)" if shared else "")
