@@ -397,3 +397,26 @@ def test_example_main_and_its_stops(capsys):
     assert last.stop == "stale_scan" and robot.now == pytest.approx(0.8)  # 2 frames, then 0.2 ... 0.6 s old
     with pytest.raises(ValueError, match="slots: the scan's slot 0 is at 12.16 deg"):
         ex.drive(hsr.Planner.load("laser"), robot, hsr.Pipeline.camera(90, layout="paper"), 1)
+
+
+def test_training_records_the_contract_in_the_policy_meta(tmp_path):
+    """Training writes what a planner needs into the policy's meta (the values the environment
+    used), and the planner reads them from there."""
+    from hsr.rl import DDQNConfig, train
+    from hsr.rl.policy import load_policy_file
+    from hsr.sim import NavEnv, NavEnvConfig
+
+    cfg = DDQNConfig(hidden=(16, 16), learning_starts=50, batch_size=8, buffer_size=500, eps_decay_steps=100)
+    train(lambda: NavEnv(NavEnvConfig(sensor="laser")), 120, tmp_path / "run", cfg, progress=False)
+    meta = load_policy_file(tmp_path / "run" / "policy.pt")["meta"]
+    env = NavEnv(NavEnvConfig(sensor="laser"))
+    try:
+        assert meta["goal_distance_scale"] == pytest.approx(env.world.diagonal)
+        assert meta["control_period"] == pytest.approx(env.config.robot.dt)
+        assert meta["goal_radius"] == pytest.approx(env.config.goal_radius)
+        assert tuple(meta["angular_velocities"]) == tuple(env.robot.angular_velocities)
+        assert len(meta["slot_angles"]) == 24
+    finally:
+        env.close()
+    planner = Planner.load(tmp_path / "run" / "policy.pt")
+    assert planner.contract.goal_distance_scale == pytest.approx(meta["goal_distance_scale"])

@@ -266,6 +266,17 @@ def _remove_stale_temporaries(out: Path) -> None:
             tmp.unlink(missing_ok=True)
 
 
+def _contract_fields(env) -> dict:
+    """What a planner needs to act as the policy was trained (:class:`hsr.PolicyContract`: the
+    scales, velocities, control period, goal radius, slot angles), recorded in the policy's meta;
+    nothing for an environment that is not a NavEnv."""
+    if not hasattr(getattr(env, "unwrapped", env), "goal_distance_scale"):
+        return {}
+    from hsr.planner import PolicyContract
+
+    return PolicyContract.from_env(env).to_dict()
+
+
 def _check_resume(out: Path, blob: dict | None, config: DDQNConfig | None, meta: dict) -> None:
     """Refuse to resume a run into something else: a missing checkpoint beside metrics, a
     different config field or run description (named)."""
@@ -394,6 +405,7 @@ def train(
     if selection is not None:
         _write_csv(out / SELECTION_NAME, SELECTION_FIELDS, selection.history)
     meta.update(obs_dim=obs_dim, observation_layout=layout)
+    meta.update({k: v for k, v in _contract_fields(env0).items() if k not in meta})
 
     bar = None
     if progress:
