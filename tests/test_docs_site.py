@@ -5,6 +5,7 @@ the site's navigation, and the ``#:`` comment extension reads what it claims to.
 from __future__ import annotations
 
 import importlib
+import re
 import sys
 from pathlib import Path
 
@@ -17,7 +18,7 @@ griffe = pytest.importorskip("griffe", reason="the docs extra (make install) bri
 import griffe_comments  # noqa: E402
 
 #: The modules whose public names the site documents (docs/api/).
-DOCUMENTED = ("hsr", "hsr.io", "hsr.sim", "hsr.rl")
+DOCUMENTED = ("hsr", "hsr.io", "hsr.sim", "hsr.rl", "hsr.stats")
 
 
 def test_comment_docstring_reads_the_lines_right_above():
@@ -77,3 +78,26 @@ def test_every_chapter_is_in_the_navigation():
     assert chapters <= in_nav, f"chapters missing from mkdocs.yml's nav: {sorted(chapters - in_nav)}"
     for page in in_nav:
         assert (ROOT / "docs" / page).is_file(), page
+
+
+#: A comment or docstring that tells history: an issue number or a calendar date.
+HISTORY = re.compile(r"\b[Ii]ssues? #?\d+\b|\b20\d\d-[01]\d-[0-3]\d\b")
+
+
+def test_history_marks():
+    assert HISTORY.search("the fix of issue 12") and HISTORY.search("before 2026-12-18")
+    assert not HISTORY.search("issue_count = 12") and not HISTORY.search("version 2026.1")
+
+
+def test_the_code_says_what_and_why_not_history():
+    """Comments and docstrings in python/, cpp/ and tools/ cite no issue number and no date:
+    history belongs in git, the method in docs/."""
+    found = []
+    for folder in ("python", "cpp", "tools"):
+        for path in sorted((ROOT / folder).rglob("*")):
+            if path.suffix not in {".py", ".pyi", ".cpp", ".hpp", ".h", ".txt", ".cmake"} or not path.is_file():
+                continue
+            for n, line in enumerate(path.read_text(errors="replace").splitlines(), 1):
+                if HISTORY.search(line):
+                    found.append(f"{path.relative_to(ROOT)}:{n}: {line.strip()}")
+    assert not found, "\n".join(found)

@@ -1,8 +1,8 @@
 // libFuzzer target: Layout (paper, aligned) and every Estimator method: random step /
 // reset sequences with any ranges and motions, and any config; for method "map" also
 // observe() with any beams between the steps.
-// Motions of any size reach the core (issue 16: the paper estimator used to segfault beyond
-// about 1e154, when d*d overflowed and NaN was cast to an index).
+// Motions of any size reach the core: beyond about 1e154, d*d overflows, and a NaN cast to
+// an index would be out of bounds.
 //
 // Speed: building an estimator fills its SlotLookup (4096 angle bins, each against every
 // unknown slot), which under the sanitizers and libFuzzer's comparison tracing took most of

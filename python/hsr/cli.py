@@ -651,7 +651,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
 
 
 def _reproduce_ablation(args: argparse.Namespace, protocol) -> int:
-    """``hsr reproduce --ablation``: issue 12's study on ``protocol``'s budget."""
+    """``hsr reproduce --ablation``: the ablation study (hsr.reproduce.ablation) on ``protocol``'s budget."""
     import types
 
     from hsr.reproduce.ablation import PARTS, Ablation, ablation_plan, reproduce_ablation
@@ -847,7 +847,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument(
         "--ablation",
         action="store_true",
-        help="issue 12's ablation instead (estimators, layout, aperture, unseen beams; "
+        help="the ablation instead (estimators, layout, aperture, unseen beams; "
         "hsr.reproduce.ablation); --sensors, --seeds, --steps, --repeats set its budget",
     )
     r.add_argument(

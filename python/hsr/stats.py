@@ -43,6 +43,24 @@ from collections.abc import Sequence
 
 import numpy as np
 
+__all__ = [
+    "CONFIDENCE",
+    "N_RESAMPLES",
+    "BOOTSTRAP_SEED",
+    "ALPHA",
+    "STATISTICS",
+    "success_rate",
+    "iqm",
+    "stratified_ci",
+    "summary",
+    "paired_difference",
+    "wilson_ci",
+    "bootstrap_p",
+    "seed_level_ci",
+    "paired_seed_level",
+    "holm",
+]
+
 #: Confidence level of every interval.
 CONFIDENCE = 0.95
 #: Bootstrap resamples (rliable's default is 2,000; 10,000 makes the bounds stable to ~0.1 pt).
