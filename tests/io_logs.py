@@ -5,7 +5,9 @@ camera frame, the noise-free depth images of hsr.sim's cameras, the true laser (
 the exact numpy geometry, ``World.ray_distances``) and the true poses; :func:`write_log`
 writes them as a log of any format: depth (16UC1 or 32FC1) with CameraInfo, or PointCloud2,
 plus Odometry at 4x the frame rate, the LaserScan and /tf_static (base_link -> <cam>_link ->
-<cam>_optical_frame). Nothing here uses hsr.io.
+<cam>_optical_frame). Of hsr.io only :mod:`hsr.io.messages` is used, for the depth image,
+CameraInfo and transform messages (their ROS layouts are checked against hand-written values
+in tests/test_io.py); the rest is written with rosbags here.
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from hsr.io.messages import camera_info_message, image_message, tf_message
 
 T0 = 100.0  #: first frame stamp, seconds
 DT = 0.2  #: frame period
@@ -145,38 +148,10 @@ class _Log:
     # messages
 
     def image(self, t, frame, depth_m, encoding):
-        h, w = depth_m.shape
-        if encoding == "16UC1":
-            d = np.where(np.isfinite(depth_m), np.round(depth_m * 1000.0), 0).astype("<u2")
-        else:
-            d = np.asarray(depth_m).astype("<f4")  # NaN, +-inf as given
-        return self.T["sensor_msgs/msg/Image"](
-            header=self.header(t, frame),
-            height=h,
-            width=w,
-            encoding=encoding,
-            is_bigendian=0,
-            step=w * d.itemsize,
-            data=np.frombuffer(d.tobytes(), np.uint8),
-        )
+        return image_message(self.T, self.header(t, frame), depth_m, encoding)
 
     def info(self, t, frame, sub):
-        T = self.T
-        k = np.array([sub.fx, 0, sub.cx, 0, sub.fy, sub.cy, 0, 0, 1], float)
-        pm = np.array([sub.fx, 0, sub.cx, 0, 0, sub.fy, sub.cy, 0, 0, 0, 1, 0], float)
-        roi = T["sensor_msgs/msg/RegionOfInterest"](x_offset=0, y_offset=0, height=0, width=0, do_rectify=False)
-        names = ("D", "K", "R", "P") if self.ros1 else ("d", "k", "r", "p")
-        vals = (np.zeros(5), k, np.eye(3).ravel(), pm)
-        return T["sensor_msgs/msg/CameraInfo"](
-            header=self.header(t, frame),
-            height=sub.height,
-            width=sub.width,
-            distortion_model="plumb_bob",
-            binning_x=0,
-            binning_y=0,
-            roi=roi,
-            **dict(zip(names, vals)),
-        )
+        return camera_info_message(self.T, self.header(t, frame), sub, self.ros1)
 
     def cloud(self, t, frame, pts):
         """PointCloud2 with x, y, z float32 at 0, 4, 8, padding, an rgb uint32 at 16."""
@@ -244,37 +219,7 @@ class _Log:
         )
 
     def tf(self, t, pairs):
-        T = self.T
-        out = []
-        for parent, child, m in pairs:
-            q = _quat(m[:3, :3])
-            tr = T["geometry_msgs/msg/Transform"](
-                translation=T["geometry_msgs/msg/Vector3"](x=m[0, 3], y=m[1, 3], z=m[2, 3]),
-                rotation=T["geometry_msgs/msg/Quaternion"](x=q[0], y=q[1], z=q[2], w=q[3]),
-            )
-            out.append(
-                T["geometry_msgs/msg/TransformStamped"](
-                    header=self.header(t, parent), child_frame_id=child, transform=tr
-                )
-            )
-        return T["tf2_msgs/msg/TFMessage"](transforms=out)
-
-
-def _quat(r: np.ndarray):
-    """Rotation matrix -> (x, y, z, w) (Shepperd's method)."""
-    tr = np.trace(r)
-    if tr > 0:
-        s = math.sqrt(tr + 1.0) * 2
-        return ((r[2, 1] - r[1, 2]) / s, (r[0, 2] - r[2, 0]) / s, (r[1, 0] - r[0, 1]) / s, 0.25 * s)
-    i = int(np.argmax(np.diag(r)))
-    j, k = (i + 1) % 3, (i + 2) % 3
-    s = math.sqrt(1.0 + r[i, i] - r[j, j] - r[k, k]) * 2
-    q = [0.0, 0.0, 0.0, 0.0]
-    q[i] = 0.25 * s
-    q[j] = (r[j, i] + r[i, j]) / s
-    q[k] = (r[k, i] + r[i, k]) / s
-    q[3] = (r[k, j] - r[j, k]) / s
-    return tuple(q)
+        return tf_message(self.T, pairs, lambda parent: self.header(t, parent))
 
 
 def optical_pose(cam: Camera, sub) -> np.ndarray:
@@ -354,6 +299,21 @@ def write_log(
                 log.cloud(t, f"{cam.name}_link", np.concatenate(pts)),
             )
     return log.close()
+
+
+def read_scans(path) -> tuple[np.ndarray, np.ndarray, list[str]]:
+    """ranges, sources and frame ids of the /hsr/scan messages of ``hsr scan``'s output, read
+    with rosbags."""
+    from rosbags.highlevel import AnyReader
+
+    ranges, sources, frames = [], [], []
+    with AnyReader([Path(path)]) as r:
+        for c, _, raw in r.messages([c for c in r.connections if c.topic == "/hsr/scan"]):
+            m = r.deserialize(raw, c.msgtype)
+            ranges.append(np.array(m.ranges, np.float64))
+            sources.append(np.array(m.intensities).astype(int))
+            frames.append(m.header.frame_id)
+    return np.array(ranges), np.array(sources), frames
 
 
 # ------------------------------------------------------------------ small synthetic logs

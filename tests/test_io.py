@@ -709,6 +709,55 @@ def test_scan_rrd_bad_paths_are_one_line_and_nothing_is_written(tmp_path, capsys
     assert _leftovers(tmp_path, {"in.bag", "bad.bag", "adir", "afile"}) == []
 
 
+# ------------------------------------------------------------------ the messages a log writer builds
+
+
+def test_messages_follow_the_ros_layouts():
+    """hsr.io.messages (hsr sim-bag's messages and these tests' logs) against REP 118 and the
+    sensor_msgs/CameraInfo and geometry_msgs definitions, by hand."""
+    from hsr.io.messages import camera_info_message, image_message, quaternion, tf_message
+    from rosbags.typesys import Stores, get_typestore
+
+    T = get_typestore(Stores.LATEST).types
+    hdr = T["std_msgs/msg/Header"](stamp=T["builtin_interfaces/msg/Time"](sec=1, nanosec=2), frame_id="f")
+    depth = np.array([[0.5, np.nan, -np.inf], [1.2344, 0.0, 2.0]])
+    m = image_message(T, hdr, depth, "16UC1")
+    assert (m.height, m.width, m.step, m.encoding, m.is_bigendian) == (2, 3, 6, "16UC1", 0)
+    # millimetres; no return, too close (-inf) and 0 m all 0 (REP 118: 0 = no return)
+    assert np.frombuffer(m.data.tobytes(), "<u2").tolist() == [500, 0, 0, 1234, 0, 2000]
+    m = image_message(T, hdr, depth, "32FC1")
+    v = np.frombuffer(m.data.tobytes(), "<f4")
+    assert m.step == 12 and v[0] == 0.5 and np.isnan(v[1]) and v[2] == -np.inf
+    assert v[3] == np.float32(1.2344) and v[4] == 0.0 and v[5] == 2.0
+
+    sub = SimpleNamespace(width=64, height=4, fx=30.0, fy=31.0, cx=31.5, cy=1.5)
+    info = camera_info_message(T, hdr, sub, ros1=False)
+    assert (info.width, info.height, info.distortion_model) == (64, 4, "plumb_bob")
+    assert info.k.tolist() == [30, 0, 31.5, 0, 31, 1.5, 0, 0, 1]
+    assert info.p.tolist() == [30, 0, 31.5, 0, 0, 31, 1.5, 0, 0, 0, 1, 0]
+    assert info.r.tolist() == [1, 0, 0, 0, 1, 0, 0, 0, 1] and info.d.tolist() == [0] * 5
+    T1 = get_typestore(Stores.ROS1_NOETIC).types
+    hdr1 = T1["std_msgs/msg/Header"](seq=0, stamp=T1["builtin_interfaces/msg/Time"](sec=1, nanosec=2), frame_id="f")
+    info1 = camera_info_message(T1, hdr1, sub, ros1=True)
+    assert info1.K.tolist() == info.k.tolist() and info1.P.tolist() == info.p.tolist()
+
+    h = math.sqrt(0.5)
+    yaw90 = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+    assert quaternion(yaw90) == pytest.approx((0.0, 0.0, h, h), abs=1e-15)
+    assert quaternion(np.diag([1.0, -1.0, -1.0])) == pytest.approx((1.0, 0.0, 0.0, 0.0), abs=1e-15)  # trace -1
+    assert quaternion(np.diag([-1.0, -1.0, 1.0])) == pytest.approx((0.0, 0.0, 1.0, 0.0), abs=1e-15)
+    pose = np.eye(4)
+    pose[:3, :3], pose[:3, 3] = yaw90, (1.0, 2.0, 3.0)
+    tf = tf_message(
+        T, [("base_link", "cam_link", pose)], lambda parent: T["std_msgs/msg/Header"](stamp=hdr.stamp, frame_id=parent)
+    )
+    (t,) = tf.transforms
+    assert (t.header.frame_id, t.child_frame_id) == ("base_link", "cam_link")
+    tr, q = t.transform.translation, t.transform.rotation
+    assert (tr.x, tr.y, tr.z) == (1.0, 2.0, 3.0)
+    assert (q.x, q.y, q.z, q.w) == pytest.approx((0.0, 0.0, h, h), abs=1e-15)
+
+
 # ------------------------------------------------------------------ hostile logs
 #
 # Small synthetic logs (tests/io_logs.py write_frames): a pinhole in front of a flat wall
@@ -806,18 +855,6 @@ def test_scan_refuses_a_tf_cycle_naming_the_frames(tmp_path, capsys):
     assert _leftovers(tmp_path, {"in.bag"}) == []
 
 
-def _scans(path) -> tuple[np.ndarray, np.ndarray, list[str]]:
-    """ranges, sources and frame ids of /hsr/scan."""
-    ranges, sources, frames = [], [], []
-    with AnyReader([Path(path)]) as r:
-        for c, _, raw in r.messages([c for c in r.connections if c.topic == "/hsr/scan"]):
-            m = r.deserialize(raw, c.msgtype)
-            ranges.append(np.array(m.ranges, np.float64))
-            sources.append(np.array(m.intensities).astype(int))
-            frames.append(m.header.frame_id)
-    return np.array(ranges), np.array(sources), frames
-
-
 def test_scan_looks_each_frame_id_up(tmp_path):
     """The log's second half names another camera frame, mounted elsewhere and turned: each
     half's measured slots must lie where the wall is seen from its own camera."""
@@ -828,7 +865,7 @@ def test_scan_looks_each_frame_id_up(tmp_path):
     report = convert(src, tmp_path / "out.bag", ScanConfig(depth_topics=(L.DEPTH_TOPIC,)))
     assert report.scans == 12
     assert any("frame changes mid-log ('a_opt', 'b_opt')" in n for n in report.notes), report.notes
-    ranges, sources, _ = _scans(tmp_path / "out.bag")
+    ranges, sources, _ = L.read_scans(tmp_path / "out.bag")
     angles = make_layout(DEFAULT_LAYOUT, 90.0).slot_angles
     delta = math.radians(1.0) + math.radians(90.0 / CAM.width)  # aperture + one pixel's footprint
     for k in range(12):
@@ -890,18 +927,18 @@ def test_a_wall_nearer_than_range_min_reads_too_close_not_free_space(tmp_path, c
     out = tmp_path / "out.bag"
     rc, err = _run(capsys, src, "--out", out, "--depth-topic", L.DEPTH_TOPIC)
     assert rc == 0, err
-    ranges, sources, _ = _scans(out)
+    ranges, sources, _ = L.read_scans(out)
     # the estimator's too-close rule: range_min, measured; every slot in view is too close
     assert np.all(ranges[:, 0] == np.float32(0.12)) and np.all(sources[:, 0] == 0), (ranges[:, 0], sources[:, 0])
     assert np.all(ranges[sources == 0] == np.float32(0.12))
     # the ablation (NavEnv's too_close=False): no return, the planner's range_max
     rc, err = _run(capsys, src, "--out", tmp_path / "off.bag", "--depth-topic", L.DEPTH_TOPIC, "--no-too-close")
     assert rc == 0, err
-    assert np.all(_scans(tmp_path / "off.bag")[0][:, 0] == np.float32(3.5))
+    assert np.all(L.read_scans(tmp_path / "off.bag")[0][:, 0] == np.float32(3.5))
     # a wall beyond range_min is a return as before: 0.2 + 0.05 m straight ahead
     far = L.write_frames(tmp_path / "far.bag", "ros1", [(100.0, "cam_opt", _wall(0.2))], tf=L.camera_tf(("cam", body)))
     convert(far, tmp_path / "far_out.bag", ScanConfig(depth_topics=(L.DEPTH_TOPIC,)))
-    assert _scans(tmp_path / "far_out.bag")[0][0, 0] == pytest.approx(0.25, abs=1e-3)
+    assert L.read_scans(tmp_path / "far_out.bag")[0][0, 0] == pytest.approx(0.25, abs=1e-3)
 
 
 def test_a_cloud_return_nearer_than_range_min_reads_too_close(tmp_path):
@@ -924,7 +961,7 @@ def test_a_cloud_return_nearer_than_range_min_reads_too_close(tmp_path):
     for too_close, want in ((True, 0.12), (False, 3.5)):
         out = tmp_path / f"out-{too_close}.bag"
         convert(src, out, ScanConfig(cloud_topics=("/camera/points",), fov_deg=90.0, too_close=too_close))
-        ranges, sources, _ = _scans(out)
+        ranges, sources, _ = L.read_scans(out)
         assert np.all(ranges[:, 0] == np.float32(want)) and np.all(sources[:, 0] == 0), (ranges, sources)
 
 
@@ -937,10 +974,10 @@ def test_the_camera_min_depth_defaults_to_the_simulator_camera(tmp_path, capsys)
     src = L.write_frames(tmp_path / "in.bag", "ros1", [(100.0, "cam_opt", _wall(0.04))], tf=L.camera_tf(("cam", body)))
     report = convert(src, tmp_path / "a.bag", ScanConfig(depth_topics=(L.DEPTH_TOPIC,)))
     assert report.min_depth == DepthCameraConfig().depth_min == 0.05
-    assert _scans(tmp_path / "a.bag")[0][0, 0] == np.float32(0.12)  # 4 cm before the lens: too close
+    assert L.read_scans(tmp_path / "a.bag")[0][0, 0] == np.float32(0.12)  # 4 cm before the lens: too close
     rc, err = _run(capsys, src, "--out", tmp_path / "b.bag", "--depth-topic", L.DEPTH_TOPIC, "--min-depth", "0.01")
     assert rc == 0, err
-    assert _scans(tmp_path / "b.bag")[0][0, 0] == pytest.approx(0.34, abs=1e-3)  # a return: 0.3 + 0.04 m
+    assert L.read_scans(tmp_path / "b.bag")[0][0, 0] == pytest.approx(0.34, abs=1e-3)  # a return: 0.3 + 0.04 m
     rc, err = _run(capsys, src, "--out", tmp_path / "c.bag", "--depth-topic", L.DEPTH_TOPIC, "--min-depth", "-1")
     assert rc == 2 and err == "hsr scan: min_depth must be >= 0, got -1.0", err
 
@@ -956,8 +993,8 @@ def test_rep117_minus_inf_pixels_read_too_close(tmp_path):
     )
     convert(src, tmp_path / "on.bag", ScanConfig(depth_topics=(L.DEPTH_TOPIC,)))
     convert(src, tmp_path / "off.bag", ScanConfig(depth_topics=(L.DEPTH_TOPIC,), too_close=False))
-    assert _scans(tmp_path / "on.bag")[0][0, 0] == np.float32(0.12)
-    assert _scans(tmp_path / "off.bag")[0][0, 0] == np.float32(3.5)
+    assert L.read_scans(tmp_path / "on.bag")[0][0, 0] == np.float32(0.12)
+    assert L.read_scans(tmp_path / "off.bag")[0][0, 0] == np.float32(3.5)
 
 
 @pytest.mark.parametrize("fmt", ["ros1", "ros2-mcap"])
@@ -1001,7 +1038,7 @@ def test_base_frame_defaults_to_the_odometry_child_frame(tmp_path, capsys):
     report = convert(src, tmp_path / "out.bag", ScanConfig(depth_topics=(L.DEPTH_TOPIC,), odom_topic="/odom"))
     assert report.base_frame == "base_footprint"
     np.testing.assert_allclose(report.extrinsics[0], foot @ body @ OPT, atol=1e-6)
-    assert set(_scans(tmp_path / "out.bag")[2]) == {"base_footprint"}
+    assert set(L.read_scans(tmp_path / "out.bag")[2]) == {"base_footprint"}
     # an explicit --base-frame still wins
     report = convert(
         src,
@@ -1068,7 +1105,7 @@ def test_a_principal_point_outside_the_image_is_named(tmp_path, capsys):
     )
     out = capsys.readouterr().out
     assert rc == 0 and "note: no slot of any scan was measured" in out, out
-    assert not np.any(_scans(tmp_path / "o.bag")[1] == 0)
+    assert not np.any(L.read_scans(tmp_path / "o.bag")[1] == 0)
 
 
 @pytest.mark.parametrize("fmt, name, lower", [("ros1", "in.BAG", "in.bag"), ("mcap", "in.Mcap", "in.mcap")])

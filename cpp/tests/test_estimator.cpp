@@ -7,6 +7,7 @@
 #include <vector>
 
 #include "check.hpp"
+#include "estimator_helpers.hpp"
 #include "hsr/estimator.hpp"
 #include "hsr/estimator_map.hpp"
 #include "hsr/estimator_memoryless.hpp"
@@ -17,23 +18,15 @@ using hsr::Estimator;
 using hsr::kPi;
 using hsr::Layout;
 
+using estimator_test::kInf;
+using estimator_test::kNaN;
+using estimator_test::Out;
+using estimator_test::step;
+
 namespace {
-const float kNaN = std::numeric_limits<float>::quiet_NaN();
-const float kInf = std::numeric_limits<float>::infinity();
 const Estimator::Method kMethods[] = {Estimator::Method::Paper, Estimator::Method::Reproject,
                                       Estimator::Method::None, Estimator::Method::Interpolate,
                                       Estimator::Method::Map};
-
-struct Out {
-  std::vector<float> r;
-  std::vector<std::uint8_t> src;
-};
-
-Out step(Estimator& e, const std::vector<float>& y, double dx, double dy, double dth) {
-  Out o{std::vector<float>(y.size()), std::vector<std::uint8_t>(y.size())};
-  e.step(y.data(), dx, dy, dth, o.r.data(), o.src.data());
-  return o;
-}
 
 // y with only the known slots set, to v (or to a callback of the slot).
 template <typename F>

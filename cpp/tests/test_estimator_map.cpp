@@ -2,11 +2,11 @@
 // starts in, seen by a camera whose every beam reads the exact distance to it.
 #include <algorithm>
 #include <cmath>
-#include <limits>
 #include <string>
 #include <vector>
 
 #include "check.hpp"
+#include "estimator_helpers.hpp"
 #include "hsr/estimator_map.hpp"
 
 using hsr::kPi;
@@ -14,9 +14,12 @@ using hsr::Layout;
 using hsr::MapConfig;
 using hsr::MapEstimator;
 
+using estimator_test::kInf;
+using estimator_test::kNaN;
+using estimator_test::Out;
+using estimator_test::step;
+
 namespace {
-const float kNaN = std::numeric_limits<float>::quiet_NaN();
-const float kInf = std::numeric_limits<float>::infinity();
 const double kWall = 1.02;  // m: off the 5 cm cell boundaries
 const double kRangeMax = 3.5;
 
@@ -27,17 +30,6 @@ float wall_range(double robot_x, double theta, double a, double wall = kWall) {
   if (c <= 1e-12) return kInf;
   const double r = (wall - robot_x) / c;
   return r <= kRangeMax ? static_cast<float>(r) : kInf;
-}
-
-struct Out {
-  std::vector<float> r;
-  std::vector<std::uint8_t> src;
-};
-
-Out step(MapEstimator& e, const std::vector<float>& y, double dx, double dy, double dth) {
-  Out o{std::vector<float>(y.size()), std::vector<std::uint8_t>(y.size())};
-  e.step(y.data(), dx, dy, dth, o.r.data(), o.src.data());
-  return o;
 }
 
 // The layout's sorted slots as the camera sees the wall (NaN in the unknown slots).
@@ -62,6 +54,18 @@ Dense dense(const Layout& L, double robot_x, double theta) {
     d.ranges.push_back(wall_range(robot_x, theta, d.angles.back()));
   }
   return d;
+}
+
+// Hands the camera's beams (or other ranges on its angles) to the map for its next step.
+void observe(MapEstimator& e, const Dense& d, const std::vector<float>& ranges) {
+  e.observe(d.angles.data(), ranges.data(), static_cast<int>(ranges.size()));
+}
+void observe(MapEstimator& e, const Dense& d) { observe(e, d, d.ranges); }
+
+MapConfig with_max_age(int max_age) {
+  MapConfig c;
+  c.max_age = max_age;
+  return c;
 }
 
 std::vector<float> blind(const Layout& L) { return std::vector<float>(L.n_total(), kNaN); }
@@ -92,7 +96,7 @@ TEST_CASE(turning_in_place_recovers_the_wall_behind) {
         const double theta = k * kPi / n;
         if (use_dense) {
           const Dense d = dense(L, 0, theta);
-          e.observe(d.angles.data(), d.ranges.data(), static_cast<int>(d.angles.size()));
+          observe(e, d);
         }
         o = step(e, camera(L, 0, theta), 0, 0, k == 0 ? 0.0 : kPi / n);
       }
@@ -130,7 +134,7 @@ TEST_CASE(driving_away_keeps_the_wall_until_it_leaves_the_window) {
   cfg.max_unknown = 2.0;  // the ground the robot backed over was never seen
   MapEstimator e(L, cfg);
   const Dense d = dense(L, 0, 0);
-  e.observe(d.angles.data(), d.ranges.data(), static_cast<int>(d.angles.size()));
+  observe(e, d);
   Out o = step(e, camera(L, 0, 0), 0, 0, 0);
   CHECK(o.src[0] == hsr::kMeasured);
   // The beams ending in the wall's cell on slot 0's ray, [1.00, 1.05) x [0, 0.05): 0, 1 and 2
@@ -162,12 +166,10 @@ TEST_CASE(free_space_seen_is_kept_until_it_is_too_old) {
   // forgotten and nothing at all is known.
   const Layout L = Layout::aligned(90);
   for (int max_age : {0, 3, 8}) {
-    MapConfig cfg;
-    cfg.max_age = max_age;
-    MapEstimator e(L, cfg);
+    MapEstimator e(L, with_max_age(max_age));
     const Dense d = dense(L, 0, 0);
     std::vector<float> none(d.angles.size(), kInf);
-    e.observe(d.angles.data(), none.data(), static_cast<int>(none.size()));
+    observe(e, d, none);
     step(e, blind(L), 0, 0, 0);
     for (int k = 1; k <= 10; ++k) {
       // Half a turn away and back (facing the free space again from k = 8 on).
@@ -192,11 +194,9 @@ TEST_CASE(evidence_forgotten_after_max_age_steps) {
   // seen) is <= max_age.
   const Layout L = Layout::aligned(90);
   for (int max_age : {0, 1, 5}) {
-    MapConfig cfg;
-    cfg.max_age = max_age;
-    MapEstimator e(L, cfg);
+    MapEstimator e(L, with_max_age(max_age));
     const Dense d = dense(L, 0, 0);
-    e.observe(d.angles.data(), d.ranges.data(), static_cast<int>(d.angles.size()));
+    observe(e, d);
     step(e, camera(L, 0, 0), 0, 0, 0);
     for (int age = 1; age <= 7; ++age) {
       const Out o = step(e, blind(L), 0, 0, 0);
@@ -225,7 +225,7 @@ TEST_CASE(odometry_jump_clears_the_map) {
     MapEstimator e(L);
     CHECK(defaults.jump_distance == 0.5 && defaults.jump_angle == 1.0);
     const Dense d = dense(L, 0, 0);
-    e.observe(d.angles.data(), d.ranges.data(), static_cast<int>(d.angles.size()));
+    observe(e, d);
     step(e, camera(L, 0, 0), 0, 0, 0);
     const Out o = step(e, blind(L), c.dx, 0, c.dth);
     if (c.jump) {

@@ -257,6 +257,9 @@ SUFFIX = {"ros1": ".bag", "mcap": ".mcap", "ros2-sqlite3": "", "ros2-mcap": ""}
 FOOT = L.mount(0.02, 0.0, 0.01, 0.0)  # base_link in base_footprint
 RANGE_MIN, RANGE_MAX = DEFAULT_PLANNER.range_min, DEFAULT_PLANNER.range_max
 CAMERA_MIN_DEPTH = 0.05  # the simulator camera's Min-Z: ScanConfig's default too-close floor (docs/io.md)
+# The /hsr/scan messages of an output. The examples of a derandomized test follow its source,
+# so the tests below keep calling this name.
+_written = L.read_scans
 
 
 @pytest.fixture(scope="module")
@@ -275,20 +278,6 @@ def _convert(src, out, **config):
     except ValueError as e:
         assert str(e) and "Traceback" not in str(e), repr(e)
         return None, str(e).splitlines()[0]
-
-
-def _written(path):
-    """ranges, sources and frame ids of the /hsr/scan messages, read with rosbags."""
-    from rosbags.highlevel import AnyReader
-
-    ranges, sources, frames = [], [], []
-    with AnyReader([Path(path)]) as r:
-        for c, _, raw in r.messages([c for c in r.connections if c.topic == "/hsr/scan"]):
-            m = r.deserialize(raw, c.msgtype)
-            ranges.append(np.array(m.ranges, np.float64))
-            sources.append(np.array(m.intensities).astype(int))
-            frames.append(m.header.frame_id)
-    return np.array(ranges), np.array(sources), frames
 
 
 def _mount(x, y, yaw, dz=0.0) -> np.ndarray:

@@ -43,6 +43,7 @@ import numpy as np
 
 from hsr._checks import as_int, choice
 from hsr.io.bag import FORMATS
+from hsr.io.messages import IMAGE, INFO, TF, camera_info_message, image_message, tf_message
 from hsr.io.write import LogWriter, output_format
 from hsr.names import CAMERAS, DEFAULT, Setup
 
@@ -61,8 +62,7 @@ _HOLD_STEPS = 3
 ODOM_TOPIC, LASER_TOPIC, GOAL_TOPIC, TRUTH_TOPIC = "/odom", "/scan", "/goal", "/ground_truth"
 BASE_FRAME, ODOM_FRAME, WORLD_FRAME, LASER_FRAME = "base_link", "odom", "world", "base_scan"
 
-IMAGE, INFO, ODOM = "sensor_msgs/msg/Image", "sensor_msgs/msg/CameraInfo", "nav_msgs/msg/Odometry"
-LASER, TF, POSE = "sensor_msgs/msg/LaserScan", "tf2_msgs/msg/TFMessage", "geometry_msgs/msg/PoseStamped"
+ODOM, LASER, POSE = "nav_msgs/msg/Odometry", "sensor_msgs/msg/LaserScan", "geometry_msgs/msg/PoseStamped"
 # A camera body's optical frame (z forward, x right, y down) in its link (x forward, z up).
 _OPTICAL = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
 
@@ -160,24 +160,6 @@ class SimBag:
         return d
 
 
-def _quaternion(r: np.ndarray) -> tuple[float, float, float, float]:
-    """A rotation matrix as a unit quaternion (x, y, z, w) (Shepperd's method: the largest of
-    the four squares first, so no division by a small number)."""
-    t = np.trace(r)
-    if t > 0:
-        s = 2.0 * math.sqrt(t + 1.0)
-        return ((r[2, 1] - r[1, 2]) / s, (r[0, 2] - r[2, 0]) / s, (r[1, 0] - r[0, 1]) / s, 0.25 * s)
-    i = int(np.argmax(np.diag(r)))
-    j, k = (i + 1) % 3, (i + 2) % 3
-    s = 2.0 * math.sqrt(1.0 + r[i, i] - r[j, j] - r[k, k])
-    q = [0.0, 0.0, 0.0, 0.0]
-    q[i] = 0.25 * s
-    q[j] = (r[j, i] + r[i, j]) / s
-    q[k] = (r[k, i] + r[i, k]) / s
-    q[3] = (r[k, j] - r[j, k]) / s
-    return tuple(q)
-
-
 class _Messages:
     """The sim bag's messages, built in the log's type store."""
 
@@ -195,19 +177,7 @@ class _Messages:
         )
 
     def tf(self, stamp_ns, pairs):
-        T, out = self.T, []
-        for parent, child, m in pairs:
-            q = _quaternion(m[:3, :3])
-            tr = T["geometry_msgs/msg/Transform"](
-                translation=self._vec(*m[:3, 3]),
-                rotation=T["geometry_msgs/msg/Quaternion"](x=q[0], y=q[1], z=q[2], w=q[3]),
-            )
-            out.append(
-                T["geometry_msgs/msg/TransformStamped"](
-                    header=self.w.header(stamp_ns, parent, "/tf_static"), child_frame_id=child, transform=tr
-                )
-            )
-        return T[TF](transforms=out)
+        return tf_message(self.T, pairs, lambda parent: self.w.header(stamp_ns, parent, "/tf_static"))
 
     def odometry(self, stamp_ns, topic, frame, pose, v, w):
         T = self.T
@@ -241,41 +211,12 @@ class _Messages:
         )
 
     def image(self, stamp_ns, j, depth, encoding):
-        """16UC1: millimetres, 0 for no return and for too close (-inf: the format has no
-        too-close value); 32FC1: metres as the camera gave them (NaN no return, -inf too close)."""
-        if encoding == "16UC1":
-            with np.errstate(invalid="ignore"):
-                ok = np.isfinite(depth) & (depth > 0)
-            d = np.where(ok, np.round(np.where(ok, depth, 0.0) * 1000.0), 0).astype("<u2")
-        else:
-            d = np.asarray(depth, dtype="<f4")
-        h, w = d.shape
-        return self.T[IMAGE](
-            header=self.w.header(stamp_ns, f"camera{j}_optical_frame", depth_topic(j)),
-            height=h,
-            width=w,
-            encoding=encoding,
-            is_bigendian=0,
-            step=w * d.itemsize,
-            data=np.frombuffer(d.tobytes(), np.uint8),
-        )
+        header = self.w.header(stamp_ns, f"camera{j}_optical_frame", depth_topic(j))
+        return image_message(self.T, header, depth, encoding)
 
     def info(self, stamp_ns, j, sub):
-        T = self.T
-        k = np.array([sub.fx, 0, sub.cx, 0, sub.fy, sub.cy, 0, 0, 1], float)
-        p = np.array([sub.fx, 0, sub.cx, 0, 0, sub.fy, sub.cy, 0, 0, 0, 1, 0], float)
-        roi = T["sensor_msgs/msg/RegionOfInterest"](x_offset=0, y_offset=0, height=0, width=0, do_rectify=False)
-        names = ("D", "K", "R", "P") if self.w.ros1 else ("d", "k", "r", "p")
-        return T[INFO](
-            header=self.w.header(stamp_ns, f"camera{j}_optical_frame", info_topic(j)),
-            height=sub.height,
-            width=sub.width,
-            distortion_model="plumb_bob",
-            binning_x=0,
-            binning_y=0,
-            roi=roi,
-            **dict(zip(names, (np.zeros(5), k, np.eye(3).ravel(), p))),
-        )
+        header = self.w.header(stamp_ns, f"camera{j}_optical_frame", info_topic(j))
+        return camera_info_message(self.T, header, sub, self.w.ros1)
 
 
 def _seconds_ns(t: float) -> int:
