@@ -1,6 +1,12 @@
 set(HSR_CORE_SOURCES
   ${CMAKE_CURRENT_SOURCE_DIR}/src/scan_spec.cpp
   ${CMAKE_CURRENT_SOURCE_DIR}/src/homogenize.cpp
+  ${CMAKE_CURRENT_SOURCE_DIR}/src/binner.cpp
+  ${CMAKE_CURRENT_SOURCE_DIR}/src/depth_tables.cpp
+  ${CMAKE_CURRENT_SOURCE_DIR}/src/sweep_tables.cpp
+  ${CMAKE_CURRENT_SOURCE_DIR}/src/depth_exact.cpp
+  ${CMAKE_CURRENT_SOURCE_DIR}/src/depth_sweep.cpp
+  ${CMAKE_CURRENT_SOURCE_DIR}/src/depth_rows.cpp
   ${CMAKE_CURRENT_SOURCE_DIR}/src/thread_pool.cpp
   ${CMAKE_CURRENT_SOURCE_DIR}/src/layout.cpp
   ${CMAKE_CURRENT_SOURCE_DIR}/src/sync.cpp

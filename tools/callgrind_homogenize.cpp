@@ -1,14 +1,16 @@
 // Instruction counts of the homogenizer under valgrind's callgrind (immune to machine load):
 // the bench's 640x480 scenes (tools/bench_homogenize.py: room, or random), from_fov(90),
 // height [0.02, 0.5], one thread; `cloud` runs Homogenizer::homogenize<float> on the (P, 3)
-// cloud, `depth` runs from_depth<uint16_t> (footprint off) on the millimetre image. Per call =
-// (Ir of N calls - Ir of 1 call) / (N - 1), which leaves out the first call's tables. Not part
-// of the build. Arguments: cloud|depth|depth32 [calls] [room|random] (depth32: from_depth<float>
-// on the image in metres, as the bench's float32 case).
+// cloud, `depth` runs from_depth<uint16_t> (footprint off) on the millimetre image, `depthfp`
+// the same with the footprint (the default). Per call = (Ir of N calls - Ir of 1 call) / (N - 1),
+// which leaves out the first call's tables. Not part of the build. Arguments:
+// cloud|depth|depthfp|depth32 [calls] [room|random] (depth32: from_depth<float> on the image in
+// metres, as the bench's float32 case).
 //   .venv/bin/python tools/callgrind_homogenize.py   # writes /tmp/hsr_prof/{room,random}_{cloud.f32,u16.bin}
 //   g++ -O3 -DNDEBUG -fno-math-errno -fno-trapping-math -std=c++17 -Icpp/include \
 //     -I.venv/lib/python3.11/site-packages/cmeel.prefix/include/eigen3 tools/callgrind_homogenize.cpp \
-//     cpp/src/homogenize.cpp cpp/src/scan_spec.cpp cpp/src/thread_pool.cpp -lpthread -o /tmp/hsr_prof/prof
+//     cpp/src/homogenize.cpp cpp/src/binner.cpp cpp/src/depth_*.cpp cpp/src/sweep_tables.cpp \
+//     cpp/src/scan_spec.cpp cpp/src/thread_pool.cpp -lpthread -o /tmp/hsr_prof/prof
 //   valgrind --tool=callgrind /tmp/hsr_prof/prof depth 21   # and: prof depth 1 (cloud likewise)
 //   valgrind --tool=callgrind /tmp/hsr_prof/prof depth 21 random   # the random scene
 // Per source line (add -g to the g++ line): callgrind_annotate --auto=yes callgrind.out.<pid>
@@ -57,7 +59,7 @@ int main(int argc, char** argv) {
       d.row_stride = 640; d.scale = 0.001;
       const double fx = 320.0 / std::tan(M_PI / 4);  // as the bench computes it
       hsr::PinholeIntrinsics K{fx, fx, 319.5, 239.5};
-      h.from_depth(d, K, false, out);
+      h.from_depth(d, K, !strcmp(what, "depthfp"), out);
     }
     s += out[3];
   }
