@@ -1485,6 +1485,47 @@ def test_footprint_too_close_matches_numpy_reference(spec_name, res, aperture):
         assert reached > 0
 
 
+@pytest.mark.parametrize("opts", ["plain", "aperture", "min_depth"])
+@pytest.mark.parametrize("spec_name", ["fov90", "laser24", "fine"])
+@pytest.mark.parametrize("pose", ["level", "level_yaw", "level_right", "level_ahead"])
+def test_footprint_level_cameras_match_numpy_reference(pose, spec_name, opts):
+    """footprint=True on level cameras (the column sweep, which splats a depth segment's nearest
+    pixel for every pixel of the segment whose footprint reaches other beams) against the rule
+    in numpy (ref_footprint), uint16 millimetres: a room, independent depths from 1 cm (every
+    column crosses bin edges at some depth) and a few pixels alone (beams that only an edge
+    reaches show whether it got there), too-close pixels with min_depth."""
+    spec, ref = get_spec(spec_name)
+    rng = np.random.default_rng(seed_of("fp_level", pose, spec_name, opts))
+    T = LEVEL_POSES[pose]
+    ap = 0.3 * ref.inc if opts == "aperture" else None
+    md = 0.2475 if opts == "min_depth" else None
+    zmin, zmax = -0.1, 0.45
+    h = hsr.Homogenizer(spec, extrinsic=T, min_height=zmin, max_height=zmax, aperture=ap, min_depth=md)
+    reached = 0
+    for scene in ("room", "random", "sparse"):
+        H, W = (24, 64) if spec_name != "fine" else (12, 200)
+        fx, fy, cx, cy = intrinsics(H, W, hfov_deg=float(rng.uniform(60, 120)))
+        if scene == "room":
+            d = scene_depth(rng, H, W, fx, fy, cx, cy)
+        else:
+            d = np.exp(rng.uniform(np.log(0.01), np.log(5.0), (H, W)))
+            if scene == "sparse":
+                d[rng.random(d.shape) < 0.95] = 0.0
+        mm = depth_mm_u16(d)
+        metres = (mm.astype(np.float32) * np.float32(0.001)).astype(np.float64)  # the library's
+        _, generic = ref_footprint(metres, fx, fy, cx, cy, ref, T, zmin, zmax, ap, margin=1e-6, min_depth=md)
+        mm[~generic] = 0
+        metres[~generic] = 0.0
+        expected, _ = ref_footprint(metres, fx, fy, cx, cy, ref, T, zmin, zmax, ap, min_depth=md)
+        out = h.from_depth(mm, fx, fy, cx, cy, depth_scale=0.001)
+        np.testing.assert_array_equal(np.isneginf(out), np.isneginf(expected), err_msg=scene)
+        np.testing.assert_array_equal(np.isposinf(out), np.isposinf(expected), err_msg=scene)
+        np.testing.assert_allclose(out, expected, rtol=1e-6, err_msg=scene)
+        plain = h.from_depth(mm, fx, fy, cx, cy, depth_scale=0.001, footprint=False)
+        reached += int((out != plain).sum())
+    assert reached > 0
+
+
 def dtl_camera():
     """depthimage_to_laserscan's test camera (test/DepthImageToLaserScanTest.cpp: 640 x 480,
     fx = fy = 570.3422241210938, cx = 314.5, cy = 235.5, range 0.45-10 m) and its scan layout:

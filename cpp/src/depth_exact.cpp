@@ -5,31 +5,6 @@
 
 namespace hsr::detail {
 
-int side_beams(double fc, double fe, double turn, double a, int n, BeamRange out[2]) {
-  // The segment from fc to fe the shorter way round (positions in beams from the first edge):
-  // [lo, hi], or, when that is more than half a turn, the rest of the circle, [hi, turn] and
-  // [0, lo], through the first edge and, for a partial circle, the gap (which way a half-turn
-  // segment goes is a tie). Decided on the positions, so a rounding of an angle never turns a
-  // tiny footprint into most of the circle. The beams b whose aperture [b + 1/2 - a, b + 1/2 +
-  // a] meets a piece (for the whole bin, a = 1/2, the bin is half-open as a point's is: b >=
-  // floor(lo)) are an integer range per piece, clamped to the spec's beams. So a pixel costs
-  // O(n_beams) however large its footprint; a loop stepping a double position from lo to hi
-  // would never end once positions pass 2^53 (a tiny angle_increment: turn ~ 1e20 beams).
-  const double lo = std::min(fc, fe), hi = std::max(fc, fe);
-  double pieces[2][2] = {{lo, hi}, {1.0, 0.0}};  // the second: empty
-  if (hi - lo > 0.5 * turn)
-    pieces[0][0] = 0.0, pieces[0][1] = lo, pieces[1][0] = hi, pieces[1][1] = turn;
-  int count = 0;
-  for (const auto& pc : pieces) {
-    if (!(pc[0] <= pc[1])) continue;  // an empty piece
-    const double b_lo = std::max({0.0, std::ceil(pc[0] - 0.5 - a), std::floor(pc[0])});
-    const double b_hi = std::min(n - 1.0, std::floor(pc[1] - 0.5 + a));
-    if (!(b_lo <= b_hi)) continue;  // both in [0, n - 1] past this test
-    out[count++] = {static_cast<int>(b_lo), static_cast<int>(b_hi)};
-  }
-  return count;
-}
-
 template <typename T>
 void splat_pixel(const DepthPass<T>& p, Eigen::Index u, const Eigen::Vector3d& rowd, Compute<T> X,
                  Compute<T> Y, Compute<T> r, Compute<T> d, bool close, float* bins) {

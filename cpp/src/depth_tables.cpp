@@ -12,19 +12,21 @@ double wedge_margin(const Homogenizer& h) {
   return 1e-5 * (h.spec().range_max() + 2.0 * t.norm());
 }
 
-DepthInterval wedge_depths(const Homogenizer& h, double lo, double hi, const Eigen::Vector2d* rays,
-                           int n_rays, double delta) {
-  const ScanSpec& spec = h.spec();
+Wedge::Wedge(const ScanSpec& spec, double from, double to) : lo(from), hi(to) {
   const double inc = spec.angle_increment(), first = spec.angle_min() - 0.5 * inc;
-  const Eigen::Vector2d t = h.extrinsic().topRightCorner<2, 1>();
   const double th1 = first + lo * inc, th2 = first + hi * inc;
+  n1 = Eigen::Vector2d(-std::sin(th1), std::cos(th1));
+  n2 = Eigen::Vector2d(std::sin(th2), -std::cos(th2));
+}
+
+DepthInterval wedge_depths(const Wedge& w, const Eigen::Vector2d* rays, int n_rays,
+                           const Eigen::Vector2d& t, double delta, double rel) {
   DepthInterval out{0.0, std::numeric_limits<double>::infinity(),
                     std::numeric_limits<double>::infinity()};
-  for (const Eigen::Vector2d& nrm : {Eigen::Vector2d(-std::sin(th1), std::cos(th1)),
-                                     Eigen::Vector2d(std::sin(th2), -std::cos(th2))}) {
+  for (const Eigen::Vector2d* nrm : {&w.n1, &w.n2}) {
     double m = std::numeric_limits<double>::infinity();
-    for (int i = 0; i < n_rays; ++i) m = std::min(m, nrm.dot(rays[i]));
-    const double c = nrm.dot(t);
+    for (int i = 0; i < n_rays; ++i) m = std::min(m, nrm->dot(rays[i]) - rel * rays[i].norm());
+    const double c = nrm->dot(t) - rel * t.norm();
     if (m > 0)
       out.lo = std::max(out.lo, (delta - c) / m);
     else if (m < 0)
@@ -36,10 +38,6 @@ DepthInterval wedge_depths(const Homogenizer& h, double lo, double hi, const Eig
   return out;
 }
 
-namespace {
-
-// The membership interval (in beams from the first bin edge) around position f, and its
-// membership (a beam or kDrop), under the Homogenizer's aperture: [lo, hi] and code.
 void membership_interval(const Homogenizer& h, double f, double& lo, double& hi,
                          std::int32_t& code) {
   const ScanSpec& s = h.spec();
@@ -66,6 +64,33 @@ void membership_interval(const Homogenizer& h, double f, double& lo, double& hi,
     }
   }
 }
+
+int side_beams(double fc, double fe, double turn, double a, int n, BeamRange out[2]) {
+  // The segment from fc to fe the shorter way round (positions in beams from the first edge):
+  // [lo, hi], or, when that is more than half a turn, the rest of the circle, [hi, turn] and
+  // [0, lo], through the first edge and, for a partial circle, the gap (which way a half-turn
+  // segment goes is a tie). Decided on the positions, so a rounding of an angle never turns a
+  // tiny footprint into most of the circle. The beams b whose aperture [b + 1/2 - a, b + 1/2 +
+  // a] meets a piece (for the whole bin, a = 1/2, the bin is half-open as a point's is: b >=
+  // floor(lo)) are an integer range per piece, clamped to the spec's beams. So a pixel costs
+  // O(n_beams) however large its footprint; a loop stepping a double position from lo to hi
+  // would never end once positions pass 2^53 (a tiny angle_increment: turn ~ 1e20 beams).
+  const double lo = std::min(fc, fe), hi = std::max(fc, fe);
+  double pieces[2][2] = {{lo, hi}, {1.0, 0.0}};  // the second: empty
+  if (hi - lo > 0.5 * turn)
+    pieces[0][0] = 0.0, pieces[0][1] = lo, pieces[1][0] = hi, pieces[1][1] = turn;
+  int count = 0;
+  for (const auto& pc : pieces) {
+    if (!(pc[0] <= pc[1])) continue;  // an empty piece
+    const double b_lo = std::max({0.0, std::ceil(pc[0] - 0.5 - a), std::floor(pc[0])});
+    const double b_hi = std::min(n - 1.0, std::floor(pc[1] - 0.5 + a));
+    if (!(b_lo <= b_hi)) continue;  // both in [0, n - 1] past this test
+    out[count++] = {static_cast<int>(b_lo), static_cast<int>(b_hi)};
+  }
+  return count;
+}
+
+namespace {
 
 // The interval [dlo, dhi] of finite depths d > 0 with height_ok (see DepthTablesT::windows):
 // Z is monotone in d, so each band edge is one crossing, found by bisection over the bit
@@ -183,7 +208,8 @@ void column_memberships(const Homogenizer& h, const Eigen::Matrix3d& R, DepthTab
     if (!((hi - lo) * inc < kPi - 1e-6)) continue;  // the half-plane test needs a wedge < pi
     const Eigen::Vector2d corners[4] = {ray_xy(R, K, u - 0.5, 0.0), ray_xy(R, K, u - 0.5, H - 1.0),
                                         ray_xy(R, K, u + 0.5, 0.0), ray_xy(R, K, u + 0.5, H - 1.0)};
-    const DepthInterval safe = wedge_depths(h, lo, hi, corners, 4, delta);
+    const DepthInterval safe =
+        wedge_depths(Wedge(spec, lo, hi), corners, 4, h.extrinsic().topRightCorner<2, 1>(), delta);
     if (!(safe.slope > 1e-12) || !(safe.lo < 1e30)) continue;  // also NaN
     C dc = static_cast<C>(safe.lo);
     if (static_cast<double>(dc) < safe.lo)

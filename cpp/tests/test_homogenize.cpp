@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "check.hpp"
+#include "hsr/depth_tables.hpp"
 #include "hsr/homogenize.hpp"
 #include "hsr/thread_pool.hpp"
 
@@ -742,6 +743,79 @@ TEST_CASE(depth_window_band_and_range_edges_exact) {
   sweep(0.0, 0.3 / std::hypot(1.0, tan_c));  // level: r crosses range_min
   sweep(0.0, 3.5 / std::hypot(1.0, tan_c));  // level: r crosses range_max
   CHECK(kept > 300 && dropped > 300);        // every sweep straddles its edge
+}
+
+// The column sweep with the footprint: a level camera's pixels whose footprint reaches beams
+// other than their centre's are decided per depth segment of a column, from the segment's
+// nearest pixel (footprint_segments), not pixel by pixel. Against the per-pixel pass, which
+// splats every such pixel exactly: a uint16 image through the sweep and the same depths as a
+// float32 image with min_depth set (the sweep leaves those to the per-pixel pass), bit for bit.
+// Level cameras yawed and offset every way, coarse and fine specs, apertures, too-close pixels;
+// random depths (every column crosses edges at some depth), walls with boxes (whole columns in
+// one segment, the tail) and a few pixels alone (a beam that only an edge reaches). The tables are
+// checked to hold splat segments, so the test reaches the path it is about.
+TEST_CASE(depth_footprint_sweep_equals_per_pixel_pass) {
+  std::mt19937 rng(17);
+  std::uniform_real_distribution<double> U(0.0, 1.0);
+  const std::vector<ScanSpec> specs = {ScanSpec::from_fov(90), ScanSpec::laser(24),
+                                       ScanSpec(-kPi / 3, kPi / 3, kPi / 180, 0.12, 3.5)};
+  int swept = 0, splat_segments = 0, beams = 0, close_beams = 0;
+  for (int trial = 0; trial < 96; ++trial) {
+    const ScanSpec& s = specs[trial % specs.size()];
+    const int W = trial % 2 ? 40 : 160, H = 24;
+    const double fx = (W / 2.0) / std::tan(0.5 * (0.8 + 1.2 * U(rng)));
+    const hsr::PinholeIntrinsics K{fx, fx, (W - 1) / 2.0, (H - 1) / 2.0};
+    Eigen::Matrix4d E = camera_extrinsic(0.2);
+    const double yaw = (U(rng) - 0.5) * (trial % 3 ? 0.6 : 6.0);
+    E.topLeftCorner<3, 3>() = Eigen::AngleAxisd(yaw, Eigen::Vector3d::UnitZ()).toRotationMatrix() *
+                              E.topLeftCorner<3, 3>();
+    // Ahead of the origin (the camera's offset along its columns' rays: swept), or behind it
+    // or beside it (against some rays: the per-pixel pass on both sides); yawed far: at it.
+    const double ahead[] = {0.05, 0.0, 0.15, -0.05};
+    E(0, 3) = trial % 3 ? ahead[trial % 4] : 0.0;
+    E(1, 3) = trial % 7 == 3 ? 0.05 : 0.0;
+    hsr::HomogenizerOptions o;
+    if (trial % 5 == 1) o.aperture = 0.3 * s.angle_increment();
+    // 0: a wall and a box; 1: independent depths; 2, 3: a few pixels (3: too close or near),
+    // so that a beam only a footprint's edge reaches shows whether it got that edge
+    const int kind = (trial / 3) % 4;
+    if (trial % 3 == 2 || kind == 3) o.min_depth = 0.25;
+    hsr::HomogenizerOptions per_pixel = o;
+    if (!per_pixel.min_depth) per_pixel.min_depth = 0.0;  // nothing is too close at d > 0
+    const Homogenizer sweep(s, E, -0.1, 0.5, 1, o), pixels(s, E, -0.1, 0.5, 1, per_pixel);
+    std::vector<std::uint16_t> mm(W * H);
+    const double wall = 0.5 + 3.0 * U(rng);
+    for (int v = 0; v < H; ++v)
+      for (int u = 0; u < W; ++u) {
+        double d = wall * (1.0 + 0.01 * (U(rng) - 0.5));
+        if (u > W / 3 && u < W / 2 && v > H / 2) d = 0.4 + 0.1 * U(rng);
+        if (kind == 1 || kind == 2) d = 0.01 + 4.0 * U(rng);
+        if (kind == 3) d = 0.01 + 0.6 * U(rng);
+        if (U(rng) < (kind >= 2 ? 0.97 : 0.05)) d = 0.0;
+        mm[v * W + u] = static_cast<std::uint16_t>(std::lround(d * 1000.0));
+      }
+    const std::vector<float> metres(mm.begin(), mm.end());  // the same values, scaled alike
+    hsr::DepthView<std::uint16_t> dmm;
+    dmm.data = mm.data(), dmm.rows = H, dmm.cols = W, dmm.row_stride = W, dmm.scale = 0.001;
+    hsr::DepthView<float> df = dense_depth(metres, H, W);
+    df.scale = 0.001;
+    std::vector<float> got(s.n_beams()), want(s.n_beams());
+    sweep.from_depth(dmm, K, true, got.data());
+    pixels.from_depth(df, K, true, want.data());
+    for (int i = 0; i < s.n_beams(); ++i) {
+      CHECK((std::isnan(got[i]) && std::isnan(want[i])) || got[i] == want[i]);
+      beams += std::isfinite(want[i]) || want[i] == -kInf;
+      close_beams += want[i] == -kInf;
+    }
+    const auto tables = hsr::detail::build_tables<float>(sweep, W, H, K);
+    const auto sw = hsr::detail::build_sweep<std::uint16_t, float>(sweep, tables, 0.001, true);
+    swept += sw->ok;  // not ok: an offset against some column's ray (the per-pixel pass)
+    for (unsigned char f : sw->seg_splat) splat_segments += f;
+  }
+  CHECK(swept >= 60);
+  CHECK(splat_segments > 100);
+  CHECK(beams > 1000);
+  CHECK(close_beams > 50);
 }
 
 TEST_MAIN

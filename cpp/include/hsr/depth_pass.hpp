@@ -90,14 +90,6 @@ template <typename T>
 void splat_pixel(const DepthPass<T>& p, Eigen::Index u, const Eigen::Vector3d& rowd, Compute<T> X,
                  Compute<T> Y, Compute<T> r, Compute<T> d, bool close, float* bins);
 
-// The beams that one side of a footprint reaches: from position fc (the centre's, in beams from
-// the first bin edge, in [0, turn)) to fe (the edge's) the shorter way round, as up to two
-// ranges [lo, hi] of beam indices written to out; returns how many.
-struct BeamRange {
-  int lo, hi;
-};
-int side_beams(double fc, double fe, double turn, double a, int n, BeamRange out[2]);
-
 // The column sweep of a level camera (SweepTablesT ok) over rows [v0, v1).
 template <typename T>
 void sweep_rows(const DepthPass<T>& p, Eigen::Index v0, Eigen::Index v1, float* bins);

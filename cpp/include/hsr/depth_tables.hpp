@@ -55,11 +55,15 @@ struct DepthTablesT {
 // scale and footprint flag, over one DepthTablesT. A pixel's raw value x is in its row's height
 // window iff lo[v] <= x <= hi[v]. Per column, the keys (raw_key below) of a pixel in that window
 // split into segments [seg_klo, seg_khi] within which every pixel is safely inside one
-// membership (seg_code: a beam or kDrop; see safe_depths), and the keys between segments, which
-// take the exact kernel. collo..colhi (colhi -1: none) is the part of the column's last segment
-// in the range band and at or beyond min_depth: its pixels fold into the column's minimum and go
-// to code[u]. rlo (range_min) and tck (min_depth; 0 without) are kept for the columns that have
-// a pixel below collo ("mixed": decided pixel by pixel from the segments).
+// membership (seg_code: a beam or kDrop; see safe_depths) and, with the footprint, reaches the
+// same beams (seg_splat: other beams than its own, so the segment's nearest pixel is splatted;
+// see footprint_segments), and the keys between segments, which take the exact kernel.
+// collo..colhi (colhi -1: none) is the part of the column's tail in the range band and at or
+// beyond min_depth: the tail is the group of joined segments (seg_joined) that holds the last
+// segment, from segment tail[u] on. Its pixels fold into the column's minimum, which goes
+// through its segment (tail_segment; code[u] where that is the tail's one beam). rlo (range_min)
+// and tck (min_depth; 0 without) are kept for the columns that have a pixel below collo ("mixed":
+// decided pixel by pixel from the segments).
 template <typename T, typename C>
 struct SweepTablesT {
   std::shared_ptr<const DepthTablesT<C>> base;
@@ -68,14 +72,28 @@ struct SweepTablesT {
   bool ok = false;        // false: this geometry takes the per-pixel fast pass
   std::vector<T> lo, hi;  // per row
   std::vector<std::int64_t> collo, colhi, rlo, tck;  // per column
-  std::vector<std::int32_t> code;                    // per column
+  std::vector<std::ptrdiff_t> tail;                  // per column: the tail's first segment, or -1
+  // per column: the tail's beam (or kDrop) where the tail is one segment whose pixels go to its
+  // beam alone; else kSplat (look the segment up)
+  std::vector<std::int32_t> code;
   std::vector<T> cap;  // per column: colhi as a raw value (0 if none), the clip of the maxima
   std::vector<std::size_t> seg_off;  // column u's segments: [seg_off[u], seg_off[u + 1])
   std::vector<std::int64_t> seg_klo, seg_khi;
   std::vector<std::int32_t> seg_code;
+  std::vector<unsigned char> seg_splat;  // 1: the segment's nearest pixel is splatted
+  // 1: the segment follows the previous one of its column without a gap and is dominated by it
+  // (every beam one of its pixels gets, the previous one's nearest pixel gives a range no
+  // farther): a group of joined segments is decided by its nearest pixel
+  std::vector<unsigned char> seg_joined;
 
   bool matches(const std::shared_ptr<const DepthTablesT<C>>& b, double s, bool fp) const {
     return base == b && scale == s && footprint == fp;
+  }
+  // The segment of column u's tail holding key k, for collo[u] <= k <= colhi[u].
+  std::ptrdiff_t tail_segment(Eigen::Index u, std::int64_t k) const {
+    std::size_t i = static_cast<std::size_t>(tail[u]);
+    while (k > seg_khi[i]) ++i;
+    return static_cast<std::ptrdiff_t>(i);
   }
   // The segment of column u holding key k, or -1 (between segments: the exact kernel).
   std::ptrdiff_t segment(Eigen::Index u, std::int64_t k) const {
@@ -128,17 +146,40 @@ std::int64_t raw_key(T x) {  // x >= +0
 // can have, far above the float rounding of a point P (below 1e-6 of it).
 double wedge_margin(const Homogenizer& h);
 
+// The membership interval (in beams from the first bin edge) around position f, and its
+// membership (a beam or kDrop), under the Homogenizer's aperture: [lo, hi] and code.
+void membership_interval(const Homogenizer& h, double f, double& lo, double& hi,
+                         std::int32_t& code);
+
+// The beams that one side of a footprint reaches: from position fc (the centre's, in beams from
+// the first bin edge, in [0, turn)) to fe (the edge's) the shorter way round, as up to two
+// ranges [lo, hi] of beam indices written to out (a: the aperture's half-width in beams, 1/2
+// for the whole bin); returns how many.
+struct BeamRange {
+  int lo, hi;
+};
+int side_beams(double fc, double fe, double turn, double a, int n, BeamRange out[2]);
+
+// A wedge of directions from the robot's origin: the positions [lo, hi] in beams from the
+// first bin edge (hi - lo under half a turn) and its two edges' inward normals.
+struct Wedge {
+  double lo, hi;
+  Eigen::Vector2d n1, n2;
+  Wedge(const ScanSpec& spec, double lo, double hi);
+};
+
 // The depths d > 0 at which every point P = d a + t (a: each of the n_rays robot-frame
-// horizontal directions, t: the camera's offset) lies at least delta inside the wedge between
-// the positions lo < hi (in beams from the first bin edge; hi - lo under half a turn). An edge
-// with inward normal n gives n.P >= d m + n.t, m the smallest n.a over the rays: d >= (delta -
-// n.t) / m for m > 0, d <= (n.t - delta) / -m for m < 0. [lo, hi] (empty: lo > hi) and the
-// smallest m of the two edges (slope; NaN if one is).
+// horizontal directions, t: the camera's horizontal offset) lies at least delta inside the
+// wedge, plus rel |P| (a margin relative to the point's distance). An edge with inward normal n
+// gives n.P - rel |P| >= n.P - rel (d |a| + |t|) >= d m + c, with m the smallest n.a - rel |a|
+// over the rays (a lower bound for every d >= 0) and c = n.t - rel |t|: d >= (delta - c) / m for
+// m > 0, d <= (c - delta) / -m for m < 0. [lo, hi] (empty: lo > hi) and the smallest m of the
+// two edges (slope; NaN if one is).
 struct DepthInterval {
   double lo, hi, slope;
 };
-DepthInterval wedge_depths(const Homogenizer& h, double lo, double hi, const Eigen::Vector2d* rays,
-                           int n_rays, double delta);
+DepthInterval wedge_depths(const Wedge& w, const Eigen::Vector2d* rays, int n_rays,
+                           const Eigen::Vector2d& t, double delta, double rel = 0.0);
 
 template <typename C>
 std::shared_ptr<const DepthTablesT<C>> build_tables(const Homogenizer& h, Eigen::Index W,
