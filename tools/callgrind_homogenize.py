@@ -4,11 +4,12 @@ per-call cost of source lines in its callgrind annotation.
 python tools/callgrind_homogenize.py [room|random ...]
     writes the bench's scenes (tools/bench_homogenize.py, 640x480, seed 0; default both) as
     /tmp/hsr_prof/<scene>_cloud.f32 and /tmp/hsr_prof/<scene>_u16.bin
-python tools/callgrind_homogenize.py --lines ANNOTATED CALLS FIRST-LAST:name ...
-    sums the Ir and Bcm (--branch-sim=yes) columns of cpp/src/homogenize.cpp's source lines
-    FIRST..LAST in ANNOTATED (the output of `callgrind_annotate --auto=yes --show=Ir,Bcm
-    --threshold=100`, with -g in the driver's build) and divides by CALLS; line numbers are
-    those of the source the driver was built from. Prints one line per span.
+python tools/callgrind_homogenize.py [--source FILE] --lines ANNOTATED CALLS FIRST-LAST:name ...
+    sums the Ir and Bcm (--branch-sim=yes) columns of source lines FIRST..LAST of FILE (a path
+    under the repository, default cpp/src/depth_sweep.cpp, the column sweep) in ANNOTATED (the
+    output of `callgrind_annotate --auto=yes --show=Ir,Bcm --threshold=100`, with -g in the
+    driver's build) and divides by CALLS; line numbers are those of the source the driver was
+    built from. Prints one line per span.
 """
 
 import argparse
@@ -17,6 +18,7 @@ import re
 import sys
 
 OUT = "/tmp/hsr_prof"
+SOURCE = "cpp/src/depth_sweep.cpp"
 SCENES = ("room", "random")
 
 
@@ -25,6 +27,7 @@ def parse_args(argv=None) -> argparse.Namespace:
         description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter
     )
     ap.add_argument("scenes", nargs="*", metavar="SCENE", help=f"scenes to write ({', '.join(SCENES)}; default both)")
+    ap.add_argument("--source", default=SOURCE, help=f"the source file of --lines (default {SOURCE})")
     ap.add_argument(
         "--lines",
         nargs="+",
@@ -71,11 +74,13 @@ def write_scenes(names) -> None:
         x.mm.tofile(f"{OUT}/{name}_u16.bin")
 
 
-def line_costs(path):
-    """{source line: (Ir, Bcm)} of homogenize.cpp in a callgrind_annotate --auto=yes output."""
+def line_costs(path, source=SOURCE):
+    """{source line: (Ir, Bcm)} of ``source`` in a callgrind_annotate --auto=yes output."""
     lines = open(path).read().split("\n")
-    title = re.compile(r"^-- Auto-annotated source: (\S*/)?cpp/src/homogenize\.cpp$")
-    start = next(i for i, s in enumerate(lines) if title.match(s))
+    title = re.compile(rf"^-- (Auto|User)-annotated source: (\S*/)?{re.escape(source)}$")
+    start = next((i for i, s in enumerate(lines) if title.match(s)), None)
+    if start is None:
+        raise SystemExit(f"{path}: no annotation of {source}")
     count = r"([0-9,]+|\.)(?: \([ 0-9.]+%\))?"
     row = re.compile(rf"^ *{count} +{count} +(.*)$")
     costs, src = {}, 1
@@ -95,8 +100,8 @@ def line_costs(path):
     return costs
 
 
-def print_spans(path: str, calls: int, spans) -> None:
-    costs = line_costs(path)
+def print_spans(path: str, calls: int, spans, source: str = SOURCE) -> None:
+    costs = line_costs(path, source)
     for a, b, name in spans:
         ir = sum(v[0] for k, v in costs.items() if a <= k <= b)
         bcm = sum(v[1] for k, v in costs.items() if a <= k <= b)
@@ -108,7 +113,7 @@ def main(argv=None) -> int:
     if a.lines is None:
         write_scenes(a.scenes)
     else:
-        print_spans(a.lines[0], a.calls, a.spans)
+        print_spans(a.lines[0], a.calls, a.spans, a.source)
     return 0
 
 

@@ -183,14 +183,32 @@ std::vector<Wedge> footprint_pieces(const Homogenizer& h) {
 }
 
 // The parts of a ray's depths safely inside the pieces (wedge_depths with margins delta and
-// rel): (dl, dh, piece), sorted by depth.
-std::vector<std::tuple<double, double, std::size_t>> ray_pieces(const std::vector<Wedge>& fine,
+// rel): (dl, dh, piece), sorted by depth. The points d a + t, d > 0, lie on the arc of
+// directions from t's to a's (less than half a turn: a line seen from a point off it), so only
+// the pieces that meet that arc are tried (all of them when a points nearly back at t).
+std::vector<std::tuple<double, double, std::size_t>> ray_pieces(const ScanSpec& spec,
+                                                                const std::vector<Wedge>& fine,
                                                                 const Eigen::Vector2d& ray,
                                                                 const Eigen::Vector2d& t,
                                                                 double delta, double rel) {
+  const double inc = spec.angle_increment(), turn = kTwoPi / inc, eps = 1e-6 * turn;
+  const double fa = spec.offset(std::atan2(ray.y(), ray.x())) / inc;
+  double lo = fa, hi = fa;  // the arc's positions, hi - lo < turn / 2 (may pass turn)
+  if (t.norm() > 0) {
+    const double ft = spec.offset(std::atan2(t.y(), t.x())) / inc;
+    double span = std::remainder(fa - ft, turn);  // from t's position to a's, signed
+    if (!(std::abs(span) < 0.5 * turn - eps)) lo = 0.0, hi = 2.0 * turn, span = 0.0;
+    lo = std::min(lo, fa - span), hi = std::max(hi, fa - span);
+  }
+  lo -= eps, hi += eps;
   std::vector<std::tuple<double, double, std::size_t>> out;
   for (std::size_t i = 0; i < fine.size(); ++i) {
-    const DepthInterval d = wedge_depths(fine[i], &ray, 1, t, delta, rel);
+    const Wedge& w = fine[i];
+    // the arc against the piece, and against it a turn up or down
+    bool meets = false;
+    for (double shift : {-turn, 0.0, turn}) meets |= w.lo + shift <= hi && w.hi + shift >= lo;
+    if (!meets) continue;
+    const DepthInterval d = wedge_depths(w, &ray, 1, t, delta, rel);
     if (d.lo <= d.hi) out.emplace_back(d.lo, d.hi, i);
   }
   std::sort(out.begin(), out.end());
@@ -233,8 +251,9 @@ bool footprint_segments(const SweepBuild<T, C>& b, Eigen::Index u, std::vector<D
   // The centre's point is computed in float (as the fast pass's): the margin of the plain
   // segments. The edges' are computed in double from the same rays: a relative margin of
   // kEdgeMargin, far above the double rounding of their points and positions (~1e-15).
-  parts[0] = ray_pieces(b.fine, rays[0], b.t, b.delta, 0.0);
-  for (int i = 1; i < 3; ++i) parts[i] = ray_pieces(b.fine, rays[i], b.t, 0.0, kEdgeMargin);
+  parts[0] = ray_pieces(b.h.spec(), b.fine, rays[0], b.t, b.delta, 0.0);
+  for (int i = 1; i < 3; ++i)
+    parts[i] = ray_pieces(b.h.spec(), b.fine, rays[i], b.t, 0.0, kEdgeMargin);
   std::size_t at[3] = {0, 0, 0};
   while (at[0] < parts[0].size() && at[1] < parts[1].size() && at[2] < parts[2].size()) {
     double dl = dfloor, dh = std::numeric_limits<double>::infinity();
