@@ -366,11 +366,12 @@ void sweep_windows(const SweepBuild<T, C>& b, std::int64_t hicap, SweepTablesT<T
 // only. Where |X| and |Y| cannot decrease as the depth grows (the camera's offset does not
 // point against the column's ray: checked per column), rounding is monotone and the range is a
 // non-decreasing function of the raw value, so over the pixels of one segment of a column
-// (safe_depths, as raw keys) inside their rows' height windows the one with the smallest raw
-// value is the nearest. The per-pixel work is then a window compare and a lane-wise minimum
-// per column; afterwards a column whose minimum lies below collo (nearer than range_min,
-// min_depth or the start of its last segment) is decided pixel by pixel from its segments,
-// and only the pixels between segments take the exact kernel. Raw bounds come from bisection
+// (safe_depths, as raw keys; with the footprint, footprint_segments) inside their rows' height
+// windows the one with the smallest raw value is the nearest, and with the footprint its splat
+// holds the segment's minimum of every beam. The per-pixel work is then a window compare and a
+// lane-wise minimum per column; afterwards a column whose minimum lies below collo (nearer
+// than range_min, min_depth or the start of its tail) is decided from its segments, and only
+// the pixels between segments take the exact kernel. Raw bounds come from bisection
 // over the raw values through the same float expressions the fast pass evaluates, so
 // membership is the exact kernel's, bit for bit.
 // Not ok (the per-pixel fast pass runs): a rolled camera, a float image with min_depth (its
