@@ -339,7 +339,7 @@ using Compute = std::conditional_t<std::is_same<T, double>::value, double, float
 // wrap. Exactly half is unseen: a beam centred on the view's edge (the aligned layout's beams
 // at +-45 degrees on a 90-degree camera), whose measured half-aperture made policies learn
 // slower (docs/results/ablation/half_seen/). kHalfTie absorbs the rounding of atan2/remainder
-// in the edges, which decided such ties either way before (camera150's two edges differed).
+// in the edges, which would otherwise decide such ties either way (camera150's two edges).
 constexpr double kHalfTie = 1e-9;  // beams
 std::vector<unsigned char> unseen_beams(const Homogenizer& h, double lo, double hi);
 
