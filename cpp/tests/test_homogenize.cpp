@@ -567,7 +567,7 @@ TEST_CASE(aperture_closed_form) {
 
 TEST_CASE(intrinsics_beyond_float32_are_refused) {
   // The depth kernels hold fx, fy, cx, cy, the depth scale and 1/fx as float32: beyond its
-  // normal range they would be inf or 0 there (issue 16).
+  // normal range they would be inf or 0 there.
   const Homogenizer h(ScanSpec::laser(24), camera_extrinsic(0.2));
   std::vector<float> depth(4, 1.0f), out(24);
   const hsr::PinholeIntrinsics bad[] = {{1e300, 1.0, 2.0, 1.0}, {1e-300, 1.0, 2.0, 1.0},
@@ -587,9 +587,9 @@ TEST_CASE(intrinsics_beyond_float32_are_refused) {
 }
 
 TEST_CASE(footprint_across_a_partial_circles_gap) {
-  // Issue 16's slow input: one beam at 0 with a tiny increment (a turn is 2*pi/inc beams). The
-  // footprint scatter stepped a double position, which never ended past 2^53, and stopped
-  // n_beams from the centre, short of the beam across the gap. The 2 m pixel's centre ray
+  // A slow input: one beam at 0 with a tiny increment (a turn is 2*pi/inc beams). A footprint
+  // scatter that steps a double position never ends past 2^53, and one that stops n_beams
+  // from the centre falls short of the beam across the gap. The 2 m pixel's centre ray
   // (cx = -1/4, fx = 1) is at -14 degrees, its left edge at +14: the beam at 0 reads that
   // edge's range, 2 hypot(1, 1/4) m.
   for (double inc : {1e-3, 1e-20, 1e-300}) {

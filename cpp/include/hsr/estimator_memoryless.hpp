@@ -1,6 +1,6 @@
 #pragma once
-// The memoryless baselines of the ablation (docs/results/ablation): what the planner sees without the
-// paper's estimation.
+// The memoryless baselines of the ablation (docs/results/ablation): what the planner sees without
+// the paper's estimation.
 //   none        every slot not measured now reads range_max ("nothing there"), source kPrior
 //   interpolate every slot not measured now is interpolated circularly between the measured
 //               ones (kInterpolated); nothing measured: the prior everywhere (kPrior)
