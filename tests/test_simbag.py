@@ -18,6 +18,7 @@ import pytest
 
 pytest.importorskip("rosbags")
 
+import hsr  # noqa: E402
 from hsr.cli import main  # noqa: E402
 from hsr.estimator import Source  # noqa: E402
 from hsr.io import Bag, convert, depth_frames, frame_pose, static_transforms, write_sim_bag  # noqa: E402
@@ -357,7 +358,8 @@ def test_a_held_output_fails_at_once_naming_the_holder(tmp_path):
             capture_output=True,
             text=True,
             timeout=120,
-            env={**os.environ, "PYTHONPATH": str(ROOT / "python")},
+            # the child imports the hsr this test imported (installed, or a PYTHONPATH source tree)
+            env={**os.environ, "PYTHONPATH": str(Path(hsr.__file__).resolve().parents[1])},
         )
     err = [x for x in r.stderr.splitlines() if x.startswith("hsr sim-bag:")]
     assert r.returncode == 2 and len(err) == 1 and f"in use by process {os.getpid()}" in err[0], r.stderr
