@@ -384,12 +384,15 @@ TEST_CASE(rejects_bad_configuration) {
   CHECK(Homogenizer(s, Eigen::Matrix4d::Identity(), 0.0, 1.0, 0).n_threads() >= 1);
 }
 
-hsr::DepthView<float> dense_depth(const std::vector<float>& depth, int H, int W) {
-  hsr::DepthView<float> dv;
+// A dense row-major H x W image (uint16 images: millimetres at the default scale).
+template <typename T>
+hsr::DepthView<T> dense_depth(const std::vector<T>& depth, int H, int W, double scale = 1.0) {
+  hsr::DepthView<T> dv;
   dv.data = depth.data();
   dv.rows = H;
   dv.cols = W;
   dv.row_stride = W;
+  dv.scale = scale;
   return dv;
 }
 
@@ -510,12 +513,7 @@ TEST_CASE(depth_footprint_marks_too_close_narrow_beams) {
   const Homogenizer h(s, camera_extrinsic(0.0), -1.0, 1.0, 1, o);
   const std::vector<float> near(W * H, 0.1f), marks(W * H, -kInf);
   const std::vector<std::uint16_t> mm(W * H, 100);
-  hsr::DepthView<std::uint16_t> dmm;
-  dmm.data = mm.data();
-  dmm.rows = H;
-  dmm.cols = W;
-  dmm.row_stride = W;
-  dmm.scale = 0.001;
+  const hsr::DepthView<std::uint16_t> dmm = dense_depth(mm, H, W, 0.001);
   for (bool fp : {false, true}) {
     std::vector<std::vector<float>> outs(3, std::vector<float>(s.n_beams()));
     h.from_depth(dense_depth(near, H, W), K, fp, outs[0].data());
@@ -627,13 +625,7 @@ TEST_CASE(extreme_intrinsics_and_depths_are_defined) {
       for (bool fp : {false, true}) {
         std::vector<float> out(s.n_beams());
         h.from_depth(dense_depth(depth, H, W), K, fp, out.data());
-        hsr::DepthView<std::uint16_t> dv;
-        dv.data = mm.data();
-        dv.rows = H;
-        dv.cols = W;
-        dv.row_stride = W;
-        dv.scale = 0.001;
-        h.from_depth(dv, K, fp, out.data());
+        h.from_depth(dense_depth(mm, H, W, 0.001), K, fp, out.data());
         for (float v : out) CHECK(std::isnan(v) || std::isinf(v) || (v >= 0.12f && v <= 10.0f));
       }
   }
@@ -795,8 +787,7 @@ TEST_CASE(depth_footprint_sweep_equals_per_pixel_pass) {
         mm[v * W + u] = static_cast<std::uint16_t>(std::lround(d * 1000.0));
       }
     const std::vector<float> metres(mm.begin(), mm.end());  // the same values, scaled alike
-    hsr::DepthView<std::uint16_t> dmm;
-    dmm.data = mm.data(), dmm.rows = H, dmm.cols = W, dmm.row_stride = W, dmm.scale = 0.001;
+    const hsr::DepthView<std::uint16_t> dmm = dense_depth(mm, H, W, 0.001);
     hsr::DepthView<float> df = dense_depth(metres, H, W);
     df.scale = 0.001;
     std::vector<float> got(s.n_beams()), want(s.n_beams());
